@@ -1,0 +1,62 @@
+"""Loading and validating TOML configuration files.
+
+Every configuration file (vehicle parameters, scenarios, campaigns) is parsed with
+:mod:`tomllib` and validated with a pydantic model; a failure raises :class:`ConfigError`, whose
+message names the file, the field and the offending value.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import TypeVar
+
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+M = TypeVar("M", bound=BaseModel)
+
+
+class ConfigError(ValueError):
+    """A configuration file or value that cannot be used; the message says which and why."""
+
+
+class StrictModel(BaseModel):
+    """Base of all configuration models: unknown fields are errors, values are immutable."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def describe_validation_error(err: ValidationError, source: str) -> str:
+    """Turn a pydantic error into one line per problem: ``source: field.path = value: reason``."""
+    lines = []
+    for item in err.errors():
+        field = ".".join(str(part) for part in item["loc"]) or "<root>"
+        value = item.get("input")
+        if item["type"] == "extra_forbidden":
+            lines.append(f"{source}: unknown field '{field}'")
+        elif item["type"] == "missing":
+            lines.append(f"{source}: missing field '{field}'")
+        else:
+            msg = item["msg"].removeprefix("Value error, ")
+            lines.append(f"{source}: {field} = {value!r}: {msg}")
+    return "\n".join(lines)
+
+
+def validate(model: type[M], data: dict, source: str) -> M:
+    """Validate ``data`` against ``model``; raise :class:`ConfigError` naming field and value."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(describe_validation_error(err, source)) from None
+
+
+def load_toml(model: type[M], path: str | Path) -> M:
+    """Read a TOML file and validate it against ``model``."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML: {err}") from None
+    return validate(model, data, str(path))

@@ -1,0 +1,122 @@
+"""Geometric tracking controller on SE(3) (Lee, Leok & McClamroch 2010), as RotorS flies it.
+
+The standard baseline of the field, following RotorS's ``lee_position_controller``::
+
+    F = −k_x ∘ e_p − k_v ∘ e_v + m̄ g e3 + m̄ a_d          (world)
+    T = F · R e3,   R_d = desired_attitude(F, ψ_d)
+    e_R = ½ (R_dᵀR − RᵀR_d)^∨,   e_Ω = ω − RᵀR_d (0, 0, ψ̇_d)
+    M = −k_R ∘ e_R − k_Ω ∘ e_Ω + ω × J̄ ω
+
+RotorS scales its attitude gains by J⁻¹ and multiplies by J in the mixer, which for a diagonal
+inertia is the elementwise moment law above.  We add Lee et al.'s gyroscopic feed-forward
+``ω × J̄ω`` (RotorS writes ``ω × ω``, which is zero); the ``J(ω̂ RᵀR_dΩ_d − RᵀR_dΩ̇_d)`` term is
+omitted as in RotorS.  Default gains: RotorS ``rotors_gazebo/resource/lee_controller_pelican.yaml``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .. import layout as L
+from ..models.quadrotor import GRAVITY, QuadrotorConfig, load_vehicle
+from ..rotations import quat_to_rot
+from .attitude import attitude_error, desired_attitude
+from .base import Controller
+
+# parameter vector layout
+_KX, _KV, _KR, _KW, _M, _J, _G = 0, 3, 6, 9, 12, 13, 22
+_NP = 23
+
+
+@njit(cache=True)
+def geometric_step(t, y, r, cp, mem, u, e):
+    R = np.empty((3, 3))
+    Rd = np.empty((3, 3))
+    quat_to_rot(y[6:10], R)
+    m = cp[_M]
+    f = np.empty(3)
+    for i in range(3):
+        ep = y[i] - r[i]
+        ev = y[3 + i] - r[3 + i]
+        e[i] = ep
+        f[i] = -cp[_KX + i] * ep - cp[_KV + i] * ev + m * r[6 + i]
+    f[2] += m * cp[_G]
+    desired_attitude(f[0], f[1], f[2], r[L.QR_YAW], Rd)
+    u[0] = f[0] * R[0, 2] + f[1] * R[1, 2] + f[2] * R[2, 2]
+    eR = np.empty(3)
+    attitude_error(Rd, R, eR)
+    # RᵀR_d (0, 0, ψ̇_d) = ψ̇_d Rᵀ (R_d e3)
+    yr = r[L.QR_YAW_RATE]
+    w = y[10:13]
+    Jw = np.empty(3)
+    for i in range(3):
+        Jw[i] = cp[_J + 3 * i] * w[0] + cp[_J + 3 * i + 1] * w[1] + cp[_J + 3 * i + 2] * w[2]
+    for i in range(3):
+        wd = yr * (R[0, i] * Rd[0, 2] + R[1, i] * Rd[1, 2] + R[2, i] * Rd[2, 2])
+        e[3 + i] = eR[i]
+        u[1 + i] = -cp[_KR + i] * eR[i] - cp[_KW + i] * (w[i] - wd)
+    u[1] += w[1] * Jw[2] - w[2] * Jw[1]
+    u[2] += w[2] * Jw[0] - w[0] * Jw[2]
+    u[3] += w[0] * Jw[1] - w[1] * Jw[0]
+
+
+class GeometricController(Controller):
+    """SE(3) geometric tracking controller (see module docstring).
+
+    Parameters
+    ----------
+    nominal : QuadrotorConfig or str, default "pelican"
+        The vehicle model the controller believes in (mass, inertia); payloads are unknown to it.
+    position_gain, velocity_gain : array_like of 3
+        ``k_x`` (N/m), ``k_v`` (N·s/m).  Default RotorS Pelican: 4, 2.7.
+    attitude_gain, rate_gain : array_like of 3
+        ``k_R`` (N·m/rad), ``k_Ω`` (N·m·s/rad).  Default RotorS Pelican: (1, 1, 0.035),
+        (0.22, 0.22, 0.01).
+
+    Examples
+    --------
+    >>> from blfquad.models.quadrotor import QuadrotorPlant
+    >>> ctrl = GeometricController()
+    >>> plant = QuadrotorPlant()
+    >>> y = plant.hover_state((0, 0, 1))[:13]
+    >>> r = np.zeros(18); r[2] = 1.0
+    >>> cmd = ctrl.update(0.0, y, r)
+    >>> round(float(cmd.values[0]), 4)  # thrust = m̄ g at hover
+    10.3496
+    """
+
+    name = "geometric"
+    plant_kind = "quadrotor"
+    command_level = "wrench"
+    n_command = L.QU_N
+    n_error = L.QE_N
+    error_names = L.QE_NAMES
+
+    def __init__(self, nominal: QuadrotorConfig | str = "pelican",
+                 position_gain=(4.0, 4.0, 4.0), velocity_gain=(2.7, 2.7, 2.7),
+                 attitude_gain=(1.0, 1.0, 0.035), rate_gain=(0.22, 0.22, 0.01)):
+        super().__init__()
+        self.nominal = load_vehicle(nominal) if isinstance(nominal, str) else nominal
+        self.gains = {}
+        for name, v in dict(position_gain=position_gain, velocity_gain=velocity_gain,
+                            attitude_gain=attitude_gain, rate_gain=rate_gain).items():
+            a = np.broadcast_to(np.asarray(v, float), (3,)).copy()
+            if not np.all(np.isfinite(a)) or np.any(a <= 0):
+                raise ValueError(f"GeometricController.{name} must be 3 numbers > 0, got {v!r}")
+            self.gains[name] = a
+
+    def params(self) -> np.ndarray:
+        cp = np.zeros(_NP)
+        cp[_KX:_KX + 3] = self.gains["position_gain"]
+        cp[_KV:_KV + 3] = self.gains["velocity_gain"]
+        cp[_KR:_KR + 3] = self.gains["attitude_gain"]
+        cp[_KW:_KW + 3] = self.gains["rate_gain"]
+        cp[_M] = self.nominal.total_mass()
+        cp[_J:_J + 9] = np.diag(self.nominal.inertia).ravel()
+        cp[_G] = GRAVITY
+        return cp
+
+    @property
+    def step_fn(self):
+        return geometric_step

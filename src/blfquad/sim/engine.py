@@ -1,0 +1,220 @@
+"""The compiled fixed-step, multi-rate closed-loop engine.
+
+One function, :func:`run_loop`, flies every plant with every controller.  It receives the
+plant derivative, the sensor, the reference, the controller step and the actuator as Numba
+functions and specialises on them, so the whole loop is machine code: no Python call per step.
+A batch runs the same function on several threads (it releases the GIL).
+
+Role signatures (all write into preallocated ``out`` arrays, return nothing):
+
+``deriv(t, x, u_in, pp, out)``
+    plant state derivative at time ``t`` (s) for plant input ``u_in`` and parameters ``pp``.
+``post_step(x, pp)``
+    projection after each step (e.g. renormalise a quaternion), in place.
+``sense(t, x, sp, noise_row, y)``
+    measurement ``y`` from the true state; ``noise_row`` is a pre-drawn sample.
+``ref_fn(t, rp, r)``
+    reference at time ``t``.
+``ctrl_step(t, y, r, cp, mem, u, e)``
+    controller: command ``u`` and the tracking error ``e`` its bounds refer to; ``mem`` is the
+    controller's own mutable memory.
+``actuate(u, ap, u_in, sat)``
+    command -> plant input (e.g. wrench -> rotor speeds), accumulating saturation statistics.
+
+Timing is in integer physics steps: the controller runs every ``ctrl_every`` steps and holds
+its command in between (zero-order hold), the sensor samples every ``sens_every`` steps.
+Events replace the plant parameter vector at exact times: a physics step that contains an event
+time is split there, so the event takes effect at that instant, not at the next grid point.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# Status codes; the Python side turns them into an :class:`~blfquad.sim.result.Outcome`.
+COMPLETED = 0
+BOUND_VIOLATED = 1
+DIVERGED = 2
+INFEASIBLE_START = 3
+COMMAND_NOT_FINITE = 4
+
+# Layout of the integer ``info`` vector returned by the engine.
+INFO_STATUS = 0
+INFO_STEP = 1  # physics step at which the run ended (or n_steps)
+INFO_FIRST_VIOLATION_STEP = 2  # -1 if never
+INFO_FIRST_VIOLATION_INDEX = 3  # error component, -1 if never
+INFO_N = 4
+
+
+@njit(cache=True, inline="always")
+def _all_finite(a):
+    s = 0.0
+    for i in range(a.shape[0]):
+        s += a[i] * 0.0
+    return s == 0.0  # x*0 is NaN for inf and NaN
+
+
+@njit(cache=True)
+def rk4_step(deriv, t, h, x, u_in, pp, k1, k2, k3, k4, xt):
+    """One classical Runge–Kutta step of size ``h`` (s), in place on ``x``."""
+    n = x.shape[0]
+    deriv(t, x, u_in, pp, k1)
+    for i in range(n):
+        xt[i] = x[i] + 0.5 * h * k1[i]
+    deriv(t + 0.5 * h, xt, u_in, pp, k2)
+    for i in range(n):
+        xt[i] = x[i] + 0.5 * h * k2[i]
+    deriv(t + 0.5 * h, xt, u_in, pp, k3)
+    for i in range(n):
+        xt[i] = x[i] + h * k3[i]
+    deriv(t + h, xt, u_in, pp, k4)
+    for i in range(n):
+        x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@njit(cache=True, nogil=True)
+def run_loop(
+    x0, t0, dt, n_steps, ctrl_every, sens_every, rec_every,
+    deriv, post_step, pp0, event_times, event_params,
+    sense, sp, ny, noise,
+    ref_fn, rp,
+    ctrl_step, cp, mem, nu, ne,
+    actuate, ap, n_in,
+    lo, hi, stop_on_violation,
+    T_rec, X_rec, R_rec, U_rec, E_rec, viol_steps, peak_ratio, sat, info,
+):
+    """Fly one closed-loop run; fill the recording arrays and ``info``.
+
+    Parameters
+    ----------
+    x0 : ndarray, shape (nx,)
+        Initial plant state.
+    t0, dt : float
+        Start time and physics step, s.
+    n_steps, ctrl_every, sens_every, rec_every : int
+        Number of physics steps and the integer divisors of the control, sensor and
+        recording rates.
+    pp0 : ndarray, shape (P,)
+        Plant parameters at ``t0``.
+    event_times : ndarray, shape (E,)
+        Sorted event times, s; ``event_params[j]`` (shape (P,)) replaces the plant parameters
+        from ``event_times[j]`` on.
+    ny : int
+        Length of the measurement vector.
+    noise : ndarray, shape (S, n_noise)
+        Pre-drawn sensor noise, one row per sensor sample (S = 0: none).
+    lo, hi : ndarray, shape (ne,)
+        Bounds on the tracking error: violated when ``e <= lo`` or ``e >= hi``.
+    stop_on_violation : bool
+        End the run at the first violation (for laws undefined outside their bounds).
+    T_rec, X_rec, R_rec, U_rec, E_rec : ndarray
+        Recording buffers of N = n_steps // rec_every + 1 rows.
+    viol_steps : ndarray, shape (ne,)
+        Out: number of control steps each error component spent outside its bounds.
+    peak_ratio : ndarray, shape (ne,)
+        Out: largest ``e / hi`` (for e >= 0) or ``e / lo`` (for e < 0) seen.
+    sat : ndarray
+        Actuator saturation statistics (see ``layout.SAT_*``), filled by ``actuate``.
+    info : ndarray of int64, shape (INFO_N,)
+        Out: status, end step, first violation step and component.
+    """
+    nx = x0.shape[0]
+    x = x0.copy()
+    pp = pp0.copy()
+    k1 = np.empty(nx)
+    k2 = np.empty(nx)
+    k3 = np.empty(nx)
+    k4 = np.empty(nx)
+    xt = np.empty(nx)
+    y = np.zeros(ny)
+    zero_noise = np.zeros(noise.shape[1])
+    r = np.zeros(R_rec.shape[1])
+    u = np.zeros(nu)
+    e = np.zeros(ne)
+    u_in = np.zeros(n_in)
+    n_events = event_times.shape[0]
+    next_event = 0
+    # Events at or before t0 apply before the first step.
+    while next_event < n_events and event_times[next_event] <= t0:
+        pp[:] = event_params[next_event]
+        next_event += 1
+
+    info[INFO_STATUS] = COMPLETED
+    info[INFO_STEP] = n_steps
+    info[INFO_FIRST_VIOLATION_STEP] = -1
+    info[INFO_FIRST_VIOLATION_INDEX] = -1
+    n_sense = 0
+    rec = 0
+    for k in range(n_steps + 1):
+        t = t0 + k * dt
+        if k % sens_every == 0:
+            if n_sense < noise.shape[0]:
+                sense(t, x, sp, noise[n_sense], y)
+            else:
+                sense(t, x, sp, zero_noise, y)
+            n_sense += 1
+        if k % ctrl_every == 0:
+            ref_fn(t, rp, r)
+            ctrl_step(t, y, r, cp, mem, u, e)
+            violated = -1
+            for i in range(ne):
+                ei = e[i]
+                if ei >= 0.0:
+                    ratio = ei / hi[i]
+                else:
+                    ratio = ei / lo[i]
+                if ratio > peak_ratio[i]:
+                    peak_ratio[i] = ratio
+                if ei <= lo[i] or ei >= hi[i] or ei != ei:
+                    viol_steps[i] += 1
+                    if violated < 0:
+                        violated = i
+            if violated >= 0:
+                if k == 0:
+                    E_rec[0] = e
+                    info[INFO_STATUS] = INFEASIBLE_START
+                    info[INFO_STEP] = 0
+                    info[INFO_FIRST_VIOLATION_STEP] = 0
+                    info[INFO_FIRST_VIOLATION_INDEX] = violated
+                    break
+                if info[INFO_FIRST_VIOLATION_STEP] < 0:
+                    info[INFO_FIRST_VIOLATION_STEP] = k
+                    info[INFO_FIRST_VIOLATION_INDEX] = violated
+                    info[INFO_STATUS] = BOUND_VIOLATED
+                if stop_on_violation:
+                    info[INFO_STEP] = k
+                    break
+            if not _all_finite(u):
+                info[INFO_STATUS] = COMMAND_NOT_FINITE
+                info[INFO_STEP] = k
+                break
+            actuate(u, ap, u_in, sat)
+        if k % rec_every == 0:
+            T_rec[rec] = t
+            X_rec[rec] = x
+            R_rec[rec] = r
+            U_rec[rec] = u
+            E_rec[rec] = e
+            rec += 1
+        if k == n_steps:
+            break
+        # Integrate from t to t + dt, splitting at event times inside the step.
+        t_end = t0 + (k + 1) * dt
+        tc = t
+        while next_event < n_events and event_times[next_event] <= t_end:
+            te = event_times[next_event]
+            if te > tc:
+                rk4_step(deriv, tc, te - tc, x, u_in, pp, k1, k2, k3, k4, xt)
+                tc = te
+            pp[:] = event_params[next_event]
+            next_event += 1
+        if t_end > tc:
+            rk4_step(deriv, tc, t_end - tc, x, u_in, pp, k1, k2, k3, k4, xt)
+        post_step(x, pp)
+        if not _all_finite(x):
+            info[INFO_STATUS] = DIVERGED
+            info[INFO_STEP] = k + 1
+            break
+    # rows past `rec` stay NaN (the Python side trims them)
+    return rec

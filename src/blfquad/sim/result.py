@@ -1,0 +1,180 @@
+"""Results of simulation runs: fixed shapes, an :class:`Outcome`, and the saturation record."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import layout as L
+
+
+class OutcomeKind(enum.Enum):
+    """How a run ended."""
+
+    COMPLETED = "completed"
+    BOUND_VIOLATED = "bound violated"
+    DIVERGED = "diverged"
+    INFEASIBLE_START = "infeasible start"
+    COMMAND_NOT_FINITE = "command not finite"
+    COLLIDED = "collided"
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """The end of a run, with a readable message.
+
+    Attributes
+    ----------
+    kind : OutcomeKind
+    message : str
+        One sentence a person can act on (which quantity, when, the numbers).
+    time : float or None
+        When it happened, s (None for a completed run).
+    """
+
+    kind: OutcomeKind
+    message: str
+    time: float | None = None
+
+    @property
+    def ok(self) -> bool:
+        """True for a run that flew to the end inside every monitored bound."""
+        return self.kind is OutcomeKind.COMPLETED
+
+    def __str__(self) -> str:
+        return f"{self.kind.value}: {self.message}"
+
+
+@dataclass(frozen=True)
+class Saturation:
+    """How often and how much the actuator stage clipped the controller's commands.
+
+    Attributes
+    ----------
+    steps : int
+        Control steps in which at least one command was clipped.
+    fraction : float
+        ``steps`` over all control steps.
+    mean_excess : float
+        Mean, over clipped steps, of the norm of (commanded - delivered) command.
+    max_thrust_excess : float
+        Largest thrust shortfall or excess in one step, N (0 for non-rotor actuators).
+    """
+
+    steps: int
+    fraction: float
+    mean_excess: float
+    max_thrust_excess: float
+
+    @classmethod
+    def from_stats(cls, sat: np.ndarray) -> Saturation:
+        calls = max(sat[L.SAT_CALLS], 1.0)
+        steps = int(sat[L.SAT_STEPS])
+        return cls(
+            steps=steps,
+            fraction=float(steps / calls),
+            mean_excess=float(sat[L.SAT_SUM] / steps) if steps else 0.0,
+            max_thrust_excess=float(sat[L.SAT_MAX]),
+        )
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """One simulated run.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Recording times, s.
+    x : ndarray, shape (N, nx)
+        Plant state (true, not measured).
+    r : ndarray, shape (N, nr)
+        Reference held by the controller at each recording time.
+    u : ndarray, shape (N, nu)
+        Command held at each recording time (zero-order hold).
+    e : ndarray, shape (N, ne)
+        Tracking error reported by the controller.
+    outcome : Outcome
+    error_lower, error_upper : ndarray, shape (ne,)
+        The bounds the run was monitored against.
+    time_outside : ndarray, shape (ne,)
+        Time each error component spent outside its bounds, s (at control rate).
+    peak_ratio : ndarray, shape (ne,)
+        Largest ``|e| / bound`` on the side of the error's sign (``> 1``: left the bound).
+    saturation : Saturation
+    controller, plant : str
+        Names.
+    rates : dict
+        ``physics``, ``control``, ``sensor``, ``record`` rates in Hz.
+    seed : int or None
+        Seed of the run's random generator (sensor noise), for replay.
+    events : list of (float, str)
+        Scheduled events (time s, label).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    r: np.ndarray
+    u: np.ndarray
+    e: np.ndarray
+    outcome: Outcome
+    error_lower: np.ndarray
+    error_upper: np.ndarray
+    time_outside: np.ndarray
+    peak_ratio: np.ndarray
+    saturation: Saturation
+    controller: str
+    plant: str
+    rates: dict
+    seed: int | None = None
+    events: list = field(default_factory=list)
+
+    @property
+    def n(self) -> int:
+        """Number of recorded samples N."""
+        return self.t.shape[0]
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Many runs of the same set-up: arrays gain a leading batch axis ``B`` (even for B = 1).
+
+    Runs that ended early are padded with NaN after their last sample, so every array has the
+    same ``N``; ``outcomes[b]`` says how run ``b`` ended.
+    """
+
+    t: np.ndarray  # (N,)
+    x: np.ndarray  # (B, N, nx)
+    r: np.ndarray  # (B, N, nr)
+    u: np.ndarray  # (B, N, nu)
+    e: np.ndarray  # (B, N, ne)
+    outcomes: list
+    time_outside: np.ndarray  # (B, ne)
+    peak_ratio: np.ndarray  # (B, ne)
+    runs: list  # the SimResult of each run
+
+    @classmethod
+    def stack(cls, runs: list[SimResult]) -> BatchResult:
+        if not runs:
+            raise ValueError("a batch needs at least one run")
+        n = max(r.n for r in runs)
+        longest = max(runs, key=lambda r: r.n)
+
+        def pad(a):
+            out = np.full((n,) + a.shape[1:], np.nan)
+            out[: a.shape[0]] = a
+            return out
+
+        return cls(
+            t=longest.t.copy(),
+            x=np.stack([pad(r.x) for r in runs]),
+            r=np.stack([pad(r.r) for r in runs]),
+            u=np.stack([pad(r.u) for r in runs]),
+            e=np.stack([pad(r.e) for r in runs]),
+            outcomes=[r.outcome for r in runs],
+            time_outside=np.stack([r.time_outside for r in runs]),
+            peak_ratio=np.stack([r.peak_ratio for r in runs]),
+            runs=list(runs),
+        )

@@ -1,0 +1,302 @@
+"""Python entry points of the simulator: :func:`simulate` (one run) and :func:`simulate_batch`."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .. import layout as L
+from . import engine as E
+from .result import BatchResult, Outcome, OutcomeKind, Saturation, SimResult
+
+
+@dataclass(frozen=True)
+class Event:
+    """A change of the plant's configuration at an exact time.
+
+    Parameters
+    ----------
+    time : float
+        s.  Events at or before the start time apply from the start.
+    apply : callable
+        ``config -> config``: builds the new (immutable) plant configuration from the one in
+        force just before, e.g. ``lambda c: c.with_payload(box)``.
+    label : str
+        For tables, figures and logs.
+    """
+
+    time: float
+    apply: Callable[[Any], Any]
+    label: str = "event"
+
+
+def _divisor(physics_rate: int, rate: int | None, what: str) -> int:
+    if rate is None:
+        return 1
+    if int(rate) != rate or rate <= 0:
+        raise ValueError(f"{what} must be a positive integer number of Hz, got {rate}")
+    if physics_rate % int(rate):
+        raise ValueError(
+            f"{what} {rate} Hz does not divide the physics rate {physics_rate} Hz "
+            f"({physics_rate} / {rate} = {physics_rate / rate:g} is not an integer)"
+        )
+    return physics_rate // int(rate)
+
+
+def _check_match(plant, controller, reference, actuator) -> None:
+    if controller.plant_kind != plant.kind:
+        raise ValueError(
+            f"controller {controller.name!r} is for {controller.plant_kind} plants, "
+            f"not the {plant.kind} plant {plant.name!r}"
+        )
+    if reference.plant_kind != plant.kind:
+        raise ValueError(f"reference is for {reference.plant_kind} plants, not {plant.kind}")
+    if controller.command_level != actuator.command_level:
+        raise ValueError(
+            f"controller {controller.name!r} commands {controller.command_level!r} but the "
+            f"actuator takes {actuator.command_level!r}"
+        )
+
+
+@dataclass
+class _Prepared:
+    args: tuple
+    n_rec: int
+    nx: int
+    nr: int
+    nu: int
+    ne: int
+    dt: float
+    ctrl_every: int
+    lo: np.ndarray
+    hi: np.ndarray
+    meta: dict
+
+
+def _prepare(plant, controller, reference, x0, duration, physics_rate, control_rate,
+             sensor, actuator, events, record_rate, bounds, rng, t0):
+    if int(physics_rate) != physics_rate or physics_rate <= 0:
+        raise ValueError(f"physics_rate must be a positive integer number of Hz, got {physics_rate}")
+    physics_rate = int(physics_rate)
+    sensor = sensor if sensor is not None else plant.default_sensor()
+    actuator = actuator if actuator is not None else plant.default_actuator()
+    _check_match(plant, controller, reference, actuator)
+    ctrl_every = _divisor(physics_rate, control_rate, "control_rate")
+    sens_every = _divisor(physics_rate, sensor.rate, "sensor rate")
+    rec_every = _divisor(physics_rate, record_rate, "record_rate")
+    if not np.isfinite(duration) or duration <= 0:
+        raise ValueError(f"duration must be > 0 s, got {duration}")
+    n_steps = int(round(duration * physics_rate))
+    if abs(n_steps - duration * physics_rate) > 1e-6 * max(1.0, n_steps):
+        raise ValueError(
+            f"duration {duration} s is not a whole number of physics steps at {physics_rate} Hz"
+        )
+    x0 = np.array(x0, dtype=float)
+    if x0.shape != (plant.nx,):
+        raise ValueError(f"x0 must have shape ({plant.nx},) for plant {plant.name!r}, got {x0.shape}")
+    if not np.all(np.isfinite(x0)):
+        raise ValueError(f"x0 must be finite, got {x0}")
+    # Events: fold the configuration changes in time order into parameter vectors.
+    events = sorted(events, key=lambda ev: ev.time)
+    cfg = plant.config
+    times, vectors = [], []
+    for ev in events:
+        if not np.isfinite(ev.time):
+            raise ValueError(f"event {ev.label!r} has a non-finite time {ev.time}")
+        cfg = ev.apply(cfg)
+        times.append(float(ev.time))
+        vectors.append(plant.pack(cfg))
+    pp0 = plant.params()
+    event_times = np.array(times, float)
+    event_params = np.array(vectors, float).reshape(len(vectors), pp0.shape[0])
+
+    ne = controller.n_error
+    if bounds is None:
+        lo, hi = controller.error_bounds()
+    else:
+        lo, hi = (np.broadcast_to(np.asarray(b, float), (ne,)).copy() for b in bounds)
+    lo = np.asarray(lo, float)
+    hi = np.asarray(hi, float)
+    if np.any(lo >= 0) or np.any(hi <= 0):
+        raise ValueError(f"error bounds must satisfy lower < 0 < upper, got lower={lo}, upper={hi}")
+
+    n_sense = n_steps // sens_every + 1
+    noise = np.ascontiguousarray(sensor.draw_noise(rng, n_sense), float)
+    n_rec = n_steps // rec_every + 1
+    nx, nr, nu = plant.nx, reference.size, controller.n_command
+    bufs = dict(
+        T=np.full(n_rec, np.nan), X=np.full((n_rec, nx), np.nan), R=np.full((n_rec, nr), np.nan),
+        U=np.full((n_rec, nu), np.nan), E=np.full((n_rec, ne), np.nan),
+        viol=np.zeros(ne, np.int64), peak=np.zeros(ne), sat=np.zeros(L.SAT_N),
+        info=np.zeros(E.INFO_N, np.int64),
+    )
+    args = (
+        x0, float(t0), 1.0 / physics_rate, n_steps, ctrl_every, sens_every, rec_every,
+        plant.deriv, plant.post_step, pp0, event_times, event_params,
+        sensor.fn, sensor.params(), sensor.ny, noise,
+        reference.fn, reference.params(),
+        controller.step_fn, controller.params(), controller.initial_memory(), nu, ne,
+        actuator.fn, actuator.params(), actuator.n_input,
+        lo, hi, bool(controller.stop_on_violation),
+        bufs["T"], bufs["X"], bufs["R"], bufs["U"], bufs["E"],
+        bufs["viol"], bufs["peak"], bufs["sat"], bufs["info"],
+    )
+    meta = dict(
+        controller=controller.name, plant=plant.name, bufs=bufs,
+        rates=dict(physics=physics_rate, control=physics_rate // ctrl_every,
+                   sensor=physics_rate // sens_every, record=physics_rate // rec_every),
+        events=[(ev.time, ev.label) for ev in events],
+        error_names=getattr(controller, "error_names", None),
+    )
+    return _Prepared(args, n_rec, nx, nr, nu, ne, 1.0 / physics_rate, ctrl_every, lo, hi, meta)
+
+
+def _outcome(info, prep: _Prepared, t0: float) -> Outcome:
+    status = int(info[E.INFO_STATUS])
+    step = int(info[E.INFO_STEP])
+    t_end = t0 + step * prep.dt
+    names = prep.meta["error_names"] or [f"e[{i}]" for i in range(prep.ne)]
+    first = int(info[E.INFO_FIRST_VIOLATION_STEP])
+    idx = int(info[E.INFO_FIRST_VIOLATION_INDEX])
+    viol = ""
+    if first >= 0:
+        viol = (f"{names[idx]} left its bounds ({prep.lo[idx]:g}, {prep.hi[idx]:g}) "
+                f"first at t = {t0 + first * prep.dt:.3f} s")
+    if status == E.COMPLETED:
+        return Outcome(OutcomeKind.COMPLETED, f"flew to t = {t_end:.3f} s inside every bound")
+    if status == E.BOUND_VIOLATED:
+        return Outcome(OutcomeKind.BOUND_VIOLATED, viol, t0 + first * prep.dt)
+    if status == E.INFEASIBLE_START:
+        e0 = prep.meta["bufs"]["E"][0, idx]
+        return Outcome(
+            OutcomeKind.INFEASIBLE_START,
+            f"initial {names[idx]} error {e0:.6g} is outside its bounds ({prep.lo[idx]:g}, "
+            f"{prep.hi[idx]:g}): the constrained problem is infeasible from this start",
+            t0,
+        )
+    if status == E.DIVERGED:
+        extra = f"; earlier, {viol}" if viol else ""
+        return Outcome(OutcomeKind.DIVERGED,
+                       f"the state became non-finite at t = {t_end:.3f} s{extra}", t_end)
+    extra = f"; earlier, {viol}" if viol else ""
+    return Outcome(OutcomeKind.COMMAND_NOT_FINITE,
+                   f"the controller produced a non-finite command at t = {t_end:.3f} s{extra}",
+                   t_end)
+
+
+def _finish(prep: _Prepared, n_written: int, t0: float, seed) -> SimResult:
+    b = prep.meta["bufs"]
+    info = b["info"]
+    outcome = _outcome(info, prep, t0)
+    if outcome.kind is OutcomeKind.INFEASIBLE_START:
+        n_written = 0
+    cdt = prep.dt * prep.ctrl_every
+    return SimResult(
+        t=b["T"][:n_written].copy(), x=b["X"][:n_written].copy(), r=b["R"][:n_written].copy(),
+        u=b["U"][:n_written].copy(), e=b["E"][:n_written].copy(), outcome=outcome,
+        error_lower=prep.lo, error_upper=prep.hi,
+        time_outside=b["viol"].astype(float) * cdt, peak_ratio=b["peak"].copy(),
+        saturation=Saturation.from_stats(b["sat"]), controller=prep.meta["controller"],
+        plant=prep.meta["plant"], rates=prep.meta["rates"], seed=seed,
+        events=prep.meta["events"],
+    )
+
+
+def _rng(seed):
+    if isinstance(seed, np.random.Generator):
+        raise TypeError("pass an integer seed (it is recorded with the result), not a Generator")
+    if seed is not None and (int(seed) != seed or seed < 0):
+        raise ValueError(f"seed must be a non-negative integer, got {seed}")
+    return np.random.default_rng(seed), (None if seed is None else int(seed))
+
+
+def simulate(plant, controller, reference, x0, duration: float, *, physics_rate: int = 1000,
+             control_rate: int | None = None, sensor=None, actuator=None,
+             events: Sequence[Event] = (), record_rate: int | None = None, bounds=None,
+             seed: int | None = None, t0: float = 0.0) -> SimResult:
+    """Fly one closed-loop run in the compiled engine.
+
+    Parameters
+    ----------
+    plant : Plant
+        The simulated system.
+    controller : Controller
+    reference : Reference
+    x0 : array_like, shape (nx,)
+        Initial plant state (layout of the plant kind).
+    duration : float
+        s; a whole number of physics steps.
+    physics_rate : int, default 1000
+        RK4 steps per second, Hz.
+    control_rate, record_rate : int, optional
+        Hz, integer divisors of ``physics_rate``; default every physics step.
+    sensor, actuator : optional
+        Default: the plant's perfect sensor and its own actuator stage.
+    events : sequence of Event
+        Configuration changes at exact times (payload attach/detach, gusts).
+    bounds : (lower, upper), optional
+        Error bounds to monitor (default: the controller's own).  Monitoring never changes the
+        control law; a controller whose law is undefined outside its bounds still stops there.
+    seed : int, optional
+        Seed of the run's random generator (sensor noise); recorded in the result.
+    t0 : float
+        Start time, s.
+
+    Returns
+    -------
+    SimResult
+        With ``outcome`` saying how the run ended.  Errors in the set-up (rates that do not
+        divide, wrong shapes) raise ``ValueError`` before anything runs.
+    """
+    rng, seed = _rng(seed)
+    prep = _prepare(plant, controller, reference, x0, duration, physics_rate, control_rate,
+                    sensor, actuator, events, record_rate, bounds, rng, t0)
+    n = E.run_loop(*prep.args)
+    return _finish(prep, n, t0, seed)
+
+
+def simulate_batch(runs: Sequence[dict], *, workers: int | None = None) -> BatchResult:
+    """Fly many runs through the same compiled engine on several threads.
+
+    Parameters
+    ----------
+    runs : sequence of dict
+        Keyword arguments of :func:`simulate` for each run (``plant``, ``controller``,
+        ``reference``, ``x0``, ``duration`` and any options).
+    workers : int, optional
+        Threads (the engine releases the GIL); default: the machine's cores.
+
+    Returns
+    -------
+    BatchResult
+        Arrays shaped ``(B, N, ...)``; identical to running each through :func:`simulate`.
+    """
+    runs = list(runs)
+    preps, seeds, t0s = [], [], []
+    for kw in runs:
+        kw = dict(kw)
+        seed = kw.pop("seed", None)
+        rng, seed = _rng(seed)
+        t0 = kw.pop("t0", 0.0)
+        plant, controller, reference = kw.pop("plant"), kw.pop("controller"), kw.pop("reference")
+        x0, duration = kw.pop("x0"), kw.pop("duration")
+        opts = dict(physics_rate=1000, control_rate=None, sensor=None, actuator=None,
+                    events=(), record_rate=None, bounds=None)
+        unknown = set(kw) - set(opts)
+        if unknown:
+            raise TypeError(f"unknown simulate() options: {sorted(unknown)}")
+        opts.update(kw)
+        preps.append(_prepare(plant, controller, reference, x0, duration, opts["physics_rate"],
+                              opts["control_rate"], opts["sensor"], opts["actuator"],
+                              opts["events"], opts["record_rate"], opts["bounds"], rng, t0))
+        seeds.append(seed)
+        t0s.append(t0)
+    workers = workers or os.cpu_count() or 1
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        written = list(pool.map(lambda p: E.run_loop(*p.args), preps))
+    return BatchResult.stack([_finish(p, n, t0, s) for p, n, t0, s in zip(preps, written, t0s, seeds)])
