@@ -68,3 +68,113 @@ def attitude_error(Rd, R, out):
     out[0] = 0.5 * (a21 - a12)
     out[1] = 0.5 * (a02 - a20)
     out[2] = 0.5 * (a10 - a01)
+
+
+# ---------------------------------------------------------------------------------------------
+# Euler–Lagrange attitude model (ZYX angles q = (φ, θ, ψ))
+# ---------------------------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def euler_rate_matrix(phi, theta, W):
+    """``W`` (3, 3) with body rates ``ω = W q̇``: [[1,0,−sθ],[0,cφ,sφcθ],[0,−sφ,cφcθ]]."""
+    sf, cf = np.sin(phi), np.cos(phi)
+    st, ct = np.sin(theta), np.cos(theta)
+    W[0, 0], W[0, 1], W[0, 2] = 1.0, 0.0, -st
+    W[1, 0], W[1, 1], W[1, 2] = 0.0, cf, sf * ct
+    W[2, 0], W[2, 1], W[2, 2] = 0.0, -sf, cf * ct
+
+
+@njit(cache=True, inline="always")
+def euler_rates(phi, theta, w, out):
+    """Euler rates ``q̇ = W⁻¹ ω`` (3,) from body rates ``w``, rad/s (singular at θ = ±π/2)."""
+    sf, cf = np.sin(phi), np.cos(phi)
+    tt, ct = np.tan(theta), np.cos(theta)
+    out[0] = w[0] + sf * tt * w[1] + cf * tt * w[2]
+    out[1] = cf * w[1] - sf * w[2]
+    out[2] = (sf * w[1] + cf * w[2]) / ct
+
+
+@njit(cache=True, inline="always")
+def inv3(A, out):
+    """Inverse of a 3 x 3 matrix by cofactors into ``out`` (no LAPACK in the hot loop)."""
+    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
+    c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
+    c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
+    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
+    d = 1.0 / det
+    out[0, 0] = c00 * d
+    out[1, 0] = c01 * d
+    out[2, 0] = c02 * d
+    out[0, 1] = (A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]) * d
+    out[1, 1] = (A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]) * d
+    out[2, 1] = (A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]) * d
+    out[0, 2] = (A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]) * d
+    out[1, 2] = (A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]) * d
+    out[2, 2] = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]) * d
+
+
+@njit(cache=True)
+def attitude_el_model(phi, theta, qd, inertia, J, C):
+    """Inertia ``J(q) = Wᵀ I W`` and Coriolis ``C(q, q̇)`` (Christoffel symbols of ``J``).
+
+    Parameters
+    ----------
+    phi, theta : float
+        Roll and pitch, rad (``J`` does not depend on yaw).
+    qd : ndarray, shape (3,)
+        Euler rates, rad/s.
+    inertia : ndarray, shape (3,)
+        Principal inertia ``I`` (body axes), kg·m².
+    J, C : ndarray, shape (3, 3)
+        Out.  ``C_kj = Σ_i ½ (∂J_kj/∂q_i + ∂J_ki/∂q_j − ∂J_ij/∂q_k) q̇_i``, so that
+        ``J q̈ + C q̇ = Wᵀ (I ω̇ + ω × I ω)`` and ``J̇ − 2C`` is skew-symmetric.
+    """
+    sf, cf = np.sin(phi), np.cos(phi)
+    st, ct = np.sin(theta), np.cos(theta)
+    W = np.empty((3, 3))
+    euler_rate_matrix(phi, theta, W)
+    # ∂W/∂φ and ∂W/∂θ (∂W/∂ψ = 0)
+    dW = np.zeros((3, 3, 3))
+    dW[0, 1, 1], dW[0, 1, 2] = -sf, cf * ct
+    dW[0, 2, 1], dW[0, 2, 2] = -cf, -sf * ct
+    dW[1, 0, 2] = -ct
+    dW[1, 1, 2] = -sf * st
+    dW[1, 2, 2] = -cf * st
+    for a in range(3):
+        for b in range(3):
+            s = 0.0
+            for k in range(3):
+                s += W[k, a] * inertia[k] * W[k, b]
+            J[a, b] = s
+    # dJ[i] = ∂J/∂q_i = dWᵢᵀ I W + Wᵀ I dWᵢ
+    dJ = np.zeros((3, 3, 3))
+    for i in range(2):
+        for a in range(3):
+            for b in range(3):
+                s = 0.0
+                for k in range(3):
+                    s += inertia[k] * (dW[i, k, a] * W[k, b] + W[k, a] * dW[i, k, b])
+                dJ[i, a, b] = s
+    for k in range(3):
+        for j in range(3):
+            s = 0.0
+            for i in range(3):
+                s += 0.5 * (dJ[i, k, j] + dJ[j, k, i] - dJ[k, i, j]) * qd[i]
+            C[k, j] = s
+
+
+@njit(cache=True)
+def attitude_error_rate(Rd, R, e_omega, out):
+    """Time derivative of :func:`attitude_error`: ``ė_R = ½ (tr(RᵀR_d) I − RᵀR_d) e_Ω``.
+
+    ``e_Ω = ω − RᵀR_d ω_d`` (body, rad/s).  (Lee, Leok & McClamroch 2010, Prop. 1.)
+    """
+    P = np.empty((3, 3))
+    for a in range(3):
+        for b in range(3):
+            P[a, b] = R[0, a] * Rd[0, b] + R[1, a] * Rd[1, b] + R[2, a] * Rd[2, b]
+    tr = P[0, 0] + P[1, 1] + P[2, 2]
+    for a in range(3):
+        s = 0.0
+        for b in range(3):
+            s += ((tr if a == b else 0.0) - P[a, b]) * e_omega[b]
+        out[a] = 0.5 * s

@@ -1,9 +1,14 @@
 """The compiled fixed-step, multi-rate closed-loop engine.
 
 One function, :func:`run_loop`, flies every plant with every controller.  It receives the
-plant derivative, the sensor, the reference, the controller step and the actuator as Numba
-functions and specialises on them, so the whole loop is machine code: no Python call per step.
-A batch runs the same function on several threads (it releases the GIL).
+plant derivative, the sensor, the reference, the controller step, the actuator and the world
+check as Numba *first-class functions* of the fixed signatures below, so the whole loop is
+machine code (no Python call per step), it is compiled exactly once for every combination of
+roles, and that one compilation is cached on disk between processes.  (Numba can also specialise
+a function on each dispatcher passed to it, but it cannot reuse such specialisations from its
+cache in a new process and its cache index breaks on functions that no longer exist; calling
+through function pointers measured no slower here.)  A batch runs the same compiled function on
+several threads (it releases the GIL).
 
 Role signatures (all write into preallocated ``out`` arrays, return nothing):
 
@@ -20,6 +25,9 @@ Role signatures (all write into preallocated ``out`` arrays, return nothing):
     controller's own mutable memory.
 ``actuate(u, ap, u_in, sat)``
     command -> plant input (e.g. wrench -> rotor speeds), accumulating saturation statistics.
+``world_fn(t, x, wp, clearance) -> bool``
+    after every physics step: lowers ``clearance[j]`` to the current clearance (m) of obstacle
+    ``j`` when smaller, and returns True when the vehicle touches any obstacle.
 
 Timing is in integer physics steps: the controller runs every ``ctrl_every`` steps and holds
 its command in between (zero-order hold), the sensor samples every ``sens_every`` steps.
@@ -29,8 +37,26 @@ time is split there, so the event takes effect at that instant, not at the next 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core.types import FunctionType
+
+# --- role signatures (every role function is compiled for exactly these) ---------------------
+_V = types.float64[::1]
+_M = types.float64[:, ::1]
+_F = types.float64
+_I = types.int64
+DERIV_SIG = types.void(_F, _V, _V, _V, _V)  # (t, x, u_in, pp, out)
+POST_STEP_SIG = types.void(_V, _V)  # (x, pp)
+SENSE_SIG = types.void(_F, _V, _V, _V, _V)  # (t, x, sp, noise_row, y)
+REF_SIG = types.void(_F, _V, _V)  # (t, rp, r)
+CTRL_SIG = types.void(_F, _V, _V, _V, _V, _V, _V)  # (t, y, r, cp, mem, u, e)
+ACTUATE_SIG = types.void(_V, _V, _V, _V)  # (u, ap, u_in, sat)
+WORLD_SIG = types.boolean(_F, _V, _V, _V)  # (t, x, wp, clearance)
+ROLE_SIGNATURES = dict(deriv=DERIV_SIG, post_step=POST_STEP_SIG, sense=SENSE_SIG, ref=REF_SIG,
+                       ctrl=CTRL_SIG, actuate=ACTUATE_SIG, world=WORLD_SIG)
 
 # Status codes; the Python side turns them into an :class:`~blfquad.sim.result.Outcome`.
 COMPLETED = 0
@@ -38,13 +64,15 @@ BOUND_VIOLATED = 1
 DIVERGED = 2
 INFEASIBLE_START = 3
 COMMAND_NOT_FINITE = 4
+COLLIDED = 5
 
 # Layout of the integer ``info`` vector returned by the engine.
 INFO_STATUS = 0
 INFO_STEP = 1  # physics step at which the run ended (or n_steps)
 INFO_FIRST_VIOLATION_STEP = 2  # -1 if never
 INFO_FIRST_VIOLATION_INDEX = 3  # error component, -1 if never
-INFO_N = 4
+INFO_FIRST_COLLISION_STEP = 4  # -1 if never
+INFO_N = 5
 
 
 @njit(cache=True, inline="always")
@@ -53,6 +81,12 @@ def _all_finite(a):
     for i in range(a.shape[0]):
         s += a[i] * 0.0
     return s == 0.0  # x*0 is NaN for inf and NaN
+
+
+@njit(cache=True)
+def no_world(t, x, wp, clearance):
+    """The empty world: nothing to hit."""
+    return False
 
 
 @njit(cache=True)
@@ -73,7 +107,6 @@ def rk4_step(deriv, t, h, x, u_in, pp, k1, k2, k3, k4, xt):
         x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@njit(cache=True, nogil=True)
 def run_loop(
     x0, t0, dt, n_steps, ctrl_every, sens_every, rec_every,
     deriv, post_step, pp0, event_times, event_params,
@@ -82,7 +115,9 @@ def run_loop(
     ctrl_step, cp, mem, nu, ne,
     actuate, ap, n_in,
     lo, hi, stop_on_violation,
-    T_rec, X_rec, R_rec, U_rec, E_rec, viol_steps, peak_ratio, sat, info,
+    world_fn, wp, stop_on_collision,
+    T_rec, X_rec, R_rec, U_rec, E_rec, viol_steps, peak_ratio, sat, clearance, event_states,
+    info,
 ):
     """Fly one closed-loop run; fill the recording arrays and ``info``.
 
@@ -108,6 +143,11 @@ def run_loop(
         Bounds on the tracking error: violated when ``e <= lo`` or ``e >= hi``.
     stop_on_violation : bool
         End the run at the first violation (for laws undefined outside their bounds).
+    wp : ndarray
+        World (obstacle) parameters read by ``world_fn``.
+    stop_on_collision : bool
+        End the run at the first contact with an obstacle (else record it and fly on: the
+        plant models no contact forces).
     T_rec, X_rec, R_rec, U_rec, E_rec : ndarray
         Recording buffers of N = n_steps // rec_every + 1 rows.
     viol_steps : ndarray, shape (ne,)
@@ -116,6 +156,10 @@ def run_loop(
         Out: largest ``e / hi`` (for e >= 0) or ``e / lo`` (for e < 0) seen.
     sat : ndarray
         Actuator saturation statistics (see ``layout.SAT_*``), filled by ``actuate``.
+    clearance : ndarray, shape (n_obstacles,)
+        In/out: smallest clearance to each obstacle seen, m (start at +inf).
+    event_states : ndarray, shape (E, nx)
+        Out: the plant state at each event's exact time (e.g. a payload's release state).
     info : ndarray of int64, shape (INFO_N,)
         Out: status, end step, first violation step and component.
     """
@@ -144,6 +188,9 @@ def run_loop(
     info[INFO_STEP] = n_steps
     info[INFO_FIRST_VIOLATION_STEP] = -1
     info[INFO_FIRST_VIOLATION_INDEX] = -1
+    info[INFO_FIRST_COLLISION_STEP] = -1
+    for j in range(next_event):
+        event_states[j] = x
     n_sense = 0
     rec = 0
     for k in range(n_steps + 1):
@@ -206,7 +253,9 @@ def run_loop(
             te = event_times[next_event]
             if te > tc:
                 rk4_step(deriv, tc, te - tc, x, u_in, pp, k1, k2, k3, k4, xt)
+                post_step(x, pp)
                 tc = te
+            event_states[next_event] = x
             pp[:] = event_params[next_event]
             next_event += 1
         if t_end > tc:
@@ -216,5 +265,47 @@ def run_loop(
             info[INFO_STATUS] = DIVERGED
             info[INFO_STEP] = k + 1
             break
+        if world_fn(t_end, x, wp, clearance):
+            if info[INFO_FIRST_COLLISION_STEP] < 0:
+                info[INFO_FIRST_COLLISION_STEP] = k + 1
+                if info[INFO_STATUS] == COMPLETED or info[INFO_STATUS] == BOUND_VIOLATED:
+                    info[INFO_STATUS] = COLLIDED
+            if stop_on_collision:
+                info[INFO_STEP] = k + 1
+                break
     # rows past `rec` stay NaN (the Python side trims them)
     return rec
+
+
+_B = types.boolean
+RUN_LOOP_SIG = _I(
+    _V, _F, _F, _I, _I, _I, _I,
+    FunctionType(DERIV_SIG), FunctionType(POST_STEP_SIG), _V, _V, _M,
+    FunctionType(SENSE_SIG), _V, _I, _M,
+    FunctionType(REF_SIG), _V,
+    FunctionType(CTRL_SIG), _V, _V, _I, _I,
+    FunctionType(ACTUATE_SIG), _V, _I,
+    _V, _V, _B,
+    FunctionType(WORLD_SIG), _V, _B,
+    _V, _M, _M, _M, _M, types.int64[::1], _V, _V, _V, _M,
+    types.int64[::1],
+)
+
+
+@functools.cache
+def compiled_loop():
+    """The compiled :func:`run_loop` (compiled on first use, then loaded from Numba's cache)."""
+    return njit(RUN_LOOP_SIG, cache=True, nogil=True)(run_loop)
+
+
+def ensure_role(fn, role: str):
+    """Compile ``fn`` for the engine's signature of ``role``; raise a clear error if it can't."""
+    sig = ROLE_SIGNATURES[role]
+    try:
+        fn.compile(sig)
+    except AttributeError:
+        raise TypeError(f"the {role} function must be a numba.njit function, got {fn!r}") from None
+    except Exception as err:  # numba's typing errors are long; say what was expected
+        raise TypeError(f"{getattr(fn, '__name__', fn)!r} cannot serve as the engine's {role} "
+                        f"function with signature {sig}: {type(err).__name__}") from err
+    return fn

@@ -111,7 +111,11 @@ class SimResult:
     seed : int or None
         Seed of the run's random generator (sensor noise), for replay.
     events : list of (float, str)
-        Scheduled events (time s, label).
+        Scheduled events (time s, label), in time order.
+    event_states : ndarray, shape (E, nx)
+        Plant state at each event's exact time (e.g. a payload's release state).
+    clearance : dict
+        Smallest clearance to each obstacle of the world, m (negative: penetrated).
     """
 
     t: np.ndarray
@@ -130,6 +134,8 @@ class SimResult:
     rates: dict
     seed: int | None = None
     events: list = field(default_factory=list)
+    event_states: np.ndarray | None = None
+    clearance: dict = field(default_factory=dict)
 
     @property
     def n(self) -> int:

@@ -79,7 +79,8 @@ class _Prepared:
 
 
 def _prepare(plant, controller, reference, x0, duration, physics_rate, control_rate,
-             sensor, actuator, events, record_rate, bounds, rng, t0):
+             sensor, actuator, events, record_rate, bounds, rng, t0, world=None,
+             stop_on_collision=False):
     if int(physics_rate) != physics_rate or physics_rate <= 0:
         raise ValueError(f"physics_rate must be a positive integer number of Hz, got {physics_rate}")
     physics_rate = int(physics_rate)
@@ -125,6 +126,13 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
     if np.any(lo >= 0) or np.any(hi <= 0):
         raise ValueError(f"error bounds must satisfy lower < 0 < upper, got lower={lo}, upper={hi}")
 
+    if world is None:
+        world_fn, wp, n_obst, obstacle_names = E.no_world, np.zeros(1), 0, []
+    else:
+        world_fn, wp = world.fn, world.params(plant)
+        obstacle_names = world.obstacle_names()
+        n_obst = len(obstacle_names)
+
     n_sense = n_steps // sens_every + 1
     noise = np.ascontiguousarray(sensor.draw_noise(rng, n_sense), float)
     n_rec = n_steps // rec_every + 1
@@ -133,18 +141,24 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
         T=np.full(n_rec, np.nan), X=np.full((n_rec, nx), np.nan), R=np.full((n_rec, nr), np.nan),
         U=np.full((n_rec, nu), np.nan), E=np.full((n_rec, ne), np.nan),
         viol=np.zeros(ne, np.int64), peak=np.zeros(ne), sat=np.zeros(L.SAT_N),
+        clearance=np.full(n_obst, np.inf), event_states=np.full((len(events), nx), np.nan),
         info=np.zeros(E.INFO_N, np.int64),
     )
+    f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
     args = (
         x0, float(t0), 1.0 / physics_rate, n_steps, ctrl_every, sens_every, rec_every,
-        plant.deriv, plant.post_step, pp0, event_times, event_params,
-        sensor.fn, sensor.params(), sensor.ny, noise,
-        reference.fn, reference.params(),
-        controller.step_fn, controller.params(), controller.initial_memory(), nu, ne,
-        actuator.fn, actuator.params(), actuator.n_input,
+        E.ensure_role(plant.deriv, "deriv"), E.ensure_role(plant.post_step, "post_step"),
+        f64(pp0), f64(event_times), f64(event_params),
+        E.ensure_role(sensor.fn, "sense"), f64(sensor.params()), sensor.ny, noise,
+        E.ensure_role(reference.fn, "ref"), f64(reference.params()),
+        E.ensure_role(controller.step_fn, "ctrl"), f64(controller.params()),
+        f64(controller.initial_memory()), nu, ne,
+        E.ensure_role(actuator.fn, "actuate"), f64(actuator.params()), actuator.n_input,
         lo, hi, bool(controller.stop_on_violation),
+        E.ensure_role(world_fn, "world"), f64(wp), bool(stop_on_collision),
         bufs["T"], bufs["X"], bufs["R"], bufs["U"], bufs["E"],
-        bufs["viol"], bufs["peak"], bufs["sat"], bufs["info"],
+        bufs["viol"], bufs["peak"], bufs["sat"], bufs["clearance"], bufs["event_states"],
+        bufs["info"],
     )
     meta = dict(
         controller=controller.name, plant=plant.name, bufs=bufs,
@@ -152,6 +166,7 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
                    sensor=physics_rate // sens_every, record=physics_rate // rec_every),
         events=[(ev.time, ev.label) for ev in events],
         error_names=getattr(controller, "error_names", None),
+        obstacle_names=obstacle_names,
     )
     return _Prepared(args, n_rec, nx, nr, nu, ne, 1.0 / physics_rate, ctrl_every, lo, hi, meta)
 
@@ -179,6 +194,15 @@ def _outcome(info, prep: _Prepared, t0: float) -> Outcome:
             f"{prep.hi[idx]:g}): the constrained problem is infeasible from this start",
             t0,
         )
+    if status == E.COLLIDED:
+        hit = int(info[E.INFO_FIRST_COLLISION_STEP])
+        clr = prep.meta["bufs"]["clearance"]
+        names_o = prep.meta["obstacle_names"]
+        touched = [names_o[j] for j in range(len(names_o)) if clr[j] <= 0.0]
+        extra = f"; earlier, {viol}" if viol and first < hit else ""
+        return Outcome(OutcomeKind.COLLIDED,
+                       f"the vehicle touched {', '.join(touched)} first at "
+                       f"t = {t0 + hit * prep.dt:.3f} s{extra}", t0 + hit * prep.dt)
     if status == E.DIVERGED:
         extra = f"; earlier, {viol}" if viol else ""
         return Outcome(OutcomeKind.DIVERGED,
@@ -203,7 +227,8 @@ def _finish(prep: _Prepared, n_written: int, t0: float, seed) -> SimResult:
         time_outside=b["viol"].astype(float) * cdt, peak_ratio=b["peak"].copy(),
         saturation=Saturation.from_stats(b["sat"]), controller=prep.meta["controller"],
         plant=prep.meta["plant"], rates=prep.meta["rates"], seed=seed,
-        events=prep.meta["events"],
+        events=prep.meta["events"], event_states=b["event_states"].copy(),
+        clearance=dict(zip(prep.meta["obstacle_names"], b["clearance"].tolist())),
     )
 
 
@@ -218,7 +243,8 @@ def _rng(seed):
 def simulate(plant, controller, reference, x0, duration: float, *, physics_rate: int = 1000,
              control_rate: int | None = None, sensor=None, actuator=None,
              events: Sequence[Event] = (), record_rate: int | None = None, bounds=None,
-             seed: int | None = None, t0: float = 0.0) -> SimResult:
+             world=None, stop_on_collision: bool = False, seed: int | None = None,
+             t0: float = 0.0) -> SimResult:
     """Fly one closed-loop run in the compiled engine.
 
     Parameters
@@ -242,6 +268,12 @@ def simulate(plant, controller, reference, x0, duration: float, *, physics_rate:
     bounds : (lower, upper), optional
         Error bounds to monitor (default: the controller's own).  Monitoring never changes the
         control law; a controller whose law is undefined outside its bounds still stops there.
+    world : World, optional
+        Obstacles checked against the vehicle's footprint after every physics step.
+    stop_on_collision : bool, default False
+        End the run at the first contact; by default the contact is recorded (outcome
+        ``collided``, per-obstacle clearance) and the flight goes on, since the plant models
+        no contact forces.
     seed : int, optional
         Seed of the run's random generator (sensor noise); recorded in the result.
     t0 : float
@@ -255,8 +287,9 @@ def simulate(plant, controller, reference, x0, duration: float, *, physics_rate:
     """
     rng, seed = _rng(seed)
     prep = _prepare(plant, controller, reference, x0, duration, physics_rate, control_rate,
-                    sensor, actuator, events, record_rate, bounds, rng, t0)
-    n = E.run_loop(*prep.args)
+                    sensor, actuator, events, record_rate, bounds, rng, t0, world,
+                    stop_on_collision)
+    n = E.compiled_loop()(*prep.args)
     return _finish(prep, n, t0, seed)
 
 
@@ -286,17 +319,20 @@ def simulate_batch(runs: Sequence[dict], *, workers: int | None = None) -> Batch
         plant, controller, reference = kw.pop("plant"), kw.pop("controller"), kw.pop("reference")
         x0, duration = kw.pop("x0"), kw.pop("duration")
         opts = dict(physics_rate=1000, control_rate=None, sensor=None, actuator=None,
-                    events=(), record_rate=None, bounds=None)
+                    events=(), record_rate=None, bounds=None, world=None,
+                    stop_on_collision=False)
         unknown = set(kw) - set(opts)
         if unknown:
             raise TypeError(f"unknown simulate() options: {sorted(unknown)}")
         opts.update(kw)
         preps.append(_prepare(plant, controller, reference, x0, duration, opts["physics_rate"],
                               opts["control_rate"], opts["sensor"], opts["actuator"],
-                              opts["events"], opts["record_rate"], opts["bounds"], rng, t0))
+                              opts["events"], opts["record_rate"], opts["bounds"], rng, t0,
+                              opts["world"], opts["stop_on_collision"]))
         seeds.append(seed)
         t0s.append(t0)
     workers = workers or os.cpu_count() or 1
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        written = list(pool.map(lambda p: E.run_loop(*p.args), preps))
+        loop = E.compiled_loop()
+        written = list(pool.map(lambda p: loop(*p.args), preps))
     return BatchResult.stack([_finish(p, n, t0, s) for p, n, t0, s in zip(preps, written, t0s, seeds)])
