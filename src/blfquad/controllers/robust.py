@@ -1,0 +1,354 @@
+"""Robust position + attitude co-design for quadrotors: RSB (BLF, thesis ch. 3) and its SMC twin.
+
+One compiled law, :func:`robust_step`, implements the thesis's controller; the sliding-mode
+baseline is the same law without the barrier term, so the comparison isolates exactly what the
+barrier adds (the thesis compares them "for parity" with the same sliding surfaces).
+
+Outer loop (world frame, per axis ``i``)::
+
+    z_p = p − p_d,  α_p = −Λ1p z_p + ṗ_d,  z_2p = ṗ − α_p = ż_p + Λ1p z_p
+    ν̄_p = α̇_p − B_p z_p − Λ2p z_2p,   α̇_p = −Λ1p ż_p + p̈_d   (analytic from the reference)
+    ν_p = ν̄_p − ρ_p sat(z_2p, ε_p),   τ_p = m̄ ν_p + m̄ g e3
+    ρ_p = (E_p ‖ν̄_p‖ + E_p g + (1 + E_p) d̄_p / m̄) / (1 − E_p)
+
+``B_p = D_p = diag(1/(k_p² − z_p²))`` for RSB and ``B_p = 0`` for SMC.  The thesis's bound on
+``ρ_p`` contains the unknown ``m⁻¹(‖ḡ − g‖ + ‖d_p‖)``; under Assumption 2 (``|m̄/m − 1| ≤ E_p``)
+it is at most ``E_p g + (1 + E_p) d̄_p / m̄``, which is what we evaluate every step.
+``sat(z, ε) = z/‖z‖`` for ``‖z‖ ≥ ε`` else ``z/ε`` (the vector saturation of the proof's cases).
+
+Inner loop (ZYX Euler angles ``q``, Euler–Lagrange attitude model of
+:func:`~blfquad.controllers.attitude.attitude_el_model` with the nominal inertia ``J̄``)::
+
+    R_d = desired_attitude(τ_p, ψ_d),   u1 = τ_p · R e3   (thrust along the current body z)
+    z_q = ½ (R_dᵀR − RᵀR_d)^∨,   α_q = −Λ1q z_q + q̇_d,   z_2q = q̇ − α_q
+    ν̄_q = α̇_q − B_q z_q − Λ2q z_2q,   α̇_q = −Λ1q ż_q + q̈_d
+    ν_q = ν̄_q − ρ_q sat(z_2q, ε_q),   τ_q = J̄(q) ν_q + C̄(q, q̇) q̇,   τ_body = W⁻ᵀ τ_q
+    ρ_q = (E_q ‖ν̄_q‖ + (1 + E_q) ‖J̄⁻¹‖ (E_q/(1 − E_q) ‖C̄‖ ‖q̇‖ + d̄_q)) / (1 − E_q)
+
+Choices the thesis leaves open, made here:
+
+* **The ½ of the attitude error is kept**, so ``z_q`` is (to first order) the rotation angle
+  about each body axis and the bound ``k_q`` is in radians of attitude error; the thesis's
+  formula without ½ would halve the effective attitude bound.
+* ``ż_q`` is analytic, ``½ (tr(RᵀR_d) I − RᵀR_d)(ω − RᵀR_d ω_d)`` (Lee et al. 2010).
+* ``q̇_d, q̈_d`` of roll and pitch come from a second-order command filter on ``(φ_d, θ_d)``
+  (natural frequency ``filter_frequency``, damping ``filter_damping``); yaw's come analytically
+  from the reference.  The desired roll and pitch depend on the closed-loop force, so there is no
+  analytic derivative without differentiating the whole outer law.
+* ``‖·‖`` of matrices is the Frobenius norm (an upper bound of the 2-norm: ``ρ_q`` errs large);
+  ``‖ΔC‖ ≤ E_q/(1 − E_q) ‖C̄‖`` because ``C`` is linear in the inertia and Assumption 2 bounds
+  the inertia ratio; ``‖J⁻¹‖ ≤ (1 + E_q) ‖J̄⁻¹‖`` likewise.
+* The proof treats ``ż_q`` as ``q̇ − q̇_d``; with the vee-map error that holds to first order in
+  the error, so the attitude guarantee is local.
+
+The chapter-4 full-state law (mode 2) replaces ``B = D`` by ``D_3 = D_2⁻¹ D`` with
+``D_2 = diag(1/(k_2² − z_2²))``, ``k_2 = k̇ + Λ1 k``, and reports twelve errors.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+from numba import njit
+
+from .. import layout as L
+from ..models.quadrotor import GRAVITY
+from ..rotations import quat_to_rot, rot_to_euler
+from .attitude import (attitude_el_model, attitude_error, attitude_error_rate, desired_attitude,
+                       euler_rate_matrix, euler_rates, inv3)
+from .base import Controller
+
+MODE_SMC, MODE_RSB, MODE_FULL_STATE = 0, 1, 2
+
+# parameter vector of robust_step (private to this module)
+_MODE = 0
+_KP, _KQ, _KPD, _KQD = 1, 4, 7, 10
+_L1P, _L2P, _L1Q, _L2Q = 13, 16, 19, 22
+_MBAR, _JBAR, _G = 25, 26, 29
+_EP, _EQ, _EPSP, _EPSQ, _DPB, _DQB = 30, 31, 32, 33, 34, 35
+_FW, _FZ = 36, 37
+_NP = 38
+# memory: initialised flag, last time, command-filter states (φ_d, φ̇_d, θ_d, θ̇_d)
+_M_INIT, _M_T, _M_F = 0, 1, 2
+_NMEM = 6
+
+
+@njit(cache=True, inline="always")
+def _sat_scale(z0, z1, z2, eps):
+    n = np.sqrt(z0 * z0 + z1 * z1 + z2 * z2)
+    return 1.0 / n if n >= eps else 1.0 / eps
+
+
+@njit(cache=True)
+def robust_step(t, y, r, cp, mem, u, e):
+    """RSB / SMC / full-state BLF step (engine controller signature; see module docstring)."""
+    mode = int(cp[_MODE])
+    R = np.empty((3, 3))
+    Rd = np.empty((3, 3))
+    quat_to_rot(y[6:10], R)
+    eul = np.empty(3)
+    rot_to_euler(R, eul)
+    w = y[10:13]
+    qdot = np.empty(3)
+    euler_rates(eul[0], eul[1], w, qdot)
+    mbar = cp[_MBAR]
+    g = cp[_G]
+
+    # ---- outer loop --------------------------------------------------------------------
+    zp = np.empty(3)
+    zpd = np.empty(3)
+    z2p = np.empty(3)
+    nup = np.empty(3)
+    for i in range(3):
+        zp[i] = y[i] - r[i]
+        zpd[i] = y[3 + i] - r[3 + i]
+        z2p[i] = zpd[i] + cp[_L1P + i] * zp[i]
+        b = 0.0
+        if mode >= MODE_RSB:
+            kp = cp[_KP + i]
+            b = 1.0 / (kp * kp - zp[i] * zp[i])
+            if mode == MODE_FULL_STATE:
+                k2 = cp[_KPD + i] + cp[_L1P + i] * kp
+                b *= k2 * k2 - z2p[i] * z2p[i]
+        nup[i] = (-cp[_L1P + i] * zpd[i] + r[6 + i]) - b * zp[i] - cp[_L2P + i] * z2p[i]
+    Ep = cp[_EP]
+    nn = np.sqrt(nup[0] ** 2 + nup[1] ** 2 + nup[2] ** 2)
+    rho_p = (Ep * nn + Ep * g + (1.0 + Ep) * cp[_DPB] / mbar) / (1.0 - Ep)
+    s = rho_p * _sat_scale(z2p[0], z2p[1], z2p[2], cp[_EPSP])
+    fx = mbar * (nup[0] - s * z2p[0])
+    fy = mbar * (nup[1] - s * z2p[1])
+    fz = mbar * (nup[2] - s * z2p[2] + g)
+    desired_attitude(fx, fy, fz, r[L.QR_YAW], Rd)
+    u[0] = fx * R[0, 2] + fy * R[1, 2] + fz * R[2, 2]
+
+    # ---- desired attitude rates: command filter on (φ_d, θ_d), analytic yaw ------------
+    eul_d = np.empty(3)
+    rot_to_euler(Rd, eul_d)
+    qd_dot = np.empty(3)
+    qd_ddot = np.empty(3)
+    wf, zf = cp[_FW], cp[_FZ]
+    if mem[_M_INIT] == 0.0:
+        mem[_M_INIT] = 1.0
+        mem[_M_F], mem[_M_F + 1] = eul_d[0], 0.0
+        mem[_M_F + 2], mem[_M_F + 3] = eul_d[1], 0.0
+        mem[_M_T] = t
+    dt = t - mem[_M_T]
+    mem[_M_T] = t
+    for j in range(2):
+        x1, x2 = mem[_M_F + 2 * j], mem[_M_F + 2 * j + 1]
+        acc = wf * wf * (eul_d[j] - x1) - 2.0 * zf * wf * x2
+        if dt > 0.0:  # semi-implicit Euler; accurate for filter_frequency · dt well below 1
+            x2 += dt * acc
+            x1 += dt * x2
+            mem[_M_F + 2 * j], mem[_M_F + 2 * j + 1] = x1, x2
+        qd_dot[j] = x2
+        qd_ddot[j] = acc
+    qd_dot[2] = r[L.QR_YAW_RATE]
+    qd_ddot[2] = r[L.QR_YAW_ACC]
+
+    # ---- inner loop --------------------------------------------------------------------
+    zq = np.empty(3)
+    attitude_error(Rd, R, zq)
+    Wd = np.empty((3, 3))
+    euler_rate_matrix(eul_d[0], eul_d[1], Wd)
+    e_om = np.empty(3)
+    for a in range(3):
+        # ω_d = W(q_d) q̇_d in the desired frame; e_Ω = ω − RᵀR_d ω_d
+        wd0 = Wd[0, 0] * qd_dot[0] + Wd[0, 1] * qd_dot[1] + Wd[0, 2] * qd_dot[2]
+        wd1 = Wd[1, 0] * qd_dot[0] + Wd[1, 1] * qd_dot[1] + Wd[1, 2] * qd_dot[2]
+        wd2 = Wd[2, 0] * qd_dot[0] + Wd[2, 1] * qd_dot[1] + Wd[2, 2] * qd_dot[2]
+        s_a = 0.0
+        for k in range(3):
+            s_a += R[k, a] * (Rd[k, 0] * wd0 + Rd[k, 1] * wd1 + Rd[k, 2] * wd2)
+        e_om[a] = w[a] - s_a
+    zq_dot = np.empty(3)
+    attitude_error_rate(Rd, R, e_om, zq_dot)
+    z2q = np.empty(3)
+    nuq = np.empty(3)
+    for i in range(3):
+        z2q[i] = qdot[i] - (-cp[_L1Q + i] * zq[i] + qd_dot[i])
+        b = 0.0
+        if mode >= MODE_RSB:
+            kq = cp[_KQ + i]
+            b = 1.0 / (kq * kq - zq[i] * zq[i])
+            if mode == MODE_FULL_STATE:
+                k2 = cp[_KQD + i] + cp[_L1Q + i] * kq
+                b *= k2 * k2 - z2q[i] * z2q[i]
+        nuq[i] = (-cp[_L1Q + i] * zq_dot[i] + qd_ddot[i]) - b * zq[i] - cp[_L2Q + i] * z2q[i]
+    J = np.empty((3, 3))
+    C = np.empty((3, 3))
+    attitude_el_model(eul[0], eul[1], qdot, cp[_JBAR:_JBAR + 3], J, C)
+    Jinv = np.empty((3, 3))
+    inv3(J, Jinv)
+    Eq = cp[_EQ]
+    nq = np.sqrt(nuq[0] ** 2 + nuq[1] ** 2 + nuq[2] ** 2)
+    qn = np.sqrt(qdot[0] ** 2 + qdot[1] ** 2 + qdot[2] ** 2)
+    rho_q = (Eq * nq + (1.0 + Eq) * np.sqrt(np.sum(Jinv * Jinv))
+             * (Eq / (1.0 - Eq) * np.sqrt(np.sum(C * C)) * qn + cp[_DQB])) / (1.0 - Eq)
+    s = rho_q * _sat_scale(z2q[0], z2q[1], z2q[2], cp[_EPSQ])
+    nu = np.empty(3)
+    for i in range(3):
+        nu[i] = nuq[i] - s * z2q[i]
+    tq = np.empty(3)
+    for a in range(3):
+        tq[a] = (J[a, 0] * nu[0] + J[a, 1] * nu[1] + J[a, 2] * nu[2]
+                 + C[a, 0] * qdot[0] + C[a, 1] * qdot[1] + C[a, 2] * qdot[2])
+    # τ_body = W⁻ᵀ τ_q
+    W = np.empty((3, 3))
+    Winv = np.empty((3, 3))
+    euler_rate_matrix(eul[0], eul[1], W)
+    inv3(W, Winv)
+    for a in range(3):
+        u[1 + a] = Winv[0, a] * tq[0] + Winv[1, a] * tq[1] + Winv[2, a] * tq[2]
+    for i in range(3):
+        e[i] = zp[i]
+        e[3 + i] = zq[i]
+    if e.shape[0] >= 12:
+        for i in range(3):
+            e[6 + i] = zpd[i]
+            e[9 + i] = qdot[i] - qd_dot[i]
+
+
+def _vec3(value, name) -> np.ndarray:
+    a = np.broadcast_to(np.asarray(value, float), (3,)).copy()
+    if not np.all(np.isfinite(a)) or np.any(a <= 0):
+        raise ValueError(f"{name} must be 3 numbers > 0, got {value!r}")
+    return a
+
+
+@dataclass(frozen=True)
+class RobustGains:
+    """Gains, bounds and nominal values of the robust laws (SI units, rad).
+
+    Defaults are the thesis's chapter-3 values (section "Simulation Verification"):
+    ``k_p`` m, ``k_q`` rad, ``Λ`` 1/s, ``m̄`` kg, ``J̄`` kg·m², ``ε_p`` m/s, ``ε_q`` rad/s,
+    disturbance bounds ``d̄_p`` N and ``d̄_q`` N·m as the norms of the printed vectors
+    ``[0, 0, 0.5]`` and ``[0.01, 0.01, 0.02]``.  ``k_p_rate``/``k_q_rate`` (``k̇``) are used by
+    the full-state law only.
+    """
+
+    k_p: tuple = (0.3, 0.3, 0.16)
+    k_q: tuple = (0.5, 0.5, 0.25)
+    k_p_rate: tuple = (0.55, 0.55, 0.7)
+    k_q_rate: tuple = (0.43, 0.43, 0.174)
+    lambda1_p: tuple = (0.1, 0.1, 0.1)
+    lambda2_p: tuple = (6.0, 6.0, 6.0)
+    lambda1_q: tuple = (24.0, 24.0, 8.0)
+    lambda2_q: tuple = (15.0, 15.0, 15.0)
+    mass: float = 2.0
+    inertia: tuple = (0.02, 0.02, 0.04)
+    E_p: float = 0.3
+    E_q: float = 0.3
+    eps_p: float = 0.1
+    eps_q: float = 1.0
+    disturbance_p: float = 0.5
+    disturbance_q: float = float(np.linalg.norm([0.01, 0.01, 0.02]))
+    filter_frequency: float = 50.0  # rad/s, command filter of (φ_d, θ_d); keep · dt well below 1
+    filter_damping: float = 1.0
+
+    def __post_init__(self):
+        for f in ("k_p", "k_q", "k_p_rate", "k_q_rate", "lambda1_p", "lambda2_p", "lambda1_q",
+                  "lambda2_q", "inertia"):
+            object.__setattr__(self, f, tuple(_vec3(getattr(self, f), f"RobustGains.{f}")))
+        for f in ("mass", "eps_p", "eps_q", "filter_frequency", "filter_damping"):
+            v = getattr(self, f)
+            if not np.isfinite(v) or v <= 0:
+                raise ValueError(f"RobustGains.{f} must be > 0, got {v!r}")
+        for f in ("E_p", "E_q"):
+            v = getattr(self, f)
+            if not (0.0 <= v < 1.0):
+                raise ValueError(f"RobustGains.{f} must satisfy 0 <= {f} < 1 (Assumption 2), got {v!r}")
+        for f in ("disturbance_p", "disturbance_q"):
+            v = getattr(self, f)
+            if not np.isfinite(v) or v < 0:
+                raise ValueError(f"RobustGains.{f} must be >= 0, got {v!r}")
+
+    @classmethod
+    def field_names(cls) -> list[str]:
+        return [f.name for f in fields(cls)]
+
+    def pack(self, mode: int) -> np.ndarray:
+        cp = np.zeros(_NP)
+        cp[_MODE] = mode
+        cp[_KP:_KP + 3] = self.k_p
+        cp[_KQ:_KQ + 3] = self.k_q
+        cp[_KPD:_KPD + 3] = self.k_p_rate
+        cp[_KQD:_KQD + 3] = self.k_q_rate
+        cp[_L1P:_L1P + 3] = self.lambda1_p
+        cp[_L2P:_L2P + 3] = self.lambda2_p
+        cp[_L1Q:_L1Q + 3] = self.lambda1_q
+        cp[_L2Q:_L2Q + 3] = self.lambda2_q
+        cp[_MBAR] = self.mass
+        cp[_JBAR:_JBAR + 3] = self.inertia
+        cp[_G] = GRAVITY
+        cp[_EP], cp[_EQ] = self.E_p, self.E_q
+        cp[_EPSP], cp[_EPSQ] = self.eps_p, self.eps_q
+        cp[_DPB], cp[_DQB] = self.disturbance_p, self.disturbance_q
+        cp[_FW], cp[_FZ] = self.filter_frequency, self.filter_damping
+        return cp
+
+
+class _RobustLaw(Controller):
+    plant_kind = "quadrotor"
+    command_level = "wrench"
+    n_command = L.QU_N
+    n_error = L.QE_N
+    error_names = L.QE_NAMES
+    mode: int
+
+    def __init__(self, gains: RobustGains | None = None, **overrides):
+        super().__init__()
+        base = gains if gains is not None else RobustGains()
+        unknown = set(overrides) - set(RobustGains.field_names())
+        if unknown:
+            raise TypeError(f"unknown {type(self).__name__} gains: {sorted(unknown)}")
+        self.gains = RobustGains(**{**base.__dict__, **overrides}) if overrides else base
+
+    @property
+    def step_fn(self):
+        return robust_step
+
+    def params(self) -> np.ndarray:
+        return self.gains.pack(self.mode)
+
+    def initial_memory(self) -> np.ndarray:
+        return np.zeros(_NMEM)
+
+
+class RSBController(_RobustLaw):
+    """Robust symmetric BLF position + attitude controller (thesis ch. 3, "RSB").
+
+    Keeps ``|z_p,i| < k_p,i`` and ``|z_q,i| < k_q,i`` under Assumptions 1–3; the law is undefined
+    outside the bounds, so a run stops at a violation.  See the module docstring for the
+    equations and the choices made where the thesis is silent.
+
+    Parameters
+    ----------
+    gains : RobustGains, optional
+        Default: the thesis's chapter-3 values.
+    **overrides
+        Any :class:`RobustGains` field, e.g. ``RSBController(mass=1.5)``.
+    """
+
+    name = "rsb"
+    mode = MODE_RSB
+    stop_on_violation = True
+
+    def error_bounds(self):
+        k = np.r_[self.gains.k_p, self.gains.k_q]
+        return -k, k.copy()
+
+
+class SMCController(_RobustLaw):
+    """Sliding-mode baseline with the RSB's surfaces, nominal model and switching gain.
+
+    ``s_p = ż_p + Λ1p z_p`` and ``s_q = q̇ − q̇_d + Λ1q z_q`` (the RSB's ``z_2``); equivalent
+    control on the nominal model, a proportional reaching term ``−Λ2 s`` and the switching term
+    ``−ρ sat(s, ε)`` with ``ρ`` from the same bounds — :func:`robust_step` without the barrier
+    term.  Note that with the thesis's ``Λ1p = 0.1`` the position sliding surface has a 10 s
+    time constant; that is the thesis's choice for parity, not a handicap added here.
+    """
+
+    name = "smc"
+    mode = MODE_SMC
