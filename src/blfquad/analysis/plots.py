@@ -1,0 +1,111 @@
+"""Figures of tracking errors against their bounds (matplotlib, no display needed).
+
+Figures are built on :class:`matplotlib.figure.Figure` directly (Agg canvas), never through
+``pyplot``, so the library neither needs a display nor changes the user's backend.  Each run is
+drawn with its own colour *and* line style so the figure reads in greyscale; bounds are thin
+black dotted lines.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from ..sim.result import SimResult
+
+#: (colour, line style) per run, in order; distinct in colour and in greyscale.
+STYLES = (
+    ("#1b9e77", "-"),  # green, solid
+    ("#d62728", "--"),  # red, dashed
+    ("#1f4e9e", "-."),  # blue, dash-dot
+    ("#e6a000", (0, (6, 2, 1, 2, 1, 2))),  # amber, dash-dot-dot
+    ("#7b3294", (0, (1, 1.5))),  # purple, dotted
+    ("#555555", (0, (10, 3))),  # grey, long dash
+)
+BOUND_STYLE = dict(color="black", linestyle=(0, (2, 2)), linewidth=1.0)
+
+
+def _as_items(runs) -> list[tuple[str, SimResult]]:
+    if isinstance(runs, SimResult):
+        return [(runs.controller, runs)]
+    if isinstance(runs, Mapping):
+        return list(runs.items())
+    items = []
+    for r in runs:
+        items.append(r if isinstance(r, tuple) else (r.controller, r))
+    return items
+
+
+def plot_errors(runs, *, names: Sequence[str] | None = None, unit: str = "rad",
+                scale: float = 1.0, bounds=None, title: str | None = None,
+                components: Sequence[int] | None = None, path: str | Path | None = None,
+                dpi: int = 150) -> Figure:
+    """Tracking error of each run against time, one panel per error component.
+
+    Parameters
+    ----------
+    runs : SimResult, mapping label -> SimResult, or sequence of SimResult / (label, SimResult)
+        The runs to compare (labels default to the controller names).
+    names : sequence of str, optional
+        Component names for the y labels (default ``e[i]``).
+    unit : str
+        Unit of the (scaled) error, for the axis label.
+    scale : float
+        Display factor (e.g. ``np.degrees(1)``).
+    bounds : (lower, upper), optional
+        Bounds to draw, each broadcast to the components; default the first run's monitored
+        bounds.  Infinite bounds are not drawn.
+    title : str, optional
+    components : sequence of int, optional
+        Which components to draw (default all).
+    path : str or Path, optional
+        Save as PNG (or the suffix's format) there; folders are created.
+    dpi : int
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    items = _as_items(runs)
+    if not items:
+        raise ValueError("plot_errors needs at least one run")
+    ne = items[0][1].e.shape[1]
+    idx = list(range(ne)) if components is None else [int(i) for i in components]
+    names = [f"e[{i}]" for i in range(ne)] if names is None else list(names)
+    if len(names) != ne:
+        raise ValueError(f"names must have {ne} entries, got {len(names)}")
+    if bounds is None:
+        lo, hi = items[0][1].error_lower, items[0][1].error_upper
+    else:
+        lo, hi = (np.broadcast_to(np.asarray(b, float), (ne,)) for b in bounds)
+    fig = Figure(figsize=(8.0, 2.6 * len(idx) + 0.6), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(len(idx), 1, sharex=True, squeeze=False)[:, 0]
+    for ax, i in zip(axes, idx):
+        for j, (label, res) in enumerate(items):
+            colour, ls = STYLES[j % len(STYLES)]
+            lw = 1.6 if j == 0 else 1.3
+            ax.plot(res.t, res.e[:, i] * scale, color=colour, linestyle=ls, linewidth=lw,
+                    label=label)
+        drew = False
+        for b in (lo[i], hi[i]):
+            if np.isfinite(b):
+                ax.axhline(b * scale, label=None if drew else "bound", **BOUND_STYLE)
+                drew = True
+        ax.axhline(0.0, color="0.75", linewidth=0.6, zorder=0)
+        ax.set_ylabel(f"{names[i]} error [{unit}]")
+        ax.grid(True, linewidth=0.4, alpha=0.5)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].legend(loc="upper right", fontsize="small", ncol=min(len(items) + 1, 3),
+                   framealpha=0.9)
+    if title:
+        fig.suptitle(title)
+    if path is not None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=dpi)
+    return fig
