@@ -9,11 +9,14 @@ Outer loop (world frame, per axis ``i``)::
     z_p = p − p_d,  α_p = −Λ1p z_p + ṗ_d,  z_2p = ṗ − α_p = ż_p + Λ1p z_p
     ν̄_p = α̇_p − B_p z_p − Λ2p z_2p,   α̇_p = −Λ1p ż_p + p̈_d   (analytic from the reference)
     ν_p = ν̄_p − ρ_p sat(z_2p, ε_p),   τ_p = m̄ ν_p + m̄ g e3
-    ρ_p = (E_p ‖ν̄_p‖ + E_p g + (1 + E_p) d̄_p / m̄) / (1 − E_p)
+    ρ_p = (E_p ‖ν̄_p‖ + δ̄_p) / (1 − E_p)
 
-``B_p = D_p = diag(1/(k_p² − z_p²))`` for RSB and ``B_p = 0`` for SMC.  The thesis's bound on
-``ρ_p`` contains the unknown ``m⁻¹(‖ḡ − g‖ + ‖d_p‖)``; under Assumption 2 (``|m̄/m − 1| ≤ E_p``)
-it is at most ``E_p g + (1 + E_p) d̄_p / m̄``, which is what we evaluate every step.
+``B_p = D_p = diag(1/(k_p² − z_p²))`` for RSB and ``B_p = 0`` for SMC.  ``δ̄_p`` is the bound of
+the thesis's lumped term ``m⁻¹(‖ḡ − g‖ + ‖d_p‖)`` of the uncertainty ``η_p``: the thesis gives it
+as the "disturbance bound for the outer-loop controller" ``[0, 0, 0.5]ᵀ`` (its only entry is along
+z, where the gravity mismatch acts), and we use that vector's norm, in m/s².  Whether it really
+bounds the term along a flight is for :mod:`blfquad.analysis.assumptions` to check (with the
+thesis's ``m̄ = 2 kg`` on a 1.055 kg Pelican it does not: ``|m̄ − m| g / m ≈ 8.8 m/s²``).
 ``sat(z, ε) = z/‖z‖`` for ``‖z‖ ≥ ε`` else ``z/ε`` (the vector saturation of the proof's cases).
 
 Inner loop (ZYX Euler angles ``q``, Euler–Lagrange attitude model of
@@ -23,7 +26,7 @@ Inner loop (ZYX Euler angles ``q``, Euler–Lagrange attitude model of
     z_q = ½ (R_dᵀR − RᵀR_d)^∨,   α_q = −Λ1q z_q + q̇_d,   z_2q = q̇ − α_q
     ν̄_q = α̇_q − B_q z_q − Λ2q z_2q,   α̇_q = −Λ1q ż_q + q̈_d
     ν_q = ν̄_q − ρ_q sat(z_2q, ε_q),   τ_q = J̄(q) ν_q + C̄(q, q̇) q̇,   τ_body = W⁻ᵀ τ_q
-    ρ_q = (E_q ‖ν̄_q‖ + (1 + E_q) ‖J̄⁻¹‖ (E_q/(1 − E_q) ‖C̄‖ ‖q̇‖ + d̄_q)) / (1 − E_q)
+    ρ_q = (E_q ‖ν̄_q‖ + δ̄_q) / (1 − E_q)
 
 Choices the thesis leaves open, made here:
 
@@ -35,9 +38,8 @@ Choices the thesis leaves open, made here:
   (natural frequency ``filter_frequency``, damping ``filter_damping``); yaw's come analytically
   from the reference.  The desired roll and pitch depend on the closed-loop force, so there is no
   analytic derivative without differentiating the whole outer law.
-* ``‖·‖`` of matrices is the Frobenius norm (an upper bound of the 2-norm: ``ρ_q`` errs large);
-  ``‖ΔC‖ ≤ E_q/(1 − E_q) ‖C̄‖`` because ``C`` is linear in the inertia and Assumption 2 bounds
-  the inertia ratio; ``‖J⁻¹‖ ≤ (1 + E_q) ‖J̄⁻¹‖`` likewise.
+* ``δ̄_q`` bounds ``‖J⁻¹(d_q + ΔC q̇)‖``, the thesis's "disturbance bound for the inner-loop
+  controller" ``[0.01, 0.01, 0.02]ᵀ`` taken as its norm, rad/s².
 * The proof treats ``ż_q`` as ``q̇ − q̇_d``; with the vee-map error that holds to first order in
   the error, so the attitude guarantee is local.
 
@@ -114,7 +116,7 @@ def robust_step(t, y, r, cp, mem, u, e):
         nup[i] = (-cp[_L1P + i] * zpd[i] + r[6 + i]) - b * zp[i] - cp[_L2P + i] * z2p[i]
     Ep = cp[_EP]
     nn = np.sqrt(nup[0] ** 2 + nup[1] ** 2 + nup[2] ** 2)
-    rho_p = (Ep * nn + Ep * g + (1.0 + Ep) * cp[_DPB] / mbar) / (1.0 - Ep)
+    rho_p = (Ep * nn + cp[_DPB]) / (1.0 - Ep)
     s = rho_p * _sat_scale(z2p[0], z2p[1], z2p[2], cp[_EPSP])
     fx = mbar * (nup[0] - s * z2p[0])
     fy = mbar * (nup[1] - s * z2p[1])
@@ -179,13 +181,9 @@ def robust_step(t, y, r, cp, mem, u, e):
     J = np.empty((3, 3))
     C = np.empty((3, 3))
     attitude_el_model(eul[0], eul[1], qdot, cp[_JBAR:_JBAR + 3], J, C)
-    Jinv = np.empty((3, 3))
-    inv3(J, Jinv)
     Eq = cp[_EQ]
     nq = np.sqrt(nuq[0] ** 2 + nuq[1] ** 2 + nuq[2] ** 2)
-    qn = np.sqrt(qdot[0] ** 2 + qdot[1] ** 2 + qdot[2] ** 2)
-    rho_q = (Eq * nq + (1.0 + Eq) * np.sqrt(np.sum(Jinv * Jinv))
-             * (Eq / (1.0 - Eq) * np.sqrt(np.sum(C * C)) * qn + cp[_DQB])) / (1.0 - Eq)
+    rho_q = (Eq * nq + cp[_DQB]) / (1.0 - Eq)
     s = rho_q * _sat_scale(z2q[0], z2q[1], z2q[2], cp[_EPSQ])
     nu = np.empty(3)
     for i in range(3):
@@ -223,8 +221,8 @@ class RobustGains:
 
     Defaults are the thesis's chapter-3 values (section "Simulation Verification"):
     ``k_p`` m, ``k_q`` rad, ``Λ`` 1/s, ``m̄`` kg, ``J̄`` kg·m², ``ε_p`` m/s, ``ε_q`` rad/s,
-    disturbance bounds ``d̄_p`` N and ``d̄_q`` N·m as the norms of the printed vectors
-    ``[0, 0, 0.5]`` and ``[0.01, 0.01, 0.02]``.  ``k_p_rate``/``k_q_rate`` (``k̇``) are used by
+    disturbance bounds ``δ̄_p`` (m/s²) and ``δ̄_q`` (rad/s²) as the norms of the printed vectors
+    ``[0, 0, 0.5]`` and ``[0.01, 0.01, 0.02]`` (see the module docstring for what they bound).  ``k_p_rate``/``k_q_rate`` (``k̇``) are used by
     the full-state law only.
     """
 
