@@ -32,7 +32,7 @@ class Study:
 
     help: str
     run: Callable[[argparse.Namespace], list[str]]
-    default_duration: float = 20.0
+    default_duration: float | None = 20.0
 
 
 # --- the manipulator studies (chapter 2) -------------------------------------------------------
@@ -95,7 +95,95 @@ def _run_manip_asym(args) -> list[str]:
     return paths
 
 
+# --- quadrotor missions (chapter 3) ----------------------------------------------------------
+def _parse_sets(items) -> dict:
+    """``--set a.b.c=VALUE`` (VALUE a TOML literal) into a nested override dict."""
+    import tomllib
+
+    out: dict = {}
+    for item in items or ():
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise BadInput(f"--set expects KEY=VALUE, got {item!r}")
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text  # a bare word: a string
+        node = out
+        parts = key.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    return out
+
+
+def _mission_tables(report):
+    from .analysis.tables import Column
+
+    err_cols = [Column("source", "source"), Column("controller", "controller")]
+    for kind in ("rms", "peak"):
+        for ax, unit in zip(("x", "y", "z", "phi", "theta", "psi"), ("m",) * 3 + ("deg",) * 3):
+            err_cols.append(Column(f"{kind}_{ax}", f"{kind} {ax} [{unit}]", ".3f" if unit == "m" else ".2f"))
+    sum_cols = [Column("controller", "controller"), Column("outcome", "outcome"),
+                Column("flown_s", "flown [s]", ".1f"), Column("max_ratio", "max |e|/bound", ".3f"),
+                Column("time_outside_s", "max time outside [s]", ".2f"),
+                Column("min_clearance_m", "min clearance [m]", ".3f"), Column("hit", "hit"),
+                Column("saturation_s", "rotor saturation [s]", ".2f"),
+                Column("assumptions", "assumptions")]
+    payloads = [p.payload.name for p in report.mission.payloads if p.target_center is not None]
+    sum_cols += [Column(f"miss_{n}_m", f"miss {n} [m]", ".3f") for n in payloads]
+    return err_cols, sum_cols
+
+
+def _run_mission(args) -> list[str]:
+    from .analysis.mission_plots import write_mission_figures
+    from .analysis.missions import fly_mission
+    from .analysis.tables import format_table, write_csv, write_json
+    from .controllers.registry import QUADROTOR_CONTROLLERS
+    from .scenarios.mission import load_scenario
+
+    overrides = _parse_sets(args.set)
+    if args.duration is not None:
+        overrides["duration"] = args.duration
+    mission = load_scenario(args.study, overrides)
+    controllers = None
+    if args.controllers:
+        controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+        unknown = [c for c in controllers if c not in QUADROTOR_CONTROLLERS]
+        if unknown:
+            raise BadInput(f"--controllers: unknown {unknown} (known: {sorted(QUADROTOR_CONTROLLERS)})")
+    print(f"{mission.name}: {mission.spec.description} ({mission.spec.duration:g} s, "
+          f"controllers {', '.join(controllers or mission.spec.controllers)})")
+    report = fly_mission(mission, controllers)
+    err_cols, sum_cols = _mission_tables(report)
+    errors, summary = report.error_rows(), report.summary_rows()
+    print(format_table(errors, err_cols, title="tracking errors: ours (this simulator) and the "
+                       "thesis's published table (Gazebo/RotorS); 'proposed' = rsb"))
+    print()
+    print(format_table(summary, sum_cols, title="mission outcome per controller"))
+    for f in report.flights:
+        print(f"  {f.controller}: {f.result.outcome}")
+        for d in f.drops:
+            print(f"    {d.target} released at {d.release_time:g} s landed at "
+                  f"({d.landing.point[0]:.2f}, {d.landing.point[1]:.2f}) m: miss "
+                  f"{d.miss_distance:.3f} m ({'on' if d.hit else 'off'} target)")
+    print()
+    for f in report.flights:
+        for line in f.assumptions.lines():
+            print(line)
+    out = args.out
+    paths = [write_csv(out / "errors.csv", errors, err_cols),
+             write_csv(out / "summary.csv", summary, sum_cols),
+             write_json(out / "report.json", report.as_dict())]
+    paths += write_mission_figures(report, out)
+    return [str(p) for p in paths]
+
+
 STUDIES: dict[str, Study] = {
+    "pipe": Study("chapter 3, scenario 1: through two pipes with payloads B1, B2 and 2 m/s wind "
+                  "(RSB vs SMC by default)", _run_mission, default_duration=None),
+    "ring": Study("chapter 3, scenario 2: two laps through four rings with B1 then B2, wind at "
+                  "45 deg (RSB vs SMC by default)", _run_mission, default_duration=None),
     "manipulator-sym": Study(
         "chapter 2, symmetric bounds: 2-DoF arm, q_d = sin t, |z| < 0.06 rad, BLF vs matched PID",
         _run_manip_sym),
@@ -134,12 +222,19 @@ def build_parser() -> argparse.ArgumentParser:
                          "tables (CSV, JSON) into --out.\n\nstudies:\n" + "\n".join(
                              f"  {k:18s} {v.help}" for k, v in STUDIES.items()),
                          formatter_class=argparse.RawDescriptionHelpFormatter)
-    run.add_argument("study", choices=sorted(STUDIES), metavar="STUDY",
-                     help="one of: " + ", ".join(sorted(STUDIES)))
+    run.add_argument("study", metavar="STUDY",
+                     help="one of: " + ", ".join(sorted(STUDIES)) + ", or a scenario .toml file")
     run.add_argument("--out", type=Path, default=None,
                      help="output folder (default results/<study>)")
     run.add_argument("--duration", type=_positive_seconds, default=None,
-                     help="simulated time, s (default 20)")
+                     help="simulated time, s (default: 20 for the manipulator studies, the "
+                     "scenario's own for missions)")
+    run.add_argument("--controllers", default=None,
+                     help="missions: comma-separated controllers (rsb, smc, geometric); default "
+                     "the scenario's list")
+    run.add_argument("--set", action="append", metavar="KEY=VALUE",
+                     help="missions: override a scenario value, e.g. --set gains.rsb.mass=1.33 "
+                     "or --set wind.mean=[0,2,0] (repeatable; VALUE is a TOML literal)")
     sub.add_parser("list", help="list the studies")
     return p
 
@@ -162,11 +257,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         for k, v in STUDIES.items():
             print(f"{k:18s} {v.help}")
         return EXIT_OK
-    study = STUDIES[args.study]
+    if args.study.endswith(".toml"):
+        study = Study("a scenario file", _run_mission, default_duration=None)
+        name = Path(args.study).stem
+    elif args.study in STUDIES:
+        study, name = STUDIES[args.study], args.study
+    else:
+        print(f"error: blfquad run: unknown study {args.study!r} (known: "
+              f"{', '.join(sorted(STUDIES))}, or a .toml scenario file)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if study.run is not _run_mission and (args.controllers or args.set):
+        print(f"error: --controllers and --set apply to missions, not {args.study}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     if args.duration is None:
         args.duration = study.default_duration
     if args.out is None:
-        args.out = Path("results") / args.study
+        args.out = Path("results") / name
     try:
         if args.out.exists() and not args.out.is_dir():
             raise BadInput(f"--out {args.out} exists and is not a folder")

@@ -72,7 +72,8 @@ INFO_STEP = 1  # physics step at which the run ended (or n_steps)
 INFO_FIRST_VIOLATION_STEP = 2  # -1 if never
 INFO_FIRST_VIOLATION_INDEX = 3  # error component, -1 if never
 INFO_FIRST_COLLISION_STEP = 4  # -1 if never
-INFO_N = 5
+INFO_FIRST_COLLISION_OBSTACLE = 5  # obstacle index of the first contact, -1 if never
+INFO_N = 6
 
 
 @njit(cache=True, inline="always")
@@ -189,6 +190,7 @@ def run_loop(
     info[INFO_FIRST_VIOLATION_STEP] = -1
     info[INFO_FIRST_VIOLATION_INDEX] = -1
     info[INFO_FIRST_COLLISION_STEP] = -1
+    info[INFO_FIRST_COLLISION_OBSTACLE] = -1
     for j in range(next_event):
         event_states[j] = x
     n_sense = 0
@@ -268,6 +270,7 @@ def run_loop(
         if world_fn(t_end, x, wp, clearance):
             if info[INFO_FIRST_COLLISION_STEP] < 0:
                 info[INFO_FIRST_COLLISION_STEP] = k + 1
+                info[INFO_FIRST_COLLISION_OBSTACLE] = np.argmin(clearance)
                 if info[INFO_STATUS] == COMPLETED or info[INFO_STATUS] == BOUND_VIOLATED:
                     info[INFO_STATUS] = COLLIDED
             if stop_on_collision:

@@ -1,0 +1,200 @@
+"""Do the theorem's assumptions hold for the true plant along a flight?
+
+The robust BLF theorems (thesis ch. 3 and 4) guarantee the bounds only under
+
+* Assumption 2: ``|m̄/m − 1| ≤ E_p`` and ``‖J⁻¹(q) J̄(q) − I‖ ≤ E_q`` for the *true* mass and
+  inertia, with and without each payload;
+* feasible initial errors (inside their bounds);
+* robust gains that dominate the uncertainty: the printed "disturbance bounds" ``δ̄_p``,
+  ``δ̄_q`` must bound ``m⁻¹(‖ḡ − g‖ + ‖d_p‖)`` and ``‖J⁻¹(d_q + ΔC q̇)‖``.
+
+:func:`check_assumptions` evaluates each on the true plant (which the controller never sees)
+along a recorded run: ``d_p = τ_p − m p̈ − g`` and ``d_q = Wᵀ(τ_b − I ω̇ − ω × I ω)`` with the
+actual thrust vector ``τ_p = R T e3``, the rotor moments ``τ_b`` about O and the accelerations
+from the plant's own derivative, so everything the controller's model leaves out (rotor drag
+and wind, COM-offset torques, inertia mismatch) is counted.  Composite inertia is taken about the
+composite COM; the Coriolis term uses its diagonal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import layout as L
+from ..controllers.attitude import attitude_el_model, euler_rate_matrix, euler_rates
+from ..models.rotors import allocation_matrix
+from ..rotations import quat_to_euler_np, quat_to_rot_np
+
+
+@dataclass(frozen=True)
+class AssumptionItem:
+    """One checked condition.
+
+    Attributes
+    ----------
+    name : str
+        What is checked, e.g. ``"mass ratio, carrying B2"``.
+    holds : bool
+    value, limit : float
+        The measured quantity and the limit it must not exceed.
+    detail : str
+        One plain sentence with the numbers.
+    """
+
+    name: str
+    holds: bool
+    value: float
+    limit: float
+    detail: str
+
+
+@dataclass(frozen=True)
+class AssumptionReport:
+    """The assumption check of one run; ``holds`` only if every item holds."""
+
+    controller: str
+    items: list = field(default_factory=list)
+
+    @property
+    def holds(self) -> bool:
+        return all(i.holds for i in self.items)
+
+    def lines(self) -> list[str]:
+        """Plain-language lines, failing items first."""
+        head = (f"{self.controller}: the theorem's assumptions hold along this flight"
+                if self.holds else
+                f"{self.controller}: the theorem's assumptions FAIL on part of this flight; the "
+                f"guarantee does not cover that part")
+        items = sorted(self.items, key=lambda i: i.holds)
+        return [head] + [f"  [{'ok' if i.holds else 'FAILS'}] {i.detail}" for i in items]
+
+    def as_dict(self) -> dict:
+        return dict(controller=self.controller, holds=self.holds,
+                    items=[dict(name=i.name, holds=i.holds, value=i.value, limit=i.limit,
+                                detail=i.detail) for i in self.items])
+
+
+def _fmt(v) -> str:
+    return "(" + ", ".join(f"{float(x):.4g}" for x in v) + ")"
+
+
+def _phase_label(cfg) -> str:
+    names = [p.name for p in cfg.payloads]
+    return "carrying " + " + ".join(names) if names else "without payload"
+
+
+def check_assumptions(mission, controller, result) -> AssumptionReport:
+    """Check Assumption 2, the initial errors and the disturbance bounds along ``result``.
+
+    Parameters
+    ----------
+    mission : Mission
+        Gives the true plant configuration in each payload phase.
+    controller : RSBController, SMCController or another robust law
+        Must have ``gains`` (:class:`~blfquad.controllers.robust.RobustGains`); controllers
+        without a theorem get an empty report.
+    result : SimResult
+        The recorded flight.
+    """
+    gains = getattr(controller, "gains", None)
+    if gains is None or not hasattr(gains, "E_p"):
+        return AssumptionReport(controller.name, [])
+    items = []
+    mbar = gains.mass
+    Jbar = np.asarray(gains.inertia)
+    phases = mission.payload_phases()
+    for a, b, cfg in phases:
+        if result.n == 0 or a >= result.t[-1]:
+            continue
+        m = cfg.total_mass()
+        ratio = abs(mbar / m - 1.0)
+        label = _phase_label(cfg)
+        items.append(AssumptionItem(
+            f"mass ratio, {label}", ratio <= gains.E_p, ratio, gains.E_p,
+            f"Assumption 2, mass, {label} ({a:g}-{b:g} s): |m̄/m − 1| = |{mbar:g}/{m:.3f} − 1| "
+            f"= {ratio:.3f} {'≤' if ratio <= gains.E_p else '>'} E_p = {gains.E_p:g}"))
+        I = cfg.inertia_about_com()
+        sel = (result.t >= a) & (result.t < b)
+        eul = quat_to_euler_np(result.x[sel][:, L.QX_QUAT]) if np.any(sel) else np.zeros((1, 3))
+        worst = 0.0
+        W = np.empty((3, 3))
+        for phi, theta, _ in eul[:: max(1, len(eul) // 200)]:
+            euler_rate_matrix(phi, theta, W)
+            J = W.T @ I @ W
+            Jb = W.T @ np.diag(Jbar) @ W
+            worst = max(worst, float(np.linalg.norm(np.linalg.solve(J, Jb) - np.eye(3), 2)))
+        items.append(AssumptionItem(
+            f"inertia ratio, {label}", worst <= gains.E_q, worst, gains.E_q,
+            f"Assumption 2, inertia, {label} ({a:g}-{b:g} s): max of ‖J⁻¹J̄ − I‖ = {worst:.3f} "
+            f"{'≤' if worst <= gains.E_q else '>'} E_q = {gains.E_q:g} (J̄ = diag{_fmt(Jbar)}, "
+            f"true diag(I) = {_fmt(np.diag(I))} kg m²)"))
+    # initial errors
+    if result.n:
+        k = np.r_[gains.k_p, gains.k_q]
+        ratio0 = float(np.max(np.abs(result.e[0, :6]) / k))
+        items.append(AssumptionItem(
+            "initial errors", ratio0 < 1.0, ratio0, 1.0,
+            f"initial errors: largest |e(0)|/bound = {ratio0:.3f} {'<' if ratio0 < 1 else '≥'} 1"))
+        dp, dq = lumped_disturbances(mission, controller, result)
+        items.append(AssumptionItem(
+            "outer-loop uncertainty bound", float(np.max(dp)) <= gains.disturbance_p,
+            float(np.max(dp)), gains.disturbance_p,
+            f"outer-loop bound: max of m⁻¹(‖ḡ − g‖ + ‖d_p‖) = {np.max(dp):.3g} m/s² (median "
+            f"{np.median(dp):.3g}) vs the robust gain's δ̄_p = {gains.disturbance_p:g} m/s²"))
+        items.append(AssumptionItem(
+            "inner-loop uncertainty bound", float(np.max(dq)) <= gains.disturbance_q,
+            float(np.max(dq)), gains.disturbance_q,
+            f"inner-loop bound: max of ‖J⁻¹(d_q + ΔC q̇)‖ = {np.max(dq):.3g} rad/s² (median "
+            f"{np.median(dq):.3g}) vs δ̄_q = {gains.disturbance_q:g} rad/s²"))
+    return AssumptionReport(controller.name, items)
+
+
+def lumped_disturbances(mission, controller, result) -> tuple[np.ndarray, np.ndarray]:
+    """The lumped uncertainty terms along a run, shape (N,) each (m/s², rad/s²).
+
+    ``m⁻¹(|m̄ − m| g + ‖d_p‖)`` and ``‖J⁻¹(d_q + ΔC q̇)‖`` on the true plant, evaluated at every
+    recorded sample with the configuration in force at that time.
+    """
+    gains = controller.gains
+    plant = mission.plant
+    phases = mission.payload_phases()
+    n = result.n
+    dp = np.zeros(n)
+    dq = np.zeros(n)
+    R_all = quat_to_rot_np(result.x[:, L.QX_QUAT])
+    eul_all = quat_to_euler_np(result.x[:, L.QX_QUAT])
+    Jbar = np.asarray(gains.inertia, float)
+    W = np.empty((3, 3))
+    J, C, Jb, Cb = (np.empty((3, 3)) for _ in range(4))
+    qdot = np.empty(3)
+    e3 = np.array([0.0, 0.0, 1.0])
+    for a, b, cfg in phases:
+        sel = np.nonzero((result.t >= a) & (result.t < b if b < mission.spec.duration else True))[0]
+        if sel.size == 0:
+            continue
+        pp = plant.pack(cfg)
+        A = allocation_matrix(cfg)
+        m, g = cfg.total_mass(), cfg.gravity
+        I = cfg.inertia_about_com()
+        Idiag = np.ascontiguousarray(np.diag(I))
+        out = np.empty(L.QX_N)
+        for k in sel:
+            x = np.ascontiguousarray(result.x[k])
+            plant.deriv(float(result.t[k]), x, np.ascontiguousarray(x[L.QX_ROTOR]), pp, out)
+            wrench = A @ x[L.QX_ROTOR] ** 2
+            R = R_all[k]
+            tau_p = R @ (wrench[0] * e3)
+            d_p = tau_p - m * out[L.QX_VEL] - m * g * e3
+            dp[k] = (abs(gains.mass - m) * g + np.linalg.norm(d_p)) / m
+            w = x[L.QX_OMEGA]
+            wdot = out[L.QX_OMEGA]
+            phi, theta = eul_all[k, 0], eul_all[k, 1]
+            euler_rate_matrix(phi, theta, W)
+            euler_rates(phi, theta, w, qdot)
+            attitude_el_model(phi, theta, qdot, Idiag, J, C)
+            attitude_el_model(phi, theta, qdot, Jbar, Jb, Cb)
+            d_q = W.T @ (wrench[1:] - (I @ wdot + np.cross(w, I @ w)))
+            dq[k] = np.linalg.norm(np.linalg.solve(J, d_q + (C - Cb) @ qdot))
+    return dp, dq

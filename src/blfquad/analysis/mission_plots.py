@@ -1,0 +1,153 @@
+"""Figures of a quadrotor mission in the style of the thesis's: path with the obstacles drawn,
+position and attitude errors with their bound lines, control inputs.
+
+Built on :class:`matplotlib.figure.Figure` with the Agg canvas (no display, the user's backend
+untouched); controllers in the colours *and* line styles of :data:`plots.STYLES`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from .. import layout as L
+from .plots import STYLES, plot_errors
+
+
+def _save(fig, path, dpi):
+    if path is not None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=dpi)
+    return fig
+
+
+def _circle_basis(normal):
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(n, a)
+    u /= np.linalg.norm(u)
+    return u, np.cross(n, u)
+
+
+def _draw_world(ax, world):
+    from ..scenarios import world as W
+
+    th = np.linspace(0, 2 * np.pi, 40)
+    for ob in world.obstacles:
+        if isinstance(ob, W.Pipe):
+            u, v = _circle_basis(ob.axis_direction)
+            a = np.asarray(ob.axis_direction, float) / np.linalg.norm(ob.axis_direction)
+            r = ob.inner_diameter / 2
+            for s in np.linspace(0.0, ob.length, 7):
+                c = np.asarray(ob.start) + s * a
+                pts = c[:, None] + r * (np.outer(u, np.cos(th)) + np.outer(v, np.sin(th)))
+                ax.plot(*pts, color="0.45", linewidth=0.8 if s in (0.0, ob.length) else 0.4)
+            for ang in th[::5]:
+                p0 = np.asarray(ob.start) + r * (u * np.cos(ang) + v * np.sin(ang))
+                p1 = p0 + ob.length * a
+                ax.plot(*np.c_[p0, p1], color="0.6", linewidth=0.4)
+        elif isinstance(ob, W.Ring):
+            u, v = _circle_basis(ob.normal)
+            r = ob.diameter / 2 + ob.tube_radius  # tube centre line
+            pts = np.asarray(ob.center)[:, None] + r * (np.outer(u, np.cos(th)) + np.outer(v, np.sin(th)))
+            ax.plot(*pts, color="0.3", linewidth=2.5)
+        elif isinstance(ob, W.Box):
+            c, s = np.asarray(ob.center), np.asarray(ob.size) / 2
+            for dx in (-1, 1):
+                for dy in (-1, 1):
+                    ax.plot([c[0] + dx * s[0]] * 2, [c[1] + dy * s[1]] * 2,
+                            [c[2] - s[2], c[2] + s[2]], color="0.5", linewidth=0.6)
+
+
+def plot_path_3d(report, path=None, dpi=150) -> Figure:
+    """3D paths of every controller with the reference, the obstacles and the drop targets."""
+    mission = report.mission
+    fig = Figure(figsize=(9.0, 7.0), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(projection="3d")
+    ref = mission.reference.evaluate(np.linspace(0, mission.spec.duration, 800))
+    ax.plot(*ref[:, :3].T, color="black", linewidth=0.8, linestyle=(0, (1, 1)), label="reference")
+    _draw_world(ax, mission.world)
+    th = np.linspace(0, 2 * np.pi, 40)
+    for plan in mission.payloads:
+        if plan.target_center is not None:
+            c = plan.target_center
+            ax.plot(c[0] + plan.target_radius * np.cos(th), c[1] + plan.target_radius * np.sin(th),
+                    np.full_like(th, c[2]), color="#e6a000", linewidth=1.5)
+            ax.text(c[0], c[1], c[2], f" target {plan.payload.name}", fontsize="small")
+    for j, f in enumerate(report.flights):
+        colour, ls = STYLES[j % len(STYLES)]
+        p = f.result.x[:, L.QX_POS]
+        ax.plot(*p.T, color=colour, linestyle=ls, linewidth=1.4, label=f.controller)
+        for d in f.drops:
+            ax.scatter(*d.landing.point, color=colour, marker="x", s=40)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.set_title(f"{mission.name}: paths (x: where each dropped payload landed)")
+    ax.legend(loc="upper left", fontsize="small")
+    try:
+        ax.set_box_aspect(np.ptp(np.r_[ref[:, :3], *[f.result.x[:, :3] for f in report.flights]],
+                                 axis=0) + 0.5)
+    except (ValueError, TypeError):
+        pass
+    return _save(fig, path, dpi)
+
+
+def plot_mission_errors(report, out_dir, dpi=150) -> list[Path]:
+    """Position errors (m) and attitude errors (deg) of every controller with bound lines."""
+    out_dir = Path(out_dir)
+    runs = [(f.controller, f.result) for f in report.flights if f.result.n]
+    if not runs:
+        return []
+    lo, hi = report.mission.bounds
+    names = ("x", "y", "z", "φ", "θ", "ψ")
+    paths = [out_dir / "position_errors.png", out_dir / "attitude_errors.png"]
+    plot_errors(runs, names=names, unit="m", bounds=(lo, hi), components=(0, 1, 2),
+                title=f"{report.mission.name}: position errors", path=paths[0], dpi=dpi)
+    plot_errors(runs, names=names, unit="deg", scale=np.degrees(1.0), bounds=(lo, hi),
+                components=(3, 4, 5), title=f"{report.mission.name}: attitude errors",
+                path=paths[1], dpi=dpi)
+    return paths
+
+
+def plot_control_inputs(report, path=None, dpi=150) -> Figure:
+    """Collective thrust (N) and body moments (N·m) commanded by each controller."""
+    fig = Figure(figsize=(8.0, 9.0), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(4, 1, sharex=True)
+    labels = ("thrust u1 [N]", "roll moment u2 [N m]", "pitch moment u3 [N m]",
+              "yaw moment u4 [N m]")
+    for j, f in enumerate(report.flights):
+        colour, ls = STYLES[j % len(STYLES)]
+        for i, ax in enumerate(axes):
+            ax.plot(f.result.t, f.result.u[:, i], color=colour, linestyle=ls, linewidth=1.0,
+                    label=f.controller)
+    for ax, lab in zip(axes, labels):
+        ax.set_ylabel(lab)
+        ax.grid(True, linewidth=0.4, alpha=0.5)
+    for t, label in report.mission.events and [(e.time, e.label) for e in report.mission.events]:
+        if label.startswith(("pick", "drop")):
+            for ax in axes:
+                ax.axvline(t, color="0.7", linewidth=0.6)
+            axes[0].text(t, axes[0].get_ylim()[1], label, rotation=90, fontsize="x-small",
+                         va="top")
+    axes[-1].set_xlabel("time [s]")
+    axes[0].legend(loc="upper right", fontsize="small")
+    fig.suptitle(f"{report.mission.name}: control inputs")
+    return _save(fig, path, dpi)
+
+
+def write_mission_figures(report, out_dir, dpi=150) -> list[Path]:
+    """All figures of a mission report into ``out_dir``; returns their paths."""
+    out_dir = Path(out_dir)
+    paths = [out_dir / "path3d.png"]
+    plot_path_3d(report, paths[0], dpi)
+    paths += plot_mission_errors(report, out_dir, dpi)
+    paths.append(out_dir / "control_inputs.png")
+    plot_control_inputs(report, paths[-1], dpi)
+    return paths

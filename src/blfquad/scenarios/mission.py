@@ -1,0 +1,360 @@
+"""Quadrotor missions as data: scenario files (TOML) validated on load, built into runnable parts.
+
+A scenario file names the vehicle, the rates, the error bounds, the start, the wind (mean and
+gusts), the obstacles, the payloads (mass, centre of mass, when they are picked up and dropped,
+where they should land) and the waypoints of a minimum-snap reference, plus per-controller gain
+overrides.  :func:`load_scenario` validates it (errors name the field and the value) and
+:class:`Mission` turns it into a plant, a reference, events and a world that
+:func:`blfquad.sim.simulate` flies.  The packaged thesis scenarios are ``pipe`` and ``ring``.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import ConfigDict, Field, field_validator, model_validator
+
+from .. import layout as L
+from ..config import ConfigError, StrictModel, validate
+from ..controllers.base import Controller
+from ..models.quadrotor import Payload, QuadrotorConfig, QuadrotorPlant, load_vehicle
+from ..references.polynomial import MinimumSnapTrajectory
+from ..sim.simulate import Event
+from . import world as W
+
+_DATA = resources.files("blfquad.scenarios") / "data"
+
+Vec3 = tuple[float, float, float]
+
+
+def _positive3(v, name):
+    if any(not np.isfinite(x) or x <= 0 for x in v):
+        raise ValueError(f"every entry of {name} must be > 0, got {list(v)}")
+    return v
+
+
+class _Rates(StrictModel):
+    physics: int = Field(1000, gt=0)
+    control: int = Field(500, gt=0)
+    record: int = Field(50, gt=0)
+    sensor: int | None = Field(None, gt=0)
+
+    @model_validator(mode="after")
+    def _divide(self):
+        for name in ("control", "record", "sensor"):
+            v = getattr(self, name)
+            if v is not None and self.physics % v:
+                raise ValueError(f"rates.{name} = {v} Hz does not divide rates.physics = "
+                                 f"{self.physics} Hz")
+        return self
+
+
+class _Bounds(StrictModel):
+    position: Vec3
+    attitude: Vec3
+
+    @field_validator("position", "attitude")
+    @classmethod
+    def _pos(cls, v, info):
+        return _positive3(v, f"bounds.{info.field_name}")
+
+
+class _Start(StrictModel):
+    position: Vec3
+    yaw: float = 0.0
+
+
+class _Gust(StrictModel):
+    start: float = Field(ge=0)
+    duration: float = Field(gt=0)
+    velocity: Vec3
+
+
+class _Wind(StrictModel):
+    mean: Vec3 = (0.0, 0.0, 0.0)
+    gusts: list[_Gust] = []
+
+
+class _Payload(StrictModel):
+    name: str
+    mass: float = Field(gt=0)
+    com: Vec3 = (0.0, 0.0, 0.0)
+    inertia: Vec3 = (0.0, 0.0, 0.0)
+    pick_time: float = Field(ge=0)
+    drop_time: float | None = None
+    target: Vec3 | None = None
+    target_radius: float = Field(0.2, gt=0)
+
+    @model_validator(mode="after")
+    def _order(self):
+        if self.drop_time is not None and self.drop_time <= self.pick_time:
+            raise ValueError(f"payload {self.name}: drop_time {self.drop_time} s must come after "
+                             f"pick_time {self.pick_time} s")
+        return self
+
+
+class _Waypoint(StrictModel):
+    t: float
+    position: Vec3
+    yaw: float = 0.0
+    stop: bool = False
+
+
+class _Obstacle(StrictModel):
+    model_config = ConfigDict(extra="allow", frozen=True)
+    type: Literal["pipe", "ring", "box", "ground"]
+    name: str
+
+
+class ScenarioFile(StrictModel):
+    """Schema of a scenario file (see ``scenarios/data/pipe.toml`` for a commented example)."""
+
+    name: str
+    description: str = ""
+    duration: float = Field(gt=0)
+    vehicle: str = "pelican"
+    controllers: list[str] = ["rsb", "smc"]
+    rates: _Rates = _Rates()
+    bounds: _Bounds
+    start: _Start
+    wind: _Wind = _Wind()
+    obstacles: list[_Obstacle] = []
+    payloads: list[_Payload] = []
+    waypoints: list[_Waypoint] = Field(min_length=2)
+    gains: dict[str, dict] = {}
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        from ..controllers import registry
+
+        for name in list(self.controllers) + list(self.gains):
+            if name not in registry.QUADROTOR_CONTROLLERS:
+                raise ValueError(f"unknown controller {name!r} (known: "
+                                 f"{sorted(registry.QUADROTOR_CONTROLLERS)})")
+        ts = [w.t for w in self.waypoints]
+        if any(b <= a for a, b in zip(ts, ts[1:])):
+            raise ValueError(f"waypoints.t must increase strictly, got {ts}")
+        names = [p.name for p in self.payloads]
+        if len(set(names)) != len(names):
+            raise ValueError(f"payload names must be unique, got {names}")
+        return self
+
+
+def scenario_path(name_or_path: str | Path) -> Path:
+    """Path of a packaged scenario (``"pipe"``, ``"ring"``) or of a user's TOML file."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml":
+        return path
+    candidate = _DATA / f"{name_or_path}.toml"
+    if not candidate.is_file():
+        raise ConfigError(f"scenario {name_or_path!r} is not packaged (known: "
+                          f"{packaged_scenarios()}) and is not a .toml path")
+    return Path(str(candidate))
+
+
+def packaged_scenarios() -> list[str]:
+    """Names of the scenarios shipped with blfquad."""
+    return sorted(p.name.removesuffix(".toml") for p in _DATA.iterdir() if p.name.endswith(".toml"))
+
+
+def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> Mission:
+    """Load, validate and build a scenario.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A packaged scenario name or a TOML file.
+    overrides : dict, optional
+        Values merged over the file's top-level tables before validation (e.g.
+        ``{"duration": 20.0}``), so they are validated like the file.
+
+    Raises
+    ------
+    ConfigError
+        With one line per problem naming the field and the value.
+    """
+    path = scenario_path(name_or_path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML: {err}") from None
+    for key, value in (overrides or {}).items():
+        if isinstance(value, dict) and isinstance(data.get(key), dict):
+            data[key] = {**data[key], **value}
+        else:
+            data[key] = value
+    spec = validate(ScenarioFile, data, str(path))
+    mission = Mission(spec, source=str(path))
+    mission.check()
+    return mission
+
+
+@dataclass(frozen=True)
+class PayloadPlan:
+    """A payload of the mission: what it is, when it is carried, where it should land."""
+
+    payload: Payload
+    pick_time: float
+    drop_time: float | None
+    target: W.Box | None
+    target_center: np.ndarray | None
+    target_radius: float
+
+
+class Mission:
+    """A validated scenario, ready to fly (see :func:`load_scenario`)."""
+
+    def __init__(self, spec: ScenarioFile, source: str = "<memory>"):
+        self.spec = spec
+        self.source = source
+        self.name = spec.name
+
+    # --- the parts ----------------------------------------------------------------------
+    @cached_property
+    def vehicle(self) -> QuadrotorConfig:
+        cfg = load_vehicle(self.spec.vehicle)
+        return cfg.with_wind(self.spec.wind.mean)
+
+    @cached_property
+    def plant(self) -> QuadrotorPlant:
+        return QuadrotorPlant(self.vehicle)
+
+    @cached_property
+    def reference(self) -> MinimumSnapTrajectory:
+        wps = self.spec.waypoints
+        return MinimumSnapTrajectory(
+            waypoints=np.array([w.position for w in wps]), times=np.array([w.t for w in wps]),
+            yaw=np.array([w.yaw for w in wps]), stops=np.array([w.stop for w in wps]),
+        )
+
+    @cached_property
+    def payloads(self) -> list[PayloadPlan]:
+        plans = []
+        for p in self.spec.payloads:
+            plans.append(PayloadPlan(
+                payload=Payload(p.mass, com=p.com, inertia=p.inertia, name=p.name),
+                pick_time=p.pick_time, drop_time=p.drop_time, target=None,
+                target_center=None if p.target is None else np.array(p.target),
+                target_radius=p.target_radius,
+            ))
+        return plans
+
+    @cached_property
+    def events(self) -> list[Event]:
+        evs = []
+        for plan in self.payloads:
+            pl = plan.payload
+            evs.append(Event(plan.pick_time, lambda c, pl=pl: c.with_payload(pl), f"pick {pl.name}"))
+            if plan.drop_time is not None:
+                evs.append(Event(plan.drop_time, lambda c, n=pl.name: c.without_payload(n),
+                                 f"drop {pl.name}"))
+        mean = np.array(self.spec.wind.mean)
+        for g in self.spec.wind.gusts:
+            gust = mean + np.array(g.velocity)
+            evs.append(Event(g.start, lambda c, w=tuple(gust): c.with_wind(w), "gust on"))
+            evs.append(Event(g.start + g.duration, lambda c, w=tuple(mean): c.with_wind(w),
+                             "gust off"))
+        return sorted(evs, key=lambda e: e.time)
+
+    @cached_property
+    def world(self) -> W.World:
+        obstacles = []
+        kinds = {"pipe": W.Pipe, "ring": W.Ring, "box": W.Box, "ground": W.Ground}
+        for i, ob in enumerate(self.spec.obstacles):
+            fields_ = {k: v for k, v in ob.model_dump().items() if k != "type"}
+            if ob.type == "ground":
+                fields_.pop("name", None)
+            try:
+                obstacles.append(kinds[ob.type](**fields_))
+            except (TypeError, ValueError) as err:
+                raise ConfigError(f"{self.source}: obstacles[{i}] ({ob.type} {ob.name!r}): {err}") from None
+        return W.World(tuple(obstacles))
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Error bounds (lower, upper), shape (6,): position m, attitude rad."""
+        k = np.r_[self.spec.bounds.position, self.spec.bounds.attitude]
+        return -k, k
+
+    def x0(self) -> np.ndarray:
+        """Initial state: hovering at the start (rotors at the airframe's hover speed)."""
+        return self.plant.hover_state(self.spec.start.position, self.spec.start.yaw)
+
+    def rates(self) -> dict:
+        r = self.spec.rates
+        return dict(physics_rate=r.physics, control_rate=r.control, record_rate=r.record)
+
+    def controller(self, name: str) -> Controller:
+        """The controller ``name`` with the scenario's gains and bounds (field-named errors)."""
+        from ..controllers import registry
+
+        try:
+            return registry.make_quadrotor_controller(
+                name, bounds=self.spec.bounds, overrides=self.spec.gains.get(name, {}))
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f"{self.source}: gains.{name}: {err}") from None
+
+    # --- checks before flight -------------------------------------------------------------
+    def check(self) -> None:
+        """Validate what the schema alone cannot: obstacles, controllers, the initial error."""
+        _ = self.world
+        for name in self.spec.controllers:
+            self.controller(name)
+        r0 = self.reference.evaluate(0.0)
+        e0 = np.asarray(self.spec.start.position) - r0[L.QR_POS]
+        k = np.asarray(self.spec.bounds.position)
+        bad = np.abs(e0) >= k
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            raise ConfigError(
+                f"{self.source}: start.position = {list(self.spec.start.position)}: initial "
+                f"{'xyz'[i]} error {e0[i]:+.3g} m is outside the bound ±{k[i]:g} m "
+                f"(the reference starts at {r0[:3].round(3).tolist()}); the constrained problem "
+                f"is infeasible from this start")
+        self.reference_clearance(raise_on_contact=True)
+
+    def reference_clearance(self, rate: float = 20.0, raise_on_contact: bool = False) -> dict:
+        """Smallest clearance (m) of a level vehicle flying the reference exactly, per obstacle.
+
+        A reference that itself touches an obstacle is a scenario error, not a controller's
+        failure: with ``raise_on_contact`` it raises :class:`ConfigError` naming the obstacle and
+        the time.
+        """
+        ts = np.arange(0.0, self.spec.duration + 1e-9, 1.0 / rate)
+        refs = self.reference.evaluate(ts)
+        x = self.x0()
+        worst = {name: (np.inf, 0.0) for name in self.world.obstacle_names()}
+        for t, r in zip(ts, refs):
+            x[L.QX_POS] = r[L.QR_POS]
+            x[L.QX_QUAT] = (np.cos(r[L.QR_YAW] / 2), 0.0, 0.0, np.sin(r[L.QR_YAW] / 2))
+            for name, c in self.world.clearances(x, self.vehicle).items():
+                if c < worst[name][0]:
+                    worst[name] = (c, t)
+        if raise_on_contact:
+            for name, (c, t) in worst.items():
+                if c <= 0.0:
+                    raise ConfigError(f"{self.source}: waypoints: the reference itself touches "
+                                      f"{name} at t = {t:.2f} s (clearance {c:.3f} m for a level "
+                                      f"vehicle); move or add waypoints")
+        return {name: c for name, (c, _) in worst.items()}
+
+    def payload_phases(self) -> list[tuple[float, float, QuadrotorConfig]]:
+        """``(t_start, t_end, config)`` for each interval with a fixed carried load."""
+        cuts = sorted({0.0, self.spec.duration, *[e.time for e in self.events
+                                                   if e.label.startswith(("pick", "drop"))]})
+        phases = []
+        for a, b in zip(cuts, cuts[1:]):
+            cfg = self.vehicle
+            for ev in self.events:
+                if ev.time <= a and ev.label.startswith(("pick", "drop")):
+                    cfg = ev.apply(cfg)
+            phases.append((a, b, cfg))
+        return phases

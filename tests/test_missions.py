@@ -1,0 +1,82 @@
+"""Chapter-3 missions: scenario validation, the RSB in the pipe and ring missions, the assumption
+check and the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+from blfquad.analysis.assumptions import check_assumptions
+from blfquad.analysis.missions import fly_mission
+from blfquad.config import ConfigError
+from blfquad.scenarios.mission import load_scenario
+
+# m̄ chosen by the thesis's own rule (Remark on Assumption 2) for the Pelican's mass range
+# 1.055 kg (bare) .. 1.855 kg (with B2): |m̄/m − 1| <= 0.3 at both ends.
+ASSUMPTION2_MASS = 1.33
+
+
+@pytest.mark.parametrize("scenario", ["pipe", "ring"])
+def test_rsb_keeps_every_error_inside_its_bounds_when_assumption_2_holds_for_the_mass(scenario):
+    mission = load_scenario(scenario, {"gains": {"rsb": {"mass": ASSUMPTION2_MASS}}})
+    report = fly_mission(mission, ["rsb"])
+    (flight,) = report.flights
+    res = flight.result
+    assert res.outcome.ok, res.outcome
+    assert res.t[-1] == pytest.approx(mission.spec.duration)
+    assert np.all(res.peak_ratio < 1.0), res.peak_ratio  # strictly inside, at control rate
+    assert not flight.hit_obstacles
+    assert [d.target for d in flight.drops] == ["B1", "B2"] and all(d.hit for d in flight.drops)
+
+
+def test_with_the_thesis_nominal_mass_the_assumption_check_says_why_there_is_no_guarantee():
+    """The thesis's m̄ = 2 kg on the 1.055 kg Pelican violates Assumption 2 (E_p = 0.3)."""
+    mission = load_scenario("pipe", {"duration": 2.0})
+    report = fly_mission(mission, ["rsb"])
+    rep = report.flights[0].assumptions
+    mass = [i for i in rep.items if i.name == "mass ratio, without payload"][0]
+    assert not mass.holds
+    assert mass.value == pytest.approx(2.0 / 1.055 - 1.0, rel=1e-9)
+    assert not rep.holds and "FAIL" in rep.lines()[0]
+
+
+@pytest.mark.parametrize("override, field", [
+    ({"bounds": {"position": [0.3, -0.3, 0.16]}}, "bounds.position"),
+    ({"controllers": ["rsb", "pid9000"]}, "pid9000"),
+    ({"start": {"position": [0.0, 0.5, 1.5]}}, "start.position"),
+    ({"gains": {"rsb": {"E_p": 1.2}}}, "E_p"),
+    ({"rates": {"control": 300}}, "rates.control"),
+    ({"duration": -3.0}, "duration"),
+    ({"speed": 3.0}, "speed"),
+])
+def test_bad_scenario_values_fail_naming_the_field(override, field):
+    with pytest.raises(ConfigError) as err:
+        load_scenario("pipe", override)
+    assert field in str(err.value)
+
+
+def test_a_reference_that_runs_into_an_obstacle_is_a_scenario_error(tmp_path):
+    text = (load_scenario("pipe").source and open(load_scenario("pipe").source).read())
+    text = text.replace("position = [3.5, 0.0, 1.5]   # pipe 1 middle",
+                        "position = [3.5, 0.6, 1.5]   # pipe 1 middle", 1)
+    path = tmp_path / "bent.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match="reference itself touches pipe 1"):
+        load_scenario(path)
+
+
+def test_cli_runs_a_short_mission_and_writes_its_results(tmp_path, capsys):
+    from blfquad.cli import main
+
+    code = main(["run", "pipe", "--duration", "3", "--controllers", "rsb,geometric",
+                 "--set", "gains.rsb.mass=1.33", "--out", str(tmp_path)])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "thesis" in out and "rsb" in out and "geometric" in out
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert {r["controller"] for r in report["summary"]} == {"rsb", "geometric"}
+    for name in ("errors.csv", "summary.csv", "path3d.png", "position_errors.png",
+                 "attitude_errors.png", "control_inputs.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert main(["run", "pipe", "--controllers", "lqr", "--out", str(tmp_path)]) == 2
+    assert main(["run", "pipe", "--set", "rates.control=7", "--out", str(tmp_path)]) == 2
