@@ -9,7 +9,7 @@ from blfquad.controllers.blf import AsymmetricBLF, SymmetricBLF
 from blfquad.controllers.geometric import GeometricController
 from blfquad.controllers.open_loop import ConstantWrench
 from blfquad.controllers.pid import ComputedTorquePID
-from blfquad.controllers.robust import RSBController, SMCController
+from blfquad.controllers.robust import FullStateBLFController, RSBController, SMCController
 from blfquad.models.manipulator import ManipulatorPlant
 from blfquad.models.quadrotor import QuadrotorPlant
 from blfquad.sim.engine import ensure_role
@@ -18,7 +18,8 @@ QUAD = QuadrotorPlant("pelican")
 ARM = ManipulatorPlant()
 
 CONTROLLERS = [
-    GeometricController(), RSBController(), SMCController(), ConstantWrench(),
+    GeometricController(), RSBController(), SMCController(), FullStateBLFController(),
+    ConstantWrench(),
     SymmetricBLF(kb=0.06), AsymmetricBLF(ka=0.06, kb=0.1), ComputedTorquePID(kp=500.0, kd=30.0),
 ]
 

@@ -22,7 +22,7 @@ from .references.euler_lagrange import SinusoidReference
 from .references.polynomial import MinimumJerkSegments, MinimumSnapTrajectory
 from .references.quadrotor import CircleReference, HoverReference
 from .sim.result import BatchResult, Outcome, OutcomeKind, Saturation, SimResult
-from .sim.simulate import Event, simulate, simulate_batch
+from .sim.simulate import Event, simulate, simulate_batch, simulate_many
 
 __version__ = "0.1.0"
 
@@ -33,5 +33,5 @@ __all__ = [
     "MinimumSnapTrajectory", "Outcome", "OutcomeKind", "Payload", "QuadrotorConfig",
     "QuadrotorPlant", "QuadrotorSensor", "RobustGains", "RotorAllocator", "RSBController",
     "Saturation", "Sensor", "SimResult", "SinusoidReference", "SMCController", "SymmetricBLF",
-    "load_vehicle", "simulate", "simulate_batch",
+    "load_vehicle", "simulate", "simulate_batch", "simulate_many",
 ]

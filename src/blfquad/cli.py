@@ -135,17 +135,31 @@ def _mission_tables(report):
     return err_cols, sum_cols
 
 
+def _rate_columns():
+    from .analysis.tables import Column
+
+    cols = [Column("source", "source"), Column("controller", "controller")]
+    for kind in ("rms", "peak"):
+        for ax, unit in zip(("vx", "vy", "vz", "phi_rate", "theta_rate", "psi_rate"),
+                            ("m/s",) * 3 + ("deg/s",) * 3):
+            cols.append(Column(f"{kind}_{ax}", f"{kind} {ax} [{unit}]", ".3f" if unit == "m/s" else ".2f"))
+    return cols
+
+
 def _run_mission(args) -> list[str]:
     from .analysis.mission_plots import write_mission_figures
     from .analysis.missions import fly_mission
     from .analysis.tables import format_table, write_csv, write_json
     from .controllers.registry import QUADROTOR_CONTROLLERS
     from .scenarios.mission import load_scenario
+    from .scenarios.tray import load_tray
 
     overrides = _parse_sets(args.set)
     if args.duration is not None:
         overrides["duration"] = args.duration
-    mission = load_scenario(args.study, overrides)
+    is_tray = args.study == "tray" or (args.study.endswith(".toml") and
+                                       "[robot]" in Path(args.study).read_text(encoding="utf-8"))
+    mission = (load_tray if is_tray else load_scenario)(args.study, overrides)
     controllers = None
     if args.controllers:
         controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
@@ -160,19 +174,30 @@ def _run_mission(args) -> list[str]:
     print(format_table(errors, err_cols, title="tracking errors: ours (this simulator) and the "
                        "thesis's published table (Gazebo/RotorS); 'proposed' = rsb"))
     print()
+    rates = report.rate_rows()
+    if is_tray:
+        print()
+        print(format_table(rates, _rate_columns(), title="velocity and attitude-rate errors: ours "
+                           "and the thesis's (real quadrotor); 'proposed' = fsblf"))
+    print()
     print(format_table(summary, sum_cols, title="mission outcome per controller"))
     for f in report.flights:
         print(f"  {f.controller}: {f.result.outcome}")
         for d in f.drops:
             print(f"    {d.target} released at {d.release_time:g} s landed at "
                   f"({d.landing.point[0]:.2f}, {d.landing.point[1]:.2f}) m: miss "
-                  f"{d.miss_distance:.3f} m ({'on' if d.hit else 'off'} target)")
+                  f"{d.miss_distance:.3f} m from the {'moving tray' if is_tray else 'target'}'s "
+                  f"centre ({'on' if d.hit else 'off'} target)")
+        for name, tr in f.drop_transient.items():
+            print(f"    after releasing {name}: largest altitude error {tr['max_excursion']:+.3f} m, "
+                  f"back inside ±{tr['band']:g} m for good after {tr['settle_time']:.2f} s")
     print()
     for f in report.flights:
         for line in f.assumptions.lines():
             print(line)
     out = args.out
     paths = [write_csv(out / "errors.csv", errors, err_cols),
+             write_csv(out / "rate_errors.csv", rates, _rate_columns()),
              write_csv(out / "summary.csv", summary, sum_cols),
              write_json(out / "report.json", report.as_dict())]
     paths += write_mission_figures(report, out)
@@ -184,6 +209,9 @@ STUDIES: dict[str, Study] = {
                   "(RSB vs SMC by default)", _run_mission, default_duration=None),
     "ring": Study("chapter 3, scenario 2: two laps through four rings with B1 then B2, wind at "
                   "45 deg (RSB vs SMC by default)", _run_mission, default_duration=None),
+    "tray": Study("chapter 4 experiment: follow a ground robot under 60 Hz motion capture, drop "
+                  "0.3 kg into its tray at t = 37 s (full-state BLF vs SMC by default)",
+                  _run_mission, default_duration=None),
     "manipulator-sym": Study(
         "chapter 2, symmetric bounds: 2-DoF arm, q_d = sin t, |z| < 0.06 rad, BLF vs matched PID",
         _run_manip_sym),
@@ -230,8 +258,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="simulated time, s (default: 20 for the manipulator studies, the "
                      "scenario's own for missions)")
     run.add_argument("--controllers", default=None,
-                     help="missions: comma-separated controllers (rsb, smc, geometric); default "
-                     "the scenario's list")
+                     help="missions: comma-separated controllers (rsb, smc, geometric, fsblf); "
+                     "default the scenario's list")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="missions: override a scenario value, e.g. --set gains.rsb.mass=1.33 "
                      "or --set wind.mean=[0,2,0] (repeatable; VALUE is a TOML literal)")

@@ -98,14 +98,25 @@ def plot_path_3d(report, path=None, dpi=150) -> Figure:
     return _save(fig, path, dpi)
 
 
+def _first_errors(res, ne):
+    """``res`` with only its first ``ne`` error components (to plot controllers together)."""
+    import dataclasses
+
+    return res if res.e.shape[1] == ne else dataclasses.replace(
+        res, e=res.e[:, :ne], error_lower=res.error_lower[:ne], error_upper=res.error_upper[:ne])
+
+
 def plot_mission_errors(report, out_dir, dpi=150) -> list[Path]:
     """Position errors (m) and attitude errors (deg) of every controller with bound lines."""
     out_dir = Path(out_dir)
     runs = [(f.controller, f.result) for f in report.flights if f.result.n]
     if not runs:
         return []
-    lo, hi = report.mission.bounds
-    names = ("x", "y", "z", "φ", "θ", "ψ")
+    names = ("x", "y", "z", "φ", "θ", "ψ", "vx", "vy", "vz", "φ rate", "θ rate", "ψ rate")
+    ne = min(r.e.shape[1] for _, r in runs)
+    runs = [(label, _first_errors(r, ne)) for label, r in runs]
+    lo, hi = (b[:ne] for b in report.mission.bounds)
+    names = names[:ne]
     paths = [out_dir / "position_errors.png", out_dir / "attitude_errors.png"]
     plot_errors(runs, names=names, unit="m", bounds=(lo, hi), components=(0, 1, 2),
                 title=f"{report.mission.name}: position errors", path=paths[0], dpi=dpi)

@@ -20,7 +20,7 @@ import numpy as np
 from .. import layout as L
 from ..scenarios.mission import Mission
 from ..sim.result import SimResult
-from ..sim.simulate import simulate_batch
+from ..sim.simulate import simulate_many
 from .assumptions import AssumptionReport, check_assumptions
 from .metrics import ComponentMetrics, error_metrics
 
@@ -42,6 +42,8 @@ class ControllerFlight:
     drops: list  # DropOutcome per released payload (target named after the payload)
     saturation_time: float
     assumptions: AssumptionReport
+    rate_metrics: list = field(default_factory=list)
+    drop_transient: dict = field(default_factory=dict)
 
     @property
     def max_ratio(self) -> float:
@@ -70,6 +72,7 @@ class MissionReport:
     mission: Mission
     flights: list[ControllerFlight]
     thesis: dict | None = None
+    thesis_proposed: str = "rsb"
 
     def error_rows(self) -> list[dict]:
         """RMS and peak of each axis, ours then the thesis's, one row per (source, controller)."""
@@ -91,9 +94,21 @@ class MissionReport:
                 rows.append(row)
         return rows
 
-    @property
-    def thesis_proposed(self) -> str:
-        return "rsb"
+    def rate_rows(self) -> list[dict]:
+        """RMS and peak of velocity and attitude-rate errors, ours then the thesis's (if any)."""
+        rows = []
+        for f in self.flights:
+            row = dict(source="ours", controller=f.controller)
+            row.update({f"rms_{m['name']}": m["rms"] for m in f.rate_metrics})
+            row.update({f"peak_{m['name']}": m["peak"] for m in f.rate_metrics})
+            rows.append(row)
+        if self.thesis and "rate_rms" in self.thesis:
+            for ctrl, label in (("smc", "smc"), ("proposed", self.thesis_proposed)):
+                row = dict(source="thesis", controller=label)
+                row.update({f"rms_{a}": self.thesis["rate_rms"][ctrl][i] for i, a in enumerate(RATE_AXES)})
+                row.update({f"peak_{a}": self.thesis["rate_peak"][ctrl][i] for i, a in enumerate(RATE_AXES)})
+                rows.append(row)
+        return rows
 
     def summary_rows(self) -> list[dict]:
         return [f.summary_row() for f in self.flights]
@@ -101,7 +116,8 @@ class MissionReport:
     def as_dict(self) -> dict:
         return dict(
             scenario=self.mission.name, source=self.mission.source,
-            errors=self.error_rows(), summary=self.summary_rows(),
+            errors=self.error_rows(), rates=self.rate_rows(), summary=self.summary_rows(),
+            drop_transients={f.controller: f.drop_transient for f in self.flights},
             assumptions=[f.assumptions.as_dict() for f in self.flights],
             drops=[dict(controller=f.controller, payload=d.target, release_time=d.release_time,
                         landing_point=d.landing.point.tolist(), miss=d.miss_distance, hit=d.hit)
@@ -125,20 +141,21 @@ def payload_drops(mission: Mission, result: SimResult) -> list:
     the payload); a payload released below its landing surface (the vehicle had sunk into the
     ground) or after the run ended has no landing and is left out.
     """
-    from ..scenarios.payload_drop import DropTarget, drop_outcome
+    from ..scenarios.payload_drop import drop_outcome
 
     out = []
     labels = [label for _, label in result.events]
     for plan in mission.payloads:
         label = f"drop {plan.payload.name}"
-        if plan.target_center is None or label not in labels or result.n == 0:
+        if label not in labels or result.n == 0 or plan.drop_time > result.t[-1]:
             continue
-        if plan.drop_time > result.t[-1]:
+        target = mission.drop_target(plan)
+        if target is None:
             continue
-        target = DropTarget(plan.payload.name, plan.target_center, radius=plan.target_radius)
         try:
             out.append(drop_outcome(result, plan.payload, target, event=label,
-                                    gravity=mission.vehicle.gravity))
+                                    gravity=mission.vehicle.gravity,
+                                    com_above_base=mission.com_above_base))
         except ValueError:  # released below the surface: no ballistic landing to report
             continue
     return out
@@ -155,14 +172,15 @@ def fly_mission(mission: Mission, controllers: list[str] | None = None,
     """
     names = list(controllers or mission.spec.controllers)
     ctrls = [mission.controller(n) for n in names]
-    lo, hi = mission.bounds
+    seed = getattr(mission.spec, "seed", 0)
     runs = [dict(plant=mission.plant, controller=c, reference=mission.reference, x0=mission.x0(),
                  duration=mission.spec.duration, events=mission.events, world=mission.world,
-                 bounds=(lo, hi), **mission.rates()) for c in ctrls]
-    batch = simulate_batch(runs, workers=workers)
+                 bounds=mission.bounds_for(c), sensor=mission.sensor(), seed=seed,
+                 **mission.rates()) for c in ctrls]
     flights = []
-    for name, ctrl, res in zip(names, ctrls, batch.runs):
-        metrics = error_metrics(res, names=AXES, units=UNITS, scale=SCALES)
+    for name, ctrl, res in zip(names, ctrls, simulate_many(runs, workers=workers)):
+        metrics = error_metrics(res, names=AXES, units=UNITS, scale=SCALES,
+                                components=range(6))
         clearance = dict(res.clearance)
         flights.append(ControllerFlight(
             controller=name, result=res, metrics=metrics, min_clearance=clearance,
@@ -170,5 +188,49 @@ def fly_mission(mission: Mission, controllers: list[str] | None = None,
             drops=payload_drops(mission, res),
             saturation_time=res.saturation.fraction * (float(res.t[-1]) if res.n else 0.0),
             assumptions=check_assumptions(mission, ctrl, res),
+            rate_metrics=rate_metrics(mission, res),
+            drop_transient=drop_transient(mission, res),
         ))
-    return MissionReport(mission, flights, thesis_table(mission.name))
+    return MissionReport(mission, flights, thesis_table(THESIS_KEYS.get(mission.name, mission.name)),
+                         thesis_proposed=PROPOSED.get(mission.name, "rsb"))
+
+
+def rate_metrics(mission, result: SimResult) -> list[dict]:
+    """RMS and peak of the velocity error (true ``v − v_d``, m/s) and of the attitude-error rate
+    (finite differences of the recorded attitude error, deg/s), the same definition for every
+    controller (the thesis's second chapter-4 table)."""
+    out = []
+    if result.n < 3:
+        return [dict(name=n, rms=float("nan"), peak=float("nan")) for n in RATE_AXES]
+    ev = result.x[:, L.QX_VEL] - result.r[:, L.QR_VEL]
+    eq = np.gradient(result.e[:, 3:6], result.t, axis=0) * DEG
+    for name, col in zip(RATE_AXES, np.c_[ev, eq].T):
+        out.append(dict(name=name, rms=float(np.sqrt(np.mean(col**2))),
+                        peak=float(np.max(np.abs(col)))))
+    return out
+
+
+def drop_transient(mission, result: SimResult, band: float = 0.05, window: float = 10.0) -> dict:
+    """Altitude excursion after each release: the largest ``|z − z_d|`` (m) in ``window`` s
+    after it and the time (s) until the error stays inside ``±band`` m for good (NaN if never
+    within the window)."""
+    out = {}
+    for plan in mission.payloads:
+        td = plan.drop_time
+        if td is None or result.n == 0 or td > result.t[-1]:
+            continue
+        sel = (result.t >= td) & (result.t <= td + window)
+        ez = result.e[sel, 2]
+        ts = result.t[sel]
+        outside = np.nonzero(np.abs(ez) > band)[0]
+        settle = 0.0 if outside.size == 0 else (
+            float(ts[outside[-1] + 1] - td) if outside[-1] + 1 < ts.size else float("nan"))
+        k = int(np.argmax(np.abs(ez))) if ez.size else 0
+        out[plan.payload.name] = dict(max_excursion=float(ez[k]) if ez.size else float("nan"),
+                                      settle_time=settle, band=band)
+    return out
+
+
+THESIS_KEYS = {"pipe": "pipe", "ring": "ring", "tray": "experiment"}
+PROPOSED = {"pipe": "rsb", "ring": "rsb", "tray": "fsblf"}
+RATE_AXES = ("vx", "vy", "vz", "phi_rate", "theta_rate", "psi_rate")

@@ -263,6 +263,22 @@ class RobustGains:
                 raise ValueError(f"RobustGains.{f} must be >= 0, got {v!r}")
 
     @classmethod
+    def chapter4(cls) -> RobustGains:
+        """The thesis's chapter-4 experiment: 1.5 kg nominal, tray-sized bounds.
+
+        ``k_p = 0.2`` m, ``k̇_p = (0.55, 0.55, 0.7)`` m/s, ``k_q = 0.174`` rad,
+        ``k̇_q = (0.43, 0.43, 0.174)`` rad/s, ``Λ1p = 0.5``, ``Λ2p = 10``, ``Λ1q = (20, 20, 12)``,
+        ``Λ2q = 15``, ``m̄ = 1.5`` kg, ``J̄ = diag(0.02, 0.02, 0.04)``, ``E_p = E_q = 0.3``,
+        ``ε_p = 0.1``, ``ε_q = 1``, uncertainty bounds 1.73 and 0.173.
+        """
+        return cls(k_p=(0.2, 0.2, 0.2), k_q=(0.174, 0.174, 0.174), k_p_rate=(0.55, 0.55, 0.7),
+                   k_q_rate=(0.43, 0.43, 0.174), lambda1_p=(0.5, 0.5, 0.5),
+                   lambda2_p=(10.0, 10.0, 10.0), lambda1_q=(20.0, 20.0, 12.0),
+                   lambda2_q=(15.0, 15.0, 15.0), mass=1.5, inertia=(0.02, 0.02, 0.04),
+                   E_p=0.3, E_q=0.3, eps_p=0.1, eps_q=1.0, disturbance_p=1.73,
+                   disturbance_q=0.173)
+
+    @classmethod
     def field_names(cls) -> list[str]:
         return [f.name for f in fields(cls)]
 
@@ -350,3 +366,36 @@ class SMCController(_RobustLaw):
 
     name = "smc"
     mode = MODE_SMC
+
+
+FULL_STATE_ERROR_NAMES = ("x", "y", "z", "phi", "theta", "psi",
+                          "vx", "vy", "vz", "phi_rate", "theta_rate", "psi_rate")
+
+
+class FullStateBLFController(_RobustLaw):
+    """Full-state-constrained robust BLF (thesis ch. 4): bounds on position, attitude, linear
+    velocity and Euler-rate errors.
+
+    :func:`robust_step` in mode 2: the barrier term is ``D_3 z = D_2⁻¹ D z`` with
+    ``D_2 = diag(1/(k_2² − z_2²))`` and ``k_2 = k̇ + Λ1 k``, which keeps ``|z_2| < k_2``; with
+    ``|z| < k`` that is what ``|ż| < k̇`` needs (``|z_2| ≤ |ż| + Λ1 |z|``).  It reports twelve
+    errors (layout: ``z_p``, ``z_q``, ``ż_p = ṗ − ṗ_d``, ``q̇ − q̇_d``) and is monitored against
+    ``(k_p, k_q, k̇_p, k̇_q)``; outside them the law is undefined, so a run stops there, and a
+    start outside them is refused before flight with the numbers.
+
+    Defaults are the thesis's chapter-4 experiment (see :meth:`RobustGains.chapter4`).
+    """
+
+    name = "fsblf"
+    mode = MODE_FULL_STATE
+    n_error = 12
+    error_names = FULL_STATE_ERROR_NAMES
+    stop_on_violation = True
+
+    def __init__(self, gains: RobustGains | None = None, **overrides):
+        super().__init__(gains if gains is not None else RobustGains.chapter4(), **overrides)
+
+    def error_bounds(self):
+        g = self.gains
+        k = np.r_[g.k_p, g.k_q, g.k_p_rate, g.k_q_rate]
+        return -k, k.copy()

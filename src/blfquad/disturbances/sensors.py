@@ -93,3 +93,168 @@ class QuadrotorSensor(Sensor):
         if not np.any(self.std):
             return np.zeros((0, self.n_noise))
         return rng.standard_normal((n_samples, self.n_noise)) * self.std
+
+
+# --- motion capture ----------------------------------------------------------------------------
+# parameter/state vector of the mocap sensor (fresh per run: the engine copies params())
+_MC_DT, _MC_LAT, _MC_AV, _MC_AW, _MC_INIT, _MC_HEAD = 0, 1, 2, 3, 4, 5
+_MC_PREV = 6  # previous delivered pose (p 3, q 4)
+_MC_V = 13  # filtered velocity estimate (3)
+_MC_W = 16  # filtered body-rate estimate (3)
+_MC_GYRO = 19  # 1: body rates from the onboard gyro, 0: from mocap finite differences
+_MC_DEC, _MC_CNT = 20, 21  # sensor calls per capture, calls so far
+_MC_FIFO = 22  # (latency + 1) poses of 7
+
+
+@njit(cache=True)
+def _mocap_capture(x, sp, nz):
+    """One camera sample: push the noisy pose, deliver the one ``lat`` samples old, update the
+    finite-difference velocity and rate estimates."""
+    dt = sp[_MC_DT]
+    depth = int(sp[_MC_LAT]) + 1
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    dx, dy, dz = 0.5 * nz[3], 0.5 * nz[4], 0.5 * nz[5]
+    mw = qw - qx * dx - qy * dy - qz * dz
+    mx = qx + qw * dx + qy * dz - qz * dy
+    my = qy + qw * dy + qz * dx - qx * dz
+    mz = qz + qw * dz + qx * dy - qy * dx
+    n = 1.0 / np.sqrt(mw * mw + mx * mx + my * my + mz * mz)
+    head = int(sp[_MC_HEAD])
+    first = sp[_MC_INIT] == 0.0
+    for j in range(depth if first else 1):  # the first sample fills the FIFO: at rest before
+        if not first:
+            head = (head + 1) % depth
+        b = _MC_FIFO + 7 * (j if first else head)
+        for i in range(3):
+            sp[b + i] = x[i] + nz[i]
+        sp[b + 3], sp[b + 4], sp[b + 5], sp[b + 6] = mw * n, mx * n, my * n, mz * n
+    sp[_MC_HEAD] = head
+    out = _MC_FIFO + 7 * ((head + 1) % depth)
+    if first:
+        for i in range(7):
+            sp[_MC_PREV + i] = sp[out + i]
+        for i in range(6):
+            sp[_MC_V + i] = 0.0
+        sp[_MC_INIT] = 1.0
+    pw, px, py, pz = sp[_MC_PREV + 3], sp[_MC_PREV + 4], sp[_MC_PREV + 5], sp[_MC_PREV + 6]
+    cw, cx, cy, cz = sp[out + 3], sp[out + 4], sp[out + 5], sp[out + 6]
+    if pw * cw + px * cx + py * cy + pz * cz < 0.0:  # same hemisphere as the previous sample
+        cw, cx, cy, cz = -cw, -cx, -cy, -cz
+    # δq = q_prev* ⊗ q_now ≈ (1, ω dt / 2) in body axes
+    ew = pw * cw + px * cx + py * cy + pz * cz
+    ex = pw * cx - px * cw - py * cz + pz * cy
+    ey = pw * cy + px * cz - py * cw - pz * cx
+    ez = pw * cz - px * cy + py * cx - pz * cw
+    s = 2.0 / dt if ew >= 0.0 else -2.0 / dt
+    w_raw = (ex * s, ey * s, ez * s)
+    for i in range(3):
+        v_raw = (sp[out + i] - sp[_MC_PREV + i]) / dt
+        sp[_MC_V + i] += sp[_MC_AV] * (v_raw - sp[_MC_V + i])
+        sp[_MC_W + i] += sp[_MC_AW] * (w_raw[i] - sp[_MC_W + i])
+        sp[_MC_PREV + i] = sp[out + i]
+    sp[_MC_PREV + 3], sp[_MC_PREV + 4], sp[_MC_PREV + 5], sp[_MC_PREV + 6] = cw, cx, cy, cz
+
+
+@njit(cache=True)
+def _mocap_sense(t, x, sp, nz, y):
+    if int(sp[_MC_CNT]) % int(sp[_MC_DEC]) == 0:
+        _mocap_capture(x, sp, nz)
+    sp[_MC_CNT] += 1.0
+    gyro = sp[_MC_GYRO] > 0.0
+    for i in range(3):
+        y[i] = sp[_MC_PREV + i]
+        y[3 + i] = sp[_MC_V + i]
+        # body rates: the onboard gyro (now, at every call) or the mocap finite difference
+        y[10 + i] = x[10 + i] + nz[6 + i] if gyro else sp[_MC_W + i]
+    for i in range(4):
+        y[6 + i] = sp[_MC_PREV + 3 + i]
+
+
+class MotionCaptureSensor(Sensor):
+    """Motion capture (pose only) at a low rate with latency and noise, plus an onboard gyro, as
+    an indoor flight stack sees the vehicle.
+
+    Each capture the cameras measure position (white noise ``std_position``, m) and attitude (a
+    random small rotation of ``std_attitude`` rad per axis); the sample reaches the controller
+    ``latency_samples`` captures later and is held until the next.  Velocity is not measured: it
+    is estimated from successive delivered samples by finite differences through a first-order
+    low-pass filter of cut-off ``velocity_cutoff`` (Hz), with the lag and noise that brings.
+    Body rates come, as on a real flight controller, from the onboard gyro at every call (no
+    latency, white noise ``std_gyro`` rad/s); with ``gyro=False`` they are finite differences of
+    the mocap attitude, low-passed at ``rate_cutoff`` Hz (at 60 Hz and 2 mrad attitude noise
+    that estimate carries about 0.3 rad/s of noise).
+
+    Parameters
+    ----------
+    rate : int
+        Capture rate, Hz.
+    call_rate : int, optional
+        Rate at which the sensor is read (the controller's rate, a multiple of ``rate``);
+        default ``rate``.  The gyro is read at every call, the cameras every
+        ``call_rate / rate`` calls.
+    latency_samples : int
+        Whole captures between capture and delivery (1 at 60 Hz: 16.7 ms, typical of camera
+        processing plus a wireless link).
+    std_position, std_attitude : float
+        m, rad.
+    velocity_cutoff, rate_cutoff : float
+        Hz.
+    gyro : bool
+        Body rates from the gyro (default) or from mocap differences.
+    std_gyro : float
+        Gyro noise, rad/s.
+    """
+
+    n_noise = 9
+
+    def __init__(self, rate=60, latency_samples=1, std_position=5e-4, std_attitude=2e-3,
+                 velocity_cutoff=8.0, rate_cutoff=15.0, gyro=True, std_gyro=3e-3,
+                 call_rate=None):
+        call_rate = rate if call_rate is None else call_rate
+        super().__init__(L.QY_N, call_rate)
+        for k, v in dict(rate=rate, call_rate=call_rate).items():
+            if v is None or int(v) != v or v <= 0:
+                raise ValueError(f"MotionCaptureSensor.{k} must be a positive integer (Hz), got {v!r}")
+        if call_rate % rate:
+            raise ValueError(f"MotionCaptureSensor.call_rate {call_rate} Hz must be a multiple of "
+                             f"the capture rate {rate} Hz")
+        if int(latency_samples) != latency_samples or latency_samples < 0:
+            raise ValueError(f"MotionCaptureSensor.latency_samples must be an integer >= 0, got "
+                             f"{latency_samples!r}")
+        for k, v in dict(std_position=std_position, std_attitude=std_attitude,
+                         std_gyro=std_gyro).items():
+            if not np.isfinite(v) or v < 0:
+                raise ValueError(f"MotionCaptureSensor.{k} must be >= 0, got {v!r}")
+        for k, v in dict(velocity_cutoff=velocity_cutoff, rate_cutoff=rate_cutoff).items():
+            if not np.isfinite(v) or v <= 0:
+                raise ValueError(f"MotionCaptureSensor.{k} must be > 0 Hz, got {v!r}")
+        self.capture_rate = int(rate)
+        self.latency_samples = int(latency_samples)
+        self.gyro = bool(gyro)
+        self.std = np.array([std_position] * 3 + [std_attitude] * 3 + [std_gyro] * 3, float)
+        self.velocity_cutoff, self.rate_cutoff = float(velocity_cutoff), float(rate_cutoff)
+
+    @property
+    def latency(self) -> float:
+        """Delivery delay of a capture, s."""
+        return self.latency_samples / self.capture_rate
+
+    @property
+    def fn(self):
+        return _mocap_sense
+
+    def params(self) -> np.ndarray:
+        dt = 1.0 / self.capture_rate
+        sp = np.zeros(_MC_FIFO + 7 * (self.latency_samples + 1))
+        sp[_MC_DT] = dt
+        sp[_MC_LAT] = self.latency_samples
+        sp[_MC_AV] = 1.0 - np.exp(-2.0 * np.pi * self.velocity_cutoff * dt)
+        sp[_MC_AW] = 1.0 - np.exp(-2.0 * np.pi * self.rate_cutoff * dt)
+        sp[_MC_GYRO] = 1.0 if self.gyro else 0.0
+        sp[_MC_DEC] = self.rate // self.capture_rate
+        return sp
+
+    def draw_noise(self, rng, n_samples):
+        if not np.any(self.std):
+            return np.zeros((0, self.n_noise))
+        return rng.standard_normal((n_samples, self.n_noise)) * self.std

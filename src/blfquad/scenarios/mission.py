@@ -284,6 +284,27 @@ class Mission:
         k = np.r_[self.spec.bounds.position, self.spec.bounds.attitude]
         return -k, k
 
+    def bounds_for(self, controller) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds a controller is monitored against (its first ``n_error`` components)."""
+        lo, hi = self.bounds
+        if controller.n_error > lo.shape[0]:
+            raise ConfigError(f"{self.source}: controller {controller.name!r} reports "
+                              f"{controller.n_error} errors but the scenario bounds only "
+                              f"position and attitude")
+        return lo[: controller.n_error], hi[: controller.n_error]
+
+    def sensor(self):
+        """The sensor of this mission (None: perfect state feedback)."""
+        return None
+
+    def drop_target(self, plan: PayloadPlan):
+        """The fixed disc a payload should land on."""
+        from .payload_drop import DropTarget
+
+        return DropTarget(plan.payload.name, plan.target_center, radius=plan.target_radius)
+
+    com_above_base = 0.0  # payload COM height above its bottom, m (targets are the ground here)
+
     def x0(self) -> np.ndarray:
         """Initial state: hovering at the start (rotors at the airframe's hover speed)."""
         return self.plant.hover_state(self.spec.start.position, self.spec.start.yaw)

@@ -295,23 +295,23 @@ def simulate(plant, controller, reference, x0, duration: float, *, physics_rate:
     return _finish(prep, n, t0, seed)
 
 
-def simulate_batch(runs: Sequence[dict], *, workers: int | None = None) -> BatchResult:
+def simulate_many(runs: Sequence[dict], *, workers: int | None = None) -> list[SimResult]:
     """Fly many runs through the same compiled engine on several threads.
 
     Parameters
     ----------
     runs : sequence of dict
         Keyword arguments of :func:`simulate` for each run (``plant``, ``controller``,
-        ``reference``, ``x0``, ``duration`` and any options).
+        ``reference``, ``x0``, ``duration`` and any options).  Runs may differ in anything,
+        including their controllers' error layouts.
     workers : int, optional
         Threads (the engine releases the GIL); default: the machine's cores.
 
     Returns
     -------
-    BatchResult
-        Arrays shaped ``(B, N, ...)``; identical to running each through :func:`simulate`.
+    list of SimResult
+        In the order of ``runs``; identical to running each through :func:`simulate`.
     """
-    runs = list(runs)
     preps, seeds, t0s = [], [], []
     for kw in runs:
         kw = dict(kw)
@@ -334,7 +334,16 @@ def simulate_batch(runs: Sequence[dict], *, workers: int | None = None) -> Batch
         seeds.append(seed)
         t0s.append(t0)
     workers = workers or os.cpu_count() or 1
+    loop = E.compiled_loop()
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        loop = E.compiled_loop()
         written = list(pool.map(lambda p: loop(*p.args), preps))
-    return BatchResult.stack([_finish(p, n, t0, s) for p, n, t0, s in zip(preps, written, t0s, seeds)])
+    return [_finish(p, n, t0, s) for p, n, t0, s in zip(preps, written, t0s, seeds)]
+
+
+def simulate_batch(runs: Sequence[dict], *, workers: int | None = None) -> BatchResult:
+    """Fly many runs of the same set-up (same array layouts) and stack them.
+
+    Like :func:`simulate_many`, but returns a :class:`BatchResult` with arrays shaped
+    ``(B, N, ...)`` (even for B = 1).
+    """
+    return BatchResult.stack(simulate_many(list(runs), workers=workers))

@@ -1,0 +1,277 @@
+"""The chapter-4 experiment as a simulated mission: follow a ground robot, drop into its tray.
+
+:func:`load_tray` reads ``scenarios/data/tray.toml`` (or a user's file of the same schema) and
+returns a :class:`TrayMission`, which offers what :func:`blfquad.analysis.missions.fly_mission`
+needs from a mission (plant, reference, events, world, bounds, sensor, drop targets, ...):
+
+* the reference is the robot's motion-capture position (:class:`MocapTrackedReference`);
+* the vehicle is measured by :class:`~blfquad.disturbances.sensors.MotionCaptureSensor`;
+* the payload carried from the start is released at ``drop_time`` and must land in a tray that
+  moves with the robot (:class:`~blfquad.scenarios.payload_drop.MovingDropTarget`).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from .. import layout as L
+from ..config import ConfigError, StrictModel, validate
+from ..disturbances.sensors import MotionCaptureSensor
+from ..models.quadrotor import Payload, QuadrotorPlant, load_vehicle
+from ..references.tracking import MocapTrackedReference, RobotCircle
+from ..sim.simulate import Event
+from . import world as W
+from .mission import PayloadPlan, scenario_path
+
+Vec3 = tuple[float, float, float]
+
+
+class _Rates(StrictModel):
+    physics: int = Field(1200, gt=0)
+    control: int = Field(60, gt=0)
+    record: int = Field(60, gt=0)
+
+    @model_validator(mode="after")
+    def _divide(self):
+        for name in ("control", "record"):
+            v = getattr(self, name)
+            if self.physics % v:
+                raise ValueError(f"rates.{name} = {v} Hz does not divide rates.physics = "
+                                 f"{self.physics} Hz")
+        return self
+
+
+class _Bounds(StrictModel):
+    position: Vec3
+    attitude: Vec3
+    velocity: Vec3
+    attitude_rate: Vec3
+
+    @model_validator(mode="after")
+    def _pos(self):
+        for name in ("position", "attitude", "velocity", "attitude_rate"):
+            if min(getattr(self, name)) <= 0:
+                raise ValueError(f"bounds.{name} must be > 0, got {list(getattr(self, name))}")
+        return self
+
+
+class _Robot(StrictModel):
+    center: tuple[float, float] = (0.0, 0.0)
+    radius: float = Field(1.0, gt=0)
+    period: float = Field(35.0, gt=0)
+    rounds: float = Field(2.0, gt=0)
+    start: float = Field(2.0, ge=0)
+    ramp: float = Field(3.0, gt=0)
+
+
+class _Mocap(StrictModel):
+    rate: int = Field(60, gt=0)
+    latency_samples: int = Field(1, ge=0)
+    std_position: float = Field(5e-4, ge=0)
+    std_attitude: float = Field(2e-3, ge=0)
+    velocity_cutoff: float = Field(8.0, gt=0)
+    rate_cutoff: float = Field(15.0, gt=0)
+    gyro: bool = True
+    std_gyro: float = Field(3e-3, ge=0)
+    reference_window: int = Field(9, ge=3)
+
+
+class _Payload(StrictModel):
+    name: str = "payload"
+    mass: float = Field(gt=0)
+    com: Vec3 = (0.0, 0.0, 0.0)
+    inertia: Vec3 = (0.0, 0.0, 0.0)
+    drop_time: float = Field(gt=0)
+    com_above_base: float = Field(0.0, ge=0)
+
+
+class _Tray(StrictModel):
+    height: float = Field(ge=0)
+    half_size: tuple[float, float]
+
+
+class _Push(StrictModel):
+    start: float = Field(ge=0)
+    duration: float = Field(gt=0)
+    force: Vec3
+
+
+class _Disturbance(StrictModel):
+    wind: Vec3 = (0.0, 0.0, 0.0)
+    pushes: list[_Push] = []
+
+
+class TrayFile(StrictModel):
+    """Schema of a tray scenario file (see ``scenarios/data/tray.toml``)."""
+
+    name: str
+    description: str = ""
+    duration: float = Field(gt=0)
+    vehicle: str = "x450"
+    controllers: list[str] = ["fsblf", "smc"]
+    altitude: float = Field(1.2, gt=0)
+    rates: _Rates = _Rates()
+    bounds: _Bounds
+    robot: _Robot = _Robot()
+    mocap: _Mocap = _Mocap()
+    payload: _Payload
+    tray: _Tray
+    disturbance: _Disturbance = _Disturbance()
+    gains: dict[str, dict] = {}
+    seed: int = Field(0, ge=0)
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        from ..controllers import registry
+
+        for name in list(self.controllers) + list(self.gains):
+            if name not in registry.QUADROTOR_CONTROLLERS:
+                raise ValueError(f"unknown controller {name!r} (known: "
+                                 f"{sorted(registry.QUADROTOR_CONTROLLERS)})")
+        if self.rates.control % self.mocap.rate:
+            raise ValueError(f"rates.control = {self.rates.control} Hz must be a multiple of "
+                             f"mocap.rate = {self.mocap.rate} Hz (the gyro is read at every "
+                             f"control step, the cameras every few)")
+        return self
+
+
+def load_tray(name_or_path: str | Path = "tray", overrides: dict | None = None) -> TrayMission:
+    """Load and validate a tray scenario (errors name the field and the value)."""
+    path = scenario_path(name_or_path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML: {err}") from None
+    for key, value in (overrides or {}).items():
+        if isinstance(value, dict) and isinstance(data.get(key), dict):
+            data[key] = {**data[key], **value}
+        else:
+            data[key] = value
+    mission = TrayMission(validate(TrayFile, data, str(path)), str(path))
+    for name in mission.spec.controllers:
+        mission.controller(name)
+    return mission
+
+
+class TrayMission:
+    """The chapter-4 experiment, ready to fly (see module docstring)."""
+
+    def __init__(self, spec: TrayFile, source: str = "<memory>"):
+        self.spec = spec
+        self.source = source
+        self.name = spec.name
+
+    @cached_property
+    def robot(self) -> RobotCircle:
+        r = self.spec.robot
+        return RobotCircle(tuple(r.center), r.radius, r.period, r.rounds, r.start, r.ramp)
+
+    @cached_property
+    def payload(self) -> Payload:
+        p = self.spec.payload
+        return Payload(p.mass, com=p.com, inertia=p.inertia, name=p.name)
+
+    @cached_property
+    def vehicle(self):
+        """The airframe at the start: wind set, payload attached."""
+        return load_vehicle(self.spec.vehicle).with_wind(self.spec.disturbance.wind) \
+            .with_payload(self.payload)
+
+    @cached_property
+    def plant(self) -> QuadrotorPlant:
+        return QuadrotorPlant(self.vehicle)
+
+    @cached_property
+    def reference(self) -> MocapTrackedReference:
+        m = self.spec.mocap
+        return MocapTrackedReference(self.robot, self.spec.altitude, self.spec.duration + 1.0,
+                                     m.rate, m.latency_samples, m.std_position,
+                                     m.reference_window, seed=self.spec.seed)
+
+    def sensor(self) -> MotionCaptureSensor:
+        m = self.spec.mocap
+        return MotionCaptureSensor(m.rate, m.latency_samples, m.std_position, m.std_attitude,
+                                   m.velocity_cutoff, m.rate_cutoff, m.gyro, m.std_gyro,
+                                   call_rate=self.spec.rates.control)
+
+    @cached_property
+    def payloads(self) -> list[PayloadPlan]:
+        p = self.spec.payload
+        return [PayloadPlan(self.payload, 0.0, p.drop_time, None, None, 0.0)]
+
+    def drop_target(self, plan: PayloadPlan):
+        """The tray, moving with the robot (floor at ``tray.height``)."""
+        from .payload_drop import MovingDropTarget
+
+        h = self.spec.tray.height
+
+        def surface(t):
+            return (np.r_[self.robot.position(t), h], np.r_[self.robot.velocity(t), 0.0])
+
+        return MovingDropTarget(plan.payload.name, surface, half_size=tuple(self.spec.tray.half_size))
+
+    @property
+    def com_above_base(self) -> float:
+        return self.spec.payload.com_above_base
+
+    @cached_property
+    def events(self) -> list[Event]:
+        evs = [Event(self.spec.payload.drop_time,
+                     lambda c, n=self.payload.name: c.without_payload(n), f"drop {self.payload.name}")]
+        for push in self.spec.disturbance.pushes:
+            evs.append(Event(push.start, lambda c, f=push.force: c.with_external(force=f), "push on"))
+            evs.append(Event(push.start + push.duration, lambda c: c.with_external(), "push off"))
+        return sorted(evs, key=lambda e: e.time)
+
+    @cached_property
+    def world(self) -> W.World:
+        return W.World((W.Ground(0.0),))
+
+    @property
+    def bounds(self):
+        """(lower, upper), shape (12,): position m, attitude rad, velocity m/s, Euler rate rad/s."""
+        b = self.spec.bounds
+        k = np.r_[b.position, b.attitude, b.velocity, b.attitude_rate]
+        return -k, k
+
+    def bounds_for(self, controller):
+        lo, hi = self.bounds
+        return lo[: controller.n_error], hi[: controller.n_error]
+
+    def x0(self) -> np.ndarray:
+        r0 = self.reference.evaluate(0.0)
+        return self.plant.hover_state(r0[L.QR_POS], 0.0)
+
+    def rates(self) -> dict:
+        r = self.spec.rates
+        return dict(physics_rate=r.physics, control_rate=r.control, record_rate=r.record)
+
+    def controller(self, name: str):
+        """Controller ``name`` with the chapter-4 gains and this file's bounds and overrides."""
+        from ..controllers import registry
+        from ..controllers.robust import RobustGains
+
+        b = self.spec.bounds
+        kw = dict(self.spec.gains.get(name, {}))
+        try:
+            if name in ("fsblf", "smc", "rsb"):
+                g = RobustGains.chapter4().__dict__ | dict(
+                    k_p=tuple(b.position), k_q=tuple(b.attitude), k_p_rate=tuple(b.velocity),
+                    k_q_rate=tuple(b.attitude_rate))
+                return registry.QUADROTOR_CONTROLLERS[name](RobustGains(**{**g, **kw}))
+            kw.setdefault("nominal", load_vehicle(self.spec.vehicle))
+            return registry.make_quadrotor_controller(name, overrides=kw)
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f"{self.source}: gains.{name}: {err}") from None
+
+    def payload_phases(self):
+        """``(t_start, t_end, config)`` with and without the payload."""
+        t = self.spec.payload.drop_time
+        return [(0.0, t, self.vehicle), (t, self.spec.duration,
+                                         self.vehicle.without_payload(self.payload.name))]
