@@ -130,8 +130,11 @@ def _mission_tables(report):
                 Column("min_clearance_m", "min clearance [m]", ".3f"), Column("hit", "hit"),
                 Column("saturation_s", "rotor saturation [s]", ".2f"),
                 Column("assumptions", "assumptions")]
-    payloads = [p.payload.name for p in report.mission.payloads if p.target_center is not None]
+    payloads = [p.payload.name for p in report.mission.payloads
+                if report.mission.drop_target(p) is not None]
     sum_cols += [Column(f"miss_{n}_m", f"miss {n} [m]", ".3f") for n in payloads]
+    if hasattr(report.mission, "rate_bounds"):
+        sum_cols.append(Column("rate_time_outside_s", "max time beyond k̇ [s]", ".2f"))
     return err_cols, sum_cols
 
 

@@ -62,6 +62,8 @@ class ControllerFlight:
                                 else "hold" if self.assumptions.holds else "fail"))
         for d in self.drops:
             row[f"miss_{d.target}_m"] = d.miss_distance
+        if self.rate_metrics and np.isfinite(self.rate_metrics[0]["time_outside"]):
+            row["rate_time_outside_s"] = max(m["time_outside"] for m in self.rate_metrics)
         return row
 
 
@@ -198,15 +200,21 @@ def fly_mission(mission: Mission, controllers: list[str] | None = None,
 def rate_metrics(mission, result: SimResult) -> list[dict]:
     """RMS and peak of the velocity error (true ``v − v_d``, m/s) and of the attitude-error rate
     (finite differences of the recorded attitude error, deg/s), the same definition for every
-    controller (the thesis's second chapter-4 table)."""
+    controller (the thesis's second chapter-4 table); where the mission states rate bounds
+    ``k̇`` (the tray), also the time spent beyond them (s, at the recording rate)."""
     out = []
     if result.n < 3:
-        return [dict(name=n, rms=float("nan"), peak=float("nan")) for n in RATE_AXES]
+        return [dict(name=n, rms=float("nan"), peak=float("nan"), time_outside=float("nan"))
+                for n in RATE_AXES]
     ev = result.x[:, L.QX_VEL] - result.r[:, L.QR_VEL]
-    eq = np.gradient(result.e[:, 3:6], result.t, axis=0) * DEG
-    for name, col in zip(RATE_AXES, np.c_[ev, eq].T):
-        out.append(dict(name=name, rms=float(np.sqrt(np.mean(col**2))),
-                        peak=float(np.max(np.abs(col)))))
+    eq = np.gradient(result.e[:, 3:6], result.t, axis=0)
+    kdot = getattr(mission, "rate_bounds", None)
+    dt = float(result.t[1] - result.t[0])
+    for i, (name, col) in enumerate(zip(RATE_AXES, np.c_[ev, eq].T)):
+        scale = 1.0 if i < 3 else DEG
+        outside = float(np.sum(np.abs(col) >= kdot[i]) * dt) if kdot is not None else float("nan")
+        out.append(dict(name=name, rms=float(np.sqrt(np.mean(col**2))) * scale,
+                        peak=float(np.max(np.abs(col))) * scale, time_outside=outside))
     return out
 
 

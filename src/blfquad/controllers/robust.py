@@ -202,10 +202,10 @@ def robust_step(t, y, r, cp, mem, u, e):
     for i in range(3):
         e[i] = zp[i]
         e[3 + i] = zq[i]
-    if e.shape[0] >= 12:
+    if e.shape[0] >= 12:  # the full-state law's barriered auxiliary errors z_2p, z_2q
         for i in range(3):
-            e[6 + i] = zpd[i]
-            e[9 + i] = qdot[i] - qd_dot[i]
+            e[6 + i] = z2p[i]
+            e[9 + i] = z2q[i]
 
 
 def _vec3(value, name) -> np.ndarray:
@@ -369,7 +369,7 @@ class SMCController(_RobustLaw):
 
 
 FULL_STATE_ERROR_NAMES = ("x", "y", "z", "phi", "theta", "psi",
-                          "vx", "vy", "vz", "phi_rate", "theta_rate", "psi_rate")
+                          "z2_x", "z2_y", "z2_z", "z2_phi", "z2_theta", "z2_psi")
 
 
 class FullStateBLFController(_RobustLaw):
@@ -378,10 +378,16 @@ class FullStateBLFController(_RobustLaw):
 
     :func:`robust_step` in mode 2: the barrier term is ``D_3 z = D_2⁻¹ D z`` with
     ``D_2 = diag(1/(k_2² − z_2²))`` and ``k_2 = k̇ + Λ1 k``, which keeps ``|z_2| < k_2``; with
-    ``|z| < k`` that is what ``|ż| < k̇`` needs (``|z_2| ≤ |ż| + Λ1 |z|``).  It reports twelve
-    errors (layout: ``z_p``, ``z_q``, ``ż_p = ṗ − ṗ_d``, ``q̇ − q̇_d``) and is monitored against
-    ``(k_p, k_q, k̇_p, k̇_q)``; outside them the law is undefined, so a run stops there, and a
+    ``|z| < k`` that is what ``|ż| < k̇`` needs (``|z_2| ≤ |ż| + Λ1 |z|``).  It reports the
+    twelve errors its barriers act on — ``z_p``, ``z_q``, ``z_2p``, ``z_2q`` — against
+    ``(k_p, k_q, k_2p, k_2q)``; outside them the law is undefined, so a run stops there, and a
     start outside them is refused before flight with the numbers.
+
+    Note (a gap in the thesis's argument): the barrier keeps ``|z_2| < k_2``, which bounds the
+    rate error only by ``|ż| ≤ |z_2| + Λ1 |z| < k̇ + 2 Λ1 k``, not by ``k̇``: the implication
+    runs from the rate bound to ``z_2``, not back.  The velocity and Euler-rate bounds ``k̇``
+    are therefore *claims to check* (see :mod:`blfquad.analysis.missions`), not constraints
+    this law enforces.
 
     Defaults are the thesis's chapter-4 experiment (see :meth:`RobustGains.chapter4`).
     """
@@ -397,5 +403,7 @@ class FullStateBLFController(_RobustLaw):
 
     def error_bounds(self):
         g = self.gains
-        k = np.r_[g.k_p, g.k_q, g.k_p_rate, g.k_q_rate]
+        k2p = np.asarray(g.k_p_rate) + np.asarray(g.lambda1_p) * np.asarray(g.k_p)
+        k2q = np.asarray(g.k_q_rate) + np.asarray(g.lambda1_q) * np.asarray(g.k_q)
+        k = np.r_[g.k_p, g.k_q, k2p, k2q]
         return -k, k.copy()

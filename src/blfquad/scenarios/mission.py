@@ -301,6 +301,8 @@ class Mission:
         """The fixed disc a payload should land on."""
         from .payload_drop import DropTarget
 
+        if plan.target_center is None:
+            return None
         return DropTarget(plan.payload.name, plan.target_center, radius=plan.target_radius)
 
     com_above_base = 0.0  # payload COM height above its bottom, m (targets are the ground here)

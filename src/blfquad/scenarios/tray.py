@@ -235,12 +235,21 @@ class TrayMission:
 
     @property
     def bounds(self):
-        """(lower, upper), shape (12,): position m, attitude rad, velocity m/s, Euler rate rad/s."""
+        """(lower, upper), shape (6,): position m, attitude rad."""
         b = self.spec.bounds
-        k = np.r_[b.position, b.attitude, b.velocity, b.attitude_rate]
+        k = np.r_[b.position, b.attitude]
         return -k, k
 
+    @property
+    def rate_bounds(self) -> np.ndarray:
+        """The thesis's velocity (m/s) and Euler-rate (rad/s) bounds ``k̇``, shape (6,)."""
+        b = self.spec.bounds
+        return np.r_[b.velocity, b.attitude_rate]
+
     def bounds_for(self, controller):
+        """Position/attitude bounds, plus the full-state law's own ``z_2`` bounds for it."""
+        if controller.n_error == 12:
+            return controller.error_bounds()
         lo, hi = self.bounds
         return lo[: controller.n_error], hi[: controller.n_error]
 
