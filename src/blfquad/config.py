@@ -50,8 +50,11 @@ def validate(model: type[M], data: dict, source: str) -> M:
         raise ConfigError(describe_validation_error(err, source)) from None
 
 
-def load_toml(model: type[M], path: str | Path) -> M:
-    """Read a TOML file and validate it against ``model``."""
+def read_toml(path: str | Path, overrides: dict | None = None) -> dict:
+    """Parse a TOML file; merge ``overrides`` over its top-level tables (one level deep).
+
+    Raises :class:`ConfigError` for a missing file or invalid TOML.
+    """
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -59,4 +62,14 @@ def load_toml(model: type[M], path: str | Path) -> M:
         raise ConfigError(f"{path}: no such file") from None
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
-    return validate(model, data, str(path))
+    for key, value in (overrides or {}).items():
+        if isinstance(value, dict) and isinstance(data.get(key), dict):
+            data[key] = {**data[key], **value}
+        else:
+            data[key] = value
+    return data
+
+
+def load_toml(model: type[M], path: str | Path, overrides: dict | None = None) -> M:
+    """Read a TOML file, merge ``overrides`` and validate it against ``model``."""
+    return validate(model, read_toml(path, overrides), str(path))

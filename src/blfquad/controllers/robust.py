@@ -82,6 +82,19 @@ def _sat_scale(z0, z1, z2, eps):
     return 1.0 / n if n >= eps else 1.0 / eps
 
 
+@njit(cache=True, inline="always")
+def _barrier_gain(mode, z, z2, k, kdot, lam1):
+    """Coefficient ``B`` of the barrier term ``−B z``: 0 (SMC), ``D`` (RSB), ``D_2⁻¹ D``
+    (full state), for one axis with bound ``k``, rate bound ``kdot`` and ``Λ1`` gain ``lam1``."""
+    if mode < MODE_RSB:
+        return 0.0
+    b = 1.0 / (k * k - z * z)
+    if mode == MODE_FULL_STATE:
+        k2 = kdot + lam1 * k
+        b *= k2 * k2 - z2 * z2
+    return b
+
+
 @njit(cache=True)
 def robust_step(t, y, r, cp, mem, u, e):
     """RSB / SMC / full-state BLF step (engine controller signature; see module docstring)."""
@@ -106,13 +119,7 @@ def robust_step(t, y, r, cp, mem, u, e):
         zp[i] = y[i] - r[i]
         zpd[i] = y[3 + i] - r[3 + i]
         z2p[i] = zpd[i] + cp[_L1P + i] * zp[i]
-        b = 0.0
-        if mode >= MODE_RSB:
-            kp = cp[_KP + i]
-            b = 1.0 / (kp * kp - zp[i] * zp[i])
-            if mode == MODE_FULL_STATE:
-                k2 = cp[_KPD + i] + cp[_L1P + i] * kp
-                b *= k2 * k2 - z2p[i] * z2p[i]
+        b = _barrier_gain(mode, zp[i], z2p[i], cp[_KP + i], cp[_KPD + i], cp[_L1P + i])
         nup[i] = (-cp[_L1P + i] * zpd[i] + r[6 + i]) - b * zp[i] - cp[_L2P + i] * z2p[i]
     Ep = cp[_EP]
     nn = np.sqrt(nup[0] ** 2 + nup[1] ** 2 + nup[2] ** 2)
@@ -170,13 +177,7 @@ def robust_step(t, y, r, cp, mem, u, e):
     nuq = np.empty(3)
     for i in range(3):
         z2q[i] = qdot[i] - (-cp[_L1Q + i] * zq[i] + qd_dot[i])
-        b = 0.0
-        if mode >= MODE_RSB:
-            kq = cp[_KQ + i]
-            b = 1.0 / (kq * kq - zq[i] * zq[i])
-            if mode == MODE_FULL_STATE:
-                k2 = cp[_KQD + i] + cp[_L1Q + i] * kq
-                b *= k2 * k2 - z2q[i] * z2q[i]
+        b = _barrier_gain(mode, zq[i], z2q[i], cp[_KQ + i], cp[_KQD + i], cp[_L1Q + i])
         nuq[i] = (-cp[_L1Q + i] * zq_dot[i] + qd_ddot[i]) - b * zq[i] - cp[_L2Q + i] * z2q[i]
     J = np.empty((3, 3))
     C = np.empty((3, 3))

@@ -40,6 +40,20 @@ def _prefix_sense(t, x, sp, noise_row, y):
         y[i] = x[i]
 
 
+@njit(cache=True, inline="always")
+def _perturbed_quaternion(x, d0, d1, d2):
+    """The state's attitude turned by the small body rotation ``d`` (rad):
+    ``q ⊗ (1, d/2)``, renormalised."""
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    dx, dy, dz = 0.5 * d0, 0.5 * d1, 0.5 * d2
+    mw = qw - qx * dx - qy * dy - qz * dz
+    mx = qx + qw * dx + qy * dz - qz * dy
+    my = qy + qw * dy + qz * dx - qx * dz
+    mz = qz + qw * dz + qx * dy - qy * dx
+    n = 1.0 / np.sqrt(mw * mw + mx * mx + my * my + mz * mz)
+    return mw * n, mx * n, my * n, mz * n
+
+
 @njit(cache=True)
 def _quadrotor_sense(t, x, sp, nz, y):
     # position, velocity, body rates: additive; attitude: small rotation δ (body) applied on the
@@ -48,17 +62,7 @@ def _quadrotor_sense(t, x, sp, nz, y):
         y[i] = x[i] + nz[i]
         y[3 + i] = x[3 + i] + nz[3 + i]
         y[10 + i] = x[10 + i] + nz[9 + i]
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    dx, dy, dz = 0.5 * nz[6], 0.5 * nz[7], 0.5 * nz[8]
-    mw = qw - qx * dx - qy * dy - qz * dz
-    mx = qx + qw * dx + qy * dz - qz * dy
-    my = qy + qw * dy + qz * dx - qx * dz
-    mz = qz + qw * dz + qx * dy - qy * dx
-    n = 1.0 / np.sqrt(mw * mw + mx * mx + my * my + mz * mz)
-    y[6] = mw * n
-    y[7] = mx * n
-    y[8] = my * n
-    y[9] = mz * n
+    y[6], y[7], y[8], y[9] = _perturbed_quaternion(x, nz[6], nz[7], nz[8])
 
 
 class QuadrotorSensor(Sensor):
@@ -112,13 +116,7 @@ def _mocap_capture(x, sp, nz):
     finite-difference velocity and rate estimates."""
     dt = sp[_MC_DT]
     depth = int(sp[_MC_LAT]) + 1
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    dx, dy, dz = 0.5 * nz[3], 0.5 * nz[4], 0.5 * nz[5]
-    mw = qw - qx * dx - qy * dy - qz * dz
-    mx = qx + qw * dx + qy * dz - qz * dy
-    my = qy + qw * dy + qz * dx - qx * dz
-    mz = qz + qw * dz + qx * dy - qy * dx
-    n = 1.0 / np.sqrt(mw * mw + mx * mx + my * my + mz * mz)
+    mw, mx, my, mz = _perturbed_quaternion(x, nz[3], nz[4], nz[5])
     head = int(sp[_MC_HEAD])
     first = sp[_MC_INIT] == 0.0
     for j in range(depth if first else 1):  # the first sample fills the FIFO: at rest before
@@ -127,7 +125,7 @@ def _mocap_capture(x, sp, nz):
         b = _MC_FIFO + 7 * (j if first else head)
         for i in range(3):
             sp[b + i] = x[i] + nz[i]
-        sp[b + 3], sp[b + 4], sp[b + 5], sp[b + 6] = mw * n, mx * n, my * n, mz * n
+        sp[b + 3], sp[b + 4], sp[b + 5], sp[b + 6] = mw, mx, my, mz
     sp[_MC_HEAD] = head
     out = _MC_FIFO + 7 * ((head + 1) % depth)
     if first:

@@ -128,10 +128,14 @@ def piecewise_ref(t, rp, r):
 
 
 @njit(cache=True)
-def _sample(ref_fn, ts, rp, out):
-    """``out[i] = ref_fn(ts[i])``: many samples in one compiled call."""
+def _sample(ts, rp, out):
+    """``out[i] = piecewise_ref(ts[i])``: many samples in one compiled call.
+
+    The reference is called by name, not passed in: Numba's cache cannot keep functions that
+    take other compiled functions as arguments across processes (see ``sim/engine.py``).
+    """
     for i in range(ts.shape[0]):
-        ref_fn(ts[i], rp, out[i])
+        piecewise_ref(ts[i], rp, out[i])
 
 
 # --- construction (Python, once per trajectory) ------------------------------------------------
@@ -319,7 +323,7 @@ class _PiecewisePolynomialReference(Reference):
         """Reference at time(s) ``t`` (s): shape (QR_N,) for a scalar, (N, QR_N) for an array."""
         ts = np.atleast_1d(np.asarray(t, float)).ravel()
         out = np.empty((ts.size, self.size))
-        _sample(piecewise_ref, ts, self._rp, out)
+        _sample(ts, self._rp, out)
         return out[0] if np.ndim(t) == 0 else out
 
     # --- helpers ---------------------------------------------------------------------------

@@ -10,7 +10,6 @@ overrides.  :func:`load_scenario` validates it (errors name the field and the va
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
@@ -21,7 +20,7 @@ import numpy as np
 from pydantic import ConfigDict, Field, field_validator, model_validator
 
 from .. import layout as L
-from ..config import ConfigError, StrictModel, validate
+from ..config import ConfigError, StrictModel, load_toml
 from ..controllers.base import Controller
 from ..models.quadrotor import Payload, QuadrotorConfig, QuadrotorPlant, load_vehicle
 from ..references.polynomial import MinimumSnapTrajectory
@@ -180,19 +179,7 @@ def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> Mi
         With one line per problem naming the field and the value.
     """
     path = scenario_path(name_or_path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path}: not valid TOML: {err}") from None
-    for key, value in (overrides or {}).items():
-        if isinstance(value, dict) and isinstance(data.get(key), dict):
-            data[key] = {**data[key], **value}
-        else:
-            data[key] = value
-    spec = validate(ScenarioFile, data, str(path))
-    mission = Mission(spec, source=str(path))
+    mission = Mission(load_toml(ScenarioFile, path, overrides), source=str(path))
     mission.check()
     return mission
 

@@ -12,7 +12,6 @@ needs from a mission (plant, reference, events, world, bounds, sensor, drop targ
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -21,7 +20,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from .. import layout as L
-from ..config import ConfigError, StrictModel, validate
+from ..config import ConfigError, StrictModel, load_toml
 from ..disturbances.sensors import MotionCaptureSensor
 from ..models.quadrotor import Payload, QuadrotorPlant, load_vehicle
 from ..references.tracking import MocapTrackedReference, RobotCircle
@@ -144,16 +143,7 @@ class TrayFile(StrictModel):
 def load_tray(name_or_path: str | Path = "tray", overrides: dict | None = None) -> TrayMission:
     """Load and validate a tray scenario (errors name the field and the value)."""
     path = scenario_path(name_or_path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path}: not valid TOML: {err}") from None
-    for key, value in (overrides or {}).items():
-        if isinstance(value, dict) and isinstance(data.get(key), dict):
-            data[key] = {**data[key], **value}
-        else:
-            data[key] = value
-    mission = TrayMission(validate(TrayFile, data, str(path)), str(path))
+    mission = TrayMission(load_toml(TrayFile, path, overrides), str(path))
     for name in mission.spec.controllers:
         mission.controller(name)
     return mission

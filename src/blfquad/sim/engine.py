@@ -90,7 +90,8 @@ def no_world(t, x, wp, clearance):
     return False
 
 
-@njit(cache=True)
+@njit  # not cached: it takes a function argument (see the module docstring); run_loop's cache
+# holds its compiled copy
 def rk4_step(deriv, t, h, x, u_in, pp, k1, k2, k3, k4, xt):
     """One classical Runge–Kutta step of size ``h`` (s), in place on ``x``."""
     n = x.shape[0]
