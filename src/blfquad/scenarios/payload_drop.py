@@ -104,11 +104,14 @@ def ballistic_state(position, velocity, tau, gravity: float = GRAVITY):
     (ndarray, ndarray)
         Each shape (3,).
     """
-    p0 = _vec(position, 3, "position")
-    v0 = _vec(velocity, 3, "velocity")
-    g = _gravity(gravity)
-    drop = np.array([0.0, 0.0, 0.5 * g * tau * tau])
-    return p0 + v0 * tau - drop, v0 - np.array([0.0, 0.0, g * tau])
+    return _fall(_vec(position, 3, "position"), _vec(velocity, 3, "velocity"),
+                 _gravity(gravity), float(tau))
+
+
+def _fall(p0: np.ndarray, v0: np.ndarray, g: float, tau: float):
+    """The drag-free fall of the module docstring (the one place it is written)."""
+    e3 = np.array([0.0, 0.0, 1.0])
+    return p0 + v0 * tau - 0.5 * g * tau * tau * e3, v0 - g * tau * e3
 
 
 def ballistic_landing(position, velocity, surface_z: float, *, gravity: float = GRAVITY,
@@ -151,7 +154,7 @@ def ballistic_landing(position, velocity, surface_z: float, *, gravity: float = 
     # later root of h + v_z τ − ½ g τ² = 0 (written to avoid cancellation when v_z < 0)
     disc = math.sqrt(v0[2] * v0[2] + 2.0 * g * h)
     tau = float((v0[2] + disc) / g if v0[2] >= 0 else 2.0 * h / (disc - v0[2]))
-    point, vel = ballistic_state(p0, v0, tau, g)
+    point, vel = _fall(p0, v0, g, tau)
     point[2] = float(surface_z)  # exact by construction; remove rounding
     return Landing(float(t0) + tau, tau, point, vel)
 
@@ -206,8 +209,7 @@ def landing_on_moving_surface(position, velocity, surface: SurfaceFn, *, t0: flo
 
     def gap(tau: float) -> float:
         center, _ = surface(t0 + tau)
-        z = p0[2] + v0[2] * tau - 0.5 * g * tau * tau
-        return z - (float(center[2]) + com_above_base)
+        return float(_fall(p0, v0, g, tau)[0][2] - (center[2] + com_above_base))
 
     g0 = gap(0.0)
     if g0 < 0:
@@ -231,7 +233,7 @@ def landing_on_moving_surface(position, velocity, surface: SurfaceFn, *, t0: flo
         else:
             hi = mid
     tau = hi
-    point, vel = ballistic_state(p0, v0, tau, g)
+    point, vel = _fall(p0, v0, g, tau)
     center, cvel = surface(t0 + tau)
     center = _vec(center, 3, "surface center")
     cvel = _vec(cvel, 3, "surface velocity")

@@ -37,8 +37,7 @@ the smallest of two sets of exact point distances:
 1. *footprint points against the obstacle's exact signed distance function (SDF)* — pipes and
    boxes: the bottom and top rim circles of the cylinder (:data:`N_RIM` = 16 points each, at
    body angles ``2πk/16`` from body x); for pipes also the middle circle and the two end-face
-   centres (the extreme points against a pipe's convex outside).  The best rim point is refined
-   by three bisections of the angular spacing.  Pipe wall: the 2-D SDF of the annular meridian
+   centres (the extreme points against a pipe's convex outside), refined as below.  Pipe wall: the 2-D SDF of the annular meridian
    rectangle ``[r_i, r_o] × [0, L]`` (exact for a solid of revolution, end rims included); box:
    the standard box SDF; ground: the exact lowest point of the tilted cylinder, no sampling;
 2. *obstacle features against the footprint cylinder's exact SDF*, so that an edge or a thin
@@ -47,7 +46,10 @@ the smallest of two sets of exact point distances:
    the set of points within ``tube_radius`` of that circle, so ``min_q SDF_cyl(q) − r`` over
    its points is the ring's clearance and rings need nothing else.  Only the part of a feature
    within reach of the footprint is sampled (:data:`M_CIRCLE` = 16 / :data:`M_SEGMENT` = 8
-   points); the lowest local minima are refined by five bisections.
+   points).
+
+The best samples are refined by bisecting the sample spacing (three times on the rims, five
+times on features).
 
 Each sampled value is the distance of a true point, so the estimate is one-sided: it never
 reports less clearance than the truth, only up to the following excess (Pelican numbers):
@@ -56,14 +58,16 @@ reports less clearance than the truth, only up to the following excess (Pelican 
   chord sagitta of the rim sampling, ``s = R_f (1 − cos(π / N_RIM))`` = 6.5 mm, whatever the
   refinement finds; against a convex face of radius ``ρ`` (a pipe's outside) about
   ``s (1 + R_f / ρ) + (h / 4)² / (2ρ)`` (h the footprint height), 11 mm for ``ρ`` = 0.8 m;
-* when the refinement is in the basin of the true minimum (the usual case) the excess is
-  ``s / 64`` for smooth contacts; for an obstacle edge crossing a footprint rim (the one
-  non-smooth, first-order case) it is at most half the final feature spacing times the sine of
-  the crossing angle, below 2 mm;
-* measured against a dense brute-force reference (about 4·10⁵ footprint surface points and
-  2·10⁴ points per feature, random near-contact poses tilted up to 0.5 rad,
-  ``tests/test_world.py``): at most 1.8 mm for pipes, 1.9 mm for boxes, 0.01 mm for rings, 0
-  for the ground.
+* the refinement searches every basin that could hold the minimum: the best sample of each
+  rim circle within twice the sagitta of the best, and, since an SDF is 1-Lipschitz, every
+  local minimum of a feature's samples less than half a sample spacing above the estimate.
+  The excess left is then ``s / 64`` for smooth contacts and, for an obstacle edge crossing a
+  footprint rim (the one non-smooth, first-order case), at most half the final feature spacing
+  times the sine of the crossing angle, at most about 2 mm;
+* measured against a dense brute-force reference (4·10⁵ footprint surface points, 2·10⁴
+  points per feature) on 300 random near-contact poses per obstacle, tilted up to 0.5 rad
+  (the check of ``tests/test_world.py`` with more poses): at most 1.0 mm for pipes (median
+  0.003 mm), 0.5 mm for boxes, 0.01 mm for rings, 0 for the ground.
 
 A single check can miss a thin wall that cuts through the footprint between rim points without
 touching a rim (the vehicle straddling a 5 cm pipe wall).  A flight only gets there by first
@@ -73,13 +77,15 @@ contact at its first step.
 Cost.  Each obstacle is first tested with a bounding sphere: the footprint lies within
 ``R_s = √(R_f² + (h/2)²)`` of its centre ``c`` and every SDF here is exact, so
 ``SDF(c) − R_s`` bounds the clearance from below.  An obstacle is skipped when that bound is
-positive (no contact possible) and within :data:`RECORD_RTOL` (2 %) of its recorded minimum:
-a run's ``clearance`` record is therefore within 2 % (plus the bounds above) of the true
-minimum, and exact near contact.  Measured on one core of the development machine (a
-2.6 GHz Xeon VM): about 0.25 µs per check averaged over a 19 s mission path through a
-six-obstacle world (two pipes, a ring, two boxes, ground), 0.07 µs hovering inside a pipe,
-0.4–0.6 µs when one pipe, ring or box is evaluated in full, 2.8 µs if all six are (the first
-step of a run, or :meth:`World.clearances`).
+positive (no contact possible) and at least ``best − RECORD_RTOL · bound`` with ``best`` its
+recorded minimum (:data:`RECORD_RTOL` = 2 %); features are culled likewise.  A run's
+``clearance`` record is therefore within 2 % (plus the bounds above) of the minimum over its
+steps, a tolerance that vanishes at contact; :meth:`World.clearances` is never culled.  Measured on one core of the development machine (a
+shared 2.6 GHz Xeon VM, so ±20 %): 0.25 µs per check on average over a 19 s mission path
+through a six-obstacle world (two pipes, a ring, two boxes, ground) with the running record,
+0.07 µs while hovering in a pipe, 0.4–0.9 µs for a step at which one pipe, ring or box is
+evaluated in full (approaching it head-on), 4 µs if all six are (a run's first step, or
+:meth:`World.clearances`).  The engine's own physics step costs about 0.7 µs there.
 """
 
 from __future__ import annotations
@@ -95,7 +101,7 @@ from .. import layout as L
 # ---------------------------------------------------------------------------------------------
 # sampling constants (compile-time)
 # ---------------------------------------------------------------------------------------------
-#: points on each of the three rim circles of the footprint
+#: points on each rim circle of the footprint (bottom, top and, for pipes, middle)
 N_RIM = 16
 #: points sampled on the part of a circle feature (pipe rim edge, ring centre line) in reach
 M_CIRCLE = 16
@@ -103,14 +109,14 @@ M_CIRCLE = 16
 M_SEGMENT = 8
 _RIM_COS = np.cos(2.0 * np.pi * np.arange(N_RIM) / N_RIM)
 _RIM_SIN = np.sin(2.0 * np.pi * np.arange(N_RIM) / N_RIM)
-#: relative tolerance of a run's recorded minimum clearance: an obstacle is skipped when its
-#: lower bound ``lb > 0`` is within ``RECORD_RTOL * lb`` of the record (never near contact)
+#: relative tolerance of a run's recorded minimum clearance: a part whose clearance is at least
+#: ``lb > 0`` is skipped when ``lb >= record − RECORD_RTOL · lb`` (so never near contact)
 RECORD_RTOL = 0.02
-#: bisection steps refining the best rim point (half, quarter, eighth of the spacing)
+#: bisection steps refining a rim circle's best point (±1/2, ±1/4, ±1/8 of the spacing)
 _RIM_REFINE = 3
 _REFINE_COS = np.cos(np.pi / N_RIM / 2.0 ** np.arange(_RIM_REFINE))
 _REFINE_SIN = np.sin(np.pi / N_RIM / 2.0 ** np.arange(_RIM_REFINE))
-#: bisection steps refining the best sample of a feature
+#: bisection steps refining a local minimum of a feature's samples
 _FEATURE_REFINE = 5
 
 # ---------------------------------------------------------------------------------------------
@@ -266,12 +272,12 @@ class Pipe:
 
     @property
     def inner_radius(self) -> float:
-        """m"""
+        """Bore radius, m."""
         return 0.5 * self.inner_diameter
 
     @property
     def outer_radius(self) -> float:
-        """m"""
+        """Outer wall radius, m."""
         return 0.5 * self.inner_diameter + self.wall_thickness
 
     @property
@@ -452,7 +458,7 @@ class Footprint:
 
     @property
     def half_height(self) -> float:
-        """m"""
+        """Half the cylinder's height, m."""
         return 0.5 * (self.top - self.bottom)
 
     @property
@@ -507,6 +513,16 @@ def _sdf(typ, g, px, py, pz):
 
 
 @njit(cache=True, inline="always")
+def _may_matter(lb, v, best):
+    """Whether a part whose clearance is at least ``lb`` (m) needs evaluating.
+
+    Not when it can neither touch (``lb > 0``), nor lower the current estimate ``v``, nor lower
+    the run's record ``best`` by more than the fraction ``RECORD_RTOL``.
+    """
+    return lb <= 0.0 or (lb < v and lb < best - RECORD_RTOL * lb)
+
+
+@njit(cache=True, inline="always")
 def _cyl_sdf(qx, qy, qz, fr):
     """Exact signed distance (m) from world point q to the footprint cylinder.
 
@@ -520,41 +536,43 @@ def _cyl_sdf(qx, qy, qz, fr):
 
 
 @njit(cache=True)
-def _rim_points(typ, g, px, py, pz, ez, ax, ay, az, bx, by, bz, zlo, zhi, n_lev, v):
+def _rim_points(typ, g, px, py, pz, ez, ax, ay, az, bx, by, bz, rf, zlo, zhi, n_lev, v):
     """Lower ``v`` with the obstacle's SDF at the footprint's rim circles.
 
     ``n_lev`` circles evenly from body z ``zlo`` to ``zhi`` (2: bottom and top rims; 3: also
-    the middle, and then the two end-face centres too).  The best rim point is refined by
-    bisection of the angular spacing.
+    the middle, and then the two end-face centres too).  On each circle whose best sample could
+    still be the minimum after refinement (within twice the sagitta of the best so far), that
+    sample is refined by bisection of the angular spacing.
     """
     ezx, ezy, ezz = ez
     if n_lev == 3:
         v = min(v, _sdf(typ, g, px + ezx * zlo, py + ezy * zlo, pz + ezz * zlo))
         v = min(v, _sdf(typ, g, px + ezx * zhi, py + ezy * zhi, pz + ezz * zhi))
     v_in = v
+    margin = 2.0 * rf * (1.0 - _REFINE_COS[0])  # twice the sagitta: the most refining can gain
     dz = (zhi - zlo) / (n_lev - 1)
-    zb = zlo
-    kb = 0
     for lev in range(n_lev):
         zl = zlo + lev * dz
         ox, oy, oz = px + ezx * zl, py + ezy * zl, pz + ezz * zl
+        vl = np.inf
+        kb = 0
         for k in range(N_RIM):
             c, s = _RIM_COS[k], _RIM_SIN[k]
             d = _sdf(typ, g, ox + c * ax + s * bx, oy + c * ay + s * by, oz + c * az + s * bz)
-            if d < v:
-                v, zb, kb = d, zl, k
-    if v < v_in:
-        ox, oy, oz = px + ezx * zb, py + ezy * zb, pz + ezz * zb
-        cb, sb = _RIM_COS[kb], _RIM_SIN[kb]
-        for i in range(_RIM_REFINE):
-            c0, s0 = cb, sb
-            cst, sst = _REFINE_COS[i], _REFINE_SIN[i]
-            for sgn in (-1.0, 1.0):
-                c, s = c0 * cst - sgn * s0 * sst, s0 * cst + sgn * c0 * sst
-                d = _sdf(typ, g, ox + c * ax + s * bx, oy + c * ay + s * by,
-                         oz + c * az + s * bz)
-                if d < v:
-                    v, cb, sb = d, c, s
+            if d < vl:
+                vl, kb = d, k
+        if vl < v_in and vl <= v + margin:
+            cb, sb = _RIM_COS[kb], _RIM_SIN[kb]
+            for i in range(_RIM_REFINE):
+                c0, s0 = cb, sb
+                cst, sst = _REFINE_COS[i], _REFINE_SIN[i]
+                for sgn in (-1.0, 1.0):
+                    c, s = c0 * cst - sgn * s0 * sst, s0 * cst + sgn * c0 * sst
+                    d = _sdf(typ, g, ox + c * ax + s * bx, oy + c * ay + s * by,
+                             oz + c * az + s * bz)
+                    if d < vl:
+                        vl, cb, sb = d, c, s
+        v = min(v, vl)
     return v
 
 
@@ -615,7 +633,7 @@ def _circle_feature(wp, f, v, best, fr, rs):
     a2 = e2x * fr[5] + e2y * fr[8] + e2z * fr[11]
     mid = -(dx * fr[5] + dy * fr[8] + dz * fr[11])
     lb = max(lb, abs(mid) - rc * np.sqrt(a1 * a1 + a2 * a2) - fr[13] - infl)
-    if lb > 0.0 and lb >= lim:
+    if not _may_matter(lb, v, best):
         return v
     cphi, sphi = 1.0, 0.0
     if rho > 1e-9 * rc:
@@ -671,16 +689,18 @@ def _circle_feature(wp, f, v, best, fr, rs):
         pv, pc, ps = d, cs, sn
         if k < M_CIRCLE - 1:
             cs, sn = cs * cst - sn * sst, sn * cst + cs * sst
-    if m1 < v_in:
+    # the SDF is 1-Lipschitz: between samples it can dip at most half a chord below them
+    half_chord = rc * np.sin(0.5 * step)
+    if _may_matter(m1 - half_chord, v, best):
         v = min(v, _refine_circle(m1, m1c, m1s, step, cg, fr))
-    if m2 < v_in:
+    if _may_matter(m2 - half_chord, v, best):
         v = min(v, _refine_circle(m2, m2c, m2s, step, cg, fr))
     return v
 
 
 @njit(cache=True)
 def _segment_feature(wp, f, v, best, fr, rs):
-    """Lower ``v`` with samples of the edge feature ``wp[f:]`` (segment A–B) against the footprint.
+    """Lower ``v`` with samples of the edge feature ``wp[f:]`` (segment A–B) vs the footprint.
 
     The footprint's SDF is convex along a straight edge, so sampling the part within reach
     with ``M_SEGMENT`` points and bisecting around the best one converges to the minimum.
@@ -702,23 +722,26 @@ def _segment_feature(wp, f, v, best, fr, rs):
     a1 = a0 + ex * fr[5] + ey * fr[8] + ez * fr[11]
     if a0 * a1 > 0.0:
         lb = max(lb, min(abs(a0), abs(a1)) - fr[13] - infl)
-    if lb > 0.0 and lb >= lim:
+    if not _may_matter(lb, v, best):
         return v
     reach = rs + infl + max(lim, 0.0)
-    hw = np.sqrt(max(reach * reach - max(wx * wx + wy * wy + wz * wz - we * sc, 0.0), 0.0) / l2)
+    perp2 = max(wx * wx + wy * wy + wz * wz - we * sc, 0.0)  # squared distance to the line
+    hw = np.sqrt(max(reach * reach - perp2, 0.0) / l2)
     s0 = max(sc - hw, 0.0)
     s1 = min(sc + hw, 1.0)
     if s1 < s0:
         return v
     ds = (s1 - s0) / (M_SEGMENT - 1)
-    v_in = v
+    mb = np.inf
     sb = s0
     for k in range(M_SEGMENT):
         sk = s0 + k * ds
         d = _cyl_sdf(ax + sk * ex, ay + sk * ey, az + sk * ez, fr) - infl
-        if d < v:
-            v, sb = d, sk
-    if v >= v_in:
+        if d < mb:
+            mb, sb = d, sk
+    v = min(v, mb)
+    # the SDF is 1-Lipschitz: between samples it can dip at most half a spacing below them
+    if not _may_matter(mb - 0.5 * ds * np.sqrt(l2), v, best):
         return v
     for _ in range(_FEATURE_REFINE):
         ds *= 0.5
@@ -726,9 +749,9 @@ def _segment_feature(wp, f, v, best, fr, rs):
         for sgn in (-1.0, 1.0):
             sk = min(max(s_mid + sgn * ds, 0.0), 1.0)
             d = _cyl_sdf(ax + sk * ex, ay + sk * ey, az + sk * ez, fr) - infl
-            if d < v:
-                v, sb = d, sk
-    return v
+            if d < mb:
+                mb, sb = d, sk
+    return min(v, mb)
 
 
 @njit(cache=True)
@@ -788,18 +811,16 @@ def world_clearance(t, x, wp, clearance):
              wp[o + 7], wp[o + 8])
         best = clearance[j]
         if typ == _GROUND:
-            # exact: the lowest point of a disc with unit normal n is its centre − R_f √(1 − n_z²)
+            # exact: a disc's lowest point is its centre − R_f √(1 − n_z²) (n its unit normal)
             v = (min(pz + r22 * zlo, pz + r22 * zhi) - rf * np.sqrt(max(1.0 - r22 * r22, 0.0))
                  - g[0])
         else:
-            lb = _sdf(typ, g, cx, cy, cz) - rs
-            if lb > 0.0 and lb >= best - RECORD_RTOL * lb:
-                continue  # cannot touch, cannot lower the record by more than RECORD_RTOL
+            if not _may_matter(_sdf(typ, g, cx, cy, cz) - rs, np.inf, best):
+                continue
             v = np.inf
-            if typ == _PIPE:
-                v = _rim_points(typ, g, px, py, pz, ez, ax, ay, az, bx, by, bz, zlo, zhi, 3, v)
-            elif typ == _BOX:
-                v = _rim_points(typ, g, px, py, pz, ez, ax, ay, az, bx, by, bz, zlo, zhi, 2, v)
+            if typ != _RING:  # pipes also need the middle circle and the face centres
+                v = _rim_points(typ, g, px, py, pz, ez, ax, ay, az, bx, by, bz, rf, zlo, zhi,
+                                3 if typ == _PIPE else 2, v)
             # a ring is its tube's centre line inflated by the tube radius: features only
             f0 = int(wp[b + _OB_FEAT])
             for i in range(int(wp[b + _OB_NFEAT])):
