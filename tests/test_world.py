@@ -365,7 +365,7 @@ def test_a_hover_inside_a_crate_collides_and_names_it(pelican):
                    world=world)
     assert res.outcome.kind is OutcomeKind.COLLIDED
     assert "crate" in res.outcome.message and "ground" not in res.outcome.message
-    assert res.outcome.time == pytest.approx(0.001)  # touched after the first physics step
+    assert res.outcome.time == 0.0  # the start itself is checked: it is already in contact
     assert res.clearance["crate"] < 0
     assert res.clearance["ground"] == pytest.approx(0.9, abs=1e-3)  # hover barely moves
     assert res.clearance["far ring"] > 4

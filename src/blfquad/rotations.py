@@ -12,6 +12,17 @@ from numba import njit
 
 
 @njit(cache=True, inline="always")
+def quat_to_rot_scalars(qw, qx, qy, qz):
+    """Rotation matrix entries ``(r00, r01, ..., r22)`` (row-major, body -> world) of a
+    quaternion, normalised first; returns scalars so hot loops allocate nothing."""
+    n = 1.0 / np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    qw, qx, qy, qz = qw * n, qx * n, qy * n, qz * n
+    return (1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - qw * qz), 2.0 * (qx * qz + qw * qy),
+            2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz - qw * qx),
+            2.0 * (qx * qz - qw * qy), 2.0 * (qy * qz + qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy))
+
+
+@njit(cache=True, inline="always")
 def quat_to_rot(q, R):
     """Rotation matrix (body -> world) of quaternion ``q = (w, x, y, z)`` into ``R`` (3, 3)."""
     n = 1.0 / np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])

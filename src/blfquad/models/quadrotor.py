@@ -36,6 +36,7 @@ from numba import njit
 from pydantic import Field, field_validator, model_validator
 
 from .. import layout as L
+from ..rotations import quat_to_rot_scalars
 from ..config import ConfigError, StrictModel, load_toml
 from .base import Plant
 
@@ -285,21 +286,7 @@ def pack_quadrotor(cfg: QuadrotorConfig) -> np.ndarray:
 @njit(cache=True)
 def quadrotor_deriv(t, x, w_cmd, pp, out):
     """State derivative of the quadrotor (engine ``deriv`` signature; docs in module header)."""
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    qn = 1.0 / np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    qw *= qn
-    qx *= qn
-    qy *= qn
-    qz *= qn
-    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-    r01 = 2.0 * (qx * qy - qw * qz)
-    r02 = 2.0 * (qx * qz + qw * qy)
-    r10 = 2.0 * (qx * qy + qw * qz)
-    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-    r12 = 2.0 * (qy * qz - qw * qx)
-    r20 = 2.0 * (qx * qz - qw * qy)
-    r21 = 2.0 * (qy * qz + qw * qx)
-    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_to_rot_scalars(x[6], x[7], x[8], x[9])
     wx, wy, wz = x[10], x[11], x[12]
     m = pp[L.QP_MASS]
     cx, cy, cz = pp[L.QP_COM0], pp[L.QP_COM0 + 1], pp[L.QP_COM0 + 2]

@@ -97,6 +97,7 @@ import numpy as np
 from numba import njit
 
 from .. import layout as L
+from ..rotations import quat_to_rot_scalars
 
 # ---------------------------------------------------------------------------------------------
 # sampling constants (compile-time)
@@ -774,21 +775,9 @@ def world_clearance(t, x, wp, clearance):
     bool
         True when the footprint touches or overlaps any obstacle (clearance <= 0) now.
     """
-    qw, qx, qy, qz = x[L.QX_Q0], x[L.QX_Q0 + 1], x[L.QX_Q0 + 2], x[L.QX_Q0 + 3]
-    qn = 1.0 / np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    qw *= qn
-    qx *= qn
-    qy *= qn
-    qz *= qn
-    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-    r01 = 2.0 * (qx * qy - qw * qz)
-    r02 = 2.0 * (qx * qz + qw * qy)
-    r10 = 2.0 * (qx * qy + qw * qz)
-    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-    r12 = 2.0 * (qy * qz - qw * qx)
-    r20 = 2.0 * (qx * qz - qw * qy)
-    r21 = 2.0 * (qy * qz + qw * qx)
-    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    q0 = L.QX_Q0
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_to_rot_scalars(
+        x[q0], x[q0 + 1], x[q0 + 2], x[q0 + 3])
     px, py, pz = x[L.QX_P0], x[L.QX_P0 + 1], x[L.QX_P0 + 2]
     rf = wp[_WP_RADIUS]
     zlo = wp[_WP_Z_LO]

@@ -194,6 +194,10 @@ def run_loop(
     info[INFO_FIRST_COLLISION_OBSTACLE] = -1
     for j in range(next_event):
         event_states[j] = x
+    if world_fn(t0, x, wp, clearance):  # a start already in contact is reported at t0
+        info[INFO_FIRST_COLLISION_STEP] = 0
+        info[INFO_FIRST_COLLISION_OBSTACLE] = np.argmin(clearance)
+        info[INFO_STATUS] = COLLIDED
     n_sense = 0
     rec = 0
     for k in range(n_steps + 1):
@@ -231,7 +235,8 @@ def run_loop(
                 if info[INFO_FIRST_VIOLATION_STEP] < 0:
                     info[INFO_FIRST_VIOLATION_STEP] = k
                     info[INFO_FIRST_VIOLATION_INDEX] = violated
-                    info[INFO_STATUS] = BOUND_VIOLATED
+                    if info[INFO_STATUS] == COMPLETED:  # a collision stays the headline
+                        info[INFO_STATUS] = BOUND_VIOLATED
                 if stop_on_violation:
                     info[INFO_STEP] = k
                     break
@@ -272,8 +277,8 @@ def run_loop(
             if info[INFO_FIRST_COLLISION_STEP] < 0:
                 info[INFO_FIRST_COLLISION_STEP] = k + 1
                 info[INFO_FIRST_COLLISION_OBSTACLE] = np.argmin(clearance)
-                if info[INFO_STATUS] == COMPLETED or info[INFO_STATUS] == BOUND_VIOLATED:
-                    info[INFO_STATUS] = COLLIDED
+            if info[INFO_STATUS] == COMPLETED or info[INFO_STATUS] == BOUND_VIOLATED:
+                info[INFO_STATUS] = COLLIDED
             if stop_on_collision:
                 info[INFO_STEP] = k + 1
                 break

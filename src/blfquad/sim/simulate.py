@@ -201,7 +201,8 @@ def _outcome(info, prep: _Prepared, t0: float) -> Outcome:
         first_o = names_o[int(info[E.INFO_FIRST_COLLISION_OBSTACLE])]
         others = [names_o[j] for j in range(len(names_o)) if clr[j] <= 0.0 and names_o[j] != first_o]
         also = f" (later also {', '.join(others)})" if others else ""
-        extra = f"; earlier, {viol}" if viol and first < hit else ""
+        extra = (f"; earlier, {viol}" if viol and first < hit else
+                 f"; then {viol}" if viol else "")
         return Outcome(OutcomeKind.COLLIDED,
                        f"the vehicle touched {first_o} at t = {t0 + hit * prep.dt:.3f} s{also}"
                        f"{extra}", t0 + hit * prep.dt)
