@@ -98,7 +98,6 @@ def test_mocap_velocity_estimate_lags_and_converges():
     x0 = plant.hover_state((0.0, 0.0, 1.0))
     x0[L.QX_ROTOR] = 0.0
     x0[L.QX_VEL] = (0.5, 0.0, 0.0)  # coasting at 0.5 m/s in zero gravity
-    ctrl = FullStateBLFController(EXACT)
     y = np.empty(L.QY_N)
     sp = sensor.params()
     noise = np.zeros(sensor.n_noise)

@@ -7,7 +7,7 @@ from numpy.testing import assert_allclose
 from blfquad import layout as L
 from blfquad.controllers.attitude import attitude_error, desired_attitude
 from blfquad.controllers.geometric import GeometricController
-from blfquad.models.quadrotor import Payload, QuadrotorPlant
+from blfquad.models.quadrotor import Payload
 from blfquad.references.quadrotor import CircleReference, HoverReference
 from blfquad.rotations import euler_to_quat_np, quat_to_euler_np, quat_to_rot_np
 from blfquad.sim.simulate import Event, simulate

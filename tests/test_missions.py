@@ -6,7 +6,6 @@ import json
 import numpy as np
 import pytest
 
-from blfquad.analysis.assumptions import check_assumptions
 from blfquad.analysis.missions import fly_mission
 from blfquad.config import ConfigError
 from blfquad.scenarios.mission import load_scenario

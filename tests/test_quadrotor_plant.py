@@ -46,7 +46,7 @@ def test_plus_layout_moments_have_the_right_signs(pelican):
     alloc = RotorAllocator(pelican.config)
     w = np.full(4, 500.0)
     base = alloc.wrench(w)
-    front, left, back, right = 0, 1, 2, 3
+    front, left, back = 0, 1, 2  # rotor order of the plus layout (right = 3)
     w_left = w.copy(); w_left[left] += 10
     w_front = w.copy(); w_front[front] += 10
     w_cw = w.copy(); w_cw[[front, back]] += 10  # front/back spin clockwise
@@ -73,7 +73,7 @@ def test_torque_free_rotation_conserves_momentum_and_energy(pelican, payload):
     res = simulate(plant, ConstantWrench(), HoverReference(), x0, 5.0, record_rate=10)
     assert res.outcome.ok
     cfg = plant.config
-    I, c, m = cfg.inertia_about_com(), cfg.com(), cfg.total_mass()
+    I, c = cfg.inertia_about_com(), cfg.com()
     R = quat_to_rot_np(res.x[:, L.QX_QUAT])
     w = res.x[:, L.QX_OMEGA]
     h_world = np.einsum("nij,jk,nk->ni", R, I, w)

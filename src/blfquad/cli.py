@@ -97,24 +97,9 @@ def _run_manip_asym(args) -> list[str]:
 
 # --- quadrotor missions (chapter 3) ----------------------------------------------------------
 def _parse_sets(items) -> dict:
-    """``--set a.b.c=VALUE`` (VALUE a TOML literal) into a nested override dict."""
-    import tomllib
+    from .config import parse_assignments
 
-    out: dict = {}
-    for item in items or ():
-        key, sep, text = item.partition("=")
-        if not sep or not key:
-            raise BadInput(f"--set expects KEY=VALUE, got {item!r}")
-        try:
-            value = tomllib.loads(f"v = {text}")["v"]
-        except tomllib.TOMLDecodeError:
-            value = text  # a bare word: a string
-        node = out
-        parts = key.split(".")
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = value
-    return out
+    return parse_assignments(items)
 
 
 def _mission_tables(report):
@@ -267,6 +252,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="missions: override a scenario value, e.g. --set gains.rsb.mass=1.33 "
                      "or --set wind.mean=[0,2,0] (repeatable; VALUE is a TOML literal)")
     sub.add_parser("list", help="list the studies")
+    from .campaigns.cli import add_commands
+
+    add_commands(sub, _Parser)  # sweep, replay
     return p
 
 
@@ -288,6 +276,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         for k, v in STUDIES.items():
             print(f"{k:18s} {v.help}")
         return EXIT_OK
+    if getattr(args, "func", None) is not None:  # sweep, replay
+        return args.func(args)
     if args.study.endswith(".toml"):
         study = Study("a scenario file", _run_mission, default_duration=None)
         name = Path(args.study).stem

@@ -73,3 +73,28 @@ def read_toml(path: str | Path, overrides: dict | None = None) -> dict:
 def load_toml(model: type[M], path: str | Path, overrides: dict | None = None) -> M:
     """Read a TOML file, merge ``overrides`` and validate it against ``model``."""
     return validate(model, read_toml(path, overrides), str(path))
+
+
+def parse_assignments(items, option: str = "--set") -> dict:
+    """``KEY.PATH=VALUE`` strings (VALUE a TOML literal, else a bare string) into nested
+    overrides, e.g. ``["gains.rsb.mass=1.33"]`` -> ``{"gains": {"rsb": {"mass": 1.33}}}``.
+
+    Raises :class:`ConfigError` naming the option for an item without ``=``.
+    """
+    out: dict = {}
+    for item in items or ():
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"{option} expects KEY=VALUE, got {item!r}")
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text  # a bare word: a string
+        node = out
+        parts = key.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"{option} {item!r}: {part!r} is set both as a value and a table")
+        node[parts[-1]] = value
+    return out

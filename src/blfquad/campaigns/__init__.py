@@ -1,0 +1,33 @@
+"""Monte Carlo robustness campaigns: local processes by default, a Dask cluster optionally.
+
+A campaign (:mod:`~blfquad.campaigns.spec`, a TOML file) samples payload masses and centres of
+mass, winds and gusts, initial errors, sensor noise and gains from one campaign seed and flies
+every sampled run with every controller through the compiled engine; the
+:mod:`~blfquad.campaigns.runner` writes one Parquet row per flight in atomic chunks and resumes
+an interrupted campaign; :mod:`~blfquad.campaigns.summary` turns the table into rates with
+Wilson intervals, worst cases and figures.
+
+>>> from blfquad.campaigns import load_campaign, run_campaign   # doctest: +SKIP
+>>> campaign = load_campaign("pipe", changes={"runs": 100, "controllers": ["rsb"]})
+>>> report = run_campaign(campaign, "results/campaigns/pipe")
+>>> report.table.num_rows
+100
+"""
+
+import importlib
+
+_EXPORTS = {
+    "runner": ["CampaignError", "CampaignReport", "LocalExecutor", "ResultStore", "Task",
+               "read_results", "run_campaign"],
+    "spec": ["PARAMETERS", "Campaign", "CampaignFile", "load_campaign", "packaged_campaigns",
+             "parse_distribution_text", "run_seed"],
+    "summary": ["format_summary", "summarize", "wilson_interval", "write_figures"],
+}
+_WHERE = {name: mod for mod, names in _EXPORTS.items() for name in names}
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name):  # lazy, so that worker processes do not import matplotlib
+    if name in _WHERE:
+        return getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -49,7 +49,7 @@ The chapter-4 full-state law (mode 2) replaces ``B = D`` by ``D_3 = D_2⁻¹ D``
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 
 import numpy as np
 from numba import njit

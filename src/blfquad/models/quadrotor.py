@@ -26,7 +26,7 @@ Rotor gyroscopic and inertial effects are not modelled.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Literal

@@ -70,10 +70,10 @@ class RobotCircle:
         w0 = 2 * np.pi / self.period
         t = np.asarray(t, float)
         a, b = self.start, self.start + self.ramp
-        c, d = self.end - self.ramp, self.end
+        c = self.end - self.ramp
         u1 = np.clip((t - a) / self.ramp, 0, 1)
         u2 = np.clip((t - c) / self.ramp, 0, 1)
-        # ∫ smoothstep5 = u^4 (5/2 − 3u + u^2) ... integral of 10u³ − 15u⁴ + 6u⁵ is 2.5u⁴ − 3u⁵ + u⁶
+        # the integral of the ramp 10u³ − 15u⁴ + 6u⁵ is 2.5u⁴ − 3u⁵ + u⁶ (= 1/2 at u = 1)
         F = lambda u: 2.5 * u**4 - 3 * u**5 + u**6  # noqa: E731
         angle = w0 * self.ramp * F(u1)
         angle += w0 * np.clip(t - b, 0, c - b)

@@ -10,7 +10,7 @@ overrides.  :func:`load_scenario` validates it (errors name the field and the va
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
@@ -281,8 +281,12 @@ class Mission:
         return lo[: controller.n_error], hi[: controller.n_error]
 
     def sensor(self):
-        """The sensor of this mission (None: perfect state feedback)."""
-        return None
+        """The mission's sensor: perfect state feedback, at ``rates.sensor`` if given."""
+        if self.spec.rates.sensor is None:
+            return None
+        from ..disturbances.sensors import QuadrotorSensor
+
+        return QuadrotorSensor(rate=self.spec.rates.sensor)
 
     def drop_target(self, plan: PayloadPlan):
         """The fixed disc a payload should land on."""

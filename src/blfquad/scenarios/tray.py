@@ -12,7 +12,6 @@ needs from a mission (plant, reference, events, world, bounds, sensor, drop targ
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 

@@ -640,7 +640,6 @@ def _circle_feature(wp, f, v, best, fr, rs):
     if rho > 1e-9 * rc:
         cphi, sphi = u1 / rho, u2 / rho
     # the circle point nearest the centre is a sample whose value narrows the reach
-    v_in = v
     v = min(v, _circle_sdf(cphi, sphi, cg, fr))
     lim = min(lim, v)
     reach = rs + infl + max(lim, 0.0)

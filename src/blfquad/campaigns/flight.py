@@ -1,0 +1,339 @@
+"""One run of a campaign: from its seed to the inputs, the flight and one table row.
+
+:class:`Flyer` holds what every run of a campaign shares and is built once per worker process:
+the :class:`~blfquad.scenarios.mission.Mission` (validated, its minimum-snap reference solved,
+its clearance checked), the world, the rotor allocation and the controllers whose gains are not
+varied.  Per run it changes only what the run varies: the payloads carried (mass, centre of
+mass) through new pick/drop events, the mean wind through the vehicle configuration, the first
+gust through its events, the initial state, the sensor noise and the varied gains, then flies the
+run with :func:`blfquad.sim.simulate` and measures it.
+
+The row (see :func:`row_schema`) holds the run's identity (``run``, ``controller``, ``seed``),
+its sampled inputs (``input.<parameter>``) and a few derived ones (heaviest payload, wind speed),
+the outcome and every metric: per-axis peak ``|e|``/bound ratios and time outside the bounds
+(engine counters at control rate), RMS errors (from the recorded samples), clearance to each
+obstacle, the landing miss of every payload and rotor saturation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import traceback
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import pyarrow as pa
+
+from .. import layout as L
+from ..disturbances.sensors import QuadrotorSensor
+from ..models.quadrotor import Payload, QuadrotorPlant
+from ..rotations import euler_to_quat_np
+from ..sim.result import OutcomeKind, SimResult
+from ..sim.simulate import Event, simulate
+from .spec import Campaign
+
+AXES = L.QE_NAMES  # x, y, z (m), phi, theta, psi (rad)
+
+#: Outcome written for a run whose set-up or measurement raised (a bug, never a flight result).
+ERROR_OUTCOME = "error"
+
+_STOPPING = (OutcomeKind.DIVERGED, OutcomeKind.COMMAND_NOT_FINITE, OutcomeKind.INFEASIBLE_START)
+
+
+def row_schema(campaign: Campaign) -> pa.Schema:
+    """The Arrow schema of a campaign's rows (fixed by the campaign, the same on every worker)."""
+    m = campaign.mission
+    f64, b, s, i64 = pa.float64(), pa.bool_(), pa.string(), pa.int64()
+    cols = [("run", i64), ("controller", s), ("seed", i64)]
+    cols += [(f"input.{name}", f64) for name in campaign.spec.vary]
+    cols += [("payload_mass_max_kg", f64), ("payload_mass_total_kg", f64),
+             ("wind_speed_mps", f64), ("wind_direction_rad", f64)]
+    cols += [("outcome", s), ("outcome_time_s", f64), ("message", s),
+             ("bound_violated", b), ("collided", b), ("drop_missed", b), ("failed", b),
+             ("infeasible_start", b), ("flown_s", f64), ("physics_steps", i64),
+             ("max_peak_ratio", f64)]
+    cols += [(f"peak_ratio.{a}", f64) for a in AXES]
+    cols += [(f"time_outside_s.{a}", f64) for a in AXES]
+    cols += [(f"rms.{a}", f64) for a in AXES]
+    cols += [("min_clearance_m", f64), ("hit", s)]
+    cols += [(f"clearance_m.{n}", f64) for n in m.world.obstacle_names()]
+    for p in _targets(m):
+        cols += [(f"miss_m.{p.payload.name}", f64), (f"drop_hit.{p.payload.name}", b)]
+    cols += [("saturation_fraction", f64), ("saturation_max_thrust_excess_N", f64)]
+    return pa.schema(cols)
+
+
+def _targets(mission):
+    """Payloads with a target that are dropped during the mission (a shortened mission that
+    ends before a drop does not count that drop; a flight that stops before it misses it)."""
+    return [p for p in mission.payloads if p.target_center is not None
+            and p.drop_time is not None and p.drop_time <= mission.spec.duration]
+
+
+def _horizontal(v) -> tuple[float, float]:
+    """Speed (m/s) and direction (rad from +x towards +y) of a vector's x-y part."""
+    speed = math.hypot(v[0], v[1])
+    return speed, (math.atan2(v[1], v[0]) if speed > 0 else 0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSetup:
+    """Everything one run flies with (the keyword arguments of :func:`simulate` and more).
+
+    Attributes
+    ----------
+    seed : int
+    values : dict
+        Sampled parameter values, by parameter name.
+    payloads : list of Payload
+        The payloads as carried in this run (scenario order).
+    wind_mean : tuple of 3 float
+        Mean wind, world frame, m/s.
+    kwargs : dict
+        For :func:`blfquad.sim.simulate` (without the controller).
+    """
+
+    seed: int
+    values: dict
+    payloads: list
+    wind_mean: tuple
+    kwargs: dict
+
+
+class Flyer:
+    """Builds and flies the runs of one campaign (one per worker process; see module docs).
+
+    Parameters
+    ----------
+    campaign : Campaign
+        A checked campaign (:func:`~blfquad.campaigns.spec.load_campaign`).
+    """
+
+    def __init__(self, campaign: Campaign):
+        self.campaign = campaign
+        m = self.mission = campaign.mission
+        # build every lazily computed part now: a Dask worker's threads share this object
+        _ = (m.vehicle, m.plant, m.reference, m.world, m.payloads, m.events)
+        self.schema = row_schema(campaign)
+        self.actuator = m.plant.default_actuator()
+        self.world = m.world
+        self.bounds = m.bounds
+        self.targets = _targets(m)
+        self.physics_rate = m.spec.rates.physics
+        self.sensor_rate = campaign.spec.sensor_rate or m.spec.rates.sensor
+        self._controllers: dict = {}
+        vary = campaign.spec.vary
+        self.gain_names = {c: {n.split(".", 2)[2]: n for n in vary if n.startswith(f"gains.{c}.")}
+                           for c in campaign.spec.controllers}
+
+    # --- set-up ------------------------------------------------------------------------------
+    def controller(self, name: str, values: dict):
+        """The controller ``name`` with this run's gains (cached when none are varied)."""
+        varied = self.gain_names.get(name) or {}
+        if not varied:
+            if name not in self._controllers:
+                self._controllers[name] = self.mission.controller(name)
+            return self._controllers[name]
+        from ..controllers import registry
+
+        m = self.mission
+        gains = {**m.spec.gains.get(name, {}), **{k: values[n] for k, n in varied.items()}}
+        return registry.make_quadrotor_controller(name, bounds=m.spec.bounds, overrides=gains)
+
+    def setup(self, seed: int, record_rate: int | None = None) -> RunSetup:
+        """Sample the run with seed ``seed`` and build what it flies with.
+
+        Parameters
+        ----------
+        seed : int
+            The run's seed (:func:`~blfquad.campaigns.spec.run_seed`).
+        record_rate : int, optional
+            Hz; default the campaign's (only the recorded trajectory depends on it).
+        """
+        m = self.mission
+        v = self.campaign.sample(seed)
+        # payloads: general field, then the named payload's own
+        payloads = []
+        for plan in m.payloads:
+            p = plan.payload
+
+            def get(f, name=p.name):  # the named payload's own value, else the general one
+                return v.get(f"payload.{name}.{f}", v.get(f"payload.{f}"))
+
+            mass = p.mass
+            if get("mass") is not None:
+                mass = get("mass")
+            elif get("mass_scale") is not None:
+                mass = p.mass * get("mass_scale")
+            com = tuple(c + (get(f"com_d{a}") or 0.0) for c, a in zip(p.com, "xyz"))
+            inertia = tuple(i * mass / p.mass for i in p.inertia)
+            payloads.append(p if (mass, com) == (p.mass, tuple(p.com))
+                            else Payload(mass, com=com, inertia=inertia, name=p.name))
+        # mean wind
+        mean = tuple(float(w) for w in m.spec.wind.mean)
+        if "wind.speed" in v or "wind.direction" in v:
+            speed0, dir0 = _horizontal(mean)
+            speed, direc = v.get("wind.speed", speed0), v.get("wind.direction", dir0)
+            mean = (speed * math.cos(direc), speed * math.sin(direc), mean[2])
+        gusts = [(g.start, g.duration, tuple(g.velocity)) for g in m.spec.wind.gusts]
+        if any(n.startswith("gust.") for n in v):
+            start, duration, vel = gusts[0] if gusts else (0.0, 0.0, (0.0, 0.0, 0.0))
+            speed0, dir0 = _horizontal(vel)
+            speed, direc = v.get("gust.speed", speed0), v.get("gust.direction", dir0)
+            vel = (speed * math.cos(direc), speed * math.sin(direc), vel[2])
+            first = (v.get("gust.start", start), v.get("gust.duration", duration), vel)
+            gusts = [first] + gusts[1:]
+        events = []
+        for plan, pl in zip(m.payloads, payloads):
+            events.append(Event(plan.pick_time, lambda c, pl=pl: c.with_payload(pl),
+                                f"pick {pl.name}"))
+            if plan.drop_time is not None:
+                events.append(Event(plan.drop_time, lambda c, n=pl.name: c.without_payload(n),
+                                    f"drop {pl.name}"))
+        mvec = np.array(mean)
+        for start, duration, vel in gusts:
+            gust = tuple(mvec + np.array(vel))
+            events.append(Event(start, lambda c, w=gust: c.with_wind(w), "gust on"))
+            events.append(Event(start + duration, lambda c, w=mean: c.with_wind(w), "gust off"))
+        events.sort(key=lambda e: e.time)
+        plant = m.plant if mean == tuple(m.vehicle.wind) else QuadrotorPlant(
+            m.vehicle.with_wind(mean))
+        # initial state: the scenario's hover start plus the sampled errors
+        st = m.spec.start
+        pos = np.array(st.position, float) + [v.get(f"start.d{a}", 0.0) for a in "xyz"]
+        x0 = plant.hover_state(pos, st.yaw + v.get("start.dyaw", 0.0))
+        if "start.droll" in v or "start.dpitch" in v:
+            x0[L.QX_QUAT] = euler_to_quat_np(v.get("start.droll", 0.0), v.get("start.dpitch", 0.0),
+                                             st.yaw + v.get("start.dyaw", 0.0))
+        x0[L.QX_VEL] = [v.get(f"start.dv{a}", 0.0) for a in "xyz"]
+        e0 = x0[L.QX_POS] - m.reference.evaluate(0.0)[L.QR_POS]
+        k = np.asarray(m.spec.bounds.position)
+        if np.any(np.abs(e0) >= k):  # the campaign check excludes this; never fly it
+            raise RuntimeError(f"seed {seed}: sampled start {x0[:3].tolist()} has position error "
+                               f"{e0.tolist()} outside the bounds ±{k.tolist()}")
+        sensor = None
+        stds = {f: v[f"sensor.{f}"] for f in ("std_position", "std_velocity", "std_attitude",
+                                              "std_rate") if f"sensor.{f}" in v}
+        if stds or self.sensor_rate is not None:
+            sensor = QuadrotorSensor(rate=self.sensor_rate, **stds)
+        rates = m.rates()
+        rates["record_rate"] = int(record_rate or self.campaign.spec.record_rate)
+        kwargs = dict(plant=plant, reference=m.reference, x0=x0, duration=m.spec.duration,
+                      sensor=sensor, actuator=self.actuator, events=events, bounds=self.bounds,
+                      world=self.world, seed=int(seed), **rates)
+        return RunSetup(int(seed), v, payloads, mean, kwargs)
+
+    # --- flying and measuring ----------------------------------------------------------------
+    def fly(self, run: int, seed: int, controller: str,
+            record_rate: int | None = None) -> tuple[dict, SimResult | None]:
+        """Fly one run with one controller.
+
+        Returns
+        -------
+        (dict, SimResult or None)
+            The table row and the result.  A set-up or measuring error (a bug, not a flight
+            outcome) gives a row with outcome ``"error"`` and the message, and no result.
+        """
+        row = {"run": int(run), "controller": controller, "seed": int(seed)}
+        try:
+            setup = self.setup(seed, record_rate)
+            ctrl = self.controller(controller, setup.values)
+            res = simulate(controller=ctrl, **setup.kwargs)
+            row.update(self._measure(setup, ctrl, res))
+            return row, res
+        except Exception as err:  # recorded, never lost: the summary counts and names them
+            tb = traceback.format_exception_only(type(err), err)[-1].strip()
+            row.update(self._error_row(tb))
+            return row, None
+
+    def _inputs(self, values: dict, payloads: Sequence[Payload], mean) -> dict:
+        out = {f"input.{name}": float(values[name]) for name in self.campaign.spec.vary}
+        masses = [p.mass for p in payloads]
+        speed, direc = _horizontal(mean)
+        out.update(payload_mass_max_kg=max(masses, default=0.0),
+                   payload_mass_total_kg=float(sum(masses)), wind_speed_mps=speed,
+                   wind_direction_rad=direc)
+        return out
+
+    def _measure(self, setup: RunSetup, ctrl, res: SimResult) -> dict:
+        from ..scenarios.payload_drop import DropTarget, drop_outcome
+
+        row = self._inputs(setup.values, setup.payloads, setup.wind_mean)
+        oc = res.outcome
+        duration = self.mission.spec.duration
+        stopped = oc.kind in _STOPPING or (oc.kind is OutcomeKind.BOUND_VIOLATED
+                                           and ctrl.stop_on_violation)
+        flown = float(oc.time) if stopped and oc.time is not None else float(duration)
+        infeasible = oc.kind is OutcomeKind.INFEASIBLE_START
+        clearance = dict(res.clearance)
+        hit = [k for k, c in clearance.items() if c <= 0.0]
+        row.update(
+            outcome=oc.kind.value, outcome_time_s=math.nan if oc.time is None else float(oc.time),
+            message=oc.message,
+            bound_violated=bool(np.any(res.time_outside > 0) or np.any(res.peak_ratio >= 1.0))
+            and not infeasible,
+            collided=bool(hit), failed=oc.kind in (OutcomeKind.DIVERGED,
+                                                  OutcomeKind.COMMAND_NOT_FINITE),
+            infeasible_start=infeasible, flown_s=flown,
+            physics_steps=int(round(flown * self.physics_rate)),
+            max_peak_ratio=float(np.max(res.peak_ratio)),
+        )
+        e = res.e[np.all(np.isfinite(res.e), axis=1)] if res.n else np.zeros((0, len(AXES)))
+        for j, a in enumerate(AXES):
+            row[f"peak_ratio.{a}"] = float(res.peak_ratio[j])
+            row[f"time_outside_s.{a}"] = float(res.time_outside[j])
+            row[f"rms.{a}"] = float(np.sqrt(np.mean(e[:, j] ** 2))) if e.size else math.nan
+        row["min_clearance_m"] = float(min(clearance.values(), default=math.inf))
+        row["hit"] = ", ".join(hit)
+        for name, c in clearance.items():
+            row[f"clearance_m.{name}"] = float(c)
+        missed = False
+        carried = {p.name: p for p in setup.payloads}
+        for plan in self.targets:
+            name = plan.payload.name
+            miss, ok = math.nan, False
+            try:
+                d = drop_outcome(res, carried[name], DropTarget(name, plan.target_center,
+                                                                radius=plan.target_radius),
+                                 event=f"drop {name}", gravity=self.mission.vehicle.gravity)
+                miss, ok = float(d.miss_distance), bool(d.hit)
+            except ValueError:  # released after the run ended, or below the landing surface
+                pass
+            row[f"miss_m.{name}"] = miss
+            row[f"drop_hit.{name}"] = ok
+            missed = missed or not ok
+        row["drop_missed"] = missed
+        row["saturation_fraction"] = float(res.saturation.fraction)
+        row["saturation_max_thrust_excess_N"] = float(res.saturation.max_thrust_excess)
+        return row
+
+    def _error_row(self, message: str) -> dict:
+        row = {}
+        for f in self.schema:
+            if f.name in ("run", "controller", "seed"):
+                continue
+            if pa.types.is_floating(f.type):
+                row[f.name] = math.nan
+            elif pa.types.is_boolean(f.type):
+                row[f.name] = False
+            elif pa.types.is_integer(f.type):
+                row[f.name] = 0
+            else:
+                row[f.name] = ""
+        row.update(outcome=ERROR_OUTCOME, message=message, failed=True)
+        return row
+
+    def fly_chunk(self, controller: str, runs: Sequence[int],
+                  tick: Callable[[], None] | None = None) -> pa.Table:
+        """Fly ``runs`` (run indices) with ``controller``; one row each, as an Arrow table."""
+        seed0 = self.campaign.spec.seed
+        from .spec import run_seed
+
+        rows = []
+        for r in runs:
+            row, _ = self.fly(r, run_seed(seed0, r), controller)
+            rows.append(row)
+            if tick is not None:
+                tick()
+        return pa.Table.from_pylist(rows, schema=self.schema)

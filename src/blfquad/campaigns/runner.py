@@ -1,0 +1,678 @@
+"""Run a campaign: chunked tasks, atomic Parquet chunks, resume, progress, clean interruption.
+
+:func:`run_campaign` splits the flights that are not yet in the results folder into tasks
+(``chunk_size`` runs of one controller each), hands them to an executor — by default
+:class:`LocalExecutor`, which uses every core with local worker processes, or
+:class:`~blfquad.campaigns.dask_runner.DaskExecutor` for a Dask cluster — and writes every
+finished task as one Parquet chunk, atomically (temporary file, ``fsync``, ``os.replace``).
+
+Results folder (``--out``)::
+
+    campaign.json        the campaign as run (with the scenario's text) and its fingerprint
+    chunks/*.parquet     one file per finished task: <controller>-<first run>-<last run>
+    runs.parquet         the final table, one row per (run, controller), sorted by run then by
+                         the campaign's controller order; written when every flight is there
+    summary.json, figures/*.png   (by :mod:`blfquad.campaigns.summary`)
+
+Rerunning the same campaign on the same folder skips every flight already in a chunk; since a
+row depends only on the campaign's fingerprint and the run's seed, the final table is identical
+to an uninterrupted campaign's, whatever the interruptions, the chunk size or the executor.
+Raising ``runs`` or adding a controller later reuses what is there.
+
+Workers: each worker process builds the mission once and flies its tasks one run at a time.  A
+worker that dies (killed, out of memory, a crash in compiled code) is replaced and its task is
+flown again, up to ``retries`` more times; a task that still fails is reported with its runs
+(none is dropped silently) and the campaign ends with exit code 1, so that a rerun retries it.
+A Python exception inside one run is not a worker death: it becomes that run's row with outcome
+``"error"`` and its message.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import multiprocessing as mp
+import os
+import signal
+import sys
+import threading
+import time
+import traceback
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from multiprocessing.connection import wait
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from ..atomic import atomic_write
+from ..config import ConfigError
+from .spec import Campaign
+
+MANIFEST = "campaign.json"
+CHUNKS = "chunks"
+TABLE = "runs.parquet"
+
+
+class CampaignError(RuntimeError):
+    """A campaign that could not run (a worker that cannot start, a broken results folder)."""
+
+
+# ---------------------------------------------------------------------------------------------
+# tasks and events
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Task:
+    """``runs`` (run indices, ascending) of one ``controller``: one unit of work, one chunk."""
+
+    controller: str
+    runs: tuple
+
+    @property
+    def key(self) -> str:
+        return f"{self.controller}-{self.runs[0]:07d}-{self.runs[-1]:07d}"
+
+    def __len__(self) -> int:
+        return len(self.runs)
+
+
+@dataclass
+class Event:
+    """What an executor reports to :func:`run_campaign`.
+
+    ``kind`` is ``"tick"`` (one flight of ``task`` done), ``"done"`` (``table`` holds the
+    task's rows), ``"retry"`` (the task's worker died; it will be flown again) or ``"failed"``
+    (the task gave up after its retries); ``reason`` says why for the last two.
+    """
+
+    kind: str
+    task: Task
+    table: pa.Table | None = None
+    reason: str = ""
+
+
+def plan_tasks(campaign: Campaign, done: set) -> list[Task]:
+    """Tasks for the flights of ``campaign`` not in ``done`` (a set of ``(run, controller)``).
+
+    Runs are grouped in aligned blocks of ``chunk_size``; blocks come in run order, each block
+    for every controller before the next block, so an interrupted campaign has covered every
+    controller evenly.
+    """
+    s = campaign.spec
+    tasks = []
+    for start in range(0, s.runs, s.chunk_size):
+        block = range(start, min(start + s.chunk_size, s.runs))
+        for ctrl in s.controllers:
+            todo = tuple(r for r in block if (r, ctrl) not in done)
+            if todo:
+                tasks.append(Task(ctrl, todo))
+    return tasks
+
+
+# ---------------------------------------------------------------------------------------------
+# the results folder
+# ---------------------------------------------------------------------------------------------
+
+
+def write_parquet(path: Path, table: pa.Table) -> Path:
+    """Write an Arrow table as Parquet, atomically."""
+    return atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
+
+
+class ResultStore:
+    """The results folder of one campaign (layout in the module docstring).
+
+    Parameters
+    ----------
+    out : Path
+        The folder (created if missing).
+    campaign : Campaign
+    restart : bool
+        Delete the chunks and table already there (of this or another campaign) first.
+
+    Raises
+    ------
+    ConfigError
+        If the folder holds results of a campaign with another fingerprint (and not
+        ``restart``): mixing them would make a table no single campaign produces.
+    """
+
+    def __init__(self, out: str | Path, campaign: Campaign, restart: bool = False):
+        self.out = Path(out)
+        self.campaign = campaign
+        self.chunks = self.out / CHUNKS
+        if self.out.exists() and not self.out.is_dir():
+            raise ConfigError(f"--out {self.out} exists and is not a folder")
+        manifest = self.out / MANIFEST
+        if restart:
+            for p in [*self.chunks.glob("*.parquet"), self.out / TABLE]:
+                p.unlink(missing_ok=True)
+        elif manifest.exists():
+            try:
+                old = json.loads(manifest.read_text(encoding="utf-8"))
+            except (OSError, ValueError) as err:
+                raise ConfigError(f"{manifest}: unreadable ({err}); use --restart or another "
+                                  f"--out") from None
+            if old.get("fingerprint") != campaign.fingerprint:
+                raise ConfigError(
+                    f"--out {self.out} holds results of another campaign (scenario, overrides, "
+                    f"seed, record_rate, sensor_rate or vary differ: fingerprint "
+                    f"{str(old.get('fingerprint'))[:12]} != {campaign.fingerprint[:12]}); use "
+                    f"another --out, or --restart to discard them")
+        elif self.chunks.exists() and any(self.chunks.glob("*.parquet")):
+            raise ConfigError(f"--out {self.out} has chunks but no {MANIFEST}; use --restart "
+                              f"or another --out")
+
+    def open(self) -> None:
+        """Create the folder, write the manifest, remove temporary files of killed writers."""
+        self.chunks.mkdir(parents=True, exist_ok=True)
+        for tmp in [*self.chunks.glob(".*.tmp"), *self.out.glob(".*.tmp")]:
+            tmp.unlink(missing_ok=True)
+        text = json.dumps(dict(fingerprint=self.campaign.fingerprint,
+                               campaign=self.campaign.to_payload()), indent=1, default=str)
+        atomic_write(self.out / MANIFEST,
+                           lambda tmp: Path(tmp).write_text(text + "\n", encoding="utf-8"))
+
+    def chunk_files(self) -> list[Path]:
+        return sorted(self.chunks.glob("*.parquet"))
+
+    def done(self) -> set:
+        """``(run, controller)`` of every flight in a chunk."""
+        out = set()
+        for p in self.chunk_files():
+            try:
+                t = pq.read_table(p, columns=["run", "controller"])
+            except (OSError, pa.ArrowException) as err:  # not ours, or damaged after writing
+                raise CampaignError(f"{p}: unreadable Parquet chunk ({err}); delete it to fly "
+                                    f"its runs again") from None
+            out.update(zip(t.column("run").to_pylist(), t.column("controller").to_pylist()))
+        return out
+
+    def write_chunk(self, task: Task, table: pa.Table) -> Path:
+        if table.num_rows != len(task):
+            raise CampaignError(f"task {task.key} returned {table.num_rows} rows for "
+                                f"{len(task)} runs")
+        return write_parquet(self.chunks / f"{task.key}.parquet", table)
+
+    def read_all(self) -> pa.Table | None:
+        """Every chunk's rows for this campaign's runs and controllers, sorted; None if none."""
+        s = self.campaign.spec
+        tables = [pq.read_table(p) for p in self.chunk_files()]
+        if not tables:
+            return None
+        table = pa.concat_tables(tables, promote_options="none")
+        order = {c: i for i, c in enumerate(s.controllers)}
+        runs = table.column("run").to_pylist()
+        ctrls = table.column("controller").to_pylist()
+        keep = [(r, order[c], i) for i, (r, c) in enumerate(zip(runs, ctrls))
+                if r < s.runs and c in order]
+        keep.sort()
+        seen = set()
+        idx = []
+        for r, c, i in keep:
+            if (r, c) in seen:
+                raise CampaignError(f"run {r} of {s.controllers[c]} is in two chunks of "
+                                    f"{self.chunks}")
+            seen.add((r, c))
+            idx.append(i)
+        return table.take(pa.array(idx, pa.int64()))
+
+    def write_table(self, table: pa.Table) -> Path:
+        return write_parquet(self.out / TABLE, table)
+
+
+def read_results(out: str | Path) -> tuple[Campaign, pa.Table | None]:
+    """The campaign of a results folder and its rows (final table, else the chunks so far)."""
+    out = Path(out)
+    manifest = out / MANIFEST
+    if not manifest.is_file():
+        raise ConfigError(f"{out}: no {MANIFEST}: not a campaign results folder")
+    data = json.loads(manifest.read_text(encoding="utf-8"))
+    campaign = Campaign.from_payload(data["campaign"])
+    if (out / TABLE).is_file():
+        return campaign, pq.read_table(out / TABLE)
+    store = ResultStore.__new__(ResultStore)
+    store.out, store.campaign, store.chunks = out, campaign, out / CHUNKS
+    return campaign, store.read_all()
+
+
+# ---------------------------------------------------------------------------------------------
+# the local executor: worker processes on this machine
+# ---------------------------------------------------------------------------------------------
+def default_workers() -> int:
+    """Cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover (not Linux)
+        return os.cpu_count() or 1
+
+
+def _worker_main(conn, payload: dict) -> None:
+    """A local worker: build the mission once, then fly the tasks it is sent until told to stop."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    try:
+        from .flight import Flyer
+
+        flyer = Flyer(Campaign.from_payload(payload))
+    except BaseException:
+        try:
+            conn.send(("init-error", None, traceback.format_exc()))
+        except (OSError, EOFError):
+            pass
+        return
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):  # the parent is gone
+            return
+        if msg is None:
+            return
+        task_id, controller, runs = msg
+        try:
+            table = flyer.fly_chunk(controller, runs,
+                                    tick=lambda tid=task_id: conn.send(("tick", tid, None)))
+            conn.send(("done", task_id, table))
+        except (EOFError, OSError, BrokenPipeError):
+            return
+        except BaseException:
+            conn.send(("error", task_id, traceback.format_exc()))
+
+
+def warm_up(campaign: Campaign) -> None:
+    """Compile (or load from Numba's cache) everything the campaign's flights run.
+
+    Flies run 0 of every controller for two physics steps in this process.  Worker processes
+    started afterwards find every function in the on-disk cache; without this, workers started
+    together on a cold cache compile the same functions at once and can corrupt the cache index.
+    """
+    from ..sim.simulate import simulate
+    from .flight import Flyer
+    from .spec import run_seed
+
+    flyer = Flyer(campaign)
+    seed = run_seed(campaign.spec.seed, 0)
+    setup = flyer.setup(seed)
+    kw = dict(setup.kwargs, duration=2.0 / flyer.physics_rate)
+    for name in campaign.spec.controllers:
+        simulate(controller=flyer.controller(name, setup.values), **kw)
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    """Ignore SIGINT while starting a worker, so that it inherits the disposition from birth."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+@dataclass
+class _Worker:
+    process: mp.Process
+    conn: object
+    task_id: int | None = None
+    alive: bool = True
+
+
+class LocalExecutor:
+    """Fly tasks on local worker processes, one task per worker at a time.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Processes; default every core this process may use.
+    retries : int
+        Extra attempts for a task whose worker died (or whose task raised outside a run).
+    start_method : str
+        ``multiprocessing`` start method; ``"spawn"`` (default) starts clean interpreters,
+        safe with Numba and threads.  Scripts that call :func:`run_campaign` need the usual
+        ``if __name__ == "__main__":`` guard.
+    warm_up : bool
+        Fly every controller for two physics steps in this process first (see
+        :func:`warm_up`), so that the workers load the compiled code from Numba's cache
+        instead of compiling it at the same time (which races on the cache files).
+
+    Notes
+    -----
+    A small pool of our own (pipes and process sentinels) rather than
+    :class:`concurrent.futures.ProcessPoolExecutor`: when a worker dies the latter breaks the
+    whole pool and fails every pending task alike, so it cannot tell which task was on the dead
+    worker, which is what retrying and reporting need.
+    """
+
+    def __init__(self, workers: int | None = None, retries: int = 2, start_method: str = "spawn",
+                 warm_up: bool = True):
+        self.workers = int(workers or default_workers())
+        if self.workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        if retries < 0:
+            raise ValueError(f"retries must be >= 0, got {retries}")
+        self.retries = int(retries)
+        self.start_method = start_method
+        self.warm_up = bool(warm_up)
+        self.worker_pids: list[int] = []  # every worker started, for reports and tests
+        self.description = f"{self.workers} local worker process(es)"
+
+    def execute(self, campaign: Campaign, tasks: Sequence[Task]) -> Iterator[Event]:
+        """Fly ``tasks``; yield :class:`Event` s as they happen (see :class:`Event`)."""
+        ctx = mp.get_context(self.start_method)
+        payload = campaign.to_payload()
+        by_id = dict(enumerate(tasks))
+        queue = deque(by_id)
+        attempts = {i: 0 for i in by_id}
+        pool: list[_Worker] = []
+
+        def start() -> None:
+            parent, child = ctx.Pipe(duplex=True)
+            p = ctx.Process(target=_worker_main, args=(child, payload), daemon=True,
+                            name="blfquad-campaign-worker")
+            with _sigint_ignored():  # the worker is born ignoring Ctrl-C (the parent handles it)
+                p.start()
+            child.close()
+            self.worker_pids.append(p.pid)
+            pool.append(_Worker(p, parent))
+
+        def lost(w: _Worker, reason: str) -> Iterator[Event]:
+            w.alive = False
+            try:
+                w.conn.close()
+            except OSError:
+                pass
+            w.process.join(timeout=5)
+            tid, w.task_id = w.task_id, None
+            if tid is not None:
+                yield from retry(tid, reason)
+
+        def retry(tid: int, reason: str) -> Iterator[Event]:
+            attempts[tid] += 1
+            if attempts[tid] <= self.retries:
+                queue.appendleft(tid)
+                yield Event("retry", by_id[tid], reason=f"{reason}; attempt {attempts[tid] + 1} "
+                                                        f"of {self.retries + 1}")
+            else:
+                yield Event("failed", by_id[tid], reason=f"{reason}; gave up after "
+                                                         f"{attempts[tid]} attempt(s)")
+
+        init_failures = []
+        try:
+            if self.warm_up:
+                warm_up(campaign)
+            for _ in range(min(self.workers, len(queue))):
+                start()
+            while True:
+                pool[:] = [w for w in pool if w.alive]
+                busy = [w for w in pool if w.task_id is not None]
+                if not queue and not busy:
+                    break
+                while len(pool) < min(self.workers, len(queue) + len(busy)):
+                    start()
+                for w in pool:
+                    if w.task_id is None and queue:
+                        tid = queue.popleft()
+                        t = by_id[tid]
+                        try:
+                            w.conn.send((tid, t.controller, list(t.runs)))
+                            w.task_id = tid
+                        except (OSError, BrokenPipeError):
+                            queue.appendleft(tid)
+                            yield from lost(w, "worker pipe closed")
+                handles = {}
+                for w in pool:
+                    if w.alive:
+                        handles[w.conn] = w
+                        handles[w.process.sentinel] = w
+                for h in wait(list(handles), timeout=1.0):
+                    w = handles[h]
+                    if not w.alive:
+                        continue
+                    if h is w.conn:
+                        try:
+                            kind, tid, data = w.conn.recv()
+                        except (EOFError, OSError):
+                            yield from lost(w, self._death(w))
+                            continue
+                        if kind == "tick":
+                            yield Event("tick", by_id[tid])
+                        elif kind == "done":
+                            w.task_id = None
+                            yield Event("done", by_id[tid], table=data)
+                        elif kind == "error":
+                            w.task_id = None
+                            yield from retry(tid, f"task raised: {data.strip().splitlines()[-1]}")
+                        elif kind == "init-error":
+                            init_failures.append(data)
+                            if len(init_failures) >= 3:
+                                raise CampaignError(f"workers could not start "
+                                                    f"({len(init_failures)} times); the last "
+                                                    f"one said:\n{data}")
+                            # it exits; its task goes back to the queue (no attempt charged)
+                            # and a new worker is started above
+                            w.alive = False
+                            w.process.join(timeout=5)
+                            if w.task_id is not None:
+                                queue.appendleft(w.task_id)
+                                yield Event("retry", by_id[w.task_id], reason=(
+                                    "a worker could not start: "
+                                    + data.strip().splitlines()[-1]))
+                                w.task_id = None
+                    elif not w.process.is_alive() or w.process.exitcode is not None:
+                        # drain what it sent before dying, then count the death
+                        try:
+                            while w.conn.poll():
+                                kind, tid, data = w.conn.recv()
+                                if kind == "tick":
+                                    yield Event("tick", by_id[tid])
+                                elif kind == "done":
+                                    w.task_id = None
+                                    yield Event("done", by_id[tid], table=data)
+                        except (EOFError, OSError):
+                            pass
+                        yield from lost(w, self._death(w))
+        finally:
+            for w in pool:
+                if w.alive:
+                    try:
+                        if w.task_id is None:
+                            w.conn.send(None)
+                    except (OSError, BrokenPipeError):
+                        pass
+            # Idle workers were told to stop; one still busy was interrupted mid-task.  Neither
+            # holds anything unsaved (the parent writes every chunk), so an interpreter that is
+            # slow to tear down is not waited for.
+            deadline = time.monotonic() + 0.5
+            for w in pool:
+                if not w.alive:
+                    continue
+                if w.task_id is None:
+                    w.process.join(timeout=max(0.0, deadline - time.monotonic()))
+                if w.process.is_alive():
+                    w.process.terminate()
+                    w.process.join(timeout=5)
+                if w.process.is_alive():
+                    w.process.kill()
+                    w.process.join(timeout=5)
+                try:
+                    w.conn.close()
+                except OSError:
+                    pass
+
+    @staticmethod
+    def _death(w: _Worker) -> str:
+        w.process.join(timeout=5)
+        code = w.process.exitcode
+        if code is not None and code < 0:
+            try:
+                name = signal.Signals(-code).name
+            except ValueError:
+                name = f"signal {-code}"
+            return f"worker pid {w.process.pid} died ({name})"
+        return f"worker pid {w.process.pid} died (exit code {code})"
+
+
+class InProcessExecutor:
+    """Fly tasks one after another in this process (debugging, tiny campaigns, notebooks).
+
+    Same rows as the other executors; a crash here is a crash of the caller.
+    """
+
+    description = "this process"
+
+    def execute(self, campaign: Campaign, tasks: Sequence[Task]) -> Iterator[Event]:
+        from .flight import Flyer
+
+        flyer = Flyer(campaign)
+        for t in tasks:
+            yield Event("done", t, table=flyer.fly_chunk(t.controller, t.runs))
+
+
+# ---------------------------------------------------------------------------------------------
+# the campaign
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class CampaignReport:
+    """What :func:`run_campaign` did.
+
+    Attributes
+    ----------
+    out : Path
+    flights : int
+        Flights of the campaign (runs × controllers).
+    reused : int
+        Already in the folder when it started (a resume).
+    flown : int
+        Flown now.
+    physics_steps : int
+        Physics steps of the flights flown now.
+    wall_s : float
+        Wall time of the flying, s.
+    first_s : float
+        Wall time until the first flight was done, s (worker start-up, mission building).
+    retries, failures : list of str
+        Tasks retried after a worker died / given up, with their runs and why.
+    interrupted : bool
+        Stopped by Ctrl-C (what finished is kept).
+    table : pyarrow.Table or None
+        The final table (None unless every flight is there).
+    executor : str
+    """
+
+    out: Path
+    flights: int
+    reused: int = 0
+    flown: int = 0
+    physics_steps: int = 0
+    wall_s: float = 0.0
+    first_s: float = math.nan
+    retries: list = field(default_factory=list)
+    failures: list = field(default_factory=list)
+    interrupted: bool = False
+    table: pa.Table | None = None
+    executor: str = ""
+
+    @property
+    def complete(self) -> bool:
+        return self.table is not None
+
+    @property
+    def steps_per_second(self) -> float:
+        """Vehicle-steps per second: physics steps flown now over the wall time."""
+        return self.physics_steps / self.wall_s if self.wall_s > 0 else math.nan
+
+    @property
+    def missing(self) -> int:
+        return self.flights - self.reused - self.flown
+
+
+def _progress(total: int, initial: int, enabled: bool):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=initial, unit="flight", disable=not enabled,
+                dynamic_ncols=True, file=sys.stderr, smoothing=0.1, desc="flights")
+
+
+def run_campaign(campaign: Campaign, out: str | Path, *, executor=None, progress: bool = True,
+                 restart: bool = False, on_event: Callable[[Event], None] | None = None
+                 ) -> CampaignReport:
+    """Fly every flight of ``campaign`` not yet in ``out``; write chunks and the final table.
+
+    Parameters
+    ----------
+    campaign : Campaign
+        A checked campaign (:func:`~blfquad.campaigns.spec.load_campaign`).
+    out : str or Path
+        Results folder (see the module docstring); rerunning resumes.
+    executor : LocalExecutor or DaskExecutor, optional
+        Default :class:`LocalExecutor` on every core.
+    progress : bool
+        Show a progress bar (flights done, rate, time left) on stderr.
+    restart : bool
+        Discard what the folder holds first.
+    on_event : callable, optional
+        Called with every executor :class:`Event` (after it is handled).
+
+    Returns
+    -------
+    CampaignReport
+        Ctrl-C returns a report with ``interrupted=True`` (finished chunks are kept) instead of
+        raising.
+    """
+    store = ResultStore(out, campaign, restart=restart)
+    store.open()
+    s = campaign.spec
+    wanted = {(r, c) for r in range(s.runs) for c in s.controllers}
+    done = store.done() & wanted
+    tasks = plan_tasks(campaign, done)
+    executor = executor or LocalExecutor()
+    report = CampaignReport(Path(out), flights=len(wanted), reused=len(done),
+                            executor=getattr(executor, "description", type(executor).__name__))
+    ticks: dict = {}
+    bar = _progress(len(wanted), len(done), progress)
+    t0 = time.perf_counter()
+    try:
+        if tasks:
+            for ev in executor.execute(campaign, tasks):
+                key = ev.task.key
+                if ev.kind in ("tick", "done") and report.first_s != report.first_s:
+                    report.first_s = time.perf_counter() - t0
+                if ev.kind == "tick":
+                    ticks[key] = ticks.get(key, 0) + 1
+                    bar.update(1)
+                elif ev.kind == "done":
+                    store.write_chunk(ev.task, ev.table)
+                    bar.update(len(ev.task) - ticks.pop(key, 0))
+                    report.flown += len(ev.task)
+                    report.physics_steps += int(pc.sum(ev.table.column("physics_steps")).as_py()
+                                                or 0)
+                elif ev.kind in ("retry", "failed"):
+                    bar.update(-ticks.pop(key, 0))
+                    runs = f"runs {ev.task.runs[0]}..{ev.task.runs[-1]} of {ev.task.controller}"
+                    (report.retries if ev.kind == "retry" else report.failures).append(
+                        f"{runs}: {ev.reason}")
+                    bar.write(f"{'retrying' if ev.kind == 'retry' else 'FAILED'} {runs}: "
+                              f"{ev.reason}", file=sys.stderr)
+                if on_event is not None:
+                    on_event(ev)
+    except KeyboardInterrupt:
+        report.interrupted = True
+    finally:
+        report.wall_s = time.perf_counter() - t0
+        bar.close()
+    if not report.interrupted and not report.failures:
+        table = store.read_all()
+        n = 0 if table is None else table.num_rows
+        if n == len(wanted):
+            store.write_table(table)
+            report.table = table
+        else:  # never silently: an executor that ended without every flight is a failure
+            report.failures.append(f"{len(wanted) - n} flight(s) missing after the executor "
+                                   f"finished")
+    return report
+

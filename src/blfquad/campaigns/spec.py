@@ -1,0 +1,698 @@
+"""Campaign files: what a Monte Carlo campaign varies, validated before any run starts.
+
+A campaign file (TOML) names a scenario, the number of runs, the controllers, one campaign seed
+and the distributions of the varied parameters::
+
+    name = "pipe-robustness"
+    scenario = "pipe"             # packaged scenario, or a scenario .toml (relative to this file)
+    runs = 2000                   # sampled conditions; each is flown by every controller
+    seed = 20261214               # campaign seed: run i's seed comes from SeedSequence(seed, (i,))
+    controllers = ["rsb", "smc", "geometric"]
+    chunk_size = 25               # runs per task and per Parquet chunk
+    record_rate = 10              # Hz, recorded trajectory (metrics are at control rate anyway)
+
+    [overrides]                   # merged over the scenario, validated like it
+    gains = { rsb = { mass = 1.33 } }
+
+    [vary]                        # parameter = distribution
+    payload.mass_scale = { dist = "uniform", low = 0.5, high = 1.5 }
+    wind.speed = { dist = "uniform", low = 0.0, high = 3.0 }
+    start.dx = { dist = "normal", mean = 0.0, std = 0.03, low = -0.1, high = 0.1 }
+
+The varied parameters are listed in :data:`PARAMETERS` (plus ``payload.<NAME>.<field>`` for one
+named payload and ``gains.<controller>.<keyword>`` for a controller's constructor).
+Distributions are ``fixed``, ``uniform``, ``loguniform``, ``normal`` (optionally truncated to
+``[low, high]``) and ``choice``.  :func:`load_campaign` checks everything that can be checked
+without flying: unknown fields and parameters, impossible distributions (``low > high``, a
+negative ``std``, a truncation window with no probability mass), supports that leave a
+parameter's physical domain (a payload mass that can be ``<= 0``) and initial errors that can
+start outside the mission's bounds.  Every failure is a :class:`~blfquad.config.ConfigError`
+naming the field.
+
+Randomness: run ``i`` has the seed ``run_seed(seed, i)`` (63 bits, from
+``SeedSequence(seed, spawn_key=(i,))``).  Each parameter is drawn from its own generator
+``default_rng(SeedSequence(run_seed, spawn_key=(1, crc32(name))))``, so a parameter's value does
+not change when other parameters are added to the campaign, and the sensor noise of the run is
+drawn by :func:`blfquad.sim.simulate` from ``default_rng(run_seed)``.  A run is therefore
+reproducible from the campaign file and its own seed alone (``blfquad replay``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tomllib
+import zlib
+from dataclasses import dataclass, field
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from ..config import ConfigError, StrictModel, validate
+
+#: Version of the row format and of the sampling rules; part of every campaign's fingerprint.
+FORMAT_VERSION = 1
+
+_DATA = resources.files("blfquad.campaigns") / "data"
+
+
+# ---------------------------------------------------------------------------------------------
+# distributions
+# ---------------------------------------------------------------------------------------------
+class Fixed(StrictModel):
+    """Always ``value``."""
+
+    dist: Literal["fixed"]
+    value: float
+
+    def support(self) -> tuple[float, float]:
+        return self.value, self.value
+
+    def sample(self, rng: np.random.Generator) -> float:
+        return float(self.value)
+
+
+class Uniform(StrictModel):
+    """Uniform on ``[low, high]``."""
+
+    dist: Literal["uniform"]
+    low: float
+    high: float
+
+    @model_validator(mode="after")
+    def _order(self):
+        if not self.low <= self.high:
+            raise ValueError(f"uniform needs low <= high, got low = {self.low}, high = {self.high}")
+        return self
+
+    def support(self):
+        return self.low, self.high
+
+    def sample(self, rng):
+        return float(rng.uniform(self.low, self.high))
+
+
+class LogUniform(StrictModel):
+    """Log-uniform on ``[low, high]``, ``0 < low <= high`` (for scales spanning decades)."""
+
+    dist: Literal["loguniform"]
+    low: float = Field(gt=0)
+    high: float = Field(gt=0)
+
+    @model_validator(mode="after")
+    def _order(self):
+        if not self.low <= self.high:
+            raise ValueError(f"loguniform needs low <= high, got low = {self.low}, "
+                             f"high = {self.high}")
+        return self
+
+    def support(self):
+        return self.low, self.high
+
+    def sample(self, rng):
+        return float(np.exp(rng.uniform(np.log(self.low), np.log(self.high))))
+
+
+#: smallest probability of a truncated normal's window: below it the distribution is refused
+#: as (practically) impossible rather than sampled by endless rejection.
+MIN_TRUNCATED_MASS = 1e-3
+
+
+def _phi(z: float) -> float:
+    return 0.5 * (1.0 + math.erf(z / math.sqrt(2.0)))
+
+
+class Normal(StrictModel):
+    """Normal ``(mean, std)``, truncated to ``[low, high]`` (default unbounded) by rejection."""
+
+    dist: Literal["normal"]
+    mean: float
+    std: float = Field(ge=0)
+    low: float = -math.inf
+    high: float = math.inf
+
+    @model_validator(mode="after")
+    def _window(self):
+        if not self.low <= self.high:
+            raise ValueError(f"normal needs low <= high, got low = {self.low}, high = {self.high}")
+        if self.std == 0:
+            if not self.low <= self.mean <= self.high:
+                raise ValueError(f"normal with std = 0 has all its mass at mean = {self.mean}, "
+                                 f"outside [low, high] = [{self.low}, {self.high}]")
+            return self
+        mass = self.window_mass()
+        if mass < MIN_TRUNCATED_MASS:
+            raise ValueError(f"normal(mean = {self.mean}, std = {self.std}) has probability "
+                             f"{mass:.2g} in [low, high] = [{self.low}, {self.high}] "
+                             f"(< {MIN_TRUNCATED_MASS:g}): move the window or the mean")
+        return self
+
+    def window_mass(self) -> float:
+        """Probability of ``[low, high]`` under the untruncated normal."""
+        if self.std == 0:
+            return 1.0 if self.low <= self.mean <= self.high else 0.0
+        return _phi((self.high - self.mean) / self.std) - _phi((self.low - self.mean) / self.std)
+
+    def support(self):
+        if self.std == 0:
+            return self.mean, self.mean
+        return self.low, self.high
+
+    def sample(self, rng):
+        if self.std == 0:
+            return float(self.mean)
+        while True:  # acceptance >= MIN_TRUNCATED_MASS, so this ends after few batches
+            draws = rng.normal(self.mean, self.std, 64)
+            ok = draws[(draws >= self.low) & (draws <= self.high)]
+            if ok.size:
+                return float(ok[0])
+
+
+class Choice(StrictModel):
+    """One of ``values`` (with optional ``weights``, normalised)."""
+
+    dist: Literal["choice"]
+    values: list[float] = Field(min_length=1)
+    weights: list[float] | None = None
+
+    @model_validator(mode="after")
+    def _weights(self):
+        if self.weights is not None:
+            if len(self.weights) != len(self.values):
+                raise ValueError(f"choice has {len(self.values)} values but "
+                                 f"{len(self.weights)} weights")
+            if any(not math.isfinite(w) or w < 0 for w in self.weights) or sum(self.weights) <= 0:
+                raise ValueError(f"choice weights must be >= 0 with a positive sum, got "
+                                 f"{self.weights}")
+        return self
+
+    def support(self):
+        return min(self.values), max(self.values)
+
+    def sample(self, rng):
+        p = None
+        if self.weights is not None:
+            p = np.asarray(self.weights, float) / sum(self.weights)
+        return float(self.values[int(rng.choice(len(self.values), p=p))])
+
+
+Distribution = Annotated[Fixed | Uniform | LogUniform | Normal | Choice,
+                         Field(discriminator="dist")]
+
+
+def parse_distribution_text(text: str) -> dict:
+    """The short form of ``--vary NAME=TEXT`` as a distribution table.
+
+    ``0.5`` (fixed), ``uniform:LOW,HIGH``, ``loguniform:LOW,HIGH``,
+    ``normal:MEAN,STD[,LOW,HIGH]``, ``choice:A,B,...`` or ``fixed:VALUE``.
+
+    Raises
+    ------
+    ValueError
+        Naming what was expected.
+    """
+    text = text.strip()
+    kind, sep, rest = text.partition(":")
+    if not sep:
+        try:
+            return {"dist": "fixed", "value": float(text)}
+        except ValueError:
+            raise ValueError(f"expected a number or KIND:ARGS (uniform:0.3,1.0, "
+                             f"normal:0,0.05[,low,high], loguniform:a,b, choice:a,b,..., "
+                             f"fixed:v), got {text!r}") from None
+    try:
+        args = [float(a) for a in rest.split(",") if a.strip()]
+    except ValueError:
+        raise ValueError(f"{kind}: arguments must be numbers, got {rest!r}") from None
+    kind = kind.strip().lower()
+    shapes = {"uniform": ("low", "high"), "loguniform": ("low", "high"), "fixed": ("value",)}
+    if kind in shapes:
+        if len(args) != len(shapes[kind]):
+            raise ValueError(f"{kind} takes {', '.join(shapes[kind])}, got {rest!r}")
+        return {"dist": kind, **dict(zip(shapes[kind], args))}
+    if kind == "normal":
+        if len(args) not in (2, 4):
+            raise ValueError(f"normal takes mean,std or mean,std,low,high, got {rest!r}")
+        return {"dist": "normal", **dict(zip(("mean", "std", "low", "high"), args))}
+    if kind == "choice":
+        return {"dist": "choice", "values": args}
+    raise ValueError(f"unknown distribution {kind!r} (known: fixed, uniform, loguniform, normal, "
+                     f"choice)")
+
+
+# ---------------------------------------------------------------------------------------------
+# the parameters a campaign can vary
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Parameter:
+    """A parameter a campaign can vary.
+
+    Attributes
+    ----------
+    unit : str
+        Of the sampled value.
+    low, high : float
+        Physical domain; ``low_open``/``high_open`` exclude the end itself.
+    help : str
+        One line for ``--help`` and the docs.
+    """
+
+    unit: str
+    help: str
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = False
+    high_open: bool = False
+
+
+_PAYLOAD_FIELDS = {
+    "mass": Parameter("kg", "mass of the payload (its inertia about its own COM scales with "
+                      "the mass)", 0.0, low_open=True),
+    "mass_scale": Parameter("1", "factor on the payload's nominal mass (and inertia)", 0.0,
+                            low_open=True),
+    "com_dx": Parameter("m", "offset added to the payload's nominal COM, body x"),
+    "com_dy": Parameter("m", "offset added to the payload's nominal COM, body y"),
+    "com_dz": Parameter("m", "offset added to the payload's nominal COM, body z"),
+}
+
+#: Parameters by name.  ``payload.<field>`` applies to every payload of the scenario,
+#: ``payload.<NAME>.<field>`` to the payload called NAME (overriding the former).
+PARAMETERS: dict[str, Parameter] = {
+    **{f"payload.{k}": v for k, v in _PAYLOAD_FIELDS.items()},
+    "wind.speed": Parameter("m/s", "horizontal speed of the mean wind (direction from the "
+                            "scenario unless wind.direction is varied)", 0.0),
+    "wind.direction": Parameter("rad", "direction the mean wind blows towards, from world +x "
+                                "towards +y"),
+    "gust.start": Parameter("s", "start of the scenario's first gust", 0.0),
+    "gust.duration": Parameter("s", "duration of the first gust", 0.0, low_open=True),
+    "gust.speed": Parameter("m/s", "horizontal speed of the first gust, added to the mean wind",
+                            0.0),
+    "gust.direction": Parameter("rad", "direction of the first gust, from world +x towards +y"),
+    "start.dx": Parameter("m", "initial position error along world x (inside the bound)"),
+    "start.dy": Parameter("m", "initial position error along world y (inside the bound)"),
+    "start.dz": Parameter("m", "initial position error along world z (inside the bound)"),
+    "start.dvx": Parameter("m/s", "initial velocity along world x"),
+    "start.dvy": Parameter("m/s", "initial velocity along world y"),
+    "start.dvz": Parameter("m/s", "initial velocity along world z"),
+    "start.droll": Parameter("rad", "initial roll (inside the attitude bound)"),
+    "start.dpitch": Parameter("rad", "initial pitch (inside the attitude bound)"),
+    "start.dyaw": Parameter("rad", "initial yaw error (inside the attitude bound)"),
+    "sensor.std_position": Parameter("m", "white position noise, standard deviation", 0.0),
+    "sensor.std_velocity": Parameter("m/s", "white velocity noise, standard deviation", 0.0),
+    "sensor.std_attitude": Parameter("rad", "white attitude noise per axis, standard deviation",
+                                     0.0),
+    "sensor.std_rate": Parameter("rad/s", "white body-rate noise, standard deviation", 0.0),
+}
+
+_START_AXES = {"start.dx": 0, "start.dy": 1, "start.dz": 2}
+_START_ATT = {"start.droll": 0, "start.dpitch": 1, "start.dyaw": 2}
+
+
+def parameter_help() -> str:
+    """One line per parameter, for ``--help``."""
+    lines = [f"  {name:22s} [{p.unit}] {p.help}" for name, p in PARAMETERS.items()]
+    lines.append(f"  {'payload.NAME.FIELD':22s} one payload's mass, mass_scale, com_dx/dy/dz")
+    lines.append(f"  {'gains.CTRL.KEYWORD':22s} a controller constructor keyword, e.g. "
+                 f"gains.rsb.mass")
+    return "\n".join(lines)
+
+
+def _flatten_vary(data: Any, prefix: str = "") -> dict:
+    """``{payload: {mass: {dist: ...}}}`` -> ``{"payload.mass": {dist: ...}}``."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"vary.{prefix}: expected a distribution table such as "
+                          f"{{ dist = \"uniform\", low = 0, high = 1 }}, got {data!r}")
+    out = {}
+    for key, value in data.items():
+        name = f"{prefix}.{key}" if prefix else str(key)
+        if isinstance(value, dict) and "dist" not in value:
+            out.update(_flatten_vary(value, name))
+        else:
+            out[name] = value
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# the campaign file
+# ---------------------------------------------------------------------------------------------
+class _Summary(StrictModel):
+    worst_cases: int = Field(5, ge=0, description="worst runs listed per controller")
+    bins: int = Field(6, ge=1, description="bins of the rate-against-parameter figures")
+
+
+class CampaignFile(StrictModel):
+    """Schema of a campaign file (see the module docstring and ``campaigns/data/pipe.toml``)."""
+
+    name: str
+    description: str = ""
+    scenario: str
+    runs: int = Field(gt=0)
+    seed: int = Field(ge=0)
+    controllers: list[str] = Field(min_length=1)
+    chunk_size: int = Field(25, gt=0)
+    record_rate: int = Field(10, gt=0)
+    sensor_rate: int | None = Field(None, gt=0)
+    overrides: dict[str, Any] = {}
+    vary: dict[str, Distribution] = {}
+    summary: _Summary = _Summary()
+
+    @model_validator(mode="after")
+    def _controllers(self):
+        from ..controllers import registry
+
+        for name in self.controllers:
+            if name not in registry.QUADROTOR_CONTROLLERS:
+                raise ValueError(f"unknown controller {name!r} (known: "
+                                 f"{sorted(registry.QUADROTOR_CONTROLLERS)})")
+        if len(set(self.controllers)) != len(self.controllers):
+            raise ValueError(f"controllers must be unique, got {self.controllers}")
+        return self
+
+
+def run_seed(campaign_seed: int, run: int) -> int:
+    """Seed of run ``run`` (a non-negative 63-bit integer) from the campaign seed.
+
+    ``SeedSequence(campaign_seed, spawn_key=(run,))``: independent of the number of runs, the
+    order they are flown in and the machine that flies them.
+    """
+    ss = np.random.SeedSequence(int(campaign_seed), spawn_key=(int(run),))
+    return int(ss.generate_state(1, np.uint64)[0] >> np.uint64(1))
+
+
+def parameter_rng(seed: int, name: str) -> np.random.Generator:
+    """The generator of parameter ``name`` in the run with seed ``seed``."""
+    key = zlib.crc32(name.encode("utf-8"))
+    return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(1, key)))
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A validated campaign, ready to fly (see :func:`load_campaign`).
+
+    Attributes
+    ----------
+    spec : CampaignFile
+    scenario_text : str
+        The scenario file's content (so workers and replays need no access to the file).
+    scenario_path : str
+        Where it was read from (for messages).
+    source : str
+        The campaign file (or ``"<scenario NAME>"`` for a bare scenario).
+    """
+
+    spec: CampaignFile
+    scenario_text: str
+    scenario_path: str
+    source: str = "<memory>"
+    _cache: dict = field(default_factory=dict, compare=False, repr=False)
+
+    # --- identity -------------------------------------------------------------------------
+    def identity(self) -> dict:
+        """What determines every row: not the number of runs, controllers or chunking."""
+        from .. import __version__
+
+        s = self.spec
+        return dict(format=FORMAT_VERSION, blfquad=__version__, scenario=self.scenario_text,
+                    overrides=s.overrides, seed=s.seed, record_rate=s.record_rate,
+                    sensor_rate=s.sensor_rate,
+                    vary={k: v.model_dump() for k, v in sorted(s.vary.items())})
+
+    @cached_property
+    def fingerprint(self) -> str:
+        """SHA-256 (hex) of :meth:`identity`: results with equal fingerprints can be merged."""
+        text = json.dumps(self.identity(), sort_keys=True, default=str)
+        return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+    def to_payload(self) -> dict:
+        """A plain, picklable dict that :meth:`from_payload` turns back into this campaign."""
+        return dict(spec=self.spec.model_dump(), scenario_text=self.scenario_text,
+                    scenario_path=self.scenario_path, source=self.source)
+
+    @classmethod
+    def from_payload(cls, payload: dict) -> Campaign:
+        spec = validate(CampaignFile, payload["spec"], payload.get("source", "<payload>"))
+        return cls(spec, payload["scenario_text"], payload["scenario_path"],
+                   payload.get("source", "<payload>"))
+
+    def with_changes(self, **changes) -> Campaign:
+        """A copy with top-level fields changed (validated again)."""
+        data = {**self.spec.model_dump(), **changes}
+        return Campaign(validate(CampaignFile, data, self.source), self.scenario_text,
+                        self.scenario_path, self.source)
+
+    # --- the scenario --------------------------------------------------------------------
+    @property
+    def mission(self):
+        """The scenario as a :class:`~blfquad.scenarios.mission.Mission`, built once."""
+        if "mission" not in self._cache:
+            self._cache["mission"] = build_mission(self.scenario_text, self.spec.overrides,
+                                                   self.scenario_path)
+        return self._cache["mission"]
+
+    def seeds(self, runs=None) -> np.ndarray:
+        """Seeds of runs ``0 .. runs-1`` (default the campaign's ``runs``), shape (runs,)."""
+        n = self.spec.runs if runs is None else int(runs)
+        return np.array([run_seed(self.spec.seed, i) for i in range(n)], dtype=np.int64)
+
+    def sample(self, seed: int) -> dict[str, float]:
+        """The varied parameters' values of the run with seed ``seed`` (file order)."""
+        return {name: dist.sample(parameter_rng(seed, name))
+                for name, dist in self.spec.vary.items()}
+
+    # --- checks ----------------------------------------------------------------------------
+    def check(self) -> None:
+        """Everything that can fail without flying (raises :class:`ConfigError`)."""
+        m = self.mission
+        s = self.spec
+        physics = m.spec.rates.physics
+        for key in ("record_rate", "sensor_rate"):
+            v = getattr(s, key)
+            if v is not None and physics % v:
+                raise ConfigError(f"{self.source}: {key} = {v} Hz does not divide the "
+                                  f"scenario's physics rate {physics} Hz")
+        payloads = [p.payload.name for p in m.payloads]
+        for name, dist in s.vary.items():
+            where = f"{self.source}: vary.{name}"
+            param = self.parameter(name, where, payloads)
+            lo, hi = dist.support()
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                if param.low == -math.inf and param.high == math.inf:
+                    continue
+                raise ConfigError(f"{where}: the distribution is unbounded ([{lo}, {hi}]); "
+                                  f"truncate it with low/high inside the parameter's domain")
+            bad_low = lo < param.low or (param.low_open and lo <= param.low)
+            bad_high = hi > param.high or (param.high_open and hi >= param.high)
+            if bad_low or bad_high:
+                lb = "(" if param.low_open else "["
+                hb = ")" if param.high_open else "]"
+                raise ConfigError(f"{where}: values in [{lo:g}, {hi:g}] {param.unit} are "
+                                  f"possible, outside the domain {lb}{param.low:g}, "
+                                  f"{param.high:g}{hb} {param.unit}")
+            if name.startswith("gains."):
+                self._check_gain(name, dist, where)
+        self._check_conflicts()
+        self._check_gusts()
+
+    def parameter(self, name: str, where: str, payloads: list[str]) -> Parameter:
+        """The :class:`Parameter` ``name`` stands for (raises naming it if it is unknown)."""
+        if name in PARAMETERS:
+            p = PARAMETERS[name]
+            if name in _START_AXES or name in _START_ATT:
+                return self._start_domain(name, p)
+            return p
+        parts = name.split(".")
+        if parts[0] == "payload" and len(parts) == 3:
+            if parts[1] not in payloads:
+                raise ConfigError(f"{where}: the scenario has no payload {parts[1]!r} "
+                                  f"(payloads: {payloads})")
+            if parts[2] in _PAYLOAD_FIELDS:
+                return _PAYLOAD_FIELDS[parts[2]]
+            raise ConfigError(f"{where}: unknown payload field {parts[2]!r} (known: "
+                              f"{sorted(_PAYLOAD_FIELDS)})")
+        if parts[0] == "gains" and len(parts) == 3:
+            return Parameter("", "controller gain")
+        raise ConfigError(f"{where}: unknown parameter {name!r} (known: "
+                          f"{', '.join(PARAMETERS)}, payload.NAME.FIELD, gains.CTRL.KEYWORD)")
+
+    def _start_domain(self, name: str, p: Parameter) -> Parameter:
+        """Initial errors must start strictly inside the bounds (with the scenario's own)."""
+        from .. import layout as L
+
+        m = self.mission
+        b = m.spec.bounds
+        if name in _START_AXES:
+            i = _START_AXES[name]
+            r0 = m.reference.evaluate(0.0)[L.QR_POS]
+            e0 = float(np.asarray(m.spec.start.position)[i] - r0[i])
+            k = float(b.position[i])
+            return Parameter(p.unit, p.help, -k - e0, k - e0, True, True)
+        i = _START_ATT[name]
+        e0 = 0.0
+        if i == 2:  # the scenario may itself start with a yaw error
+            e0 = float(m.spec.start.yaw - m.reference.evaluate(0.0)[L.QR_YAW])
+        k = float(b.attitude[i])
+        return Parameter(p.unit, p.help, -k - e0, k - e0, True, True)
+
+    def _check_gain(self, name: str, dist, where: str) -> None:
+        from ..controllers import registry
+
+        _, ctrl, key = name.split(".")
+        if ctrl not in registry.QUADROTOR_CONTROLLERS:
+            raise ConfigError(f"{where}: unknown controller {ctrl!r} (known: "
+                              f"{sorted(registry.QUADROTOR_CONTROLLERS)})")
+        # a controller not flown now may be added later (its gains are sampled all the same,
+        # so that adding it keeps every other row)
+        base = dict(self.mission.spec.gains.get(ctrl, {}))
+        lo, hi = dist.support()
+        for value in sorted({lo, hi}):
+            try:
+                registry.make_quadrotor_controller(ctrl, bounds=self.mission.spec.bounds,
+                                                   overrides={**base, key: value})
+            except (TypeError, ValueError) as err:
+                raise ConfigError(f"{where} = {value:g}: {err}") from None
+
+    def _check_conflicts(self) -> None:
+        names = set(self.spec.vary)
+        has_mass = {n for n in names if n.split(".")[-1] == "mass" and n.startswith("payload.")}
+        has_scale = {n for n in names if n.split(".")[-1] == "mass_scale"
+                     and n.startswith("payload.")}
+        if has_mass and has_scale:
+            raise ConfigError(f"{self.source}: vary.{sorted(has_scale)[0]} and "
+                              f"vary.{sorted(has_mass)[0]} both set payload masses; vary one")
+
+    def _check_gusts(self) -> None:
+        varied = [n for n in self.spec.vary if n.startswith("gust.")]
+        if varied and not self.mission.spec.wind.gusts:
+            missing = [n for n in ("gust.start", "gust.duration", "gust.speed", "gust.direction")
+                       if n not in self.spec.vary]
+            if missing:
+                raise ConfigError(f"{self.source}: vary.{varied[0]}: the scenario has no gust to "
+                                  f"take the other fields from; vary {', '.join(missing)} too")
+
+
+def build_mission(scenario_text: str, overrides: dict, source: str):
+    """Build a :class:`~blfquad.scenarios.mission.Mission` from a scenario file's text."""
+    from ..scenarios.mission import Mission, ScenarioFile
+
+    try:
+        data = tomllib.loads(scenario_text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{source}: not valid TOML: {err}") from None
+    for key, value in (overrides or {}).items():
+        if isinstance(value, dict) and isinstance(data.get(key), dict):
+            data[key] = _merge(data[key], value)
+        else:
+            data[key] = value
+    spec = validate(ScenarioFile, data, f"{source} (with the campaign's overrides)")
+    mission = Mission(spec, source=source)
+    mission.check()
+    return mission
+
+
+def _merge(base: dict, extra: dict) -> dict:
+    out = dict(base)
+    for k, v in extra.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# loading
+# ---------------------------------------------------------------------------------------------
+def packaged_campaigns() -> list[str]:
+    """Names of the campaign files shipped with blfquad."""
+    return sorted(p.name.removesuffix(".toml") for p in _DATA.iterdir() if p.name.endswith(".toml"))
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML: {err}") from None
+
+
+def load_campaign(name_or_path: str | Path, changes: dict | None = None,
+                  vary: dict | None = None, overrides: dict | None = None) -> Campaign:
+    """Load, validate and check a campaign.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A packaged campaign (``"pipe"``, ``"ring"``), a campaign ``.toml`` file (it has a
+        ``scenario`` key), or a scenario (packaged name or ``.toml``) to sweep with no
+        variations but those in ``vary``.
+    changes : dict, optional
+        Top-level fields replaced before validation (``runs``, ``seed``, ``controllers``, ...).
+    vary : dict, optional
+        ``name -> distribution table`` merged over the file's ``[vary]``.
+    overrides : dict, optional
+        Scenario overrides merged over the file's ``[overrides]`` (e.g. ``{"duration": 5.0}``).
+
+    Returns
+    -------
+    Campaign
+        Checked: every failure raises :class:`~blfquad.config.ConfigError` naming the field.
+    """
+    from ..scenarios.mission import packaged_scenarios, scenario_path
+
+    text = str(name_or_path)
+    path = Path(text)
+    if path.suffix == ".toml":
+        data = _read_toml(path)
+        source = str(path)
+        if "scenario" not in data:
+            if "waypoints" in data:  # a scenario file: sweep it bare
+                data, source = {"scenario": str(path.resolve())}, f"<scenario {path}>"
+            else:
+                raise ConfigError(f"{path}: missing field 'scenario' (a campaign file names the "
+                                  f"scenario it sweeps)")
+        base_dir = path.parent
+    elif text in packaged_campaigns():
+        p = Path(str(_DATA / f"{text}.toml"))
+        data, source, base_dir = _read_toml(p), str(p), p.parent
+    elif text in packaged_scenarios():
+        data, source, base_dir = {"scenario": text}, f"<scenario {text}>", Path(".")
+    else:
+        raise ConfigError(f"campaign {text!r} is neither packaged (campaigns: "
+                          f"{packaged_campaigns()}, scenarios: {packaged_scenarios()}) nor a "
+                          f".toml file")
+    if "vary" in data:
+        data["vary"] = _flatten_vary(data["vary"])
+    if source.startswith("<scenario"):
+        mission_defaults = {"name": Path(data["scenario"]).stem, "runs": 100, "seed": 0}
+        data = {**mission_defaults, **data}
+    data = {**data, **(changes or {})}
+    if vary:
+        data["vary"] = {**data.get("vary", {}), **_flatten_vary(vary)}
+    if overrides:
+        data["overrides"] = _merge(data.get("overrides", {}), overrides)
+    if "controllers" not in data and isinstance(data.get("scenario"), str):
+        data["controllers"] = None  # filled from the scenario below
+    scen = data.get("scenario")
+    if not isinstance(scen, str):
+        raise ConfigError(f"{source}: scenario = {scen!r}: expected a scenario name or path")
+    if scen.endswith(".toml") and not Path(scen).is_absolute():
+        scen = str((base_dir / scen).resolve())
+    try:
+        spath = scenario_path(scen)
+    except ConfigError as err:
+        raise ConfigError(f"{source}: scenario: {err}") from None
+    try:
+        scenario_text = Path(spath).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{source}: scenario = {scen!r}: no such file {spath}") from None
+    if data.get("controllers") is None:
+        scen_data = tomllib.loads(scenario_text)
+        data["controllers"] = scen_data.get("controllers", ["rsb", "smc"])
+    data["scenario"] = scen
+    spec = validate(CampaignFile, data, source)
+    campaign = Campaign(spec, scenario_text, str(spath), source)
+    campaign.check()
+    return campaign
