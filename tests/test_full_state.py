@@ -128,3 +128,15 @@ def test_robot_tracking_reference_is_the_sampled_robot_with_estimated_derivative
     # two full rounds end where they started, at rest
     assert_allclose(robot.position(robot.end + 1.0), robot.position(0.0), atol=1e-9)
     assert_allclose(robot.velocity(robot.end + 1.0), 0.0, atol=1e-6)
+
+
+def test_a_tray_start_with_a_velocity_error_beyond_its_bound_is_refused():
+    from blfquad.config import ConfigError
+    from blfquad.scenarios.tray import load_tray
+
+    mission = load_tray("tray")
+    x0 = mission.x0()
+    x0[L.QX_VEL] = (0.0, 0.0, 0.75)  # k̇_z = 0.7 m/s
+    mission.x0 = lambda: x0
+    with pytest.raises(ConfigError, match=r"initial vz error \+0.75 is outside its bound ±0.7"):
+        mission.check_start()

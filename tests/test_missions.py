@@ -79,3 +79,21 @@ def test_cli_runs_a_short_mission_and_writes_its_results(tmp_path, capsys):
         assert (tmp_path / name).stat().st_size > 0
     assert main(["run", "pipe", "--controllers", "lqr", "--out", str(tmp_path)]) == 2
     assert main(["run", "pipe", "--set", "rates.control=7", "--out", str(tmp_path)]) == 2
+
+
+def test_cli_runs_the_tray_study_and_writes_both_tables(tmp_path, capsys):
+    from blfquad.cli import main
+
+    assert main(["run", "tray", "--duration", "2", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "velocity and attitude-rate errors" in out and "fsblf" in out
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert {r["controller"] for r in report["rates"]} >= {"fsblf", "smc"}
+    thesis = [r for r in report["rates"] if r["source"] == "thesis"]
+    assert [r["rms_vx"] for r in thesis] == [0.21, 0.19]  # printed beside ours, never asserted on ours
+    for name in ("rate_errors.csv", "velocity_errors.png", "attitude_rate_errors.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    # 60 Hz capture cannot be read by a 100 Hz controller: a bad-input exit naming both rates
+    assert main(["run", "tray", "--set", "rates.control=100", "--set", "rates.physics=1200",
+                 "--out", str(tmp_path)]) == 2
+    assert "mocap.rate" in capsys.readouterr().err

@@ -126,6 +126,35 @@ def plot_mission_errors(report, out_dir, dpi=150) -> list[Path]:
     return paths
 
 
+def plot_rate_errors(report, out_dir, dpi=150) -> list[Path]:
+    """Velocity errors (m/s) and attitude-error rates (deg/s) with the mission's ``k̇`` bounds.
+
+    Only for missions that state rate bounds (the tray); the same definitions as the rate table
+    of :func:`blfquad.analysis.missions.rate_metrics`, for every controller.
+    """
+    import dataclasses
+
+    kdot = getattr(report.mission, "rate_bounds", None)
+    runs = [(f.controller, f.result) for f in report.flights if f.result.n >= 3]
+    if kdot is None or not runs:
+        return []
+    rate_runs = []
+    for label, res in runs:
+        ev = res.x[:, L.QX_VEL] - res.r[:, L.QR_VEL]
+        eq = np.gradient(res.e[:, 3:6], res.t, axis=0)
+        rate_runs.append((label, dataclasses.replace(
+            res, e=np.c_[ev, eq], error_lower=-kdot, error_upper=kdot)))
+    names = ("vx", "vy", "vz", "φ rate", "θ rate", "ψ rate")
+    out_dir = Path(out_dir)
+    paths = [out_dir / "velocity_errors.png", out_dir / "attitude_rate_errors.png"]
+    plot_errors(rate_runs, names=names, unit="m/s", bounds=(-kdot, kdot), components=(0, 1, 2),
+                title=f"{report.mission.name}: velocity errors", path=paths[0], dpi=dpi)
+    plot_errors(rate_runs, names=names, unit="deg/s", scale=np.degrees(1.0), bounds=(-kdot, kdot),
+                components=(3, 4, 5), title=f"{report.mission.name}: attitude-rate errors",
+                path=paths[1], dpi=dpi)
+    return paths
+
+
 def plot_control_inputs(report, path=None, dpi=150) -> Figure:
     """Collective thrust (N) and body moments (N·m) commanded by each controller."""
     fig = Figure(figsize=(8.0, 9.0), layout="constrained")
@@ -159,6 +188,7 @@ def write_mission_figures(report, out_dir, dpi=150) -> list[Path]:
     paths = [out_dir / "path3d.png"]
     plot_path_3d(report, paths[0], dpi)
     paths += plot_mission_errors(report, out_dir, dpi)
+    paths += plot_rate_errors(report, out_dir, dpi)
     paths.append(out_dir / "control_inputs.png")
     plot_control_inputs(report, paths[-1], dpi)
     return paths

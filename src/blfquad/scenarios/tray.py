@@ -145,6 +145,7 @@ def load_tray(name_or_path: str | Path = "tray", overrides: dict | None = None) 
     mission = TrayMission(load_toml(TrayFile, path, overrides), str(path))
     for name in mission.spec.controllers:
         mission.controller(name)
+    mission.check_start()
     return mission
 
 
@@ -267,6 +268,25 @@ class TrayMission:
             return registry.make_quadrotor_controller(name, overrides=kw)
         except (TypeError, ValueError) as err:
             raise ConfigError(f"{self.source}: gains.{name}: {err}") from None
+
+    def check_start(self) -> None:
+        """Refuse a start whose velocity or Euler-rate error is outside ``k̇`` (the engine checks
+        the position and attitude errors and the full-state law's ``z_2``), naming the state."""
+        from ..controllers.attitude import euler_rates
+        from ..rotations import quat_to_euler_np
+
+        x0, r0 = self.x0(), self.reference.evaluate(0.0)
+        eul = quat_to_euler_np(x0[L.QX_QUAT])
+        qdot = np.empty(3)
+        euler_rates(eul[0], eul[1], np.ascontiguousarray(x0[L.QX_OMEGA]), qdot)
+        qdot[2] -= r0[L.QR_YAW_RATE]  # the desired roll/pitch rates start at zero (filter at rest)
+        err = np.r_[x0[L.QX_VEL] - r0[L.QR_VEL], qdot]
+        names = ("vx", "vy", "vz", "phi_rate", "theta_rate", "psi_rate")
+        for name, e, k in zip(names, err, self.rate_bounds):
+            if abs(e) >= k:
+                raise ConfigError(f"{self.source}: the initial {name} error {e:+.3g} is outside its "
+                                  f"bound ±{k:g}: the constrained problem is infeasible from "
+                                  f"this start")
 
     def payload_phases(self):
         """``(t_start, t_end, config)`` with and without the payload."""
