@@ -38,7 +38,13 @@ def describe_validation_error(err: ValidationError, source: str) -> str:
             lines.append(f"{source}: missing field '{field}'")
         else:
             msg = item["msg"].removeprefix("Value error, ")
-            lines.append(f"{source}: {field} = {value!r}: {msg}")
+            shown = repr(value)
+            if not item["loc"]:  # a check across fields: its message names them
+                lines.append(f"{source}: {msg}")
+            elif isinstance(value, dict) or len(shown) > 80:  # a whole table: name it only
+                lines.append(f"{source}: {field}: {msg}")
+            else:
+                lines.append(f"{source}: {field} = {shown}: {msg}")
     return "\n".join(lines)
 
 

@@ -38,6 +38,16 @@ def _positive3(v, name):
     return v
 
 
+def check_controller_names(names) -> None:
+    """Raise ``ValueError`` for a controller name the registry does not know."""
+    from ..controllers import registry
+
+    for name in names:
+        if name not in registry.QUADROTOR_CONTROLLERS:
+            raise ValueError(f"unknown controller {name!r} (known: "
+                             f"{sorted(registry.QUADROTOR_CONTROLLERS)})")
+
+
 class _Rates(StrictModel):
     physics: int = Field(1000, gt=0)
     control: int = Field(500, gt=0)
@@ -130,12 +140,7 @@ class ScenarioFile(StrictModel):
 
     @model_validator(mode="after")
     def _consistent(self):
-        from ..controllers import registry
-
-        for name in list(self.controllers) + list(self.gains):
-            if name not in registry.QUADROTOR_CONTROLLERS:
-                raise ValueError(f"unknown controller {name!r} (known: "
-                                 f"{sorted(registry.QUADROTOR_CONTROLLERS)})")
+        check_controller_names(list(self.controllers) + list(self.gains))
         ts = [w.t for w in self.waypoints]
         if any(b <= a for a, b in zip(ts, ts[1:])):
             raise ValueError(f"waypoints.t must increase strictly, got {ts}")

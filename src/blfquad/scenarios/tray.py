@@ -25,24 +25,15 @@ from ..models.quadrotor import Payload, QuadrotorPlant, load_vehicle
 from ..references.tracking import MocapTrackedReference, RobotCircle
 from ..sim.simulate import Event
 from . import world as W
-from .mission import PayloadPlan, scenario_path
+from .mission import PayloadPlan, _Rates as MissionRates, check_controller_names, scenario_path
 
 Vec3 = tuple[float, float, float]
 
 
-class _Rates(StrictModel):
-    physics: int = Field(1200, gt=0)
+class _Rates(MissionRates):
+    physics: int = Field(1200, gt=0)  # a multiple of the 60 Hz capture rate
     control: int = Field(60, gt=0)
     record: int = Field(60, gt=0)
-
-    @model_validator(mode="after")
-    def _divide(self):
-        for name in ("control", "record"):
-            v = getattr(self, name)
-            if self.physics % v:
-                raise ValueError(f"rates.{name} = {v} Hz does not divide rates.physics = "
-                                 f"{self.physics} Hz")
-        return self
 
 
 class _Bounds(StrictModel):
@@ -126,12 +117,7 @@ class TrayFile(StrictModel):
 
     @model_validator(mode="after")
     def _consistent(self):
-        from ..controllers import registry
-
-        for name in list(self.controllers) + list(self.gains):
-            if name not in registry.QUADROTOR_CONTROLLERS:
-                raise ValueError(f"unknown controller {name!r} (known: "
-                                 f"{sorted(registry.QUADROTOR_CONTROLLERS)})")
+        check_controller_names(list(self.controllers) + list(self.gains))
         if self.rates.control % self.mocap.rate:
             raise ValueError(f"rates.control = {self.rates.control} Hz must be a multiple of "
                              f"mocap.rate = {self.mocap.rate} Hz (the gyro is read at every "
