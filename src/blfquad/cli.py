@@ -36,23 +36,13 @@ class Study:
 
 
 # --- the manipulator studies (chapter 2) -------------------------------------------------------
-def _manip_columns():
-    from .analysis.tables import Column
-
-    return [
-        Column("controller", "controller"), Column("gains", "gains"), Column("joint", "joint"),
-        Column("rms", "RMS [rad]", ".4f"), Column("peak", "peak |e| [rad]", ".4f"),
-        Column("bounds", "bounds [rad]"), Column("peak_ratio", "peak/bound", ".3f"),
-        Column("time_outside", "time outside [s]", ".3f"), Column("outcome", "outcome"),
-    ]
-
-
 def _write_study(study, out: Path, stem: str, plot_runs=None, title=None) -> list[str]:
+    from .analysis.columns import manipulator_columns
     from .analysis.plots import plot_errors
     from .analysis.tables import Column, format_table, write_csv, write_json
     from .scenarios.manipulator import ERROR_NAMES
 
-    columns = _manip_columns()
+    columns = manipulator_columns()
     rows = study.rows()
     print(format_table(rows, columns, title=title or study.description))
     # the CSV keeps numbers, not display strings: bounds as two columns
@@ -102,39 +92,8 @@ def _parse_sets(items) -> dict:
     return parse_assignments(items)
 
 
-def _mission_tables(report):
-    from .analysis.tables import Column
-
-    err_cols = [Column("source", "source"), Column("controller", "controller")]
-    for kind in ("rms", "peak"):
-        for ax, unit in zip(("x", "y", "z", "phi", "theta", "psi"), ("m",) * 3 + ("deg",) * 3):
-            err_cols.append(Column(f"{kind}_{ax}", f"{kind} {ax} [{unit}]", ".3f" if unit == "m" else ".2f"))
-    sum_cols = [Column("controller", "controller"), Column("outcome", "outcome"),
-                Column("flown_s", "flown [s]", ".1f"), Column("max_ratio", "max |e|/bound", ".3f"),
-                Column("time_outside_s", "max time outside [s]", ".2f"),
-                Column("min_clearance_m", "min clearance [m]", ".3f"), Column("hit", "hit"),
-                Column("saturation_s", "rotor saturation [s]", ".2f"),
-                Column("assumptions", "assumptions")]
-    payloads = [p.payload.name for p in report.mission.payloads
-                if report.mission.drop_target(p) is not None]
-    sum_cols += [Column(f"miss_{n}_m", f"miss {n} [m]", ".3f") for n in payloads]
-    if hasattr(report.mission, "rate_bounds"):
-        sum_cols.append(Column("rate_time_outside_s", "max time beyond k̇ [s]", ".2f"))
-    return err_cols, sum_cols
-
-
-def _rate_columns():
-    from .analysis.tables import Column
-
-    cols = [Column("source", "source"), Column("controller", "controller")]
-    for kind in ("rms", "peak"):
-        for ax, unit in zip(("vx", "vy", "vz", "phi_rate", "theta_rate", "psi_rate"),
-                            ("m/s",) * 3 + ("deg/s",) * 3):
-            cols.append(Column(f"{kind}_{ax}", f"{kind} {ax} [{unit}]", ".3f" if unit == "m/s" else ".2f"))
-    return cols
-
-
 def _run_mission(args) -> list[str]:
+    from .analysis.columns import mission_columns, rate_columns
     from .analysis.mission_plots import write_mission_figures
     from .analysis.missions import fly_mission
     from .analysis.tables import format_table, write_csv, write_json
@@ -157,7 +116,7 @@ def _run_mission(args) -> list[str]:
     print(f"{mission.name}: {mission.spec.description} ({mission.spec.duration:g} s, "
           f"controllers {', '.join(controllers or mission.spec.controllers)})")
     report = fly_mission(mission, controllers)
-    err_cols, sum_cols = _mission_tables(report)
+    err_cols, sum_cols = mission_columns(report)
     errors, summary = report.error_rows(), report.summary_rows()
     print(format_table(errors, err_cols, title="tracking errors: ours (this simulator) and the "
                        "thesis's published table (Gazebo/RotorS); 'proposed' = rsb"))
@@ -165,7 +124,7 @@ def _run_mission(args) -> list[str]:
     rates = report.rate_rows()
     if is_tray:
         print()
-        print(format_table(rates, _rate_columns(), title="velocity and attitude-rate errors: ours "
+        print(format_table(rates, rate_columns(), title="velocity and attitude-rate errors: ours "
                            "and the thesis's (real quadrotor); 'proposed' = fsblf"))
     print()
     print(format_table(summary, sum_cols, title="mission outcome per controller"))
@@ -185,7 +144,7 @@ def _run_mission(args) -> list[str]:
             print(line)
     out = args.out
     paths = [write_csv(out / "errors.csv", errors, err_cols),
-             write_csv(out / "rate_errors.csv", rates, _rate_columns()),
+             write_csv(out / "rate_errors.csv", rates, rate_columns()),
              write_csv(out / "summary.csv", summary, sum_cols),
              write_json(out / "report.json", report.as_dict())]
     paths += write_mission_figures(report, out)
@@ -253,8 +212,10 @@ def build_parser() -> argparse.ArgumentParser:
                      "or --set wind.mean=[0,2,0] (repeatable; VALUE is a TOML literal)")
     sub.add_parser("list", help="list the studies")
     from .campaigns.cli import add_commands
+    from .report.cli import add_reproduce
 
     add_commands(sub, _Parser)  # sweep, replay
+    add_reproduce(sub, _Parser)  # reproduce
     return p
 
 
@@ -276,7 +237,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for k, v in STUDIES.items():
             print(f"{k:18s} {v.help}")
         return EXIT_OK
-    if getattr(args, "func", None) is not None:  # sweep, replay
+    if getattr(args, "func", None) is not None:  # sweep, replay, reproduce
         return args.func(args)
     if args.study.endswith(".toml"):
         study = Study("a scenario file", _run_mission, default_duration=None)

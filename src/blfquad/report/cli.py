@@ -1,0 +1,86 @@
+"""``blfquad reproduce``: every study of the thesis, end to end, into one results folder.
+
+Registered on the main parser by :func:`add_reproduce`; ``args.func(args)`` returns the exit code
+(0 success, 2 bad input, 1 failure while running).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def add_reproduce(subparsers, parser_class=None) -> argparse.ArgumentParser:
+    """Register ``reproduce`` on ``subparsers`` (from ``add_subparsers``); returns its parser.
+
+    The parser sets ``func=run_reproduce`` (``args.func(args) -> exit code``).
+    """
+    from .reproduce import QUICK_DURATIONS, STUDY_ORDER
+
+    # ``parser_class`` is accepted for symmetry with the main CLI; the subparsers action made
+    # by ``add_subparsers(parser_class=...)`` already builds parsers of that class.
+    p = subparsers.add_parser(
+        "reproduce", help="run every study of the thesis; write logs, figures, tables and a "
+        "self-contained report.html",
+        description="Run the thesis's studies on the embedded defaults (manipulator symmetric and "
+        "asymmetric, pipe, ring, tray; every controller of each study) and write one results "
+        "folder: tables (CSV/JSON), figures (PNG), the claims checked on our run and a "
+        "self-contained report.html that opens offline.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="--quick horizons: " + ", ".join(f"{k} {v:g} s" for k, v in
+                                                 QUICK_DURATIONS.items()))
+    p.add_argument("--only", default=None, metavar="STUDIES",
+                   help="comma-separated studies (default all: " + ",".join(STUDY_ORDER) + ")")
+    p.add_argument("--out", type=Path, default=Path("results/reproduce"),
+                   help="results folder (default results/reproduce)")
+    p.add_argument("--quick", action="store_true",
+                   help="shorter horizons, for a first look")
+    p.add_argument("--controllers", default=None,
+                   help="missions: comma-separated quadrotor controllers (rsb, smc, geometric, "
+                   "fsblf); default each scenario's list. The manipulator studies always compare "
+                   "the BLF with its matched PID")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(func=run_reproduce)
+    return p
+
+
+def run_reproduce(args) -> int:
+    """Run ``blfquad reproduce`` for parsed ``args``; returns the exit code."""
+    from .reproduce import parse_only, reproduce, terminal_summary
+
+    try:
+        only = parse_only(args.only)
+        ctrls = ([c.strip() for c in args.controllers.split(",") if c.strip()]
+                 if args.controllers else None)
+        if args.out.exists() and not args.out.is_dir():
+            raise ValueError(f"--out {args.out} exists and is not a folder")
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        rep = reproduce(only=only, out=args.out, quick=args.quick, controllers=ctrls,
+                        progress=not args.no_progress)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except Exception as err:  # a failure while flying or writing: one line, no traceback
+        print(f"error: reproduce failed: {type(err).__name__}: {err}", file=sys.stderr)
+        return EXIT_FAILURE
+    print(terminal_summary(rep))
+    return EXIT_OK
+
+
+def main(argv=None) -> int:
+    """Stand-alone entry (``python -m blfquad.report.cli ...``) until the main CLI dispatches."""
+    parser = argparse.ArgumentParser(prog="blfquad")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_reproduce(sub)
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,378 @@
+"""Run the thesis's studies end to end and collect what the report shows.
+
+:func:`reproduce` flies every study (or those named in ``only``) on the embedded defaults, writes
+one results folder::
+
+    OUT/
+      report.html            self-contained report (open offline)
+      summary.json           per study: files, outcomes, claim verdicts
+      manipulator-sym/       errors.csv/.json, errors.png, torques.png, claims.json
+      manipulator-asym/      ... plus gain_study.csv/.json/.png
+      pipe/ ring/ tray/      errors.csv, [rate_errors.csv,] summary.csv, report.json,
+                             path3d.png, position_errors.png, attitude_errors.png,
+                             control_inputs.png, claims.json
+
+and returns a :class:`Reproduction` (the same content, in memory) for printing and for
+:mod:`blfquad.report.html`.  The tables and figures are the ones ``blfquad run <study>`` writes.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .claims import Verdict, manipulator_claims, mission_claims
+
+#: Studies in the thesis's order.
+STUDY_ORDER = ("manipulator-sym", "manipulator-asym", "pipe", "ring", "tray")
+#: ``--quick`` horizons, s (the tray's payload is released at 37 s, so 40 s still covers it).
+QUICK_DURATIONS = {"manipulator-sym": 5.0, "manipulator-asym": 5.0, "pipe": 20.0, "ring": 30.0,
+                   "tray": 40.0}
+TITLES = {
+    "manipulator-sym": "Chapter 2 — 2-DoF manipulator, symmetric bounds",
+    "manipulator-asym": "Chapter 2 — 2-DoF manipulator, asymmetric bounds and gain study",
+    "pipe": "Chapter 3, scenario 1 — through two pipes with payloads B1, B2",
+    "ring": "Chapter 3, scenario 2 — two laps through four rings",
+    "tray": "Chapter 4 — payload drop into a moving ground robot's tray",
+}
+_STEPS = {"manipulator-sym": 2, "manipulator-asym": 3, "pipe": 3, "ring": 3, "tray": 3}
+
+
+@dataclass
+class Table:
+    """One results table as shown in the report and as written to ``csv``.
+
+    Attributes
+    ----------
+    key : str
+        E.g. ``"errors"``.
+    title : str
+    csv : Path
+        The file holding the same rows (full precision).
+    columns : list of Column
+    rows : list of dict
+    compare : bool
+        Rows with ``source == "thesis"`` are the thesis's numbers; ours are marked against them.
+    """
+
+    key: str
+    title: str
+    csv: Path
+    columns: list
+    rows: list
+    compare: bool = False
+
+
+@dataclass
+class StudyOutput:
+    """Everything one study contributes to the report."""
+
+    name: str
+    title: str
+    description: str
+    folder: Path
+    duration: float
+    tables: list[Table] = field(default_factory=list)
+    figures: list[tuple[str, Path]] = field(default_factory=list)
+    claims: list[Verdict] = field(default_factory=list)
+    assumptions: list[tuple[str, list[str]]] = field(default_factory=list)
+    outcomes: list[tuple[str, str]] = field(default_factory=list)
+    drops: list[str] = field(default_factory=list)
+    scene: dict | None = None
+    files: list[Path] = field(default_factory=list)
+    elapsed: float = 0.0
+
+
+@dataclass
+class Reproduction:
+    """The result of :func:`reproduce`."""
+
+    out: Path
+    studies: list[StudyOutput]
+    quick: bool
+    elapsed: float = 0.0
+    report: Path | None = None
+
+
+def parse_only(text: str | None) -> list[str]:
+    """``"pipe,ring"`` -> ``["pipe", "ring"]`` in the thesis's order; ``ValueError`` if unknown."""
+    if not text:
+        return list(STUDY_ORDER)
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    unknown = [s for s in names if s not in STUDY_ORDER]
+    if unknown or not names:
+        raise ValueError(f"--only: unknown {unknown or text!r} (known: {', '.join(STUDY_ORDER)})")
+    return [s for s in STUDY_ORDER if s in names]
+
+
+class _Progress:
+    """A tqdm bar over study steps on stderr (silent when disabled)."""
+
+    def __init__(self, total: int, enabled: bool):
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, disable=not enabled, file=sys.stderr, unit="step",
+                        bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} steps [{elapsed}<{remaining}]",
+                        dynamic_ncols=True)
+
+    def doing(self, text: str):
+        self.bar.set_description_str(text, refresh=True)
+
+    def step(self):
+        self.bar.update(1)
+
+    def close(self):
+        self.bar.close()
+
+
+# --- chapter 2 -------------------------------------------------------------------------------
+def _manip_tables(study, folder: Path, stem: str, title: str) -> tuple[Table, list[Path]]:
+    from ..analysis.tables import Column, write_csv, write_json
+    from ..analysis.columns import manipulator_columns
+
+    rows = study.rows()
+    cols = [c for c in manipulator_columns() if c.key != "bounds"] + [
+        Column("lower", "lower bound [rad]", "g"), Column("upper", "upper bound [rad]", "g"),
+        Column("left_bounds", "left bounds"), Column("duration", "flown [s]", "g")]
+    paths = [write_csv(folder / f"{stem}.csv", rows, cols),
+             write_json(folder / f"{stem}.json", {**study.summary(), "table": rows})]
+    return Table(stem, title, paths[0], cols, rows), paths
+
+
+def _run_manipulator(name: str, duration: float, folder: Path, prog: _Progress) -> StudyOutput:
+    from ..analysis.plots import plot_errors
+    from ..scenarios import manipulator as M
+    from .figures import plot_joint_torques
+
+    prog.doing(f"{name}: flying BLF and PID")
+    study = (M.symmetric_study if name == "manipulator-sym" else M.asymmetric_study)(
+        duration=duration)
+    prog.step()
+    gains = None
+    if name == "manipulator-asym":
+        prog.doing(f"{name}: gain study")
+        gains = M.gain_study(duration=duration)
+        prog.step()
+    prog.doing(f"{name}: tables and figures")
+    out = StudyOutput(name, TITLES[name], study.description, folder, duration)
+    table, paths = _manip_tables(study, folder, "errors", "joint tracking errors (ours)")
+    out.tables.append(table)
+    out.files += paths
+    runs = [(r.label, r.result) for r in study.runs]
+    fig = folder / "errors.png"
+    plot_errors(runs, names=M.ERROR_NAMES, unit="rad", bounds=(study.lower, study.upper),
+                title=study.description, path=fig)
+    out.figures.append(("joint tracking errors with the bounds (dashed)", fig))
+    fig = folder / "torques.png"
+    plot_joint_torques(runs, title=f"{name}: control inputs", path=fig)
+    out.figures.append(("control inputs (joint torques)", fig))
+    if gains is not None:
+        table, paths = _manip_tables(gains, folder, "gain_study",
+                                     "gain study: " + gains.description)
+        out.tables.append(table)
+        out.files += paths
+        blf_runs = [(r.label, r.result) for r in gains.runs if r.label.startswith("BLF")]
+        pid = [("PID matched to the default gains", r.result) for r in study.runs
+               if not r.label.startswith("BLF")]
+        fig = folder / "gain_study.png"
+        plot_errors(blf_runs + pid, names=M.ERROR_NAMES, unit="rad",
+                    bounds=(gains.lower, gains.upper), title="gain study", path=fig)
+        out.figures.append(("gain study: BLF with each (K1, K2) pair and the matched PID", fig))
+    out.files += [p for _, p in out.figures]
+    out.claims = manipulator_claims(study, gains)
+    out.outcomes = [(r.label, str(r.result.outcome)) for r in study.runs]
+    if gains is not None:
+        out.outcomes += [(f"gain study {r.label}", str(r.result.outcome)) for r in gains.runs]
+    out.assumptions = [(r.label, _manip_assumptions(study, r)) for r in study.runs
+                       if r.label.startswith("BLF")]
+    prog.step()
+    return out
+
+
+def _manip_assumptions(study, run) -> list[str]:
+    """The feasibility condition of the BLF theorem (chapter 2) in plain words."""
+    import numpy as np
+
+    z0 = np.asarray(study.initial_error[0], float)
+    lo, hi = np.asarray(study.lower, float), np.asarray(study.upper, float)
+    ratio = float(np.max(np.where(z0 >= 0, z0 / hi, z0 / lo)))
+    ok = ratio < 1.0
+    z0_text = ", ".join(f"{v:.4g}" for v in z0)
+    return [f"{run.label}: the initial-error condition of the theorem {'holds' if ok else 'FAILS'}",
+            (f"  [{'ok' if ok else 'FAILS'}] initial errors z1(0) = ({z0_text}) rad: largest "
+             f"|z1(0)|/bound = {ratio:.3f} < 1 is required"),
+            ("  [n/a] the disturbance and friction bounds of the theorem are not checked for "
+             "the manipulator")]
+
+
+# --- chapters 3 and 4 ------------------------------------------------------------------------
+def _run_mission(name: str, duration: float | None, controllers, folder: Path,
+                 prog: _Progress) -> StudyOutput:
+    from ..analysis.mission_plots import write_mission_figures
+    from ..analysis.missions import fly_mission
+    from ..analysis.tables import write_csv, write_json
+    from ..analysis.columns import mission_columns, rate_columns
+    from ..scenarios.mission import load_scenario
+    from ..scenarios.tray import load_tray
+    from .html import mission_scene
+
+    overrides = {} if duration is None else {"duration": float(duration)}
+    mission = (load_tray if name == "tray" else load_scenario)(name, overrides)
+    names = list(controllers or mission.spec.controllers)
+    prog.doing(f"{name}: flying {', '.join(names)} for {mission.spec.duration:g} s")
+    report = fly_mission(mission, names)
+    prog.step()
+    prog.doing(f"{name}: figures")
+    out = StudyOutput(name, TITLES[name], mission.spec.description, folder,
+                      float(mission.spec.duration))
+    figs = write_mission_figures(report, folder)
+    captions = {"path3d.png": "paths with the obstacles (x: where each payload landed)",
+                "position_errors.png": "position errors with the bounds (dashed)",
+                "attitude_errors.png": "attitude errors with the bounds (dashed)",
+                "control_inputs.png": "control inputs (thrust and body moments)"}
+    out.figures = [(captions.get(p.name, p.stem), p) for p in figs]
+    prog.step()
+    prog.doing(f"{name}: tables and claims")
+    err_cols, sum_cols = mission_columns(report)
+    errors, summary = report.error_rows(), report.summary_rows()
+    out.files += [write_csv(folder / "errors.csv", errors, err_cols)]
+    out.tables.append(Table("errors", "tracking errors: the thesis's table (Gazebo/RotorS or "
+                            "the real vehicle) beside ours (this simulator); 'thesis proposed' "
+                            f"= {report.thesis_proposed}", folder / "errors.csv", err_cols,
+                            errors, compare=True))
+    if name == "tray":
+        rates = report.rate_rows()
+        out.files.append(write_csv(folder / "rate_errors.csv", rates, rate_columns()))
+        out.tables.append(Table("rate_errors", "velocity and attitude-rate errors: thesis "
+                                "beside ours", folder / "rate_errors.csv", rate_columns(), rates,
+                                compare=True))
+    out.files.append(write_csv(folder / "summary.csv", summary, sum_cols))
+    out.tables.append(Table("summary", "mission outcome per controller (ours)",
+                            folder / "summary.csv", sum_cols, summary))
+    out.files.append(write_json(folder / "report.json", report.as_dict()))
+    out.files += figs
+    out.claims = mission_claims(report)
+    out.outcomes = [(f.controller, str(f.result.outcome)) for f in report.flights]
+    out.assumptions = [(f.controller, f.assumptions.lines()) for f in report.flights]
+    for f in report.flights:
+        for d in f.drops:
+            out.drops.append(f"{f.controller}: {d.target} released at {d.release_time:g} s "
+                             f"landed {d.miss_distance:.3f} m from the target's centre "
+                             f"({'on' if d.hit else 'off'} target)")
+        for pname, tr in f.drop_transient.items():
+            out.drops.append(f"{f.controller}: after releasing {pname} the largest altitude "
+                             f"error is {tr['max_excursion']:+.3f} m")
+    out.scene = mission_scene(report)
+    prog.step()
+    return out
+
+
+def _write_claims(study: StudyOutput):
+    from ..analysis.tables import write_json
+
+    p = write_json(study.folder / "claims.json", [v.as_dict() for v in study.claims])
+    study.files.append(p)
+
+
+def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/reproduce",
+              quick: bool = False, controllers: Sequence[str] | None = None,
+              durations: dict | None = None, progress: bool = True,
+              html: bool = True) -> Reproduction:
+    """Run the thesis's studies and write the results folder and ``report.html``.
+
+    Parameters
+    ----------
+    only : sequence of str, optional
+        Studies to run (default all of :data:`STUDY_ORDER`).
+    out : str or Path
+        Results folder (created); each study writes into ``out/<study>``.
+    quick : bool
+        Use :data:`QUICK_DURATIONS` (a first look; the verdicts cover the shortened runs).
+    controllers : sequence of str, optional
+        Quadrotor controllers for the missions (default each scenario's list); the manipulator
+        studies always compare the BLF with its matched PID.
+    durations : dict, optional
+        Horizon per study, s, overriding the defaults and ``quick``.
+    progress : bool
+        Show a progress bar on stderr.
+    html : bool
+        Write ``out/report.html``.
+
+    Returns
+    -------
+    Reproduction
+    """
+    from ..analysis.tables import write_json
+
+    names = list(only) if only else list(STUDY_ORDER)
+    for n in names:
+        if n not in STUDY_ORDER:
+            raise ValueError(f"unknown study {n!r} (known: {', '.join(STUDY_ORDER)})")
+    if controllers:
+        from ..controllers.registry import QUADROTOR_CONTROLLERS
+
+        unknown = [c for c in controllers if c not in QUADROTOR_CONTROLLERS]
+        if unknown:
+            raise ValueError(f"--controllers: unknown {unknown} (known: "
+                             f"{sorted(QUADROTOR_CONTROLLERS)})")
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} exists and is not a folder")
+    t_start = time.perf_counter()
+    prog = _Progress(sum(_STEPS[n] for n in names) + int(html), progress)
+    studies = []
+    try:
+        for name in names:
+            t0 = time.perf_counter()
+            dur = (durations or {}).get(name, QUICK_DURATIONS[name] if quick else None)
+            folder = out / name
+            if name.startswith("manipulator"):
+                from ..scenarios.manipulator import HORIZON
+
+                s = _run_manipulator(name, HORIZON if dur is None else dur, folder, prog)
+            else:
+                s = _run_mission(name, dur, controllers, folder, prog)
+            _write_claims(s)
+            s.elapsed = time.perf_counter() - t0
+            studies.append(s)
+        rep = Reproduction(out, studies, quick)
+        write_json(out / "summary.json", dict(
+            quick=quick, studies=[dict(study=s.name, duration_s=s.duration, elapsed_s=s.elapsed,
+                                       outcomes=dict(s.outcomes),
+                                       claims=[v.as_dict() for v in s.claims],
+                                       files=[str(p.relative_to(out)) for p in s.files])
+                                  for s in studies]))
+        if html:
+            from .html import write_report
+
+            prog.doing("writing report.html")
+            rep.elapsed = time.perf_counter() - t_start
+            rep.report = write_report(rep, out / "report.html")
+            prog.step()
+        prog.doing("done")
+    finally:
+        prog.close()
+    rep.elapsed = time.perf_counter() - t_start
+    return rep
+
+
+def terminal_summary(rep: Reproduction) -> str:
+    """The side-by-side tables (thesis vs ours), the claim verdicts and where the report is."""
+    from ..analysis.tables import format_table
+
+    parts = []
+    for s in rep.studies:
+        parts.append(f"== {s.title} ({s.duration:g} s{', quick' if rep.quick else ''})")
+        for t in s.tables:
+            if t.key in ("errors", "rate_errors"):
+                parts.append(format_table(t.rows, t.columns, title=t.title))
+        for v in s.claims:
+            parts.append("  " + v.line())
+        parts.append("")
+    if rep.report is not None:
+        parts.append(f"report: {rep.report}")
+    parts.append(f"results folder: {rep.out} ({rep.elapsed:.1f} s)")
+    return "\n".join(parts)

@@ -1,0 +1,263 @@
+"""``blfquad reproduce`` and its report: files, claims, an offline page whose tables hold the
+results files' numbers, and (with Chromium) a page that renders without script errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import re
+import shutil
+import subprocess
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from blfquad.report import claims as C
+from blfquad.report.cli import add_reproduce, main
+from blfquad.report.reproduce import parse_only, reproduce
+
+ONLY = "manipulator-sym,pipe"
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    """One ``blfquad reproduce --quick --only manipulator-sym,pipe`` for the whole module."""
+    out = tmp_path_factory.mktemp("reproduce")
+    code = main(["reproduce", "--quick", "--only", ONLY, "--out", str(out), "--no-progress"])
+    assert code == 0
+    return out
+
+
+# --- the results folder ------------------------------------------------------------------------
+def test_writes_one_results_folder(quick_run):
+    out = quick_run
+    assert (out / "report.html").is_file()
+    for f in ("errors.csv", "errors.json", "errors.png", "torques.png", "claims.json"):
+        assert (out / "manipulator-sym" / f).is_file(), f
+    for f in ("errors.csv", "summary.csv", "report.json", "path3d.png", "position_errors.png",
+              "attitude_errors.png", "control_inputs.png", "claims.json"):
+        assert (out / "pipe" / f).is_file(), f
+    assert not (out / "ring").exists()  # --only
+    summary = json.loads((out / "summary.json").read_text())
+    assert [s["study"] for s in summary["studies"]] == ["manipulator-sym", "pipe"]
+    assert summary["quick"] is True
+    for s in summary["studies"]:
+        for f in s["files"]:
+            assert (out / f).is_file(), f
+
+
+def test_claims_have_verdicts_with_numbers(quick_run):
+    for study in ("manipulator-sym", "pipe"):
+        verdicts = json.loads((quick_run / study / "claims.json").read_text())
+        assert len(verdicts) >= 2
+        for v in verdicts:
+            assert v["status"] in (C.HOLDS, C.FAILS, C.PARTLY, C.UNTESTED)
+            assert v["claim"] and v["evidence"]
+            if v["status"] != C.UNTESTED:
+                assert re.search(r"\d", v["evidence"]), v
+    pipe = {v["claim"]: v for v in json.loads((quick_run / "pipe" / "claims.json").read_text())}
+    drop = next(v for k, v in pipe.items() if k.startswith("B1 lands"))
+    assert drop["status"] == C.UNTESTED  # the 20 s quick horizon ends before the 34.5 s release
+    assert "34.5" in drop["evidence"]
+
+
+def test_manipulator_claims_follow_the_numbers():
+    from blfquad.scenarios.manipulator import symmetric_study
+
+    study = symmetric_study(duration=1.0)
+    v = C.manipulator_claims(study)
+    blf = next(r for r in study.runs if r.label.startswith("BLF"))
+    assert v[0].status == (C.HOLDS if blf.stayed_inside else C.FAILS)
+    worst = max(m.peak_ratio for m in blf.metrics)
+    assert f"{worst:.3f}" in v[0].evidence
+
+
+def test_bad_input_is_exit_2(tmp_path, capsys):
+    assert main(["reproduce", "--only", "pipe,moon", "--out", str(tmp_path)]) == 2
+    assert "moon" in capsys.readouterr().err
+    assert main(["reproduce", "--only", "pipe", "--controllers", "nope", "--out",
+                 str(tmp_path / "x"), "--no-progress"]) == 2
+    (tmp_path / "file").write_text("x")
+    assert main(["reproduce", "--out", str(tmp_path / "file")]) == 2
+    with pytest.raises(ValueError):
+        parse_only("tray,,ring,foo")
+    assert parse_only("tray, pipe") == ["pipe", "tray"]  # the thesis's order
+
+
+def test_add_reproduce_registers_func():
+    import argparse
+
+    p = argparse.ArgumentParser()
+    add_reproduce(p.add_subparsers(dest="command"), argparse.ArgumentParser)
+    args = p.parse_args(["reproduce", "--quick", "--only", "ring"])
+    assert callable(args.func) and args.quick and args.only == "ring"
+
+
+def test_controllers_select_what_runs(tmp_path):
+    rep = reproduce(only=["pipe"], out=tmp_path, controllers=["smc"], durations={"pipe": 2.0},
+                    progress=False, html=False)
+    (s,) = rep.studies
+    assert [lbl for lbl, _ in s.outcomes] == ["smc"]
+    assert any(v.status == C.UNTESTED and "rsb" in v.evidence for v in s.claims)
+    assert not (tmp_path / "report.html").exists()
+
+
+# --- the page ----------------------------------------------------------------------------------
+class _Page(HTMLParser):
+    """Collects external references and the report's table cells."""
+
+    def __init__(self):
+        super().__init__()
+        self.refs, self.cells, self.tables = [], [], {}
+        self.imgs, self.canvases = [], []
+        self._csv = self._row = self._cell = None
+        self._in_v = False
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        for k in ("src", "href", "action", "poster", "data"):
+            if a.get(k):
+                self.refs.append(a[k])
+        if tag == "link":
+            self.refs.append(a.get("href", ""))
+        if tag == "img":
+            self.imgs.append(a)
+        if tag == "canvas":
+            self.canvases.append(a)
+        if tag == "table" and "data-csv" in a:
+            self._csv = a["data-csv"]
+            self.tables[self._csv] = set()
+        elif tag == "tr" and self._csv and "data-csv-row" in a:
+            self._row = int(a["data-csv-row"])
+            self.tables[self._csv].add(self._row)
+        elif tag == "td" and self._row is not None:
+            self._cell = dict(csv=self._csv, row=self._row, col=a["data-col"],
+                              value=a.get("data-value"), text="")
+        elif tag == "span" and self._cell is not None and a.get("class") == "v":
+            self._in_v = True
+
+    def handle_endtag(self, tag):
+        if tag == "span":
+            self._in_v = False
+        elif tag == "td" and self._cell is not None:
+            self.cells.append(self._cell)
+            self._cell = None
+        elif tag == "tr":
+            self._row = None
+        elif tag == "table":
+            self._csv = None
+
+    def handle_data(self, data):
+        if self._in_v and self._cell is not None:
+            self._cell["text"] += data
+
+
+def _parse(out: Path) -> tuple[str, _Page]:
+    text = (out / "report.html").read_text(encoding="utf-8")
+    page = _Page()
+    page.feed(text)
+    return text, page
+
+
+def test_page_is_self_contained(quick_run):
+    text, page = _parse(quick_run)
+    assert not re.search(r"https?://", text), "the report must not reference the network"
+    assert not re.search(r"\bimport\s*\(|@import|url\(\s*['\"]?(?!data:)", text)
+    for ref in page.refs:
+        assert ref.startswith(("data:", "#")), ref
+    assert len(page.imgs) == 2 + 4  # manipulator: errors, torques; pipe: four figures
+    assert all(i["src"].startswith("data:image/png;base64,") for i in page.imgs)
+    assert [c.get("class") for c in page.canvases] == ["view3d"]  # the pipe's 3D view
+
+
+def test_tables_hold_the_results_files_numbers(quick_run):
+    _, page = _parse(quick_run)
+    assert set(page.tables) == {"manipulator-sym/errors.csv", "pipe/errors.csv",
+                                "pipe/summary.csv"}
+    by = {}
+    for c in page.cells:
+        by.setdefault((c["csv"], c["row"]), {})[c["col"]] = c
+    n_numbers = 0
+    for rel, rows_seen in page.tables.items():
+        with open(quick_run / rel, newline="", encoding="utf-8") as fh:
+            rows = list(csv.DictReader(fh))
+        assert rows_seen == set(range(len(rows))), rel  # every row of the file, once
+        for i, row in enumerate(rows):
+            cells = by[(rel, i)]
+            assert set(cells) == set(row), (rel, i)
+            for col, raw in row.items():
+                cell = cells[col]
+                if cell["value"] is None:  # text cell
+                    shown = {"True": "yes", "False": "no"}.get(raw, raw)
+                    assert cell["text"] == shown, (rel, i, col)
+                    continue
+                n_numbers += 1
+                want = float(raw)
+                got = float(cell["value"])
+                if math.isnan(want):
+                    assert math.isnan(got) and cell["text"] == "-"
+                    continue
+                assert got == want, (rel, i, col)  # full precision, same number
+                shown = float(cell["text"])
+                decimals = len(cell["text"].partition(".")[2])
+                assert abs(shown - want) <= 0.5 * 10.0 ** -decimals + 1e-12, (rel, col, cell)
+    assert n_numbers > 50
+
+
+def test_thesis_rows_sit_beside_ours_with_differences_marked(quick_run):
+    text, _ = _parse(quick_run)
+    table = text[text.index('data-csv="pipe/errors.csv"'):]
+    table = table[:table.index("</table>")]
+    sources = re.findall(r'<tr data-csv-row="\d+" class="(\w+)"', table)
+    assert sources == ["thesis", "ours", "thesis", "ours"]  # each controller: thesis, then ours
+    assert re.search(r'class="num (worse|better|close)"[^>]*title="thesis ', table)
+    assert "×" in table
+
+
+# --- the page in a browser ----------------------------------------------------------------------
+def _chromium():
+    for name in ("/usr/bin/chromium", "chromium", "chromium-browser", "google-chrome"):
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+def _browser(args, user_dir, timeout=180):
+    exe = _chromium()
+    cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+           "--disable-component-update", "--disable-sync", "--no-first-run",
+           "--disable-extensions", "--hide-scrollbars", "--enable-logging=stderr", "--v=0",
+           f"--user-data-dir={user_dir}", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
+                          check=False)
+
+
+@pytest.mark.skipif(_chromium() is None, reason="Chromium not installed (CI installs it with "
+                    "`apt-get install -y chromium`); the browser checks need it")
+def test_page_renders_in_headless_chromium(quick_run, tmp_path):
+    url = (quick_run / "report.html").resolve().as_uri()
+    run = _browser(["--virtual-time-budget=15000", "--dump-dom", url], tmp_path / "profile1")
+    assert run.returncode == 0, run.stderr[-2000:]
+    m = re.search(r'<pre id="selfcheck"[^>]*>(.*?)</pre>', run.stdout, re.DOTALL)
+    assert m and m.group(1).strip(), "the page's self-check did not run:\n" + run.stderr[-2000:]
+    check = json.loads(m.group(1).replace("&quot;", '"').replace("&amp;", "&"))
+    assert check["errors"] == [], check["errors"]
+    assert check["figures"] == 6 and check["figures_ok"] == 6, check
+    assert check["views"] == 1 and check["views_ok"] == 1, check
+    console = [ln for ln in run.stderr.splitlines() if "CONSOLE" in ln and
+               re.search(r"Uncaught|Error", ln)]
+    assert not console, console
+    # a screenshot of the top of the page is not blank
+    from PIL import Image
+
+    shot = tmp_path / "shot.png"
+    run = _browser(["--virtual-time-budget=15000", "--window-size=1280,1600",
+                    f"--screenshot={shot}", url], tmp_path / "profile2")
+    assert run.returncode == 0 and shot.is_file(), run.stderr[-2000:]
+    img = np.asarray(Image.open(shot).convert("L"), float)
+    assert img.std() > 10.0
+    assert np.mean(img < 200) > 0.01  # text, tables, badges: not an empty page
