@@ -78,6 +78,7 @@ def test_cli_runs_a_short_mission_and_writes_its_results(tmp_path, capsys):
                  "attitude_errors.png", "control_inputs.png"):
         assert (tmp_path / name).stat().st_size > 0
     assert main(["run", "pipe", "--controllers", "lqr", "--out", str(tmp_path)]) == 2
+    assert main(["run", str(tmp_path / "missing.toml"), "--out", str(tmp_path)]) == 2
     assert main(["run", "pipe", "--set", "rates.control=7", "--out", str(tmp_path)]) == 2
 
 

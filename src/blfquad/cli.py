@@ -104,6 +104,8 @@ def _run_mission(args) -> list[str]:
     overrides = _parse_sets(args.set)
     if args.duration is not None:
         overrides["duration"] = args.duration
+    if args.study.endswith(".toml") and not Path(args.study).is_file():
+        raise BadInput(f"scenario file {args.study} does not exist")
     is_tray = args.study == "tray" or (args.study.endswith(".toml") and
                                        "[robot]" in Path(args.study).read_text(encoding="utf-8"))
     mission = (load_tray if is_tray else load_scenario)(args.study, overrides)
