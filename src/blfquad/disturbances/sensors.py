@@ -1,7 +1,7 @@
 """Sensor models: what a controller measures of the true state.
 
 A sensor has a compiled ``fn(t, x, sp, noise_row, y)``, a sampling rate (an integer divisor of
-the physics rate; ``None`` samples every physics step) and, if noisy, draws its noise up front
+the physics rate; ``None`` samples it when the controller runs) and, if noisy, draws its noise up front
 from the run's explicit :class:`numpy.random.Generator` so runs are reproducible from the seed.
 """
 
@@ -14,7 +14,8 @@ from .. import layout as L
 
 
 class Sensor:
-    """Base: perfect measurement of the first ``ny`` state entries at every physics step."""
+    """Base: perfect measurement of the first ``ny`` state entries (at the control rate unless
+    ``rate`` is given)."""
 
     n_noise = 0
 
@@ -71,7 +72,7 @@ class QuadrotorSensor(Sensor):
     Parameters
     ----------
     rate : int, optional
-        Sampling rate, Hz (an integer divisor of the physics rate); default every step.
+        Sampling rate, Hz (an integer divisor of the physics rate); default the control rate.
     std_position, std_velocity, std_attitude, std_rate : float
         Standard deviations of white Gaussian noise: m, m/s, rad (rotation angle per axis),
         rad/s.  All zero (default) gives a perfect sensor.

@@ -52,7 +52,7 @@ class Plant(ABC):
 
     @abstractmethod
     def default_sensor(self):
-        """The sensor used when a run names none (perfect, every physics step)."""
+        """The sensor used when a run names none (perfect, read at the control rate)."""
 
     @abstractmethod
     def default_actuator(self):

@@ -88,7 +88,9 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
     actuator = actuator if actuator is not None else plant.default_actuator()
     _check_match(plant, controller, reference, actuator)
     ctrl_every = _divisor(physics_rate, control_rate, "control_rate")
-    sens_every = _divisor(physics_rate, sensor.rate, "sensor rate")
+    # a sensor without its own rate is read when the controller runs: no sample goes unused
+    sens_every = _divisor(physics_rate, sensor.rate if sensor.rate is not None else control_rate,
+                          "sensor rate")
     rec_every = _divisor(physics_rate, record_rate, "record_rate")
     if not np.isfinite(duration) or duration <= 0:
         raise ValueError(f"duration must be > 0 s, got {duration}")
@@ -265,7 +267,8 @@ def simulate(plant, controller, reference, x0, duration: float, *, physics_rate:
     control_rate, record_rate : int, optional
         Hz, integer divisors of ``physics_rate``; default every physics step.
     sensor, actuator : optional
-        Default: the plant's perfect sensor and its own actuator stage.
+        Default: the plant's perfect sensor and its own actuator stage.  A sensor without a rate
+        of its own is sampled at the control rate.
     events : sequence of Event
         Configuration changes at exact times (payload attach/detach, gusts).
     bounds : (lower, upper), optional
