@@ -25,21 +25,14 @@ def _save(fig, path, dpi):
     return fig
 
 
-def _circle_basis(normal):
-    n = np.asarray(normal, float) / np.linalg.norm(normal)
-    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    u = np.cross(n, a)
-    u /= np.linalg.norm(u)
-    return u, np.cross(n, u)
-
-
 def _draw_world(ax, world):
     from ..scenarios import world as W
+    from ..scenarios.world import plane_basis
 
     th = np.linspace(0, 2 * np.pi, 40)
     for ob in world.obstacles:
         if isinstance(ob, W.Pipe):
-            u, v = _circle_basis(ob.axis_direction)
+            u, v = plane_basis(ob.axis_direction)
             a = np.asarray(ob.axis_direction, float) / np.linalg.norm(ob.axis_direction)
             r = ob.inner_diameter / 2
             for s in np.linspace(0.0, ob.length, 7):
@@ -51,7 +44,7 @@ def _draw_world(ax, world):
                 p1 = p0 + ob.length * a
                 ax.plot(*np.c_[p0, p1], color="0.6", linewidth=0.4)
         elif isinstance(ob, W.Ring):
-            u, v = _circle_basis(ob.normal)
+            u, v = plane_basis(ob.normal)
             r = ob.diameter / 2 + ob.tube_radius  # tube centre line
             pts = np.asarray(ob.center)[:, None] + r * (np.outer(u, np.cos(th)) + np.outer(v, np.sin(th)))
             ax.plot(*pts, color="0.3", linewidth=2.5)

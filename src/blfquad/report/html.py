@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..scenarios.world import plane_basis
 from .claims import FAILS, HOLDS, PARTLY, UNTESTED
 
 _E = html.escape
@@ -42,16 +43,8 @@ def _dash(ls) -> list[float]:
     return []
 
 
-def _basis(n):
-    n = np.asarray(n, float) / np.linalg.norm(n)
-    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    u = np.cross(n, a)
-    u /= np.linalg.norm(u)
-    return u, np.cross(n, u)
-
-
 def _circle(c, n, r, k=48) -> list:
-    u, v = _basis(n)
+    u, v = plane_basis(n)
     th = np.linspace(0.0, 2 * np.pi, k + 1)
     pts = np.asarray(c, float)[None] + r * (np.outer(np.cos(th), u) + np.outer(np.sin(th), v))
     return _r(pts)
@@ -123,7 +116,7 @@ def mission_scene(report) -> dict:
                 for r in (ob.inner_radius, ob.outer_radius) if s in (0.0, ob.length) else \
                         (ob.inner_radius,):
                     lines.append(dict(pts=_circle(s0 + s * a, a, r), color="#8a8a8a", width=1.0))
-            u, v = _basis(a)
+            u, v = plane_basis(a)
             for th in np.linspace(0, 2 * np.pi, 12, endpoint=False):
                 p0 = s0 + ob.inner_radius * (u * np.cos(th) + v * np.sin(th))
                 lines.append(dict(pts=_r([p0, p0 + ob.length * a]), color="#b0b0b0", width=0.8))

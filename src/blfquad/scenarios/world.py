@@ -180,8 +180,10 @@ def _set(obj, **values) -> None:
         object.__setattr__(obj, k, v)
 
 
-def _plane_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit vectors spanning the plane normal to the unit vector ``n``."""
+def plane_basis(n) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors spanning the plane normal to ``n`` (normalised first), shape (3,) each;
+    with ``n`` they form a right-handed frame."""
+    n = np.asarray(n, float) / np.linalg.norm(n)
     helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     e1 = np.cross(n, helper)
     e1 /= np.linalg.norm(e1)
@@ -302,7 +304,7 @@ class Pipe:
         rec = [_PIPE, *self.start, *self.axis_direction, 0.5 * self.length,
                0.5 * (self.inner_radius + self.outer_radius), 0.5 * self.wall_thickness]
         u = np.asarray(self.axis_direction)
-        e1, e2 = _plane_basis(u)
+        e1, e2 = plane_basis(u)
         feats = []
         for a in (0.0, self.length):  # the four rim edges of the two end faces
             c = np.asarray(self.start) + a * u
@@ -357,7 +359,7 @@ class Ring:
 
     def _record(self):
         rec = [_RING, *self.center, *self.normal, self.centerline_radius, self.tube_radius]
-        e1, e2 = _plane_basis(np.asarray(self.normal))
+        e1, e2 = plane_basis(np.asarray(self.normal))
         return rec, [[_CIRCLE, self.tube_radius, *self.center, *e1, *e2,
                       self.centerline_radius]]
 
