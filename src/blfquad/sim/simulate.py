@@ -66,10 +66,6 @@ def _check_match(plant, controller, reference, actuator) -> None:
 @dataclass
 class _Prepared:
     args: tuple
-    n_rec: int
-    nx: int
-    nr: int
-    nu: int
     ne: int
     dt: float
     ctrl_every: int
@@ -170,7 +166,7 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
         error_names=getattr(controller, "error_names", None),
         obstacle_names=obstacle_names,
     )
-    return _Prepared(args, n_rec, nx, nr, nu, ne, 1.0 / physics_rate, ctrl_every, lo, hi, meta)
+    return _Prepared(args, ne, 1.0 / physics_rate, ctrl_every, lo, hi, meta)
 
 
 def _outcome(info, prep: _Prepared, t0: float) -> Outcome:
