@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import time
 
-from blfquad.scenarios.mission import load_scenario
-from blfquad.scenarios.tray import load_tray
+from blfquad.studies import load_mission as load_scenario
+from blfquad.studies import load_mission as load_tray
 from blfquad.sim.simulate import simulate
 
 

@@ -289,7 +289,7 @@ def test_rows_hold_the_sampled_inputs_and_the_physics_they_imply(campaign_file):
 
 
 def test_an_unvaried_campaign_flies_exactly_the_single_run_mission(tmp_path):
-    from blfquad.analysis.missions import fly_mission
+    from blfquad.studies import fly_mission
 
     path = write_campaign(tmp_path, CAMPAIGN.split("[vary]")[0].replace("sensor_rate = 500\n", "")
                           .replace("record_rate = 10", "record_rate = 50"))

@@ -132,7 +132,7 @@ def test_robot_tracking_reference_is_the_sampled_robot_with_estimated_derivative
 
 def test_a_tray_start_with_a_velocity_error_beyond_its_bound_is_refused():
     from blfquad.config import ConfigError
-    from blfquad.scenarios.tray import load_tray
+    from blfquad.studies import load_mission as load_tray
 
     mission = load_tray("tray")
     x0 = mission.x0()

@@ -6,9 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from blfquad.analysis.missions import fly_mission
+from blfquad.studies import fly_mission
 from blfquad.config import ConfigError
-from blfquad.scenarios.mission import load_scenario
+from blfquad.studies import load_mission as load_scenario
 
 # m̄ chosen by the thesis's own rule (Remark on Assumption 2) for the Pelican's mass range
 # 1.055 kg (bare) .. 1.855 kg (with B2): |m̄/m − 1| <= 0.3 at both ends.

@@ -65,7 +65,7 @@ def test_claims_have_verdicts_with_numbers(quick_run):
 
 
 def test_manipulator_claims_follow_the_numbers():
-    from blfquad.scenarios.manipulator import symmetric_study
+    from blfquad.studies.manipulator import symmetric_study
 
     study = symmetric_study(duration=1.0)
     v = C.manipulator_claims(study)

@@ -36,121 +36,54 @@ class Study:
 
 
 # --- the manipulator studies (chapter 2) -------------------------------------------------------
-def _write_study(study, out: Path, stem: str, plot_runs=None, title=None) -> list[str]:
-    from .analysis.columns import manipulator_columns
-    from .analysis.plots import plot_errors
-    from .analysis.tables import Column, format_table, write_csv, write_json
-    from .scenarios.manipulator import ERROR_NAMES
+def _run_manipulator(args) -> list[str]:
+    from .studies import manipulator as M
+    from .studies.outputs import manipulator_text, write_manipulator_outputs
 
-    columns = manipulator_columns()
-    rows = study.rows()
-    print(format_table(rows, columns, title=title or study.description))
-    # the CSV keeps numbers, not display strings: bounds as two columns
-    csv_cols = [c for c in columns if c.key != "bounds"] + [
-        Column(k, k) for k in ("lower", "upper", "left_bounds", "duration")]
-    paths = [
-        write_csv(out / f"{stem}.csv", rows, csv_cols),
-        write_json(out / f"{stem}.json", {**study.summary(), "table": rows}),
-    ]
-    runs = plot_runs if plot_runs is not None else [(r.label, r.result) for r in study.runs]
-    fig_path = out / f"{stem}.png"
-    plot_errors(runs, names=ERROR_NAMES, unit="rad", bounds=(study.lower, study.upper),
-                title=title or study.description, path=fig_path)
-    paths.append(fig_path)
-    for r in study.runs:
-        print(f"  {r.label}: {r.result.outcome}")
-    return [str(p) for p in paths]
+    if args.study == "manipulator-sym":
+        study, gains = M.symmetric_study(duration=args.duration), None
+    else:
+        study = M.asymmetric_study(duration=args.duration)
+        gains = M.gain_study(duration=args.duration)
+    files = write_manipulator_outputs(study, args.out, gains)
+    print(manipulator_text(study, files))
+    return [str(p) for p in files.files]
 
 
-def _run_manip_sym(args) -> list[str]:
-    from .scenarios.manipulator import symmetric_study
+# --- quadrotor missions (chapters 3 and 4) -----------------------------------------------------
+def _controller_list(text: str | None) -> list[str] | None:
+    """``--controllers a,b`` as a list (None: the mission's own); unknown or empty is bad input."""
+    from .controllers.registry import QUADROTOR_CONTROLLERS
 
-    study = symmetric_study(duration=args.duration)
-    return _write_study(study, args.out, "errors")
-
-
-def _run_manip_asym(args) -> list[str]:
-    from .scenarios.manipulator import asymmetric_study, gain_study
-
-    study = asymmetric_study(duration=args.duration)
-    paths = _write_study(study, args.out, "errors")
-    print()
-    gains = gain_study(duration=args.duration)
-    blf_runs = [(r.label, r.result) for r in gains.runs if r.label.startswith("BLF")]
-    # the figure: every BLF pair against the PID matched to the default gains (the study's PID)
-    pid_default = [("PID matched to the default gains", r.result) for r in study.runs
-                   if not r.label.startswith("BLF")]
-    paths += _write_study(gains, args.out, "gain_study", plot_runs=blf_runs + pid_default,
-                          title="gain study: " + gains.description)
-    return paths
-
-
-# --- quadrotor missions (chapter 3) ----------------------------------------------------------
-def _parse_sets(items) -> dict:
-    from .config import parse_assignments
-
-    return parse_assignments(items)
+    if text is None:
+        return None
+    names = [c.strip() for c in text.split(",")]
+    if not all(names):
+        raise BadInput(f"--controllers: empty name in {text!r} (known: "
+                       f"{sorted(QUADROTOR_CONTROLLERS)})")
+    unknown = [c for c in names if c not in QUADROTOR_CONTROLLERS]
+    if unknown:
+        raise BadInput(f"--controllers: unknown {unknown} (known: {sorted(QUADROTOR_CONTROLLERS)})")
+    return names
 
 
 def _run_mission(args) -> list[str]:
-    from .analysis.columns import mission_columns, rate_columns
-    from .analysis.mission_plots import write_mission_figures
-    from .analysis.missions import fly_mission
-    from .analysis.tables import format_table, write_csv, write_json
-    from .controllers.registry import QUADROTOR_CONTROLLERS
-    from .scenarios.mission import load_scenario
-    from .scenarios.tray import load_tray
+    from .config import parse_assignments
+    from .studies import fly_mission, load_mission, mission_text, write_mission_outputs
 
-    overrides = _parse_sets(args.set)
+    overrides = parse_assignments(args.set)
     if args.duration is not None:
         overrides["duration"] = args.duration
     if args.study.endswith(".toml") and not Path(args.study).is_file():
         raise BadInput(f"scenario file {args.study} does not exist")
-    is_tray = args.study == "tray" or (args.study.endswith(".toml") and
-                                       "[robot]" in Path(args.study).read_text(encoding="utf-8"))
-    mission = (load_tray if is_tray else load_scenario)(args.study, overrides)
-    controllers = None
-    if args.controllers:
-        controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
-        unknown = [c for c in controllers if c not in QUADROTOR_CONTROLLERS]
-        if unknown:
-            raise BadInput(f"--controllers: unknown {unknown} (known: {sorted(QUADROTOR_CONTROLLERS)})")
+    mission = load_mission(args.study, overrides)
+    controllers = _controller_list(args.controllers)
     print(f"{mission.name}: {mission.spec.description} ({mission.spec.duration:g} s, "
           f"controllers {', '.join(controllers or mission.spec.controllers)})")
     report = fly_mission(mission, controllers)
-    err_cols, sum_cols = mission_columns(report)
-    errors, summary = report.error_rows(), report.summary_rows()
-    print(format_table(errors, err_cols, title="tracking errors: ours (this simulator) and the "
-                       "thesis's published table (Gazebo/RotorS); 'proposed' = rsb"))
-    print()
-    rates = report.rate_rows()
-    if is_tray:
-        print()
-        print(format_table(rates, rate_columns(), title="velocity and attitude-rate errors: ours "
-                           "and the thesis's (real quadrotor); 'proposed' = fsblf"))
-    print()
-    print(format_table(summary, sum_cols, title="mission outcome per controller"))
-    for f in report.flights:
-        print(f"  {f.controller}: {f.result.outcome}")
-        for d in f.drops:
-            print(f"    {d.target} released at {d.release_time:g} s landed at "
-                  f"({d.landing.point[0]:.2f}, {d.landing.point[1]:.2f}) m: miss "
-                  f"{d.miss_distance:.3f} m from the {'moving tray' if is_tray else 'target'}'s "
-                  f"centre ({'on' if d.hit else 'off'} target)")
-        for name, tr in f.drop_transient.items():
-            print(f"    after releasing {name}: largest altitude error {tr['max_excursion']:+.3f} m, "
-                  f"back inside ±{tr['band']:g} m for good after {tr['settle_time']:.2f} s")
-    print()
-    for f in report.flights:
-        for line in f.assumptions.lines():
-            print(line)
-    out = args.out
-    paths = [write_csv(out / "errors.csv", errors, err_cols),
-             write_csv(out / "rate_errors.csv", rates, rate_columns()),
-             write_csv(out / "summary.csv", summary, sum_cols),
-             write_json(out / "report.json", report.as_dict())]
-    paths += write_mission_figures(report, out)
-    return [str(p) for p in paths]
+    files = write_mission_outputs(report, args.out)
+    print(mission_text(report, files.tables))
+    return [str(p) for p in files.files]
 
 
 STUDIES: dict[str, Study] = {
@@ -163,11 +96,11 @@ STUDIES: dict[str, Study] = {
                   _run_mission, default_duration=None),
     "manipulator-sym": Study(
         "chapter 2, symmetric bounds: 2-DoF arm, q_d = sin t, |z| < 0.06 rad, BLF vs matched PID",
-        _run_manip_sym),
+        _run_manipulator),
     "manipulator-asym": Study(
         "chapter 2, asymmetric bounds: q_d = -0.02 + sin t, -0.06 < z < 0.1 rad, BLF vs matched "
         "PID, plus the (K1, K2) gain study (writes errors.* and gain_study.*)",
-        _run_manip_asym),
+        _run_manipulator),
 }
 
 

@@ -56,8 +56,16 @@ def validate(model: type[M], data: dict, source: str) -> M:
         raise ConfigError(describe_validation_error(err, source)) from None
 
 
+def merge(base: dict, extra: dict | None) -> dict:
+    """``extra`` merged over ``base``: nested tables key by key, anything else replaced."""
+    out = dict(base)
+    for k, v in (extra or {}).items():
+        out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
 def read_toml(path: str | Path, overrides: dict | None = None) -> dict:
-    """Parse a TOML file; merge ``overrides`` over its top-level tables (one level deep).
+    """Parse a TOML file and :func:`merge` ``overrides`` over it.
 
     Raises :class:`ConfigError` for a missing file or invalid TOML.
     """
@@ -68,12 +76,7 @@ def read_toml(path: str | Path, overrides: dict | None = None) -> dict:
         raise ConfigError(f"{path}: no such file") from None
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
-    for key, value in (overrides or {}).items():
-        if isinstance(value, dict) and isinstance(data.get(key), dict):
-            data[key] = {**data[key], **value}
-        else:
-            data[key] = value
-    return data
+    return merge(data, overrides)
 
 
 def load_toml(model: type[M], path: str | Path, overrides: dict | None = None) -> M:

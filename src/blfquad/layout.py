@@ -64,6 +64,8 @@ QE_POS = slice(0, 3)
 QE_ATT = slice(3, 6)
 QE_N = 6
 QE_NAMES = ("x", "y", "z", "phi", "theta", "psi")
+#: names of the velocity (m/s) and Euler-rate (rad/s) errors, in the order of ``QE_NAMES``
+QE_RATE_NAMES = ("vx", "vy", "vz", "phi_rate", "theta_rate", "psi_rate")
 
 # --- quadrotor plant parameter vector ------------------------------------------------------
 # Composite (airframe + payload) rigid body: mass, COM offset from O in body axes, inertia

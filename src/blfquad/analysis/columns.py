@@ -3,6 +3,7 @@ and the report so every output shows the same numbers under the same headings.""
 
 from __future__ import annotations
 
+from .. import layout as L
 from .tables import Column
 
 
@@ -18,18 +19,19 @@ def manipulator_columns():
 def mission_columns(report):
     err_cols = [Column("source", "source"), Column("controller", "controller")]
     for kind in ("rms", "peak"):
-        for ax, unit in zip(("x", "y", "z", "phi", "theta", "psi"), ("m",) * 3 + ("deg",) * 3):
+        for ax, unit in zip(L.QE_NAMES, ("m",) * 3 + ("deg",) * 3):
             err_cols.append(Column(f"{kind}_{ax}", f"{kind} {ax} [{unit}]", ".3f" if unit == "m" else ".2f"))
+    err_cols += [Column("flown_s", "flown [s]", ".2f"), Column("ended", "ended early")]
     sum_cols = [Column("controller", "controller"), Column("outcome", "outcome"),
                 Column("flown_s", "flown [s]", ".1f"), Column("max_ratio", "max |e|/bound", ".3f"),
                 Column("time_outside_s", "max time outside [s]", ".2f"),
                 Column("min_clearance_m", "min clearance [m]", ".3f"), Column("hit", "hit"),
                 Column("saturation_s", "rotor saturation [s]", ".2f"),
-                Column("assumptions", "assumptions")]
+                Column("assumptions", "assumptions"), Column("nominal", "nominal m̄, J̄")]
     payloads = [p.payload.name for p in report.mission.payloads
                 if report.mission.drop_target(p) is not None]
     sum_cols += [Column(f"miss_{n}_m", f"miss {n} [m]", ".3f") for n in payloads]
-    if hasattr(report.mission, "rate_bounds"):
+    if report.mission.rate_bounds is not None:
         sum_cols.append(Column("rate_time_outside_s", "max time beyond k̇ [s]", ".2f"))
     return err_cols, sum_cols
 
@@ -37,7 +39,6 @@ def mission_columns(report):
 def rate_columns():
     cols = [Column("source", "source"), Column("controller", "controller")]
     for kind in ("rms", "peak"):
-        for ax, unit in zip(("vx", "vy", "vz", "phi_rate", "theta_rate", "psi_rate"),
-                            ("m/s",) * 3 + ("deg/s",) * 3):
+        for ax, unit in zip(L.QE_RATE_NAMES, ("m/s",) * 3 + ("deg/s",) * 3):
             cols.append(Column(f"{kind}_{ax}", f"{kind} {ax} [{unit}]", ".3f" if unit == "m/s" else ".2f"))
-    return cols
+    return cols + [Column("flown_s", "flown [s]", ".2f"), Column("ended", "ended early")]

@@ -127,7 +127,7 @@ def plot_rate_errors(report, out_dir, dpi=150) -> list[Path]:
     """
     import dataclasses
 
-    kdot = getattr(report.mission, "rate_bounds", None)
+    kdot = report.mission.rate_bounds
     runs = [(f.controller, f.result) for f in report.flights if f.result.n >= 3]
     if kdot is None or not runs:
         return []

@@ -29,7 +29,7 @@ STYLES = (
 BOUND_STYLE = dict(color="black", linestyle=(0, (2, 2)), linewidth=1.0)
 
 
-def _as_items(runs) -> list[tuple[str, SimResult]]:
+def as_items(runs) -> list[tuple[str, SimResult]]:
     if isinstance(runs, SimResult):
         return [(runs.controller, runs)]
     if isinstance(runs, Mapping):
@@ -70,7 +70,7 @@ def plot_errors(runs, *, names: Sequence[str] | None = None, unit: str = "rad",
     -------
     matplotlib.figure.Figure
     """
-    items = _as_items(runs)
+    items = as_items(runs)
     if not items:
         raise ValueError("plot_errors needs at least one run")
     ne = items[0][1].e.shape[1]

@@ -39,7 +39,7 @@ class Column:
     fmt: str = ".4g"
 
 
-def _cell(value: Any, fmt: str) -> str:
+def format_cell(value: Any, fmt: str) -> str:
     if isinstance(value, bool):
         return "yes" if value else "no"
     if isinstance(value, (int, float)) and not isinstance(value, bool):
@@ -60,7 +60,7 @@ def format_table(rows: Sequence[dict], columns: Sequence[Column], title: str | N
     ----  ---------
     blf       0.012
     """
-    cells = [[_cell(r.get(c.key), c.fmt) for c in columns] for r in rows]
+    cells = [[format_cell(r.get(c.key), c.fmt) for c in columns] for r in rows]
     numeric = [bool(rows) and all(isinstance(r.get(c.key), (int, float))
                                   and not isinstance(r.get(c.key), bool) for r in rows)
                for c in columns]
@@ -79,7 +79,7 @@ def format_table(rows: Sequence[dict], columns: Sequence[Column], title: str | N
     return "\n".join(out)
 
 
-def _atomic_write(path: Path, text: str) -> Path:
+def atomic_write_file(path: Path, text: str) -> Path:
     return atomic_write_text(path, text)
 
 
@@ -95,7 +95,7 @@ def write_csv(path: str | Path, rows: Sequence[dict],
     w.writerow(keys)
     for r in rows:
         w.writerow(["" if r.get(k) is None else r.get(k) for k in keys])
-    return _atomic_write(Path(path), buf.getvalue())
+    return atomic_write_file(Path(path), buf.getvalue())
 
 
 def _jsonable(obj):
@@ -113,4 +113,4 @@ def _jsonable(obj):
 def write_json(path: str | Path, obj: Any) -> Path:
     """Write ``obj`` as indented JSON, atomically (NaN -> null, ±inf -> "inf"/"-inf")."""
     text = json.dumps(_jsonable(obj), indent=2, allow_nan=False) + "\n"
-    return _atomic_write(Path(path), text)
+    return atomic_write_file(Path(path), text)

@@ -30,15 +30,15 @@ from ..disturbances.sensors import QuadrotorSensor
 from ..models.quadrotor import Payload, QuadrotorPlant
 from ..rotations import euler_to_quat_np
 from ..sim.result import OutcomeKind, SimResult
+from ..analysis.metrics import error_metrics
 from ..sim.simulate import Event, simulate
+from ..studies import build_controller, measure_flight
 from .spec import Campaign
 
 AXES = L.QE_NAMES  # x, y, z (m), phi, theta, psi (rad)
 
 #: Outcome written for a run whose set-up or measurement raised (a bug, never a flight result).
 ERROR_OUTCOME = "error"
-
-_STOPPING = (OutcomeKind.DIVERGED, OutcomeKind.COMMAND_NOT_FINITE, OutcomeKind.INFEASIBLE_START)
 
 
 def row_schema(campaign: Campaign) -> pa.Schema:
@@ -133,13 +133,9 @@ class Flyer:
         varied = self.gain_names.get(name) or {}
         if not varied:
             if name not in self._controllers:
-                self._controllers[name] = self.mission.controller(name)
+                self._controllers[name] = build_controller(self.mission, name)
             return self._controllers[name]
-        from ..controllers import registry
-
-        m = self.mission
-        gains = {**m.spec.gains.get(name, {}), **{k: values[n] for k, n in varied.items()}}
-        return registry.make_quadrotor_controller(name, bounds=m.spec.bounds, overrides=gains)
+        return build_controller(self.mission, name, {k: values[n] for k, n in varied.items()})
 
     def setup(self, seed: int, record_rate: int | None = None) -> RunSetup:
         """Sample the run with seed ``seed`` and build what it flies with.
@@ -240,7 +236,7 @@ class Flyer:
             setup = self.setup(seed, record_rate)
             ctrl = self.controller(controller, setup.values)
             res = simulate(controller=ctrl, **setup.kwargs)
-            row.update(self._measure(setup, ctrl, res))
+            row.update(self._measure(setup, controller, ctrl, res))
             return row, res
         except Exception as err:  # recorded, never lost: the summary counts and names them
             tb = traceback.format_exception_only(type(err), err)[-1].strip()
@@ -256,53 +252,39 @@ class Flyer:
                    wind_direction_rad=direc)
         return out
 
-    def _measure(self, setup: RunSetup, ctrl, res: SimResult) -> dict:
-        from ..scenarios.payload_drop import DropTarget, drop_outcome
-
+    def _measure(self, setup: RunSetup, name: str, ctrl, res: SimResult) -> dict:
         row = self._inputs(setup.values, setup.payloads, setup.wind_mean)
+        flight = measure_flight(self.mission, name, ctrl, res, assumptions=False,
+                                payloads={p.name: p for p in setup.payloads})
         oc = res.outcome
-        duration = self.mission.spec.duration
-        stopped = oc.kind in _STOPPING or (oc.kind is OutcomeKind.BOUND_VIOLATED
-                                           and ctrl.stop_on_violation)
-        flown = float(oc.time) if stopped and oc.time is not None else float(duration)
         infeasible = oc.kind is OutcomeKind.INFEASIBLE_START
-        clearance = dict(res.clearance)
-        hit = [k for k, c in clearance.items() if c <= 0.0]
         row.update(
             outcome=oc.kind.value, outcome_time_s=math.nan if oc.time is None else float(oc.time),
             message=oc.message,
             bound_violated=bool(np.any(res.time_outside > 0) or np.any(res.peak_ratio >= 1.0))
             and not infeasible,
-            collided=bool(hit), failed=oc.kind in (OutcomeKind.DIVERGED,
-                                                  OutcomeKind.COMMAND_NOT_FINITE),
-            infeasible_start=infeasible, flown_s=flown,
-            physics_steps=int(round(flown * self.physics_rate)),
+            collided=bool(flight.hit_obstacles),
+            failed=oc.kind in (OutcomeKind.DIVERGED, OutcomeKind.COMMAND_NOT_FINITE),
+            infeasible_start=infeasible, flown_s=flight.flown_s,
+            physics_steps=int(round(flight.flown_s * self.physics_rate)),
             max_peak_ratio=float(np.max(res.peak_ratio)),
         )
-        e = res.e[np.all(np.isfinite(res.e), axis=1)] if res.n else np.zeros((0, len(AXES)))
+        rms = error_metrics(res, components=range(len(AXES))) if res.n else None
         for j, a in enumerate(AXES):
             row[f"peak_ratio.{a}"] = float(res.peak_ratio[j])
             row[f"time_outside_s.{a}"] = float(res.time_outside[j])
-            row[f"rms.{a}"] = float(np.sqrt(np.mean(e[:, j] ** 2))) if e.size else math.nan
-        row["min_clearance_m"] = float(min(clearance.values(), default=math.inf))
-        row["hit"] = ", ".join(hit)
-        for name, c in clearance.items():
-            row[f"clearance_m.{name}"] = float(c)
+            row[f"rms.{a}"] = rms[j].rms if rms else math.nan
+        row["min_clearance_m"] = float(min(flight.min_clearance.values(), default=math.inf))
+        row["hit"] = ", ".join(flight.hit_obstacles)
+        for obstacle, c in flight.min_clearance.items():
+            row[f"clearance_m.{obstacle}"] = float(c)
+        landed = {d.target: d for d in flight.drops}
         missed = False
-        carried = {p.name: p for p in setup.payloads}
         for plan in self.targets:
-            name = plan.payload.name
-            miss, ok = math.nan, False
-            try:
-                d = drop_outcome(res, carried[name], DropTarget(name, plan.target_center,
-                                                                radius=plan.target_radius),
-                                 event=f"drop {name}", gravity=self.mission.vehicle.gravity)
-                miss, ok = float(d.miss_distance), bool(d.hit)
-            except ValueError:  # released after the run ended, or below the landing surface
-                pass
-            row[f"miss_m.{name}"] = miss
-            row[f"drop_hit.{name}"] = ok
-            missed = missed or not ok
+            d = landed.get(plan.payload.name)  # none: released after the end, or below ground
+            row[f"miss_m.{plan.payload.name}"] = math.nan if d is None else float(d.miss_distance)
+            row[f"drop_hit.{plan.payload.name}"] = d is not None and bool(d.hit)
+            missed = missed or d is None or not d.hit
         row["drop_missed"] = missed
         row["saturation_fraction"] = float(res.saturation.fraction)
         row["saturation_max_thrust_excess_N"] = float(res.saturation.max_thrust_excess)

@@ -53,7 +53,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from ..config import ConfigError, StrictModel, validate
+from ..config import ConfigError, StrictModel, merge, validate
 
 #: Version of the row format and of the sampling rules; part of every campaign's fingerprint.
 FORMAT_VERSION = 1
@@ -540,6 +540,7 @@ class Campaign:
 
     def _check_gain(self, name: str, dist, where: str) -> None:
         from ..controllers import registry
+        from ..studies import build_controller
 
         _, ctrl, key = name.split(".")
         if ctrl not in registry.QUADROTOR_CONTROLLERS:
@@ -551,8 +552,7 @@ class Campaign:
         lo, hi = dist.support()
         for value in sorted({lo, hi}):
             try:
-                registry.make_quadrotor_controller(ctrl, bounds=self.mission.spec.bounds,
-                                                   overrides={**base, key: value})
+                build_controller(self.mission, ctrl, {**base, key: value})
             except (TypeError, ValueError) as err:
                 raise ConfigError(f"{where} = {value:g}: {err}") from None
 
@@ -576,29 +576,18 @@ class Campaign:
 
 
 def build_mission(scenario_text: str, overrides: dict, source: str):
-    """Build a :class:`~blfquad.scenarios.mission.Mission` from a scenario file's text."""
-    from ..scenarios.mission import Mission, ScenarioFile
+    """Build a waypoint mission (:class:`~blfquad.scenarios.mission.Mission`) from a scenario
+    file's text, with the campaign's overrides merged over it."""
+    from ..studies import mission_from_data
 
     try:
         data = tomllib.loads(scenario_text)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{source}: not valid TOML: {err}") from None
-    for key, value in (overrides or {}).items():
-        if isinstance(value, dict) and isinstance(data.get(key), dict):
-            data[key] = _merge(data[key], value)
-        else:
-            data[key] = value
-    spec = validate(ScenarioFile, data, f"{source} (with the campaign's overrides)")
-    mission = Mission(spec, source=source)
-    mission.check()
-    return mission
-
-
-def _merge(base: dict, extra: dict) -> dict:
-    out = dict(base)
-    for k, v in extra.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
+    if "robot" in data:
+        raise ConfigError(f"{source}: campaigns fly waypoint missions (pipe, ring, or one of "
+                          f"that schema); a tray mission is not supported yet")
+    return mission_from_data(merge(data, overrides), f"{source} (with the campaign's overrides)")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -672,7 +661,7 @@ def load_campaign(name_or_path: str | Path, changes: dict | None = None,
     if vary:
         data["vary"] = {**data.get("vary", {}), **_flatten_vary(vary)}
     if overrides:
-        data["overrides"] = _merge(data.get("overrides", {}), overrides)
+        data["overrides"] = merge(data.get("overrides", {}), overrides)
     if "controllers" not in data and isinstance(data.get("scenario"), str):
         data["controllers"] = None  # filled from the scenario below
     scen = data.get("scenario")

@@ -11,7 +11,7 @@ from pathlib import Path
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ..analysis.plots import STYLES, _as_items
+from ..analysis.plots import STYLES, as_items
 
 
 def plot_joint_torques(runs, *, title: str | None = None, path: str | Path | None = None,
@@ -30,7 +30,7 @@ def plot_joint_torques(runs, *, title: str | None = None, path: str | Path | Non
     -------
     matplotlib.figure.Figure
     """
-    items = _as_items(runs)
+    items = as_items(runs)
     if not items:
         raise ValueError("plot_joint_torques needs at least one run")
     nu = items[0][1].u.shape[1]

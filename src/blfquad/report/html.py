@@ -321,7 +321,7 @@ def table_html(table, out: Path) -> str:
     """A results table as HTML; for ``compare`` tables the thesis's row of each controller sits
     above ours and our numbers are marked against it (×ratio; red worse by > 25 %, green better
     by > 20 %, yellow within that)."""
-    from ..analysis.tables import _cell
+    from ..analysis.tables import format_cell
 
     rel = Path(table.csv).relative_to(out).as_posix()
     rows = list(enumerate(table.rows))
@@ -351,9 +351,9 @@ def table_html(table, out: Path) -> str:
                 note_html = f'<span class="ratio">{_E(note)}</span>' if note else ""
                 title = f' title="thesis {float(ref[c.key]):g}"' if note else ""
                 h.append(f'<td class="num {cls}" data-col="{_E(c.key)}" data-value="{float(v)!r}"'
-                         f'{title}><span class="v">{_E(_cell(v, c.fmt))}</span>{note_html}</td>')
+                         f'{title}><span class="v">{_E(format_cell(v, c.fmt))}</span>{note_html}</td>')
             else:
-                h.append(f'<td data-col="{_E(c.key)}"><span class="v">{_E(_cell(v, c.fmt))}'
+                h.append(f'<td data-col="{_E(c.key)}"><span class="v">{_E(format_cell(v, c.fmt))}'
                          f"</span></td>")
         h.append("</tr>")
     h.append("</tbody></table></div>")
@@ -468,6 +468,6 @@ def _build(rep, version) -> str:
 
 def write_report(rep, path) -> Path:
     """Write :func:`build_html` of ``rep`` to ``path`` atomically; returns the path."""
-    from ..analysis.tables import _atomic_write
+    from ..analysis.tables import atomic_write_file
 
-    return _atomic_write(Path(path), build_html(rep))
+    return atomic_write_file(Path(path), build_html(rep))

@@ -24,6 +24,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..studies.outputs import Table
 from .claims import Verdict, manipulator_claims, mission_claims
 
 #: Studies in the thesis's order.
@@ -39,31 +40,6 @@ TITLES = {
     "tray": "Chapter 4 — payload drop into a moving ground robot's tray",
 }
 _STEPS = {"manipulator-sym": 2, "manipulator-asym": 3, "pipe": 3, "ring": 3, "tray": 3}
-
-
-@dataclass
-class Table:
-    """One results table as shown in the report and as written to ``csv``.
-
-    Attributes
-    ----------
-    key : str
-        E.g. ``"errors"``.
-    title : str
-    csv : Path
-        The file holding the same rows (full precision).
-    columns : list of Column
-    rows : list of dict
-    compare : bool
-        Rows with ``source == "thesis"`` are the thesis's numbers; ours are marked against them.
-    """
-
-    key: str
-    title: str
-    csv: Path
-    columns: list
-    rows: list
-    compare: bool = False
 
 
 @dataclass
@@ -129,22 +105,9 @@ class _Progress:
 
 
 # --- chapter 2 -------------------------------------------------------------------------------
-def _manip_tables(study, folder: Path, stem: str, title: str) -> tuple[Table, list[Path]]:
-    from ..analysis.tables import Column, write_csv, write_json
-    from ..analysis.columns import manipulator_columns
-
-    rows = study.rows()
-    cols = [c for c in manipulator_columns() if c.key != "bounds"] + [
-        Column("lower", "lower bound [rad]", "g"), Column("upper", "upper bound [rad]", "g"),
-        Column("left_bounds", "left bounds"), Column("duration", "flown [s]", "g")]
-    paths = [write_csv(folder / f"{stem}.csv", rows, cols),
-             write_json(folder / f"{stem}.json", {**study.summary(), "table": rows})]
-    return Table(stem, title, paths[0], cols, rows), paths
-
-
 def _run_manipulator(name: str, duration: float, folder: Path, prog: _Progress) -> StudyOutput:
-    from ..analysis.plots import plot_errors
-    from ..scenarios import manipulator as M
+    from ..studies import manipulator as M
+    from ..studies.outputs import write_manipulator_outputs
     from .figures import plot_joint_torques
 
     prog.doing(f"{name}: flying BLF and PID")
@@ -158,30 +121,13 @@ def _run_manipulator(name: str, duration: float, folder: Path, prog: _Progress) 
         prog.step()
     prog.doing(f"{name}: tables and figures")
     out = StudyOutput(name, TITLES[name], study.description, folder, duration)
-    table, paths = _manip_tables(study, folder, "errors", "joint tracking errors (ours)")
-    out.tables.append(table)
-    out.files += paths
-    runs = [(r.label, r.result) for r in study.runs]
-    fig = folder / "errors.png"
-    plot_errors(runs, names=M.ERROR_NAMES, unit="rad", bounds=(study.lower, study.upper),
-                title=study.description, path=fig)
-    out.figures.append(("joint tracking errors with the bounds (dashed)", fig))
+    files = write_manipulator_outputs(study, folder, gains)
     fig = folder / "torques.png"
-    plot_joint_torques(runs, title=f"{name}: control inputs", path=fig)
-    out.figures.append(("control inputs (joint torques)", fig))
-    if gains is not None:
-        table, paths = _manip_tables(gains, folder, "gain_study",
-                                     "gain study: " + gains.description)
-        out.tables.append(table)
-        out.files += paths
-        blf_runs = [(r.label, r.result) for r in gains.runs if r.label.startswith("BLF")]
-        pid = [("PID matched to the default gains", r.result) for r in study.runs
-               if not r.label.startswith("BLF")]
-        fig = folder / "gain_study.png"
-        plot_errors(blf_runs + pid, names=M.ERROR_NAMES, unit="rad",
-                    bounds=(gains.lower, gains.upper), title="gain study", path=fig)
-        out.figures.append(("gain study: BLF with each (K1, K2) pair and the matched PID", fig))
-    out.files += [p for _, p in out.figures]
+    plot_joint_torques([(r.label, r.result) for r in study.runs],
+                       title=f"{name}: control inputs", path=fig)
+    out.tables = files.tables
+    out.figures = files.figures[:1] + [("control inputs (joint torques)", fig)] + files.figures[1:]
+    out.files = files.files + [fig]
     out.claims = manipulator_claims(study, gains)
     out.outcomes = [(r.label, str(r.result.outcome)) for r in study.runs]
     if gains is not None:
@@ -209,51 +155,23 @@ def _manip_assumptions(study, run) -> list[str]:
 
 
 # --- chapters 3 and 4 ------------------------------------------------------------------------
-def _run_mission(name: str, duration: float | None, controllers, folder: Path,
+def _run_mission(name: str, overrides: dict, controllers, folder: Path,
                  prog: _Progress) -> StudyOutput:
-    from ..analysis.mission_plots import write_mission_figures
-    from ..analysis.missions import fly_mission
-    from ..analysis.tables import write_csv, write_json
-    from ..analysis.columns import mission_columns, rate_columns
-    from ..scenarios.mission import load_scenario
-    from ..scenarios.tray import load_tray
+    from ..studies import fly_mission, load_mission, write_mission_outputs
     from .html import mission_scene
 
-    overrides = {} if duration is None else {"duration": float(duration)}
-    mission = (load_tray if name == "tray" else load_scenario)(name, overrides)
+    mission = load_mission(name, overrides)
     names = list(controllers or mission.spec.controllers)
     prog.doing(f"{name}: flying {', '.join(names)} for {mission.spec.duration:g} s")
     report = fly_mission(mission, names)
     prog.step()
-    prog.doing(f"{name}: figures")
+    prog.doing(f"{name}: tables and figures")
     out = StudyOutput(name, TITLES[name], mission.spec.description, folder,
                       float(mission.spec.duration))
-    figs = write_mission_figures(report, folder)
-    captions = {"path3d.png": "paths with the obstacles (x: where each payload landed)",
-                "position_errors.png": "position errors with the bounds (dashed)",
-                "attitude_errors.png": "attitude errors with the bounds (dashed)",
-                "control_inputs.png": "control inputs (thrust and body moments)"}
-    out.figures = [(captions.get(p.name, p.stem), p) for p in figs]
+    files = write_mission_outputs(report, folder)
+    out.tables, out.figures, out.files = files.tables, files.figures, files.files
     prog.step()
-    prog.doing(f"{name}: tables and claims")
-    err_cols, sum_cols = mission_columns(report)
-    errors, summary = report.error_rows(), report.summary_rows()
-    out.files += [write_csv(folder / "errors.csv", errors, err_cols)]
-    out.tables.append(Table("errors", "tracking errors: the thesis's table (Gazebo/RotorS or "
-                            "the real vehicle) beside ours (this simulator); 'thesis proposed' "
-                            f"= {report.thesis_proposed}", folder / "errors.csv", err_cols,
-                            errors, compare=True))
-    if name == "tray":
-        rates = report.rate_rows()
-        out.files.append(write_csv(folder / "rate_errors.csv", rates, rate_columns()))
-        out.tables.append(Table("rate_errors", "velocity and attitude-rate errors: thesis "
-                                "beside ours", folder / "rate_errors.csv", rate_columns(), rates,
-                                compare=True))
-    out.files.append(write_csv(folder / "summary.csv", summary, sum_cols))
-    out.tables.append(Table("summary", "mission outcome per controller (ours)",
-                            folder / "summary.csv", sum_cols, summary))
-    out.files.append(write_json(folder / "report.json", report.as_dict()))
-    out.files += figs
+    prog.doing(f"{name}: claims")
     out.claims = mission_claims(report)
     out.outcomes = [(f.controller, str(f.result.outcome)) for f in report.flights]
     out.assumptions = [(f.controller, f.assumptions.lines()) for f in report.flights]
@@ -330,11 +248,12 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
             dur = (durations or {}).get(name, QUICK_DURATIONS[name] if quick else None)
             folder = out / name
             if name.startswith("manipulator"):
-                from ..scenarios.manipulator import HORIZON
+                from ..studies.manipulator import HORIZON
 
                 s = _run_manipulator(name, HORIZON if dur is None else dur, folder, prog)
             else:
-                s = _run_mission(name, dur, controllers, folder, prog)
+                s = _run_mission(name, {} if dur is None else {"duration": float(dur)},
+                                 controllers, folder, prog)
             _write_claims(s)
             s.elapsed = time.perf_counter() - t0
             studies.append(s)

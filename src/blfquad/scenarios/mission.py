@@ -3,9 +3,9 @@
 A scenario file names the vehicle, the rates, the error bounds, the start, the wind (mean and
 gusts), the obstacles, the payloads (mass, centre of mass, when they are picked up and dropped,
 where they should land) and the waypoints of a minimum-snap reference, plus per-controller gain
-overrides.  :func:`load_scenario` validates it (errors name the field and the value) and
-:class:`Mission` turns it into a plant, a reference, events and a world that
-:func:`blfquad.sim.simulate` flies.  The packaged thesis scenarios are ``pipe`` and ``ring``.
+overrides.  :class:`ScenarioFile` validates it (errors name the field and the value) and
+:class:`Mission` turns it into a plant, a reference, events and a world;
+:func:`blfquad.studies.load_mission` loads it and :mod:`blfquad.studies` flies it.  The packaged thesis scenarios are ``pipe`` and ``ring``.
 """
 
 from __future__ import annotations
@@ -20,8 +20,7 @@ import numpy as np
 from pydantic import ConfigDict, Field, field_validator, model_validator
 
 from .. import layout as L
-from ..config import ConfigError, StrictModel, load_toml
-from ..controllers.base import Controller
+from ..config import ConfigError, StrictModel
 from ..models.quadrotor import Payload, QuadrotorConfig, QuadrotorPlant, load_vehicle
 from ..references.polynomial import MinimumSnapTrajectory
 from ..sim.simulate import Event
@@ -48,7 +47,12 @@ def check_controller_names(names) -> None:
                              f"{sorted(registry.QUADROTOR_CONTROLLERS)})")
 
 
-class _Rates(StrictModel):
+class Rates(StrictModel):
+    """Integer rates (Hz) of a mission: physics (RK4), control, recording and, optionally, the
+    sensor.  RotorS, where the thesis flew chapter 3, steps its world at 100 Hz and runs the
+    controller on 100 Hz odometry: ``--set rates.control=100 --set rates.sensor=100`` flies that
+    timing on our 1 kHz RK4 physics."""
+
     physics: int = Field(1000, gt=0)
     control: int = Field(500, gt=0)
     record: int = Field(50, gt=0)
@@ -115,6 +119,20 @@ class _Waypoint(StrictModel):
     stop: bool = False
 
 
+class NominalModel(StrictModel):
+    """The flight software's nominal model (``m̄`` kg, ``J̄`` kg·m², diagonal): shared by every
+    model-based controller of a mission unless a controller's own gains override it, so a
+    comparison flies "the same nominal values" (thesis ch. 3, "for parity")."""
+
+    mass: float = Field(gt=0)
+    inertia: Vec3
+
+    @field_validator("inertia")
+    @classmethod
+    def _pos(cls, v):
+        return _positive3(v, "nominal.inertia")
+
+
 class _Obstacle(StrictModel):
     model_config = ConfigDict(extra="allow", frozen=True)
     type: Literal["pipe", "ring", "box", "ground"]
@@ -129,14 +147,16 @@ class ScenarioFile(StrictModel):
     duration: float = Field(gt=0)
     vehicle: str = "pelican"
     controllers: list[str] = ["rsb", "smc"]
-    rates: _Rates = _Rates()
+    rates: Rates = Rates()
     bounds: _Bounds
     start: _Start
     wind: _Wind = _Wind()
     obstacles: list[_Obstacle] = []
     payloads: list[_Payload] = []
     waypoints: list[_Waypoint] = Field(min_length=2)
+    nominal: NominalModel = NominalModel(mass=2.0, inertia=(0.02, 0.02, 0.04))
     gains: dict[str, dict] = {}
+    seed: int = Field(0, ge=0)
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -167,28 +187,6 @@ def packaged_scenarios() -> list[str]:
     return sorted(p.name.removesuffix(".toml") for p in _DATA.iterdir() if p.name.endswith(".toml"))
 
 
-def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> Mission:
-    """Load, validate and build a scenario.
-
-    Parameters
-    ----------
-    name_or_path : str or Path
-        A packaged scenario name or a TOML file.
-    overrides : dict, optional
-        Values merged over the file's top-level tables before validation (e.g.
-        ``{"duration": 20.0}``), so they are validated like the file.
-
-    Raises
-    ------
-    ConfigError
-        With one line per problem naming the field and the value.
-    """
-    path = scenario_path(name_or_path)
-    mission = Mission(load_toml(ScenarioFile, path, overrides), source=str(path))
-    mission.check()
-    return mission
-
-
 @dataclass(frozen=True)
 class PayloadPlan:
     """A payload of the mission: what it is, when it is carried, where it should land."""
@@ -202,7 +200,12 @@ class PayloadPlan:
 
 
 class Mission:
-    """A validated scenario, ready to fly (see :func:`load_scenario`)."""
+    """A validated chapter-3-style scenario (see :func:`blfquad.studies.load_mission`): what the mission is;
+    :mod:`blfquad.studies` flies it."""
+
+    kind = "waypoints"
+    #: velocity / Euler-rate bounds ``k̇`` (only the full-state missions state them)
+    rate_bounds: np.ndarray | None = None
 
     def __init__(self, spec: ScenarioFile, source: str = "<memory>"):
         self.spec = spec
@@ -303,6 +306,22 @@ class Mission:
 
     com_above_base = 0.0  # payload COM height above its bottom, m (targets are the ground here)
 
+    @property
+    def seed(self) -> int:
+        """Seed of the mission's own random draws (sensor noise)."""
+        return self.spec.seed
+
+    @property
+    def nominal(self) -> NominalModel:
+        return self.spec.nominal
+
+    @property
+    def thesis_key(self) -> str:
+        """Key of the thesis's published table for this mission (``thesis_results.toml``)."""
+        return self.name
+
+    proposed = "rsb"  # the thesis's proposed controller for this mission
+
     def x0(self) -> np.ndarray:
         """Initial state: hovering at the start (rotors at the airframe's hover speed)."""
         return self.plant.hover_state(self.spec.start.position, self.spec.start.yaw)
@@ -311,22 +330,12 @@ class Mission:
         r = self.spec.rates
         return dict(physics_rate=r.physics, control_rate=r.control, record_rate=r.record)
 
-    def controller(self, name: str) -> Controller:
-        """The controller ``name`` with the scenario's gains and bounds (field-named errors)."""
-        from ..controllers import registry
-
-        try:
-            return registry.make_quadrotor_controller(
-                name, bounds=self.spec.bounds, overrides=self.spec.gains.get(name, {}))
-        except (TypeError, ValueError) as err:
-            raise ConfigError(f"{self.source}: gains.{name}: {err}") from None
-
     # --- checks before flight -------------------------------------------------------------
     def check(self) -> None:
-        """Validate what the schema alone cannot: obstacles, controllers, the initial error."""
+        """Validate what the schema alone cannot: obstacles, the initial error, the reference's
+        clearance (the controllers' gains are checked where they are built,
+        :func:`blfquad.studies.build_controllers`)."""
         _ = self.world
-        for name in self.spec.controllers:
-            self.controller(name)
         r0 = self.reference.evaluate(0.0)
         e0 = np.asarray(self.spec.start.position) - r0[L.QR_POS]
         k = np.asarray(self.spec.bounds.position)

@@ -1,8 +1,9 @@
 """The chapter-4 experiment as a simulated mission: follow a ground robot, drop into its tray.
 
-:func:`load_tray` reads ``scenarios/data/tray.toml`` (or a user's file of the same schema) and
-returns a :class:`TrayMission`, which offers what :func:`blfquad.analysis.missions.fly_mission`
-needs from a mission (plant, reference, events, world, bounds, sensor, drop targets, ...):
+:class:`TrayFile` is the schema of ``scenarios/data/tray.toml`` (or a user's file of the same kind,
+loaded by :func:`blfquad.studies.load_mission`); :class:`TrayMission` offers what
+:class:`blfquad.studies.Mission` asks (plant, reference, events, world, bounds, sensor, drop
+targets, ...):
 
 * the reference is the robot's motion-capture position (:class:`MocapTrackedReference`);
 * the vehicle is measured by :class:`~blfquad.disturbances.sensors.MotionCaptureSensor`;
@@ -13,24 +14,23 @@ needs from a mission (plant, reference, events, world, bounds, sensor, drop targ
 from __future__ import annotations
 
 from functools import cached_property
-from pathlib import Path
 
 import numpy as np
 from pydantic import Field, model_validator
 
 from .. import layout as L
-from ..config import ConfigError, StrictModel, load_toml
+from ..config import ConfigError, StrictModel
 from ..disturbances.sensors import MotionCaptureSensor
 from ..models.quadrotor import Payload, QuadrotorPlant, load_vehicle
 from ..references.tracking import MocapTrackedReference, RobotCircle
 from ..sim.simulate import Event
 from . import world as W
-from .mission import PayloadPlan, _Rates as MissionRates, check_controller_names, scenario_path
+from .mission import NominalModel, PayloadPlan, Rates, check_controller_names
 
 Vec3 = tuple[float, float, float]
 
 
-class _Rates(MissionRates):
+class _TrayRates(Rates):
     physics: int = Field(1200, gt=0)  # a multiple of the 60 Hz capture rate
     control: int = Field(60, gt=0)
     record: int = Field(60, gt=0)
@@ -105,13 +105,14 @@ class TrayFile(StrictModel):
     vehicle: str = "x450"
     controllers: list[str] = ["fsblf", "smc"]
     altitude: float = Field(1.2, gt=0)
-    rates: _Rates = _Rates()
+    rates: _TrayRates = _TrayRates()
     bounds: _Bounds
     robot: _Robot = _Robot()
     mocap: _Mocap = _Mocap()
     payload: _Payload
     tray: _Tray
     disturbance: _Disturbance = _Disturbance()
+    nominal: NominalModel = NominalModel(mass=1.5, inertia=(0.02, 0.02, 0.04))
     gains: dict[str, dict] = {}
     seed: int = Field(0, ge=0)
 
@@ -125,18 +126,12 @@ class TrayFile(StrictModel):
         return self
 
 
-def load_tray(name_or_path: str | Path = "tray", overrides: dict | None = None) -> TrayMission:
-    """Load and validate a tray scenario (errors name the field and the value)."""
-    path = scenario_path(name_or_path)
-    mission = TrayMission(load_toml(TrayFile, path, overrides), str(path))
-    for name in mission.spec.controllers:
-        mission.controller(name)
-    mission.check_start()
-    return mission
-
-
 class TrayMission:
-    """The chapter-4 experiment, ready to fly (see module docstring)."""
+    """The chapter-4 experiment as data (see module docstring); :mod:`blfquad.studies` flies it."""
+
+    kind = "tray"
+    proposed = "fsblf"  # the thesis's proposed controller for this mission
+    thesis_key = "experiment"  # its table in ``thesis_results.toml``
 
     def __init__(self, spec: TrayFile, source: str = "<memory>"):
         self.spec = spec
@@ -237,23 +232,18 @@ class TrayMission:
         r = self.spec.rates
         return dict(physics_rate=r.physics, control_rate=r.control, record_rate=r.record)
 
-    def controller(self, name: str):
-        """Controller ``name`` with the chapter-4 gains and this file's bounds and overrides."""
-        from ..controllers import registry
-        from ..controllers.robust import RobustGains
+    @property
+    def seed(self) -> int:
+        """Seed of the mission's random draws (motion-capture noise of vehicle and robot)."""
+        return self.spec.seed
 
-        b = self.spec.bounds
-        kw = dict(self.spec.gains.get(name, {}))
-        try:
-            if name in ("fsblf", "smc", "rsb"):
-                g = RobustGains.chapter4().__dict__ | dict(
-                    k_p=tuple(b.position), k_q=tuple(b.attitude), k_p_rate=tuple(b.velocity),
-                    k_q_rate=tuple(b.attitude_rate))
-                return registry.QUADROTOR_CONTROLLERS[name](RobustGains(**{**g, **kw}))
-            kw.setdefault("nominal", load_vehicle(self.spec.vehicle))
-            return registry.make_quadrotor_controller(name, overrides=kw)
-        except (TypeError, ValueError) as err:
-            raise ConfigError(f"{self.source}: gains.{name}: {err}") from None
+    @property
+    def nominal(self) -> NominalModel:
+        return self.spec.nominal
+
+    def check(self) -> None:
+        """Validate what the schema alone cannot (see :meth:`check_start`)."""
+        self.check_start()
 
     def check_start(self) -> None:
         """Refuse a start whose velocity or Euler-rate error is outside ``k̇`` (the engine checks

@@ -1,0 +1,169 @@
+"""The one writer of a study's outputs and its terminal text.
+
+A mission writes ``errors.csv``, ``rate_errors.csv`` (missions with rate bounds),
+``summary.csv``, ``report.json`` and its figures; a manipulator study writes ``<stem>.csv``,
+``<stem>.json`` and ``<stem>.png``.  ``blfquad run`` and ``blfquad reproduce`` both write through
+here, so the two commands' folders hold the same files with the same numbers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..analysis.columns import manipulator_columns, mission_columns, rate_columns
+from ..analysis.mission_plots import write_mission_figures
+from ..analysis.plots import plot_errors
+from ..analysis.tables import Column, format_table, write_csv, write_json
+
+
+@dataclass
+class Table:
+    """One results table as printed, shown in the report and written to ``csv``.
+
+    Attributes
+    ----------
+    key : str
+        E.g. ``"errors"``.
+    title : str
+    csv : Path
+        The file holding the same rows (full precision).
+    columns : list of Column
+    rows : list of dict
+    compare : bool
+        Rows with ``source == "thesis"`` are the thesis's numbers; ours are marked against them.
+    """
+
+    key: str
+    title: str
+    csv: Path
+    columns: list
+    rows: list
+    compare: bool = False
+
+
+@dataclass
+class StudyFiles:
+    """What a study wrote: its tables, its figures (caption, path) and every file."""
+
+    tables: list[Table] = field(default_factory=list)
+    figures: list[tuple[str, Path]] = field(default_factory=list)
+    files: list[Path] = field(default_factory=list)
+
+
+FIGURE_CAPTIONS = {
+    "path3d.png": "paths with the obstacles (x: where each payload landed)",
+    "position_errors.png": "position errors with the bounds (dashed)",
+    "attitude_errors.png": "attitude errors with the bounds (dashed)",
+    "control_inputs.png": "control inputs (thrust and body moments)",
+}
+
+
+def write_mission_outputs(report, out: Path, figures: bool = True) -> StudyFiles:
+    """Write a :class:`~blfquad.studies.MissionReport`'s tables, JSON and figures into ``out``."""
+    out = Path(out)
+    err_cols, sum_cols = mission_columns(report)
+    done = StudyFiles()
+    tables = [Table("errors", "tracking errors: ours (this simulator) beside the thesis's "
+                    "published table (Gazebo/RotorS or the real vehicle); 'thesis "
+                    f"{report.thesis_proposed}' is its proposed controller", out / "errors.csv",
+                    err_cols, report.error_rows(), compare=True)]
+    if report.mission.rate_bounds is not None:
+        tables.append(Table("rate_errors", "velocity and attitude-rate errors: ours beside the "
+                            "thesis's", out / "rate_errors.csv", rate_columns(),
+                            report.rate_rows(), compare=True))
+    tables.append(Table("summary", "mission outcome per controller (ours)", out / "summary.csv",
+                        sum_cols, report.summary_rows()))
+    for t in tables:
+        done.files.append(write_csv(t.csv, t.rows, t.columns))
+    done.tables = tables
+    done.files.append(write_json(out / "report.json", report.as_dict()))
+    if figures:
+        paths = write_mission_figures(report, out)
+        done.figures = [(FIGURE_CAPTIONS.get(p.name, p.stem), p) for p in paths]
+        done.files += paths
+    return done
+
+
+def mission_text(report, tables: list[Table]) -> str:
+    """The terminal text of a mission: its tables, each flight's outcome, landings and the
+    assumption checks."""
+    parts = []
+    for t in tables:
+        parts += [format_table(t.rows, t.columns, title=t.title), ""]
+    moving = report.mission.kind == "tray"
+    for f in report.flights:
+        parts.append(f"  {f.controller}: {f.result.outcome}")
+        for d in f.drops:
+            parts.append(f"    {d.target} released at {d.release_time:g} s landed at "
+                         f"({d.landing.point[0]:.2f}, {d.landing.point[1]:.2f}) m: miss "
+                         f"{d.miss_distance:.3f} m from the "
+                         f"{'moving tray' if moving else 'target'}'s centre "
+                         f"({'on' if d.hit else 'off'} target)")
+        for name, tr in f.drop_transient.items():
+            settle = (f"back inside ±{tr['band']:g} m for good after {tr['settle_time']:.2f} s"
+                      if tr["settle_time"] == tr["settle_time"] else
+                      f"not back inside ±{tr['band']:g} m for good within the window")
+            parts.append(f"    after releasing {name}: largest altitude error "
+                         f"{tr['max_excursion']:+.3f} m, {settle}")
+    parts.append("")
+    for f in report.flights:
+        parts += f.assumptions.lines()
+    return "\n".join(parts)
+
+
+# --- chapter 2 -------------------------------------------------------------------------------
+def manipulator_table(study, out: Path, stem: str, title: str) -> tuple[Table, list[Path]]:
+    """A manipulator study's table (``<stem>.csv`` keeps numbers, with the bounds as two
+    columns) and its JSON file."""
+    cols = [c for c in manipulator_columns() if c.key != "bounds"] + [
+        Column("lower", "lower bound [rad]", "g"), Column("upper", "upper bound [rad]", "g"),
+        Column("left_bounds", "left bounds"), Column("duration", "flown [s]", "g")]
+    rows = study.rows()
+    paths = [write_csv(out / f"{stem}.csv", rows, cols),
+             write_json(out / f"{stem}.json", {**study.summary(), "table": rows})]
+    return Table(stem, title, paths[0], cols, rows), paths
+
+
+def write_manipulator_outputs(study, out: Path, gains=None) -> StudyFiles:
+    """Write a chapter-2 study (and its gain study, if given): tables, JSON and error figures.
+
+    The gain study's figure shows every BLF gain pair and every PID it is compared with — the
+    matched PID of the study's default gains and the PID matched to each soft pair, which is the
+    run that leaves its bounds (chapter 2's point)."""
+    from .manipulator import ERROR_NAMES
+
+    out = Path(out)
+    done = StudyFiles()
+    table, paths = manipulator_table(study, out, "errors", study.description)
+    done.tables.append(table)
+    done.files += paths
+    fig = out / "errors.png"
+    plot_errors([(r.label, r.result) for r in study.runs], names=ERROR_NAMES, unit="rad",
+                bounds=(study.lower, study.upper), title=study.description, path=fig)
+    done.figures.append(("joint tracking errors with the bounds (dashed)", fig))
+    if gains is not None:
+        table, paths = manipulator_table(gains, out, "gain_study",
+                                         "gain study: " + gains.description)
+        done.tables.append(table)
+        done.files += paths
+        pid_default = [("PID matched to the default gains", r.result) for r in study.runs
+                       if not r.label.startswith("BLF")]
+        fig = out / "gain_study.png"
+        plot_errors([(r.label, r.result) for r in gains.runs] + pid_default, names=ERROR_NAMES,
+                    unit="rad", bounds=(gains.lower, gains.upper),
+                    title="gain study: " + gains.description, path=fig)
+        done.figures.append(("gain study: BLF with each (K1, K2) pair, the PID matched to each "
+                             "pair and to the default gains", fig))
+    done.files += [p for _, p in done.figures]
+    return done
+
+
+def manipulator_text(study, files: StudyFiles) -> str:
+    """The terminal text of a chapter-2 study: its tables and each run's outcome."""
+    parts = [format_table(t.rows, [c for c in manipulator_columns()], title=t.title)
+             for t in files.tables[:1]]
+    parts += [f"  {r.label}: {r.result.outcome}" for r in study.runs]
+    for t in files.tables[1:]:
+        parts += ["", format_table(t.rows, manipulator_columns(), title=t.title)]
+    return "\n".join(parts)
