@@ -10,11 +10,15 @@ reports how often and by how much the wrench it delivers differs from the one co
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numba import njit
 
 from .. import layout as L
-from .quadrotor import QuadrotorConfig
+
+if TYPE_CHECKING:  # only for annotations: the plant imports this module
+    from .quadrotor import QuadrotorConfig
 
 
 def allocation_matrix(cfg: QuadrotorConfig) -> np.ndarray:
