@@ -114,7 +114,7 @@ def _positive_seconds(text: str) -> float:
     try:
         v = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--duration must be a number of seconds, got {text!r}")
+        raise argparse.ArgumentTypeError(f"--duration must be a number of seconds, got {text!r}") from None
     if not (v > 0 and v < float("inf")):
         raise argparse.ArgumentTypeError(f"--duration must be > 0 s, got {text!r}")
     return v

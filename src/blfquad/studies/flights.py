@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -70,8 +71,8 @@ class ControllerFlight:
         oc = self.result.outcome
         return f"ended at t = {self.flown_s:.2f} s ({oc.kind.value.replace('_', ' ')})"
 
-    def summary_row(self) -> dict:
-        row = dict(controller=self.controller, outcome=self.result.outcome.kind.value,
+    def summary_row(self) -> dict[str, Any]:
+        row: dict[str, Any] = dict(controller=self.controller, outcome=self.result.outcome.kind.value,
                    flown_s=self.flown_s,
                    max_ratio=self.max_ratio,
                    time_outside_s=float(np.max(self.result.time_outside)),
@@ -116,7 +117,7 @@ def measure_flight(mission, name: str, controller: Controller, result: SimResult
         drops=payload_drops(mission, result, payloads),
         saturation_time=result.saturation.fraction * flown,
         assumptions=(check_assumptions(mission, controller, result) if assumptions
-                     else AssumptionReport([])),
+                     else AssumptionReport(name)),
         flown_s=flown_span(result, controller, mission.spec.duration),
         horizon_s=float(mission.spec.duration), nominal=nominal_of(controller),
         rate_metrics=rate_metrics(mission, result),
@@ -138,7 +139,7 @@ def flight_kwargs(mission, controller: Controller) -> dict:
 class MissionReport:
     """All controllers' flights of one mission, and the thesis's table for it (if any)."""
 
-    mission: object
+    mission: Any  # a blfquad.studies.Mission
     flights: list[ControllerFlight]
     thesis: dict | None = None
     thesis_proposed: str = "rsb"
@@ -151,7 +152,7 @@ class MissionReport:
         the thesis's full flight."""
         rows = []
         for f in self.flights:
-            row = dict(source="ours", controller=f.controller)
+            row: dict[str, Any] = dict(source="ours", controller=f.controller)
             for m in f.metrics:
                 row[f"rms_{m.name}"] = m.rms
             for m in f.metrics:
@@ -164,7 +165,7 @@ class MissionReport:
         """RMS and peak of velocity and attitude-rate errors, ours then the thesis's (if any)."""
         rows = []
         for f in self.flights:
-            row = dict(source="ours", controller=f.controller)
+            row: dict[str, Any] = dict(source="ours", controller=f.controller)
             row.update({f"rms_{m['name']}": m["rms"] for m in f.rate_metrics})
             row.update({f"peak_{m['name']}": m["peak"] for m in f.rate_metrics})
             row.update(flown_s=f.flown_s, horizon_s=f.horizon_s, ended=f.ended)
@@ -178,7 +179,7 @@ class MissionReport:
             return []
         rows = []
         for ctrl, label in (("smc", "smc"), ("proposed", self.thesis_proposed)):
-            row = dict(source="thesis", controller=label)
+            row: dict[str, Any] = dict(source="thesis", controller=label)
             row.update({f"rms_{a}": self.thesis[rms_key][ctrl][i] for i, a in enumerate(axes)})
             row.update({f"peak_{a}": self.thesis[peak_key][ctrl][i] for i, a in enumerate(axes)})
             rows.append(row)

@@ -289,9 +289,9 @@ def gain_study(pairs: Sequence[tuple[float, float]] = DEFAULT_GAIN_PAIRS,
         ``runs`` alternate BLF and matched PID per pair, labelled with the gains.
     """
     duration = _check_duration(duration, physics_rate)
-    pairs = [tuple(p) for p in pairs]
     if not pairs or any(len(p) != 2 for p in pairs):
         raise ValueError(f"pairs must be a non-empty sequence of (K1, K2), got {pairs!r}")
+    pairs = [(p[0], p[1]) for p in pairs]
     ref = SinusoidReference(offset=ASYM_OFFSET, amplitude=1.0, omega=1.0, n=2)
     plant = ManipulatorPlant(plant_config)
     x0, z0 = _initial(ref, x0)
@@ -305,6 +305,7 @@ def gain_study(pairs: Sequence[tuple[float, float]] = DEFAULT_GAIN_PAIRS,
         runs.append(fly(plant, blf, ref, x0, duration, (lo, hi), physics_rate, f"BLF {tag}"))
         runs.append(fly(plant, pid, ref, x0, duration, (lo, hi), physics_rate,
                         f"PID matched to {tag}"))
+    assert lo is not None and hi is not None  # pairs is not empty
     return StudyResult("manipulator-gains",
                        "asymmetric case, BLF for several (K1, K2) vs the PID matched to each",
                        lo, hi, x0, z0, duration, int(physics_rate), tuple(runs),

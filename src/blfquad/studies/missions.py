@@ -11,7 +11,7 @@ mission), never from the file's text.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -42,7 +42,7 @@ class Mission(Protocol):
     name: str
     source: str
     kind: str
-    spec: object
+    spec: Any
     proposed: str
     thesis_key: str
     rate_bounds: np.ndarray | None
