@@ -331,6 +331,10 @@ class _RobustLaw(Controller):
         return np.zeros(_NMEM)
 
 
+#: The shared base of the robust laws (RSB, SMC, full-state BLF and their variants).
+RobustLaw = _RobustLaw
+
+
 class RSBController(_RobustLaw):
     """Robust symmetric BLF position + attitude controller (thesis ch. 3, "RSB").
 

@@ -42,6 +42,10 @@ def add_reproduce(subparsers, parser_class=None) -> argparse.ArgumentParser:
                    help="missions: comma-separated quadrotor controllers (rsb, smc, geometric, "
                    "fsblf); default each scenario's list. The manipulator studies always compare "
                    "the BLF with its matched PID")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a value of every mission's file in both readings, e.g. --set "
+                   "nominal.mass=1.33 or --set rates.control=100 (repeatable; VALUE is a TOML "
+                   "literal; the chapter-2 studies have no file and are unaffected)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run_reproduce)
     return p
@@ -49,9 +53,11 @@ def add_reproduce(subparsers, parser_class=None) -> argparse.ArgumentParser:
 
 def run_reproduce(args) -> int:
     """Run ``blfquad reproduce`` for parsed ``args``; returns the exit code."""
-    from .reproduce import parse_only, reproduce, terminal_summary
+    from ..config import parse_assignments
+    from .reproduce import parse_only, reproduce, study_text, terminal_summary
 
     try:
+        overrides = parse_assignments(args.set)
         only = parse_only(args.only)
         ctrls = ([c.strip() for c in args.controllers.split(",") if c.strip()]
                  if args.controllers else None)
@@ -61,15 +67,20 @@ def run_reproduce(args) -> int:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
+        def show(study):  # each study's tables as soon as it finishes
+            from tqdm import tqdm
+
+            tqdm.write(study_text(study, args.quick), file=sys.stdout)
+
         rep = reproduce(only=only, out=args.out, quick=args.quick, controllers=ctrls,
-                        progress=not args.no_progress)
+                        progress=not args.no_progress, overrides=overrides, on_study=show)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except Exception as err:  # a failure while flying or writing: one line, no traceback
         print(f"error: reproduce failed: {type(err).__name__}: {err}", file=sys.stderr)
         return EXIT_FAILURE
-    print(terminal_summary(rep))
+    print(terminal_summary(rep, tables=False))
     return EXIT_OK
 
 

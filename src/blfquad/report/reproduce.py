@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -60,6 +60,26 @@ class StudyOutput:
     scene: dict | None = None
     files: list[Path] = field(default_factory=list)
     elapsed: float = 0.0
+    reading: str = "thesis"
+    changes: list[str] = field(default_factory=list)
+    flights: list[dict] = field(default_factory=list)
+
+    @property
+    def key(self) -> str:
+        """``study`` for the thesis's reading, ``study (best)`` for the best-chance one."""
+        return self.name if self.reading == "thesis" else f"{self.name} ({self.reading})"
+
+    def verdict_counts(self) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for v in self.claims:
+            out[v.status] = out.get(v.status, 0) + 1
+        return out
+
+    def as_dict(self, root: Path) -> dict:
+        return dict(reading=self.reading, title=self.title, changes=self.changes,
+                    horizon_s=self.duration, elapsed_s=self.elapsed, flights=self.flights,
+                    outcomes=dict(self.outcomes), claims=[v.as_dict() for v in self.claims],
+                    files=[str(p.relative_to(root)) for p in self.files])
 
 
 @dataclass
@@ -155,19 +175,25 @@ def _manip_assumptions(study, run) -> list[str]:
 
 
 # --- chapters 3 and 4 ------------------------------------------------------------------------
-def _run_mission(name: str, overrides: dict, controllers, folder: Path,
+def _run_mission(name: str, reading, controllers, folder: Path,
                  prog: _Progress) -> StudyOutput:
     from ..studies import fly_mission, load_mission, write_mission_outputs
     from .html import mission_scene
 
-    mission = load_mission(name, overrides)
+    mission = load_mission(name, reading.overrides)
     names = list(controllers or mission.spec.controllers)
-    prog.doing(f"{name}: flying {', '.join(names)} for {mission.spec.duration:g} s")
+    prog.doing(f"{name} ({reading.key}): flying {', '.join(names)} for "
+               f"{mission.spec.duration:g} s")
     report = fly_mission(mission, names)
     prog.step()
-    prog.doing(f"{name}: tables and figures")
-    out = StudyOutput(name, TITLES[name], mission.spec.description, folder,
-                      float(mission.spec.duration))
+    prog.doing(f"{name} ({reading.key}): tables and figures")
+    out = StudyOutput(name, f"{TITLES[name]} — {reading.title}", mission.spec.description,
+                      folder, float(mission.spec.duration), reading=reading.key,
+                      changes=list(reading.changes))
+    out.flights = [dict(controller=f.controller, outcome=f.result.outcome.kind.value,
+                        outcome_time_s=f.result.outcome.time, message=f.result.outcome.message,
+                        flown_s=f.flown_s, horizon_s=f.horizon_s, ended=f.ended,
+                        max_ratio=f.max_ratio, nominal=f.nominal) for f in report.flights]
     files = write_mission_outputs(report, folder)
     out.tables, out.figures, out.files = files.tables, files.figures, files.files
     prog.step()
@@ -198,7 +224,8 @@ def _write_claims(study: StudyOutput):
 def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/reproduce",
               quick: bool = False, controllers: Sequence[str] | None = None,
               durations: dict | None = None, progress: bool = True,
-              html: bool = True) -> Reproduction:
+              html: bool = True, overrides: dict | None = None,
+              on_study: Callable[[StudyOutput], None] | None = None) -> Reproduction:
     """Run the thesis's studies and write the results folder and ``report.html``.
 
     Parameters
@@ -218,6 +245,10 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
         Show a progress bar on stderr.
     html : bool
         Write ``out/report.html``.
+    overrides : dict, optional
+        Values merged over every mission's file (``--set``), in both readings.
+    on_study : callable, optional
+        Called with each study's output as soon as it is written (the CLI prints it).
 
     Returns
     -------
@@ -240,30 +271,46 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} exists and is not a folder")
     t_start = time.perf_counter()
-    prog = _Progress(sum(_STEPS[n] for n in names) + int(html), progress)
+    from ..config import merge
+    from ..studies import load_mission
+    from ..studies.readings import BEST_RULE, readings
+
+    n_steps = sum(_STEPS[n] * (1 if n.startswith("manipulator") else 2) for n in names)
+    prog = _Progress(n_steps + int(html), progress)
     studies = []
     try:
         for name in names:
-            t0 = time.perf_counter()
             dur = (durations or {}).get(name, QUICK_DURATIONS[name] if quick else None)
-            folder = out / name
             if name.startswith("manipulator"):
                 from ..studies.manipulator import HORIZON
 
-                s = _run_manipulator(name, HORIZON if dur is None else dur, folder, prog)
+                t0 = time.perf_counter()
+                runs = [lambda: _run_manipulator(name, HORIZON if dur is None else dur,
+                                                 out / name, prog)]
             else:
-                s = _run_mission(name, {} if dur is None else {"duration": float(dur)},
-                                 controllers, folder, prog)
-            _write_claims(s)
-            s.elapsed = time.perf_counter() - t0
-            studies.append(s)
+                user = merge(overrides or {}, {} if dur is None else {"duration": float(dur)})
+                runs = [lambda r=r: _run_mission(name, r, controllers, out / name / r.key, prog)
+                        for r in readings(load_mission(name, user), user)]
+            for run in runs:
+                t0 = time.perf_counter()
+                s = run()
+                _write_claims(s)
+                s.elapsed = time.perf_counter() - t0
+                studies.append(s)
+                if on_study is not None:
+                    on_study(s)
         rep = Reproduction(out, studies, quick)
+        by_study: dict[str, dict] = {}
+        for s in studies:
+            configs = by_study.setdefault(s.name, {})
+            configs[s.reading] = s.as_dict(out)
+        for name, configs in by_study.items():
+            if "best" not in configs:  # chapter 2: nothing the thesis leaves open is decisive
+                configs["best"] = dict(configs["thesis"], reading="best", same_as="thesis",
+                                       changes=[])
         write_json(out / "summary.json", dict(
-            quick=quick, studies=[dict(study=s.name, duration_s=s.duration, elapsed_s=s.elapsed,
-                                       outcomes=dict(s.outcomes),
-                                       claims=[v.as_dict() for v in s.claims],
-                                       files=[str(p.relative_to(out)) for p in s.files])
-                                  for s in studies]))
+            quick=quick, best_rule=BEST_RULE, front=front_lines(rep),
+            studies=[dict(study=n, configurations=c) for n, c in by_study.items()]))
         if html:
             from .html import write_report
 
@@ -278,19 +325,44 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
     return rep
 
 
-def terminal_summary(rep: Reproduction) -> str:
-    """The side-by-side tables (thesis vs ours), the claim verdicts and where the report is."""
+def _reading_line(s: StudyOutput) -> str:
+    counts = s.verdict_counts()
+    tally = ", ".join(f"{counts[k]} {k}" for k in ("holds", "partly", "does not hold",
+                                                   "not tested") if counts.get(k))
+    ended = [f"{f['controller']} {f['ended']}" for f in s.flights if f["ended"]]
+    flown = "; ".join(ended) if ended else "every controller flew the whole horizon"
+    return f"{tally or 'no claims'} ({flown})"
+
+
+def front_lines(rep: Reproduction) -> list[str]:
+    """One line per study and reading: the claims' tally and which flights ended early."""
+    lines = []
+    for s in rep.studies:
+        label = "thesis values" if s.reading == "thesis" else "best chance"
+        lines.append(f"{s.name} [{label}]: {_reading_line(s)}")
+    return lines
+
+
+def study_text(s: StudyOutput, quick: bool = False) -> str:
+    """One study's side-by-side tables (thesis vs ours), what its reading changed and its
+    claims, as printed when the study finishes."""
     from ..analysis.tables import format_table
 
-    parts = []
-    for s in rep.studies:
-        parts.append(f"== {s.title} ({s.duration:g} s{', quick' if rep.quick else ''})")
-        for t in s.tables:
-            if t.key in ("errors", "rate_errors"):
-                parts.append(format_table(t.rows, t.columns, title=t.title))
-        for v in s.claims:
-            parts.append("  " + v.line())
-        parts.append("")
+    parts = [f"== {s.title} ({s.duration:g} s{', quick' if quick else ''})"]
+    parts += [f"   changed from the thesis: {c}" for c in s.changes]
+    for t in s.tables:
+        if t.key in ("errors", "rate_errors"):
+            parts.append(format_table(t.rows, t.columns, title=t.title))
+    parts += ["  " + v.line() for v in s.claims]
+    return "\n".join(parts + [""])
+
+
+def terminal_summary(rep: Reproduction, tables: bool = True) -> str:
+    """Every study's text (unless ``tables`` is False: already printed as each finished), then
+    one summary line per study and reading, and where the report is."""
+    parts = [study_text(s, rep.quick) for s in rep.studies] if tables else []
+    parts.append("== summary")
+    parts += ["  " + line for line in front_lines(rep)]
     if rep.report is not None:
         parts.append(f"report: {rep.report}")
     parts.append(f"results folder: {rep.out} ({rep.elapsed:.1f} s)")

@@ -23,7 +23,7 @@ from ..config import ConfigError
 from ..controllers import registry
 from ..controllers.base import Controller
 from ..controllers.geometric import GeometricController
-from ..controllers.robust import RobustGains, _RobustLaw
+from ..controllers.robust import RobustGains, RobustLaw
 from ..models.quadrotor import load_vehicle
 
 
@@ -75,7 +75,7 @@ def build_controller(mission, name: str, overrides: Mapping | None = None) -> Co
     cls = registry.QUADROTOR_CONTROLLERS[name]
     gains = {**mission.spec.gains.get(name, {}), **dict(overrides or {})}
     try:
-        if issubclass(cls, _RobustLaw):
+        if issubclass(cls, RobustLaw):
             ctrl = _robust(cls, mission, gains)
         elif cls is GeometricController:
             ctrl = _geometric(mission, gains)
@@ -101,7 +101,7 @@ def build_controllers(mission, names: Sequence[str] | None = None) -> dict[str, 
 
 def nominal_of(controller: Controller) -> dict | None:
     """The nominal mass (kg) and inertia (kg·m²) a model-based controller flies with."""
-    if isinstance(controller, _RobustLaw):
+    if isinstance(controller, RobustLaw):
         return dict(mass=float(controller.gains.mass), inertia=list(controller.gains.inertia))
     if isinstance(controller, GeometricController):
         return dict(mass=float(controller.nominal.mass), inertia=list(controller.nominal.inertia))
