@@ -37,20 +37,38 @@ def test_writes_one_results_folder(quick_run):
     assert (out / "report.html").is_file()
     for f in ("errors.csv", "errors.json", "errors.png", "torques.png", "claims.json"):
         assert (out / "manipulator-sym" / f).is_file(), f
-    for f in ("errors.csv", "summary.csv", "report.json", "path3d.png", "position_errors.png",
-              "attitude_errors.png", "control_inputs.png", "claims.json"):
-        assert (out / "pipe" / f).is_file(), f
+    for reading in ("thesis", "best"):
+        for f in ("errors.csv", "summary.csv", "report.json", "path3d.png",
+                  "position_errors.png", "attitude_errors.png", "control_inputs.png",
+                  "claims.json"):
+            assert (out / "pipe" / reading / f).is_file(), (reading, f)
     assert not (out / "ring").exists()  # --only
     summary = json.loads((out / "summary.json").read_text())
     assert [s["study"] for s in summary["studies"]] == ["manipulator-sym", "pipe"]
     assert summary["quick"] is True
     for s in summary["studies"]:
-        for f in s["files"]:
-            assert (out / f).is_file(), f
+        assert set(s["configurations"]) == {"thesis", "best"}
+        for c in s["configurations"].values():
+            for f in c["files"]:
+                assert (out / f).is_file(), f
+            assert {v["status"] for v in c["claims"]} <= {C.HOLDS, C.FAILS, C.PARTLY,
+                                                            C.UNTESTED}
+
+
+def test_summary_gives_both_readings_with_their_horizons_and_changes(quick_run):
+    pipe = next(s for s in json.loads((quick_run / "summary.json").read_text())["studies"]
+                if s["study"] == "pipe")["configurations"]
+    assert pipe["thesis"]["changes"] == []
+    assert any("nominal mass" in c for c in pipe["best"]["changes"])
+    for c in pipe.values():
+        assert c["horizon_s"] == 20.0  # --quick
+        for f in c["flights"]:
+            assert 0.0 <= f["flown_s"] <= f["horizon_s"]
+            assert (f["ended"] == "") == (f["flown_s"] >= f["horizon_s"])
 
 
 def test_claims_have_verdicts_with_numbers(quick_run):
-    for study in ("manipulator-sym", "pipe"):
+    for study in ("manipulator-sym", "pipe/thesis", "pipe/best"):
         verdicts = json.loads((quick_run / study / "claims.json").read_text())
         assert len(verdicts) >= 2
         for v in verdicts:
@@ -58,7 +76,7 @@ def test_claims_have_verdicts_with_numbers(quick_run):
             assert v["claim"] and v["evidence"]
             if v["status"] != C.UNTESTED:
                 assert re.search(r"\d", v["evidence"]), v
-    pipe = {v["claim"]: v for v in json.loads((quick_run / "pipe" / "claims.json").read_text())}
+    pipe = {v["claim"]: v for v in json.loads((quick_run / "pipe" / "thesis" / "claims.json").read_text())}
     drop = next(v for k, v in pipe.items() if k.startswith("B1 lands"))
     assert drop["status"] == C.UNTESTED  # the 20 s quick horizon ends before the 34.5 s release
     assert "34.5" in drop["evidence"]
@@ -99,9 +117,10 @@ def test_add_reproduce_registers_func():
 def test_controllers_select_what_runs(tmp_path):
     rep = reproduce(only=["pipe"], out=tmp_path, controllers=["smc"], durations={"pipe": 2.0},
                     progress=False, html=False)
-    (s,) = rep.studies
-    assert [lbl for lbl, _ in s.outcomes] == ["smc"]
-    assert any(v.status == C.UNTESTED and "rsb" in v.evidence for v in s.claims)
+    assert [s.reading for s in rep.studies] == ["thesis", "best"]
+    for s in rep.studies:
+        assert [lbl for lbl, _ in s.outcomes] == ["smc"]
+        assert any(v.status == C.UNTESTED and "rsb" in v.evidence for v in s.claims)
     assert not (tmp_path / "report.html").exists()
 
 
@@ -168,15 +187,16 @@ def test_page_is_self_contained(quick_run):
     assert not re.search(r"\bimport\s*\(|@import|url\(\s*['\"]?(?!data:)", text)
     for ref in page.refs:
         assert ref.startswith(("data:", "#")), ref
-    assert len(page.imgs) == 2 + 4  # manipulator: errors, torques; pipe: four figures
+    assert len(page.imgs) == 2 + 2 * 4  # manipulator: errors, torques; pipe: four per reading
     assert all(i["src"].startswith("data:image/png;base64,") for i in page.imgs)
-    assert [c.get("class") for c in page.canvases] == ["view3d"]  # the pipe's 3D view
+    assert [c.get("class") for c in page.canvases] == ["view3d"] * 2  # the pipe, each reading
 
 
 def test_tables_hold_the_results_files_numbers(quick_run):
     _, page = _parse(quick_run)
-    assert set(page.tables) == {"manipulator-sym/errors.csv", "pipe/errors.csv",
-                                "pipe/summary.csv"}
+    assert set(page.tables) == {"manipulator-sym/errors.csv", "pipe/thesis/errors.csv",
+                                "pipe/thesis/summary.csv", "pipe/best/errors.csv",
+                                "pipe/best/summary.csv"}
     by = {}
     for c in page.cells:
         by.setdefault((c["csv"], c["row"]), {})[c["col"]] = c
@@ -209,7 +229,7 @@ def test_tables_hold_the_results_files_numbers(quick_run):
 
 def test_thesis_rows_sit_beside_ours_with_differences_marked(quick_run):
     text, _ = _parse(quick_run)
-    table = text[text.index('data-csv="pipe/errors.csv"'):]
+    table = text[text.index('data-csv="pipe/thesis/errors.csv"'):]
     table = table[:table.index("</table>")]
     sources = re.findall(r'<tr data-csv-row="\d+" class="(\w+)"', table)
     assert sources == ["thesis", "ours", "thesis", "ours"]  # each controller: thesis, then ours
@@ -246,8 +266,8 @@ def test_page_renders_in_headless_chromium(quick_run, tmp_path):
     assert m and m.group(1).strip(), "the page's self-check did not run:\n" + run.stderr[-2000:]
     check = json.loads(m.group(1).replace("&quot;", '"').replace("&amp;", "&"))
     assert check["errors"] == [], check["errors"]
-    assert check["figures"] == 6 and check["figures_ok"] == 6, check
-    assert check["views"] == 1 and check["views_ok"] == 1, check
+    assert check["figures"] == 10 and check["figures_ok"] == 10, check
+    assert check["views"] == 2 and check["views_ok"] == 2, check
     console = [ln for ln in run.stderr.splitlines() if "CONSOLE" in ln and
                re.search(r"Uncaught|Error", ln)]
     assert not console, console
