@@ -3,9 +3,32 @@
 Each study of the thesis (chapter 2: manipulator, symmetric and asymmetric bounds; chapter 3:
 pipe and ring scenarios; chapter 4: the tray experiment) makes a few qualitative claims in its
 text.  :func:`manipulator_claims` and :func:`mission_claims` state them and decide each from
-the numbers of *our* run, with the number that decides it.  Verdicts are ``holds``, ``does not hold``, ``partly`` or ``not tested``
-(the run does not contain what the claim is about: a controller left out with
-``--controllers``, or a horizon shortened by ``--quick`` that ends before the event).
+the numbers of *our* run, with the number that decides it.  Verdicts are ``holds``, ``does not
+hold``, ``partly`` or ``not tested``.
+
+Which part of a flight can decide a claim
+-----------------------------------------
+One rule, :func:`flight_span`, says how much of a flight is usable: the flight's data reach
+``Span.end`` s, its horizon was ``Span.horizon`` s and the thesis flew ``Span.thesis`` s.  A flight
+*ended* when it stopped before its horizon (a BLF law leaving its bound, a crash, a non-finite
+state or command); a *quick* run covers only part of the thesis's mission.  From that:
+
+* "keeps the errors inside their bounds" (for all t): a bound reached in the flown span decides
+  it (does not hold); so does an end by leaving a bound, a crash (``crashed``: ground contact,
+  the world box, non-physical speeds), a collision that ended the flight, or a non-finite state.
+  It holds only over a flight that covered the thesis's whole horizon.  Any other short span
+  (a quick horizon, a non-finite command, an infeasible start) decides nothing: not tested.
+* "SMC violates the bounds (in a window)" (there exists t): a violation seen in the window decides
+  it (holds); "no violation" needs the flight to reach the window's end.
+* RMS comparisons are made only over the thesis's horizon, with every flight concerned having
+  flown all of it; otherwise not tested.
+* "lands on its drop point": each controller's flight must reach the release.
+* "passes through the pipes/rings": a contact seen, a crash or a lost vehicle decides it for that
+  controller (it did not pass); a clean passage needs the thesis's whole horizon.
+
+A claim is graded (holds / partly / does not hold) only when every part of it is decided; a
+part the run cannot decide makes the claim **not tested**, with the reason (the end time, the
+horizon) in its evidence.  A controller left out with ``--controllers`` is not tested either.
 
 The thesis's numbers come from Gazebo/RotorS and a real vehicle, ours from this project's
 simulator; a verdict says what our run shows, nothing about the thesis's experiment.
@@ -13,7 +36,10 @@ simulator; a verdict says what our run shows, nothing about the thesis's experim
 
 from __future__ import annotations
 
+import tomllib
 from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
 
 import numpy as np
 
@@ -23,6 +49,15 @@ PARTLY = "partly"
 UNTESTED = "not tested"
 
 AXES = ("x", "y", "z", "phi", "theta", "psi")
+
+#: Outcome kinds (``outcome.kind.value``) after which the vehicle is gone: the flight cannot go
+#: on, so they decide "keeps the errors inside" and "passes through" for that controller.
+#: ``crashed`` is the engine's ground-contact / world-box / non-physical-speed end.
+LOST_KINDS = ("crashed", "diverged")
+#: Seconds after a release over which the altitude transient is measured (the default ``window``
+#: of :func:`blfquad.analysis.missions.drop_transient`).
+RELEASE_WINDOW = 10.0
+_TOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -36,7 +71,7 @@ class Verdict:
     status : str
         :data:`HOLDS`, :data:`FAILS`, :data:`PARTLY` or :data:`UNTESTED`.
     evidence : str
-        The number(s) that decide it, in plain words.
+        The number(s) that decide it, in plain words (for :data:`UNTESTED`: why not).
     source : str
         Where the thesis says it (chapter / section).
     """
@@ -55,6 +90,180 @@ class Verdict:
                     source=self.source)
 
 
+# --- the usable span of a flight -------------------------------------------------------------
+@dataclass(frozen=True)
+class Span:
+    """Which part of a flight a claim can use.
+
+    Attributes
+    ----------
+    end : float
+        The flight reached this time, s (its outcome time when it stopped early).
+    horizon : float
+        The run's horizon, s (shortened by ``--quick``).
+    thesis : float
+        The horizon the thesis flew for this study, s.
+    kind : str
+        ``outcome.kind.value``.
+    ended : bool
+        The flight stopped before its horizon.
+    message : str
+        The outcome's message.
+    """
+
+    end: float
+    horizon: float
+    thesis: float
+    kind: str
+    ended: bool
+    message: str = ""
+
+    @property
+    def lost(self) -> bool:
+        """The vehicle was lost: a crash, a non-finite state, or a contact that ended the flight."""
+        return self.kind in LOST_KINDS or (self.ended and self.kind == "collided")
+
+    @property
+    def left_bound(self) -> bool:
+        """The flight stopped because an error reached its bound (a BLF law is undefined there)."""
+        return self.ended and self.kind == "bound violated"
+
+    @property
+    def infeasible(self) -> bool:
+        return self.kind == "infeasible start"
+
+    def covers(self, t: float) -> bool:
+        """The flight reached time ``t`` (s) within its horizon."""
+        return self.end >= t - _TOL
+
+    @property
+    def full(self) -> bool:
+        """The flight covered the thesis's whole horizon."""
+        return self.covers(self.thesis)
+
+    @property
+    def like_for_like(self) -> bool:
+        """Flew exactly the thesis's horizon: its RMS and peaks compare with the thesis's."""
+        return self.full and not self.ended and abs(self.horizon - self.thesis) <= _TOL
+
+    def outcome_text(self) -> str:
+        """``"bound violated: phi left its bounds …"``."""
+        return f"{self.kind}: {self.message}" if self.message else self.kind
+
+    def stop_text(self) -> str:
+        """``"ended at t = 0.53 s (bound violated)"``; ``""`` for a flight that did not end."""
+        return f"ended at t = {self.end:.2f} s ({self.kind})" if self.ended else ""
+
+    def short_of(self, who: str, t: float | None = None) -> str:
+        """Why ``who``'s flight does not reach ``t`` (default: the thesis's horizon); ``""`` if
+        it does."""
+        t = self.thesis if t is None else float(t)
+        if self.covers(t):
+            return ""
+        if self.ended:
+            return f"{who} {self.stop_text()}, before {t:g} s"
+        if abs(t - self.thesis) <= _TOL:
+            return f"the run covers {self.horizon:g} s of the thesis's {self.thesis:g} s"
+        return (f"the run's horizon ({self.horizon:g} s of the thesis's {self.thesis:g} s) ends "
+                f"before {t:g} s")
+
+
+def flight_span(result, horizon: float, thesis: float | None = None) -> Span:
+    """The usable span of a run: the one rule every claim applies.
+
+    Parameters
+    ----------
+    result : SimResult
+        Reads ``t``, ``n`` and ``outcome`` (``kind.value``, ``time``, ``message``).
+    horizon : float
+        The run's horizon, s.
+    thesis : float, optional
+        The horizon the thesis flew, s (default ``horizon``).
+
+    A run *ended* when its record stops more than one recording period before ``horizon``; its
+    end is then the later of the last sample and the outcome time (otherwise ``horizon``).  Kinds that do not stop a
+    flight (a bound violated by a controller that flies on, a contact) keep their first-event
+    time in ``outcome.time``, which is why the record, not that time, decides "ended".
+    """
+    oc = result.outcome
+    kind = oc.kind.value
+    n = int(result.n)
+    t = np.asarray(result.t, float)
+    last = float(t[-1]) if n else 0.0
+    step = float(t[-1] - t[-2]) if n > 1 else 0.0
+    ended = n == 0 or last < horizon - step - _TOL
+    end = float(horizon)  # a flight that did not end flew to its horizon (the last sample may
+    if ended:             # fall up to one recording period short of it)
+        end = last
+        if oc.time is not None and np.isfinite(oc.time):
+            end = max(last, min(float(oc.time), horizon))
+    return Span(end=end, horizon=float(horizon), thesis=float(horizon if thesis is None
+                                                               else thesis),
+                kind=kind, ended=bool(ended), message=str(getattr(oc, "message", "")))
+
+
+@lru_cache(maxsize=None)
+def thesis_horizon(study: str) -> float | None:
+    """The horizon the thesis flew for ``study`` (``pipe``, ``ring``, ``tray``), s.
+
+    The thesis's figures and tables of these studies span the whole mission, whose length is the
+    packaged scenario file's ``duration``; ``None`` for a study without one.
+    """
+    try:
+        text = (resources.files("blfquad.scenarios") / "data" / f"{study}.toml").read_text(
+            encoding="utf-8")
+    except (FileNotFoundError, OSError, TypeError, ValueError):
+        return None
+    d = tomllib.loads(text).get("duration")
+    return float(d) if isinstance(d, (int, float)) else None
+
+
+def usable_span(report, flight) -> Span:
+    """:func:`flight_span` of a mission flight against the mission's and the thesis's horizons."""
+    horizon = float(report.mission.spec.duration)
+    th = thesis_horizon(report.mission.name)
+    return flight_span(flight.result, horizon, horizon if th is None else th)
+
+
+# Each part of a claim is decided True / False or left None (the span cannot decide it).
+def _inside_part(span: Span, violated: bool) -> bool | None:
+    """'errors stay inside' over the mission (for all t); a start outside the bounds is outside
+    the claim's premise."""
+    if span.infeasible:
+        return None
+    if violated:
+        return False
+    if span.lost or span.left_bound:
+        return False
+    return True if span.full else None
+
+
+def _seen_part(span: Span, seen: bool, t1: float) -> bool | None:
+    """'a violation happens by t1' (there exists t); not from a start already outside."""
+    if span.infeasible:
+        return None
+    if seen:
+        return True
+    return False if span.covers(t1) else None
+
+
+def _passes_part(span: Span, hit: bool) -> bool | None:
+    """'passes through the obstacles cleanly' over the mission."""
+    if hit or span.lost:
+        return False
+    return True if span.full else None
+
+
+def _verdict(claim: str, parts: list, evidence: str, src: str, why: list[str]) -> Verdict:
+    """Grade ``parts`` (``(decided, wanted)`` pairs); any undecided part: not tested, ``why``."""
+    if not parts or any(p is None for p, _ in parts):
+        reasons = "; ".join(dict.fromkeys(w for w in why if w)) or "nothing to decide it"
+        return Verdict(claim, UNTESTED, reasons + (f" (so far: {evidence})" if evidence else ""),
+                       src)
+    n_ok = sum(p == want for p, want in parts)
+    return Verdict(claim, _grade(n_ok, len(parts)), evidence, src)
+
+
 def _grade(n_ok: int, n: int) -> str:
     return HOLDS if n_ok == n else FAILS if n_ok == 0 else PARTLY
 
@@ -69,8 +278,15 @@ def _manip_run(study, prefix):
     return next((r for r in study.runs if r.label.startswith(prefix)), None)
 
 
+def _left(run) -> bool:
+    return any(m.left_bounds for m in run.metrics)
+
+
 def manipulator_claims(study, gains=None) -> list[Verdict]:
     """Claims of chapter 2 for a :class:`~blfquad.scenarios.manipulator.StudyResult`.
+
+    The thesis prints no horizon for these simulations, so the study's own horizon is the one a
+    run must cover.
 
     Parameters
     ----------
@@ -83,35 +299,37 @@ def manipulator_claims(study, gains=None) -> list[Verdict]:
     kind = "asymmetric" if study.name.endswith("asym") else "symmetric"
     out = []
     blf, pid = _manip_run(study, "BLF"), _manip_run(study, "PID")
+    claim = f"the BLF keeps both joint errors inside the {kind} bounds"
     if blf is None:
-        out.append(Verdict(f"the BLF keeps both joint errors inside the {kind} bounds", UNTESTED,
-                           "no BLF run", src))
+        out.append(Verdict(claim, UNTESTED, "no BLF run", src))
     else:
+        span = flight_span(blf.result, study.duration)
         ratio, joint = _worst(blf)
-        done = blf.result.outcome.kind.value == "completed"
-        ok = blf.stayed_inside
-        out.append(Verdict(
-            f"the BLF keeps both joint errors inside the {kind} bounds", HOLDS if ok else FAILS,
-            f"largest |e|/bound = {ratio:.3f} ({joint}) over {blf.metrics[0].duration:g} s"
-            + ("" if done else f"; {blf.result.outcome}"), src))
+        ev = (f"largest |e|/bound = {ratio:.3f} ({joint}) over {span.end:g} s"
+              + (f"; {span.outcome_text()}" if span.kind != "completed" else ""))
+        why = [f"BLF {span.stop_text()}: {span.message}" if span.ended else span.short_of("BLF")]
+        out.append(_verdict(claim, [(_inside_part(span, _left(blf)), True)], ev, src, why))
+    claim = "the similarly tuned PID violates the bounds"
     if pid is None:
-        out.append(Verdict("the similarly tuned PID violates the bounds", UNTESTED, "no PID run",
-                           src))
+        out.append(Verdict(claim, UNTESTED, "no PID run", src))
     else:
+        span = flight_span(pid.result, study.duration)
         ratio, joint = _worst(pid)
-        out.append(Verdict(
-            "the similarly tuned PID violates the bounds",
-            HOLDS if not pid.stayed_inside else FAILS,
-            f"PID largest |e|/bound = {ratio:.3f} ({joint}); >= 1 means a violation", src))
+        ev = f"PID largest |e|/bound = {ratio:.3f} ({joint}); >= 1 means a violation"
+        out.append(_verdict(claim, [(_seen_part(span, _left(pid), span.horizon), True)], ev,
+                            src, [span.short_of("PID")]))
     if gains is not None:
+        claim = "with every (K1, K2) pair of the gain study the errors obey the bounds regardless"
         blfs = [r for r in gains.runs if r.label.startswith("BLF")]
-        inside = [r for r in blfs if r.stayed_inside]
+        spans = [flight_span(r.result, gains.duration) for r in blfs]
+        parts = [(_inside_part(s, _left(r)), True) for r, s in zip(blfs, spans)]
+        inside = [r for r, (p, _) in zip(blfs, parts) if p]
         worst = max((_worst(r)[0] for r in blfs), default=float("nan"))
-        out.append(Verdict(
-            "with every (K1, K2) pair of the gain study the errors obey the bounds regardless",
-            _grade(len(inside), len(blfs)) if blfs else UNTESTED,
-            f"{len(inside)} of {len(blfs)} gain pairs stay inside; largest |e|/bound = {worst:.3f}",
-            "ch. 2, gain study"))
+        ev = (f"{len(inside)} of {len(blfs)} gain pairs stay inside; largest |e|/bound = "
+              f"{worst:.3f}")
+        why = [s.stop_text() and f"{r.label} {s.stop_text()}: {s.message}" or
+               s.short_of(r.label) for r, s, (p, _) in zip(blfs, spans, parts) if p is None]
+        out.append(_verdict(claim, parts, ev, "ch. 2, gain study", why or ["no BLF run"]))
     return out
 
 
@@ -125,26 +343,43 @@ def _ratios(flight) -> np.ndarray:
     return np.asarray([m.peak_ratio for m in flight.metrics], float)
 
 
-def _flown(flight) -> float:
-    return float(flight.result.t[-1]) if flight.result.n else 0.0
-
-
 def _window_ratio(flight, bounds, comps, t0, t1) -> tuple[float, int]:
     """Largest |e|/bound of components ``comps`` recorded in ``[t0, t1]`` and the worst one."""
     res = flight.result
-    sel = (res.t >= t0) & (res.t <= t1)
+    if not res.n:
+        return float("nan"), -1
+    t = np.asarray(res.t, float)
+    sel = (t >= t0) & (t <= t1)
     if not np.any(sel):
         return float("nan"), -1
     lo, hi = (np.asarray(b, float) for b in bounds)
-    e = res.e[sel][:, list(comps)]
+    e = np.asarray(res.e, float)[sel][:, list(comps)]
     r = np.where(e >= 0, e / hi[list(comps)], e / lo[list(comps)])
     worst = np.nanmax(r, axis=0)
     k = int(np.nanargmax(worst))
     return float(worst[k]), int(comps[k])
 
 
+def _first_beyond(flight, bounds, comp, t0, t1) -> float | None:
+    """First recorded time in ``[t0, t1]`` at which component ``comp`` is on or past its bound."""
+    res = flight.result
+    if not res.n:
+        return None
+    t = np.asarray(res.t, float)
+    lo, hi = (np.asarray(b, float)[comp] for b in bounds)
+    e = np.asarray(res.e, float)[:, comp]
+    idx = np.nonzero((t >= t0) & (t <= t1) & ((e >= hi) | (e <= lo)))[0]
+    return float(t[idx[0]]) if idx.size else None
+
+
 def _missing(names) -> str:
     return "not run: " + ", ".join(names)
+
+
+def _absent(claim, src, **flights) -> Verdict | None:
+    """A not-tested verdict naming the controllers that were not run, or None if all were."""
+    gone = [n for n, f in flights.items() if f is None]
+    return Verdict(claim, UNTESTED, _missing(gone), src) if gone else None
 
 
 def _stays_inside(report, proposed, comps, what, src) -> Verdict:
@@ -152,67 +387,88 @@ def _stays_inside(report, proposed, comps, what, src) -> Verdict:
     claim = f"the proposed controller ({proposed}) keeps the {what} errors inside their bounds"
     if f is None:
         return Verdict(claim, UNTESTED, _missing([proposed]), src)
+    span = usable_span(report, f)
     r = _ratios(f)[list(comps)]
     k = int(np.argmax(r))
-    full = _flown(f) >= report.mission.spec.duration - 1e-6
-    ok = bool(r[k] < 1.0) and full
-    ev = (f"largest |e|/bound = {r[k]:.3f} ({AXES[comps[k]]}); flew {_flown(f):.2f} of "
-          f"{report.mission.spec.duration:g} s")
-    if not full:
-        ev += f" ({f.result.outcome})"
-    return Verdict(claim, HOLDS if ok else FAILS, ev, src)
+    ev = (f"largest |e|/bound = {r[k]:.3f} ({AXES[comps[k]]}); flew {span.end:.2f} of "
+          f"{span.horizon:g} s")
+    if span.ended or span.lost:
+        ev += f" ({span.outcome_text()})"
+    part = _inside_part(span, bool(r[k] >= 1.0))
+    why = [span.short_of(proposed)]
+    if span.infeasible:
+        why = [f"{proposed}: {span.kind} (the theorem assumes a start inside the bounds)"]
+    elif span.ended and part is None:
+        why = [f"{proposed} {span.stop_text()}: inside up to then"]
+    return _verdict(claim, [(part, True)], ev, src, why)
 
 
 def _smc_breaks(report, comps, claim, src, window=None) -> Verdict:
+    """'SMC violates the bounds of ``comps``' (in ``window`` = (t0, t1), s, or the whole mission)."""
     f = _flight(report, "smc")
     if f is None:
         return Verdict(claim, UNTESTED, _missing(["smc"]), src)
-    if window is not None:
-        t0, t1 = window
-        if _flown(f) < t0:
-            return Verdict(claim, UNTESTED, f"the run ends at {_flown(f):.1f} s, before "
-                           f"{t0:g} s", src)
-        parts = [(AXES[i], _window_ratio(f, report.mission.bounds, [i], t0, t1)[0])
-                 for i in comps]
-        where = f" in {t0:g}-{min(t1, _flown(f)):g} s"
-    else:
-        parts = [(AXES[i], _ratios(f)[i]) for i in comps]
+    span = usable_span(report, f)
+    bounds = report.mission.bounds
+    if window is None:
+        t0, t1 = 0.0, span.thesis
+        ratios = [(i, _ratios(f)[i]) for i in comps]
         where = ""
-    broken = [a for a, r in parts if r >= 1.0]
-    ev = "SMC |e|/bound" + where + ": " + ", ".join(f"{a} {r:.2f}" for a, r in parts)
-    return Verdict(claim, _grade(len(broken), len(parts)), ev, src)
+    else:
+        t0, t1 = float(window[0]), min(float(window[1]), span.thesis)
+        if not span.covers(t0):
+            return Verdict(claim, UNTESTED, span.short_of("SMC", t0), src)
+        ratios = [(i, _window_ratio(f, bounds, [i], t0, t1)[0]) for i in comps]
+        where = f" in {t0:g}-{min(t1, span.end):g} s"
+    parts, texts = [], []
+    for i, r in ratios:
+        seen = bool(r >= 1.0)
+        parts.append((_seen_part(span, seen, t1), True))
+        first = _first_beyond(f, bounds, i, t0, t1) if seen else None
+        texts.append(f"{AXES[i]} {r:.2f}" + (f" (first at {first:.1f} s)" if first is not None
+                                             else ""))
+    ev = "SMC |e|/bound" + where + ": " + ", ".join(texts)
+    return _verdict(claim, parts, ev, src, [span.short_of("SMC", t1)])
 
 
 def _smc_attitude(report, proposed, src) -> Verdict:
     claim = ("SMC stays inside the attitude bounds but with larger attitude errors than the "
              "proposed controller")
     f, p = _flight(report, "smc"), _flight(report, proposed)
-    if f is None or p is None:
-        return Verdict(claim, UNTESTED, _missing([n for n, x in (("smc", f), (proposed, p))
-                                                  if x is None]), src)
-    inside = bool(np.all(_ratios(f)[3:6] < 1.0))
+    gone = _absent(claim, src, smc=f, **{proposed: p})
+    if gone:
+        return gone
+    sf, sp = usable_span(report, f), usable_span(report, p)
+    r = _ratios(f)[3:6]
+    inside = _inside_part(sf, bool(np.max(r) >= 1.0))
     rs = [m.rms for m in f.metrics[3:6]]
     rp = [m.rms for m in p.metrics[3:6]]
-    larger = sum(a > b for a, b in zip(rs, rp))
-    n_ok = int(inside) + int(larger == 3)
-    ev = (f"SMC attitude |e|/bound max {np.max(_ratios(f)[3:6]):.2f}; RMS SMC vs {proposed} "
-          + ", ".join(f"{a} {x:.2f}/{y:.2f} deg" for a, x, y in zip(AXES[3:], rs, rp)))
-    return Verdict(claim, _grade(n_ok, 2), ev, src)
+    larger = (sum(a > b for a, b in zip(rs, rp)) == 3 if sf.like_for_like and sp.like_for_like
+              else None)
+    ev = f"SMC attitude |e|/bound max {np.max(r):.2f}"
+    if larger is not None:
+        ev += (f"; RMS SMC vs {proposed} "
+               + ", ".join(f"{a} {x:.2f}/{y:.2f} deg" for a, x, y in zip(AXES[3:], rs, rp)))
+    why = [sf.short_of("SMC"), sp.short_of(proposed)]
+    if larger is None:
+        why.append("the RMS comparison needs both flights over the thesis's whole horizon")
+    return _verdict(claim, [(inside, True), (larger, True)], ev, src, why)
 
 
 def _rms_lower(report, proposed, src) -> Verdict:
     claim = f"the proposed controller ({proposed}) has lower RMS errors than SMC on every axis"
     f, p = _flight(report, "smc"), _flight(report, proposed)
-    if f is None or p is None:
-        return Verdict(claim, UNTESTED, _missing([n for n, x in (("smc", f), (proposed, p))
-                                                  if x is None]), src)
+    gone = _absent(claim, src, smc=f, **{proposed: p})
+    if gone:
+        return gone
+    sf, sp = usable_span(report, f), usable_span(report, p)
+    if not (sf.like_for_like and sp.like_for_like):
+        why = [sp.short_of(proposed) or sp.stop_text() and f"{proposed} {sp.stop_text()}",
+               sf.short_of("smc") or sf.stop_text() and f"smc {sf.stop_text()}",
+               "the RMS over part of the mission is not the mission's RMS"]
+        return _verdict(claim, [(None, True)], "", src, why)
     lower = [a for a, ms, mp in zip(AXES, f.metrics, p.metrics) if mp.rms < ms.rms]
     ev = f"lower on {len(lower)} of 6 axes ({', '.join(lower) or 'none'})"
-    full = _flown(p) >= report.mission.spec.duration - 1e-6
-    if not full:  # RMS over a flight that stopped early says nothing about the mission
-        ev = (f"{proposed} stopped at {_flown(p):.2f} s of {report.mission.spec.duration:g} s "
-              f"({p.result.outcome.kind.value}); over that span " + ev)
-        return Verdict(claim, FAILS, ev, src)
     return Verdict(claim, _grade(len(lower), 6), ev, src)
 
 
@@ -221,68 +477,103 @@ def _drop_claim(report, proposed, payload, src, where="on its drop point") -> Ve
     plan = next((p for p in report.mission.payloads if p.payload.name == payload), None)
     if plan is None or plan.drop_time is None:
         return Verdict(claim, UNTESTED, f"no release of {payload} in this scenario", src)
-    if report.mission.spec.duration < plan.drop_time:
+    td = float(plan.drop_time)
+    if report.mission.spec.duration < td:
         return Verdict(claim, UNTESTED, f"the horizon ({report.mission.spec.duration:g} s) ends "
-                       f"before the release at {plan.drop_time:g} s", src)
-    parts, n_ok, n = [], 0, 0
+                       f"before the release at {td:g} s", src)
+    parts, texts, why = [], [], []
     for name, want in ((proposed, True), ("smc", False)):
         f = _flight(report, name)
         if f is None:
-            parts.append(f"{name} not run")
+            parts.append((None, want))
+            why.append(f"{name} not run")
             continue
-        n += 1
+        span = usable_span(report, f)
         d = next((d for d in f.drops if d.target == payload), None)
-        if d is None:
-            parts.append(f"{name} never released it (flew {_flown(f):.2f} s: "
-                         f"{f.result.outcome.kind.value})")
-            hit = False
-        else:
+        if d is not None:
             hit = bool(d.hit)
-            parts.append(f"{name} miss {d.miss_distance:.3f} m ({'on' if hit else 'off'} target)")
-        n_ok += int(hit == want)
-    return Verdict(claim, _grade(n_ok, n) if n else UNTESTED, "; ".join(parts), src)
+            texts.append(f"{name} miss {d.miss_distance:.3f} m ({'on' if hit else 'off'} target)")
+        elif span.covers(td):  # flew past the release with no landing: released below the surface
+            hit = False
+            texts.append(f"{name} flew past the release at {td:g} s but {payload} has no landing")
+        else:
+            hit = None
+            why.append(span.short_of(name, td) + " (the release)")
+        parts.append((hit, want))
+    return _verdict(claim, parts, "; ".join(texts), src, why)
 
 
 def _passes(report, proposed, kinds, src) -> Verdict:
     claim = (f"the vehicle passes through the {kinds} with the proposed controller, not with "
              "SMC")
-    parts, n_ok, n = [], 0, 0
+    parts, texts, why = [], [], []
     for name, want in ((proposed, True), ("smc", False)):
         f = _flight(report, name)
         if f is None:
-            parts.append(f"{name} not run")
+            parts.append((None, want))
+            why.append(f"{name} not run")
             continue
-        n += 1
-        full = _flown(f) >= report.mission.spec.duration - 1e-6
-        clean = not f.hit_obstacles and full
-        n_ok += int(clean == want)
+        span = usable_span(report, f)
+        part = _passes_part(span, bool(f.hit_obstacles))
+        parts.append((part, want))
         cl = min((v for k, v in f.min_clearance.items() if k != "ground"), default=float("nan"))
-        parts.append(f"{name}: min clearance {cl:.3f} m, hit {', '.join(f.hit_obstacles) or 'none'}"
-                     + ("" if full else f", stopped at {_flown(f):.2f} s"))
-    return Verdict(claim, _grade(n_ok, n) if n else UNTESTED, "; ".join(parts), src)
+        texts.append(f"{name}: min clearance {cl:.3f} m, hit {', '.join(f.hit_obstacles) or 'none'}"
+                     + (f", {span.stop_text()}" if span.ended else "")
+                     + (f" ({span.kind})" if span.lost and not span.ended else ""))
+        if part is None:
+            why.append(span.short_of(name))
+    return _verdict(claim, parts, "; ".join(texts), src, why)
 
 
 def _altitude_at_release(report, proposed, src) -> Verdict:
     claim = "SMC climbs sharply at the release while the proposed controller holds altitude"
-    name = report.mission.payloads[0].payload.name if report.mission.payloads else ""
     f, p = _flight(report, "smc"), _flight(report, proposed)
-    if f is None or p is None:
-        return Verdict(claim, UNTESTED, _missing([n for n, x in (("smc", f), (proposed, p))
-                                                  if x is None]), src)
-    ts, tp = f.drop_transient.get(name), p.drop_transient.get(name)
-    if ts is None or tp is None:
-        who = [n for n, t in (("smc", ts), (proposed, tp)) if t is None]
-        t_rel = report.mission.payloads[0].drop_time
-        covered = t_rel is not None and report.mission.spec.duration >= t_rel
-        return Verdict(claim, FAILS if covered and proposed in who else UNTESTED,
-                       f"{', '.join(who)} did not fly to the release"
-                       + (f" at {t_rel:g} s" if t_rel is not None else ""), src)
+    gone = _absent(claim, src, smc=f, **{proposed: p})
+    if gone:
+        return gone
+    if not report.mission.payloads or report.mission.payloads[0].drop_time is None:
+        return Verdict(claim, UNTESTED, "no release in this scenario", src)
+    plan = report.mission.payloads[0]
+    name, td = plan.payload.name, float(plan.drop_time)
+    t1 = td + RELEASE_WINDOW
     zb = float(report.mission.bounds[1][2])
-    smc_jump = abs(ts["max_excursion"]) >= zb
-    held = abs(tp["max_excursion"]) < zb
-    ev = (f"largest altitude error after the release: SMC {ts['max_excursion']:+.3f} m, "
-          f"{proposed} {tp['max_excursion']:+.3f} m (z bound {zb:g} m)")
-    return Verdict(claim, _grade(int(smc_jump) + int(held), 2), ev, src)
+    parts, texts, why = [], [], []
+    for who, fl, climbs in (("SMC", f, True), (proposed, p, False)):
+        span = usable_span(report, fl)
+        tr = fl.drop_transient.get(name)
+        if tr is None or not span.covers(td):
+            parts.append((None, True))
+            why.append(span.short_of(who, td) + " (the release)")
+            continue
+        exc = float(tr["max_excursion"])  # z - z_d: positive is above the reference
+        big = bool(exc >= zb) if climbs else bool(abs(exc) >= zb)
+        texts.append(f"{who} {exc:+.3f} m")
+        if climbs:  # 'SMC climbs': seen, or the window flown without it
+            parts.append((_seen_part(span, big, t1), True))
+        else:  # 'holds altitude' over the window after the release
+            parts.append((False if big else True if span.covers(t1) else None, True))
+        if parts[-1][0] is None:
+            why.append(span.short_of(who, t1) + f" ({RELEASE_WINDOW:g} s after the release)")
+    ev = ("largest altitude error after the release: " + ", ".join(texts)
+          + f" (z bound {zb:g} m)") if texts else ""
+    return _verdict(claim, parts, ev, src, why)
+
+
+def _rates_inside(report, prop, src) -> Verdict | None:
+    p = _flight(report, prop)
+    if p is None or not p.rate_metrics:
+        return None
+    claim = (f"the proposed controller ({prop}) keeps the velocity and attitude-rate errors "
+             "inside their bounds")
+    span = usable_span(report, p)
+    t_out = max(m["time_outside"] for m in p.rate_metrics)
+    measured = bool(np.isfinite(t_out))
+    ev = (f"time beyond the rate bounds {t_out:.3f} s over {span.end:.2f} s flown" if measured
+          else f"flew {span.end:.2f} s ({span.outcome_text()}): too short to measure rates")
+    if span.ended and not measured:
+        ev = f"{prop} {span.stop_text()}: {p.result.outcome.message}"
+    part = _inside_part(span, measured and t_out > 0)
+    return _verdict(claim, [(part, True)], ev, src, [span.short_of(prop)])
 
 
 def mission_claims(report) -> list[Verdict]:
@@ -318,16 +609,9 @@ def mission_claims(report) -> list[Verdict]:
     if name == "tray":
         src = "ch. 4, experiment"
         out = [_stays_inside(report, prop, tuple(range(6)), "position and attitude", src)]
-        p = _flight(report, prop)
-        if p is not None and p.rate_metrics:
-            t_out = max(m["time_outside"] for m in p.rate_metrics)
-            full = _flown(p) >= report.mission.spec.duration - 1e-6
-            ev = (f"time beyond the rate bounds {t_out:.3f} s over {_flown(p):.2f} s flown"
-                  if np.isfinite(t_out) else
-                  f"flew {_flown(p):.2f} s ({p.result.outcome}): too short to measure rates")
-            out.append(Verdict(f"the proposed controller ({prop}) keeps the velocity and "
-                               "attitude-rate errors inside their bounds",
-                               HOLDS if t_out == 0 and full else FAILS, ev, src))
+        rates = _rates_inside(report, prop, src)
+        if rates is not None:
+            out.append(rates)
         out += [
             _smc_breaks(report, (0, 1, 2, 3, 4), "SMC breaches the x, y, z, φ and θ bounds",
                         src),

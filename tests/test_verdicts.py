@@ -1,0 +1,364 @@
+"""Verdicts over the part of a flight that can decide them.
+
+Everything here is built from small stand-ins with only the attributes ``claims.py`` reads
+(nothing is flown): a flight's record ``t`` / ``e``, its outcome, its metrics, drops,
+clearances.  The thesis's horizons (pipe 64 s, ring 124 s, tray 76 s) come from the
+packaged scenario files, as in a real run.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace as NS
+
+import numpy as np
+import pytest
+
+from blfquad.report import claims as C
+from blfquad.sim.result import Outcome, OutcomeKind
+
+REC = 0.02  # s, the scenarios' 50 Hz recording
+BOUNDS = (np.array([-0.3, -0.3, -0.16, -0.5, -0.5, -0.25]),
+          np.array([0.3, 0.3, 0.16, 0.5, 0.5, 0.25]))
+
+
+class _Kind:
+    """An outcome kind by its value only (``crashed`` is not in the engine's enum yet)."""
+
+    def __init__(self, value):
+        self.value = value
+
+
+def _outcome(kind: str, time=None, message="") -> object:
+    try:  # the engine's own Outcome where the kind exists, so its ``.kind.value`` is what we read
+        return Outcome(OutcomeKind(kind), message or kind, time)
+    except ValueError:
+        return NS(kind=_Kind(kind), time=time, message=message or kind)
+
+
+def _flight(name, end, kind="completed", time=None, ratios=(0.5,) * 6, rms=(1.0,) * 6,
+            events=(), drops=(), transient=None, hits=(), clearance=1.0, rates=None,
+            message=""):
+    """A flight recorded at 50 Hz up to ``end`` s.
+
+    ``ratios`` are the engine's largest |e|/bound per axis; ``events`` are ``(axis, t0, t1,
+    ratio)``: the recorded error of ``axis`` is ``ratio`` x its upper bound in ``[t0, t1]`` (zero
+    elsewhere)."""
+    t = np.round(np.arange(0.0, end + 1e-9, REC), 6)
+    e = np.zeros((t.size, 6))
+    for ax, t0, t1, r in events:
+        e[(t >= t0) & (t <= t1), ax] = r * BOUNDS[1][ax]
+    res = NS(t=t, e=e, n=t.size, outcome=_outcome(kind, time, message))
+    metrics = [NS(name=a, rms=float(v), peak=float(v), peak_ratio=float(r), duration=end)
+               for a, v, r in zip(C.AXES, rms, ratios)]
+    return NS(controller=name, result=res, metrics=metrics, drops=list(drops),
+              drop_transient=dict(transient or {}),
+              min_clearance={"ground": 1.0, "obstacle": clearance}, hit_obstacles=list(hits),
+              rate_metrics=list(rates or []))
+
+
+def _drop(target, hit, t):
+    return NS(target=target, hit=hit, miss_distance=0.05 if hit else 0.9, release_time=t)
+
+
+def _plan(name, pick, drop):
+    return NS(payload=NS(name=name), pick_time=pick, drop_time=drop)
+
+
+def _report(name, horizon, flights, payloads, proposed="rsb", bounds=BOUNDS):
+    mission = NS(name=name, spec=NS(duration=horizon), payloads=payloads, bounds=bounds)
+    return NS(mission=mission, flights=list(flights), thesis_proposed=proposed)
+
+
+PIPE_PLANS = [_plan("B1", 15.0, 34.5), _plan("B2", 40.0, 59.5)]
+RING_PLANS = [_plan("B1", 2.0, 59.5), _plan("B2", 62.0, 119.5)]
+
+
+def _pipe(flights, horizon=64.0):
+    return _report("pipe", horizon, flights, PIPE_PLANS)
+
+
+def _by_start(verdicts) -> dict:
+    keys = {"inside": "the proposed controller (rsb) keeps", "smc": "SMC violates",
+            "att": "SMC stays inside", "rms": "the proposed controller (rsb) has lower",
+            "drop": "B1 lands", "pass": "the vehicle passes"}
+    return {k: next(v for v in verdicts if v.claim.startswith(s)) for k, s in keys.items()}
+
+
+def _good_rsb(**kw):
+    kw.setdefault("ratios", (0.5, 0.4, 0.6, 0.3, 0.3, 0.2))
+    kw.setdefault("rms", (0.01, 0.01, 0.02, 1.0, 1.0, 0.05))
+    kw.setdefault("drops", [_drop("B1", True, 34.5)])
+    return _flight("rsb", kw.pop("end", 64.0), **kw)
+
+
+def _bad_smc(**kw):
+    kw.setdefault("ratios", (1.5, 1.2, 2.0, 0.4, 0.5, 0.1))
+    kw.setdefault("rms", (0.5, 0.2, 0.3, 3.0, 4.0, 0.2))
+    kw.setdefault("drops", [_drop("B1", False, 34.5)])
+    kw.setdefault("hits", ["pipe 1"])
+    kw.setdefault("kind", "bound violated")
+    kw.setdefault("time", 23.9)  # first violation; SMC flies on to the end
+    return _flight("smc", kw.pop("end", 64.0), **kw)
+
+
+# --- the rule ----------------------------------------------------------------------------------
+def test_span_of_a_flight_that_flew_on_after_a_violation_is_the_whole_horizon():
+    span = C.flight_span(_bad_smc().result, 64.0, 64.0)
+    assert not span.ended and span.end == pytest.approx(64.0)
+    assert span.full and span.like_for_like and not span.lost and not span.left_bound
+
+
+def test_span_of_a_whole_flight_reaches_the_horizon_between_samples():
+    f = _flight("rsb", 63.99)  # last sample at 63.98 s of a 63.99 s horizon
+    span = C.flight_span(f.result, 63.99, 63.99)
+    assert not span.ended and span.end == 63.99 and span.like_for_like
+
+
+def test_span_of_a_flight_stopped_at_its_bound_ends_at_the_outcome_time():
+    f = _flight("rsb", 0.52, kind="bound violated", time=0.528)
+    span = C.flight_span(f.result, 64.0, 64.0)
+    assert span.ended and span.left_bound and not span.lost
+    assert span.end == pytest.approx(0.528)
+    assert span.stop_text() == "ended at t = 0.53 s (bound violated)"
+    assert not span.covers(1.0) and span.covers(0.5)
+
+
+def test_span_of_a_quick_run_does_not_cover_the_thesis():
+    span = C.flight_span(_good_rsb(end=20.0).result, 20.0, 64.0)
+    assert not span.ended and not span.full and not span.like_for_like
+    assert span.short_of("rsb") == "the run covers 20 s of the thesis's 64 s"
+
+
+def test_crashed_is_lost_whenever_it_happens():
+    at_end = C.flight_span(_flight("rsb", 64.0, kind="crashed", time=64.0).result, 64.0, 64.0)
+    early = C.flight_span(_flight("rsb", 12.0, kind="crashed", time=12.01).result, 64.0, 64.0)
+    assert at_end.lost and not at_end.ended
+    assert early.lost and early.ended and early.end == pytest.approx(12.01)
+
+
+def test_thesis_horizons_are_the_scenario_files_durations():
+    assert (C.thesis_horizon("pipe"), C.thesis_horizon("ring"), C.thesis_horizon("tray")) == \
+        (64.0, 124.0, 76.0)
+    assert C.thesis_horizon("no-such-study") is None
+
+
+# --- whole flights: graded as before -----------------------------------------------------------
+def test_full_runs_hold_where_the_numbers_say_so():
+    v = _by_start(C.mission_claims(_pipe([_good_rsb(), _bad_smc()])))
+    assert v["inside"].status == C.HOLDS and "0.600 (z)" in v["inside"].evidence
+    assert v["smc"].status == C.HOLDS and "first at 23.9" not in v["smc"].evidence
+    assert v["att"].status == C.HOLDS
+    assert v["rms"].status == C.HOLDS and "6 of 6" in v["rms"].evidence
+    assert v["drop"].status == C.HOLDS
+    assert v["pass"].status == C.HOLDS
+
+
+def test_full_runs_grade_partly_and_does_not_hold():
+    rsb = _good_rsb(ratios=(0.5, 0.4, 1.0, 0.3, 0.3, 0.2),  # z reached its bound
+                    rms=(0.01, 0.5, 0.02, 5.0, 1.0, 0.05),  # worse than SMC on y and phi
+                    drops=[_drop("B1", False, 34.5)], hits=["pipe 2"])
+    smc = _bad_smc(ratios=(0.4, 0.3, 2.0, 0.4, 0.5, 0.1), drops=[_drop("B1", False, 34.5)])
+    v = _by_start(C.mission_claims(_pipe([rsb, smc])))
+    assert v["inside"].status == C.FAILS
+    assert v["smc"].status == C.PARTLY and "z 2.00" in v["smc"].evidence
+    assert v["rms"].status == C.PARTLY and "4 of 6" in v["rms"].evidence
+    assert v["drop"].status == C.PARTLY  # SMC missed (as claimed), rsb missed too
+    assert v["pass"].status == C.PARTLY  # both hit a pipe
+    smc_good = _bad_smc(ratios=(0.4, 0.3, 0.5, 0.4, 0.5, 0.1), kind="completed", time=None)
+    assert _by_start(C.mission_claims(_pipe([rsb, smc_good])))["smc"].status == C.FAILS
+
+
+# --- the proposed controller ended early --------------------------------------------------------
+@pytest.fixture
+def ended_rsb():
+    """The RSB stopped at 0.528 s when phi left its bound (the engine's own Outcome)."""
+    return _flight("rsb", 0.52, kind="bound violated", time=0.528,
+                   message="phi left its bounds (-0.5, 0.5) first at t = 0.528 s",
+                   ratios=(0.01, 0.01, 0.5, 1.07, 0.2, 0.1), rms=(0.002,) * 6)
+
+
+def test_an_early_end_at_a_bound_decides_stays_inside(ended_rsb):
+    for rep in (_pipe([ended_rsb, _bad_smc()]), _pipe([ended_rsb, _bad_smc(end=20.0)], 20.0)):
+        v = _by_start(C.mission_claims(rep))
+        # position ratios are all < 1: the end itself decides it
+        assert v["inside"].status == C.FAILS, v["inside"]
+        assert "0.53" in v["inside"].evidence and "phi left its bounds" in v["inside"].evidence
+
+
+def test_an_early_end_leaves_comparisons_and_landing_not_tested(ended_rsb):
+    v = _by_start(C.mission_claims(_pipe([ended_rsb, _bad_smc()])))
+    for key in ("rms", "att", "drop", "pass"):
+        assert v[key].status == C.UNTESTED, v[key]
+        assert "rsb ended at t = 0.53 s (bound violated)" in v[key].evidence, v[key]
+    assert "×" not in v["rms"].evidence and "of 6 axes" not in v["rms"].evidence
+    assert "34.5" in v["drop"].evidence  # before the release
+    assert v["smc"].status == C.HOLDS  # SMC's own flight still decides its claim
+
+
+def test_a_crash_decides_stays_inside_and_passes_but_not_the_landing():
+    rsb = _good_rsb(end=30.0, kind="crashed", time=30.01, drops=[],
+                    message="the vehicle hit the ground at t = 30.010 s")
+    v = _by_start(C.mission_claims(_pipe([rsb, _bad_smc()])))
+    assert v["inside"].status == C.FAILS and "crashed" in v["inside"].evidence
+    # passes: decided for both (rsb lost, SMC hit a pipe): one of two as claimed
+    assert v["pass"].status == C.PARTLY and "ended at t = 30.01 s (crashed)" in v["pass"].evidence
+    assert v["drop"].status == C.UNTESTED and "before 34.5 s" in v["drop"].evidence
+    assert v["rms"].status == C.UNTESTED and "30.01" in v["rms"].evidence
+
+
+def test_a_crash_after_the_release_leaves_the_landing_decided():
+    rsb = _good_rsb(end=40.0, kind="crashed", time=40.0)
+    v = _by_start(C.mission_claims(_pipe([rsb, _bad_smc()])))
+    assert v["drop"].status == C.HOLDS  # both flew past 34.5 s: rsb on target, SMC off
+    assert v["inside"].status == C.FAILS
+
+
+def test_a_non_finite_command_decides_nothing_about_the_errors():
+    rsb = _good_rsb(end=10.0, kind="command not finite", time=10.0)
+    v = _by_start(C.mission_claims(_pipe([rsb, _bad_smc()])))
+    assert v["inside"].status == C.UNTESTED and "inside up to then" in v["inside"].evidence
+
+
+def test_an_infeasible_start_is_not_tested():
+    rsb = _good_rsb(end=0.0, kind="infeasible start", time=0.0, ratios=(2.0,) + (0.0,) * 5)
+    rsb.result.n = 1
+    v = _by_start(C.mission_claims(_pipe([rsb, _bad_smc()])))
+    # the start outside the bounds (ratio 2 at t = 0) is outside the claim's premise
+    assert v["inside"].status == C.UNTESTED and "infeasible start" in v["inside"].evidence
+    assert "theorem assumes a start inside" in v["inside"].evidence
+
+
+# --- SMC ended before the claim's window --------------------------------------------------------
+def test_smc_that_ended_before_the_window_is_not_tested():
+    smc = _bad_smc(end=10.0, kind="crashed", time=10.0, ratios=(0.4, 0.3, 0.5, 0.1, 0.1, 0.1),
+                   hits=[], drops=[])
+    v = _by_start(C.mission_claims(_pipe([_good_rsb(), smc])))
+    assert v["smc"].status == C.UNTESTED, v["smc"]
+    assert "SMC ended at t = 10.00 s (crashed), before 64 s" in v["smc"].evidence
+    # a part seen (z) does not decide the others (x, y) of a flight that stopped
+    smc.metrics[2].peak_ratio = 3.0
+    assert _by_start(C.mission_claims(_pipe([_good_rsb(), smc])))["smc"].status == C.UNTESTED
+    # SMC's crash decides its passes part (it did not pass): rsb passed, SMC did not
+    assert v["pass"].status == C.HOLDS
+    assert v["drop"].status == C.UNTESTED and "smc ended at t = 10.00 s" in v["drop"].evidence
+
+
+def test_smc_violations_seen_before_it_ended_decide_the_claim():
+    smc = _bad_smc(end=30.0, kind="crashed", time=30.0,
+                   events=[(0, 20, 25, 1.5), (1, 24, 26, 1.2), (2, 24, 29, 2.0)])
+    v = _by_start(C.mission_claims(_pipe([_good_rsb(), smc])))
+    assert v["smc"].status == C.HOLDS and "z 2.00 (first at 24.0 s)" in v["smc"].evidence
+
+
+def test_ring_window_claims_need_the_window():
+    rsb = _good_rsb(end=124.0, drops=[_drop("B1", True, 59.5)])
+    # SMC broke z while carrying B1 (2-59.5 s), then crashed at 50 s, before B2 (62-119.5 s)
+    smc = _bad_smc(end=50.0, kind="crashed", time=50.0, events=[(2, 10, 12, 1.4)],
+                   drops=[], hits=[])
+    vs = C.mission_claims(_report("ring", 124.0, [rsb, smc], RING_PLANS))
+    b1 = next(v for v in vs if "carrying B1" in v.claim)
+    b2 = next(v for v in vs if "carrying B2" in v.claim)
+    assert b1.status == C.HOLDS and "first at 10.0 s" in b1.evidence
+    assert b2.status == C.UNTESTED and "ended at t = 50.00 s (crashed), before 62 s" in b2.evidence
+    # the same SMC without the violation: the B1 window (to 59.5 s) was not flown to its end
+    smc.result.e[:] = 0.0
+    vs = C.mission_claims(_report("ring", 124.0, [rsb, smc], RING_PLANS))
+    b1 = next(v for v in vs if "carrying B1" in v.claim)
+    assert b1.status == C.UNTESTED and "before 59.5 s" in b1.evidence
+    # and a whole SMC flight without it: decided, does not hold
+    smc_full = _bad_smc(end=124.0, kind="completed", time=None, ratios=(0.5,) * 6)
+    vs = C.mission_claims(_report("ring", 124.0, [rsb, smc_full], RING_PLANS))
+    assert next(v for v in vs if "carrying B1" in v.claim).status == C.FAILS
+
+
+# --- a shortened (quick) horizon ---------------------------------------------------------------
+def test_a_quick_horizon_decides_only_what_it_saw():
+    rsb, smc = _good_rsb(end=20.0, drops=[]), _bad_smc(end=20.0, drops=[])
+    v = _by_start(C.mission_claims(_pipe([rsb, smc], 20.0)))
+    assert v["inside"].status == C.UNTESTED
+    assert "the run covers 20 s of the thesis's 64 s" in v["inside"].evidence
+    assert v["smc"].status == C.HOLDS  # all three were seen broken in the 20 s flown
+    assert v["rms"].status == C.UNTESTED and "20 s of the thesis's 64 s" in v["rms"].evidence
+    assert v["drop"].status == C.UNTESTED and "34.5" in v["drop"].evidence
+    rsb.metrics[1].peak_ratio = 1.2  # a violation within the 20 s decides stays-inside
+    assert _by_start(C.mission_claims(_pipe([rsb, smc], 20.0)))["inside"].status == C.FAILS
+
+
+def test_a_controller_not_run_leaves_its_claims_not_tested():
+    v = _by_start(C.mission_claims(_pipe([_bad_smc()])))
+    for key in ("inside", "att", "rms", "drop", "pass"):
+        assert v[key].status == C.UNTESTED and "rsb" in v[key].evidence, v[key]
+
+
+# --- tray: rates and the release transient ----------------------------------------------------
+TRAY_BOUNDS = (-np.array([0.2, 0.2, 0.2, 0.174, 0.174, 0.174]),
+               np.array([0.2, 0.2, 0.2, 0.174, 0.174, 0.174]))
+
+
+def _tray(flights, horizon=76.0):
+    return _report("tray", horizon, flights, [_plan("payload", 0.0, 37.0)], proposed="fsblf",
+                   bounds=TRAY_BOUNDS)
+
+
+def _by_claim(vs, start):
+    return next(v for v in vs if v.claim.startswith(start))
+
+
+def test_tray_release_transient_needs_the_window_after_the_release():
+    rates = [dict(time_outside=0.0)] * 6
+    fs = _flight("fsblf", 76.0, rates=rates, transient={"payload": {"max_excursion": 0.05}},
+                 drops=[_drop("payload", True, 37.0)])
+    smc = _flight("smc", 76.0, transient={"payload": {"max_excursion": 0.35}},
+                  drops=[_drop("payload", False, 37.0)], ratios=(2.0,) * 6)
+    vs = C.mission_claims(_tray([fs, smc]))
+    assert _by_claim(vs, "SMC climbs").status == C.HOLDS
+    assert _by_claim(vs, "the proposed controller (fsblf) keeps the velocity").status == C.HOLDS
+    assert _by_claim(vs, "payload lands").status == C.HOLDS
+    # a fall is not a climb
+    smc.drop_transient["payload"]["max_excursion"] = -0.35
+    assert _by_claim(C.mission_claims(_tray([fs, smc])), "SMC climbs").status == C.PARTLY
+    # the proposed flight stopped 2 s after the release: "holds altitude" is not decided
+    short = _flight("fsblf", 39.0, kind="bound violated", time=39.0, rates=rates,
+                    transient={"payload": {"max_excursion": 0.05}},
+                    drops=[_drop("payload", True, 37.0)])
+    smc.drop_transient["payload"]["max_excursion"] = 0.35
+    vs = C.mission_claims(_tray([short, smc]))
+    alt = _by_claim(vs, "SMC climbs")
+    assert alt.status == C.UNTESTED and "fsblf ended at t = 39.00 s" in alt.evidence
+    assert _by_claim(vs, "payload lands").status == C.HOLDS  # it reached the release
+    assert _by_claim(vs, "the proposed controller (fsblf) keeps the velocity").status == C.FAILS
+
+
+def test_tray_early_end_is_not_a_verdict_on_the_landing():
+    fs = _flight("fsblf", 0.02, kind="bound violated", time=0.033, ratios=(0.1,) * 6,
+                 rates=[dict(time_outside=float("nan"))] * 6,
+                 message="z2_theta left its bounds (-3.91, 3.91) first at t = 0.033 s")
+    smc = _flight("smc", 76.0, transient={"payload": {"max_excursion": 0.35}}, drops=[],
+                  ratios=(2.0,) * 6)
+    vs = C.mission_claims(_tray([fs, smc]))
+    assert _by_claim(vs, "the proposed controller (fsblf) keeps the position").status == C.FAILS
+    rate = _by_claim(vs, "the proposed controller (fsblf) keeps the velocity")
+    assert rate.status == C.FAILS and "z2_theta" in rate.evidence
+    land = _by_claim(vs, "payload lands")
+    assert land.status == C.UNTESTED and "fsblf ended at t = 0.03 s" in land.evidence
+    assert "smc flew past the release" in land.evidence  # SMC's part is decided
+    assert _by_claim(vs, "SMC climbs").status == C.UNTESTED
+    assert _by_claim(vs, "SMC breaches").status == C.HOLDS
+
+
+# --- chapter 2 -------------------------------------------------------------------------------
+def _manip_run(label, end, kind="completed", left=False, ratio=0.5):
+    res = NS(t=np.arange(0.0, end + 1e-9, 0.001), n=int(end / 0.001) + 1,
+             outcome=_outcome(kind, None if kind == "completed" else end))
+    ms = [NS(name=q, peak_ratio=ratio, left_bounds=left) for q in ("q1", "q2")]
+    return NS(label=label, result=res, metrics=ms)
+
+
+def test_manipulator_pid_that_stopped_early_without_a_violation_is_not_tested():
+    study = NS(name="manipulator-sym", duration=5.0,
+               runs=[_manip_run("BLF", 5.0), _manip_run("PID (matched)", 2.0, "diverged")])
+    blf, pid = C.manipulator_claims(study)
+    assert blf.status == C.HOLDS
+    assert pid.status == C.UNTESTED and "PID ended at t = 2.00 s (diverged)" in pid.evidence
+    study.runs[1] = _manip_run("PID (matched)", 2.0, "diverged", left=True, ratio=1.3)
+    assert C.manipulator_claims(study)[1].status == C.HOLDS
