@@ -181,9 +181,10 @@ def flight_span(result, horizon: float, thesis: float | None = None) -> Span:
         The horizon the thesis flew, s (default ``horizon``).
 
     A run *ended* when its record stops more than one recording period before ``horizon``; its
-    end is then the later of the last sample and the outcome time (otherwise ``horizon``).  Kinds that do not stop a
-    flight (a bound violated by a controller that flies on, a contact) keep their first-event
-    time in ``outcome.time``, which is why the record, not that time, decides "ended".
+    end is then the later of the last sample and the outcome time (otherwise ``horizon``).
+    Kinds that do not stop a flight (a bound violated by a controller that flies on, a contact)
+    keep their first-event time in ``outcome.time``, which is why the record, not that time,
+    decides "ended".
     """
     oc = result.outcome
     kind = oc.kind.value
@@ -404,7 +405,7 @@ def _stays_inside(report, proposed, comps, what, src) -> Verdict:
 
 
 def _smc_breaks(report, comps, claim, src, window=None) -> Verdict:
-    """'SMC violates the bounds of ``comps``' (in ``window`` = (t0, t1), s, or the whole mission)."""
+    """'SMC violates the bounds of ``comps``' (in ``window`` = (t0, t1), s, else the mission)."""
     f = _flight(report, "smc")
     if f is None:
         return Verdict(claim, UNTESTED, _missing(["smc"]), src)
