@@ -207,14 +207,21 @@ def test_tables_hold_the_results_files_numbers(quick_run):
     assert n_numbers > 50
 
 
-def test_thesis_rows_sit_beside_ours_with_differences_marked(quick_run):
+def test_thesis_rows_sit_beside_ours_but_a_quick_run_is_not_compared(quick_run):
+    # The quick pipe run flies 20 s of the thesis's 64 s: its numbers are shown uncoloured, each
+    # of our rows with the reason (tests/test_verdicts.py checks the marking of whole flights).
     text, _ = _parse(quick_run)
     table = text[text.index('data-csv="pipe/errors.csv"'):]
     table = table[:table.index("</table>")]
     sources = re.findall(r'<tr data-csv-row="\d+" class="(\w+)"', table)
     assert sources == ["thesis", "ours", "thesis", "ours"]  # each controller: thesis, then ours
-    assert re.search(r'class="num (worse|better|close)"[^>]*title="thesis ', table)
-    assert "×" in table
+    assert not re.search(r'class="num (worse|better|close)"', table)
+    assert "×" not in table
+    notes = re.findall(r'<tr data-csv-row="\d+" class="ours" data-compared="no" '
+                       r'data-note="([^"]*)"', table)
+    assert len(notes) == 2
+    assert all(n.startswith("ended at t = ") or n == "over 20 s of the thesis&#x27;s 64 s"
+               for n in notes), notes
 
 
 # --- the page in a browser ----------------------------------------------------------------------

@@ -1,19 +1,24 @@
-"""Verdicts over the part of a flight that can decide them.
+"""Verdicts over the part of a flight that can decide them, and the report's marking of runs
+that ended early.
 
-Everything here is built from small stand-ins with only the attributes ``claims.py`` reads
-(nothing is flown): a flight's record ``t`` / ``e``, its outcome, its metrics, drops,
-clearances.  The thesis's horizons (pipe 64 s, ring 124 s, tray 76 s) come from the
+Everything here is built from small stand-ins with only the attributes ``claims.py`` and
+``html.py`` read (nothing is flown): a flight's record ``t`` / ``e``, its outcome, its metrics,
+drops, clearances.  The thesis's horizons (pipe 64 s, ring 124 s, tray 76 s) come from the
 packaged scenario files, as in a real run.
 """
 
 from __future__ import annotations
 
+from html.parser import HTMLParser
+from pathlib import Path
 from types import SimpleNamespace as NS
 
 import numpy as np
 import pytest
 
+from blfquad.analysis.tables import Column
 from blfquad.report import claims as C
+from blfquad.report.html import ended_from_summary, not_compared, table_html
 from blfquad.sim.result import Outcome, OutcomeKind
 
 REC = 0.02  # s, the scenarios' 50 Hz recording
@@ -362,3 +367,122 @@ def test_manipulator_pid_that_stopped_early_without_a_violation_is_not_tested():
     assert pid.status == C.UNTESTED and "PID ended at t = 2.00 s (diverged)" in pid.evidence
     study.runs[1] = _manip_run("PID (matched)", 2.0, "diverged", left=True, ratio=1.3)
     assert C.manipulator_claims(study)[1].status == C.HOLDS
+
+
+# --- report.html: an ended row is shown uncoloured ---------------------------------------------
+class _Cells(HTMLParser):
+    """Per table row (by data-csv-row): its attributes, its cells' classes and spans."""
+
+    def __init__(self):
+        super().__init__()
+        self.rows, self._row, self._cell = {}, None, None
+        self.paragraphs, self._p = [], None
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "tr" and "data-csv-row" in a:
+            self._row = int(a["data-csv-row"])
+            self.rows[self._row] = dict(attrs=a, cells={}, spans=[])
+        elif tag == "td" and self._row is not None:
+            self._cell = a["data-col"]
+            self.rows[self._row]["cells"][self._cell] = a.get("class", "").split()
+        elif tag == "span" and self._row is not None:
+            self.rows[self._row]["spans"].append([a.get("class"), ""])
+        elif tag == "p":
+            self._p = [a.get("class"), ""]
+            self.paragraphs.append(self._p)
+
+    def handle_endtag(self, tag):
+        if tag == "tr":
+            self._row = None
+        elif tag == "p":
+            self._p = None
+
+    def handle_data(self, data):
+        if self._row is not None and self.rows[self._row]["spans"]:
+            self.rows[self._row]["spans"][-1][1] += data
+        if self._p is not None:
+            self._p[1] += data
+
+
+COLS = [Column("source", "source"), Column("controller", "controller")] + [
+    Column(f"rms_{a}", f"rms {a}", ".3f") for a in ("x", "y")]
+
+
+def _rows(**ours_extra):
+    thesis = [dict(source="thesis", controller="smc", rms_x=1.28, rms_y=0.16),
+              dict(source="thesis", controller="rsb", rms_x=0.03, rms_y=0.03)]
+    ours = [dict(source="ours", controller="rsb", rms_x=0.002, rms_y=0.002,
+                 **ours_extra.get("rsb", {})),
+            dict(source="ours", controller="smc", rms_x=0.064, rms_y=0.5,
+                 **ours_extra.get("smc", {}))]
+    return ours + thesis
+
+
+def _render(tmp_path, rows, **kw) -> _Cells:
+    table = NS(key="errors", title="errors", csv=tmp_path / "pipe" / "errors.csv", columns=COLS,
+               rows=rows, compare=True)
+    page = _Cells()
+    page.feed(table_html(table, Path(tmp_path), **kw))
+    return page
+
+
+def _num_classes(row) -> set:
+    return {c for col, cls in row["cells"].items() if col.startswith("rms_") for c in cls}
+
+
+def test_html_leaves_an_ended_row_uncoloured(tmp_path):
+    rows = _rows(rsb=dict(flown_s=0.528, horizon_s=64.0,
+                          ended="ended at t = 0.53 s (bound violated)"),
+                 smc=dict(flown_s=64.0, horizon_s=64.0, ended=""))
+    page = _render(tmp_path, rows, thesis=64.0)
+    rsb, smc = page.rows[0], page.rows[1]
+    assert rsb["attrs"].get("data-compared") == "no"
+    assert _num_classes(rsb) == {"num"}  # no worse / better / close
+    assert not any(cls == "ratio" for cls, _ in rsb["spans"])
+    assert ["note", "ended at t = 0.53 s (bound violated)"] in rsb["spans"]
+    # the whole flight beside it is compared: ×ratio and a colour on every number
+    assert "data-compared" not in smc["attrs"]
+    assert _num_classes(smc) - {"num"} and _num_classes(smc) <= {"num", "worse", "better",
+                                                                 "close"}
+    ratios = [t for cls, t in smc["spans"] if cls == "ratio"]
+    assert len(ratios) == 2 and all(t.startswith("×") for t in ratios)
+    assert smc["cells"]["rms_y"] == ["num", "worse"]  # 0.5 against the thesis's 0.16
+    caption = [t for cls, t in page.paragraphs if cls == "uncompared"]
+    assert caption and "rsb ended at t = 0.53 s" in caption[0] and "smc" not in caption[0]
+
+
+def test_html_does_not_compare_a_shortened_horizon(tmp_path):
+    rows = _rows(rsb=dict(flown_s=20.0, horizon_s=20.0, ended=""),
+                 smc=dict(flown_s=20.0, horizon_s=20.0, ended=""))
+    page = _render(tmp_path, rows, thesis=64.0)
+    for i in (0, 1):
+        assert _num_classes(page.rows[i]) == {"num"}
+        assert ["note", "over 20 s of the thesis's 64 s"] in page.rows[i]["spans"]
+    for i in (2, 3):  # the thesis's own rows are never marked
+        assert "data-compared" not in page.rows[i]["attrs"]
+
+
+def test_html_rows_without_the_new_keys(tmp_path):
+    # today's rows: no flown_s / horizon_s / ended. Alone they are treated as not ended ...
+    page = _render(tmp_path, _rows(), thesis=64.0, horizon=64.0)
+    assert all(_num_classes(page.rows[i]) - {"num"} for i in (0, 1))
+    # ... and the study's summary rows, when given, say which flight ended
+    summary = [dict(controller="rsb", outcome="bound violated", flown_s=0.52),
+               dict(controller="smc", outcome="bound violated", flown_s=64.0)]
+    ended = ended_from_summary(summary, 64.0)
+    assert ended == {"rsb": "ended at t = 0.52 s (bound violated)"}
+    page = _render(tmp_path, _rows(), thesis=64.0, horizon=64.0, ended=ended)
+    assert _num_classes(page.rows[0]) == {"num"} and _num_classes(page.rows[1]) - {"num"}
+    # a quick run's horizon without the keys: nothing compared
+    page = _render(tmp_path, _rows(), thesis=64.0, horizon=20.0)
+    assert all(_num_classes(page.rows[i]) == {"num"} for i in (0, 1))
+
+
+def test_not_compared_prefers_the_rows_own_keys():
+    row = dict(source="ours", controller="rsb", flown_s=64.0, horizon_s=64.0, ended="")
+    assert not_compared(row, horizon=20.0, thesis=64.0, ended={"rsb": "ended at t = 1 s"}) == ""
+    row = dict(source="ours", controller="rsb", flown_s=3.0, horizon_s=64.0)
+    assert not_compared(row, thesis=64.0) == "ended at t = 3.00 s"
+    assert not_compared(dict(controller="x", horizon_s=80.0), thesis=64.0) == \
+        "over 80 s; the thesis flew 64 s"

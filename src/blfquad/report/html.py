@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..scenarios.world import plane_basis
-from .claims import FAILS, HOLDS, PARTLY, UNTESTED
+from .claims import FAILS, HOLDS, PARTLY, UNTESTED, thesis_horizon
 
 _E = html.escape
 
@@ -162,6 +162,8 @@ td.num{text-align:right;font-variant-numeric:tabular-nums}
 tr.thesis td{background:#f3f3f3;color:#444}
 tr.thesis td:first-child{font-style:italic}
 td.worse{background:#fde2e1}td.better{background:#dff3e4}td.close{background:#fffbe6}
+tr[data-compared="no"] td{color:#555}.note{display:block;font-size:.8em;color:#8a4b00}
+p.uncompared{font-size:.88em;color:#8a4b00}
 .ratio{font-size:.8em;color:#666;margin-left:.3em}
 .scroll{overflow-x:auto}
 ul.claims{list-style:none;padding-left:0}ul.claims li{margin:.35em 0}
@@ -317,31 +319,99 @@ def _ratio_mark(ours: float, theirs: float) -> tuple[str, str]:
     return cls, f"×{r:.3g}"
 
 
-def table_html(table, out: Path) -> str:
+def _tol(horizon: float) -> float:
+    return 1e-3 * abs(horizon) + 1e-6
+
+
+def ended_from_summary(rows, horizon: float) -> dict[str, str]:
+    """``{controller: "ended at t = … s (outcome)"}`` from a mission's summary rows (``flown_s``,
+    ``outcome``) for the flights that stopped before ``horizon`` s; the fallback for error rows
+    that do not say how long their flight lasted."""
+    out = {}
+    for r in rows:
+        flown, name = r.get("flown_s"), r.get("controller")
+        if name is None or not _is_num(flown):
+            continue
+        if float(flown) < horizon - _tol(horizon):
+            out[name] = f"ended at t = {float(flown):.2f} s ({r.get('outcome', 'stopped')})"
+    return out
+
+
+def not_compared(row: dict, horizon: float | None = None, thesis: float | None = None,
+                 ended: dict | None = None) -> str:
+    """Why our ``row`` is not compared with the thesis's (``""`` when it is).
+
+    A row is compared only if its flight covered the whole horizon and that horizon is the one
+    the thesis flew.  Reads the row's ``ended`` (text, ``""`` for a whole flight), ``flown_s`` and
+    ``horizon_s``; without them, ``ended`` (controller -> text, e.g. from
+    :func:`ended_from_summary`) and ``horizon`` (s) stand in.  ``thesis``: the thesis's horizon,
+    s (None: unknown, not checked).
+    """
+    h = row.get("horizon_s", horizon)
+    h = float(h) if _is_num(h) else None
+    text = row.get("ended")
+    if text is None and _is_num(row.get("flown_s")) and h is not None:
+        flown = float(row["flown_s"])
+        text = f"ended at t = {flown:.2f} s" if flown < h - _tol(h) else ""
+    if text is None:
+        text = (ended or {}).get(row.get("controller"), "")
+    if text:
+        return str(text)
+    if thesis is not None and h is not None and abs(h - thesis) > _tol(thesis):
+        return (f"over {h:g} s of the thesis's {thesis:g} s" if h < thesis else
+                f"over {h:g} s; the thesis flew {thesis:g} s")
+    return ""
+
+
+def table_html(table, out: Path, thesis: float | None = None, horizon: float | None = None,
+               ended: dict | None = None) -> str:
     """A results table as HTML; for ``compare`` tables the thesis's row of each controller sits
     above ours and our numbers are marked against it (×ratio; red worse by > 25 %, green better
-    by > 20 %, yellow within that)."""
+    by > 20 %, yellow within that) — only where our flight covered the thesis's horizon
+    (:func:`not_compared`); other rows show their numbers uncoloured, with the reason beside the
+    controller (``data-compared="no"``).
+
+    Parameters
+    ----------
+    thesis : float, optional
+        The horizon the thesis flew, s.
+    horizon : float, optional
+        Our run's horizon, s, for rows without ``horizon_s``.
+    ended : dict, optional
+        Controller -> "ended at …" for rows without ``ended``/``flown_s``.
+    """
     from ..analysis.tables import _cell
 
     rel = Path(table.csv).relative_to(out).as_posix()
     rows = list(enumerate(table.rows))
-    thesis = {}
+    refs = {}
     if table.compare:
-        thesis = {r["controller"]: r for _, r in rows if r.get("source") == "thesis"}
+        refs = {r["controller"]: r for _, r in rows if r.get("source") == "thesis"}
         order = []
         for ctrl in dict.fromkeys(r["controller"] for _, r in rows):
             mine = [(i, r) for i, r in rows if r["controller"] == ctrl]
             order += [(i, r) for i, r in mine if r.get("source") == "thesis"]
             order += [(i, r) for i, r in mine if r.get("source") != "thesis"]
         rows = order
-    h = [(f'<div class="scroll"><table class="results" data-csv="{_E(rel)}" '
-          f'data-table="{_E(table.key)}"><thead><tr>')]
+    why = {i: not_compared(r, horizon, thesis, ended) for i, r in rows
+           if refs and r.get("source", "ours") != "thesis"}
+    note_col = next((c.key for c in table.columns if c.key == "controller"),
+                    table.columns[0].key if table.columns else None)
+    h = []
+    skipped = [(table.rows[i].get("controller", "?"), w) for i, w in why.items() if w]
+    if skipped:
+        h.append('<p class="uncompared">Not compared with the thesis (no colour, no ×ratio): '
+                 + "; ".join(f"{_E(str(c))} {_E(w)}" for c, w in skipped) + ".</p>")
+    h.append(f'<div class="scroll"><table class="results" data-csv="{_E(rel)}" '
+             f'data-table="{_E(table.key)}"><thead><tr>')
     h += [f"<th>{_E(c.header)}</th>" for c in table.columns]
     h.append("</tr></thead><tbody>")
     for i, r in rows:
         src = r.get("source", "ours")
-        h.append(f'<tr data-csv-row="{i}" class="{_E(str(src))}">')
-        ref = thesis.get(r.get("controller")) if src != "thesis" else None
+        reason = why.get(i, "")
+        attrs = f' data-compared="no" data-note="{_E(reason)}"' if reason else ""
+        h.append(f'<tr data-csv-row="{i}" class="{_E(str(src))}"{attrs}>')
+        ref = refs.get(r.get("controller")) if src != "thesis" and not reason else None
         for c in table.columns:
             v = r.get(c.key)
             if _is_num(v):
@@ -350,11 +420,14 @@ def table_html(table, out: Path) -> str:
                     cls, note = _ratio_mark(float(v), float(ref[c.key]))
                 note_html = f'<span class="ratio">{_E(note)}</span>' if note else ""
                 title = f' title="thesis {float(ref[c.key]):g}"' if note else ""
-                h.append(f'<td class="num {cls}" data-col="{_E(c.key)}" data-value="{float(v)!r}"'
-                         f'{title}><span class="v">{_E(_cell(v, c.fmt))}</span>{note_html}</td>')
+                h.append(f'<td class="{_E(("num " + cls).strip())}" data-col="{_E(c.key)}" '
+                         f'data-value="{float(v)!r}"{title}><span class="v">'
+                         f"{_E(_cell(v, c.fmt))}</span>{note_html}</td>")
             else:
+                note = (f'<span class="note">{_E(reason)}</span>' if reason and c.key == note_col
+                        else "")
                 h.append(f'<td data-col="{_E(c.key)}"><span class="v">{_E(_cell(v, c.fmt))}'
-                         f"</span></td>")
+                         f"</span>{note}</td>")
         h.append("</tr>")
     h.append("</tbody></table></div>")
     return "".join(h)
@@ -384,9 +457,14 @@ def _legend(scene) -> str:
 
 def _study_html(s, out: Path, k: int) -> str:
     folder = _E(s.folder.relative_to(out).as_posix())
+    th = thesis_horizon(s.name)
+    of = (f" of the thesis's {th:g} s" if th is not None and abs(th - s.duration) > _tol(th)
+          else "")
     h = [f'<section id="{_E(s.name)}"><h2>{_E(s.title)}</h2>',
-         (f'<p class="meta">{_E(s.description)} — horizon {s.duration:g} s, ran in '
+         (f'<p class="meta">{_E(s.description)} — horizon {s.duration:g} s{_E(of)}, ran in '
           f"{s.elapsed:.1f} s; files in <code>{folder}/</code></p>")]
+    summary = next((t for t in s.tables if t.key == "summary"), None)
+    ended = ended_from_summary(summary.rows, s.duration) if summary is not None else {}
     h.append("<h3>The thesis's claims, checked on our run</h3><ul class=\"claims\">")
     for v in s.claims:
         h.append(f'<li><span class="badge {_BADGE.get(v.status, "")}">{_E(v.status)}</span>'
@@ -400,7 +478,7 @@ def _study_html(s, out: Path, k: int) -> str:
         h.append(f"<h3>{_E(t.title)}</h3>")
         if t.compare and not any(r.get("source") == "thesis" for r in t.rows):
             h.append("<p>The thesis publishes no table for this study.</p>")
-        h.append(table_html(t, out))
+        h.append(table_html(t, out, thesis=th, horizon=s.duration, ended=ended))
     if not any(t.compare for t in s.tables):
         h.append("<p class=\"meta\">The thesis gives figures, not a table, for this study: "
                  "the table above is ours only.</p>")
@@ -443,8 +521,9 @@ def _build(rep, version) -> str:
         for v in s.claims:
             counts[v.status] = counts.get(v.status, 0) + 1
     tally = ", ".join(f"{n} {k}" for k, n in counts.items())
-    mode = ("quick run (shortened horizons: a first look; the verdicts cover the shortened "
-            "runs)" if rep.quick else "full horizons")
+    mode = ("quick run (shortened horizons: a first look; no table is compared with the "
+            "thesis's, and a claim about a part of the mission the run does not reach is not "
+            "tested)" if rep.quick else "full horizons")
     nav = "".join(f'<a href="#{_E(s.name)}">{_E(s.name)}</a>' for s in rep.studies)
     body = "".join(_study_html(s, out, k) for k, s in enumerate(rep.studies))
     return (
@@ -457,10 +536,13 @@ def _build(rep, version) -> str:
         f"{len(rep.studies)} studies in {rep.elapsed:.1f} s; claims: {_E(tally) or 'none'}.</p>"
         "<p class=\"meta\">The thesis's numbers come from Gazebo/RotorS (chapter 3) and a real "
         "quadrotor (chapter 4); ours from this project's simulator. In the tables the thesis's "
-        "row of each controller sits above ours (grey); our numbers are marked ×(ours/thesis): "
+        "row of each controller sits above ours (grey); where our flight covered the horizon "
+        "the thesis flew, our numbers are marked ×(ours/thesis): "
         "<span style=\"background:#fde2e1\">worse by more than 25 %</span>, "
         "<span style=\"background:#dff3e4\">better by more than 20 %</span>, "
-        "<span style=\"background:#fffbe6\">within that</span>.</p>"
+        "<span style=\"background:#fffbe6\">within that</span>. A flight that ended early, or "
+        "a shortened horizon, is not compared: its numbers are shown uncoloured, with the "
+        "reason (\"ended at t = … s\", \"over 20 s of the thesis's 64 s\").</p>"
         f"<nav>{nav}</nav>{body}"
         "<pre id=\"selfcheck\"></pre>"
         f"<script>{_VIEWER_JS}</script></main></body></html>\n")
