@@ -151,7 +151,7 @@ def test_thesis_horizons_are_the_scenario_files_durations():
 def test_full_runs_hold_where_the_numbers_say_so():
     v = _by_start(C.mission_claims(_pipe([_good_rsb(), _bad_smc()])))
     assert v["inside"].status == C.HOLDS and "0.600 (z)" in v["inside"].evidence
-    assert v["smc"].status == C.HOLDS and "first at 23.9" not in v["smc"].evidence
+    assert v["smc"].status == C.HOLDS and "x 1.50, y 1.20, z 2.00" in v["smc"].evidence
     assert v["att"].status == C.HOLDS
     assert v["rms"].status == C.HOLDS and "6 of 6" in v["rms"].evidence
     assert v["drop"].status == C.HOLDS
