@@ -113,6 +113,50 @@ def inv3(A, out):
 
 
 @njit(cache=True)
+def sym3_eig_extremes(A):
+    """Smallest and largest eigenvalue of a symmetric 3 x 3 matrix ``A`` (closed form).
+
+    Trigonometric solution of the characteristic cubic (Smith 1961), so the hot loop needs no
+    LAPACK.  Returns ``(λ_min, λ_max)``.
+    """
+    sc = 0.0  # scale by the largest entry, so tiny or huge matrices neither under- nor overflow
+    for a in range(3):
+        for b in range(3):
+            sc = max(sc, abs(A[a, b]))
+    if sc == 0.0:
+        return 0.0, 0.0
+    a00, a11, a22 = A[0, 0] / sc, A[1, 1] / sc, A[2, 2] / sc
+    a01, a02, a12 = A[0, 1] / sc, A[0, 2] / sc, A[1, 2] / sc
+    p1 = a01 * a01 + a02 * a02 + a12 * a12
+    if p1 <= 1e-30:
+        lo = min(a00, min(a11, a22))
+        hi = max(a00, max(a11, a22))
+        return lo * sc, hi * sc
+    q = (a00 + a11 + a22) / 3.0
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1) / 6.0)
+    # r = det((A − qI)/p) / 2
+    det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02)
+           + a02 * (a01 * a12 - b11 * a02))
+    r = det / (2.0 * p * p * p)
+    r = min(1.0, max(-1.0, r))
+    ang = np.arccos(r) / 3.0
+    hi = (q + 2.0 * p * np.cos(ang)) * sc
+    lo = (q + 2.0 * p * np.cos(ang + 2.0 * np.pi / 3.0)) * sc
+    return lo, hi
+
+
+@njit(cache=True)
+def matrix_norm2(M):
+    """Spectral norm ``‖M‖₂ = √λ_max(MᵀM)`` of a 3 x 3 matrix."""
+    G = np.empty((3, 3))
+    for a in range(3):
+        for b in range(3):
+            G[a, b] = M[0, a] * M[0, b] + M[1, a] * M[1, b] + M[2, a] * M[2, b]
+    return np.sqrt(max(sym3_eig_extremes(G)[1], 0.0))
+
+
+@njit(cache=True)
 def attitude_el_model(phi, theta, qd, inertia, J, C):
     """Inertia ``J(q) = Wᵀ I W`` and Coriolis ``C(q, q̇)`` (Christoffel symbols of ``J``).
 

@@ -9,14 +9,21 @@ Outer loop (world frame, per axis ``i``)::
     z_p = p − p_d,  α_p = −Λ1p z_p + ṗ_d,  z_2p = ṗ − α_p = ż_p + Λ1p z_p
     ν̄_p = α̇_p − B_p z_p − Λ2p z_2p,   α̇_p = −Λ1p ż_p + p̈_d   (analytic from the reference)
     ν_p = ν̄_p − ρ_p sat(z_2p, ε_p),   τ_p = m̄ ν_p + m̄ g e3
-    ρ_p = (E_p ‖ν̄_p‖ + δ̄_p) / (1 − E_p)
+    ρ_p = (E_p ‖ν̄_p‖ + m⁻¹(‖ḡ − g‖ + ‖d_p‖)) / (1 − E_p)              (thesis eq. rho_p_chap_3)
 
-``B_p = D_p = diag(1/(k_p² − z_p²))`` for RSB and ``B_p = 0`` for SMC.  ``δ̄_p`` is the bound of
-the thesis's lumped term ``m⁻¹(‖ḡ − g‖ + ‖d_p‖)`` of the uncertainty ``η_p``: the thesis gives it
-as the "disturbance bound for the outer-loop controller" ``[0, 0, 0.5]ᵀ`` (its only entry is along
-z, where the gravity mismatch acts), and we use that vector's norm, in m/s².  Whether it really
-bounds the term along a flight is for :mod:`blfquad.analysis.assumptions` to check (with the
-thesis's ``m̄ = 2 kg`` on a 1.055 kg Pelican it does not: ``|m̄ − m| g / m ≈ 8.8 m/s²``).
+``B_p = D_p = diag(1/(k_p² − z_p²))`` for RSB and ``B_p = 0`` for SMC.  The unknown terms of
+``ρ_p`` are bounded from Assumption 2 (``|m̄/m − 1| ≤ E_p``): ``m⁻¹‖ḡ − g‖ = |m̄/m − 1| g ≤ E_p g``
+and ``m⁻¹ ≤ (1 + E_p)/m̄``, and the printed "disturbance bound for the outer-loop controller"
+``[0, 0, 0.5]`` bounds the external force, ``‖d_p‖ ≤ 0.5`` N (chapter 4 says so in words for its
+own 1.73).  So the law uses (:func:`rho_p_bound`, ``rho_form = "thesis"``)::
+
+    ρ_p = (E_p ‖ν̄_p‖ + E_p g + (1 + E_p) ‖d̄_p‖ / m̄) / (1 − E_p)
+
+``rho_form = "lumped"`` keeps the earlier reading, in which the printed vector bounds the whole
+term ``m⁻¹(‖ḡ − g‖ + ‖d_p‖)`` in m/s² (``ρ_p = (E_p ‖ν̄_p‖ + δ̄_p)/(1 − E_p)``); it drops the
+gravity mismatch (up to ``E_p g = 2.94`` m/s² for ``E_p = 0.3``), which the thesis's ``m̄ = 2``
+kg on a 1.055 kg Pelican makes ``|m̄ − m| g / m ≈ 8.8`` m/s².
+
 ``sat(z, ε) = z/‖z‖`` for ``‖z‖ ≥ ε`` else ``z/ε`` (the vector saturation of the proof's cases).
 
 Inner loop (ZYX Euler angles ``q``, Euler–Lagrange attitude model of
@@ -26,7 +33,15 @@ Inner loop (ZYX Euler angles ``q``, Euler–Lagrange attitude model of
     z_q = ½ (R_dᵀR − RᵀR_d)^∨,   α_q = −Λ1q z_q + q̇_d,   z_2q = q̇ − α_q
     ν̄_q = α̇_q − B_q z_q − Λ2q z_2q,   α̇_q = −Λ1q ż_q + q̈_d
     ν_q = ν̄_q − ρ_q sat(z_2q, ε_q),   τ_q = J̄(q) ν_q + C̄(q, q̇) q̇,   τ_body = W⁻ᵀ τ_q
-    ρ_q = (E_q ‖ν̄_q‖ + δ̄_q) / (1 − E_q)
+    ρ_q = (E_q ‖ν̄_q‖ + ‖J⁻¹‖(‖ΔC‖ ‖q̇‖ + ‖d_q‖)) / (1 − E_q)           (thesis eq. rho_q_chap_3)
+
+with (:func:`rho_q_factors`, Assumption 2 ``‖J⁻¹J̄ − I‖ ≤ E_q``) ``‖J⁻¹‖ ≤ (1 + E_q)‖J̄⁻¹(q)‖``
+and ``‖ΔC‖ ≤ Σ_k E_q Ī_k/(1 − E_q) ‖C_k(q, q̇)‖`` (``C`` is linear in the body inertia; ``C_k``
+is the Coriolis matrix of a unit inertia on body axis ``k``; Assumption 2 forces
+``|Ī_k/I_k − 1| ≤ E_q`` for a diagonal inertia), and the printed "disturbance bound for the
+inner-loop controller" ``[0.01, 0.01, 0.02]`` bounding the external moment, ``‖d_q‖ ≤ 0.0245``
+N·m.  ``rho_form = "lumped"``: ``ρ_q = (E_q ‖ν̄_q‖ + δ̄_q)/(1 − E_q)`` with ``δ̄_q = 0.0245``
+rad/s² taken as the bound of the whole ``‖J⁻¹(d_q + ΔC q̇)‖``.
 
 Choices the thesis leaves open, made here:
 
@@ -38,8 +53,6 @@ Choices the thesis leaves open, made here:
   (natural frequency ``filter_frequency``, damping ``filter_damping``); yaw's come analytically
   from the reference.  The desired roll and pitch depend on the closed-loop force, so there is no
   analytic derivative without differentiating the whole outer law.
-* ``δ̄_q`` bounds ``‖J⁻¹(d_q + ΔC q̇)‖``, the thesis's "disturbance bound for the inner-loop
-  controller" ``[0.01, 0.01, 0.02]ᵀ`` taken as its norm, rad/s².
 * The proof treats ``ż_q`` as ``q̇ − q̇_d``; with the vee-map error that holds to first order in
   the error, so the attitude guarantee is local.
 
@@ -58,7 +71,7 @@ from .. import layout as L
 from ..models.quadrotor import GRAVITY
 from ..rotations import quat_to_rot, rot_to_euler
 from .attitude import (attitude_el_model, attitude_error, attitude_error_rate, desired_attitude,
-                       euler_rate_matrix, euler_rates, inv3)
+                       euler_rate_matrix, euler_rates, inv3, matrix_norm2, sym3_eig_extremes)
 from .base import Controller
 
 MODE_SMC, MODE_RSB, MODE_FULL_STATE = 0, 1, 2
@@ -70,7 +83,11 @@ _L1P, _L2P, _L1Q, _L2Q = 13, 16, 19, 22
 _MBAR, _JBAR, _G = 25, 26, 29
 _EP, _EQ, _EPSP, _EPSQ, _DPB, _DQB = 30, 31, 32, 33, 34, 35
 _FW, _FZ = 36, 37
-_NP = 38
+_RHOF = 38  # 0: ρ from the thesis's equations (default), 1: the lumped reading
+_ROB = 39   # 1: robust input Δν on, 0: off (the nominal laws, ρ = 0)
+_NP = 40
+RHO_THESIS, RHO_LUMPED = 0, 1
+RHO_FORMS = ("thesis", "lumped")
 # memory: initialised flag, last time, command-filter states (φ_d, φ̇_d, θ_d, θ̇_d)
 _M_INIT, _M_T, _M_F = 0, 1, 2
 _NMEM = 6
@@ -93,6 +110,73 @@ def _barrier_gain(mode, z, z2, k, kdot, lam1):
         k2 = kdot + lam1 * k
         b *= k2 * k2 - z2 * z2
     return b
+
+
+@njit(cache=True)
+def rho_p_bound(form, E_p, mbar, g, d_p, nu_norm):
+    """Outer-loop robust gain ``ρ_p`` (m/s²) for ``‖ν̄_p‖ = nu_norm``.
+
+    ``form = RHO_THESIS`` — eq. (rho_p_chap_3) with every term bounded from Assumption 2::
+
+        ρ_p = (E_p ‖ν̄_p‖ + m⁻¹(‖ḡ − g‖ + ‖d_p‖)) / (1 − E_p)
+            ≤ (E_p ‖ν̄_p‖ + E_p g + (1 + E_p) ‖d_p‖ / m̄) / (1 − E_p)
+
+    since ``m⁻¹‖ḡ − g‖ = |m̄/m − 1| g ≤ E_p g`` and ``m̄/m ≤ 1 + E_p ⇒ m⁻¹ ≤ (1 + E_p)/m̄``;
+    ``d_p`` (N) is the bound of the external force.
+    ``form = RHO_LUMPED`` — ``(E_p ‖ν̄_p‖ + d_p) / (1 − E_p)`` with ``d_p`` (m/s²) taken as the
+    bound of the whole term ``m⁻¹(‖ḡ − g‖ + ‖d_p‖)`` (the reading before issue #10).
+    """
+    if form == RHO_LUMPED:
+        return (E_p * nu_norm + d_p) / (1.0 - E_p)
+    return (E_p * nu_norm + E_p * g + (1.0 + E_p) * d_p / mbar) / (1.0 - E_p)
+
+
+@njit(cache=True)
+def rho_q_factors(E_q, Jbar_q, phi, theta, qdot, inertia, out):
+    """The two model factors of ``ρ_q`` (thesis form) at ``(q, q̇)``.
+
+    ``out[0]`` — bound of ``‖J⁻¹(q)‖``: ``(1 + E_q) ‖J̄⁻¹(q)‖ = (1 + E_q)/λ_min(J̄(q))``, because
+    ``J⁻¹ = (J⁻¹J̄) J̄⁻¹`` and ``‖J⁻¹J̄‖ ≤ 1 + E_q`` (Assumption 2).
+    ``out[1]`` — bound of ``‖ΔC(q, q̇)‖``: ``Σ_k δI_k ‖C_k(q, q̇)‖₂`` with ``C_k`` the Christoffel
+    matrix of a unit inertia on body axis ``k`` and ``δI_k = E_q Ī_k / (1 − E_q)``.  ``C`` is
+    linear in the body inertia, so ``ΔC = C(ΔI) = Σ_k ΔI_k C_k``; for a diagonal inertia,
+    ``J⁻¹J̄ − I`` is similar to ``diag(Ī_k/I_k) − I``, so Assumption 2 gives
+    ``|Ī_k/I_k − 1| ≤ E_q``, i.e. ``I_k ∈ [Ī_k/(1 + E_q), Ī_k/(1 − E_q)]`` and
+    ``|ΔI_k| ≤ E_q Ī_k/(1 − E_q)``.
+
+    ``Jbar_q`` is ``J̄(q)`` (3, 3), ``inertia`` the nominal principal inertia ``Ī`` (3,).
+    """
+    lo, _ = sym3_eig_extremes(Jbar_q)
+    out[0] = (1.0 + E_q) / lo
+    dC = 0.0
+    if E_q > 0.0:
+        unit = np.zeros(3)
+        Jk = np.empty((3, 3))
+        Ck = np.empty((3, 3))
+        for k in range(3):
+            unit[:] = 0.0
+            unit[k] = 1.0
+            attitude_el_model(phi, theta, qdot, unit, Jk, Ck)
+            dC += E_q * inertia[k] / (1.0 - E_q) * matrix_norm2(Ck)
+    out[1] = dC
+
+
+@njit(cache=True)
+def rho_q_bound(form, E_q, d_q, nu_norm, qdot_norm, inv_J_bound, delta_C_bound):
+    """Inner-loop robust gain ``ρ_q`` (rad/s²) for ``‖ν̄_q‖ = nu_norm``.
+
+    ``form = RHO_THESIS`` — eq. (rho_q_chap_3)::
+
+        ρ_q = (E_q ‖ν̄_q‖ + ‖J⁻¹‖ (‖ΔC‖ ‖q̇‖ + ‖d_q‖)) / (1 − E_q)
+
+    with ``‖J⁻¹‖`` and ``‖ΔC‖`` replaced by the bounds of :func:`rho_q_factors` and ``d_q``
+    (N·m) the bound of the external moment.  ``form = RHO_LUMPED`` —
+    ``(E_q ‖ν̄_q‖ + d_q) / (1 − E_q)`` with ``d_q`` (rad/s²) taken as the bound of the whole
+    term ``‖J⁻¹(d_q + ΔC q̇)‖``.
+    """
+    if form == RHO_LUMPED:
+        return (E_q * nu_norm + d_q) / (1.0 - E_q)
+    return (E_q * nu_norm + inv_J_bound * (delta_C_bound * qdot_norm + d_q)) / (1.0 - E_q)
 
 
 @njit(cache=True)
@@ -121,9 +205,11 @@ def robust_step(t, y, r, cp, mem, u, e):
         z2p[i] = zpd[i] + cp[_L1P + i] * zp[i]
         b = _barrier_gain(mode, zp[i], z2p[i], cp[_KP + i], cp[_KPD + i], cp[_L1P + i])
         nup[i] = (-cp[_L1P + i] * zpd[i] + r[6 + i]) - b * zp[i] - cp[_L2P + i] * z2p[i]
-    Ep = cp[_EP]
+    rho_form = int(cp[_RHOF])
     nn = np.sqrt(nup[0] ** 2 + nup[1] ** 2 + nup[2] ** 2)
-    rho_p = (Ep * nn + cp[_DPB]) / (1.0 - Ep)
+    rho_p = 0.0
+    if cp[_ROB] != 0.0:
+        rho_p = rho_p_bound(rho_form, cp[_EP], mbar, g, cp[_DPB], nn)
     s = rho_p * _sat_scale(z2p[0], z2p[1], z2p[2], cp[_EPSP])
     fx = mbar * (nup[0] - s * z2p[0])
     fy = mbar * (nup[1] - s * z2p[1])
@@ -182,9 +268,14 @@ def robust_step(t, y, r, cp, mem, u, e):
     J = np.empty((3, 3))
     C = np.empty((3, 3))
     attitude_el_model(eul[0], eul[1], qdot, cp[_JBAR:_JBAR + 3], J, C)
-    Eq = cp[_EQ]
-    nq = np.sqrt(nuq[0] ** 2 + nuq[1] ** 2 + nuq[2] ** 2)
-    rho_q = (Eq * nq + cp[_DQB]) / (1.0 - Eq)
+    rho_q = 0.0
+    if cp[_ROB] != 0.0:
+        nq = np.sqrt(nuq[0] ** 2 + nuq[1] ** 2 + nuq[2] ** 2)
+        fac = np.zeros(2)
+        if rho_form == RHO_THESIS:
+            rho_q_factors(cp[_EQ], J, eul[0], eul[1], qdot, cp[_JBAR:_JBAR + 3], fac)
+        qn = np.sqrt(qdot[0] ** 2 + qdot[1] ** 2 + qdot[2] ** 2)
+        rho_q = rho_q_bound(rho_form, cp[_EQ], cp[_DQB], nq, qn, fac[0], fac[1])
     s = rho_q * _sat_scale(z2q[0], z2q[1], z2q[2], cp[_EPSQ])
     nu = np.empty(3)
     for i in range(3):
@@ -221,10 +312,21 @@ class RobustGains:
     """Gains, bounds and nominal values of the robust laws (SI units, rad).
 
     Defaults are the thesis's chapter-3 values (section "Simulation Verification"):
-    ``k_p`` m, ``k_q`` rad, ``Λ`` 1/s, ``m̄`` kg, ``J̄`` kg·m², ``ε_p`` m/s, ``ε_q`` rad/s,
-    disturbance bounds ``δ̄_p`` (m/s²) and ``δ̄_q`` (rad/s²) as the norms of the printed vectors
-    ``[0, 0, 0.5]`` and ``[0.01, 0.01, 0.02]`` (see the module docstring for what they bound).  ``k_p_rate``/``k_q_rate`` (``k̇``) are used by
-    the full-state law only.
+    ``k_p`` m, ``k_q`` rad, ``Λ`` 1/s, ``m̄`` kg, ``J̄`` kg·m², ``ε_p`` m/s, ``ε_q`` rad/s.
+    ``k_p_rate``/``k_q_rate`` (``k̇``) are used by the full-state law only.
+
+    ``disturbance_p`` and ``disturbance_q`` are the norms of the printed "disturbance bounds for
+    the outer-loop controller" ``[0, 0, 0.5]`` and "for the inner-loop controller"
+    ``[0.01, 0.01, 0.02]``.  What they bound depends on ``rho_form``:
+
+    * ``"thesis"`` (default): the external disturbances of the model, ``‖d_p‖ ≤ disturbance_p``
+      (N) and ``‖d_q‖ ≤ disturbance_q`` (N·m), and ``ρ_p``, ``ρ_q`` follow eqs. (rho_p_chap_3)
+      and (rho_q_chap_3) term by term (see :func:`rho_p_bound`, :func:`rho_q_factors`,
+      :func:`rho_q_bound`).  Chapter 4 states this reading explicitly ("the upper-bounds of
+      ‖d_p‖ and ‖d_q‖ as 1.73 and 0.173").
+    * ``"lumped"``: the bounds of the whole non-``ν`` terms, ``m⁻¹(‖ḡ − g‖ + ‖d_p‖)`` (m/s²)
+      and ``‖J⁻¹(d_q + ΔC q̇)‖`` (rad/s²) — drops the gravity mismatch ``E_p g``; kept for
+      sensitivity studies.
     """
 
     k_p: tuple = (0.3, 0.3, 0.16)
@@ -245,6 +347,7 @@ class RobustGains:
     disturbance_q: float = float(np.linalg.norm([0.01, 0.01, 0.02]))
     filter_frequency: float = 50.0  # rad/s, command filter of (φ_d, θ_d); keep · dt well below 1
     filter_damping: float = 1.0
+    rho_form: str = "thesis"  # "thesis" | "lumped": what disturbance_p/_q bound (see above)
 
     def __post_init__(self):
         for f in ("k_p", "k_q", "k_p_rate", "k_q_rate", "lambda1_p", "lambda2_p", "lambda1_q",
@@ -262,6 +365,9 @@ class RobustGains:
             v = getattr(self, f)
             if not np.isfinite(v) or v < 0:
                 raise ValueError(f"RobustGains.{f} must be >= 0, got {v!r}")
+        if self.rho_form not in RHO_FORMS:
+            raise ValueError(f"RobustGains.rho_form must be one of {RHO_FORMS}, got "
+                             f"{self.rho_form!r}")
 
     @classmethod
     def chapter4(cls) -> RobustGains:
@@ -283,7 +389,33 @@ class RobustGains:
     def field_names(cls) -> list[str]:
         return [f.name for f in fields(cls)]
 
-    def pack(self, mode: int) -> np.ndarray:
+    # --- the robust gains as the compiled law computes them (for checks and tables) ---------
+    def rho_p(self, nu_bar_norm: float) -> float:
+        """``ρ_p`` (m/s²) for ``‖ν̄_p‖ = nu_bar_norm`` (m/s²), per :attr:`rho_form`."""
+        return float(rho_p_bound(RHO_FORMS.index(self.rho_form), self.E_p, self.mass, GRAVITY,
+                                 self.disturbance_p, float(nu_bar_norm)))
+
+    def rho_q_terms(self, phi: float, theta: float, qdot) -> dict:
+        """The model factors of ``ρ_q`` (thesis form) at roll ``phi``, pitch ``theta`` (rad) and
+        Euler rates ``qdot`` (rad/s): ``inv_Jbar_norm`` ``‖J̄⁻¹(q)‖``, ``inv_J_bound``
+        ``(1 + E_q)‖J̄⁻¹(q)‖`` (1/(kg·m²)) and ``delta_C_bound`` (bound of ``‖ΔC‖``, kg·m²/s)."""
+        Jb, Cb = np.empty((3, 3)), np.empty((3, 3))
+        qd = np.ascontiguousarray(qdot, float)
+        inertia = np.asarray(self.inertia, float)
+        attitude_el_model(float(phi), float(theta), qd, inertia, Jb, Cb)
+        out = np.zeros(2)
+        rho_q_factors(self.E_q, Jb, float(phi), float(theta), qd, inertia, out)
+        return dict(inv_Jbar_norm=float(out[0] / (1.0 + self.E_q)), inv_J_bound=float(out[0]),
+                    delta_C_bound=float(out[1]))
+
+    def rho_q(self, nu_bar_norm: float, phi: float, theta: float, qdot) -> float:
+        """``ρ_q`` (rad/s²) for ``‖ν̄_q‖ = nu_bar_norm`` at ``(φ, θ, q̇)``, per :attr:`rho_form`."""
+        t = self.rho_q_terms(phi, theta, qdot)
+        return float(rho_q_bound(RHO_FORMS.index(self.rho_form), self.E_q, self.disturbance_q,
+                                 float(nu_bar_norm), float(np.linalg.norm(qdot)),
+                                 t["inv_J_bound"], t["delta_C_bound"]))
+
+    def pack(self, mode: int, robust: bool = True) -> np.ndarray:
         cp = np.zeros(_NP)
         cp[_MODE] = mode
         cp[_KP:_KP + 3] = self.k_p
@@ -301,6 +433,8 @@ class RobustGains:
         cp[_EPSP], cp[_EPSQ] = self.eps_p, self.eps_q
         cp[_DPB], cp[_DQB] = self.disturbance_p, self.disturbance_q
         cp[_FW], cp[_FZ] = self.filter_frequency, self.filter_damping
+        cp[_RHOF] = RHO_FORMS.index(self.rho_form)
+        cp[_ROB] = 1.0 if robust else 0.0
         return cp
 
 

@@ -1,0 +1,133 @@
+"""The robust gains ρ_p, ρ_q term by term (thesis eqs. rho_p_chap_3, rho_q_chap_3), the bounds
+they rest on (Assumption 2), and that the compiled law uses exactly them."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from numpy.testing import assert_allclose
+
+from blfquad.controllers.attitude import (attitude_el_model, euler_rate_matrix, matrix_norm2,
+                                          sym3_eig_extremes)
+from blfquad.controllers.robust import RobustGains
+
+G = 9.81
+JBAR = (0.02, 0.02, 0.04)
+
+
+# --- ρ_p -------------------------------------------------------------------------------------
+def test_rho_p_thesis_form_counts_the_gravity_mismatch_and_the_force_bound():
+    g = RobustGains(mass=1.33, E_p=0.3, disturbance_p=0.5)
+    # (E_p ‖ν̄‖ + E_p g + (1 + E_p) ‖d_p‖ / m̄) / (1 − E_p) with ‖ν̄‖ = 2 m/s²
+    hand = (0.3 * 2.0 + 0.3 * 9.81 + 1.3 * 0.5 / 1.33) / 0.7
+    assert g.rho_p(2.0) == pytest.approx(hand, rel=1e-14)
+    assert hand == pytest.approx(5.759602, abs=1e-6)
+    # at ν̄ = 0 it is E_p g/(1 − E_p) + ... = 4.2043 + 0.6981 m/s², not 0.714 as the lumped form
+    assert g.rho_p(0.0) == pytest.approx((0.3 * 9.81 + 1.3 * 0.5 / 1.33) / 0.7, rel=1e-14)
+
+
+def test_rho_p_lumped_form_is_the_old_reading():
+    g = RobustGains(mass=1.33, E_p=0.3, disturbance_p=0.5, rho_form="lumped")
+    assert g.rho_p(2.0) == pytest.approx((0.3 * 2.0 + 0.5) / 0.7, rel=1e-14)
+    assert RobustGains(mass=7.0, rho_form="lumped").rho_p(0.0) == pytest.approx(0.5 / 0.7)
+
+
+def test_rho_p_dominates_the_outer_uncertainty_of_any_plant_allowed_by_assumption_2(rng):
+    """η_p = (m̄/m − 1) ν_p + m⁻¹(ḡ − g − d_p), ν_p = ν̄_p − ρ_p s with ‖s‖ ≤ 1: for every true
+    mass with |m̄/m − 1| ≤ E_p and every ‖d_p‖ ≤ d̄_p, ‖η_p‖ ≤ ρ_p (the proof's requirement)."""
+    gains = RobustGains(mass=1.5, E_p=0.3, disturbance_p=0.5)
+    for _ in range(2000):
+        ratio = rng.uniform(1 - gains.E_p, 1 + gains.E_p)  # m̄/m
+        m = gains.mass / ratio
+        nu_bar = rng.normal(size=3) * rng.uniform(0, 20)
+        rho = gains.rho_p(np.linalg.norm(nu_bar))
+        s = rng.normal(size=3)
+        s *= rng.uniform(0, 1) / np.linalg.norm(s)
+        d = rng.normal(size=3)
+        d *= gains.disturbance_p * rng.uniform(0, 1) / np.linalg.norm(d)
+        nu = nu_bar - rho * s
+        eta = (ratio - 1) * nu + ((gains.mass - m) * G * np.array([0, 0, 1.0]) - d) / m
+        assert np.linalg.norm(eta) <= rho * (1 + 1e-12)
+    # and the old lumped reading does not: m̄/m = 1.3 at hover leaves 0.3 g = 2.94 m/s² unbounded
+    lumped = RobustGains(mass=1.5, E_p=0.3, disturbance_p=0.5, rho_form="lumped")
+    eta_hover = (1.3 - 1) * G  # ν̄ = 0, s = 0, d = 0: ‖η‖ = |m̄ − m| g / m
+    assert eta_hover > lumped.rho_p(0.0)
+
+
+# --- ρ_q -------------------------------------------------------------------------------------
+def test_rho_q_factors_at_hover_by_hand():
+    """At φ = θ = 0, J̄ = diag(Ī) so ‖J̄⁻¹‖ = 1/0.02; with only a yaw rate r the Christoffel
+    matrix is C = (r/2)(I1 + I2 − I3) [[0, −1, 0], [1, 0, 0], [0, 0, 0]] (worked out from
+    ∂J/∂φ, ∂J/∂θ at zero), so ‖C_k‖ = |r|/2 for each unit inertia and
+    ‖ΔC‖ ≤ (|r|/2) Σ_k E_q Ī_k / (1 − E_q)."""
+    g = RobustGains(inertia=JBAR, E_q=0.3, disturbance_q=np.linalg.norm([0.01, 0.01, 0.02]))
+    r = 2.0
+    t = g.rho_q_terms(0.0, 0.0, [0.0, 0.0, r])
+    assert t["inv_Jbar_norm"] == pytest.approx(50.0, rel=1e-12)
+    assert t["inv_J_bound"] == pytest.approx(1.3 * 50.0, rel=1e-12)
+    dC = (r / 2) * 0.3 / 0.7 * (0.02 + 0.02 + 0.04)
+    assert t["delta_C_bound"] == pytest.approx(dC, rel=1e-12)
+    assert dC == pytest.approx(0.0342857, abs=1e-7)
+    # ρ_q = (E_q ‖ν̄‖ + ‖J⁻¹‖(‖ΔC‖ ‖q̇‖ + ‖d_q‖)) / (1 − E_q), ‖ν̄_q‖ = 10 rad/s²
+    hand = (0.3 * 10.0 + 65.0 * (dC * r + 0.0244949)) / 0.7
+    assert g.rho_q(10.0, 0.0, 0.0, [0.0, 0.0, r]) == pytest.approx(hand, rel=1e-6)
+    # the C matrix of the docstring, for one unit inertia
+    J, C = np.empty((3, 3)), np.empty((3, 3))
+    attitude_el_model(0.0, 0.0, np.array([0.0, 0.0, r]), np.array([0.3, 0.5, 0.2]), J, C)
+    assert_allclose(C, (r / 2) * (0.3 + 0.5 - 0.2) * np.array([[0, -1, 0], [1, 0, 0], [0, 0, 0]]),
+                    atol=1e-15)
+
+
+def test_rho_q_lumped_form_is_the_old_reading():
+    g = RobustGains(E_q=0.3, disturbance_q=0.0245, rho_form="lumped")
+    assert g.rho_q(10.0, 0.3, -0.2, [1.0, 2.0, 3.0]) == pytest.approx((3.0 + 0.0245) / 0.7)
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(phi=st.floats(-1.0, 1.0), theta=st.floats(-1.0, 1.0),
+       qd=st.tuples(*[st.floats(-5, 5)] * 3), u=st.tuples(*[st.floats(0, 1)] * 3))
+def test_the_inverse_inertia_and_coriolis_bounds_hold_for_every_inertia_assumption_2_allows(
+        phi, theta, qd, u):
+    """Any diagonal true inertia I with |Ī_k/I_k − 1| ≤ E_q satisfies ‖J⁻¹(q)‖ ≤ (1 + E_q)‖J̄⁻¹(q)‖
+    and ‖C(q, q̇; I) − C(q, q̇; Ī)‖ ≤ the ΔC bound.  (That set of I is implied by Assumption 2
+    — see the next test — and may be larger, so the bounds are conservative, not optimistic.)"""
+    gains = RobustGains(inertia=JBAR, E_q=0.3)
+    Ib = np.asarray(JBAR)
+    lo, hi = Ib / (1 + gains.E_q), Ib / (1 - gains.E_q)  # I_k range from |Ī_k/I_k − 1| ≤ E_q
+    I = lo + np.asarray(u) * (hi - lo)
+    qd = np.asarray(qd, float)
+    J, C, Jb, Cb = (np.empty((3, 3)) for _ in range(4))
+    attitude_el_model(phi, theta, qd, I, J, C)
+    attitude_el_model(phi, theta, qd, Ib, Jb, Cb)
+    t = gains.rho_q_terms(phi, theta, qd)
+    assert np.linalg.norm(np.linalg.inv(J), 2) <= t["inv_J_bound"] * (1 + 1e-9)
+    assert np.linalg.norm(C - Cb, 2) <= t["delta_C_bound"] * (1 + 1e-9) + 1e-15
+
+
+def test_assumption_2_bounds_each_principal_inertia_ratio():
+    """J⁻¹J̄ − I = W⁻¹(diag(Ī/I) − I)W is similar to diag(Ī/I) − I, and a matrix norm is at least
+    the spectral radius: ‖J⁻¹J̄ − I‖ ≤ E_q forces |Ī_k/I_k − 1| ≤ E_q (the step of ρ_q's ΔC bound)."""
+    I = np.array([0.01, 0.012, 0.02])
+    Ib = np.array(JBAR)
+    W = np.empty((3, 3))
+    euler_rate_matrix(0.4, -0.3, W)
+    M = np.linalg.solve(W.T @ np.diag(I) @ W, W.T @ np.diag(Ib) @ W) - np.eye(3)
+    assert_allclose(np.sort(np.linalg.eigvals(M).real), np.sort(Ib / I - 1), atol=1e-12)
+    assert np.linalg.norm(M, 2) >= np.max(np.abs(Ib / I - 1)) - 1e-12
+
+
+def test_closed_form_symmetric_eigenvalues_and_spectral_norm(rng):
+    for _ in range(500):
+        A = rng.normal(size=(3, 3))
+        S = A + A.T
+        ev = np.linalg.eigvalsh(S)
+        assert_allclose(sym3_eig_extremes(S), (ev[0], ev[-1]), atol=1e-12 * np.abs(ev).max())
+        assert matrix_norm2(A) == pytest.approx(np.linalg.norm(A, 2), rel=1e-10)
+    D = np.diag([0.02, 0.02, 0.04])
+    assert_allclose(sym3_eig_extremes(D), (0.02, 0.04), rtol=1e-15)
+
+
+def test_rho_form_is_validated_and_packed():
+    with pytest.raises(ValueError, match="rho_form"):
+        RobustGains(rho_form="lumpy")
+    assert RobustGains().rho_form == "thesis"
+    assert RobustGains.chapter4().rho_form == "thesis"
