@@ -1,13 +1,15 @@
 """The chapter-3 robust laws: attitude Euler–Lagrange model, RSB and its SMC twin."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings, strategies as st
 from numpy.testing import assert_allclose
 
 from blfquad import layout as L
 from blfquad.controllers.attitude import (attitude_el_model, attitude_error,
                                           attitude_error_rate, euler_rate_matrix, euler_rates)
-from blfquad.controllers.robust import RobustGains, RSBController, SMCController
+from blfquad.controllers.robust import (RobustGains, RSBController, SMCController,
+                                       command_filter_transition)
 from blfquad.references.quadrotor import CircleReference, HoverReference
 from blfquad.rotations import euler_to_quat_np, quat_to_rot_np
 from blfquad.sim.result import OutcomeKind
@@ -149,3 +151,79 @@ def test_robust_gains_validation_names_the_field():
         RobustGains(k_q=(0.5, -0.5, 0.25))
     with pytest.raises(TypeError, match="unknown"):
         RSBController(gain=3)
+
+
+# --- the (φ_d, θ_d) command filter: exact zero-order-hold discretisation -----------------------
+def _step_response(w, z, t):
+    """Unit step response (y, ẏ) from rest of ÿ = ω²(1 − y) − 2ζω ẏ, analytic."""
+    t = np.asarray(t, float)
+    if z < 1:
+        wd = w * np.sqrt(1 - z * z)
+        ex = np.exp(-z * w * t)
+        return (1 - ex * (np.cos(wd * t) + z / np.sqrt(1 - z * z) * np.sin(wd * t)),
+                w / np.sqrt(1 - z * z) * ex * np.sin(wd * t))
+    if z == 1:
+        return 1 - np.exp(-w * t) * (1 + w * t), w * w * t * np.exp(-w * t)
+    l1, l2 = -z * w + w * np.sqrt(z * z - 1), -z * w - w * np.sqrt(z * z - 1)
+    return (1 + (l2 * np.exp(l1 * t) - l1 * np.exp(l2 * t)) / (l1 - l2),
+            l1 * l2 * (np.exp(l1 * t) - np.exp(l2 * t)) / (l1 - l2))
+
+
+@pytest.mark.parametrize("rate", [60, 100, 500])
+@pytest.mark.parametrize("zeta", [0.4, 1.0, 2.5])
+def test_command_filter_is_stable_and_exact_at_the_samples(rate, zeta):
+    w, dt = 50.0, 1.0 / rate
+    Phi = np.empty((2, 2))
+    command_filter_transition(w, zeta, dt, Phi)
+    radius = np.max(np.abs(np.linalg.eigvals(Phi)))
+    # exp(A dt) has eigenvalues exp(λ dt): modulus e^{−ζω dt} for ζ ≤ 1, e^{(−ζ+√(ζ²−1))ω dt} above
+    expected = np.exp((-zeta + (np.sqrt(zeta**2 - 1) if zeta > 1 else 0.0)) * w * dt)
+    assert radius == pytest.approx(expected, rel=1e-6)  # ζ = 1 is a Jordan block: eig to √eps
+    assert radius < 1.0
+    assert np.linalg.det(Phi) == pytest.approx(np.exp(-2 * zeta * w * dt), rel=1e-12)  # e^{tr A dt}
+    # a unit step held from t = 0 (ZOH): the samples equal the continuous response
+    n = int(round(2.0 * rate))
+    x = np.array([0.0, 0.0])
+    xs = [x]
+    for _ in range(n):
+        x = np.array([1.0, 0.0]) + Phi @ (x - np.array([1.0, 0.0]))
+        xs.append(x)
+    xs = np.array(xs)
+    y, yd = _step_response(w, zeta, np.arange(n + 1) * dt)
+    assert_allclose(xs[:, 0], y, atol=1e-12)
+    assert_allclose(xs[:, 1], yd, atol=1e-10 * w)
+
+
+def test_semi_implicit_euler_was_unstable_at_60_hz():
+    """The map the law used before: x2 += dt·(ω²(u − x1) − 2ζω x2); x1 += dt·x2."""
+    w, z, dt = 50.0, 1.0, 1.0 / 60
+    M = np.array([[1 - dt * dt * w * w, dt * (1 - 2 * z * w * dt)], [-dt * w * w, 1 - 2 * z * w * dt]])
+    assert np.max(np.abs(np.linalg.eigvals(M))) == pytest.approx(1.0168, abs=1e-4)
+
+
+@pytest.mark.parametrize("rate", [60, 500])
+def test_the_law_runs_its_command_filter_with_the_exact_discretisation(pelican, rate):
+    """Vehicle held at the reference; from the second command on the reference asks for
+    p̈_d = (0.5, 0, 0), so θ_d steps to atan(0.5/g) (errors are zero, Δν = 0).  The filter state
+    the law keeps is the continuous step response, one interval late (the input is held)."""
+    ctrl = RSBController(mass=1.3)
+    y = pelican.hover_state((0.0, 0.0, 1.0))[:13]
+    r = np.zeros(L.QR_N)
+    r[2] = 1.0
+    dt = 1.0 / rate
+    ctrl.update(0.0, y, r)
+    assert_allclose(ctrl.command_filter_state(), 0.0, atol=1e-15)
+    r[6] = 0.5
+    amp = np.arctan(0.5 / 9.81)
+    w, z = ctrl.gains.filter_frequency, ctrl.gains.filter_damping
+    for k in range(1, int(0.3 * rate)):
+        ctrl.update(k * dt, y, r)
+        f = ctrl.command_filter_state()
+        th, thd = _step_response(w, z, (k - 1) * dt)
+        assert_allclose(f[2:], amp * np.array([th, thd]), atol=1e-12)
+        assert_allclose(f[:2], 0.0, atol=1e-12)
+
+
+def test_filter_parameters_are_validated():
+    with pytest.raises(ValueError, match="filter_damping"):
+        RobustGains(filter_damping=0.0)

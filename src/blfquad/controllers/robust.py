@@ -51,7 +51,11 @@ Choices the thesis leaves open, made here:
 * ``ż_q`` is analytic, ``½ (tr(RᵀR_d) I − RᵀR_d)(ω − RᵀR_d ω_d)`` (Lee et al. 2010).
 * ``q̇_d, q̈_d`` of roll and pitch come from a second-order command filter on ``(φ_d, θ_d)``
   (natural frequency ``filter_frequency``, damping ``filter_damping``); yaw's come analytically
-  from the reference.  The desired roll and pitch depend on the closed-loop force, so there is no
+  from the reference.  The filter is discretised exactly (:func:`command_filter_transition`,
+  zero-order hold on ``(φ_d, θ_d)`` over each control interval), so its samples equal the
+  continuous filter's at any control rate; semi-implicit Euler, used before, is unstable at
+  60 Hz for ``ω = 50`` rad/s (eigenvalue modulus 1.017).  ``q̈_d = ω²(u − x) − 2ζω ẋ`` uses the
+  current command ``u``.  The desired roll and pitch depend on the closed-loop force, so there is no
   analytic derivative without differentiating the whole outer law.
 * The proof treats ``ż_q`` as ``q̇ − q̇_d``; with the vee-map error that holds to first order in
   the error, so the attitude guarantee is local.
@@ -88,9 +92,10 @@ _ROB = 39   # 1: robust input Δν on, 0: off (the nominal laws, ρ = 0)
 _NP = 40
 RHO_THESIS, RHO_LUMPED = 0, 1
 RHO_FORMS = ("thesis", "lumped")
-# memory: initialised flag, last time, command-filter states (φ_d, φ̇_d, θ_d, θ̇_d)
-_M_INIT, _M_T, _M_F = 0, 1, 2
-_NMEM = 6
+# memory: initialised flag, last time, command-filter states (φ_d, φ̇_d, θ_d, θ̇_d), and the
+# filter inputs (φ_d, θ_d) of the last step, held over the next interval (zero-order hold)
+_M_INIT, _M_T, _M_F, _M_U = 0, 1, 2, 6
+_NMEM = 8
 
 
 @njit(cache=True, inline="always")
@@ -110,6 +115,46 @@ def _barrier_gain(mode, z, z2, k, kdot, lam1):
         k2 = kdot + lam1 * k
         b *= k2 * k2 - z2 * z2
     return b
+
+
+@njit(cache=True)
+def command_filter_transition(wf, zeta, dt, Phi):
+    """Exact transition ``Φ = exp(A dt)`` (2, 2) of the command filter, ``A = [[0, 1], [−ω², −2ζω]]``.
+
+    The filter ``ẍ = ω²(u − x) − 2ζω ẋ`` with ``u`` held over ``dt`` (zero-order hold) maps
+    ``(x − u, ẋ)`` by ``Φ``.  With ``a = ζω`` and ``(A + aI)² = (a² − ω²) I``::
+
+        Φ = e^{−a dt} [c I + s (A + a I)],
+        c = cos(β dt), s = sin(β dt)/β,  β = ω√(1 − ζ²)     (ζ < 1)
+        c = 1,         s = dt                               (ζ = 1)
+        c = cosh(γ dt), s = sinh(γ dt)/γ, γ = ω√(ζ² − 1)    (ζ > 1)
+
+    evaluated as power series in ``x = (ζ² − 1) ω² dt²`` near ``ζ = 1`` (``|x| < 10⁻³``), so
+    the three cases join smoothly, and with the exponentials combined for ``ζ > 1`` so large
+    ``ω dt`` cannot overflow.  Stable (spectral radius ``e^{−ζω dt}`` or less) for every
+    ``ω, ζ, dt > 0``.
+    """
+    a = zeta * wf
+    x = (a * a - wf * wf) * dt * dt
+    ad = a * dt
+    if abs(x) < 1e-3:
+        x2 = x * x
+        ec = np.exp(-ad) * (1.0 + x / 2.0 + x2 / 24.0 + x2 * x / 720.0 + x2 * x2 / 40320.0)
+        es = np.exp(-ad) * dt * (1.0 + x / 6.0 + x2 / 120.0 + x2 * x / 5040.0
+                                 + x2 * x2 / 362880.0)
+    elif x < 0.0:
+        b = np.sqrt(-x)
+        ec = np.exp(-ad) * np.cos(b)
+        es = np.exp(-ad) * np.sin(b) / b * dt
+    else:
+        b = np.sqrt(x)
+        ep, em = np.exp(b - ad), np.exp(-b - ad)
+        ec = 0.5 * (ep + em)
+        es = 0.5 * (ep - em) / b * dt
+    Phi[0, 0] = ec + a * es
+    Phi[0, 1] = es
+    Phi[1, 0] = -wf * wf * es
+    Phi[1, 1] = ec - a * es
 
 
 @njit(cache=True)
@@ -223,22 +268,27 @@ def robust_step(t, y, r, cp, mem, u, e):
     qd_dot = np.empty(3)
     qd_ddot = np.empty(3)
     wf, zf = cp[_FW], cp[_FZ]
-    if mem[_M_INIT] == 0.0:
+    if mem[_M_INIT] == 0.0:  # start at rest on the first command
         mem[_M_INIT] = 1.0
         mem[_M_F], mem[_M_F + 1] = eul_d[0], 0.0
         mem[_M_F + 2], mem[_M_F + 3] = eul_d[1], 0.0
+        mem[_M_U], mem[_M_U + 1] = eul_d[0], eul_d[1]
         mem[_M_T] = t
     dt = t - mem[_M_T]
     mem[_M_T] = t
+    if dt > 0.0:  # advance over the last interval, driven by the input held since then (ZOH)
+        Phi = np.empty((2, 2))
+        command_filter_transition(wf, zf, dt, Phi)
+        for j in range(2):
+            e1 = mem[_M_F + 2 * j] - mem[_M_U + j]
+            x2 = mem[_M_F + 2 * j + 1]
+            mem[_M_F + 2 * j] = mem[_M_U + j] + Phi[0, 0] * e1 + Phi[0, 1] * x2
+            mem[_M_F + 2 * j + 1] = Phi[1, 0] * e1 + Phi[1, 1] * x2
     for j in range(2):
         x1, x2 = mem[_M_F + 2 * j], mem[_M_F + 2 * j + 1]
-        acc = wf * wf * (eul_d[j] - x1) - 2.0 * zf * wf * x2
-        if dt > 0.0:  # semi-implicit Euler; accurate for filter_frequency · dt well below 1
-            x2 += dt * acc
-            x1 += dt * x2
-            mem[_M_F + 2 * j], mem[_M_F + 2 * j + 1] = x1, x2
+        mem[_M_U + j] = eul_d[j]  # held until the next step
         qd_dot[j] = x2
-        qd_ddot[j] = acc
+        qd_ddot[j] = wf * wf * (eul_d[j] - x1) - 2.0 * zf * wf * x2
     qd_dot[2] = r[L.QR_YAW_RATE]
     qd_ddot[2] = r[L.QR_YAW_ACC]
 
@@ -345,7 +395,7 @@ class RobustGains:
     eps_q: float = 1.0
     disturbance_p: float = 0.5
     disturbance_q: float = float(np.linalg.norm([0.01, 0.01, 0.02]))
-    filter_frequency: float = 50.0  # rad/s, command filter of (φ_d, θ_d); keep · dt well below 1
+    filter_frequency: float = 50.0  # rad/s, command filter of (φ_d, θ_d), exact ZOH discretisation
     filter_damping: float = 1.0
     rho_form: str = "thesis"  # "thesis" | "lumped": what disturbance_p/_q bound (see above)
 
@@ -463,6 +513,13 @@ class _RobustLaw(Controller):
 
     def initial_memory(self) -> np.ndarray:
         return np.zeros(_NMEM)
+
+    def command_filter_state(self) -> np.ndarray:
+        """The command filter after the last :meth:`update`: ``(φ_f, φ̇_f, θ_f, θ̇_f)`` (rad, rad/s),
+        the filtered desired roll and pitch and the rates the law uses as ``q̇_d``."""
+        if self._mem is None:
+            raise RuntimeError("no update() yet: the filter starts at the first command")
+        return self._mem[_M_F:_M_F + 4].copy()
 
 
 class RSBController(_RobustLaw):
