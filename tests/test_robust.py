@@ -7,7 +7,8 @@ from numpy.testing import assert_allclose
 
 from blfquad import layout as L
 from blfquad.controllers.attitude import (attitude_el_model, attitude_error,
-                                          attitude_error_rate, euler_rate_matrix, euler_rates)
+                                          attitude_error_rate, attitude_error_rate_scaled,
+                                          attitude_error_scaled, euler_rate_matrix, euler_rates)
 from blfquad.controllers.robust import (RobustGains, RSBController, SMCController,
                                        command_filter_transition)
 from blfquad.references.quadrotor import CircleReference, HoverReference
@@ -227,3 +228,55 @@ def test_the_law_runs_its_command_filter_with_the_exact_discretisation(pelican, 
 def test_filter_parameters_are_validated():
     with pytest.raises(ValueError, match="filter_damping"):
         RobustGains(filter_damping=0.0)
+
+
+# --- the attitude error: the thesis's (no ½) by default, Mellinger's ½ as an option -----------
+@settings(max_examples=30, deadline=None, derandomize=True)
+@given(qa=st.tuples(*[st.floats(-0.6, 0.6)] * 3), qb=st.tuples(*[st.floats(-0.6, 0.6)] * 3),
+       w=st.tuples(*[st.floats(-2, 2)] * 3))
+def test_thesis_attitude_error_is_twice_mellingers_and_its_rate_is_its_derivative(qa, qb, w):
+    R = quat_to_rot_np(euler_to_quat_np(*qa))
+    Rd = quat_to_rot_np(euler_to_quat_np(*qb))
+    full, half = np.empty(3), np.empty(3)
+    attitude_error_scaled(Rd, R, 1.0, full)
+    attitude_error(Rd, R, half)
+    assert_allclose(full, 2 * half, atol=1e-15)
+    S = Rd.T @ R - R.T @ Rd  # the thesis's eq. (z_q), vee of the skew matrix
+    assert_allclose(full, [S[2, 1], S[0, 2], S[1, 0]], atol=1e-15)
+    # d/dt of the c = 1 error for R(t) = R exp(t[ω]×), R_d fixed
+    om = np.asarray(w)
+
+    def err(t):
+        a = om * t
+        n = np.linalg.norm(a)
+        K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+        E = np.eye(3) + (np.sin(n) / n) * K + ((1 - np.cos(n)) / n**2) * K @ K if n else np.eye(3)
+        out = np.empty(3)
+        attitude_error_scaled(Rd, R @ E, 1.0, out)
+        return out
+
+    rate = np.empty(3)
+    attitude_error_rate_scaled(Rd, R, om, 1.0, rate)
+    h = 1e-5
+    assert_allclose(rate, (err(h) - err(-h)) / (2 * h), atol=1e-8)
+
+
+def test_the_law_reports_the_attitude_error_form_it_flies(pelican, rng):
+    thesis, mellinger = RSBController(), RSBController(attitude_error_half=True)
+    assert thesis.attitude_error_form == "thesis (no 1/2)"
+    assert mellinger.attitude_error_form == "Mellinger (1/2)"
+    assert RobustGains().attitude_error_half is False
+    for _ in range(5):
+        y = pelican.hover_state(rng.uniform(-0.05, 0.05, 3) + (0, 0, 1))[:13]
+        y[L.QX_QUAT] = euler_to_quat_np(*rng.uniform(-0.1, 0.1, 3))
+        y[L.QX_OMEGA] = rng.uniform(-0.3, 0.3, 3)
+        r = np.zeros(L.QR_N)
+        r[2] = 1.0
+        thesis.reset()
+        mellinger.reset()
+        a, b = thesis.update(0.0, y, r), mellinger.update(0.0, y, r)
+        assert_allclose(a.error[:3], b.error[:3])  # same outer loop, same R_d
+        assert_allclose(a.error[3:], 2 * b.error[3:], rtol=1e-12, atol=1e-15)
+        assert not np.allclose(a.values[1:], b.values[1:])  # and a different moment command
+    with pytest.raises(ValueError, match="attitude_error_half"):
+        RobustGains(attitude_error_half="yes")

@@ -2,9 +2,13 @@
 
 * :func:`desired_attitude` — the desired rotation from the position loop's force and the
   desired yaw (Mellinger & Kumar 2011, the thesis's eq. for ``z_B, y_A, x_B, y_B``).
-* :func:`attitude_error` — ``½ (R_dᵀ R − Rᵀ R_d)^∨``.  We keep the ½ (Lee et al. 2010,
-  RotorS), so for small errors each component is the rotation angle about that body axis, rad.
-  The thesis writes the error without the ½; controllers that follow it scale by 2 themselves.
+* :func:`attitude_error_scaled` — ``c (R_dᵀ R − Rᵀ R_d)^∨``, and its rate
+  :func:`attitude_error_rate_scaled`.  The thesis prints the error with ``c = 1`` (eq. z_q,
+  "no ½"), which for small errors is *twice* the rotation angle about each body axis; Mellinger
+  & Kumar 2011, Lee et al. 2010 and RotorS use ``c = ½``, the rotation angle itself.  The robust
+  laws choose with ``RobustGains.attitude_error_half`` (default: the thesis's, no ½).
+* :func:`attitude_error`, :func:`attitude_error_rate` — the ``c = ½`` forms (the geometric
+  controller's).
 * :func:`vee` of a skew matrix.
 """
 
@@ -56,8 +60,11 @@ def vee(S, out):
 
 
 @njit(cache=True)
-def attitude_error(Rd, R, out):
-    """``out = ½ (R_dᵀ R − Rᵀ R_d)^∨`` (3,), rad for small errors."""
+def attitude_error_scaled(Rd, R, c, out):
+    """``out = c (R_dᵀ R − Rᵀ R_d)^∨`` (3,): ``c = 1`` the thesis's eq. (z_q), ``c = ½`` Mellinger's.
+
+    For ``R = R_d exp([δ]×)`` it is ``2c sin(|δ|) δ/|δ|``, i.e. ``≈ 2c δ`` (rad) for small ``δ``.
+    """
     # (R_dᵀ R)_ij = Σ_k Rd[k,i] R[k,j]; the skew part's vee needs entries (2,1), (0,2), (1,0)
     a21 = Rd[0, 2] * R[0, 1] + Rd[1, 2] * R[1, 1] + Rd[2, 2] * R[2, 1]
     a12 = Rd[0, 1] * R[0, 2] + Rd[1, 1] * R[1, 2] + Rd[2, 1] * R[2, 2]
@@ -65,9 +72,15 @@ def attitude_error(Rd, R, out):
     a20 = Rd[0, 2] * R[0, 0] + Rd[1, 2] * R[1, 0] + Rd[2, 2] * R[2, 0]
     a10 = Rd[0, 1] * R[0, 0] + Rd[1, 1] * R[1, 0] + Rd[2, 1] * R[2, 0]
     a01 = Rd[0, 0] * R[0, 1] + Rd[1, 0] * R[1, 1] + Rd[2, 0] * R[2, 1]
-    out[0] = 0.5 * (a21 - a12)
-    out[1] = 0.5 * (a02 - a20)
-    out[2] = 0.5 * (a10 - a01)
+    out[0] = c * (a21 - a12)
+    out[1] = c * (a02 - a20)
+    out[2] = c * (a10 - a01)
+
+
+@njit(cache=True)
+def attitude_error(Rd, R, out):
+    """``out = ½ (R_dᵀ R − Rᵀ R_d)^∨`` (3,), rad for small errors (Mellinger's / Lee's form)."""
+    attitude_error_scaled(Rd, R, 0.5, out)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -207,10 +220,11 @@ def attitude_el_model(phi, theta, qd, inertia, J, C):
 
 
 @njit(cache=True)
-def attitude_error_rate(Rd, R, e_omega, out):
-    """Time derivative of :func:`attitude_error`: ``ė_R = ½ (tr(RᵀR_d) I − RᵀR_d) e_Ω``.
+def attitude_error_rate_scaled(Rd, R, e_omega, c, out):
+    """Time derivative of :func:`attitude_error_scaled`: ``c (tr(RᵀR_d) I − RᵀR_d) e_Ω``.
 
-    ``e_Ω = ω − RᵀR_d ω_d`` (body, rad/s).  (Lee, Leok & McClamroch 2010, Prop. 1.)
+    ``e_Ω = ω − RᵀR_d ω_d`` (body, rad/s).  (Lee, Leok & McClamroch 2010, Prop. 1, there with
+    ``c = ½``.)
     """
     P = np.empty((3, 3))
     for a in range(3):
@@ -221,4 +235,10 @@ def attitude_error_rate(Rd, R, e_omega, out):
         s = 0.0
         for b in range(3):
             s += ((tr if a == b else 0.0) - P[a, b]) * e_omega[b]
-        out[a] = 0.5 * s
+        out[a] = c * s
+
+
+@njit(cache=True)
+def attitude_error_rate(Rd, R, e_omega, out):
+    """Time derivative of :func:`attitude_error` (the ``½`` form)."""
+    attitude_error_rate_scaled(Rd, R, e_omega, 0.5, out)

@@ -30,7 +30,7 @@ Inner loop (ZYX Euler angles ``q``, Euler–Lagrange attitude model of
 :func:`~blfquad.controllers.attitude.attitude_el_model` with the nominal inertia ``J̄``)::
 
     R_d = desired_attitude(τ_p, ψ_d),   u1 = τ_p · R e3   (thrust along the current body z)
-    z_q = ½ (R_dᵀR − RᵀR_d)^∨,   α_q = −Λ1q z_q + q̇_d,   z_2q = q̇ − α_q
+    z_q = c (R_dᵀR − RᵀR_d)^∨,   α_q = −Λ1q z_q + q̇_d,   z_2q = q̇ − α_q
     ν̄_q = α̇_q − B_q z_q − Λ2q z_2q,   α̇_q = −Λ1q ż_q + q̈_d
     ν_q = ν̄_q − ρ_q sat(z_2q, ε_q),   τ_q = J̄(q) ν_q + C̄(q, q̇) q̇,   τ_body = W⁻ᵀ τ_q
     ρ_q = (E_q ‖ν̄_q‖ + ‖J⁻¹‖(‖ΔC‖ ‖q̇‖ + ‖d_q‖)) / (1 − E_q)           (thesis eq. rho_q_chap_3)
@@ -45,10 +45,14 @@ rad/s² taken as the bound of the whole ``‖J⁻¹(d_q + ΔC q̇)‖``.
 
 Choices the thesis leaves open, made here:
 
-* **The ½ of the attitude error is kept**, so ``z_q`` is (to first order) the rotation angle
-  about each body axis and the bound ``k_q`` is in radians of attitude error; the thesis's
-  formula without ½ would halve the effective attitude bound.
-* ``ż_q`` is analytic, ``½ (tr(RᵀR_d) I − RᵀR_d)(ω − RᵀR_d ω_d)`` (Lee et al. 2010).
+* **The attitude error is the thesis's printed one** (eq. z_q, ``c = 1``, no ½) by default;
+  ``RobustGains(attitude_error_half=True)`` flies Mellinger's ``c = ½`` instead, and
+  :attr:`RobustGains.attitude_error_form` names the one flown.  Without the ½, ``z_q`` is about
+  *twice* the rotation angle about each body axis, so ``k_q = 0.5`` bounds a rotation of about
+  0.25 rad, the attitude gains act on twice the angle, and ``ż_q ≈ 2(ω − ω_d)`` while
+  ``z_2q = q̇ − α_q`` uses ``q̇``: the proof's step ``ż_q = z_2q + α_q − q̇_d`` holds to first
+  order only with the ½ (it is then local, see below).
+* ``ż_q`` is analytic, ``c (tr(RᵀR_d) I − RᵀR_d)(ω − RᵀR_d ω_d)`` (Lee et al. 2010).
 * ``q̇_d, q̈_d`` of roll and pitch come from a second-order command filter on ``(φ_d, θ_d)``
   (natural frequency ``filter_frequency``, damping ``filter_damping``); yaw's come analytically
   from the reference.  The filter is discretised exactly (:func:`command_filter_transition`,
@@ -57,8 +61,8 @@ Choices the thesis leaves open, made here:
   60 Hz for ``ω = 50`` rad/s (eigenvalue modulus 1.017).  ``q̈_d = ω²(u − x) − 2ζω ẋ`` uses the
   current command ``u``.  The desired roll and pitch depend on the closed-loop force, so there is no
   analytic derivative without differentiating the whole outer law.
-* The proof treats ``ż_q`` as ``q̇ − q̇_d``; with the vee-map error that holds to first order in
-  the error, so the attitude guarantee is local.
+* The proof treats ``ż_q`` as ``q̇ − q̇_d``; with the ½ vee-map error that holds to first order
+  in the error, so the attitude guarantee is local; without the ½ it is off by a factor 2.
 
 The chapter-4 full-state law (mode 2) replaces ``B = D`` by ``D_3 = D_2⁻¹ D`` with
 ``D_2 = diag(1/(k_2² − z_2²))``, ``k_2 = k̇ + Λ1 k``, and reports twelve errors.
@@ -74,8 +78,9 @@ from numba import njit
 from .. import layout as L
 from ..models.quadrotor import GRAVITY
 from ..rotations import quat_to_rot, rot_to_euler
-from .attitude import (attitude_el_model, attitude_error, attitude_error_rate, desired_attitude,
-                       euler_rate_matrix, euler_rates, inv3, matrix_norm2, sym3_eig_extremes)
+from .attitude import (attitude_el_model, attitude_error_rate_scaled, attitude_error_scaled,
+                       desired_attitude, euler_rate_matrix, euler_rates, inv3, matrix_norm2,
+                       sym3_eig_extremes)
 from .base import Controller
 
 MODE_SMC, MODE_RSB, MODE_FULL_STATE = 0, 1, 2
@@ -89,7 +94,8 @@ _EP, _EQ, _EPSP, _EPSQ, _DPB, _DQB = 30, 31, 32, 33, 34, 35
 _FW, _FZ = 36, 37
 _RHOF = 38  # 0: ρ from the thesis's equations (default), 1: the lumped reading
 _ROB = 39   # 1: robust input Δν on, 0: off (the nominal laws, ρ = 0)
-_NP = 40
+_HALF = 40  # attitude-error factor c: 1 (thesis, no ½) or ½ (Mellinger)
+_NP = 41
 RHO_THESIS, RHO_LUMPED = 0, 1
 RHO_FORMS = ("thesis", "lumped")
 # memory: initialised flag, last time, command-filter states (φ_d, φ̇_d, θ_d, θ̇_d), and the
@@ -294,7 +300,8 @@ def robust_step(t, y, r, cp, mem, u, e):
 
     # ---- inner loop --------------------------------------------------------------------
     zq = np.empty(3)
-    attitude_error(Rd, R, zq)
+    c_err = cp[_HALF]
+    attitude_error_scaled(Rd, R, c_err, zq)
     Wd = np.empty((3, 3))
     euler_rate_matrix(eul_d[0], eul_d[1], Wd)
     e_om = np.empty(3)
@@ -308,7 +315,7 @@ def robust_step(t, y, r, cp, mem, u, e):
             s_a += R[k, a] * (Rd[k, 0] * wd0 + Rd[k, 1] * wd1 + Rd[k, 2] * wd2)
         e_om[a] = w[a] - s_a
     zq_dot = np.empty(3)
-    attitude_error_rate(Rd, R, e_om, zq_dot)
+    attitude_error_rate_scaled(Rd, R, e_om, c_err, zq_dot)
     z2q = np.empty(3)
     nuq = np.empty(3)
     for i in range(3):
@@ -398,6 +405,7 @@ class RobustGains:
     filter_frequency: float = 50.0  # rad/s, command filter of (φ_d, θ_d), exact ZOH discretisation
     filter_damping: float = 1.0
     rho_form: str = "thesis"  # "thesis" | "lumped": what disturbance_p/_q bound (see above)
+    attitude_error_half: bool = False  # False: z_q = (R_dᵀR − RᵀR_d)^∨ (thesis); True: ½ (Mellinger)
 
     def __post_init__(self):
         for f in ("k_p", "k_q", "k_p_rate", "k_q_rate", "lambda1_p", "lambda2_p", "lambda1_q",
@@ -415,6 +423,10 @@ class RobustGains:
             v = getattr(self, f)
             if not np.isfinite(v) or v < 0:
                 raise ValueError(f"RobustGains.{f} must be >= 0, got {v!r}")
+        if not isinstance(self.attitude_error_half, (bool, np.bool_)):
+            raise ValueError(f"RobustGains.attitude_error_half must be true or false, got "
+                             f"{self.attitude_error_half!r}")
+        object.__setattr__(self, "attitude_error_half", bool(self.attitude_error_half))
         if self.rho_form not in RHO_FORMS:
             raise ValueError(f"RobustGains.rho_form must be one of {RHO_FORMS}, got "
                              f"{self.rho_form!r}")
@@ -438,6 +450,12 @@ class RobustGains:
     @classmethod
     def field_names(cls) -> list[str]:
         return [f.name for f in fields(cls)]
+
+    @property
+    def attitude_error_form(self) -> str:
+        """Which attitude error the law flies, for tables: ``"thesis (no 1/2)"`` or
+        ``"Mellinger (1/2)"``."""
+        return "Mellinger (1/2)" if self.attitude_error_half else "thesis (no 1/2)"
 
     # --- the robust gains as the compiled law computes them (for checks and tables) ---------
     def rho_p(self, nu_bar_norm: float) -> float:
@@ -485,6 +503,7 @@ class RobustGains:
         cp[_FW], cp[_FZ] = self.filter_frequency, self.filter_damping
         cp[_RHOF] = RHO_FORMS.index(self.rho_form)
         cp[_ROB] = 1.0 if robust else 0.0
+        cp[_HALF] = 0.5 if self.attitude_error_half else 1.0
         return cp
 
 
@@ -507,6 +526,11 @@ class _RobustLaw(Controller):
     @property
     def step_fn(self):
         return robust_step
+
+    @property
+    def attitude_error_form(self) -> str:
+        """``"thesis (no 1/2)"`` or ``"Mellinger (1/2)"``: the ``z_q`` this law flies and reports."""
+        return self.gains.attitude_error_form
 
     def params(self) -> np.ndarray:
         return self.gains.pack(self.mode)
