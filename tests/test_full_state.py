@@ -140,3 +140,20 @@ def test_a_tray_start_with_a_velocity_error_beyond_its_bound_is_refused():
     mission.x0 = lambda: x0
     with pytest.raises(ConfigError, match=r"initial vz error \+0.75 is outside its bound ±0.7"):
         mission.check_start()
+
+
+def test_nominal_full_state_blf_keeps_all_twelve_errors_inside_with_the_exact_model():
+    """Issue #18: the chapter-4 law without Δν (ρ = 0), exact model and near-instant motors, on
+    a smooth circle (the robot-tracking radius and speed) from a start at rest on it."""
+    from blfquad.controllers.robust import FullStateBLFNominalController
+    from blfquad.references.quadrotor import CircleReference
+
+    ref = CircleReference(center=(0, 0, 1.2), radius=1.0, angular_rate=2 * np.pi / 35)
+    r0 = ref.evaluate(0.0)
+    x0 = PLANT.hover_state(r0[:3])
+    x0[L.QX_VEL] = r0[3:6]
+    ctrl = FullStateBLFNominalController(EXACT)
+    res = simulate(PLANT, ctrl, ref, x0, 20.0, physics_rate=2400, record_rate=100)
+    assert res.outcome.ok, res.outcome
+    assert np.all(res.peak_ratio < 1.0)
+    assert ctrl.name == "fsblf-nominal" and ctrl.n_error == 12

@@ -9,8 +9,8 @@ from blfquad import layout as L
 from blfquad.controllers.attitude import (attitude_el_model, attitude_error,
                                           attitude_error_rate, attitude_error_rate_scaled,
                                           attitude_error_scaled, euler_rate_matrix, euler_rates)
-from blfquad.controllers.robust import (RobustGains, RSBController, SMCController,
-                                       command_filter_transition)
+from blfquad.controllers.robust import (BLFNominalController, RobustGains, RSBController,
+                                       SMCController, command_filter_transition)
 from blfquad.references.quadrotor import CircleReference, HoverReference
 from blfquad.rotations import euler_to_quat_np, quat_to_rot_np
 from blfquad.sim.result import OutcomeKind
@@ -280,3 +280,36 @@ def test_the_law_reports_the_attitude_error_form_it_flies(pelican, rng):
         assert not np.allclose(a.values[1:], b.values[1:])  # and a different moment command
     with pytest.raises(ValueError, match="attitude_error_half"):
         RobustGains(attitude_error_half="yes")
+
+
+# --- the non-robust chapter-3 law (issue #18) ---------------------------------------------------
+def test_nominal_blf_keeps_a_circle_inside_the_bounds_with_the_exact_model(pelican):
+    """No robust input, nominal mass and inertia = the plant's, no wind: the barrier and the
+    surfaces alone keep every error inside its bound (and well inside)."""
+    ref = CircleReference(center=(0, 0, 1.5), radius=1.0, angular_rate=0.6)
+    r0 = ref.evaluate(0.0)
+    x0 = pelican.hover_state(r0[:3])
+    x0[L.QX_VEL] = r0[3:6]
+    cfg = pelican.config
+    ctrl = BLFNominalController(mass=cfg.total_mass(), inertia=cfg.inertia)
+    res = simulate(pelican, ctrl, ref, x0, 20.0, record_rate=100)
+    assert res.outcome.ok, res.outcome
+    assert np.max(res.peak_ratio) < 0.5
+    assert ctrl.name == "blf-nominal" and ctrl.error_bounds()[1][0] == RobustGains().k_p[0]
+
+
+def test_nominal_laws_are_registered():
+    from blfquad.controllers.registry import (DESCRIPTIONS, QUADROTOR_CONTROLLERS,
+                                              make_quadrotor_controller)
+    from blfquad.controllers.robust import FullStateBLFNominalController
+
+    assert QUADROTOR_CONTROLLERS["blf-nominal"] is BLFNominalController
+    assert QUADROTOR_CONTROLLERS["fsblf-nominal"] is FullStateBLFNominalController
+    assert set(DESCRIPTIONS) == set(QUADROTOR_CONTROLLERS)
+
+    class _B:
+        position, attitude = (0.2, 0.2, 0.1), (0.3, 0.3, 0.2)
+
+    c = make_quadrotor_controller("blf-nominal", bounds=_B())
+    assert c.gains.k_p == (0.2, 0.2, 0.1) and c.gains.k_q == (0.3, 0.3, 0.2)
+    assert not c.robust and RSBController.robust

@@ -6,9 +6,13 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from numpy.testing import assert_allclose
 
+from blfquad import layout as L
 from blfquad.controllers.attitude import (attitude_el_model, euler_rate_matrix, matrix_norm2,
                                           sym3_eig_extremes)
-from blfquad.controllers.robust import RobustGains
+from blfquad.controllers.robust import (BLFNominalController, FullStateBLFController,
+                                        FullStateBLFNominalController, RobustGains,
+                                        RSBController)
+from blfquad.rotations import euler_to_quat_np, quat_to_euler_np, quat_to_rot_np
 
 G = 9.81
 JBAR = (0.02, 0.02, 0.04)
@@ -131,3 +135,74 @@ def test_rho_form_is_validated_and_packed():
         RobustGains(rho_form="lumpy")
     assert RobustGains().rho_form == "thesis"
     assert RobustGains.chapter4().rho_form == "thesis"
+
+
+# --- the nominal laws (issue #18) differ from the robust ones exactly by Δν ---------------------
+def _sat(z, eps):
+    n = np.linalg.norm(z)
+    return z / n if n >= eps else z / eps
+
+
+def _barrier(mode, z, z2, k, kdot, lam1):
+    b = 1.0 / (k * k - z * z)
+    return b * ((kdot + lam1 * k) ** 2 - z2 * z2) if mode == 2 else b
+
+
+def _random_state(pelican, rng, att=0.1):
+    y = pelican.hover_state(rng.uniform(-0.1, 0.1, 3) + (0, 0, 1))[:13]
+    y[L.QX_VEL] = rng.uniform(-0.2, 0.2, 3)
+    y[L.QX_QUAT] = euler_to_quat_np(*rng.uniform(-att, att, 3))
+    y[L.QX_OMEGA] = rng.uniform(-0.3, 0.3, 3)
+    r = np.zeros(L.QR_N)
+    r[:3] = (0.02, -0.03, 1.0)
+    r[3:6] = rng.uniform(-0.2, 0.2, 3)
+    r[6:9] = rng.uniform(-0.5, 0.5, 3)
+    r[L.QR_YAW], r[L.QR_YAW_RATE] = 0.05, 0.1
+    return y, r
+
+
+@pytest.mark.parametrize("robust_cls, nominal_cls, mode", [
+    (RSBController, BLFNominalController, 1),
+    (FullStateBLFController, FullStateBLFNominalController, 2)])
+def test_the_nominal_law_is_the_robust_law_without_delta_nu(pelican, rng, robust_cls,
+                                                            nominal_cls, mode):
+    """Thrust: u1_rob − u1_nom = m̄ Δν_p · R e3 with Δν_p = −ρ_p sat(z_2p, ε_p) (eq. delta_nu_p)
+    and ρ_p of eq. (rho_p_chap_3).  Moments: where z_2p = 0 (so Δν_p = 0 and both laws build the
+    same R_d), τ_rob − τ_nom = W⁻ᵀ J̄(q) Δν_q with Δν_q = −ρ_q sat(z_2q, ε_q), ν̄_q read back from
+    the nominal command (τ_q = J̄ ν̄_q + C̄ q̇)."""
+    gains = robust_cls().gains
+    mbar, lam1p, lam2p = gains.mass, np.array(gains.lambda1_p), np.array(gains.lambda2_p)
+    kp, kpd = np.array(gains.k_p), np.array(gains.k_p_rate)
+    for trial in range(12):
+        y, r = _random_state(pelican, rng, att=0.05)
+        if trial % 2:  # z_2p = 0: the outer robust input vanishes
+            y[L.QX_VEL] = r[3:6] - lam1p * (y[:3] - r[:3])
+        rob, nom = robust_cls(), nominal_cls()
+        a, b = rob.update(0.0, y, r), nom.update(0.0, y, r)
+        zp, zpd = y[:3] - r[:3], y[3:6] - r[3:6]
+        z2p = zpd + lam1p * zp
+        bar = np.array([_barrier(mode, zp[i], z2p[i], kp[i], kpd[i], lam1p[i]) for i in range(3)])
+        nu_p = -lam1p * zpd + r[6:9] - bar * zp - lam2p * z2p
+        dnu_p = -gains.rho_p(np.linalg.norm(nu_p)) * _sat(z2p, gains.eps_p)
+        R = quat_to_rot_np(y[L.QX_QUAT])
+        assert a.values[0] - b.values[0] == pytest.approx(mbar * dnu_p @ R[:, 2], abs=1e-9)
+        if not trial % 2:
+            assert abs(mbar * dnu_p @ R[:, 2]) > 0.1  # ρ_p ≥ E_p g/(1 − E_p) = 4.2 m/s²
+        if trial % 2:
+            assert np.linalg.norm(dnu_p) < 1e-12
+            assert_allclose(a.error, b.error, atol=1e-14)
+            phi, theta, _ = quat_to_euler_np(y[L.QX_QUAT])
+            W, Jb, Cb = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+            euler_rate_matrix(phi, theta, W)
+            qdot = np.linalg.solve(W, y[L.QX_OMEGA])
+            attitude_el_model(phi, theta, qdot, np.asarray(gains.inertia), Jb, Cb)
+            nu_q = np.linalg.solve(Jb, W.T @ b.values[1:] - Cb @ qdot)
+            zq = a.error[3:6]
+            qd_dot = np.array([0.0, 0.0, r[L.QR_YAW_RATE]])  # the filter starts at rest
+            z2q = qdot + np.array(gains.lambda1_q) * zq - qd_dot
+            if mode == 2:
+                assert_allclose(a.error[9:12], z2q, atol=1e-12)
+            dnu_q = -gains.rho_q(np.linalg.norm(nu_q), phi, theta, qdot) * _sat(z2q, gains.eps_q)
+            assert np.linalg.norm(dnu_q) > 0.1  # a real difference, not a vanishing one
+            assert_allclose(a.values[1:] - b.values[1:], np.linalg.solve(W.T, Jb @ dnu_q),
+                            rtol=1e-9, atol=1e-12)

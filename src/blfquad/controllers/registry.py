@@ -4,13 +4,16 @@ from __future__ import annotations
 
 from .base import Controller
 from .geometric import GeometricController
-from .robust import FullStateBLFController, RSBController, SMCController
+from .robust import (BLFNominalController, FullStateBLFController, FullStateBLFNominalController,
+                     RSBController, SMCController)
 
 QUADROTOR_CONTROLLERS: dict[str, type[Controller]] = {
     "rsb": RSBController,
     "smc": SMCController,
     "geometric": GeometricController,
     "fsblf": FullStateBLFController,
+    "blf-nominal": BLFNominalController,
+    "fsblf-nominal": FullStateBLFNominalController,
 }
 
 DESCRIPTIONS = {
@@ -18,7 +21,12 @@ DESCRIPTIONS = {
     "smc": "sliding-mode control with the RSB's surfaces and bounds (thesis baseline)",
     "geometric": "geometric SE(3) tracking (Lee et al. 2010, RotorS gains)",
     "fsblf": "full-state robust BLF: position, attitude, velocity and Euler-rate bounds (thesis ch. 4)",
+    "blf-nominal": "the ch. 3 BLF without its robust input (rho = 0): same surfaces, barriers, nominal model",
+    "fsblf-nominal": "the ch. 4 full-state BLF without its robust input (rho = 0)",
 }
+
+# laws that take the mission's error bounds as their k_p, k_q
+_TAKES_BOUNDS = ("rsb", "smc", "fsblf", "blf-nominal", "fsblf-nominal")
 
 
 def make_quadrotor_controller(name: str, bounds=None, overrides: dict | None = None) -> Controller:
@@ -39,7 +47,7 @@ def make_quadrotor_controller(name: str, bounds=None, overrides: dict | None = N
     except KeyError:
         raise ValueError(f"unknown controller {name!r} (known: {sorted(QUADROTOR_CONTROLLERS)})") from None
     kw = dict(overrides or {})
-    if bounds is not None and name in ("rsb", "smc", "fsblf"):
+    if bounds is not None and name in _TAKES_BOUNDS:
         kw.setdefault("k_p", tuple(bounds.position))
         kw.setdefault("k_q", tuple(bounds.attitude))
     return cls(**kw)

@@ -514,6 +514,7 @@ class _RobustLaw(Controller):
     n_error = L.QE_N
     error_names = L.QE_NAMES
     mode: int
+    robust: bool = True  # False: the robust input Δν is left out (ρ_p = ρ_q = 0)
 
     def __init__(self, gains: RobustGains | None = None, **overrides):
         super().__init__()
@@ -533,7 +534,7 @@ class _RobustLaw(Controller):
         return self.gains.attitude_error_form
 
     def params(self) -> np.ndarray:
-        return self.gains.pack(self.mode)
+        return self.gains.pack(self.mode, robust=self.robust)
 
     def initial_memory(self) -> np.ndarray:
         return np.zeros(_NMEM)
@@ -623,3 +624,29 @@ class FullStateBLFController(_RobustLaw):
         k2q = np.asarray(g.k_q_rate) + np.asarray(g.lambda1_q) * np.asarray(g.k_q)
         k = np.r_[g.k_p, g.k_q, k2p, k2q]
         return -k, k.copy()
+
+
+class BLFNominalController(RSBController):
+    """The chapter-3 BLF law without its robust input (issue #18): ``Δν_p = Δν_q = 0``.
+
+    Same surfaces ``z_2``, barriers ``D``, nominal model ``(m̄, J̄, C̄)``, command filter and
+    attitude error as :class:`RSBController`; only ``ρ_p = ρ_q = 0``, so ``E_p``, ``E_q``,
+    ``ε``, ``disturbance_*`` and ``rho_form`` have no effect.  This is the standard
+    (non-robust) BLF the thesis's chapter-4 footnote declines to fly; it isolates what the
+    robust term adds.  The theorem does not cover it under uncertainty: with the exact model it
+    keeps the bounds (tested), with model error it may not.
+    """
+
+    name = "blf-nominal"
+    robust = False
+
+
+class FullStateBLFNominalController(FullStateBLFController):
+    """The chapter-4 full-state BLF law without its robust input (issue #18): ``ρ = 0``.
+
+    Same barriers ``D_3 = D_2⁻¹ D``, surfaces and nominal model as
+    :class:`FullStateBLFController` (defaults: the chapter-4 gains); twelve guarded errors.
+    """
+
+    name = "fsblf-nominal"
+    robust = False
