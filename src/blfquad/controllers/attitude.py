@@ -2,9 +2,13 @@
 
 * :func:`desired_attitude` — the desired rotation from the position loop's force and the
   desired yaw (Mellinger & Kumar 2011, the thesis's eq. for ``z_B, y_A, x_B, y_B``).
-* :func:`attitude_error` — ``½ (R_dᵀ R − Rᵀ R_d)^∨``.  We keep the ½ (Lee et al. 2010,
-  RotorS), so for small errors each component is the rotation angle about that body axis, rad.
-  The thesis writes the error without the ½; controllers that follow it scale by 2 themselves.
+* :func:`attitude_error_scaled` — ``c (R_dᵀ R − Rᵀ R_d)^∨``, and its rate
+  :func:`attitude_error_rate_scaled`.  The thesis prints the error with ``c = 1`` (eq. z_q,
+  "no ½"), which for small errors is *twice* the rotation angle about each body axis; Mellinger
+  & Kumar 2011, Lee et al. 2010 and RotorS use ``c = ½``, the rotation angle itself.  The robust
+  laws choose with ``RobustGains.attitude_error_half`` (default: the thesis's, no ½).
+* :func:`attitude_error`, :func:`attitude_error_rate` — the ``c = ½`` forms (the geometric
+  controller's).
 * :func:`vee` of a skew matrix.
 """
 
@@ -56,8 +60,11 @@ def vee(S, out):
 
 
 @njit(cache=True)
-def attitude_error(Rd, R, out):
-    """``out = ½ (R_dᵀ R − Rᵀ R_d)^∨`` (3,), rad for small errors."""
+def attitude_error_scaled(Rd, R, c, out):
+    """``out = c (R_dᵀ R − Rᵀ R_d)^∨`` (3,): ``c = 1`` the thesis's eq. (z_q), ``c = ½`` Mellinger's.
+
+    For ``R = R_d exp([δ]×)`` it is ``2c sin(|δ|) δ/|δ|``, i.e. ``≈ 2c δ`` (rad) for small ``δ``.
+    """
     # (R_dᵀ R)_ij = Σ_k Rd[k,i] R[k,j]; the skew part's vee needs entries (2,1), (0,2), (1,0)
     a21 = Rd[0, 2] * R[0, 1] + Rd[1, 2] * R[1, 1] + Rd[2, 2] * R[2, 1]
     a12 = Rd[0, 1] * R[0, 2] + Rd[1, 1] * R[1, 2] + Rd[2, 1] * R[2, 2]
@@ -65,9 +72,15 @@ def attitude_error(Rd, R, out):
     a20 = Rd[0, 2] * R[0, 0] + Rd[1, 2] * R[1, 0] + Rd[2, 2] * R[2, 0]
     a10 = Rd[0, 1] * R[0, 0] + Rd[1, 1] * R[1, 0] + Rd[2, 1] * R[2, 0]
     a01 = Rd[0, 0] * R[0, 1] + Rd[1, 0] * R[1, 1] + Rd[2, 0] * R[2, 1]
-    out[0] = 0.5 * (a21 - a12)
-    out[1] = 0.5 * (a02 - a20)
-    out[2] = 0.5 * (a10 - a01)
+    out[0] = c * (a21 - a12)
+    out[1] = c * (a02 - a20)
+    out[2] = c * (a10 - a01)
+
+
+@njit(cache=True)
+def attitude_error(Rd, R, out):
+    """``out = ½ (R_dᵀ R − Rᵀ R_d)^∨`` (3,), rad for small errors (Mellinger's / Lee's form)."""
+    attitude_error_scaled(Rd, R, 0.5, out)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -110,6 +123,50 @@ def inv3(A, out):
     out[0, 2] = (A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]) * d
     out[1, 2] = (A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]) * d
     out[2, 2] = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]) * d
+
+
+@njit(cache=True)
+def sym3_eig_extremes(A):
+    """Smallest and largest eigenvalue of a symmetric 3 x 3 matrix ``A`` (closed form).
+
+    Trigonometric solution of the characteristic cubic (Smith 1961), so the hot loop needs no
+    LAPACK.  Returns ``(λ_min, λ_max)``.
+    """
+    sc = 0.0  # scale by the largest entry, so tiny or huge matrices neither under- nor overflow
+    for a in range(3):
+        for b in range(3):
+            sc = max(sc, abs(A[a, b]))
+    if sc == 0.0:
+        return 0.0, 0.0
+    a00, a11, a22 = A[0, 0] / sc, A[1, 1] / sc, A[2, 2] / sc
+    a01, a02, a12 = A[0, 1] / sc, A[0, 2] / sc, A[1, 2] / sc
+    p1 = a01 * a01 + a02 * a02 + a12 * a12
+    if p1 <= 1e-30:
+        lo = min(a00, min(a11, a22))
+        hi = max(a00, max(a11, a22))
+        return lo * sc, hi * sc
+    q = (a00 + a11 + a22) / 3.0
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1) / 6.0)
+    # r = det((A − qI)/p) / 2
+    det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02)
+           + a02 * (a01 * a12 - b11 * a02))
+    r = det / (2.0 * p * p * p)
+    r = min(1.0, max(-1.0, r))
+    ang = np.arccos(r) / 3.0
+    hi = (q + 2.0 * p * np.cos(ang)) * sc
+    lo = (q + 2.0 * p * np.cos(ang + 2.0 * np.pi / 3.0)) * sc
+    return lo, hi
+
+
+@njit(cache=True)
+def matrix_norm2(M):
+    """Spectral norm ``‖M‖₂ = √λ_max(MᵀM)`` of a 3 x 3 matrix."""
+    G = np.empty((3, 3))
+    for a in range(3):
+        for b in range(3):
+            G[a, b] = M[0, a] * M[0, b] + M[1, a] * M[1, b] + M[2, a] * M[2, b]
+    return np.sqrt(max(sym3_eig_extremes(G)[1], 0.0))
 
 
 @njit(cache=True)
@@ -163,10 +220,11 @@ def attitude_el_model(phi, theta, qd, inertia, J, C):
 
 
 @njit(cache=True)
-def attitude_error_rate(Rd, R, e_omega, out):
-    """Time derivative of :func:`attitude_error`: ``ė_R = ½ (tr(RᵀR_d) I − RᵀR_d) e_Ω``.
+def attitude_error_rate_scaled(Rd, R, e_omega, c, out):
+    """Time derivative of :func:`attitude_error_scaled`: ``c (tr(RᵀR_d) I − RᵀR_d) e_Ω``.
 
-    ``e_Ω = ω − RᵀR_d ω_d`` (body, rad/s).  (Lee, Leok & McClamroch 2010, Prop. 1.)
+    ``e_Ω = ω − RᵀR_d ω_d`` (body, rad/s).  (Lee, Leok & McClamroch 2010, Prop. 1, there with
+    ``c = ½``.)
     """
     P = np.empty((3, 3))
     for a in range(3):
@@ -177,4 +235,10 @@ def attitude_error_rate(Rd, R, e_omega, out):
         s = 0.0
         for b in range(3):
             s += ((tr if a == b else 0.0) - P[a, b]) * e_omega[b]
-        out[a] = 0.5 * s
+        out[a] = c * s
+
+
+@njit(cache=True)
+def attitude_error_rate(Rd, R, e_omega, out):
+    """Time derivative of :func:`attitude_error` (the ``½`` form)."""
+    attitude_error_rate_scaled(Rd, R, e_omega, 0.5, out)
