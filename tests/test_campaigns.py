@@ -298,7 +298,8 @@ def test_an_unvaried_campaign_flies_exactly_the_single_run_mission(tmp_path):
     ref = fly_mission(c.mission, ["rsb"]).flights[0]
     assert np.array_equal(res.x, ref.result.x) and np.array_equal(res.e, ref.result.e)
     assert row["outcome"] == ref.result.outcome.kind.value
-    assert row["miss_m.B1"] == ref.drops[0].miss_distance
+    landed = {d.target: d.miss_distance for d in ref.drops}  # none if the flight ended first
+    assert row["miss_m.B1"] == landed["B1"] if "B1" in landed else np.isnan(row["miss_m.B1"])
 
 
 # --- running, resuming, dying ---------------------------------------------------------------------

@@ -10,14 +10,13 @@ from blfquad.studies import fly_mission
 from blfquad.config import ConfigError
 from blfquad.studies import load_mission as load_scenario
 
-# m̄ chosen by the thesis's own rule (Remark on Assumption 2) for the Pelican's mass range
-# 1.055 kg (bare) .. 1.855 kg (with B2): |m̄/m − 1| <= 0.3 at both ends.
-ASSUMPTION2_MASS = 1.33
-
-
 @pytest.mark.parametrize("scenario", ["pipe", "ring"])
-def test_rsb_keeps_every_error_inside_its_bounds_when_assumption_2_holds_for_the_mass(scenario):
-    mission = load_scenario(scenario, {"gains": {"rsb": {"mass": ASSUMPTION2_MASS}}})
+def test_rsb_keeps_every_error_inside_its_bounds_in_the_best_chance_reading(scenario):
+    """m̄, J̄ by the thesis's Assumption-2 remark for the mission's payload range, ε_p = 0.5."""
+    from blfquad.studies.readings import best_chance
+
+    mission = load_scenario(scenario, best_chance(load_scenario(scenario)).overrides)
+    assert mission.nominal.mass == pytest.approx(2 * 1.055 * 1.855 / (1.055 + 1.855), abs=1e-4)
     report = fly_mission(mission, ["rsb"])
     (flight,) = report.flights
     res = flight.result

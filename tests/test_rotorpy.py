@@ -295,7 +295,8 @@ def test_se3control_tracks_alike_on_both_plants():
 # the controller adapter
 # ---------------------------------------------------------------------------------------------
 WIND = SinusoidWind(np.array([1.0, 1.0, 0.3]), np.array([0.5, 0.3, 0.7]))
-NOMINAL = dict(mass=0.55, inertia=(4e-3, 4e-3, 7.5e-3))  # 10 % heavy, ~10 % off in inertia
+NOMINAL = dict(mass=0.55, inertia=(4e-3, 4e-3, 7.5e-3),  # 10 % heavy, ~10 % off in inertia
+               eps_p=0.5)  # the printed 0.1 is too stiff an outer loop (docs/chapter3_findings.md)
 
 
 @pytest.fixture(scope="module")
@@ -345,6 +346,7 @@ def test_control_dict_is_rotorpys_and_consistent():
 
 def test_violation_is_recorded_and_terminates_rotorpys_run():
     # a 1 mm z bound cannot hold through the wind: the run must stop where the BLF is undefined
+    # (its barrier gain is so stiff that the attitude may leave its bound first)
     ctrl = RotorPyController(RSBController(k_p=(0.3, 0.3, 0.001), **NOMINAL), PARAMS)
     x0 = state_from_flat(CIRCLE.update(0.0), PARAMS)
     world = World.empty((-10, 10, -10, 10, -10, 10))
@@ -352,8 +354,9 @@ def test_violation_is_recorded_and_terminates_rotorpys_run():
                       MotionCapture(100, MOCAP), NullEstimator(), 5.0, DT, 0.25, False,
                       terminate=ctrl.terminate)
     v = ctrl.first_violation
-    assert v is not None and v.component == "z" and abs(v.error) >= 0.001
-    assert out[8] is v and "z error" in out[8].value
+    bound = dict(zip(("x", "y", "z", "phi", "theta", "psi"), (0.3, 0.3, 0.001, 0.5, 0.5, 0.25)))
+    assert v is not None and abs(v.error) >= bound[v.component]
+    assert out[8] is v and f"{v.component} error" in out[8].value
     assert out[0][-1] == v.time < 5.0  # RotorPy checks terminate right after that control step
     ctrl.reset()
     assert ctrl.first_violation is None
