@@ -38,7 +38,7 @@ QX_OMEGA = slice(10, 13)
 QX_ROTOR = slice(13, 17)
 QX_N = 17
 #: scalar index helpers used inside compiled code (numba handles ints best)
-QX_P0, QX_V0, QX_Q0, QX_W0, QX_R0 = 0, 3, 6, 10, 13
+QX_P0, QX_Q0 = QX_POS.start, QX_QUAT.start
 
 # --- quadrotor measurement ----------------------------------------------------------------
 QY_N = 13
