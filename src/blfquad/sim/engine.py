@@ -29,6 +29,11 @@ Role signatures (all write into preallocated ``out`` arrays, return nothing):
     after every physics step: lowers ``clearance[j]`` to the current clearance (m) of obstacle
     ``j`` when smaller, and returns True when the vehicle touches any obstacle.
 
+The engine takes six records (:data:`RECORDS`: :class:`Timing`, :class:`PlantArgs`,
+:class:`SensorArgs`, :class:`ControlArgs`, :class:`WorldArgs`, :class:`Buffers`), namedtuples whose
+fields, Numba types and meanings are declared once, below; the compiled signature is derived from
+those declarations and the Python side fills the records by field name.
+
 Timing is in integer physics steps: the controller runs every ``ctrl_every`` steps and holds
 its command in between (zero-order hold), the sensor samples every ``sens_every`` steps.
 Events replace the plant parameter vector at exact times: a physics step that contains an event
@@ -37,10 +42,12 @@ time is split there, so the event takes effect at that instant, not at the next 
 
 from __future__ import annotations
 
+import collections
 import functools
 
 import numpy as np
-from numba import njit, types
+from numba import njit, typeof, types
+from numba.core.typing.typeof import typeof_impl
 from numba.core.types import FunctionType
 
 # --- role signatures (every role function is compiled for exactly these) ---------------------
@@ -76,6 +83,104 @@ INFO_FIRST_COLLISION_OBSTACLE = 5  # obstacle index of the first contact, -1 if 
 INFO_N = 6
 
 
+# --- the engine's arguments: six named records, declared once -----------------------------
+# Each record is a namedtuple whose fields, Numba types and meanings are listed once below; the
+# compiled signature (RUN_LOOP_SIG) and the typing of the values the Python side packs (by
+# keyword, so a missing or unknown field raises) both derive from these tables.
+_B = types.boolean
+_IV = types.int64[::1]
+
+
+def _record(name: str, doc: str, **fields):
+    """A namedtuple class ``name`` with one field per ``fields`` item ``(numba type, meaning)``.
+
+    The class gets ``numba_type`` (the record's Numba type, as compiled) and a ``typeof`` rule:
+    a function field is typed as its declared first-class function type (Numba does not convert
+    a dispatcher inside a named tuple by itself) and a scalar as declared; an array keeps its
+    own type, so one of the wrong dtype or layout finds no compiled signature and is refused
+    instead of misread.
+    """
+    cls = collections.namedtuple(name, list(fields), module=__name__)
+    cls.__doc__ = (f"{doc}\n\nFields\n------\n"
+                   + "\n".join(f"{k} : {t}\n    {d}" for k, (t, d) in fields.items()))
+    declared = tuple(t for t, _ in fields.values())
+    cls.numba_type = types.NamedTuple(declared, cls)
+    keep = tuple(isinstance(t, (FunctionType, types.Number, types.Boolean)) for t in declared)
+
+    @typeof_impl.register(cls)
+    def _typeof(val, c):
+        return types.NamedTuple(tuple(t if k else typeof(v, c.purpose)
+                                      for t, k, v in zip(declared, keep, val)), cls)
+
+    return cls
+
+
+Timing = _record(
+    "Timing", "The clock: integer physics steps and the rate divisors.",
+    t0=(_F, "start time, s"),
+    dt=(_F, "physics step, s"),
+    n_steps=(_I, "number of physics steps"),
+    ctrl_every=(_I, "physics steps per control step"),
+    sens_every=(_I, "physics steps per sensor sample"),
+    rec_every=(_I, "physics steps per recorded row"),
+)
+PlantArgs = _record(
+    "PlantArgs", "The simulated plant, its configuration events and its actuator stage.",
+    x0=(_V, "initial state, shape (nx,)"),
+    deriv=(FunctionType(DERIV_SIG), "state derivative (role ``deriv``)"),
+    post_step=(FunctionType(POST_STEP_SIG), "projection after each step (role ``post_step``)"),
+    params=(_V, "plant parameters at t0, shape (P,)"),
+    event_times=(_V, "sorted event times, s, shape (E,)"),
+    event_params=(_M, "row j replaces the plant parameters from event_times[j] on, (E, P)"),
+    actuate=(FunctionType(ACTUATE_SIG), "command -> plant input (role ``actuate``)"),
+    actuator_params=(_V, "actuator parameters"),
+    n_input=(_I, "length of the plant input"),
+)
+SensorArgs = _record(
+    "SensorArgs", "The measurement the controller sees.",
+    sense=(FunctionType(SENSE_SIG), "measurement from the true state (role ``sense``)"),
+    params=(_V, "sensor parameters"),
+    ny=(_I, "length of the measurement"),
+    noise=(_M, "pre-drawn noise, one row per sensor sample, (S, n_noise) (S = 0: none)"),
+)
+ControlArgs = _record(
+    "ControlArgs", "Reference, controller and the error bounds monitored.",
+    ref=(FunctionType(REF_SIG), "reference (role ``ref``)"),
+    ref_params=(_V, "reference parameters"),
+    step=(FunctionType(CTRL_SIG), "controller step (role ``ctrl``)"),
+    params=(_V, "controller parameters"),
+    memory=(_V, "controller memory, mutated in place"),
+    n_command=(_I, "length of the command"),
+    n_error=(_I, "length of the tracking error"),
+    lower=(_V, "lower error bounds, (ne,): violated when e <= lower"),
+    upper=(_V, "upper error bounds, (ne,): violated when e >= upper"),
+    stop_on_violation=(_B, "end the run at the first violation (laws undefined outside)"),
+)
+WorldArgs = _record(
+    "WorldArgs", "What the vehicle can hit, checked after every physics step.",
+    check=(FunctionType(WORLD_SIG), "the world check (role ``world``)"),
+    params=(_V, "packed world read by ``check``"),
+    stop_on_collision=(_B, "end the run at the first contact (else record it and fly on: the "
+                           "plant models no contact forces)"),
+)
+Buffers = _record(
+    "Buffers", "Preallocated outputs (recording rows: N = n_steps // rec_every + 1).",
+    t=(_V, "recording times, s, (N,)"),
+    x=(_M, "recorded states, (N, nx)"),
+    r=(_M, "recorded references, (N, nr)"),
+    u=(_M, "recorded commands, (N, nu)"),
+    e=(_M, "recorded errors, (N, ne)"),
+    viol_steps=(_IV, "control steps each error component spent outside its bounds, (ne,)"),
+    peak_ratio=(_V, "largest e / upper (e >= 0) or e / lower (e < 0) seen, (ne,)"),
+    sat=(_V, "actuator saturation statistics (layout.SAT_*), filled by ``actuate``"),
+    clearance=(_V, "in/out: smallest clearance to each obstacle seen, m (start at +inf)"),
+    event_states=(_M, "plant state at each event's exact time, (E, nx)"),
+    info=(_IV, "status, end step, first violation and contact (INFO_*), (INFO_N,)"),
+)
+#: The records in the order :func:`run_loop` takes them.
+RECORDS = (Timing, PlantArgs, SensorArgs, ControlArgs, WorldArgs, Buffers)
+
+
 @njit(cache=True, inline="always")
 def _all_finite(a):
     s = 0.0
@@ -109,76 +214,53 @@ def rk4_step(deriv, t, h, x, u_in, pp, k1, k2, k3, k4, xt):
         x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-def run_loop(
-    x0, t0, dt, n_steps, ctrl_every, sens_every, rec_every,
-    deriv, post_step, pp0, event_times, event_params,
-    sense, sp, ny, noise,
-    ref_fn, rp,
-    ctrl_step, cp, mem, nu, ne,
-    actuate, ap, n_in,
-    lo, hi, stop_on_violation,
-    world_fn, wp, stop_on_collision,
-    T_rec, X_rec, R_rec, U_rec, E_rec, viol_steps, peak_ratio, sat, clearance, event_states,
-    info,
-):
-    """Fly one closed-loop run; fill the recording arrays and ``info``.
+def run_loop(timing, plant, sensor, control, world, out):
+    """Fly one closed-loop run; fill the recording arrays and ``out.info``.
 
     Parameters
     ----------
-    x0 : ndarray, shape (nx,)
-        Initial plant state.
-    t0, dt : float
-        Start time and physics step, s.
-    n_steps, ctrl_every, sens_every, rec_every : int
-        Number of physics steps and the integer divisors of the control, sensor and
-        recording rates.
-    pp0 : ndarray, shape (P,)
-        Plant parameters at ``t0``.
-    event_times : ndarray, shape (E,)
-        Sorted event times, s; ``event_params[j]`` (shape (P,)) replaces the plant parameters
-        from ``event_times[j]`` on.
-    ny : int
-        Length of the measurement vector.
-    noise : ndarray, shape (S, n_noise)
-        Pre-drawn sensor noise, one row per sensor sample (S = 0: none).
-    lo, hi : ndarray, shape (ne,)
-        Bounds on the tracking error: violated when ``e <= lo`` or ``e >= hi``.
-    stop_on_violation : bool
-        End the run at the first violation (for laws undefined outside their bounds).
-    wp : ndarray
-        World (obstacle) parameters read by ``world_fn``.
-    stop_on_collision : bool
-        End the run at the first contact with an obstacle (else record it and fly on: the
-        plant models no contact forces).
-    T_rec, X_rec, R_rec, U_rec, E_rec : ndarray
-        Recording buffers of N = n_steps // rec_every + 1 rows.
-    viol_steps : ndarray, shape (ne,)
-        Out: number of control steps each error component spent outside its bounds.
-    peak_ratio : ndarray, shape (ne,)
-        Out: largest ``e / hi`` (for e >= 0) or ``e / lo`` (for e < 0) seen.
-    sat : ndarray
-        Actuator saturation statistics (see ``layout.SAT_*``), filled by ``actuate``.
-    clearance : ndarray, shape (n_obstacles,)
-        In/out: smallest clearance to each obstacle seen, m (start at +inf).
-    event_states : ndarray, shape (E, nx)
-        Out: the plant state at each event's exact time (e.g. a payload's release state).
-    info : ndarray of int64, shape (INFO_N,)
-        Out: status, end step, first violation step and component.
+    timing : Timing
+    plant : PlantArgs
+    sensor : SensorArgs
+    control : ControlArgs
+    world : WorldArgs
+    out : Buffers
+        The records declared below (fields, units and shapes are documented there).
+
+    Returns
+    -------
+    int
+        Number of recorded rows written (rows past it stay NaN; the Python side trims them).
     """
-    nx = x0.shape[0]
-    x = x0.copy()
-    pp = pp0.copy()
+    # Every field is read once, here: reading an array field of a record inside the loop would
+    # take a new reference (an atomic increment and decrement) at each use.
+    t0, dt, n_steps = timing.t0, timing.dt, timing.n_steps
+    ctrl_every, sens_every, rec_every = timing.ctrl_every, timing.sens_every, timing.rec_every
+    deriv, post_step, actuate = plant.deriv, plant.post_step, plant.actuate
+    event_times, event_params, ap = plant.event_times, plant.event_params, plant.actuator_params
+    sense, sp, noise = sensor.sense, sensor.params, sensor.noise
+    ref_fn, rp, ctrl_step = control.ref, control.ref_params, control.step
+    cp, mem = control.params, control.memory
+    lo, hi, stop_on_violation = control.lower, control.upper, control.stop_on_violation
+    world_fn, wp, stop_on_collision = world.check, world.params, world.stop_on_collision
+    T_rec, X_rec, R_rec, U_rec, E_rec = out.t, out.x, out.r, out.u, out.e
+    viol_steps, peak_ratio, sat = out.viol_steps, out.peak_ratio, out.sat
+    clearance, event_states, info = out.clearance, out.event_states, out.info
+    nx = plant.x0.shape[0]
+    ne = control.n_error
+    x = plant.x0.copy()
+    pp = plant.params.copy()
     k1 = np.empty(nx)
     k2 = np.empty(nx)
     k3 = np.empty(nx)
     k4 = np.empty(nx)
     xt = np.empty(nx)
-    y = np.zeros(ny)
+    y = np.zeros(sensor.ny)
     zero_noise = np.zeros(noise.shape[1])
     r = np.zeros(R_rec.shape[1])
-    u = np.zeros(nu)
+    u = np.zeros(control.n_command)
     e = np.zeros(ne)
-    u_in = np.zeros(n_in)
+    u_in = np.zeros(plant.n_input)
     n_events = event_times.shape[0]
     next_event = 0
     # Events at or before t0 apply before the first step.
@@ -282,23 +364,10 @@ def run_loop(
             if stop_on_collision:
                 info[INFO_STEP] = k + 1
                 break
-    # rows past `rec` stay NaN (the Python side trims them)
     return rec
 
 
-_B = types.boolean
-RUN_LOOP_SIG = _I(
-    _V, _F, _F, _I, _I, _I, _I,
-    FunctionType(DERIV_SIG), FunctionType(POST_STEP_SIG), _V, _V, _M,
-    FunctionType(SENSE_SIG), _V, _I, _M,
-    FunctionType(REF_SIG), _V,
-    FunctionType(CTRL_SIG), _V, _V, _I, _I,
-    FunctionType(ACTUATE_SIG), _V, _I,
-    _V, _V, _B,
-    FunctionType(WORLD_SIG), _V, _B,
-    _V, _M, _M, _M, _M, types.int64[::1], _V, _V, _V, _M,
-    types.int64[::1],
-)
+RUN_LOOP_SIG = _I(*(rec.numba_type for rec in RECORDS))
 
 
 @functools.cache

@@ -135,28 +135,32 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
     noise = np.ascontiguousarray(sensor.draw_noise(rng, n_sense), float)
     n_rec = n_steps // rec_every + 1
     nx, nr, nu = plant.nx, reference.size, controller.n_command
-    bufs = dict(
-        T=np.full(n_rec, np.nan), X=np.full((n_rec, nx), np.nan), R=np.full((n_rec, nr), np.nan),
-        U=np.full((n_rec, nu), np.nan), E=np.full((n_rec, ne), np.nan),
-        viol=np.zeros(ne, np.int64), peak=np.zeros(ne), sat=np.zeros(L.SAT_N),
+    bufs = E.Buffers(
+        t=np.full(n_rec, np.nan), x=np.full((n_rec, nx), np.nan), r=np.full((n_rec, nr), np.nan),
+        u=np.full((n_rec, nu), np.nan), e=np.full((n_rec, ne), np.nan),
+        viol_steps=np.zeros(ne, np.int64), peak_ratio=np.zeros(ne), sat=np.zeros(L.SAT_N),
         clearance=np.full(n_obst, np.inf), event_states=np.full((len(events), nx), np.nan),
         info=np.zeros(E.INFO_N, np.int64),
     )
     f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
     args = (
-        x0, float(t0), 1.0 / physics_rate, n_steps, ctrl_every, sens_every, rec_every,
-        E.ensure_role(plant.deriv, "deriv"), E.ensure_role(plant.post_step, "post_step"),
-        f64(pp0), f64(event_times), f64(event_params),
-        E.ensure_role(sensor.fn, "sense"), f64(sensor.params()), sensor.ny, noise,
-        E.ensure_role(reference.fn, "ref"), f64(reference.params()),
-        E.ensure_role(controller.step_fn, "ctrl"), f64(controller.params()),
-        f64(controller.initial_memory()), nu, ne,
-        E.ensure_role(actuator.fn, "actuate"), f64(actuator.params()), actuator.n_input,
-        lo, hi, bool(controller.stop_on_violation),
-        E.ensure_role(world_fn, "world"), f64(wp), bool(stop_on_collision),
-        bufs["T"], bufs["X"], bufs["R"], bufs["U"], bufs["E"],
-        bufs["viol"], bufs["peak"], bufs["sat"], bufs["clearance"], bufs["event_states"],
-        bufs["info"],
+        E.Timing(t0=float(t0), dt=1.0 / physics_rate, n_steps=n_steps, ctrl_every=ctrl_every,
+                 sens_every=sens_every, rec_every=rec_every),
+        E.PlantArgs(x0=x0, deriv=E.ensure_role(plant.deriv, "deriv"),
+                    post_step=E.ensure_role(plant.post_step, "post_step"), params=f64(pp0),
+                    event_times=f64(event_times), event_params=f64(event_params),
+                    actuate=E.ensure_role(actuator.fn, "actuate"),
+                    actuator_params=f64(actuator.params()), n_input=actuator.n_input),
+        E.SensorArgs(sense=E.ensure_role(sensor.fn, "sense"), params=f64(sensor.params()),
+                     ny=sensor.ny, noise=noise),
+        E.ControlArgs(ref=E.ensure_role(reference.fn, "ref"), ref_params=f64(reference.params()),
+                      step=E.ensure_role(controller.step_fn, "ctrl"),
+                      params=f64(controller.params()), memory=f64(controller.initial_memory()),
+                      n_command=nu, n_error=ne, lower=lo, upper=hi,
+                      stop_on_violation=bool(controller.stop_on_violation)),
+        E.WorldArgs(check=E.ensure_role(world_fn, "world"), params=f64(wp),
+                    stop_on_collision=bool(stop_on_collision)),
+        bufs,
     )
     meta = dict(
         controller=controller.name, plant=plant.name, bufs=bufs,
@@ -185,7 +189,7 @@ def _outcome(info, prep: _Prepared, t0: float) -> Outcome:
     if status == E.BOUND_VIOLATED:
         return Outcome(OutcomeKind.BOUND_VIOLATED, viol, t0 + first * prep.dt)
     if status == E.INFEASIBLE_START:
-        e0 = prep.meta["bufs"]["E"][0, idx]
+        e0 = prep.meta["bufs"].e[0, idx]
         return Outcome(
             OutcomeKind.INFEASIBLE_START,
             f"initial {names[idx]} error {e0:.6g} is outside its bounds ({prep.lo[idx]:g}, "
@@ -194,7 +198,7 @@ def _outcome(info, prep: _Prepared, t0: float) -> Outcome:
         )
     if status == E.COLLIDED:
         hit = int(info[E.INFO_FIRST_COLLISION_STEP])
-        clr = prep.meta["bufs"]["clearance"]
+        clr = prep.meta["bufs"].clearance
         names_o = prep.meta["obstacle_names"]
         first_o = names_o[int(info[E.INFO_FIRST_COLLISION_OBSTACLE])]
         others = [names_o[j] for j in range(len(names_o)) if clr[j] <= 0.0 and names_o[j] != first_o]
@@ -216,20 +220,20 @@ def _outcome(info, prep: _Prepared, t0: float) -> Outcome:
 
 def _finish(prep: _Prepared, n_written: int, t0: float, seed) -> SimResult:
     b = prep.meta["bufs"]
-    info = b["info"]
+    info = b.info
     outcome = _outcome(info, prep, t0)
     if outcome.kind is OutcomeKind.INFEASIBLE_START:
         n_written = 0
     cdt = prep.dt * prep.ctrl_every
     return SimResult(
-        t=b["T"][:n_written].copy(), x=b["X"][:n_written].copy(), r=b["R"][:n_written].copy(),
-        u=b["U"][:n_written].copy(), e=b["E"][:n_written].copy(), outcome=outcome,
+        t=b.t[:n_written].copy(), x=b.x[:n_written].copy(), r=b.r[:n_written].copy(),
+        u=b.u[:n_written].copy(), e=b.e[:n_written].copy(), outcome=outcome,
         error_lower=prep.lo, error_upper=prep.hi,
-        time_outside=b["viol"].astype(float) * cdt, peak_ratio=b["peak"].copy(),
-        saturation=Saturation.from_stats(b["sat"]), controller=prep.meta["controller"],
+        time_outside=b.viol_steps.astype(float) * cdt, peak_ratio=b.peak_ratio.copy(),
+        saturation=Saturation.from_stats(b.sat), controller=prep.meta["controller"],
         plant=prep.meta["plant"], rates=prep.meta["rates"], seed=seed,
-        events=prep.meta["events"], event_states=b["event_states"].copy(),
-        clearance=dict(zip(prep.meta["obstacle_names"], b["clearance"].tolist())),
+        events=prep.meta["events"], event_states=b.event_states.copy(),
+        clearance=dict(zip(prep.meta["obstacle_names"], b.clearance.tolist())),
     )
 
 
