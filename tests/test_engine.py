@@ -154,3 +154,17 @@ def test_the_engine_signature_is_its_records_and_a_misfit_array_is_refused(pelic
     with pytest.raises(TypeError, match="No matching definition"):
         E.compiled_loop()(timing, plant._replace(x0=strided), *rest)
     assert E.compiled_loop()(timing, plant, *rest) == 11  # 10 steps + the start
+
+
+def test_events_carry_their_kind_and_payload_into_the_result(pelican):
+    from blfquad.sim.simulate import Event
+
+    events = [Event(0.02, lambda c: c.with_wind((1.0, 0.0, 0.0)), "gust on", kind="gust"),
+              Event(0.01, lambda c: c, "marker")]  # kind defaults to "custom"
+    res = simulate(pelican, GeometricController(), HoverReference((0, 0, 1)),
+                   pelican.hover_state((0, 0, 1)), 0.05, events=events)
+    assert [(t, label) for t, label in res.events] == [(0.01, "marker"), (0.02, "gust on")]
+    assert [(e.kind, e.payload) for e in res.events] == [("custom", None), ("gust", None)]
+    assert res.events[1].time == 0.02 and res.events[1].label == "gust on"
+    with pytest.raises(ValueError, match="'wind'"):
+        Event(1.0, lambda c: c, "gust", kind="wind")

@@ -47,6 +47,54 @@ class Outcome:
         return f"{self.kind.value}: {self.message}"
 
 
+class EventRecord(tuple):
+    """One scheduled event of a run: the pair ``(time, label)`` with its ``kind`` and ``payload``.
+
+    It unpacks, indexes and compares as the 2-tuple ``(time, label)`` (so ``for t, label in
+    res.events`` keeps working) and carries the event's kind and payload as attributes.
+
+    Attributes
+    ----------
+    time : float
+        s.
+    label : str
+    kind : str
+        One of :data:`blfquad.sim.simulate.EVENT_KINDS`.
+    payload : str or None
+        Name of the payload a pick or drop concerns.
+
+    Examples
+    --------
+    >>> ev = EventRecord(37.0, "drop box", "drop", "box")
+    >>> t, label = ev
+    >>> (t, label, ev.kind, ev.payload)
+    (37.0, 'drop box', 'drop', 'box')
+    >>> ev == (37.0, "drop box")
+    True
+    """
+
+    def __new__(cls, time: float, label: str, kind: str = "custom", payload: str | None = None):
+        self = super().__new__(cls, (float(time), label))
+        self.kind = kind
+        self.payload = payload
+        return self
+
+    @property
+    def time(self) -> float:
+        return self[0]
+
+    @property
+    def label(self) -> str:
+        return self[1]
+
+    def __getnewargs__(self):
+        return (self[0], self[1], self.kind, self.payload)
+
+    def __repr__(self) -> str:
+        return (f"EventRecord(time={self[0]!r}, label={self[1]!r}, kind={self.kind!r}, "
+                f"payload={self.payload!r})")
+
+
 @dataclass(frozen=True)
 class Saturation:
     """How often and how much the actuator stage clipped the controller's commands.
@@ -110,8 +158,9 @@ class SimResult:
         ``physics``, ``control``, ``sensor``, ``record`` rates in Hz.
     seed : int or None
         Seed of the run's random generator (sensor noise), for replay.
-    events : list of (float, str)
-        Scheduled events (time s, label), in time order.
+    events : list of EventRecord
+        Scheduled events in time order: each unpacks as ``(time s, label)`` and has ``.kind``
+        and ``.payload`` (e.g. ``[e.time for e in res.events if e.kind == "drop"]``).
     event_states : ndarray, shape (E, nx)
         Plant state at each event's exact time (e.g. a payload's release state).
     clearance : dict

@@ -12,7 +12,11 @@ import numpy as np
 
 from .. import layout as L
 from . import engine as E
-from .result import BatchResult, Outcome, OutcomeKind, Saturation, SimResult
+from .result import BatchResult, EventRecord, Outcome, OutcomeKind, Saturation, SimResult
+
+
+#: What an :class:`Event` does, for code that selects events (``"custom"``: anything else).
+EVENT_KINDS = ("pick", "drop", "gust", "push", "fault", "custom")
 
 
 @dataclass(frozen=True)
@@ -27,12 +31,33 @@ class Event:
         ``config -> config``: builds the new (immutable) plant configuration from the one in
         force just before, e.g. ``lambda c: c.with_payload(box)``.
     label : str
-        For tables, figures and logs.
+        For tables, figures and logs (free text: select events by ``kind`` and ``payload``).
+    kind : str, default "custom"
+        One of :data:`EVENT_KINDS`: ``"pick"`` / ``"drop"`` (a payload attached / released),
+        ``"gust"`` (wind change), ``"push"`` (external force or torque), ``"fault"``
+        (actuator or sensor fault), ``"custom"``.
+    payload : str, optional
+        Name of the payload a pick or drop concerns.
+
+    Examples
+    --------
+    >>> ev = Event(37.0, lambda c: c.without_payload("box"), "drop box", kind="drop",
+    ...            payload="box")
     """
 
     time: float
     apply: Callable[[Any], Any]
     label: str = "event"
+    kind: str = "custom"
+    payload: str | None = None
+
+    def __post_init__(self):
+        if self.kind not in EVENT_KINDS:
+            raise ValueError(f"Event.kind must be one of {EVENT_KINDS}, got {self.kind!r} "
+                             f"(event {self.label!r})")
+        if self.payload is not None and not isinstance(self.payload, str):
+            raise ValueError(f"Event.payload must be a payload name (str) or None, got "
+                             f"{self.payload!r} (event {self.label!r})")
 
 
 def _divisor(physics_rate: int, rate: int | None, what: str) -> int:
@@ -166,7 +191,7 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
         controller=controller.name, plant=plant.name, bufs=bufs,
         rates=dict(physics=physics_rate, control=physics_rate // ctrl_every,
                    sensor=physics_rate // sens_every, record=physics_rate // rec_every),
-        events=[(ev.time, ev.label) for ev in events],
+        events=[EventRecord(ev.time, ev.label, ev.kind, ev.payload) for ev in events],
         error_names=getattr(controller, "error_names", None),
         obstacle_names=obstacle_names,
     )
