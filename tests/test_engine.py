@@ -135,3 +135,36 @@ def test_unknown_batch_options_raise(pelican):
         simulate_batch([dict(plant=pelican, controller=GeometricController(),
                              reference=HoverReference(), x0=pelican.hover_state(),
                              duration=1.0, physics_hz=500)])
+
+
+def test_the_engine_signature_is_its_records_and_a_misfit_array_is_refused(pelican):
+    """The compiled signature is derived from the record declarations; a record holding an
+    array of the wrong layout finds no compiled signature instead of being misread."""
+    from blfquad.sim import engine as E
+    from blfquad.sim.simulate import _prepare
+
+    assert E.RUN_LOOP_SIG.args == tuple(rec.numba_type for rec in E.RECORDS)
+    with pytest.raises(TypeError):
+        E.Timing(t0=0.0, dt=1e-3)  # a missing field cannot go unnoticed
+    prep = _prepare(pelican, GeometricController(), HoverReference((0, 0, 1)),
+                    pelican.hover_state((0, 0, 1)), 0.01, 1000, None, None, None, (), None,
+                    None, np.random.default_rng(0), 0.0)
+    timing, plant, *rest = prep.args
+    strided = np.repeat(plant.x0, 2)[::2]  # same values, not contiguous
+    with pytest.raises(TypeError, match="No matching definition"):
+        E.compiled_loop()(timing, plant._replace(x0=strided), *rest)
+    assert E.compiled_loop()(timing, plant, *rest) == 11  # 10 steps + the start
+
+
+def test_events_carry_their_kind_and_payload_into_the_result(pelican):
+    from blfquad.sim.simulate import Event
+
+    events = [Event(0.02, lambda c: c.with_wind((1.0, 0.0, 0.0)), "gust on", kind="gust"),
+              Event(0.01, lambda c: c, "marker")]  # kind defaults to "custom"
+    res = simulate(pelican, GeometricController(), HoverReference((0, 0, 1)),
+                   pelican.hover_state((0, 0, 1)), 0.05, events=events)
+    assert [(t, label) for t, label in res.events] == [(0.01, "marker"), (0.02, "gust on")]
+    assert [(e.kind, e.payload) for e in res.events] == [("custom", None), ("gust", None)]
+    assert res.events[1].time == 0.02 and res.events[1].label == "gust on"
+    with pytest.raises(ValueError, match="'wind'"):
+        Event(1.0, lambda c: c, "gust", kind="wind")
