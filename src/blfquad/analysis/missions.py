@@ -48,10 +48,10 @@ def payload_drops(mission, result: SimResult, payloads=None) -> list:
     from ..scenarios.payload_drop import drop_outcome
 
     out = []
-    labels = [label for _, label in result.events]
+    drops = {e.payload: e.label for e in result.events if e.kind == "drop"}
     for plan in mission.payloads:
-        label = f"drop {plan.payload.name}"
-        if label not in labels or result.n == 0 or plan.drop_time > result.t[-1]:
+        label = drops.get(plan.payload.name)
+        if label is None or result.n == 0 or plan.drop_time > result.t[-1]:
             continue
         target = mission.drop_target(plan)
         if target is None:

@@ -31,7 +31,8 @@ from ..models.quadrotor import Payload, QuadrotorPlant
 from ..rotations import euler_to_quat_np
 from ..sim.result import OutcomeKind, SimResult
 from ..analysis.metrics import error_metrics
-from ..sim.simulate import Event, simulate
+from ..scenarios.mission import mission_events
+from ..sim.simulate import simulate
 from ..studies import build_controller, measure_flight
 from .spec import Campaign
 
@@ -180,19 +181,8 @@ class Flyer:
             vel = (speed * math.cos(direc), speed * math.sin(direc), vel[2])
             first = (v.get("gust.start", start), v.get("gust.duration", duration), vel)
             gusts = [first] + gusts[1:]
-        events = []
-        for plan, pl in zip(m.payloads, payloads):
-            events.append(Event(plan.pick_time, lambda c, pl=pl: c.with_payload(pl),
-                                f"pick {pl.name}"))
-            if plan.drop_time is not None:
-                events.append(Event(plan.drop_time, lambda c, n=pl.name: c.without_payload(n),
-                                    f"drop {pl.name}"))
-        mvec = np.array(mean)
-        for start, duration, vel in gusts:
-            gust = tuple(mvec + np.array(vel))
-            events.append(Event(start, lambda c, w=gust: c.with_wind(w), "gust on"))
-            events.append(Event(start + duration, lambda c, w=mean: c.with_wind(w), "gust off"))
-        events.sort(key=lambda e: e.time)
+        events = mission_events([(plan.pick_time, plan.drop_time, pl)
+                                 for plan, pl in zip(m.payloads, payloads)], mean, gusts)
         plant = m.plant if mean == tuple(m.vehicle.wind) else QuadrotorPlant(
             m.vehicle.with_wind(mean))
         # initial state: the scenario's hover start plus the sampled errors

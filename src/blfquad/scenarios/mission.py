@@ -187,6 +187,32 @@ def packaged_scenarios() -> list[str]:
     return sorted(p.name.removesuffix(".toml") for p in _DATA.iterdir() if p.name.endswith(".toml"))
 
 
+def mission_events(loads, wind_mean, gusts) -> list[Event]:
+    """A mission's events in time order: each payload picked up and dropped, each gust on and off.
+
+    Parameters
+    ----------
+    loads : sequence of (pick_time s, drop_time s or None, Payload)
+    wind_mean : 3 floats
+        Mean wind, world frame, m/s.
+    gusts : sequence of (start s, duration s, velocity (3,) m/s added to the mean)
+    """
+    evs = []
+    for pick, drop, pl in loads:
+        evs.append(Event(pick, lambda c, pl=pl: c.with_payload(pl), f"pick {pl.name}",
+                         kind="pick", payload=pl.name))
+        if drop is not None:
+            evs.append(Event(drop, lambda c, n=pl.name: c.without_payload(n), f"drop {pl.name}",
+                             kind="drop", payload=pl.name))
+    mean = np.asarray(wind_mean, float)
+    for start, duration, velocity in gusts:
+        gust = tuple(mean + np.asarray(velocity, float))
+        evs.append(Event(start, lambda c, w=gust: c.with_wind(w), "gust on", kind="gust"))
+        evs.append(Event(start + duration, lambda c, w=tuple(mean): c.with_wind(w), "gust off",
+                         kind="gust"))
+    return sorted(evs, key=lambda e: e.time)
+
+
 @dataclass(frozen=True)
 class PayloadPlan:
     """A payload of the mission: what it is, when it is carried, where it should land."""
@@ -244,20 +270,9 @@ class Mission:
 
     @cached_property
     def events(self) -> list[Event]:
-        evs = []
-        for plan in self.payloads:
-            pl = plan.payload
-            evs.append(Event(plan.pick_time, lambda c, pl=pl: c.with_payload(pl), f"pick {pl.name}"))
-            if plan.drop_time is not None:
-                evs.append(Event(plan.drop_time, lambda c, n=pl.name: c.without_payload(n),
-                                 f"drop {pl.name}"))
-        mean = np.array(self.spec.wind.mean)
-        for g in self.spec.wind.gusts:
-            gust = mean + np.array(g.velocity)
-            evs.append(Event(g.start, lambda c, w=tuple(gust): c.with_wind(w), "gust on"))
-            evs.append(Event(g.start + g.duration, lambda c, w=tuple(mean): c.with_wind(w),
-                             "gust off"))
-        return sorted(evs, key=lambda e: e.time)
+        gusts = [(g.start, g.duration, tuple(g.velocity)) for g in self.spec.wind.gusts]
+        return mission_events([(p.pick_time, p.drop_time, p.payload) for p in self.payloads],
+                              tuple(self.spec.wind.mean), gusts)
 
     @cached_property
     def world(self) -> W.World:
@@ -376,13 +391,13 @@ class Mission:
 
     def payload_phases(self) -> list[tuple[float, float, QuadrotorConfig]]:
         """``(t_start, t_end, config)`` for each interval with a fixed carried load."""
-        cuts = sorted({0.0, self.spec.duration, *[e.time for e in self.events
-                                                   if e.label.startswith(("pick", "drop"))]})
+        loads = [e for e in self.events if e.kind in ("pick", "drop")]
+        cuts = sorted({0.0, self.spec.duration, *[e.time for e in loads]})
         phases = []
         for a, b in zip(cuts, cuts[1:]):
             cfg = self.vehicle
-            for ev in self.events:
-                if ev.time <= a and ev.label.startswith(("pick", "drop")):
+            for ev in loads:
+                if ev.time <= a:
                     cfg = ev.apply(cfg)
             phases.append((a, b, cfg))
         return phases

@@ -194,10 +194,13 @@ class TrayMission:
     @cached_property
     def events(self) -> list[Event]:
         evs = [Event(self.spec.payload.drop_time,
-                     lambda c, n=self.payload.name: c.without_payload(n), f"drop {self.payload.name}")]
+                     lambda c, n=self.payload.name: c.without_payload(n), f"drop {self.payload.name}",
+                     kind="drop", payload=self.payload.name)]
         for push in self.spec.disturbance.pushes:
-            evs.append(Event(push.start, lambda c, f=push.force: c.with_external(force=f), "push on"))
-            evs.append(Event(push.start + push.duration, lambda c: c.with_external(), "push off"))
+            evs.append(Event(push.start, lambda c, f=push.force: c.with_external(force=f), "push on",
+                             kind="push"))
+            evs.append(Event(push.start + push.duration, lambda c: c.with_external(), "push off",
+                             kind="push"))
         return sorted(evs, key=lambda e: e.time)
 
     @cached_property
