@@ -285,7 +285,7 @@ def test_rows_hold_the_sampled_inputs_and_the_physics_they_imply(campaign_file):
         labels = [e.label for e in setup.kwargs["events"]]
         assert labels.count("gust on") == 1 and "drop B1" in labels
     assert set(t.column("outcome").to_pylist()) <= {"completed", "bound violated", "collided",
-                                                   "diverged", "command not finite"}
+                                                   "diverged", "command not finite", "crashed"}
 
 
 def test_an_unvaried_campaign_flies_exactly_the_single_run_mission(tmp_path):

@@ -18,7 +18,13 @@ Obstacles
 :class:`Box`
     A solid axis-aligned box (tables, tray walls).
 :class:`Ground`
-    The half-space below ``z``.
+    The half-space below ``z``.  Sinking into it ends a flight as *crashed*
+    (``Ground.ends_flight``, default True); a contact with any other obstacle is recorded and the
+    flight goes on (the plant models no contact forces).
+
+A world may also have ``bounds``, an axis-aligned box: a flight whose body origin leaves it ends
+as crashed.  The compiled check returns the engine's ``WORLD_*`` flags (contact, crash into
+obstacle j, outside the box).
 
 The vehicle footprint
 ---------------------
@@ -98,6 +104,7 @@ from numba import njit
 
 from .. import layout as L
 from ..rotations import quat_to_rot_scalars
+from ..sim.engine import WORLD_CONTACT, WORLD_CRASH, WORLD_CRASH_SHIFT, WORLD_FREE, WORLD_OUTSIDE
 
 # ---------------------------------------------------------------------------------------------
 # sampling constants (compile-time)
@@ -128,9 +135,12 @@ _WP_RADIUS = 1  # footprint radius R_f, m
 _WP_Z_LO = 2  # footprint bottom along body z, m
 _WP_Z_HI = 3  # footprint top along body z, m
 _WP_SPHERE = 4  # radius of the footprint's bounding sphere about its mid-height centre, m
-_WP_HEAD = 8
+_WP_HAS_BOX = 5  # 1.0 when the world has bounds
+_WP_BOX = 8  # world bounds: x, y, z minimum then x, y, z maximum, m
+_WP_HEAD = 16
 # obstacle record: type, first feature record (absolute index into wp), feature count, geometry
-_OB_TYPE, _OB_FEAT, _OB_NFEAT, _OB_G = 0, 1, 2, 3
+# (9 floats), whether a contact ends the flight (1.0) or is recorded and flown through (0.0)
+_OB_TYPE, _OB_FEAT, _OB_NFEAT, _OB_G, _OB_ENDS = 0, 1, 2, 3, 12
 _OB_N = 16
 # feature record: kind, inflation radius (m), geometry
 _FT_KIND, _FT_INFL, _FT_G = 0, 1, 2
@@ -404,16 +414,26 @@ class Box:
 
 @dataclass(frozen=True)
 class Ground:
-    """The ground: solid below height ``z`` (m)."""
+    """The ground: solid below height ``z`` (m).
+
+    ``ends_flight`` (default True): sinking into the ground (clearance < 0) ends the flight as
+    *crashed* — the plant models no contact forces, so what it computes beyond is not a flight.
+    A contact with clearance exactly 0 (a vehicle resting on the ground, e.g. before take-off)
+    is a contact only.  With ``ends_flight=False`` the ground is like every other obstacle: the
+    contact is recorded and the flight goes on.
+    """
 
     z: float = 0.0
     name: str = "ground"
+    ends_flight: bool = True
 
     def __post_init__(self):
         z = float(self.z)
         if not math.isfinite(z):
             raise ValueError(f"Ground.z must be a finite height in m, got {self.z!r}")
-        _set(self, z=z, name=_name("Ground", self.name))
+        if not isinstance(self.ends_flight, (bool, np.bool_)):
+            raise ValueError(f"Ground.ends_flight must be True or False, got {self.ends_flight!r}")
+        _set(self, z=z, name=_name("Ground", self.name), ends_flight=bool(self.ends_flight))
 
     def _record(self):
         return [_GROUND, self.z], []
@@ -773,8 +793,12 @@ def world_clearance(t, x, wp, clearance):
 
     Returns
     -------
-    bool
-        True when the footprint touches or overlaps any obstacle (clearance <= 0) now.
+    int
+        ``WORLD_*`` flags of :mod:`blfquad.sim.engine` (0 when free): ``WORLD_CONTACT`` when the
+        footprint touches or overlaps any obstacle (clearance <= 0) now; ``WORLD_CRASH`` with
+        the obstacle's index above ``WORLD_CRASH_SHIFT`` when it is inside (clearance < 0) the
+        first obstacle whose contact ends a flight (the ground); ``WORLD_OUTSIDE`` when O has
+        left the world's bounds.
     """
     q0 = L.QX_Q0
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_to_rot_scalars(
@@ -792,7 +816,11 @@ def world_clearance(t, x, wp, clearance):
     # R_f·(body x) and R_f·(body y) in world axes: rim point at angle θ is o + cos θ a + sin θ b
     ax, ay, az = rf * r00, rf * r10, rf * r20
     bx, by, bz = rf * r01, rf * r11, rf * r21
-    hit = False
+    code = WORLD_FREE
+    if wp[_WP_HAS_BOX] != 0.0 and not (
+            wp[_WP_BOX] <= px <= wp[_WP_BOX + 3] and wp[_WP_BOX + 1] <= py <= wp[_WP_BOX + 4]
+            and wp[_WP_BOX + 2] <= pz <= wp[_WP_BOX + 5]):
+        code |= WORLD_OUTSIDE
     for j in range(int(wp[_WP_N_OBS])):
         b = _WP_HEAD + j * _OB_N
         typ = int(wp[b + _OB_TYPE])
@@ -822,8 +850,10 @@ def world_clearance(t, x, wp, clearance):
         if v < best:
             clearance[j] = v
         if v <= 0.0:
-            hit = True
-    return hit
+            code |= WORLD_CONTACT
+            if v < 0.0 and wp[b + _OB_ENDS] != 0.0 and not code & WORLD_CRASH:
+                code |= WORLD_CRASH | (j << WORLD_CRASH_SHIFT)
+    return code
 
 
 # ---------------------------------------------------------------------------------------------
@@ -840,6 +870,9 @@ class World:
     ----------
     obstacles : tuple of Pipe, Ring, Box or Ground
         Names must be unique (clearances are reported per name).
+    bounds : ((xmin, ymin, zmin), (xmax, ymax, zmax)), optional
+        An axis-aligned box of the world frame, m: a flight whose body origin O leaves it ends
+        as *crashed* (the test volume, the flight arena).  Default: unbounded.
 
     Examples
     --------
@@ -852,8 +885,19 @@ class World:
     """
 
     obstacles: tuple = field(default_factory=tuple)
+    bounds: tuple | None = None
 
     def __post_init__(self):
+        if self.bounds is not None:
+            try:
+                box = np.asarray(self.bounds, dtype=float)
+            except (TypeError, ValueError):
+                box = np.zeros(0)
+            if box.shape != (2, 3) or not np.all(np.isfinite(box)) or np.any(box[0] >= box[1]):
+                raise ValueError("World.bounds must be ((xmin, ymin, zmin), (xmax, ymax, zmax)), "
+                                 f"finite, each minimum below its maximum, in m; got "
+                                 f"{self.bounds!r}")
+            _set(self, bounds=(tuple(map(float, box[0])), tuple(map(float, box[1]))))
         obs = tuple(self.obstacles)
         for i, o in enumerate(obs):
             if not isinstance(o, _OBSTACLE_TYPES):
@@ -886,6 +930,9 @@ class World:
         wp[_WP_Z_LO] = fp.bottom
         wp[_WP_Z_HI] = fp.top
         wp[_WP_SPHERE] = fp.bounding_radius
+        if self.bounds is not None:
+            wp[_WP_HAS_BOX] = 1.0
+            wp[_WP_BOX:_WP_BOX + 6] = (*self.bounds[0], *self.bounds[1])
         f = _WP_HEAD + n * _OB_N
         for j, (rec, feats) in enumerate(records):
             b = _WP_HEAD + j * _OB_N
@@ -893,6 +940,7 @@ class World:
             wp[b + _OB_FEAT] = f
             wp[b + _OB_NFEAT] = len(feats)
             wp[b + _OB_G:b + _OB_G + len(rec) - 1] = rec[1:]
+            wp[b + _OB_ENDS] = float(getattr(self.obstacles[j], "ends_flight", False))
             for feat in feats:
                 wp[f:f + len(feat)] = feat
                 f += _FT_N

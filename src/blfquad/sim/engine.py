@@ -25,14 +25,24 @@ Role signatures (all write into preallocated ``out`` arrays, return nothing):
     controller's own mutable memory.
 ``actuate(u, ap, u_in, sat)``
     command -> plant input (e.g. wrench -> rotor speeds), accumulating saturation statistics.
-``world_fn(t, x, wp, clearance) -> bool``
-    after every physics step: lowers ``clearance[j]`` to the current clearance (m) of obstacle
-    ``j`` when smaller, and returns True when the vehicle touches any obstacle.
+``world_fn(t, x, wp, clearance) -> int``
+    at the start and after every physics step: lowers ``clearance[j]`` to the current clearance
+    (m) of obstacle ``j`` when smaller, and returns a code of flags: ``WORLD_CONTACT`` when the
+    vehicle touches any obstacle, ``WORLD_OUTSIDE`` when it has left the world's box,
+    ``WORLD_CRASH | (j << WORLD_CRASH_SHIFT)`` when it is inside obstacle ``j`` whose contact
+    ends a flight (the ground); 0 (``WORLD_FREE``) otherwise.  A contact alone is recorded and the
+    flight goes on (the plant models no contact forces); a crash or leaving the box ends it.
+    (A world function returning a bool still serves: True is ``WORLD_CONTACT``.)
 
 The engine takes six records (:data:`RECORDS`: :class:`Timing`, :class:`PlantArgs`,
 :class:`SensorArgs`, :class:`ControlArgs`, :class:`WorldArgs`, :class:`Buffers`), namedtuples whose
 fields, Numba types and meanings are declared once, below; the compiled signature is derived from
 those declarations and the Python side fills the records by field name.
+
+Besides the world, the engine checks the state against an *envelope* after every physics step:
+rows ``(start, stop)`` of ``WorldArgs.limit_slices`` with maxima ``WorldArgs.limit_max`` (e.g.
+the speed and the body rate of a quadrotor); a state whose norm over ``x[start:stop]`` exceeds
+its maximum ends the run as ``CRASHED`` too (it is no longer physical).
 
 Timing is in integer physics steps: the controller runs every ``ctrl_every`` steps and holds
 its command in between (zero-order hold), the sensor samples every ``sens_every`` steps.
@@ -61,7 +71,7 @@ SENSE_SIG = types.void(_F, _V, _V, _V, _V)  # (t, x, sp, noise_row, y)
 REF_SIG = types.void(_F, _V, _V)  # (t, rp, r)
 CTRL_SIG = types.void(_F, _V, _V, _V, _V, _V, _V)  # (t, y, r, cp, mem, u, e)
 ACTUATE_SIG = types.void(_V, _V, _V, _V)  # (u, ap, u_in, sat)
-WORLD_SIG = types.boolean(_F, _V, _V, _V)  # (t, x, wp, clearance)
+WORLD_SIG = types.int64(_F, _V, _V, _V)  # (t, x, wp, clearance) -> WORLD_* flags
 ROLE_SIGNATURES = dict(deriv=DERIV_SIG, post_step=POST_STEP_SIG, sense=SENSE_SIG, ref=REF_SIG,
                        ctrl=CTRL_SIG, actuate=ACTUATE_SIG, world=WORLD_SIG)
 
@@ -72,6 +82,20 @@ DIVERGED = 2
 INFEASIBLE_START = 3
 COMMAND_NOT_FINITE = 4
 COLLIDED = 5
+CRASHED = 6  # hit an obstacle that ends flights, left the world's box or the state envelope
+
+# Flags returned by the world function (see the role signatures).
+WORLD_FREE = 0
+WORLD_CONTACT = 1
+WORLD_OUTSIDE = 2
+WORLD_CRASH = 4
+WORLD_CRASH_SHIFT = 3  # code >> WORLD_CRASH_SHIFT: the obstacle crashed into
+
+# Causes of a crash (``info[INFO_CRASH_CAUSE]``).
+CRASH_NONE = 0
+CRASH_OBSTACLE = 1  # index: the obstacle
+CRASH_OUTSIDE = 2  # left the world's box
+CRASH_LIMIT = 3  # index: the envelope row exceeded
 
 # Layout of the integer ``info`` vector returned by the engine.
 INFO_STATUS = 0
@@ -80,7 +104,9 @@ INFO_FIRST_VIOLATION_STEP = 2  # -1 if never
 INFO_FIRST_VIOLATION_INDEX = 3  # error component, -1 if never
 INFO_FIRST_COLLISION_STEP = 4  # -1 if never
 INFO_FIRST_COLLISION_OBSTACLE = 5  # obstacle index of the first contact, -1 if never
-INFO_N = 6
+INFO_CRASH_CAUSE = 6  # CRASH_*
+INFO_CRASH_INDEX = 7  # obstacle or envelope row of the crash, -1 if none
+INFO_N = 8
 
 
 # --- the engine's arguments: six named records, declared once -----------------------------
@@ -89,6 +115,7 @@ INFO_N = 6
 # keyword, so a missing or unknown field raises) both derive from these tables.
 _B = types.boolean
 _IV = types.int64[::1]
+_IM = types.int64[:, ::1]
 
 
 def _record(name: str, doc: str, **fields):
@@ -162,6 +189,8 @@ WorldArgs = _record(
     params=(_V, "packed world read by ``check``"),
     stop_on_collision=(_B, "end the run at the first contact (else record it and fly on: the "
                            "plant models no contact forces)"),
+    limit_slices=(_IM, "envelope rows (start, stop) into the state, (K, 2)"),
+    limit_max=(_V, "largest norm of x[start:stop] of each row, (K,) (inf: unchecked)"),
 )
 Buffers = _record(
     "Buffers", "Preallocated outputs (recording rows: N = n_steps // rec_every + 1).",
@@ -175,6 +204,8 @@ Buffers = _record(
     sat=(_V, "actuator saturation statistics (layout.SAT_*), filled by ``actuate``"),
     clearance=(_V, "in/out: smallest clearance to each obstacle seen, m (start at +inf)"),
     event_states=(_M, "plant state at each event's exact time, (E, nx)"),
+    x_end=(_V, "plant state at the end of the run (at info[INFO_STEP]), (nx,)"),
+    x_contact=(_V, "plant state at the first contact (NaN if none), (nx,)"),
     info=(_IV, "status, end step, first violation and contact (INFO_*), (INFO_N,)"),
 )
 #: The records in the order :func:`run_loop` takes them.
@@ -192,7 +223,7 @@ def _all_finite(a):
 @njit(cache=True)
 def no_world(t, x, wp, clearance):
     """The empty world: nothing to hit."""
-    return False
+    return WORLD_FREE
 
 
 @njit  # not cached: it takes a function argument (see the module docstring); run_loop's cache
@@ -243,9 +274,13 @@ def run_loop(timing, plant, sensor, control, world, out):
     cp, mem = control.params, control.memory
     lo, hi, stop_on_violation = control.lower, control.upper, control.stop_on_violation
     world_fn, wp, stop_on_collision = world.check, world.params, world.stop_on_collision
+    lim_slices, lim_max = world.limit_slices, world.limit_max
     T_rec, X_rec, R_rec, U_rec, E_rec = out.t, out.x, out.r, out.u, out.e
     viol_steps, peak_ratio, sat = out.viol_steps, out.peak_ratio, out.sat
     clearance, event_states, info = out.clearance, out.event_states, out.info
+    x_end, x_contact = out.x_end, out.x_contact
+    n_lim = lim_max.shape[0]
+    lim_max2 = lim_max * lim_max
     nx = plant.x0.shape[0]
     ne = control.n_error
     x = plant.x0.copy()
@@ -274,16 +309,32 @@ def run_loop(timing, plant, sensor, control, world, out):
     info[INFO_FIRST_VIOLATION_INDEX] = -1
     info[INFO_FIRST_COLLISION_STEP] = -1
     info[INFO_FIRST_COLLISION_OBSTACLE] = -1
+    info[INFO_CRASH_CAUSE] = CRASH_NONE
+    info[INFO_CRASH_INDEX] = -1
     for j in range(next_event):
         event_states[j] = x
-    if world_fn(t0, x, wp, clearance):  # a start already in contact is reported at t0
-        info[INFO_FIRST_COLLISION_STEP] = 0
-        info[INFO_FIRST_COLLISION_OBSTACLE] = np.argmin(clearance)
-        info[INFO_STATUS] = COLLIDED
     n_sense = 0
     rec = 0
     for k in range(n_steps + 1):
         t = t0 + k * dt
+        # The state at step k (the start included) against the world and the envelope: a
+        # contact is booked, a crash ends the run before step k is recorded.  (The envelope is
+        # written out here: a function call taking the arrays measured slower.)
+        code = world_fn(t, x, wp, clearance)
+        over = -1
+        for i in range(n_lim):
+            s2 = 0.0
+            for j in range(lim_slices[i, 0], lim_slices[i, 1]):
+                s2 += x[j] * x[j]
+            if s2 > lim_max2[i]:
+                over = i
+                break
+        if code != WORLD_FREE or over >= 0:
+            if not _book(k, x, code, over, clearance, info, x_contact):
+                break
+            if stop_on_collision and code & WORLD_CONTACT and k > 0:
+                info[INFO_STEP] = k
+                break
         if k % sens_every == 0:
             if n_sense < noise.shape[0]:
                 sense(t, x, sp, noise[n_sense], y)
@@ -355,16 +406,38 @@ def run_loop(timing, plant, sensor, control, world, out):
             info[INFO_STATUS] = DIVERGED
             info[INFO_STEP] = k + 1
             break
-        if world_fn(t_end, x, wp, clearance):
-            if info[INFO_FIRST_COLLISION_STEP] < 0:
-                info[INFO_FIRST_COLLISION_STEP] = k + 1
-                info[INFO_FIRST_COLLISION_OBSTACLE] = np.argmin(clearance)
-            if info[INFO_STATUS] == COMPLETED or info[INFO_STATUS] == BOUND_VIOLATED:
-                info[INFO_STATUS] = COLLIDED
-            if stop_on_collision:
-                info[INFO_STEP] = k + 1
-                break
+    x_end[:] = x
     return rec
+
+
+@njit(cache=True)
+def _book(k, x, code, over, clearance, info, x_contact):
+    """Book the world ``code`` and the envelope row ``over`` exceeded (-1: none) of the state
+    ``x`` at step ``k`` in ``info``; False when the run crashed there."""
+    if code & WORLD_CONTACT:
+        if info[INFO_FIRST_COLLISION_STEP] < 0:
+            info[INFO_FIRST_COLLISION_STEP] = k
+            info[INFO_FIRST_COLLISION_OBSTACLE] = np.argmin(clearance)
+            x_contact[:] = x
+        if info[INFO_STATUS] == COMPLETED or info[INFO_STATUS] == BOUND_VIOLATED:
+            info[INFO_STATUS] = COLLIDED
+    cause = CRASH_NONE
+    index = -1
+    if code & WORLD_CRASH:
+        cause = CRASH_OBSTACLE
+        index = code >> WORLD_CRASH_SHIFT
+    elif code & WORLD_OUTSIDE:
+        cause = CRASH_OUTSIDE
+    elif over >= 0:
+        cause = CRASH_LIMIT
+        index = over
+    if cause == CRASH_NONE:
+        return True
+    info[INFO_STATUS] = CRASHED
+    info[INFO_STEP] = k
+    info[INFO_CRASH_CAUSE] = cause
+    info[INFO_CRASH_INDEX] = index
+    return False
 
 
 RUN_LOOP_SIG = _I(*(rec.numba_type for rec in RECORDS))

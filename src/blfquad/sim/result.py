@@ -19,6 +19,7 @@ class OutcomeKind(enum.Enum):
     INFEASIBLE_START = "infeasible start"
     COMMAND_NOT_FINITE = "command not finite"
     COLLIDED = "collided"
+    CRASHED = "crashed"
 
 
 @dataclass(frozen=True)
@@ -28,15 +29,31 @@ class Outcome:
     Attributes
     ----------
     kind : OutcomeKind
+        ``CRASHED``: the flight ended where it stopped being physical — inside an obstacle whose
+        contact ends flights (the ground), outside the world's bounds, or beyond the speed or
+        body-rate :class:`~blfquad.sim.simulate.Limits`; nothing is recorded after ``time``.
+        ``COLLIDED``: an obstacle was touched and the flight went on (or stopped there when
+        asked to).
     message : str
-        One sentence a person can act on (which quantity, when, the numbers).
+        One sentence a person can act on (which quantity, when, where, the numbers).
     time : float or None
         When it happened, s (None for a completed run).
+    position : tuple of 3 float or None
+        Where (world frame, m) the vehicle's body origin was at ``time``, for ``CRASHED`` and
+        ``COLLIDED`` (first contact) outcomes of quadrotor runs; None otherwise.
+    speed : float or None
+        Its speed ``|v|`` then, m/s (same cases).
+    cause : str or None
+        What ended or marked the run: the obstacle's name, ``"bounds"`` (left the world's box),
+        ``"speed"`` or ``"body rate"`` (a limit exceeded); None for other outcomes.
     """
 
     kind: OutcomeKind
     message: str
     time: float | None = None
+    position: tuple[float, float, float] | None = None
+    speed: float | None = None
+    cause: str | None = None
 
     @property
     def ok(self) -> bool:

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
@@ -60,6 +61,63 @@ class Event:
                              f"{self.payload!r} (event {self.label!r})")
 
 
+@dataclass(frozen=True)
+class Limits:
+    """The physical envelope of a quadrotor flight: a state beyond it ends the run as crashed.
+
+    Checked after every physics step.  Beyond these numbers the closed loop has already failed
+    (a multirotor's airframe, motors and estimator do not survive them), so what the
+    simulator would compute further is no flight.  Pass ``simulate(..., limits=Limits(...))``
+    to change them; ``math.inf`` switches one off (:meth:`unlimited`: all).
+
+    Parameters
+    ----------
+    speed : float, default 50.0
+        Largest speed ``|v|`` of the body origin O, m/s (world frame).
+    body_rate : float, default 35.0
+        Largest body angular rate ``|ω|``, rad/s (35 rad/s ≈ 2005 °/s, beyond the ±2000 °/s
+        full scale of common flight-controller gyroscopes).
+    """
+
+    speed: float = 50.0
+    body_rate: float = 35.0
+
+    def __post_init__(self):
+        for name in ("speed", "body_rate"):
+            v = getattr(self, name)
+            try:
+                ok = float(v) > 0.0  # NaN is not
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise ValueError(f"Limits.{name} must be a number > 0 (inf: unchecked), got {v!r}")
+            object.__setattr__(self, name, float(v))
+
+    @classmethod
+    def unlimited(cls) -> Limits:
+        """No envelope check at all."""
+        return cls(math.inf, math.inf)
+
+    @classmethod
+    def of(cls, limits) -> Limits:
+        """``None`` (the defaults), a ``Limits`` or a mapping of its fields."""
+        if limits is None:
+            return cls()
+        if isinstance(limits, cls):
+            return limits
+        if isinstance(limits, Mapping):
+            unknown = set(limits) - {"speed", "body_rate"}
+            if unknown:
+                raise TypeError(f"unknown limits {sorted(unknown)}: known are speed, body_rate")
+            return cls(**limits)
+        raise TypeError(f"limits must be a Limits, a mapping or None, got {type(limits).__name__}")
+
+    def rows(self) -> list[tuple[str, slice, float]]:
+        """``(name, state slice, maximum)`` of each checked quantity (quadrotor layout)."""
+        out = [("speed", L.QX_VEL, self.speed), ("body rate", L.QX_OMEGA, self.body_rate)]
+        return [r for r in out if math.isfinite(r[2])]
+
+
 def _divisor(physics_rate: int, rate: int | None, what: str) -> int:
     if rate is None:
         return 1
@@ -101,7 +159,7 @@ class _Prepared:
 
 def _prepare(plant, controller, reference, x0, duration, physics_rate, control_rate,
              sensor, actuator, events, record_rate, bounds, rng, t0, world=None,
-             stop_on_collision=False):
+             stop_on_collision=False, limits=None):
     if int(physics_rate) != physics_rate or physics_rate <= 0:
         raise ValueError(f"physics_rate must be a positive integer number of Hz, got {physics_rate}")
     physics_rate = int(physics_rate)
@@ -155,6 +213,16 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
         world_fn, wp = world.fn, world.params(plant)
         obstacle_names = world.obstacle_names()
         n_obst = len(obstacle_names)
+    quadrotor = plant.kind == "quadrotor"
+    if quadrotor:
+        limit_rows = Limits.of(limits).rows()
+    elif limits is not None:
+        raise ValueError(f"limits apply to quadrotor plants, not the {plant.kind} plant "
+                         f"{plant.name!r}")
+    else:
+        limit_rows = []
+    limit_slices = np.array([(sl.start, sl.stop) for _, sl, _ in limit_rows],
+                            np.int64).reshape(len(limit_rows), 2)
 
     n_sense = n_steps // sens_every + 1
     noise = np.ascontiguousarray(sensor.draw_noise(rng, n_sense), float)
@@ -165,6 +233,7 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
         u=np.full((n_rec, nu), np.nan), e=np.full((n_rec, ne), np.nan),
         viol_steps=np.zeros(ne, np.int64), peak_ratio=np.zeros(ne), sat=np.zeros(L.SAT_N),
         clearance=np.full(n_obst, np.inf), event_states=np.full((len(events), nx), np.nan),
+        x_end=np.full(nx, np.nan), x_contact=np.full(nx, np.nan),
         info=np.zeros(E.INFO_N, np.int64),
     )
     f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
@@ -184,7 +253,8 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
                       n_command=nu, n_error=ne, lower=lo, upper=hi,
                       stop_on_violation=bool(controller.stop_on_violation)),
         E.WorldArgs(check=E.ensure_role(world_fn, "world"), params=f64(wp),
-                    stop_on_collision=bool(stop_on_collision)),
+                    stop_on_collision=bool(stop_on_collision), limit_slices=limit_slices,
+                    limit_max=f64([m for _, _, m in limit_rows])),
         bufs,
     )
     meta = dict(
@@ -193,9 +263,54 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
                    sensor=physics_rate // sens_every, record=physics_rate // rec_every),
         events=[EventRecord(ev.time, ev.label, ev.kind, ev.payload) for ev in events],
         error_names=getattr(controller, "error_names", None),
-        obstacle_names=obstacle_names,
+        obstacle_names=obstacle_names, quadrotor=quadrotor, limit_rows=limit_rows,
+        world_bounds=None if world is None else world.bounds,
     )
     return _Prepared(args, ne, 1.0 / physics_rate, ctrl_every, lo, hi, meta)
+
+
+def _where(prep: _Prepared, x) -> tuple[tuple[float, float, float] | None, float | None]:
+    """Position (m) and speed (m/s) of a quadrotor state, or (None, None) for other plants."""
+    if not prep.meta["quadrotor"] or not np.all(np.isfinite(x)):
+        return None, None
+    return tuple(float(c) for c in x[L.QX_POS]), float(np.linalg.norm(x[L.QX_VEL]))
+
+
+def _at(position, speed) -> str:
+    if position is None:
+        return ""
+    return f" at ({position[0]:.2f}, {position[1]:.2f}, {position[2]:.2f}) m, {speed:.3g} m/s"
+
+
+def _crash(info, prep: _Prepared, t0: float, viol: str, first: int) -> Outcome:
+    b = prep.meta["bufs"]
+    step = int(info[E.INFO_STEP])
+    t = t0 + step * prep.dt
+    cause, index = int(info[E.INFO_CRASH_CAUSE]), int(info[E.INFO_CRASH_INDEX])
+    x = b.x_end
+    pos, speed = _where(prep, x)
+    where = _at(pos, speed)
+    if cause == E.CRASH_OBSTACLE:
+        name = prep.meta["obstacle_names"][index]
+        what = (f"the vehicle hit {name} at t = {t:.3f} s{where}; the flight ends there (the "
+                f"plant models no contact forces)")
+    elif cause == E.CRASH_OUTSIDE:
+        name = "bounds"
+        lo, hi = prep.meta["world_bounds"]
+        box = ", ".join(f"{c} in [{lo[i]:g}, {hi[i]:g}]" for i, c in enumerate("xyz"))
+        what = f"the vehicle left the world's bounds ({box} m) at t = {t:.3f} s{where}"
+    else:
+        name, sl, top = prep.meta["limit_rows"][index]
+        value = float(np.linalg.norm(x[sl]))
+        if name == "body rate":
+            what = (f"the body rate reached {value:.5g} rad/s ({np.degrees(value):.1f} °/s), "
+                    f"beyond its limit {top:g} rad/s ({np.degrees(top):.1f} °/s), at t = "
+                    f"{t:.3f} s{where}")
+        else:
+            what = (f"the {name} reached {value:.5g} m/s, beyond its limit {top:g} m/s, at "
+                    f"t = {t:.3f} s{where}")
+    extra = f"; earlier, {viol}" if viol and first <= step else ""
+    return Outcome(OutcomeKind.CRASHED, what + extra, t, pos, speed, name)
 
 
 def _outcome(info, prep: _Prepared, t0: float) -> Outcome:
@@ -230,9 +345,12 @@ def _outcome(info, prep: _Prepared, t0: float) -> Outcome:
         also = f" (later also {', '.join(others)})" if others else ""
         extra = (f"; earlier, {viol}" if viol and first < hit else
                  f"; then {viol}" if viol else "")
+        pos, speed = _where(prep, prep.meta["bufs"].x_contact)
         return Outcome(OutcomeKind.COLLIDED,
                        f"the vehicle touched {first_o} at t = {t0 + hit * prep.dt:.3f} s{also}"
-                       f"{extra}", t0 + hit * prep.dt)
+                       f"{extra}", t0 + hit * prep.dt, pos, speed, first_o)
+    if status == E.CRASHED:
+        return _crash(info, prep, t0, viol, first)
     if status == E.DIVERGED:
         extra = f"; earlier, {viol}" if viol else ""
         return Outcome(OutcomeKind.DIVERGED,
@@ -273,8 +391,8 @@ def _rng(seed):
 def simulate(plant, controller, reference, x0, duration: float, *, physics_rate: int = 1000,
              control_rate: int | None = None, sensor=None, actuator=None,
              events: Sequence[Event] = (), record_rate: int | None = None, bounds=None,
-             world=None, stop_on_collision: bool = False, seed: int | None = None,
-             t0: float = 0.0) -> SimResult:
+             world=None, stop_on_collision: bool = False, limits=None,
+             seed: int | None = None, t0: float = 0.0) -> SimResult:
     """Fly one closed-loop run in the compiled engine.
 
     Parameters
@@ -300,11 +418,16 @@ def simulate(plant, controller, reference, x0, duration: float, *, physics_rate:
         Error bounds to monitor (default: the controller's own).  Monitoring never changes the
         control law; a controller whose law is undefined outside its bounds still stops there.
     world : World, optional
-        Obstacles checked against the vehicle's footprint after every physics step.
+        Obstacles checked against the vehicle's footprint at the start and after every physics
+        step.  Sinking into the ground (a ``Ground`` with ``ends_flight``, the default) and
+        leaving the world's ``bounds`` end the run as ``crashed``.
     stop_on_collision : bool, default False
-        End the run at the first contact; by default the contact is recorded (outcome
-        ``collided``, per-obstacle clearance) and the flight goes on, since the plant models
-        no contact forces.
+        End the run at the first contact; by default a contact with any other obstacle (a
+        pipe, ring or box brushed) is recorded (outcome ``collided``, per-obstacle clearance,
+        ``Outcome.position``) and the flight goes on, since the plant models no contact forces.
+    limits : Limits or mapping, optional
+        The physical envelope of a quadrotor flight (default ``Limits()``: speed 50 m/s, body
+        rate 35 rad/s); exceeding it ends the run as ``crashed``.  Quadrotor plants only.
     seed : int, optional
         Seed of the run's random generator (sensor noise); recorded in the result.
     t0 : float
@@ -313,13 +436,15 @@ def simulate(plant, controller, reference, x0, duration: float, *, physics_rate:
     Returns
     -------
     SimResult
-        With ``outcome`` saying how the run ended.  Errors in the set-up (rates that do not
+        With ``outcome`` saying how the run ended (a crashed run is recorded up to its last
+        recording time before the crash; ``outcome.position`` and ``outcome.speed`` say where
+        and how fast it crashed).  Errors in the set-up (rates that do not
         divide, wrong shapes) raise ``ValueError`` before anything runs.
     """
     rng, seed = _rng(seed)
     prep = _prepare(plant, controller, reference, x0, duration, physics_rate, control_rate,
                     sensor, actuator, events, record_rate, bounds, rng, t0, world,
-                    stop_on_collision)
+                    stop_on_collision, limits)
     n = E.compiled_loop()(*prep.args)
     return _finish(prep, n, t0, seed)
 
@@ -351,7 +476,7 @@ def simulate_many(runs: Sequence[dict], *, workers: int | None = None) -> list[S
         x0, duration = kw.pop("x0"), kw.pop("duration")
         opts = dict(physics_rate=1000, control_rate=None, sensor=None, actuator=None,
                     events=(), record_rate=None, bounds=None, world=None,
-                    stop_on_collision=False)
+                    stop_on_collision=False, limits=None)
         unknown = set(kw) - set(opts)
         if unknown:
             raise TypeError(f"unknown simulate() options: {sorted(unknown)}")
@@ -359,7 +484,7 @@ def simulate_many(runs: Sequence[dict], *, workers: int | None = None) -> list[S
         preps.append(_prepare(plant, controller, reference, x0, duration, opts["physics_rate"],
                               opts["control_rate"], opts["sensor"], opts["actuator"],
                               opts["events"], opts["record_rate"], opts["bounds"], rng, t0,
-                              opts["world"], opts["stop_on_collision"]))
+                              opts["world"], opts["stop_on_collision"], opts["limits"]))
         seeds.append(seed)
         t0s.append(t0)
     workers = workers or os.cpu_count() or 1
