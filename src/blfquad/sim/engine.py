@@ -315,6 +315,9 @@ def run_loop(timing, plant, sensor, control, world, out):
         event_states[j] = x
     n_sense = 0
     rec = 0
+    # steps to the next sensor sample, control step and recorded row (counting down is
+    # cheaper than k % every: an integer division each per step)
+    to_sense = to_ctrl = to_rec = 0
     for k in range(n_steps + 1):
         t = t0 + k * dt
         # The state at step k (the start included) against the world and the envelope: a
@@ -335,13 +338,16 @@ def run_loop(timing, plant, sensor, control, world, out):
             if stop_on_collision and code & WORLD_CONTACT and k > 0:
                 info[INFO_STEP] = k
                 break
-        if k % sens_every == 0:
+        if to_sense == 0:
+            to_sense = sens_every
             if n_sense < noise.shape[0]:
                 sense(t, x, sp, noise[n_sense], y)
             else:
                 sense(t, x, sp, zero_noise, y)
             n_sense += 1
-        if k % ctrl_every == 0:
+        to_sense -= 1
+        if to_ctrl == 0:
+            to_ctrl = ctrl_every
             ref_fn(t, rp, r)
             ctrl_step(t, y, r, cp, mem, u, e)
             violated = -1
@@ -378,13 +384,16 @@ def run_loop(timing, plant, sensor, control, world, out):
                 info[INFO_STEP] = k
                 break
             actuate(u, ap, u_in, sat)
-        if k % rec_every == 0:
+        to_ctrl -= 1
+        if to_rec == 0:
+            to_rec = rec_every
             T_rec[rec] = t
             X_rec[rec] = x
             R_rec[rec] = r
             U_rec[rec] = u
             E_rec[rec] = e
             rec += 1
+        to_rec -= 1
         if k == n_steps:
             break
         # Integrate from t to t + dt, splitting at event times inside the step.
