@@ -2,7 +2,10 @@
 
 One compiled law, :func:`robust_step`, implements the thesis's controller; the sliding-mode
 baseline is the same law without the barrier term, so the comparison isolates exactly what the
-barrier adds (the thesis compares them "for parity" with the same sliding surfaces).
+barrier adds (the thesis compares them "for parity" with the same sliding surfaces), and the
+nominal laws (:class:`BLFNominalController`, :class:`FullStateBLFNominalController`, issue #18)
+are the same law without the robust input Δν.  ``docs/robust_law.md`` derives every term;
+``docs/chapter3_findings.md`` measures what they do on the chapter-3 missions.
 
 Outer loop (world frame, per axis ``i``)::
 
@@ -384,6 +387,9 @@ class RobustGains:
     * ``"lumped"``: the bounds of the whole non-``ν`` terms, ``m⁻¹(‖ḡ − g‖ + ‖d_p‖)`` (m/s²)
       and ``‖J⁻¹(d_q + ΔC q̇)‖`` (rad/s²) — drops the gravity mismatch ``E_p g``; kept for
       sensitivity studies.
+
+    ``attitude_error_half`` (default ``False``) chooses ``z_q = (R_dᵀR − RᵀR_d)^∨`` as the thesis
+    prints it, or Mellinger's ``½(…)^∨``; :attr:`attitude_error_form` names the one flown.
     """
 
     k_p: tuple = (0.3, 0.3, 0.16)
@@ -438,7 +444,8 @@ class RobustGains:
         ``k_p = 0.2`` m, ``k̇_p = (0.55, 0.55, 0.7)`` m/s, ``k_q = 0.174`` rad,
         ``k̇_q = (0.43, 0.43, 0.174)`` rad/s, ``Λ1p = 0.5``, ``Λ2p = 10``, ``Λ1q = (20, 20, 12)``,
         ``Λ2q = 15``, ``m̄ = 1.5`` kg, ``J̄ = diag(0.02, 0.02, 0.04)``, ``E_p = E_q = 0.3``,
-        ``ε_p = 0.1``, ``ε_q = 1``, uncertainty bounds 1.73 and 0.173.
+        ``ε_p = 0.1``, ``ε_q = 1``, "the upper-bounds of ‖d_p‖ and ‖d_q‖ as 1.73 and 0.173"
+        (N and N·m in the default ``rho_form = "thesis"``).
         """
         return cls(k_p=(0.2, 0.2, 0.2), k_q=(0.174, 0.174, 0.174), k_p_rate=(0.55, 0.55, 0.7),
                    k_q_rate=(0.43, 0.43, 0.174), lambda1_p=(0.5, 0.5, 0.5),
