@@ -24,6 +24,7 @@ import numpy as np
 
 from .. import layout as L
 from ..controllers.attitude import attitude_el_model, euler_rate_matrix, euler_rates
+from ..models.quadrotor import GRAVITY
 from ..models.rotors import allocation_matrix
 from ..rotations import quat_to_euler_np, quat_to_rot_np
 
@@ -137,25 +138,27 @@ def check_assumptions(mission, controller, result) -> AssumptionReport:
         items.append(AssumptionItem(
             "initial errors", ratio0 < 1.0, ratio0, 1.0,
             f"initial errors: largest |e(0)|/bound = {ratio0:.3f} {'<' if ratio0 < 1 else '≥'} 1"))
-        dp, dq = lumped_disturbances(mission, controller, result)
+        dp, dq, bp, bq = lumped_disturbances(mission, controller, result)
+        rp, rq = dp / bp, dq / bq
+        kp, kq = int(np.argmax(rp)), int(np.argmax(rq))
         items.append(AssumptionItem(
-            "outer-loop uncertainty bound", float(np.max(dp)) <= gains.disturbance_p,
-            float(np.max(dp)), gains.disturbance_p,
-            f"outer-loop bound: max of m⁻¹(‖ḡ − g‖ + ‖d_p‖) = {np.max(dp):.3g} m/s² (median "
-            f"{np.median(dp):.3g}) vs the robust gain's δ̄_p = {gains.disturbance_p:g} m/s²"))
+            "outer-loop uncertainty bound", float(rp[kp]) <= 1.0, float(rp[kp]), 1.0,
+            f"outer-loop bound ({gains.rho_form} ρ_p): m⁻¹(‖ḡ − g‖ + ‖d_p‖) reaches "
+            f"{dp[kp]:.3g} m/s² where ρ_p assumes {bp[kp]:.3g} (largest ratio {rp[kp]:.2f}, "
+            f"median {np.median(rp):.2f}; ≤ 1 is required)"))
         items.append(AssumptionItem(
-            "inner-loop uncertainty bound", float(np.max(dq)) <= gains.disturbance_q,
-            float(np.max(dq)), gains.disturbance_q,
-            f"inner-loop bound: max of ‖J⁻¹(d_q + ΔC q̇)‖ = {np.max(dq):.3g} rad/s² (median "
-            f"{np.median(dq):.3g}) vs δ̄_q = {gains.disturbance_q:g} rad/s²"))
+            "inner-loop uncertainty bound", float(rq[kq]) <= 1.0, float(rq[kq]), 1.0,
+            f"inner-loop bound ({gains.rho_form} ρ_q): ‖J⁻¹(d_q + ΔC q̇)‖ reaches "
+            f"{dq[kq]:.3g} rad/s² where ρ_q assumes {bq[kq]:.3g} (largest ratio {rq[kq]:.2f}, "
+            f"median {np.median(rq):.2f}; ≤ 1 is required)"))
     return AssumptionReport(controller.name, items)
 
 
-def lumped_disturbances(mission, controller, result) -> tuple[np.ndarray, np.ndarray]:
-    """The lumped uncertainty terms along a run, shape (N,) each (m/s², rad/s²).
-
-    ``m⁻¹(|m̄ − m| g + ‖d_p‖)`` and ``‖J⁻¹(d_q + ΔC q̇)‖`` on the true plant, evaluated at every
-    recorded sample with the configuration in force at that time.
+def lumped_disturbances(mission, controller, result) -> tuple[np.ndarray, ...]:
+    """The lumped uncertainty terms along a run and what the law assumes of them, shape (N,)
+    each: ``m⁻¹(|m̄ − m| g + ‖d_p‖)`` (m/s²) and ``‖J⁻¹(d_q + ΔC q̇)‖`` (rad/s²) on the true
+    plant, evaluated at every recorded sample with the configuration in force at that time,
+    then the law's bounds of the same terms (:func:`uncertainty_bounds`).
     """
     gains = controller.gains
     plant = mission.plant
@@ -197,4 +200,29 @@ def lumped_disturbances(mission, controller, result) -> tuple[np.ndarray, np.nda
             attitude_el_model(phi, theta, qdot, Jbar, Jb, Cb)
             d_q = W.T @ (wrench[1:] - (I @ wdot + np.cross(w, I @ w)))
             dq[k] = np.linalg.norm(np.linalg.solve(J, d_q + (C - Cb) @ qdot))
-    return dp, dq
+    return dp, dq, *uncertainty_bounds(controller, result)
+
+
+def uncertainty_bounds(controller, result) -> tuple[np.ndarray, np.ndarray]:
+    """What the law's ``ρ_p`` and ``ρ_q`` assume of the non-``ν`` uncertainty terms along
+    ``result`` (m/s², rad/s²): the parts of :func:`~blfquad.controllers.robust.rho_p_bound` and
+    :func:`~blfquad.controllers.robust.rho_q_bound` that do not scale with ``‖ν̄‖``."""
+    from ..controllers.robust import RHO_FORMS, rho_p_bound, rho_q_bound, rho_q_factors
+
+    g = controller.gains
+    form = RHO_FORMS.index(g.rho_form)
+    n = result.n
+    bp = np.full(n, rho_p_bound(form, g.E_p, g.mass, GRAVITY, g.disturbance_p, 0.0)
+                 * (1.0 - g.E_p))
+    bq = np.empty(n)
+    eul = quat_to_euler_np(result.x[:, L.QX_QUAT])
+    Jbar = np.asarray(g.inertia, float)
+    Jb, Cb, fac, qdot = np.empty((3, 3)), np.empty((3, 3)), np.zeros(2), np.empty(3)
+    for k in range(n):
+        phi, theta = float(eul[k, 0]), float(eul[k, 1])
+        euler_rates(phi, theta, np.ascontiguousarray(result.x[k, L.QX_OMEGA]), qdot)
+        attitude_el_model(phi, theta, qdot, Jbar, Jb, Cb)
+        rho_q_factors(g.E_q, Jb, phi, theta, qdot, Jbar, fac)
+        bq[k] = rho_q_bound(form, g.E_q, g.disturbance_q, 0.0, float(np.linalg.norm(qdot)),
+                            fac[0], fac[1]) * (1.0 - g.E_q)
+    return bp, bq

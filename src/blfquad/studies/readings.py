@@ -16,9 +16,12 @@ bounds, the missions, the disturbances or the vehicle:
    given the mission's mass range): the value that makes the largest ``|m̄/m − 1|`` over the
    mission's payload phases smallest, the harmonic mean of the lightest and heaviest mass;
 2. the nominal inertia the same way, per axis, over the phases' inertias about the centre of mass;
-3. the boundary layer ``ε_p`` (printed 0.1, a stiff outer loop on our vehicle) set to
-   :data:`BEST_EPS_P` (the smallest value of the measured sensitivity grid at which the
-   corrected law flies both chapter-3 missions with the nominal model of rules 1-2).
+3. the boundary layer ``ε_p`` (printed 0.1) set to :data:`BEST_EPS_P`: inside the layer the
+   robust term is a velocity feedback ``ρ_p/ε_p``, and the outer loop's effective velocity gain
+   ``(m̄/m)(Λ1p + Λ2p + ρ_p/ε_p)`` at the printed 0.1 (79 1/s at m̄ = 1.33) is faster than the
+   attitude loop and the motors can follow (the hover-linearised boundary is 52.6 1/s); 0.5 is
+   the smallest ε_p of the measured grid (``docs/chapter3_findings.md``) at which every nominal
+   mass up to 1.75 kg flies both chapter-3 missions (gain ≤ 31 1/s).
 """
 
 from __future__ import annotations
