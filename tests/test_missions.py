@@ -97,3 +97,12 @@ def test_cli_runs_the_tray_study_and_writes_both_tables(tmp_path, capsys):
     assert main(["run", "tray", "--set", "rates.control=100", "--set", "rates.physics=1200",
                  "--out", str(tmp_path)]) == 2
     assert "mocap.rate" in capsys.readouterr().err
+
+
+def test_a_full_state_law_flown_alone_writes_every_figure(tmp_path):
+    """Its twelve reported errors must not stretch the six position/attitude bounds."""
+    from blfquad.studies import write_mission_outputs
+
+    report = fly_mission(load_scenario("tray", {"duration": 0.5}), ["fsblf-nominal"])
+    names = {p.name for _, p in write_mission_outputs(report, tmp_path).figures}
+    assert {"position_errors.png", "attitude_errors.png"} <= names

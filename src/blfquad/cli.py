@@ -139,9 +139,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--duration", type=_positive_seconds, default=None,
                      help="simulated time, s (default: 20 for the manipulator studies, the "
                      "scenario's own for missions)")
+    from .controllers.registry import QUADROTOR_CONTROLLERS
+
     run.add_argument("--controllers", default=None,
-                     help="missions: comma-separated controllers (rsb, smc, geometric, fsblf); "
-                     "default the scenario's list")
+                     help="missions: comma-separated controllers (" +
+                     ", ".join(QUADROTOR_CONTROLLERS) + "); default the scenario's list")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="missions: override a scenario value, e.g. --set gains.rsb.mass=1.33 "
                      "or --set wind.mean=[0,2,0] (repeatable; VALUE is a TOML literal)")

@@ -27,7 +27,8 @@ def mission_columns(report):
                 Column("time_outside_s", "max time outside [s]", ".2f"),
                 Column("min_clearance_m", "min clearance [m]", ".3f"), Column("hit", "hit"),
                 Column("saturation_s", "rotor saturation [s]", ".2f"),
-                Column("assumptions", "assumptions"), Column("nominal", "nominal m̄, J̄")]
+                Column("assumptions", "assumptions"), Column("nominal", "nominal m̄, J̄"),
+                Column("attitude_error", "attitude error z_q")]
     payloads = [p.payload.name for p in report.mission.payloads
                 if report.mission.drop_target(p) is not None]
     sum_cols += [Column(f"miss_{n}_m", f"miss {n} [m]", ".3f") for n in payloads]

@@ -106,7 +106,7 @@ def plot_mission_errors(report, out_dir, dpi=150) -> list[Path]:
     if not runs:
         return []
     names = ("x", "y", "z", "φ", "θ", "ψ", "vx", "vy", "vz", "φ rate", "θ rate", "ψ rate")
-    ne = min(r.e.shape[1] for _, r in runs)
+    ne = min(6, *(r.e.shape[1] for _, r in runs))  # position and attitude errors only
     runs = [(label, _first_errors(r, ne)) for label, r in runs]
     lo, hi = (b[:ne] for b in report.mission.bounds)
     names = names[:ne]

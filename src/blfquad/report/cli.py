@@ -38,10 +38,12 @@ def add_reproduce(subparsers, parser_class=None) -> argparse.ArgumentParser:
                    help="results folder (default results/reproduce)")
     p.add_argument("--quick", action="store_true",
                    help="shorter horizons, for a first look")
+    from ..controllers.registry import QUADROTOR_CONTROLLERS
+
     p.add_argument("--controllers", default=None,
-                   help="missions: comma-separated quadrotor controllers (rsb, smc, geometric, "
-                   "fsblf); default each scenario's list. The manipulator studies always compare "
-                   "the BLF with its matched PID")
+                   help="missions: comma-separated quadrotor controllers (" +
+                   ", ".join(QUADROTOR_CONTROLLERS) + "); default each scenario's list. The "
+                   "manipulator studies always compare the BLF with its matched PID")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a value of every mission's file in both readings, e.g. --set "
                    "nominal.mass=1.33 or --set rates.control=100 (repeatable; VALUE is a TOML "

@@ -55,6 +55,7 @@ class ControllerFlight:
     flown_s: float
     horizon_s: float
     nominal: dict | None = None
+    attitude_error_form: str = ""
     rate_metrics: list = field(default_factory=list)
     drop_transient: dict = field(default_factory=dict)
 
@@ -81,6 +82,7 @@ class ControllerFlight:
                    saturation_s=self.saturation_time,
                    assumptions=("n/a" if not self.assumptions.items
                                 else "hold" if self.assumptions.holds else "fail"),
+                   attitude_error=self.attitude_error_form,
                    nominal=("" if self.nominal is None else
                             f"{self.nominal['mass']:g} kg, "
                             f"({', '.join(f'{v:g}' for v in self.nominal['inertia'])}) kg m²"))
@@ -120,6 +122,7 @@ def measure_flight(mission, name: str, controller: Controller, result: SimResult
                      else AssumptionReport(name)),
         flown_s=flown_span(result, controller, mission.spec.duration),
         horizon_s=float(mission.spec.duration), nominal=nominal_of(controller),
+        attitude_error_form=getattr(controller, "attitude_error_form", ""),
         rate_metrics=rate_metrics(mission, result),
         drop_transient=drop_transient(mission, result),
     )
