@@ -102,6 +102,7 @@ def run_sweep(args) -> int:
         if args.retries < 0:
             raise _BadInput(f"--retries must be >= 0, got {args.retries}")
         out = Path(args.out) if args.out else Path("results") / "campaigns" / campaign.spec.name
+        executor: LocalExecutor | DaskExecutor
         if args.scheduler:
             from .dask_runner import DaskExecutor
 

@@ -27,7 +27,7 @@ import pyarrow as pa
 
 from .. import layout as L
 from ..disturbances.sensors import QuadrotorSensor
-from ..models.quadrotor import Payload, QuadrotorPlant
+from ..models.quadrotor import Payload, QuadrotorConfig, QuadrotorPlant
 from ..rotations import euler_to_quat_np
 from ..sim.result import OutcomeKind, SimResult
 from ..analysis.metrics import error_metrics
@@ -75,6 +75,19 @@ def _horizontal(v) -> tuple[float, float]:
     """Speed (m/s) and direction (rad from +x towards +y) of a vector's x-y part."""
     speed = math.hypot(v[0], v[1])
     return speed, (math.atan2(v[1], v[0]) if speed > 0 else 0.0)
+
+
+# Event actions (config -> config), one closure per event
+def _pick(payload: Payload) -> Callable[[QuadrotorConfig], QuadrotorConfig]:
+    return lambda c: c.with_payload(payload)
+
+
+def _drop(name: str) -> Callable[[QuadrotorConfig], QuadrotorConfig]:
+    return lambda c: c.without_payload(name)
+
+
+def _wind(wind: tuple) -> Callable[[QuadrotorConfig], QuadrotorConfig]:
+    return lambda c: c.with_wind(wind)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -182,16 +195,14 @@ class Flyer:
             gusts = [first] + gusts[1:]
         events = []
         for plan, pl in zip(m.payloads, payloads):
-            events.append(Event(plan.pick_time, lambda c, pl=pl: c.with_payload(pl),
-                                f"pick {pl.name}"))
+            events.append(Event(plan.pick_time, _pick(pl), f"pick {pl.name}"))
             if plan.drop_time is not None:
-                events.append(Event(plan.drop_time, lambda c, n=pl.name: c.without_payload(n),
-                                    f"drop {pl.name}"))
+                events.append(Event(plan.drop_time, _drop(pl.name), f"drop {pl.name}"))
         mvec = np.array(mean)
         for start, duration, vel in gusts:
             gust = tuple(mvec + np.array(vel))
-            events.append(Event(start, lambda c, w=gust: c.with_wind(w), "gust on"))
-            events.append(Event(start + duration, lambda c, w=mean: c.with_wind(w), "gust off"))
+            events.append(Event(start, _wind(gust), "gust on"))
+            events.append(Event(start + duration, _wind(mean), "gust off"))
         events.sort(key=lambda e: e.time)
         plant = m.plant if mean == tuple(m.vehicle.wind) else QuadrotorPlant(
             m.vehicle.with_wind(mean))
@@ -291,7 +302,7 @@ class Flyer:
         return row
 
     def _error_row(self, message: str) -> dict:
-        row = {}
+        row: dict[str, float | bool | int | str] = {}
         for f in self.schema:
             if f.name in ("run", "controller", "seed"):
                 continue

@@ -42,8 +42,10 @@ import traceback
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from multiprocessing.connection import wait
+from multiprocessing.connection import Connection, wait
+from multiprocessing.process import BaseProcess
 from pathlib import Path
+from typing import cast
 
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -174,15 +176,18 @@ class ResultStore:
             tmp.unlink(missing_ok=True)
         text = json.dumps(dict(fingerprint=self.campaign.fingerprint,
                                campaign=self.campaign.to_payload()), indent=1, default=str)
-        atomic_write(self.out / MANIFEST,
-                           lambda tmp: Path(tmp).write_text(text + "\n", encoding="utf-8"))
+
+        def write(tmp: str) -> None:
+            Path(tmp).write_text(text + "\n", encoding="utf-8")
+
+        atomic_write(self.out / MANIFEST, write)
 
     def chunk_files(self) -> list[Path]:
         return sorted(self.chunks.glob("*.parquet"))
 
-    def done(self) -> set:
+    def done(self) -> set[tuple[int, str]]:
         """``(run, controller)`` of every flight in a chunk."""
-        out = set()
+        out: set[tuple[int, str]] = set()
         for p in self.chunk_files():
             try:
                 t = pq.read_table(p, columns=["run", "controller"])
@@ -251,7 +256,7 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
-def _worker_main(conn, payload: dict) -> None:
+def _worker_main(conn: Connection, payload: dict) -> None:
     """A local worker: build the mission once, then fly the tasks it is sent until told to stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     try:
@@ -272,9 +277,12 @@ def _worker_main(conn, payload: dict) -> None:
         if msg is None:
             return
         task_id, controller, runs = msg
+
+        def tick(tid: int = task_id) -> None:
+            conn.send(("tick", tid, None))
+
         try:
-            table = flyer.fly_chunk(controller, runs,
-                                    tick=lambda tid=task_id: conn.send(("tick", tid, None)))
+            table = flyer.fly_chunk(controller, runs, tick=tick)
             conn.send(("done", task_id, table))
         except (EOFError, OSError, BrokenPipeError):
             return
@@ -316,8 +324,8 @@ def _sigint_ignored():
 
 @dataclass
 class _Worker:
-    process: mp.Process
-    conn: object
+    process: BaseProcess
+    conn: Connection
     task_id: int | None = None
     alive: bool = True
 
@@ -372,8 +380,11 @@ class LocalExecutor:
 
         def start() -> None:
             parent, child = ctx.Pipe(duplex=True)
-            p = ctx.Process(target=_worker_main, args=(child, payload), daemon=True,
-                            name="blfquad-campaign-worker")
+            # type: ignore: typeshed's BaseContext (what get_context(str) returns) declares
+            # no Process; every concrete context has one
+            p = ctx.Process(  # type: ignore[attr-defined]
+                target=_worker_main, args=(child, payload), daemon=True,
+                name="blfquad-campaign-worker")
             with _sigint_ignored():  # the worker is born ignoring Ctrl-C (the parent handles it)
                 p.start()
             child.close()
@@ -424,13 +435,14 @@ class LocalExecutor:
                         except (OSError, BrokenPipeError):
                             queue.appendleft(tid)
                             yield from lost(w, "worker pipe closed")
-                handles = {}
+                handles: dict[Connection | int, _Worker] = {}
                 for w in pool:
                     if w.alive:
                         handles[w.conn] = w
                         handles[w.process.sentinel] = w
                 for h in wait(list(handles), timeout=1.0):
-                    w = handles[h]
+                    # wait() returns items of its argument; typeshed widens them
+                    w = handles[cast("Connection | int", h)]
                     if not w.alive:
                         continue
                     if h is w.conn:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 from statistics import NormalDist
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -106,12 +107,13 @@ def summarize(table: pa.Table, controllers=None, worst_cases: int = 5,
     """
     ctrl = _col(table, "controller").astype(str)
     names = list(controllers) if controllers is not None else list(dict.fromkeys(ctrl.tolist()))
-    out = {"confidence": confidence, "flights": int(table.num_rows), "controllers": {}}
+    out: dict[str, Any] = {"confidence": confidence, "flights": int(table.num_rows),
+                           "controllers": {}}
     ratio_all = _col(table, "max_peak_ratio").astype(float)
     for name in names:
         sel = ctrl == name
         n = int(sel.sum())
-        entry = {"flights": n}
+        entry: dict[str, Any] = {"flights": n}
         kinds, counts = np.unique(_col(table, "outcome").astype(str)[sel], return_counts=True)
         entry["outcomes"] = {k: int(c) for k, c in zip(kinds, counts)}
         for colname, _ in RATES:
@@ -310,7 +312,8 @@ def write_figures(table: pa.Table, out_dir: str | Path, controllers=None, bins: 
     for name, fig in figs.items():
         from ..atomic import atomic_write
 
-        paths.append(atomic_write(out_dir / name,
-                                        lambda tmp, fig=fig: fig.savefig(tmp, dpi=dpi,
-                                                                         format="png")))
+        def save(tmp: str, fig: Figure = fig) -> None:
+            fig.savefig(tmp, dpi=dpi, format="png")
+
+        paths.append(atomic_write(out_dir / name, save))
     return paths
