@@ -205,8 +205,8 @@ def convert_params(quad_params: dict, *, aero: bool = True, name: str = "rotorpy
     if sorted(dirs_rp.tolist()) != [-1.0, -1.0, 1.0, 1.0]:
         raise ValueError(f"rotor_directions must be two +1 and two -1, got {dirs_rp}")
     # RotorPy's +1 rotor puts +z reaction torque on the body, i.e. it spins CW: our -1
-    directions = tuple(int(-dirs_rp[i]) for i in order)
-    cfg = dataclasses.replace(base, directions=directions)
+    d0, d1, d2, d3 = (int(-dirs_rp[i]) for i in order)  # order: one index per rotor
+    cfg = dataclasses.replace(base, directions=(d0, d1, d2, d3))
     unmodelled = {k: float(quad_params.get(k, 0.0)) for k in UNMODELLED_AERO
                   if aero and float(quad_params.get(k, 0.0)) != 0.0}
     return VehicleConversion(cfg, order.astype(np.int64), keys, unmodelled)

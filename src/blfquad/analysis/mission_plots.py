@@ -105,7 +105,8 @@ def plot_mission_errors(report, out_dir, dpi=150) -> list[Path]:
     runs = [(f.controller, f.result) for f in report.flights if f.result.n]
     if not runs:
         return []
-    names = ("x", "y", "z", "φ", "θ", "ψ", "vx", "vy", "vz", "φ rate", "θ rate", "ψ rate")
+    names: tuple[str, ...] = ("x", "y", "z", "φ", "θ", "ψ", "vx", "vy", "vz", "φ rate", "θ rate",
+                              "ψ rate")
     ne = min(r.e.shape[1] for _, r in runs)
     runs = [(label, _first_errors(r, ne)) for label, r in runs]
     lo, hi = (b[:ne] for b in report.mission.bounds)

@@ -209,10 +209,10 @@ def _min_derivative_spline(times: np.ndarray, values: np.ndarray, stops: np.ndar
         s = np.tile(rh ** np.arange(r), 2)
         blk = slice(i * r, (i + 2) * r)  # knots i and i+1 are adjacent in x
         H[blk, blk] += rh ** (1 - 2 * r) * (s[:, None] * H0 * s[None, :])
-    x = np.zeros((K, r, D))
+    x: np.ndarray = np.zeros((K, r, D))  # reshaped to (K * r, D) below
     x[:, 0, :] = values
     x = x.reshape(K * r, D)
-    free = np.zeros((K, r), bool)
+    free: np.ndarray = np.zeros((K, r), bool)  # raveled to (K * r,) below
     free[:, 1:] = ~stops[:, None]
     free = free.ravel()
     if free.any():

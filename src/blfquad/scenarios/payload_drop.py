@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -300,7 +301,8 @@ class DropTarget:
         d = self.miss_vector(landing_point, center)
         if self.radius is not None:
             return bool(np.hypot(*d) <= self.radius)
-        return bool(abs(d[0]) <= self.half_size[0] and abs(d[1]) <= self.half_size[1])
+        hs = cast("tuple[float, float]", self.half_size)  # set when radius is None
+        return bool(abs(d[0]) <= hs[0] and abs(d[1]) <= hs[1])
 
 
 @dataclass(frozen=True)
