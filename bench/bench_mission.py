@@ -26,6 +26,24 @@ def best_of(fn, n=5):
     return min(out)
 
 
+def bench_flight(mission, name: str) -> None:
+    """Time one mission flown by controller ``name``, with and without the world; print a row."""
+    ctrl = mission.controller(name)
+    kw = dict(events=mission.events, bounds=mission.bounds_for(ctrl),
+              sensor=mission.sensor(), seed=0, **mission.rates())
+
+    def run(world):
+        return simulate(mission.plant, ctrl, mission.reference, mission.x0(),
+                        mission.spec.duration, world=world, **kw)
+
+    res = run(mission.world)
+    wall = best_of(lambda: run(mission.world))
+    bare = best_of(lambda: run(None))
+    flown = float(res.t[-1]) if res.n else 0.0
+    print(f"{mission.name:8s} {name:10s} {flown:9.1f} {wall * 1e3:10.1f} "
+          f"{flown / wall:12.0f} {bare * 1e3:19.1f}  {res.outcome.kind.value}")
+
+
 def main() -> None:
     print(f"{'mission':8s} {'controller':10s} {'flown [s]':>9s} {'wall [ms]':>10s} "
           f"{'x real time':>12s} {'without world [ms]':>19s}  outcome")
@@ -35,17 +53,7 @@ def main() -> None:
                             ("rsb", "smc", "geometric")),
                            (load_tray("tray"), ("fsblf", "smc"))):
         for name in names:
-            ctrl = mission.controller(name)
-            kw = dict(events=mission.events, bounds=mission.bounds_for(ctrl),
-                      sensor=mission.sensor(), seed=0, **mission.rates())
-            run = lambda world: simulate(mission.plant, ctrl, mission.reference,  # noqa: E731
-                                         mission.x0(), mission.spec.duration, world=world, **kw)
-            res = run(mission.world)
-            wall = best_of(lambda: run(mission.world))
-            bare = best_of(lambda: run(None))
-            flown = float(res.t[-1]) if res.n else 0.0
-            print(f"{mission.name:8s} {name:10s} {flown:9.1f} {wall * 1e3:10.1f} "
-                  f"{flown / wall:12.0f} {bare * 1e3:19.1f}  {res.outcome.kind.value}")
+            bench_flight(mission, name)
 
 
 if __name__ == "__main__":

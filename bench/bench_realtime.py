@@ -75,8 +75,9 @@ def main() -> None:
 
     print("\nreal-time factor (simulated s / wall s, best of 5, one core), 1 kHz physics RK4:")
     for control, record in [(None, None), (None, 100), (100, 100)]:
-        wall = best_of(lambda: simulate(plant, GeometricController(), ref, x0, duration,
-                                        control_rate=control, record_rate=record))
+        wall = best_of(lambda control=control, record=record: simulate(
+            plant, GeometricController(), ref, x0, duration, control_rate=control,
+            record_rate=record))
         print(f"  control {control or 1000:>4} Hz, record {record or 1000:>4} Hz: "
               f"{duration / wall:8.0f}x real time ({wall * 1e3:.1f} ms per 60 s flight)")
 
