@@ -356,7 +356,8 @@ class RotorPyController:
 
     Examples
     --------
-    >>> from rotorpy.vehicles.multirotor import Multirotor  # doctest: +SKIP
+    >>> import pytest; _ = pytest.importorskip("rotorpy")  # the optional extra (skip without it)
+    >>> from rotorpy.vehicles.multirotor import Multirotor
     >>> from rotorpy.trajectories.hover_traj import HoverTraj
     >>> from rotorpy.environments import Environment
     >>> from blfquad import RSBController

@@ -7,11 +7,21 @@ every sampled run with every controller through the compiled engine; the
 an interrupted campaign; :mod:`~blfquad.campaigns.summary` turns the table into rates with
 Wilson intervals, worst cases and figures.
 
->>> from blfquad.campaigns import load_campaign, run_campaign   # doctest: +SKIP
->>> campaign = load_campaign("pipe", changes={"runs": 100, "controllers": ["rsb"]})
->>> report = run_campaign(campaign, "results/campaigns/pipe")
->>> report.table.num_rows
-100
+Four runs of the packaged pipe campaign, shortened to 2 s, flown in this process into a
+temporary folder (``run_campaign(campaign, "results/campaigns/pipe")`` flies on every core and
+keeps the results):
+
+>>> import tempfile
+>>> from blfquad.campaigns import load_campaign, run_campaign, summarize
+>>> from blfquad.campaigns.runner import InProcessExecutor
+>>> campaign = load_campaign("pipe", changes={"runs": 4, "controllers": ["rsb"]},
+...                          overrides={"duration": 2.0})
+>>> with tempfile.TemporaryDirectory() as out:
+...     report = run_campaign(campaign, out, executor=InProcessExecutor(), progress=False)
+>>> report.complete, report.flown, report.table.num_rows
+(True, 4, 4)
+>>> summarize(report.table)["controllers"]["rsb"]["flights"]
+4
 """
 
 import importlib
