@@ -2,8 +2,10 @@
 a real Dask LocalCluster, the summary's Wilson intervals, the CLI and replay.
 
 Every campaign here flies a 10 s hover-move-drop mission (a payload picked up and dropped on a
-target, a gust, the ground), so a flight takes ~10 ms; the whole file runs in well under 90 s on
-two cores.  Nothing here measures wall-clock time.
+target, a gust, the ground), so a flight takes ~10 ms.  The tests that fly the 120-flight
+reference campaign on worker processes, kill workers or processes, or start a Dask cluster take
+seconds each and are marked ``slow`` (the default run deselects them, ``-m slow`` runs them);
+the rest run in a few seconds.  Nothing here measures wall-clock time.
 """
 
 from __future__ import annotations
@@ -132,7 +134,11 @@ def campaign_file(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def reference(campaign_file, tmp_path_factory):
-    """The campaign flown once, uninterrupted, through the CLI: (out folder, table)."""
+    """The campaign flown once, uninterrupted, through the CLI: (out folder, table).
+
+    Its 120 flights on worker processes, with the figures, take seconds: every test that uses
+    it is marked ``slow``.
+    """
     out = tmp_path_factory.mktemp("reference")
     code = main(["sweep", str(campaign_file), "--out", str(out), "--no-progress"])
     assert code == 0
@@ -302,6 +308,7 @@ def test_an_unvaried_campaign_flies_exactly_the_single_run_mission(tmp_path):
 
 
 # --- running, resuming, dying ---------------------------------------------------------------------
+@pytest.mark.slow  # the reference campaign: 120 flights on worker processes
 def test_the_reference_campaign_is_complete_sorted_and_summarised(reference):
     out, table = reference
     runs = table.column("run").to_pylist()
@@ -323,6 +330,7 @@ def test_the_reference_campaign_is_complete_sorted_and_summarised(reference):
         assert e["worst"][0]["replay"].startswith(f"blfquad replay {out} --seed ")
 
 
+@pytest.mark.slow  # the reference campaign: 120 flights on worker processes
 def test_rerunning_a_finished_campaign_flies_nothing_and_changes_nothing(
         campaign_file, reference, capsys):
     out, table = reference
@@ -361,6 +369,7 @@ def _sweep_until(campaign_file: Path, out: Path, n_chunks: int, sig: int, to_gro
     return proc.returncode, err.decode()
 
 
+@pytest.mark.slow
 def test_ctrl_c_then_sigkill_mid_campaign_then_rerun_gives_exactly_the_uninterrupted_table(
         campaign_file, reference, tmp_path):
     out = tmp_path / "killed"
@@ -394,6 +403,7 @@ def test_ctrl_c_then_sigkill_mid_campaign_then_rerun_gives_exactly_the_uninterru
     assert_tables_identical(table, reference[1])
 
 
+@pytest.mark.slow
 def test_a_dead_worker_is_retried_and_reported_and_a_task_that_keeps_dying_is_not_lost(
         campaign_file, reference, tmp_path):
     campaign = load_campaign(campaign_file)
@@ -428,6 +438,7 @@ def test_a_dead_worker_is_retried_and_reported_and_a_task_that_keeps_dying_is_no
     assert_tables_identical(report2.table, reference[1])
 
 
+@pytest.mark.slow
 def test_a_dask_local_cluster_gives_the_same_table(campaign_file, reference, tmp_path, capsys):
     distributed = pytest.importorskip(
         "distributed", reason="the 'distributed' package (extra blfquad[dask]) is not installed")
@@ -459,6 +470,7 @@ def test_an_unreachable_scheduler_is_a_failure_not_a_hang(campaign_file, tmp_pat
                      progress=False)
 
 
+@pytest.mark.slow  # the reference campaign: 120 flights on worker processes
 def test_another_campaign_in_the_same_folder_is_refused(campaign_file, reference, capsys):
     out, _ = reference
     code = main(["sweep", str(campaign_file), "--out", str(out), "--seed", "5", "--no-progress"])
@@ -466,6 +478,7 @@ def test_another_campaign_in_the_same_folder_is_refused(campaign_file, reference
     assert "another campaign" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # the reference campaign: 120 flights on worker processes
 def test_more_runs_reuse_the_finished_ones(campaign_file, reference, tmp_path):
     out = tmp_path / "grow"
     c = load_campaign(campaign_file, changes={"runs": 10, "controllers": ["rsb"]})
@@ -480,6 +493,7 @@ def test_more_runs_reuse_the_finished_ones(campaign_file, reference, tmp_path):
 
 
 # --- replay -------------------------------------------------------------------------------------
+@pytest.mark.slow  # the reference campaign: 120 flights on worker processes
 def test_replay_of_a_worst_case_matches_its_row(reference, capsys, tmp_path):
     out, table = reference
     s = summarize(table, ["rsb", "geometric"], worst_cases=1)
