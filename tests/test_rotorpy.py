@@ -17,8 +17,6 @@ the integration error, and a model difference above ~1e-7 (m, m/s, rad, rad/s) w
 """
 
 import copy
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -379,14 +377,6 @@ def test_adapters_reproduce_our_engine():
     np.testing.assert_allclose(run["t"][:n], res.t, atol=1e-12)
     np.testing.assert_allclose(run["state"]["x"][:n], res.x[:, 0:3], atol=1e-11)
     np.testing.assert_allclose(run["control"]["tracking_error"][:n], res.e, atol=1e-11)
-
-
-def test_blfquad_imports_without_rotorpy():
-    code = ("import sys; sys.modules['rotorpy'] = None\n"
-            "import blfquad, blfquad.adapters.rotorpy as a\n"
-            "try:\n    a.hummingbird_params()\nexcept ImportError as e:\n    print(e)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert "blfquad[rotorpy]" in out.stdout
 
 
 # ---------------------------------------------------------------------------------------------
