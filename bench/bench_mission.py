@@ -11,9 +11,8 @@ from __future__ import annotations
 
 import time
 
-from blfquad.studies import load_mission as load_scenario
-from blfquad.studies import load_mission as load_tray
 from blfquad.sim.simulate import simulate
+from blfquad.studies import build_controller, flight_kwargs, load_mission
 
 
 def best_of(fn, n=5):
@@ -26,26 +25,31 @@ def best_of(fn, n=5):
     return min(out)
 
 
+def bench_flight(mission, name: str) -> None:
+    """Time one mission flown by controller ``name``, with and without the world; print a row."""
+    kw = flight_kwargs(mission, build_controller(mission, name))
+
+    def run(world):
+        return simulate(**{**kw, "world": world})
+
+    res = run(mission.world)
+    wall = best_of(lambda: run(mission.world))
+    bare = best_of(lambda: run(None))
+    flown = float(res.t[-1]) if res.n else 0.0
+    print(f"{mission.name:8s} {name:10s} {flown:9.1f} {wall * 1e3:10.1f} "
+          f"{flown / wall:12.0f} {bare * 1e3:19.1f}  {res.outcome.kind.value}")
+
+
 def main() -> None:
     print(f"{'mission':8s} {'controller':10s} {'flown [s]':>9s} {'wall [ms]':>10s} "
           f"{'x real time':>12s} {'without world [ms]':>19s}  outcome")
-    for mission, names in ((load_scenario("pipe", {"gains": {"rsb": {"mass": 1.33}}}),
+    for mission, names in ((load_mission("pipe", {"nominal": {"mass": 1.345}, "gains": {"rsb": {"eps_p": 0.5}}}),
                             ("rsb", "smc", "geometric")),
-                           (load_scenario("ring", {"gains": {"rsb": {"mass": 1.33}}}),
+                           (load_mission("ring", {"nominal": {"mass": 1.345}, "gains": {"rsb": {"eps_p": 0.5}}}),
                             ("rsb", "smc", "geometric")),
-                           (load_tray("tray"), ("fsblf", "smc"))):
+                           (load_mission("tray"), ("fsblf", "smc"))):
         for name in names:
-            ctrl = mission.controller(name)
-            kw = dict(events=mission.events, bounds=mission.bounds_for(ctrl),
-                      sensor=mission.sensor(), seed=0, **mission.rates())
-            run = lambda world: simulate(mission.plant, ctrl, mission.reference,  # noqa: E731
-                                         mission.x0(), mission.spec.duration, world=world, **kw)
-            res = run(mission.world)
-            wall = best_of(lambda: run(mission.world))
-            bare = best_of(lambda: run(None))
-            flown = float(res.t[-1]) if res.n else 0.0
-            print(f"{mission.name:8s} {name:10s} {flown:9.1f} {wall * 1e3:10.1f} "
-                  f"{flown / wall:12.0f} {bare * 1e3:19.1f}  {res.outcome.kind.value}")
+            bench_flight(mission, name)
 
 
 if __name__ == "__main__":

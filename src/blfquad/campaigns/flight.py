@@ -281,7 +281,7 @@ class Flyer:
         return row
 
     def _error_row(self, message: str) -> dict:
-        row = {}
+        row: dict[str, float | bool | int | str] = {}
         for f in self.schema:
             if f.name in ("run", "controller", "seed"):
                 continue

@@ -197,19 +197,26 @@ def mission_events(loads, wind_mean, gusts) -> list[Event]:
         Mean wind, world frame, m/s.
     gusts : sequence of (start s, duration s, velocity (3,) m/s added to the mean)
     """
+    def pick_up(pl):  # one closure per event: config -> config
+        return lambda c: c.with_payload(pl)
+
+    def release(name):
+        return lambda c: c.without_payload(name)
+
+    def blow(w):
+        return lambda c: c.with_wind(w)
+
     evs = []
     for pick, drop, pl in loads:
-        evs.append(Event(pick, lambda c, pl=pl: c.with_payload(pl), f"pick {pl.name}",
-                         kind="pick", payload=pl.name))
+        evs.append(Event(pick, pick_up(pl), f"pick {pl.name}", kind="pick", payload=pl.name))
         if drop is not None:
-            evs.append(Event(drop, lambda c, n=pl.name: c.without_payload(n), f"drop {pl.name}",
-                             kind="drop", payload=pl.name))
+            evs.append(Event(drop, release(pl.name), f"drop {pl.name}", kind="drop",
+                             payload=pl.name))
     mean = np.asarray(wind_mean, float)
     for start, duration, velocity in gusts:
-        gust = tuple(mean + np.asarray(velocity, float))
-        evs.append(Event(start, lambda c, w=gust: c.with_wind(w), "gust on", kind="gust"))
-        evs.append(Event(start + duration, lambda c, w=tuple(mean): c.with_wind(w), "gust off",
+        evs.append(Event(start, blow(tuple(mean + np.asarray(velocity, float))), "gust on",
                          kind="gust"))
+        evs.append(Event(start + duration, blow(tuple(mean)), "gust off", kind="gust"))
     return sorted(evs, key=lambda e: e.time)
 
 

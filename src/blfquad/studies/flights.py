@@ -130,12 +130,10 @@ def measure_flight(mission, name: str, controller: Controller, result: SimResult
 
 def flight_kwargs(mission, controller: Controller) -> dict:
     """The keyword arguments of :func:`blfquad.sim.simulate` that fly ``mission``."""
-    r = mission.spec.rates
     return dict(plant=mission.plant, controller=controller, reference=mission.reference,
                 x0=mission.x0(), duration=mission.spec.duration, events=mission.events,
                 world=mission.world, bounds=mission.bounds_for(controller),
-                sensor=mission.sensor(), seed=mission.seed, physics_rate=r.physics,
-                control_rate=r.control, record_rate=r.record)
+                sensor=mission.sensor(), seed=mission.seed, **mission.rates())
 
 
 @dataclass
