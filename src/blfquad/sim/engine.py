@@ -57,8 +57,8 @@ import functools
 
 import numpy as np
 from numba import njit, typeof, types
-from numba.core.typing.typeof import typeof_impl
 from numba.core.types import FunctionType
+from numba.core.typing.typeof import typeof_impl
 
 # --- role signatures (every role function is compiled for exactly these) ---------------------
 _V = types.float64[::1]
@@ -184,11 +184,12 @@ ControlArgs = _record(
     stop_on_violation=(_B, "end the run at the first violation (laws undefined outside)"),
 )
 WorldArgs = _record(
-    "WorldArgs", "What the vehicle can hit, checked after every physics step.",
+    "WorldArgs", "What ends a flight, checked at the start and after every physics step: the "
+    "world (obstacles, its box) and the state envelope (limits).",
     check=(FunctionType(WORLD_SIG), "the world check (role ``world``)"),
     params=(_V, "packed world read by ``check``"),
-    stop_on_collision=(_B, "end the run at the first contact (else record it and fly on: the "
-                           "plant models no contact forces)"),
+    stop_on_collision=(_B, ("end the run at the first contact (else record it and fly on: "
+                            "the plant models no contact forces)")),
     limit_slices=(_IM, "envelope rows (start, stop) into the state, (K, 2)"),
     limit_max=(_V, "largest norm of x[start:stop] of each row, (K,) (inf: unchecked)"),
 )
