@@ -1,10 +1,10 @@
 """blfquad: barrier-Lyapunov-function controllers for quadrotors and Euler–Lagrange systems.
 
-The public API, re-exported explicitly.  Roles (see ``DESIGN`` in the docs): plants in
+The public API, re-exported explicitly.  Roles (``docs/architecture.md``): plants in
 :mod:`blfquad.models`, controllers in :mod:`blfquad.controllers`, references in
 :mod:`blfquad.references`, sensors and disturbances in :mod:`blfquad.disturbances`, missions and
 worlds in :mod:`blfquad.scenarios`, the engine in :mod:`blfquad.sim`, metrics, tables and
-figures in :mod:`blfquad.analysis`.  Array layouts are documented in :mod:`blfquad.layout`.
+figures in :mod:`blfquad.analysis`, flying and measuring missions in :mod:`blfquad.studies`.  Array layouts are documented in :mod:`blfquad.layout`.
 """
 
 from .config import ConfigError
@@ -13,7 +13,9 @@ from .controllers.blf import AsymmetricBLF, SymmetricBLF
 from .controllers.geometric import GeometricController
 from .controllers.open_loop import ConstantWrench
 from .controllers.pid import ComputedTorquePID
-from .controllers.robust import RobustGains, RSBController, SMCController
+from .controllers.robust import (BLFNominalController, FullStateBLFController,
+                                 FullStateBLFNominalController, RobustGains, RSBController,
+                                 SMCController)
 from .disturbances.sensors import QuadrotorSensor, Sensor
 from .models.manipulator import ManipulatorConfig, ManipulatorPlant
 from .models.quadrotor import Payload, QuadrotorConfig, QuadrotorPlant, load_vehicle
@@ -21,15 +23,16 @@ from .models.rotors import RotorAllocator
 from .references.euler_lagrange import SinusoidReference
 from .references.polynomial import MinimumJerkSegments, MinimumSnapTrajectory
 from .references.quadrotor import CircleReference, HoverReference
-from .sim.result import BatchResult, Outcome, OutcomeKind, Saturation, SimResult
-from .sim.simulate import Event, simulate, simulate_batch, simulate_many
+from .sim.result import BatchResult, EventRecord, Outcome, OutcomeKind, Saturation, SimResult
+from .sim.simulate import Event, Limits, simulate, simulate_batch, simulate_many
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "AsymmetricBLF", "BatchResult", "CircleReference", "Command", "ComputedTorquePID",
-    "ConfigError", "ConstantWrench", "Controller", "Event", "GeometricController",
-    "HoverReference", "ManipulatorConfig", "ManipulatorPlant", "MinimumJerkSegments",
+    "AsymmetricBLF", "BatchResult", "BLFNominalController", "FullStateBLFController",
+    "FullStateBLFNominalController", "CircleReference", "Command", "ComputedTorquePID",
+    "ConfigError", "ConstantWrench", "Controller", "Event", "EventRecord", "GeometricController",
+    "HoverReference", "Limits", "ManipulatorConfig", "ManipulatorPlant", "MinimumJerkSegments",
     "MinimumSnapTrajectory", "Outcome", "OutcomeKind", "Payload", "QuadrotorConfig",
     "QuadrotorPlant", "QuadrotorSensor", "RobustGains", "RotorAllocator", "RSBController",
     "Saturation", "Sensor", "SimResult", "SinusoidReference", "SMCController", "SymmetricBLF",

@@ -51,7 +51,8 @@ def row_schema(campaign: Campaign) -> pa.Schema:
     cols += [("payload_mass_max_kg", f64), ("payload_mass_total_kg", f64),
              ("wind_speed_mps", f64), ("wind_direction_rad", f64)]
     cols += [("outcome", s), ("outcome_time_s", f64), ("message", s),
-             ("bound_violated", b), ("collided", b), ("drop_missed", b), ("failed", b),
+             ("bound_violated", b), ("collided", b), ("crashed", b), ("drop_missed", b),
+             ("failed", b),
              ("infeasible_start", b), ("flown_s", f64), ("physics_steps", i64),
              ("max_peak_ratio", f64)]
     cols += [(f"peak_ratio.{a}", f64) for a in AXES]
@@ -253,7 +254,7 @@ class Flyer:
             message=oc.message,
             bound_violated=bool(np.any(res.time_outside > 0) or np.any(res.peak_ratio >= 1.0))
             and not infeasible,
-            collided=bool(flight.hit_obstacles),
+            collided=bool(flight.hit_obstacles), crashed=oc.kind is OutcomeKind.CRASHED,
             failed=oc.kind in (OutcomeKind.DIVERGED, OutcomeKind.COMMAND_NOT_FINITE),
             infeasible_start=infeasible, flown_s=flight.flown_s,
             physics_steps=int(round(flight.flown_s * self.physics_rate)),

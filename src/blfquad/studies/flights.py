@@ -26,15 +26,16 @@ from ..sim.simulate import simulate_many
 from .controllers import build_controllers, nominal_of
 
 #: Outcomes after which a flight does not go on (its numbers cover only the span it flew).
-_ENDING = (OutcomeKind.DIVERGED, OutcomeKind.COMMAND_NOT_FINITE, OutcomeKind.INFEASIBLE_START)
+_ENDING = (OutcomeKind.DIVERGED, OutcomeKind.COMMAND_NOT_FINITE, OutcomeKind.INFEASIBLE_START,
+           OutcomeKind.CRASHED)
 
 
 def flown_span(result: SimResult, controller: Controller, horizon: float) -> float:
     """How long the flight lasted, s: the outcome time if the flight ended there, else the
     horizon (a controller that is only monitored flies on after a violation)."""
     oc = result.outcome
-    ended = oc.kind in _ENDING or getattr(OutcomeKind, "CRASHED", None) is oc.kind or (
-        oc.kind is OutcomeKind.BOUND_VIOLATED and controller.stop_on_violation)
+    ended = oc.kind in _ENDING or (oc.kind is OutcomeKind.BOUND_VIOLATED
+                                   and controller.stop_on_violation)
     if ended and oc.time is not None:
         return float(oc.time)
     return float(horizon)
