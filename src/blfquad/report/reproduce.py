@@ -63,6 +63,7 @@ class StudyOutput:
     reading: str = "thesis"
     changes: list[str] = field(default_factory=list)
     flights: list[dict] = field(default_factory=list)
+    reason: str = ""
 
     @property
     def key(self) -> str:
@@ -77,6 +78,7 @@ class StudyOutput:
 
     def as_dict(self, root: Path) -> dict:
         return dict(reading=self.reading, title=self.title, changes=self.changes,
+                    reason=self.reason,
                     horizon_s=self.duration, elapsed_s=self.elapsed, flights=self.flights,
                     outcomes=dict(self.outcomes), claims=[v.as_dict() for v in self.claims],
                     files=[str(p.relative_to(root)) for p in self.files])
@@ -210,8 +212,29 @@ def _run_mission(name: str, reading, controllers, folder: Path,
             out.drops.append(f"{f.controller}: after releasing {pname} the largest altitude "
                              f"error is {tr['max_excursion']:+.3f} m")
     out.scene = mission_scene(report)
+    out.reason = _reason(mission, report)
     prog.step()
     return out
+
+
+def _reason(mission, report) -> str:
+    """The proposed controller's outcome and the number our measurements found decisive."""
+    from ..studies import build_controller
+    from ..studies.readings import outer_velocity_gain
+
+    f = next((f for f in report.flights if f.controller == mission.proposed), None)
+    if f is None:
+        return f"{mission.proposed} not flown"
+    what = (f"{f.controller} {f.ended}" if f.ended else
+            f"{f.controller} flew the whole {f.horizon_s:g} s, largest |e|/bound "
+            f"{f.max_ratio:.2f}")
+    gain = outer_velocity_gain(build_controller(mission, f.controller),
+                               mission.vehicle.total_mass())
+    if gain is None:
+        return what
+    where = (" (the Pelican's missions fly below about 31: docs/chapter3_findings.md)"
+             if mission.kind == "waypoints" else "")
+    return f"{what}; outer-loop velocity gain {gain:.0f} 1/s{where}"
 
 
 def _write_claims(study: StudyOutput):
@@ -326,12 +349,14 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
 
 
 def _reading_line(s: StudyOutput) -> str:
+    """The claims' tally, then the reason (missions) or which flights ended early."""
     counts = s.verdict_counts()
     tally = ", ".join(f"{counts[k]} {k}" for k in ("holds", "partly", "does not hold",
                                                    "not tested") if counts.get(k))
-    ended = [f"{f['controller']} {f['ended']}" for f in s.flights if f["ended"]]
-    flown = "; ".join(ended) if ended else "every controller flew the whole horizon"
-    return f"{tally or 'no claims'} ({flown})"
+    ended = [f"{f['controller']} {f['ended']}" for f in s.flights if f["ended"]
+             and not s.reason.startswith(f["controller"] + " ")]
+    parts = [tally or "no claims"] + ([s.reason] if s.reason else []) + ended
+    return "; ".join(parts)
 
 
 def front_lines(rep: Reproduction) -> list[str]:

@@ -97,6 +97,20 @@ def best_chance(mission) -> Reading:
     return Reading("best", "best honest chance", overrides, changes)
 
 
+def outer_velocity_gain(controller, mass: float) -> float | None:
+    """The outer loop's effective velocity gain at hover, 1/s, on a vehicle of ``mass`` kg:
+    ``(m̄/m)(Λ1p + Λ2p + ρ_p/ε_p)`` along x (``ρ_p`` at ``ν̄ = 0``; no ``ρ_p`` term for a law
+    without the robust input).  Inside the boundary layer the robust input is the velocity
+    feedback ``ρ_p/ε_p`` and the tilt command scales it by ``m̄/m``; when this gain outruns the
+    attitude loop and the motors the loop oscillates (``docs/chapter3_findings.md``).  ``None``
+    for controllers that are not robust laws."""
+    if not isinstance(controller, RobustLaw):
+        return None
+    g = controller.gains
+    robust = g.rho_p(0.0) / g.eps_p if controller.robust else 0.0
+    return float(g.mass / mass * (g.lambda1_p[0] + g.lambda2_p[0] + robust))
+
+
 def readings(mission, user: dict | None = None) -> list[Reading]:
     """The thesis reading and the best-chance reading of ``mission``, each with the user's
     ``--set`` overrides merged over it (they apply to both)."""
