@@ -232,8 +232,9 @@ def _reason(mission, report) -> str:
                                mission.vehicle.total_mass())
     if gain is None:
         return what
-    where = (" (the Pelican's missions fly below about 31: docs/chapter3_findings.md)"
-             if mission.kind == "waypoints" else "")
+    # the ε_p × m̄ grid of docs/chapter3_findings.md, its gains taken at zero error like here
+    where = (" (on the Pelican the grid's cells fly below 29 and fail above 33: "
+             "docs/chapter3_findings.md)" if mission.kind == "waypoints" else "")
     return f"{what}; outer-loop velocity gain {gain:.0f} 1/s{where}"
 
 
