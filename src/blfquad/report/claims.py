@@ -255,7 +255,8 @@ def _passes_part(span: Span, hit: bool) -> bool | None:
     return True if span.full else None
 
 
-def _verdict(claim: str, parts: list, evidence: str, src: str, why: list[str]) -> Verdict:
+def _verdict(claim: str, parts: list[tuple[bool | None, bool]], evidence: str, src: str,
+             why: list[str]) -> Verdict:
     """Grade ``parts`` (``(decided, wanted)`` pairs); any undecided part: not tested, ``why``."""
     if not parts or any(p is None for p, _ in parts):
         reasons = "; ".join(dict.fromkeys(w for w in why if w)) or "nothing to decide it"
@@ -482,7 +483,9 @@ def _drop_claim(report, proposed, payload, src, where="on its drop point") -> Ve
     if report.mission.spec.duration < td:
         return Verdict(claim, UNTESTED, f"the horizon ({report.mission.spec.duration:g} s) ends "
                        f"before the release at {td:g} s", src)
-    parts, texts, why = [], [], []
+    parts: list[tuple[bool | None, bool]] = []  # (decided, wanted)
+    texts: list[str] = []
+    why: list[str] = []
     for name, want in ((proposed, True), ("smc", False)):
         f = _flight(report, name)
         if f is None:
@@ -507,7 +510,9 @@ def _drop_claim(report, proposed, payload, src, where="on its drop point") -> Ve
 def _passes(report, proposed, kinds, src) -> Verdict:
     claim = (f"the vehicle passes through the {kinds} with the proposed controller, not with "
              "SMC")
-    parts, texts, why = [], [], []
+    parts: list[tuple[bool | None, bool]] = []  # (decided, wanted)
+    texts: list[str] = []
+    why: list[str] = []
     for name, want in ((proposed, True), ("smc", False)):
         f = _flight(report, name)
         if f is None:
@@ -538,7 +543,9 @@ def _altitude_at_release(report, proposed, src) -> Verdict:
     name, td = plan.payload.name, float(plan.drop_time)
     t1 = td + RELEASE_WINDOW
     zb = float(report.mission.bounds[1][2])
-    parts, texts, why = [], [], []
+    parts: list[tuple[bool | None, bool]] = []  # (decided, wanted)
+    texts: list[str] = []
+    why: list[str] = []
     for who, fl, climbs in (("SMC", f, True), (proposed, p, False)):
         span = usable_span(report, fl)
         tr = fl.drop_transient.get(name)
