@@ -54,6 +54,8 @@ class Controller(ABC):
         Level of the command it writes (see :class:`Command`).
     n_command, n_error : int
         Lengths of ``u`` and ``e``.
+    error_names : tuple of str
+        Names of the ``n_error`` error components, for tables and messages.
     stop_on_violation : bool
         True for laws that are undefined outside their bounds (BLFs): the engine ends such a run
         at the first violation instead of flying on with a meaningless command.
@@ -64,6 +66,7 @@ class Controller(ABC):
     command_level: str
     n_command: int
     n_error: int
+    error_names: tuple[str, ...]
     stop_on_violation: bool = False
 
     def __init__(self):

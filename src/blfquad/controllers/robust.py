@@ -519,7 +519,7 @@ class _RobustLaw(Controller):
     command_level = "wrench"
     n_command = L.QU_N
     n_error = L.QE_N
-    error_names = L.QE_NAMES
+    error_names: tuple[str, ...] = L.QE_NAMES
     mode: int
     robust: bool = True  # False: the robust input Δν is left out (ρ_p = ρ_q = 0)
 
