@@ -75,8 +75,9 @@ def assumption2_nominal(mission) -> tuple[float, tuple[float, float, float]]:
     masses = [cfg.total_mass() for _, _, cfg in phases]
     inertias = np.array([np.diag(cfg.inertia_about_com()) for _, _, cfg in phases])
     mass = _harmonic(min(masses), max(masses))
-    inertia = tuple(float(_harmonic(lo, hi)) for lo, hi in zip(inertias.min(0), inertias.max(0)))
-    return round(mass, 4), tuple(round(v, 5) for v in inertia)
+    lo, hi = inertias.min(0), inertias.max(0)
+    ixx, iyy, izz = (round(float(_harmonic(lo[i], hi[i])), 5) for i in range(3))
+    return round(mass, 4), (ixx, iyy, izz)
 
 
 def best_chance(mission) -> Reading:
