@@ -324,7 +324,9 @@ class Mission:
 
         if plan.target_center is None:
             return None
-        return DropTarget(plan.payload.name, plan.target_center, radius=plan.target_radius)
+        c = plan.target_center
+        center = (float(c[0]), float(c[1]), float(c[2]))
+        return DropTarget(plan.payload.name, center, radius=plan.target_radius)
 
     com_above_base = 0.0  # payload COM height above its bottom, m (targets are the ground here)
 
