@@ -185,7 +185,8 @@ class TrayMission:
         def surface(t):
             return (np.r_[self.robot.position(t), h], np.r_[self.robot.velocity(t), 0.0])
 
-        return MovingDropTarget(plan.payload.name, surface, half_size=tuple(self.spec.tray.half_size))
+        hx, hy = self.spec.tray.half_size
+        return MovingDropTarget(plan.payload.name, surface, half_size=(float(hx), float(hy)))
 
     @property
     def com_above_base(self) -> float:
