@@ -194,14 +194,21 @@ class TrayMission:
 
     @cached_property
     def events(self) -> list[Event]:
-        evs = [Event(self.spec.payload.drop_time,
-                     lambda c, n=self.payload.name: c.without_payload(n), f"drop {self.payload.name}",
-                     kind="drop", payload=self.payload.name)]
+        def release(name):  # one closure per event: config -> config
+            return lambda c: c.without_payload(name)
+
+        def push_on(force):
+            return lambda c: c.with_external(force=force)
+
+        def push_off(c):
+            return c.with_external()
+
+        name = self.payload.name
+        evs = [Event(self.spec.payload.drop_time, release(name), f"drop {name}",
+                     kind="drop", payload=name)]
         for push in self.spec.disturbance.pushes:
-            evs.append(Event(push.start, lambda c, f=push.force: c.with_external(force=f), "push on",
-                             kind="push"))
-            evs.append(Event(push.start + push.duration, lambda c: c.with_external(), "push off",
-                             kind="push"))
+            evs.append(Event(push.start, push_on(push.force), "push on", kind="push"))
+            evs.append(Event(push.start + push.duration, push_off, "push off", kind="push"))
         return sorted(evs, key=lambda e: e.time)
 
     @cached_property
