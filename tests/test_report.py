@@ -234,12 +234,13 @@ def test_thesis_rows_sit_beside_ours_but_a_quick_run_is_not_compared(quick_run):
     table = text[text.index('data-csv="pipe/thesis/errors.csv"'):]
     table = table[:table.index("</table>")]
     sources = re.findall(r'<tr data-csv-row="\d+" class="(\w+)"', table)
-    assert sources == ["thesis", "ours", "thesis", "ours"]  # each controller: thesis, then ours
+    # each controller the thesis flew: its row, then ours; blf-nominal (not in the thesis) last
+    assert sources == ["thesis", "ours", "thesis", "ours", "ours"]
     assert not re.search(r'class="num (worse|better|close)"', table)
     assert "×" not in table
     notes = re.findall(r'<tr data-csv-row="\d+" class="ours" data-compared="no" '
                        r'data-note="([^"]*)"', table)
-    assert len(notes) == 2
+    assert len(notes) == 3  # rsb, smc and blf-nominal
     assert all(n.startswith("ended at t = ") or n == "over 20 s of the thesis&#x27;s 64 s"
                for n in notes), notes
 

@@ -486,3 +486,39 @@ def test_not_compared_prefers_the_rows_own_keys():
     assert not_compared(row, thesis=64.0) == "ended at t = 3.00 s"
     assert not_compared(dict(controller="x", horizon_s=80.0), thesis=64.0) == \
         "over 80 s; the thesis flew 64 s"
+
+
+# --- the footnote: the BLF law without its robust term ------------------------------------------
+def _with_moment(flight, moment):
+    flight.result.u = np.tile([10.0, moment, 0.0, 0.0], (flight.result.n, 1))
+    return flight
+
+
+def _footnote(flights):
+    (v,) = [v for v in C.mission_claims(_report("pipe", 64.0, flights, PIPE_PLANS))
+            if "without the robust term" in v.claim]
+    return v
+
+
+def test_footnote_holds_where_the_nominal_law_leaves_a_bound_while_the_robust_one_flies_on():
+    v = _footnote([_with_moment(_flight("rsb", 64.0), 0.5),
+                   _with_moment(_flight("blf-nominal", 3.0, "bound violated", 3.0), 2.0)])
+    assert v.status == C.HOLDS and "bound violated" in v.evidence
+
+
+def test_footnote_is_not_tested_when_both_laws_stop_at_once():
+    v = _footnote([_with_moment(_flight("rsb", 0.08, "bound violated", 0.08), 0.5),
+                   _with_moment(_flight("blf-nominal", 0.08, "bound violated", 0.08), 2.0)])
+    assert v.status == C.UNTESTED and "cannot isolate" in v.evidence
+
+
+def test_footnote_does_not_hold_where_the_nominal_law_flies_inside_with_less_effort():
+    v = _footnote([_with_moment(_flight("rsb", 64.0, ratios=(0.6,) * 6), 0.6),
+                   _with_moment(_flight("blf-nominal", 64.0, ratios=(0.4,) * 6), 0.3)])
+    assert v.status == C.FAILS and "0.400" in v.evidence
+
+
+def test_footnote_is_partly_when_the_nominal_law_nears_its_bounds_but_needs_less_moment():
+    v = _footnote([_with_moment(_flight("rsb", 64.0, ratios=(0.45,) * 6), 0.6),
+                   _with_moment(_flight("blf-nominal", 64.0, ratios=(0.7,) * 6), 0.3)])
+    assert v.status == C.PARTLY

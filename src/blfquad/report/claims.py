@@ -584,6 +584,56 @@ def _rates_inside(report, prop, src) -> Verdict | None:
     return _verdict(claim, [(part, True)], ev, src, [span.short_of(prop)])
 
 
+#: The thesis's non-robust counterpart of each proposed law (its footnote, chapter 4).
+NOMINAL_OF = {"rsb": "blf-nominal", "fsblf": "fsblf-nominal"}
+
+
+def _peak_moment(flight) -> float:
+    """Largest commanded body moment ‖(M_x, M_y, M_z)‖ recorded, N·m."""
+    u = np.asarray(flight.result.u, float)
+    return float(np.max(np.linalg.norm(u[:, 1:4], axis=1))) if u.size else float("nan")
+
+
+def _footnote(report, prop: str, src: str) -> Verdict:
+    """The footnote of chapter 4: a BLF law without the robust term is not robust to the payload
+    changes and disturbances; its errors approach the bounds with high inputs, or it crashes.
+
+    Decided on the non-robust law's own flight against the proposed law's: it holds where the
+    non-robust flight leaves a bound or is lost while the proposed law flies on past that time
+    (if both stop there, the run cannot isolate what the robust term buys: not tested); where
+    the non-robust law flies the whole horizon inside, it holds only if its largest |e|/bound
+    *and* its peak body moment exceed the proposed law's over the same whole horizon (partly if
+    one does), and does not hold otherwise."""
+    nom = NOMINAL_OF.get(prop, "")
+    claim = (f"without the robust term ({nom}) the errors approach the bounds with high inputs, "
+             f"or the vehicle crashes, under the payload changes and disturbances")
+    fn, fp = _flight(report, nom), _flight(report, prop)
+    if fn is None:
+        return Verdict(claim, UNTESTED, f"not run: {nom}", src)
+    sn = usable_span(report, fn)
+    rn, mn = float(np.max(_ratios(fn))), _peak_moment(fn)
+    ev = f"{nom}: largest |e|/bound {rn:.3f}, peak moment {mn:.3g} N·m"
+    if sn.lost or sn.left_bound or rn >= 1.0:
+        ev += f"; {sn.outcome_text()}"
+        sp = None if fp is None else usable_span(report, fp)
+        if sp is not None and sp.end > sn.end + _TOL:
+            return Verdict(claim, HOLDS, ev, src)
+        why = (f"not run: {prop}" if sp is None else
+               f"{prop} {sp.stop_text() or 'ended'} too, no later than {nom}: the run cannot "
+               f"isolate what the robust term buys")
+        return _verdict(claim, [(None, True)], ev, src, [why])
+    if not sn.full:
+        return _verdict(claim, [(None, True)], ev, src, [sn.short_of(nom)])
+    if fp is None or not usable_span(report, fp).full:
+        why = "not run" if fp is None else usable_span(report, fp).stop_text()
+        return Verdict(claim, FAILS, ev + f" over the whole mission, inside every bound "
+                       f"({prop} {why})", src)
+    rp, mp = float(np.max(_ratios(fp))), _peak_moment(fp)
+    n_ok = int(rn > rp) + int(mn > mp)
+    ev += f"; {prop}: {rp:.3f}, {mp:.3g} N·m"
+    return Verdict(claim, _grade(n_ok, 2), ev, src)
+
+
 def mission_claims(report) -> list[Verdict]:
     """Claims of chapter 3 (``pipe``, ``ring``) or chapter 4 (``tray``) for a MissionReport."""
     name = report.mission.name
@@ -598,6 +648,8 @@ def mission_claims(report) -> list[Verdict]:
             _rms_lower(report, prop, src),
             _drop_claim(report, prop, "B1", src),
             _passes(report, prop, "pipes", src),
+            _footnote(report, prop, "ch. 4, footnote on standard BLF controllers (tested on the "
+                      "pipe)"),
         ]
     if name == "ring":
         src = "ch. 3, scenario 2 (ring)"
@@ -612,7 +664,9 @@ def mission_claims(report) -> list[Verdict]:
                                    "carrying B2 (88-115 s)", src,
                                    window=(b2.pick_time, b2.drop_time or np.inf)))
         out += [_smc_attitude(report, prop, src), _rms_lower(report, prop, src),
-                _drop_claim(report, prop, "B1", src), _passes(report, prop, "rings", src)]
+                _drop_claim(report, prop, "B1", src), _passes(report, prop, "rings", src),
+                _footnote(report, prop, "ch. 4, footnote on standard BLF controllers (tested on "
+                          "the ring)")]
         return out
     if name == "tray":
         src = "ch. 4, experiment"
@@ -628,6 +682,7 @@ def mission_claims(report) -> list[Verdict]:
                         where="inside the moving tray") if report.mission.payloads else
             Verdict("the payload lands in the tray", UNTESTED, "no payload", src),
             _altitude_at_release(report, prop, src),
+            _footnote(report, prop, "ch. 4, footnote on standard BLF controllers"),
         ]
         return out
     return [_stays_inside(report, prop, tuple(range(6)), "position and attitude", name),
