@@ -33,6 +33,9 @@ from ..sim.result import OutcomeKind, SimResult
 from ..analysis.metrics import error_metrics
 from ..scenarios.mission import mission_events
 from ..sim.simulate import simulate
+from ..controllers import registry
+from ..controllers.geometric import GeometricController
+from ..controllers.robust import RobustLaw
 from ..studies import build_controller, measure_flight
 from .spec import Campaign
 
@@ -133,11 +136,35 @@ class Flyer:
     def controller(self, name: str, values: dict):
         """The controller ``name`` with this run's gains (cached when none are varied)."""
         varied = self.gain_names.get(name) or {}
-        if not varied:
+        model = self._model_gains(name, values)
+        if not varied and not model:
             if name not in self._controllers:
                 self._controllers[name] = build_controller(self.mission, name)
             return self._controllers[name]
-        return build_controller(self.mission, name, {k: values[n] for k, n in varied.items()})
+        # the nominal model and the robust laws' boundary layers shared by every controller
+        # first, then the controller's own gains.<name>.<keyword> over them
+        return build_controller(self.mission, name,
+                                {**model, **{k: values[n] for k, n in varied.items()}})
+
+    def _model_gains(self, name: str, values: dict) -> dict:
+        """``nominal.*`` and ``robust.*`` of this run as constructor keywords of ``name`` (none
+        for a controller without a nominal model / without boundary layers)."""
+        if not any(k.startswith(("nominal.", "robust.")) for k in values):
+            return {}
+        cls = registry.QUADROTOR_CONTROLLERS[name]
+        out: dict = {}
+        if issubclass(cls, RobustLaw) or cls is GeometricController:
+            nom = self.mission.nominal
+            if "nominal.mass" in values:
+                out["mass"] = float(values["nominal.mass"])
+            if "nominal.inertia_scale" in values:
+                out["inertia"] = tuple(float(values["nominal.inertia_scale"]) * float(j)
+                                       for j in nom.inertia)
+        if issubclass(cls, RobustLaw):
+            for k in ("eps_p", "eps_q"):
+                if f"robust.{k}" in values:
+                    out[k] = float(values[f"robust.{k}"])
+        return out
 
     def setup(self, seed: int, record_rate: int | None = None) -> RunSetup:
         """Sample the run with seed ``seed`` and build what it flies with.
@@ -184,8 +211,12 @@ class Flyer:
             gusts = [first] + gusts[1:]
         events = mission_events([(plan.pick_time, plan.drop_time, pl)
                                  for plan, pl in zip(m.payloads, payloads)], mean, gusts)
-        plant = m.plant if mean == tuple(m.vehicle.wind) else QuadrotorPlant(
-            m.vehicle.with_wind(mean))
+        vehicle = m.vehicle if mean == tuple(m.vehicle.wind) else m.vehicle.with_wind(mean)
+        if "motors.time_constant_scale" in v:
+            tau = float(v["motors.time_constant_scale"])
+            vehicle = dataclasses.replace(vehicle, time_constant_up=vehicle.time_constant_up * tau,
+                                          time_constant_down=vehicle.time_constant_down * tau)
+        plant = m.plant if vehicle is m.vehicle else QuadrotorPlant(vehicle)
         # initial state: the scenario's hover start plus the sampled errors
         st = m.spec.start
         pos = np.array(st.position, float) + [v.get(f"start.d{a}", 0.0) for a in "xyz"]
@@ -206,6 +237,12 @@ class Flyer:
             sensor = QuadrotorSensor(rate=self.sensor_rate, **stds)
         rates = m.rates()
         rates["record_rate"] = int(record_rate or self.campaign.spec.record_rate)
+        if "rates.control" in v:
+            control = v["rates.control"]
+            if control != int(control) or self.physics_rate % int(control):
+                raise ValueError(f"seed {seed}: rates.control = {control:g} Hz does not divide "
+                                 f"the physics rate {self.physics_rate} Hz")
+            rates["control_rate"] = int(control)
         kwargs = dict(plant=plant, reference=m.reference, x0=x0, duration=m.spec.duration,
                       sensor=sensor, actuator=self.actuator, events=events, bounds=self.bounds,
                       world=self.world, seed=int(seed), **rates)

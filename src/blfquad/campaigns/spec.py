@@ -307,6 +307,18 @@ PARAMETERS: dict[str, Parameter] = {
     "sensor.std_attitude": Parameter("rad", "white attitude noise per axis, standard deviation",
                                      0.0),
     "sensor.std_rate": Parameter("rad/s", "white body-rate noise, standard deviation", 0.0),
+    "nominal.mass": Parameter("kg", "nominal mass m̄ of every model-based controller (over the "
+                              "scenario's [nominal])", 0.0, low_open=True),
+    "nominal.inertia_scale": Parameter("1", "factor on the scenario's nominal inertia J̄, for "
+                                       "every model-based controller", 0.0, low_open=True),
+    "robust.eps_p": Parameter("m/s", "boundary layer ε_p of every robust law (RSB, SMC, ...)",
+                              0.0, low_open=True),
+    "robust.eps_q": Parameter("rad/s", "boundary layer ε_q of every robust law", 0.0,
+                              low_open=True),
+    "rates.control": Parameter("Hz", "control rate (must divide the scenario's physics rate)",
+                               0.0, low_open=True),
+    "motors.time_constant_scale": Parameter("1", "factor on the vehicle's motor time constants "
+                                            "(up and down)", 0.0, low_open=True),
 }
 
 _START_AXES = {"start.dx": 0, "start.dy": 1, "start.dz": 2}
