@@ -473,15 +473,15 @@ def _panel(ax, cl: Cells, refs: dict, kind: str, star: bool):
                 ax.add_patch(Rectangle((c - .5, r - .5), 1, 1, fill=False, hatch="//",
                                        edgecolor="#333", lw=0))
             ax.text(c, r, f"{cl.ok[r, c]}/{cl.n[r, c]}", ha="center", va="center", fontsize=7)
-    for key, style in (("thesis", dict(ec="black", ls="-", lw=2.2)),
-                       ("best", dict(ec="#1f4e9c", ls="--", lw=2.0))):
+    for key, colour, ls, lw in (("thesis", "black", "-", 2.2), ("best", "#1f4e9c", "--", 2.0)):
         p = refs.get(key)
         if p is None:
             continue
         c, r = nearest_level(cl.xs, p[cl.x]), nearest_level(cl.ys, p[cl.y])
-        ax.add_patch(Rectangle((c - .46, r - .46), .92, .92, fill=False, **style))
+        ax.add_patch(Rectangle((c - .46, r - .46), .92, .92, fill=False, ec=colour, ls=ls,
+                               lw=lw))
         ax.text(c - .42, r + .40, "T" if key == "thesis" else "B", fontsize=7, va="top",
-                color=style["ec"], fontweight="bold")
+                color=colour, fontweight="bold")
     if star:
         b = cl.best()
         if b is not None:

@@ -48,6 +48,13 @@ def add_reproduce(subparsers, parser_class=None) -> argparse.ArgumentParser:
                    help="override a value of every mission's file in both readings, e.g. --set "
                    "nominal.mass=1.33 or --set rates.control=100 (repeatable; VALUE is a TOML "
                    "literal; the chapter-2 studies have no file and are unaffected)")
+    p.add_argument("--map", action="store_true",
+                   help="also fly the reproducibility map: RSB and SMC in pipe and ring over "
+                   "m̄, J̄ scale, ε_p, ε_q, control rate, motor τ and mean wind (a campaign per "
+                   "mission into OUT/map, resumable; --quick: a coarse map); the report shows "
+                   "where each claim holds")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
+                   help="fly the map on this Dask scheduler instead of local processes")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run_reproduce)
     return p
@@ -74,8 +81,14 @@ def run_reproduce(args) -> int:
 
             tqdm.write(study_text(study, args.quick), file=sys.stdout)
 
+        executor = None
+        if args.scheduler:
+            from ..campaigns.dask_runner import DaskExecutor
+
+            executor = DaskExecutor(args.scheduler)
         rep = reproduce(only=only, out=args.out, quick=args.quick, controllers=ctrls,
-                        progress=not args.no_progress, overrides=overrides, on_study=show)
+                        progress=not args.no_progress, overrides=overrides, on_study=show,
+                        map=args.map, executor=executor)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT

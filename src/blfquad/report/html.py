@@ -73,7 +73,6 @@ def mission_scene(report) -> dict:
     """
     from .. import layout as L
     from ..analysis.plots import STYLES
-    from ..scenarios import world as W
 
     mission = report.mission
     lines, paths, points = [], [], []
@@ -106,9 +105,17 @@ def mission_scene(report) -> dict:
                               color="#e6a000", width=2.0))
             points.append(dict(p=_r(c), color="#e6a000", shape="+",
                                label=f"target {plan.payload.name}"))
-    allp = np.concatenate(allp)
-    lo, hi = allp.min(axis=0), allp.max(axis=0)
-    for ob in mission.world.obstacles:
+    every = np.concatenate(allp)
+    lines += _obstacle_lines(mission.world.obstacles, every.min(axis=0), every.max(axis=0))
+    return dict(lines=lines, paths=paths, points=points)
+
+
+def _obstacle_lines(obstacles, lo, hi) -> list:
+    """Wireframe lines of the obstacles (the ground as a grid over ``lo .. hi``, m)."""
+    from ..scenarios import world as W
+
+    lines: list = []
+    for ob in obstacles:
         if isinstance(ob, W.Pipe):
             a = np.asarray(ob.axis_direction, float)
             s0 = np.asarray(ob.start, float)
@@ -143,7 +150,7 @@ def mission_scene(report) -> dict:
             for y in ys:
                 lines.append(dict(pts=_r([[xs[0], y, ob.z], [xs[-1], y, ob.z]]), color="#d8d8d8",
                                   width=0.7))
-    return dict(lines=lines, paths=paths, points=points)
+    return lines
 
 
 # --- HTML pieces -----------------------------------------------------------------------------
@@ -347,8 +354,8 @@ def not_compared(row: dict, horizon: float | None = None, thesis: float | None =
     :func:`ended_from_summary`) and ``horizon`` (s) stand in.  ``thesis``: the thesis's horizon,
     s (None: unknown, not checked).
     """
-    h = row.get("horizon_s", horizon)
-    h = float(h) if _is_num(h) else None
+    h_raw = row.get("horizon_s", horizon)
+    h = float(h_raw) if h_raw is not None and _is_num(h_raw) else None
     text = row.get("ended")
     if text is None and _is_num(row.get("flown_s")) and h is not None:
         flown = float(row["flown_s"])
@@ -415,11 +422,11 @@ def table_html(table, out: Path, thesis: float | None = None, horizon: float | N
         for c in table.columns:
             v = r.get(c.key)
             if _is_num(v):
-                cls, note = ("", "")
+                cls, note, title = ("", "", "")
                 if ref is not None and _is_num(ref.get(c.key)):
                     cls, note = _ratio_mark(float(v), float(ref[c.key]))
+                    title = f' title="thesis {float(ref[c.key]):g}"' if note else ""
                 note_html = f'<span class="ratio">{_E(note)}</span>' if note else ""
-                title = f' title="thesis {float(ref[c.key]):g}"' if note else ""
                 h.append(f'<td class="{_E(("num " + cls).strip())}" data-col="{_E(c.key)}" '
                          f'data-value="{float(v)!r}"{title}><span class="v">'
                          f"{_E(format_cell(v, c.fmt))}</span>{note_html}</td>")
@@ -503,6 +510,69 @@ def _study_html(s, out: Path, k: int) -> str:
     return "".join(h)
 
 
+def _map_html(m, out: Path) -> str:
+    """The reproducibility map's section (:class:`~blfquad.campaigns.grid.MapResult`)."""
+    from ..campaigns.grid import CLAIMS, LABELS
+
+    sp = m.spec
+    try:
+        table_rel = str((Path(m.out) / "map.parquet").relative_to(out))
+    except ValueError:
+        table_rel = str(Path(m.out) / "map.parquet")
+    horizon = ", ".join(f"{k} {v:g} s" for k, v in sp.horizon.items()) or "the whole missions"
+    h = ['<section id="map"><h2>Reproducibility map: where each claim holds</h2>',
+         f'<p class="meta">{sp.runs} configurations per mission, each flown by '
+         f'{", ".join(c.upper() for c in sp.controllers)} (paired: the same draw and seed) in '
+         f'{", ".join(sp.missions)} over {_E(horizon)}; campaign seed {sp.seed}. Every '
+         "configuration draws each parameter uniformly from its levels (a random sample of the "
+         "level grid with replacement), so the share of runs where a claim holds estimates the "
+         "share of the grid where it holds, with a 95 % Wilson interval. The rows are kept in "
+         f"<code>{_E(table_rel)}</code> (one per flight, column <code>mission</code> first; "
+         "<code>blfquad.campaigns.grid.load_map</code> reloads them without flying).</p>",
+         '<div class="scroll"><table class="results"><thead><tr><th>parameter</th>'
+         "<th>levels</th>"]
+    missions = list(m.references)
+    for mis in missions:
+        h.append(f"<th>thesis ({_E(mis)})</th><th>best reading ({_E(mis)})</th>")
+    h.append("</tr></thead><tbody>")
+    for name, levels in sp.levels.items():
+        h.append(f"<tr><td>{_E(LABELS.get(name, name))} <code>{_E(name)}</code></td>"
+                 f"<td>{_E(', '.join(f'{v:g}' for v in levels))}</td>")
+        for mis in missions:
+            ref = m.references[mis]
+            h.append(f'<td class="num">{ref["thesis"][name]:.4g}</td>'
+                     f'<td class="num">{ref["best"][name]:.4g}</td>')
+        h.append("</tr>")
+    h.append("</tbody></table></div>")
+    h.append('<div class="scroll"><table class="results" data-table="map-claims"><thead><tr>'
+             "<th>mission</th><th>claim</th><th>holds in (share of the grid)</th>"
+             "<th>rule (from the rows)</th></tr></thead><tbody>")
+    rules = {c.key: c for c in CLAIMS}
+    for mis, fr in m.fractions.items():
+        for key, f in fr.items():
+            c = rules[key]
+            h.append(f'<tr data-claim="{_E(key)}" data-mission="{_E(mis)}" '
+                     f'data-k="{f.k}" data-n="{f.n}"><td>{_E(mis)}</td><td>{_E(c.text)}</td>'
+                     f"<td>{_E(f.text())}</td><td>{_E(c.rule)}</td></tr>")
+        for ctrl, f in m.completion.get(mis, {}).items():
+            h.append(f"<tr><td>{_E(mis)}</td><td>{_E(ctrl.upper())} completes the horizon</td>"
+                     f"<td>{_E(f.text())}</td><td>outcome 'completed'</td></tr>")
+    h.append("</tbody></table></div>")
+    h.append('<p class="meta">Heatmaps: the runs projected onto two parameters (the others '
+             "marginalised). Colour: the median largest |e|/bound of the cell's runs (green "
+             "below 1, red above; capped at 2) or, for a claim, the share of the cell's runs "
+             "where it holds; text: completed (or holding) runs / runs; hatched //: no run of "
+             "the cell completed; dotted: no run drawn there. <b>T</b> (black): the thesis's "
+             "printed values; <b>B</b> (blue, dashed): the best-chance reading's (nearest "
+             "levels); ★: the cell with the most successes, then the smallest ratio.</p>")
+    for cap, fig in m.figures:
+        h.append(f'<figure><img class="figure" alt="{_E(cap)}" src="{_png_uri(fig)}">'
+                 f"<figcaption>{_E(cap)} (<code>{_E(Path(fig).name)}</code>)</figcaption>"
+                 "</figure>")
+    h.append("</section>")
+    return "".join(h)
+
+
 def build_html(rep) -> str:
     """The report page of a :class:`~blfquad.report.reproduce.Reproduction` as a string."""
     from importlib.metadata import PackageNotFoundError, version
@@ -516,7 +586,7 @@ def build_html(rep) -> str:
 
 def _build(rep, version) -> str:
     out = Path(rep.out)
-    counts = {}
+    counts: dict[str, int] = {}
     for s in rep.studies:
         for v in s.claims:
             counts[v.status] = counts.get(v.status, 0) + 1
@@ -526,6 +596,9 @@ def _build(rep, version) -> str:
             "tested)" if rep.quick else "full horizons")
     nav = "".join(f'<a href="#{_E(s.name)}">{_E(s.name)}</a>' for s in rep.studies)
     body = "".join(_study_html(s, out, k) for k, s in enumerate(rep.studies))
+    if getattr(rep, "map", None) is not None:
+        nav += '<a href="#map">map</a>'
+        body += _map_html(rep.map, out)
     return (
         "<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
         "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"

@@ -11,6 +11,8 @@ one results folder::
       pipe/ ring/ tray/      errors.csv, [rate_errors.csv,] summary.csv, report.json,
                              path3d.png, position_errors.png, attitude_errors.png,
                              control_inputs.png, claims.json
+      map/                   with ``map=True``: map.parquet, map.json, figures/, the campaigns
+                             (:mod:`blfquad.campaigns.grid`)
 
 and returns a :class:`Reproduction` (the same content, in memory) for printing and for
 :mod:`blfquad.report.html`.  The tables and figures are the ones ``blfquad run <study>`` writes.
@@ -22,10 +24,15 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from ..studies.outputs import Table
 from .claims import Verdict, manipulator_claims, mission_claims
+
+if TYPE_CHECKING:
+    from ..campaigns.grid import MapResult
 
 #: Studies in the thesis's order.
 STUDY_ORDER = ("manipulator-sym", "manipulator-asym", "pipe", "ring", "tray")
@@ -91,6 +98,7 @@ class Reproduction:
     quick: bool
     elapsed: float = 0.0
     report: Path | None = None
+    map: MapResult | None = None
 
 
 def parse_only(text: str | None) -> list[str]:
@@ -225,7 +233,8 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
               quick: bool = False, controllers: Sequence[str] | None = None,
               durations: dict | None = None, progress: bool = True,
               html: bool = True, overrides: dict | None = None,
-              on_study: Callable[[StudyOutput], None] | None = None) -> Reproduction:
+              on_study: Callable[[StudyOutput], None] | None = None,
+              map: bool = False, map_spec: Any = None, executor: Any = None) -> Reproduction:
     """Run the thesis's studies and write the results folder and ``report.html``.
 
     Parameters
@@ -249,6 +258,15 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
         Values merged over every mission's file (``--set``), in both readings.
     on_study : callable, optional
         Called with each study's output as soon as it is written (the CLI prints it).
+    map : bool
+        Also fly the reproducibility map (:mod:`blfquad.campaigns.grid`) into ``out/map``:
+        :data:`~blfquad.campaigns.grid.QUICK_MAP` with ``quick``, else
+        :data:`~blfquad.campaigns.grid.FULL_MAP`; rerunning resumes it.
+    map_spec : MapSpec, optional
+        The map to fly instead.
+    executor : optional
+        The map's campaign executor (default local processes on every core; a
+        :class:`~blfquad.campaigns.dask_runner.DaskExecutor` for a cluster).
 
     Returns
     -------
@@ -276,20 +294,20 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
     from ..studies.readings import BEST_RULE, readings
 
     n_steps = sum(_STEPS[n] * (1 if n.startswith("manipulator") else 2) for n in names)
-    prog = _Progress(n_steps + int(html), progress)
-    studies = []
+    prog = _Progress(n_steps + int(html) + int(map), progress)
+    studies: list[StudyOutput] = []
+    runs: list[Callable[[], StudyOutput]]
     try:
         for name in names:
             dur = (durations or {}).get(name, QUICK_DURATIONS[name] if quick else None)
             if name.startswith("manipulator"):
                 from ..studies.manipulator import HORIZON
 
-                t0 = time.perf_counter()
-                runs = [lambda: _run_manipulator(name, HORIZON if dur is None else dur,
-                                                 out / name, prog)]
+                runs = [partial(_run_manipulator, name, HORIZON if dur is None else dur,
+                                out / name, prog)]
             else:
                 user = merge(overrides or {}, {} if dur is None else {"duration": float(dur)})
-                runs = [lambda r=r: _run_mission(name, r, controllers, out / name / r.key, prog)
+                runs = [partial(_run_mission, name, r, controllers, out / name / r.key, prog)
                         for r in readings(load_mission(name, user), user)]
             for run in runs:
                 t0 = time.perf_counter()
@@ -300,17 +318,28 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
                 if on_study is not None:
                     on_study(s)
         rep = Reproduction(out, studies, quick)
+        if map:
+            from ..campaigns.grid import FULL_MAP, QUICK_MAP, run_map
+
+            spec = map_spec or (QUICK_MAP if quick else FULL_MAP)
+            prog.doing(f"map: {spec.runs} configurations × {', '.join(spec.controllers)} in "
+                       f"{', '.join(spec.missions)}")
+            rep.map = run_map(out / "map", spec, executor=executor, progress=progress)
+            prog.step()
         by_study: dict[str, dict] = {}
         for s in studies:
             configs = by_study.setdefault(s.name, {})
             configs[s.reading] = s.as_dict(out)
-        for name, configs in by_study.items():
+        for configs in by_study.values():
             if "best" not in configs:  # chapter 2: nothing the thesis leaves open is decisive
                 configs["best"] = dict(configs["thesis"], reading="best", same_as="thesis",
                                        changes=[])
-        write_json(out / "summary.json", dict(
+        summary: dict[str, Any] = dict(
             quick=quick, best_rule=BEST_RULE, front=front_lines(rep),
-            studies=[dict(study=n, configurations=c) for n, c in by_study.items()]))
+            studies=[dict(study=n, configurations=c) for n, c in by_study.items()])
+        if rep.map is not None:
+            summary["map"] = dict(rep.map.summary(), folder="map", table="map/map.parquet")
+        write_json(out / "summary.json", summary)
         if html:
             from .html import write_report
 
@@ -340,6 +369,8 @@ def front_lines(rep: Reproduction) -> list[str]:
     for s in rep.studies:
         label = "thesis values" if s.reading == "thesis" else "best chance"
         lines.append(f"{s.name} [{label}]: {_reading_line(s)}")
+    if rep.map is not None:
+        lines += [f"map: {line}" for line in rep.map.lines()]
     return lines
 
 
