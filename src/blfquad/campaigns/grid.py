@@ -12,7 +12,8 @@ distributions, from the campaign seed), a random sample of the level grid's cell
 replacement.  The fraction of runs in which a claim holds is therefore an unbiased estimate of the
 fraction of the grid (every cell weighted alike) where it holds, and its Wilson interval is an
 honest binomial interval; a full factorial of the seven parameters (4·3·4·3·4·3·4 = 6912 cells)
-would not fit in minutes.  Both controllers fly every run (paired: the same draw, the same
+would not fit in minutes.  ``FULL_MAP`` flies 400
+configurations per mission, ``QUICK_MAP`` 12 over 4 s (CI).  Both controllers fly every run (paired: the same draw, the same
 seed), and both missions use the same seed, so run ``i`` is the same configuration in pipe and
 ring.  The heatmaps project the runs onto two parameters at a time (the others marginalised).
 
@@ -117,8 +118,8 @@ class MapSpec:
                    record_rate=int(d["record_rate"]))
 
 
-#: ``reproduce --map``: the whole missions (pipe 64 s, ring 120 s).
-FULL_MAP = MapSpec(runs=160, chunk_size=20)
+#: ``reproduce --map``: the whole missions (pipe 64 s, ring 120 s); about 3 minutes on 2 cores.
+FULL_MAP = MapSpec(runs=400, chunk_size=25)
 #: ``reproduce --map --quick`` and CI: a coarse look, 4 s into each mission.
 QUICK_MAP = MapSpec(runs=12, horizon={"pipe": 4.0, "ring": 4.0}, chunk_size=6)
 
@@ -500,8 +501,9 @@ def _figure(path: Path, title: str, projections: list[Cells], refs: dict, kind: 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(projections), figsize=(3.3 * len(projections), 3.2),
+    fig, axes = plt.subplots(1, len(projections), figsize=(3.6 * len(projections), 3.2),
                              squeeze=False)
+    fig.subplots_adjust(wspace=0.45)
     img = None
     for ax, cl in zip(axes[0], projections):
         img = _panel(ax, cl, refs, kind, star=True)
