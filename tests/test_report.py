@@ -289,3 +289,14 @@ def test_page_renders_in_headless_chromium(quick_run, tmp_path):
     img = np.asarray(Image.open(shot).convert("L"), float)
     assert img.std() > 10.0
     assert np.mean(img < 200) > 0.01  # text, tables, badges: not an empty page
+
+
+def test_the_page_opens_with_one_line_per_study_and_reading(quick_run):
+    text = (quick_run / "report.html").read_text(encoding="utf-8")
+    glance = text[text.index('<section id="glance">'):]
+    glance = glance[:glance.index("</section>")]
+    lines = re.findall(r"<li>(.*?)</li>", glance)
+    front = json.loads((quick_run / "summary.json").read_text())["front"]
+    assert len(lines) == len(front) == 3  # manipulator-sym, pipe thesis, pipe best
+    assert lines[1].startswith("pipe [thesis values]") and lines[2].startswith("pipe [best chance]")
+    assert text.index('id="glance"') < text.index('id="manipulator-sym"')

@@ -467,7 +467,8 @@ def _study_html(s, out: Path, k: int) -> str:
     th = thesis_horizon(s.name)
     of = (f" of the thesis's {th:g} s" if th is not None and abs(th - s.duration) > _tol(th)
           else "")
-    h = [f'<section id="{_E(s.name)}"><h2>{_E(s.title)}</h2>',
+    anchor = s.name if getattr(s, "reading", "thesis") == "thesis" else f"{s.name}-{s.reading}"
+    h = [f'<section id="{_E(anchor)}"><h2>{_E(s.title)}</h2>',
          (f'<p class="meta">{_E(s.description)} — horizon {s.duration:g} s{_E(of)}, ran in '
           f"{s.elapsed:.1f} s; files in <code>{folder}/</code></p>")]
     summary = next((t for t in s.tables if t.key == "summary"), None)
@@ -594,7 +595,18 @@ def _build(rep, version) -> str:
     mode = ("quick run (shortened horizons: a first look; no table is compared with the "
             "thesis's, and a claim about a part of the mission the run does not reach is not "
             "tested)" if rep.quick else "full horizons")
-    nav = "".join(f'<a href="#{_E(s.name)}">{_E(s.name)}</a>' for s in rep.studies)
+    def anchor(s):
+        return s.name if getattr(s, "reading", "thesis") == "thesis" else f"{s.name}-{s.reading}"
+
+    nav = "".join(f'<a href="#{_E(anchor(s))}">{_E(getattr(s, "key", s.name))}</a>'
+                  for s in rep.studies)
+    front = getattr(rep, "front", None) or []
+    glance = ("<section id=\"glance\"><h2>At a glance</h2><p class=\"meta\">One line per study "
+              "and reading: the claims' verdicts, the proposed controller's outcome and the "
+              "number our measurements found decisive. The best-chance reading: "
+              f"{_E(getattr(rep, 'best_rule', ''))}.</p><ul class=\"claims\">"
+              + "".join(f"<li>{_E(line)}</li>" for line in front) + "</ul></section>"
+              if front else "")
     body = "".join(_study_html(s, out, k) for k, s in enumerate(rep.studies))
     if getattr(rep, "map", None) is not None:
         nav += '<a href="#map">map</a>'
@@ -616,7 +628,7 @@ def _build(rep, version) -> str:
         "<span style=\"background:#fffbe6\">within that</span>. A flight that ended early, or "
         "a shortened horizon, is not compared: its numbers are shown uncoloured, with the "
         "reason (\"ended at t = … s\", \"over 20 s of the thesis's 64 s\").</p>"
-        f"<nav>{nav}</nav>{body}"
+        f"{glance}<nav>{nav}</nav>{body}"
         "<pre id=\"selfcheck\"></pre>"
         f"<script>{_VIEWER_JS}</script></main></body></html>\n")
 

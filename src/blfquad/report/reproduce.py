@@ -100,6 +100,8 @@ class Reproduction:
     quick: bool
     elapsed: float = 0.0
     report: Path | None = None
+    front: list[str] = field(default_factory=list)
+    best_rule: str = ""
     map: MapResult | None = None
 
 
@@ -341,7 +343,8 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
                 studies.append(s)
                 if on_study is not None:
                     on_study(s)
-        rep = Reproduction(out, studies, quick)
+        rep = Reproduction(out, studies, quick, best_rule=BEST_RULE)
+        rep.front = front_lines(rep)
         if map:
             from ..campaigns.grid import FULL_MAP, QUICK_MAP, run_map
 
@@ -359,7 +362,7 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
                 configs["best"] = dict(configs["thesis"], reading="best", same_as="thesis",
                                        changes=[])
         summary: dict[str, Any] = dict(
-            quick=quick, best_rule=BEST_RULE, front=front_lines(rep),
+            quick=quick, best_rule=BEST_RULE, front=rep.front,
             studies=[dict(study=n, configurations=c) for n, c in by_study.items()])
         if rep.map is not None:
             summary["map"] = dict(rep.map.summary(), folder="map", table="map/map.parquet")
