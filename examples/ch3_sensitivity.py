@@ -9,6 +9,8 @@ does, without figures); ``linear`` linearises one control period of the real law
 allocation + motor lag about hover (central differences) and finds, per motor time constant,
 the ε_p where the oscillatory mode turns unstable, and the outer loop's effective velocity gain
 there, ``G = (m̄/m)(Λ1p + Λ2p + ρ_p/ε_p)``.
+
+``linear`` needs SciPy (``pip install scipy``; the ``rotorpy`` and ``test`` extras bring it).
 """
 
 from __future__ import annotations
