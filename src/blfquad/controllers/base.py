@@ -95,6 +95,35 @@ class Controller(ABC):
         """Forget the memory of previous :meth:`update` calls."""
         self._mem = None
 
+    def input_lengths(self) -> tuple[int, int, str, str]:
+        """Lengths and layouts of ``measurement`` and ``reference`` for :meth:`update`."""
+        from .. import layout as L
+
+        if self.plant_kind == "quadrotor":
+            return (L.QY_N, L.QR_N, "(p[3], v[3], quat wxyz[4], omega[3])",
+                    "(p_d[3], v_d[3], a_d[3], jerk_d[3], snap_d[3], yaw, yaw_rate, yaw_acc)")
+        n = int(getattr(self, "n", self.n_command))
+        return 2 * n, 3 * n, f"(q[{n}], qdot[{n}])", f"(q_d[{n}], qdot_d[{n}], qddot_d[{n}])"
+
+    def _checked(self, name: str, value, n: int, layout: str) -> np.ndarray:
+        """``value`` as a contiguous float64 vector of length ``n``, or a ``ValueError``."""
+        expected = f"a 1-D array of {n} finite floats {layout}"
+        a = np.asarray(value)
+        if a.dtype == object or not (np.issubdtype(a.dtype, np.floating)
+                                     or np.issubdtype(a.dtype, np.integer)
+                                     or a.dtype == np.bool_):
+            raise ValueError(f"{type(self).__name__}.update: {name} must be {expected}, got "
+                             f"dtype {a.dtype}")
+        if a.ndim != 1 or a.shape[0] != n:
+            raise ValueError(f"{type(self).__name__}.update: {name} must be {expected}, got "
+                             f"shape {a.shape}")
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        if not np.all(np.isfinite(a)):
+            bad = int(np.flatnonzero(~np.isfinite(a))[0])
+            raise ValueError(f"{type(self).__name__}.update: {name}[{bad}] = {a[bad]}: every "
+                             f"entry must be finite ({expected})")
+        return a
+
     def update(self, t: float, measurement, reference) -> Command:
         """Compute one command outside the engine (same compiled law as in simulation).
 
@@ -106,14 +135,36 @@ class Controller(ABC):
             Measurement in the plant kind's layout (e.g. quadrotor ``y``, 13 entries).
         reference : array_like
             Reference in the plant kind's layout.
+
+        Raises
+        ------
+        ValueError
+            Before any compiled code runs, naming the argument and the expected layout: an
+            input of the wrong length or dimension, a non-numeric dtype, a NaN or infinite
+            entry (a controller never returns a command computed from an invalid
+            measurement), a non-finite ``t`` or a quadrotor quaternion of (near) zero norm.
+            Integer and float32 inputs are cast to float64.
         """
+        try:
+            tf = float(t)
+        except (TypeError, ValueError):
+            raise ValueError(f"{type(self).__name__}.update: t must be a number of seconds, "
+                             f"got {t!r}") from None
+        if not np.isfinite(tf):
+            raise ValueError(f"{type(self).__name__}.update: t must be finite, got {t!r}")
+        ny, nr, ylay, rlay = self.input_lengths()
+        y = self._checked("measurement", measurement, ny, ylay)
+        r = self._checked("reference", reference, nr, rlay)
+        if self.plant_kind == "quadrotor":
+            from .. import layout as L
+
+            if float(np.linalg.norm(y[L.QX_QUAT])) < 1e-9:
+                raise ValueError(f"{type(self).__name__}.update: measurement[6:10] (the "
+                                 f"attitude quaternion w, x, y, z) has zero norm")
         if self._mem is None:
             self._mem = self.initial_memory()
             self._cp = self.params()
         u = np.empty(self.n_command)
         e = np.empty(self.n_error)
-        self.step_fn(
-            float(t), np.ascontiguousarray(measurement, float),
-            np.ascontiguousarray(reference, float), self._cp, self._mem, u, e,
-        )
+        self.step_fn(tf, y, r, self._cp, self._mem, u, e)
         return Command(self.command_level, u, e)
