@@ -7,11 +7,17 @@ message names the file, the field and the offending value.
 
 from __future__ import annotations
 
+import math
+import os
+import stat
 import tomllib
+import types
+import typing
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -20,10 +26,100 @@ class ConfigError(ValueError):
     """A configuration file or value that cannot be used; the message says which and why."""
 
 
-class StrictModel(BaseModel):
-    """Base of all configuration models: unknown fields are errors, values are immutable."""
+def _admits_bool(annotation: Any) -> bool:
+    if annotation is bool or annotation is Any:
+        return True
+    origin = typing.get_origin(annotation)
+    if origin in (typing.Union, types.UnionType, typing.Annotated):
+        return any(_admits_bool(a) for a in typing.get_args(annotation))
+    return False
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+
+def _is_number(annotation: Any) -> bool:
+    if annotation in (int, float):
+        return True
+    origin = typing.get_origin(annotation)
+    if origin in (typing.Union, types.UnionType, typing.Annotated):
+        return any(_is_number(a) for a in typing.get_args(annotation))
+    return False
+
+
+class StrictModel(BaseModel):
+    """Base of all configuration models: unknown fields are errors, values are immutable, every
+    float is finite (NaN and infinities are refused) and a boolean is not a number
+    (``physics = true`` is an error, not 1 Hz)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_bool_numbers(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            for name, f in cls.model_fields.items():
+                v = data.get(name)
+                if isinstance(v, bool) and _is_number(f.annotation) and not _admits_bool(
+                        f.annotation):
+                    raise ValueError(f"{name} = {str(v).lower()}: expected a number, not a "
+                                     f"boolean")
+        return data
+
+
+# ---------------------------------------------------------------------------------------------
+# limits: what a run or a campaign may ask for before any work starts
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Limit:
+    """An upper bound on the size of the work, raised by the environment variable ``env``."""
+
+    env: str
+    default: float
+    what: str
+
+    @property
+    def value(self) -> float:
+        text = os.environ.get(self.env)
+        if text:
+            try:
+                v = float(text)
+            except ValueError:
+                raise ConfigError(f"{self.env} = {text!r}: expected a number") from None
+            if v > 0 and not math.isnan(v):
+                return v
+            raise ConfigError(f"{self.env} = {text!r}: expected a number > 0")
+        return self.default
+
+    def check(self, estimate: float, where: str) -> None:
+        """Raise ``ValueError`` (with the estimate, the limit and how to raise it) if over."""
+        if not estimate <= self.value:
+            raise ValueError(f"{where}: {estimate:.3g} {self.what}, over the limit of "
+                             f"{self.value:.3g} (set the environment variable {self.env} to "
+                             f"raise it)")
+
+
+#: physics steps of one flight (duration x rates.physics): 1e8 is ~1e5 s at 1 kHz, minutes of CPU
+MAX_FLIGHT_STEPS = Limit("BLFQUAD_MAX_FLIGHT_STEPS", 1e8, "physics steps per flight")
+#: recorded trajectory of one flight, bytes (duration x rates.record x ~70 floats)
+MAX_RECORD_BYTES = Limit("BLFQUAD_MAX_RECORD_BYTES", 2 * 1024**3, "bytes of recorded trajectory")
+#: waypoints of a minimum-snap reference (its dense solve grows with their square)
+MAX_WAYPOINTS = Limit("BLFQUAD_MAX_WAYPOINTS", 1000, "waypoints")
+#: sampled runs of a campaign
+MAX_RUNS = Limit("BLFQUAD_MAX_RUNS", 1e6, "runs")
+#: physics steps of a whole campaign (runs x controllers x steps per flight): 1e11 is about a
+#: day on one core
+MAX_CAMPAIGN_STEPS = Limit("BLFQUAD_MAX_CAMPAIGN_STEPS", 1e11, "physics steps in the campaign")
+#: bytes a recorded sample takes (state, reference, command, error, bounds; generous)
+RECORD_SAMPLE_BYTES = 8 * 80
+
+
+def check_flight_size(duration: float, physics: int, record: int, waypoints: int | None = None
+                      ) -> None:
+    """Refuse (``ValueError`` naming the fields) a flight too large to simulate here."""
+    MAX_FLIGHT_STEPS.check(duration * physics, f"duration = {duration:g} s at rates.physics = "
+                           f"{physics} Hz")
+    MAX_RECORD_BYTES.check(duration * record * RECORD_SAMPLE_BYTES,
+                           f"duration = {duration:g} s at rates.record = {record} Hz")
+    if waypoints is not None:
+        MAX_WAYPOINTS.check(waypoints, "waypoints")
 
 
 def describe_validation_error(err: ValidationError, source: str) -> str:
@@ -69,14 +165,54 @@ def read_toml(path: str | Path, overrides: dict | None = None) -> dict:
 
     Raises :class:`ConfigError` for a missing file or invalid TOML.
     """
+    return merge(loads_toml(read_text(path), path), overrides)
+
+
+#: largest configuration file read (a scenario or campaign is a few kB)
+MAX_FILE_BYTES = 16 * 1024**2
+
+
+def read_text(path: str | Path, what: str = "file") -> str:
+    """A configuration file's text, or a :class:`ConfigError` saying what is wrong with it.
+
+    Refuses (without blocking) a folder, a FIFO or device, a file too large to be a
+    configuration, one that is not UTF-8 text (a binary) and one that cannot be read.
+    """
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        st = os.stat(path)
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such file") from None
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read the {what}: {err.strerror or err}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise ConfigError(f"{path}: is a folder, not a {what}")
+    if not stat.S_ISREG(st.st_mode):
+        raise ConfigError(f"{path}: not a regular file (a FIFO, socket or device); give a "
+                          f"{what}")
+    if st.st_size > MAX_FILE_BYTES:
+        raise ConfigError(f"{path}: {st.st_size} bytes is too large for a {what} (limit "
+                          f"{MAX_FILE_BYTES} bytes)")
+    try:
+        data = path.read_bytes()
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read the {what}: {err.strerror or err}") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not a text file (not UTF-8 at byte {err.start}); give a "
+                          f"{what} in TOML") from None
+    if "\x00" in text:
+        raise ConfigError(f"{path}: not a text file (it holds NUL bytes); give a {what} in TOML")
+    return text
+
+
+def loads_toml(text: str, source: str | Path) -> dict:
+    """Parse TOML text; a :class:`ConfigError` naming ``source`` if it is not valid TOML."""
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path}: not valid TOML: {err}") from None
-    return merge(data, overrides)
+        raise ConfigError(f"{source}: not valid TOML: {err}") from None
 
 
 def load_toml(model: type[M], path: str | Path, overrides: dict | None = None) -> M:

@@ -42,7 +42,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import tomllib
+import re
 import zlib
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -51,9 +51,10 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import ConfigDict, Field, model_validator
 
-from ..config import ConfigError, StrictModel, merge, validate
+from ..config import (MAX_CAMPAIGN_STEPS, MAX_RUNS, ConfigError, StrictModel, loads_toml, merge,
+                      read_text, validate)
 
 #: Version of the row format and of the sampling rules; part of every campaign's fingerprint.
 FORMAT_VERSION = 1
@@ -118,6 +119,9 @@ class LogUniform(StrictModel):
         return float(np.exp(rng.uniform(np.log(self.low), np.log(self.high))))
 
 
+#: batches of 64 draws a truncated normal tries before giving up (never reached in practice)
+MAX_BATCHES = 1000
+
 #: smallest probability of a truncated normal's window: below it the distribution is refused
 #: as (practically) impossible rather than sampled by endless rejection.
 MIN_TRUNCATED_MASS = 1e-3
@@ -130,6 +134,9 @@ def _phi(z: float) -> float:
 class Normal(StrictModel):
     """Normal ``(mean, std)``, truncated to ``[low, high]`` (default unbounded) by rejection."""
 
+    # low/high may be infinite (the untruncated default); mean and std must be finite
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=True)
+
     dist: Literal["normal"]
     mean: float
     std: float = Field(ge=0)
@@ -138,6 +145,12 @@ class Normal(StrictModel):
 
     @model_validator(mode="after")
     def _window(self):
+        for key in ("mean", "std"):
+            if not math.isfinite(getattr(self, key)):
+                raise ValueError(f"normal needs a finite {key}, got {getattr(self, key)}")
+        for key in ("low", "high"):
+            if math.isnan(getattr(self, key)):
+                raise ValueError(f"normal needs a number (or +-inf) as {key}, got nan")
         if not self.low <= self.high:
             raise ValueError(f"normal needs low <= high, got low = {self.low}, high = {self.high}")
         if self.std == 0:
@@ -166,18 +179,23 @@ class Normal(StrictModel):
     def sample(self, rng):
         if self.std == 0:
             return float(self.mean)
-        while True:  # acceptance >= MIN_TRUNCATED_MASS, so this ends after few batches
+        # acceptance >= MIN_TRUNCATED_MASS: a batch of 64 fails with probability <= 0.94, so
+        # MAX_BATCHES in a row fail with probability < 1e-25; bounded all the same
+        for _ in range(MAX_BATCHES):
             draws = rng.normal(self.mean, self.std, 64)
             ok = draws[(draws >= self.low) & (draws <= self.high)]
             if ok.size:
                 return float(ok[0])
+        raise ValueError(f"normal(mean = {self.mean}, std = {self.std}) truncated to "
+                         f"[{self.low}, {self.high}]: no draw inside after "
+                         f"{MAX_BATCHES * 64} tries")
 
 
 class Choice(StrictModel):
     """One of ``values`` (with optional ``weights``, normalised)."""
 
     dist: Literal["choice"]
-    values: list[float] = Field(min_length=1)
+    values: list[float] = Field(min_length=1, max_length=100_000)
     weights: list[float] | None = None
 
     @model_validator(mode="after")
@@ -362,6 +380,16 @@ class CampaignFile(StrictModel):
     summary: _Summary = _Summary()
 
     @model_validator(mode="after")
+    def _name_and_size(self):
+        if not _SAFE_NAME.fullmatch(self.name):
+            raise ValueError(f"name = {self.name!r}: a campaign's name is its folder under "
+                             f"results/campaigns, so it must be 1-100 letters, digits, '.', "
+                             f"'_', '-' or '+', not starting with '.' or '-' (no '/'); use "
+                             f"--out to write elsewhere")
+        MAX_RUNS.check(self.runs, f"runs = {self.runs}")
+        return self
+
+    @model_validator(mode="after")
     def _controllers(self):
         from ..controllers import registry
 
@@ -372,6 +400,16 @@ class CampaignFile(StrictModel):
         if len(set(self.controllers)) != len(self.controllers):
             raise ValueError(f"controllers must be unique, got {self.controllers}")
         return self
+
+
+#: what a campaign name may be (it becomes a folder name)
+_SAFE_NAME = re.compile(r"[A-Za-z0-9_+][A-Za-z0-9._+-]{0,99}")
+
+
+def safe_name(text: str) -> str:
+    """``text`` made into a campaign name (a safe folder name): other characters become ``_``."""
+    out = re.sub(r"[^A-Za-z0-9._+-]", "_", text)[:100].lstrip(".-") or "campaign"
+    return out
 
 
 def run_seed(campaign_seed: int, run: int) -> int:
@@ -470,6 +508,11 @@ class Campaign:
         m = self.mission
         s = self.spec
         physics = m.spec.rates.physics
+        flights = s.runs * len(s.controllers)
+        MAX_CAMPAIGN_STEPS.check(
+            flights * m.spec.duration * physics,
+            f"{self.source}: runs = {s.runs} x {len(s.controllers)} controller(s) x "
+            f"duration = {m.spec.duration:g} s x rates.physics = {physics} Hz")
         for key in ("record_rate", "sensor_rate"):
             v = getattr(s, key)
             if v is not None and physics % v:
@@ -580,10 +623,7 @@ def build_mission(scenario_text: str, overrides: dict, source: str):
     file's text, with the campaign's overrides merged over it."""
     from ..studies import mission_from_data
 
-    try:
-        data = tomllib.loads(scenario_text)
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{source}: not valid TOML: {err}") from None
+    data = loads_toml(scenario_text, source)
     if "robot" in data:
         raise ConfigError(f"{source}: campaigns fly waypoint missions (pipe, ring, or one of "
                           f"that schema); a tray mission is not supported yet")
@@ -599,12 +639,7 @@ def packaged_campaigns() -> list[str]:
 
 
 def _read_toml(path: Path) -> dict:
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path}: not valid TOML: {err}") from None
+    return loads_toml(read_text(path, "campaign or scenario file"), path)
 
 
 def load_campaign(name_or_path: str | Path, changes: dict | None = None,
@@ -655,7 +690,8 @@ def load_campaign(name_or_path: str | Path, changes: dict | None = None,
     if "vary" in data:
         data["vary"] = _flatten_vary(data["vary"])
     if source.startswith("<scenario"):
-        mission_defaults = {"name": Path(data["scenario"]).stem, "runs": 100, "seed": 0}
+        mission_defaults = {"name": safe_name(Path(data["scenario"]).stem), "runs": 100,
+                            "seed": 0}
         data = {**mission_defaults, **data}
     data = {**data, **(changes or {})}
     if vary:
@@ -674,11 +710,11 @@ def load_campaign(name_or_path: str | Path, changes: dict | None = None,
     except ConfigError as err:
         raise ConfigError(f"{source}: scenario: {err}") from None
     try:
-        scenario_text = Path(spath).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{source}: scenario = {scen!r}: no such file {spath}") from None
+        scenario_text = read_text(spath, "scenario file")
+    except ConfigError as err:
+        raise ConfigError(f"{source}: scenario = {scen!r}: {err}") from None
     if data.get("controllers") is None:
-        scen_data = tomllib.loads(scenario_text)
+        scen_data = loads_toml(scenario_text, spath)
         data["controllers"] = scen_data.get("controllers", ["rsb", "smc"])
     data["scenario"] = scen
     spec = validate(CampaignFile, data, source)

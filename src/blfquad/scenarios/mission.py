@@ -20,7 +20,7 @@ import numpy as np
 from pydantic import ConfigDict, Field, field_validator, model_validator
 
 from .. import layout as L
-from ..config import ConfigError, StrictModel
+from ..config import ConfigError, StrictModel, check_flight_size
 from ..models.quadrotor import Payload, QuadrotorConfig, QuadrotorPlant, load_vehicle
 from ..references.polynomial import MinimumSnapTrajectory
 from ..sim.simulate import Event
@@ -47,13 +47,20 @@ def check_controller_names(names) -> None:
                              f"{sorted(registry.QUADROTOR_CONTROLLERS)})")
 
 
+#: highest rate (Hz) a mission may ask for
+MAX_RATE = 10_000_000
+
+#: farthest a waypoint may be from the origin, m (a reference beyond it is a typo)
+MAX_DISTANCE = 1e5
+
+
 class Rates(StrictModel):
     """Integer rates (Hz) of a mission: physics (RK4), control, recording and, optionally, the
     sensor.  RotorS, where the thesis flew chapter 3, steps its world at 100 Hz and runs the
     controller on 100 Hz odometry: ``--set rates.control=100 --set rates.sensor=100`` flies that
     timing on our 1 kHz RK4 physics."""
 
-    physics: int = Field(1000, gt=0)
+    physics: int = Field(1000, gt=0, le=MAX_RATE)
     control: int = Field(500, gt=0)
     record: int = Field(50, gt=0)
     sensor: int | None = Field(None, gt=0)
@@ -118,6 +125,14 @@ class _Waypoint(StrictModel):
     yaw: float = 0.0
     stop: bool = False
 
+    @field_validator("position")
+    @classmethod
+    def _near(cls, v):
+        if max(abs(x) for x in v) > MAX_DISTANCE:
+            raise ValueError(f"every coordinate must be within {MAX_DISTANCE:g} m of the origin, "
+                             f"got {list(v)}")
+        return v
+
 
 class NominalModel(StrictModel):
     """The flight software's nominal model (``m̄`` kg, ``J̄`` kg·m², diagonal): shared by every
@@ -161,6 +176,12 @@ class ScenarioFile(StrictModel):
     @model_validator(mode="after")
     def _consistent(self):
         check_controller_names(list(self.controllers) + list(self.gains))
+        if not self.controllers:
+            raise ValueError("controllers = []: name at least one controller to fly")
+        if len(set(self.controllers)) != len(self.controllers):
+            raise ValueError(f"controllers must be unique, got {self.controllers}")
+        check_flight_size(self.duration, self.rates.physics, self.rates.record,
+                          len(self.waypoints))
         ts = [w.t for w in self.waypoints]
         if any(b <= a for a, b in zip(ts, ts[1:])):
             raise ValueError(f"waypoints.t must increase strictly, got {ts}")

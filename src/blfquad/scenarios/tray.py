@@ -19,7 +19,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from .. import layout as L
-from ..config import ConfigError, StrictModel
+from ..config import ConfigError, StrictModel, check_flight_size
 from ..disturbances.sensors import MotionCaptureSensor
 from ..models.quadrotor import Payload, QuadrotorPlant, load_vehicle
 from ..references.tracking import MocapTrackedReference, RobotCircle
@@ -119,6 +119,11 @@ class TrayFile(StrictModel):
     @model_validator(mode="after")
     def _consistent(self):
         check_controller_names(list(self.controllers) + list(self.gains))
+        if not self.controllers:
+            raise ValueError("controllers = []: name at least one controller to fly")
+        if len(set(self.controllers)) != len(self.controllers):
+            raise ValueError(f"controllers must be unique, got {self.controllers}")
+        check_flight_size(self.duration, self.rates.physics, self.rates.record)
         if self.rates.control % self.mocap.rate:
             raise ValueError(f"rates.control = {self.rates.control} Hz must be a multiple of "
                              f"mocap.rate = {self.mocap.rate} Hz (the gyro is read at every "
