@@ -134,7 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
                          formatter_class=argparse.RawDescriptionHelpFormatter)
     run.add_argument("study", metavar="STUDY",
                      help="one of: " + ", ".join(sorted(STUDIES)) + ", or a scenario .toml file")
-    run.add_argument("--out", type=Path, default=None,
+    run.add_argument("--out", default=None,
                      help="output folder (default results/<study>)")
     run.add_argument("--duration", type=_positive_seconds, default=None,
                      help="simulated time, s (default: 20 for the manipulator studies, the "
@@ -156,8 +156,22 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+EXIT_INTERRUPTED = 130
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``blfquad`` command; returns the exit code."""
+    """Entry point of the ``blfquad`` command; returns the exit code.
+
+    Ctrl-C anywhere ends with one line and exit code 130 (a sweep keeps its finished chunks).
+    """
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("interrupted (Ctrl-C)", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
@@ -192,6 +206,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.duration = study.default_duration
     if args.out is None:
         args.out = Path("results") / name
+    elif not args.out.strip():
+        print("error: --out: empty path (give a folder, e.g. --out results/mine)",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    else:
+        args.out = Path(args.out)
     try:
         if args.out.exists() and not args.out.is_dir():
             raise BadInput(f"--out {args.out} exists and is not a folder")
@@ -199,6 +219,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (BadInput, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as err:
+        from .campaigns.cli import _environment_error
+
+        print(f"error: {_environment_error(err)}", file=sys.stderr)
+        return EXIT_FAILURE
     except Exception as err:  # a failure while flying or writing: no traceback for users
         print(f"error: {args.study} failed: {type(err).__name__}: {err}", file=sys.stderr)
         return EXIT_FAILURE

@@ -62,13 +62,55 @@ def _parse_vary(items) -> dict:
     return out
 
 
-def _controllers(text):
+def _controllers(text, option: str = "--controllers"):
     if text is None:
         return None
-    names = [c.strip() for c in text.split(",") if c.strip()]
-    if not names:
-        raise _BadInput("--controllers: give at least one controller, e.g. rsb,smc")
+    names = [c.strip() for c in text.split(",")]
+    if not any(names):
+        raise _BadInput(f"{option}: give at least one controller, e.g. rsb,smc")
+    if not all(names):
+        raise _BadInput(f"{option}: empty name in {text!r}")
+    if len(set(names)) != len(names):
+        raise _BadInput(f"{option}: {text!r} names a controller twice")
     return names
+
+
+_SCHEMES = ("tcp", "tls", "ucx", "inproc", "ws", "wss")
+
+
+def _scheduler(text: str) -> str:
+    import re
+
+    m = re.fullmatch(r"([a-z]+)://([^\s/]+)/?", text.strip())
+    if not m or m.group(1) not in _SCHEMES:
+        raise _BadInput(f"--scheduler {text!r}: expected a Dask scheduler address such as "
+                        f"tcp://HOST:8786 (schemes: {', '.join(_SCHEMES)})")
+    return text.strip()
+
+
+def _out_folder(text) -> Path | None:
+    if text is None:
+        return None
+    if not str(text).strip():
+        raise _BadInput("--out: empty path (give a folder, e.g. --out results/mine)")
+    out = Path(text)
+    if out.exists() and not out.is_dir():
+        raise _BadInput(f"--out {out} exists and is not a folder")
+    return out
+
+
+def _environment_error(err: OSError) -> str:
+    """One line for a failure of the machine (not of the input): which path, what to do."""
+    import errno
+
+    path = err.filename or "the results folder"
+    if err.errno == errno.ENOSPC:
+        return (f"no space left on the device writing {path}; free some space and rerun the "
+                f"same command to resume (finished chunks are kept)")
+    if err.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return (f"cannot write {path} ({err.strerror}); make its folder writable or choose "
+                f"another --out, then rerun to resume (finished chunks are kept)")
+    return f"{path}: {err.strerror or err}"
 
 
 # --- sweep -------------------------------------------------------------------------------------
@@ -96,17 +138,19 @@ def run_sweep(args) -> int:
     from .runner import CampaignError, LocalExecutor, run_campaign
 
     try:
-        campaign = _campaign_from_args(args)
         if args.workers is not None and args.workers < 1:
             raise _BadInput(f"--workers must be >= 1, got {args.workers}")
         if args.retries < 0:
             raise _BadInput(f"--retries must be >= 0, got {args.retries}")
-        out = Path(args.out) if args.out else Path("results") / "campaigns" / campaign.spec.name
+        scheduler = _scheduler(args.scheduler) if args.scheduler is not None else None
+        out = _out_folder(args.out)
+        campaign = _campaign_from_args(args)
+        out = out or Path("results") / "campaigns" / campaign.spec.name
         executor: LocalExecutor | DaskExecutor
-        if args.scheduler:
+        if scheduler:
             from .dask_runner import DaskExecutor
 
-            executor = DaskExecutor(args.scheduler, retries=args.retries)
+            executor = DaskExecutor(scheduler, retries=args.retries)
         else:
             executor = LocalExecutor(args.workers, retries=args.retries)
         s = campaign.spec
@@ -118,10 +162,13 @@ def run_sweep(args) -> int:
         print(f"on {executor.description}; results in {out}")
         report = run_campaign(campaign, out, executor=executor, progress=not args.no_progress,
                               restart=args.restart)
-    except (_BadInput, ConfigError) as err:
+    except (_BadInput, ConfigError, ValueError) as err:
         return _err(_first_line(err))
     except CampaignError as err:
-        print(f"error: {err}", file=sys.stderr)
+        print(f"error: {_first_line(err)}", file=sys.stderr)
+        return EXIT_FAILURE
+    except OSError as err:
+        print(f"error: {_environment_error(err)}", file=sys.stderr)
         return EXIT_FAILURE
     except KeyboardInterrupt:  # before any flight (while validating)
         print("interrupted before any flight", file=sys.stderr)
@@ -145,7 +192,15 @@ def run_sweep(args) -> int:
         print(f"error: {report.missing} flight(s) missing after retries; rerun the same "
               f"command to retry them", file=sys.stderr)
         return EXIT_FAILURE
-    return _write_summary(campaign, report.table, out, args)
+    try:
+        return _write_summary(campaign, report.table, out, args)
+    except KeyboardInterrupt:
+        print(f"interrupted while writing the summary: every flight is in {out}; rerun the same "
+              f"command to write it", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except OSError as err:
+        print(f"error: {_environment_error(err)}", file=sys.stderr)
+        return EXIT_FAILURE
 
 
 def _write_summary(campaign, table, out: Path, args) -> int:
@@ -183,11 +238,12 @@ def run_replay(args) -> int:
     from ..analysis.tables import write_json
     from ..config import ConfigError
     from .flight import AXES, Flyer
-    from .runner import MANIFEST, read_results
+    from .runner import MANIFEST, CampaignError, read_results
     from .spec import load_campaign, run_seed
 
     try:
         source = Path(args.source)
+        _replay_options(args)
         table = None
         if source.is_dir() and (source / MANIFEST).is_file():
             campaign, table = read_results(source)
@@ -196,7 +252,7 @@ def run_replay(args) -> int:
         if (args.seed is None) == (args.run is None):
             raise _BadInput("give exactly one of --seed and --run")
         s = campaign.spec
-        ctrls = _controllers(args.controller) or s.controllers
+        ctrls = _controllers(args.controller, "--controller") or s.controllers
         for c in ctrls:
             if c not in s.controllers:
                 raise _BadInput(f"--controller: {c!r} is not in the campaign "
@@ -214,9 +270,16 @@ def run_replay(args) -> int:
                 if hits.size:
                     run = int(table.column("run")[int(hits[0])].as_py())
         record = args.record_rate or campaign.mission.spec.rates.record
+        physics = campaign.mission.spec.rates.physics
+        if physics % record:
+            raise _BadInput(f"--record-rate {record} Hz does not divide the scenario's "
+                            f"rates.physics = {physics} Hz")
         flyer = Flyer(campaign)
-    except (_BadInput, ConfigError) as err:
+    except (_BadInput, ConfigError, ValueError) as err:
         return _err(_first_line(err))
+    except CampaignError as err:
+        print(f"error: {_first_line(err)}", file=sys.stderr)
+        return EXIT_FAILURE
     out = Path(args.out) if args.out else (
         (source if table is not None else Path("results") / "campaigns" / s.name)
         / "replay" / f"seed-{seed}")
@@ -257,6 +320,13 @@ def run_replay(args) -> int:
         written.append(write_json(out / f"{ctrl}-row.json", row))
     print("wrote " + ", ".join(str(p) for p in written))
     return status
+
+
+def _replay_options(args) -> None:
+    if args.record_rate is not None and args.record_rate <= 0:
+        raise _BadInput(f"--record-rate must be > 0 Hz, got {args.record_rate}")
+    if args.out is not None:
+        _out_folder(args.out)
 
 
 def _stored_row(table, seed: int, ctrl: str):

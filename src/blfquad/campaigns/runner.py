@@ -30,6 +30,9 @@ A Python exception inside one run is not a worker death: it becomes that run's r
 from __future__ import annotations
 
 import contextlib
+import errno
+import fcntl
+import hashlib
 import json
 import math
 import multiprocessing as mp
@@ -58,6 +61,21 @@ from .spec import Campaign
 MANIFEST = "campaign.json"
 CHUNKS = "chunks"
 TABLE = "runs.parquet"
+LOCK = ".lock"
+
+
+def file_sha256(path: Path) -> str:
+    """SHA-256 (hex) of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _row_key(table: pa.Table, i: int) -> str:
+    return json.dumps({c: table.column(c)[i].as_py() for c in table.column_names},
+                      sort_keys=True, default=str)
 
 
 class CampaignError(RuntimeError):
@@ -150,15 +168,13 @@ class ResultStore:
         if self.out.exists() and not self.out.is_dir():
             raise ConfigError(f"--out {self.out} exists and is not a folder")
         manifest = self.out / MANIFEST
+        self.checksums: dict[str, str] = {}
+        self._lock_fd: int | None = None
         if restart:
-            for p in [*self.chunks.glob("*.parquet"), self.out / TABLE]:
-                p.unlink(missing_ok=True)
+            pass  # the chunks go once the folder is locked (open)
         elif manifest.exists():
-            try:
-                old = json.loads(manifest.read_text(encoding="utf-8"))
-            except (OSError, ValueError) as err:
-                raise ConfigError(f"{manifest}: unreadable ({err}); use --restart or another "
-                                  f"--out") from None
+            old = _read_manifest(manifest)
+            self.checksums = dict(old.get("chunks") or {})
             if old.get("fingerprint") != campaign.fingerprint:
                 raise ConfigError(
                     f"--out {self.out} holds results of another campaign (scenario, overrides, "
@@ -169,18 +185,72 @@ class ResultStore:
             raise ConfigError(f"--out {self.out} has chunks but no {MANIFEST}; use --restart "
                               f"or another --out")
 
-    def open(self) -> None:
-        """Create the folder, write the manifest, remove temporary files of killed writers."""
+    def lock(self) -> None:
+        """Take the folder's exclusive lock (``.lock``, holding our PID), or raise naming the
+        PID of the writer that holds it."""
+        self.out.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.out / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as err:
+            if err.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                os.close(fd)
+                raise
+            try:
+                pid = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "?"
+            except OSError:
+                pid = "?"
+            os.close(fd)
+            raise CampaignError(f"--out {self.out} is in use by another campaign writer (pid "
+                                f"{pid}); wait for it to end, or use another --out") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
+        self._lock_fd = fd
+
+    def unlock(self) -> None:
+        if self._lock_fd is not None:
+            try:
+                os.ftruncate(self._lock_fd, 0)
+            except OSError:
+                pass
+            os.close(self._lock_fd)  # releases the flock
+            self._lock_fd = None
+
+    def open(self, restart: bool = False) -> None:
+        """Lock the folder, create it, write the manifest, remove temporary files of killed
+        writers (and, with ``restart``, the chunks and table already there)."""
+        self.lock()
+        if restart:
+            for p in [*self.chunks.glob("*.parquet"), self.out / TABLE]:
+                p.unlink(missing_ok=True)
+            self.checksums = {}
         self.chunks.mkdir(parents=True, exist_ok=True)
         for tmp in [*self.chunks.glob(".*.tmp"), *self.out.glob(".*.tmp")]:
             tmp.unlink(missing_ok=True)
+        # a chunk without a checksum was written by a writer killed before it recorded it (or
+        # by a version that kept none): written atomically, so it is adopted if it reads
+        for p in self.chunk_files():
+            if p.name not in self.checksums:
+                self.checksums[p.name] = file_sha256(p)
+        self.write_manifest()
+
+    def write_manifest(self) -> None:
         text = json.dumps(dict(fingerprint=self.campaign.fingerprint,
-                               campaign=self.campaign.to_payload()), indent=1, default=str)
+                               campaign=self.campaign.to_payload(),
+                               chunks=dict(sorted(self.checksums.items()))),
+                          indent=1, default=str)
 
         def write(tmp: str) -> None:
             Path(tmp).write_text(text + "\n", encoding="utf-8")
 
         atomic_write(self.out / MANIFEST, write)
+
+    def verify(self, p: Path) -> None:
+        """Raise naming chunk ``p`` if its bytes differ from the checksum in the manifest."""
+        want = self.checksums.get(p.name)
+        if want is not None and file_sha256(p) != want:
+            raise CampaignError(f"{p}: damaged or changed since it was written (its SHA-256 "
+                                f"differs from {MANIFEST}'s); delete it to fly its runs again")
 
     def chunk_files(self) -> list[Path]:
         return sorted(self.chunks.glob("*.parquet"))
@@ -189,6 +259,7 @@ class ResultStore:
         """``(run, controller)`` of every flight in a chunk."""
         out: set[tuple[int, str]] = set()
         for p in self.chunk_files():
+            self.verify(p)
             try:
                 t = pq.read_table(p, columns=["run", "controller"])
             except (OSError, pa.ArrowException) as err:  # not ours, or damaged after writing
@@ -201,12 +272,22 @@ class ResultStore:
         if table.num_rows != len(task):
             raise CampaignError(f"task {task.key} returned {table.num_rows} rows for "
                                 f"{len(task)} runs")
-        return write_parquet(self.chunks / f"{task.key}.parquet", table)
+        path = write_parquet(self.chunks / f"{task.key}.parquet", table)
+        self.checksums[path.name] = file_sha256(path)
+        self.write_manifest()
+        return path
 
     def read_all(self) -> pa.Table | None:
         """Every chunk's rows for this campaign's runs and controllers, sorted; None if none."""
         s = self.campaign.spec
-        tables = [pq.read_table(p) for p in self.chunk_files()]
+        tables = []
+        for p in self.chunk_files():
+            self.verify(p)
+            try:
+                tables.append(pq.read_table(p))
+            except (OSError, pa.ArrowException) as err:
+                raise CampaignError(f"{p}: unreadable Parquet chunk ({err}); delete it to fly "
+                                    f"its runs again") from None
         if not tables:
             return None
         table = pa.concat_tables(tables, promote_options="none")
@@ -216,13 +297,15 @@ class ResultStore:
         keep = [(r, order[c], i) for i, (r, c) in enumerate(zip(runs, ctrls))
                 if r < s.runs and c in order]
         keep.sort()
-        seen = set()
+        seen: dict[tuple[int, int], int] = {}
         idx = []
         for r, c, i in keep:
-            if (r, c) in seen:
+            if (r, c) in seen:  # two writers' chunkings overlap: fine if the rows agree
+                if _row_key(table, seen[(r, c)]) == _row_key(table, i):
+                    continue
                 raise CampaignError(f"run {r} of {s.controllers[c]} is in two chunks of "
-                                    f"{self.chunks}")
-            seen.add((r, c))
+                                    f"{self.chunks} with different rows; use --restart")
+            seen[(r, c)] = i
             idx.append(i)
         return table.take(pa.array(idx, pa.int64()))
 
@@ -236,13 +319,38 @@ def read_results(out: str | Path) -> tuple[Campaign, pa.Table | None]:
     manifest = out / MANIFEST
     if not manifest.is_file():
         raise ConfigError(f"{out}: no {MANIFEST}: not a campaign results folder")
-    data = json.loads(manifest.read_text(encoding="utf-8"))
-    campaign = Campaign.from_payload(data["campaign"])
+    data = _read_manifest(manifest)
+    try:
+        campaign = Campaign.from_payload(data["campaign"])
+    except (KeyError, TypeError) as err:
+        raise ConfigError(f"{manifest}: not a campaign manifest (missing {err})") from None
     if (out / TABLE).is_file():
-        return campaign, pq.read_table(out / TABLE)
+        try:
+            return campaign, pq.read_table(out / TABLE)
+        except (OSError, pa.ArrowException) as err:
+            raise CampaignError(f"{out / TABLE}: unreadable ({err}); delete it and rerun the "
+                                f"sweep to rebuild it from the chunks") from None
     store = ResultStore.__new__(ResultStore)
     store.out, store.campaign, store.chunks = out, campaign, out / CHUNKS
+    store.checksums, store._lock_fd = dict(data.get("chunks") or {}), None
     return campaign, store.read_all()
+
+
+def _read_manifest(manifest: Path) -> dict:
+    from ..config import read_text
+
+    try:
+        data = json.loads(read_text(manifest, "campaign manifest"))
+    except ValueError as err:  # ConfigError is one
+        raise ConfigError(f"{manifest}: unreadable ({_first(err)}); use --restart or another "
+                          f"--out") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{manifest}: not a campaign manifest; use --restart or another --out")
+    return data
+
+
+def _first(err: Exception) -> str:
+    return (str(err).splitlines() or [type(err).__name__])[0]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -637,7 +745,14 @@ def run_campaign(campaign: Campaign, out: str | Path, *, executor=None, progress
         raising.
     """
     store = ResultStore(out, campaign, restart=restart)
-    store.open()
+    store.open(restart=restart)
+    try:
+        return _run(campaign, store, out, executor, progress, on_event)
+    finally:
+        store.unlock()
+
+
+def _run(campaign, store, out, executor, progress, on_event) -> CampaignReport:
     s = campaign.spec
     wanted = {(r, c) for r in range(s.runs) for c in s.controllers}
     done = store.done() & wanted
