@@ -351,3 +351,28 @@ def test_ctrl_c_while_writing_the_summary_is_exit_130(capsys, monkeypatch, finis
     code, err = _sweep(capsys, out, "--chunk-size", "1")
     assert code == 130 and "interrupted" in err and len(err.strip().splitlines()) == 1, err
     assert (out / "runs.parquet").is_file()
+
+
+# --- the hang reproducers, in a subprocess with a generous time bound --------------------------
+@pytest.mark.parametrize("kind", ["normal-nan", "fifo"])
+def test_hang_reproducers_end_promptly(tmp_path, kind):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import blfquad
+
+    if kind == "fifo":
+        fifo = tmp_path / "scen.toml"
+        os.mkfifo(fifo)
+        argv = ["sweep", str(_campaign_file(tmp_path, fifo))]
+    else:
+        argv = ["sweep", "pipe", "--runs", "2", "--vary", "start.dvx=normal:nan,1"]
+    src = str(Path(blfquad.__file__).parents[1])
+    env = {**os.environ, "PYTHONPATH": src + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    proc = subprocess.run([sys.executable, "-m", "blfquad.cli", *argv, "--out",
+                           str(tmp_path / "o")], capture_output=True, text=True, timeout=120,
+                          env=env, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

@@ -68,7 +68,7 @@ def _controller_list(text: str | None) -> list[str] | None:
 
 
 def _run_mission(args) -> list[str]:
-    from .config import parse_assignments
+    from .config import ConfigError, parse_assignments
     from .studies import fly_mission, load_mission, mission_text, write_mission_outputs
 
     overrides = parse_assignments(args.set)
@@ -76,7 +76,10 @@ def _run_mission(args) -> list[str]:
         overrides["duration"] = args.duration
     if args.study.endswith(".toml") and not Path(args.study).is_file():
         raise BadInput(f"scenario file {args.study} does not exist")
-    mission = load_mission(args.study, overrides)
+    try:
+        mission = load_mission(args.study, overrides)
+    except ConfigError as err:
+        raise ConfigError(_name_the_set_option(str(err), args.set or [])) from None
     controllers = _controller_list(args.controllers)
     print(f"{mission.name}: {mission.spec.description} ({mission.spec.duration:g} s, "
           f"controllers {', '.join(controllers or mission.spec.controllers)})")
@@ -84,6 +87,22 @@ def _run_mission(args) -> list[str]:
     files = write_mission_outputs(report, args.out)
     print(mission_text(report, files.tables))
     return [str(p) for p in files.files]
+
+
+def _name_the_set_option(message: str, sets: list[str]) -> str:
+    """A problem with a value given by ``--set KEY=VALUE`` names the option, not the file."""
+    out = []
+    for line in message.splitlines():
+        source, sep, rest = line.partition(": ")
+        for item in sets:
+            key = item.partition("=")[0]
+            field = rest.partition(" ")[0].rstrip(":")
+            if sep and (field == key or key.startswith(field + ".") or
+                        field.startswith(key + ".")):
+                line = f"--set {item}: {rest} (in {source})"
+                break
+        out.append(line)
+    return "\n".join(out)
 
 
 STUDIES: dict[str, Study] = {
@@ -220,9 +239,9 @@ def _main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except OSError as err:
-        from .campaigns.cli import _environment_error
+        from .campaigns.cli import environment_error
 
-        print(f"error: {_environment_error(err)}", file=sys.stderr)
+        print(f"error: {environment_error(err)}", file=sys.stderr)
         return EXIT_FAILURE
     except Exception as err:  # a failure while flying or writing: no traceback for users
         print(f"error: {args.study} failed: {type(err).__name__}: {err}", file=sys.stderr)

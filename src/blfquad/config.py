@@ -44,6 +44,17 @@ def _is_number(annotation: Any) -> bool:
     return False
 
 
+def _is_vector(annotation: Any) -> bool:
+    """A tuple or list of numbers (possibly inside an optional)."""
+    origin = typing.get_origin(annotation)
+    if origin in (tuple, list):
+        args = [a for a in typing.get_args(annotation) if a is not Ellipsis]
+        return bool(args) and all(_is_number(a) and not _admits_bool(a) for a in args)
+    if origin in (typing.Union, types.UnionType):
+        return any(_is_vector(a) for a in typing.get_args(annotation))
+    return False
+
+
 class StrictModel(BaseModel):
     """Base of all configuration models: unknown fields are errors, values are immutable, every
     float is finite (NaN and infinities are refused) and a boolean is not a number
@@ -61,6 +72,10 @@ class StrictModel(BaseModel):
                         f.annotation):
                     raise ValueError(f"{name} = {str(v).lower()}: expected a number, not a "
                                      f"boolean")
+                if (isinstance(v, (list, tuple)) and any(isinstance(x, bool) for x in v)
+                        and _is_vector(f.annotation)):
+                    raise ValueError(f"{name}: expected numbers, not booleans, got "
+                                     f"{[str(x).lower() if isinstance(x, bool) else x for x in v]}")
         return data
 
 

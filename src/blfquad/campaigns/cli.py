@@ -99,7 +99,7 @@ def _out_folder(text) -> Path | None:
     return out
 
 
-def _environment_error(err: OSError) -> str:
+def environment_error(err: OSError) -> str:
     """One line for a failure of the machine (not of the input): which path, what to do."""
     import errno
 
@@ -168,7 +168,7 @@ def run_sweep(args) -> int:
         print(f"error: {_first_line(err)}", file=sys.stderr)
         return EXIT_FAILURE
     except OSError as err:
-        print(f"error: {_environment_error(err)}", file=sys.stderr)
+        print(f"error: {environment_error(err)}", file=sys.stderr)
         return EXIT_FAILURE
     except KeyboardInterrupt:  # before any flight (while validating)
         print("interrupted before any flight", file=sys.stderr)
@@ -199,7 +199,7 @@ def run_sweep(args) -> int:
               f"command to write it", file=sys.stderr)
         return EXIT_INTERRUPTED
     except OSError as err:
-        print(f"error: {_environment_error(err)}", file=sys.stderr)
+        print(f"error: {environment_error(err)}", file=sys.stderr)
         return EXIT_FAILURE
 
 
