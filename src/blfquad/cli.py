@@ -74,8 +74,15 @@ def _run_mission(args) -> list[str]:
     overrides = parse_assignments(args.set)
     if args.duration is not None:
         overrides["duration"] = args.duration
-    if args.study.endswith(".toml") and not Path(args.study).is_file():
-        raise BadInput(f"scenario file {args.study} does not exist")
+    if args.study.endswith(".toml"):
+        path = Path(args.study)
+        if not path.exists():
+            raise BadInput(f"scenario file {args.study} does not exist")
+        if path.is_dir():
+            raise BadInput(f"scenario file {args.study} is a folder, not a scenario file")
+        if not path.is_file():
+            raise BadInput(f"scenario file {args.study} is not a regular file (a FIFO, socket "
+                           f"or device)")
     try:
         mission = load_mission(args.study, overrides)
     except ConfigError as err:

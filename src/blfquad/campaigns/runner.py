@@ -364,9 +364,24 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
+def _watch_parent(parent: int | None, period: float = 0.5) -> None:
+    """End this worker soon after its parent dies (a SIGKILLed sweep leaves no orphans flying)."""
+    if parent is None:
+        return
+
+    def watch() -> None:
+        while True:
+            time.sleep(period)
+            if os.getppid() != parent:
+                os._exit(0)
+
+    threading.Thread(target=watch, name="blfquad-parent-watch", daemon=True).start()
+
+
 def _worker_main(conn: Connection, payload: dict) -> None:
     """A local worker: build the mission once, then fly the tasks it is sent until told to stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    _watch_parent(payload.get("parent_pid"))
     try:
         from .flight import Flyer
 
@@ -480,7 +495,7 @@ class LocalExecutor:
     def execute(self, campaign: Campaign, tasks: Sequence[Task]) -> Iterator[Event]:
         """Fly ``tasks``; yield :class:`Event` s as they happen (see :class:`Event`)."""
         ctx = mp.get_context(self.start_method)
-        payload = campaign.to_payload()
+        payload = {**campaign.to_payload(), "parent_pid": os.getpid()}
         by_id = dict(enumerate(tasks))
         queue = deque(by_id)
         attempts = {i: 0 for i in by_id}
