@@ -68,15 +68,25 @@ def _controller_list(text: str | None) -> list[str] | None:
 
 
 def _run_mission(args) -> list[str]:
-    from .config import parse_assignments
+    from .config import ConfigError, parse_assignments
     from .studies import fly_mission, load_mission, mission_text, write_mission_outputs
 
     overrides = parse_assignments(args.set)
     if args.duration is not None:
         overrides["duration"] = args.duration
-    if args.study.endswith(".toml") and not Path(args.study).is_file():
-        raise BadInput(f"scenario file {args.study} does not exist")
-    mission = load_mission(args.study, overrides)
+    if args.study.endswith(".toml"):
+        path = Path(args.study)
+        if not path.exists():
+            raise BadInput(f"scenario file {args.study} does not exist")
+        if path.is_dir():
+            raise BadInput(f"scenario file {args.study} is a folder, not a scenario file")
+        if not path.is_file():
+            raise BadInput(f"scenario file {args.study} is not a regular file (a FIFO, socket "
+                           f"or device)")
+    try:
+        mission = load_mission(args.study, overrides)
+    except ConfigError as err:
+        raise ConfigError(_name_the_set_option(str(err), args.set or [])) from None
     controllers = _controller_list(args.controllers)
     print(f"{mission.name}: {mission.spec.description} ({mission.spec.duration:g} s, "
           f"controllers {', '.join(controllers or mission.spec.controllers)})")
@@ -84,6 +94,22 @@ def _run_mission(args) -> list[str]:
     files = write_mission_outputs(report, args.out)
     print(mission_text(report, files.tables))
     return [str(p) for p in files.files]
+
+
+def _name_the_set_option(message: str, sets: list[str]) -> str:
+    """A problem with a value given by ``--set KEY=VALUE`` names the option, not the file."""
+    out = []
+    for line in message.splitlines():
+        source, sep, rest = line.partition(": ")
+        for item in sets:
+            key = item.partition("=")[0]
+            field = rest.partition(" ")[0].rstrip(":")
+            if sep and (field == key or key.startswith(field + ".") or
+                        field.startswith(key + ".")):
+                line = f"--set {item}: {rest} (in {source})"
+                break
+        out.append(line)
+    return "\n".join(out)
 
 
 STUDIES: dict[str, Study] = {
@@ -134,7 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
                          formatter_class=argparse.RawDescriptionHelpFormatter)
     run.add_argument("study", metavar="STUDY",
                      help="one of: " + ", ".join(sorted(STUDIES)) + ", or a scenario .toml file")
-    run.add_argument("--out", type=Path, default=None,
+    run.add_argument("--out", default=None,
                      help="output folder (default results/<study>)")
     run.add_argument("--duration", type=_positive_seconds, default=None,
                      help="simulated time, s (default: 20 for the manipulator studies, the "
@@ -156,8 +182,22 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+EXIT_INTERRUPTED = 130
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``blfquad`` command; returns the exit code."""
+    """Entry point of the ``blfquad`` command; returns the exit code.
+
+    Ctrl-C anywhere ends with one line and exit code 130 (a sweep keeps its finished chunks).
+    """
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("interrupted (Ctrl-C)", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
@@ -192,6 +232,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.duration = study.default_duration
     if args.out is None:
         args.out = Path("results") / name
+    elif not args.out.strip():
+        print("error: --out: empty path (give a folder, e.g. --out results/mine)",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    else:
+        args.out = Path(args.out)
     try:
         if args.out.exists() and not args.out.is_dir():
             raise BadInput(f"--out {args.out} exists and is not a folder")
@@ -199,6 +245,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (BadInput, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as err:
+        from .campaigns.cli import environment_error
+
+        print(f"error: {environment_error(err)}", file=sys.stderr)
+        return EXIT_FAILURE
     except Exception as err:  # a failure while flying or writing: no traceback for users
         print(f"error: {args.study} failed: {type(err).__name__}: {err}", file=sys.stderr)
         return EXIT_FAILURE
