@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-from pydantic import ConfigDict, Field, field_validator, model_validator
+from pydantic import ConfigDict, Field, StrictBool, field_validator, model_validator
 
 from .. import layout as L
 from ..config import ConfigError, StrictModel, check_flight_size
@@ -123,7 +123,7 @@ class _Waypoint(StrictModel):
     t: float
     position: Vec3
     yaw: float = 0.0
-    stop: bool = False
+    stop: StrictBool = False  # true or false, not "yes"
 
     @field_validator("position")
     @classmethod

@@ -16,7 +16,7 @@ from __future__ import annotations
 from functools import cached_property
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, StrictBool, model_validator
 
 from .. import layout as L
 from ..config import ConfigError, StrictModel, check_flight_size
@@ -66,7 +66,7 @@ class _Mocap(StrictModel):
     std_attitude: float = Field(2e-3, ge=0)
     velocity_cutoff: float = Field(8.0, gt=0)
     rate_cutoff: float = Field(15.0, gt=0)
-    gyro: bool = True
+    gyro: StrictBool = True
     std_gyro: float = Field(3e-3, ge=0)
     reference_window: int = Field(9, ge=3)
 
