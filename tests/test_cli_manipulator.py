@@ -80,3 +80,11 @@ def test_out_that_is_a_file_is_bad_input(tmp_path, capsys):
     f.write_text("x")
     assert main(["run", "manipulator-sym", "--out", str(f), "--duration", "0.1"]) == EXIT_BAD_INPUT
     assert "not a folder" in capsys.readouterr().err
+
+
+def test_version_names_the_package(capsys):
+    from blfquad import __version__
+    from blfquad.cli import main
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"blfquad {__version__}"

@@ -152,6 +152,9 @@ def build_parser() -> argparse.ArgumentParser:
                 "thesis's studies and write tables and figures.",
                 formatter_class=argparse.RawDescriptionHelpFormatter,
                 epilog="exit codes: 0 success, 1 failure while running, 2 bad input")
+    from . import __version__
+
+    p.add_argument("--version", action="version", version=f"blfquad {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     run = sub.add_parser("run", help="fly a study; print its table; write PNG, CSV and JSON",
                          description="Fly a study, print its table and write figures (PNG) and "

@@ -402,7 +402,8 @@ def add_commands(subparsers, parser_class=argparse.ArgumentParser) -> None:
                     help="discard the results already in --out")
     sw.add_argument("--no-progress", action="store_true", dest="no_progress",
                     help="no progress bar")
-    sw.add_argument("--no-figures", action="store_true", dest="no_figures")
+    sw.add_argument("--no-figures", action="store_true", dest="no_figures",
+                    help="write the table and the summary only, no PNG figures")
     sw.set_defaults(func=run_sweep)
 
     rp = subparsers.add_parser(
