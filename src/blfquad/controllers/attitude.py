@@ -15,7 +15,9 @@
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import carray, njit
+
+from ..sim.scratch import stack_f64
 
 
 @njit(cache=True)
@@ -162,7 +164,7 @@ def sym3_eig_extremes(A):
 @njit(cache=True)
 def matrix_norm2(M):
     """Spectral norm ``‖M‖₂ = √λ_max(MᵀM)`` of a 3 x 3 matrix."""
-    G = np.empty((3, 3))
+    G = carray(stack_f64(9), (3, 3))
     for a in range(3):
         for b in range(3):
             G[a, b] = M[0, a] * M[0, b] + M[1, a] * M[1, b] + M[2, a] * M[2, b]
@@ -187,10 +189,11 @@ def attitude_el_model(phi, theta, qd, inertia, J, C):
     """
     sf, cf = np.sin(phi), np.cos(phi)
     st, ct = np.sin(theta), np.cos(theta)
-    W = np.empty((3, 3))
+    W = carray(stack_f64(9), (3, 3))
     euler_rate_matrix(phi, theta, W)
     # ∂W/∂φ and ∂W/∂θ (∂W/∂ψ = 0)
-    dW = np.zeros((3, 3, 3))
+    dW = carray(stack_f64(27), (3, 3, 3))
+    dW[:] = 0.0
     dW[0, 1, 1], dW[0, 1, 2] = -sf, cf * ct
     dW[0, 2, 1], dW[0, 2, 2] = -cf, -sf * ct
     dW[1, 0, 2] = -ct
@@ -203,7 +206,8 @@ def attitude_el_model(phi, theta, qd, inertia, J, C):
                 s += W[k, a] * inertia[k] * W[k, b]
             J[a, b] = s
     # dJ[i] = ∂J/∂q_i = dWᵢᵀ I W + Wᵀ I dWᵢ
-    dJ = np.zeros((3, 3, 3))
+    dJ = carray(stack_f64(27), (3, 3, 3))
+    dJ[:] = 0.0
     for i in range(2):
         for a in range(3):
             for b in range(3):
@@ -226,7 +230,7 @@ def attitude_error_rate_scaled(Rd, R, e_omega, c, out):
     ``e_Ω = ω − RᵀR_d ω_d`` (body, rad/s).  (Lee, Leok & McClamroch 2010, Prop. 1, there with
     ``c = ½``.)
     """
-    P = np.empty((3, 3))
+    P = carray(stack_f64(9), (3, 3))
     for a in range(3):
         for b in range(3):
             P[a, b] = R[0, a] * Rd[0, b] + R[1, a] * Rd[1, b] + R[2, a] * Rd[2, b]

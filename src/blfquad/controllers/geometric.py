@@ -16,12 +16,13 @@ omitted as in RotorS.  Default gains: RotorS ``rotors_gazebo/resource/lee_contro
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import carray, njit
 
 from .. import layout as L
 from ..models.quadrotor import GRAVITY, QuadrotorConfig, load_vehicle
 from ..rotations import quat_to_rot
 from .attitude import attitude_error, desired_attitude
+from ..sim.scratch import stack_f64
 from .base import Controller
 
 # parameter vector layout
@@ -31,11 +32,11 @@ _NP = 23
 
 @njit(cache=True)
 def geometric_step(t, y, r, cp, mem, u, e):
-    R = np.empty((3, 3))
-    Rd = np.empty((3, 3))
+    R = carray(stack_f64(9), (3, 3))
+    Rd = carray(stack_f64(9), (3, 3))
     quat_to_rot(y[6:10], R)
     m = cp[_M]
-    f = np.empty(3)
+    f = carray(stack_f64(3), (3,))
     for i in range(3):
         ep = y[i] - r[i]
         ev = y[3 + i] - r[3 + i]
@@ -44,12 +45,12 @@ def geometric_step(t, y, r, cp, mem, u, e):
     f[2] += m * cp[_G]
     desired_attitude(f[0], f[1], f[2], r[L.QR_YAW], Rd)
     u[0] = f[0] * R[0, 2] + f[1] * R[1, 2] + f[2] * R[2, 2]
-    eR = np.empty(3)
+    eR = carray(stack_f64(3), (3,))
     attitude_error(Rd, R, eR)
     # RᵀR_d (0, 0, ψ̇_d) = ψ̇_d Rᵀ (R_d e3)
     yr = r[L.QR_YAW_RATE]
     w = y[10:13]
-    Jw = np.empty(3)
+    Jw = carray(stack_f64(3), (3,))
     for i in range(3):
         Jw[i] = cp[_J + 3 * i] * w[0] + cp[_J + 3 * i + 1] * w[1] + cp[_J + 3 * i + 2] * w[2]
     for i in range(3):

@@ -76,7 +76,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
-from numba import njit
+from numba import carray, njit
 
 from .. import layout as L
 from ..models.quadrotor import GRAVITY
@@ -84,6 +84,7 @@ from ..rotations import quat_to_rot, rot_to_euler
 from .attitude import (attitude_el_model, attitude_error_rate_scaled, attitude_error_scaled,
                        desired_attitude, euler_rate_matrix, euler_rates, inv3, matrix_norm2,
                        sym3_eig_extremes)
+from ..sim.scratch import stack_f64
 from .base import Controller
 
 MODE_SMC, MODE_RSB, MODE_FULL_STATE = 0, 1, 2
@@ -204,9 +205,10 @@ def rho_q_factors(E_q, Jbar_q, phi, theta, qdot, inertia, out):
     out[0] = (1.0 + E_q) / lo
     dC = 0.0
     if E_q > 0.0:
-        unit = np.zeros(3)
-        Jk = np.empty((3, 3))
-        Ck = np.empty((3, 3))
+        unit = carray(stack_f64(3), (3,))
+        unit[:] = 0.0
+        Jk = carray(stack_f64(9), (3, 3))
+        Ck = carray(stack_f64(9), (3, 3))
         for k in range(3):
             unit[:] = 0.0
             unit[k] = 1.0
@@ -237,22 +239,22 @@ def rho_q_bound(form, E_q, d_q, nu_norm, qdot_norm, inv_J_bound, delta_C_bound):
 def robust_step(t, y, r, cp, mem, u, e):
     """RSB / SMC / full-state BLF step (engine controller signature; see module docstring)."""
     mode = int(cp[_MODE])
-    R = np.empty((3, 3))
-    Rd = np.empty((3, 3))
+    R = carray(stack_f64(9), (3, 3))
+    Rd = carray(stack_f64(9), (3, 3))
     quat_to_rot(y[6:10], R)
-    eul = np.empty(3)
+    eul = carray(stack_f64(3), (3,))
     rot_to_euler(R, eul)
     w = y[10:13]
-    qdot = np.empty(3)
+    qdot = carray(stack_f64(3), (3,))
     euler_rates(eul[0], eul[1], w, qdot)
     mbar = cp[_MBAR]
     g = cp[_G]
 
     # ---- outer loop --------------------------------------------------------------------
-    zp = np.empty(3)
-    zpd = np.empty(3)
-    z2p = np.empty(3)
-    nup = np.empty(3)
+    zp = carray(stack_f64(3), (3,))
+    zpd = carray(stack_f64(3), (3,))
+    z2p = carray(stack_f64(3), (3,))
+    nup = carray(stack_f64(3), (3,))
     for i in range(3):
         zp[i] = y[i] - r[i]
         zpd[i] = y[3 + i] - r[3 + i]
@@ -272,10 +274,10 @@ def robust_step(t, y, r, cp, mem, u, e):
     u[0] = fx * R[0, 2] + fy * R[1, 2] + fz * R[2, 2]
 
     # ---- desired attitude rates: command filter on (φ_d, θ_d), analytic yaw ------------
-    eul_d = np.empty(3)
+    eul_d = carray(stack_f64(3), (3,))
     rot_to_euler(Rd, eul_d)
-    qd_dot = np.empty(3)
-    qd_ddot = np.empty(3)
+    qd_dot = carray(stack_f64(3), (3,))
+    qd_ddot = carray(stack_f64(3), (3,))
     wf, zf = cp[_FW], cp[_FZ]
     if mem[_M_INIT] == 0.0:  # start at rest on the first command
         mem[_M_INIT] = 1.0
@@ -286,7 +288,7 @@ def robust_step(t, y, r, cp, mem, u, e):
     dt = t - mem[_M_T]
     mem[_M_T] = t
     if dt > 0.0:  # advance over the last interval, driven by the input held since then (ZOH)
-        Phi = np.empty((2, 2))
+        Phi = carray(stack_f64(4), (2, 2))
         command_filter_transition(wf, zf, dt, Phi)
         for j in range(2):
             e1 = mem[_M_F + 2 * j] - mem[_M_U + j]
@@ -302,12 +304,12 @@ def robust_step(t, y, r, cp, mem, u, e):
     qd_ddot[2] = r[L.QR_YAW_ACC]
 
     # ---- inner loop --------------------------------------------------------------------
-    zq = np.empty(3)
+    zq = carray(stack_f64(3), (3,))
     c_err = cp[_HALF]
     attitude_error_scaled(Rd, R, c_err, zq)
-    Wd = np.empty((3, 3))
+    Wd = carray(stack_f64(9), (3, 3))
     euler_rate_matrix(eul_d[0], eul_d[1], Wd)
-    e_om = np.empty(3)
+    e_om = carray(stack_f64(3), (3,))
     for a in range(3):
         # ω_d = W(q_d) q̇_d in the desired frame; e_Ω = ω − RᵀR_d ω_d
         wd0 = Wd[0, 0] * qd_dot[0] + Wd[0, 1] * qd_dot[1] + Wd[0, 2] * qd_dot[2]
@@ -317,36 +319,37 @@ def robust_step(t, y, r, cp, mem, u, e):
         for k in range(3):
             s_a += R[k, a] * (Rd[k, 0] * wd0 + Rd[k, 1] * wd1 + Rd[k, 2] * wd2)
         e_om[a] = w[a] - s_a
-    zq_dot = np.empty(3)
+    zq_dot = carray(stack_f64(3), (3,))
     attitude_error_rate_scaled(Rd, R, e_om, c_err, zq_dot)
-    z2q = np.empty(3)
-    nuq = np.empty(3)
+    z2q = carray(stack_f64(3), (3,))
+    nuq = carray(stack_f64(3), (3,))
     for i in range(3):
         z2q[i] = qdot[i] - (-cp[_L1Q + i] * zq[i] + qd_dot[i])
         b = _barrier_gain(mode, zq[i], z2q[i], cp[_KQ + i], cp[_KQD + i], cp[_L1Q + i])
         nuq[i] = (-cp[_L1Q + i] * zq_dot[i] + qd_ddot[i]) - b * zq[i] - cp[_L2Q + i] * z2q[i]
-    J = np.empty((3, 3))
-    C = np.empty((3, 3))
+    J = carray(stack_f64(9), (3, 3))
+    C = carray(stack_f64(9), (3, 3))
     attitude_el_model(eul[0], eul[1], qdot, cp[_JBAR:_JBAR + 3], J, C)
     rho_q = 0.0
     if cp[_ROB] != 0.0:
         nq = np.sqrt(nuq[0] ** 2 + nuq[1] ** 2 + nuq[2] ** 2)
-        fac = np.zeros(2)
+        fac = carray(stack_f64(2), (2,))
+        fac[:] = 0.0
         if rho_form == RHO_THESIS:
             rho_q_factors(cp[_EQ], J, eul[0], eul[1], qdot, cp[_JBAR:_JBAR + 3], fac)
         qn = np.sqrt(qdot[0] ** 2 + qdot[1] ** 2 + qdot[2] ** 2)
         rho_q = rho_q_bound(rho_form, cp[_EQ], cp[_DQB], nq, qn, fac[0], fac[1])
     s = rho_q * _sat_scale(z2q[0], z2q[1], z2q[2], cp[_EPSQ])
-    nu = np.empty(3)
+    nu = carray(stack_f64(3), (3,))
     for i in range(3):
         nu[i] = nuq[i] - s * z2q[i]
-    tq = np.empty(3)
+    tq = carray(stack_f64(3), (3,))
     for a in range(3):
         tq[a] = (J[a, 0] * nu[0] + J[a, 1] * nu[1] + J[a, 2] * nu[2]
                  + C[a, 0] * qdot[0] + C[a, 1] * qdot[1] + C[a, 2] * qdot[2])
     # τ_body = W⁻ᵀ τ_q
-    W = np.empty((3, 3))
-    Winv = np.empty((3, 3))
+    W = carray(stack_f64(9), (3, 3))
+    Winv = carray(stack_f64(9), (3, 3))
     euler_rate_matrix(eul[0], eul[1], W)
     inv3(W, Winv)
     for a in range(3):
