@@ -127,11 +127,11 @@ def _record(name: str, doc: str, **fields):
     own type, so one of the wrong dtype or layout finds no compiled signature and is refused
     instead of misread.
     """
-    cls = collections.namedtuple(name, list(fields), module=__name__)
+    cls = collections.namedtuple(name, list(fields), module=__name__)  # type: ignore[misc]
     cls.__doc__ = (f"{doc}\n\nFields\n------\n"
                    + "\n".join(f"{k} : {t}\n    {d}" for k, (t, d) in fields.items()))
     declared = tuple(t for t, _ in fields.values())
-    cls.numba_type = types.NamedTuple(declared, cls)
+    setattr(cls, "numba_type", types.NamedTuple(declared, cls))  # noqa: B010 (a dynamic class)
     keep = tuple(isinstance(t, (FunctionType, types.Number, types.Boolean)) for t in declared)
 
     @typeof_impl.register(cls)
@@ -293,8 +293,10 @@ def run_loop(timing, plant, sensor, control, world, out):
     xt = np.empty(nx)
     y = np.zeros(sensor.ny)
     zero_noise = np.zeros(noise.shape[1])
-    r = np.zeros(R_rec.shape[1])
-    u = np.zeros(control.n_command)
+    nr = R_rec.shape[1]
+    nu = control.n_command
+    r = np.zeros(nr)
+    u = np.zeros(nu)
     e = np.zeros(ne)
     u_in = np.zeros(plant.n_input)
     n_events = event_times.shape[0]
@@ -388,11 +390,17 @@ def run_loop(timing, plant, sensor, control, world, out):
         to_ctrl -= 1
         if to_rec == 0:
             to_rec = rec_every
+            # element loops: a row assignment (X_rec[rec] = x) goes through Numba's general
+            # broadcasting setitem, several times slower for rows this short
             T_rec[rec] = t
-            X_rec[rec] = x
-            R_rec[rec] = r
-            U_rec[rec] = u
-            E_rec[rec] = e
+            for i in range(nx):
+                X_rec[rec, i] = x[i]
+            for i in range(nr):
+                R_rec[rec, i] = r[i]
+            for i in range(nu):
+                U_rec[rec, i] = u[i]
+            for i in range(ne):
+                E_rec[rec, i] = e[i]
             rec += 1
         to_rec -= 1
         if k == n_steps:

@@ -90,6 +90,9 @@ class EventRecord(tuple):
     True
     """
 
+    kind: str
+    payload: str | None
+
     def __new__(cls, time: float, label: str, kind: str = "custom", payload: str | None = None):
         self = super().__new__(cls, (float(time), label))
         self.kind = kind

@@ -159,7 +159,7 @@ class _Prepared:
 
 def _prepare(plant, controller, reference, x0, duration, physics_rate, control_rate,
              sensor, actuator, events, record_rate, bounds, rng, t0, world=None,
-             stop_on_collision=False, limits=None):
+             stop_on_collision=False, limits=None, rec_rows=None):
     if int(physics_rate) != physics_rate or physics_rate <= 0:
         raise ValueError(f"physics_rate must be a positive integer number of Hz, got {physics_rate}")
     physics_rate = int(physics_rate)
@@ -228,9 +228,14 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
     noise = np.ascontiguousarray(sensor.draw_noise(rng, n_sense), float)
     n_rec = n_steps // rec_every + 1
     nx, nr, nu = plant.nx, reference.size, controller.n_command
+    # The recording is stored once: the engine writes rows 0..n-1 and :func:`_finish` hands
+    # those rows to the result without copying (rows past n are never read).  ``rec_rows`` are
+    # a batch's own (N, ...) slices of its (B, N, ...) arrays.
+    if rec_rows is None:
+        rec_rows = dict(t=np.empty(n_rec), x=np.empty((n_rec, nx)), r=np.empty((n_rec, nr)),
+                        u=np.empty((n_rec, nu)), e=np.empty((n_rec, ne)))
     bufs = E.Buffers(
-        t=np.full(n_rec, np.nan), x=np.full((n_rec, nx), np.nan), r=np.full((n_rec, nr), np.nan),
-        u=np.full((n_rec, nu), np.nan), e=np.full((n_rec, ne), np.nan),
+        **rec_rows,
         viol_steps=np.zeros(ne, np.int64), peak_ratio=np.zeros(ne), sat=np.zeros(L.SAT_N),
         clearance=np.full(n_obst, np.inf), event_states=np.full((len(events), nx), np.nan),
         x_end=np.full(nx, np.nan), x_contact=np.full(nx, np.nan),
@@ -273,7 +278,8 @@ def _where(prep: _Prepared, x) -> tuple[tuple[float, float, float] | None, float
     """Position (m) and speed (m/s) of a quadrotor state, or (None, None) for other plants."""
     if not prep.meta["quadrotor"] or not np.all(np.isfinite(x)):
         return None, None
-    return tuple(float(c) for c in x[L.QX_POS]), float(np.linalg.norm(x[L.QX_VEL]))
+    p = x[L.QX_POS]
+    return (float(p[0]), float(p[1]), float(p[2])), float(np.linalg.norm(x[L.QX_VEL]))
 
 
 def _at(position, speed) -> str:
@@ -361,16 +367,22 @@ def _outcome(info, prep: _Prepared, t0: float) -> Outcome:
                    t_end)
 
 
-def _finish(prep: _Prepared, n_written: int, t0: float, seed) -> SimResult:
+def _finish(prep: _Prepared, n_written: int, t0: float, seed,
+            keep_views: bool = False) -> SimResult:
     b = prep.meta["bufs"]
     info = b.info
     outcome = _outcome(info, prep, t0)
     if outcome.kind is OutcomeKind.INFEASIBLE_START:
         n_written = 0
     cdt = prep.dt * prep.ctrl_every
+    # the rows written, without a copy when the run flew to its end (a run that ended early
+    # keeps a copy of what it wrote, so that it does not hold its whole unused buffer)
+    if n_written == b.t.shape[0] or keep_views:
+        rows = [a[:n_written] for a in (b.t, b.x, b.r, b.u, b.e)]
+    else:
+        rows = [a[:n_written].copy() for a in (b.t, b.x, b.r, b.u, b.e)]
     return SimResult(
-        t=b.t[:n_written].copy(), x=b.x[:n_written].copy(), r=b.r[:n_written].copy(),
-        u=b.u[:n_written].copy(), e=b.e[:n_written].copy(), outcome=outcome,
+        t=rows[0], x=rows[1], r=rows[2], u=rows[3], e=rows[4], outcome=outcome,
         error_lower=prep.lo, error_upper=prep.hi,
         time_outside=b.viol_steps.astype(float) * cdt, peak_ratio=b.peak_ratio.copy(),
         saturation=Saturation.from_stats(b.sat), controller=prep.meta["controller"],
@@ -449,6 +461,40 @@ def simulate(plant, controller, reference, x0, duration: float, *, physics_rate:
     return _finish(prep, n, t0, seed)
 
 
+_REC_FIELDS = ("t", "x", "r", "u", "e")
+_RUN_OPTIONS = dict(physics_rate=1000, control_rate=None, sensor=None, actuator=None,
+                    events=(), record_rate=None, bounds=None, world=None,
+                    stop_on_collision=False, limits=None)
+
+
+def _prepare_run(kw: dict, rec_rows=None) -> tuple[_Prepared, int | None, float]:
+    """``_prepare`` from one run's :func:`simulate` keywords; returns (prepared, seed, t0)."""
+    kw = dict(kw)
+    rng, seed = _rng(kw.pop("seed", None))
+    t0 = kw.pop("t0", 0.0)
+    plant, controller, reference = kw.pop("plant"), kw.pop("controller"), kw.pop("reference")
+    x0, duration = kw.pop("x0"), kw.pop("duration")
+    unknown = set(kw) - set(_RUN_OPTIONS)
+    if unknown:
+        raise TypeError(f"unknown simulate() options: {sorted(unknown)}")
+    opts = {**_RUN_OPTIONS, **kw}
+    prep = _prepare(plant, controller, reference, x0, duration, opts["physics_rate"],
+                    opts["control_rate"], opts["sensor"], opts["actuator"], opts["events"],
+                    opts["record_rate"], opts["bounds"], rng, t0, opts["world"],
+                    opts["stop_on_collision"], opts["limits"], rec_rows)
+    return prep, seed, t0
+
+
+def _fly(preps: list[_Prepared], workers: int | None) -> list[int]:
+    """Run the compiled engine on each prepared run, on ``workers`` threads."""
+    workers = workers or os.cpu_count() or 1
+    loop = E.compiled_loop()
+    if workers == 1 or len(preps) == 1:
+        return [loop(*p.args) for p in preps]
+    with ThreadPoolExecutor(max_workers=min(workers, len(preps))) as pool:
+        return list(pool.map(lambda p: loop(*p.args), preps))
+
+
 def simulate_many(runs: Sequence[dict], *, workers: int | None = None) -> list[SimResult]:
     """Fly many runs through the same compiled engine on several threads.
 
@@ -466,38 +512,49 @@ def simulate_many(runs: Sequence[dict], *, workers: int | None = None) -> list[S
     list of SimResult
         In the order of ``runs``; identical to running each through :func:`simulate`.
     """
-    preps, seeds, t0s = [], [], []
-    for kw in runs:
-        kw = dict(kw)
-        seed = kw.pop("seed", None)
-        rng, seed = _rng(seed)
-        t0 = kw.pop("t0", 0.0)
-        plant, controller, reference = kw.pop("plant"), kw.pop("controller"), kw.pop("reference")
-        x0, duration = kw.pop("x0"), kw.pop("duration")
-        opts = dict(physics_rate=1000, control_rate=None, sensor=None, actuator=None,
-                    events=(), record_rate=None, bounds=None, world=None,
-                    stop_on_collision=False, limits=None)
-        unknown = set(kw) - set(opts)
-        if unknown:
-            raise TypeError(f"unknown simulate() options: {sorted(unknown)}")
-        opts.update(kw)
-        preps.append(_prepare(plant, controller, reference, x0, duration, opts["physics_rate"],
-                              opts["control_rate"], opts["sensor"], opts["actuator"],
-                              opts["events"], opts["record_rate"], opts["bounds"], rng, t0,
-                              opts["world"], opts["stop_on_collision"], opts["limits"]))
-        seeds.append(seed)
-        t0s.append(t0)
-    workers = workers or os.cpu_count() or 1
-    loop = E.compiled_loop()
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        written = list(pool.map(lambda p: loop(*p.args), preps))
-    return [_finish(p, n, t0, s) for p, n, t0, s in zip(preps, written, t0s, seeds)]
+    prepared = [_prepare_run(kw) for kw in runs]
+    written = _fly([p for p, _, _ in prepared], workers)
+    return [_finish(p, n, t0, s) for (p, s, t0), n in zip(prepared, written)]
 
 
 def simulate_batch(runs: Sequence[dict], *, workers: int | None = None) -> BatchResult:
     """Fly many runs of the same set-up (same array layouts) and stack them.
 
     Like :func:`simulate_many`, but returns a :class:`BatchResult` with arrays shaped
-    ``(B, N, ...)`` (even for B = 1).
+    ``(B, N, ...)`` (even for B = 1).  The recording is stored once: the engine writes into the
+    batch's arrays and each run's :class:`SimResult` (``BatchResult.runs``) holds views of its
+    rows; rows after a run's end are NaN.
     """
-    return BatchResult.stack(simulate_many(list(runs), workers=workers))
+    runs = list(runs)
+    if not runs:
+        raise ValueError("a batch needs at least one run")
+    prepared = [_prepare_run(kw) for kw in runs]
+    shapes = {tuple(getattr(p.meta["bufs"], k).shape for k in _REC_FIELDS) for p, _, _ in prepared}
+    if len(shapes) > 1:  # runs of different lengths or layouts: fly them apart and pad (copies)
+        written = _fly([p for p, _, _ in prepared], workers)
+        return BatchResult.stack([_finish(p, n, t0, s)
+                                  for (p, s, t0), n in zip(prepared, written)])
+    B = len(runs)
+    # (their own buffers were np.empty and never touched: no memory was committed for them)
+    stacked = {k: np.empty((B,) + shape) for k, shape in zip(_REC_FIELDS, shapes.pop())}
+    for i, (p, _, _) in enumerate(prepared):
+        bufs = p.meta["bufs"]._replace(**{k: a[i] for k, a in stacked.items()})
+        p.meta["bufs"] = bufs
+        p.args = p.args[:-1] + (bufs,)
+    written = _fly([p for p, _, _ in prepared], workers)
+    results = []
+    for i, ((p, s, t0), n) in enumerate(zip(prepared, written)):
+        res = _finish(p, n, t0, s, keep_views=True)
+        for a in stacked.values():
+            a[i, res.n:] = np.nan
+        results.append(res)
+    longest = int(np.argmax([r.n for r in results]))
+    n = results[longest].n  # as BatchResult.stack: padded to the longest run
+    return BatchResult(
+        t=stacked["t"][longest, :n], x=stacked["x"][:, :n], r=stacked["r"][:, :n],
+        u=stacked["u"][:, :n], e=stacked["e"][:, :n],
+        outcomes=[r.outcome for r in results],
+        time_outside=np.stack([r.time_outside for r in results]),
+        peak_ratio=np.stack([r.peak_ratio for r in results]),
+        runs=results,
+    )

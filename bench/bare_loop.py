@@ -1,0 +1,91 @@
+"""The bare reference the benches compare with: a compiled RK4 loop of an 18-state quadrotor.
+
+Rigid body (position, velocity, quaternion, body rates) with four first-order rotors, written
+as scalar code with direct calls, no controller, no sensor, no recording, no checks: the
+closest a fixed-step 1 kHz RK4 of this plant gets to the machine's limit.  Ratios printed by
+the benches (``bench_realtime.py``, ``bench_batch.py``) are against :func:`bare_seconds_per_step`
+measured in the same process.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _bare_deriv(x, w, p, out):
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    wx, wy, wz = x[10], x[11], x[12]
+    f = 0.0
+    tx = ty = tz = 0.0
+    for i in range(4):
+        fi = p[0] * x[13 + i] * x[13 + i]
+        f += fi
+        tx += p[2 + i] * fi
+        ty += p[6 + i] * fi
+        tz += p[10 + i] * fi
+    r02 = 2.0 * (qx * qz + qw * qy)
+    r12 = 2.0 * (qy * qz - qw * qx)
+    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    m = p[1]
+    out[0], out[1], out[2] = x[3], x[4], x[5]
+    out[3] = f * r02 / m
+    out[4] = f * r12 / m
+    out[5] = f * r22 / m - 9.81
+    out[6] = -0.5 * (qx * wx + qy * wy + qz * wz)
+    out[7] = 0.5 * (qw * wx + qy * wz - qz * wy)
+    out[8] = 0.5 * (qw * wy + qz * wx - qx * wz)
+    out[9] = 0.5 * (qw * wz + qx * wy - qy * wx)
+    out[10] = (tx - (p[15] - p[16]) * wy * wz) / p[14]
+    out[11] = (ty - (p[16] - p[14]) * wz * wx) / p[15]
+    out[12] = (tz - (p[14] - p[15]) * wx * wy) / p[16]
+    for i in range(4):
+        out[13 + i] = (w[i] - x[13 + i]) / 0.0125
+
+
+@njit(cache=True)
+def bare_rk4(x, w, p, n, dt):
+    """``n`` RK4 steps of size ``dt`` in place on ``x`` (17 floats used of the 18-state layout)."""
+    nx = 17
+    k1, k2, k3, k4, xt = np.empty(nx), np.empty(nx), np.empty(nx), np.empty(nx), np.empty(nx)
+    for _ in range(n):
+        _bare_deriv(x, w, p, k1)
+        for i in range(nx):
+            xt[i] = x[i] + 0.5 * dt * k1[i]
+        _bare_deriv(xt, w, p, k2)
+        for i in range(nx):
+            xt[i] = x[i] + 0.5 * dt * k2[i]
+        _bare_deriv(xt, w, p, k3)
+        for i in range(nx):
+            xt[i] = x[i] + dt * k3[i]
+        _bare_deriv(xt, w, p, k4)
+        for i in range(nx):
+            x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        nq = 1.0 / np.sqrt(x[6] ** 2 + x[7] ** 2 + x[8] ** 2 + x[9] ** 2)
+        for i in range(6, 10):
+            x[i] *= nq
+    return x[2]
+
+
+def cpu_best(fn, n: int = 5) -> float:
+    """Smallest process CPU time (s) of ``n`` calls of ``fn`` after one warm-up call."""
+    fn()
+    best = float("inf")
+    for _ in range(n):
+        t = time.process_time()
+        fn()
+        best = min(best, time.process_time() - t)
+    return best
+
+
+def bare_seconds_per_step(n_steps: int = 20000) -> float:
+    """CPU seconds per step of the bare loop (best of 5)."""
+    x0 = np.zeros(18)
+    x0[2], x0[6] = 1.0, 1.0
+    x0[13:17] = 540.0
+    w = x0[13:17].copy()
+    p = np.r_[8.5e-6, 1.0, np.full(15, 0.01)]
+    return cpu_best(lambda: bare_rk4(x0.copy(), w, p, n_steps, 1e-3)) / n_steps
