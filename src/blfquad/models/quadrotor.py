@@ -240,6 +240,25 @@ def load_vehicle(name_or_path: str | Path = "pelican") -> QuadrotorConfig:
                            if p.name.endswith(".toml"))
             raise ConfigError(f"vehicle {name_or_path!r} is not packaged (known: {known})")
         path = Path(str(candidate))
+    # A vehicle file is read once per process (QuadrotorConfig is immutable, so the same object
+    # serves every caller); a file changed on disk since is read again.
+    try:
+        st = path.stat()
+        key: tuple | None = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    except OSError:
+        key = None  # load_toml reports the missing file
+    if key is not None and key in _VEHICLE_CACHE:
+        return _VEHICLE_CACHE[key]
+    cfg = _read_vehicle(path)
+    if key is not None:
+        _VEHICLE_CACHE[key] = cfg
+    return cfg
+
+
+_VEHICLE_CACHE: dict[tuple, QuadrotorConfig] = {}
+
+
+def _read_vehicle(path: Path) -> QuadrotorConfig:
     f = load_toml(_VehicleFile, path)
     return QuadrotorConfig(
         name=f.name, layout=f.layout, mass=f.body.mass, inertia=f.body.inertia,

@@ -467,8 +467,19 @@ def compiled_loop():
     return njit(RUN_LOOP_SIG, cache=True, nogil=True)(run_loop)
 
 
+_ROLE_CHECKED: set = set()  # (function, role) pairs already compiled for their role
+
+
 def ensure_role(fn, role: str):
-    """Compile ``fn`` for the engine's signature of ``role``; raise a clear error if it can't."""
+    """Compile ``fn`` for the engine's signature of ``role``; raise a clear error if it can't.
+
+    A function that passed once is not checked again in this process (``compile`` costs tens of
+    microseconds even when the signature is already compiled)."""
+    try:
+        if (fn, role) in _ROLE_CHECKED:
+            return fn
+    except TypeError:  # unhashable: checked below, every time
+        pass
     sig = ROLE_SIGNATURES[role]
     try:
         fn.compile(sig)
@@ -477,4 +488,8 @@ def ensure_role(fn, role: str):
     except Exception as err:  # numba's typing errors are long; say what was expected
         raise TypeError(f"{getattr(fn, '__name__', fn)!r} cannot serve as the engine's {role} "
                         f"function with signature {sig}: {type(err).__name__}") from err
+    try:
+        _ROLE_CHECKED.add((fn, role))
+    except TypeError:
+        pass
     return fn
