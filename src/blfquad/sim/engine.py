@@ -56,7 +56,7 @@ import collections
 import functools
 
 import numpy as np
-from numba import njit, typeof, types
+from numba import njit, prange, typeof, types
 from numba.core.types import FunctionType
 from numba.core.typing.typeof import typeof_impl
 
@@ -73,7 +73,7 @@ CTRL_SIG = types.void(_F, _V, _V, _V, _V, _V, _V)  # (t, y, r, cp, mem, u, e)
 ACTUATE_SIG = types.void(_V, _V, _V, _V)  # (u, ap, u_in, sat)
 WORLD_SIG = types.int64(_F, _V, _V, _V)  # (t, x, wp, clearance) -> WORLD_* flags
 ROLE_SIGNATURES = dict(deriv=DERIV_SIG, post_step=POST_STEP_SIG, sense=SENSE_SIG, ref=REF_SIG,
-                       ctrl=CTRL_SIG, actuate=ACTUATE_SIG, world=WORLD_SIG)
+                                       ctrl=CTRL_SIG, actuate=ACTUATE_SIG, world=WORLD_SIG)
 
 # Status codes; the Python side turns them into an :class:`~blfquad.sim.result.Outcome`.
 COMPLETED = 0
@@ -129,7 +129,7 @@ def _record(name: str, doc: str, **fields):
     """
     cls = collections.namedtuple(name, list(fields), module=__name__)  # type: ignore[misc]
     cls.__doc__ = (f"{doc}\n\nFields\n------\n"
-                   + "\n".join(f"{k} : {t}\n    {d}" for k, (t, d) in fields.items()))
+                                   + "\n".join(f"{k} : {t}\n    {d}" for k, (t, d) in fields.items()))
     declared = tuple(t for t, _ in fields.values())
     setattr(cls, "numba_type", types.NamedTuple(declared, cls))  # noqa: B010 (a dynamic class)
     keep = tuple(isinstance(t, (FunctionType, types.Number, types.Boolean)) for t in declared)
@@ -137,7 +137,7 @@ def _record(name: str, doc: str, **fields):
     @typeof_impl.register(cls)
     def _typeof(val, c):
         return types.NamedTuple(tuple(t if k else typeof(v, c.purpose)
-                                      for t, k, v in zip(declared, keep, val)), cls)
+                                                      for t, k, v in zip(declared, keep, val)), cls)
 
     return cls
 
@@ -189,7 +189,7 @@ WorldArgs = _record(
     check=(FunctionType(WORLD_SIG), "the world check (role ``world``)"),
     params=(_V, "packed world read by ``check``"),
     stop_on_collision=(_B, ("end the run at the first contact (else record it and fly on: "
-                            "the plant models no contact forces)")),
+                                            "the plant models no contact forces)")),
     limit_slices=(_IM, "envelope rows (start, stop) into the state, (K, 2)"),
     limit_max=(_V, "largest norm of x[start:stop] of each row, (K,) (inf: unchecked)"),
 )
@@ -331,22 +331,22 @@ def run_loop(timing, plant, sensor, control, world, out):
         for i in range(n_lim):
             s2 = 0.0
             for j in range(lim_slices[i, 0], lim_slices[i, 1]):
-                s2 += x[j] * x[j]
+                                s2 += x[j] * x[j]
             if s2 > lim_max2[i]:
-                over = i
-                break
+                                over = i
+                                break
         if code != WORLD_FREE or over >= 0:
             if not _book(k, x, code, over, clearance, info, x_contact):
-                break
+                                break
             if stop_on_collision and code & WORLD_CONTACT and k > 0:
-                info[INFO_STEP] = k
-                break
+                                info[INFO_STEP] = k
+                                break
         if to_sense == 0:
             to_sense = sens_every
             if n_sense < noise.shape[0]:
-                sense(t, x, sp, noise[n_sense], y)
+                                sense(t, x, sp, noise[n_sense], y)
             else:
-                sense(t, x, sp, zero_noise, y)
+                                sense(t, x, sp, zero_noise, y)
             n_sense += 1
         to_sense -= 1
         if to_ctrl == 0:
@@ -355,37 +355,37 @@ def run_loop(timing, plant, sensor, control, world, out):
             ctrl_step(t, y, r, cp, mem, u, e)
             violated = -1
             for i in range(ne):
-                ei = e[i]
-                if ei >= 0.0:
-                    ratio = ei / hi[i]
-                else:
-                    ratio = ei / lo[i]
-                if ratio > peak_ratio[i]:
-                    peak_ratio[i] = ratio
-                if ei <= lo[i] or ei >= hi[i] or ei != ei:
-                    viol_steps[i] += 1
-                    if violated < 0:
-                        violated = i
+                                ei = e[i]
+                                if ei >= 0.0:
+                                    ratio = ei / hi[i]
+                                else:
+                                    ratio = ei / lo[i]
+                                if ratio > peak_ratio[i]:
+                                    peak_ratio[i] = ratio
+                                if ei <= lo[i] or ei >= hi[i] or ei != ei:
+                                    viol_steps[i] += 1
+                                    if violated < 0:
+                                        violated = i
             if violated >= 0:
-                if k == 0:
-                    E_rec[0] = e
-                    info[INFO_STATUS] = INFEASIBLE_START
-                    info[INFO_STEP] = 0
-                    info[INFO_FIRST_VIOLATION_STEP] = 0
-                    info[INFO_FIRST_VIOLATION_INDEX] = violated
-                    break
-                if info[INFO_FIRST_VIOLATION_STEP] < 0:
-                    info[INFO_FIRST_VIOLATION_STEP] = k
-                    info[INFO_FIRST_VIOLATION_INDEX] = violated
-                    if info[INFO_STATUS] == COMPLETED:  # a collision stays the headline
-                        info[INFO_STATUS] = BOUND_VIOLATED
-                if stop_on_violation:
-                    info[INFO_STEP] = k
-                    break
+                                if k == 0:
+                                    E_rec[0] = e
+                                    info[INFO_STATUS] = INFEASIBLE_START
+                                    info[INFO_STEP] = 0
+                                    info[INFO_FIRST_VIOLATION_STEP] = 0
+                                    info[INFO_FIRST_VIOLATION_INDEX] = violated
+                                    break
+                                if info[INFO_FIRST_VIOLATION_STEP] < 0:
+                                    info[INFO_FIRST_VIOLATION_STEP] = k
+                                    info[INFO_FIRST_VIOLATION_INDEX] = violated
+                                    if info[INFO_STATUS] == COMPLETED:  # a collision stays the headline
+                                        info[INFO_STATUS] = BOUND_VIOLATED
+                                if stop_on_violation:
+                                    info[INFO_STEP] = k
+                                    break
             if not _all_finite(u):
-                info[INFO_STATUS] = COMMAND_NOT_FINITE
-                info[INFO_STEP] = k
-                break
+                                info[INFO_STATUS] = COMMAND_NOT_FINITE
+                                info[INFO_STEP] = k
+                                break
             actuate(u, ap, u_in, sat)
         to_ctrl -= 1
         if to_rec == 0:
@@ -394,13 +394,13 @@ def run_loop(timing, plant, sensor, control, world, out):
             # broadcasting setitem, several times slower for rows this short
             T_rec[rec] = t
             for i in range(nx):
-                X_rec[rec, i] = x[i]
+                                X_rec[rec, i] = x[i]
             for i in range(nr):
-                R_rec[rec, i] = r[i]
+                                R_rec[rec, i] = r[i]
             for i in range(nu):
-                U_rec[rec, i] = u[i]
+                                U_rec[rec, i] = u[i]
             for i in range(ne):
-                E_rec[rec, i] = e[i]
+                                E_rec[rec, i] = e[i]
             rec += 1
         to_rec -= 1
         if k == n_steps:
@@ -411,9 +411,9 @@ def run_loop(timing, plant, sensor, control, world, out):
         while next_event < n_events and event_times[next_event] <= t_end:
             te = event_times[next_event]
             if te > tc:
-                rk4_step(deriv, tc, te - tc, x, u_in, pp, k1, k2, k3, k4, xt)
-                post_step(x, pp)
-                tc = te
+                                rk4_step(deriv, tc, te - tc, x, u_in, pp, k1, k2, k3, k4, xt)
+                                post_step(x, pp)
+                                tc = te
             event_states[next_event] = x
             pp[:] = event_params[next_event]
             next_event += 1
@@ -467,6 +467,50 @@ def compiled_loop():
     return njit(RUN_LOOP_SIG, cache=True, nogil=True)(run_loop)
 
 
+# --- the batch kernel: B runs of one set-up in one compiled call ------------------------------
+def _stacked_type(rec):
+    """The Numba type of ``rec`` holding B runs: every array field gains a leading axis B (the
+    runs' arrays stacked, C order); functions and scalars are shared by the batch."""
+    return types.NamedTuple(tuple(types.Array(t.dtype, t.ndim + 1, "C")
+                                                  if isinstance(t, types.Array) else t
+                                                  for t in rec.numba_type.types), rec)
+
+
+#: The compiled signature of :func:`run_batch` (records stacked over runs, Timing shared, and
+#: the rows each run wrote, (B,)).
+RUN_BATCH_SIG = types.void(Timing.numba_type,
+                                           *(_stacked_type(rec) for rec in RECORDS[1:]), _IV)
+_LOOP = None  # the compiled run_loop, bound by compiled_batch() before it compiles run_batch
+
+
+def run_batch(timing, plant, sensor, control, world, out, written):
+    """Fly B runs of one set-up, in parallel over runs (``prange``): run ``b`` is
+    :func:`run_loop` on the ``b``-th slice of every stacked field, so its result is bit-identical
+    to flying it alone.  ``written[b]`` receives its number of recorded rows."""
+    for b in prange(written.shape[0]):
+        plant_b = PlantArgs(plant.x0[b], plant.deriv, plant.post_step, plant.params[b],
+                                plant.event_times[b], plant.event_params[b], plant.actuate,
+                                plant.actuator_params[b], plant.n_input)
+        sensor_b = SensorArgs(sensor.sense, sensor.params[b], sensor.ny, sensor.noise[b])
+        control_b = ControlArgs(control.ref, control.ref_params[b], control.step, control.params[b],
+                                control.memory[b], control.n_command, control.n_error, control.lower[b],
+                                control.upper[b], control.stop_on_violation)
+        world_b = WorldArgs(world.check, world.params[b], world.stop_on_collision,
+                                world.limit_slices[b], world.limit_max[b])
+        out_b = Buffers(out.t[b], out.x[b], out.r[b], out.u[b], out.e[b], out.viol_steps[b],
+                                out.peak_ratio[b], out.sat[b], out.clearance[b], out.event_states[b],
+                                out.x_end[b], out.x_contact[b], out.info[b])
+        written[b] = _LOOP(timing, plant_b, sensor_b, control_b, world_b, out_b)
+
+
+@functools.cache
+def compiled_batch():
+    """The compiled :func:`run_batch` (parallel, cached on disk like the engine)."""
+    global _LOOP
+    _LOOP = compiled_loop()
+    return njit(RUN_BATCH_SIG, cache=True, nogil=True, parallel=True)(run_batch)
+
+
 _ROLE_CHECKED: set = set()  # (function, role) pairs already compiled for their role
 
 
@@ -487,7 +531,7 @@ def ensure_role(fn, role: str):
         raise TypeError(f"the {role} function must be a numba.njit function, got {fn!r}") from None
     except Exception as err:  # numba's typing errors are long; say what was expected
         raise TypeError(f"{getattr(fn, '__name__', fn)!r} cannot serve as the engine's {role} "
-                        f"function with signature {sig}: {type(err).__name__}") from err
+                                        f"function with signature {sig}: {type(err).__name__}") from err
     try:
         _ROLE_CHECKED.add((fn, role))
     except TypeError:

@@ -495,6 +495,61 @@ def _fly(preps: list[_Prepared], workers: int | None) -> list[int]:
         return list(pool.map(lambda p: loop(*p.args), preps))
 
 
+def _stack_for_kernel(preps: list[_Prepared]) -> tuple | None:
+    """The runs' records stacked for :func:`~blfquad.sim.engine.run_batch`, or None when they
+    cannot share one kernel call (different functions, scalars or array shapes).  Each run's
+    ``Buffers`` are replaced by views of the stacked outputs, so results are read as usual."""
+    first = preps[0].args
+    if any(p.args[0] != first[0] for p in preps):  # Timing: the same clock for all
+        return None
+    stacked = []
+    for k in range(1, len(first)):
+        rec = first[k]
+        fields = {}
+        for name, v in zip(rec._fields, rec):
+            vals = [p.args[k][i] for p in preps for i in (rec._fields.index(name),)]
+            if isinstance(v, np.ndarray):
+                if any(a.shape != v.shape or a.dtype != v.dtype for a in vals):
+                    return None
+                fields[name] = vals
+            elif any(a is not v and a != v for a in vals):
+                return None
+            else:
+                fields[name] = v
+        stacked.append((type(rec), fields))
+    out = []
+    for cls, fields in stacked:
+        # the recording is written by the engine before it is read: no copy of the runs' own
+        # (untouched) buffers; everything else starts from the runs' values
+        out.append(cls(**{n: (np.empty((len(v),) + v[0].shape) if cls is E.Buffers
+                              and n in _REC_FIELDS else np.stack(v)) if isinstance(v, list)
+                          else v for n, v in fields.items()}))
+    bufs = out[-1]
+    for i, p in enumerate(preps):
+        mine = p.meta["bufs"]._replace(**{n: getattr(bufs, n)[i] for n in bufs._fields})
+        p.meta["bufs"] = mine
+        p.args = p.args[:-1] + (mine,)
+    return (first[0], *out)
+
+
+def _fly_kernel(preps: list[_Prepared], workers: int | None) -> list[int] | None:
+    """Fly the runs in one call of the parallel batch kernel; None if they cannot share it."""
+    args = _stack_for_kernel(preps)
+    if args is None:
+        return None
+    import numba
+
+    written = np.zeros(len(preps), np.int64)
+    before = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(workers or numba.config.NUMBA_NUM_THREADS,
+                                     numba.config.NUMBA_NUM_THREADS)))
+    try:
+        E.compiled_batch()(*args, written)
+    finally:
+        numba.set_num_threads(before)
+    return written.tolist()
+
+
 def simulate_many(runs: Sequence[dict], *, workers: int | None = None) -> list[SimResult]:
     """Fly many runs through the same compiled engine on several threads.
 
@@ -510,10 +565,17 @@ def simulate_many(runs: Sequence[dict], *, workers: int | None = None) -> list[S
     Returns
     -------
     list of SimResult
-        In the order of ``runs``; identical to running each through :func:`simulate`.
+        In the order of ``runs``; identical to running each through :func:`simulate`.  Runs of
+        one set-up fly in one call of the batch kernel (:func:`~blfquad.sim.engine.run_batch`,
+        ``prange`` over runs); their recordings are views of one stacked array per field.
     """
     prepared = [_prepare_run(kw) for kw in runs]
-    written = _fly([p for p, _, _ in prepared], workers)
+    preps = [p for p, _, _ in prepared]
+    # runs of one set-up (same functions, scalars and shapes) fly in one call of the parallel
+    # batch kernel; others one engine call each on a thread pool
+    written = _fly_kernel(preps, workers) if len(preps) > 1 else None
+    if written is None:
+        written = _fly(preps, workers)
     return [_finish(p, n, t0, s) for (p, s, t0), n in zip(prepared, written)]
 
 
@@ -534,14 +596,20 @@ def simulate_batch(runs: Sequence[dict], *, workers: int | None = None) -> Batch
         written = _fly([p for p, _, _ in prepared], workers)
         return BatchResult.stack([_finish(p, n, t0, s)
                                   for (p, s, t0), n in zip(prepared, written)])
-    B = len(runs)
-    # (their own buffers were np.empty and never touched: no memory was committed for them)
-    stacked = {k: np.empty((B,) + shape) for k, shape in zip(_REC_FIELDS, shapes.pop())}
-    for i, (p, _, _) in enumerate(prepared):
-        bufs = p.meta["bufs"]._replace(**{k: a[i] for k, a in stacked.items()})
-        p.meta["bufs"] = bufs
-        p.args = p.args[:-1] + (bufs,)
-    written = _fly([p for p, _, _ in prepared], workers)
+    preps = [p for p, _, _ in prepared]
+    written = _fly_kernel(preps, workers) if len(preps) > 1 else None
+    if written is None:  # one engine call per run, writing into stacked arrays
+        B = len(runs)
+        # (their own buffers were np.empty and never touched: no memory was committed for them)
+        shape = shapes.pop()
+        big = {k: np.empty((B,) + sh) for k, sh in zip(_REC_FIELDS, shape)}
+        for i, p in enumerate(preps):
+            bufs = p.meta["bufs"]._replace(**{k: a[i] for k, a in big.items()})
+            p.meta["bufs"] = bufs
+            p.args = p.args[:-1] + (bufs,)
+        written = _fly(preps, workers)
+    # every run's recording is now a view of one (B, N, ...) array per field
+    stacked = {k: getattr(preps[0].meta["bufs"], k).base for k in _REC_FIELDS}
     results = []
     for i, ((p, s, t0), n) in enumerate(zip(prepared, written)):
         res = _finish(p, n, t0, s, keep_views=True)
