@@ -541,8 +541,8 @@ def _fly_kernel(preps: list[_Prepared], workers: int | None) -> list[int] | None
 
     written = np.zeros(len(preps), np.int64)
     before = numba.get_num_threads()
-    numba.set_num_threads(max(1, min(workers or numba.config.NUMBA_NUM_THREADS,
-                                     numba.config.NUMBA_NUM_THREADS)))
+    most = int(getattr(numba.config, "NUMBA_NUM_THREADS"))  # noqa: B009 (set at run time)
+    numba.set_num_threads(max(1, min(workers or most, most)))
     try:
         E.compiled_batch()(*args, written)
     finally:
@@ -573,9 +573,8 @@ def simulate_many(runs: Sequence[dict], *, workers: int | None = None) -> list[S
     preps = [p for p, _, _ in prepared]
     # runs of one set-up (same functions, scalars and shapes) fly in one call of the parallel
     # batch kernel; others one engine call each on a thread pool
-    written = _fly_kernel(preps, workers) if len(preps) > 1 else None
-    if written is None:
-        written = _fly(preps, workers)
+    flown = _fly_kernel(preps, workers) if len(preps) > 1 else None
+    written = flown if flown is not None else _fly(preps, workers)
     return [_finish(p, n, t0, s) for (p, s, t0), n in zip(prepared, written)]
 
 
@@ -592,13 +591,14 @@ def simulate_batch(runs: Sequence[dict], *, workers: int | None = None) -> Batch
         raise ValueError("a batch needs at least one run")
     prepared = [_prepare_run(kw) for kw in runs]
     shapes = {tuple(getattr(p.meta["bufs"], k).shape for k in _REC_FIELDS) for p, _, _ in prepared}
-    if len(shapes) > 1:  # runs of different lengths or layouts: fly them apart and pad (copies)
-        written = _fly([p for p, _, _ in prepared], workers)
-        return BatchResult.stack([_finish(p, n, t0, s)
-                                  for (p, s, t0), n in zip(prepared, written)])
     preps = [p for p, _, _ in prepared]
-    written = _fly_kernel(preps, workers) if len(preps) > 1 else None
-    if written is None:  # one engine call per run, writing into stacked arrays
+    if len(shapes) > 1:  # runs of different lengths or layouts: fly them apart and pad (copies)
+        return BatchResult.stack([_finish(p, n, t0, s)
+                                  for (p, s, t0), n in zip(prepared, _fly(preps, workers))])
+    flown = _fly_kernel(preps, workers) if len(preps) > 1 else None
+    if flown is not None:
+        written = flown
+    else:  # one engine call per run, writing into stacked arrays
         B = len(runs)
         # (their own buffers were np.empty and never touched: no memory was committed for them)
         shape = shapes.pop()
