@@ -187,10 +187,19 @@ def attitude_el_model(phi, theta, qd, inertia, J, C):
         Out.  ``C_kj = Σ_i ½ (∂J_kj/∂q_i + ∂J_ki/∂q_j − ∂J_ij/∂q_k) q̇_i``, so that
         ``J q̈ + C q̇ = Wᵀ (I ω̇ + ω × I ω)`` and ``J̇ − 2C`` is skew-symmetric.
     """
-    sf, cf = np.sin(phi), np.cos(phi)
-    st, ct = np.sin(theta), np.cos(theta)
+    attitude_el_model_sc(np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta), qd, inertia,
+                         J, C)
+
+
+@njit(cache=True)
+def attitude_el_model_sc(sf, cf, st, ct, qd, inertia, J, C):
+    """:func:`attitude_el_model` from the sines and cosines of roll and pitch, for callers that
+    have them already (the same numbers: :func:`euler_rate_matrix`'s ``W`` is built from them
+    as it builds it)."""
     W = carray(stack_f64(9), (3, 3))
-    euler_rate_matrix(phi, theta, W)
+    W[0, 0], W[0, 1], W[0, 2] = 1.0, 0.0, -st
+    W[1, 0], W[1, 1], W[1, 2] = 0.0, cf, sf * ct
+    W[2, 0], W[2, 1], W[2, 2] = 0.0, -sf, cf * ct
     # ∂W/∂φ and ∂W/∂θ (∂W/∂ψ = 0)
     dW = carray(stack_f64(27), (3, 3, 3))
     dW[:] = 0.0
@@ -221,6 +230,44 @@ def attitude_el_model(phi, theta, qd, inertia, J, C):
             for i in range(3):
                 s += 0.5 * (dJ[i, k, j] + dJ[j, k, i] - dJ[k, i, j]) * qd[i]
             C[k, j] = s
+
+
+@njit(cache=True)
+def unit_coriolis_sc(sf, cf, st, ct, qd, k, C):
+    """``C_k(q, q̇)``: the Coriolis matrix of :func:`attitude_el_model_sc` for the unit inertia on
+    body axis ``k`` (``inertia = e_k``), without the inertia matrix nobody reads.  The same
+    numbers as the general model with ``inertia = e_k``: there, every ``∂J`` entry is a sum of
+    the ``k`` term (times 1.0) and the other two times 0.0 over finite ``W, ∂W``, which adds
+    exactly nothing."""
+    # W's row k and ∂W/∂φ, ∂W/∂θ's rows k (see attitude_el_model_sc)
+    W = carray(stack_f64(3), (3,))
+    d0 = carray(stack_f64(3), (3,))
+    d1 = carray(stack_f64(3), (3,))
+    d0[0], d0[1], d0[2] = 0.0, 0.0, 0.0
+    d1[0], d1[1], d1[2] = 0.0, 0.0, 0.0
+    if k == 0:
+        W[0], W[1], W[2] = 1.0, 0.0, -st
+        d1[2] = -ct
+    elif k == 1:
+        W[0], W[1], W[2] = 0.0, cf, sf * ct
+        d0[1], d0[2] = -sf, cf * ct
+        d1[2] = -sf * st
+    else:
+        W[0], W[1], W[2] = 0.0, -sf, cf * ct
+        d0[1], d0[2] = -cf, -sf * ct
+        d1[2] = -cf * st
+    dJ = carray(stack_f64(27), (3, 3, 3))
+    for a in range(3):
+        for b in range(3):
+            dJ[0, a, b] = 0.0 + (d0[a] * W[b] + W[a] * d0[b])
+            dJ[1, a, b] = 0.0 + (d1[a] * W[b] + W[a] * d1[b])
+            dJ[2, a, b] = 0.0
+    for r in range(3):
+        for j in range(3):
+            s = 0.0
+            for i in range(3):
+                s += 0.5 * (dJ[i, r, j] + dJ[j, r, i] - dJ[r, i, j]) * qd[i]
+            C[r, j] = s
 
 
 @njit(cache=True)

@@ -83,7 +83,7 @@ from ..models.quadrotor import GRAVITY
 from ..rotations import quat_to_rot, rot_to_euler
 from .attitude import (attitude_el_model, attitude_error_rate_scaled, attitude_error_scaled,
                        desired_attitude, euler_rate_matrix, euler_rates, inv3, matrix_norm2,
-                       sym3_eig_extremes)
+                       sym3_eig_extremes, unit_coriolis_sc)
 from ..sim.scratch import stack_f64
 from .base import Controller
 
@@ -205,14 +205,10 @@ def rho_q_factors(E_q, Jbar_q, phi, theta, qdot, inertia, out):
     out[0] = (1.0 + E_q) / lo
     dC = 0.0
     if E_q > 0.0:
-        unit = carray(stack_f64(3), (3,))
-        unit[:] = 0.0
-        Jk = carray(stack_f64(9), (3, 3))
         Ck = carray(stack_f64(9), (3, 3))
+        sf, cf, st, ct = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
         for k in range(3):
-            unit[:] = 0.0
-            unit[k] = 1.0
-            attitude_el_model(phi, theta, qdot, unit, Jk, Ck)
+            unit_coriolis_sc(sf, cf, st, ct, qdot, k, Ck)  # the model with inertia e_k
             dC += E_q * inertia[k] / (1.0 - E_q) * matrix_norm2(Ck)
     out[1] = dC
 
