@@ -1,12 +1,18 @@
-"""Real-time factor of the Pelican plant under the geometric controller (60 s circle, 1 kHz).
+"""Per-step cost and real-time factor of the Pelican plant (60 s circle, 1 kHz RK4).
 
 Prints, from one run of this script:
 
+* the per-step CPU time of ``simulate``'s defaults (1 kHz physics, control and recording) under
+  the geometric controller and the RSB, as ratios to the bare reference RK4 loop
+  (``bare_loop.py``) measured in the same process (targets: geometric <= 3x, RSB <= 5x),
 * the cold start (a fresh process with an empty Numba cache: import + compile + one flight),
 * the warm start (a fresh process reusing that cache),
-* the real-time factor after warm-up, i.e. simulated seconds per wall-clock second, with the
+* the real-time factor after warm-up, i.e. simulated seconds per CPU second, with the
   controller at 1 kHz and at 100 Hz, recording at 1 kHz and at 100 Hz,
-* a batch of runs on all cores against the same runs one by one.
+* a batch of runs (the parallel batch kernel) against the same runs one by one.
+
+All timings are process CPU time (best of several), so other jobs on the machine change them
+less than wall time; the ratios are what to compare between machines.
 
 Usage: ``python bench/bench_realtime.py``
 """
@@ -19,6 +25,9 @@ import sys
 import tempfile
 import time
 
+sys.path.insert(0, os.path.dirname(__file__))
+from bare_loop import bare_seconds_per_step, cpu_best  # noqa: E402
+
 FLIGHT = """
 import time, numpy as np
 t0 = time.perf_counter()
@@ -27,7 +36,7 @@ from blfquad.controllers.geometric import GeometricController
 from blfquad.references.quadrotor import CircleReference
 from blfquad.sim.simulate import simulate
 plant = QuadrotorPlant("pelican")
-ref = CircleReference(center=(0, 0, 1.5), radius=1.0, angular_rate=1.0)
+ref = CircleReference(center=(0, 0, 1.5), radius=1.0, angular_rate=0.6)
 r0 = ref.evaluate(0.0)
 x0 = plant.hover_state(r0[:3]); x0[3:6] = r0[3:6]
 res = simulate(plant, GeometricController(), ref, x0, 60.0)
@@ -44,50 +53,73 @@ def _fresh_process(cache_dir: str) -> float:
 
 
 def main() -> None:
-    with tempfile.TemporaryDirectory() as cache:
-        cold = _fresh_process(cache)
-        warm = _fresh_process(cache)
-    print(f"first run in a fresh process, empty cache (import + compile + 60 s flight): {cold:.2f} s")
-    print(f"first run in a fresh process, warm cache:                                 {warm:.2f} s")
-
     import numpy as np
 
     from blfquad.controllers.geometric import GeometricController
+    from blfquad.controllers.robust import RSBController
     from blfquad.models.quadrotor import QuadrotorPlant
     from blfquad.references.quadrotor import CircleReference
     from blfquad.sim.simulate import simulate, simulate_batch
 
     plant = QuadrotorPlant("pelican")
-    ref = CircleReference(center=(0, 0, 1.5), radius=1.0, angular_rate=1.0)
+    cfg = plant.config
+    ref = CircleReference(center=(0, 0, 1.5), radius=1.0, angular_rate=0.6)
     r0 = ref.evaluate(0.0)
     x0 = plant.hover_state(r0[:3])
     x0[3:6] = r0[3:6]
+    duration = 20.0
+    n = int(duration * 1000)
+    # the RSB with the vehicle's mass and inertia and a 10 % uncertainty (its robust term and
+    # the thesis's rho_q factors run at every step; the chapter-3 nominal 2 kg leaves the bounds)
+    laws = dict(geometric=GeometricController(),
+                rsb=RSBController(mass=cfg.total_mass(), inertia=cfg.inertia, E_p=0.1, E_q=0.1))
+    for law in laws.values():
+        assert simulate(plant, law, ref, x0, duration).outcome.ok
+    bare = bare_seconds_per_step()
+    print("per physics step, simulate() defaults (1 kHz physics, control and recording), "
+          f"{duration:g} s circle, CPU time, best of 5:")
+    print(f"  bare reference RK4 loop (bench/bare_loop.py): {bare * 1e6:.3f} us")
+    targets = dict(geometric=3.0, rsb=5.0)
+    for name, law in laws.items():
+        step = cpu_best(lambda law=law: simulate(plant, law, ref, x0, duration)) / n
+        print(f"  {name:9s}: {step * 1e6:.3f} us = {step / bare:.2f}x the bare loop "
+              f"(target <= {targets[name]:g}x), {1 / (step * 1000):.0f}x real time")
+
+    with tempfile.TemporaryDirectory() as cache:
+        cold = _fresh_process(cache)
+        warm = _fresh_process(cache)
+    print(f"\nfirst run in a fresh process, empty cache (import + compile + 60 s flight): {cold:.2f} s")
+    print(f"first run in a fresh process, warm cache:                                 {warm:.2f} s")
+
     duration = 60.0
-
-    def best_of(fn, n=5):
-        fn()
-        times = []
-        for _ in range(n):
-            t = time.perf_counter()
-            fn()
-            times.append(time.perf_counter() - t)
-        return min(times)
-
-    print("\nreal-time factor (simulated s / wall s, best of 5, one core), 1 kHz physics RK4:")
-    for control, record in [(None, None), (None, 100), (100, 100)]:
-        wall = best_of(lambda control=control, record=record: simulate(
-            plant, GeometricController(), ref, x0, duration, control_rate=control,
-            record_rate=record))
-        print(f"  control {control or 1000:>4} Hz, record {record or 1000:>4} Hz: "
-              f"{duration / wall:8.0f}x real time ({wall * 1e3:.1f} ms per 60 s flight)")
+    print("\nreal-time factor (simulated s / CPU s, best of 5, one core), 1 kHz physics RK4:")
+    for name, law in laws.items():
+        for control, record in [(None, None), (None, 100), (100, 100)]:
+            if name == "rsb" and control == 100:
+                continue  # this RSB leaves its bounds at 100 Hz control
+            cpu = cpu_best(lambda law=law, control=control, record=record: simulate(
+                plant, law, ref, x0, duration, control_rate=control, record_rate=record))
+            print(f"  {name:9s} control {control or 1000:>4} Hz, record {record or 1000:>4} Hz: "
+                  f"{duration / cpu:8.0f}x real time ({cpu * 1e3:.1f} ms per 60 s flight)")
 
     runs = [dict(plant=plant, controller=GeometricController(), reference=ref,
                  x0=x0 + np.r_[0.05 * i, np.zeros(16)], duration=duration, record_rate=100)
             for i in range(8)]
-    seq = best_of(lambda: [simulate(**kw) for kw in runs], n=3)
-    bat = best_of(lambda: simulate_batch(runs), n=3)
-    print(f"\nbatch of {len(runs)} flights on {os.cpu_count()} cores: {seq / bat:.2f}x faster than one by one "
-          f"({len(runs) * duration / bat:.0f}x real time in aggregate)")
+    best_wall = _best_wall
+    seq = best_wall(lambda: [simulate(**kw) for kw in runs])
+    bat = best_wall(lambda: simulate_batch(runs))
+    print(f"\nbatch of {len(runs)} flights on {os.cpu_count()} cores (wall time): {seq / bat:.2f}x "
+          f"faster than one by one ({len(runs) * duration / bat:.0f}x real time in aggregate)")
+
+
+def _best_wall(fn, n: int = 3) -> float:
+    fn()
+    best = float("inf")
+    for _ in range(n):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
 
 
 if __name__ == "__main__":
