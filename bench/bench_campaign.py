@@ -41,7 +41,8 @@ def main() -> None:
     from blfquad.campaigns.flight import Flyer
     from blfquad.campaigns.runner import warm_up
     from blfquad.studies import load_mission as load_scenario
-    from blfquad.sim.simulate import simulate
+    from blfquad.sim.simulate import simulate, simulate_many
+    from blfquad.studies.controllers import build_controller
 
     campaign = load_campaign("pipe", changes={"runs": args.runs,
                                               "controllers": [args.controller]})
@@ -88,6 +89,13 @@ def main() -> None:
     print(f"\none by one through simulate() in one process: {seq:.2f} s -> "
           f"{steps / seq:,.0f} vehicle-steps/s (same runs as the campaign's rows: {same})")
     print(f"speed-up of the campaign over one by one: {seq / report.wall_s:.2f}x")
+    runs = [dict(controller=flyer.controller(args.controller, s.values), **s.kwargs)
+            for s in setups]
+    t = time.perf_counter()
+    simulate_many(runs)
+    many = time.perf_counter() - t
+    print(f"the same runs through simulate_many in this process (the batch kernel where runs "
+          f"share one set-up, else threads): {many:.2f} s -> {steps / many:,.0f} vehicle-steps/s")
 
     if args.naive_runs:
         overrides = campaign.spec.overrides
@@ -95,7 +103,7 @@ def main() -> None:
         for s in setups[:args.naive_runs]:
             mission = load_scenario("pipe", overrides)  # what a hand-written loop tends to do
             kw = dict(s.kwargs, reference=mission.reference, world=mission.world)
-            simulate(controller=mission.controller(args.controller), **kw)
+            simulate(controller=build_controller(mission, args.controller), **kw)
         naive = (time.perf_counter() - t) / args.naive_runs
         print(f"naive loop rebuilding the mission for every run: {naive * 1e3:.0f} ms per run "
               f"vs {seq / args.runs * 1e3:.0f} ms -> the campaign is "
