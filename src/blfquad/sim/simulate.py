@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -540,6 +541,15 @@ def _fly_kernel(preps: list[_Prepared], workers: int | None) -> list[int] | None
     import numba
 
     written = np.zeros(len(preps), np.int64)
+    with _KERNEL_LOCK:  # one batch kernel at a time: it uses every core, and Numba's
+        _run_kernel(numba, args, written, workers)  # workqueue layer allows no concurrent one
+    return written.tolist()
+
+
+_KERNEL_LOCK = threading.Lock()
+
+
+def _run_kernel(numba, args, written, workers) -> None:
     before = numba.get_num_threads()
     most = int(getattr(numba.config, "NUMBA_NUM_THREADS"))  # noqa: B009 (set at run time)
     numba.set_num_threads(max(1, min(workers or most, most)))
@@ -547,7 +557,6 @@ def _fly_kernel(preps: list[_Prepared], workers: int | None) -> list[int] | None
         E.compiled_batch()(*args, written)
     finally:
         numba.set_num_threads(before)
-    return written.tolist()
 
 
 def simulate_many(runs: Sequence[dict], *, workers: int | None = None) -> list[SimResult]:
