@@ -127,13 +127,11 @@ def inv3(A, out):
     out[2, 2] = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]) * d
 
 
-@njit(cache=True)
-def sym3_eig_extremes(A):
-    """Smallest and largest eigenvalue of a symmetric 3 x 3 matrix ``A`` (closed form).
-
-    Trigonometric solution of the characteristic cubic (Smith 1961), so the hot loop needs no
-    LAPACK.  Returns ``(λ_min, λ_max)``.
-    """
+@njit(cache=True, inline="always")
+def _sym3_eig(A, want):
+    """:func:`sym3_eig_extremes`'s arithmetic; ``want`` (a constant) 0: only λ_min, 1: only
+    λ_max, 2: both (the other is returned as 0; each is the same number as when both are
+    computed, one cosine fewer)."""
     sc = 0.0  # scale by the largest entry, so tiny or huge matrices neither under- nor overflow
     for a in range(3):
         for b in range(3):
@@ -156,9 +154,31 @@ def sym3_eig_extremes(A):
     r = det / (2.0 * p * p * p)
     r = min(1.0, max(-1.0, r))
     ang = np.arccos(r) / 3.0
-    hi = (q + 2.0 * p * np.cos(ang)) * sc
-    lo = (q + 2.0 * p * np.cos(ang + 2.0 * np.pi / 3.0)) * sc
+    hi = (q + 2.0 * p * np.cos(ang)) * sc if want != 0 else 0.0
+    lo = (q + 2.0 * p * np.cos(ang + 2.0 * np.pi / 3.0)) * sc if want != 1 else 0.0
     return lo, hi
+
+
+@njit(cache=True)
+def sym3_eig_extremes(A):
+    """Smallest and largest eigenvalue of a symmetric 3 x 3 matrix ``A`` (closed form).
+
+    Trigonometric solution of the characteristic cubic (Smith 1961), so the hot loop needs no
+    LAPACK.  Returns ``(λ_min, λ_max)``.
+    """
+    return _sym3_eig(A, 2)
+
+
+@njit(cache=True)
+def sym3_eig_min(A):
+    """λ_min of :func:`sym3_eig_extremes` alone."""
+    return _sym3_eig(A, 0)[0]
+
+
+@njit(cache=True)
+def sym3_eig_max(A):
+    """λ_max of :func:`sym3_eig_extremes` alone."""
+    return _sym3_eig(A, 1)[1]
 
 
 @njit(cache=True)
@@ -168,7 +188,7 @@ def matrix_norm2(M):
     for a in range(3):
         for b in range(3):
             G[a, b] = M[0, a] * M[0, b] + M[1, a] * M[1, b] + M[2, a] * M[2, b]
-    return np.sqrt(max(sym3_eig_extremes(G)[1], 0.0))
+    return np.sqrt(max(sym3_eig_max(G), 0.0))
 
 
 @njit(cache=True)

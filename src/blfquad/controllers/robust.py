@@ -81,9 +81,9 @@ from numba import carray, njit
 from .. import layout as L
 from ..models.quadrotor import GRAVITY
 from ..rotations import quat_to_rot, rot_to_euler
-from .attitude import (attitude_el_model, attitude_error_rate_scaled, attitude_error_scaled,
+from .attitude import (attitude_el_model, attitude_el_model_sc, attitude_error_rate_scaled, attitude_error_scaled,
                        desired_attitude, euler_rate_matrix, euler_rates, inv3, matrix_norm2,
-                       sym3_eig_extremes, unit_coriolis_sc)
+                       sym3_eig_min, unit_coriolis_sc)
 from ..sim.scratch import stack_f64
 from .base import Controller
 
@@ -201,12 +201,17 @@ def rho_q_factors(E_q, Jbar_q, phi, theta, qdot, inertia, out):
 
     ``Jbar_q`` is ``J̄(q)`` (3, 3), ``inertia`` the nominal principal inertia ``Ī`` (3,).
     """
-    lo, _ = sym3_eig_extremes(Jbar_q)
-    out[0] = (1.0 + E_q) / lo
+    rho_q_factors_sc(E_q, Jbar_q, np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta), qdot,
+                     inertia, out)
+
+
+@njit(cache=True)
+def rho_q_factors_sc(E_q, Jbar_q, sf, cf, st, ct, qdot, inertia, out):
+    """:func:`rho_q_factors` from the sines and cosines of roll and pitch."""
+    out[0] = (1.0 + E_q) / sym3_eig_min(Jbar_q)
     dC = 0.0
     if E_q > 0.0:
         Ck = carray(stack_f64(9), (3, 3))
-        sf, cf, st, ct = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
         for k in range(3):
             unit_coriolis_sc(sf, cf, st, ct, qdot, k, Ck)  # the model with inertia e_k
             dC += E_q * inertia[k] / (1.0 - E_q) * matrix_norm2(Ck)
@@ -325,14 +330,16 @@ def robust_step(t, y, r, cp, mem, u, e):
         nuq[i] = (-cp[_L1Q + i] * zq_dot[i] + qd_ddot[i]) - b * zq[i] - cp[_L2Q + i] * z2q[i]
     J = carray(stack_f64(9), (3, 3))
     C = carray(stack_f64(9), (3, 3))
-    attitude_el_model(eul[0], eul[1], qdot, cp[_JBAR:_JBAR + 3], J, C)
+    sf, cf = np.sin(eul[0]), np.cos(eul[0])  # once for the model and rho_q's factors
+    st, ct = np.sin(eul[1]), np.cos(eul[1])
+    attitude_el_model_sc(sf, cf, st, ct, qdot, cp[_JBAR:_JBAR + 3], J, C)
     rho_q = 0.0
     if cp[_ROB] != 0.0:
         nq = np.sqrt(nuq[0] ** 2 + nuq[1] ** 2 + nuq[2] ** 2)
         fac = carray(stack_f64(2), (2,))
         fac[:] = 0.0
         if rho_form == RHO_THESIS:
-            rho_q_factors(cp[_EQ], J, eul[0], eul[1], qdot, cp[_JBAR:_JBAR + 3], fac)
+            rho_q_factors_sc(cp[_EQ], J, sf, cf, st, ct, qdot, cp[_JBAR:_JBAR + 3], fac)
         qn = np.sqrt(qdot[0] ** 2 + qdot[1] ** 2 + qdot[2] ** 2)
         rho_q = rho_q_bound(rho_form, cp[_EQ], cp[_DQB], nq, qn, fac[0], fac[1])
     s = rho_q * _sat_scale(z2q[0], z2q[1], z2q[2], cp[_EPSQ])
