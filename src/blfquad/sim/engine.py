@@ -227,8 +227,8 @@ def no_world(t, x, wp, clearance):
     return WORLD_FREE
 
 
-@njit  # not cached: it takes a function argument (see the module docstring); run_loop's cache
-# holds its compiled copy
+@njit(inline="always")  # not cached: it takes a function argument (see the module docstring);
+# run_loop's cache holds its compiled copy, inlined (no call with seven arrays per physics step)
 def rk4_step(deriv, t, h, x, u_in, pp, k1, k2, k3, k4, xt):
     """One classical Runge–Kutta step of size ``h`` (s), in place on ``x``."""
     n = x.shape[0]
