@@ -15,7 +15,9 @@
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import carray, njit
+
+from ..sim.scratch import stack_f64
 
 
 @njit(cache=True)
@@ -125,13 +127,11 @@ def inv3(A, out):
     out[2, 2] = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]) * d
 
 
-@njit(cache=True)
-def sym3_eig_extremes(A):
-    """Smallest and largest eigenvalue of a symmetric 3 x 3 matrix ``A`` (closed form).
-
-    Trigonometric solution of the characteristic cubic (Smith 1961), so the hot loop needs no
-    LAPACK.  Returns ``(λ_min, λ_max)``.
-    """
+@njit(cache=True, inline="always")
+def _sym3_eig(A, want):
+    """:func:`sym3_eig_extremes`'s arithmetic; ``want`` (a constant) 0: only λ_min, 1: only
+    λ_max, 2: both (the other is returned as 0; each is the same number as when both are
+    computed, one cosine fewer)."""
     sc = 0.0  # scale by the largest entry, so tiny or huge matrices neither under- nor overflow
     for a in range(3):
         for b in range(3):
@@ -154,19 +154,41 @@ def sym3_eig_extremes(A):
     r = det / (2.0 * p * p * p)
     r = min(1.0, max(-1.0, r))
     ang = np.arccos(r) / 3.0
-    hi = (q + 2.0 * p * np.cos(ang)) * sc
-    lo = (q + 2.0 * p * np.cos(ang + 2.0 * np.pi / 3.0)) * sc
+    hi = (q + 2.0 * p * np.cos(ang)) * sc if want != 0 else 0.0
+    lo = (q + 2.0 * p * np.cos(ang + 2.0 * np.pi / 3.0)) * sc if want != 1 else 0.0
     return lo, hi
+
+
+@njit(cache=True)
+def sym3_eig_extremes(A):
+    """Smallest and largest eigenvalue of a symmetric 3 x 3 matrix ``A`` (closed form).
+
+    Trigonometric solution of the characteristic cubic (Smith 1961), so the hot loop needs no
+    LAPACK.  Returns ``(λ_min, λ_max)``.
+    """
+    return _sym3_eig(A, 2)
+
+
+@njit(cache=True)
+def sym3_eig_min(A):
+    """λ_min of :func:`sym3_eig_extremes` alone."""
+    return _sym3_eig(A, 0)[0]
+
+
+@njit(cache=True)
+def sym3_eig_max(A):
+    """λ_max of :func:`sym3_eig_extremes` alone."""
+    return _sym3_eig(A, 1)[1]
 
 
 @njit(cache=True)
 def matrix_norm2(M):
     """Spectral norm ``‖M‖₂ = √λ_max(MᵀM)`` of a 3 x 3 matrix."""
-    G = np.empty((3, 3))
+    G = carray(stack_f64(9), (3, 3))
     for a in range(3):
         for b in range(3):
             G[a, b] = M[0, a] * M[0, b] + M[1, a] * M[1, b] + M[2, a] * M[2, b]
-    return np.sqrt(max(sym3_eig_extremes(G)[1], 0.0))
+    return np.sqrt(max(sym3_eig_max(G), 0.0))
 
 
 @njit(cache=True)
@@ -185,12 +207,22 @@ def attitude_el_model(phi, theta, qd, inertia, J, C):
         Out.  ``C_kj = Σ_i ½ (∂J_kj/∂q_i + ∂J_ki/∂q_j − ∂J_ij/∂q_k) q̇_i``, so that
         ``J q̈ + C q̇ = Wᵀ (I ω̇ + ω × I ω)`` and ``J̇ − 2C`` is skew-symmetric.
     """
-    sf, cf = np.sin(phi), np.cos(phi)
-    st, ct = np.sin(theta), np.cos(theta)
-    W = np.empty((3, 3))
-    euler_rate_matrix(phi, theta, W)
+    attitude_el_model_sc(np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta), qd, inertia,
+                         J, C)
+
+
+@njit(cache=True)
+def attitude_el_model_sc(sf, cf, st, ct, qd, inertia, J, C):
+    """:func:`attitude_el_model` from the sines and cosines of roll and pitch, for callers that
+    have them already (the same numbers: :func:`euler_rate_matrix`'s ``W`` is built from them
+    as it builds it)."""
+    W = carray(stack_f64(9), (3, 3))
+    W[0, 0], W[0, 1], W[0, 2] = 1.0, 0.0, -st
+    W[1, 0], W[1, 1], W[1, 2] = 0.0, cf, sf * ct
+    W[2, 0], W[2, 1], W[2, 2] = 0.0, -sf, cf * ct
     # ∂W/∂φ and ∂W/∂θ (∂W/∂ψ = 0)
-    dW = np.zeros((3, 3, 3))
+    dW = carray(stack_f64(27), (3, 3, 3))
+    dW[:] = 0.0
     dW[0, 1, 1], dW[0, 1, 2] = -sf, cf * ct
     dW[0, 2, 1], dW[0, 2, 2] = -cf, -sf * ct
     dW[1, 0, 2] = -ct
@@ -203,7 +235,8 @@ def attitude_el_model(phi, theta, qd, inertia, J, C):
                 s += W[k, a] * inertia[k] * W[k, b]
             J[a, b] = s
     # dJ[i] = ∂J/∂q_i = dWᵢᵀ I W + Wᵀ I dWᵢ
-    dJ = np.zeros((3, 3, 3))
+    dJ = carray(stack_f64(27), (3, 3, 3))
+    dJ[:] = 0.0
     for i in range(2):
         for a in range(3):
             for b in range(3):
@@ -220,13 +253,51 @@ def attitude_el_model(phi, theta, qd, inertia, J, C):
 
 
 @njit(cache=True)
+def unit_coriolis_sc(sf, cf, st, ct, qd, k, C):
+    """``C_k(q, q̇)``: the Coriolis matrix of :func:`attitude_el_model_sc` for the unit inertia on
+    body axis ``k`` (``inertia = e_k``), without the inertia matrix nobody reads.  The same
+    numbers as the general model with ``inertia = e_k``: there, every ``∂J`` entry is a sum of
+    the ``k`` term (times 1.0) and the other two times 0.0 over finite ``W, ∂W``, which adds
+    exactly nothing."""
+    # W's row k and ∂W/∂φ, ∂W/∂θ's rows k (see attitude_el_model_sc)
+    W = carray(stack_f64(3), (3,))
+    d0 = carray(stack_f64(3), (3,))
+    d1 = carray(stack_f64(3), (3,))
+    d0[0], d0[1], d0[2] = 0.0, 0.0, 0.0
+    d1[0], d1[1], d1[2] = 0.0, 0.0, 0.0
+    if k == 0:
+        W[0], W[1], W[2] = 1.0, 0.0, -st
+        d1[2] = -ct
+    elif k == 1:
+        W[0], W[1], W[2] = 0.0, cf, sf * ct
+        d0[1], d0[2] = -sf, cf * ct
+        d1[2] = -sf * st
+    else:
+        W[0], W[1], W[2] = 0.0, -sf, cf * ct
+        d0[1], d0[2] = -cf, -sf * ct
+        d1[2] = -cf * st
+    dJ = carray(stack_f64(27), (3, 3, 3))
+    for a in range(3):
+        for b in range(3):
+            dJ[0, a, b] = 0.0 + (d0[a] * W[b] + W[a] * d0[b])
+            dJ[1, a, b] = 0.0 + (d1[a] * W[b] + W[a] * d1[b])
+            dJ[2, a, b] = 0.0
+    for r in range(3):
+        for j in range(3):
+            s = 0.0
+            for i in range(3):
+                s += 0.5 * (dJ[i, r, j] + dJ[j, r, i] - dJ[r, i, j]) * qd[i]
+            C[r, j] = s
+
+
+@njit(cache=True)
 def attitude_error_rate_scaled(Rd, R, e_omega, c, out):
     """Time derivative of :func:`attitude_error_scaled`: ``c (tr(RᵀR_d) I − RᵀR_d) e_Ω``.
 
     ``e_Ω = ω − RᵀR_d ω_d`` (body, rad/s).  (Lee, Leok & McClamroch 2010, Prop. 1, there with
     ``c = ½``.)
     """
-    P = np.empty((3, 3))
+    P = carray(stack_f64(9), (3, 3))
     for a in range(3):
         for b in range(3):
             P[a, b] = R[0, a] * Rd[0, b] + R[1, a] * Rd[1, b] + R[2, a] * Rd[2, b]
