@@ -135,6 +135,9 @@ class MissionEnv(gym.Env):
         Values merged over the mission file (as ``load_mission``), when ``mission`` is a name.
     limits : Limits or mapping, optional
         The state envelope (default ``Limits()``).
+    start_spread : float, default 0.0
+        Each reset starts the vehicle at the mission's start position plus an offset drawn
+        uniformly from ``[-start_spread, start_spread]`` m per axis (from the reset's seed).
 
     Examples
     --------
@@ -149,7 +152,7 @@ class MissionEnv(gym.Env):
     def __init__(self, mission: Any = "pipe", *, action: str = "wrench",
                  normalize_actions: bool = False, duration: float | None = None,
                  overrides: dict | None = None, limits: Any = None,
-                 render_mode: str | None = None):
+                 start_spread: float = 0.0, render_mode: str | None = None):
         if render_mode is not None:
             raise ValueError(f"MissionEnv renders nothing (render_mode={render_mode!r})")
         if action not in ACTIONS:
@@ -163,6 +166,9 @@ class MissionEnv(gym.Env):
         if plant.kind != "quadrotor":
             raise ValueError(f"MissionEnv flies quadrotor missions, not {plant.kind}")
         self.action_kind = action
+        if not start_spread >= 0.0:
+            raise ValueError(f"start_spread must be >= 0 m, got {start_spread!r}")
+        self.start_spread = float(start_spread)
         self.normalize_actions = bool(normalize_actions)
         rates = mission.rates()
         physics = int(rates["physics_rate"])
@@ -312,11 +318,13 @@ class MissionEnv(gym.Env):
     # --- the Gymnasium interface ---------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start the mission at its start state; ``seed`` seeds the sensor noise (the mission's
-        own seed reproduces :func:`blfquad.simulate`'s noise).  ``options={"x0": state}``
+        own seed reproduces :func:`blfquad.simulate`'s noise) and the start offset.  ``options={"x0": state}``
         starts elsewhere (17 entries, layout ``QX_*``)."""
         super().reset(seed=seed)
         x0 = self.mission.x0() if not options or "x0" not in options else options["x0"]
         self._x[:] = np.asarray(x0, float)
+        if self.start_spread > 0.0:
+            self._x[L.QX_POS] += self.np_random.uniform(-self.start_spread, self.start_spread, 3)
         self._k = 0
         n_sense = self.n_periods * self.ctrl_every // self.sens_every + 1
         self._noise = np.ascontiguousarray(self.sensor.draw_noise(self.np_random, n_sense), float)
