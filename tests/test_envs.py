@@ -132,3 +132,17 @@ def test_vector_env_equals_independent_single_envs(pipe):
             o, r, _, _, info = env.step(a[i])
             np.testing.assert_array_equal(o, v_obs_a[k, i])
             assert r == v_rew[k][i] and info["cost"] == v_cost[k][i]
+
+
+def test_contact_with_an_obstacle_costs_one_per_period_and_flies_on():
+    env = MissionEnv("ring", duration=0.1)
+    x0 = env.mission.x0().copy()
+    x0[:3] = (4.0, 0.6, 1.5)  # on the tube of ring 1 (centre (4, 0, 1.5), diameter 1.2 m)
+    hover = np.array([env.mission.plant.config.total_mass() * 9.81, 0.0, 0.0, 0.0])
+    env.reset(seed=0, options={"x0": x0})
+    _, _, terminated, truncated, info = env.step(hover)
+    assert info["cost_contact"] == 1.0 and not (terminated or truncated)
+    assert info["cost"] == info["cost_bounds"] + 1.0
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(hover)
+    assert info["cost_contact"] == 0.0
