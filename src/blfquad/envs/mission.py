@@ -105,6 +105,14 @@ class RoleAddress:
     def __wrapper_address__(self) -> int:
         return self.address
 
+    @classmethod
+    def of(cls, fn, role: str):
+        """``fn`` by address, or the compiled dispatcher itself where this Numba hides it."""
+        try:
+            return cls(fn, role)
+        except (AttributeError, KeyError, TypeError):  # TypeError: the role's own check
+            return E.ensure_role(fn, role)
+
 
 def period_loop():
     """The engine's compiled :func:`~blfquad.sim.engine.run_loop`, called without the
@@ -245,21 +253,21 @@ class MissionEnv(gym.Env):
                                 ctrl_every=self.ctrl_every, sens_every=self.ctrl_every,
                                 rec_every=self.ctrl_every)
         self._plant_args = E.PlantArgs(
-            x0=self._x0, deriv=RoleAddress(plant.deriv, "deriv"),
-            post_step=RoleAddress(plant.post_step, "post_step"), params=pp0,
+            x0=self._x0, deriv=RoleAddress.of(plant.deriv, "deriv"),
+            post_step=RoleAddress.of(plant.post_step, "post_step"), params=pp0,
             event_times=np.array(times, float),
             event_params=np.array(vectors, float).reshape(len(vectors), pp0.shape[0]),
-            actuate=RoleAddress(actuate, "actuate"), actuator_params=ap, n_input=4)
-        self._sensor_args = E.SensorArgs(sense=RoleAddress(sensor.fn, "sense"),
+            actuate=RoleAddress.of(actuate, "actuate"), actuator_params=ap, n_input=4)
+        self._sensor_args = E.SensorArgs(sense=RoleAddress.of(sensor.fn, "sense"),
                                          params=self._sense_params, ny=sensor.ny,
                                          noise=np.zeros((0, n_noise)))
         self._control_args = E.ControlArgs(
-            ref=RoleAddress(self.reference.fn, "ref"), ref_params=self._ref_params,
-            step=RoleAddress(hold.step_fn, "ctrl"), params=self._cmd, memory=np.zeros(1),
+            ref=RoleAddress.of(self.reference.fn, "ref"), ref_params=self._ref_params,
+            step=RoleAddress.of(hold.step_fn, "ctrl"), params=self._cmd, memory=np.zeros(1),
             n_command=L.QU_N, n_error=L.QE_N, lower=np.full(L.QE_N, -np.inf),
             upper=np.full(L.QE_N, np.inf), stop_on_violation=False)
         self._world_args = E.WorldArgs(
-            check=RoleAddress(world_fn, "world"), params=wp, stop_on_collision=False,
+            check=RoleAddress.of(world_fn, "world"), params=wp, stop_on_collision=False,
             limit_slices=np.array([(sl.start, sl.stop) for _, sl, _ in rows],
                                   np.int64).reshape(len(rows), 2),
             limit_max=np.array([m for _, _, m in rows], float))
