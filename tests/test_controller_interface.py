@@ -6,7 +6,9 @@ import pytest
 from blfquad import layout as L
 from blfquad.controllers.base import Command, Controller
 from blfquad.controllers.blf import AsymmetricBLF, SymmetricBLF
+from blfquad.controllers.cbf import CBFController
 from blfquad.controllers.geometric import GeometricController
+from blfquad.controllers.mpc import MPCController
 from blfquad.controllers.open_loop import ConstantWrench
 from blfquad.controllers.pid import ComputedTorquePID
 from blfquad.controllers.robust import (BLFNominalController, FullStateBLFController,
@@ -21,7 +23,7 @@ ARM = ManipulatorPlant()
 CONTROLLERS = [
     GeometricController(), RSBController(), SMCController(), FullStateBLFController(),
     BLFNominalController(), FullStateBLFNominalController(),
-    ConstantWrench(),
+    ConstantWrench(), CBFController(), MPCController(),
     SymmetricBLF(kb=0.06), AsymmetricBLF(ka=0.06, kb=0.1), ComputedTorquePID(kp=500.0, kd=30.0),
 ]
 

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from .base import Controller
+from .cbf import CBFController
 from .geometric import GeometricController
+from .mpc import MPCController
 from .robust import (BLFNominalController, FullStateBLFController, FullStateBLFNominalController,
                      RSBController, SMCController)
 
@@ -14,6 +16,8 @@ QUADROTOR_CONTROLLERS: dict[str, type[Controller]] = {
     "fsblf": FullStateBLFController,
     "blf-nominal": BLFNominalController,
     "fsblf-nominal": FullStateBLFNominalController,
+    "cbf": CBFController,
+    "mpc": MPCController,
 }
 
 DESCRIPTIONS = {
@@ -23,10 +27,16 @@ DESCRIPTIONS = {
     "fsblf": "full-state robust BLF: position, attitude, velocity and Euler-rate bounds (thesis ch. 4)",
     "blf-nominal": "the ch. 3 BLF without its robust input (rho = 0): same surfaces, barriers, nominal model",
     "fsblf-nominal": "the ch. 4 full-state BLF without its robust input (rho = 0)",
+    "cbf": "CBF-QP safety filter (exponential CBFs of the position tube, OSQP) over geometric; "
+           "Python-level, slower",
+    "mpc": "linear MPC of the position error, bounds as state constraints (OSQP); "
+           "Python-level, slower",
 }
 
 # laws that take the mission's error bounds as their k_p, k_q
 _TAKES_BOUNDS = ("rsb", "smc", "fsblf", "blf-nominal", "fsblf-nominal")
+# laws that take only the position bounds (as k_p)
+_TAKES_POSITION_BOUNDS = ("cbf", "mpc")
 
 
 def make_quadrotor_controller(name: str, bounds=None, overrides: dict | None = None) -> Controller:
@@ -50,4 +60,6 @@ def make_quadrotor_controller(name: str, bounds=None, overrides: dict | None = N
     if bounds is not None and name in _TAKES_BOUNDS:
         kw.setdefault("k_p", tuple(bounds.position))
         kw.setdefault("k_q", tuple(bounds.attitude))
+    if bounds is not None and name in _TAKES_POSITION_BOUNDS:
+        kw.setdefault("k_p", tuple(bounds.position))
     return cls(**kw)

@@ -54,9 +54,12 @@ from __future__ import annotations
 
 import collections
 import functools
+import itertools
+import threading
+from collections.abc import Callable
 
 import numpy as np
-from numba import njit, prange, typeof, types
+from numba import njit, objmode, prange, typeof, types
 from numba.core.types import FunctionType
 from numba.core.typing.typeof import typeof_impl
 
@@ -456,6 +459,58 @@ def _book(k, x, code, over, clearance, info, x_contact):
     info[INFO_CRASH_CAUSE] = cause
     info[INFO_CRASH_INDEX] = index
     return False
+
+
+# --- the Python-level controller hook -------------------------------------------------------
+# A controller written in Python (one that calls a QP solver, say) flies through the same
+# compiled engine: its step is :func:`python_ctrl_step`, a compiled function of the engine's
+# controller signature that enters object mode and calls the Python callable registered under
+# the slot number ``cp[0]``.  Nothing else in the engine changes, so compiled controllers fly
+# exactly as before (and as fast); a Python-level one pays the object-mode transition (a few µs)
+# plus its own Python code at every control step, the GIL held meanwhile.
+#: slot -> ``step(t, y, r, u, e)`` of one run (or of one controller's Python door)
+PYTHON_STEPS: dict[int, Callable] = {}
+#: slot -> the exception a Python step raised (its run ends: the command is made NaN)
+PYTHON_ERRORS: dict[int, BaseException] = {}
+_SLOTS = itertools.count()
+_SLOT_LOCK = threading.Lock()
+
+
+class ControllerStop(Exception):
+    """Raised by a Python-level controller's step to end its run with a readable message
+    (e.g. a safety filter's QP is infeasible): the run's outcome is ``command not finite``
+    with this message, at the control step where it was raised."""
+
+
+def register_python_step(step: Callable) -> int:
+    """Register ``step(t, y, r, u, e)`` for :func:`python_ctrl_step`; returns its slot."""
+    with _SLOT_LOCK:
+        slot = next(_SLOTS)
+    PYTHON_STEPS[slot] = step
+    return slot
+
+
+def release_python_step(slot: int) -> BaseException | None:
+    """Forget slot ``slot``; returns the exception its step raised, if any."""
+    PYTHON_STEPS.pop(slot, None)
+    return PYTHON_ERRORS.pop(slot, None)
+
+
+def _call_python(t, y, r, cp, u, e):
+    slot = int(cp[0])
+    try:
+        PYTHON_STEPS[slot](t, y, r, u, e)
+    except BaseException as err:  # noqa: B036 (it is re-raised or reported after the run)
+        PYTHON_ERRORS.setdefault(slot, err)
+        u[:] = np.nan  # the engine ends the run (COMMAND_NOT_FINITE) at this step
+
+
+@njit(cache=True)
+def python_ctrl_step(t, y, r, cp, mem, u, e):
+    """The engine's controller step of every Python-level controller: calls the Python
+    step registered under slot ``cp[0]`` (see :func:`register_python_step`)."""
+    with objmode():
+        _call_python(t, y, r, cp, u, e)
 
 
 RUN_LOOP_SIG = _I(*(rec.numba_type for rec in RECORDS))

@@ -243,6 +243,17 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
         info=np.zeros(E.INFO_N, np.int64),
     )
     f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+    # a Python-level controller (``python_session()``: a fresh ``step(t, y, r, u, e)`` per run)
+    # flies through the engine's hook: the compiled trampoline calls its registered step
+    python_slot = None
+    session = getattr(controller, "python_session", None)
+    if callable(session):
+        python_slot = E.register_python_step(session())
+        ctrl_fn, ctrl_params, ctrl_mem = E.python_ctrl_step, np.array([float(python_slot)]), \
+            np.zeros(1)
+    else:
+        ctrl_fn, ctrl_params, ctrl_mem = controller.step_fn, controller.params(), \
+            controller.initial_memory()
     args = (
         E.Timing(t0=float(t0), dt=1.0 / physics_rate, n_steps=n_steps, ctrl_every=ctrl_every,
                  sens_every=sens_every, rec_every=rec_every),
@@ -254,8 +265,8 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
         E.SensorArgs(sense=E.ensure_role(sensor.fn, "sense"), params=f64(sensor.params()),
                      ny=sensor.ny, noise=noise),
         E.ControlArgs(ref=E.ensure_role(reference.fn, "ref"), ref_params=f64(reference.params()),
-                      step=E.ensure_role(controller.step_fn, "ctrl"),
-                      params=f64(controller.params()), memory=f64(controller.initial_memory()),
+                      step=E.ensure_role(ctrl_fn, "ctrl"),
+                      params=f64(ctrl_params), memory=f64(ctrl_mem),
                       n_command=nu, n_error=ne, lower=lo, upper=hi,
                       stop_on_violation=bool(controller.stop_on_violation)),
         E.WorldArgs(check=E.ensure_role(world_fn, "world"), params=f64(wp),
@@ -270,7 +281,7 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
         events=[EventRecord(ev.time, ev.label, ev.kind, ev.payload) for ev in events],
         error_names=getattr(controller, "error_names", None),
         obstacle_names=obstacle_names, quadrotor=quadrotor, limit_rows=limit_rows,
-        world_bounds=None if world is None else world.bounds,
+        world_bounds=None if world is None else world.bounds, python_slot=python_slot,
     )
     return _Prepared(args, ne, 1.0 / physics_rate, ctrl_every, lo, hi, meta)
 
@@ -373,6 +384,17 @@ def _finish(prep: _Prepared, n_written: int, t0: float, seed,
     b = prep.meta["bufs"]
     info = b.info
     outcome = _outcome(info, prep, t0)
+    if prep.meta["python_slot"] is not None:
+        err = E.release_python_step(prep.meta["python_slot"])
+        prep.meta["python_slot"] = None
+        if isinstance(err, E.ControllerStop):
+            t_stop = t0 + int(info[E.INFO_STEP]) * prep.dt
+            outcome = Outcome(OutcomeKind.COMMAND_NOT_FINITE,
+                              f"controller {prep.meta['controller']!r} stopped the run at "
+                              f"t = {t_stop:.3f} s: {err}", t_stop)
+        elif err is not None:
+            raise RuntimeError(f"controller {prep.meta['controller']!r} raised "
+                               f"{type(err).__name__} in its Python step: {err}") from err
     if outcome.kind is OutcomeKind.INFEASIBLE_START:
         n_written = 0
     cdt = prep.dt * prep.ctrl_every
@@ -413,6 +435,15 @@ def simulate(plant, controller, reference, x0, duration: float, *, physics_rate:
     plant : Plant
         The simulated system.
     controller : Controller
+        A compiled controller (its ``step_fn``), or a *Python-level* one: an object with a
+        ``python_session()`` method returning a fresh ``step(t, y, r, u, e)`` for the run
+        (e.g. :class:`~blfquad.controllers.cbf.CBFController`, which calls a QP solver).  Both
+        fly in the same compiled engine; a Python-level step is called from it through
+        :func:`~blfquad.sim.engine.python_ctrl_step` at the control rate, which is slower (the
+        object-mode call plus the Python code, GIL held) and leaves compiled controllers'
+        runs untouched.  Such a step may raise :class:`~blfquad.sim.engine.ControllerStop` to
+        end its run with a message (outcome ``command not finite``); any other exception it
+        raises ends its run and is re-raised as ``RuntimeError`` after the run.
     reference : Reference
     x0 : array_like, shape (nx,)
         Initial plant state (layout of the plant kind).
@@ -559,6 +590,12 @@ def _run_kernel(numba, args, written, workers) -> None:
         numba.set_num_threads(before)
 
 
+def _any_python(preps: list[_Prepared]) -> bool:
+    """Whether a run flies a Python-level controller (they fly on the thread pool, one engine
+    call each: the parallel batch kernel would serialise on their GIL-held steps anyway)."""
+    return any(p.meta["python_slot"] is not None for p in preps)
+
+
 def simulate_many(runs: Sequence[dict], *, workers: int | None = None) -> list[SimResult]:
     """Fly many runs through the same compiled engine on several threads.
 
@@ -582,7 +619,7 @@ def simulate_many(runs: Sequence[dict], *, workers: int | None = None) -> list[S
     preps = [p for p, _, _ in prepared]
     # runs of one set-up (same functions, scalars and shapes) fly in one call of the parallel
     # batch kernel; others one engine call each on a thread pool
-    flown = _fly_kernel(preps, workers) if len(preps) > 1 else None
+    flown = _fly_kernel(preps, workers) if len(preps) > 1 and not _any_python(preps) else None
     written = flown if flown is not None else _fly(preps, workers)
     return [_finish(p, n, t0, s) for (p, s, t0), n in zip(prepared, written)]
 
@@ -604,7 +641,7 @@ def simulate_batch(runs: Sequence[dict], *, workers: int | None = None) -> Batch
     if len(shapes) > 1:  # runs of different lengths or layouts: fly them apart and pad (copies)
         return BatchResult.stack([_finish(p, n, t0, s)
                                   for (p, s, t0), n in zip(prepared, _fly(preps, workers))])
-    flown = _fly_kernel(preps, workers) if len(preps) > 1 else None
+    flown = _fly_kernel(preps, workers) if len(preps) > 1 and not _any_python(preps) else None
     if flown is not None:
         written = flown
     else:  # one engine call per run, writing into stacked arrays

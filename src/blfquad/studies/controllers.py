@@ -22,7 +22,9 @@ from collections.abc import Mapping, Sequence
 from ..config import ConfigError
 from ..controllers import registry
 from ..controllers.base import Controller
+from ..controllers.cbf import CBFController
 from ..controllers.geometric import GeometricController
+from ..controllers.mpc import MPCController
 from ..controllers.robust import RobustGains, RobustLaw
 from ..models.quadrotor import load_vehicle
 
@@ -43,6 +45,17 @@ def _geometric(mission, overrides: dict) -> Controller:
     nominal = dataclasses.replace(nominal, mass=float(overrides.pop("mass", mission.nominal.mass)),
                                   inertia=tuple(overrides.pop("inertia", mission.nominal.inertia)))
     return GeometricController(nominal=nominal, **overrides)
+
+
+def _filtered(cls, mission, overrides: dict) -> Controller:
+    """A CBF filter or an MPC: the mission's position bounds as its ``k_p`` and its nominal
+    model (mass, inertia) on the mission's vehicle (rotor limits)."""
+    overrides = dict(overrides)
+    nominal = load_vehicle(mission.spec.vehicle)
+    nominal = dataclasses.replace(nominal, mass=float(overrides.pop("mass", mission.nominal.mass)),
+                                  inertia=tuple(overrides.pop("inertia", mission.nominal.inertia)))
+    overrides.setdefault("k_p", tuple(mission.spec.bounds.position))
+    return cls(nominal=nominal, **overrides)
 
 
 #: Controllers built with a mission's own gains, per mission (they hold no state between flights:
@@ -79,6 +92,8 @@ def build_controller(mission, name: str, overrides: Mapping | None = None) -> Co
             ctrl = _robust(cls, mission, gains)
         elif cls is GeometricController:
             ctrl = _geometric(mission, gains)
+        elif cls in (CBFController, MPCController):
+            ctrl = _filtered(cls, mission, gains)
         else:
             ctrl = cls(**gains)
     except (TypeError, ValueError) as err:
@@ -103,6 +118,6 @@ def nominal_of(controller: Controller) -> dict | None:
     """The nominal mass (kg) and inertia (kg·m²) a model-based controller flies with."""
     if isinstance(controller, RobustLaw):
         return dict(mass=float(controller.gains.mass), inertia=list(controller.gains.inertia))
-    if isinstance(controller, GeometricController):
+    if isinstance(controller, (GeometricController, CBFController, MPCController)):
         return dict(mass=float(controller.nominal.mass), inertia=list(controller.nominal.inertia))
     return None
