@@ -88,8 +88,11 @@ def _run_mission(args) -> list[str]:
     except ConfigError as err:
         raise ConfigError(_name_the_set_option(str(err), args.set or [])) from None
     controllers = _controller_list(args.controllers)
-    print(f"{mission.name}: {mission.spec.description} ({mission.spec.duration:g} s, "
-          f"controllers {', '.join(controllers or mission.spec.controllers)})")
+    from .analysis.tables import terminal_width, wrap_text
+
+    print(wrap_text(f"{mission.name}: {mission.spec.description} ({mission.spec.duration:g} s, "
+                    f"controllers {', '.join(controllers or mission.spec.controllers)})",
+                    terminal_width(), indent=0, hang=2))
     report = fly_mission(mission, controllers)
     files = write_mission_outputs(report, args.out)
     print(mission_text(report, files.tables))
@@ -256,7 +259,9 @@ def _main(argv: Sequence[str] | None = None) -> int:
     except Exception as err:  # a failure while flying or writing: no traceback for users
         print(f"error: {args.study} failed: {type(err).__name__}: {err}", file=sys.stderr)
         return EXIT_FAILURE
-    print("wrote " + ", ".join(paths))
+    from .analysis.tables import terminal_width, wrap_text
+
+    print(wrap_text(", ".join(paths), terminal_width(), indent=0, hang=2, lead="wrote "))
     return EXIT_OK
 
 

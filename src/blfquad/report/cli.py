@@ -75,11 +75,17 @@ def run_reproduce(args) -> int:
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    from ..analysis.tables import terminal_width
+
+    width, colour = terminal_width(), _colour(sys.stdout)
     try:
         def show(study):  # each study's tables as soon as it finishes
             from tqdm import tqdm
 
-            tqdm.write(study_text(study, args.quick), file=sys.stdout)
+            tqdm.write(study_text(study, args.quick, width, colour), file=sys.stdout)
+
+        if not args.no_progress:
+            warm_up(only, ctrls, file=sys.stderr)
 
         executor = None
         if args.scheduler:
@@ -95,8 +101,62 @@ def run_reproduce(args) -> int:
     except Exception as err:  # a failure while flying or writing: one line, no traceback
         print(f"error: reproduce failed: {type(err).__name__}: {err}", file=sys.stderr)
         return EXIT_FAILURE
-    print(terminal_summary(rep, tables=False))
+    print(terminal_summary(rep, tables=False, width=width, colour=colour))
     return EXIT_OK
+
+
+def _colour(stream) -> bool:
+    """ANSI colours on a terminal, unless ``NO_COLOR`` is set."""
+    import os
+
+    if os.environ.get("NO_COLOR"):
+        return False
+    return bool(getattr(stream, "isatty", lambda: False)()) or bool(os.environ.get("FORCE_COLOR"))
+
+
+#: Seconds Numba takes, on one core of the machine it was measured on, to compile the engine and the controllers of a
+#: study kind the first time (measured cold: no cache); later runs load them from the cache.
+COMPILE_ESTIMATE_S = {"manipulator": 9.0, "waypoints": 14.0, "tray": 3.0}
+
+
+def compiled_cache_present() -> bool:
+    """Whether Numba's on-disk cache already holds the compiled closed loop."""
+    import os
+
+    from ..sim import engine
+
+    folders = [Path(engine.__file__).parent / "__pycache__"]
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        folders.append(Path(os.environ["NUMBA_CACHE_DIR"]))
+    return any(any(f.rglob("engine.run_loop-*.nbi")) for f in folders if f.is_dir())
+
+
+def warm_up(studies, controllers=None, file=None) -> float:
+    """Compile (or load from Numba's cache) what ``studies`` fly, by flying each for a few
+    steps; when nothing is cached yet, say so on ``file`` with an estimate, so a progress bar
+    does not sit at 0 while Numba compiles.  Returns the seconds it took."""
+    import time
+
+    from ..studies import fly_mission, load_mission
+
+    kinds = {"manipulator" if s.startswith("manipulator") else
+             "tray" if s == "tray" else "waypoints" for s in studies}
+    t0 = time.perf_counter()
+    cold = not compiled_cache_present()
+    if cold and file is not None:
+        est = sum(COMPILE_ESTIMATE_S[k] for k in kinds)
+        print(f"compiling (first run only, ≈ {est:.0f} s) ...", file=file, flush=True)
+    if "manipulator" in kinds:
+        from ..studies.manipulator import symmetric_study
+
+        symmetric_study(duration=0.01)
+    for kind, name in (("waypoints", "pipe" if "pipe" in studies else "ring"), ("tray", "tray")):
+        if kind in kinds:
+            fly_mission(load_mission(name, {"duration": 0.01}), controllers)
+    took = time.perf_counter() - t0
+    if cold and file is not None:
+        print(f"compiled in {took:.0f} s (cached for the next runs)", file=file, flush=True)
+    return took
 
 
 def main(argv=None) -> int:

@@ -14,7 +14,7 @@ from pathlib import Path
 from ..analysis.columns import manipulator_columns, mission_columns, rate_columns
 from ..analysis.mission_plots import write_mission_figures
 from ..analysis.plots import plot_errors
-from ..analysis.tables import Column, format_table, write_csv, write_json
+from ..analysis.tables import Column, write_csv, write_json
 
 
 @dataclass
@@ -85,30 +85,45 @@ def write_mission_outputs(report, out: Path, figures: bool = True) -> StudyFiles
     return done
 
 
-def mission_text(report, tables: list[Table]) -> str:
+#: Columns a narrow terminal keeps first (every column stays in the CSV files).
+TERMINAL_PRIORITY = ("source", "controller", "outcome", "rms_x", "rms_y", "rms_z", "max_ratio",
+                     "peak_x", "peak_y", "peak_z", "rms_vx", "rms_vy", "rms_vz", "ended",
+                     "flown_s", "min_clearance_m", "hit")
+
+
+def mission_text(report, tables: list[Table], width: int | None = None) -> str:
     """The terminal text of a mission: its tables, each flight's outcome, landings and the
-    assumption checks."""
+    assumption checks, no line longer than ``width`` (default: the terminal's; tables leave
+    out the columns of lowest priority, which their CSV files keep)."""
+    from ..analysis.tables import render_table, terminal_width, wrap_text
+
+    w = width or terminal_width()
     parts = []
     for t in tables:
-        parts += [format_table(t.rows, t.columns, title=t.title), ""]
+        parts += [render_table(t.rows, t.columns, w, title=t.title, priority=TERMINAL_PRIORITY,
+                               where=str(t.csv)), ""]
+    lines = []
     moving = report.mission.kind == "tray"
     for f in report.flights:
-        parts.append(f"  {f.controller}: {f.result.outcome}")
+        lines.append((2, f"{f.controller}: {f.result.outcome}"))
         for d in f.drops:
-            parts.append(f"    {d.target} released at {d.release_time:g} s landed at "
+            lines.append((4, f"{d.target} released at {d.release_time:g} s landed at "
                          f"({d.landing.point[0]:.2f}, {d.landing.point[1]:.2f}) m: miss "
                          f"{d.miss_distance:.3f} m from the "
                          f"{'moving tray' if moving else 'target'}'s centre "
-                         f"({'on' if d.hit else 'off'} target)")
+                         f"({'on' if d.hit else 'off'} target)"))
         for name, tr in f.drop_transient.items():
             settle = (f"back inside ±{tr['band']:g} m for good after {tr['settle_time']:.2f} s"
                       if tr["settle_time"] == tr["settle_time"] else
                       f"not back inside ±{tr['band']:g} m for good within the window")
-            parts.append(f"    after releasing {name}: largest altitude error "
-                         f"{tr['max_excursion']:+.3f} m, {settle}")
-    parts.append("")
+            lines.append((4, f"after releasing {name}: largest altitude error "
+                             f"{tr['max_excursion']:+.3f} m, {settle}"))
+    lines.append((0, ""))
     for f in report.flights:
-        parts += f.assumptions.lines()
+        for ln in f.assumptions.lines():
+            stripped = ln.lstrip(" ")
+            lines.append((len(ln) - len(stripped), stripped))
+    parts += [wrap_text(text, w, indent=ind, hang=4) if text else "" for ind, text in lines]
     return "\n".join(parts)
 
 
@@ -159,11 +174,17 @@ def write_manipulator_outputs(study, out: Path, gains=None) -> StudyFiles:
     return done
 
 
-def manipulator_text(study, files: StudyFiles) -> str:
-    """The terminal text of a chapter-2 study: its tables and each run's outcome."""
-    parts = [format_table(t.rows, [c for c in manipulator_columns()], title=t.title)
-             for t in files.tables[:1]]
-    parts += [f"  {r.label}: {r.result.outcome}" for r in study.runs]
+def manipulator_text(study, files: StudyFiles, width: int | None = None) -> str:
+    """The terminal text of a chapter-2 study: its tables and each run's outcome, no line longer
+    than ``width`` (default: the terminal's)."""
+    from ..analysis.tables import render_table, terminal_width, wrap_text
+
+    w = width or terminal_width()
+    prio = ("controller", "joint", "rms", "peak", "peak_ratio", "outcome", "gains")
+    parts = [render_table(t.rows, manipulator_columns(), w, title=t.title, priority=prio,
+                          where=str(t.csv)) for t in files.tables[:1]]
+    parts += [wrap_text(f"{r.label}: {r.result.outcome}", w) for r in study.runs]
     for t in files.tables[1:]:
-        parts += ["", format_table(t.rows, manipulator_columns(), title=t.title)]
+        parts += ["", render_table(t.rows, manipulator_columns(), w, title=t.title,
+                                   priority=prio, where=str(t.csv))]
     return "\n".join(parts)
