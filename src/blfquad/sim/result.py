@@ -1,4 +1,9 @@
-"""Results of simulation runs: fixed shapes, an :class:`Outcome`, and the saturation record."""
+"""Results of simulation runs: fixed shapes, an :class:`Outcome`, and the saturation record.
+
+Every recorded signal also has a name and a unit (:meth:`SimResult.signal`,
+:attr:`SimResult.names`, :attr:`SimResult.units`, see :func:`signal_layout`), and a run converts
+to a pandas DataFrame (:meth:`SimResult.to_frame`) or a Parquet file (:meth:`SimResult.to_parquet`).
+"""
 
 from __future__ import annotations
 
@@ -148,6 +153,65 @@ class Saturation:
         )
 
 
+def _quadrotor_layout(nx: int, nr: int, nu: int, ne: int) -> list[tuple[str, str, int, str]]:
+    out = []
+    names = (["x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "wx", "wy", "wz"]
+             + [f"rotor{i + 1}" for i in range(4)])
+    units = ["m"] * 3 + ["m/s"] * 3 + ["1"] * 4 + ["rad/s"] * 3 + ["rad/s"] * 4
+    out += [(n, "x", i, u) for i, (n, u) in enumerate(zip(names, units)) if i < nx]
+    ref = []
+    for stem, unit in (("", "m"), ("v", "m/s"), ("a", "m/s^2"), ("j", "m/s^3"), ("s", "m/s^4")):
+        ref += [(f"{stem}{ax}_d", unit) for ax in "xyz"]
+    ref += [("yaw_d", "rad"), ("yaw_rate_d", "rad/s"), ("yaw_acc_d", "rad/s^2")]
+    out += [(n, "r", i, u) for i, (n, u) in enumerate(ref) if i < nr]
+    cmd = [("thrust", "N"), ("moment_x", "N m"), ("moment_y", "N m"), ("moment_z", "N m")]
+    out += [(n, "u", i, u) for i, (n, u) in enumerate(cmd) if i < nu]
+    err = [(f"e_{n}", u) for n, u in zip(L.QE_NAMES, ["m"] * 3 + ["rad"] * 3)]
+    err += [(f"e_{n}", u) for n, u in zip(L.QE_RATE_NAMES, ["m/s"] * 3 + ["rad/s"] * 3)]
+    for i in range(ne):
+        name, unit = err[i] if i < len(err) else (f"e{i}", "")
+        out.append((name, "e", i, unit))
+    return out
+
+
+def _el_layout(nx: int, nr: int, nu: int, ne: int) -> list[tuple[str, str, int, str]]:
+    n = nu
+    out = [(f"q{i + 1}", "x", i, "rad") for i in range(n)]
+    out += [(f"dq{i + 1}", "x", n + i, "rad/s") for i in range(n)]
+    for k, (stem, unit) in enumerate((("q", "rad"), ("dq", "rad/s"), ("ddq", "rad/s^2"))):
+        out += [(f"{stem}{i + 1}_d", "r", k * n + i, unit) for i in range(n) if k * n + i < nr]
+    out += [(f"tau{i + 1}", "u", i, "N m") for i in range(n)]
+    out += [(f"e_q{i + 1}", "e", i, "rad") for i in range(min(n, ne))]
+    out += [(f"e{i}", "e", i, "") for i in range(n, ne)]
+    return out
+
+
+def signal_layout(nx: int, nr: int, nu: int, ne: int) -> list[tuple[str, str, int, str]]:
+    """``(name, array, column, unit)`` of every recorded signal of a run with these widths.
+
+    A quadrotor (``nx`` = 17, ``nr`` = 18): state ``x y z`` (m), ``vx vy vz`` (m/s),
+    ``qw qx qy qz`` (attitude quaternion body -> world), ``wx wy wz`` (body rates, rad/s),
+    ``rotor1..4`` (rad/s); reference ``x_d .. z_d``, ``vx_d ..``, ``ax_d ..``, ``jx_d ..``,
+    ``sx_d ..``, ``yaw_d``, ``yaw_rate_d``, ``yaw_acc_d``; command ``thrust`` (N),
+    ``moment_x/y/z`` (N m); error ``e_x e_y e_z`` (m), ``e_phi e_theta e_psi`` (rad) and, for
+    controllers that report them, the rate errors ``e_vx ..`` (m/s), ``e_phi_rate ..`` (rad/s).
+    An n-DoF Euler–Lagrange system (revolute joints): ``q1..qn`` (rad), ``dq1..`` (rad/s),
+    ``q1_d``, ``dq1_d``, ``ddq1_d``, ``tau1..`` (N m), ``e_q1..`` (rad).  Other widths get
+    ``x0, x1, ...`` without units.
+
+    Examples
+    --------
+    >>> [row for row in signal_layout(4, 6, 2, 2) if row[1] == "u"]
+    [('tau1', 'u', 0, 'N m'), ('tau2', 'u', 1, 'N m')]
+    """
+    if nx == L.QX_N and nr == L.QR_N:
+        return _quadrotor_layout(nx, nr, nu, ne)
+    if nx == 2 * nu and nr == 3 * nu:
+        return _el_layout(nx, nr, nu, ne)
+    return [(f"{a}{i}", a, i, "") for a, n in (("x", nx), ("r", nr), ("u", nu), ("e", ne))
+            for i in range(n)]
+
+
 @dataclass(frozen=True)
 class SimResult:
     """One simulated run.
@@ -210,6 +274,78 @@ class SimResult:
     def n(self) -> int:
         """Number of recorded samples N."""
         return self.t.shape[0]
+
+    # --- named signals -----------------------------------------------------------------------
+    def _layout(self) -> dict[str, tuple[str, int, str]]:
+        return {name: (arr, col, unit) for name, arr, col, unit in signal_layout(
+            self.x.shape[1], self.r.shape[1], self.u.shape[1], self.e.shape[1])}
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Names of the recorded signals, ``"t"`` first (see :func:`signal_layout`)."""
+        return ("t",) + tuple(self._layout())
+
+    @property
+    def units(self) -> dict[str, str]:
+        """Unit of each signal of :attr:`names` (SI; ``"1"``: dimensionless)."""
+        return {"t": "s", **{k: v[2] for k, v in self._layout().items()}}
+
+    def signal(self, name: str) -> np.ndarray:
+        """One recorded signal by name, shape ``(N,)`` (a view into ``x``, ``r``, ``u`` or ``e``).
+
+        Raises
+        ------
+        KeyError
+            For an unknown name, with the known ones.
+
+        For example ``res.signal("z")`` is the altitude (m, ``res.units["z"]``) of a quadrotor
+        run, ``res.signal("thrust")`` its collective thrust command (N).
+        """
+        if name == "t":
+            return self.t
+        layout = self._layout()
+        if name not in layout:
+            raise KeyError(f"no signal {name!r} in this {self.plant} run (known: "
+                           f"{', '.join(self.names)})")
+        arr, col, _ = layout[name]
+        return getattr(self, arr)[:, col]
+
+    def to_frame(self):
+        """The run as a :class:`pandas.DataFrame`: one row per recorded sample, indexed by
+        ``t`` (s), one column per signal of :attr:`names`; ``df.attrs`` holds ``units``,
+        ``controller``, ``plant``, ``outcome`` and ``seed``.  Needs pandas (not a dependency
+        of blfquad: ``pip install pandas``)."""
+        try:
+            import pandas as pd
+        except ImportError as err:  # pragma: no cover - depends on the environment
+            raise ImportError("SimResult.to_frame needs pandas, which blfquad does not install: "
+                              "pip install pandas (or use to_parquet, which needs only pyarrow)"
+                              ) from err
+        layout = self._layout()
+        df = pd.DataFrame({k: getattr(self, a)[:, c] for k, (a, c, _) in layout.items()},
+                          index=pd.Index(self.t, name="t"))
+        df.attrs.update(units=self.units, controller=self.controller, plant=self.plant,
+                        outcome=str(self.outcome), seed=self.seed)
+        return df
+
+    def to_arrow(self):
+        """The run as a :class:`pyarrow.Table` (column ``t`` then every signal; each field's
+        metadata holds its ``unit``, the schema's ``controller``, ``plant``, ``outcome``,
+        ``seed``)."""
+        import pyarrow as pa
+
+        units = self.units
+        fields = [pa.field(k, pa.float64(), metadata={"unit": units[k]}) for k in self.names]
+        meta = {"controller": self.controller, "plant": self.plant,
+                "outcome": str(self.outcome), "seed": "" if self.seed is None else str(self.seed)}
+        cols = [pa.array(np.asarray(self.signal(k), dtype=float)) for k in self.names]
+        return pa.Table.from_arrays(cols, schema=pa.schema(fields, metadata=meta))
+
+    def to_parquet(self, path) -> None:
+        """Write :meth:`to_arrow` to a Parquet file at ``path`` (pyarrow is a dependency)."""
+        import pyarrow.parquet as pq
+
+        pq.write_table(self.to_arrow(), str(path))
 
 
 @dataclass(frozen=True)
