@@ -1,0 +1,28 @@
+site_name: blfquad
+site_description: Barrier-Lyapunov-function controllers for quadrotors under state constraints
+docs_dir: docs
+strict: true
+nav:
+  - Home: index.md
+  - Getting started: getting_started.md
+  - Your own mission file: missions.md
+  - Your own controller: controllers.md
+  - Campaigns (local and Dask): campaigns.md
+  - RotorPy: rotorpy.md
+  - The reproduction and what it found: reproduction.md
+  - Background:
+      - Architecture: architecture.md
+      - The robust law: robust_law.md
+      - Chapter 3 findings: chapter3_findings.md
+  - API reference: reference/api.md
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: numpy
+            show_source: false
+            show_root_heading: true
+            members_order: source
