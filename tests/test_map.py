@@ -130,6 +130,7 @@ TINY = G.MapSpec(runs=3, horizon={"pipe": 0.5, "ring": 0.5}, chunk_size=2,
                          "nominal.mass": (1.33, 2.0), "nominal.inertia_scale": (1.0,)})
 
 
+@pytest.mark.slow  # seconds each; CI runs it (-m slow)
 def test_a_coarse_map_flies_resumes_and_reloads(tmp_path):
     out = tmp_path / "map"
     m = G.run_map(out, TINY, executor=InProcessExecutor(), progress=False)
@@ -160,6 +161,7 @@ def test_a_coarse_map_flies_resumes_and_reloads(tmp_path):
     assert rep.flown == 0 and rep.reused == 6 and not events
 
 
+@pytest.mark.slow  # seconds each; CI runs it (-m slow)
 def test_reproduce_map_writes_the_table_and_the_figures_into_the_report(tmp_path):
     from blfquad.report.reproduce import reproduce
 

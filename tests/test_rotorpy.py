@@ -247,6 +247,7 @@ def open_loop_rotor_drag():
     )
 
 
+@pytest.mark.slow  # seconds each; CI runs it (-m slow)
 def test_open_loop_rotor_drag_is_rotorpys_in_plane_rotor_drag(open_loop_rotor_drag):
     """Our RotorS H-force ``−|ω| c_d v⊥`` equals RotorPy's ``k_d`` term, wind included."""
     r = open_loop_rotor_drag
@@ -264,6 +265,7 @@ def test_open_loop_rotor_drag_is_rotorpys_in_plane_rotor_drag(open_loop_rotor_dr
 # ---------------------------------------------------------------------------------------------
 # closed loop: RotorPy's SE3Control on both plants, through RotorPy's simulate
 # ---------------------------------------------------------------------------------------------
+@pytest.mark.slow  # seconds each; CI runs it (-m slow)
 def test_se3control_tracks_alike_on_both_plants():
     x0 = state_from_flat(CIRCLE.update(0.0), PARAMS)
     T = 5.0
