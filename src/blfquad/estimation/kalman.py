@@ -1,0 +1,207 @@
+"""Kalman filters: position/velocity from IMU acceleration and delayed motion-capture
+position, and a constant-acceleration filter for a tracked target.
+
+**Position/velocity filter** (one decoupled 2-state filter per world axis, ENU)::
+
+    x = (p, v),  x⁺ = F x + G a,   F = [[1, T], [0, 1]],  G = (T²/2, T)
+    Q = σ_a² G Gᵀ                  (a = R̂ f_m − g e3: the IMU's world acceleration, σ_a its error)
+    z = p + n,   R = σ_p²          (motion capture)
+
+Prediction runs at the IMU rate.  A motion-capture sample arrives ``L`` IMU steps after it was
+taken; the filter keeps the last ``L + 1`` prior states and their inputs (a ring buffer),
+applies the measurement to the state *at the time it was taken* and re-propagates to now with
+the stored accelerations (the standard "buffer and re-propagate" out-of-sequence update; e.g.
+Larsen et al., "Incorporation of time delayed measurements in a discrete-time Kalman filter",
+CDC 1998, its exact-recalculation variant).  With ``L = 0`` it is the ordinary filter.
+
+Filter state (a slice of any array): per axis ``(p, v, P00, P01, P11)`` — :data:`KF_N` = 15
+floats; the ring buffer :func:`kf_buffer_size` floats more.
+
+**Constant-acceleration filter** (:func:`ca_kalman_track`): ``x = (p, v, a)`` per axis, white
+jerk of density ``q`` (m²/s⁵), position measurements at a fixed rate — the target's velocity
+and acceleration without double finite differences (Bar-Shalom, Li & Kirubarajan, *Estimation
+with Applications to Tracking and Navigation*, 2001, §6.3.3, "Wiener process acceleration").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+KF_AXIS = 5
+KF_N = 3 * KF_AXIS
+_ENTRY = KF_N + 3  # a buffered prior: filter state and the acceleration that led to it
+
+
+def kf_buffer_size(delay_steps: int) -> int:
+    """Floats of the ring buffer for a measurement delay of ``delay_steps`` prediction steps."""
+    return (int(delay_steps) + 1) * _ENTRY
+
+
+@njit(cache=True)
+def kf_init(s, off, p, v, std_p, std_v):
+    """Set the filter at ``s[off:off + 15]`` to position ``p``, velocity ``v`` (3,) with
+    standard deviations ``std_p`` (m), ``std_v`` (m/s), uncorrelated."""
+    for ax in range(3):
+        b = off + KF_AXIS * ax
+        s[b] = p[ax]
+        s[b + 1] = v[ax]
+        s[b + 2] = std_p * std_p
+        s[b + 3] = 0.0
+        s[b + 4] = std_v * std_v
+
+
+@njit(cache=True, inline="always")
+def kf_predict(s, off, a0, a1, a2, T, std_a):
+    """Propagate over ``T`` s with world acceleration ``(a0, a1, a2)`` (m/s²) of error
+    standard deviation ``std_a`` (m/s², per step)."""
+    q = std_a * std_a
+    g0 = 0.5 * T * T
+    for ax in range(3):
+        a = a0 if ax == 0 else (a1 if ax == 1 else a2)
+        b = off + KF_AXIS * ax
+        p, v = s[b], s[b + 1]
+        s[b] = p + T * v + g0 * a
+        s[b + 1] = v + T * a
+        P00, P01, P11 = s[b + 2], s[b + 3], s[b + 4]
+        s[b + 2] = P00 + 2.0 * T * P01 + T * T * P11 + q * g0 * g0
+        s[b + 3] = P01 + T * P11 + q * g0 * T
+        s[b + 4] = P11 + q * T * T
+
+
+@njit(cache=True, inline="always")
+def kf_update(s, off, z0, z1, z2, std_p):
+    """Measurement update with position ``z`` (m) of noise ``std_p`` (m)."""
+    r = std_p * std_p
+    for ax in range(3):
+        z = z0 if ax == 0 else (z1 if ax == 1 else z2)
+        b = off + KF_AXIS * ax
+        P00, P01, P11 = s[b + 2], s[b + 3], s[b + 4]
+        S = P00 + r
+        k0 = P00 / S
+        k1 = P01 / S
+        y = z - s[b]
+        s[b] += k0 * y
+        s[b + 1] += k1 * y
+        s[b + 2] = (1.0 - k0) * P00
+        s[b + 3] = (1.0 - k0) * P01
+        s[b + 4] = P11 - k1 * P01
+
+
+@njit(cache=True)
+def kf_step(s, off, buf, boff, n, delay, a, T, std_a, has_z, z, std_p):
+    """Prediction step ``n`` (0, 1, ...) of the delayed-measurement filter.
+
+    Propagates the filter at ``s[off:]`` with the acceleration ``a`` (3,), stores the prior in
+    the ring ``buf[boff:]`` (sized by :func:`kf_buffer_size` for ``delay``), and when ``has_z``
+    applies the position ``z`` (3,) taken ``delay`` steps ago at that step and re-propagates to
+    step ``n`` with the stored accelerations."""
+    H = delay + 1
+    kf_predict(s, off, a[0], a[1], a[2], T, std_a)
+    e = boff + _ENTRY * (n % H)
+    for i in range(KF_N):
+        buf[e + i] = s[off + i]
+    for i in range(3):
+        buf[e + KF_N + i] = a[i]
+    if not has_z:
+        return
+    m = n - delay
+    if m < 0:
+        m = 0
+    e = boff + _ENTRY * (m % H)
+    for i in range(KF_N):
+        s[off + i] = buf[e + i]
+    kf_update(s, off, z[0], z[1], z[2], std_p)
+    for i in range(KF_N):  # the corrected prior of step m, for later measurements
+        buf[e + i] = s[off + i]
+    for j in range(m + 1, n + 1):
+        e = boff + _ENTRY * (j % H)
+        kf_predict(s, off, buf[e + KF_N], buf[e + KF_N + 1], buf[e + KF_N + 2], T, std_a)
+        for i in range(KF_N):
+            buf[e + i] = s[off + i]
+
+
+class PositionVelocityKF:
+    """Python door to the compiled position/velocity filter (module docstring).
+
+    Parameters
+    ----------
+    dt : float
+        Prediction step (the IMU period), s.
+    std_accel : float
+        Standard deviation of the acceleration input's error per step, m/s².
+    std_position : float
+        Motion-capture position noise, m.
+    delay_steps : int
+        Prediction steps between a measurement's capture and its arrival.
+    """
+
+    def __init__(self, dt: float, std_accel: float, std_position: float, delay_steps: int = 0,
+                 p0=(0.0, 0.0, 0.0), v0=(0.0, 0.0, 0.0), std_p0: float = 1.0,
+                 std_v0: float = 1.0):
+        if not dt > 0 or std_accel < 0 or std_position < 0:
+            raise ValueError(f"PositionVelocityKF needs dt > 0 and stds >= 0, got dt={dt!r}, "
+                             f"std_accel={std_accel!r}, std_position={std_position!r}")
+        if int(delay_steps) != delay_steps or delay_steps < 0:
+            raise ValueError(f"PositionVelocityKF.delay_steps must be an integer >= 0, got "
+                             f"{delay_steps!r}")
+        self.dt, self.std_accel, self.std_position = float(dt), float(std_accel), float(std_position)
+        self.delay = int(delay_steps)
+        self.state = np.zeros(KF_N)
+        self.buffer = np.zeros(kf_buffer_size(self.delay))
+        kf_init(self.state, 0, np.asarray(p0, float), np.asarray(v0, float), std_p0, std_v0)
+        self.n = 0
+
+    def step(self, accel, z=None) -> np.ndarray:
+        """One prediction with ``accel`` (3,), m/s², and the delayed position ``z`` if one
+        arrived; returns ``(p, v)`` now, (6,)."""
+        zz = np.zeros(3) if z is None else np.ascontiguousarray(z, float)
+        kf_step(self.state, 0, self.buffer, 0, self.n, self.delay,
+                np.ascontiguousarray(accel, float), self.dt, self.std_accel, z is not None, zz,
+                self.std_position)
+        self.n += 1
+        return self.estimate
+
+    @property
+    def estimate(self) -> np.ndarray:
+        s = self.state.reshape(3, KF_AXIS)
+        return np.r_[s[:, 0], s[:, 1]]
+
+    def covariance(self, axis: int = 0) -> np.ndarray:
+        """The 2x2 covariance of ``(p, v)`` on ``axis``."""
+        b = KF_AXIS * axis
+        P00, P01, P11 = self.state[b + 2:b + 5]
+        return np.array([[P00, P01], [P01, P11]])
+
+
+def ca_kalman_track(z: np.ndarray, rate: float, q: float, std: float) -> np.ndarray:
+    """Constant-acceleration (white-jerk) Kalman filter over position samples ``z`` (n, d)
+    taken at ``rate`` Hz; returns the filtered ``(p, v, a)`` at each sample, (n, 3, d).
+
+    ``q`` is the jerk's power spectral density (m²/s⁵), ``std`` the measurement noise (m; a
+    floor of 1e-6 m keeps the filter defined for noiseless data).  Causal: row ``k`` uses
+    samples ``0..k`` only.  Starts at the first sample at rest.
+    """
+    z = np.asarray(z, float)
+    if z.ndim == 1:
+        z = z[:, None]
+    T = 1.0 / float(rate)
+    F = np.array([[1.0, T, 0.5 * T * T], [0.0, 1.0, T], [0.0, 0.0, 1.0]])
+    Q = q * np.array([[T**5 / 20, T**4 / 8, T**3 / 6], [T**4 / 8, T**3 / 3, T**2 / 2],
+                      [T**3 / 6, T**2 / 2, T]])
+    r = max(float(std), 1e-6) ** 2
+    n, d = z.shape
+    out = np.empty((n, 3, d))
+    x = np.zeros((3, d))
+    x[0] = z[0]
+    P = np.diag([r, 1e-4, 1e-4])
+    for k in range(n):
+        if k:
+            x = F @ x
+            P = F @ P @ F.T + Q
+        S = P[0, 0] + r
+        K = P[:, 0] / S
+        x = x + np.outer(K, z[k] - x[0])
+        P = P - np.outer(K, P[0])
+        out[k] = x
+    return out

@@ -1,0 +1,208 @@
+"""An onboard estimation stack as a sensor: IMU + motion capture in, estimated state out.
+
+:class:`OnboardEstimator` is a sensor role of the engine (``sense(t, x, sp, noise_row, y)``)
+read at the IMU rate.  Everything that has memory — the IMU's last velocity, the motion-capture
+delivery FIFO, Mahony's attitude filter, the position/velocity Kalman filter and its ring
+buffer, the published estimate — lives in its parameter/state array ``sp``, which the engine
+copies fresh for each run and which persists across calls.  Each call (one IMU sample):
+
+1. the IMU measures gyro and specific force (:func:`blfquad.disturbances.imu.imu_measure`);
+2. every ``imu_rate / mocap_rate`` calls the cameras capture the pose (noise as
+   :class:`~blfquad.disturbances.sensors.MotionCaptureSensor`), delivered ``latency_samples``
+   captures later;
+3. the attitude filter (:func:`blfquad.estimation.attitude.mahony_update`) steps on gyro,
+   accelerometer and the delivered mocap heading;
+4. the position/velocity filter (:func:`blfquad.estimation.kalman.kf_step`) predicts with the
+   world acceleration ``R̂ f_m − g e3`` and, when a capture is delivered, applies it at its
+   capture time and re-propagates (latency compensation);
+5. the output ``y`` (layout ``QY``): position and velocity as published at ``output_rate``
+   (default the mocap rate: the outer loop's rate, held in between), attitude ``q̂`` and body
+   rate ``ω_m − b̂`` at every call.
+
+A controller read at the IMU rate (or any divisor of it) with this sensor is a two-rate stack:
+its position loop sees new inputs at ``output_rate`` and its attitude loop at the control rate.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..disturbances.imu import GRAVITY, IMU_NOISE, ImuModel, imu_measure
+from ..disturbances.sensors import Sensor
+from .. import layout as L
+from .attitude import ATT_B, ATT_N, mahony_update
+from .kalman import KF_N, kf_buffer_size, kf_init, kf_step
+
+# layout of sp
+_RATE, _DT, _DEC, _LAT, _OUT, _CNT, _STDP, _STDA = 0, 1, 2, 3, 4, 5, 6, 7
+_KP, _KI, _KACC, _KHEAD, _HEAD = 8, 9, 10, 11, 12
+_VPREV = 13  # 3
+_ATT = 16  # 7
+_KF = _ATT + ATT_N  # 15
+_PUB = _KF + KF_N  # 6: published p, v
+_FIFO = _PUB + 6  # (lat + 1) x 7
+_NMOCAP = 6  # mocap noise columns (position 3, attitude 3), then the IMU's 12
+N_NOISE = _NMOCAP + IMU_NOISE
+
+
+@njit(cache=True, inline="always")
+def _small_rotation(x, d0, d1, d2):
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    dx, dy, dz = 0.5 * d0, 0.5 * d1, 0.5 * d2
+    mw = qw - qx * dx - qy * dy - qz * dz
+    mx = qx + qw * dx + qy * dz - qz * dy
+    my = qy + qw * dy + qz * dx - qx * dz
+    mz = qz + qw * dz + qx * dy - qy * dx
+    n = 1.0 / np.sqrt(mw * mw + mx * mx + my * my + mz * mz)
+    return mw * n, mx * n, my * n, mz * n
+
+
+@njit(cache=True)
+def onboard_sense(t, x, sp, nz, y):
+    n = int(sp[_CNT])
+    sp[_CNT] += 1.0
+    dec = int(sp[_DEC])
+    lat = int(sp[_LAT])
+    depth = lat + 1
+    buf0 = _FIFO + 7 * depth
+    gyro = np.empty(3)
+    acc = np.empty(3)
+    if n == 0:
+        for i in range(3):
+            sp[_VPREV + i] = x[3 + i]
+    imu_measure(x, sp[_VPREV:_VPREV + 3], sp[_RATE], nz, _NMOCAP, gyro, acc)
+    capture = n % dec == 0
+    k = n // dec  # capture index
+    if capture:  # push the noisy pose; the first capture fills the FIFO (at rest before)
+        mw, mx, my, mz = _small_rotation(x, nz[3], nz[4], nz[5])
+        for j in range(depth if n == 0 else 1):
+            slot = j if n == 0 else k % depth
+            b = _FIFO + 7 * slot
+            for i in range(3):
+                sp[b + i] = x[i] + nz[i]
+            sp[b + 3], sp[b + 4], sp[b + 5], sp[b + 6] = mw, mx, my, mz
+    out = _FIFO + 7 * ((k + 1) % depth)  # the capture taken lat captures before capture k
+    if n == 0:
+        for i in range(4):
+            sp[_ATT + i] = sp[out + 3 + i]
+        for i in range(3):
+            sp[_ATT + ATT_B + i] = 0.0
+        z0 = sp[out:out + 3].copy()
+        v0 = np.zeros(3)
+        kf_init(sp, _KF, z0, v0, max(sp[_STDP], 1e-3), 0.05)
+    mahony_update(sp, _ATT, gyro, acc, sp[out + 3:out + 7], sp[_HEAD] > 0.0, sp[_DT],
+                  sp[_KP], sp[_KI], sp[_KACC], sp[_KHEAD])
+    # world acceleration from the estimated attitude
+    qw, qx, qy, qz = sp[_ATT], sp[_ATT + 1], sp[_ATT + 2], sp[_ATT + 3]
+    a = np.empty(3)
+    a[0] = ((1.0 - 2.0 * (qy * qy + qz * qz)) * acc[0] + 2.0 * (qx * qy - qw * qz) * acc[1]
+            + 2.0 * (qx * qz + qw * qy) * acc[2])
+    a[1] = (2.0 * (qx * qy + qw * qz) * acc[0] + (1.0 - 2.0 * (qx * qx + qz * qz)) * acc[1]
+            + 2.0 * (qy * qz - qw * qx) * acc[2])
+    a[2] = (2.0 * (qx * qz - qw * qy) * acc[0] + 2.0 * (qy * qz + qw * qx) * acc[1]
+            + (1.0 - 2.0 * (qx * qx + qy * qy)) * acc[2]) - GRAVITY
+    z = sp[out:out + 3].copy()
+    if n > 0:
+        kf_step(sp, _KF, sp, buf0, n, lat * dec, a, sp[_DT], sp[_STDA], capture, z, sp[_STDP])
+    if n % int(sp[_OUT]) == 0:
+        for ax in range(3):
+            sp[_PUB + ax] = sp[_KF + 5 * ax]
+            sp[_PUB + 3 + ax] = sp[_KF + 5 * ax + 1]
+    for i in range(6):
+        y[i] = sp[_PUB + i]
+    for i in range(4):
+        y[6 + i] = sp[_ATT + i]
+    for i in range(3):
+        y[10 + i] = gyro[i] - sp[_ATT + ATT_B + i]
+
+
+class OnboardEstimator(Sensor):
+    """IMU + motion capture fused onboard (module docstring); the engine reads it at
+    ``imu.rate``.
+
+    Parameters
+    ----------
+    imu : ImuModel
+        The IMU (its rate is this sensor's rate).
+    mocap_rate : int
+        Capture rate, Hz (divides ``imu.rate``).
+    latency_samples : int
+        Captures between capture and delivery.
+    std_position, std_attitude : float
+        Motion-capture noise, m and rad.
+    output_rate : int, optional
+        Rate at which position/velocity are published (divides ``imu.rate``); default
+        ``mocap_rate``.
+    k_p, k_i, k_acc, k_head : float
+        Attitude-filter gains (:class:`~blfquad.estimation.attitude.MahonyFilter`).
+    use_heading : bool
+        Correct yaw with the delivered mocap heading.
+    kf_std_accel : float, optional
+        The position filter's acceleration-error std per IMU step, m/s² (default: the IMU's
+        white noise plus 0.05 m/s² for attitude error and unmodelled bias).
+    kf_std_position : float, optional
+        The filter's measurement std, m (default ``max(std_position, 1e-4)``).
+    """
+
+    n_noise = N_NOISE
+
+    def __init__(self, imu: ImuModel | None = None, mocap_rate: int = 60,
+                 latency_samples: int = 1, std_position: float = 5e-4,
+                 std_attitude: float = 2e-3, output_rate: int | None = None, k_p: float = 1.0,
+                 k_i: float = 0.05, k_acc: float = 1.0, k_head: float = 1.0,
+                 use_heading: bool = True, kf_std_accel: float | None = None,
+                 kf_std_position: float | None = None):
+        imu = imu if imu is not None else ImuModel()
+        super().__init__(L.QY_N, imu.rate)
+        output_rate = mocap_rate if output_rate is None else output_rate
+        for k, v in dict(mocap_rate=mocap_rate, output_rate=output_rate).items():
+            if int(v) != v or v <= 0 or imu.rate % v:
+                raise ValueError(f"OnboardEstimator.{k} = {v!r} Hz must be a positive integer "
+                                 f"dividing the IMU rate {imu.rate} Hz")
+        if int(latency_samples) != latency_samples or latency_samples < 0:
+            raise ValueError(f"OnboardEstimator.latency_samples must be an integer >= 0, got "
+                             f"{latency_samples!r}")
+        for k, v in dict(std_position=std_position, std_attitude=std_attitude).items():
+            if not np.isfinite(v) or v < 0:
+                raise ValueError(f"OnboardEstimator.{k} must be >= 0, got {v!r}")
+        self.imu = imu
+        self.mocap_rate, self.latency_samples = int(mocap_rate), int(latency_samples)
+        self.output_rate = int(output_rate)
+        self.std_position, self.std_attitude = float(std_position), float(std_attitude)
+        self.gains = (float(k_p), float(k_i), float(k_acc), float(k_head))
+        self.use_heading = bool(use_heading)
+        self.kf_std_accel = (float(np.hypot(imu.std_accel, 0.05)) if kf_std_accel is None
+                             else float(kf_std_accel))
+        self.kf_std_position = float(max(self.std_position, 1e-4) if kf_std_position is None
+                                     else kf_std_position)
+
+    @property
+    def latency(self) -> float:
+        """Delivery delay of a capture, s."""
+        return self.latency_samples / self.mocap_rate
+
+    @property
+    def fn(self):
+        return onboard_sense
+
+    def params(self) -> np.ndarray:
+        dec = self.imu.rate // self.mocap_rate
+        depth = self.latency_samples + 1
+        sp = np.zeros(_FIFO + 7 * depth + kf_buffer_size(self.latency_samples * dec))
+        sp[_RATE] = self.imu.rate
+        sp[_DT] = 1.0 / self.imu.rate
+        sp[_DEC] = dec
+        sp[_LAT] = self.latency_samples
+        sp[_OUT] = self.imu.rate // self.output_rate
+        sp[_STDP], sp[_STDA] = self.kf_std_position, self.kf_std_accel
+        sp[_KP], sp[_KI], sp[_KACC], sp[_KHEAD] = self.gains
+        sp[_HEAD] = 1.0 if self.use_heading else 0.0
+        return sp
+
+    def draw_noise(self, rng, n_samples):
+        out = np.empty((n_samples, N_NOISE))
+        std = np.r_[[self.std_position] * 3, [self.std_attitude] * 3]
+        out[:, :_NMOCAP] = rng.standard_normal((n_samples, _NMOCAP)) * std
+        out[:, _NMOCAP:] = self.imu.draw(rng, n_samples)
+        return out
