@@ -51,6 +51,17 @@ def kf_init(s, off, p, v, std_p, std_v):
         s[b + 4] = std_v * std_v
 
 
+@njit(cache=True)
+def kf_store(s, off, buf, boff, n, delay):
+    """Store the filter as the prior of step ``n`` (no input) in the ring buffer: the start of
+    a filter initialised at step ``n`` rather than propagated to it."""
+    e = boff + _ENTRY * (n % (delay + 1))
+    for i in range(KF_N):
+        buf[e + i] = s[off + i]
+    for i in range(3):
+        buf[e + KF_N + i] = 0.0
+
+
 @njit(cache=True, inline="always")
 def kf_predict(s, off, a0, a1, a2, T, std_a):
     """Propagate over ``T`` s with world acceleration ``(a0, a1, a2)`` (m/s²) of error

@@ -32,7 +32,7 @@ from ..disturbances.imu import GRAVITY, IMU_NOISE, ImuModel, imu_measure
 from ..disturbances.sensors import Sensor
 from .. import layout as L
 from .attitude import ATT_B, ATT_N, mahony_update
-from .kalman import KF_N, kf_buffer_size, kf_init, kf_step
+from .kalman import KF_N, kf_buffer_size, kf_init, kf_step, kf_store
 
 # layout of sp
 _RATE, _DT, _DEC, _LAT, _OUT, _CNT, _STDP, _STDA = 0, 1, 2, 3, 4, 5, 6, 7
@@ -91,6 +91,7 @@ def onboard_sense(t, x, sp, nz, y):
         z0 = sp[out:out + 3].copy()
         v0 = np.zeros(3)
         kf_init(sp, _KF, z0, v0, max(sp[_STDP], 1e-3), 0.05)
+        kf_store(sp, _KF, sp, buf0, 0, lat * dec)
     mahony_update(sp, _ATT, gyro, acc, sp[out + 3:out + 7], sp[_HEAD] > 0.0, sp[_DT],
                   sp[_KP], sp[_KI], sp[_KACC], sp[_KHEAD])
     # world acceleration from the estimated attitude
@@ -163,9 +164,9 @@ class OnboardEstimator(Sensor):
         if int(latency_samples) != latency_samples or latency_samples < 0:
             raise ValueError(f"OnboardEstimator.latency_samples must be an integer >= 0, got "
                              f"{latency_samples!r}")
-        for k, v in dict(std_position=std_position, std_attitude=std_attitude).items():
-            if not np.isfinite(v) or v < 0:
-                raise ValueError(f"OnboardEstimator.{k} must be >= 0, got {v!r}")
+        for name, val in dict(std_position=std_position, std_attitude=std_attitude).items():
+            if not np.isfinite(val) or val < 0:
+                raise ValueError(f"OnboardEstimator.{name} must be >= 0, got {val!r}")
         self.imu = imu
         self.mocap_rate, self.latency_samples = int(mocap_rate), int(latency_samples)
         self.output_rate = int(output_rate)

@@ -4,8 +4,11 @@ The thesis's chapter-4 quadrotor takes its x–y set-point from the motion-captu
 ground robot.  :class:`MocapTrackedReference` reproduces that signal path: the robot's true
 path is sampled at the capture rate, noise is added, each sample arrives ``latency_samples``
 samples late, and the set-point's velocity and acceleration are estimated by a least-squares
-quadratic fit over the last ``window`` samples (a fixed linear filter) — not taken from the
-robot's true motion, which the flight computer never sees.  Altitude and yaw are constant.
+quadratic fit over the last ``window`` samples (a fixed linear filter; ``estimator="lsq"``,
+the default) or by a constant-acceleration Kalman filter (``estimator="kf"``,
+:func:`blfquad.estimation.kalman.ca_kalman_track`), which also predicts the delivered estimate
+forward over the latency — not taken from the robot's true motion, which the flight computer
+never sees.  Altitude and yaw are constant.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import numpy as np
 from numba import njit
 
 from .. import layout as L
+from ..estimation.kalman import ca_kalman_track
 from .base import Reference
 
 _RATE, _LAT, _WIN, _ZD, _NS = 0, 1, 2, 3, 4
@@ -132,6 +136,34 @@ def _mocap_ref(t, rp, r):
     r[2] = rp[_ZD]
 
 
+_KF_RATE, _KF_LAT, _KF_ZD, _KF_NS, _KF_S0 = 0, 1, 2, 3, 4  # then (n, 3, 2): p, v, a per sample
+
+
+@njit(cache=True)
+def _mocap_ref_kf(t, rp, r):
+    """The CA-Kalman estimate of the newest delivered sample, predicted over the latency
+    (held between samples, like the samples themselves)."""
+    for i in range(L.QR_N):
+        r[i] = 0.0
+    rate = rp[_KF_RATE]
+    lat = int(rp[_KF_LAT])
+    ns = int(rp[_KF_NS])
+    k = int(np.floor(t * rate + 1e-9)) - lat
+    tau = lat / rate
+    if k < 0:
+        k = 0
+        tau = 0.0
+    if k > ns - 1:
+        k = ns - 1
+    b = _KF_S0 + 6 * k
+    for ax in range(2):
+        p, v, a = rp[b + ax], rp[b + 2 + ax], rp[b + 4 + ax]
+        r[ax] = p + v * tau + 0.5 * a * tau * tau
+        r[3 + ax] = v + a * tau
+        r[6 + ax] = a
+    r[2] = rp[_KF_ZD]
+
+
 class MocapTrackedReference(Reference):
     """Set-point = a ground robot's position as motion capture reports it (see module docs).
 
@@ -152,6 +184,10 @@ class MocapTrackedReference(Reference):
         Samples in the least-squares fit for the set-point's velocity and acceleration.
     seed : int
         Seed of the capture noise (recorded; the same seed gives the same signal).
+    estimator : {"lsq", "kf"}
+        Least-squares window fit (default) or constant-acceleration Kalman filter.
+    jerk_density : float
+        The Kalman filter's white-jerk power spectral density, m²/s⁵.
     """
 
     plant_kind = "quadrotor"
@@ -159,7 +195,15 @@ class MocapTrackedReference(Reference):
 
     def __init__(self, robot: RobotCircle, altitude: float = 1.2, duration: float = 80.0,
                  rate: int = 60, latency_samples: int = 1, std_position: float = 5e-4,
-                 window: int = 9, seed: int = 0):
+                 window: int = 9, seed: int = 0, estimator: str = "lsq",
+                 jerk_density: float = 0.05):
+        if estimator not in ("lsq", "kf"):
+            raise ValueError(f"MocapTrackedReference.estimator must be 'lsq' or 'kf', got "
+                             f"{estimator!r}")
+        if not np.isfinite(jerk_density) or jerk_density <= 0:
+            raise ValueError(f"MocapTrackedReference.jerk_density must be > 0, got "
+                             f"{jerk_density!r}")
+        self.estimator, self.jerk_density = estimator, float(jerk_density)
         if int(window) != window or window < 3:
             raise ValueError(f"MocapTrackedReference.window must be an integer >= 3, got {window!r}")
         if int(rate) != rate or rate <= 0:
@@ -173,10 +217,13 @@ class MocapTrackedReference(Reference):
         self.samples = robot.position(t) + rng.standard_normal((n, 2)) * self.std_position
         self._rp = np.r_[rate, self.latency_samples, self.window, self.altitude, n,
                          _lsq_weights(self.window, 1.0 / rate).ravel(), self.samples.ravel()]
+        if estimator == "kf":
+            est = ca_kalman_track(self.samples, rate, self.jerk_density, self.std_position)
+            self._rp = np.r_[rate, self.latency_samples, self.altitude, n, est.ravel()]
 
     @property
     def fn(self):
-        return _mocap_ref
+        return _mocap_ref_kf if self.estimator == "kf" else _mocap_ref
 
     def params(self) -> np.ndarray:
         return self._rp.copy()

@@ -6,7 +6,13 @@ loaded by :func:`blfquad.studies.load_mission`); :class:`TrayMission` offers wha
 targets, ...):
 
 * the reference is the robot's motion-capture position (:class:`MocapTrackedReference`);
-* the vehicle is measured by :class:`~blfquad.disturbances.sensors.MotionCaptureSensor`;
+* the vehicle is measured as the mission's ``architecture`` says (:data:`ARCHITECTURES`):
+  ``"mocap"`` — :class:`~blfquad.disturbances.sensors.MotionCaptureSensor`, the whole law at
+  ``rates.control`` (60 Hz) on the held mocap pose, finite-difference velocity and the gyro;
+  ``"onboard"`` — :class:`~blfquad.estimation.OnboardEstimator`, an IMU at ``onboard.imu_rate``
+  with a Mahony attitude filter and a position/velocity Kalman filter on the delayed mocap
+  position, the law at ``onboard.control_rate`` (attitude/rate loop) with position/velocity
+  published at ``onboard.output_rate`` (position loop, default the mocap rate);
 * the payload carried from the start is released at ``drop_time`` and must land in a tray that
   moves with the robot (:class:`~blfquad.scenarios.payload_drop.MovingDropTarget`).
 """
@@ -16,11 +22,15 @@ from __future__ import annotations
 from functools import cached_property
 
 import numpy as np
+from typing import Literal
+
 from pydantic import Field, StrictBool, model_validator
 
 from .. import layout as L
 from ..config import ConfigError, StrictModel, check_flight_size
+from ..disturbances.imu import ImuModel
 from ..disturbances.sensors import MotionCaptureSensor
+from ..estimation import OnboardEstimator
 from ..models.quadrotor import Payload, QuadrotorPlant, load_vehicle
 from ..references.tracking import MocapTrackedReference, RobotCircle
 from ..sim.simulate import Event
@@ -69,6 +79,32 @@ class _Mocap(StrictModel):
     gyro: StrictBool = True
     std_gyro: float = Field(3e-3, ge=0)
     reference_window: int = Field(9, ge=3)
+    # the robot set-point's derivatives: "lsq" window fit, "kf" constant-acceleration Kalman
+    # filter (predicted over the latency), "auto": lsq for architecture "mocap", kf for "onboard"
+    reference_filter: Literal["auto", "lsq", "kf"] = "auto"
+    reference_jerk: float = Field(0.05, gt=0)  # m²/s⁵, the KF's white-jerk density
+
+
+#: The named vehicle-measurement architectures of the tray mission (see module docstring).
+ARCHITECTURES = {
+    "mocap": "single rate: the whole law at rates.control on the held mocap pose, "
+             "finite-difference velocity, gyro rates",
+    "onboard": "two rate: IMU + Mahony attitude and rate loop at onboard.control_rate, "
+               "position/velocity Kalman filter (latency re-propagated) published to the "
+               "position loop at onboard.output_rate",
+}
+
+
+class _Onboard(StrictModel):
+    imu_rate: int = Field(600, gt=0)        # Hz, the IMU and the estimators
+    control_rate: int = Field(600, gt=0)    # Hz, the attitude/rate loop (the law's call rate)
+    output_rate: int | None = Field(None, gt=0)  # Hz, position/velocity to the position loop
+    k_p: float = Field(1.0, ge=0)           # Mahony gains, rad/s and rad/s²
+    k_i: float = Field(0.05, ge=0)
+    use_heading: StrictBool = True          # yaw from the delivered mocap heading
+    kf_std_accel: float | None = Field(None, gt=0)  # m/s² per IMU step
+    gyro_bias: Vec3 | None = None           # rad/s; None: drawn within the datasheet tolerance
+    accel_bias: Vec3 | None = None          # m/s²; None: drawn within the datasheet tolerance
 
 
 class _Payload(StrictModel):
@@ -109,12 +145,24 @@ class TrayFile(StrictModel):
     bounds: _Bounds
     robot: _Robot = _Robot()
     mocap: _Mocap = _Mocap()
+    architecture: Literal["mocap", "onboard"] = "mocap"
+    onboard: _Onboard = _Onboard()
     payload: _Payload
     tray: _Tray
     disturbance: _Disturbance = _Disturbance()
     nominal: NominalModel = NominalModel(mass=1.5, inertia=(0.02, 0.02, 0.04))
     gains: dict[str, dict] = {}
     seed: int = Field(0, ge=0)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _name_the_architecture(cls, data):
+        # the description printed by ``blfquad run`` says which architecture flies
+        if isinstance(data, dict) and isinstance(data.get("description", ""), str):
+            arch = data.get("architecture", cls.model_fields["architecture"].default)
+            data = {**data, "description": f"{data.get('description', '')} "
+                                           f"[architecture: {arch}]".strip()}
+        return data
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -124,7 +172,18 @@ class TrayFile(StrictModel):
         if len(set(self.controllers)) != len(self.controllers):
             raise ValueError(f"controllers must be unique, got {self.controllers}")
         check_flight_size(self.duration, self.rates.physics, self.rates.record)
-        if self.rates.control % self.mocap.rate:
+        if self.architecture == "onboard":
+            o, ph = self.onboard, self.rates.physics
+            for name, v in (("imu_rate", o.imu_rate), ("control_rate", o.control_rate)):
+                if ph % v:
+                    raise ValueError(f"onboard.{name} = {v} Hz does not divide rates.physics = "
+                                     f"{ph} Hz")
+            for name, v in (("mocap.rate", self.mocap.rate),
+                            ("onboard.output_rate", o.output_rate or self.mocap.rate)):
+                if o.imu_rate % v:
+                    raise ValueError(f"{name} = {v} Hz must divide onboard.imu_rate = "
+                                     f"{o.imu_rate} Hz")
+        elif self.rates.control % self.mocap.rate:
             raise ValueError(f"rates.control = {self.rates.control} Hz must be a multiple of "
                              f"mocap.rate = {self.mocap.rate} Hz (the gyro is read at every "
                              f"control step, the cameras every few)")
@@ -168,10 +227,44 @@ class TrayMission:
         m = self.spec.mocap
         return MocapTrackedReference(self.robot, self.spec.altitude, self.spec.duration + 1.0,
                                      m.rate, m.latency_samples, m.std_position,
-                                     m.reference_window, seed=self.spec.seed)
+                                     m.reference_window, seed=self.spec.seed,
+                                     estimator=self.reference_filter,
+                                     jerk_density=m.reference_jerk)
 
-    def sensor(self) -> MotionCaptureSensor:
+    @property
+    def architecture(self) -> str:
+        """The vehicle-measurement architecture flown (a key of :data:`ARCHITECTURES`)."""
+        return self.spec.architecture
+
+    @property
+    def reference_filter(self) -> str:
+        """``"lsq"`` or ``"kf"``: how the robot set-point's derivatives are estimated."""
+        f = self.spec.mocap.reference_filter
+        if f == "auto":
+            return "kf" if self.spec.architecture == "onboard" else "lsq"
+        return f
+
+    def architecture_text(self) -> str:
+        """One line: the architecture, its loops' rates and the set-point filter."""
+        if self.spec.architecture == "onboard":
+            o = self.spec.onboard
+            rates = (f"IMU {o.imu_rate} Hz, attitude loop {o.control_rate} Hz, position loop "
+                     f"{o.output_rate or self.spec.mocap.rate} Hz")
+        else:
+            rates = f"whole law {self.spec.rates.control} Hz"
+        return (f"architecture {self.spec.architecture!r} ({rates}, mocap "
+                f"{self.spec.mocap.rate} Hz + {self.spec.mocap.latency_samples} sample(s) "
+                f"latency, set-point filter {self.reference_filter})")
+
+    def sensor(self) -> MotionCaptureSensor | OnboardEstimator:
         m = self.spec.mocap
+        if self.spec.architecture == "onboard":
+            o = self.spec.onboard
+            imu = ImuModel(o.imu_rate, gyro_bias=o.gyro_bias, accel_bias=o.accel_bias)
+            return OnboardEstimator(imu, m.rate, m.latency_samples, m.std_position,
+                                    m.std_attitude, output_rate=o.output_rate, k_p=o.k_p,
+                                    k_i=o.k_i, use_heading=o.use_heading,
+                                    kf_std_accel=o.kf_std_accel)
         return MotionCaptureSensor(m.rate, m.latency_samples, m.std_position, m.std_attitude,
                                    m.velocity_cutoff, m.rate_cutoff, m.gyro, m.std_gyro,
                                    call_rate=self.spec.rates.control)
@@ -246,7 +339,8 @@ class TrayMission:
 
     def rates(self) -> dict:
         r = self.spec.rates
-        return dict(physics_rate=r.physics, control_rate=r.control, record_rate=r.record)
+        control = r.control if self.spec.architecture == "mocap" else self.spec.onboard.control_rate
+        return dict(physics_rate=r.physics, control_rate=control, record_rate=r.record)
 
     @property
     def seed(self) -> int:
