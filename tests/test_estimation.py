@@ -85,7 +85,36 @@ def test_kf_steady_state_covariance_is_the_riccati_solution(decimation):
     Pm = sl.solve_discrete_are(FN.T, H.T, QN, np.array([[sp**2]]))  # prior, at measurements
     K = Pm @ H.T / (H @ Pm @ H.T + sp**2)
     for axis in range(3):
-        assert_allclose(kf.covariance(axis), (np.eye(2) - K @ H) @ Pm, rtol=1e-6)
+        assert_allclose(kf.covariance(axis)[:2, :2], (np.eye(2) - K @ H) @ Pm, rtol=1e-6)
+        assert_allclose(kf.covariance(axis)[2], 0.0)  # no bias state without its variances
+
+
+def test_kf_with_a_bias_state_matches_the_three_state_riccati_solution():
+    T, sa, sp, sb, D = 1 / 100, 0.05, 1e-3, 1e-4, 5
+    kf = PositionVelocityKF(T, sa, sp, std_bias_walk=sb, std_b0=0.2)
+    for n in range(200 * 100 + 1):
+        kf.step(np.zeros(3), np.zeros(3) if n % D == 0 else None)
+    F = np.array([[1, T, -T * T / 2], [0, 1, -T], [0, 0, 1]])
+    G = np.array([[T * T / 2], [T], [0.0]])
+    Q = sa**2 * G @ G.T + np.diag([0, 0, sb**2])
+    Fk = [np.linalg.matrix_power(F, k) for k in range(D + 1)]
+    QN = sum(Fk[k] @ Q @ Fk[k].T for k in range(D))
+    H = np.array([[1.0, 0.0, 0.0]])
+    Pm = sl.solve_discrete_are(Fk[D].T, H.T, QN, np.array([[sp**2]]))
+    K = Pm @ H.T / (H @ Pm @ H.T + sp**2)
+    assert_allclose(kf.covariance(1), (np.eye(3) - K @ H) @ Pm, rtol=1e-5)
+
+
+def test_kf_learns_a_constant_accelerometer_bias_at_rest():
+    kf = PositionVelocityKF(1 / 600, 0.03, 5e-4, 10, std_p0=5e-4, std_v0=0.01,
+                            std_bias_walk=4e-6, std_b0=0.15)
+    b = np.array([0.2, -0.1, 0.05])
+    rng = np.random.default_rng(2)
+    for n in range(600 * 30):
+        z = rng.standard_normal(3) * 5e-4 if n % 10 == 0 else None
+        kf.step(b + rng.standard_normal(3) * 0.03, z)
+    assert_allclose(kf.bias, b, atol=0.01)
+    assert_allclose(kf.estimate, 0.0, atol=2e-3)
 
 
 @pytest.mark.parametrize("latency", [1, 2])

@@ -105,3 +105,36 @@ def test_onboard_architecture_flies_the_chapter4_law_where_the_single_rate_one_f
     assert f.result.outcome.kind is OutcomeKind.COMPLETED
     assert f.drops[0].hit
     assert single.flights[0].result.outcome.kind is not OutcomeKind.COMPLETED
+
+
+def _case_i_term(zx, per_axis, k2=0.65, rho=1.0):
+    """``z₂ᵀD₂(Δν + η)`` at ``z₂ = (zx, 0.2, 0)`` with the worst ``η`` (‖η‖ = ρ along D₂z₂)."""
+    z = np.array([zx, 0.2, 0.0])
+    D = 1.0 / (k2**2 - z**2)
+    eta = rho * D * z / np.linalg.norm(D * z)
+    dnu = -rho * (np.sign(z) if per_axis else z / np.linalg.norm(z))
+    return float(z @ (D * (dnu + eta)))
+
+
+def test_case_i_gap_of_the_chapter4_proof_and_the_per_axis_variant_closing_it():
+    # the issue's numbers: positive, and growing without bound towards the barrier
+    assert_allclose([_case_i_term(z, False) for z in (0.6, 0.649, 0.6499)], [0.3415, 22.0, 221.0],
+                    rtol=2e-3)
+    # per-axis saturation: -ρ‖D₂z₂‖₁ + ρ‖D₂z₂‖₂ <= 0
+    assert all(_case_i_term(z, True) < 0 for z in (0.6, 0.649, 0.6499))
+
+
+def test_the_per_axis_saturation_is_a_gain_option_and_the_default_is_the_thesis_vector_one():
+    from blfquad.controllers.robust import FullStateBLFController, RobustGains
+
+    assert RobustGains().saturation == "vector"
+    with pytest.raises(ValueError, match="saturation"):
+        RobustGains(saturation="box")
+    y = np.zeros(13)
+    y[6] = 1.0
+    y[3:6] = (0.3, 0.05, 0.0)  # a velocity error off the diagonal: z₂p not along an axis
+    r = np.zeros(18)
+    u = [FullStateBLFController(saturation=s).update(0.0, y, r).values for s in ("vector", "axis")]
+    # ‖z₂p‖ = 0.30 > ε_p: the vector law pushes along z₂p/‖z₂p‖, the per-axis one along sign(z₂p)
+    assert not np.allclose(u[0], u[1])
+    assert_allclose(u[0][0], u[1][0], rtol=0.05)  # same thrust scale

@@ -28,6 +28,9 @@ gravity mismatch (up to ``E_p g = 2.94`` m/s² for ``E_p = 0.3``), which the the
 kg on a 1.055 kg Pelican makes ``|m̄ − m| g / m ≈ 8.8`` m/s².
 
 ``sat(z, ε) = z/‖z‖`` for ``‖z‖ ≥ ε`` else ``z/ε`` (the vector saturation of the proof's cases).
+``RobustGains(saturation="axis")`` flies ``sat(z_i/ε)`` per axis instead (in both loops), which
+closes a gap of the chapter-4 proof's Case (i) for a non-scalar diagonal ``D_2``
+(``docs/proofs.md``); the default ``"vector"`` is the thesis's law.
 
 Inner loop (ZYX Euler angles ``q``, Euler–Lagrange attitude model of
 :func:`~blfquad.controllers.attitude.attitude_el_model` with the nominal inertia ``J̄``)::
@@ -99,9 +102,11 @@ _FW, _FZ = 36, 37
 _RHOF = 38  # 0: ρ from the thesis's equations (default), 1: the lumped reading
 _ROB = 39   # 1: robust input Δν on, 0: off (the nominal laws, ρ = 0)
 _HALF = 40  # attitude-error factor c: 1 (thesis, no ½) or ½ (Mellinger)
-_NP = 41
+_SATF = 41  # 0: vector sat(z_2, ε) (thesis), 1: per-axis sat(z_2,i / ε) (docs/proofs.md)
+_NP = 42
 RHO_THESIS, RHO_LUMPED = 0, 1
 RHO_FORMS = ("thesis", "lumped")
+SATURATION_FORMS = ("vector", "axis")
 # memory: initialised flag, last time, command-filter states (φ_d, φ̇_d, θ_d, θ̇_d), and the
 # filter inputs (φ_d, θ_d) of the last step, held over the next interval (zero-order hold)
 _M_INIT, _M_T, _M_F, _M_U = 0, 1, 2, 6
@@ -112,6 +117,13 @@ _NMEM = 8
 def _sat_scale(z0, z1, z2, eps):
     n = np.sqrt(z0 * z0 + z1 * z1 + z2 * z2)
     return 1.0 / n if n >= eps else 1.0 / eps
+
+
+@njit(cache=True, inline="always")
+def _axis_scale(z, eps):
+    """Per-axis saturation ``sat(z/ε)`` as a scale on ``z``: ``1/|z|`` outside ``±ε``."""
+    a = abs(z)
+    return 1.0 / a if a >= eps else 1.0 / eps
 
 
 @njit(cache=True, inline="always")
@@ -267,10 +279,16 @@ def robust_step(t, y, r, cp, mem, u, e):
     rho_p = 0.0
     if cp[_ROB] != 0.0:
         rho_p = rho_p_bound(rho_form, cp[_EP], mbar, g, cp[_DPB], nn)
+    per_axis = cp[_SATF] == 1.0
     s = rho_p * _sat_scale(z2p[0], z2p[1], z2p[2], cp[_EPSP])
-    fx = mbar * (nup[0] - s * z2p[0])
-    fy = mbar * (nup[1] - s * z2p[1])
-    fz = mbar * (nup[2] - s * z2p[2] + g)
+    sx = sy = sz = s
+    if per_axis:
+        sx = rho_p * _axis_scale(z2p[0], cp[_EPSP])
+        sy = rho_p * _axis_scale(z2p[1], cp[_EPSP])
+        sz = rho_p * _axis_scale(z2p[2], cp[_EPSP])
+    fx = mbar * (nup[0] - sx * z2p[0])
+    fy = mbar * (nup[1] - sy * z2p[1])
+    fz = mbar * (nup[2] - sz * z2p[2] + g)
     desired_attitude(fx, fy, fz, r[L.QR_YAW], Rd)
     u[0] = fx * R[0, 2] + fy * R[1, 2] + fz * R[2, 2]
 
@@ -345,7 +363,8 @@ def robust_step(t, y, r, cp, mem, u, e):
     s = rho_q * _sat_scale(z2q[0], z2q[1], z2q[2], cp[_EPSQ])
     nu = carray(stack_f64(3), (3,))
     for i in range(3):
-        nu[i] = nuq[i] - s * z2q[i]
+        si = rho_q * _axis_scale(z2q[i], cp[_EPSQ]) if per_axis else s
+        nu[i] = nuq[i] - si * z2q[i]
     tq = carray(stack_f64(3), (3,))
     for a in range(3):
         tq[a] = (J[a, 0] * nu[0] + J[a, 1] * nu[1] + J[a, 2] * nu[2]
@@ -418,6 +437,7 @@ class RobustGains:
     filter_damping: float = 1.0
     rho_form: str = "thesis"  # "thesis" | "lumped": what disturbance_p/_q bound (see above)
     attitude_error_half: bool = False  # False: z_q = (R_dᵀR − RᵀR_d)^∨ (thesis); True: ½ (Mellinger)
+    saturation: str = "vector"  # "vector": ρ sat(z_2, ε) (thesis); "axis": ρ sat(z_2,i/ε) per axis
 
     def __post_init__(self):
         for f in ("k_p", "k_q", "k_p_rate", "k_q_rate", "lambda1_p", "lambda2_p", "lambda1_q",
@@ -439,6 +459,9 @@ class RobustGains:
             raise ValueError(f"RobustGains.attitude_error_half must be true or false, got "
                              f"{self.attitude_error_half!r}")
         object.__setattr__(self, "attitude_error_half", bool(self.attitude_error_half))
+        if self.saturation not in SATURATION_FORMS:
+            raise ValueError(f"RobustGains.saturation must be one of {SATURATION_FORMS}, got "
+                             f"{self.saturation!r}")
         if self.rho_form not in RHO_FORMS:
             raise ValueError(f"RobustGains.rho_form must be one of {RHO_FORMS}, got "
                              f"{self.rho_form!r}")
@@ -517,6 +540,7 @@ class RobustGains:
         cp[_RHOF] = RHO_FORMS.index(self.rho_form)
         cp[_ROB] = 1.0 if robust else 0.0
         cp[_HALF] = 0.5 if self.attitude_error_half else 1.0
+        cp[_SATF] = SATURATION_FORMS.index(self.saturation)
         return cp
 
 

@@ -1,11 +1,16 @@
 """Kalman filters: position/velocity from IMU acceleration and delayed motion-capture
 position, and a constant-acceleration filter for a tracked target.
 
-**Position/velocity filter** (one decoupled 2-state filter per world axis, ENU)::
+**Position/velocity filter** (one decoupled filter per world axis, ENU)::
 
-    x = (p, v),  x⁺ = F x + G a,   F = [[1, T], [0, 1]],  G = (T²/2, T)
-    Q = σ_a² G Gᵀ                  (a = R̂ f_m − g e3: the IMU's world acceleration, σ_a its error)
-    z = p + n,   R = σ_p²          (motion capture)
+    x = (p, v, b),  x⁺ = F x + G a,   F = [[1, T, −T²/2], [0, 1, −T], [0, 0, 1]],  G = (T²/2, T, 0)
+    Q = σ_a² G Gᵀ + diag(0, 0, σ_b²)   (a = R̂ f_m − g e3: the IMU's world acceleration, σ_a its
+                                        white error, b its bias, a random walk of σ_b per step)
+    z = p + n,   R = σ_p²              (motion capture)
+
+The bias is carried in world axes (exact for a constant heading, as on the chapter-4 mission,
+ψ = 0; a body-frame bias would couple the axes through R̂).  With ``σ_b = 0`` and a zero initial
+bias variance it is the plain ``(p, v)`` filter.
 
 Prediction runs at the IMU rate.  A motion-capture sample arrives ``L`` IMU steps after it was
 taken; the filter keeps the last ``L + 1`` prior states and their inputs (a ring buffer),
@@ -14,8 +19,8 @@ the stored accelerations (the standard "buffer and re-propagate" out-of-sequence
 Larsen et al., "Incorporation of time delayed measurements in a discrete-time Kalman filter",
 CDC 1998, its exact-recalculation variant).  With ``L = 0`` it is the ordinary filter.
 
-Filter state (a slice of any array): per axis ``(p, v, P00, P01, P11)`` — :data:`KF_N` = 15
-floats; the ring buffer :func:`kf_buffer_size` floats more.
+Filter state (a slice of any array): per axis ``(p, v, b, P00, P01, P02, P11, P12, P22)`` —
+:data:`KF_N` = 27 floats; the ring buffer :func:`kf_buffer_size` floats more.
 
 **Constant-acceleration filter** (:func:`ca_kalman_track`): ``x = (p, v, a)`` per axis, white
 jerk of density ``q`` (m²/s⁵), position measurements at a fixed rate — the target's velocity
@@ -28,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-KF_AXIS = 5
+KF_AXIS = 9  # p, v, b, then P00 P01 P02 P11 P12 P22
 KF_N = 3 * KF_AXIS
 _ENTRY = KF_N + 3  # a buffered prior: filter state and the acceleration that led to it
 
@@ -39,16 +44,20 @@ def kf_buffer_size(delay_steps: int) -> int:
 
 
 @njit(cache=True)
-def kf_init(s, off, p, v, std_p, std_v):
-    """Set the filter at ``s[off:off + 15]`` to position ``p``, velocity ``v`` (3,) with
-    standard deviations ``std_p`` (m), ``std_v`` (m/s), uncorrelated."""
+def kf_init(s, off, p, v, std_p, std_v, std_b):
+    """Set the filter at ``s[off:off + KF_N]`` to position ``p``, velocity ``v`` (3,), bias 0
+    with standard deviations ``std_p`` (m), ``std_v`` (m/s), ``std_b`` (m/s²), uncorrelated.
+    ``std_b = 0`` with no bias walk keeps the bias at 0: the plain (p, v) filter."""
     for ax in range(3):
         b = off + KF_AXIS * ax
         s[b] = p[ax]
         s[b + 1] = v[ax]
-        s[b + 2] = std_p * std_p
-        s[b + 3] = 0.0
-        s[b + 4] = std_v * std_v
+        s[b + 2] = 0.0
+        for i in range(6):
+            s[b + 3 + i] = 0.0
+        s[b + 3] = std_p * std_p
+        s[b + 6] = std_v * std_v
+        s[b + 8] = std_b * std_b
 
 
 @njit(cache=True)
@@ -63,21 +72,34 @@ def kf_store(s, off, buf, boff, n, delay):
 
 
 @njit(cache=True, inline="always")
-def kf_predict(s, off, a0, a1, a2, T, std_a):
-    """Propagate over ``T`` s with world acceleration ``(a0, a1, a2)`` (m/s²) of error
-    standard deviation ``std_a`` (m/s², per step)."""
+def kf_predict(s, off, a0, a1, a2, T, std_a, std_bw):
+    """Propagate over ``T`` s with the measured world acceleration ``(a0, a1, a2)`` (m/s²) of
+    white error ``std_a`` (m/s², per step) and bias ``b`` (the state's, random walk ``std_bw``
+    m/s² per step): ``p += vT + (a − b)T²/2``, ``v += (a − b)T``."""
     q = std_a * std_a
     g0 = 0.5 * T * T
+    c = -g0
+    d = -T
     for ax in range(3):
-        a = a0 if ax == 0 else (a1 if ax == 1 else a2)
-        b = off + KF_AXIS * ax
-        p, v = s[b], s[b + 1]
-        s[b] = p + T * v + g0 * a
-        s[b + 1] = v + T * a
-        P00, P01, P11 = s[b + 2], s[b + 3], s[b + 4]
-        s[b + 2] = P00 + 2.0 * T * P01 + T * T * P11 + q * g0 * g0
-        s[b + 3] = P01 + T * P11 + q * g0 * T
-        s[b + 4] = P11 + q * T * T
+        am = a0 if ax == 0 else (a1 if ax == 1 else a2)
+        o = off + KF_AXIS * ax
+        p, v, bb = s[o], s[o + 1], s[o + 2]
+        ac = am - bb
+        s[o] = p + T * v + g0 * ac
+        s[o + 1] = v + T * ac
+        Pa, Pb, Pe = s[o + 3], s[o + 4], s[o + 5]
+        Pf, Pg, Ph = s[o + 6], s[o + 7], s[o + 8]
+        r00 = Pa + T * Pb + c * Pe
+        r01 = Pb + T * Pf + c * Pg
+        r02 = Pe + T * Pg + c * Ph
+        r11 = Pf + d * Pg
+        r12 = Pg + d * Ph
+        s[o + 3] = r00 + T * r01 + c * r02 + q * g0 * g0
+        s[o + 4] = r01 + d * r02 + q * g0 * T
+        s[o + 5] = r02
+        s[o + 6] = r11 + d * r12 + q * T * T
+        s[o + 7] = r12
+        s[o + 8] = Ph + std_bw * std_bw
 
 
 @njit(cache=True, inline="always")
@@ -86,21 +108,23 @@ def kf_update(s, off, z0, z1, z2, std_p):
     r = std_p * std_p
     for ax in range(3):
         z = z0 if ax == 0 else (z1 if ax == 1 else z2)
-        b = off + KF_AXIS * ax
-        P00, P01, P11 = s[b + 2], s[b + 3], s[b + 4]
-        S = P00 + r
-        k0 = P00 / S
-        k1 = P01 / S
-        y = z - s[b]
-        s[b] += k0 * y
-        s[b + 1] += k1 * y
-        s[b + 2] = (1.0 - k0) * P00
-        s[b + 3] = (1.0 - k0) * P01
-        s[b + 4] = P11 - k1 * P01
+        o = off + KF_AXIS * ax
+        P0, P1, P2 = s[o + 3], s[o + 4], s[o + 5]
+        S = P0 + r
+        y = z - s[o]
+        s[o] += P0 / S * y
+        s[o + 1] += P1 / S * y
+        s[o + 2] += P2 / S * y
+        s[o + 3] -= P0 * P0 / S
+        s[o + 4] -= P0 * P1 / S
+        s[o + 5] -= P0 * P2 / S
+        s[o + 6] -= P1 * P1 / S
+        s[o + 7] -= P1 * P2 / S
+        s[o + 8] -= P2 * P2 / S
 
 
 @njit(cache=True)
-def kf_step(s, off, buf, boff, n, delay, a, T, std_a, has_z, z, std_p):
+def kf_step(s, off, buf, boff, n, delay, a, T, std_a, std_bw, has_z, z, std_p):
     """Prediction step ``n`` (0, 1, ...) of the delayed-measurement filter.
 
     Propagates the filter at ``s[off:]`` with the acceleration ``a`` (3,), stores the prior in
@@ -108,7 +132,7 @@ def kf_step(s, off, buf, boff, n, delay, a, T, std_a, has_z, z, std_p):
     applies the position ``z`` (3,) taken ``delay`` steps ago at that step and re-propagates to
     step ``n`` with the stored accelerations."""
     H = delay + 1
-    kf_predict(s, off, a[0], a[1], a[2], T, std_a)
+    kf_predict(s, off, a[0], a[1], a[2], T, std_a, std_bw)
     e = boff + _ENTRY * (n % H)
     for i in range(KF_N):
         buf[e + i] = s[off + i]
@@ -127,7 +151,8 @@ def kf_step(s, off, buf, boff, n, delay, a, T, std_a, has_z, z, std_p):
         buf[e + i] = s[off + i]
     for j in range(m + 1, n + 1):
         e = boff + _ENTRY * (j % H)
-        kf_predict(s, off, buf[e + KF_N], buf[e + KF_N + 1], buf[e + KF_N + 2], T, std_a)
+        kf_predict(s, off, buf[e + KF_N], buf[e + KF_N + 1], buf[e + KF_N + 2], T, std_a,
+                   std_bw)
         for i in range(KF_N):
             buf[e + i] = s[off + i]
 
@@ -145,11 +170,14 @@ class PositionVelocityKF:
         Motion-capture position noise, m.
     delay_steps : int
         Prediction steps between a measurement's capture and its arrival.
+    std_bias_walk : float
+        Random walk of the acceleration bias per step, m/s² (0 with ``std_b0 = 0``: no bias
+        state, the plain position/velocity filter).
     """
 
     def __init__(self, dt: float, std_accel: float, std_position: float, delay_steps: int = 0,
                  p0=(0.0, 0.0, 0.0), v0=(0.0, 0.0, 0.0), std_p0: float = 1.0,
-                 std_v0: float = 1.0):
+                 std_v0: float = 1.0, std_bias_walk: float = 0.0, std_b0: float = 0.0):
         if not dt > 0 or std_accel < 0 or std_position < 0:
             raise ValueError(f"PositionVelocityKF needs dt > 0 and stds >= 0, got dt={dt!r}, "
                              f"std_accel={std_accel!r}, std_position={std_position!r}")
@@ -158,9 +186,11 @@ class PositionVelocityKF:
                              f"{delay_steps!r}")
         self.dt, self.std_accel, self.std_position = float(dt), float(std_accel), float(std_position)
         self.delay = int(delay_steps)
+        self.std_bias_walk = float(std_bias_walk)
         self.state = np.zeros(KF_N)
         self.buffer = np.zeros(kf_buffer_size(self.delay))
-        kf_init(self.state, 0, np.asarray(p0, float), np.asarray(v0, float), std_p0, std_v0)
+        kf_init(self.state, 0, np.asarray(p0, float), np.asarray(v0, float), std_p0, std_v0,
+                std_b0)
         self.n = 0
 
     def step(self, accel, z=None) -> np.ndarray:
@@ -168,21 +198,26 @@ class PositionVelocityKF:
         arrived; returns ``(p, v)`` now, (6,)."""
         zz = np.zeros(3) if z is None else np.ascontiguousarray(z, float)
         kf_step(self.state, 0, self.buffer, 0, self.n, self.delay,
-                np.ascontiguousarray(accel, float), self.dt, self.std_accel, z is not None, zz,
-                self.std_position)
+                np.ascontiguousarray(accel, float), self.dt, self.std_accel, self.std_bias_walk,
+                z is not None, zz, self.std_position)
         self.n += 1
         return self.estimate
 
     @property
     def estimate(self) -> np.ndarray:
+        """``(p, v)`` now, (6,)."""
         s = self.state.reshape(3, KF_AXIS)
         return np.r_[s[:, 0], s[:, 1]]
 
+    @property
+    def bias(self) -> np.ndarray:
+        """Estimated acceleration bias (world axes), m/s²."""
+        return self.state.reshape(3, KF_AXIS)[:, 2].copy()
+
     def covariance(self, axis: int = 0) -> np.ndarray:
-        """The 2x2 covariance of ``(p, v)`` on ``axis``."""
-        b = KF_AXIS * axis
-        P00, P01, P11 = self.state[b + 2:b + 5]
-        return np.array([[P00, P01], [P01, P11]])
+        """The 3x3 covariance of ``(p, v, b)`` on ``axis``."""
+        P0, P1, P2, P11, P12, P22 = self.state[KF_AXIS * axis + 3:KF_AXIS * axis + 9]
+        return np.array([[P0, P1, P2], [P1, P11, P12], [P2, P12, P22]])
 
 
 def ca_kalman_track(z: np.ndarray, rate: float, q: float, std: float) -> np.ndarray:

@@ -32,14 +32,15 @@ from ..disturbances.imu import GRAVITY, IMU_NOISE, ImuModel, imu_measure
 from ..disturbances.sensors import Sensor
 from .. import layout as L
 from .attitude import ATT_B, ATT_N, mahony_update
-from .kalman import KF_N, kf_buffer_size, kf_init, kf_step, kf_store
+from .kalman import KF_AXIS, KF_N, kf_buffer_size, kf_init, kf_step, kf_store
 
 # layout of sp
 _RATE, _DT, _DEC, _LAT, _OUT, _CNT, _STDP, _STDA = 0, 1, 2, 3, 4, 5, 6, 7
 _KP, _KI, _KACC, _KHEAD, _HEAD = 8, 9, 10, 11, 12
-_VPREV = 13  # 3
-_ATT = 16  # 7
-_KF = _ATT + ATT_N  # 15
+_STDBW, _STDB0 = 13, 14  # the position filter's bias random walk per step, initial bias std
+_VPREV = 16  # 3
+_ATT = _VPREV + 3  # 7
+_KF = _ATT + ATT_N  # KF_N
 _PUB = _KF + KF_N  # 6: published p, v
 _FIFO = _PUB + 6  # (lat + 1) x 7
 _NMOCAP = 6  # mocap noise columns (position 3, attitude 3), then the IMU's 12
@@ -90,7 +91,7 @@ def onboard_sense(t, x, sp, nz, y):
             sp[_ATT + ATT_B + i] = 0.0
         z0 = sp[out:out + 3].copy()
         v0 = np.zeros(3)
-        kf_init(sp, _KF, z0, v0, max(sp[_STDP], 1e-3), 0.05)
+        kf_init(sp, _KF, z0, v0, sp[_STDP], 0.01, sp[_STDB0])
         kf_store(sp, _KF, sp, buf0, 0, lat * dec)
     mahony_update(sp, _ATT, gyro, acc, sp[out + 3:out + 7], sp[_HEAD] > 0.0, sp[_DT],
                   sp[_KP], sp[_KI], sp[_KACC], sp[_KHEAD])
@@ -105,11 +106,12 @@ def onboard_sense(t, x, sp, nz, y):
             + (1.0 - 2.0 * (qx * qx + qy * qy)) * acc[2]) - GRAVITY
     z = sp[out:out + 3].copy()
     if n > 0:
-        kf_step(sp, _KF, sp, buf0, n, lat * dec, a, sp[_DT], sp[_STDA], capture, z, sp[_STDP])
+        kf_step(sp, _KF, sp, buf0, n, lat * dec, a, sp[_DT], sp[_STDA], sp[_STDBW], capture, z,
+                sp[_STDP])
     if n % int(sp[_OUT]) == 0:
         for ax in range(3):
-            sp[_PUB + ax] = sp[_KF + 5 * ax]
-            sp[_PUB + 3 + ax] = sp[_KF + 5 * ax + 1]
+            sp[_PUB + ax] = sp[_KF + KF_AXIS * ax]
+            sp[_PUB + 3 + ax] = sp[_KF + KF_AXIS * ax + 1]
     for i in range(6):
         y[i] = sp[_PUB + i]
     for i in range(4):
@@ -144,6 +146,9 @@ class OnboardEstimator(Sensor):
         white noise plus 0.05 m/s² for attitude error and unmodelled bias).
     kf_std_position : float, optional
         The filter's measurement std, m (default ``max(std_position, 1e-4)``).
+    estimate_accel_bias : bool
+        Carry the accelerometer bias in the position filter (default): initial std the
+        IMU's datasheet tolerance, random walk the IMU's.
     """
 
     n_noise = N_NOISE
@@ -153,7 +158,7 @@ class OnboardEstimator(Sensor):
                  std_attitude: float = 2e-3, output_rate: int | None = None, k_p: float = 1.0,
                  k_i: float = 0.05, k_acc: float = 1.0, k_head: float = 1.0,
                  use_heading: bool = True, kf_std_accel: float | None = None,
-                 kf_std_position: float | None = None):
+                 kf_std_position: float | None = None, estimate_accel_bias: bool = True):
         imu = imu if imu is not None else ImuModel()
         super().__init__(L.QY_N, imu.rate)
         output_rate = mocap_rate if output_rate is None else output_rate
@@ -175,6 +180,7 @@ class OnboardEstimator(Sensor):
         self.use_heading = bool(use_heading)
         self.kf_std_accel = (float(np.hypot(imu.std_accel, 0.05)) if kf_std_accel is None
                              else float(kf_std_accel))
+        self.estimate_accel_bias = bool(estimate_accel_bias)
         self.kf_std_position = float(max(self.std_position, 1e-4) if kf_std_position is None
                                      else kf_std_position)
 
@@ -199,6 +205,9 @@ class OnboardEstimator(Sensor):
         sp[_STDP], sp[_STDA] = self.kf_std_position, self.kf_std_accel
         sp[_KP], sp[_KI], sp[_KACC], sp[_KHEAD] = self.gains
         sp[_HEAD] = 1.0 if self.use_heading else 0.0
+        if self.estimate_accel_bias:
+            sp[_STDBW] = self.imu.accel_bias_walk / np.sqrt(self.imu.rate)
+            sp[_STDB0] = self.imu.accel_bias_range / np.sqrt(3.0)  # uniform's std
         return sp
 
     def draw_noise(self, rng, n_samples):
