@@ -82,9 +82,12 @@ def test_kf_set_point_removes_the_latency_lag_of_the_robot():
 
 
 def test_the_tray_mission_declares_its_architecture_and_loop_rates():
-    m = load_mission("tray")
-    assert m.architecture == "mocap" and m.rates()["control_rate"] == 60
-    assert "architecture: mocap" in m.spec.description
+    m = load_mission("tray")  # the file's default: onboard (see tray.toml)
+    assert m.architecture == "onboard" and m.rates()["control_rate"] == 600
+    assert "architecture: onboard" in m.spec.description
+    single = load_mission("tray", {"architecture": "mocap"})
+    assert single.rates()["control_rate"] == 60 and single.reference_filter == "lsq"
+    assert "architecture: mocap" in single.spec.description
     o = load_mission("tray", {"architecture": "onboard", "onboard": {"control_rate": 240}})
     assert o.rates()["control_rate"] == 240 and o.sensor().rate == 600
     assert isinstance(o.sensor(), OnboardEstimator) and o.reference_filter == "kf"
@@ -100,7 +103,7 @@ def test_onboard_architecture_flies_the_chapter4_law_where_the_single_rate_one_f
     and its drawn biases (seed 0)."""
     onboard = fly_mission(load_mission("tray", {**QUIET, "architecture": "onboard",
                                                  "onboard": {"control_rate": 240}}), ["fsblf"])
-    single = fly_mission(load_mission("tray", QUIET), ["fsblf"])
+    single = fly_mission(load_mission("tray", {**QUIET, "architecture": "mocap"}), ["fsblf"])
     f = onboard.flights[0]
     assert f.result.outcome.kind is OutcomeKind.COMPLETED
     assert f.drops[0].hit

@@ -183,7 +183,7 @@ class TrayFile(StrictModel):
                 if o.imu_rate % v:
                     raise ValueError(f"{name} = {v} Hz must divide onboard.imu_rate = "
                                      f"{o.imu_rate} Hz")
-        elif self.rates.control % self.mocap.rate:
+        if self.rates.control % self.mocap.rate:  # the "mocap" architecture's rate, always checked
             raise ValueError(f"rates.control = {self.rates.control} Hz must be a multiple of "
                              f"mocap.rate = {self.mocap.rate} Hz (the gyro is read at every "
                              f"control step, the cameras every few)")
