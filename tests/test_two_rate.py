@@ -84,7 +84,8 @@ def test_kf_set_point_removes_the_latency_lag_of_the_robot():
 def test_the_tray_mission_declares_its_architecture_and_loop_rates():
     m = load_mission("tray")  # the file's default: onboard (see tray.toml)
     assert m.architecture == "onboard" and m.rates()["control_rate"] == 600
-    assert "architecture: onboard" in m.spec.description
+    assert "[architecture: onboard; IMU 600 Hz, attitude loop 600 Hz, position loop 60 Hz]" \
+        in m.spec.description
     single = load_mission("tray", {"architecture": "mocap"})
     assert single.rates()["control_rate"] == 60 and single.reference_filter == "lsq"
     assert "architecture: mocap" in single.spec.description

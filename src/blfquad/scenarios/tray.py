@@ -158,11 +158,30 @@ class TrayFile(StrictModel):
     @classmethod
     def _name_the_architecture(cls, data):
         # the description printed by ``blfquad run`` says which architecture flies
-        if isinstance(data, dict) and isinstance(data.get("description", ""), str):
-            arch = data.get("architecture", cls.model_fields["architecture"].default)
-            data = {**data, "description": f"{data.get('description', '')} "
-                                           f"[architecture: {arch}]".strip()}
-        return data
+        if not isinstance(data, dict) or not isinstance(data.get("description", ""), str):
+            return data
+        desc = data.get("description", "")
+        if "[architecture: " in desc:  # already named (a re-validated spec)
+            return data
+        arch = data.get("architecture", cls.model_fields["architecture"].default)
+        loops = ""
+        try:
+            if arch == "onboard":
+                o = data.get("onboard", {})
+                o = o if isinstance(o, dict) else o.model_dump()
+                m = data.get("mocap", {})
+                m = m if isinstance(m, dict) else m.model_dump()
+                imu = o.get("imu_rate", _Onboard.model_fields["imu_rate"].default)
+                inner = o.get("control_rate", _Onboard.model_fields["control_rate"].default)
+                outer = o.get("output_rate") or m.get("rate", _Mocap.model_fields["rate"].default)
+                loops = f"; IMU {imu} Hz, attitude loop {inner} Hz, position loop {outer} Hz"
+            elif arch == "mocap":
+                r = data.get("rates", {})
+                r = r if isinstance(r, dict) else r.model_dump()
+                loops = f"; whole law {r.get('control', _TrayRates.model_fields['control'].default)} Hz"
+        except (AttributeError, TypeError):  # malformed tables: the field validators say why
+            loops = ""
+        return {**data, "description": f"{desc} [architecture: {arch}{loops}]".strip()}
 
     @model_validator(mode="after")
     def _consistent(self):
