@@ -211,6 +211,18 @@ def attitude_el_model(phi, theta, qd, inertia, J, C):
                          J, C)
 
 
+@njit(cache=True, inline="always")
+def _christoffel(dJ, qd, C):
+    """``C[k, j] = Σ_i ½ (∂_i J_kj + ∂_j J_ki − ∂_k J_ij) q̇_i`` (Christoffel symbols of the
+    first kind) from ``dJ[i] = ∂J/∂q_i`` (3, 3, 3)."""
+    for k in range(3):
+        for j in range(3):
+            s = 0.0
+            for i in range(3):
+                s += 0.5 * (dJ[i, k, j] + dJ[j, k, i] - dJ[k, i, j]) * qd[i]
+            C[k, j] = s
+
+
 @njit(cache=True)
 def attitude_el_model_sc(sf, cf, st, ct, qd, inertia, J, C):
     """:func:`attitude_el_model` from the sines and cosines of roll and pitch, for callers that
@@ -244,12 +256,7 @@ def attitude_el_model_sc(sf, cf, st, ct, qd, inertia, J, C):
                 for k in range(3):
                     s += inertia[k] * (dW[i, k, a] * W[k, b] + W[k, a] * dW[i, k, b])
                 dJ[i, a, b] = s
-    for k in range(3):
-        for j in range(3):
-            s = 0.0
-            for i in range(3):
-                s += 0.5 * (dJ[i, k, j] + dJ[j, k, i] - dJ[k, i, j]) * qd[i]
-            C[k, j] = s
+    _christoffel(dJ, qd, C)
 
 
 @njit(cache=True)
@@ -282,12 +289,7 @@ def unit_coriolis_sc(sf, cf, st, ct, qd, k, C):
             dJ[0, a, b] = 0.0 + (d0[a] * W[b] + W[a] * d0[b])
             dJ[1, a, b] = 0.0 + (d1[a] * W[b] + W[a] * d1[b])
             dJ[2, a, b] = 0.0
-    for r in range(3):
-        for j in range(3):
-            s = 0.0
-            for i in range(3):
-                s += 0.5 * (dJ[i, r, j] + dJ[j, r, i] - dJ[r, i, j]) * qd[i]
-            C[r, j] = s
+    _christoffel(dJ, qd, C)
 
 
 @njit(cache=True)
