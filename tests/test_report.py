@@ -131,7 +131,7 @@ class _Page(HTMLParser):
     def __init__(self):
         super().__init__()
         self.refs, self.cells, self.tables = [], [], {}
-        self.imgs, self.canvases = [], []
+        self.imgs, self.canvases, self.views = [], [], []
         self._csv = self._row = self._cell = None
         self._in_v = False
 
@@ -146,6 +146,8 @@ class _Page(HTMLParser):
             self.imgs.append(a)
         if tag == "canvas":
             self.canvases.append(a)
+        if tag == "div" and "view3d" in (a.get("class") or "").split():
+            self.views.append(a)
         if tag == "table" and "data-csv" in a:
             self._csv = a["data-csv"]
             self.tables[self._csv] = set()
@@ -174,14 +176,33 @@ class _Page(HTMLParser):
             self._cell["text"] += data
 
 
+_BUNDLE = re.compile(r'<script id="plotly-bundle">(.*?)</script>', re.DOTALL)
+
+
 def _parse(out: Path) -> tuple[str, _Page]:
+    """The page without its plotly.js bundle (checked on its own), and the page parsed."""
     text = (out / "report.html").read_text(encoding="utf-8")
+    text = _BUNDLE.sub('<script id="plotly-bundle"></script>', text)
     page = _Page()
     page.feed(text)
     return text, page
 
 
+def test_page_embeds_plotly_once_as_the_package_ships_it(quick_run):
+    from plotly.offline import get_plotlyjs
+
+    text = (quick_run / "report.html").read_text(encoding="utf-8")
+    bundles = _BUNDLE.findall(text)
+    assert len(bundles) == 1 and bundles[0] == get_plotlyjs()
+    assert text.count("plotly.js v") == get_plotlyjs().count("plotly.js v")  # not twice
+    # the rest of the page (tables, figures, scenes) stays small beside the bundle
+    assert len(text) - len(bundles[0]) < 4_000_000
+
+
 def test_page_is_self_contained(quick_run):
+    # The plotly.js bundle (the other test) names XML namespaces and help links in strings it
+    # never loads; everything else on the page is checked here, and the browser test checks
+    # that the page loads nothing from the network.
     text, page = _parse(quick_run)
     assert not re.search(r"https?://", text), "the report must not reference the network"
     assert not re.search(r"\bimport\s*\(|@import|url\(\s*['\"]?(?!data:)", text)
@@ -189,7 +210,8 @@ def test_page_is_self_contained(quick_run):
         assert ref.startswith(("data:", "#")), ref
     assert len(page.imgs) == 2 + 2 * 4  # manipulator: errors, torques; pipe: four per reading
     assert all(i["src"].startswith("data:image/png;base64,") for i in page.imgs)
-    assert [c.get("class") for c in page.canvases] == ["view3d"] * 2  # the pipe, each reading
+    assert page.canvases == []  # the 3D views are Plotly's
+    assert [v.get("data-scene") for v in page.views] == ["scene-1", "scene-2"]  # pipe, readings
 
 
 def test_tables_hold_the_results_files_numbers(quick_run):
@@ -275,7 +297,8 @@ def test_page_renders_in_headless_chromium(quick_run, tmp_path):
     check = json.loads(m.group(1).replace("&quot;", '"').replace("&amp;", "&"))
     assert check["errors"] == [], check["errors"]
     assert check["figures"] == 10 and check["figures_ok"] == 10, check
-    assert check["views"] == 2 and check["views_ok"] == 2, check
+    assert check["views"] == 2 and check["views_ok"] == 2, check  # Plotly drew each 3D view
+    assert check["network"] == [], check["network"]  # every resource came from the page
     console = [ln for ln in run.stderr.splitlines() if "CONSOLE" in ln and
                re.search(r"Uncaught|Error", ln)]
     assert not console, console

@@ -1,13 +1,14 @@
 """The self-contained ``report.html`` of a :class:`~blfquad.report.reproduce.Reproduction`.
 
-One file, no network: CSS inline, figures as base64 PNG data URIs, the 3D flight view a small
-hand-written canvas-2D orbit viewer (drag to rotate, wheel to zoom, double-click to reset)
-embedded as a script with its scene data as JSON.  Every number of a results table carries its
+One file, no network: CSS inline, figures as base64 PNG data URIs, the 3D flight views drawn by
+plotly.js (the copy the ``plotly`` package ships, embedded once in ``<script id="plotly-bundle">``)
+from each scene's Plotly figure as JSON.  Every number of a results table carries its
 full-precision value (``data-value``) and its place in the results file (``data-csv``,
 ``data-csv-row``, ``data-col``), so the page can be checked against the files.
 
 On load the page checks itself and writes the result into ``<pre id="selfcheck">`` (JSON: how
-many figures and 3D views drew non-blank pixels, and every script error or ``console.error``);
+many figures and 3D views drew non-blank pixels, every resource loaded from outside the page,
+and every script error or ``console.error``);
 the tests read it from a headless browser.
 """
 
@@ -28,129 +29,260 @@ _E = html.escape
 
 
 # --- the 3D scene ----------------------------------------------------------------------------
-def _dash(ls) -> list[float]:
-    """A matplotlib line style as a canvas dash array (px)."""
-    if ls == "-" or ls is None:
-        return []
-    if ls == "--":
-        return [7, 4]
-    if ls == "-.":
-        return [7, 3, 1.5, 3]
+# Plotly figure dicts (``data``, ``layout``, ``frames``), drawn in the page by the plotly.js
+# bundle that ships with the ``plotly`` package (embedded once, offline).
+_FRAMES = 80  # time-slider steps of each scene
+_OBSTACLE = dict(color="#8a8a8a", opacity=0.28, flatshading=True, hoverinfo="name",
+                 showlegend=True, lighting=dict(ambient=0.7, diffuse=0.6))
+
+
+def _dash(ls) -> str:
+    """A matplotlib line style as a Plotly 3D line dash."""
+    if ls in ("--", "-."):
+        return "dash" if ls == "--" else "dashdot"
     if ls == ":":
-        return [1.5, 2.5]
+        return "dot"
     if isinstance(ls, tuple) and len(ls) == 2 and ls[1]:
-        return [float(v) * 1.5 for v in ls[1]]
-    return []
+        return "dash"
+    return "solid"
 
 
-def _circle(c, n, r, k=48) -> list:
+def _circle(c, n, r, k=48) -> np.ndarray:
     u, v = plane_basis(n)
     th = np.linspace(0.0, 2 * np.pi, k + 1)
-    pts = np.asarray(c, float)[None] + r * (np.outer(np.cos(th), u) + np.outer(np.sin(th), v))
-    return _r(pts)
+    return np.asarray(c, float)[None] + r * (np.outer(np.cos(th), u) + np.outer(np.sin(th), v))
 
 
 def _r(pts) -> list:
     return np.round(np.asarray(pts, float), 3).tolist()
 
 
-def _downsample(p: np.ndarray, n: int = 1500) -> np.ndarray:
-    if len(p) <= n:
-        return p
-    idx = np.unique(np.r_[np.linspace(0, len(p) - 1, n).astype(int), len(p) - 1])
-    return p[idx]
+def _downsample_idx(n: int, k: int = 1500) -> np.ndarray:
+    if n <= k:
+        return np.arange(n)
+    return np.unique(np.r_[np.linspace(0, n - 1, k).astype(int), n - 1])
+
+
+def _xyz(pts) -> dict:
+    p = np.asarray(pts, float).reshape(-1, 3)
+    return dict(x=_r(p[:, 0]), y=_r(p[:, 1]), z=_r(p[:, 2]))
+
+
+def _line(pts, name, color, width=2.0, dash="solid", group=None, legend=False, hover=None):
+    tr = dict(type="scatter3d", mode="lines", name=name, **_xyz(pts),
+              line=dict(color=color, width=width, dash=dash), showlegend=legend,
+              hoverinfo="name" if hover is None else "text")
+    if hover is not None:
+        tr["text"] = hover
+    if group:
+        tr["legendgroup"] = group
+    return tr
+
+
+def _grid_mesh(xyz: np.ndarray, name: str, closed_u: bool = True, **style) -> dict:
+    """A Mesh3d of a (nu, nv, 3) grid of points (quads split into two triangles)."""
+    nu, nv = xyz.shape[:2]
+    idx = np.arange(nu * nv).reshape(nu, nv)
+    ii, jj, kk = [], [], []
+    for a in range(nu if closed_u else nu - 1):
+        b = (a + 1) % nu
+        for c in range(nv - 1):
+            p, q, r, s = idx[a, c], idx[b, c], idx[b, c + 1], idx[a, c + 1]
+            ii += [p, p]
+            jj += [q, r]
+            kk += [r, s]
+    tr = dict(type="mesh3d", name=name, **_xyz(xyz.reshape(-1, 3)),
+              i=[int(v) for v in ii], j=[int(v) for v in jj], k=[int(v) for v in kk],
+              **{**_OBSTACLE, **style})
+    return tr
+
+
+def _obstacle_traces(obstacles, lo, hi) -> list:
+    """The obstacles as surfaces (the ground as a plane over ``lo .. hi``, m)."""
+    from ..scenarios import world as W
+
+    traces: list = []
+    for ob in obstacles:
+        if isinstance(ob, W.Pipe):
+            a = np.asarray(ob.axis_direction, float)
+            s0 = np.asarray(ob.start, float)
+            u, v = plane_basis(a)
+            th = np.linspace(0, 2 * np.pi, 36, endpoint=False)
+            ring = np.outer(np.cos(th), u) + np.outer(np.sin(th), v)
+            for r, op in ((ob.inner_radius, 0.22), (ob.outer_radius, 0.12)):
+                grid = np.stack([s0 + r * ring, s0 + a * ob.length + r * ring], axis=1)
+                traces.append(_grid_mesh(grid, f"{ob.name} (pipe)", opacity=op,
+                                         legendgroup=ob.name, showlegend=r == ob.inner_radius))
+            for s in (0.0, ob.length):
+                traces.append(_line(_circle(s0 + s * a, a, ob.inner_radius), ob.name, "#555555",
+                                    width=3, group=ob.name))
+        elif isinstance(ob, W.Ring):
+            c, n = np.asarray(ob.center, float), np.asarray(ob.normal, float)
+            n = n / np.linalg.norm(n)
+            u, v = plane_basis(n)
+            R, rt = ob.centerline_radius, ob.tube_radius
+            ph = np.linspace(0, 2 * np.pi, 48, endpoint=False)
+            ps = np.linspace(0, 2 * np.pi, 13)
+            radial = np.cos(ph)[:, None, None] * u + np.sin(ph)[:, None, None] * v
+            grid = (c + R * radial + rt * (np.cos(ps)[None, :, None] * radial
+                                           + np.sin(ps)[None, :, None] * n))
+            traces.append(_grid_mesh(grid, f"{ob.name} (ring)", color="#555555", opacity=0.6))
+        elif isinstance(ob, W.Box):
+            c, h = np.asarray(ob.center, float), np.asarray(ob.size, float) / 2
+            corners = np.array([c + h * np.array([sx, sy, sz]) for sx in (-1, 1)
+                                for sy in (-1, 1) for sz in (-1, 1)])
+            faces = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1),
+                     (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]
+            traces.append(dict(type="mesh3d", name=f"{ob.name} (box)", **_xyz(corners),
+                               i=[f[0] for f in faces], j=[f[1] for f in faces],
+                               k=[f[2] for f in faces], **{**_OBSTACLE, "opacity": 0.45}))
+        elif isinstance(ob, W.Ground):
+            pad = 1.0
+            x0, x1 = math.floor(lo[0] - pad), math.ceil(hi[0] + pad)
+            y0, y1 = math.floor(lo[1] - pad), math.ceil(hi[1] + pad)
+            corners = np.array([[x0, y0, ob.z], [x1, y0, ob.z], [x1, y1, ob.z], [x0, y1, ob.z]])
+            traces.append(dict(type="mesh3d", name="ground", **_xyz(corners), i=[0, 0],
+                               j=[1, 2], k=[2, 3], **{**_OBSTACLE, "color": "#c9c2b0",
+                                                       "opacity": 0.35}))
+    return traces
 
 
 def mission_scene(report) -> dict:
-    """The 3D view's data for a MissionReport: world wireframe, paths, drop points.
+    """The 3D view of a MissionReport as a Plotly figure dict.
+
+    Obstacles are surfaces (``mesh3d``), the reference and each controller's path lines (one
+    legend entry per controller toggles its path, vehicle and payload markers; hovering a path
+    gives the time, the position error and its bound), drop targets and each payload's release
+    and landing points markers, and a time slider (with play/pause) moves each vehicle along its
+    path, the title naming the payload events passed.
 
     Returns
     -------
     dict
-        ``lines`` (obstacles, targets: ``pts``, ``color``, ``width``), ``paths`` (reference and
-        one per controller: ``label``, ``color``, ``dash``, ``pts``), ``points`` (``p``,
-        ``color``, ``label``, ``shape``) — coordinates in m, world frame (z up).
+        ``data``, ``layout``, ``frames`` as :func:`plotly.graph_objects.Figure` takes them
+        (plain JSON-able lists, coordinates in m, world frame, z up) and ``paths`` (``label``,
+        ``color`` of each drawn path, for the page's captions).
     """
     from .. import layout as L
     from ..analysis.plots import STYLES
 
     mission = report.mission
-    lines, paths, points = [], [], []
-    t_ref = np.linspace(0.0, mission.spec.duration, 600)
+    T = float(mission.spec.duration)
+    data: list = []
+    paths: list = []
+    t_ref = np.linspace(0.0, T, 600)
     ref = np.asarray(mission.reference.evaluate(t_ref))[:, :3]
-    paths.append(dict(label="reference", color="#000000", dash=[1.5, 2.5], width=1.0,
-                      pts=_r(ref)))
+    data.append(_line(ref, "reference", "#000000", width=2, dash="dot", legend=True,
+                      hover=[f"reference, t = {t:.2f} s" for t in t_ref]))
+    paths.append(dict(label="reference", color="#000000"))
     allp = [ref]
+    vehicles: list = []  # (trace index, t, p)
+    events: list = []  # (time, text)
+    markers: list = []
     for j, f in enumerate(report.flights):
         colour, ls = STYLES[j % len(STYLES)]
-        p = np.asarray(f.result.x[:, L.QX_POS], float)
-        p = p[np.all(np.isfinite(p), axis=1)]
-        if len(p):
-            allp.append(p)
-            paths.append(dict(label=f.controller, color=colour, dash=_dash(ls), width=2.0,
-                              pts=_r(_downsample(p))))
+        res = f.result
+        t = np.asarray(res.t, float)
+        p = np.asarray(res.x[:, L.QX_POS], float)
+        ok = np.all(np.isfinite(p), axis=1)
+        t, p = t[ok], p[ok]
+        e = np.asarray(res.e, float)[ok][:, :3] if getattr(res, "e", None) is not None and \
+            np.ndim(res.e) == 2 and res.e.shape[1] >= 3 else np.full((len(t), 3), np.nan)
+        bound = np.asarray(getattr(res, "error_upper", [np.nan] * 3), float)[:3]
+        if not len(p):
+            continue
+        allp.append(p)
+        k = _downsample_idx(len(p))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.nanmax(np.abs(e[k]) / bound, axis=1) if np.all(bound > 0) else \
+                np.full(len(k), np.nan)
+        btxt = ", ".join(f"{b:.3g}" for b in bound)
+        cols = np.round(np.column_stack([t[k], e[k], ratio]), 4).tolist()
+        cd = [[v if math.isfinite(v) else None for v in row] for row in cols]
+        data.append(dict(type="scatter3d", mode="lines", name=f.controller, legendgroup=f.controller,
+                         **_xyz(p[k]), line=dict(color=colour, width=4, dash=_dash(ls)),
+                         customdata=cd,
+                         hovertemplate=(f"<b>{_E(f.controller)}</b><br>t = %{{customdata[0]:.2f}} s"
+                                        "<br>position error (%{customdata[1]:.3f}, "
+                                        "%{customdata[2]:.3f}, %{customdata[3]:.3f}) m"
+                                        f"<br>bound ±({btxt}) m<br>largest |e|/bound "
+                                        "%{customdata[4]:.2f}<extra></extra>")))
+        paths.append(dict(label=f.controller, color=colour))
+        vehicles.append((len(data), t, p, f.controller, colour))
+        data.append(dict(type="scatter3d", mode="markers", name=f"{f.controller} vehicle",
+                         legendgroup=f.controller, showlegend=False, **_xyz(p[:1]),
+                         marker=dict(size=7, color=colour, symbol="diamond",
+                                     line=dict(color="#000000", width=1)),
+                         hovertemplate=f"{_E(f.controller)} at the slider's time<extra></extra>"))
         for d in f.drops:
-            points.append(dict(p=_r(d.release_position), color=colour, shape="o",
-                               label=f"{f.controller}: release {d.target}"))
-            points.append(dict(p=_r(d.landing.point), color=colour, shape="x",
-                               label=f"{f.controller}: {d.target} lands "
-                                     f"({d.miss_distance:.2f} m off)"))
+            rt = float(d.release_time)
+            events.append((rt, f"{f.controller} releases {d.target}"))
+            markers.append(dict(type="scatter3d", mode="markers",
+                                name=f"{f.controller}: {d.target}", legendgroup=f.controller,
+                                showlegend=False,
+                                **_xyz([d.release_position, d.landing.point]),
+                                marker=dict(size=[5, 6], color=colour,
+                                                           symbol=["circle", "x"]),
+                                hovertext=[f"{f.controller}: releases {d.target} at {rt:g} s",
+                                           f"{f.controller}: {d.target} lands "
+                                           f"{d.miss_distance:.2f} m from the target's centre "
+                                           f"({'on' if d.hit else 'off'} target)"],
+                                hoverinfo="text"))
             if mission.name == "tray":
-                c = np.asarray(d.surface_center, float)
-                lines.append(dict(pts=_circle(c, (0, 0, 1), 0.2, 32), color=colour, width=1.0))
+                markers.append(_line(_circle(np.asarray(d.surface_center, float), (0, 0, 1), 0.2,
+                                             32), f"{f.controller} tray", colour, width=2,
+                                     group=f.controller))
     for plan in mission.payloads:
         if plan.target_center is not None:
             c = np.asarray(plan.target_center, float)
-            lines.append(dict(pts=_circle(c, (0, 0, 1), plan.target_radius, 32),
-                              color="#e6a000", width=2.0))
-            points.append(dict(p=_r(c), color="#e6a000", shape="+",
-                               label=f"target {plan.payload.name}"))
+            markers.append(_line(_circle(c, (0, 0, 1), plan.target_radius, 32),
+                                 f"target {plan.payload.name}", "#e6a000", width=4,
+                                 legend=True, group="targets"))
+            markers.append(dict(type="scatter3d", mode="markers", name=f"target {plan.payload.name}",
+                                legendgroup="targets", showlegend=False, **_xyz([c]),
+                                marker=dict(size=4, color="#e6a000", symbol="cross"),
+                                hoverinfo="name"))
     every = np.concatenate(allp)
-    lines += _obstacle_lines(mission.world.obstacles, every.min(axis=0), every.max(axis=0))
-    return dict(lines=lines, paths=paths, points=points)
-
-
-def _obstacle_lines(obstacles, lo, hi) -> list:
-    """Wireframe lines of the obstacles (the ground as a grid over ``lo .. hi``, m)."""
-    from ..scenarios import world as W
-
-    lines: list = []
-    for ob in obstacles:
-        if isinstance(ob, W.Pipe):
-            a = np.asarray(ob.axis_direction, float)
-            s0 = np.asarray(ob.start, float)
-            for s in np.linspace(0.0, ob.length, 5):
-                for r in (ob.inner_radius, ob.outer_radius) if s in (0.0, ob.length) else \
-                        (ob.inner_radius,):
-                    lines.append(dict(pts=_circle(s0 + s * a, a, r), color="#8a8a8a", width=1.0))
-            u, v = plane_basis(a)
-            for th in np.linspace(0, 2 * np.pi, 12, endpoint=False):
-                p0 = s0 + ob.inner_radius * (u * np.cos(th) + v * np.sin(th))
-                lines.append(dict(pts=_r([p0, p0 + ob.length * a]), color="#b0b0b0", width=0.8))
-        elif isinstance(ob, W.Ring):
-            for r, w in ((ob.centerline_radius, 3.0), (0.5 * ob.diameter, 1.0),
-                         (0.5 * ob.diameter + 2 * ob.tube_radius, 1.0)):
-                lines.append(dict(pts=_circle(ob.center, ob.normal, r), color="#555555", width=w))
-        elif isinstance(ob, W.Box):
-            c, h = np.asarray(ob.center, float), np.asarray(ob.size, float) / 2
-            corners = [c + h * np.array([sx, sy, sz]) for sx in (-1, 1) for sy in (-1, 1)
-                       for sz in (-1, 1)]
-            for i in range(8):
-                for k in range(i + 1, 8):
-                    if (i ^ k).bit_count() == 1:
-                        lines.append(dict(pts=_r([corners[i], corners[k]]), color="#777777",
-                                          width=1.0))
-        elif isinstance(ob, W.Ground):
-            pad = 1.0
-            xs = np.linspace(math.floor(lo[0] - pad), math.ceil(hi[0] + pad), 9)
-            ys = np.linspace(math.floor(lo[1] - pad), math.ceil(hi[1] + pad), 9)
-            for x in xs:
-                lines.append(dict(pts=_r([[x, ys[0], ob.z], [x, ys[-1], ob.z]]), color="#d8d8d8",
-                                  width=0.7))
-            for y in ys:
-                lines.append(dict(pts=_r([[xs[0], y, ob.z], [xs[-1], y, ob.z]]), color="#d8d8d8",
-                                  width=0.7))
-    return lines
+    obstacles = _obstacle_traces(mission.world.obstacles, every.min(axis=0), every.max(axis=0))
+    idx = [len(obstacles) + i for i, *_ in vehicles]  # the vehicle traces, after the obstacles
+    data = obstacles + data + markers
+    events.sort()
+    frames, steps = [], []
+    for tk in np.linspace(0.0, T, _FRAMES + 1):
+        fd = []
+        for _, t, p, _, _ in vehicles:
+            q = p[min(int(np.searchsorted(t, tk)), len(p) - 1)]
+            fd.append(_xyz([q]))
+        passed = [txt for te, txt in events if te <= tk + 1e-9]
+        title = f"t = {tk:.1f} s" + (" · " + "; ".join(passed) if passed else "")
+        name = f"{tk:.1f}"
+        frames.append(dict(name=name, data=fd, traces=idx, layout=dict(title=dict(text=title))))
+        steps.append(dict(method="animate", label=name,
+                          args=[[name], dict(mode="immediate", frame=dict(duration=0, redraw=True),
+                                              transition=dict(duration=0))]))
+    ax = dict(showbackground=False, gridcolor="#dddddd", zerolinecolor="#aaaaaa")
+    layout = dict(
+        height=620, margin=dict(l=0, r=0, t=40, b=0), paper_bgcolor="#ffffff",
+        title=dict(text="t = 0.0 s", x=0.02, font=dict(size=13)),
+        legend=dict(itemclick="toggle", itemdoubleclick="toggleothers", x=0.0, y=0.92),
+        uirevision="keep",
+        scene=dict(aspectmode="data", xaxis=dict(title=dict(text="x (m)"), **ax),
+                   yaxis=dict(title=dict(text="y (m)"), **ax),
+                   zaxis=dict(title=dict(text="z (m)"), **ax),
+                   camera=dict(eye=dict(x=-1.4, y=-1.4, z=0.9))),
+        sliders=[dict(active=0, steps=steps, x=0.08, len=0.9, y=0.02,
+                      currentvalue=dict(prefix="time ", suffix=" s"), pad=dict(t=10),
+                      font=dict(color="rgba(0,0,0,0)"))],  # one label per step: only the value
+        updatemenus=[dict(type="buttons", showactive=False, x=0.0, y=0.08, xanchor="left",
+                          direction="left", buttons=[
+                              dict(label="▶ play", method="animate",
+                                   args=[None, dict(frame=dict(duration=120, redraw=True),
+                                                    fromcurrent=True,
+                                                    transition=dict(duration=0))]),
+                              dict(label="❚❚ pause", method="animate",
+                                   args=[[None], dict(mode="immediate",
+                                                      frame=dict(duration=0, redraw=False))])])])
+    return dict(data=data, layout=layout, frames=frames, paths=paths)
 
 
 # --- HTML pieces -----------------------------------------------------------------------------
@@ -186,10 +318,7 @@ figcaption{font-size:.9em;color:#444;text-align:center}
   border:1px solid #e3e3e3;padding:.5em .8em;white-space:pre-wrap}
 .assume .fail{color:#b00}.assume .ok{color:#176b4d}
 .viewer{position:relative;background:#fff;border:1px solid #e3e3e3}
-.viewer canvas{width:100%;height:560px;display:block;cursor:grab}
-.legend{font-size:.85em;padding:.3em .6em}.legend span{margin-right:1.2em;white-space:nowrap}
-.legend i{display:inline-block;width:2.2em;height:0;border-top-width:3px;vertical-align:middle;
-  margin-right:.3em}
+.view3d{width:100%;height:620px}
 .hint{font-size:.8em;color:#666;padding:0 .6em .4em}
 #selfcheck{display:none}
 """
@@ -201,91 +330,42 @@ window.addEventListener('error',function(e){window.__errors.push(String(e.messag
   Array.prototype.join.call(arguments,' '));return ce.apply(console,arguments);};})();
 """
 
-# The orbit viewer: each <canvas class="view3d" data-scene="ID"> draws the JSON scene in the
-# <script type="application/json" id="ID"> block.  Azimuth/elevation orbit about the scene's
-# centre with a mild perspective; z is up.
+# The 3D views: each <div class="view3d" data-scene="ID"> is drawn by Plotly from the JSON figure
+# in the <script type="application/json" id="ID"> block.  The self-check renders each view to a
+# PNG (Plotly.toImage) and counts its non-blank pixels, counts the figures' too, and lists every
+# resource the page loaded from anywhere but itself.
 _VIEWER_JS = r"""
 (function(){
-function View(cv, scene){
-  var all=[];scene.paths.forEach(function(p){all=all.concat(p.pts);});
-  scene.lines.forEach(function(l){all=all.concat(l.pts);});
-  scene.points.forEach(function(p){all.push(p.p);});
-  var lo=[1e9,1e9,1e9],hi=[-1e9,-1e9,-1e9];
-  all.forEach(function(p){for(var i=0;i<3;i++){lo[i]=Math.min(lo[i],p[i]);hi[i]=Math.max(hi[i],p[i]);}});
-  var c=[(lo[0]+hi[0])/2,(lo[1]+hi[1])/2,(lo[2]+hi[2])/2];
-  var R=Math.max(hi[0]-lo[0],hi[1]-lo[1],hi[2]-lo[2],1e-3)/2;
-  var st={az:-0.6,el:0.45,zoom:1.0};
-  function proj(p,W,H){
-    var dx=p[0]-c[0],dy=p[1]-c[1],dz=p[2]-c[2];
-    var ca=Math.cos(st.az),sa=Math.sin(st.az),ce=Math.cos(st.el),se=Math.sin(st.el);
-    var X=dx*ca-dy*sa, Yh=dx*sa+dy*ca;
-    var Y=dz*ce-Yh*se, D=Yh*ce+dz*se;
-    var f=4*R/(4*R+D), s=st.zoom*0.45*Math.min(W,H)/R;
-    return [W/2+s*X*f, H/2-s*Y*f];
-  }
-  function poly(ctx,pts,W,H){
-    ctx.beginPath();
-    for(var i=0;i<pts.length;i++){var q=proj(pts[i],W,H);if(i)ctx.lineTo(q[0],q[1]);else ctx.moveTo(q[0],q[1]);}
-    ctx.stroke();
-  }
-  function draw(){
-    var dpr=window.devicePixelRatio||1,W=cv.clientWidth||900,H=cv.clientHeight||560;
-    cv.width=Math.round(W*dpr);cv.height=Math.round(H*dpr);
-    var ctx=cv.getContext('2d');ctx.setTransform(dpr,0,0,dpr,0,0);
-    ctx.fillStyle='#ffffff';ctx.fillRect(0,0,W,H);ctx.lineJoin='round';
-    scene.lines.forEach(function(l){ctx.setLineDash([]);ctx.strokeStyle=l.color;ctx.lineWidth=l.width;poly(ctx,l.pts,W,H);});
-    scene.paths.forEach(function(p){ctx.setLineDash(p.dash);ctx.strokeStyle=p.color;ctx.lineWidth=p.width;poly(ctx,p.pts,W,H);});
-    ctx.setLineDash([]);
-    scene.points.forEach(function(m){
-      var q=proj(m.p,W,H),r=6;ctx.strokeStyle=m.color;ctx.fillStyle=m.color;ctx.lineWidth=2.2;ctx.beginPath();
-      if(m.shape==='x'){ctx.moveTo(q[0]-r,q[1]-r);ctx.lineTo(q[0]+r,q[1]+r);ctx.moveTo(q[0]-r,q[1]+r);ctx.lineTo(q[0]+r,q[1]-r);ctx.stroke();}
-      else if(m.shape==='+'){ctx.moveTo(q[0]-r,q[1]);ctx.lineTo(q[0]+r,q[1]);ctx.moveTo(q[0],q[1]-r);ctx.lineTo(q[0],q[1]+r);ctx.stroke();}
-      else{ctx.arc(q[0],q[1],4,0,2*Math.PI);ctx.fill();}
-      ctx.font='11px sans-serif';ctx.fillText(m.label,q[0]+7,q[1]-5);
-    });
-    // axis triad, bottom left
-    var o=[58,H-50],ax=[[1,0,0,'x'],[0,1,0,'y'],[0,0,1,'z']];
-    ax.forEach(function(a){
-      var q0=proj(c,W,H),q1=proj([c[0]+a[0]*R*0.25,c[1]+a[1]*R*0.25,c[2]+a[2]*R*0.25],W,H);
-      var vx=q1[0]-q0[0],vy=q1[1]-q0[1],n=Math.sqrt(vx*vx+vy*vy)||1;
-      ctx.strokeStyle='#333';ctx.fillStyle='#333';ctx.lineWidth=1.5;ctx.beginPath();ctx.moveTo(o[0],o[1]);
-      ctx.lineTo(o[0]+30*vx/n*Math.min(1,n/30+0.2),o[1]+30*vy/n*Math.min(1,n/30+0.2));ctx.stroke();
-      ctx.font='12px sans-serif';ctx.fillText(a[3],o[0]+38*vx/n,o[1]+38*vy/n);
-    });
-    ctx.font='12px sans-serif';ctx.fillStyle='#555';
-    ctx.fillText('azimuth '+(st.az*180/Math.PI).toFixed(0)+'°, elevation '+(st.el*180/Math.PI).toFixed(0)+'°, zoom '+st.zoom.toFixed(2)+'  (axes in m, z up)',10,18);
-  }
-  var drag=null;
-  cv.addEventListener('mousedown',function(e){drag=[e.clientX,e.clientY];cv.style.cursor='grabbing';});
-  window.addEventListener('mouseup',function(){drag=null;cv.style.cursor='grab';});
-  window.addEventListener('mousemove',function(e){if(!drag)return;
-    st.az-=(e.clientX-drag[0])*0.008;st.el=Math.max(-1.55,Math.min(1.55,st.el+(e.clientY-drag[1])*0.008));
-    drag=[e.clientX,e.clientY];draw();});
-  cv.addEventListener('wheel',function(e){e.preventDefault();st.zoom=Math.max(0.2,Math.min(40,st.zoom*Math.exp(-e.deltaY*0.0015)));draw();},{passive:false});
-  cv.addEventListener('dblclick',function(){st.az=-0.6;st.el=0.45;st.zoom=1;draw();});
-  var touch=null;
-  cv.addEventListener('touchstart',function(e){if(e.touches.length===1)touch=[e.touches[0].clientX,e.touches[0].clientY];},{passive:true});
-  cv.addEventListener('touchmove',function(e){if(!touch||e.touches.length!==1)return;e.preventDefault();
-    var t=e.touches[0];st.az-=(t.clientX-touch[0])*0.01;st.el=Math.max(-1.55,Math.min(1.55,st.el+(t.clientY-touch[1])*0.01));
-    touch=[t.clientX,t.clientY];draw();},{passive:false});
-  window.addEventListener('resize',draw);
-  draw();
-  return {draw:draw,state:st};
-}
 function nonblank(cv){
   var ctx=cv.getContext('2d'),d=ctx.getImageData(0,0,cv.width,cv.height).data,n=0;
   for(var i=0;i<d.length;i+=4){if(d[i+3]>0&&(d[i]<245||d[i+1]<245||d[i+2]<245))n++;}
   return n;
 }
+function imgPixels(src){
+  return new Promise(function(ok){var img=new Image();img.onload=function(){
+    var cv=document.createElement('canvas');cv.width=img.naturalWidth;cv.height=img.naturalHeight;
+    cv.getContext('2d').drawImage(img,0,0);ok(nonblank(cv));};img.onerror=function(){ok(0);};img.src=src;});
+}
+var pending=[];
 window.__views=[];
-document.querySelectorAll('canvas.view3d').forEach(function(cv){
-  try{var scene=JSON.parse(document.getElementById(cv.dataset.scene).textContent);
-    window.__views.push(View(cv,scene));
-    cv.dataset.nonblank=String(nonblank(cv));cv.dataset.rendered='yes';
+document.querySelectorAll('div.view3d').forEach(function(div){
+  try{
+    if(typeof Plotly==='undefined')throw new Error('plotly.js is missing');
+    var fig=JSON.parse(document.getElementById(div.dataset.scene).textContent);
+    var p=Plotly.newPlot(div,{data:fig.data,layout:fig.layout,frames:fig.frames,
+        config:{responsive:true,displaylogo:false,scrollZoom:true}})
+      .then(function(){window.__views.push(div);
+        return Plotly.toImage(div,{format:'png',width:800,height:500});})
+      .then(imgPixels).then(function(n){div.dataset.nonblank=String(n);div.dataset.rendered='yes';})
+      .catch(function(err){window.__errors.push('3D view: '+err);});
+    pending.push(p);
   }catch(err){window.__errors.push('3D view: '+err);}
 });
+document.querySelectorAll('details').forEach(function(d){d.addEventListener('toggle',function(){
+  if(!d.open||typeof Plotly==='undefined')return;
+  d.querySelectorAll('div.view3d.js-plotly-plot').forEach(function(div){Plotly.Plots.resize(div);});});});
 window.addEventListener('load',function(){
-  var res={figures:0,figures_ok:0,views:0,views_ok:0,errors:window.__errors};
+  var res={figures:0,figures_ok:0,views:0,views_ok:0,network:[],errors:window.__errors};
   document.querySelectorAll('img.figure').forEach(function(img){
     res.figures++;
     try{
@@ -296,9 +376,13 @@ window.addEventListener('load',function(){
       var n=nonblank(cv);img.dataset.nonblank=String(n);if(n>0.002*w*h)res.figures_ok++;
     }catch(err){window.__errors.push('figure check: '+err);}
   });
-  document.querySelectorAll('canvas.view3d').forEach(function(cv){
-    res.views++;if(cv.dataset.rendered==='yes'&&Number(cv.dataset.nonblank)>500)res.views_ok++;});
-  var el=document.getElementById('selfcheck');el.textContent=JSON.stringify(res);el.dataset.done='yes';
+  Promise.all(pending).then(function(){
+    document.querySelectorAll('div.view3d').forEach(function(div){
+      res.views++;if(div.dataset.rendered==='yes'&&Number(div.dataset.nonblank)>500)res.views_ok++;});
+    (performance.getEntriesByType('resource')||[]).forEach(function(e){
+      if(!/^(data|blob):/.test(e.name))res.network.push(e.name);});
+    var el=document.getElementById('selfcheck');el.textContent=JSON.stringify(res);el.dataset.done='yes';
+  });
 });
 })();
 """
@@ -452,14 +536,13 @@ def _assumptions_html(items) -> str:
 
 
 def _legend(scene) -> str:
-    parts = []
-    for p in scene["paths"]:
-        style = "dotted" if p["label"] == "reference" else "dashed" if p["dash"] else "solid"
-        parts.append(f'<span><i style="border-top-style:{style};border-top-color:{p["color"]}">'
-                     f"</i>{_E(p['label'])}</span>")
-    parts.append('<span>● release point</span><span>✕ where the payload landed</span>'
-                 '<span style="color:#e6a000">+ ○ drop target</span>')
-    return '<div class="legend">' + "".join(parts) + "</div>"
+    names = ", ".join(f'<b style="color:{p["color"]}">{_E(p["label"])}</b>'
+                      for p in scene.get("paths", []))
+    return ('<div class="hint">Paths: ' + names + ". Click a legend entry to hide or show it "
+            "(double-click: only it); drag to rotate, scroll to zoom, right-drag to pan; hover a "
+            "path for the time, the position error and its bound. ◆ each vehicle at the slider's "
+            "time (▶ play animates it), ● where a payload was released, ✕ where it landed, "
+            "orange circles the drop targets.</div>")
 
 
 def _study_html(s, out: Path, k: int) -> str:
@@ -492,13 +575,12 @@ def _study_html(s, out: Path, k: int) -> str:
                  "the table above is ours only.</p>")
     if s.scene is not None:
         sid = f"scene-{k}"
+        fig = {k: s.scene[k] for k in ("data", "layout", "frames") if k in s.scene}
         h.append("<h3>3D view of each flight</h3><div class=\"viewer\">"
-                 f'<canvas class="view3d" data-scene="{sid}" aria-label="3D paths"></canvas>'
-                 + _legend(s.scene) +
-                 '<div class="hint">drag to rotate, mouse wheel to zoom, double-click to reset'
-                 "</div></div>")
+                 f'<div class="view3d" data-scene="{sid}" role="img" aria-label="3D paths">'
+                 "</div>" + _legend(s.scene) + "</div>")
         h.append(f'<script type="application/json" id="{sid}">'
-                 + json.dumps(s.scene, separators=(",", ":")).replace("</", "<\\/")
+                 + json.dumps(fig, separators=(",", ":")).replace("</", "<\\/")
                  + "</script>")
     h.append("<h3>Figures</h3>")
     for cap, p in s.figures:
@@ -630,7 +712,15 @@ def _build(rep, version) -> str:
         "reason (\"ended at t = … s\", \"over 20 s of the thesis's 64 s\").</p>"
         f"{glance}<nav>{nav}</nav>{body}"
         "<pre id=\"selfcheck\"></pre>"
+        f'<script id="plotly-bundle">{_plotly_js()}</script>'
         f"<script>{_VIEWER_JS}</script></main></body></html>\n")
+
+
+def _plotly_js() -> str:
+    """plotly.js as the ``plotly`` package ships it (the page's only copy, offline)."""
+    from plotly.offline import get_plotlyjs
+
+    return get_plotlyjs()
 
 
 def write_report(rep, path) -> Path:
