@@ -323,3 +323,19 @@ def test_the_page_opens_with_one_line_per_study_and_reading(quick_run):
     assert len(lines) == len(front) == 3  # manipulator-sym, pipe thesis, pipe best
     assert lines[1].startswith("pipe [thesis values]") and lines[2].startswith("pipe [best chance]")
     assert text.index('id="glance"') < text.index('id="manipulator-sym"')
+
+
+def test_each_study_folds_its_detail_and_wide_tables_scroll(quick_run):
+    text, _ = _parse(quick_run)
+    sections = re.findall(r'<section id="([\w-]+)">(.*?)</section>', text, re.DOTALL)
+    studies = [(k, body) for k, body in sections if k not in ("glance", "map")]
+    assert [k for k, _ in studies] == ["manipulator-sym", "pipe", "pipe-best"]
+    for k, body in studies:
+        claims = body.index('<ul class="claims">')
+        fold = body.index('<details class="detail">')  # closed: no "open" attribute
+        assert claims < fold, k  # the verdicts stay visible, the detail folds
+        assert body.rstrip().endswith("</details>"), k
+        detail = body[fold:]
+        assert detail.count("<table") == body.count("<table") > 0, k  # every table folded
+        assert detail.count('<div class="scroll"><table') == detail.count("<table"), k
+    assert "td:first-child{position:sticky;left:0" in text  # the first column stays in view

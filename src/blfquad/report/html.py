@@ -317,6 +317,18 @@ figcaption{font-size:.9em;color:#444;text-align:center}
 .assume{font-family:ui-monospace,Menlo,Consolas,monospace;font-size:.82em;background:#fff;
   border:1px solid #e3e3e3;padding:.5em .8em;white-space:pre-wrap}
 .assume .fail{color:#b00}.assume .ok{color:#176b4d}
+.scroll{max-width:100%}
+table.results th:first-child,table.results td:first-child{position:sticky;left:0;z-index:1;
+  background:#fff;box-shadow:1px 0 0 #ccc}
+table.results th:first-child{background:#eef2f8;z-index:2}
+table.key2 th:first-child,table.key2 td:first-child{width:4.6em;min-width:4.6em;
+  max-width:4.6em;box-sizing:border-box}
+table.key2 th:nth-child(2),table.key2 td:nth-child(2){position:sticky;left:4.6em;z-index:1;
+  background:#fff;box-shadow:1px 0 0 #ccc}
+table.key2 th:nth-child(2){background:#eef2f8;z-index:2}
+table.results tr.thesis td:first-child,table.key2 tr.thesis td:nth-child(2){background:#f3f3f3}
+details.detail{margin:1em 0}details.detail>summary{cursor:pointer;font-weight:600;
+  color:#1f4e9e;padding:.3em 0}
 .viewer{position:relative;background:#fff;border:1px solid #e3e3e3}
 .view3d{width:100%;height:620px}
 .hint{font-size:.8em;color:#666;padding:0 .6em .4em}
@@ -493,7 +505,9 @@ def table_html(table, out: Path, thesis: float | None = None, horizon: float | N
     if skipped:
         h.append('<p class="uncompared">Not compared with the thesis (no colour, no ×ratio): '
                  + "; ".join(f"{_E(str(c))} {_E(w)}" for c, w in skipped) + ".</p>")
-    h.append(f'<div class="scroll"><table class="results" data-csv="{_E(rel)}" '
+    # a table whose rows are named by (source, controller) keeps both columns in view
+    key2 = " key2" if [c.key for c in table.columns[:2]] == ["source", "controller"] else ""
+    h.append(f'<div class="scroll"><table class="results{key2}" data-csv="{_E(rel)}" '
              f'data-table="{_E(table.key)}"><thead><tr>')
     h += [f"<th>{_E(c.header)}</th>" for c in table.columns]
     h.append("</tr></thead><tbody>")
@@ -564,7 +578,8 @@ def _study_html(s, out: Path, k: int) -> str:
     h.append("</ul><h3>Outcome of each run</h3><ul>")
     h += [f"<li><b>{_E(lbl)}</b>: {_E(o)}</li>" for lbl, o in s.outcomes]
     h += [f"<li>{_E(d)}</li>" for d in s.drops]
-    h.append("</ul>")
+    h.append("</ul><details class=\"detail\"><summary>Tables, 3D view, figures and assumption "
+             "checks of this study</summary>")
     for t in s.tables:
         h.append(f"<h3>{_E(t.title)}</h3>")
         if t.compare and not any(r.get("source") == "thesis" for r in t.rows):
@@ -589,7 +604,7 @@ def _study_html(s, out: Path, k: int) -> str:
     h.append("<h3>Assumption check of each run</h3>")
     h.append(_assumptions_html(s.assumptions) if s.assumptions else "<p>No check for this "
              "study.</p>")
-    h.append("</section>")
+    h.append("</details></section>")
     return "".join(h)
 
 
