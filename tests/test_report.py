@@ -131,7 +131,7 @@ class _Page(HTMLParser):
     def __init__(self):
         super().__init__()
         self.refs, self.cells, self.tables = [], [], {}
-        self.imgs, self.canvases = [], []
+        self.imgs, self.canvases, self.views = [], [], []
         self._csv = self._row = self._cell = None
         self._in_v = False
 
@@ -146,6 +146,8 @@ class _Page(HTMLParser):
             self.imgs.append(a)
         if tag == "canvas":
             self.canvases.append(a)
+        if tag == "div" and "view3d" in (a.get("class") or "").split():
+            self.views.append(a)
         if tag == "table" and "data-csv" in a:
             self._csv = a["data-csv"]
             self.tables[self._csv] = set()
@@ -174,14 +176,33 @@ class _Page(HTMLParser):
             self._cell["text"] += data
 
 
+_BUNDLE = re.compile(r'<script id="plotly-bundle">(.*?)</script>', re.DOTALL)
+
+
 def _parse(out: Path) -> tuple[str, _Page]:
+    """The page without its plotly.js bundle (checked on its own), and the page parsed."""
     text = (out / "report.html").read_text(encoding="utf-8")
+    text = _BUNDLE.sub('<script id="plotly-bundle"></script>', text)
     page = _Page()
     page.feed(text)
     return text, page
 
 
+def test_page_embeds_plotly_once_as_the_package_ships_it(quick_run):
+    from plotly.offline import get_plotlyjs
+
+    text = (quick_run / "report.html").read_text(encoding="utf-8")
+    bundles = _BUNDLE.findall(text)
+    assert len(bundles) == 1 and bundles[0] == get_plotlyjs()
+    assert text.count("plotly.js v") == get_plotlyjs().count("plotly.js v")  # not twice
+    # the rest of the page (tables, figures, scenes) stays small beside the bundle
+    assert len(text) - len(bundles[0]) < 4_000_000
+
+
 def test_page_is_self_contained(quick_run):
+    # The plotly.js bundle (the other test) names XML namespaces and help links in strings it
+    # never loads; everything else on the page is checked here, and the browser test checks
+    # that the page loads nothing from the network.
     text, page = _parse(quick_run)
     assert not re.search(r"https?://", text), "the report must not reference the network"
     assert not re.search(r"\bimport\s*\(|@import|url\(\s*['\"]?(?!data:)", text)
@@ -189,7 +210,8 @@ def test_page_is_self_contained(quick_run):
         assert ref.startswith(("data:", "#")), ref
     assert len(page.imgs) == 2 + 2 * 4  # manipulator: errors, torques; pipe: four per reading
     assert all(i["src"].startswith("data:image/png;base64,") for i in page.imgs)
-    assert [c.get("class") for c in page.canvases] == ["view3d"] * 2  # the pipe, each reading
+    assert page.canvases == []  # the 3D views are Plotly's
+    assert [v.get("data-scene") for v in page.views] == ["scene-1", "scene-2"]  # pipe, readings
 
 
 def test_tables_hold_the_results_files_numbers(quick_run):
@@ -275,7 +297,8 @@ def test_page_renders_in_headless_chromium(quick_run, tmp_path):
     check = json.loads(m.group(1).replace("&quot;", '"').replace("&amp;", "&"))
     assert check["errors"] == [], check["errors"]
     assert check["figures"] == 10 and check["figures_ok"] == 10, check
-    assert check["views"] == 2 and check["views_ok"] == 2, check
+    assert check["views"] == 2 and check["views_ok"] == 2, check  # Plotly drew each 3D view
+    assert check["network"] == [], check["network"]  # every resource came from the page
     console = [ln for ln in run.stderr.splitlines() if "CONSOLE" in ln and
                re.search(r"Uncaught|Error", ln)]
     assert not console, console
@@ -300,3 +323,19 @@ def test_the_page_opens_with_one_line_per_study_and_reading(quick_run):
     assert len(lines) == len(front) == 3  # manipulator-sym, pipe thesis, pipe best
     assert lines[1].startswith("pipe [thesis values]") and lines[2].startswith("pipe [best chance]")
     assert text.index('id="glance"') < text.index('id="manipulator-sym"')
+
+
+def test_each_study_folds_its_detail_and_wide_tables_scroll(quick_run):
+    text, _ = _parse(quick_run)
+    sections = re.findall(r'<section id="([\w-]+)">(.*?)</section>', text, re.DOTALL)
+    studies = [(k, body) for k, body in sections if k not in ("glance", "map")]
+    assert [k for k, _ in studies] == ["manipulator-sym", "pipe", "pipe-best"]
+    for k, body in studies:
+        claims = body.index('<ul class="claims">')
+        fold = body.index('<details class="detail">')  # closed: no "open" attribute
+        assert claims < fold, k  # the verdicts stay visible, the detail folds
+        assert body.rstrip().endswith("</details>"), k
+        detail = body[fold:]
+        assert detail.count("<table") == body.count("<table") > 0, k  # every table folded
+        assert detail.count('<div class="scroll"><table') == detail.count("<table"), k
+    assert "td:first-child{position:sticky;left:0" in text  # the first column stays in view
