@@ -272,7 +272,7 @@ def reference_points(mission_name: str) -> dict[str, dict[str, float]]:
     from ..studies.readings import BEST_EPS_P, best_chance
 
     m = load_mission(mission_name)
-    gains = {**RobustGains().__dict__, **m.spec.gains.get("rsb", {})}
+    gains = {**RobustGains.thesis_chapter3().__dict__, **m.spec.gains.get("rsb", {})}
     wind = np.asarray(m.spec.wind.mean, float)
     thesis = {"nominal.mass": float(m.nominal.mass), "nominal.inertia_scale": 1.0,
               "robust.eps_p": float(gains["eps_p"]), "robust.eps_q": float(gains["eps_q"]),

@@ -396,9 +396,13 @@ def _vec3(value, name) -> np.ndarray:
 class RobustGains:
     """Gains, bounds and nominal values of the robust laws (SI units, rad).
 
-    Defaults are the thesis's chapter-3 values (section "Simulation Verification"):
-    ``k_p`` m, ``k_q`` rad, ``Λ`` 1/s, ``m̄`` kg, ``J̄`` kg·m², ``ε_p`` m/s, ``ε_q`` rad/s.
-    ``k_p_rate``/``k_q_rate`` (``k̇``) are used by the full-state law only.
+    ``k_p`` (position-error bound, m), ``k_q`` (attitude-error bound, rad), ``Λ`` 1/s, ``m̄`` kg,
+    ``J̄`` kg·m², ``ε_p`` m/s, ``ε_q`` rad/s; ``k_p_rate``/``k_q_rate`` (``k̇``) are used by the
+    full-state law only.  The defaults are values that **fly**: the thesis's chapter-3 gains and
+    bounds with the nominal model the thesis's Assumption-2 remark gives for the RotorS Pelican
+    over the chapter-3 payload range (``m̄ = 1.345`` kg, ``J̄`` likewise) and ``ε_p = 0.5`` m/s
+    (the printed 0.1 destabilises the outer loop: ``docs/chapter3_findings.md``).  The thesis's
+    printed values are :meth:`thesis_chapter3` (and :meth:`chapter4`).
 
     ``disturbance_p`` and ``disturbance_q`` are the norms of the printed "disturbance bounds for
     the outer-loop controller" ``[0, 0, 0.5]`` and "for the inner-loop controller"
@@ -425,11 +429,11 @@ class RobustGains:
     lambda2_p: tuple = (6.0, 6.0, 6.0)
     lambda1_q: tuple = (24.0, 24.0, 8.0)
     lambda2_q: tuple = (15.0, 15.0, 15.0)
-    mass: float = 2.0
-    inertia: tuple = (0.02, 0.02, 0.04)
+    mass: float = 1.345
+    inertia: tuple = (0.01364, 0.01361, 0.02308)
     E_p: float = 0.3
     E_q: float = 0.3
-    eps_p: float = 0.1
+    eps_p: float = 0.5
     eps_q: float = 1.0
     disturbance_p: float = 0.5
     disturbance_q: float = float(np.linalg.norm([0.01, 0.01, 0.02]))
@@ -465,6 +469,12 @@ class RobustGains:
         if self.rho_form not in RHO_FORMS:
             raise ValueError(f"RobustGains.rho_form must be one of {RHO_FORMS}, got "
                              f"{self.rho_form!r}")
+
+    @classmethod
+    def thesis_chapter3(cls) -> RobustGains:
+        """The thesis's chapter-3 values as printed (section "Simulation Verification"):
+        ``m̄ = 2`` kg, ``J̄ = diag(0.02, 0.02, 0.04)``, ``ε_p = 0.1``, the other defaults."""
+        return cls(mass=2.0, inertia=(0.02, 0.02, 0.04), eps_p=0.1)
 
     @classmethod
     def chapter4(cls) -> RobustGains:

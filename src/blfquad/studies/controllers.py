@@ -30,7 +30,7 @@ from ..models.quadrotor import load_vehicle
 
 
 def _robust(cls, mission, overrides: dict) -> Controller:
-    base = RobustGains.chapter4() if mission.kind == "tray" else RobustGains()
+    base = RobustGains.chapter4() if mission.kind == "tray" else RobustGains.thesis_chapter3()
     b = mission.spec.bounds
     kw = dict(k_p=tuple(b.position), k_q=tuple(b.attitude), mass=mission.nominal.mass,
               inertia=tuple(mission.nominal.inertia))
