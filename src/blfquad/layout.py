@@ -89,8 +89,10 @@ QP_ROTOR_DIR = slice(43, 47)  # +1 counter-clockwise, -1 clockwise seen from abo
 QP_WIND = slice(47, 50)  # wind velocity, world frame, m/s
 QP_FORCE_EXT = slice(50, 53)  # external force on the COM, world frame, N
 QP_TORQUE_EXT = slice(53, 56)  # external torque, body axes, N·m
-QP_N = 56
+QP_ROTOR_EFF = slice(56, 60)  # thrust efficiency of each rotor, 1 healthy, 0 lost (faults)
+QP_N = 60
 QP_I0, QP_IINV0, QP_RP0, QP_RD0, QP_WIND0, QP_F0, QP_T0, QP_COM0 = 4, 13, 31, 43, 47, 50, 53, 1
+QP_EFF0 = 56
 
 # --- rotor allocation parameter vector ------------------------------------------------------
 # Maps a wrench command to rotor-speed commands: w^2 = A_inv @ (T, Mx, My, Mz), clipped.

@@ -14,7 +14,8 @@ inertia ``I_c`` about the COM and rotation ``R`` (body -> world)::
     q̇ = ½ q ⊗ (0, ω)
     ẇ_i = (clip(w_cmd,i) - w_i) / τ_i,   τ_i = τ_up if w_cmd,i > w_i else τ_down
 
-with thrust ``f_i = k_f w_i²`` at hub ``r_i``, spin direction ``s_i`` (+1 CCW seen from above, so
+with thrust ``f_i = η_i k_f w_i²`` (``η_i`` the rotor's thrust efficiency, 1 unless a fault
+lowers it) at hub ``r_i``, spin direction ``s_i`` (+1 CCW seen from above, so
 a CCW rotor's reaction torque is -z, as in RotorS), rotor drag (H-force)
 ``h_i = -|w_i| c_d v⊥,i`` and rolling moment ``ℓ_i = -|w_i| c_r v⊥,i`` where ``v⊥,i`` is the hub's
 airspeed (ground velocity minus wind, body axes) without its rotor-axis component — the RotorS
@@ -161,6 +162,9 @@ class QuadrotorConfig:
     wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
     force_ext: tuple[float, float, float] = (0.0, 0.0, 0.0)
     torque_ext: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: thrust efficiency of each rotor (1 healthy, 0.8 a rotor that lost 20 % of its thrust,
+    #: 0 a rotor gone): multiplies its thrust and hence its reaction torque
+    rotor_efficiency: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
 
     # --- derived quantities -------------------------------------------------------------
     def rotor_positions(self) -> np.ndarray:
@@ -215,6 +219,17 @@ class QuadrotorConfig:
     def with_wind(self, wind) -> QuadrotorConfig:
         """A copy with wind velocity ``wind`` (world, m/s)."""
         return dataclasses.replace(self, wind=_vec3(wind, "wind"))
+
+    def with_rotor_efficiency(self, index: int, efficiency: float) -> QuadrotorConfig:
+        """A copy whose rotor ``index`` (0..3, order of ``directions``) produces ``efficiency``
+        (0..1) of its nominal thrust (a rotor fault)."""
+        if isinstance(index, bool) or int(index) != index or not 0 <= index <= 3:
+            raise ValueError(f"rotor index must be 0, 1, 2 or 3, got {index!r}")
+        if not np.isfinite(efficiency) or not 0.0 <= efficiency <= 1.0:
+            raise ValueError(f"rotor efficiency must be within [0, 1], got {efficiency!r}")
+        eff = list(self.rotor_efficiency)
+        eff[int(index)] = float(efficiency)
+        return dataclasses.replace(self, rotor_efficiency=(eff[0], eff[1], eff[2], eff[3]))
 
     def with_external(self, force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0)) -> QuadrotorConfig:
         """A copy with an external force (world, N) and torque (body, N·m)."""
@@ -296,6 +311,7 @@ def pack_quadrotor(cfg: QuadrotorConfig) -> np.ndarray:
     pp[L.QP_WIND] = cfg.wind
     pp[L.QP_FORCE_EXT] = cfg.force_ext
     pp[L.QP_TORQUE_EXT] = cfg.torque_ext
+    pp[L.QP_ROTOR_EFF] = cfg.rotor_efficiency
     return pp
 
 
@@ -330,7 +346,7 @@ def quadrotor_deriv(t, x, w_cmd, pp, out):
         rx = pp[L.QP_RP0 + 3 * i]
         ry = pp[L.QP_RP0 + 3 * i + 1]
         rz = pp[L.QP_RP0 + 3 * i + 2]
-        f = kf * w * w
+        f = kf * w * w * pp[L.QP_EFF0 + i]  # a healthy rotor's efficiency is exactly 1
         # hub airspeed perpendicular to the rotor axis (body z): v_b + ω × r, x/y parts
         hx = vbx + (wy * rz - wz * ry)
         hy = vby + (wz * rx - wx * rz)
