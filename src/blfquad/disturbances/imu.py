@@ -101,6 +101,9 @@ class ImuModel:
         ``±gyro_bias_range``/``±accel_bias_range`` from the run's generator.
     gyro_bias_range, accel_bias_range : float
         Datasheet initial-tolerance half-ranges, rad/s, m/s².
+    bias_jumps : sequence of (time s, "gyro" or "accel", (3,) vector)
+        Bias jump faults: from the sample at ``time`` on (sample ``k`` is taken at ``k / rate``
+        s) the gyro's (rad/s) or accelerometer's (m/s²) bias is higher by the vector.
 
     Defaults: :data:`ICM20602`.
     """
@@ -111,7 +114,7 @@ class ImuModel:
                  accel_bias_walk=ICM20602["accel_bias_walk"],
                  gyro_bias=None, accel_bias=None,
                  gyro_bias_range=ICM20602["gyro_bias_range"],
-                 accel_bias_range=ICM20602["accel_bias_range"]):
+                 accel_bias_range=ICM20602["accel_bias_range"], bias_jumps=()):
         if int(rate) != rate or rate <= 0:
             raise ValueError(f"ImuModel.rate must be a positive integer (Hz), got {rate!r}")
         vals = dict(gyro_noise_density=gyro_noise_density, accel_noise_density=accel_noise_density,
@@ -121,6 +124,20 @@ class ImuModel:
             if not np.isfinite(v) or v < 0:
                 raise ValueError(f"ImuModel.{k} must be >= 0, got {v!r}")
         self.rate = int(rate)
+        jumps = []
+        for jump in bias_jumps:
+            try:
+                time, which, vec = jump
+                v = np.asarray(vec, float)
+            except (TypeError, ValueError):
+                raise ValueError(f"ImuModel.bias_jumps: each must be (time, 'gyro'|'accel', "
+                                 f"vector), got {jump!r}") from None
+            if (which not in ("gyro", "accel") or v.shape != (3,) or not np.all(np.isfinite(v))
+                    or not np.isfinite(time) or time < 0):
+                raise ValueError(f"ImuModel.bias_jumps: each must be (time >= 0 s, "
+                                 f"'gyro'|'accel', 3 finite numbers), got {jump!r}")
+            jumps.append((float(time), which, v))
+        self.bias_jumps = tuple(jumps)
         self.gyro_noise_density = float(gyro_noise_density)
         self.accel_noise_density = float(accel_noise_density)
         self.gyro_bias_walk, self.accel_bias_walk = float(gyro_bias_walk), float(accel_bias_walk)
@@ -157,7 +174,14 @@ class ImuModel:
         wg[0] = wa[0] = 0.0
         out[:, IMU_BG:IMU_BG + 3] = bg + np.cumsum(wg, axis=0)
         out[:, IMU_BA:IMU_BA + 3] = ba + np.cumsum(wa, axis=0)
+        self._add_jumps(out)
         return out
+
+    def _add_jumps(self, noise: np.ndarray) -> None:
+        for time, which, v in self.bias_jumps:
+            k = int(np.ceil(time * self.rate - 1e-9))
+            col = IMU_BG if which == "gyro" else IMU_BA
+            noise[k:, col:col + 3] += v
 
     def sample(self, xs: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
         """IMU readings (S, 6) — gyro rad/s, accelerometer m/s² — of the plant states ``xs``
@@ -171,6 +195,7 @@ class ImuModel:
                 noise[:, IMU_BG:IMU_BG + 3] = self.gyro_bias
             if self.accel_bias is not None:
                 noise[:, IMU_BA:IMU_BA + 3] = self.accel_bias
+            self._add_jumps(noise)
         out = np.empty((xs.shape[0], 6))
         imu_series(xs, float(self.rate), noise, out)
         return out

@@ -66,6 +66,43 @@ def _quadrotor_sense(t, x, sp, nz, y):
     y[6], y[7], y[8], y[9] = _perturbed_quaternion(x, nz[6], nz[7], nz[8])
 
 
+@njit(cache=True, inline="always")
+def in_dropout(t, sp, at):
+    """True while ``t`` (s) lies in one of the dropout windows stored at ``sp[at]`` (count)
+    then ``sp[at + 1 + 2 j], sp[at + 2 + 2 j]`` (start, end: ``start <= t < end``)."""
+    for j in range(int(sp[at])):
+        if sp[at + 1 + 2 * j] - 1e-9 <= t < sp[at + 2 + 2 * j] - 1e-9:
+            return True
+    return False
+
+
+def dropout_windows(dropouts, owner: str) -> np.ndarray:
+    """The packed windows of ``dropouts`` (``(start, end)`` s pairs): count, then the pairs."""
+    out = [float(len(dropouts))]
+    for start, end in dropouts:
+        if not (np.isfinite(start) and np.isfinite(end) and 0 <= start < end):
+            raise ValueError(f"{owner}.dropouts: each must be (start, end) s with "
+                             f"0 <= start < end, got {(start, end)!r}")
+        out += [float(start), float(end)]
+    return np.array(out)
+
+
+_QS_HAVE, _QS_Y, _QS_DROP = 0, 1, 1 + L.QY_N  # held-sample flag, held sample, windows
+
+
+@njit(cache=True)
+def _quadrotor_sense_hold(t, x, sp, nz, y):
+    # a dropout delivers the last sample taken before it (a link that goes quiet)
+    if sp[_QS_HAVE] > 0.0 and in_dropout(t, sp, _QS_DROP):
+        for i in range(y.shape[0]):
+            y[i] = sp[_QS_Y + i]
+        return
+    _quadrotor_sense(t, x, sp, nz, y)
+    for i in range(y.shape[0]):
+        sp[_QS_Y + i] = y[i]
+    sp[_QS_HAVE] = 1.0
+
+
 class QuadrotorSensor(Sensor):
     """Pose, velocity and body-rate measurement of a quadrotor (layout ``QY``).
 
@@ -76,13 +113,17 @@ class QuadrotorSensor(Sensor):
     std_position, std_velocity, std_attitude, std_rate : float
         Standard deviations of white Gaussian noise: m, m/s, rad (rotation angle per axis),
         rad/s.  All zero (default) gives a perfect sensor.
+    dropouts : sequence of (start, end), s
+        Windows in which no new sample arrives: the sensor delivers the last sample taken
+        before (a motion-capture dropout fault).
     """
 
     n_noise = 12
 
     def __init__(self, rate=None, std_position=0.0, std_velocity=0.0, std_attitude=0.0,
-                 std_rate=0.0):
+                 std_rate=0.0, dropouts=()):
         super().__init__(L.QY_N, rate)
+        self.dropouts = dropout_windows(dropouts, "QuadrotorSensor")
         stds = dict(std_position=std_position, std_velocity=std_velocity,
                     std_attitude=std_attitude, std_rate=std_rate)
         for k, v in stds.items():
@@ -92,7 +133,12 @@ class QuadrotorSensor(Sensor):
 
     @property
     def fn(self):
-        return _quadrotor_sense
+        return _quadrotor_sense_hold if self.dropouts[0] > 0 else _quadrotor_sense
+
+    def params(self) -> np.ndarray:
+        if self.dropouts[0] == 0:
+            return np.zeros(1)
+        return np.r_[np.zeros(_QS_DROP), self.dropouts]
 
     def draw_noise(self, rng, n_samples):
         if not np.any(self.std):
@@ -108,13 +154,17 @@ _MC_V = 13  # filtered velocity estimate (3)
 _MC_W = 16  # filtered body-rate estimate (3)
 _MC_GYRO = 19  # 1: body rates from the onboard gyro, 0: from mocap finite differences
 _MC_DEC, _MC_CNT = 20, 21  # sensor calls per capture, calls so far
-_MC_FIFO = 22  # (latency + 1) poses of 7
+_MC_ANCHOR = 22  # 1: a dropout ended, the next delivered pose re-anchors the differences
+_MC_DROPS = 23  # index in sp of the dropout windows (count, then start/end pairs)
+_MC_FIFO = 24  # (latency + 1) poses of 7
 
 
 @njit(cache=True)
-def _mocap_capture(x, sp, nz):
+def _mocap_capture(x, sp, nz, deliver):
     """One camera sample: push the noisy pose, deliver the one ``lat`` samples old, update the
-    finite-difference velocity and rate estimates."""
+    finite-difference velocity and rate estimates.  Without ``deliver`` (a dropout) nothing
+    reaches the controller: the delivered pose and the estimates are held, and the first pose
+    delivered after re-anchors the differences instead of differencing across the gap."""
     dt = sp[_MC_DT]
     depth = int(sp[_MC_LAT]) + 1
     mw, mx, my, mz = _perturbed_quaternion(x, nz[3], nz[4], nz[5])
@@ -135,6 +185,14 @@ def _mocap_capture(x, sp, nz):
         for i in range(6):
             sp[_MC_V + i] = 0.0
         sp[_MC_INIT] = 1.0
+    if not deliver:
+        sp[_MC_ANCHOR] = 1.0
+        return
+    if sp[_MC_ANCHOR] > 0.0:
+        sp[_MC_ANCHOR] = 0.0
+        for i in range(7):
+            sp[_MC_PREV + i] = sp[out + i]
+        return
     pw, px, py, pz = sp[_MC_PREV + 3], sp[_MC_PREV + 4], sp[_MC_PREV + 5], sp[_MC_PREV + 6]
     cw, cx, cy, cz = sp[out + 3], sp[out + 4], sp[out + 5], sp[out + 6]
     if pw * cw + px * cx + py * cy + pz * cz < 0.0:  # same hemisphere as the previous sample
@@ -157,7 +215,7 @@ def _mocap_capture(x, sp, nz):
 @njit(cache=True)
 def _mocap_sense(t, x, sp, nz, y):
     if int(sp[_MC_CNT]) % int(sp[_MC_DEC]) == 0:
-        _mocap_capture(x, sp, nz)
+        _mocap_capture(x, sp, nz, not in_dropout(t, sp, int(sp[_MC_DROPS])))
     sp[_MC_CNT] += 1.0
     gyro = sp[_MC_GYRO] > 0.0
     for i in range(3):
@@ -202,14 +260,18 @@ class MotionCaptureSensor(Sensor):
         Body rates from the gyro (default) or from mocap differences.
     std_gyro : float
         Gyro noise, rad/s.
+    dropouts : sequence of (start, end), s
+        Motion-capture dropout windows: no pose is delivered, the last one (and the velocity
+        estimate) is held; the gyro keeps reading.
     """
 
     n_noise = 9
 
     def __init__(self, rate=60, latency_samples=1, std_position=5e-4, std_attitude=2e-3,
                  velocity_cutoff=8.0, rate_cutoff=15.0, gyro=True, std_gyro=3e-3,
-                 call_rate=None):
+                 call_rate=None, dropouts=()):
         call_rate = rate if call_rate is None else call_rate
+        self.dropouts = dropout_windows(dropouts, "MotionCaptureSensor")
         super().__init__(L.QY_N, call_rate)
         for k, v in dict(rate=rate, call_rate=call_rate).items():
             if v is None or int(v) != v or v <= 0:
@@ -244,7 +306,10 @@ class MotionCaptureSensor(Sensor):
 
     def params(self) -> np.ndarray:
         dt = 1.0 / self.capture_rate
-        sp = np.zeros(_MC_FIFO + 7 * (self.latency_samples + 1))
+        n = _MC_FIFO + 7 * (self.latency_samples + 1)
+        sp = np.zeros(n + self.dropouts.shape[0])
+        sp[_MC_DROPS] = n
+        sp[n:] = self.dropouts
         sp[_MC_DT] = dt
         sp[_MC_LAT] = self.latency_samples
         sp[_MC_AV] = 1.0 - np.exp(-2.0 * np.pi * self.velocity_cutoff * dt)

@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit
 
 from ..disturbances.imu import GRAVITY, IMU_NOISE, ImuModel, imu_measure
-from ..disturbances.sensors import Sensor
+from ..disturbances.sensors import Sensor, dropout_windows, in_dropout
 from .. import layout as L
 from .attitude import ATT_B, ATT_N, mahony_update
 from .kalman import KF_AXIS, KF_N, kf_buffer_size, kf_init, kf_step, kf_store
@@ -38,6 +38,7 @@ from .kalman import KF_AXIS, KF_N, kf_buffer_size, kf_init, kf_step, kf_store
 _RATE, _DT, _DEC, _LAT, _OUT, _CNT, _STDP, _STDA = 0, 1, 2, 3, 4, 5, 6, 7
 _KP, _KI, _KACC, _KHEAD, _HEAD = 8, 9, 10, 11, 12
 _STDBW, _STDB0 = 13, 14  # the position filter's bias random walk per step, initial bias std
+_DROPS = 15  # index in sp of the mocap dropout windows (count, then start/end pairs)
 _VPREV = 16  # 3
 _ATT = _VPREV + 3  # 7
 _KF = _ATT + ATT_N  # KF_N
@@ -93,7 +94,9 @@ def onboard_sense(t, x, sp, nz, y):
         v0 = np.zeros(3)
         kf_init(sp, _KF, z0, v0, sp[_STDP], 0.01, sp[_STDB0])
         kf_store(sp, _KF, sp, buf0, 0, lat * dec)
-    mahony_update(sp, _ATT, gyro, acc, sp[out + 3:out + 7], sp[_HEAD] > 0.0, sp[_DT],
+    dropped = in_dropout(t, sp, int(sp[_DROPS]))  # a mocap dropout: nothing delivered
+    mahony_update(sp, _ATT, gyro, acc, sp[out + 3:out + 7], sp[_HEAD] > 0.0 and not dropped,
+                  sp[_DT],
                   sp[_KP], sp[_KI], sp[_KACC], sp[_KHEAD])
     # world acceleration from the estimated attitude
     qw, qx, qy, qz = sp[_ATT], sp[_ATT + 1], sp[_ATT + 2], sp[_ATT + 3]
@@ -106,8 +109,8 @@ def onboard_sense(t, x, sp, nz, y):
             + (1.0 - 2.0 * (qx * qx + qy * qy)) * acc[2]) - GRAVITY
     z = sp[out:out + 3].copy()
     if n > 0:
-        kf_step(sp, _KF, sp, buf0, n, lat * dec, a, sp[_DT], sp[_STDA], sp[_STDBW], capture, z,
-                sp[_STDP])
+        kf_step(sp, _KF, sp, buf0, n, lat * dec, a, sp[_DT], sp[_STDA], sp[_STDBW],
+                capture and not dropped, z, sp[_STDP])
     if n % int(sp[_OUT]) == 0:
         for ax in range(3):
             sp[_PUB + ax] = sp[_KF + KF_AXIS * ax]
@@ -149,6 +152,9 @@ class OnboardEstimator(Sensor):
     estimate_accel_bias : bool
         Carry the accelerometer bias in the position filter (default): initial std the
         IMU's datasheet tolerance, random walk the IMU's.
+    dropouts : sequence of (start, end), s
+        Motion-capture dropout windows: no capture reaches the filters (no heading
+        correction, position and velocity dead-reckoned on the IMU).
     """
 
     n_noise = N_NOISE
@@ -158,7 +164,8 @@ class OnboardEstimator(Sensor):
                  std_attitude: float = 2e-3, output_rate: int | None = None, k_p: float = 1.0,
                  k_i: float = 0.05, k_acc: float = 1.0, k_head: float = 1.0,
                  use_heading: bool = True, kf_std_accel: float | None = None,
-                 kf_std_position: float | None = None, estimate_accel_bias: bool = True):
+                 kf_std_position: float | None = None, estimate_accel_bias: bool = True,
+                 dropouts=()):
         imu = imu if imu is not None else ImuModel()
         super().__init__(L.QY_N, imu.rate)
         output_rate = mocap_rate if output_rate is None else output_rate
@@ -172,6 +179,7 @@ class OnboardEstimator(Sensor):
         for name, val in dict(std_position=std_position, std_attitude=std_attitude).items():
             if not np.isfinite(val) or val < 0:
                 raise ValueError(f"OnboardEstimator.{name} must be >= 0, got {val!r}")
+        self.dropouts = dropout_windows(dropouts, "OnboardEstimator")
         self.imu = imu
         self.mocap_rate, self.latency_samples = int(mocap_rate), int(latency_samples)
         self.output_rate = int(output_rate)
@@ -196,7 +204,10 @@ class OnboardEstimator(Sensor):
     def params(self) -> np.ndarray:
         dec = self.imu.rate // self.mocap_rate
         depth = self.latency_samples + 1
-        sp = np.zeros(_FIFO + 7 * depth + kf_buffer_size(self.latency_samples * dec))
+        n = _FIFO + 7 * depth + kf_buffer_size(self.latency_samples * dec)
+        sp = np.zeros(n + self.dropouts.shape[0])
+        sp[_DROPS] = n
+        sp[n:] = self.dropouts
         sp[_RATE] = self.imu.rate
         sp[_DT] = 1.0 / self.imu.rate
         sp[_DEC] = dec
