@@ -96,6 +96,83 @@ class _Gust(StrictModel):
     velocity: Vec3
 
 
+#: the faults a ``[[faults]]`` table may declare, and the fields each one needs
+FAULT_FIELDS = {
+    "rotor": ("time", "index", "efficiency"),        # rotor `index` keeps `efficiency` of its thrust
+    "gust": ("time", "duration", "vector"),          # wind step, m/s (world), added for `duration`
+    "force": ("time", "duration", "vector"),         # external force step, N (world)
+    "mocap_dropout": ("time", "duration"),           # no new pose for `duration`
+    "imu_bias": ("time", "vector"),                  # IMU bias jump (gyro rad/s or accel m/s²)
+}
+
+
+class Fault(StrictModel):
+    """One ``[[faults]]`` entry: ``kind`` and the fields :data:`FAULT_FIELDS` names for it."""
+
+    kind: Literal["rotor", "gust", "force", "mocap_dropout", "imu_bias"]
+    time: float = Field(ge=0)
+    duration: float | None = Field(None, gt=0)
+    index: int | None = Field(None, ge=0, le=3)
+    efficiency: float | None = Field(None, ge=0, le=1)
+    vector: Vec3 | None = None
+    sensor: Literal["gyro", "accel"] | None = None  # imu_bias only; default "gyro"
+
+    @model_validator(mode="after")
+    def _fields(self):
+        need = FAULT_FIELDS[self.kind]
+        for name in ("duration", "index", "efficiency", "vector"):
+            given = getattr(self, name) is not None
+            if name in need and not given:
+                raise ValueError(f"a {self.kind!r} fault needs {name} (fields: {list(need)})")
+            if name not in need and given:
+                raise ValueError(f"a {self.kind!r} fault has no field {name} (fields: "
+                                 f"{list(need)})")
+        if self.sensor is not None and self.kind != "imu_bias":
+            raise ValueError(f"sensor applies to an 'imu_bias' fault, not {self.kind!r}")
+        if self.vector is not None and not all(np.isfinite(self.vector)):
+            raise ValueError(f"vector must be 3 finite numbers, got {list(self.vector)}")
+        return self
+
+
+def fault_events(faults) -> list[Event]:
+    """The plant events of ``faults`` (rotor, gust and force faults; sensor faults are the
+    sensor's): a rotor's efficiency set at its time, a gust or force added for its duration
+    (on top of whatever wind or force is in force then, so they compose with other events)."""
+    def rotor(i, eff):
+        return lambda c: c.with_rotor_efficiency(i, eff)
+
+    def wind(v):
+        return lambda c: c.with_wind(np.add(c.wind, v))
+
+    def push(v):
+        return lambda c: c.with_external(np.add(c.force_ext, v), c.torque_ext)
+
+    evs = []
+    for f in faults:
+        if f.kind == "rotor":
+            evs.append(Event(f.time, rotor(f.index, f.efficiency),
+                             f"rotor {f.index} at {f.efficiency:.0%}", kind="fault"))
+        elif f.kind in ("gust", "force"):
+            make = wind if f.kind == "gust" else push
+            v = np.asarray(f.vector, float)
+            evs.append(Event(f.time, make(v), f"{f.kind} fault on", kind="fault"))
+            evs.append(Event(f.time + f.duration, make(-v), f"{f.kind} fault off",
+                             kind="fault"))
+    return sorted(evs, key=lambda e: e.time)
+
+
+def sensor_faults(faults, architecture: str | None) -> tuple[list, list]:
+    """``(dropouts, bias_jumps)`` of ``faults``: mocap dropouts ``(start, end)`` s and IMU bias
+    jumps ``(time, sensor, vector)``; an IMU fault on a mission without an IMU is refused."""
+    drops = [(f.time, f.time + f.duration) for f in faults if f.kind == "mocap_dropout"]
+    jumps = [(f.time, f.sensor or "gyro", tuple(f.vector)) for f in faults
+             if f.kind == "imu_bias"]
+    if jumps and architecture != "onboard":
+        raise ConfigError("faults: an 'imu_bias' fault needs an IMU: architecture = "
+                          "\"onboard\" (a tray mission)")
+    return drops, jumps
+
+
 class _Wind(StrictModel):
     mean: Vec3 = (0.0, 0.0, 0.0)
     gusts: list[_Gust] = []
@@ -172,10 +249,14 @@ class ScenarioFile(StrictModel):
     nominal: NominalModel = NominalModel(mass=2.0, inertia=(0.02, 0.02, 0.04))
     gains: dict[str, dict] = {}
     seed: int = Field(0, ge=0)
+    faults: list[Fault] = []
 
     @model_validator(mode="after")
     def _consistent(self):
         check_controller_names(list(self.controllers) + list(self.gains))
+        if any(f.kind == "imu_bias" for f in self.faults):
+            raise ValueError("faults: an 'imu_bias' fault needs an IMU (a tray mission with "
+                             "architecture = \"onboard\"); this mission has none")
         if not self.controllers:
             raise ValueError("controllers = []: name at least one controller to fly")
         if len(set(self.controllers)) != len(self.controllers):
@@ -299,8 +380,9 @@ class Mission:
     @cached_property
     def events(self) -> list[Event]:
         gusts = [(g.start, g.duration, tuple(g.velocity)) for g in self.spec.wind.gusts]
-        return mission_events([(p.pick_time, p.drop_time, p.payload) for p in self.payloads],
-                              tuple(self.spec.wind.mean), gusts)
+        evs = mission_events([(p.pick_time, p.drop_time, p.payload) for p in self.payloads],
+                             tuple(self.spec.wind.mean), gusts)
+        return sorted(evs + fault_events(self.spec.faults), key=lambda e: e.time)
 
     @cached_property
     def world(self) -> W.World:
@@ -332,12 +414,14 @@ class Mission:
         return lo[: controller.n_error], hi[: controller.n_error]
 
     def sensor(self):
-        """The mission's sensor: perfect state feedback, at ``rates.sensor`` if given."""
-        if self.spec.rates.sensor is None:
+        """The mission's sensor: perfect state feedback, at ``rates.sensor`` if given, holding
+        its last sample through each ``mocap_dropout`` fault."""
+        drops, _ = sensor_faults(self.spec.faults, None)
+        if self.spec.rates.sensor is None and not drops:
             return None
         from ..disturbances.sensors import QuadrotorSensor
 
-        return QuadrotorSensor(rate=self.spec.rates.sensor)
+        return QuadrotorSensor(rate=self.spec.rates.sensor, dropouts=drops)
 
     def drop_target(self, plan: PayloadPlan):
         """The fixed disc a payload should land on."""

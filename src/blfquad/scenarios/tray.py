@@ -35,7 +35,8 @@ from ..models.quadrotor import Payload, QuadrotorPlant, load_vehicle
 from ..references.tracking import MocapTrackedReference, RobotCircle
 from ..sim.simulate import Event
 from . import world as W
-from .mission import NominalModel, PayloadPlan, Rates, check_controller_names
+from .mission import (Fault, NominalModel, PayloadPlan, Rates, check_controller_names,
+                      fault_events, sensor_faults)
 
 Vec3 = tuple[float, float, float]
 
@@ -153,6 +154,7 @@ class TrayFile(StrictModel):
     nominal: NominalModel = NominalModel(mass=1.5, inertia=(0.02, 0.02, 0.04))
     gains: dict[str, dict] = {}
     seed: int = Field(0, ge=0)
+    faults: list[Fault] = []
 
     @model_validator(mode="before")
     @classmethod
@@ -191,6 +193,9 @@ class TrayFile(StrictModel):
         if len(set(self.controllers)) != len(self.controllers):
             raise ValueError(f"controllers must be unique, got {self.controllers}")
         check_flight_size(self.duration, self.rates.physics, self.rates.record)
+        if self.architecture != "onboard" and any(f.kind == "imu_bias" for f in self.faults):
+            raise ValueError("faults: an 'imu_bias' fault needs an IMU: architecture = "
+                             "\"onboard\"")
         if self.architecture == "onboard":
             o, ph = self.onboard, self.rates.physics
             for name, v in (("imu_rate", o.imu_rate), ("control_rate", o.control_rate)):
@@ -277,16 +282,18 @@ class TrayMission:
 
     def sensor(self) -> MotionCaptureSensor | OnboardEstimator:
         m = self.spec.mocap
+        drops, jumps = sensor_faults(self.spec.faults, self.spec.architecture)
         if self.spec.architecture == "onboard":
             o = self.spec.onboard
-            imu = ImuModel(o.imu_rate, gyro_bias=o.gyro_bias, accel_bias=o.accel_bias)
+            imu = ImuModel(o.imu_rate, gyro_bias=o.gyro_bias, accel_bias=o.accel_bias,
+                           bias_jumps=jumps)
             return OnboardEstimator(imu, m.rate, m.latency_samples, m.std_position,
                                     m.std_attitude, output_rate=o.output_rate, k_p=o.k_p,
                                     k_i=o.k_i, use_heading=o.use_heading,
-                                    kf_std_accel=o.kf_std_accel)
+                                    kf_std_accel=o.kf_std_accel, dropouts=drops)
         return MotionCaptureSensor(m.rate, m.latency_samples, m.std_position, m.std_attitude,
                                    m.velocity_cutoff, m.rate_cutoff, m.gyro, m.std_gyro,
-                                   call_rate=self.spec.rates.control)
+                                   call_rate=self.spec.rates.control, dropouts=drops)
 
     @cached_property
     def payloads(self) -> list[PayloadPlan]:
@@ -326,7 +333,7 @@ class TrayMission:
         for push in self.spec.disturbance.pushes:
             evs.append(Event(push.start, push_on(push.force), "push on", kind="push"))
             evs.append(Event(push.start + push.duration, push_off, "push off", kind="push"))
-        return sorted(evs, key=lambda e: e.time)
+        return sorted(evs + fault_events(self.spec.faults), key=lambda e: e.time)
 
     @cached_property
     def world(self) -> W.World:
