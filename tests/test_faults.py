@@ -201,3 +201,41 @@ def test_a_mission_with_a_dropout_flies_to_a_reported_outcome():
     report = _fly([{"kind": "mocap_dropout", "time": 2.0, "duration": 0.5}])
     f = report.flights[0]
     assert np.all(np.isfinite(f.result.x)) and str(f.result.outcome)
+
+
+# --- campaigns --------------------------------------------------------------------------------
+def _fixed(value):
+    return {"dist": "fixed", "value": value}
+
+
+def test_a_campaign_varies_the_rotor_fault_and_the_dropout():
+    from blfquad.campaigns.flight import Flyer
+    from blfquad.campaigns.spec import load_campaign, run_seed
+
+    c = load_campaign("pipe", changes={"runs": 2, "controllers": ["rsb"]},
+                      overrides={"duration": 4.0}, vary={
+                          "fault.rotor_efficiency": {"dist": "uniform", "low": 0.6, "high": 1.0},
+                          "fault.rotor_time": _fixed(1.5),
+                          "fault.rotor_index": {"dist": "choice", "values": [2]},
+                          "fault.dropout_time": _fixed(2.0),
+                          "fault.dropout_duration": _fixed(0.25)})
+    flyer = Flyer(c)
+    setup = flyer.setup(run_seed(c.spec.seed, 0))
+    eff = setup.values["fault.rotor_efficiency"]
+    assert 0.6 <= eff <= 1.0
+    rotor = [e for e in setup.kwargs["events"] if e.label.startswith("rotor")]
+    assert [e.time for e in rotor] == [1.5]
+    assert rotor[0].apply(flyer.mission.vehicle).rotor_efficiency == (1.0, 1.0, eff, 1.0)
+    np.testing.assert_array_equal(setup.kwargs["sensor"].dropouts, [1, 2.0, 2.25])
+    row, res = flyer.fly(0, run_seed(c.spec.seed, 0), "rsb")
+    assert row["outcome"] != "error" and np.all(np.isfinite(res.x))
+
+
+def test_a_campaign_fault_without_a_scenario_fault_needs_its_time():
+    from blfquad.campaigns.spec import load_campaign
+
+    with pytest.raises(ConfigError, match="fault.rotor_time"):
+        load_campaign("pipe", vary={"fault.rotor_efficiency": _fixed(0.5)})
+    with pytest.raises(ConfigError, match="fault.rotor_efficiency"):
+        load_campaign("pipe", vary={"fault.rotor_efficiency": _fixed(1.5),
+                                    "fault.rotor_time": _fixed(1.0)})

@@ -31,7 +31,7 @@ from ..models.quadrotor import Payload, QuadrotorPlant
 from ..rotations import euler_to_quat_np
 from ..sim.result import OutcomeKind, SimResult
 from ..analysis.metrics import error_metrics
-from ..scenarios.mission import mission_events
+from ..scenarios.mission import Fault, fault_events, mission_events, sensor_faults
 from ..sim.simulate import simulate
 from ..controllers import registry
 from ..controllers.geometric import GeometricController
@@ -104,6 +104,32 @@ class RunSetup:
     payloads: list
     wind_mean: tuple
     kwargs: dict
+
+
+def varied_faults(faults: Sequence[Fault], v: dict) -> list[Fault]:
+    """The scenario's ``faults`` with the sampled ``fault.*`` values of ``v``: the first rotor
+    fault's (or a new one on rotor 0) index, efficiency and time; the first mocap dropout's (or a
+    new one) time and duration."""
+    out = list(faults)
+    for kind, prefix, fields_ in (("rotor", "fault.rotor_", ("index", "efficiency", "time")),
+                                  ("mocap_dropout", "fault.dropout_", ("time", "duration"))):
+        given = {f: v[prefix + f] for f in fields_ if prefix + f in v}
+        if not given:
+            continue
+        at = next((i for i, f in enumerate(out) if f.kind == kind), None)
+        base = (out[at].model_dump(exclude_none=True) if at is not None
+                else {"kind": kind, "index": 0} if kind == "rotor" else {"kind": kind})
+        if "index" in given:
+            if given["index"] != int(given["index"]):
+                raise ValueError(f"fault.rotor_index = {given['index']:g} must be 0, 1, 2 or 3 "
+                                 f"(vary it with choice:0,1,2,3)")
+            given["index"] = int(given["index"])
+        fault = Fault(**{**base, **given})
+        if at is None:
+            out.append(fault)
+        else:
+            out[at] = fault
+    return out
 
 
 class Flyer:
@@ -211,6 +237,9 @@ class Flyer:
             gusts = [first] + gusts[1:]
         events = mission_events([(plan.pick_time, plan.drop_time, pl)
                                  for plan, pl in zip(m.payloads, payloads)], mean, gusts)
+        faults = varied_faults(m.spec.faults, v)
+        events = sorted(events + fault_events(faults), key=lambda e: e.time)
+        dropouts, _ = sensor_faults(faults, None)
         vehicle = m.vehicle if mean == tuple(m.vehicle.wind) else m.vehicle.with_wind(mean)
         if "motors.time_constant_scale" in v:
             tau = float(v["motors.time_constant_scale"])
@@ -233,8 +262,8 @@ class Flyer:
         sensor = None
         stds = {f: v[f"sensor.{f}"] for f in ("std_position", "std_velocity", "std_attitude",
                                               "std_rate") if f"sensor.{f}" in v}
-        if stds or self.sensor_rate is not None:
-            sensor = QuadrotorSensor(rate=self.sensor_rate, **stds)
+        if stds or self.sensor_rate is not None or dropouts:
+            sensor = QuadrotorSensor(rate=self.sensor_rate, dropouts=dropouts, **stds)
         rates = m.rates()
         rates["record_rate"] = int(record_rate or self.campaign.spec.record_rate)
         if "rates.control" in v:

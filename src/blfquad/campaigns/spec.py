@@ -337,6 +337,15 @@ PARAMETERS: dict[str, Parameter] = {
                                0.0, low_open=True),
     "motors.time_constant_scale": Parameter("1", "factor on the vehicle's motor time constants "
                                             "(up and down)", 0.0, low_open=True),
+    "fault.rotor_efficiency": Parameter("1", "thrust left to the faulty rotor from "
+                                        "fault.rotor_time on (1 healthy, 0 lost)", 0.0, 1.0),
+    "fault.rotor_time": Parameter("s", "time of the rotor fault", 0.0),
+    "fault.rotor_index": Parameter("1", "the faulty rotor, 0..3 (default 0; an integer: "
+                                   "choice:0,1,2,3)", 0.0, 3.0),
+    "fault.dropout_time": Parameter("s", "start of the motion-capture dropout (the sensor "
+                                    "holds its last sample)", 0.0),
+    "fault.dropout_duration": Parameter("s", "duration of the motion-capture dropout", 0.0,
+                                        low_open=True),
 }
 
 _START_AXES = {"start.dx": 0, "start.dy": 1, "start.dz": 2}
@@ -552,6 +561,7 @@ class Campaign:
                 self._check_gain(name, dist, where)
         self._check_conflicts()
         self._check_gusts()
+        self._check_faults()
 
     def parameter(self, name: str, where: str, payloads: list[str]) -> Parameter:
         """The :class:`Parameter` ``name`` stands for (raises naming it if it is unknown)."""
@@ -628,6 +638,19 @@ class Campaign:
             if missing:
                 raise ConfigError(f"{self.source}: vary.{varied[0]}: the scenario has no gust to "
                                   f"take the other fields from; vary {', '.join(missing)} too")
+
+
+    def _check_faults(self) -> None:
+        kinds = {f.kind for f in self.mission.spec.faults}
+        for kind, need in (("rotor", ("fault.rotor_efficiency", "fault.rotor_time")),
+                           ("mocap_dropout", ("fault.dropout_time", "fault.dropout_duration"))):
+            prefix = need[0].rsplit("_", 1)[0] + "_"
+            varied = [n for n in self.spec.vary if n.startswith(prefix)]
+            missing = [n for n in need if n not in self.spec.vary]
+            if varied and kind not in kinds and missing:
+                raise ConfigError(f"{self.source}: vary.{varied[0]}: the scenario has no "
+                                  f"{kind!r} fault to take the other fields from; vary "
+                                  f"{', '.join(missing)} too (a fixed value: NAME=VALUE)")
 
 
 def build_mission(scenario_text: str, overrides: dict, source: str):
