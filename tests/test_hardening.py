@@ -376,3 +376,33 @@ def test_hang_reproducers_end_promptly(tmp_path, kind):
                           env=env, cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_nan_bounds_are_refused_not_reported_as_inside():
+    import numpy as np
+
+    from blfquad import GeometricController, HoverReference, QuadrotorPlant, simulate
+
+    plant = QuadrotorPlant("pelican")
+    x0 = plant.hover_state((0.0, 0.0, 1.0))
+    nan = np.full(6, np.nan)
+    with pytest.raises(ValueError, match="bounds must satisfy lower < 0 < upper"):
+        simulate(plant, GeometricController(), HoverReference((0, 0, 1)), x0, 0.1,
+                 bounds=(nan, nan))
+    inf = np.full(6, np.inf)  # unmonitored is allowed
+    res = simulate(plant, GeometricController(), HoverReference((0, 0, 1)), x0, 0.1,
+                   bounds=(-inf, inf))
+    assert res.outcome.ok
+
+
+def test_a_read_only_installation_caches_compiled_code_in_a_user_folder(tmp_path, monkeypatch):
+    from blfquad import _cache
+
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(_cache.os, "access", lambda path, mode: False)  # root can write anywhere
+    assert _cache.choose_cache_dir() == tmp_path / "blfquad" / "numba"
+    monkeypatch.setenv("NUMBA_CACHE_DIR", "/somewhere")  # the user's own choice wins
+    assert _cache.choose_cache_dir() is None
+    monkeypatch.undo()
+    assert _cache.choose_cache_dir(tmp_path) is None  # writable: Numba's default, beside it

@@ -7,6 +7,10 @@ worlds in :mod:`blfquad.scenarios`, the engine in :mod:`blfquad.sim`, metrics, t
 figures in :mod:`blfquad.analysis`, flying and measuring missions in :mod:`blfquad.studies`.  Array layouts are documented in :mod:`blfquad.layout`.
 """
 
+from ._cache import configure as _configure_cache
+
+_configure_cache()  # before any compiled module: Numba reads its cache folder once
+
 from .config import ConfigError
 from .controllers.base import Command, Controller
 from .controllers.blf import AsymmetricBLF, SymmetricBLF

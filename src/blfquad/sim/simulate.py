@@ -205,8 +205,9 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
         lo, hi = (np.broadcast_to(np.asarray(b, float), (ne,)).copy() for b in bounds)
     lo = np.asarray(lo, float)
     hi = np.asarray(hi, float)
-    if np.any(lo >= 0) or np.any(hi <= 0):
-        raise ValueError(f"error bounds must satisfy lower < 0 < upper, got lower={lo}, upper={hi}")
+    if not (np.all(lo < 0) and np.all(hi > 0)):  # NaN fails both: no silent "inside"
+        raise ValueError(f"bounds must satisfy lower < 0 < upper (±inf: unmonitored), got "
+                         f"lower={lo}, upper={hi}")
 
     if world is None:
         world_fn, wp, n_obst, obstacle_names = E.no_world, np.zeros(1), 0, []
