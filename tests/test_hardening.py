@@ -406,3 +406,22 @@ def test_a_read_only_installation_caches_compiled_code_in_a_user_folder(tmp_path
     assert _cache.choose_cache_dir() is None
     monkeypatch.undo()
     assert _cache.choose_cache_dir(tmp_path) is None  # writable: Numba's default, beside it
+
+
+def test_ctrl_c_while_the_command_imports_its_modules_is_exit_130_one_line(tmp_path):
+    """``import blfquad`` is light (the API loads on first use), so the heavy imports (Numba, the
+    compiled modules) happen inside ``main``, which turns Ctrl-C into one line and exit 130."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    code = ("import sys, blfquad; assert 'numba' not in sys.modules; "
+            "from blfquad.cli import main; sys.exit(main(['run', 'pipe', '--out', %r]))"
+            % str(tmp_path / "out"))
+    proc = subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True)
+    time.sleep(0.4)  # inside main: importing, compiling or flying, wherever it lands
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == "interrupted (Ctrl-C)"

@@ -7,38 +7,72 @@ worlds in :mod:`blfquad.scenarios`, the engine in :mod:`blfquad.sim`, metrics, t
 figures in :mod:`blfquad.analysis`, flying and measuring missions in :mod:`blfquad.studies`.  Array layouts are documented in :mod:`blfquad.layout`.
 """
 
+from typing import TYPE_CHECKING
+
 from ._cache import configure as _configure_cache
 
 _configure_cache()  # before any compiled module: Numba reads its cache folder once
 
-from .config import ConfigError
-from .controllers.base import Command, Controller
-from .controllers.blf import AsymmetricBLF, SymmetricBLF
-from .controllers.geometric import GeometricController
-from .controllers.open_loop import ConstantWrench
-from .controllers.pid import ComputedTorquePID
-from .controllers.robust import (BLFNominalController, FullStateBLFController,
-                                 FullStateBLFNominalController, RobustGains, RSBController,
-                                 SMCController)
-from .disturbances.sensors import QuadrotorSensor, Sensor
-from .models.manipulator import ManipulatorConfig, ManipulatorPlant
-from .models.quadrotor import Payload, QuadrotorConfig, QuadrotorPlant, load_vehicle
-from .models.rotors import RotorAllocator
-from .references.euler_lagrange import SinusoidReference
-from .references.polynomial import MinimumJerkSegments, MinimumSnapTrajectory
-from .references.quadrotor import CircleReference, HoverReference
-from .sim.result import BatchResult, EventRecord, Outcome, OutcomeKind, Saturation, SimResult
-from .sim.simulate import Event, Limits, simulate, simulate_batch, simulate_many
+# The public API by module, imported on first use (PEP 562): ``import blfquad`` stays light, so
+# the ``blfquad`` command's heavy imports (Numba, the compiled modules) happen inside its ``main``,
+# where Ctrl-C ends with one line and exit code 130.
+_API = {
+    ".config": ("ConfigError",),
+    ".controllers.base": ("Command", "Controller"),
+    ".controllers.blf": ("AsymmetricBLF", "SymmetricBLF"),
+    ".controllers.geometric": ("GeometricController",),
+    ".controllers.open_loop": ("ConstantWrench",),
+    ".controllers.pid": ("ComputedTorquePID",),
+    ".controllers.robust": ("BLFNominalController", "FullStateBLFController",
+                            "FullStateBLFNominalController", "RobustGains", "RSBController",
+                            "SMCController"),
+    ".disturbances.sensors": ("QuadrotorSensor", "Sensor"),
+    ".models.manipulator": ("ManipulatorConfig", "ManipulatorPlant"),
+    ".models.quadrotor": ("Payload", "QuadrotorConfig", "QuadrotorPlant", "load_vehicle"),
+    ".models.rotors": ("RotorAllocator",),
+    ".references.euler_lagrange": ("SinusoidReference",),
+    ".references.polynomial": ("MinimumJerkSegments", "MinimumSnapTrajectory"),
+    ".references.quadrotor": ("CircleReference", "HoverReference"),
+    ".sim.result": ("BatchResult", "EventRecord", "Outcome", "OutcomeKind", "Saturation",
+                    "SimResult"),
+    ".sim.simulate": ("Event", "Limits", "simulate", "simulate_batch", "simulate_many"),
+}
+_WHERE = {name: module for module, names in _API.items() for name in names}
+
+
+if TYPE_CHECKING:  # the same names, for type checkers and IDEs
+    from .config import ConfigError
+    from .controllers.base import Command, Controller
+    from .controllers.blf import AsymmetricBLF, SymmetricBLF
+    from .controllers.geometric import GeometricController
+    from .controllers.open_loop import ConstantWrench
+    from .controllers.pid import ComputedTorquePID
+    from .controllers.robust import BLFNominalController, FullStateBLFController, FullStateBLFNominalController, RobustGains, RSBController, SMCController
+    from .disturbances.sensors import QuadrotorSensor, Sensor
+    from .models.manipulator import ManipulatorConfig, ManipulatorPlant
+    from .models.quadrotor import Payload, QuadrotorConfig, QuadrotorPlant, load_vehicle
+    from .models.rotors import RotorAllocator
+    from .references.euler_lagrange import SinusoidReference
+    from .references.polynomial import MinimumJerkSegments, MinimumSnapTrajectory
+    from .references.quadrotor import CircleReference, HoverReference
+    from .sim.result import BatchResult, EventRecord, Outcome, OutcomeKind, Saturation, SimResult
+    from .sim.simulate import Event, Limits, simulate, simulate_batch, simulate_many
+
+
+def __getattr__(name: str):
+    if name not in _WHERE:
+        raise AttributeError(f"module 'blfquad' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(_WHERE[name], __name__), name)
+    globals()[name] = value  # once
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_WHERE))
+
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "AsymmetricBLF", "BatchResult", "BLFNominalController", "FullStateBLFController",
-    "FullStateBLFNominalController", "CircleReference", "Command", "ComputedTorquePID",
-    "ConfigError", "ConstantWrench", "Controller", "Event", "EventRecord", "GeometricController",
-    "HoverReference", "Limits", "ManipulatorConfig", "ManipulatorPlant", "MinimumJerkSegments",
-    "MinimumSnapTrajectory", "Outcome", "OutcomeKind", "Payload", "QuadrotorConfig",
-    "QuadrotorPlant", "QuadrotorSensor", "RobustGains", "RotorAllocator", "RSBController",
-    "Saturation", "Sensor", "SimResult", "SinusoidReference", "SMCController", "SymmetricBLF",
-    "load_vehicle", "simulate", "simulate_batch", "simulate_many",
-]
+__all__ = sorted(_WHERE)
