@@ -42,7 +42,7 @@ def _prefix_sense(t, x, sp, noise_row, y):
 
 
 @njit(cache=True, inline="always")
-def _perturbed_quaternion(x, d0, d1, d2):
+def perturbed_quaternion(x, d0, d1, d2):
     """The state's attitude turned by the small body rotation ``d`` (rad):
     ``q ⊗ (1, d/2)``, renormalised."""
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
@@ -63,7 +63,7 @@ def _quadrotor_sense(t, x, sp, nz, y):
         y[i] = x[i] + nz[i]
         y[3 + i] = x[3 + i] + nz[3 + i]
         y[10 + i] = x[10 + i] + nz[9 + i]
-    y[6], y[7], y[8], y[9] = _perturbed_quaternion(x, nz[6], nz[7], nz[8])
+    y[6], y[7], y[8], y[9] = perturbed_quaternion(x, nz[6], nz[7], nz[8])
 
 
 @njit(cache=True, inline="always")
@@ -167,7 +167,7 @@ def _mocap_capture(x, sp, nz, deliver):
     delivered after re-anchors the differences instead of differencing across the gap."""
     dt = sp[_MC_DT]
     depth = int(sp[_MC_LAT]) + 1
-    mw, mx, my, mz = _perturbed_quaternion(x, nz[3], nz[4], nz[5])
+    mw, mx, my, mz = perturbed_quaternion(x, nz[3], nz[4], nz[5])
     head = int(sp[_MC_HEAD])
     first = sp[_MC_INIT] == 0.0
     for j in range(depth if first else 1):  # the first sample fills the FIFO: at rest before

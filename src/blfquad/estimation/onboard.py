@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit
 
 from ..disturbances.imu import GRAVITY, IMU_NOISE, ImuModel, imu_measure
-from ..disturbances.sensors import Sensor, dropout_windows, in_dropout
+from ..disturbances.sensors import Sensor, dropout_windows, in_dropout, perturbed_quaternion
 from .. import layout as L
 from .attitude import ATT_B, ATT_N, mahony_update
 from .kalman import KF_AXIS, KF_N, kf_buffer_size, kf_init, kf_step, kf_store
@@ -46,18 +46,6 @@ _PUB = _KF + KF_N  # 6: published p, v
 _FIFO = _PUB + 6  # (lat + 1) x 7
 _NMOCAP = 6  # mocap noise columns (position 3, attitude 3), then the IMU's 12
 N_NOISE = _NMOCAP + IMU_NOISE
-
-
-@njit(cache=True, inline="always")
-def _small_rotation(x, d0, d1, d2):
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    dx, dy, dz = 0.5 * d0, 0.5 * d1, 0.5 * d2
-    mw = qw - qx * dx - qy * dy - qz * dz
-    mx = qx + qw * dx + qy * dz - qz * dy
-    my = qy + qw * dy + qz * dx - qx * dz
-    mz = qz + qw * dz + qx * dy - qy * dx
-    n = 1.0 / np.sqrt(mw * mw + mx * mx + my * my + mz * mz)
-    return mw * n, mx * n, my * n, mz * n
 
 
 @njit(cache=True)
@@ -77,7 +65,7 @@ def onboard_sense(t, x, sp, nz, y):
     capture = n % dec == 0
     k = n // dec  # capture index
     if capture:  # push the noisy pose; the first capture fills the FIFO (at rest before)
-        mw, mx, my, mz = _small_rotation(x, nz[3], nz[4], nz[5])
+        mw, mx, my, mz = perturbed_quaternion(x, nz[3], nz[4], nz[5])
         for j in range(depth if n == 0 else 1):
             slot = j if n == 0 else k % depth
             b = _FIFO + 7 * slot
