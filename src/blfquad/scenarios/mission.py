@@ -334,7 +334,27 @@ class PayloadPlan:
     target_radius: float
 
 
-class Mission:
+class MissionData:
+    """What every mission kind holds: its validated file (``spec``, with ``name``, ``seed`` and
+    ``nominal``) and where it came from."""
+
+    def __init__(self, spec, source: str = "<memory>"):
+        self.spec = spec
+        self.source = source
+        self.name = spec.name
+
+    @property
+    def seed(self) -> int:
+        """Seed of the mission's own random draws (sensor and capture noise)."""
+        return self.spec.seed
+
+    @property
+    def nominal(self) -> NominalModel:
+        """The flight software's nominal model (``[nominal]``)."""
+        return self.spec.nominal
+
+
+class Mission(MissionData):
     """A validated chapter-3-style scenario (see :func:`blfquad.studies.load_mission`): what the mission is;
     :mod:`blfquad.studies` flies it."""
 
@@ -342,10 +362,7 @@ class Mission:
     #: velocity / Euler-rate bounds ``k̇`` (only the full-state missions state them)
     rate_bounds: np.ndarray | None = None
 
-    def __init__(self, spec: ScenarioFile, source: str = "<memory>"):
-        self.spec = spec
-        self.source = source
-        self.name = spec.name
+    spec: ScenarioFile
 
     # --- the parts ----------------------------------------------------------------------
     @cached_property
@@ -434,15 +451,6 @@ class Mission:
         return DropTarget(plan.payload.name, center, radius=plan.target_radius)
 
     com_above_base = 0.0  # payload COM height above its bottom, m (targets are the ground here)
-
-    @property
-    def seed(self) -> int:
-        """Seed of the mission's own random draws (sensor noise)."""
-        return self.spec.seed
-
-    @property
-    def nominal(self) -> NominalModel:
-        return self.spec.nominal
 
     @property
     def thesis_key(self) -> str:

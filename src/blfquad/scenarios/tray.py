@@ -35,8 +35,8 @@ from ..models.quadrotor import Payload, QuadrotorPlant, load_vehicle
 from ..references.tracking import MocapTrackedReference, RobotCircle
 from ..sim.simulate import Event
 from . import world as W
-from .mission import (Fault, NominalModel, PayloadPlan, Rates, check_controller_names,
-                      fault_events, sensor_faults)
+from .mission import (Fault, MissionData, NominalModel, PayloadPlan, Rates,
+                      check_controller_names, fault_events, sensor_faults)
 
 Vec3 = tuple[float, float, float]
 
@@ -214,17 +214,14 @@ class TrayFile(StrictModel):
         return self
 
 
-class TrayMission:
+class TrayMission(MissionData):
     """The chapter-4 experiment as data (see module docstring); :mod:`blfquad.studies` flies it."""
 
     kind = "tray"
     proposed = "fsblf"  # the thesis's proposed controller for this mission
     thesis_key = "experiment"  # its table in ``thesis_results.toml``
 
-    def __init__(self, spec: TrayFile, source: str = "<memory>"):
-        self.spec = spec
-        self.source = source
-        self.name = spec.name
+    spec: TrayFile
 
     @cached_property
     def robot(self) -> RobotCircle:
@@ -367,15 +364,6 @@ class TrayMission:
         r = self.spec.rates
         control = r.control if self.spec.architecture == "mocap" else self.spec.onboard.control_rate
         return dict(physics_rate=r.physics, control_rate=control, record_rate=r.record)
-
-    @property
-    def seed(self) -> int:
-        """Seed of the mission's random draws (motion-capture noise of vehicle and robot)."""
-        return self.spec.seed
-
-    @property
-    def nominal(self) -> NominalModel:
-        return self.spec.nominal
 
     def check(self) -> None:
         """Validate what the schema alone cannot (see :meth:`check_start`)."""
