@@ -299,17 +299,16 @@ def test_nominal_blf_keeps_a_circle_inside_the_bounds_with_the_exact_model(pelic
 
 
 def test_nominal_laws_are_registered():
-    from blfquad.controllers.registry import (DESCRIPTIONS, QUADROTOR_CONTROLLERS,
-                                              make_quadrotor_controller)
+    from blfquad.controllers.registry import DESCRIPTIONS, QUADROTOR_CONTROLLERS
     from blfquad.controllers.robust import FullStateBLFNominalController
+    from blfquad.studies import build_controller, load_mission
 
     assert QUADROTOR_CONTROLLERS["blf-nominal"] is BLFNominalController
     assert QUADROTOR_CONTROLLERS["fsblf-nominal"] is FullStateBLFNominalController
     assert set(DESCRIPTIONS) == set(QUADROTOR_CONTROLLERS)
 
-    class _B:
-        position, attitude = (0.2, 0.2, 0.1), (0.3, 0.3, 0.2)
-
-    c = make_quadrotor_controller("blf-nominal", bounds=_B())
+    mission = load_mission("pipe", {"bounds": {"position": [0.2, 0.2, 0.1],
+                                               "attitude": [0.3, 0.3, 0.2]}})
+    c = build_controller(mission, "blf-nominal")  # the one factory: the mission's bounds
     assert c.gains.k_p == (0.2, 0.2, 0.1) and c.gains.k_q == (0.3, 0.3, 0.2)
     assert not c.robust and RSBController.robust

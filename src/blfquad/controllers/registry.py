@@ -32,34 +32,3 @@ DESCRIPTIONS = {
     "mpc": "linear MPC of the position error, bounds as state constraints (OSQP); "
            "Python-level, slower",
 }
-
-# laws that take the mission's error bounds as their k_p, k_q
-_TAKES_BOUNDS = ("rsb", "smc", "fsblf", "blf-nominal", "fsblf-nominal")
-# laws that take only the position bounds (as k_p)
-_TAKES_POSITION_BOUNDS = ("cbf", "mpc")
-
-
-def make_quadrotor_controller(name: str, bounds=None, overrides: dict | None = None) -> Controller:
-    """Build controller ``name``.
-
-    Parameters
-    ----------
-    name : str
-        A key of :data:`QUADROTOR_CONTROLLERS`.
-    bounds : object with ``position`` and ``attitude`` (3 each), optional
-        The mission's error bounds; the BLF laws take them as ``k_p``, ``k_q`` (and SMC too,
-        since its switching gain and the comparison use the same numbers).
-    overrides : dict, optional
-        Constructor keywords (gains); unknown keys raise ``TypeError`` naming them.
-    """
-    try:
-        cls = QUADROTOR_CONTROLLERS[name]
-    except KeyError:
-        raise ValueError(f"unknown controller {name!r} (known: {sorted(QUADROTOR_CONTROLLERS)})") from None
-    kw = dict(overrides or {})
-    if bounds is not None and name in _TAKES_BOUNDS:
-        kw.setdefault("k_p", tuple(bounds.position))
-        kw.setdefault("k_q", tuple(bounds.attitude))
-    if bounds is not None and name in _TAKES_POSITION_BOUNDS:
-        kw.setdefault("k_p", tuple(bounds.position))
-    return cls(**kw)
