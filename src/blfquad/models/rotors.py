@@ -10,18 +10,32 @@ reports how often and by how much the wrench it delivers differs from the one co
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 from numba import njit
 
 from .. import layout as L
 
-if TYPE_CHECKING:  # only for annotations: the plant imports this module
-    from .quadrotor import QuadrotorConfig
+class RotorGeometry(Protocol):
+    """What the allocation reads of a vehicle (a :class:`~blfquad.models.quadrotor.QuadrotorConfig`
+    is one): rotor hubs (m, body axes), ``k_f`` N/(rad/s)², ``k_m`` m, spins, speed limits rad/s."""
+
+    @property
+    def motor_constant(self) -> float: ...
+    @property
+    def moment_constant(self) -> float: ...
+    @property
+    def directions(self) -> tuple[int, int, int, int]: ...
+    @property
+    def min_rot_velocity(self) -> float: ...
+    @property
+    def max_rot_velocity(self) -> float: ...
+
+    def rotor_positions(self) -> np.ndarray: ...
 
 
-def allocation_matrix(cfg: QuadrotorConfig) -> np.ndarray:
+def allocation_matrix(cfg: RotorGeometry) -> np.ndarray:
     """``A`` (4, 4) with ``wrench = A @ w**2`` for the vehicle's rotor geometry."""
     r = cfg.rotor_positions()
     kf, km = cfg.motor_constant, cfg.moment_constant
@@ -30,7 +44,7 @@ def allocation_matrix(cfg: QuadrotorConfig) -> np.ndarray:
     )
 
 
-def pack_allocation(cfg: QuadrotorConfig) -> np.ndarray:
+def pack_allocation(cfg: RotorGeometry) -> np.ndarray:
     """Allocator parameter vector (layout ``QA_*``)."""
     A = allocation_matrix(cfg)
     ap = np.zeros(L.QA_N)
@@ -84,7 +98,7 @@ class RotorAllocator:
 
     Parameters
     ----------
-    config : QuadrotorConfig
+    config : RotorGeometry
         The vehicle's *nominal* geometry and motor constants (what the flight software knows).
     """
 
@@ -92,7 +106,7 @@ class RotorAllocator:
     n_input = 4
     command_level = "wrench"
 
-    def __init__(self, config: QuadrotorConfig):
+    def __init__(self, config: RotorGeometry):
         self.config = config
         self.A = allocation_matrix(config)
 
