@@ -26,22 +26,21 @@ class ConfigError(ValueError):
     """A configuration file or value that cannot be used; the message says which and why."""
 
 
-def _admits_bool(annotation: Any) -> bool:
-    if annotation is bool or annotation is Any:
+def _some_member(annotation: Any, leaf) -> bool:
+    """``leaf(annotation)``, or of any member of a union / ``Annotated`` around it."""
+    if leaf(annotation):
         return True
-    origin = typing.get_origin(annotation)
-    if origin in (typing.Union, types.UnionType, typing.Annotated):
-        return any(_admits_bool(a) for a in typing.get_args(annotation))
+    if typing.get_origin(annotation) in (typing.Union, types.UnionType, typing.Annotated):
+        return any(_some_member(a, leaf) for a in typing.get_args(annotation))
     return False
+
+
+def _admits_bool(annotation: Any) -> bool:
+    return _some_member(annotation, lambda a: a is bool or a is Any)
 
 
 def _is_number(annotation: Any) -> bool:
-    if annotation in (int, float):
-        return True
-    origin = typing.get_origin(annotation)
-    if origin in (typing.Union, types.UnionType, typing.Annotated):
-        return any(_is_number(a) for a in typing.get_args(annotation))
-    return False
+    return _some_member(annotation, lambda a: a in (int, float))
 
 
 def _is_vector(annotation: Any) -> bool:
