@@ -88,7 +88,8 @@ def main() -> None:
         _, cpu1, wall1 = _timed(lambda preps=preps: _fly(preps, None))
         print(f"  one engine call per run, thread pool (engine only, no set-up): "
               f"{steps / wall1:.3g} vehicle-steps/s wall, {steps / cpu1:.3g} per CPU-second")
-        held = sum(a.nbytes for a in (res.t, res.x, res.r, res.u, res.e))
+        # the reference is not held: each run evaluates it on demand (``SimResult.r``)
+        held = sum(a.nbytes for a in (res.t, res.x, res.u, res.e))
         print(f"  recording held once: {held / (B * D) / 1e3:.2f} kB per flight-second -> "
               f"1000 x 60 s: {held / (B * D) * 60e3 / 1e9:.2f} GB")
         del res

@@ -222,7 +222,8 @@ Buffers = _record(
     "Buffers", "Preallocated outputs (recording rows: N = n_steps // rec_every + 1).",
     t=(_V, "recording times, s, (N,)"),
     x=(_M, "recorded states, (N, nx)"),
-    r=(_M, "recorded references, (N, nr)"),
+    r=(_M, ("recorded references, (N, nr), or (0, nr): not recorded (the default; the result "
+            "evaluates them on demand, :func:`held_references`)")),
     u=(_M, "recorded commands, (N, nu)"),
     e=(_M, "recorded errors, (N, ne)"),
     viol_steps=(_IV, "control steps each error component spent outside its bounds, (ne,)"),
@@ -334,6 +335,7 @@ def run_loop(timing, plant, sensor, control, world, out):
     y = np.zeros(sensor.ny)
     zero_noise = np.zeros(noise.shape[1])
     nr = R_rec.shape[1]
+    nr_rec = nr if R_rec.shape[0] > 0 else 0
     nu = control.n_command
     r = np.zeros(nr)
     u = np.zeros(nu)
@@ -445,7 +447,7 @@ def run_loop(timing, plant, sensor, control, world, out):
             T_rec[rec] = t
             for i in range(nx):
                                 X_rec[rec, i] = x[i]
-            for i in range(nr):
+            for i in range(nr_rec):
                                 R_rec[rec, i] = r[i]
             for i in range(nu):
                                 U_rec[rec, i] = u[i]
@@ -564,6 +566,25 @@ def python_ctrl_step(t, y, r, cp, mem, u, e):
 
 
 RUN_LOOP_SIG = _I(*(rec.numba_type for rec in RECORDS))
+
+
+def held_references(ref, rp, t0, dt, ctrl_every, rec_every, out):
+    """The reference the controller held at each recorded row, into ``out`` (N, nr).
+
+    The reference is a function of time, evaluated at control steps and held between them, so
+    row ``i`` (physics step ``k = i * rec_every``) holds ``ref(t0 + kc * dt)`` at the last control
+    step ``kc = k - k % ctrl_every``: the same compiled function at the same time as in the
+    flight, hence the same bits, without storing 18 floats per row."""
+    for i in range(out.shape[0]):
+        k = i * rec_every
+        ref(t0 + (k - k % ctrl_every) * dt, rp, out[i])
+
+
+@functools.cache
+def compiled_held_references():
+    """The compiled :func:`held_references` (cached on disk)."""
+    return njit(types.void(FunctionType(REF_SIG), _V, _F, _F, _I, _I, _M),
+                cache=True)(held_references)
 
 
 @functools.cache

@@ -8,6 +8,7 @@ to a pandas DataFrame (:meth:`SimResult.to_frame`) or a Parquet file (:meth:`Sim
 from __future__ import annotations
 
 import enum
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -213,6 +214,49 @@ def signal_layout(nx: int, nr: int, nu: int, ne: int) -> list[tuple[str, str, in
 
 
 @dataclass(frozen=True)
+class HeldReference:
+    """The reference a run's controller held at each of its N recorded rows, evaluated on demand.
+
+    A reference is a function of time (``ref_fn(t, rp, r)``), so a run keeps the function and
+    its parameters rather than 18 floats per row (40 % of a quadrotor recording):
+    :meth:`values` evaluates it at each row's last control step with the compiled function the
+    flight used, which gives the flight's values bit for bit.
+
+    Attributes
+    ----------
+    fn : numba dispatcher
+        The compiled ``ref_fn``.
+    params : ndarray, shape (P,)
+        Its parameter vector ``rp``.
+    t0, dt : float
+        Start time and physics step, s.
+    ctrl_every, rec_every : int
+        Physics steps per control step and per recorded row.
+    n, size : int
+        Rows N and reference length nr.
+    """
+
+    fn: object
+    params: np.ndarray
+    t0: float
+    dt: float
+    ctrl_every: int
+    rec_every: int
+    n: int
+    size: int
+
+    def values(self) -> np.ndarray:
+        """The held reference, shape (N, nr)."""
+        from .engine import compiled_held_references
+
+        out = np.zeros((self.n, self.size))
+        if self.n:
+            compiled_held_references()(self.fn, self.params, self.t0, self.dt,
+                                       self.ctrl_every, self.rec_every, out)
+        return out
+
+
+@dataclass(frozen=True)
 class SimResult:
     """One simulated run.
 
@@ -223,7 +267,8 @@ class SimResult:
     x : ndarray, shape (N, nx)
         Plant state (true, not measured).
     r : ndarray, shape (N, nr)
-        Reference held by the controller at each recording time.
+        Reference held by the controller at each recording time (evaluated from
+        ``held_reference`` on first access, then kept).
     u : ndarray, shape (N, nu)
         Command held at each recording time (zero-order hold).
     e : ndarray, shape (N, ne)
@@ -255,11 +300,13 @@ class SimResult:
     bounds_t : (lower, upper) of ndarray, shape (N, ne), or None
         Time-varying bounds (a funnel law's ``k(t)``) at the recording times; None when the
         bounds are static.  :meth:`bounds_at_records` reads both cases.
+    held_reference : HeldReference
+        What :attr:`r` is evaluated from.
     """
 
     t: np.ndarray
     x: np.ndarray
-    r: np.ndarray
+    held_reference: HeldReference
     u: np.ndarray
     e: np.ndarray
     outcome: Outcome
@@ -278,6 +325,11 @@ class SimResult:
     controller_memory: np.ndarray | None = None
     bounds_t: tuple | None = None
 
+    @functools.cached_property
+    def r(self) -> np.ndarray:
+        """Reference held by the controller at each recording time, shape (N, nr)."""
+        return self.held_reference.values()
+
     def bounds_at_records(self) -> tuple[np.ndarray, np.ndarray]:
         """``(lower, upper)`` at each recording time, each shape (N, ne): :attr:`bounds_t`, or
         the static bounds repeated."""
@@ -293,7 +345,7 @@ class SimResult:
     # --- named signals -----------------------------------------------------------------------
     def _layout(self) -> dict[str, tuple[str, int, str]]:
         return {name: (arr, col, unit) for name, arr, col, unit in signal_layout(
-            self.x.shape[1], self.r.shape[1], self.u.shape[1], self.e.shape[1])}
+            self.x.shape[1], self.held_reference.size, self.u.shape[1], self.e.shape[1])}
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -368,12 +420,12 @@ class BatchResult:
     """Many runs of the same set-up: arrays gain a leading batch axis ``B`` (even for B = 1).
 
     Runs that ended early are padded with NaN after their last sample, so every array has the
-    same ``N``; ``outcomes[b]`` says how run ``b`` ended.
+    same ``N``; ``outcomes[b]`` says how run ``b`` ended.  ``r`` (B, N, nr) is evaluated from
+    the runs' :class:`HeldReference` on first access, then kept.
     """
 
     t: np.ndarray  # (N,)
     x: np.ndarray  # (B, N, nx)
-    r: np.ndarray  # (B, N, nr)
     u: np.ndarray  # (B, N, nu)
     e: np.ndarray  # (B, N, ne)
     outcomes: list
@@ -396,7 +448,6 @@ class BatchResult:
         return cls(
             t=longest.t.copy(),
             x=np.stack([pad(r.x) for r in runs]),
-            r=np.stack([pad(r.r) for r in runs]),
             u=np.stack([pad(r.u) for r in runs]),
             e=np.stack([pad(r.e) for r in runs]),
             outcomes=[r.outcome for r in runs],
@@ -404,3 +455,12 @@ class BatchResult:
             peak_ratio=np.stack([r.peak_ratio for r in runs]),
             runs=list(runs),
         )
+
+    @functools.cached_property
+    def r(self) -> np.ndarray:
+        """References held by the controllers, shape (B, N, nr), NaN after a run's end."""
+        size = self.runs[0].held_reference.size
+        out = np.full((len(self.runs), self.t.shape[0], size), np.nan)
+        for b, run in enumerate(self.runs):
+            out[b, :run.n] = run.r if "r" in run.__dict__ else run.held_reference.values()
+        return out

@@ -14,7 +14,8 @@ import numpy as np
 
 from .. import layout as L
 from . import engine as E
-from .result import BatchResult, EventRecord, Outcome, OutcomeKind, Saturation, SimResult
+from .result import (BatchResult, EventRecord, HeldReference, Outcome, OutcomeKind, Saturation,
+                     SimResult)
 
 
 #: What an :class:`Event` does, for code that selects events (``"custom"``: anything else).
@@ -283,9 +284,10 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
     nx, nr, nu = plant.nx, reference.size, controller.n_command
     # The recording is stored once: the engine writes rows 0..n-1 and :func:`_finish` hands
     # those rows to the result without copying (rows past n are never read).  ``rec_rows`` are
-    # a batch's own (N, ...) slices of its (B, N, ...) arrays.
+    # a batch's own (N, ...) slices of its (B, N, ...) arrays.  The reference is not recorded
+    # (``r`` has no rows): the result evaluates it on demand (``HeldReference``).
     if rec_rows is None:
-        rec_rows = dict(t=np.empty(n_rec), x=np.empty((n_rec, nx)), r=np.empty((n_rec, nr)),
+        rec_rows = dict(t=np.empty(n_rec), x=np.empty((n_rec, nx)), r=np.empty((0, nr)),
                         u=np.empty((n_rec, nu)), e=np.empty((n_rec, ne)))
     bufs = E.Buffers(
         **rec_rows,
@@ -336,6 +338,7 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
         obstacle_names=obstacle_names, quadrotor=quadrotor, limit_rows=limit_rows,
         world_bounds=None if world is None else world.bounds, python_slot=python_slot,
         bounds_fn=bounds_fn, lo_steps=lo_steps, hi_steps=hi_steps, noise_rest=noise_rest,
+        reference_fn=reference.fn,
     )
     return _Prepared(args, ne, 1.0 / physics_rate, ctrl_every, lo, hi, meta)
 
@@ -480,16 +483,19 @@ def _finish(prep: _Prepared, n_written: int, t0: float, seed,
     # the rows written, without a copy when the run flew to its end (a run that ended early
     # keeps a copy of what it wrote, so that it does not hold its whole unused buffer)
     if n_written == b.t.shape[0] or keep_views:
-        rows = [a[:n_written] for a in (b.t, b.x, b.r, b.u, b.e)]
+        rows = [a[:n_written] for a in (b.t, b.x, b.u, b.e)]
     else:
-        rows = [a[:n_written].copy() for a in (b.t, b.x, b.r, b.u, b.e)]
+        rows = [a[:n_written].copy() for a in (b.t, b.x, b.u, b.e)]
+    timing, control = prep.args[0], prep.args[_CONTROL]
+    held = HeldReference(prep.meta["reference_fn"], control.ref_params, timing.t0, timing.dt,
+                         timing.ctrl_every, timing.rec_every, n_written, b.r.shape[1])
     bounds_t = None
     if prep.meta["bounds_fn"] is not None:
         lo_t, hi_t = prep.meta["bounds_fn"](rows[0]) if n_written else (
             np.empty((0, prep.ne)), np.empty((0, prep.ne)))
         bounds_t = (np.asarray(lo_t, float), np.asarray(hi_t, float))
     return SimResult(
-        t=rows[0], x=rows[1], r=rows[2], u=rows[3], e=rows[4], outcome=outcome,
+        t=rows[0], x=rows[1], held_reference=held, u=rows[2], e=rows[3], outcome=outcome,
         error_lower=prep.lo, error_upper=prep.hi, bounds_t=bounds_t,
         time_outside=b.viol_steps.astype(float) * cdt, peak_ratio=b.peak_ratio.copy(),
         saturation=Saturation.from_stats(b.sat), controller=prep.meta["controller"],
@@ -783,7 +789,7 @@ def simulate_batch(runs: Sequence[dict], *, workers: int | None = None) -> Batch
             p.args = p.args[:-1] + (bufs,)
         written = _fly(preps, workers)
     # every run's recording is now a view of one (B, N, ...) array per field
-    stacked = {k: getattr(preps[0].meta["bufs"], k).base for k in _REC_FIELDS}
+    stacked = {k: getattr(preps[0].meta["bufs"], k).base for k in _REC_FIELDS if k != "r"}
     results = []
     for i, ((p, s, t0), n) in enumerate(zip(prepared, written)):
         res = _finish(p, n, t0, s, keep_views=True)
@@ -793,7 +799,7 @@ def simulate_batch(runs: Sequence[dict], *, workers: int | None = None) -> Batch
     longest = int(np.argmax([r.n for r in results]))
     n = results[longest].n  # as BatchResult.stack: padded to the longest run
     return BatchResult(
-        t=stacked["t"][longest, :n], x=stacked["x"][:, :n], r=stacked["r"][:, :n],
+        t=stacked["t"][longest, :n], x=stacked["x"][:, :n],
         u=stacked["u"][:, :n], e=stacked["e"][:, :n],
         outcomes=[r.outcome for r in results],
         time_outside=np.stack([r.time_outside for r in results]),
