@@ -8,7 +8,9 @@ Prints, from one run of this script (process CPU time and wall time; 2 cores sha
 * the same runs flown one engine call each on a thread pool (the path before the kernel);
 * the ratio to the bare reference RK4 loop (``bare_loop.py``) times the cores: the machine's
   limit for this plant;
-* memory held per flight-second at the default recording, and for a 1000 x 60 s batch;
+* memory held per flight-second at the default recording, and the peak resident memory of a
+  1000 x 60 s batch flown at ``simulate``'s defaults (1 kHz physics and control, 100 Hz
+  recording) in a fresh process (``--no-memory`` skips it: about 40 s on 2 cores);
 * crazyflow (JAX) on the same number of vehicles, physics and control rates, and the ratio, when
   it is importable; otherwise how to install it, and the comparison is skipped (RotorPy's
   batched simulator: ``bench_rotorpy.py``).
@@ -21,6 +23,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import os
+import subprocess
 import sys
 import time
 
@@ -62,7 +65,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vehicles", type=int, default=1000)
     ap.add_argument("--duration", type=float, default=10.0, help="s per flight")
+    ap.add_argument("--no-memory", action="store_true",
+                    help="skip the 1000 x 60 s peak-memory run")
+    ap.add_argument("--memory-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.memory_child:
+        return _memory_child()
     from blfquad.sim.simulate import _fly, _prepare_run, simulate_batch
 
     B, D = args.vehicles, args.duration
@@ -93,6 +101,13 @@ def main() -> None:
         print(f"  recording held once: {held / (B * D) / 1e3:.2f} kB per flight-second -> "
               f"1000 x 60 s: {held / (B * D) * 60e3 / 1e9:.2f} GB")
         del res
+    if not args.no_memory:
+        out = subprocess.run([sys.executable, __file__, "--memory-child"], check=True,
+                             capture_output=True, text=True).stdout.split()
+        base, peak, wall = (float(v) for v in out[-3:])
+        print(f"\n1000 x 60 s at simulate()'s defaults, fresh process: peak resident memory "
+              f"{peak / 1e9:.2f} GB ({(peak - base) / 1e9:.2f} GB above the loaded process; "
+              f"target 2 GB), flown in {wall:.0f} s")
     if importlib.util.find_spec("crazyflow") is None:
         print("\ncrazyflow is not installed: comparison skipped.  To compare (in a separate "
               "environment if you like): pip install crazyflow==0.4.0  (JAX; learnsyslab/crazyflow)")
@@ -111,6 +126,27 @@ def main() -> None:
     else:
         print("\nrotorpy and torch are installed: bench/bench_rotorpy.py times RotorPy's "
               "batched simulator side by side")
+
+
+def _memory_child() -> None:
+    """Print the resident memory (bytes) before and at the peak of a 1000 x 60 s batch at
+    ``simulate``'s defaults, and its wall time (s)."""
+    import resource
+
+    from blfquad.sim.simulate import simulate_batch
+
+    simulate_batch(_runs(2, 0.01, None))  # load the kernels
+    with open("/proc/self/statm") as f:
+        base = int(f.read().split()[1]) * resource.getpagesize()
+    runs = _runs(1000, 60.0, None)
+    for kw in runs:
+        del kw["record_rate"]  # the default (100 Hz)
+    t = time.perf_counter()
+    res = simulate_batch(runs)
+    wall = time.perf_counter() - t
+    assert all(o.ok for o in res.outcomes), res.outcomes[0]
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # kB on Linux
+    print(base, peak, wall)
 
 
 def _crazyflow(B: int, D: float) -> dict:
