@@ -63,6 +63,10 @@ from __future__ import annotations
 import collections
 import functools
 import itertools
+import multiprocessing
+import os
+import subprocess
+import sys
 import threading
 from collections.abc import Callable
 
@@ -589,8 +593,73 @@ def compiled_held_references():
 
 @functools.cache
 def compiled_loop():
-    """The compiled :func:`run_loop` (compiled on first use, then loaded from Numba's cache)."""
+    """The compiled :func:`run_loop` (compiled on first use, then loaded from Numba's cache;
+    when :func:`compile_in_background` started a compile, loaded once it has finished)."""
+    _await_background()
     return njit(RUN_LOOP_SIG, cache=True, nogil=True)(run_loop)
+
+
+# --- the first flight of an installation: the engine compiles beside the run's roles -------
+_BACKGROUND: subprocess.Popen | None = None
+_BACKGROUND_SCRIPT = ("from blfquad.sim import engine as E\n"
+                      "E.compiled_loop()\n"
+                      "if {batch}: E.compiled_batch()\n")
+
+
+def compile_in_background(batch: bool = False) -> None:
+    """If the engine is not in Numba's cache yet, compile it in a second process.
+
+    The first flight of a fresh installation compiles the engine (about 3 s here, 6 s more with
+    the batch kernel) and then the plant's, sensor's and controller's functions, one after the
+    other in one process.  Called before a run's roles are compiled, this starts a child
+    process that compiles the engine into the cache while this process compiles the roles; the
+    engine is then loaded from the cache (:func:`compiled_loop` waits for the child).  It does
+    nothing when the engine is cached, on one core, in a worker process (a campaign's workers
+    would each start one), when a compile was already started, or when the environment sets
+    ``BLFQUAD_BACKGROUND_COMPILE=0``.  If the child fails, the engine compiles here as before.
+
+    Parameters
+    ----------
+    batch : bool
+        Also compile the parallel batch kernel (:func:`compiled_batch`).
+    """
+    global _BACKGROUND
+    if (_BACKGROUND is not None or compiled_loop.cache_info().currsize
+            or os.environ.get("BLFQUAD_BACKGROUND_COMPILE") == "0"
+            or multiprocessing.parent_process() is not None or _cores() < 2):
+        return
+    try:  # the index file Numba writes beside the compiled engine (a private path: if
+        # Numba moves it, nothing is started and the engine compiles here as before)
+        probe = njit(cache=True, nogil=True)(run_batch if batch else run_loop)
+        if os.path.exists(probe._cache._cache_file._index_path):
+            return
+    except AttributeError:  # pragma: no cover - depends on Numba's internals
+        return
+    package_root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    path = os.pathsep.join([package_root] + [p for p in os.environ.get("PYTHONPATH", "").split(
+        os.pathsep) if p])
+    env = dict(os.environ, BLFQUAD_BACKGROUND_COMPILE="0", PYTHONPATH=path)
+    _BACKGROUND = subprocess.Popen([sys.executable, "-c", _BACKGROUND_SCRIPT.format(batch=batch)],
+                                   env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.DEVNULL)
+
+
+def _await_background() -> None:
+    global _BACKGROUND
+    child, _BACKGROUND = _BACKGROUND, None
+    if child is None:
+        return
+    try:
+        child.wait(timeout=600)
+    except subprocess.TimeoutExpired:  # pragma: no cover - a hung compiler: compile here
+        child.kill()
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return os.cpu_count() or 1
 
 
 # --- the batch kernel: B runs of one set-up in one compiled call ------------------------------

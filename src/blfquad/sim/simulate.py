@@ -198,6 +198,7 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
     if int(physics_rate) != physics_rate or physics_rate <= 0:
         raise ValueError(f"physics_rate must be a positive integer number of Hz, got {physics_rate}")
     physics_rate = int(physics_rate)
+    E.compile_in_background()  # a fresh installation: the engine compiles beside the roles
     sensor = sensor if sensor is not None else plant.default_sensor()
     actuator = actuator if actuator is not None else plant.default_actuator()
     _check_match(plant, controller, reference, actuator)
@@ -749,6 +750,7 @@ def simulate_many(runs: Sequence[dict], *, workers: int | None = None) -> list[S
         one set-up fly in one call of the batch kernel (:func:`~blfquad.sim.engine.run_batch`,
         ``prange`` over runs); their recordings are views of one stacked array per field.
     """
+    E.compile_in_background(batch=len(runs) > 1)
     prepared = [_prepare_run(kw) for kw in runs]
     preps = [p for p, _, _ in prepared]
     # runs of one set-up (same functions, scalars and shapes) fly in one call of the parallel
@@ -769,6 +771,7 @@ def simulate_batch(runs: Sequence[dict], *, workers: int | None = None) -> Batch
     runs = list(runs)
     if not runs:
         raise ValueError("a batch needs at least one run")
+    E.compile_in_background(batch=len(runs) > 1)
     prepared = [_prepare_run(kw) for kw in runs]
     shapes = {tuple(getattr(p.meta["bufs"], k).shape for k in _REC_FIELDS) for p, _, _ in prepared}
     preps = [p for p, _, _ in prepared]
