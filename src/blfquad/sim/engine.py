@@ -631,7 +631,7 @@ def compile_in_background(batch: bool = False) -> None:
     try:  # the index file Numba writes beside the compiled engine (a private path: if
         # Numba moves it, nothing is started and the engine compiles here as before)
         probe = njit(cache=True, nogil=True)(run_batch if batch else run_loop)
-        if os.path.exists(probe._cache._cache_file._index_path):
+        if os.path.exists(probe._cache._cache_file._index_path):  # type: ignore[attr-defined]
             return
     except AttributeError:  # pragma: no cover - depends on Numba's internals
         return
