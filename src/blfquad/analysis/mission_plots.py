@@ -8,13 +8,15 @@ untouched); controllers in the colours *and* line styles of :data:`plots.STYLES`
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from .. import layout as L
-from .plots import STYLES, plot_errors
+from .plots import STYLES, new_figure, plot_errors
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 def _save(fig, path, dpi):
@@ -59,8 +61,7 @@ def _draw_world(ax, world):
 def plot_path_3d(report, path=None, dpi=150) -> Figure:
     """3D paths of every controller with the reference, the obstacles and the drop targets."""
     mission = report.mission
-    fig = Figure(figsize=(9.0, 7.0), layout="constrained")
-    FigureCanvasAgg(fig)
+    fig = new_figure(9.0, 7.0)
     ax = fig.add_subplot(projection="3d")
     ref = mission.reference.evaluate(np.linspace(0, mission.spec.duration, 800))
     ax.plot(*ref[:, :3].T, color="black", linewidth=0.8, linestyle=(0, (1, 1)), label="reference")
@@ -155,8 +156,7 @@ def plot_rate_errors(report, out_dir, dpi=150) -> list[Path]:
 
 def plot_control_inputs(report, path=None, dpi=150) -> Figure:
     """Collective thrust (N) and body moments (N·m) commanded by each controller."""
-    fig = Figure(figsize=(8.0, 9.0), layout="constrained")
-    FigureCanvasAgg(fig)
+    fig = new_figure(8.0, 9.0)
     axes = fig.subplots(4, 1, sharex=True)
     labels = ("thrust u1 [N]", "roll moment u2 [N m]", "pitch moment u3 [N m]",
               "yaw moment u4 [N m]")

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from ..sim.result import SimResult
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 #: (colour, line style) per run, in order; distinct in colour and in greyscale.
 STYLES = (
@@ -27,6 +29,19 @@ STYLES = (
     ("#555555", (0, (10, 3))),  # grey, long dash
 )
 BOUND_STYLE = dict(color="black", linestyle=(0, (2, 2)), linewidth=1.0)
+
+
+def new_figure(width: float, height: float) -> Figure:
+    """An empty figure of ``width`` x ``height`` inches on the Agg canvas, laid out constrained.
+
+    matplotlib is imported here, on the first figure, not with the module: the flights,
+    campaign workers and commands that draw nothing do not pay its import (0.3-0.6 s)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def as_items(runs) -> list[tuple[str, SimResult]]:
@@ -82,8 +97,7 @@ def plot_errors(runs, *, names: Sequence[str] | None = None, unit: str = "rad",
         lo, hi = items[0][1].error_lower, items[0][1].error_upper
     else:
         lo, hi = (np.broadcast_to(np.asarray(b, float), (ne,)) for b in bounds)
-    fig = Figure(figsize=(8.0, 2.6 * len(idx) + 0.6), layout="constrained")
-    FigureCanvasAgg(fig)
+    fig = new_figure(8.0, 2.6 * len(idx) + 0.6)
     axes = fig.subplots(len(idx), 1, sharex=True, squeeze=False)[:, 0]
     for ax, i in zip(axes, idx):
         for j, (label, res) in enumerate(items):

@@ -15,15 +15,16 @@ from __future__ import annotations
 import math
 from pathlib import Path
 from statistics import NormalDist
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
-from ..analysis.plots import STYLES
+from ..analysis.plots import STYLES, new_figure
 from .flight import AXES
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 #: Rates reported, as (row column, label).
 RATES = (("bound_violated", "bound violated"), ("collided", "collided"),
@@ -195,12 +196,6 @@ def format_summary(summary: dict) -> str:
 # ---------------------------------------------------------------------------------------------
 # figures
 # ---------------------------------------------------------------------------------------------
-def _figure(w=7.0, h=4.2):
-    fig = Figure(figsize=(w, h), layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
 def plot_rate_against(table: pa.Table, column: str, *, label: str, bins: int = 6,
                       event: str = "bound_violated", controllers=None,
                       confidence: float = 0.95) -> Figure:
@@ -227,7 +222,7 @@ def plot_rate_against(table: pa.Table, column: str, *, label: str, bins: int = 6
     y = _col(table, event).astype(bool)
     ctrl = _col(table, "controller").astype(str)
     names = list(controllers or dict.fromkeys(ctrl.tolist()))
-    fig = _figure()
+    fig = new_figure(7.0, 4.2)
     ax = fig.add_subplot()
     lo, hi = (float(np.nanmin(x)), float(np.nanmax(x))) if x.size else (0.0, 1.0)
     if hi <= lo:
@@ -271,7 +266,7 @@ def plot_peak_ratios(table: pa.Table, controllers=None) -> Figure:
     """
     ctrl = _col(table, "controller").astype(str)
     names = list(controllers or dict.fromkeys(ctrl.tolist()))
-    fig = _figure(10.0, 5.6)
+    fig = new_figure(10.0, 5.6)
     axes = fig.subplots(2, 4, squeeze=False).ravel()
     panels = [("max_peak_ratio", "largest of the six")] + [(f"peak_ratio.{a}", a) for a in AXES]
     for ax, (colname, title) in zip(axes, panels):

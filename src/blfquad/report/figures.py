@@ -8,10 +8,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
+from typing import TYPE_CHECKING
 
-from ..analysis.plots import STYLES, as_items
+from ..analysis.plots import STYLES, as_items, new_figure
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 def plot_joint_torques(runs, *, title: str | None = None, path: str | Path | None = None,
@@ -34,8 +36,7 @@ def plot_joint_torques(runs, *, title: str | None = None, path: str | Path | Non
     if not items:
         raise ValueError("plot_joint_torques needs at least one run")
     nu = items[0][1].u.shape[1]
-    fig = Figure(figsize=(8.0, 2.6 * nu + 0.6), layout="constrained")
-    FigureCanvasAgg(fig)
+    fig = new_figure(8.0, 2.6 * nu + 0.6)
     axes = fig.subplots(nu, 1, sharex=True, squeeze=False)[:, 0]
     for j, (label, res) in enumerate(items):
         colour, ls = STYLES[j % len(STYLES)]

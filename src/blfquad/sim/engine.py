@@ -595,12 +595,15 @@ def compiled_held_references():
 def compiled_loop():
     """The compiled :func:`run_loop` (compiled on first use, then loaded from Numba's cache;
     when :func:`compile_in_background` started a compile, loaded once it has finished)."""
+    global _LOADED
     _await_background()
+    _LOADED = True
     return njit(RUN_LOOP_SIG, cache=True, nogil=True)(run_loop)
 
 
 # --- the first flight of an installation: the engine compiles beside the run's roles -------
 _BACKGROUND: subprocess.Popen | None = None
+_LOADED = False  # compiled_loop() has run in this process
 _BACKGROUND_SCRIPT = ("from blfquad.sim import engine as E\n"
                       "E.compiled_loop()\n"
                       "if {batch}: E.compiled_batch()\n")
@@ -624,7 +627,7 @@ def compile_in_background(batch: bool = False) -> None:
         Also compile the parallel batch kernel (:func:`compiled_batch`).
     """
     global _BACKGROUND
-    if (_BACKGROUND is not None or compiled_loop.cache_info().currsize
+    if (_BACKGROUND is not None or _LOADED
             or os.environ.get("BLFQUAD_BACKGROUND_COMPILE") == "0"
             or multiprocessing.parent_process() is not None or _cores() < 2):
         return
