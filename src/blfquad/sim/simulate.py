@@ -631,7 +631,8 @@ _RUN_OPTIONS = dict(physics_rate=1000, control_rate=None, sensor=None, actuator=
                     stop_on_collision=False, limits=None)
 
 
-def _prepare_run(kw: dict, rec_rows=None) -> tuple[_Prepared, int | None, float]:
+def _prepare_run(kw: dict, rec_rows=None, noise=None,
+                 first_noise=None) -> tuple[_Prepared, int | None, float]:
     """``_prepare`` from one run's :func:`simulate` keywords; returns (prepared, seed, t0)."""
     kw = dict(kw)
     rng, seed = _rng(kw.pop("seed", None))
@@ -645,8 +646,31 @@ def _prepare_run(kw: dict, rec_rows=None) -> tuple[_Prepared, int | None, float]
     prep = _prepare(plant, controller, reference, x0, duration, opts["physics_rate"],
                     opts["control_rate"], opts["sensor"], opts["actuator"], opts["events"],
                     opts["record_rate"], opts["bounds"], rng, t0, opts["world"],
-                    opts["stop_on_collision"], opts["limits"], rec_rows)
+                    opts["stop_on_collision"], opts["limits"], rec_rows, noise, first_noise)
     return prep, seed, t0
+
+
+def _prepare_runs(runs: Sequence[dict]) -> list[tuple[_Prepared, int | None, float]]:
+    """:func:`_prepare_run` of each run with its noise's first part only (as :func:`simulate`
+    draws it); :func:`_fly_rest` flies again those that outlive it."""
+    return [_prepare_run(kw, first_noise=FIRST_NOISE_SAMPLES) for kw in runs]
+
+
+def _fly_rest(runs: Sequence[dict], prepared: list, written: list[int],
+              workers: int | None) -> None:
+    """Fly again, with their whole noise and into the same recording rows, the runs that
+    outlived the first part of it (``NOISE_EXHAUSTED``): ``prepared`` and ``written`` are
+    updated in place.  The same noise as one draw, hence the same runs as :func:`simulate`."""
+    again = [i for i, (p, _, _) in enumerate(prepared)
+             if p.meta["bufs"].info[E.INFO_STATUS] == E.NOISE_EXHAUSTED]
+    if not again:
+        return
+    for i in again:
+        bufs = prepared[i][0].meta["bufs"]
+        prepared[i] = _prepare_run(runs[i], {k: getattr(bufs, k) for k in _REC_FIELDS},
+                                   noise=_full_noise(prepared[i][0]))
+    for i, n in zip(again, _fly([prepared[i][0] for i in again], workers)):
+        written[i] = n
 
 
 def _fly(preps: list[_Prepared], workers: int | None) -> list[int]:
@@ -751,12 +775,13 @@ def simulate_many(runs: Sequence[dict], *, workers: int | None = None) -> list[S
         ``prange`` over runs); their recordings are views of one stacked array per field.
     """
     E.compile_in_background(batch=len(runs) > 1)
-    prepared = [_prepare_run(kw) for kw in runs]
+    prepared = _prepare_runs(runs)
     preps = [p for p, _, _ in prepared]
     # runs of one set-up (same functions, scalars and shapes) fly in one call of the parallel
     # batch kernel; others one engine call each on a thread pool
     flown = _fly_kernel(preps, workers) if len(preps) > 1 and not _any_python(preps) else None
     written = flown if flown is not None else _fly(preps, workers)
+    _fly_rest(runs, prepared, written, workers)
     return [_finish(p, n, t0, s) for (p, s, t0), n in zip(prepared, written)]
 
 
@@ -772,12 +797,14 @@ def simulate_batch(runs: Sequence[dict], *, workers: int | None = None) -> Batch
     if not runs:
         raise ValueError("a batch needs at least one run")
     E.compile_in_background(batch=len(runs) > 1)
-    prepared = [_prepare_run(kw) for kw in runs]
+    prepared = _prepare_runs(runs)
     shapes = {tuple(getattr(p.meta["bufs"], k).shape for k in _REC_FIELDS) for p, _, _ in prepared}
     preps = [p for p, _, _ in prepared]
     if len(shapes) > 1:  # runs of different lengths or layouts: fly them apart and pad (copies)
+        written = _fly(preps, workers)
+        _fly_rest(runs, prepared, written, workers)
         return BatchResult.stack([_finish(p, n, t0, s)
-                                  for (p, s, t0), n in zip(prepared, _fly(preps, workers))])
+                                  for (p, s, t0), n in zip(prepared, written)])
     flown = _fly_kernel(preps, workers) if len(preps) > 1 and not _any_python(preps) else None
     if flown is not None:
         written = flown
@@ -791,6 +818,7 @@ def simulate_batch(runs: Sequence[dict], *, workers: int | None = None) -> Batch
             p.meta["bufs"] = bufs
             p.args = p.args[:-1] + (bufs,)
         written = _fly(preps, workers)
+    _fly_rest(runs, prepared, written, workers)
     # every run's recording is now a view of one (B, N, ...) array per field
     stacked = {k: getattr(preps[0].meta["bufs"], k).base for k in _REC_FIELDS if k != "r"}
     results = []
