@@ -5,8 +5,10 @@ Prints, from one run of this script:
 * the per-step CPU time of ``simulate``'s defaults (1 kHz physics and control, 100 Hz recording) under
   the geometric controller and the RSB, as ratios to the bare reference RK4 loop
   (``bare_loop.py``) measured in the same process (targets: geometric <= 3x, RSB <= 5x),
-* the cold start (a fresh process with an empty Numba cache: import + compile + one flight),
-* the warm start (a fresh process reusing that cache),
+* the cold start of each law (a fresh process with an empty Numba cache: import + compile + one
+  60 s flight), with the engine compiled in a second process (the default) and without,
+* the warm start (a fresh process reusing that cache, best of 3) and, for scale, Numba's own
+  floor (import Numba, load one cached function, call it),
 * the real-time factor after warm-up, i.e. simulated seconds per CPU second, with the
   controller at 1 kHz and at 100 Hz, recording at every step (``"full"``) and at 100 Hz,
 * a batch of runs (the parallel batch kernel) against the same runs one by one.
@@ -14,7 +16,7 @@ Prints, from one run of this script:
 All timings are process CPU time (best of several), so other jobs on the machine change them
 less than wall time; the ratios are what to compare between machines.
 
-Usage: ``python bench/bench_realtime.py``
+Usage: ``python bench/bench_realtime.py`` (``--starts``: only the cold and warm starts)
 """
 
 from __future__ import annotations
@@ -29,27 +31,66 @@ sys.path.insert(0, os.path.dirname(__file__))
 from bare_loop import bare_seconds_per_step, cpu_best  # noqa: E402
 
 FLIGHT = """
-import time, numpy as np
+import sys, time, numpy as np
 t0 = time.perf_counter()
 from blfquad.models.quadrotor import QuadrotorPlant
 from blfquad.controllers.geometric import GeometricController
+from blfquad.controllers.robust import RSBController
 from blfquad.references.quadrotor import CircleReference
 from blfquad.sim.simulate import simulate
 plant = QuadrotorPlant("pelican")
+cfg = plant.config
 ref = CircleReference(center=(0, 0, 1.5), radius=1.0, angular_rate=0.6)
 r0 = ref.evaluate(0.0)
 x0 = plant.hover_state(r0[:3]); x0[3:6] = r0[3:6]
-res = simulate(plant, GeometricController(), ref, x0, 60.0)
+law = (GeometricController() if sys.argv[1] == "geometric" else
+       RSBController(mass=cfg.total_mass(), inertia=cfg.inertia, E_p=0.1, E_q=0.1))
+res = simulate(plant, law, ref, x0, 60.0)
 assert res.outcome.ok, res.outcome
 print(time.perf_counter() - t0)
 """
 
+# the floor of any Numba program: import Numba, load one cached function and call it
+FLOOR = """
+import time
+t0 = time.perf_counter()
+from numba import njit
+f = njit(cache=True)(lambda x: x + 1.0)
+f(1.0)
+print(time.perf_counter() - t0)
+"""
 
-def _fresh_process(cache_dir: str) -> float:
-    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
-    out = subprocess.run([sys.executable, "-c", FLIGHT], env=env, check=True,
-                         capture_output=True, text=True)
+
+def _fresh_process(cache_dir: str, law: str = "geometric", script: str = FLIGHT,
+                   **env) -> float:
+    """Seconds from the first import to the end of the first flight, in a new interpreter."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, **env)
+    with tempfile.TemporaryDirectory() as here:  # FLOOR's cached lambda lives beside it
+        path = os.path.join(here, "first_flight.py")
+        with open(path, "w") as f:
+            f.write(script)
+        out = subprocess.run([sys.executable, path, law], env=env, check=True,
+                             capture_output=True, text=True)
     return float(out.stdout.strip().splitlines()[-1])
+
+
+def start_times() -> None:
+    """Cold and warm first flights of both laws, with and without the engine compiled in a
+    second process, and Numba's own floor."""
+    print("\nfirst 60 s flight in a fresh process (from the first import, wall time):")
+    for law in ("geometric", "rsb"):
+        with tempfile.TemporaryDirectory() as cache:
+            cold = _fresh_process(cache, law)
+            warm = min(_fresh_process(cache, law) for _ in range(3))
+        with tempfile.TemporaryDirectory() as cache:
+            serial = _fresh_process(cache, law, BLFQUAD_BACKGROUND_COMPILE="0")
+        print(f"  {law:9s}: empty cache {cold:.2f} s (target <= 5 s; {serial:.2f} s with the "
+              f"engine compiled in this process, BLFQUAD_BACKGROUND_COMPILE=0); "
+              f"warm cache {warm:.2f} s (target <= 0.5 s)")
+    with tempfile.TemporaryDirectory() as cache:
+        _fresh_process(cache, script=FLOOR)
+        floor = min(_fresh_process(cache, script=FLOOR) for _ in range(3))
+    print(f"  Numba's floor: import Numba, load one cached function and call it: {floor:.2f} s")
 
 
 def main() -> None:
@@ -85,11 +126,7 @@ def main() -> None:
         print(f"  {name:9s}: {step * 1e6:.3f} us = {step / bare:.2f}x the bare loop "
               f"(target <= {targets[name]:g}x), {1 / (step * 1000):.0f}x real time")
 
-    with tempfile.TemporaryDirectory() as cache:
-        cold = _fresh_process(cache)
-        warm = _fresh_process(cache)
-    print(f"\nfirst run in a fresh process, empty cache (import + compile + 60 s flight): {cold:.2f} s")
-    print(f"first run in a fresh process, warm cache:                                 {warm:.2f} s")
+    start_times()
 
     duration = 60.0
     print("\nreal-time factor (simulated s / CPU s, best of 5, one core), 1 kHz physics RK4:")
@@ -123,4 +160,7 @@ def _best_wall(fn, n: int = 3) -> float:
 
 
 if __name__ == "__main__":
-    main()
+    if "--starts" in sys.argv[1:]:
+        start_times()
+    else:
+        main()

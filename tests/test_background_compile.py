@@ -52,12 +52,14 @@ def test_a_failed_child_leaves_the_compile_here(monkeypatch):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(E._cores() < 2, reason="one core: no compile runs beside another")
+@pytest.mark.skipif(not E._idle_core(), reason="no idle core: no compile runs beside another")
 def test_an_empty_cache_compiles_the_engine_in_a_child_with_the_same_flight(tmp_path):
     """Fresh cache: the child compiles the engine (exit 0) and the flight is the one flown with
     the compile in this process (``BLFQUAD_BACKGROUND_COMPILE=0``), to the bit."""
     background = _fly_fresh(tmp_path / "a")
     alone = _fly_fresh(tmp_path / "b", BLFQUAD_BACKGROUND_COMPILE="0")
-    assert background[0] == "started" and background[1] == "child exit 0"
     assert alone[0] == "not started"
     assert background[2] == alone[2]
+    if background[0] != "started":  # the machine's load rose meanwhile
+        pytest.skip("no core was idle when the flight started")
+    assert background[1] == "child exit 0"

@@ -617,9 +617,9 @@ def compile_in_background(batch: bool = False) -> None:
     other in one process.  Called before a run's roles are compiled, this starts a child
     process that compiles the engine into the cache while this process compiles the roles; the
     engine is then loaded from the cache (:func:`compiled_loop` waits for the child).  It does
-    nothing when the engine is cached, on one core, in a worker process (a campaign's workers
-    would each start one), when a compile was already started, or when the environment sets
-    ``BLFQUAD_BACKGROUND_COMPILE=0``.  If the child fails, the engine compiles here as before.
+    nothing when the engine is cached, when no core is idle (:func:`_idle_core`), in a worker
+    process (a campaign's workers would each start one), when a compile was already started, or
+    when the environment sets ``BLFQUAD_BACKGROUND_COMPILE=0``.  If the child fails, the engine compiles here as before.
 
     Parameters
     ----------
@@ -629,7 +629,7 @@ def compile_in_background(batch: bool = False) -> None:
     global _BACKGROUND
     if (_BACKGROUND is not None or _LOADED
             or os.environ.get("BLFQUAD_BACKGROUND_COMPILE") == "0"
-            or multiprocessing.parent_process() is not None or _cores() < 2):
+            or multiprocessing.parent_process() is not None or not _idle_core()):
         return
     try:  # the index file Numba writes beside the compiled engine (a private path: if
         # Numba moves it, nothing is started and the engine compiles here as before)
@@ -663,6 +663,18 @@ def _cores() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not on Linux
         return os.cpu_count() or 1
+
+
+def _idle_core() -> bool:
+    """Whether a core is free for a second compile: two or more cores and, where the system
+    reports it, a load average leaving one idle (on a busy machine the child only competes with
+    this process, and its own start-up makes the first flight slower)."""
+    cores = _cores()
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # pragma: no cover - no load average (Windows)
+        load = 0.0
+    return cores >= 2 and load <= cores - 1
 
 
 # --- the batch kernel: B runs of one set-up in one compiled call ------------------------------
