@@ -92,28 +92,6 @@ def action_box(config, action: str) -> tuple[np.ndarray, np.ndarray]:
             np.maximum(A * w_min ** 2, A * w_max ** 2).sum(axis=1))
 
 
-class RoleAddress:
-    """A compiled role function passed to the engine by its address (first-class function
-    protocol ``__wrapper_address__``), looked up once: the engine's dispatcher otherwise looks
-    up every role's address at every call, which costs more than flying a control period."""
-
-    def __init__(self, fn, role: str):
-        self.fn = E.ensure_role(fn, role)  # keeps the compiled code alive
-        cres = self.fn.get_compile_result(E.ROLE_SIGNATURES[role])
-        self.address = cres.library.get_pointer_to_function(cres.fndesc.llvm_cfunc_wrapper_name)
-
-    def __wrapper_address__(self) -> int:
-        return self.address
-
-    @classmethod
-    def of(cls, fn, role: str):
-        """``fn`` by address, or the compiled dispatcher itself where this Numba hides it."""
-        try:
-            return cls(fn, role)
-        except (AttributeError, KeyError, TypeError):  # TypeError: the role's own check
-            return E.ensure_role(fn, role)
-
-
 def period_loop():
     """The engine's compiled :func:`~blfquad.sim.engine.run_loop`, called without the
     dispatcher's per-call typing when Numba exposes its single compiled entry point (the
@@ -253,21 +231,21 @@ class MissionEnv(gym.Env):
                                 ctrl_every=self.ctrl_every, sens_every=self.ctrl_every,
                                 rec_every=self.ctrl_every)
         self._plant_args = E.PlantArgs(
-            x0=self._x0, deriv=RoleAddress.of(plant.deriv, "deriv"),
-            post_step=RoleAddress.of(plant.post_step, "post_step"), params=pp0,
+            x0=self._x0, deriv=E.role_address(plant.deriv, "deriv"),
+            post_step=E.role_address(plant.post_step, "post_step"), params=pp0,
             event_times=np.array(times, float),
             event_params=np.array(vectors, float).reshape(len(vectors), pp0.shape[0]),
-            actuate=RoleAddress.of(actuate, "actuate"), actuator_params=ap, n_input=4)
-        self._sensor_args = E.SensorArgs(sense=RoleAddress.of(sensor.fn, "sense"),
+            actuate=E.role_address(actuate, "actuate"), actuator_params=ap, n_input=4)
+        self._sensor_args = E.SensorArgs(sense=E.role_address(sensor.fn, "sense"),
                                          params=self._sense_params, ny=sensor.ny,
                                          noise=np.zeros((0, n_noise)))
         self._control_args = E.ControlArgs(
-            ref=RoleAddress.of(self.reference.fn, "ref"), ref_params=self._ref_params,
-            step=RoleAddress.of(hold.step_fn, "ctrl"), params=self._cmd, memory=np.zeros(1),
+            ref=E.role_address(self.reference.fn, "ref"), ref_params=self._ref_params,
+            step=E.role_address(hold.step_fn, "ctrl"), params=self._cmd, memory=np.zeros(1),
             n_command=L.QU_N, n_error=L.QE_N, lower=np.full(L.QE_N, -np.inf),
             upper=np.full(L.QE_N, np.inf), stop_on_violation=False)
         self._world_args = E.WorldArgs(
-            check=RoleAddress.of(world_fn, "world"), params=wp, stop_on_collision=False,
+            check=E.role_address(world_fn, "world"), params=wp, stop_on_collision=False,
             limit_slices=np.array([(sl.start, sl.stop) for _, sl, _ in rows],
                                   np.int64).reshape(len(rows), 2),
             limit_max=np.array([m for _, _, m in rows], float))

@@ -155,11 +155,24 @@ def _record(name: str, doc: str, **fields):
     declared = tuple(f[0] for f in fields.values())
     setattr(cls, "numba_type", types.NamedTuple(declared, cls))  # noqa: B010 (a dynamic class)
     keep = tuple(isinstance(t, (FunctionType, types.Number, types.Boolean)) for t in declared)
+    # a C-contiguous, aligned, writeable array of the declared dtype and rank is the declared
+    # type: checked from its flags (Numba's own typeof costs about 15 us an array, a run packs 34)
+    arrays = tuple((np.dtype(t.dtype.name), t.ndim)
+                   if isinstance(t, types.Array) and t.layout == "C" and t.mutable and t.aligned
+                   else None for t in declared)
+
+    def _type(t, k, a, v, purpose):
+        if k:
+            return t
+        if (a is not None and type(v) is np.ndarray and v.dtype == a[0] and v.ndim == a[1]
+                and v.flags.c_contiguous and v.flags.writeable and v.flags.aligned):
+            return t
+        return typeof(v, purpose)
 
     @typeof_impl.register(cls)
     def _typeof(val, c):
-        return types.NamedTuple(tuple(t if k else typeof(v, c.purpose)
-                                                      for t, k, v in zip(declared, keep, val)), cls)
+        return types.NamedTuple(tuple(_type(t, k, a, v, c.purpose)
+                                      for t, k, a, v in zip(declared, keep, arrays, val)), cls)
 
     return cls
 
@@ -724,6 +737,39 @@ def compiled_batch():
 
 
 _ROLE_CHECKED: set = set()  # (function, role) pairs already compiled for their role
+_ADDRESSES: dict = {}  # (function, role) -> what role_address() returned
+
+
+class RoleAddress:
+    """A compiled role function passed to the engine by its address (first-class function
+    protocol ``__wrapper_address__``), looked up once: given the dispatcher itself, the
+    engine's dispatcher looks up every role's address at every call (about 0.2 ms a run)."""
+
+    def __init__(self, fn, role: str):
+        self.fn = ensure_role(fn, role)  # keeps the compiled code alive
+        cres = self.fn.get_compile_result(ROLE_SIGNATURES[role])
+        self.address = cres.library.get_pointer_to_function(cres.fndesc.llvm_cfunc_wrapper_name)
+
+    def __wrapper_address__(self) -> int:
+        return self.address
+
+
+def role_address(fn, role: str):
+    """``fn`` checked for ``role`` (:func:`ensure_role`) as the engine's records take it: by
+    its address (:class:`RoleAddress`, one per function and role in this process), or the
+    compiled dispatcher itself where this Numba hides the address."""
+    try:
+        return _ADDRESSES[fn, role]
+    except KeyError:
+        pass
+    except TypeError:  # unhashable: checked every time
+        return ensure_role(fn, role)
+    try:
+        found = RoleAddress(fn, role)
+    except (AttributeError, KeyError):  # another Numba's internals
+        found = ensure_role(fn, role)
+    _ADDRESSES[fn, role] = found
+    return found
 
 
 def ensure_role(fn, role: str):
