@@ -21,9 +21,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from .. import layout as L
-from ..controllers.attitude import attitude_el_model, euler_rate_matrix, euler_rates
+from ..controllers.attitude import attitude_el_model, euler_rate_matrix, euler_rates, inv3
+from ..controllers.robust import RHO_FORMS, rho_p_bound, rho_q_bound, rho_q_factors
 from ..models.quadrotor import GRAVITY
 from ..models.rotors import allocation_matrix
 from ..rotations import quat_to_euler_np, quat_to_rot_np
@@ -220,67 +222,102 @@ def lumped_disturbances(mission, controller, result) -> tuple[np.ndarray, ...]:
     """
     gains = controller.gains
     plant = mission.plant
-    phases = mission.payload_phases()
     n = result.n
     dp = np.zeros(n)
     dq = np.zeros(n)
-    R_all = quat_to_rot_np(result.x[:, L.QX_QUAT])
-    eul_all = quat_to_euler_np(result.x[:, L.QX_QUAT])
-    Jbar = np.asarray(gains.inertia, float)
-    W = np.empty((3, 3))
-    J, C, Jb, Cb = (np.empty((3, 3)) for _ in range(4))
-    qdot = np.empty(3)
-    e3 = np.array([0.0, 0.0, 1.0])
-    for a, b, cfg in phases:
+    R_all = np.ascontiguousarray(quat_to_rot_np(result.x[:, L.QX_QUAT]))
+    eul_all = np.ascontiguousarray(quat_to_euler_np(result.x[:, L.QX_QUAT]))
+    Jbar = np.ascontiguousarray(gains.inertia, dtype=float)
+    X = np.ascontiguousarray(result.x)
+    t = np.ascontiguousarray(result.t)
+    for a, b, cfg in mission.payload_phases():
         sel = np.nonzero((result.t >= a) & (result.t < b if b < mission.spec.duration else True))[0]
         if sel.size == 0:
             continue
-        pp = plant.pack(cfg)
-        A = allocation_matrix(cfg)
-        m, g = cfg.total_mass(), cfg.gravity
-        I = cfg.inertia_about_com()
-        Idiag = np.ascontiguousarray(np.diag(I))
-        out = np.empty(L.QX_N)
-        for k in sel:
-            x = np.ascontiguousarray(result.x[k])
-            plant.deriv(float(result.t[k]), x, np.ascontiguousarray(x[L.QX_ROTOR]), pp, out)
-            wrench = A @ x[L.QX_ROTOR] ** 2
-            R = R_all[k]
-            tau_p = R @ (wrench[0] * e3)
-            d_p = tau_p - m * out[L.QX_VEL] - m * g * e3
-            dp[k] = (abs(gains.mass - m) * g + np.linalg.norm(d_p)) / m
-            w = x[L.QX_OMEGA]
-            wdot = out[L.QX_OMEGA]
-            phi, theta = eul_all[k, 0], eul_all[k, 1]
-            euler_rate_matrix(phi, theta, W)
-            euler_rates(phi, theta, w, qdot)
-            attitude_el_model(phi, theta, qdot, Idiag, J, C)
-            attitude_el_model(phi, theta, qdot, Jbar, Jb, Cb)
-            d_q = W.T @ (wrench[1:] - (I @ wdot + np.cross(w, I @ w)))
-            dq[k] = np.linalg.norm(np.linalg.solve(J, d_q + (C - Cb) @ qdot))
+        I = np.ascontiguousarray(cfg.inertia_about_com(), dtype=float)
+        _lumped_rows(plant.deriv, t, X, sel, plant.pack(cfg),
+                     np.ascontiguousarray(allocation_matrix(cfg), dtype=float),
+                     float(cfg.total_mass()), float(cfg.gravity), float(gains.mass), I,
+                     np.ascontiguousarray(np.diag(I)), Jbar, R_all, eul_all, dp, dq)
     return dp, dq, *uncertainty_bounds(controller, result)
+
+
+@njit(cache=True)
+def _lumped_rows(deriv, t, X, rows, pp, A, m, g, mbar, I, Idiag, Jbar, R_all, eul_all, dp, dq):
+    """:func:`lumped_disturbances` at the recorded ``rows`` of one payload phase (compiled:
+    a Python loop over a 124 s mission's rows took seconds).  ``d_p = R (f e₃) − m v̇ − m g e₃``
+    and ``d_q = Wᵀ(τ − (I ω̇ + ω × I ω))`` from the true plant's own derivative."""
+    nx = X.shape[1]
+    p_v, p_w, p_r = L.QX_VEL.start, L.QX_OMEGA.start, L.QX_ROTOR.start
+    x, out, u = np.empty(nx), np.empty(nx), np.empty(4)
+    wrench, qdot, v, rhs = np.empty(4), np.empty(3), np.empty(3), np.empty(3)
+    W, J, C, Jb, Cb, Jinv = (np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)),
+                             np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)))
+    for k in rows:
+        for i in range(nx):
+            x[i] = X[k, i]
+        for i in range(4):
+            u[i] = x[p_r + i]
+        deriv(t[k], x, u, pp, out)
+        for r in range(4):
+            wrench[r] = 0.0
+            for c in range(4):
+                wrench[r] += A[r, c] * x[p_r + c] * x[p_r + c]
+        s = 0.0
+        for i in range(3):
+            d = wrench[0] * R_all[k, i, 2] - m * out[p_v + i] - (m * g if i == 2 else 0.0)
+            s += d * d
+        dp[k] = (abs(mbar - m) * g + np.sqrt(s)) / m
+        wx, wy, wz = x[p_w], x[p_w + 1], x[p_w + 2]
+        phi, theta = eul_all[k, 0], eul_all[k, 1]
+        euler_rate_matrix(phi, theta, W)
+        euler_rates(phi, theta, x[p_w:p_w + 3], qdot)
+        attitude_el_model(phi, theta, qdot, Idiag, J, C)
+        attitude_el_model(phi, theta, qdot, Jbar, Jb, Cb)
+        iwx = I[0, 0] * wx + I[0, 1] * wy + I[0, 2] * wz
+        iwy = I[1, 0] * wx + I[1, 1] * wy + I[1, 2] * wz
+        iwz = I[2, 0] * wx + I[2, 1] * wy + I[2, 2] * wz
+        gyro = (wy * iwz - wz * iwy, wz * iwx - wx * iwz, wx * iwy - wy * iwx)
+        for i in range(3):
+            Iwd = I[i, 0] * out[p_w] + I[i, 1] * out[p_w + 1] + I[i, 2] * out[p_w + 2]
+            v[i] = wrench[1 + i] - (Iwd + gyro[i])
+        for j in range(3):  # d_q + ΔC q̇
+            rhs[j] = W[0, j] * v[0] + W[1, j] * v[1] + W[2, j] * v[2]
+            for i in range(3):
+                rhs[j] += (C[j, i] - Cb[j, i]) * qdot[i]
+        inv3(J, Jinv)
+        s = 0.0
+        for i in range(3):
+            si = Jinv[i, 0] * rhs[0] + Jinv[i, 1] * rhs[1] + Jinv[i, 2] * rhs[2]
+            s += si * si
+        dq[k] = np.sqrt(s)
 
 
 def uncertainty_bounds(controller, result) -> tuple[np.ndarray, np.ndarray]:
     """What the law's ``ρ_p`` and ``ρ_q`` assume of the non-``ν`` uncertainty terms along
     ``result`` (m/s², rad/s²): the parts of :func:`~blfquad.controllers.robust.rho_p_bound` and
     :func:`~blfquad.controllers.robust.rho_q_bound` that do not scale with ``‖ν̄‖``."""
-    from ..controllers.robust import RHO_FORMS, rho_p_bound, rho_q_bound, rho_q_factors
-
     g = controller.gains
     form = RHO_FORMS.index(g.rho_form)
     n = result.n
     bp = np.full(n, rho_p_bound(form, g.E_p, g.mass, GRAVITY, g.disturbance_p, 0.0)
                  * (1.0 - g.E_p))
     bq = np.empty(n)
-    eul = quat_to_euler_np(result.x[:, L.QX_QUAT])
-    Jbar = np.asarray(g.inertia, float)
-    Jb, Cb, fac, qdot = np.empty((3, 3)), np.empty((3, 3)), np.zeros(2), np.empty(3)
-    for k in range(n):
-        phi, theta = float(eul[k, 0]), float(eul[k, 1])
-        euler_rates(phi, theta, np.ascontiguousarray(result.x[k, L.QX_OMEGA]), qdot)
-        attitude_el_model(phi, theta, qdot, Jbar, Jb, Cb)
-        rho_q_factors(g.E_q, Jb, phi, theta, qdot, Jbar, fac)
-        bq[k] = rho_q_bound(form, g.E_q, g.disturbance_q, 0.0, float(np.linalg.norm(qdot)),
-                            fac[0], fac[1]) * (1.0 - g.E_q)
+    eul = np.ascontiguousarray(quat_to_euler_np(result.x[:, L.QX_QUAT]))
+    _rho_q_rows(form, float(g.E_q), float(g.disturbance_q), eul,
+                np.ascontiguousarray(result.x[:, L.QX_OMEGA]),
+                np.ascontiguousarray(g.inertia, dtype=float), bq)
     return bp, bq
+
+
+@njit(cache=True)
+def _rho_q_rows(form, E_q, d_q, eul, omega, Jbar, bq):
+    """:func:`uncertainty_bounds`' ``ρ_q`` part at every row (compiled, as above)."""
+    Jb, Cb, fac, qdot = np.empty((3, 3)), np.empty((3, 3)), np.zeros(2), np.empty(3)
+    for k in range(bq.shape[0]):
+        phi, theta = eul[k, 0], eul[k, 1]
+        euler_rates(phi, theta, omega[k], qdot)
+        attitude_el_model(phi, theta, qdot, Jbar, Jb, Cb)
+        rho_q_factors(E_q, Jb, phi, theta, qdot, Jbar, fac)
+        bq[k] = rho_q_bound(form, E_q, d_q, 0.0, np.sqrt(qdot[0] ** 2 + qdot[1] ** 2 + qdot[2] ** 2),
+                            fac[0], fac[1]) * (1.0 - E_q)
