@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .. import layout as L
-from .plots import STYLES, new_figure, plot_errors
+from .plots import STYLES, new_figure, plot_errors, save_figure
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -21,9 +21,7 @@ if TYPE_CHECKING:
 
 def _save(fig, path, dpi):
     if path is not None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=dpi)
+        save_figure(fig, path, dpi)
     return fig
 
 

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
+from ..atomic import atomic_write
 from ..sim.result import SimResult
 
 if TYPE_CHECKING:
@@ -31,17 +32,26 @@ STYLES = (
 BOUND_STYLE = dict(color="black", linestyle=(0, (2, 2)), linewidth=1.0)
 
 
-def new_figure(width: float, height: float) -> Figure:
-    """An empty figure of ``width`` x ``height`` inches on the Agg canvas, laid out constrained.
+def new_figure(width: float, height: float,
+               layout: Literal["constrained", "tight"] | None = "constrained") -> Figure:
+    """An empty figure of ``width`` x ``height`` inches on the Agg canvas (no display, the
+    user's backend untouched), laid out ``layout``.
 
     matplotlib is imported here, on the first figure, not with the module: the flights,
     campaign workers and commands that draw nothing do not pay its import (0.3-0.6 s)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(width, height), layout="constrained")
+    fig = Figure(figsize=(width, height), layout=layout)
     FigureCanvasAgg(fig)
     return fig
+
+
+def save_figure(fig: Figure, path: str | Path, dpi: int = 150, **savefig) -> Path:
+    """Write ``fig`` as a PNG file at ``path`` atomically (a reader never finds half a figure,
+    an interrupted run leaves the previous one); ``savefig``: more of matplotlib's options."""
+    return atomic_write(Path(path), lambda tmp: fig.savefig(tmp, dpi=dpi, format="png",
+                                                             **savefig))
 
 
 def as_items(runs) -> list[tuple[str, SimResult]]:
@@ -124,7 +134,5 @@ def plot_errors(runs, *, names: Sequence[str] | None = None, unit: str = "rad",
     if title:
         fig.suptitle(title)
     if path is not None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=dpi)
+        save_figure(fig, path, dpi)
     return fig

@@ -42,6 +42,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
+from ..analysis.plots import new_figure, save_figure
 from ..atomic import atomic_write_text
 from .runner import CampaignError, run_campaign, write_parquet
 from .spec import Campaign, load_campaign
@@ -493,13 +494,8 @@ def _panel(ax, cl: Cells, refs: dict, kind: str, star: bool):
 
 def _figure(path: Path, title: str, projections: list[Cells], refs: dict, kind: str,
             colorbar: str) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, len(projections), figsize=(3.6 * len(projections), 3.2),
-                             squeeze=False)
+    fig = new_figure(3.6 * len(projections), 3.2, layout=None)
+    axes = fig.subplots(1, len(projections), squeeze=False)
     fig.subplots_adjust(wspace=0.45)
     img = None
     for ax, cl in zip(axes[0], projections):
@@ -507,10 +503,7 @@ def _figure(path: Path, title: str, projections: list[Cells], refs: dict, kind: 
     if img is not None:
         fig.colorbar(img, ax=list(axes[0]), shrink=0.85, label=colorbar)
     fig.suptitle(title, fontsize=9)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90, bbox_inches="tight")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, 90, bbox_inches="tight")
 
 
 def write_map_figures(result: MapResult) -> list[tuple[str, Path]]:

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pyarrow as pa
 
-from ..analysis.plots import STYLES, new_figure
+from ..analysis.plots import STYLES, new_figure, save_figure
 from .flight import AXES
 
 if TYPE_CHECKING:
@@ -306,12 +306,4 @@ def write_figures(table: pa.Table, out_dir: str | Path, controllers=None, bins: 
             controllers=controllers),
         "peak_ratio_distribution.png": plot_peak_ratios(table, controllers),
     }
-    paths = []
-    for name, fig in figs.items():
-        from ..atomic import atomic_write
-
-        def save(tmp: str, fig: Figure = fig) -> None:
-            fig.savefig(tmp, dpi=dpi, format="png")
-
-        paths.append(atomic_write(out_dir / name, save))
-    return paths
+    return [save_figure(fig, out_dir / name, dpi) for name, fig in figs.items()]

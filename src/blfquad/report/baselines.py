@@ -43,8 +43,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from ..analysis.plots import save_figure
 from ..analysis.tables import write_json
-from ..atomic import atomic_write
 from ..campaigns.runner import CampaignError, run_campaign, write_parquet
 from ..campaigns.spec import Campaign, load_campaign
 from ..campaigns.summary import wilson_interval
@@ -403,10 +403,7 @@ def write_comparison_figure(result: ComparisonResult, dpi: int = 130) -> Path:
     axes[0].set_ylabel("kept every bound [% of runs, 95 % Wilson]")
     axes[-1].legend(fontsize=8, loc="best")
 
-    def save(tmp: str) -> None:
-        fig.savefig(tmp, dpi=dpi, format="png")
-
-    return atomic_write(Path(result.out) / FIGURE, save)
+    return save_figure(fig, Path(result.out) / FIGURE, dpi)
 
 
 def command(spec: ComparisonSpec, out: str | Path = "results/baselines") -> str:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from typing import TYPE_CHECKING
 
-from ..analysis.plots import STYLES, as_items, new_figure
+from ..analysis.plots import STYLES, as_items, new_figure, save_figure
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -50,7 +50,5 @@ def plot_joint_torques(runs, *, title: str | None = None, path: str | Path | Non
     if title:
         fig.suptitle(title)
     if path is not None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=dpi)
+        save_figure(fig, path, dpi)
     return fig
