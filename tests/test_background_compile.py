@@ -7,6 +7,7 @@ import sys
 
 import pytest
 
+from blfquad.background import idle_core
 from blfquad.sim import engine as E
 
 FLIGHT = """
@@ -52,7 +53,7 @@ def test_a_failed_child_leaves_the_compile_here(monkeypatch):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not E._idle_core(), reason="no idle core: no compile runs beside another")
+@pytest.mark.skipif(not idle_core(), reason="no idle core: no compile runs beside another")
 def test_an_empty_cache_compiles_the_engine_in_a_child_with_the_same_flight(tmp_path):
     """Fresh cache: the child compiles the engine (exit 0) and the flight is the one flown with
     the compile in this process (``BLFQUAD_BACKGROUND_COMPILE=0``), to the bit."""

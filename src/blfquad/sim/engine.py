@@ -75,6 +75,8 @@ from numba import njit, objmode, prange, typeof, types
 from numba.core.types import FunctionType
 from numba.core.typing.typeof import typeof_impl
 
+from ..background import idle_core
+
 # --- role signatures (every role function is compiled for exactly these) ---------------------
 _V = types.float64[::1]
 _M = types.float64[:, ::1]
@@ -630,7 +632,7 @@ def compile_in_background(batch: bool = False) -> None:
     other in one process.  Called before a run's roles are compiled, this starts a child
     process that compiles the engine into the cache while this process compiles the roles; the
     engine is then loaded from the cache (:func:`compiled_loop` waits for the child).  It does
-    nothing when the engine is cached, when no core is idle (:func:`_idle_core`), in a worker
+    nothing when the engine is cached, when no core is idle (:func:`~blfquad.background.idle_core`), in a worker
     process (a campaign's workers would each start one), when a compile was already started, or
     when the environment sets ``BLFQUAD_BACKGROUND_COMPILE=0``.  If the child fails, the engine compiles here as before.
 
@@ -642,7 +644,7 @@ def compile_in_background(batch: bool = False) -> None:
     global _BACKGROUND
     if (_BACKGROUND is not None or _LOADED
             or os.environ.get("BLFQUAD_BACKGROUND_COMPILE") == "0"
-            or multiprocessing.parent_process() is not None or not _idle_core()):
+            or multiprocessing.parent_process() is not None or not idle_core()):
         return
     try:  # the index file Numba writes beside the compiled engine (a private path: if
         # Numba moves it, nothing is started and the engine compiles here as before)
@@ -669,25 +671,6 @@ def _await_background() -> None:
         child.wait(timeout=600)
     except subprocess.TimeoutExpired:  # pragma: no cover - a hung compiler: compile here
         child.kill()
-
-
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not on Linux
-        return os.cpu_count() or 1
-
-
-def _idle_core() -> bool:
-    """Whether a core is free for a second compile: two or more cores and, where the system
-    reports it, a load average leaving one idle (on a busy machine the child only competes with
-    this process, and its own start-up makes the first flight slower)."""
-    cores = _cores()
-    try:
-        load = os.getloadavg()[0]
-    except (AttributeError, OSError):  # pragma: no cover - no load average (Windows)
-        load = 0.0
-    return cores >= 2 and load <= cores - 1
 
 
 # --- the batch kernel: B runs of one set-up in one compiled call ------------------------------

@@ -10,12 +10,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..analysis.columns import manipulator_columns, mission_columns, rate_columns
 from ..analysis.feasibility import RotorLimits, saturation_near_bounds
-from ..analysis.mission_plots import write_mission_figures
+from ..analysis.mission_plots import mission_figure_paths, write_mission_figures
 from ..analysis.plots import plot_errors
 from ..analysis.tables import Column, write_csv, write_json
+
+if TYPE_CHECKING:
+    from ..background import Forked
 
 
 @dataclass
@@ -60,8 +64,12 @@ FIGURE_CAPTIONS = {
 }
 
 
-def write_mission_outputs(report, out: Path, figures: bool = True) -> StudyFiles:
-    """Write a :class:`~blfquad.studies.MissionReport`'s tables, JSON and figures into ``out``."""
+def write_mission_outputs(report, out: Path, figures: bool = True,
+                          background: Forked | None = None) -> StudyFiles:
+    """Write a :class:`~blfquad.studies.MissionReport`'s tables, JSON and figures into ``out``.
+
+    With ``background``, the figures are drawn by one of its children while the caller goes on
+    (their files are listed already; they exist once ``background.join()`` has returned)."""
     out = Path(out)
     err_cols, sum_cols = mission_columns(report)
     done = StudyFiles()
@@ -80,7 +88,11 @@ def write_mission_outputs(report, out: Path, figures: bool = True) -> StudyFiles
     done.tables = tables
     done.files.append(write_json(out / "report.json", report.as_dict()))
     if figures:
-        paths = write_mission_figures(report, out)
+        if background is None:
+            paths = write_mission_figures(report, out)
+        else:
+            paths = mission_figure_paths(report, out)
+            background.submit(write_mission_figures, report, out)
         done.figures = [(FIGURE_CAPTIONS.get(p.name, p.stem), p) for p in paths]
         done.files += paths
     return done
