@@ -14,6 +14,9 @@ import time
 import numpy as np
 from numba import njit
 
+from blfquad.models.quadrotor import QuadrotorPlant, quadrotor_deriv
+from blfquad.sim.engine import rk4_step
+
 
 @njit(cache=True)
 def _bare_deriv(x, w, p, out):
@@ -89,3 +92,26 @@ def bare_seconds_per_step(n_steps: int = 20000) -> float:
     w = x0[13:17].copy()
     p = np.r_[8.5e-6, 1.0, np.full(15, 0.01)]
     return cpu_best(lambda: bare_rk4(x0.copy(), w, p, n_steps, 1e-3)) / n_steps
+
+
+def plant_seconds_per_step(n_steps: int = 20000) -> float:
+    """CPU seconds per step (best of 5) of blfquad's own Pelican plant under the engine's RK4
+    step, called directly in one compiled loop: no controller, sensor, recording or checks.
+
+    The floor of any blfquad flight of this plant: its derivative carries what the bare one
+    leaves out (rotor drag and rolling moments, a COM offset, the full inertia tensor, rotor
+    efficiencies), so the engine's overhead is what a flight costs beyond this."""
+    plant = QuadrotorPlant("pelican")
+    x0 = plant.hover_state(np.array([0.0, 0.0, 1.0]))
+    w = x0[13:17].copy()
+    pp = plant.params()
+    return cpu_best(lambda: _plant_rk4(x0.copy(), w, pp, n_steps, 1e-3)) / n_steps
+
+
+@njit(cache=True)
+def _plant_rk4(x, w, pp, n, dt):
+    nx = x.shape[0]
+    k1, k2, k3, k4, xt = np.empty(nx), np.empty(nx), np.empty(nx), np.empty(nx), np.empty(nx)
+    for k in range(n):
+        rk4_step(quadrotor_deriv, k * dt, dt, x, w, pp, k1, k2, k3, k4, xt)
+    return x[2]

@@ -7,7 +7,8 @@ Prints, from one run of this script (process CPU time and wall time; 2 cores sha
   ``simulate_batch`` (one call of the compiled batch kernel, ``prange`` over vehicles);
 * the same runs flown one engine call each on a thread pool (the path before the kernel);
 * the ratio to the bare reference RK4 loop (``bare_loop.py``) times the cores: the machine's
-  limit for this plant;
+  limit for this plant; and the cost of blfquad's own plant under the engine's RK4 with nothing
+  else (``plant_seconds_per_step``): the ceiling of any flight of it;
 * memory held per flight-second at the default recording, and the peak resident memory of a
   1000 x 60 s batch flown at ``simulate``'s defaults (1 kHz physics and control, 100 Hz
   recording) in a fresh process (``--no-memory`` skips it: about 40 s on 2 cores);
@@ -33,7 +34,7 @@ os.environ.setdefault("SCIPY_ARRAY_API", "1")
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
-from bare_loop import bare_seconds_per_step  # noqa: E402
+from bare_loop import bare_seconds_per_step, plant_seconds_per_step  # noqa: E402
 
 
 def _runs(n: int, duration: float, control_rate: int | None):
@@ -80,6 +81,10 @@ def main() -> None:
     limit = cores / bare
     print(f"bare reference RK4 loop: {bare * 1e6:.3f} us/step -> machine limit on {cores} cores "
           f"~ {limit:.3g} vehicle-steps/s")
+    plant_step = plant_seconds_per_step()
+    print(f"blfquad's Pelican plant under the engine's RK4 alone (direct calls, nothing else): "
+          f"{plant_step * 1e6:.3f} us/step = {plant_step / bare:.2f}x the bare loop -> at most "
+          f"{1 / plant_step:.3g} vehicle-steps per CPU-second for any flight of this plant")
     simulate_batch(_runs(2, 0.01, 100))  # load the kernels from the cache
     ours: dict[str, float] = {}
     for control in (100, None):
@@ -119,7 +124,8 @@ def main() -> None:
               f"(compile excluded: {cf['compile']:.1f} s)")
         print(f"  blfquad / crazyflow, same B, physics and control rates: "
               f"{ours['wall'] / cf['wall']:.2f}x wall, {ours['cpu'] / cf['cpu']:.2f}x per CPU-second "
-              f"(target >= 5x per CPU-second)")
+              f"(target >= 5x per CPU-second; the plant's RK4 alone would be "
+              f"{1 / plant_step / cf['cpu']:.2f}x)")
     if importlib.util.find_spec("rotorpy") is None or importlib.util.find_spec("torch") is None:
         print("\nRotorPy's batched simulator needs rotorpy and torch: comparison skipped.  "
               "To compare: pip install 'blfquad[rotorpy]' torch")
