@@ -144,9 +144,10 @@ class _Progress:
 
 
 # --- chapter 2 -------------------------------------------------------------------------------
-def _run_manipulator(name: str, duration: float, folder: Path, prog: _Progress) -> StudyOutput:
+def _run_manipulator(name: str, duration: float, folder: Path, prog: _Progress,
+                     figures: Forked | None = None) -> StudyOutput:
     from ..studies import manipulator as M
-    from ..studies.outputs import write_manipulator_outputs
+    from ..studies.outputs import draw, write_manipulator_outputs
     from .figures import plot_joint_torques
 
     prog.doing(f"{name}: flying BLF and PID")
@@ -160,10 +161,10 @@ def _run_manipulator(name: str, duration: float, folder: Path, prog: _Progress) 
         prog.step()
     prog.doing(f"{name}: tables and figures")
     out = StudyOutput(name, TITLES[name], study.description, folder, duration)
-    files = write_manipulator_outputs(study, folder, gains)
+    files = write_manipulator_outputs(study, folder, gains, background=figures)
     fig = folder / "torques.png"
-    plot_joint_torques([(r.label, r.result) for r in study.runs],
-                       title=f"{name}: control inputs", path=fig)
+    draw(figures, plot_joint_torques, [(r.label, r.result) for r in study.runs],
+         title=f"{name}: control inputs", path=fig)
     out.tables = files.tables
     out.figures = files.figures[:1] + [("control inputs (joint torques)", fig)] + files.figures[1:]
     out.files = files.files + [fig]
@@ -404,7 +405,7 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
                     from ..studies.manipulator import HORIZON
 
                     runs = [partial(_run_manipulator, name, HORIZON if dur is None else dur,
-                                    out / name, prog)]
+                                    out / name, prog, figures)]
                 else:
                     user = merge(overrides or {}, {} if dur is None else {"duration": float(dur)})
                     runs = [partial(_run_mission, name, r, controllers, out / name / r.key, prog,
