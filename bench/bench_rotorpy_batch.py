@@ -1,0 +1,315 @@
+"""Batch throughput: RotorPy's batched (torch) simulator and ours, same vehicle, circle and rates.
+
+Both fly ``B`` copies of RotorPy's AscTec Hummingbird (``rotorpy.vehicles.hummingbird_params``;
+ours converted by :func:`blfquad.adapters.rotorpy.convert_params`, each plant with its own
+aerodynamics, or none with ``--no-aero``) around the circle of ``bench_rotorpy.py`` (1 m radius,
+0.2 Hz, 1 m height), each vehicle starting on it (differential flatness,
+:func:`~blfquad.adapters.rotorpy.state_from_flat`) displaced by a seeded offset of up to 5 cm per
+axis, the same offsets on both sides:
+
+* RotorPy 3.0: ``rotorpy.simulate.simulate_batch`` with ``BatchedSE3Control`` (its default
+  gains) on ``BatchedMultirotor(integrator="rk4")`` at ``t_step = 0.01`` s (its 100 Hz: one
+  physics step per control step), ``BatchedThreeDCircularTraj``, ``BatchedNoWind``,
+  ``check_collisions=False``, ``terminate=False``; it records every step (100 Hz).  Its loop
+  evaluates, each step, the dynamics once more (``statedot``, only the IMU uses it) and the IMU
+  twice (noisy and ideal).  The IMU cannot be switched off (``simulate_batch`` calls it
+  unconditionally), so the run is timed twice: with its default ``BatchedImu`` (as its
+  ``examples/batched_simulation.py`` does) and with an IMU that returns zeros, which measures
+  what the IMU costs.  The ratios are against the *faster* of the two.  Torch keeps its default
+  thread count (printed).
+* blfquad: :func:`blfquad.simulate_batch` (one call of the compiled batch kernel, ``prange``
+  over vehicles) with our geometric SE(3) controller (Lee et al. 2010, the law of
+  ``SE3Control``, with the gains mapped as in ``bench_rotorpy.py``: ``k_x = m·kp_pos``,
+  ``k_v = m·kd_pos``, ``k_R = J·kp_att``, ``k_Ω = J·kd_att``), control at 100 Hz, recording at
+  100 Hz, RK4 physics at (a) 100 Hz, RotorPy's step, and (b) 1 kHz, our default.
+
+For each it prints wall time, process CPU time (all threads), vehicle-simulated-seconds per wall
+second and per CPU second, the ratios ours / RotorPy for (a) and (b), and each batch's RMS
+position error over all vehicles and samples, as the check that all fly the same circle (they
+differ by the aerodynamic terms our plant lacks, ``docs/rotorpy.md``).  Warm-up is excluded on
+both sides: each simulator first flies the same ``B`` vehicles for 0.05 s untimed (torch's
+first-call allocations, our Numba cache load or compile), and the timed runs build their inputs
+(initial-state tensors, the parameters, our run list) outside the timer; both timers include the
+simulator's own per-call set-up and the stacking of its recording.
+
+Needs torch and RotorPy's batched parts, which blfquad never requires; without them the script
+says how to install them and exits 0.
+
+Usage: ``python bench/bench_rotorpy_batch.py [--vehicles 1000] [--duration 2] [--no-aero]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(__file__))
+from bench_batch import _timed  # noqa: E402
+
+#: How to make a peer environment (outside the project: blfquad never needs torch).
+INSTALL = ("python -m venv /tmp/rpvenv && /tmp/rpvenv/bin/pip install torch --index-url "
+           "https://download.pytorch.org/whl/cpu && /tmp/rpvenv/bin/pip install "
+           "'rotorpy[batched]==3.0.0' -e .  # then run this script with /tmp/rpvenv/bin/python")
+
+RATE = 100  # Hz: RotorPy's step, both controllers' rate and both recordings
+FREQ = 0.2  # Hz, circle (bench_rotorpy.py's)
+CENTER = (0.0, 0.0, 1.0)  # m
+RADIUS = 1.0  # m
+OFFSET = 0.05  # m, largest initial position offset per axis
+WARMUP = 0.05  # s of untimed flight on each side
+
+
+def missing_peer() -> str | None:
+    """Why RotorPy's batched simulator cannot run here (None if it can)."""
+    for mod in ("torch", "rotorpy", "torchdiffeq", "roma"):
+        if importlib.util.find_spec(mod) is None:
+            return f"{mod} is not importable"
+    try:
+        from rotorpy.simulate import simulate_batch  # noqa: F401
+        from rotorpy.vehicles.multirotor import BatchedMultirotor  # noqa: F401
+    except ImportError as err:  # an older RotorPy, or a broken torch
+        return f"RotorPy's batched simulator does not import ({err})"
+    return None
+
+
+def initial_states(B: int, params: dict) -> list[dict]:
+    """``B`` RotorPy state dicts (numpy) on the circle at t = 0, positions offset by a seeded
+    uniform draw of at most :data:`OFFSET` m per axis."""
+    from rotorpy.trajectories.circular_traj import ThreeDCircularTraj
+
+    from blfquad.adapters.rotorpy import state_from_flat
+
+    traj = ThreeDCircularTraj(center=np.array(CENTER), radius=np.array([RADIUS, RADIUS, 0.0]),
+                              freq=np.array([FREQ, FREQ, 0.0]))
+    s0 = state_from_flat(traj.update(0.0), params)
+    rng = np.random.default_rng(0)
+    out = []
+    for d in rng.uniform(-OFFSET, OFFSET, (B, 3)):
+        s = {k: np.array(v, float) for k, v in s0.items()}
+        s["x"] = s["x"] + d
+        out.append(s)
+    return out
+
+
+class _ZeroImu:
+    """An IMU that measures nothing (zeros), for timing ``simulate_batch`` without its IMU."""
+
+    def __init__(self, B: int):
+        import torch
+
+        self.zeros = torch.zeros(B, 3, dtype=torch.double)
+
+    def measurement(self, state, acceleration, idxs=None, with_noise=True):
+        return {"accel": self.zeros, "gyro": self.zeros}
+
+
+class _NoStatedot:
+    """A ``BatchedMultirotor`` whose ``statedot`` (the extra dynamics evaluation per step that
+    only the IMU reads) returns zeros; ``step`` and everything else are the vehicle's own."""
+
+    def __init__(self, vehicle):
+        import torch
+
+        self.vehicle = vehicle
+        z = torch.zeros(vehicle.num_drones, 3, dtype=torch.double)
+        self.zeros = {"vdot": z, "wdot": z}
+
+    def __getattr__(self, name):
+        return getattr(self.vehicle, name)
+
+    def statedot(self, state, control, t_step, idxs):
+        return self.zeros
+
+
+class _SharedClock:
+    """RotorPy 3.0's ``BatchedThreeDCircularTraj`` called at one time: ``simulate_batch`` passes
+    an array of the ``B`` vehicles' times, on which its yaw term (numpy array times a torch
+    tensor) raises ``TypeError``; all vehicles here start at 0 and step together, so the first
+    time is every vehicle's time."""
+
+    def __init__(self, trajectories):
+        self.trajectories = trajectories
+
+    def update(self, t):
+        return self.trajectories.update(float(np.asarray(t).flat[0]))
+
+
+def rotorpy_batch(states: list[dict], params: dict, duration: float, aero: bool,
+                  sensing: bool = True) -> dict:
+    """Time one RotorPy ``simulate_batch`` of the vehicles ``states`` for ``duration`` s.
+
+    Parameters
+    ----------
+    states : list of dict
+        RotorPy initial states (numpy), one per vehicle.
+    params : dict
+        RotorPy vehicle dictionary.
+    duration : float
+        s of flight.
+    aero : bool
+        RotorPy's aerodynamics on (its default) or off.
+    sensing : bool, default True
+        Its ``BatchedImu`` (default parameters) and the vehicle's ``statedot`` as shipped, or
+        both replaced by zeros (:class:`_ZeroImu`, :class:`_NoStatedot`): the least its loop
+        can do.
+
+    Returns
+    -------
+    dict
+        ``wall``, ``cpu`` (s), ``rms`` (m, position error over all vehicles and samples),
+        ``exits`` (set of exit-status names).
+    """
+    import torch
+    from rotorpy.controllers.quadrotor_control import BatchedSE3Control
+    from rotorpy.sensors.imu import BatchedImu
+    from rotorpy.simulate import simulate_batch
+    from rotorpy.trajectories.circular_traj import BatchedThreeDCircularTraj
+    from rotorpy.vehicles.multirotor import BatchedMultirotor, BatchedMultirotorParams
+    from rotorpy.wind.default_winds import BatchedNoWind
+    from rotorpy.world import World
+
+    B, dev = len(states), torch.device("cpu")
+    x0 = {k: torch.tensor(np.stack([s[k] for s in states]), dtype=torch.double)
+          for k in states[0]}
+    bp = BatchedMultirotorParams([params] * B, B, dev)
+    vehicle = BatchedMultirotor(bp, B, x0, dev, control_abstraction="cmd_motor_speeds",
+                                aero=aero, integrator="rk4")
+    trajs = _SharedClock(BatchedThreeDCircularTraj([list(CENTER)] * B, [[RADIUS, RADIUS, 0.0]] * B,
+                                      [[FREQ, FREQ, 0.0]] * B, [False] * B, device=dev))
+    sensor = BatchedImu(B, sampling_rate=RATE, device=dev) if sensing else _ZeroImu(B)
+    if not sensing:
+        vehicle = _NoStatedot(vehicle)
+    world = World.empty((-10, 10, -10, 10, -10, 10))
+    torch.manual_seed(0)  # its IMU noise
+    out, cpu, wall = _timed(lambda: simulate_batch(
+        world, x0, vehicle, BatchedSE3Control(bp, B, dev), trajs, BatchedNoWind(B), sensor,
+        np.full(B, duration), 1.0 / RATE, 0.25, terminate=False, check_collisions=False))
+    e = out[1]["x"] - out[3]["x"]  # (N, B, 3)
+    return dict(wall=wall, cpu=cpu, rms=float(np.sqrt(np.mean(np.sum(e ** 2, axis=-1)))),
+                exits={s.name for s in out[6]}, t=np.asarray(out[0])[:, 0],
+                pos=out[1]["x"].transpose(1, 0, 2))
+
+
+def our_runs(states: list[dict], params: dict, duration: float, aero: bool,
+             physics_rate: int) -> list[dict]:
+    """Our :func:`blfquad.simulate_batch` run list for the same vehicles, circle and gains."""
+    from blfquad import CircleReference, GeometricController, QuadrotorPlant
+    from blfquad.adapters.rotorpy import convert_params, state_to_x
+
+    conv = convert_params(params, aero=aero)
+    cfg = conv.config
+    J = np.array(cfg.inertia)
+    # RotorPy SE3Control's default gains (kp_pos, kd_pos; kp_att, kd_att of the vehicle) in
+    # the units of our geometric law, as bench_rotorpy.py maps them
+    ctrl = GeometricController(cfg, position_gain=cfg.mass * np.array([6.5, 6.5, 15.0]),
+                               velocity_gain=cfg.mass * np.array([4.0, 4.0, 9.0]),
+                               attitude_gain=params["kp_att"] * J, rate_gain=params["kd_att"] * J)
+    plant = QuadrotorPlant(cfg)
+    ref = CircleReference(center=CENTER, radius=RADIUS, angular_rate=2 * np.pi * FREQ)
+    return [dict(plant=plant, controller=ctrl, reference=ref, x0=state_to_x(s, conv),
+                 duration=duration, physics_rate=physics_rate, control_rate=RATE,
+                 record_rate=RATE) for s in states]
+
+
+def ours_batch(runs: list[dict]) -> dict:
+    """Time one :func:`blfquad.simulate_batch` of ``runs``; same keys as :func:`rotorpy_batch`."""
+    from blfquad import simulate_batch
+
+    res, cpu, wall = _timed(lambda: simulate_batch(runs))
+    e = res.e[:, :, :3]  # (B, N, 3) position error
+    return dict(wall=wall, cpu=cpu, rms=float(np.sqrt(np.nanmean(np.sum(e ** 2, axis=-1)))),
+                exits={o.kind.name for o in res.outcomes}, ok=all(o.ok for o in res.outcomes),
+                t=res.t, pos=res.x[:, :, :3])
+
+
+def path_gap(a: dict, b: dict) -> float:
+    """RMS distance (m) between two batches' positions at their common sample times, over all
+    vehicles; raises if the samples are not at the same times."""
+    n = min(len(a["t"]), len(b["t"]))
+    if not np.allclose(a["t"][:n], b["t"][:n], atol=1e-9):
+        raise RuntimeError("the two recordings are not sampled at the same times")
+    d = a["pos"][:, :n] - b["pos"][:, :n]
+    return float(np.sqrt(np.mean(np.sum(d ** 2, axis=-1))))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--vehicles", type=int, default=1000)
+    ap.add_argument("--duration", type=float, default=2.0,
+                    help="s per flight (RotorPy takes ~0.2-0.5 s per step at B = 1000)")
+    ap.add_argument("--no-aero", dest="aero", action="store_false",
+                    help="both plants without aerodynamics (default: each with its own)")
+    args = ap.parse_args()
+    if args.vehicles < 1:
+        raise SystemExit(f"--vehicles must be >= 1, got {args.vehicles}")
+    if not args.duration > 0:
+        raise SystemExit(f"--duration must be > 0 s, got {args.duration}")
+    why = missing_peer()
+    if why is not None:
+        print(f"RotorPy's batched simulator is not available ({why}): comparison skipped.\n"
+              f"To compare, make a peer environment (nothing in blfquad needs torch):\n  {INSTALL}")
+        return
+    import torch
+    from importlib.metadata import version
+
+    from blfquad.adapters.rotorpy import hummingbird_params
+
+    B, D = args.vehicles, args.duration
+    params = hummingbird_params()
+    params["motor_noise_std"] = 0.0  # ours has no motor noise (Hummingbird's default is 0 too)
+    states = initial_states(B, params)
+    print(f"RotorPy {version('rotorpy')}, torch {torch.__version__} "
+          f"({torch.get_num_threads()} threads), blfquad {version('blfquad')}; "
+          f"{os.cpu_count()} cores; B = {B}, {D:g} s, aero {'on' if args.aero else 'off'}")
+
+    rotorpy_batch(states, params, WARMUP, args.aero)  # warm-up, untimed
+    ours_batch(our_runs(states, params, WARMUP, args.aero, 100))
+    ours_batch(our_runs(states, params, WARMUP, args.aero, 1000))
+
+    rows = []
+    for sensing in (True, False):
+        rows.append(("RotorPy simulate_batch, rk4 100 Hz, " + ("as shipped" if sensing else
+                                                               "IMU+statedot stubbed"),
+                     rotorpy_batch(states, params, D, args.aero, sensing)))
+    for rate in (100, 1000):
+        r = ours_batch(our_runs(states, params, D, args.aero, rate))
+        if not r["ok"]:
+            raise SystemExit(f"blfquad batch at {rate} Hz did not finish every flight: {r['exits']}")
+        rows.append((f"blfquad simulate_batch, RK4 {rate} Hz, control 100 Hz", r))
+
+    vs = B * D  # vehicle-simulated-seconds per batch
+    print(f"\n{'batch':56s} {'wall s':>7s} {'CPU s':>7s} {'veh-s/wall-s':>12s} "
+          f"{'veh-s/CPU-s':>11s} {'RMS err cm':>10s} {'gap cm':>7s}")
+    for name, r in rows:
+        print(f"{name:56s} {r['wall']:7.2f} {r['cpu']:7.2f} {vs / r['wall']:12.4g} "
+              f"{vs / r['cpu']:11.4g} {100 * r['rms']:10.2f} {100 * path_gap(rows[0][1], r):7.2f}")
+    print("(RMS err: position error to the circle, all vehicles and samples; gap: RMS distance "
+          "to RotorPy-as-shipped's positions at the same times)")
+    (_, rp_imu), (_, rp_zero), (_, a), (_, b) = rows
+    print(f"\nRotorPy's IMU and the statedot it needs: {rp_imu['wall'] - rp_zero['wall']:+.2f} s "
+          f"wall, {rp_imu['cpu'] - rp_zero['cpu']:+.2f} s CPU "
+          f"({1 - rp_zero['cpu'] / rp_imu['cpu']:.0%} of its CPU time)")
+    rp_w = min(rp_imu["wall"], rp_zero["wall"])
+    rp_c = min(rp_imu["cpu"], rp_zero["cpu"])
+    print("ours / RotorPy, vehicle-simulated-seconds per second (RotorPy's faster run; "
+          "against it as shipped in brackets):")
+    for label, r, target in (("(a) equal physics step, 100 Hz:", a, 10),
+                             ("(b) ours 1 kHz vs its 100 Hz:  ", b, 3)):
+        print(f"  {label} {rp_w / r['wall']:6.1f}x wall ({rp_imu['wall'] / r['wall']:.1f}x)  "
+              f"{rp_c / r['cpu']:6.1f}x CPU ({rp_imu['cpu'] / r['cpu']:.1f}x)   "
+              f"issue #14 target >= {target}x")
+    spread = max(r["rms"] for _, r in rows) - min(r["rms"] for _, r in rows)
+    gap = max(path_gap(rows[0][1], r) for _, r in rows)
+    print(f"RMS position errors agree within {100 * spread:.2f} cm, paths within {100 * gap:.2f} cm"
+          + ("" if max(spread, gap) < 0.02 else "  -- NOT comparable flights: check before quoting"))
+    if any(r["exits"] != {"TIMEOUT"} for _, r in rows[:2]):
+        print(f"RotorPy exit statuses: {rows[0][1]['exits']}, {rows[1][1]['exits']} "
+              "(TIMEOUT = flew the whole duration)")
+
+
+if __name__ == "__main__":
+    main()
