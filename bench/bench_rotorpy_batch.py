@@ -9,14 +9,23 @@ axis, the same offsets on both sides:
 
 * RotorPy 3.0: ``rotorpy.simulate.simulate_batch`` with ``BatchedSE3Control`` (its default
   gains) on ``BatchedMultirotor(integrator="rk4")`` at ``t_step = 0.01`` s (its 100 Hz: one
-  physics step per control step), ``BatchedThreeDCircularTraj``, ``BatchedNoWind``,
-  ``check_collisions=False``, ``terminate=False``; it records every step (100 Hz).  Its loop
-  evaluates, each step, the dynamics once more (``statedot``, only the IMU uses it) and the IMU
-  twice (noisy and ideal).  The IMU cannot be switched off (``simulate_batch`` calls it
-  unconditionally), so the run is timed twice: with its default ``BatchedImu`` (as its
-  ``examples/batched_simulation.py`` does) and with an IMU that returns zeros, which measures
-  what the IMU costs.  The ratios are against the *faster* of the two.  Torch keeps its default
-  thread count (printed).
+  physics step per control step), ``BatchedThreeDCircularTraj`` (read at the vehicles' shared
+  time, :class:`_SharedClock`: as shipped it raises on the time array ``simulate_batch``
+  passes), ``BatchedNoWind``, ``check_collisions=False``, ``terminate=False``; it records every
+  step (100 Hz).  Torch keeps its default thread count (printed).  Three variants, all flying
+  the same paths:
+
+  - *as shipped*: with its default ``BatchedImu``, as its ``examples/batched_simulation.py``
+    does.  The IMU cannot be switched off: each step ``simulate_batch`` evaluates the dynamics
+    once more for it (``statedot``) and calls it twice (noisy and ideal);
+  - *idxs as tensors*: the same, with the indices of the running vehicles handed to the
+    vehicle, controller and IMU as a torch tensor instead of a numpy array
+    (:class:`_TensorIdxs`), which torch gathers at once instead of element by element;
+  - *idxs as tensors, no IMU*: also the IMU and its ``statedot`` replaced by zeros
+    (:class:`_ZeroImu`, :class:`_NoStatedot`): the least its loop can do.
+
+  The ratios are given against RotorPy as shipped (what issue #14 names) and, in brackets,
+  against its fastest variant.
 * blfquad: :func:`blfquad.simulate_batch` (one call of the compiled batch kernel, ``prange``
   over vehicles) with our geometric SE(3) controller (Lee et al. 2010, the law of
   ``SE3Control``, with the gains mapped as in ``bench_rotorpy.py``: ``k_x = m·kp_pos``,
@@ -24,9 +33,10 @@ axis, the same offsets on both sides:
   100 Hz, RK4 physics at (a) 100 Hz, RotorPy's step, and (b) 1 kHz, our default.
 
 For each it prints wall time, process CPU time (all threads), vehicle-simulated-seconds per wall
-second and per CPU second, the ratios ours / RotorPy for (a) and (b), and each batch's RMS
-position error over all vehicles and samples, as the check that all fly the same circle (they
-differ by the aerodynamic terms our plant lacks, ``docs/rotorpy.md``).  Warm-up is excluded on
+second and per CPU second, the ratios ours / RotorPy for (a) and (b), and, as the check that
+all fly the same circle, each batch's RMS position error over all vehicles and samples and its
+RMS distance to RotorPy's positions at the same times (they differ by the aerodynamic terms
+our plant lacks, ``docs/rotorpy.md``).  ``--repeat N`` keeps each batch's best of N times.  Warm-up is excluded on
 both sides: each simulator first flies the same ``B`` vehicles for 0.05 s untimed (torch's
 first-call allocations, our Numba cache load or compile), and the timed runs build their inputs
 (initial-state tensors, the parameters, our run list) outside the timer; both timers include the
@@ -35,7 +45,8 @@ simulator's own per-call set-up and the stacking of its recording.
 Needs torch and RotorPy's batched parts, which blfquad never requires; without them the script
 says how to install them and exits 0.
 
-Usage: ``python bench/bench_rotorpy_batch.py [--vehicles 1000] [--duration 2] [--no-aero]``
+Usage: ``python bench/bench_rotorpy_batch.py [--vehicles 1000] [--duration 2] [--repeat 1]
+[--no-aero]``
 """
 
 from __future__ import annotations
@@ -125,6 +136,31 @@ class _NoStatedot:
         return self.zeros
 
 
+class _TensorIdxs:
+    """One of ``simulate_batch``'s parts (vehicle, controller, IMU) receiving the indices of the
+    running vehicles as a torch tensor instead of the numpy array the loop passes: torch
+    indexes a tensor with a numpy array element by element, with a tensor in one gather.  The
+    values, hence the results, are the same; only the peer's cost changes."""
+
+    def __init__(self, part, methods: tuple[str, ...]):
+        self.part, self.methods = part, methods
+
+    def __getattr__(self, name):
+        fn = getattr(self.part, name)
+        if name not in self.methods:
+            return fn
+        import torch
+
+        def call(*args, **kw):
+            args = tuple(torch.from_numpy(a) if isinstance(a, np.ndarray) and a.dtype.kind == "i"
+                         else a for a in args)
+            if isinstance(kw.get("idxs"), np.ndarray):
+                kw["idxs"] = torch.from_numpy(kw["idxs"])
+            return fn(*args, **kw)
+
+        return call
+
+
 class _SharedClock:
     """RotorPy 3.0's ``BatchedThreeDCircularTraj`` called at one time: ``simulate_batch`` passes
     an array of the ``B`` vehicles' times, on which its yaw term (numpy array times a torch
@@ -138,8 +174,16 @@ class _SharedClock:
         return self.trajectories.update(float(np.asarray(t).flat[0]))
 
 
+#: RotorPy variants timed: label -> (IMU and statedot as shipped, indices as tensors)
+VARIANTS = {
+    "as shipped": (True, False),
+    "idxs as tensors": (True, True),
+    "idxs as tensors, no IMU": (False, True),  # IMU and its statedot stubbed
+}
+
+
 def rotorpy_batch(states: list[dict], params: dict, duration: float, aero: bool,
-                  sensing: bool = True) -> dict:
+                  sensing: bool = True, tensor_idxs: bool = False) -> dict:
     """Time one RotorPy ``simulate_batch`` of the vehicles ``states`` for ``duration`` s.
 
     Parameters
@@ -154,14 +198,15 @@ def rotorpy_batch(states: list[dict], params: dict, duration: float, aero: bool,
         RotorPy's aerodynamics on (its default) or off.
     sensing : bool, default True
         Its ``BatchedImu`` (default parameters) and the vehicle's ``statedot`` as shipped, or
-        both replaced by zeros (:class:`_ZeroImu`, :class:`_NoStatedot`): the least its loop
-        can do.
+        both replaced by zeros (:class:`_ZeroImu`, :class:`_NoStatedot`).
+    tensor_idxs : bool, default False
+        Hand its parts the running vehicles' indices as a tensor (:class:`_TensorIdxs`).
 
     Returns
     -------
     dict
         ``wall``, ``cpu`` (s), ``rms`` (m, position error over all vehicles and samples),
-        ``exits`` (set of exit-status names).
+        ``exits`` (set of exit-status names), ``t`` (N,) s and ``pos`` (B, N, 3) m recorded.
     """
     import torch
     from rotorpy.controllers.quadrotor_control import BatchedSE3Control
@@ -178,16 +223,22 @@ def rotorpy_batch(states: list[dict], params: dict, duration: float, aero: bool,
     bp = BatchedMultirotorParams([params] * B, B, dev)
     vehicle = BatchedMultirotor(bp, B, x0, dev, control_abstraction="cmd_motor_speeds",
                                 aero=aero, integrator="rk4")
-    trajs = _SharedClock(BatchedThreeDCircularTraj([list(CENTER)] * B, [[RADIUS, RADIUS, 0.0]] * B,
-                                      [[FREQ, FREQ, 0.0]] * B, [False] * B, device=dev))
+    controller = BatchedSE3Control(bp, B, dev)
+    trajs = _SharedClock(BatchedThreeDCircularTraj(
+        [list(CENTER)] * B, [[RADIUS, RADIUS, 0.0]] * B, [[FREQ, FREQ, 0.0]] * B, [False] * B,
+        device=dev))
     sensor = BatchedImu(B, sampling_rate=RATE, device=dev) if sensing else _ZeroImu(B)
     if not sensing:
         vehicle = _NoStatedot(vehicle)
+    if tensor_idxs:
+        vehicle = _TensorIdxs(vehicle, ("step", "statedot"))
+        controller = _TensorIdxs(controller, ("update",))
+        sensor = _TensorIdxs(sensor, ("measurement",))
     world = World.empty((-10, 10, -10, 10, -10, 10))
     torch.manual_seed(0)  # its IMU noise
     out, cpu, wall = _timed(lambda: simulate_batch(
-        world, x0, vehicle, BatchedSE3Control(bp, B, dev), trajs, BatchedNoWind(B), sensor,
-        np.full(B, duration), 1.0 / RATE, 0.25, terminate=False, check_collisions=False))
+        world, x0, vehicle, controller, trajs, BatchedNoWind(B), sensor, np.full(B, duration),
+        1.0 / RATE, 0.25, terminate=False, check_collisions=False))
     e = out[1]["x"] - out[3]["x"]  # (N, B, 3)
     return dict(wall=wall, cpu=cpu, rms=float(np.sqrt(np.mean(np.sum(e ** 2, axis=-1)))),
                 exits={s.name for s in out[6]}, t=np.asarray(out[0])[:, 0],
@@ -241,11 +292,15 @@ def main() -> None:
     ap.add_argument("--vehicles", type=int, default=1000)
     ap.add_argument("--duration", type=float, default=2.0,
                     help="s per flight (RotorPy takes ~0.2-0.5 s per step at B = 1000)")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="time every batch this many times and keep its best wall and CPU time")
     ap.add_argument("--no-aero", dest="aero", action="store_false",
                     help="both plants without aerodynamics (default: each with its own)")
     args = ap.parse_args()
     if args.vehicles < 1:
         raise SystemExit(f"--vehicles must be >= 1, got {args.vehicles}")
+    if args.repeat < 1:
+        raise SystemExit(f"--repeat must be >= 1, got {args.repeat}")
     if not args.duration > 0:
         raise SystemExit(f"--duration must be > 0 s, got {args.duration}")
     why = missing_peer()
@@ -270,46 +325,49 @@ def main() -> None:
     ours_batch(our_runs(states, params, WARMUP, args.aero, 100))
     ours_batch(our_runs(states, params, WARMUP, args.aero, 1000))
 
-    rows = []
-    for sensing in (True, False):
-        rows.append(("RotorPy simulate_batch, rk4 100 Hz, " + ("as shipped" if sensing else
-                                                               "IMU+statedot stubbed"),
-                     rotorpy_batch(states, params, D, args.aero, sensing)))
+    def best(fly) -> dict:  # best wall and best CPU of --repeat runs, the same on both sides
+        runs = [fly() for _ in range(args.repeat)]
+        return dict(runs[0], wall=min(r["wall"] for r in runs), cpu=min(r["cpu"] for r in runs))
+
+    rows = [(f"RotorPy simulate_batch, rk4 100 Hz, {label}",
+             best(lambda s=sensing, ti=tensor_idxs: rotorpy_batch(states, params, D, args.aero, s,
+                                                                  ti)))
+            for label, (sensing, tensor_idxs) in VARIANTS.items()]
     for rate in (100, 1000):
-        r = ours_batch(our_runs(states, params, D, args.aero, rate))
+        runs = our_runs(states, params, D, args.aero, rate)
+        r = best(lambda runs=runs: ours_batch(runs))
         if not r["ok"]:
             raise SystemExit(f"blfquad batch at {rate} Hz did not finish every flight: {r['exits']}")
         rows.append((f"blfquad simulate_batch, RK4 {rate} Hz, control 100 Hz", r))
 
     vs = B * D  # vehicle-simulated-seconds per batch
-    print(f"\n{'batch':56s} {'wall s':>7s} {'CPU s':>7s} {'veh-s/wall-s':>12s} "
-          f"{'veh-s/CPU-s':>11s} {'RMS err cm':>10s} {'gap cm':>7s}")
+    print(f"\n{'batch (best of %d)' % args.repeat:60s} {'wall s':>7s} {'CPU s':>7s} "
+          f"{'veh-s/wall-s':>12s} {'veh-s/CPU-s':>11s} {'RMS err cm':>10s} {'gap cm':>7s}")
     for name, r in rows:
-        print(f"{name:56s} {r['wall']:7.2f} {r['cpu']:7.2f} {vs / r['wall']:12.4g} "
+        print(f"{name:60s} {r['wall']:7.2f} {r['cpu']:7.2f} {vs / r['wall']:12.4g} "
               f"{vs / r['cpu']:11.4g} {100 * r['rms']:10.2f} {100 * path_gap(rows[0][1], r):7.2f}")
-    print("(RMS err: position error to the circle, all vehicles and samples; gap: RMS distance "
-          "to RotorPy-as-shipped's positions at the same times)")
-    (_, rp_imu), (_, rp_zero), (_, a), (_, b) = rows
-    print(f"\nRotorPy's IMU and the statedot it needs: {rp_imu['wall'] - rp_zero['wall']:+.2f} s "
-          f"wall, {rp_imu['cpu'] - rp_zero['cpu']:+.2f} s CPU "
-          f"({1 - rp_zero['cpu'] / rp_imu['cpu']:.0%} of its CPU time)")
-    rp_w = min(rp_imu["wall"], rp_zero["wall"])
-    rp_c = min(rp_imu["cpu"], rp_zero["cpu"])
-    print("ours / RotorPy, vehicle-simulated-seconds per second (RotorPy's faster run; "
-          "against it as shipped in brackets):")
-    for label, r, target in (("(a) equal physics step, 100 Hz:", a, 10),
-                             ("(b) ours 1 kHz vs its 100 Hz:  ", b, 3)):
-        print(f"  {label} {rp_w / r['wall']:6.1f}x wall ({rp_imu['wall'] / r['wall']:.1f}x)  "
-              f"{rp_c / r['cpu']:6.1f}x CPU ({rp_imu['cpu'] / r['cpu']:.1f}x)   "
+    print("RMS err: position error to the circle over all vehicles and samples; gap: RMS "
+          "distance to RotorPy-as-shipped's positions at the same times")
+    shipped, fast_idx, stubbed = (r for _, r in rows[:3])
+    print(f"\nRotorPy's numpy-array indexing: {1 - fast_idx['cpu'] / shipped['cpu']:.0%} of its "
+          f"CPU time; its IMU and the statedot it needs: "
+          f"{1 - stubbed['cpu'] / fast_idx['cpu']:.0%} of the rest")
+    rp_w = min(r["wall"] for _, r in rows[:3])
+    rp_c = min(r["cpu"] for _, r in rows[:3])
+    print("ours / RotorPy in vehicle-simulated-seconds per second, against it as shipped "
+          "[against its fastest variant]:")
+    for label, r, target in (("(a) equal physics step, 100 Hz:", rows[3][1], 10),
+                             ("(b) ours 1 kHz vs its 100 Hz:  ", rows[4][1], 3)):
+        print(f"  {label} {shipped['wall'] / r['wall']:6.1f}x wall [{rp_w / r['wall']:.1f}x]  "
+              f"{shipped['cpu'] / r['cpu']:6.1f}x CPU [{rp_c / r['cpu']:.1f}x]   "
               f"issue #14 target >= {target}x")
     spread = max(r["rms"] for _, r in rows) - min(r["rms"] for _, r in rows)
     gap = max(path_gap(rows[0][1], r) for _, r in rows)
     print(f"RMS position errors agree within {100 * spread:.2f} cm, paths within {100 * gap:.2f} cm"
           + ("" if max(spread, gap) < 0.02 else "  -- NOT comparable flights: check before quoting"))
-    if any(r["exits"] != {"TIMEOUT"} for _, r in rows[:2]):
-        print(f"RotorPy exit statuses: {rows[0][1]['exits']}, {rows[1][1]['exits']} "
-              "(TIMEOUT = flew the whole duration)")
-
+    exits = {name: r["exits"] for name, r in rows[:3] if r["exits"] != {"TIMEOUT"}}
+    if exits:
+        print(f"RotorPy runs that did not fly the whole duration (exit statuses): {exits}")
 
 if __name__ == "__main__":
     main()
