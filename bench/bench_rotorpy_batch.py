@@ -39,13 +39,15 @@ RMS distance to RotorPy's positions at the same times (they differ by the aerody
 our plant lacks, ``docs/rotorpy.md``).  ``--repeat N`` keeps each batch's best of N times.  Warm-up is excluded on
 both sides: each simulator first flies the same ``B`` vehicles for 0.05 s untimed (torch's
 first-call allocations, our Numba cache load or compile), and the timed runs build their inputs
-(initial-state tensors, the parameters, our run list) outside the timer; both timers include the
-simulator's own per-call set-up and the stacking of its recording.
+(initial-state tensors, RotorPy's ``BatchedMultirotorParams``, our run list) outside the timer;
+both timers include the simulator's own per-call set-up (ours: ``simulate_batch`` preparing
+each run in Python, ~0.3 s for 1000 runs, which short flights do not amortise) and the
+stacking of its recording.
 
 Needs torch and RotorPy's batched parts, which blfquad never requires; without them the script
 says how to install them and exits 0.
 
-Usage: ``python bench/bench_rotorpy_batch.py [--vehicles 1000] [--duration 2] [--repeat 1]
+Usage: ``python bench/bench_rotorpy_batch.py [--vehicles 1000] [--duration 10] [--repeat 1]
 [--no-aero]``
 """
 
@@ -290,8 +292,9 @@ def path_gap(a: dict, b: dict) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vehicles", type=int, default=1000)
-    ap.add_argument("--duration", type=float, default=2.0,
-                    help="s per flight (RotorPy takes ~0.2-0.5 s per step at B = 1000)")
+    ap.add_argument("--duration", type=float, default=10.0,
+                    help="s per flight (RotorPy as shipped takes 0.07-0.2 s CPU per 10 ms step "
+                         "at B = 1000; our per-call set-up of ~0.3 s wants >= 10 s to amortise)")
     ap.add_argument("--repeat", type=int, default=1,
                     help="time every batch this many times and keep its best wall and CPU time")
     ap.add_argument("--no-aero", dest="aero", action="store_false",
@@ -327,7 +330,8 @@ def main() -> None:
 
     def best(fly) -> dict:  # best wall and best CPU of --repeat runs, the same on both sides
         runs = [fly() for _ in range(args.repeat)]
-        return dict(runs[0], wall=min(r["wall"] for r in runs), cpu=min(r["cpu"] for r in runs))
+        return dict(runs[0], wall=min(r["wall"] for r in runs), cpu=min(r["cpu"] for r in runs),
+                    worst=max(r["cpu"] for r in runs))
 
     rows = [(f"RotorPy simulate_batch, rk4 100 Hz, {label}",
              best(lambda s=sensing, ti=tensor_idxs: rotorpy_batch(states, params, D, args.aero, s,
@@ -342,12 +346,15 @@ def main() -> None:
 
     vs = B * D  # vehicle-simulated-seconds per batch
     print(f"\n{'batch (best of %d)' % args.repeat:60s} {'wall s':>7s} {'CPU s':>7s} "
-          f"{'veh-s/wall-s':>12s} {'veh-s/CPU-s':>11s} {'RMS err cm':>10s} {'gap cm':>7s}")
+          f"{'worst':>7s} {'veh-s/wall-s':>12s} {'veh-s/CPU-s':>11s} {'RMS err cm':>10s} "
+          f"{'gap cm':>7s}")
     for name, r in rows:
-        print(f"{name:60s} {r['wall']:7.2f} {r['cpu']:7.2f} {vs / r['wall']:12.4g} "
-              f"{vs / r['cpu']:11.4g} {100 * r['rms']:10.2f} {100 * path_gap(rows[0][1], r):7.2f}")
-    print("RMS err: position error to the circle over all vehicles and samples; gap: RMS "
-          "distance to RotorPy-as-shipped's positions at the same times")
+        print(f"{name:60s} {r['wall']:7.2f} {r['cpu']:7.2f} {r['worst']:7.2f} "
+              f"{vs / r['wall']:12.4g} {vs / r['cpu']:11.4g} {100 * r['rms']:10.2f} "
+              f"{100 * path_gap(rows[0][1], r):7.2f}")
+    print("worst: the largest CPU time of the repeats; RMS err: position error to the circle "
+          "over all vehicles and samples; gap: RMS distance to RotorPy-as-shipped's positions "
+          "at the same times")
     shipped, fast_idx, stubbed = (r for _, r in rows[:3])
     print(f"\nRotorPy's numpy-array indexing: {1 - fast_idx['cpu'] / shipped['cpu']:.0%} of its "
           f"CPU time; its IMU and the statedot it needs: "
