@@ -12,8 +12,11 @@ axis, the same offsets on both sides:
   physics step per control step), ``BatchedThreeDCircularTraj`` (read at the vehicles' shared
   time, :class:`_SharedClock`: as shipped it raises on the time array ``simulate_batch``
   passes), ``BatchedNoWind``, ``check_collisions=False``, ``terminate=False``; it records every
-  step (100 Hz).  Torch keeps its default thread count (printed).  Three variants, all flying
-  the same paths:
+  step (100 Hz).  Torch keeps its default thread count (printed) unless ``--torch-threads``
+  says otherwise: on a loaded machine its two threads wait for each other (measured here at
+  B = 1000 under a load of ~3 on 2 cores: 69-250 ms CPU per 10 ms step with 2 threads, a
+  steady 17 ms with 1), so ``--torch-threads 1`` is the stable peer there.  Three variants,
+  all flying the same paths:
 
   - *as shipped*: with its default ``BatchedImu``, as its ``examples/batched_simulation.py``
     does.  The IMU cannot be switched off: each step ``simulate_batch`` evaluates the dynamics
@@ -48,7 +51,7 @@ Needs torch and RotorPy's batched parts, which blfquad never requires; without t
 says how to install them and exits 0.
 
 Usage: ``python bench/bench_rotorpy_batch.py [--vehicles 1000] [--duration 10] [--repeat 1]
-[--no-aero]``
+[--torch-threads N] [--no-aero]``
 """
 
 from __future__ import annotations
@@ -297,11 +300,15 @@ def main() -> None:
                          "at B = 1000; our per-call set-up of ~0.3 s wants >= 10 s to amortise)")
     ap.add_argument("--repeat", type=int, default=1,
                     help="time every batch this many times and keep its best wall and CPU time")
+    ap.add_argument("--torch-threads", type=int, default=None,
+                    help="torch's intra-op threads (default: torch's own choice, all cores)")
     ap.add_argument("--no-aero", dest="aero", action="store_false",
                     help="both plants without aerodynamics (default: each with its own)")
     args = ap.parse_args()
     if args.vehicles < 1:
         raise SystemExit(f"--vehicles must be >= 1, got {args.vehicles}")
+    if args.torch_threads is not None and args.torch_threads < 1:
+        raise SystemExit(f"--torch-threads must be >= 1, got {args.torch_threads}")
     if args.repeat < 1:
         raise SystemExit(f"--repeat must be >= 1, got {args.repeat}")
     if not args.duration > 0:
@@ -316,6 +323,8 @@ def main() -> None:
 
     from blfquad.adapters.rotorpy import hummingbird_params
 
+    if args.torch_threads is not None:
+        torch.set_num_threads(args.torch_threads)
     B, D = args.vehicles, args.duration
     params = hummingbird_params()
     params["motor_noise_std"] = 0.0  # ours has no motor noise (Hummingbird's default is 0 too)
