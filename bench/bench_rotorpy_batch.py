@@ -13,10 +13,10 @@ axis, the same offsets on both sides:
   time, :class:`_SharedClock`: as shipped it raises on the time array ``simulate_batch``
   passes), ``BatchedNoWind``, ``check_collisions=False``, ``terminate=False``; it records every
   step (100 Hz).  Torch keeps its default thread count (printed) unless ``--torch-threads``
-  says otherwise: on a loaded machine its two threads wait for each other (measured here at
-  B = 1000 under a load of ~3 on 2 cores: 69-250 ms CPU per 10 ms step with 2 threads, a
-  steady 17 ms with 1), so ``--torch-threads 1`` is the stable peer there.  Three variants,
-  all flying the same paths:
+  says otherwise: on a loaded machine its two threads wait for each other (measured here with
+  its fastest variant below at B = 1000, under a load of ~3 on 2 cores: 69-250 ms CPU per 10 ms
+  step with 2 threads, a steady 17 ms with 1), so ``--torch-threads 1`` is the stable peer
+  there.  Three variants, all flying the same paths:
 
   - *as shipped*: with its default ``BatchedImu``, as its ``examples/batched_simulation.py``
     does.  The IMU cannot be switched off: each step ``simulate_batch`` evaluates the dynamics
@@ -39,9 +39,14 @@ For each it prints wall time, process CPU time (all threads), vehicle-simulated-
 second and per CPU second, the ratios ours / RotorPy for (a) and (b), and, as the check that
 all fly the same circle, each batch's RMS position error over all vehicles and samples and its
 RMS distance to RotorPy's positions at the same times (they differ by the aerodynamic terms
-our plant lacks, ``docs/rotorpy.md``).  ``--repeat N`` keeps each batch's best of N times.  Warm-up is excluded on
-both sides: each simulator first flies the same ``B`` vehicles for 0.05 s untimed (torch's
-first-call allocations, our Numba cache load or compile), and the timed runs build their inputs
+our plant lacks, ``docs/rotorpy.md``).  ``--repeat N`` keeps each batch's best of N times.
+
+The two sides run in separate processes, ours first in a fresh (spawned) one that never loads
+torch: torch's OpenMP runtime and Numba's ("omp" threading layer) in one process slow each
+other (measured at B = 1000: a torch run right after one of our batch calls took 22 s wall
+instead of 3.4 s, and the next one twice its CPU time).  Warm-up is excluded on both sides:
+each simulator first flies the same ``B`` vehicles for 0.05 s untimed (torch's first-call
+allocations, our Numba cache load or compile), and the timed runs build their inputs
 (initial-state tensors, RotorPy's ``BatchedMultirotorParams``, our run list) outside the timer;
 both timers include the simulator's own per-call set-up (ours: ``simulate_batch`` preparing
 each run in Python, ~0.3 s for 1000 runs, which short flights do not amortise) and the
@@ -58,6 +63,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import multiprocessing
 import os
 import sys
 
@@ -292,6 +298,30 @@ def path_gap(a: dict, b: dict) -> float:
     return float(np.sqrt(np.mean(np.sum(d ** 2, axis=-1))))
 
 
+def best_of(fly, repeat: int) -> dict:
+    """``fly()``'s result with its best wall and best CPU time of ``repeat`` calls (``worst``:
+    the largest CPU time), the same rule on both sides."""
+    runs = [fly() for _ in range(repeat)]
+    return dict(runs[0], wall=min(r["wall"] for r in runs), cpu=min(r["cpu"] for r in runs),
+                worst=max(r["cpu"] for r in runs))
+
+
+def our_side(states: list[dict], params: dict, duration: float, aero: bool,
+             repeat: int) -> list[dict]:
+    """Our two batches, (a) 100 Hz and (b) 1 kHz physics, each warmed up then timed
+    ``repeat`` times (:func:`best_of`); meant to run in a process without torch."""
+    out = []
+    for rate in (100, 1000):
+        ours_batch(our_runs(states, params, WARMUP, aero, rate))  # warm-up, untimed
+        runs = our_runs(states, params, duration, aero, rate)
+        r = best_of(lambda runs=runs: ours_batch(runs), repeat)
+        if not r["ok"]:
+            raise RuntimeError(f"blfquad batch at {rate} Hz did not finish every flight: "
+                               f"{r['exits']}")
+        out.append(r)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vehicles", type=int, default=1000)
@@ -333,25 +363,19 @@ def main() -> None:
           f"({torch.get_num_threads()} threads), blfquad {version('blfquad')}; "
           f"{os.cpu_count()} cores; B = {B}, {D:g} s, aero {'on' if args.aero else 'off'}")
 
+    # ours first, in a fresh process that never loads torch: the two OpenMP runtimes (torch's,
+    # and Numba's "omp" threading layer) in one process slow each other down (measured: a torch
+    # run after one of our batch calls took 22 s wall instead of 3.4 s, then 2x its CPU time)
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        ours = pool.apply(our_side, (states, params, D, args.aero, args.repeat))
     rotorpy_batch(states, params, WARMUP, args.aero)  # warm-up, untimed
-    ours_batch(our_runs(states, params, WARMUP, args.aero, 100))
-    ours_batch(our_runs(states, params, WARMUP, args.aero, 1000))
-
-    def best(fly) -> dict:  # best wall and best CPU of --repeat runs, the same on both sides
-        runs = [fly() for _ in range(args.repeat)]
-        return dict(runs[0], wall=min(r["wall"] for r in runs), cpu=min(r["cpu"] for r in runs),
-                    worst=max(r["cpu"] for r in runs))
-
     rows = [(f"RotorPy simulate_batch, rk4 100 Hz, {label}",
-             best(lambda s=sensing, ti=tensor_idxs: rotorpy_batch(states, params, D, args.aero, s,
-                                                                  ti)))
+             best_of(lambda s=sensing, ti=tensor_idxs: rotorpy_batch(states, params, D,
+                                                                     args.aero, s, ti),
+                     args.repeat))
             for label, (sensing, tensor_idxs) in VARIANTS.items()]
-    for rate in (100, 1000):
-        runs = our_runs(states, params, D, args.aero, rate)
-        r = best(lambda runs=runs: ours_batch(runs))
-        if not r["ok"]:
-            raise SystemExit(f"blfquad batch at {rate} Hz did not finish every flight: {r['exits']}")
-        rows.append((f"blfquad simulate_batch, RK4 {rate} Hz, control 100 Hz", r))
+    rows += [(f"blfquad simulate_batch, RK4 {rate} Hz, control 100 Hz", r)
+             for rate, r in zip((100, 1000), ours)]
 
     vs = B * D  # vehicle-simulated-seconds per batch
     print(f"\n{'batch (best of %d)' % args.repeat:60s} {'wall s':>7s} {'CPU s':>7s} "
