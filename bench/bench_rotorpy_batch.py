@@ -23,7 +23,9 @@ axis, the same offsets on both sides:
     once more for it (``statedot``) and calls it twice (noisy and ideal);
   - *idxs as tensors*: the same, with the indices of the running vehicles handed to the
     vehicle, controller and IMU as a torch tensor instead of a numpy array
-    (:class:`_TensorIdxs`), which torch gathers at once instead of element by element;
+    (:class:`_TensorIdxs`).  It matters with torch's two threads on a loaded machine (one
+    index of a (1000, 3, 3) tensor by 1000 numpy indices measured 590 us CPU there, by a
+    tensor 165 us; with one thread 13.5 and 10.5 us);
   - *idxs as tensors, no IMU*: also the IMU and its ``statedot`` replaced by zeros
     (:class:`_ZeroImu`, :class:`_NoStatedot`): the least its loop can do.
 
@@ -149,8 +151,7 @@ class _NoStatedot:
 
 class _TensorIdxs:
     """One of ``simulate_batch``'s parts (vehicle, controller, IMU) receiving the indices of the
-    running vehicles as a torch tensor instead of the numpy array the loop passes: torch
-    indexes a tensor with a numpy array element by element, with a tensor in one gather.  The
+    running vehicles as a torch tensor instead of the numpy array the loop passes.  The
     values, hence the results, are the same; only the peer's cost changes."""
 
     def __init__(self, part, methods: tuple[str, ...]):
