@@ -327,8 +327,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vehicles", type=int, default=1000)
     ap.add_argument("--duration", type=float, default=10.0,
-                    help="s per flight (RotorPy as shipped takes 0.07-0.2 s CPU per 10 ms step "
-                         "at B = 1000; our per-call set-up of ~0.3 s wants >= 10 s to amortise)")
+                    help="s per flight (RotorPy takes ~17 ms CPU per 10 ms step at B = 1000 "
+                         "with one torch thread; our per-call set-up of ~0.3 s wants >= 10 s "
+                         "to amortise)")
     ap.add_argument("--repeat", type=int, default=1,
                     help="time every batch this many times and keep its best wall and CPU time")
     ap.add_argument("--torch-threads", type=int, default=None,
@@ -390,7 +391,7 @@ def main() -> None:
           "over all vehicles and samples; gap: RMS distance to RotorPy-as-shipped's positions "
           "at the same times")
     shipped, fast_idx, stubbed = (r for _, r in rows[:3])
-    print(f"\nRotorPy's numpy-array indexing: {1 - fast_idx['cpu'] / shipped['cpu']:.0%} of its "
+    print(f"\nRotorPy's numpy index arrays: {1 - fast_idx['cpu'] / shipped['cpu']:.0%} of its "
           f"CPU time; its IMU and the statedot it needs: "
           f"{1 - stubbed['cpu'] / fast_idx['cpu']:.0%} of the rest")
     rp_w = min(r["wall"] for _, r in rows[:3])
@@ -409,6 +410,7 @@ def main() -> None:
     exits = {name: r["exits"] for name, r in rows[:3] if r["exits"] != {"TIMEOUT"}}
     if exits:
         print(f"RotorPy runs that did not fly the whole duration (exit statuses): {exits}")
+
 
 if __name__ == "__main__":
     main()
