@@ -128,9 +128,9 @@ def main() -> None:
               f"{1 / plant_step / cf['cpu']:.2f}x)")
     if importlib.util.find_spec("rotorpy") is None or importlib.util.find_spec("torch") is None:
         print("\nRotorPy's batched simulator needs rotorpy and torch: comparison skipped.  "
-              "To compare: pip install 'blfquad[rotorpy]' torch")
+              "To compare: bench/bench_rotorpy_batch.py says how to make a peer environment")
     else:
-        print("\nrotorpy and torch are installed: bench/bench_rotorpy.py times RotorPy's "
+        print("\nrotorpy and torch are installed: bench/bench_rotorpy_batch.py times RotorPy's "
               "batched simulator side by side")
 
 

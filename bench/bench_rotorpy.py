@@ -36,8 +36,9 @@ from rotorpy.vehicles.multirotor import Multirotor
 from rotorpy.wind.default_winds import NoWind
 from rotorpy.world import World
 
-from blfquad import CircleReference, GeometricController, QuadrotorPlant, simulate
-from blfquad.adapters.rotorpy import (BlfquadMultirotor, convert_params, hummingbird_params,
+from blfquad import CircleReference, QuadrotorPlant, simulate
+from blfquad.adapters.rotorpy import (BlfquadMultirotor, convert_params,
+                                     geometric_like_se3control, hummingbird_params,
                                      state_from_flat, state_to_x)
 
 DURATION = 20.0  # s
@@ -77,10 +78,7 @@ def main() -> None:
     x0_rp = state_from_flat(traj.update(0.0), params)
 
     plant = QuadrotorPlant(cfg)
-    J = np.array(cfg.inertia)
-    geo = GeometricController(cfg, position_gain=cfg.mass * np.array([6.5, 6.5, 15.0]),
-                              velocity_gain=cfg.mass * np.array([4.0, 4.0, 9.0]),
-                              attitude_gain=params["kp_att"] * J, rate_gain=params["kd_att"] * J)
+    geo = geometric_like_se3control(params, convert_params(params))
     ref = CircleReference(center=(0.0, 0.0, 1.0), radius=1.0, angular_rate=2 * np.pi * FREQ)
     x0 = state_to_x(x0_rp, convert_params(params))
 

@@ -260,18 +260,12 @@ def rotorpy_batch(states: list[dict], params: dict, duration: float, aero: bool,
 def our_runs(states: list[dict], params: dict, duration: float, aero: bool,
              physics_rate: int) -> list[dict]:
     """Our :func:`blfquad.simulate_batch` run list for the same vehicles, circle and gains."""
-    from blfquad import CircleReference, GeometricController, QuadrotorPlant
-    from blfquad.adapters.rotorpy import convert_params, state_to_x
+    from blfquad import CircleReference, QuadrotorPlant
+    from blfquad.adapters.rotorpy import convert_params, geometric_like_se3control, state_to_x
 
     conv = convert_params(params, aero=aero)
-    cfg = conv.config
-    J = np.array(cfg.inertia)
-    # RotorPy SE3Control's default gains (kp_pos, kd_pos; kp_att, kd_att of the vehicle) in
-    # the units of our geometric law, as bench_rotorpy.py maps them
-    ctrl = GeometricController(cfg, position_gain=cfg.mass * np.array([6.5, 6.5, 15.0]),
-                               velocity_gain=cfg.mass * np.array([4.0, 4.0, 9.0]),
-                               attitude_gain=params["kp_att"] * J, rate_gain=params["kd_att"] * J)
-    plant = QuadrotorPlant(cfg)
+    ctrl = geometric_like_se3control(params, conv)  # SE3Control's gains in our units
+    plant = QuadrotorPlant(conv.config)
     ref = CircleReference(center=CENTER, radius=RADIUS, angular_rate=2 * np.pi * FREQ)
     return [dict(plant=plant, controller=ctrl, reference=ref, x0=state_to_x(s, conv),
                  duration=duration, physics_rate=physics_rate, control_rate=RATE,

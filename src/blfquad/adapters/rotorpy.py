@@ -215,6 +215,26 @@ def convert_params(quad_params: dict, *, aero: bool = True, name: str = "rotorpy
 # ---------------------------------------------------------------------------------------------
 # state, measurement and reference conversion
 # ---------------------------------------------------------------------------------------------
+#: RotorPy ``SE3Control``'s position and velocity gains (1/s², 1/s, per axis), fixed in its code.
+SE3_POSITION_GAINS = (6.5, 6.5, 15.0)
+SE3_VELOCITY_GAINS = (4.0, 4.0, 9.0)
+
+
+def geometric_like_se3control(quad_params: dict, conversion: VehicleConversion):
+    """Our geometric SE(3) controller with the gains RotorPy's ``SE3Control`` flies
+    ``quad_params`` with: the same law (Lee et al. 2010), its gains in our units
+    (``k_x = m·kp_pos``, ``k_v = m·kd_pos``, ``k_R = J·kp_att``, ``k_Ω = J·kd_att``; its
+    defaults 310 and 57 when the parameters leave the attitude gains out)."""
+    from ..controllers.geometric import GeometricController
+
+    cfg = conversion.config
+    J = np.array(cfg.inertia)
+    return GeometricController(cfg, position_gain=cfg.mass * np.array(SE3_POSITION_GAINS),
+                               velocity_gain=cfg.mass * np.array(SE3_VELOCITY_GAINS),
+                               attitude_gain=quad_params.get("kp_att", 310.0) * J,
+                               rate_gain=quad_params.get("kd_att", 57.0) * J)
+
+
 def measurement_from_state(state: dict) -> np.ndarray:
     """Our measurement ``y`` (13,) from a RotorPy state dict.
 
