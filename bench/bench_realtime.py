@@ -83,9 +83,9 @@ def start_times() -> None:
             cold = _fresh_process(cache, law)
             warm = min(_fresh_process(cache, law) for _ in range(3))
         with tempfile.TemporaryDirectory() as cache:
-            serial = _fresh_process(cache, law, BLFQUAD_BACKGROUND_COMPILE="0")
+            serial = _fresh_process(cache, law, BLFQUAD_BACKGROUND="0")
         print(f"  {law:9s}: empty cache {cold:.2f} s (target <= 5 s; {serial:.2f} s with the "
-              f"engine compiled in this process, BLFQUAD_BACKGROUND_COMPILE=0); "
+              f"engine compiled in this process, BLFQUAD_BACKGROUND=0); "
               f"warm cache {warm:.2f} s (target <= 0.5 s)")
     with tempfile.TemporaryDirectory() as cache:
         _fresh_process(cache, script=FLOOR)

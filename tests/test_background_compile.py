@@ -56,9 +56,9 @@ def test_a_failed_child_leaves_the_compile_here(monkeypatch):
 @pytest.mark.skipif(not idle_core(), reason="no idle core: no compile runs beside another")
 def test_an_empty_cache_compiles_the_engine_in_a_child_with_the_same_flight(tmp_path):
     """Fresh cache: the child compiles the engine (exit 0) and the flight is the one flown with
-    the compile in this process (``BLFQUAD_BACKGROUND_COMPILE=0``), to the bit."""
+    the compile in this process (``BLFQUAD_BACKGROUND=0``), to the bit."""
     background = _fly_fresh(tmp_path / "a")
-    alone = _fly_fresh(tmp_path / "b", BLFQUAD_BACKGROUND_COMPILE="0")
+    alone = _fly_fresh(tmp_path / "b", BLFQUAD_BACKGROUND="0")
     assert alone[0] == "not started"
     assert background[2] == alone[2]
     if background[0] != "started":  # the machine's load rose meanwhile

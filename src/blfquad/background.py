@@ -23,10 +23,18 @@ def cores() -> int:
         return os.cpu_count() or 1
 
 
+#: Set to ``0`` in the environment, nothing runs beside the main process (no forked figures,
+#: no engine compiled in a second process).
+ENV = "BLFQUAD_BACKGROUND"
+
+
 def idle_core() -> bool:
     """Whether a core is free for a second process: two or more cores and, where the system
     reports it, a load average leaving one idle (on a busy machine a second process only
-    competes with this one, and starting it makes the work slower)."""
+    competes with this one, and starting it makes the work slower); always False when the
+    environment sets ``BLFQUAD_BACKGROUND=0``."""
+    if os.environ.get(ENV) == "0":
+        return False
     n = cores()
     try:
         load = os.getloadavg()[0]

@@ -632,9 +632,10 @@ def compile_in_background(batch: bool = False) -> None:
     other in one process.  Called before a run's roles are compiled, this starts a child
     process that compiles the engine into the cache while this process compiles the roles; the
     engine is then loaded from the cache (:func:`compiled_loop` waits for the child).  It does
-    nothing when the engine is cached, when no core is idle (:func:`~blfquad.background.idle_core`), in a worker
-    process (a campaign's workers would each start one), when a compile was already started, or
-    when the environment sets ``BLFQUAD_BACKGROUND_COMPILE=0``.  If the child fails, the engine compiles here as before.
+    nothing when the engine is cached, when no core is idle or the environment sets
+    ``BLFQUAD_BACKGROUND=0`` (:func:`~blfquad.background.idle_core`), in a worker process (a
+    campaign's workers would each start one) or when a compile was already started.  If the
+    child fails, the engine compiles here as before.
 
     Parameters
     ----------
@@ -643,7 +644,6 @@ def compile_in_background(batch: bool = False) -> None:
     """
     global _BACKGROUND
     if (_BACKGROUND is not None or _LOADED
-            or os.environ.get("BLFQUAD_BACKGROUND_COMPILE") == "0"
             or multiprocessing.parent_process() is not None or not idle_core()):
         return
     try:  # the index file Numba writes beside the compiled engine (a private path: if
@@ -656,7 +656,7 @@ def compile_in_background(batch: bool = False) -> None:
     package_root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     path = os.pathsep.join([package_root] + [p for p in os.environ.get("PYTHONPATH", "").split(
         os.pathsep) if p])
-    env = dict(os.environ, BLFQUAD_BACKGROUND_COMPILE="0", PYTHONPATH=path)
+    env = dict(os.environ, BLFQUAD_BACKGROUND="0", PYTHONPATH=path)
     _BACKGROUND = subprocess.Popen([sys.executable, "-c", _BACKGROUND_SCRIPT.format(batch=batch)],
                                    env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                    stderr=subprocess.DEVNULL)
