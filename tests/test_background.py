@@ -59,3 +59,8 @@ def test_the_figures_are_known_before_they_are_drawn(mission, tmp_path):
 
     report = fly_mission(load_mission(mission, {"duration": 1.0}), ["smc", "geometric"])
     assert write_mission_figures(report, tmp_path) == mission_figure_paths(report, tmp_path)
+
+
+def test_the_switch_keeps_everything_here(monkeypatch):
+    monkeypatch.setenv("BLFQUAD_BACKGROUND", "0")
+    assert not B.idle_core()
