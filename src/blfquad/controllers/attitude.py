@@ -67,19 +67,16 @@ def attitude_error_scaled(Rd, R, c, out):
 
     For ``R = R_d exp([δ]×)`` it is ``2c sin(|δ|) δ/|δ|``, i.e. ``≈ 2c δ`` (rad) for small ``δ``.
     """
-    # (R_dᵀ R)_ij = Σ_k Rd[k,i] R[k,j]; the skew part's vee needs entries (2,1), (0,2), (1,0)
-    a21 = Rd[0, 2] * R[0, 1] + Rd[1, 2] * R[1, 1] + Rd[2, 2] * R[2, 1]
-    a12 = Rd[0, 1] * R[0, 2] + Rd[1, 1] * R[1, 2] + Rd[2, 1] * R[2, 2]
-    a02 = Rd[0, 0] * R[0, 2] + Rd[1, 0] * R[1, 2] + Rd[2, 0] * R[2, 2]
-    a20 = Rd[0, 2] * R[0, 0] + Rd[1, 2] * R[1, 0] + Rd[2, 2] * R[2, 0]
-    a10 = Rd[0, 1] * R[0, 0] + Rd[1, 1] * R[1, 0] + Rd[2, 1] * R[2, 0]
-    a01 = Rd[0, 0] * R[0, 1] + Rd[1, 0] * R[1, 1] + Rd[2, 0] * R[2, 1]
-    out[0] = c * (a21 - a12)
-    out[1] = c * (a02 - a20)
-    out[2] = c * (a10 - a01)
+    # (R_dᵀ R)_ij = Σ_k Rd[k,i] R[k,j]; the vee of its skew part: out[n] = c (P_ij − P_ji) with
+    # (i, j) = (2, 1), (0, 2), (1, 0) for n = 0, 1, 2 (a loop: a third of the code to compile)
+    for n in range(3):
+        i, j = (n + 2) % 3, (n + 1) % 3
+        p = Rd[0, i] * R[0, j] + Rd[1, i] * R[1, j] + Rd[2, i] * R[2, j]
+        m = Rd[0, j] * R[0, i] + Rd[1, j] * R[1, i] + Rd[2, j] * R[2, i]
+        out[n] = c * (p - m)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # its callers call attitude_error_scaled: one compile fewer
 def attitude_error(Rd, R, out):
     """``out = ½ (R_dᵀ R − Rᵀ R_d)^∨`` (3,), rad for small errors (Mellinger's / Lee's form)."""
     attitude_error_scaled(Rd, R, 0.5, out)
@@ -110,21 +107,23 @@ def euler_rates(phi, theta, w, out):
 
 @njit(cache=True, inline="always")
 def inv3(A, out):
-    """Inverse of a 3 x 3 matrix by cofactors into ``out`` (no LAPACK in the hot loop)."""
-    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
-    c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
-    c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
-    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
+    """Inverse of a 3 x 3 matrix by cofactors into ``out`` (no LAPACK in the hot loop).
+
+    ``out[j, i] = C_ij / det`` with the cofactor ``C_ij = A[i+1, j+1] A[i+2, j+2] −
+    A[i+1, j+2] A[i+2, j+1]`` (indices mod 3) and ``det = Σ_j A[0, j] C_0j``.  Loops rather
+    than nine unrolled lines: the function is inlined into its callers, and Numba's compile
+    time grows with the number of operations it types and lowers (the numbers are the same:
+    a product's two factors commute exactly)."""
+    det = A[0, 0] * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
+    for j in range(1, 3):
+        det += A[0, j] * (A[1, (j + 1) % 3] * A[2, (j + 2) % 3]
+                          - A[1, (j + 2) % 3] * A[2, (j + 1) % 3])
     d = 1.0 / det
-    out[0, 0] = c00 * d
-    out[1, 0] = c01 * d
-    out[2, 0] = c02 * d
-    out[0, 1] = (A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]) * d
-    out[1, 1] = (A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]) * d
-    out[2, 1] = (A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]) * d
-    out[0, 2] = (A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]) * d
-    out[1, 2] = (A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]) * d
-    out[2, 2] = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]) * d
+    for i in range(3):
+        i1, i2 = (i + 1) % 3, (i + 2) % 3
+        for j in range(3):
+            j1, j2 = (j + 1) % 3, (j + 2) % 3
+            out[j, i] = (A[i1, j1] * A[i2, j2] - A[i1, j2] * A[i2, j1]) * d
 
 
 @njit(cache=True, inline="always")
