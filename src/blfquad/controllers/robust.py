@@ -350,12 +350,15 @@ def adapt_gain(k_hat, rate, leak, drive, dt):
 
 @njit(cache=True)
 def _adapted_rho(mem, cp, loop, z2, phi1, phi2, dt):
-    """The adaptive part ``K̂_0 + K̂_1 φ_1 + K̂_2 φ_2`` of ``ρ`` for ``loop`` 0 (outer: memory
-    ``_M_KP``, rates ``_GAP``, leakage ``_SGP``, layer ``ε_p``) or 1 (inner), after advancing its
-    three ``K̂`` over ``dt``; 0 when the law does not adapt (``cp[_ADAPT] = 0``)."""
+    """The adaptive part ``K̂_0 + K̂_1 φ_1 + K̂_2 φ_2`` of ``ρ`` for ``loop`` 0.0 (outer: memory
+    ``_M_KP``, rates ``_GAP``, leakage ``_SGP``, layer ``ε_p``) or 1.0 (inner), after advancing
+    its three ``K̂`` over ``dt``; 0 when the law does not adapt (``cp[_ADAPT] = 0``).
+
+    ``loop`` is a float, not an int, like :func:`_track_range`'s: Numba types an int constant
+    argument as a literal and compiles the function once per value (0.2 s each at a cold start)."""
     if cp[_ADAPT] == 0.0:
         return 0.0
-    m0, g0, sg, eps = ((_M_KP, _GAP, _SGP, cp[_EPSP]) if loop == 0 else
+    m0, g0, sg, eps = ((_M_KP, _GAP, _SGP, cp[_EPSP]) if loop == 0.0 else
                        (_M_KQ, _GAQ, _SGQ, cp[_EPSQ]))
     outside = _z2_outside(z2[0], z2[1], z2[2], eps, cp[_SATF] == 1.0)
     z2_norm = np.sqrt(z2[0] ** 2 + z2[1] ** 2 + z2[2] ** 2)
@@ -372,11 +375,12 @@ def _adapted_rho(mem, cp, loop, z2, phi1, phi2, dt):
 
 @njit(cache=True)
 def _track_range(mem, cp, loop, first, rho):
-    """Smallest and largest switching gain ``loop`` (0 outer, 1 inner) flew, in memory
-    ``_M_RHO + 2 loop`` and the next slot (adaptive laws only)."""
+    """Smallest and largest switching gain ``loop`` (0.0 outer, 1.0 inner; a float, see
+    :func:`_adapted_rho`) flew, in memory ``_M_RHO + 2 loop`` and the next slot (adaptive laws
+    only)."""
     if cp[_ADAPT] == 0.0:
         return
-    j = _M_RHO + 2 * loop
+    j = _M_RHO + (0 if loop == 0.0 else 2)
     if first or rho < mem[j]:
         mem[j] = rho
     if first or rho > mem[j + 1]:
@@ -439,20 +443,21 @@ def robust_step(t, y, r, cp, mem, u, e):
     if cp[_ROB] != 0.0:
         rho_p = rho_p_bound(rho_form, cp[_EP], mbar, g, cp[_DPB], nn)
         # adaptive laws: ρ_p = ρ_printed + K̂_p · (1, ‖ν̄_p‖, ‖ṗ‖²)
-        rho_p += _adapted_rho(mem, cp, 0, z2p, nn, y[3] ** 2 + y[4] ** 2 + y[5] ** 2, dt_a)
-        _track_range(mem, cp, 0, first, rho_p)
+        rho_p += _adapted_rho(mem, cp, 0.0, z2p, nn, y[3] ** 2 + y[4] ** 2 + y[5] ** 2, dt_a)
+        _track_range(mem, cp, 0.0, first, rho_p)
     per_axis = cp[_SATF] == 1.0
     s = rho_p * _sat_scale(z2p[0], z2p[1], z2p[2], cp[_EPSP])
-    sx = sy = sz = s
-    if per_axis:
-        sx = rho_p * _axis_scale(z2p[0], cp[_EPSP])
-        sy = rho_p * _axis_scale(z2p[1], cp[_EPSP])
-        sz = rho_p * _axis_scale(z2p[2], cp[_EPSP])
-    fx = mbar * (nup[0] - sx * z2p[0])
-    fy = mbar * (nup[1] - sy * z2p[1])
-    fz = mbar * (nup[2] - sz * z2p[2] + g)
-    desired_attitude(fx, fy, fz, r[L.QR_YAW], Rd)
-    u[0] = fx * R[0, 2] + fy * R[1, 2] + fz * R[2, 2]
+    # (loops here and below rather than unrolled lines: Numba's compile time grows with the
+    # number of operations written out, and each element is the same expression)
+    f = carray(stack_f64(3), (3,))
+    for i in range(3):
+        si = rho_p * _axis_scale(z2p[i], cp[_EPSP]) if per_axis else s
+        v = nup[i] - si * z2p[i]
+        if i == 2:
+            v += g
+        f[i] = mbar * v
+    desired_attitude(f[0], f[1], f[2], r[L.QR_YAW], Rd)
+    u[0] = f[0] * R[0, 2] + f[1] * R[1, 2] + f[2] * R[2, 2]
 
     # ---- desired attitude rates: command filter on (φ_d, θ_d), analytic yaw ------------
     eul_d = carray(stack_f64(3), (3,))
@@ -490,15 +495,15 @@ def robust_step(t, y, r, cp, mem, u, e):
     attitude_error_scaled(Rd, R, c_err, zq)
     Wd = carray(stack_f64(9), (3, 3))
     euler_rate_matrix(eul_d[0], eul_d[1], Wd)
+    # ω_d = W(q_d) q̇_d in the desired frame; e_Ω = ω − RᵀR_d ω_d
+    wd = carray(stack_f64(3), (3,))
+    for b in range(3):
+        wd[b] = Wd[b, 0] * qd_dot[0] + Wd[b, 1] * qd_dot[1] + Wd[b, 2] * qd_dot[2]
     e_om = carray(stack_f64(3), (3,))
     for a in range(3):
-        # ω_d = W(q_d) q̇_d in the desired frame; e_Ω = ω − RᵀR_d ω_d
-        wd0 = Wd[0, 0] * qd_dot[0] + Wd[0, 1] * qd_dot[1] + Wd[0, 2] * qd_dot[2]
-        wd1 = Wd[1, 0] * qd_dot[0] + Wd[1, 1] * qd_dot[1] + Wd[1, 2] * qd_dot[2]
-        wd2 = Wd[2, 0] * qd_dot[0] + Wd[2, 1] * qd_dot[1] + Wd[2, 2] * qd_dot[2]
         s_a = 0.0
         for k in range(3):
-            s_a += R[k, a] * (Rd[k, 0] * wd0 + Rd[k, 1] * wd1 + Rd[k, 2] * wd2)
+            s_a += R[k, a] * (Rd[k, 0] * wd[0] + Rd[k, 1] * wd[1] + Rd[k, 2] * wd[2])
         e_om[a] = w[a] - s_a
     zq_dot = carray(stack_f64(3), (3,))
     attitude_error_rate_scaled(Rd, R, e_om, c_err, zq_dot)
@@ -526,24 +531,31 @@ def robust_step(t, y, r, cp, mem, u, e):
         qn = np.sqrt(qdot[0] ** 2 + qdot[1] ** 2 + qdot[2] ** 2)
         rho_q = rho_q_bound(rho_form, cp[_EQ], cp[_DQB], nq, qn, fac[0], fac[1])
         # adaptive laws: ρ_q = ρ_printed + K̂_q · (1, ‖ν̄_q‖, ‖q̇‖²)
-        rho_q += _adapted_rho(mem, cp, 1, z2q, nq, qn * qn, dt_a)
-        _track_range(mem, cp, 1, first, rho_q)
+        rho_q += _adapted_rho(mem, cp, 1.0, z2q, nq, qn * qn, dt_a)
+        _track_range(mem, cp, 1.0, first, rho_q)
     s = rho_q * _sat_scale(z2q[0], z2q[1], z2q[2], cp[_EPSQ])
     nu = carray(stack_f64(3), (3,))
     for i in range(3):
         si = rho_q * _axis_scale(z2q[i], cp[_EPSQ]) if per_axis else s
         nu[i] = nuq[i] - si * z2q[i]
     tq = carray(stack_f64(3), (3,))
-    for a in range(3):
-        tq[a] = (J[a, 0] * nu[0] + J[a, 1] * nu[1] + J[a, 2] * nu[2]
-                 + C[a, 0] * qdot[0] + C[a, 1] * qdot[1] + C[a, 2] * qdot[2])
+    for a in range(3):  # J ν + C q̇, summed left to right
+        ta = J[a, 0] * nu[0]
+        for k in range(1, 3):
+            ta += J[a, k] * nu[k]
+        for k in range(3):
+            ta += C[a, k] * qdot[k]
+        tq[a] = ta
     # τ_body = W⁻ᵀ τ_q
     W = carray(stack_f64(9), (3, 3))
     Winv = carray(stack_f64(9), (3, 3))
     euler_rate_matrix(eul[0], eul[1], W)
     inv3(W, Winv)
     for a in range(3):
-        u[1 + a] = Winv[0, a] * tq[0] + Winv[1, a] * tq[1] + Winv[2, a] * tq[2]
+        ua = Winv[0, a] * tq[0]
+        for k in range(1, 3):
+            ua += Winv[k, a] * tq[k]
+        u[1 + a] = ua
     for i in range(3):
         e[i] = zp[i]
         e[3 + i] = zq[i]
