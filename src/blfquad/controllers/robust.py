@@ -447,8 +447,8 @@ def robust_step(t, y, r, cp, mem, u, e):
         _track_range(mem, cp, 0.0, first, rho_p)
     per_axis = cp[_SATF] == 1.0
     s = rho_p * _sat_scale(z2p[0], z2p[1], z2p[2], cp[_EPSP])
-    # (loops here and below rather than unrolled lines: Numba's compile time grows with the
-    # number of operations written out, and each element is the same expression)
+    # (a loop rather than three unrolled lines: Numba's compile time grows with the number of
+    # operations written out, and each element is the same expression)
     f = carray(stack_f64(3), (3,))
     for i in range(3):
         si = rho_p * _axis_scale(z2p[i], cp[_EPSP]) if per_axis else s
@@ -495,15 +495,15 @@ def robust_step(t, y, r, cp, mem, u, e):
     attitude_error_scaled(Rd, R, c_err, zq)
     Wd = carray(stack_f64(9), (3, 3))
     euler_rate_matrix(eul_d[0], eul_d[1], Wd)
-    # ω_d = W(q_d) q̇_d in the desired frame; e_Ω = ω − RᵀR_d ω_d
-    wd = carray(stack_f64(3), (3,))
-    for b in range(3):
-        wd[b] = Wd[b, 0] * qd_dot[0] + Wd[b, 1] * qd_dot[1] + Wd[b, 2] * qd_dot[2]
+    # ω_d = W(q_d) q̇_d in the desired frame (once, not once per axis); e_Ω = ω − RᵀR_d ω_d
+    wd0 = Wd[0, 0] * qd_dot[0] + Wd[0, 1] * qd_dot[1] + Wd[0, 2] * qd_dot[2]
+    wd1 = Wd[1, 0] * qd_dot[0] + Wd[1, 1] * qd_dot[1] + Wd[1, 2] * qd_dot[2]
+    wd2 = Wd[2, 0] * qd_dot[0] + Wd[2, 1] * qd_dot[1] + Wd[2, 2] * qd_dot[2]
     e_om = carray(stack_f64(3), (3,))
     for a in range(3):
         s_a = 0.0
         for k in range(3):
-            s_a += R[k, a] * (Rd[k, 0] * wd[0] + Rd[k, 1] * wd[1] + Rd[k, 2] * wd[2])
+            s_a += R[k, a] * (Rd[k, 0] * wd0 + Rd[k, 1] * wd1 + Rd[k, 2] * wd2)
         e_om[a] = w[a] - s_a
     zq_dot = carray(stack_f64(3), (3,))
     attitude_error_rate_scaled(Rd, R, e_om, c_err, zq_dot)
@@ -539,23 +539,16 @@ def robust_step(t, y, r, cp, mem, u, e):
         si = rho_q * _axis_scale(z2q[i], cp[_EPSQ]) if per_axis else s
         nu[i] = nuq[i] - si * z2q[i]
     tq = carray(stack_f64(3), (3,))
-    for a in range(3):  # J ν + C q̇, summed left to right
-        ta = J[a, 0] * nu[0]
-        for k in range(1, 3):
-            ta += J[a, k] * nu[k]
-        for k in range(3):
-            ta += C[a, k] * qdot[k]
-        tq[a] = ta
+    for a in range(3):
+        tq[a] = (J[a, 0] * nu[0] + J[a, 1] * nu[1] + J[a, 2] * nu[2]
+                 + C[a, 0] * qdot[0] + C[a, 1] * qdot[1] + C[a, 2] * qdot[2])
     # τ_body = W⁻ᵀ τ_q
     W = carray(stack_f64(9), (3, 3))
     Winv = carray(stack_f64(9), (3, 3))
     euler_rate_matrix(eul[0], eul[1], W)
     inv3(W, Winv)
     for a in range(3):
-        ua = Winv[0, a] * tq[0]
-        for k in range(1, 3):
-            ua += Winv[k, a] * tq[k]
-        u[1 + a] = ua
+        u[1 + a] = Winv[0, a] * tq[0] + Winv[1, a] * tq[1] + Winv[2, a] * tq[2]
     for i in range(3):
         e[i] = zp[i]
         e[3 + i] = zq[i]
