@@ -187,9 +187,7 @@ def matrix_norm2(M):
     for a in range(3):
         for b in range(3):
             G[a, b] = M[0, a] * M[0, b] + M[1, a] * M[1, b] + M[2, a] * M[2, b]
-    # sym3_eig_extremes, not sym3_eig_max: rho_q_factors_sc needs its λ_min too, and one
-    # function compiled for both costs 0.2 s less at a cold start than two (same numbers)
-    return np.sqrt(max(sym3_eig_extremes(G)[1], 0.0))
+    return np.sqrt(max(sym3_eig_max(G), 0.0))
 
 
 @njit(cache=True)

@@ -107,7 +107,7 @@ from ..models.quadrotor import GRAVITY
 from ..rotations import quat_to_rot, rot_to_euler
 from .attitude import (attitude_el_model, attitude_el_model_sc, attitude_error_rate_scaled, attitude_error_scaled,
                        desired_attitude, euler_rate_matrix, euler_rates, inv3, matrix_norm2,
-                       sym3_eig_extremes, unit_coriolis_sc)
+                       sym3_eig_min, unit_coriolis_sc)
 from ..references.schedules import (SCHEDULE_SIZE, BoundSchedule, ConstantSchedule, kappa_bar,
                                     kappa_bar_many, schedule_eval)
 from ..sim.scratch import stack_f64
@@ -286,7 +286,7 @@ def rho_q_factors(E_q, Jbar_q, phi, theta, qdot, inertia, out):
 @njit(cache=True)
 def rho_q_factors_sc(E_q, Jbar_q, sf, cf, st, ct, qdot, inertia, out):
     """:func:`rho_q_factors` from the sines and cosines of roll and pitch."""
-    out[0] = (1.0 + E_q) / sym3_eig_extremes(Jbar_q)[0]  # one compile with matrix_norm2's
+    out[0] = (1.0 + E_q) / sym3_eig_min(Jbar_q)
     dC = 0.0
     if E_q > 0.0:
         Ck = carray(stack_f64(9), (3, 3))
