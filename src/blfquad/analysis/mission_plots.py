@@ -178,20 +178,8 @@ def plot_control_inputs(report, path=None, dpi=150) -> Figure:
     return _save(fig, path, dpi)
 
 
-def mission_figure_paths(report, out_dir) -> list[Path]:
-    """The files :func:`write_mission_figures` writes for ``report``, known before drawing."""
-    out_dir = Path(out_dir)
-    names = ["path3d.png"]
-    if any(f.result.n for f in report.flights):
-        names += ["position_errors.png", "attitude_errors.png"]
-    if report.mission.rate_bounds is not None and any(f.result.n >= 3 for f in report.flights):
-        names += ["velocity_errors.png", "attitude_rate_errors.png"]
-    return [out_dir / n for n in names + ["control_inputs.png"]]
-
-
 def write_mission_figures(report, out_dir, dpi=150) -> list[Path]:
-    """All figures of a mission report into ``out_dir``; returns their paths
-    (:func:`mission_figure_paths`)."""
+    """All figures of a mission report into ``out_dir``; returns their paths."""
     out_dir = Path(out_dir)
     paths = [out_dir / "path3d.png"]
     plot_path_3d(report, paths[0], dpi)

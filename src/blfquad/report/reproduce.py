@@ -30,7 +30,6 @@ from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..background import Forked
 from ..studies.outputs import Table
 from .claims import Verdict, manipulator_claims, mission_claims
 
@@ -144,10 +143,9 @@ class _Progress:
 
 
 # --- chapter 2 -------------------------------------------------------------------------------
-def _run_manipulator(name: str, duration: float, folder: Path, prog: _Progress,
-                     figures: Forked | None = None) -> StudyOutput:
+def _run_manipulator(name: str, duration: float, folder: Path, prog: _Progress) -> StudyOutput:
     from ..studies import manipulator as M
-    from ..studies.outputs import draw, write_manipulator_outputs
+    from ..studies.outputs import write_manipulator_outputs
     from .figures import plot_joint_torques
 
     prog.doing(f"{name}: flying BLF and PID")
@@ -161,10 +159,10 @@ def _run_manipulator(name: str, duration: float, folder: Path, prog: _Progress,
         prog.step()
     prog.doing(f"{name}: tables and figures")
     out = StudyOutput(name, TITLES[name], study.description, folder, duration)
-    files = write_manipulator_outputs(study, folder, gains, background=figures)
+    files = write_manipulator_outputs(study, folder, gains)
     fig = folder / "torques.png"
-    draw(figures, plot_joint_torques, [(r.label, r.result) for r in study.runs],
-         title=f"{name}: control inputs", path=fig)
+    plot_joint_torques([(r.label, r.result) for r in study.runs],
+                       title=f"{name}: control inputs", path=fig)
     out.tables = files.tables
     out.figures = files.figures[:1] + [("control inputs (joint torques)", fig)] + files.figures[1:]
     out.files = files.files + [fig]
@@ -196,7 +194,7 @@ def _manip_assumptions(study, run) -> list[str]:
 
 # --- chapters 3 and 4 ------------------------------------------------------------------------
 def _run_mission(name: str, reading, controllers, folder: Path,
-                 prog: _Progress, figures: Forked | None = None) -> StudyOutput:
+                 prog: _Progress) -> StudyOutput:
     from ..studies import fly_mission, load_mission, write_mission_outputs
     from .html import mission_scene
 
@@ -214,7 +212,7 @@ def _run_mission(name: str, reading, controllers, folder: Path,
                         outcome_time_s=f.result.outcome.time, message=f.result.outcome.message,
                         flown_s=f.flown_s, horizon_s=f.horizon_s, ended=f.ended,
                         max_ratio=f.max_ratio, nominal=f.nominal) for f in report.flights]
-    files = write_mission_outputs(report, folder, background=figures)
+    files = write_mission_outputs(report, folder)
     out.tables, out.figures, out.files = files.tables, files.figures, files.files
     prog.step()
     prog.doing(f"{name}: claims")
@@ -397,27 +395,25 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
     studies: list[StudyOutput] = []
     runs: list[Callable[[], StudyOutput]]
     try:
-        # a mission's figures are drawn on an idle core while the next mission flies
-        with Forked() as figures:
-            for name in names:
-                dur = (durations or {}).get(name, QUICK_DURATIONS[name] if quick else None)
-                if name.startswith("manipulator"):
-                    from ..studies.manipulator import HORIZON
+        for name in names:
+            dur = (durations or {}).get(name, QUICK_DURATIONS[name] if quick else None)
+            if name.startswith("manipulator"):
+                from ..studies.manipulator import HORIZON
 
-                    runs = [partial(_run_manipulator, name, HORIZON if dur is None else dur,
-                                    out / name, prog, figures)]
-                else:
-                    user = merge(overrides or {}, {} if dur is None else {"duration": float(dur)})
-                    runs = [partial(_run_mission, name, r, controllers, out / name / r.key, prog,
-                                    figures) for r in readings(load_mission(name, user), user)]
-                for run in runs:
-                    t0 = time.perf_counter()
-                    s = run()
-                    _write_claims(s)
-                    s.elapsed = time.perf_counter() - t0
-                    studies.append(s)
-                    if on_study is not None:
-                        on_study(s)
+                runs = [partial(_run_manipulator, name, HORIZON if dur is None else dur,
+                                out / name, prog)]
+            else:
+                user = merge(overrides or {}, {} if dur is None else {"duration": float(dur)})
+                runs = [partial(_run_mission, name, r, controllers, out / name / r.key, prog)
+                        for r in readings(load_mission(name, user), user)]
+            for run in runs:
+                t0 = time.perf_counter()
+                s = run()
+                _write_claims(s)
+                s.elapsed = time.perf_counter() - t0
+                studies.append(s)
+                if on_study is not None:
+                    on_study(s)
         rep = Reproduction(out, studies, quick, best_rule=BEST_RULE)
         rep.front = front_lines(rep)
         if map:

@@ -9,18 +9,13 @@ here, so the two commands' folders hold the same files with the same numbers.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import partial
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from ..analysis.columns import manipulator_columns, mission_columns, rate_columns
 from ..analysis.feasibility import RotorLimits, saturation_near_bounds
-from ..analysis.mission_plots import mission_figure_paths, write_mission_figures
+from ..analysis.mission_plots import write_mission_figures
 from ..analysis.plots import plot_errors
 from ..analysis.tables import Column, write_csv, write_json
-
-if TYPE_CHECKING:
-    from ..background import Forked
 
 
 @dataclass
@@ -65,12 +60,8 @@ FIGURE_CAPTIONS = {
 }
 
 
-def write_mission_outputs(report, out: Path, figures: bool = True,
-                          background: Forked | None = None) -> StudyFiles:
-    """Write a :class:`~blfquad.studies.MissionReport`'s tables, JSON and figures into ``out``.
-
-    With ``background``, the figures are drawn by one of its children while the caller goes on
-    (their files are listed already; they exist once ``background.join()`` has returned)."""
+def write_mission_outputs(report, out: Path, figures: bool = True) -> StudyFiles:
+    """Write a :class:`~blfquad.studies.MissionReport`'s tables, JSON and figures into ``out``."""
     out = Path(out)
     err_cols, sum_cols = mission_columns(report)
     done = StudyFiles()
@@ -89,11 +80,7 @@ def write_mission_outputs(report, out: Path, figures: bool = True,
     done.tables = tables
     done.files.append(write_json(out / "report.json", report.as_dict()))
     if figures:
-        if background is None:
-            paths = write_mission_figures(report, out)
-        else:
-            paths = mission_figure_paths(report, out)
-            draw(background, write_mission_figures, report, out)
+        paths = write_mission_figures(report, out)
         done.figures = [(FIGURE_CAPTIONS.get(p.name, p.stem), p) for p in paths]
         done.files += paths
     return done
@@ -164,19 +151,8 @@ def manipulator_table(study, out: Path, stem: str, title: str) -> tuple[Table, l
     return Table(stem, title, paths[0], cols, rows), paths
 
 
-def draw(background: Forked | None, plot, *args, **kwargs) -> None:
-    """``plot(*args, **kwargs)`` (a figure function writing its ``path``) here, or in one of
-    ``background``'s children."""
-    if background is None:
-        plot(*args, **kwargs)
-    else:
-        background.submit(partial(plot, *args, **kwargs))
-
-
-def write_manipulator_outputs(study, out: Path, gains=None,
-                              background: Forked | None = None) -> StudyFiles:
-    """Write a chapter-2 study (and its gain study, if given): tables, JSON and error figures
-    (drawn by ``background``'s children when given, see :func:`write_mission_outputs`).
+def write_manipulator_outputs(study, out: Path, gains=None) -> StudyFiles:
+    """Write a chapter-2 study (and its gain study, if given): tables, JSON and error figures.
 
     The gain study's figure shows every BLF gain pair and every PID it is compared with — the
     matched PID of the study's default gains and the PID matched to each soft pair, which is the
@@ -189,8 +165,8 @@ def write_manipulator_outputs(study, out: Path, gains=None,
     done.tables.append(table)
     done.files += paths
     fig = out / "errors.png"
-    draw(background, plot_errors, [(r.label, r.result) for r in study.runs], names=ERROR_NAMES,
-         unit="rad", bounds=(study.lower, study.upper), title=study.description, path=fig)
+    plot_errors([(r.label, r.result) for r in study.runs], names=ERROR_NAMES, unit="rad",
+                bounds=(study.lower, study.upper), title=study.description, path=fig)
     done.figures.append(("joint tracking errors with the bounds (dashed)", fig))
     if gains is not None:
         table, paths = manipulator_table(gains, out, "gain_study",
@@ -200,9 +176,9 @@ def write_manipulator_outputs(study, out: Path, gains=None,
         pid_default = [("PID matched to the default gains", r.result) for r in study.runs
                        if not r.label.startswith("BLF")]
         fig = out / "gain_study.png"
-        draw(background, plot_errors, [(r.label, r.result) for r in gains.runs] + pid_default,
-             names=ERROR_NAMES, unit="rad", bounds=(gains.lower, gains.upper),
-             title="gain study: " + gains.description, path=fig)
+        plot_errors([(r.label, r.result) for r in gains.runs] + pid_default, names=ERROR_NAMES,
+                    unit="rad", bounds=(gains.lower, gains.upper),
+                    title="gain study: " + gains.description, path=fig)
         done.figures.append(("gain study: BLF with each (K1, K2) pair, the PID matched to each "
                              "pair and to the default gains", fig))
     done.files += [p for _, p in done.figures]
