@@ -128,15 +128,16 @@ def check_assumptions(mission, controller, result) -> AssumptionReport:
         I = cfg.inertia_about_com()
         sel = (result.t >= a) & (result.t < b)
         eul = quat_to_euler_np(result.x[sel][:, L.QX_QUAT]) if np.any(sel) else np.zeros((1, 3))
-        worst = 0.0
-        W = np.empty((3, 3))
-        for phi, theta, _ in eul[:: max(1, len(eul) // 200)]:
-            euler_rate_matrix(phi, theta, W)
-            J = W.T @ I @ W
-            Jb = W.T @ np.diag(Jbar) @ W
-            G = np.linalg.solve(J, Jb)
-            worst = max(worst, float(np.linalg.norm(G - np.eye(3), 2)))
-            bq_min = min(bq_min, float(np.linalg.eigvalsh(0.5 * (G + G.T))[0]))
+        # J(q)⁻¹ J̄(q) at up to 200 attitudes of the phase, all at once
+        samples = eul[:: max(1, len(eul) // 200)]
+        W = np.empty((len(samples), 3, 3))
+        for i, (phi, theta, _) in enumerate(samples):
+            euler_rate_matrix(phi, theta, W[i])
+        Wt = W.transpose(0, 2, 1)
+        G = np.linalg.solve(Wt @ I @ W, Wt @ np.diag(Jbar) @ W)
+        worst = float(np.max(np.linalg.norm(G - np.eye(3), 2, axis=(1, 2))))
+        sym = 0.5 * (G + G.transpose(0, 2, 1))
+        bq_min = min(bq_min, float(np.min(np.linalg.eigvalsh(sym)[:, 0])))
         c1q = max(c1q, worst)
         items.append(AssumptionItem(
             f"inertia ratio, {label}", worst <= gains.E_q, worst, gains.E_q,
