@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .. import layout as L
-from .plots import STYLES, new_figure, plot_errors, save_figure
+from .plots import STYLES, new_figure, plot_errors, save_figure, stacked_axes
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -59,7 +59,8 @@ def _draw_world(ax, world):
 def plot_path_3d(report, path=None, dpi=150) -> Figure:
     """3D paths of every controller with the reference, the obstacles and the drop targets."""
     mission = report.mission
-    fig = new_figure(9.0, 7.0)
+    fig = new_figure(9.0, 7.0, layout=None)  # one 3D box: fixed margins (see stacked_axes)
+    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.02, top=0.95)
     ax = fig.add_subplot(projection="3d")
     ref = mission.reference.evaluate(np.linspace(0, mission.spec.duration, 800))
     ax.plot(*ref[:, :3].T, color="black", linewidth=0.8, linestyle=(0, (1, 1)), label="reference")
@@ -154,8 +155,7 @@ def plot_rate_errors(report, out_dir, dpi=150) -> list[Path]:
 
 def plot_control_inputs(report, path=None, dpi=150) -> Figure:
     """Collective thrust (N) and body moments (N·m) commanded by each controller."""
-    fig = new_figure(8.0, 9.0)
-    axes = fig.subplots(4, 1, sharex=True)
+    fig, axes = stacked_axes(4, 2.1)
     labels = ("thrust u1 [N]", "roll moment u2 [N m]", "pitch moment u3 [N m]",
               "yaw moment u4 [N m]")
     for j, f in enumerate(report.flights):

@@ -47,6 +47,19 @@ def new_figure(width: float, height: float,
     return fig
 
 
+def stacked_axes(n: int, panel_height: float, width: float = 8.0):
+    """A figure of ``n`` panels stacked over a shared time axis, ``panel_height`` inches each,
+    room for a title, y labels and the time label: ``(figure, axes of shape (n,))``.
+
+    Margins are fixed in inches: the constrained layout computed them from the drawn labels at
+    every save, a third of the drawing time of ``blfquad reproduce``'s figures."""
+    height = panel_height * n + 0.6
+    fig = new_figure(width, height, layout=None)
+    fig.subplots_adjust(left=0.85 / width, right=1 - 0.15 / width, bottom=0.5 / height,
+                        top=1 - 0.55 / height, hspace=0.3 / (panel_height - 0.3))
+    return fig, fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
+
+
 def save_figure(fig: Figure, path: str | Path, dpi: int = 150, **savefig) -> Path:
     """Write ``fig`` as a PNG file at ``path`` atomically (a reader never finds half a figure,
     an interrupted run leaves the previous one); ``savefig``: more of matplotlib's options."""
@@ -107,8 +120,7 @@ def plot_errors(runs, *, names: Sequence[str] | None = None, unit: str = "rad",
         lo, hi = items[0][1].error_lower, items[0][1].error_upper
     else:
         lo, hi = (np.broadcast_to(np.asarray(b, float), (ne,)) for b in bounds)
-    fig = new_figure(8.0, 2.6 * len(idx) + 0.6)
-    axes = fig.subplots(len(idx), 1, sharex=True, squeeze=False)[:, 0]
+    fig, axes = stacked_axes(len(idx), 2.6)
     for ax, i in zip(axes, idx):
         for j, (label, res) in enumerate(items):
             colour, ls = STYLES[j % len(STYLES)]
