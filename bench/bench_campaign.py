@@ -11,7 +11,9 @@ parameter of ``campaigns/data/pipe.toml`` varied) and one controller:
   comparison flatters the one-by-one loop), and the speed-up of the campaign over it;
 * the compiled engine's own CPU time per physics step in those one-by-one flights (only the
   engine calls, set-up and result excluded), against the bare reference RK4 loop
-  (``bare_loop.py``) measured in the same process, and the same without the world check;
+  (``bare_loop.py``) measured in the same process, and the same with one thing changed at a
+  time (no world check, a perfect sensor, control at 250 Hz, the geometric controller), beside
+  the plant's RK4 alone and the most two cores can fly at the mission's cost;
 * for scale, the naive loop that rebuilds the mission (``load_scenario``) for every run, timed on
   a few runs.
 
@@ -31,7 +33,7 @@ import tempfile
 import time
 
 sys.path.insert(0, os.path.dirname(__file__))
-from bare_loop import bare_seconds_per_step  # noqa: E402
+from bare_loop import bare_seconds_per_step, plant_seconds_per_step  # noqa: E402
 
 
 class EngineClock:
@@ -130,19 +132,32 @@ def main() -> None:
     from blfquad.sim import engine
 
     bare = bare_seconds_per_step()
+    # one thing changed at a time: what each part of the flight costs per physics step
+    variants = {"mission": {}, "without the world check": dict(world=None),
+                "a perfect sensor": dict(sensor=None), "control at 250 Hz": dict(control_rate=250)}
     clocks = {}
-    for label, world in (("mission", None), ("without the world check", False)):
+    for label, change in variants.items():
         with EngineClock(engine) as clock:
             for s in setups:
-                kw = dict(s.kwargs) if world is None else dict(s.kwargs, world=None)
-                simulate(controller=flyer.controller(args.controller, s.values), **kw)
+                simulate(controller=flyer.controller(args.controller, s.values),
+                         **dict(s.kwargs, **change))
         clocks[label] = clock
+    with EngineClock(engine) as clock:
+        for s in setups:
+            simulate(controller=flyer.controller("geometric", s.values), **s.kwargs)
+    clocks["the geometric controller"] = clock
     c, w = clocks["mission"], clocks["without the world check"]
     print(f"engine per physics step in these flights (CPU time of the engine calls only): "
           f"{c.per_step * 1e6:.3f} us = {c.per_step / bare:.2f}x the bare RK4 loop "
           f"({bare * 1e6:.3f} us, bench/bare_loop.py, same process); without the world check "
           f"{w.per_step * 1e6:.3f} us = {w.per_step / bare:.2f}x (flights without a world can "
           f"last longer: {w.steps:,} steps against {c.steps:,})")
+    others = "; ".join(f"{k} {v.per_step * 1e6:.3f} us" for k, v in clocks.items()
+                       if k not in ("mission", "without the world check"))
+    print(f"  one change at a time: {others}; blfquad's plant under RK4 alone "
+          f"{plant_seconds_per_step() * 1e6:.3f} us")
+    print(f"  at the mission's cost, {executor.workers} cores fly at most "
+          f"{executor.workers / c.per_step:,.0f} vehicle-steps/s (engine only, no start-up)")
     runs = [dict(controller=flyer.controller(args.controller, s.values), **s.kwargs)
             for s in setups]
     t = time.perf_counter()
