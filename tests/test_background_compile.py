@@ -64,3 +64,27 @@ def test_an_empty_cache_compiles_the_engine_in_a_child_with_the_same_flight(tmp_
     if background[0] != "started":  # the machine's load rose meanwhile
         pytest.skip("no core was idle when the flight started")
     assert background[1] == "child exit 0"
+
+
+MISSION = """
+from blfquad.studies import fly_mission, load_mission
+for name in ("tray", "pipe"):
+    fly_mission(load_mission(name, {"duration": 0.5}))
+"""
+
+
+@pytest.mark.slow
+def test_a_warm_cache_compiles_nothing_more(tmp_path):
+    """Flying and measuring missions again in fresh processes stops adding files to Numba's
+    cache: every compiled function is cached under a signature that does not depend on the
+    process (a dispatcher passed as a plain argument is typed by its identity and was compiled,
+    and cached again, in every process).  The second process may still add an entry: a role
+    compiled with its full signature and called from Python by its argument types are two
+    cache keys, so whichever came second in the first process compiles once more."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), BLFQUAD_BACKGROUND="0")
+    for _ in range(2):
+        subprocess.run([sys.executable, "-c", MISSION], env=env, check=True, capture_output=True)
+    before = {p.name for p in tmp_path.rglob("*.nb*")}
+    subprocess.run([sys.executable, "-c", MISSION], env=env, check=True, capture_output=True)
+    added = {p.name for p in tmp_path.rglob("*.nb*")} - before
+    assert before and not added, sorted(added)

@@ -18,10 +18,12 @@ composite COM; the Coriolis term uses its diagonal.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core.types import FunctionType
 
 from .. import layout as L
 from ..controllers.attitude import attitude_el_model, euler_rate_matrix, euler_rates, inv3
@@ -29,6 +31,7 @@ from ..controllers.robust import RHO_FORMS, rho_p_bound, rho_q_bound, rho_q_fact
 from ..models.quadrotor import GRAVITY
 from ..models.rotors import allocation_matrix
 from ..rotations import quat_to_euler_np, quat_to_rot_np
+from ..sim.engine import DERIV_SIG
 
 
 @dataclass(frozen=True)
@@ -236,14 +239,24 @@ def lumped_disturbances(mission, controller, result) -> tuple[np.ndarray, ...]:
         if sel.size == 0:
             continue
         I = np.ascontiguousarray(cfg.inertia_about_com(), dtype=float)
-        _lumped_rows(plant.deriv, t, X, sel, plant.pack(cfg),
+        _lumped_kernel()(plant.deriv, t, X, sel, plant.pack(cfg),
                      np.ascontiguousarray(allocation_matrix(cfg), dtype=float),
                      float(cfg.total_mass()), float(cfg.gravity), float(gains.mass), I,
                      np.ascontiguousarray(np.diag(I)), Jbar, R_all, eul_all, dp, dq)
     return dp, dq, *uncertainty_bounds(controller, result)
 
 
-@njit(cache=True)
+@functools.cache
+def _lumped_kernel():
+    """:func:`_lumped_rows` compiled once for any plant derivative of the engine's signature
+    (a dispatcher passed as a plain argument is typed by its identity: a new compile, and a new
+    cache entry, in every process)."""
+    V, M, F = types.float64[::1], types.float64[:, ::1], types.float64
+    sig = types.void(FunctionType(DERIV_SIG), V, M, types.int64[::1], V, M, F, F, F, M, V, V,
+                     types.float64[:, :, ::1], M, V, V)
+    return njit(sig, cache=True)(_lumped_rows)
+
+
 def _lumped_rows(deriv, t, X, rows, pp, A, m, g, mbar, I, Idiag, Jbar, R_all, eul_all, dp, dq):
     """:func:`lumped_disturbances` at the recorded ``rows`` of one payload phase (compiled:
     a Python loop over a 124 s mission's rows took seconds).  ``d_p = R (f e₃) − m v̇ − m g e₃``
