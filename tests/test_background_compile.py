@@ -75,16 +75,14 @@ for name in ("tray", "pipe"):
 
 @pytest.mark.slow
 def test_a_warm_cache_compiles_nothing_more(tmp_path):
-    """Flying and measuring missions again in fresh processes stops adding files to Numba's
-    cache: every compiled function is cached under a signature that does not depend on the
-    process (a dispatcher passed as a plain argument is typed by its identity and was compiled,
-    and cached again, in every process).  The second process may still add an entry: a role
-    compiled with its full signature and called from Python by its argument types are two
-    cache keys, so whichever came second in the first process compiles once more."""
+    """Flying and measuring missions in a second fresh process adds no file to Numba's cache:
+    every compiled function is cached under a signature that does not depend on the process or
+    on the order of first uses (a dispatcher passed as a plain argument is typed by its identity
+    and was compiled, and cached again, in every process; a role compiled with its return type
+    and called from Python by its argument types were two cache entries)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), BLFQUAD_BACKGROUND="0")
-    for _ in range(2):
-        subprocess.run([sys.executable, "-c", MISSION], env=env, check=True, capture_output=True)
-    before = {p.name for p in tmp_path.rglob("*.nb*")}
     subprocess.run([sys.executable, "-c", MISSION], env=env, check=True, capture_output=True)
-    added = {p.name for p in tmp_path.rglob("*.nb*")} - before
-    assert before and not added, sorted(added)
+    first = {p.name for p in tmp_path.rglob("*.nb*")}
+    subprocess.run([sys.executable, "-c", MISSION], env=env, check=True, capture_output=True)
+    added = {p.name for p in tmp_path.rglob("*.nb*")} - first
+    assert first and not added, sorted(added)

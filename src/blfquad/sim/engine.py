@@ -766,13 +766,21 @@ def ensure_role(fn, role: str):
     except TypeError:  # unhashable: checked below, every time
         pass
     sig = ROLE_SIGNATURES[role]
+    name = getattr(fn, "__name__", fn)
     try:
-        fn.compile(sig)
+        # the argument types alone: the key a call from Python compiles and caches under too
+        # (with the return type the role's compile was a second cache entry, compiled again in
+        # any process whose first use was the other one)
+        fn.compile(sig.args)
+        returns = types.unliteral(fn.overloads[sig.args].signature.return_type)
     except AttributeError:
         raise TypeError(f"the {role} function must be a numba.njit function, got {fn!r}") from None
     except Exception as err:  # numba's typing errors are long; say what was expected
-        raise TypeError(f"{getattr(fn, '__name__', fn)!r} cannot serve as the engine's {role} "
-                                        f"function with signature {sig}: {type(err).__name__}") from err
+        raise TypeError(f"{name!r} cannot serve as the engine's {role} function with signature "
+                        f"{sig}: {type(err).__name__}") from err
+    if returns != sig.return_type:
+        raise TypeError(f"{name!r} cannot serve as the engine's {role} function with signature "
+                        f"{sig}: it returns {returns}")
     try:
         _ROLE_CHECKED.add((fn, role))
     except TypeError:
