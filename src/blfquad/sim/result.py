@@ -462,5 +462,5 @@ class BatchResult:
         size = self.runs[0].held_reference.size
         out = np.full((len(self.runs), self.t.shape[0], size), np.nan)
         for b, run in enumerate(self.runs):
-            out[b, :run.n] = run.r if "r" in run.__dict__ else run.held_reference.values()
+            out[b, :run.n] = run.held_reference.values()
         return out

@@ -588,16 +588,13 @@ def simulate(plant, controller, reference, x0, duration: float, *, physics_rate:
         and how fast it crashed).  Errors in the set-up (rates that do not
         divide, wrong shapes) raise ``ValueError`` before anything runs.
     """
-    rng, seed = _rng(seed)
-    setup = (plant, controller, reference, x0, duration, physics_rate, control_rate,
-             sensor, actuator, events, record_rate, bounds, rng, t0, world,
-             stop_on_collision, limits)
-    prep = _prepare(*setup, first_noise=FIRST_NOISE_SAMPLES)
-    n = E.compiled_loop()(*prep.args)
-    if prep.meta["bufs"].info[E.INFO_STATUS] == E.NOISE_EXHAUSTED:  # it outlived the first part
-        prep = _prepare(*setup, noise=_full_noise(prep))
-        n = E.compiled_loop()(*prep.args)
-    return _finish(prep, n, t0, seed)
+    # one run of the many-run path: the same preparation, noise in two parts and re-flight
+    (result,) = simulate_many([dict(
+        plant=plant, controller=controller, reference=reference, x0=x0, duration=duration,
+        physics_rate=physics_rate, control_rate=control_rate, sensor=sensor, actuator=actuator,
+        events=events, record_rate=record_rate, bounds=bounds, world=world,
+        stop_on_collision=stop_on_collision, limits=limits, seed=seed, t0=t0)], workers=1)
+    return result
 
 
 def _draw_noise(sensor, controller, rng, n_sense: int, first_noise: int | None, given=None):
