@@ -143,6 +143,17 @@ def write_parquet(path: Path, table: pa.Table) -> Path:
     return atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
 
 
+def read_saved(out: Path, summary: str, table: str, what: str, spec_type):
+    """A saved study in ``out``: its JSON summary (dict), its spec (``spec_type.from_dict`` of
+    the summary's ``"spec"``) and its Parquet rows; a :class:`CampaignError` naming ``what``
+    when any of them is missing or unreadable."""
+    try:
+        saved = json.loads((out / summary).read_text(encoding="utf-8"))
+        return saved, spec_type.from_dict(saved["spec"]), pq.read_table(out / table)
+    except (OSError, ValueError, KeyError) as err:
+        raise CampaignError(f"{out}: no readable {what} ({err})") from None
+
+
 class ResultStore:
     """The results folder of one campaign (layout in the module docstring).
 

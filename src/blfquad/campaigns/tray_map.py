@@ -40,10 +40,9 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from ..atomic import atomic_write_text
-from .runner import CampaignError, run_campaign, write_parquet
+from .runner import read_saved, run_campaign, write_parquet
 from .spec import Campaign, load_campaign
 
 #: Motion-capture attitude noise per unit of position noise, rad/m (0.5 mm ↔ 2 mrad, the
@@ -319,12 +318,7 @@ def run_tray_map(out: str | Path, spec: TrayMapSpec = FULL_TRAY_MAP, *, executor
 def load_tray_map(out: str | Path) -> TrayMapResult:
     """The map in ``out`` (``tray_map.parquet`` + ``tray_map.json``) without flying."""
     out = Path(out)
-    try:
-        d = json.loads((out / SUMMARY).read_text(encoding="utf-8"))
-        spec = TrayMapSpec.from_dict(d["spec"])
-        table = pq.read_table(out / TABLE)
-    except (OSError, ValueError, KeyError) as err:
-        raise CampaignError(f"{out}: no readable tray map ({err})") from None
+    d, spec, table = read_saved(out, SUMMARY, TABLE, "tray map", TrayMapSpec)
     return TrayMapResult(out, spec, table, float(d["horizon_s"]), float(d["release_s"]),
                          float(d.get("elapsed_s", 0.0)))
 

@@ -32,7 +32,6 @@ rows, column ``mission`` first), ``comparison.json`` (the spec and the statistic
 from __future__ import annotations
 
 import html
-import json
 import math
 import time
 from collections.abc import Callable
@@ -41,11 +40,10 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from ..analysis.plots import save_figure
 from ..analysis.tables import write_json
-from ..campaigns.runner import CampaignError, run_campaign, write_parquet
+from ..campaigns.runner import read_saved, run_campaign, write_parquet
 from ..campaigns.spec import Campaign, load_campaign
 from ..campaigns.summary import wilson_interval
 
@@ -352,12 +350,7 @@ def run_comparison(out: str | Path, spec: ComparisonSpec = FULL_COMPARISON, *, e
 def load_comparison(out: str | Path) -> ComparisonResult:
     """The comparison in ``out`` without flying (statistics recomputed from the rows)."""
     out = Path(out)
-    try:
-        saved = json.loads((out / SUMMARY).read_text(encoding="utf-8"))
-        spec = ComparisonSpec.from_dict(saved["spec"])
-        table = pq.read_table(out / TABLE)
-    except (OSError, ValueError, KeyError) as err:
-        raise CampaignError(f"{out}: no readable comparison ({err})") from None
+    saved, spec, table = read_saved(out, SUMMARY, TABLE, "comparison", ComparisonSpec)
     mission = column(table, "mission").astype(str)
     stats = {m: comparison_stats(table.filter(pa.array(mission == m)), spec.controllers,
                                  float(saved["horizons"][m]), spec.rate_of(m))
