@@ -170,24 +170,19 @@ class _Parser(argparse.ArgumentParser):
         raise BadInput(f"{self.prog}: {message}")
 
 
-def _positive_seconds(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--duration must be a number of seconds, got {text!r}") from None
-    if not (v > 0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"--duration must be > 0 s, got {text!r}")
-    return v
+def _positive(flag: str, quantity: str, unit: str):
+    """An argparse ``type``: a finite number > 0 for ``flag``, else an error naming the flag."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} must be a number of {quantity}, got "
+                                             f"{text!r}") from None
+        if not (v > 0 and v < float("inf")):
+            raise argparse.ArgumentTypeError(f"{flag} must be > 0 {unit}, got {text!r}")
+        return v
 
-
-def _positive_rate(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--rate must be a number of Hz, got {text!r}") from None
-    if not (v > 0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"--rate must be > 0 Hz, got {text!r}")
-    return v
+    return parse
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -209,7 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="one of: " + ", ".join(sorted(STUDIES)) + ", or a scenario .toml file")
     run.add_argument("--out", default=None,
                      help="output folder (default results/<study>)")
-    run.add_argument("--duration", type=_positive_seconds, default=None,
+    run.add_argument("--duration", type=_positive("--duration", "seconds", "s"), default=None,
                      help="simulated time, s (default: 20 for the manipulator studies, the "
                      "scenario's own for missions)")
     from .controllers.registry import QUADROTOR_CONTROLLERS
@@ -232,7 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="comma-separated wrench-level controllers (default the mission's list)")
     feas.add_argument("--set", action="append", metavar="KEY=VALUE",
                       help="override a mission value, as for `blfquad run`")
-    feas.add_argument("--rate", type=_positive_rate, default=2.0,
+    feas.add_argument("--rate", type=_positive("--rate", "Hz", "Hz"), default=2.0,
                       help="reference samples per second, Hz (default 2)")
     feas.add_argument("--json", default=None, metavar="PATH", help="also write the reports here")
     feas.set_defaults(func=_run_feasibility)
