@@ -72,7 +72,7 @@ def main() -> None:
     args = ap.parse_args()
     if args.memory_child:
         return _memory_child()
-    from blfquad.sim.simulate import _fly, _prepare_run, simulate_batch
+    from blfquad.sim.simulate import RunSpec, _fly, prepare, simulate_batch
 
     B, D = args.vehicles, args.duration
     cores = os.cpu_count() or 1
@@ -97,7 +97,7 @@ def main() -> None:
         print(f"  batch kernel (simulate_batch): {steps / wall:.3g} vehicle-steps/s wall, "
               f"{steps / cpu:.3g} per CPU-second ({wall:.2f} s wall, {cpu:.2f} s CPU; "
               f"{steps / wall / limit:.0%} of the limit)")
-        preps = [_prepare_run(kw)[0] for kw in runs]
+        preps = [prepare(RunSpec(**kw)) for kw in runs]
         _, cpu1, wall1 = _timed(lambda preps=preps: _fly(preps, None))
         print(f"  one engine call per run, thread pool (engine only, no set-up): "
               f"{steps / wall1:.3g} vehicle-steps/s wall, {steps / cpu1:.3g} per CPU-second")

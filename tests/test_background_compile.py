@@ -16,17 +16,17 @@ from blfquad.sim import engine as E
 from blfquad.models.quadrotor import QuadrotorPlant
 from blfquad.controllers.geometric import GeometricController
 from blfquad.references.quadrotor import HoverReference
-from blfquad.sim.simulate import _prepare_run, _fly, _finish
+from blfquad.sim.simulate import RunSpec, prepare, _fly, _finish
 plant = QuadrotorPlant("pelican")
 ref = HoverReference((0.0, 0.0, 1.0))
 kw = dict(plant=plant, controller=GeometricController(), reference=ref,
           x0=plant.hover_state(np.array([0.1, 0.0, 1.0])), duration=0.5)
-prep, seed, t0 = _prepare_run(kw)
+run = prepare(RunSpec(**kw))
 child = E._BACKGROUND
 print("started" if child is not None else "not started")
-(n,) = _fly([prep], 1)
+(n,) = _fly([run], 1)
 print("child exit", None if child is None else child.returncode)
-print(_finish(prep, n, t0, seed).x[-1, 2])
+print(_finish(run, n).x[-1, 2])
 """
 
 

@@ -142,15 +142,14 @@ def test_the_engine_signature_is_its_records_and_a_misfit_array_is_refused(pelic
     """The compiled signature is derived from the record declarations; a record holding an
     array of the wrong layout finds no compiled signature instead of being misread."""
     from blfquad.sim import engine as E
-    from blfquad.sim.simulate import _prepare
+    from blfquad.sim.simulate import RunSpec, prepare
 
     assert E.RUN_LOOP_SIG.args == tuple(rec.numba_type for rec in E.RECORDS)
     with pytest.raises(TypeError):
         E.Timing(t0=0.0, dt=1e-3)  # a missing field cannot go unnoticed
-    prep = _prepare(pelican, GeometricController(), HoverReference((0, 0, 1)),
-                    pelican.hover_state((0, 0, 1)), 0.01, 1000, None, None, None, (), "full",
-                    None, np.random.default_rng(0), 0.0)
-    timing, plant, *rest = prep.args
+    run = prepare(RunSpec(pelican, GeometricController(), HoverReference((0, 0, 1)),
+                          pelican.hover_state((0, 0, 1)), 0.01, record_rate="full", seed=0))
+    timing, plant, *rest = run.args
     strided = np.repeat(plant.x0, 2)[::2]  # same values, not contiguous
     with pytest.raises(TypeError, match="No matching definition"):
         E.compiled_loop()(timing, plant._replace(x0=strided), *rest)

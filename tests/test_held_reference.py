@@ -9,6 +9,8 @@ that do and do not divide the recording rate, and a run that ends early.
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
@@ -21,14 +23,12 @@ from blfquad.studies.flights import flight_kwargs
 
 def _held_and_recorded(kw):
     """(result, the reference the engine wrote at each recorded row)."""
-    prep, seed, t0 = S._prepare_run(kw)
-    bufs = prep.meta["bufs"]
+    run = S.prepare(S.RunSpec.of(kw))
+    bufs = run.buffers
     recorded = np.full((bufs.t.shape[0], bufs.r.shape[1]), np.nan)
-    bufs = bufs._replace(r=recorded)
-    prep.meta["bufs"] = bufs
-    prep.args = prep.args[:-1] + (bufs,)
-    (n,) = S._fly([prep], 1)
-    return S._finish(prep, n, t0, seed), recorded[:n]
+    run = replace(run, buffers=bufs._replace(r=recorded))
+    (n,) = S._fly([run], 1)
+    return S._finish(run, n), recorded[:n]
 
 
 @pytest.mark.parametrize("mission, controller, duration, rates", [

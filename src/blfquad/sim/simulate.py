@@ -7,8 +7,8 @@ import os
 import threading
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -159,19 +159,235 @@ def _check_match(plant, controller, reference, actuator) -> None:
         )
 
 
+
+
 #: where the controller's record (its parameters and memory) sits in a run's engine arguments
 _CONTROL = E.RECORDS.index(E.ControlArgs)
 
 
-@dataclass
-class _Prepared:
-    args: tuple
-    ne: int
-    dt: float
-    ctrl_every: int
-    lo: np.ndarray
-    hi: np.ndarray
-    meta: dict
+def _seed_of(seed) -> int | None:
+    if isinstance(seed, np.random.Generator):
+        raise TypeError("pass an integer seed (it is recorded with the result), not a Generator")
+    if seed is not None and (int(seed) != seed or seed < 0):
+        raise ValueError(f"seed must be a non-negative integer, got {seed}")
+    return None if seed is None else int(seed)
+
+
+@dataclass(frozen=True, eq=False)
+class RunSpec:
+    """What one run flies: the inputs of :func:`simulate`, checked once, when it is made.
+
+    The fields are :func:`simulate`'s parameters (see there for their meaning and units), as
+    given, except that ``physics_rate`` and ``seed`` become ``int``, ``x0`` a read-only float
+    array, ``events`` a tuple in time order and ``engage`` an
+    :class:`~blfquad.sim.engage.Engage` (or None).  A bad value raises ``ValueError`` (or
+    ``TypeError``) naming the field and the value; the bounds are checked by :func:`prepare`,
+    which evaluates them.  :func:`simulate_many` and :func:`simulate_batch` take a list of
+    these (or of dicts of :func:`simulate`'s keywords, :meth:`of`).
+
+    The derived fields below are computed from the others (``dataclasses.replace`` computes them
+    anew).
+
+    Attributes
+    ----------
+    n_steps : int
+        Physics steps of the run (``duration * physics_rate``).
+    ctrl_every, sens_every, rec_every : int
+        Physics steps per control step, per sensor sample and per recorded row.
+    """
+
+    plant: Any
+    controller: Any
+    reference: Any
+    x0: np.ndarray
+    duration: float
+    physics_rate: int = 1000
+    control_rate: int | None = None
+    sensor: Any = None
+    actuator: Any = None
+    events: Sequence[Event] = ()
+    record_rate: int | str | None = None
+    bounds: Any = None
+    world: Any = None
+    stop_on_collision: bool = False
+    limits: Any = None
+    engage: Any = None
+    seed: int | None = None
+    t0: float = 0.0
+    # derived (not arguments): the clock in physics steps, the sensor and actuator flown
+    n_steps: int = field(init=False, repr=False)
+    ctrl_every: int = field(init=False, repr=False)
+    sens_every: int = field(init=False, repr=False)
+    rec_every: int = field(init=False, repr=False)
+    flown_sensor: Any = field(init=False, repr=False)
+    flown_actuator: Any = field(init=False, repr=False)
+
+    def __post_init__(self):
+        put = object.__setattr__  # frozen: the normalised values are set once, here
+        physics_rate = self.physics_rate
+        if int(physics_rate) != physics_rate or physics_rate <= 0:
+            raise ValueError(f"physics_rate must be a positive integer number of Hz, got "
+                             f"{physics_rate}")
+        physics_rate = int(physics_rate)
+        plant, control_rate = self.plant, self.control_rate
+        sensor = self.sensor if self.sensor is not None else plant.default_sensor()
+        actuator = self.actuator if self.actuator is not None else plant.default_actuator()
+        _check_match(plant, self.controller, self.reference, actuator)
+        ctrl_every = _divisor(physics_rate, control_rate, "control_rate")
+        # a sensor without its own rate is read when the controller runs: no sample goes unused
+        sens_every = _divisor(physics_rate, sensor.rate if sensor.rate is not None
+                              else control_rate, "sensor rate")
+        record_rate = self.record_rate
+        if record_rate is None:  # decimated by default: what a figure needs, not every step
+            record_rate = default_record_rate(physics_rate)
+        elif record_rate == "full":
+            record_rate = physics_rate
+        rec_every = _divisor(physics_rate, record_rate, "record_rate")
+        duration = self.duration
+        if not np.isfinite(duration) or duration <= 0:
+            raise ValueError(f"duration must be > 0 s, got {duration}")
+        n_steps = int(round(duration * physics_rate))
+        if abs(n_steps - duration * physics_rate) > 1e-6 * max(1.0, n_steps):
+            raise ValueError(f"duration {duration} s is not a whole number of physics steps at "
+                             f"{physics_rate} Hz")
+        x0 = np.array(self.x0, dtype=float)
+        if x0.shape != (plant.nx,):
+            raise ValueError(f"x0 must have shape ({plant.nx},) for plant {plant.name!r}, got "
+                             f"{x0.shape}")
+        if not np.all(np.isfinite(x0)):
+            raise ValueError(f"x0 must be finite, got {x0}")
+        x0.flags.writeable = False  # prepare() hands the engine a copy
+        events = tuple(sorted(self.events, key=lambda ev: ev.time))
+        for ev in events:
+            if not np.isfinite(ev.time):
+                raise ValueError(f"event {ev.label!r} has a non-finite time {ev.time}")
+        quadrotor = plant.kind == "quadrotor"
+        if self.limits is not None and not quadrotor:
+            raise ValueError(f"limits apply to quadrotor plants, not the {plant.kind} plant "
+                             f"{plant.name!r}")
+        if quadrotor:
+            Limits.of(self.limits)  # its own checks, naming the field
+        engage = engage_of(self.engage)
+        if engage is not None and not quadrotor:
+            raise ValueError(f"engage applies to quadrotor plants, not the {plant.kind} plant "
+                             f"{plant.name!r}")
+        for name, value in (("physics_rate", physics_rate), ("x0", x0), ("events", events),
+                            ("engage", engage), ("seed", _seed_of(self.seed)),
+                            ("n_steps", n_steps), ("ctrl_every", ctrl_every),
+                            ("sens_every", sens_every), ("rec_every", rec_every),
+                            ("flown_sensor", sensor), ("flown_actuator", actuator)):
+            put(self, name, value)
+
+    @classmethod
+    def of(cls, run) -> RunSpec:
+        """``run`` itself, or the spec of a mapping of :func:`simulate`'s keywords."""
+        if isinstance(run, cls):
+            return run
+        if isinstance(run, Mapping):
+            unknown = set(run) - _SPEC_FIELDS
+            if unknown:
+                raise TypeError(f"unknown simulate() options: {sorted(unknown)}")
+            return cls(**run)
+        raise TypeError(f"a run is a RunSpec or a mapping of simulate() keywords, got "
+                        f"{type(run).__name__}")
+
+    @property
+    def rates(self) -> dict[str, int]:
+        """Hz of the physics, the controller, the sensor and the recording (a new dict)."""
+        p = self.physics_rate
+        return dict(physics=p, control=p // self.ctrl_every, sensor=p // self.sens_every,
+                    record=p // self.rec_every)
+
+
+#: the keywords of :func:`simulate` (the fields a :class:`RunSpec` is made from)
+_SPEC_FIELDS = frozenset(f.name for f in fields(RunSpec) if f.init)
+
+
+class NoiseRest(NamedTuple):
+    """What is left to draw of a run's noise when :func:`prepare` drew only its first part."""
+
+    sensor: Any
+    rng: np.random.Generator
+    n: int  # samples still to draw
+
+
+class PythonStep:
+    """A Python-level controller's step registered in the engine's hook for one run.
+
+    The one mutable part of a :class:`Run`: :meth:`release` forgets the registration once the
+    run is flown (a second call does nothing) and hands back the exception the step raised.
+    """
+
+    __slots__ = ("slot",)
+
+    def __init__(self, slot: int):
+        self.slot: int | None = slot
+
+    def release(self) -> BaseException | None:
+        if self.slot is None:
+            return None
+        err = E.release_python_step(self.slot)
+        self.slot = None
+        return err
+
+
+@dataclass(frozen=True, eq=False)
+class Run:
+    """One run packed for the engine: what :func:`prepare` computes from a :class:`RunSpec`.
+
+    The six engine records (:data:`~blfquad.sim.engine.RECORDS`, in :attr:`args`' order) and
+    what the Python side needs to read the run's outcome.  The record is frozen; the arrays in
+    it are not: the engine writes into ``buffers`` and the controller's ``control.memory``,
+    and a caller that steps the engine itself (:class:`blfquad.envs.MissionEnv`) writes its
+    state and command into ``plant.x0`` and ``control.params``.  A batch that stacks runs
+    makes new ``Run`` objects (``dataclasses.replace``) holding views of its arrays.
+
+    Attributes
+    ----------
+    spec : RunSpec
+    timing, plant, sensor, control, world, buffers : engine records
+        :class:`~blfquad.sim.engine.Timing`, ``PlantArgs``, ``SensorArgs``, ``ControlArgs``,
+        ``WorldArgs`` and ``Buffers``.
+    bounds_fn : callable or None
+        ``t -> (lower, upper)`` of time-varying bounds (None: static, ``control.lower/upper``).
+    events : tuple of EventRecord
+        The events in time order, as the result records them.
+    obstacle_names : tuple of str
+        The world's obstacles, in the order of ``buffers.clearance``.
+    limit_rows : tuple
+        ``(name, state slice, maximum)`` of each envelope row (``world.limit_slices``).
+    python_step : PythonStep or None
+        The registered step of a Python-level controller (released by the run's result).
+    noise_rest : NoiseRest or None
+        Set when only the first part of the noise was drawn (``SensorArgs.noise_ends_run``).
+    """
+
+    spec: RunSpec
+    timing: Any
+    plant: Any
+    sensor: Any
+    control: Any
+    world: Any
+    buffers: Any
+    bounds_fn: Callable | None
+    events: tuple[EventRecord, ...]
+    obstacle_names: tuple[str, ...]
+    limit_rows: tuple[tuple[str, slice, float], ...]
+    python_step: PythonStep | None
+    noise_rest: NoiseRest | None
+
+    @property
+    def args(self) -> tuple:
+        """The engine's arguments: the six records in :data:`~blfquad.sim.engine.RECORDS` order."""
+        return (self.timing, self.plant, self.sensor, self.control, self.world, self.buffers)
+
+    @property
+    def dt(self) -> float:
+        return self.timing.dt
+
+    @property
+    def ne(self) -> int:
+        return self.control.n_error
 
 
 #: Sensor samples :func:`simulate` draws before the first flight of a run whose sensor's noise
@@ -183,64 +399,51 @@ class _Prepared:
 #: 1 kHz physics and a 500 Hz sensor) and one more set-up (about 0.5 ms).
 FIRST_NOISE_SAMPLES = 256
 
+_REC_FIELDS = ("t", "x", "r", "u", "e")
 
-def _prepare(plant, controller, reference, x0, duration, physics_rate, control_rate,
-             sensor, actuator, events, record_rate, bounds, rng, t0, world=None,
-             stop_on_collision=False, limits=None, rec_rows=None, noise=None,
-             first_noise=None, engage=None):
-    """Check the inputs and pack the engine's records of one run (see :func:`simulate`).
 
-    ``noise`` (S, n_noise): the run's noise already drawn (else drawn from ``rng``);
-    ``first_noise``: draw at most this many samples when the sensor's draw can be continued
-    later (``draw_noise.prefix_consistent``) and the controller is compiled: the engine then
-    stops with ``NOISE_EXHAUSTED`` at the first sample past them, and ``meta["noise_rest"]``
-    holds ``(sensor, rng, samples still to draw)`` for :func:`_full_noise`.
+def prepare(spec: RunSpec, *, rec_rows: Mapping[str, np.ndarray] | None = None,
+            noise: np.ndarray | None = None, first_noise: int | None = None) -> Run:
+    """Pack the engine's records of one run (see :func:`simulate`).
+
+    Parameters
+    ----------
+    spec : RunSpec
+    rec_rows : mapping, optional
+        The recording arrays ``t, x, r, u, e`` to write into (a batch's own (N, ...) slices of
+        its (B, N, ...) arrays); default new ones (``r`` with no rows: the reference is not
+        recorded, the result evaluates it on demand, ``HeldReference``).
+    noise : (S, n_noise) array, optional
+        The run's noise already drawn; default drawn from ``spec.seed``'s generator.
+    first_noise : int, optional
+        Draw at most this many samples when the sensor's draw can be continued later
+        (``draw_noise.prefix_consistent``) and the controller is compiled: the engine then
+        stops with ``NOISE_EXHAUSTED`` at the first sample past them, and ``Run.noise_rest``
+        says what is left to draw (:func:`_full_noise`).
+
+    Returns
+    -------
+    Run
     """
-    if int(physics_rate) != physics_rate or physics_rate <= 0:
-        raise ValueError(f"physics_rate must be a positive integer number of Hz, got {physics_rate}")
-    physics_rate = int(physics_rate)
     E.compile_in_background()  # a fresh installation: the engine compiles beside the roles
-    sensor = sensor if sensor is not None else plant.default_sensor()
-    actuator = actuator if actuator is not None else plant.default_actuator()
-    _check_match(plant, controller, reference, actuator)
-    ctrl_every = _divisor(physics_rate, control_rate, "control_rate")
-    # a sensor without its own rate is read when the controller runs: no sample goes unused
-    sens_every = _divisor(physics_rate, sensor.rate if sensor.rate is not None else control_rate,
-                          "sensor rate")
-    if record_rate is None:  # decimated by default: what a figure needs, not every step
-        record_rate = default_record_rate(physics_rate)
-    elif record_rate == "full":
-        record_rate = physics_rate
-    rec_every = _divisor(physics_rate, record_rate, "record_rate")
-    if not np.isfinite(duration) or duration <= 0:
-        raise ValueError(f"duration must be > 0 s, got {duration}")
-    n_steps = int(round(duration * physics_rate))
-    if abs(n_steps - duration * physics_rate) > 1e-6 * max(1.0, n_steps):
-        raise ValueError(
-            f"duration {duration} s is not a whole number of physics steps at {physics_rate} Hz"
-        )
-    x0 = np.array(x0, dtype=float)
-    if x0.shape != (plant.nx,):
-        raise ValueError(f"x0 must have shape ({plant.nx},) for plant {plant.name!r}, got {x0.shape}")
-    if not np.all(np.isfinite(x0)):
-        raise ValueError(f"x0 must be finite, got {x0}")
+    plant, controller, reference = spec.plant, spec.controller, spec.reference
+    sensor, actuator, world, t0 = spec.flown_sensor, spec.flown_actuator, spec.world, spec.t0
+    n_steps, ctrl_every, physics_rate = spec.n_steps, spec.ctrl_every, spec.physics_rate
     # Events: fold the configuration changes in time order into parameter vectors.
-    events = sorted(events, key=lambda ev: ev.time)
+    events = spec.events
     cfg = plant.config
-    times, vectors = [], []
+    vectors = []
     for ev in events:
-        if not np.isfinite(ev.time):
-            raise ValueError(f"event {ev.label!r} has a non-finite time {ev.time}")
         cfg = ev.apply(cfg)
-        times.append(float(ev.time))
         vectors.append(plant.pack(cfg))
     pp0 = plant.params()
-    event_times = np.array(times, float)
+    event_times = np.array([float(ev.time) for ev in events], float)
     event_params = np.array(vectors, float).reshape(len(vectors), pp0.shape[0])
 
     ne = controller.n_error
     # time-varying bounds: a callable t -> (lo, hi) of shape (len(t), ne), evaluated at every
     # control step into the engine's table (the static path builds no table)
+    bounds = spec.bounds
     bounds_fn = None
     if bounds is None and getattr(controller, "time_varying_bounds", False):
         bounds_fn = controller.error_bounds_at
@@ -263,32 +466,23 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
                              f"lower={lo}, upper={hi}")
 
     if world is None:
-        world_fn, wp, n_obst, obstacle_names = E.no_world, np.zeros(1), 0, []
+        world_fn, wp, obstacle_names = E.no_world, np.zeros(1), ()
     else:
         world_fn, wp = world.fn, world.params(plant)
-        obstacle_names = world.obstacle_names()
-        n_obst = len(obstacle_names)
-    quadrotor = plant.kind == "quadrotor"
-    if quadrotor:
-        limit_rows = Limits.of(limits).rows()
-    elif limits is not None:
-        raise ValueError(f"limits apply to quadrotor plants, not the {plant.kind} plant "
-                         f"{plant.name!r}")
-    else:
-        limit_rows = []
-    engage_params = _engage_params(engage, plant)
+        obstacle_names = tuple(world.obstacle_names())
+    n_obst = len(obstacle_names)
+    limit_rows = tuple(Limits.of(spec.limits).rows()) if plant.kind == "quadrotor" else ()
+    engage_params = spec.engage.pack() if spec.engage is not None else np.zeros(0)
     limit_slices = np.array([(sl.start, sl.stop) for _, sl, _ in limit_rows],
                             np.int64).reshape(len(limit_rows), 2)
 
-    n_sense = n_steps // sens_every + 1
-    noise, noise_rest = _draw_noise(sensor, controller, rng, n_sense, first_noise, noise)
+    n_sense = n_steps // spec.sens_every + 1
+    noise, noise_rest = _draw_noise(sensor, controller, spec.seed, n_sense, first_noise, noise)
     noise = np.ascontiguousarray(noise, float)
-    n_rec = n_steps // rec_every + 1
+    n_rec = n_steps // spec.rec_every + 1
     nx, nr, nu = plant.nx, reference.size, controller.n_command
     # The recording is stored once: the engine writes rows 0..n-1 and :func:`_finish` hands
-    # those rows to the result without copying (rows past n are never read).  ``rec_rows`` are
-    # a batch's own (N, ...) slices of its (B, N, ...) arrays.  The reference is not recorded
-    # (``r`` has no rows): the result evaluates it on demand (``HeldReference``).
+    # those rows to the result without copying (rows past n are never read).
     if rec_rows is None:
         rec_rows = dict(t=np.empty(n_rec), x=np.empty((n_rec, nx)), r=np.empty((0, nr)),
                         u=np.empty((n_rec, nu)), e=np.empty((n_rec, ne)))
@@ -302,60 +496,48 @@ def _prepare(plant, controller, reference, x0, duration, physics_rate, control_r
     f64 = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
     # a Python-level controller (``python_session()``: a fresh ``step(t, y, r, u, e)`` per run)
     # flies through the engine's hook: the compiled trampoline calls its registered step
-    python_slot = None
+    python_step = None
     session = getattr(controller, "python_session", None)
     if callable(session):
-        python_slot = E.register_python_step(session())
-        ctrl_fn, ctrl_params, ctrl_mem = E.python_ctrl_step, np.array([float(python_slot)]), \
-            np.zeros(1)
+        slot = E.register_python_step(session())
+        python_step = PythonStep(slot)
+        ctrl_fn, ctrl_params, ctrl_mem = E.python_ctrl_step, np.array([float(slot)]), np.zeros(1)
     else:
         ctrl_fn, ctrl_params, ctrl_mem = controller.step_fn, controller.params(), \
             controller.initial_memory()
-    args = (
-        E.Timing(t0=float(t0), dt=1.0 / physics_rate, n_steps=n_steps, ctrl_every=ctrl_every,
-                 sens_every=sens_every, rec_every=rec_every),
-        E.PlantArgs(x0=x0, deriv=E.role_address(plant.deriv, "deriv"),
-                    post_step=E.role_address(plant.post_step, "post_step"), params=f64(pp0),
-                    event_times=f64(event_times), event_params=f64(event_params),
-                    actuate=E.role_address(actuator.fn, "actuate"),
-                    actuator_params=f64(actuator.params()), n_input=actuator.n_input),
-        E.SensorArgs(sense=E.role_address(sensor.fn, "sense"), params=f64(sensor.params()),
-                     ny=sensor.ny, noise=noise, noise_ends_run=noise_rest is not None),
-        E.ControlArgs(ref=E.role_address(reference.fn, "ref"), ref_params=f64(reference.params()),
-                      step=E.role_address(ctrl_fn, "ctrl"),
-                      params=f64(ctrl_params), memory=f64(ctrl_mem),
-                      n_command=nu, n_error=ne, lower=lo, upper=hi,
-                      stop_on_violation=bool(controller.stop_on_violation),
-                      lower_steps=lo_steps, upper_steps=hi_steps,
-                      engage=engage_params),
-        E.WorldArgs(check=E.role_address(world_fn, "world"), params=f64(wp),
-                    stop_on_collision=bool(stop_on_collision), limit_slices=limit_slices,
-                    limit_max=f64([m for _, _, m in limit_rows])),
-        bufs,
+    return Run(
+        spec=spec,
+        timing=E.Timing(t0=float(t0), dt=1.0 / physics_rate, n_steps=n_steps,
+                        ctrl_every=ctrl_every, sens_every=spec.sens_every,
+                        rec_every=spec.rec_every),
+        plant=E.PlantArgs(x0=np.array(spec.x0), deriv=E.role_address(plant.deriv, "deriv"),
+                          post_step=E.role_address(plant.post_step, "post_step"),
+                          params=f64(pp0), event_times=f64(event_times),
+                          event_params=f64(event_params),
+                          actuate=E.role_address(actuator.fn, "actuate"),
+                          actuator_params=f64(actuator.params()), n_input=actuator.n_input),
+        sensor=E.SensorArgs(sense=E.role_address(sensor.fn, "sense"), params=f64(sensor.params()),
+                            ny=sensor.ny, noise=noise, noise_ends_run=noise_rest is not None),
+        control=E.ControlArgs(ref=E.role_address(reference.fn, "ref"),
+                              ref_params=f64(reference.params()),
+                              step=E.role_address(ctrl_fn, "ctrl"),
+                              params=f64(ctrl_params), memory=f64(ctrl_mem),
+                              n_command=nu, n_error=ne, lower=lo, upper=hi,
+                              stop_on_violation=bool(controller.stop_on_violation),
+                              lower_steps=lo_steps, upper_steps=hi_steps,
+                              engage=engage_params),
+        world=E.WorldArgs(check=E.role_address(world_fn, "world"), params=f64(wp),
+                          stop_on_collision=bool(spec.stop_on_collision),
+                          limit_slices=limit_slices,
+                          limit_max=f64([m for _, _, m in limit_rows])),
+        buffers=bufs,
+        bounds_fn=bounds_fn,
+        events=tuple(EventRecord(ev.time, ev.label, ev.kind, ev.payload) for ev in events),
+        obstacle_names=obstacle_names,
+        limit_rows=limit_rows,
+        python_step=python_step,
+        noise_rest=noise_rest,
     )
-    meta = dict(
-        controller=controller.name, plant=plant.name, bufs=bufs,
-        rates=dict(physics=physics_rate, control=physics_rate // ctrl_every,
-                   sensor=physics_rate // sens_every, record=physics_rate // rec_every),
-        events=[EventRecord(ev.time, ev.label, ev.kind, ev.payload) for ev in events],
-        error_names=getattr(controller, "error_names", None),
-        obstacle_names=obstacle_names, quadrotor=quadrotor, limit_rows=limit_rows,
-        world_bounds=None if world is None else world.bounds, python_slot=python_slot,
-        bounds_fn=bounds_fn, lo_steps=lo_steps, hi_steps=hi_steps, noise_rest=noise_rest,
-        reference_fn=reference.fn,
-    )
-    return _Prepared(args, ne, 1.0 / physics_rate, ctrl_every, lo, hi, meta)
-
-
-def _engage_params(engage, plant) -> np.ndarray:
-    """The engine's engage vector of ``engage`` (an Engage, its fields, or None: none)."""
-    engage = engage_of(engage)
-    if engage is None:
-        return np.zeros(0)
-    if plant.kind != "quadrotor":
-        raise ValueError(f"engage applies to quadrotor plants, not the {plant.kind} plant "
-                         f"{plant.name!r}")
-    return engage.pack()
 
 
 def _bound_table(fn, t: np.ndarray, ne: int) -> tuple[np.ndarray, np.ndarray]:
@@ -373,18 +555,20 @@ def _bound_table(fn, t: np.ndarray, ne: int) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def _bounds_at_step(prep: _Prepared, step: int) -> tuple[np.ndarray, np.ndarray]:
+
+def _bounds_at_step(run: Run, step: int) -> tuple[np.ndarray, np.ndarray]:
     """The bounds monitored at physics step ``step`` (its control step's row of a funnel)."""
-    lo_s, hi_s = prep.meta["lo_steps"], prep.meta["hi_steps"]
+    control = run.control
+    lo_s, hi_s = control.lower_steps, control.upper_steps
     if lo_s.shape[0] == 0:
-        return prep.lo, prep.hi
-    row = min(step // prep.ctrl_every, lo_s.shape[0] - 1)
+        return control.lower, control.upper
+    row = min(step // run.timing.ctrl_every, lo_s.shape[0] - 1)
     return lo_s[row], hi_s[row]
 
 
-def _where(prep: _Prepared, x) -> tuple[tuple[float, float, float] | None, float | None]:
+def _where(run: Run, x) -> tuple[tuple[float, float, float] | None, float | None]:
     """Position (m) and speed (m/s) of a quadrotor state, or (None, None) for other plants."""
-    if not prep.meta["quadrotor"] or not np.all(np.isfinite(x)):
+    if run.spec.plant.kind != "quadrotor" or not np.all(np.isfinite(x)):
         return None, None
     p = x[L.QX_POS]
     return (float(p[0]), float(p[1]), float(p[2])), float(np.linalg.norm(x[L.QX_VEL]))
@@ -396,25 +580,26 @@ def _at(position, speed) -> str:
     return f" at ({position[0]:.2f}, {position[1]:.2f}, {position[2]:.2f}) m, {speed:.3g} m/s"
 
 
-def _crash(info, prep: _Prepared, t0: float, viol: str, first: int) -> Outcome:
-    b = prep.meta["bufs"]
+
+def _crash(info, run: Run, t0: float, viol: str, first: int) -> Outcome:
+    b = run.buffers
     step = int(info[E.INFO_STEP])
-    t = t0 + step * prep.dt
+    t = t0 + step * run.dt
     cause, index = int(info[E.INFO_CRASH_CAUSE]), int(info[E.INFO_CRASH_INDEX])
     x = b.x_end
-    pos, speed = _where(prep, x)
+    pos, speed = _where(run, x)
     where = _at(pos, speed)
     if cause == E.CRASH_OBSTACLE:
-        name = prep.meta["obstacle_names"][index]
+        name = run.obstacle_names[index]
         what = (f"the vehicle hit {name} at t = {t:.3f} s{where}; the flight ends there (the "
                 f"plant models no contact forces)")
     elif cause == E.CRASH_OUTSIDE:
         name = "bounds"
-        lo, hi = prep.meta["world_bounds"]
+        lo, hi = run.spec.world.bounds
         box = ", ".join(f"{c} in [{lo[i]:g}, {hi[i]:g}]" for i, c in enumerate("xyz"))
         what = f"the vehicle left the world's bounds ({box} m) at t = {t:.3f} s{where}"
     else:
-        name, sl, top = prep.meta["limit_rows"][index]
+        name, sl, top = run.limit_rows[index]
         value = float(np.linalg.norm(x[sl]))
         if name == "body rate":
             what = (f"the body rate reached {value:.5g} rad/s ({np.degrees(value):.1f} °/s), "
@@ -427,45 +612,48 @@ def _crash(info, prep: _Prepared, t0: float, viol: str, first: int) -> Outcome:
     return Outcome(OutcomeKind.CRASHED, what + extra, t, pos, speed, name)
 
 
-def _outcome(info, prep: _Prepared, t0: float) -> Outcome:
+def _outcome(info, run: Run) -> Outcome:
+    t0 = run.spec.t0
     status = int(info[E.INFO_STATUS])
     step = int(info[E.INFO_STEP])
-    t_end = t0 + step * prep.dt
-    names = prep.meta["error_names"] or [f"e[{i}]" for i in range(prep.ne)]
+    t_end = t0 + step * run.dt
+    names = (getattr(run.spec.controller, "error_names", None)
+             or [f"e[{i}]" for i in range(run.ne)])
     first = int(info[E.INFO_FIRST_VIOLATION_STEP])
     idx = int(info[E.INFO_FIRST_VIOLATION_INDEX])
     viol = ""
     if first >= 0:
-        lo_f, hi_f = _bounds_at_step(prep, first)
+        lo_f, hi_f = _bounds_at_step(run, first)
         viol = (f"{names[idx]} left its bounds ({lo_f[idx]:g}, {hi_f[idx]:g}) "
-                f"first at t = {t0 + first * prep.dt:.3f} s")
+                f"first at t = {t0 + first * run.dt:.3f} s")
     if status == E.COMPLETED:
         return Outcome(OutcomeKind.COMPLETED, f"flew to t = {t_end:.3f} s inside every bound")
     if status == E.BOUND_VIOLATED:
-        return Outcome(OutcomeKind.BOUND_VIOLATED, viol, t0 + first * prep.dt)
+        return Outcome(OutcomeKind.BOUND_VIOLATED, viol, t0 + first * run.dt)
     if status == E.INFEASIBLE_START:
-        e0 = prep.meta["bufs"].e[0, idx]
+        e0 = run.buffers.e[0, idx]
         return Outcome(
             OutcomeKind.INFEASIBLE_START,
-            f"initial {names[idx]} error {e0:.6g} is outside its bounds ({prep.lo[idx]:g}, "
-            f"{prep.hi[idx]:g}): the constrained problem is infeasible from this start",
+            f"initial {names[idx]} error {e0:.6g} is outside its bounds "
+            f"({run.control.lower[idx]:g}, {run.control.upper[idx]:g}): the constrained problem "
+            f"is infeasible from this start",
             t0,
         )
     if status == E.COLLIDED:
         hit = int(info[E.INFO_FIRST_COLLISION_STEP])
-        clr = prep.meta["bufs"].clearance
-        names_o = prep.meta["obstacle_names"]
+        clr = run.buffers.clearance
+        names_o = run.obstacle_names
         first_o = names_o[int(info[E.INFO_FIRST_COLLISION_OBSTACLE])]
         others = [names_o[j] for j in range(len(names_o)) if clr[j] <= 0.0 and names_o[j] != first_o]
         also = f" (later also {', '.join(others)})" if others else ""
         extra = (f"; earlier, {viol}" if viol and first < hit else
                  f"; then {viol}" if viol else "")
-        pos, speed = _where(prep, prep.meta["bufs"].x_contact)
+        pos, speed = _where(run, run.buffers.x_contact)
         return Outcome(OutcomeKind.COLLIDED,
-                       f"the vehicle touched {first_o} at t = {t0 + hit * prep.dt:.3f} s{also}"
-                       f"{extra}", t0 + hit * prep.dt, pos, speed, first_o)
+                       f"the vehicle touched {first_o} at t = {t0 + hit * run.dt:.3f} s{also}"
+                       f"{extra}", t0 + hit * run.dt, pos, speed, first_o)
     if status == E.CRASHED:
-        return _crash(info, prep, t0, viol, first)
+        return _crash(info, run, t0, viol, first)
     if status == E.DIVERGED:
         extra = f"; earlier, {viol}" if viol else ""
         return Outcome(OutcomeKind.DIVERGED,
@@ -476,57 +664,49 @@ def _outcome(info, prep: _Prepared, t0: float) -> Outcome:
                    t_end)
 
 
-def _finish(prep: _Prepared, n_written: int, t0: float, seed,
-            keep_views: bool = False) -> SimResult:
-    b = prep.meta["bufs"]
+def _finish(run: Run, n_written: int, keep_views: bool = False) -> SimResult:
+    b = run.buffers
     info = b.info
-    outcome = _outcome(info, prep, t0)
-    if prep.meta["python_slot"] is not None:
-        err = E.release_python_step(prep.meta["python_slot"])
-        prep.meta["python_slot"] = None
+    outcome = _outcome(info, run)
+    spec = run.spec
+    t0 = spec.t0
+    if run.python_step is not None:
+        err = run.python_step.release()
         if isinstance(err, E.ControllerStop):
-            t_stop = t0 + int(info[E.INFO_STEP]) * prep.dt
+            t_stop = t0 + int(info[E.INFO_STEP]) * run.dt
             outcome = Outcome(OutcomeKind.COMMAND_NOT_FINITE,
-                              f"controller {prep.meta['controller']!r} stopped the run at "
+                              f"controller {spec.controller.name!r} stopped the run at "
                               f"t = {t_stop:.3f} s: {err}", t_stop)
         elif err is not None:
-            raise RuntimeError(f"controller {prep.meta['controller']!r} raised "
+            raise RuntimeError(f"controller {spec.controller.name!r} raised "
                                f"{type(err).__name__} in its Python step: {err}") from err
     if outcome.kind is OutcomeKind.INFEASIBLE_START:
         n_written = 0
-    cdt = prep.dt * prep.ctrl_every
+    cdt = run.dt * run.timing.ctrl_every
     # the rows written, without a copy when the run flew to its end (a run that ended early
     # keeps a copy of what it wrote, so that it does not hold its whole unused buffer)
     if n_written == b.t.shape[0] or keep_views:
         rows = [a[:n_written] for a in (b.t, b.x, b.u, b.e)]
     else:
         rows = [a[:n_written].copy() for a in (b.t, b.x, b.u, b.e)]
-    timing, control = prep.args[0], prep.args[_CONTROL]
-    held = HeldReference(prep.meta["reference_fn"], control.ref_params, timing.t0, timing.dt,
+    timing, control = run.timing, run.control
+    held = HeldReference(spec.reference.fn, control.ref_params, timing.t0, timing.dt,
                          timing.ctrl_every, timing.rec_every, n_written, b.r.shape[1])
     bounds_t = None
-    if prep.meta["bounds_fn"] is not None:
-        lo_t, hi_t = prep.meta["bounds_fn"](rows[0]) if n_written else (
-            np.empty((0, prep.ne)), np.empty((0, prep.ne)))
+    if run.bounds_fn is not None:
+        lo_t, hi_t = run.bounds_fn(rows[0]) if n_written else (
+            np.empty((0, run.ne)), np.empty((0, run.ne)))
         bounds_t = (np.asarray(lo_t, float), np.asarray(hi_t, float))
     return SimResult(
         t=rows[0], x=rows[1], held_reference=held, u=rows[2], e=rows[3], outcome=outcome,
-        error_lower=prep.lo, error_upper=prep.hi, bounds_t=bounds_t,
+        error_lower=control.lower, error_upper=control.upper, bounds_t=bounds_t,
         time_outside=b.viol_steps.astype(float) * cdt, peak_ratio=b.peak_ratio.copy(),
-        saturation=Saturation.from_stats(b.sat), controller=prep.meta["controller"],
-        plant=prep.meta["plant"], rates=prep.meta["rates"], seed=seed,
-        events=prep.meta["events"], event_states=b.event_states.copy(),
-        clearance=dict(zip(prep.meta["obstacle_names"], b.clearance.tolist())),
-        controller_memory=np.array(prep.args[_CONTROL].memory, copy=True),
+        saturation=Saturation.from_stats(b.sat), controller=spec.controller.name,
+        plant=spec.plant.name, rates=spec.rates, seed=spec.seed,
+        events=list(run.events), event_states=b.event_states.copy(),
+        clearance=dict(zip(run.obstacle_names, b.clearance.tolist())),
+        controller_memory=np.array(control.memory, copy=True),
     )
-
-
-def _rng(seed):
-    if isinstance(seed, np.random.Generator):
-        raise TypeError("pass an integer seed (it is recorded with the result), not a Generator")
-    if seed is not None and (int(seed) != seed or seed < 0):
-        raise ValueError(f"seed must be a non-negative integer, got {seed}")
-    return np.random.default_rng(seed), (None if seed is None else int(seed))
 
 
 def simulate(plant, controller, reference, x0, duration: float, *, physics_rate: int = 1000,
@@ -609,22 +789,22 @@ def simulate(plant, controller, reference, x0, duration: float, *, physics_rate:
         divide, wrong shapes) raise ``ValueError`` before anything runs.
     """
     # one run of the many-run path: the same preparation, noise in two parts and re-flight
-    (result,) = simulate_many([dict(
-        plant=plant, controller=controller, reference=reference, x0=x0, duration=duration,
-        physics_rate=physics_rate, control_rate=control_rate, sensor=sensor, actuator=actuator,
-        events=events, record_rate=record_rate, bounds=bounds, world=world,
-        stop_on_collision=stop_on_collision, limits=limits, engage=engage, seed=seed,
-        t0=t0)], workers=1)
+    (result,) = simulate_many([RunSpec(
+        plant, controller, reference, x0, duration, physics_rate=physics_rate,
+        control_rate=control_rate, sensor=sensor, actuator=actuator, events=events,
+        record_rate=record_rate, bounds=bounds, world=world, stop_on_collision=stop_on_collision,
+        limits=limits, engage=engage, seed=seed, t0=t0)], workers=1)
     return result
 
 
-def _draw_noise(sensor, controller, rng, n_sense: int, first_noise: int | None, given=None):
+def _draw_noise(sensor, controller, seed: int | None, n_sense: int, first_noise: int | None,
+                given=None) -> tuple[np.ndarray, NoiseRest | None]:
     """The noise of ``n_sense`` samples (``given``, if not None), or only its first
     ``first_noise`` when the sensor's draw can be continued and the controller is compiled (a
-    Python-level one would run its session twice); returns ``(noise, rest)``,
-    ``rest = (sensor, rng, samples still to draw)`` or None."""
+    Python-level one would run its session twice); returns ``(noise, rest)``."""
     if given is not None:
         return given, None
+    rng = np.random.default_rng(seed)
     if (first_noise is None or n_sense <= first_noise
             or not getattr(type(sensor).draw_noise, "prefix_consistent", False)
             or callable(getattr(controller, "python_session", None))):
@@ -632,127 +812,99 @@ def _draw_noise(sensor, controller, rng, n_sense: int, first_noise: int | None, 
     noise = sensor.draw_noise(rng, int(first_noise))
     if noise.shape[0] == 0:  # noiseless: nothing more to draw
         return noise, None
-    return noise, (sensor, rng, n_sense - int(first_noise))
+    return noise, NoiseRest(sensor, rng, n_sense - int(first_noise))
 
 
-def _full_noise(prep: _Prepared) -> np.ndarray:
+def _full_noise(run: Run) -> np.ndarray:
     """The whole noise of a run prepared with ``first_noise``: its first part, then the rest
     drawn from the same generator (the rows one draw of all of them gives)."""
-    sensor, rng, n_rest = prep.meta["noise_rest"]
-    head = prep.args[E.RECORDS.index(E.SensorArgs)].noise
-    return np.concatenate([head, sensor.draw_noise(rng, n_rest)])
+    assert run.noise_rest is not None, "a run whose noise was drawn whole"
+    sensor, rng, n_rest = run.noise_rest
+    return np.concatenate([run.sensor.noise, sensor.draw_noise(rng, n_rest)])
 
 
-_REC_FIELDS = ("t", "x", "r", "u", "e")
-_RUN_OPTIONS = dict(physics_rate=1000, control_rate=None, sensor=None, actuator=None,
-                    events=(), record_rate=None, bounds=None, world=None,
-                    stop_on_collision=False, limits=None, engage=None)
-
-
-def _prepare_run(kw: dict, rec_rows=None, noise=None,
-                 first_noise=None) -> tuple[_Prepared, int | None, float]:
-    """``_prepare`` from one run's :func:`simulate` keywords; returns (prepared, seed, t0)."""
-    kw = dict(kw)
-    rng, seed = _rng(kw.pop("seed", None))
-    t0 = kw.pop("t0", 0.0)
-    plant, controller, reference = kw.pop("plant"), kw.pop("controller"), kw.pop("reference")
-    x0, duration = kw.pop("x0"), kw.pop("duration")
-    unknown = set(kw) - set(_RUN_OPTIONS)
-    if unknown:
-        raise TypeError(f"unknown simulate() options: {sorted(unknown)}")
-    opts = {**_RUN_OPTIONS, **kw}
-    prep = _prepare(plant, controller, reference, x0, duration, opts["physics_rate"],
-                    opts["control_rate"], opts["sensor"], opts["actuator"], opts["events"],
-                    opts["record_rate"], opts["bounds"], rng, t0, opts["world"],
-                    opts["stop_on_collision"], opts["limits"], rec_rows, noise, first_noise,
-                    opts["engage"])
-    return prep, seed, t0
-
-
-def _prepare_runs(runs: Sequence[dict]) -> list[tuple[_Prepared, int | None, float]]:
-    """:func:`_prepare_run` of each run with its noise's first part only (as :func:`simulate`
+def _prepare_all(specs: Sequence[RunSpec]) -> list[Run]:
+    """:func:`prepare` of each run with its noise's first part only (as :func:`simulate`
     draws it); :func:`_fly_rest` flies again those that outlive it."""
-    return [_prepare_run(kw, first_noise=FIRST_NOISE_SAMPLES) for kw in runs]
+    return [prepare(s, first_noise=FIRST_NOISE_SAMPLES) for s in specs]
 
 
-def _fly_rest(runs: Sequence[dict], prepared: list, written: list[int],
-              workers: int | None) -> None:
+def _fly_rest(runs: list[Run], written: list[int], workers: int | None) -> None:
     """Fly again, with their whole noise and into the same recording rows, the runs that
-    outlived the first part of it (``NOISE_EXHAUSTED``): ``prepared`` and ``written`` are
+    outlived the first part of it (``NOISE_EXHAUSTED``): ``runs`` and ``written`` are
     updated in place.  The same noise as one draw, hence the same runs as :func:`simulate`."""
-    again = [i for i, (p, _, _) in enumerate(prepared)
-             if p.meta["bufs"].info[E.INFO_STATUS] == E.NOISE_EXHAUSTED]
+    again = [i for i, r in enumerate(runs) if r.buffers.info[E.INFO_STATUS] == E.NOISE_EXHAUSTED]
     if not again:
         return
     for i in again:
-        bufs = prepared[i][0].meta["bufs"]
-        prepared[i] = _prepare_run(runs[i], {k: getattr(bufs, k) for k in _REC_FIELDS},
-                                   noise=_full_noise(prepared[i][0]))
-    for i, n in zip(again, _fly([prepared[i][0] for i in again], workers)):
+        bufs = runs[i].buffers
+        runs[i] = prepare(runs[i].spec, rec_rows={k: getattr(bufs, k) for k in _REC_FIELDS},
+                          noise=_full_noise(runs[i]))
+    for i, n in zip(again, _fly([runs[i] for i in again], workers)):
         written[i] = n
 
 
-def _fly(preps: list[_Prepared], workers: int | None) -> list[int]:
+def _fly(runs: list[Run], workers: int | None) -> list[int]:
     """Run the compiled engine on each prepared run, on ``workers`` threads."""
     workers = workers or os.cpu_count() or 1
     loop = E.compiled_loop()
-    if workers == 1 or len(preps) == 1:
-        return [loop(*p.args) for p in preps]
-    with ThreadPoolExecutor(max_workers=min(workers, len(preps))) as pool:
-        return list(pool.map(lambda p: loop(*p.args), preps))
+    if workers == 1 or len(runs) == 1:
+        return [loop(*r.args) for r in runs]
+    with ThreadPoolExecutor(max_workers=min(workers, len(runs))) as pool:
+        return list(pool.map(lambda r: loop(*r.args), runs))
 
 
-def _stack_for_kernel(preps: list[_Prepared]) -> tuple | None:
-    """The runs' records stacked for :func:`~blfquad.sim.engine.run_batch`, or None when they
-    cannot share one kernel call (different functions, scalars or array shapes).  Each run's
-    ``Buffers`` are replaced by views of the stacked outputs, so results are read as usual."""
-    first = preps[0].args
-    if any(p.args[0] != first[0] for p in preps):  # Timing: the same clock for all
+def _stack_for_kernel(runs: list[Run]) -> tuple[tuple, list[Run]] | None:
+    """The runs' records stacked for :func:`~blfquad.sim.engine.run_batch`, and the runs
+    reading their buffers and controller memory from views of the stacked ones (so results are
+    read as usual); None when they cannot share one kernel call (different functions, scalars
+    or array shapes)."""
+    all_args = [r.args for r in runs]
+    first = all_args[0]
+    if any(a[0] != first[0] for a in all_args):  # Timing: the same clock for all
         return None
     stacked = []
     for k in range(1, len(first)):
         rec = first[k]
-        fields = {}
-        for name, v in zip(rec._fields, rec):
-            vals = [p.args[k][i] for p in preps for i in (rec._fields.index(name),)]
+        fields_ = {}
+        for i, (name, v) in enumerate(zip(rec._fields, rec)):
+            vals = [a[k][i] for a in all_args]
             if isinstance(v, np.ndarray):
                 if any(a.shape != v.shape or a.dtype != v.dtype for a in vals):
                     return None
-                fields[name] = vals
+                fields_[name] = vals
             elif any(a is not v and a != v for a in vals):
                 return None
             else:
-                fields[name] = v
-        stacked.append((type(rec), fields))
+                fields_[name] = v
+        stacked.append((type(rec), fields_))
     out = []
-    for cls, fields in stacked:
+    for cls, fields_ in stacked:
         # the recording is written by the engine before it is read: no copy of the runs' own
         # (untouched) buffers; everything else starts from the runs' values
         out.append(cls(**{n: (np.empty((len(v),) + v[0].shape) if cls is E.Buffers
                               and n in _REC_FIELDS else np.stack(v)) if isinstance(v, list)
-                          else v for n, v in fields.items()}))
-    bufs = out[-1]
-    for i, p in enumerate(preps):
-        mine = p.meta["bufs"]._replace(**{n: getattr(bufs, n)[i] for n in bufs._fields})
-        p.meta["bufs"] = mine
-        # the controller memory the kernel mutates is the stacked one: the run reads it there
-        c = _CONTROL
-        control = p.args[c]._replace(memory=out[c - 1].memory[i])
-        p.args = p.args[:c] + (control,) + p.args[c + 1:-1] + (mine,)
-    return (first[0], *out)
+                          else v for n, v in fields_.items()}))
+    bufs, memory = out[-1], out[_CONTROL - 1].memory
+    # the controller memory the kernel mutates is the stacked one: the run reads it there
+    mine = [replace(r, buffers=r.buffers._replace(**{n: getattr(bufs, n)[i] for n in bufs._fields}),
+                    control=r.control._replace(memory=memory[i])) for i, r in enumerate(runs)]
+    return (first[0], *out), mine
 
 
-def _fly_kernel(preps: list[_Prepared], workers: int | None) -> list[int] | None:
-    """Fly the runs in one call of the parallel batch kernel; None if they cannot share it."""
-    args = _stack_for_kernel(preps)
-    if args is None:
+def _fly_kernel(runs: list[Run], workers: int | None) -> tuple[list[Run], list[int]] | None:
+    """Fly the runs in one call of the parallel batch kernel: the runs as flown (reading the
+    stacked arrays) and the rows each wrote; None if they cannot share it."""
+    stacked = _stack_for_kernel(runs)
+    if stacked is None:
         return None
+    args, flown = stacked
     import numba
 
-    written = np.zeros(len(preps), np.int64)
+    written = np.zeros(len(runs), np.int64)
     with _KERNEL_LOCK:  # one batch kernel at a time: it uses every core, and Numba's
         _run_kernel(numba, args, written, workers)  # workqueue layer allows no concurrent one
-    return written.tolist()
+    return flown, written.tolist()
 
 
 _KERNEL_LOCK = threading.Lock()
@@ -768,21 +920,35 @@ def _run_kernel(numba, args, written, workers) -> None:
         numba.set_num_threads(before)
 
 
-def _any_python(preps: list[_Prepared]) -> bool:
+def _any_python(runs: list[Run]) -> bool:
     """Whether a run flies a Python-level controller (they fly on the thread pool, one engine
     call each: the parallel batch kernel would serialise on their GIL-held steps anyway)."""
-    return any(p.meta["python_slot"] is not None for p in preps)
+    return any(r.python_step is not None for r in runs)
 
 
-def simulate_many(runs: Sequence[dict], *, workers: int | None = None) -> list[SimResult]:
+def _fly_all(runs: list[Run], workers: int | None) -> tuple[list[Run], list[int]]:
+    """Runs of one set-up (same functions, scalars and shapes) in one call of the parallel
+    batch kernel, others one engine call each on a thread pool; then the runs that outlived
+    the first part of their noise again.  Returns the runs as flown and the rows each wrote."""
+    flown = _fly_kernel(runs, workers) if len(runs) > 1 and not _any_python(runs) else None
+    if flown is not None:
+        runs, written = flown
+    else:
+        written = _fly(runs, workers)
+    _fly_rest(runs, written, workers)
+    return runs, written
+
+
+def simulate_many(runs: Sequence[RunSpec | Mapping[str, Any]], *,
+                  workers: int | None = None) -> list[SimResult]:
     """Fly many runs through the same compiled engine on several threads.
 
     Parameters
     ----------
-    runs : sequence of dict
-        Keyword arguments of :func:`simulate` for each run (``plant``, ``controller``,
-        ``reference``, ``x0``, ``duration`` and any options).  Runs may differ in anything,
-        including their controllers' error layouts.
+    runs : sequence of RunSpec or dict
+        Each run's :class:`RunSpec`, or a dict of :func:`simulate`'s keywords (``plant``,
+        ``controller``, ``reference``, ``x0``, ``duration`` and any options).  Runs may differ
+        in anything, including their controllers' error layouts.
     workers : int, optional
         Threads (the engine releases the GIL); default: the machine's cores.
 
@@ -793,56 +959,49 @@ def simulate_many(runs: Sequence[dict], *, workers: int | None = None) -> list[S
         one set-up fly in one call of the batch kernel (:func:`~blfquad.sim.engine.run_batch`,
         ``prange`` over runs); their recordings are views of one stacked array per field.
     """
-    E.compile_in_background(batch=len(runs) > 1)
-    prepared = _prepare_runs(runs)
-    preps = [p for p, _, _ in prepared]
-    # runs of one set-up (same functions, scalars and shapes) fly in one call of the parallel
-    # batch kernel; others one engine call each on a thread pool
-    flown = _fly_kernel(preps, workers) if len(preps) > 1 and not _any_python(preps) else None
-    written = flown if flown is not None else _fly(preps, workers)
-    _fly_rest(runs, prepared, written, workers)
-    return [_finish(p, n, t0, s) for (p, s, t0), n in zip(prepared, written)]
+    specs = [RunSpec.of(r) for r in runs]
+    E.compile_in_background(batch=len(specs) > 1)
+    flown, written = _fly_all(_prepare_all(specs), workers)
+    return [_finish(r, n) for r, n in zip(flown, written)]
 
 
-def simulate_batch(runs: Sequence[dict], *, workers: int | None = None) -> BatchResult:
+def simulate_batch(runs: Sequence[RunSpec | Mapping[str, Any]], *,
+                   workers: int | None = None) -> BatchResult:
     """Fly many runs of the same set-up (same array layouts) and stack them.
 
-    Like :func:`simulate_many`, but returns a :class:`BatchResult` with arrays shaped
-    ``(B, N, ...)`` (even for B = 1).  The recording is stored once: the engine writes into the
-    batch's arrays and each run's :class:`SimResult` (``BatchResult.runs``) holds views of its
-    rows; rows after a run's end are NaN.
+    Like :func:`simulate_many` (``runs`` as there), but returns a :class:`BatchResult` with
+    arrays shaped ``(B, N, ...)`` (even for B = 1).  The recording is stored once: the engine
+    writes into the batch's arrays and each run's :class:`SimResult` (``BatchResult.runs``)
+    holds views of its rows; rows after a run's end are NaN.
     """
-    runs = list(runs)
-    if not runs:
+    specs = [RunSpec.of(r) for r in runs]
+    if not specs:
         raise ValueError("a batch needs at least one run")
-    E.compile_in_background(batch=len(runs) > 1)
-    prepared = _prepare_runs(runs)
-    shapes = {tuple(getattr(p.meta["bufs"], k).shape for k in _REC_FIELDS) for p, _, _ in prepared}
-    preps = [p for p, _, _ in prepared]
+    E.compile_in_background(batch=len(specs) > 1)
+    prepared = _prepare_all(specs)
+    shapes = {tuple(getattr(r.buffers, k).shape for k in _REC_FIELDS) for r in prepared}
     if len(shapes) > 1:  # runs of different lengths or layouts: fly them apart and pad (copies)
-        written = _fly(preps, workers)
-        _fly_rest(runs, prepared, written, workers)
-        return BatchResult.stack([_finish(p, n, t0, s)
-                                  for (p, s, t0), n in zip(prepared, written)])
-    flown = _fly_kernel(preps, workers) if len(preps) > 1 and not _any_python(preps) else None
+        written = _fly(prepared, workers)
+        _fly_rest(prepared, written, workers)
+        return BatchResult.stack([_finish(r, n) for r, n in zip(prepared, written)])
+    flown = (_fly_kernel(prepared, workers) if len(prepared) > 1 and not _any_python(prepared)
+             else None)
     if flown is not None:
-        written = flown
+        prepared, written = flown
     else:  # one engine call per run, writing into stacked arrays
-        B = len(runs)
+        B = len(prepared)
         # (their own buffers were np.empty and never touched: no memory was committed for them)
         shape = shapes.pop()
         big = {k: np.empty((B,) + sh) for k, sh in zip(_REC_FIELDS, shape)}
-        for i, p in enumerate(preps):
-            bufs = p.meta["bufs"]._replace(**{k: a[i] for k, a in big.items()})
-            p.meta["bufs"] = bufs
-            p.args = p.args[:-1] + (bufs,)
-        written = _fly(preps, workers)
-    _fly_rest(runs, prepared, written, workers)
+        prepared = [replace(r, buffers=r.buffers._replace(**{k: a[i] for k, a in big.items()}))
+                    for i, r in enumerate(prepared)]
+        written = _fly(prepared, workers)
+    _fly_rest(prepared, written, workers)
     # every run's recording is now a view of one (B, N, ...) array per field
-    stacked = {k: getattr(preps[0].meta["bufs"], k).base for k in _REC_FIELDS if k != "r"}
+    stacked = {k: getattr(prepared[0].buffers, k).base for k in _REC_FIELDS if k != "r"}
     results = []
-    for i, ((p, s, t0), n) in enumerate(zip(prepared, written)):
-        res = _finish(p, n, t0, s, keep_views=True)
+    for i, (r, n) in enumerate(zip(prepared, written)):
+        res = _finish(r, n, keep_views=True)
         for a in stacked.values():
             a[i, res.n:] = np.nan
         results.append(res)
