@@ -8,7 +8,8 @@ limits (rotor-speed action), the mission's payload and wind events at their exac
 world (obstacles, ground, box) and the state envelope (:class:`~blfquad.sim.simulate.Limits`).
 Nothing of the dynamics is written here: the period runs ``run_loop`` with the open-loop
 :class:`~blfquad.controllers.open_loop.ConstantWrench` step as its "controller", whose command
-is the action.
+is the action, and its records are packed as every flight's are, by
+:func:`~blfquad.sim.simulate.prepare` from a :class:`~blfquad.sim.simulate.RunSpec`.
 
 Spaces
 ------
@@ -56,7 +57,7 @@ from .. import layout as L
 from ..controllers.open_loop import ConstantWrench
 from ..models.rotors import allocation_matrix
 from ..sim import engine as E
-from ..sim.simulate import Limits
+from ..sim.simulate import Run, RunSpec, prepare
 from ..studies import load_mission
 
 #: The action levels a :class:`MissionEnv` takes.
@@ -79,6 +80,31 @@ def clip_rotor_speeds(u, ap, u_in, sat):
     sat[L.SAT_CALLS] += 1.0
     if clipped:
         sat[L.SAT_STEPS] += 1.0
+
+
+class HoldRotorSpeeds(ConstantWrench):
+    """The hold of the rotor-speed action: the held command is four rotor speeds, rad/s."""
+
+    name = "hold-rotor-speeds"
+    command_level = "rotor_speeds"
+
+
+class RotorSpeedClip:
+    """The actuator stage of the rotor-speed action (:func:`clip_rotor_speeds`): the held
+    speeds clipped to the vehicle's rotor limits ``[ω_min, ω_max]``."""
+
+    command_level = "rotor_speeds"
+    n_input = 4
+
+    def __init__(self, config):
+        self._ap = np.array([config.min_rot_velocity, config.max_rot_velocity], float)
+
+    @property
+    def fn(self):
+        return clip_rotor_speeds
+
+    def params(self) -> np.ndarray:
+        return self._ap.copy()
 
 
 def action_box(config, action: str) -> tuple[np.ndarray, np.ndarray]:
@@ -159,18 +185,20 @@ class MissionEnv(gym.Env):
         rates = mission.rates()
         physics = int(rates["physics_rate"])
         control = int(rates.get("control_rate") or physics)
-        if physics % control:
-            raise ValueError(f"control rate {control} Hz does not divide physics {physics} Hz")
-        self.dt = 1.0 / physics
-        self.ctrl_every = physics // control
+        sensor = mission.sensor() or plant.default_sensor()
+        # one control period of the mission, packed by the simulator's own prepare(): the
+        # hold "controller" flies the action (its checks of the rates, the sensor, the events
+        # and the limits are simulate's)
+        run = self._period(plant, sensor, physics, control, limits)
+        self.dt = run.timing.dt
+        self.ctrl_every = run.spec.ctrl_every
         self.control_dt = self.ctrl_every * self.dt
         self.duration = float(mission.spec.duration if duration is None else duration)
         self.n_periods = int(round(self.duration / self.control_dt))
         if self.n_periods < 1 or abs(self.n_periods * self.control_dt - self.duration) > 1e-9:
             raise ValueError(f"duration {self.duration} s is not a whole number of control "
                              f"periods of {self.control_dt} s")
-        sensor = mission.sensor() or plant.default_sensor()
-        self.sens_every = self.ctrl_every if sensor.rate is None else physics // int(sensor.rate)
+        self.sens_every = run.spec.sens_every
         if self.sens_every % self.ctrl_every and self.ctrl_every % self.sens_every:
             raise ValueError("the sensor's period must divide the control period or be a "
                              "multiple of it")
@@ -189,8 +217,7 @@ class MissionEnv(gym.Env):
             self.action_space = spaces.Box(low, high, (4,), np.float64)
         self.observation_space = spaces.Box(-np.inf, np.inf, (OBS_N,), np.float64)
 
-        # the engine's records for one control period, built once (arrays mutated in place)
-        self._build_records(plant, sensor, limits)
+        self._bind(run)
         self._x = np.zeros(L.QX_N)
         self._y = np.zeros(sensor.ny)
         self._r = np.zeros(self.reference.size)
@@ -199,65 +226,36 @@ class MissionEnv(gym.Env):
         self._done = True
 
     # --- set-up -------------------------------------------------------------------------
-    def _build_records(self, plant, sensor, limits) -> None:
+    def _period(self, plant, sensor, physics: int, control: int, limits) -> Run:
+        """The engine's records of one control period (from the mission's start), built once
+        by :func:`~blfquad.sim.simulate.prepare`; each step writes its start state and the
+        action into their arrays."""
         mission = self.mission
-        events = sorted(mission.events, key=lambda ev: ev.time)
-        cfg, times, vectors = plant.config, [], []
-        for ev in events:  # each event's configuration, folded in time order (as simulate)
-            cfg = ev.apply(cfg)
-            times.append(float(ev.time))
-            vectors.append(plant.pack(cfg))
-        pp0 = np.ascontiguousarray(plant.params(), float)
         if self.action_kind == "wrench":
-            act = plant.default_actuator()
-            actuate, ap = act.fn, np.ascontiguousarray(act.params(), float)
+            hold, actuator = ConstantWrench(), None  # the plant's own rotor allocation
         else:
-            actuate = clip_rotor_speeds
-            ap = np.array([plant.config.min_rot_velocity, plant.config.max_rot_velocity], float)
-        world = mission.world
-        if world is None:
-            world_fn, wp, n_obst = E.no_world, np.zeros(1), 0
-        else:
-            world_fn, wp = world.fn, np.ascontiguousarray(world.params(plant), float)
-            n_obst = len(world.obstacle_names())
-        rows = Limits.of(limits).rows()
-        self._sense_params = np.ascontiguousarray(sensor.params(), float)
-        self._ref_params = np.ascontiguousarray(self.reference.params(), float)
-        self._cmd = np.zeros(L.QU_N)  # the held action: ConstantWrench's parameter vector
-        self._x0 = np.zeros(L.QX_N)
-        hold = ConstantWrench()
+            hold, actuator = HoldRotorSpeeds(), RotorSpeedClip(plant.config)
         n_noise = sensor.draw_noise(np.random.default_rng(0), 0).shape[1]
-        self._timing = E.Timing(t0=0.0, dt=self.dt, n_steps=self.ctrl_every,
-                                ctrl_every=self.ctrl_every, sens_every=self.ctrl_every,
-                                rec_every=self.ctrl_every)
-        self._plant_args = E.PlantArgs(
-            x0=self._x0, deriv=E.role_address(plant.deriv, "deriv"),
-            post_step=E.role_address(plant.post_step, "post_step"), params=pp0,
-            event_times=np.array(times, float),
-            event_params=np.array(vectors, float).reshape(len(vectors), pp0.shape[0]),
-            actuate=E.role_address(actuate, "actuate"), actuator_params=ap, n_input=4)
-        self._sensor_args = E.SensorArgs(sense=E.role_address(sensor.fn, "sense"),
-                                         params=self._sense_params, ny=sensor.ny,
-                                         noise=np.zeros((0, n_noise)))
-        self._control_args = E.ControlArgs(
-            ref=E.role_address(self.reference.fn, "ref"), ref_params=self._ref_params,
-            step=E.role_address(hold.step_fn, "ctrl"), params=self._cmd, memory=np.zeros(1),
-            n_command=L.QU_N, n_error=L.QE_N, lower=np.full(L.QE_N, -np.inf),
-            upper=np.full(L.QE_N, np.inf), stop_on_violation=False)
-        self._world_args = E.WorldArgs(
-            check=E.role_address(world_fn, "world"), params=wp, stop_on_collision=False,
-            limit_slices=np.array([(sl.start, sl.stop) for _, sl, _ in rows],
-                                  np.int64).reshape(len(rows), 2),
-            limit_max=np.array([m for _, _, m in rows], float))
-        nx, nr = L.QX_N, self.reference.size
-        self._bufs = E.Buffers(
-            t=np.zeros(2), x=np.zeros((2, nx)), r=np.zeros((2, nr)), u=np.zeros((2, L.QU_N)),
-            e=np.zeros((2, L.QE_N)), viol_steps=np.zeros(L.QE_N, np.int64),
-            peak_ratio=np.zeros(L.QE_N), sat=np.zeros(L.SAT_N), clearance=np.full(n_obst, np.inf),
-            event_states=np.zeros((len(events), nx)), x_end=np.zeros(nx),
-            x_contact=np.zeros(nx), info=np.zeros(E.INFO_N, np.int64))
+        spec = RunSpec(plant, hold, mission.reference, mission.x0(),
+                       (physics // control) * (1.0 / physics), physics_rate=physics,
+                       control_rate=control, sensor=sensor, actuator=actuator,
+                       events=mission.events, record_rate=control, world=mission.world,
+                       limits=limits)
+        # noiseless in the engine: the observation is measured here (_measure), with the
+        # episode's noise
+        return prepare(spec, noise=np.zeros((0, n_noise)))
+
+    def _bind(self, run: Run) -> None:
+        """Keep the period's records and the arrays a step writes into or reads."""
+        self._x0, self._cmd = run.plant.x0, run.control.params  # the start state, the action
+        self._sense_params = run.sensor.params
+        self._ref_params = run.control.ref_params
+        # the engine reads the sensor at every control step (the hold ignores the measurement;
+        # the observation is measured by _measure at the sensor's own rate)
+        self._timing = run.timing._replace(sens_every=self.ctrl_every)
+        self._plant_args, self._sensor_args = run.plant, run.sensor
+        self._control_args, self._world_args, self._bufs = run.control, run.world, run.buffers
         dispatcher, self._loop = period_loop()
-        self._x0[:] = self.mission.x0()
         # one call through the dispatcher types every record against the compiled signature
         # (a wrong dtype or layout raises here); later calls go straight to the entry point
         dispatcher(self._timing, self._plant_args, self._sensor_args, self._control_args,
