@@ -503,8 +503,8 @@ def prepare(spec: RunSpec, *, rec_rows: Mapping[str, np.ndarray] | None = None,
         python_step = PythonStep(slot)
         ctrl_fn, ctrl_params, ctrl_mem = E.python_ctrl_step, np.array([float(slot)]), np.zeros(1)
     else:
-        ctrl_fn, ctrl_params, ctrl_mem = controller.step_fn, controller.params(), \
-            controller.initial_memory()
+        ctrl_fn = controller.step_fn
+        ctrl_params, ctrl_mem = controller.params(), controller.initial_memory()
     return Run(
         spec=spec,
         timing=E.Timing(t0=float(t0), dt=1.0 / physics_rate, n_steps=n_steps,
