@@ -159,8 +159,6 @@ def _check_match(plant, controller, reference, actuator) -> None:
         )
 
 
-
-
 #: where the controller's record (its parameters and memory) sits in a run's engine arguments
 _CONTROL = E.RECORDS.index(E.ControlArgs)
 
@@ -194,6 +192,8 @@ class RunSpec:
         Physics steps of the run (``duration * physics_rate``).
     ctrl_every, sens_every, rec_every : int
         Physics steps per control step, per sensor sample and per recorded row.
+    flown_sensor, flown_actuator
+        ``sensor`` and ``actuator``, or the plant's defaults when they are None.
     """
 
     plant: Any
