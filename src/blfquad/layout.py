@@ -1,8 +1,23 @@
-"""Index constants of every array layout in blfquad, defined once.
+"""Every packed vector of blfquad, declared once: its fields, their shapes, units and meaning.
 
-Nothing else in the package slices a state, reference, command or parameter vector by a
-literal number: it imports the constants below.  All quantities are SI, angles in radians,
-world frame ENU (z up), body frame FLU (x forward, y left, z up).
+A packed vector (a plant's state or parameters, a reference, a command, a controller's
+parameters or memory, a sensor's or estimator's state, a world's obstacle table) is a flat
+float64 array read by compiled code.  Its layout is declared once as a :class:`Layout` of
+:class:`Field` s; the offsets are generated from that declaration (never counted by hand) and
+bound to module-level ``int`` constants, which Numba freezes into the compiled code::
+
+    MY_PARAMS = Layout("my.params", "Parameters of my_step", [
+        Field("gain", 3, "1/s", "proportional gain per axis"),
+        Field("mass", (), "kg", "nominal mass"),
+    ])
+    _GAIN, _MASS, _NP = MY_PARAMS.offset("gain"), MY_PARAMS.offset("mass"), MY_PARAMS.n
+
+The same declaration gives a documentation table (:meth:`Layout.table`) and the C struct of the
+firmware port (:meth:`Layout.c_struct`).  The layouts shared across the package live here; a
+layout private to one compiled law is declared in that law's module with the same facility
+(every declaration registers itself in :data:`LAYOUTS`, which ``tests/test_records.py`` checks).
+Nothing else slices a packed vector by a literal number.  All quantities are SI, angles in
+radians, world frame ENU (z up), body frame FLU (x forward, y left, z up).
 
 Quadrotor plant state ``x`` (length :data:`QX_N` = 17)
     ``p`` (3)  position of the body-frame origin O (the airframe's geometric centre, where
@@ -30,39 +45,232 @@ command ``tau`` (n) and error ``q - q_d`` (n); see :func:`el_slices`.
 
 from __future__ import annotations
 
+import math
+import re
+from dataclasses import dataclass
+
+#: every declared layout by its key (``Layout.key``), in declaration order
+LAYOUTS: dict[str, Layout] = {}
+
+_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+@dataclass(frozen=True)
+class Field:
+    """One named field of a packed vector.
+
+    Parameters
+    ----------
+    name : str
+        Identifier of the field (a valid C identifier: it names the C struct member).
+    shape : int or tuple of int
+        ``()`` a scalar, ``n`` or ``(n,)`` a vector, ``(r, c)`` a row-major matrix.
+    unit : str
+        SI unit of the entries (``""`` dimensionless, ``"flag"`` a 0/1 switch, ``"code"`` an
+        enumeration stored as a float).
+    meaning : str
+        What the field holds, in one line.
+    """
+
+    name: str
+    shape: int | tuple[int, ...] = ()
+    unit: str = ""
+    meaning: str = ""
+
+    def __post_init__(self):
+        shape = (self.shape,) if isinstance(self.shape, int) else tuple(self.shape)
+        if not _IDENT.match(self.name):
+            raise ValueError(f"field name {self.name!r} is not an identifier")
+        if any((not isinstance(d, int)) or d < 0 for d in shape):
+            raise ValueError(f"field {self.name!r}: shape {self.shape!r} must be non-negative ints")
+        object.__setattr__(self, "shape", shape)
+
+    @property
+    def size(self) -> int:
+        """Number of floats the field takes (1 for a scalar)."""
+        return math.prod(self.shape)  # type: ignore[arg-type]
+
+
+class Layout:
+    """A packed float64 vector declared as consecutive :class:`Field` s.
+
+    Parameters
+    ----------
+    key : str
+        Unique name of the layout (``"quadrotor.params"``); registers it in :data:`LAYOUTS`.
+    title : str
+        One line saying what the vector is and who reads it.
+    fields : sequence of Field
+        The fields, in storage order; offsets follow from their sizes.
+
+    Raises
+    ------
+    ValueError
+        On a repeated key or field name.
+    """
+
+    def __init__(self, key: str, title: str, fields):
+        self.key = key
+        self.title = title
+        self.fields: tuple[Field, ...] = tuple(fields)
+        self._offsets: dict[str, int] = {}
+        off = 0
+        for f in self.fields:
+            if f.name in self._offsets:
+                raise ValueError(f"layout {key!r}: field {f.name!r} declared twice")
+            self._offsets[f.name] = off
+            off += f.size
+        self.n = off
+        if key in LAYOUTS:
+            raise ValueError(f"layout {key!r} declared twice")
+        LAYOUTS[key] = self
+
+    def __repr__(self) -> str:
+        return f"Layout({self.key!r}, n={self.n}, fields={[f.name for f in self.fields]})"
+
+    def field(self, name: str) -> Field:
+        """The field ``name`` (``KeyError`` naming the layout's fields if there is none)."""
+        for f in self.fields:
+            if f.name == name:
+                return f
+        raise KeyError(f"layout {self.key!r} has no field {name!r}; fields: "
+                       f"{', '.join(f.name for f in self.fields)}")
+
+    def offset(self, name: str) -> int:
+        """Index of the first float of field ``name``."""
+        self.field(name)
+        return self._offsets[name]
+
+    def size(self, name: str) -> int:
+        """Number of floats of field ``name``."""
+        return self.field(name).size
+
+    def end(self, name: str) -> int:
+        """One past the last float of field ``name``."""
+        return self.offset(name) + self.size(name)
+
+    def slice(self, name: str) -> slice:
+        """``slice(offset, end)`` of field ``name`` (for Python code; compiled code reads ints)."""
+        return slice(self.offset(name), self.end(name))
+
+    def table(self) -> str:
+        """The layout as a Markdown table: offset, field, shape, unit, meaning."""
+        rows = [f"**{self.key}** ({self.n} floats): {self.title}", "",
+                "| offset | field | shape | unit | meaning |", "|---|---|---|---|---|"]
+        for f in self.fields:
+            off = self._offsets[f.name]
+            where = str(off) if f.size == 1 and not f.shape else f"{off}:{off + f.size}"
+            shape = "scalar" if not f.shape else " x ".join(map(str, f.shape))
+            rows.append(f"| {where} | `{f.name}` | {shape} | {f.unit or '-'} | {f.meaning} |")
+        return "\n".join(rows) + "\n"
+
+    def c_struct(self, name: str) -> str:
+        """A C99 ``typedef struct`` with one ``float`` member (or array) per field.
+
+        Parameters
+        ----------
+        name : str
+            The C type name.
+
+        Returns
+        -------
+        str
+            The declaration; each member carries a comment with its unit and meaning, and the
+            struct's size in floats is checked at compile time against :attr:`n`.
+        """
+        if not _IDENT.match(name):
+            raise ValueError(f"C type name {name!r} is not an identifier")
+        lines = [f"/* {self.key}: {_c_comment(self.title)} ({self.n} floats) */",
+                 "typedef struct {"]
+        for f in self.fields:
+            if f.size == 0:
+                continue  # C has no empty arrays; the field takes no float
+            dims = "".join(f"[{d}]" for d in f.shape)
+            note = "; ".join(x for x in (f.unit, f.meaning) if x)
+            lines.append(f"    float {f.name}{dims};  /* {_c_comment(note)} */")
+        lines.append(f"}} {name};")
+        lines.append(f"typedef char {name}_has_{self.n}_floats"
+                     f"[(sizeof({name}) == {self.n} * sizeof(float)) ? 1 : -1];")
+        return "\n".join(lines) + "\n"
+
+
+def _c_comment(text: str) -> str:
+    """``text`` safe inside a C block comment."""
+    return text.replace("*/", "* /").replace("/*", "/ *")
+
+
+def tables() -> str:
+    """The Markdown tables of every declared layout, in declaration order."""
+    return "\n".join(lay.table() for lay in LAYOUTS.values())
+
+
 # --- quadrotor plant state --------------------------------------------------------------
-QX_POS = slice(0, 3)
-QX_VEL = slice(3, 6)
-QX_QUAT = slice(6, 10)
-QX_OMEGA = slice(10, 13)
-QX_ROTOR = slice(13, 17)
-QX_N = 17
+QUAD_STATE = Layout("quadrotor.state", "quadrotor plant state x", [
+    Field("pos", 3, "m", "position of the body-frame origin O, world frame"),
+    Field("vel", 3, "m/s", "velocity of O, world frame"),
+    Field("quat", 4, "", "attitude quaternion body -> world, scalar first (w, x, y, z)"),
+    Field("omega", 3, "rad/s", "body angular velocity, body axes"),
+    Field("rotor", 4, "rad/s", "rotor speeds (>= 0)"),
+])
+QX_POS = QUAD_STATE.slice("pos")
+QX_VEL = QUAD_STATE.slice("vel")
+QX_QUAT = QUAD_STATE.slice("quat")
+QX_OMEGA = QUAD_STATE.slice("omega")
+QX_ROTOR = QUAD_STATE.slice("rotor")
+QX_N = QUAD_STATE.n
 #: scalar index helpers used inside compiled code (numba handles ints best)
-QX_P0, QX_Q0 = QX_POS.start, QX_QUAT.start
+QX_P0, QX_Q0 = QUAD_STATE.offset("pos"), QUAD_STATE.offset("quat")
+QX_V0, QX_W0, QX_ROTOR0 = QUAD_STATE.offset("vel"), QUAD_STATE.offset("omega"), QUAD_STATE.offset("rotor")
 
 # --- quadrotor measurement ----------------------------------------------------------------
-QY_N = 13
+QUAD_MEASUREMENT = Layout("quadrotor.measurement",
+                          "quadrotor measurement y: the state without the rotor speeds",
+                          QUAD_STATE.fields[:-1])
+QY_N = QUAD_MEASUREMENT.n
 
 # --- quadrotor reference --------------------------------------------------------------------
-QR_POS = slice(0, 3)
-QR_VEL = slice(3, 6)
-QR_ACC = slice(6, 9)
-QR_JERK = slice(9, 12)
-QR_SNAP = slice(12, 15)
-QR_YAW = 15
-QR_YAW_RATE = 16
-QR_YAW_ACC = 17
-QR_N = 18
+QUAD_REFERENCE = Layout("quadrotor.reference", "quadrotor reference r", [
+    Field("pos", 3, "m", "desired position"),
+    Field("vel", 3, "m/s", "its first derivative"),
+    Field("acc", 3, "m/s^2", "second derivative"),
+    Field("jerk", 3, "m/s^3", "third derivative"),
+    Field("snap", 3, "m/s^4", "fourth derivative"),
+    Field("yaw", (), "rad", "desired yaw"),
+    Field("yaw_rate", (), "rad/s", "its derivative"),
+    Field("yaw_acc", (), "rad/s^2", "its second derivative"),
+])
+QR_POS = QUAD_REFERENCE.slice("pos")
+QR_VEL = QUAD_REFERENCE.slice("vel")
+QR_ACC = QUAD_REFERENCE.slice("acc")
+QR_JERK = QUAD_REFERENCE.slice("jerk")
+QR_SNAP = QUAD_REFERENCE.slice("snap")
+QR_YAW = QUAD_REFERENCE.offset("yaw")
+QR_YAW_RATE = QUAD_REFERENCE.offset("yaw_rate")
+QR_YAW_ACC = QUAD_REFERENCE.offset("yaw_acc")
+QR_N = QUAD_REFERENCE.n
+#: first index of each derivative block, for compiled code
+QR_P0, QR_V0, QR_A0 = QR_POS.start, QR_VEL.start, QR_ACC.start
+QR_J0, QR_S0 = QR_JERK.start, QR_SNAP.start
 
 # --- quadrotor command (wrench level) ---------------------------------------------------
-QU_THRUST = 0
-QU_MOMENT = slice(1, 4)
-QU_N = 4
+QUAD_COMMAND = Layout("quadrotor.command", "quadrotor command u, wrench level", [
+    Field("thrust", (), "N", "collective thrust along body z"),
+    Field("moment", 3, "N m", "body moments about O, body axes"),
+])
+QU_THRUST = QUAD_COMMAND.offset("thrust")
+QU_MOMENT = QUAD_COMMAND.slice("moment")
+QU_M0 = QU_MOMENT.start
+QU_N = QUAD_COMMAND.n
 
 # --- quadrotor tracking error ------------------------------------------------------------
-QE_POS = slice(0, 3)
-QE_ATT = slice(3, 6)
-QE_N = 6
+QUAD_ERROR = Layout("quadrotor.error", "quadrotor tracking error e", [
+    Field("pos", 3, "m", "position error p - p_d"),
+    Field("att", 3, "rad", "attitude error of the controller's desired attitude"),
+])
+QE_POS = QUAD_ERROR.slice("pos")
+QE_ATT = QUAD_ERROR.slice("att")
+QE_ATT0 = QE_ATT.start
+QE_N = QUAD_ERROR.n
 QE_NAMES = ("x", "y", "z", "phi", "theta", "psi")
 #: names of the velocity (m/s) and Euler-rate (rad/s) errors, in the order of ``QE_NAMES``
 QE_RATE_NAMES = ("vx", "vy", "vz", "phi_rate", "theta_rate", "psi_rate")
@@ -71,68 +279,114 @@ QE_RATE_NAMES = ("vx", "vy", "vz", "phi_rate", "theta_rate", "psi_rate")
 # Composite (airframe + payload) rigid body: mass, COM offset from O in body axes, inertia
 # about the COM in body axes and its inverse, then rotor and aerodynamic constants, then the
 # exogenous inputs (wind velocity, external force / torque) that events may change.
-QP_MASS = 0
-QP_COM = slice(1, 4)
-QP_INERTIA = slice(4, 13)  # row-major 3x3, about the COM
-QP_INERTIA_INV = slice(13, 22)
-QP_GRAVITY = 22
-QP_KF = 23  # thrust = kf * w**2, N/(rad/s)^2
-QP_KM = 24  # reaction torque = km * thrust, m
-QP_TAU_UP = 25  # motor time constant when speeding up, s
-QP_TAU_DOWN = 26  # ... when slowing down, s
-QP_W_MIN = 27  # rad/s
-QP_W_MAX = 28  # rad/s
-QP_ROTOR_DRAG = 29  # H-force coefficient, N/(rad/s)/(m/s)
-QP_ROLL_MOMENT = 30  # rolling-moment coefficient, N·m/(rad/s)/(m/s)
-QP_ROTOR_POS = slice(31, 43)  # 4 x 3 row-major, hub positions from O, body axes, m
-QP_ROTOR_DIR = slice(43, 47)  # +1 counter-clockwise, -1 clockwise seen from above
-QP_WIND = slice(47, 50)  # wind velocity, world frame, m/s
-QP_FORCE_EXT = slice(50, 53)  # external force on the COM, world frame, N
-QP_TORQUE_EXT = slice(53, 56)  # external torque, body axes, N·m
-QP_ROTOR_EFF = slice(56, 60)  # thrust efficiency of each rotor, 1 healthy, 0 lost (faults)
-QP_N = 60
-QP_I0, QP_IINV0, QP_RP0, QP_RD0, QP_WIND0, QP_F0, QP_T0, QP_COM0 = 4, 13, 31, 43, 47, 50, 53, 1
-QP_EFF0 = 56
+QUAD_PARAMS = Layout("quadrotor.params", "quadrotor plant parameters (composite rigid body)", [
+    Field("mass", (), "kg", "airframe + payload mass"),
+    Field("com", 3, "m", "centre of mass from O, body axes"),
+    Field("inertia", (3, 3), "kg m^2", "inertia about the COM, body axes, row-major"),
+    Field("inertia_inv", (3, 3), "1/(kg m^2)", "its inverse"),
+    Field("gravity", (), "m/s^2", "gravitational acceleration"),
+    Field("kf", (), "N/(rad/s)^2", "thrust = kf * w**2"),
+    Field("km", (), "m", "reaction torque = km * thrust"),
+    Field("tau_up", (), "s", "motor time constant when speeding up"),
+    Field("tau_down", (), "s", "motor time constant when slowing down"),
+    Field("w_min", (), "rad/s", "smallest rotor speed"),
+    Field("w_max", (), "rad/s", "largest rotor speed"),
+    Field("rotor_drag", (), "N/(rad/s)/(m/s)", "H-force coefficient"),
+    Field("roll_moment", (), "N m/(rad/s)/(m/s)", "rolling-moment coefficient"),
+    Field("rotor_pos", (4, 3), "m", "hub positions from O, body axes"),
+    Field("rotor_dir", 4, "", "+1 counter-clockwise, -1 clockwise seen from above"),
+    Field("wind", 3, "m/s", "wind velocity, world frame"),
+    Field("force_ext", 3, "N", "external force on the COM, world frame"),
+    Field("torque_ext", 3, "N m", "external torque, body axes"),
+    Field("rotor_eff", 4, "", "thrust efficiency of each rotor, 1 healthy, 0 lost (faults)"),
+])
+QP_MASS = QUAD_PARAMS.offset("mass")
+QP_COM = QUAD_PARAMS.slice("com")
+QP_INERTIA = QUAD_PARAMS.slice("inertia")  # row-major 3x3, about the COM
+QP_INERTIA_INV = QUAD_PARAMS.slice("inertia_inv")
+QP_GRAVITY = QUAD_PARAMS.offset("gravity")
+QP_KF = QUAD_PARAMS.offset("kf")
+QP_KM = QUAD_PARAMS.offset("km")
+QP_TAU_UP = QUAD_PARAMS.offset("tau_up")
+QP_TAU_DOWN = QUAD_PARAMS.offset("tau_down")
+QP_W_MIN = QUAD_PARAMS.offset("w_min")
+QP_W_MAX = QUAD_PARAMS.offset("w_max")
+QP_ROTOR_DRAG = QUAD_PARAMS.offset("rotor_drag")
+QP_ROLL_MOMENT = QUAD_PARAMS.offset("roll_moment")
+QP_ROTOR_POS = QUAD_PARAMS.slice("rotor_pos")  # 4 x 3 row-major
+QP_ROTOR_DIR = QUAD_PARAMS.slice("rotor_dir")
+QP_WIND = QUAD_PARAMS.slice("wind")
+QP_FORCE_EXT = QUAD_PARAMS.slice("force_ext")
+QP_TORQUE_EXT = QUAD_PARAMS.slice("torque_ext")
+QP_ROTOR_EFF = QUAD_PARAMS.slice("rotor_eff")
+QP_N = QUAD_PARAMS.n
+#: first index of each vector field, for compiled code
+QP_I0, QP_IINV0, QP_RP0, QP_RD0 = QP_INERTIA.start, QP_INERTIA_INV.start, QP_ROTOR_POS.start, QP_ROTOR_DIR.start
+QP_WIND0, QP_F0, QP_T0, QP_COM0 = QP_WIND.start, QP_FORCE_EXT.start, QP_TORQUE_EXT.start, QP_COM.start
+QP_EFF0 = QP_ROTOR_EFF.start
 
 # --- rotor allocation parameter vector ------------------------------------------------------
 # Maps a wrench command to rotor-speed commands: w^2 = A_inv @ (T, Mx, My, Mz), then keeps
 # every w^2 in [w_min^2, w_max^2] the way QA_MODE says (blfquad.models.rotors).
-QA_AINV = slice(0, 16)  # 4 x 4 row-major
-QA_A = slice(16, 32)  # 4 x 4 row-major, w^2 -> wrench (to report the clipped wrench)
-QA_W_MIN = 32
-QA_W_MAX = 33
-QA_MODE = 34  # QA_MODE_CLIP or QA_MODE_ATTITUDE_PRIORITY
-QA_N = 35
-QA_AINV0, QA_A0 = 0, 16
+ALLOCATION = Layout("rotors.allocation", "rotor allocation parameters (wrench -> rotor speeds)", [
+    Field("ainv", (4, 4), "", "wrench -> w^2, row-major"),
+    Field("a", (4, 4), "", "w^2 -> wrench, row-major (to report the clipped wrench)"),
+    Field("w_min", (), "rad/s", "smallest rotor speed"),
+    Field("w_max", (), "rad/s", "largest rotor speed"),
+    Field("mode", (), "code", "QA_MODE_CLIP or QA_MODE_ATTITUDE_PRIORITY"),
+])
+QA_AINV = ALLOCATION.slice("ainv")
+QA_A = ALLOCATION.slice("a")
+QA_W_MIN = ALLOCATION.offset("w_min")
+QA_W_MAX = ALLOCATION.offset("w_max")
+QA_MODE = ALLOCATION.offset("mode")
+QA_N = ALLOCATION.n
+QA_AINV0, QA_A0 = QA_AINV.start, QA_A.start
 #: values of ``ap[QA_MODE]``: clip each rotor's w^2 alone / keep roll-pitch, then yaw
 QA_MODE_CLIP = 0.0
 QA_MODE_ATTITUDE_PRIORITY = 1.0
 
 # --- actuator saturation statistics (float vector filled by the engine) -------------------
-SAT_STEPS = 0  # control steps in which at least one command was clipped
-SAT_SUM = 1  # sum over control steps of the clipped wrench norm (N, N·m mixed; see docs)
-SAT_MAX = 2  # largest clipped thrust magnitude in one step, N
-SAT_CALLS = 3  # control steps seen
-SAT_N = 4
+SATURATION = Layout("rotors.saturation", "actuator saturation statistics, filled by the engine", [
+    Field("steps", (), "", "control steps in which at least one command was clipped"),
+    Field("sum", (), "N, N m", "sum over control steps of the clipped wrench norm (mixed units)"),
+    Field("max", (), "N", "largest clipped thrust magnitude in one step"),
+    Field("calls", (), "", "control steps seen"),
+])
+SAT_STEPS = SATURATION.offset("steps")
+SAT_SUM = SATURATION.offset("sum")
+SAT_MAX = SATURATION.offset("max")
+SAT_CALLS = SATURATION.offset("calls")
+SAT_N = SATURATION.n
 
 # --- engage: the reference blended from the measured start (sim.engage) ---------------------
 # Parameter vector of the blend: its time T (s), its order n (the blend matches the offset's
 # derivatives 0..n at the start and ends on zero with them at T: n = 2 quintic, C²; n = 3 septic,
 # C³), then the Hermite basis H_j(s) = sum_k QG_COEF[j, k] s^k, s = (t - t_engage)/T, of the
 # offset o(t) = sum_j delta_j T^j H_j(s), (QG_ORDERS x QG_DEGREE) row-major.
-QG_T = 0
-QG_ORDER = 1
 QG_ORDERS = 4  # offset derivatives matched at the start: 0..3 (at most)
 QG_DEGREE = 8  # polynomial coefficients per basis function (degree 7 at most)
-QG_COEF0 = 2
-QG_N = QG_COEF0 + QG_ORDERS * QG_DEGREE
+QG_CHANNELS = 4  # x, y, z, yaw
+ENGAGE = Layout("engage.params", "parameters of the engage blend", [
+    Field("t", (), "s", "blend time T"),
+    Field("order", (), "", "derivatives matched at the start (2 or 3)"),
+    Field("coef", (QG_ORDERS, QG_DEGREE), "", "Hermite basis coefficients, row-major"),
+])
+QG_T = ENGAGE.offset("t")
+QG_ORDER = ENGAGE.offset("order")
+QG_COEF0 = ENGAGE.offset("coef")
+QG_N = ENGAGE.n
 # The offsets the engine measures at engage (a local vector of the run): the engage time (s),
 # then delta_j[c] at index QG_DELTA0 + QG_CHANNELS * j + c for the channels x, y, z (m and
 # their derivatives) and yaw (rad and its derivatives).
-QG_T_START = 0
-QG_CHANNELS = 4
-QG_DELTA0 = 1
-QG_OFFSET_N = QG_DELTA0 + QG_ORDERS * QG_CHANNELS
+ENGAGE_OFFSET = Layout("engage.offset", "the offsets measured at engage", [
+    Field("t_start", (), "s", "engage time"),
+    Field("delta", (QG_ORDERS, QG_CHANNELS), "m, rad (and derivatives)",
+          "derivative j of the offset of channel c (x, y, z, yaw), row-major"),
+])
+QG_T_START = ENGAGE_OFFSET.offset("t_start")
+QG_DELTA0 = ENGAGE_OFFSET.offset("delta")
+QG_OFFSET_N = ENGAGE_OFFSET.n
 
 
 def el_slices(n: int) -> dict[str, slice]:
