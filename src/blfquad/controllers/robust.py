@@ -127,41 +127,89 @@ from .base import Controller, three_numbers
 
 MODE_SMC, MODE_RSB, MODE_FULL_STATE = 0, 1, 2
 
-# parameter vector of robust_step (private to this module)
-_MODE = 0
-_KP, _KQ, _KPD, _KQD = 1, 4, 7, 10
-_L1P, _L2P, _L1Q, _L2Q = 13, 16, 19, 22
-_MBAR, _JBAR, _G = 25, 26, 29
-_EP, _EQ, _EPSP, _EPSQ, _DPB, _DQB = 30, 31, 32, 33, 34, 35
-_FW, _FZ = 36, 37
-_RHOF = 38  # 0: ρ from the thesis's equations (default), 1: the lumped reading
-_ROB = 39   # 1: robust input Δν on, 0: off (the nominal laws, ρ = 0)
-_HALF = 40  # attitude-error factor c: 1 (thesis, no ½) or ½ (Mellinger)
-_SATF = 41  # 0: vector sat(z_2, ε) (thesis), 1: per-axis sat(z_2,i / ε) (docs/proofs.md)
-_INNER = 42  # 0: inner loop as printed, 1: the consistent inner loop (docs/robust_law.md, #23 B)
-# adaptive switching gain (docs/adaptive.md; issue #16 part 3), one contiguous block:
-_ADAPT = _INNER + 1        # 1: ρ = ρ_printed + K̂·φ with K̂ adapted online, 0: off (every other law)
-_GAP, _SGP = _ADAPT + 1, _ADAPT + 4  # outer loop: rates γ_p (3: φ = 1, ‖ν̄_p‖, ‖ṗ‖²), leakage σ_p (1/s)
-_GAQ, _SGQ = _SGP + 1, _SGP + 4      # inner loop: rates γ_q (3: φ = 1, ‖ν̄_q‖, ‖q̇‖²), leakage σ_q (1/s)
-# --- funnel block (issue #16, docs/funnel.md): time-varying bounds k(t) = k σ(t) -------------
-_FUN = _SGQ + 1     # 1: funnel terms on (κ̄, κ̄̇, k(t)); 0: the static law (nothing below is read)
-_FBETA = _FUN + 1   # β ≥ 0 of κ̄ = √((k̇/k)² + β), 1/s²
-_FSCHP = _FUN + 2   # position-bound schedule σ_p(t), SCHEDULE_SIZE floats (references.schedules)
-_FSCHQ = _FSCHP + SCHEDULE_SIZE  # attitude-bound schedule σ_q(t), SCHEDULE_SIZE floats
-_FUN_END = _FSCHQ + SCHEDULE_SIZE
-_NP = _FUN_END
+#: parameter vector ``cp`` of :func:`robust_step` (:meth:`RobustGains.pack`)
+ROBUST_PARAMS = L.Layout("robust.params", "parameters of robust_step (RSB, SMC, full-state BLF)", [
+    L.Field("mode", (), "code", "MODE_SMC, MODE_RSB or MODE_FULL_STATE"),
+    L.Field("k_p", 3, "m", "position error bound per axis"),
+    L.Field("k_q", 3, "rad", "attitude error bound per axis"),
+    L.Field("k_pd", 3, "m/s", "velocity error bound (full state)"),
+    L.Field("k_qd", 3, "rad/s", "attitude-rate error bound (full state)"),
+    L.Field("lambda1_p", 3, "1/s", "outer loop Λ1p"),
+    L.Field("lambda2_p", 3, "1/s", "outer loop Λ2p"),
+    L.Field("lambda1_q", 3, "1/s", "inner loop Λ1q"),
+    L.Field("lambda2_q", 3, "1/s", "inner loop Λ2q"),
+    L.Field("mass", (), "kg", "nominal mass m̄"),
+    L.Field("inertia", 3, "kg m^2", "nominal principal inertia J̄"),
+    L.Field("gravity", (), "m/s^2", "gravity the law assumes"),
+    L.Field("E_p", (), "", "outer-loop uncertainty bound E_p"),
+    L.Field("E_q", (), "", "inner-loop uncertainty bound E_q"),
+    L.Field("eps_p", (), "m/s", "outer-loop saturation layer ε_p"),
+    L.Field("eps_q", (), "rad/s", "inner-loop saturation layer ε_q"),
+    L.Field("dist_p", (), "N or m/s^2", "outer-loop disturbance bound (per rho_form)"),
+    L.Field("dist_q", (), "N m or rad/s^2", "inner-loop disturbance bound (per rho_form)"),
+    L.Field("filter_w", (), "rad/s", "command-filter natural frequency"),
+    L.Field("filter_zeta", (), "", "command-filter damping"),
+    L.Field("rho_form", (), "code", "0: ρ from the thesis's equations, 1: the lumped reading"),
+    L.Field("robust", (), "flag", "1: robust input Δν on, 0: off (the nominal laws)"),
+    L.Field("half", (), "", "attitude-error factor c: 1 (thesis) or 0.5 (Mellinger)"),
+    L.Field("sat_form", (), "code", "0: vector sat(z_2, ε) (thesis), 1: per-axis (docs/proofs.md)"),
+    L.Field("inner", (), "code", "0: inner loop as printed, 1: the consistent inner loop (#23 B)"),
+    L.Field("adapt", (), "flag", "1: ρ = ρ_printed + K̂·φ with K̂ adapted online"),
+    L.Field("gamma_p", 3, "per φ", "outer-loop adaptation rates γ_p (φ = 1, ‖ν̄_p‖, ‖ṗ‖²)"),
+    L.Field("sigma_p", (), "1/s", "outer-loop leakage σ_p"),
+    L.Field("gamma_q", 3, "per φ", "inner-loop adaptation rates γ_q (φ = 1, ‖ν̄_q‖, ‖q̇‖²)"),
+    L.Field("sigma_q", (), "1/s", "inner-loop leakage σ_q"),
+    L.Field("funnel", (), "flag", "1: funnel terms on (κ̄, κ̄̇, k(t)); 0: the static law"),
+    L.Field("funnel_beta", (), "1/s^2", "β ≥ 0 of κ̄ = √((k̇/k)² + β)"),
+    L.Field("schedule_p", SCHEDULE_SIZE, "", "position-bound schedule σ_p(t) (references.schedules)"),
+    L.Field("schedule_q", SCHEDULE_SIZE, "", "attitude-bound schedule σ_q(t)"),
+])
+_P = ROBUST_PARAMS.offset
+_MODE = _P("mode")
+_KP, _KQ, _KPD, _KQD = _P("k_p"), _P("k_q"), _P("k_pd"), _P("k_qd")
+_L1P, _L2P, _L1Q, _L2Q = _P("lambda1_p"), _P("lambda2_p"), _P("lambda1_q"), _P("lambda2_q")
+_MBAR, _JBAR, _G = _P("mass"), _P("inertia"), _P("gravity")
+_EP, _EQ, _EPSP, _EPSQ, _DPB, _DQB = _P("E_p"), _P("E_q"), _P("eps_p"), _P("eps_q"), _P("dist_p"), _P("dist_q")
+_FW, _FZ = _P("filter_w"), _P("filter_zeta")
+_RHOF, _ROB, _HALF, _SATF, _INNER = _P("rho_form"), _P("robust"), _P("half"), _P("sat_form"), _P("inner")
+_ADAPT, _GAP, _SGP, _GAQ, _SGQ = _P("adapt"), _P("gamma_p"), _P("sigma_p"), _P("gamma_q"), _P("sigma_q")
+_FUN, _FBETA, _FSCHP, _FSCHQ = _P("funnel"), _P("funnel_beta"), _P("schedule_p"), _P("schedule_q")
+_FUN_END = _NP = ROBUST_PARAMS.n
+del _P
+_V = L.QX_V0  # first velocity entry of the measurement
+
+#: tracking error of the robust laws: the quadrotor error (RSB, SMC), then, for the full-state
+#: law, its barriered auxiliary errors
+FULL_STATE_ERROR = L.Layout("robust.full_state_error", "tracking error of the full-state BLF law", [
+    *L.QUAD_ERROR.fields,
+    L.Field("z2_pos", 3, "m/s", "outer-loop auxiliary error z_2p"),
+    L.Field("z2_att", 3, "rad/s", "inner-loop auxiliary error z_2q"),
+])
+_E_P, _E_Q = FULL_STATE_ERROR.offset("pos"), FULL_STATE_ERROR.offset("att")
+_E_Z2P, _E_Z2Q = FULL_STATE_ERROR.offset("z2_pos"), FULL_STATE_ERROR.offset("z2_att")
+_NE_FULL = FULL_STATE_ERROR.n
 RHO_THESIS, RHO_LUMPED = 0, 1
 RHO_FORMS = ("thesis", "lumped")
 SATURATION_FORMS = ("vector", "axis")
 INNER_LOOP_FORMS = ("printed", "consistent")
-# memory: initialised flag, last time, command-filter states (φ_d, φ̇_d, θ_d, θ̇_d), and the
-# filter inputs (φ_d, θ_d) of the last step, held over the next interval (zero-order hold)
-_M_INIT, _M_T, _M_F, _M_U = 0, 1, 2, 6
-# adaptive switching gain (zero and unused unless cp[_ADAPT] = 1): the adapted coefficients
-# K̂_p (3) and K̂_q (3), the range of the switching gains flown (ρ_p min, max, ρ_q min, max) and
-# the largest value each K̂ reached (6) — what a flight reports (AdaptiveRobustLaw.adaptation)
-_M_KP, _M_KQ, _M_RHO, _M_KMAX = 8, 11, 14, 18
-_NMEM = 24
+#: memory of :func:`robust_step`: initialised flag, last time, command-filter states, the filter
+#: inputs of the last step (held over the next interval), and the adaptive switching gain's state
+#: (zero and unused unless cp[_ADAPT] = 1; what AdaptiveRobustLaw.adaptation reports)
+ROBUST_MEMORY = L.Layout("robust.memory", "memory of robust_step", [
+    L.Field("init", (), "flag", "1 once the first step has run"),
+    L.Field("t", (), "s", "time of the last step"),
+    L.Field("filter", 4, "rad, rad/s", "command-filter states (φ_d, φ̇_d, θ_d, θ̇_d)"),
+    L.Field("filter_in", 2, "rad", "filter inputs (φ_d, θ_d) of the last step (zero-order hold)"),
+    L.Field("K_p", 3, "per φ", "adapted outer-loop coefficients K̂_p"),
+    L.Field("K_q", 3, "per φ", "adapted inner-loop coefficients K̂_q"),
+    L.Field("rho_range", 4, "m/s^2, rad/s^2", "switching gains flown: ρ_p min, max, ρ_q min, max"),
+    L.Field("K_max", 6, "per φ", "largest value each K̂ (p then q) reached"),
+])
+_M_INIT, _M_T = ROBUST_MEMORY.offset("init"), ROBUST_MEMORY.offset("t")
+_M_F, _M_U = ROBUST_MEMORY.offset("filter"), ROBUST_MEMORY.offset("filter_in")
+_M_KP, _M_KQ = ROBUST_MEMORY.offset("K_p"), ROBUST_MEMORY.offset("K_q")
+_M_RHO, _M_KMAX = ROBUST_MEMORY.offset("rho_range"), ROBUST_MEMORY.offset("K_max")
+_NMEM = ROBUST_MEMORY.n
 
 
 @njit(cache=True, inline="always")
@@ -440,10 +488,10 @@ def robust_step(t, y, r, cp, mem, u, e):
     mode = int(cp[_MODE])
     R = carray(stack_f64(9), (3, 3))
     Rd = carray(stack_f64(9), (3, 3))
-    quat_to_rot(y[6:10], R)
+    quat_to_rot(y[L.QX_Q0:L.QX_Q0 + 4], R)
     eul = carray(stack_f64(3), (3,))
     rot_to_euler(R, eul)
-    w = y[10:13]
+    w = y[L.QX_W0:L.QX_W0 + 3]
     qdot = carray(stack_f64(3), (3,))
     euler_rates(eul[0], eul[1], w, qdot)
     mbar = cp[_MBAR]
@@ -468,12 +516,12 @@ def robust_step(t, y, r, cp, mem, u, e):
     sgq, aq, kbq, kbdq = fun[4], fun[5], fun[6], fun[7]
     for i in range(3):
         zp[i] = y[i] - r[i]
-        zpd[i] = y[3 + i] - r[3 + i]
+        zpd[i] = y[L.QX_V0 + i] - r[L.QR_V0 + i]
         lam = cp[_L1P + i] + kbp
         z2p[i] = zpd[i] + lam * zp[i]
         kt = cp[_KP + i] * sgp
         b = barrier_gain(mode, zp[i], z2p[i], kt, cp[_KPD + i], lam)
-        nup[i] = (-lam * zpd[i] - kbdp * zp[i] + r[6 + i]) - b * zp[i] - cp[_L2P + i] * z2p[i]
+        nup[i] = (-lam * zpd[i] - kbdp * zp[i] + r[L.QR_A0 + i]) - b * zp[i] - cp[_L2P + i] * z2p[i]
         nup[i] -= _kappa2(fs_funnel, kt, ap, cp[_KPD + i], lam, kbdp, beta) * z2p[i]
     rho_form = int(cp[_RHOF])
     nn = np.sqrt(nup[0] ** 2 + nup[1] ** 2 + nup[2] ** 2)
@@ -481,7 +529,7 @@ def robust_step(t, y, r, cp, mem, u, e):
     if cp[_ROB] != 0.0:
         rho_p = rho_p_bound(rho_form, cp[_EP], mbar, g, cp[_DPB], nn)
         # adaptive laws: ρ_p = ρ_printed + K̂_p · (1, ‖ν̄_p‖, ‖ṗ‖²)
-        rho_p += _adapted_rho(mem, cp, 0.0, z2p, nn, y[3] ** 2 + y[4] ** 2 + y[5] ** 2, dt_a)
+        rho_p += _adapted_rho(mem, cp, 0.0, z2p, nn, y[_V] ** 2 + y[_V + 1] ** 2 + y[_V + 2] ** 2, dt_a)
         _track_range(mem, cp, 0.0, first, rho_p)
     per_axis = cp[_SATF] == 1.0
     s = rho_p * _sat_scale(z2p[0], z2p[1], z2p[2], cp[_EPSP])
@@ -588,14 +636,14 @@ def robust_step(t, y, r, cp, mem, u, e):
     euler_rate_matrix(eul[0], eul[1], W)
     inv3(W, Winv)
     for a in range(3):
-        u[1 + a] = Winv[0, a] * tq[0] + Winv[1, a] * tq[1] + Winv[2, a] * tq[2]
+        u[L.QU_M0 + a] = Winv[0, a] * tq[0] + Winv[1, a] * tq[1] + Winv[2, a] * tq[2]
     for i in range(3):
-        e[i] = zp[i]
-        e[3 + i] = zq[i]
-    if e.shape[0] >= 12:  # the full-state law's barriered auxiliary errors z_2p, z_2q
+        e[_E_P + i] = zp[i]
+        e[_E_Q + i] = zq[i]
+    if e.shape[0] >= _NE_FULL:  # the full-state law's barriered auxiliary errors z_2p, z_2q
         for i in range(3):
-            e[6 + i] = z2p[i]
-            e[9 + i] = z2q[i]
+            e[_E_Z2P + i] = z2p[i]
+            e[_E_Z2Q + i] = z2q[i]
 
 
 #: The error bounds' names before 0.2.0 (the thesis's symbols), kept only to say what they became.
@@ -970,7 +1018,7 @@ class FullStateBLFController(_RobustLaw):
 
     name = "fsblf"
     mode = MODE_FULL_STATE
-    n_error = 12
+    n_error = _NE_FULL
     error_names = FULL_STATE_ERROR_NAMES
     stop_on_violation = True
 
@@ -1082,7 +1130,7 @@ class _FunnelLaw:
         kp = sp[:, :1] * np.asarray(g.position_bound)
         kq = sq[:, :1] * np.asarray(g.attitude_bound)
         cols = [kp, kq]
-        if self.n_error >= 12:  # type: ignore[attr-defined]
+        if self.n_error >= _NE_FULL:  # type: ignore[attr-defined]
             # k_2 = k̇ + (Λ1 + κ̄(t)) k(t): the bound the law's z_2 barrier keeps
             for s, k, kd, l1 in ((sp, kp, g.velocity_bound, g.lambda1_p),
                                  (sq, kq, g.attitude_rate_bound, g.lambda1_q)):
