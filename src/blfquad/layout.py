@@ -45,14 +45,41 @@ command ``tau`` (n) and error ``q - q_d`` (n); see :func:`el_slices`.
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass
+
+from numba import njit
 
 #: every declared layout by its key (``Layout.key``), in declaration order
 LAYOUTS: dict[str, Layout] = {}
 
+#: the symbol a field's shape may use for a size known only at run time (the DoF of an
+#: Euler–Lagrange law); such a layout's offsets are polynomials in it (:meth:`Layout.coefficients`)
+DOF = "n"
+#: shape of a last field that takes the rest of the vector (its size is set by its own layout)
+REST = "..."
+
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_DEGREE = 3  # coefficients kept per polynomial: c0 + c1 n + c2 n²
+
+
+def _poly_mul(a, b):
+    out = [0] * _DEGREE
+    for i, x in enumerate(a):
+        for j, y in enumerate(b):
+            if x and y:
+                if i + j >= _DEGREE:
+                    raise ValueError(f"a field's size may be at most quadratic in {DOF!r}")
+                out[i + j] += x * y
+    return tuple(out)
+
+
+def _poly_text(c) -> str:
+    terms = [str(c[0])] if c[0] or not any(c[1:]) else []
+    for k, v in enumerate(c[1:], 1):
+        if v:
+            terms.append(("" if v == 1 else str(v)) + DOF + ("" if k == 1 else f"^{k}"))
+    return " + ".join(terms)
 
 
 @dataclass(frozen=True)
@@ -63,8 +90,10 @@ class Field:
     ----------
     name : str
         Identifier of the field (a valid C identifier: it names the C struct member).
-    shape : int or tuple of int
-        ``()`` a scalar, ``n`` or ``(n,)`` a vector, ``(r, c)`` a row-major matrix.
+    shape : int, str or tuple
+        ``()`` a scalar, ``k`` or ``(k,)`` a vector, ``(r, c)`` a row-major matrix; an entry may
+        be :data:`DOF` (``"n"``, the degrees of freedom, known at run time), and the last field
+        of a layout may be :data:`REST` (``"..."``: the rest of the vector, another layout's).
     unit : str
         SI unit of the entries (``""`` dimensionless, ``"flag"`` a 0/1 switch, ``"code"`` an
         enumeration stored as a float).
@@ -73,22 +102,42 @@ class Field:
     """
 
     name: str
-    shape: int | tuple[int, ...] = ()
+    shape: int | str | tuple = ()
     unit: str = ""
     meaning: str = ""
 
     def __post_init__(self):
-        shape = (self.shape,) if isinstance(self.shape, int) else tuple(self.shape)
         if not _IDENT.match(self.name):
             raise ValueError(f"field name {self.name!r} is not an identifier")
-        if any((not isinstance(d, int)) or d < 0 for d in shape):
-            raise ValueError(f"field {self.name!r}: shape {self.shape!r} must be non-negative ints")
+        if self.shape == REST:
+            return
+        shape = (self.shape,) if isinstance(self.shape, (int, str)) else tuple(self.shape)
+        if any(not ((isinstance(d, int) and d >= 0) or d == DOF) for d in shape):
+            raise ValueError(f"field {self.name!r}: shape {self.shape!r} must be non-negative "
+                             f"ints or {DOF!r}")
         object.__setattr__(self, "shape", shape)
 
     @property
+    def rest(self) -> bool:
+        """True for a :data:`REST` field (size unknown to this layout)."""
+        return self.shape == REST
+
+    @property
+    def size_coefficients(self) -> tuple[int, ...]:
+        """The size as ``(c0, c1, c2)``: ``c0 + c1 n + c2 n²`` floats."""
+        c: tuple[int, ...] = (1,) + (0,) * (_DEGREE - 1)
+        for d in self.shape:
+            c = _poly_mul(c, (0, 1, 0) if d == DOF else (d, 0, 0))
+        return c
+
+    @property
     def size(self) -> int:
-        """Number of floats the field takes (1 for a scalar)."""
-        return math.prod(self.shape)  # type: ignore[arg-type]
+        """Number of floats the field takes (1 for a scalar); needs a concrete shape."""
+        c = self.size_coefficients
+        if self.rest or any(c[1:]):
+            raise TypeError(f"field {self.name!r} has shape {self.shape!r}: its size depends on "
+                            f"{DOF!r}")
+        return c[0]
 
 
 class Layout:
@@ -106,27 +155,59 @@ class Layout:
     Raises
     ------
     ValueError
-        On a repeated key or field name.
+        On a repeated key or field name, or a :data:`REST` field that is not the last.
+
+    Notes
+    -----
+    A layout whose shapes use :data:`DOF` has offsets that depend on ``n``: pass ``n=`` to
+    :meth:`offset`, :meth:`slice`, :meth:`end` and :meth:`size_at`; compiled code evaluates
+    :meth:`coefficients` with :func:`dof_offset`.
     """
 
     def __init__(self, key: str, title: str, fields):
         self.key = key
         self.title = title
         self.fields: tuple[Field, ...] = tuple(fields)
-        self._offsets: dict[str, int] = {}
-        off = 0
-        for f in self.fields:
+        self._offsets: dict[str, tuple[int, ...]] = {}
+        off: tuple[int, ...] = (0,) * _DEGREE
+        for i, f in enumerate(self.fields):
             if f.name in self._offsets:
                 raise ValueError(f"layout {key!r}: field {f.name!r} declared twice")
+            if f.rest and i != len(self.fields) - 1:
+                raise ValueError(f"layout {key!r}: only the last field may be {REST!r}")
             self._offsets[f.name] = off
-            off += f.size
-        self.n = off
+            if not f.rest:
+                off = tuple(x + y for x, y in zip(off, f.size_coefficients))
+        self._size = off
+        self.symbolic = any(any(c[1:]) for c in self._offsets.values()) or any(off[1:])
+        self.open = bool(self.fields) and self.fields[-1].rest
         if key in LAYOUTS:
             raise ValueError(f"layout {key!r} declared twice")
         LAYOUTS[key] = self
 
     def __repr__(self) -> str:
-        return f"Layout({self.key!r}, n={self.n}, fields={[f.name for f in self.fields]})"
+        return f"Layout({self.key!r}, fields={[f.name for f in self.fields]})"
+
+    def _at(self, c, n, what) -> int:
+        if any(c[1:]):
+            if n is None:
+                raise TypeError(f"layout {self.key!r}: {what} depends on {DOF!r}; pass n=")
+            return c[0] + n * (c[1] + n * c[2])
+        return c[0]
+
+    @property
+    def n(self) -> int:
+        """Number of floats (of the declared fields; a :data:`REST` tail adds its own)."""
+        return self._at(self._size, None, "the size")
+
+    @property
+    def size_coefficients(self) -> tuple[int, ...]:
+        """The size of the declared fields as ``(c0, c1, c2)``: ``c0 + c1 n + c2 n²`` floats."""
+        return self._size
+
+    def size_at(self, n: int) -> int:
+        """Number of floats of the declared fields for ``n`` degrees of freedom."""
+        return self._at(self._size, n, "the size")
 
     def field(self, name: str) -> Field:
         """The field ``name`` (``KeyError`` naming the layout's fields if there is none)."""
@@ -136,67 +217,92 @@ class Layout:
         raise KeyError(f"layout {self.key!r} has no field {name!r}; fields: "
                        f"{', '.join(f.name for f in self.fields)}")
 
-    def offset(self, name: str) -> int:
-        """Index of the first float of field ``name``."""
+    def coefficients(self, name: str) -> tuple[int, ...]:
+        """Offset of field ``name`` as ``(c0, c1, c2)``: ``c0 + c1 n + c2 n²`` (for compiled code)."""
         self.field(name)
         return self._offsets[name]
 
-    def size(self, name: str) -> int:
+    def offset(self, name: str, n: int | None = None) -> int:
+        """Index of the first float of field ``name`` (for ``n`` DoF if the layout has them)."""
+        return self._at(self.coefficients(name), n, f"the offset of {name!r}")
+
+    def size(self, name: str, n: int | None = None) -> int:
         """Number of floats of field ``name``."""
-        return self.field(name).size
+        return self._at(self.field(name).size_coefficients, n, f"the size of {name!r}")
 
-    def end(self, name: str) -> int:
+    def end(self, name: str, n: int | None = None) -> int:
         """One past the last float of field ``name``."""
-        return self.offset(name) + self.size(name)
+        return self.offset(name, n) + self.size(name, n)
 
-    def slice(self, name: str) -> slice:
+    def slice(self, name: str, n: int | None = None) -> slice:
         """``slice(offset, end)`` of field ``name`` (for Python code; compiled code reads ints)."""
-        return slice(self.offset(name), self.end(name))
+        if self.field(name).rest:
+            return slice(self.offset(name, n), None)
+        return slice(self.offset(name, n), self.end(name, n))
 
     def table(self) -> str:
         """The layout as a Markdown table: offset, field, shape, unit, meaning."""
-        rows = [f"**{self.key}** ({self.n} floats): {self.title}", "",
+        size = _poly_text(self._size) + (" + the rest" if self.open else "")
+        rows = [f"**{self.key}** ({size} floats): {self.title}", "",
                 "| offset | field | shape | unit | meaning |", "|---|---|---|---|---|"]
         for f in self.fields:
             off = self._offsets[f.name]
-            where = str(off) if f.size == 1 and not f.shape else f"{off}:{off + f.size}"
-            shape = "scalar" if not f.shape else " x ".join(map(str, f.shape))
+            if f.rest:
+                where, shape = f"{_poly_text(off)}:", "rest"
+            else:
+                end = tuple(x + y for x, y in zip(off, f.size_coefficients))
+                scalar = not f.shape
+                where = _poly_text(off) if scalar else f"{_poly_text(off)}:{_poly_text(end)}"
+                shape = "scalar" if scalar else " x ".join(map(str, f.shape))
             rows.append(f"| {where} | `{f.name}` | {shape} | {f.unit or '-'} | {f.meaning} |")
         return "\n".join(rows) + "\n"
 
-    def c_struct(self, name: str) -> str:
+    def c_struct(self, name: str, n: int | None = None) -> str:
         """A C99 ``typedef struct`` with one ``float`` member (or array) per field.
 
         Parameters
         ----------
         name : str
             The C type name.
+        n : int, optional
+            The degrees of freedom, for a layout whose shapes use :data:`DOF`.
 
         Returns
         -------
         str
-            The declaration; each member carries a comment with its unit and meaning, and the
-            struct's size in floats is checked at compile time against :attr:`n`.
+            The declaration; each member carries a comment with its unit and meaning, a
+            :data:`REST` field is a flexible array member, and the struct's size in floats is
+            checked at compile time against the declaration.
         """
         if not _IDENT.match(name):
             raise ValueError(f"C type name {name!r} is not an identifier")
-        lines = [f"/* {self.key}: {_c_comment(self.title)} ({self.n} floats) */",
-                 "typedef struct {"]
+        size = self._at(self._size, n, "the size")
+        lines = [f"/* {self.key}: {_c_comment(self.title)} ({size} floats"
+                 + (" + the rest" if self.open else "") + ") */", "typedef struct {"]
         for f in self.fields:
-            if f.size == 0:
-                continue  # C has no empty arrays; the field takes no float
-            dims = "".join(f"[{d}]" for d in f.shape)
             note = "; ".join(x for x in (f.unit, f.meaning) if x)
+            if f.rest:
+                lines.append(f"    float {f.name}[];  /* {_c_comment(note)} */")
+                continue
+            if self._at(f.size_coefficients, n, "a size") == 0:
+                continue  # C has no empty arrays; the field takes no float
+            dims = "".join(f"[{n if d == DOF else d}]" for d in f.shape)
             lines.append(f"    float {f.name}{dims};  /* {_c_comment(note)} */")
         lines.append(f"}} {name};")
-        lines.append(f"typedef char {name}_has_{self.n}_floats"
-                     f"[(sizeof({name}) == {self.n} * sizeof(float)) ? 1 : -1];")
+        lines.append(f"typedef char {name}_has_{size}_floats"
+                     f"[(sizeof({name}) == {size} * sizeof(float)) ? 1 : -1];")
         return "\n".join(lines) + "\n"
 
 
 def _c_comment(text: str) -> str:
     """``text`` safe inside a C block comment."""
     return text.replace("*/", "* /").replace("/*", "/ *")
+
+
+@njit(cache=True, inline="always")
+def dof_offset(c, n):
+    """``c[0] + n (c[1] + n c[2])``: an offset of :meth:`Layout.coefficients` for ``n`` DoF."""
+    return c[0] + n * (c[1] + n * c[2])
 
 
 def tables() -> str:

@@ -57,21 +57,34 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..models.manipulator import EL_NDOF, el_model_params, el_model_torques, el_scratch_size
+from .. import layout as L
+from ..models.manipulator import EL_NDOF, EL_SCRATCH, el_model_params, el_model_torques
 from .base import Command, Controller
 
 DEFAULT_K1 = 4500.0  # rad⁻² s⁻¹, see module docstring
 DEFAULT_K2 = 16.0  # s⁻¹
 
-# --- controller parameter vector: [n, k_b (n), k_a (n), K1 (n), K2 (n), nominal model ...] ---
-BP_N = 0
-BP_HEAD = 1
-
-
-def _bp_offsets(n: int) -> tuple[int, int, int, int, int]:
-    """Offsets of k_b, k_a, K1, K2 and the nominal model in the BLF parameter vector."""
-    kb = BP_HEAD
-    return kb, kb + n, kb + 2 * n, kb + 3 * n, kb + 4 * n
+#: parameter vector ``cp`` of :func:`blf_step`: the DoF, the gains per joint, the nominal model
+BLF_PARAMS = L.Layout("blf.params", "parameters of blf_step (n-DoF BLF)", [
+    L.Field("n", (), "", "degrees of freedom n"),
+    L.Field("k_b", L.DOF, "rad", "upper error bound per joint"),
+    L.Field("k_a", L.DOF, "rad", "lower error bound (magnitude) per joint"),
+    L.Field("K1", L.DOF, "rad^-2 s^-1", "gain K1"),
+    L.Field("K2", L.DOF, "1/s", "gain K2"),
+    L.Field("model", L.REST, "", "nominal model (layout manipulator.params)"),
+])
+BP_N = BLF_PARAMS.offset("n")
+BP_HEAD = BLF_PARAMS.offset("k_b")
+_KB, _KA = BLF_PARAMS.coefficients("k_b"), BLF_PARAMS.coefficients("k_a")
+_K1, _K2 = BLF_PARAMS.coefficients("K1"), BLF_PARAMS.coefficients("K2")
+_MODEL = BLF_PARAMS.coefficients("model")
+#: memory of :func:`blf_step`, scratch: the nominal terms, then the desired acceleration
+BLF_MEMORY = L.Layout("blf.memory", "memory (scratch) of blf_step", [
+    *EL_SCRATCH.fields,
+    L.Field("acc", L.DOF, "rad/s^2", "desired acceleration"),
+])
+_ACC = BLF_MEMORY.coefficients("acc")
+_MEM_N = BLF_MEMORY.size_coefficients
 
 
 @njit(cache=True)
@@ -83,13 +96,13 @@ def blf_step(t, y, r, cp, mem, u, e):
     Outside the bounds the command is NaN (the law is undefined there).
     """
     n = int(cp[BP_N])
-    okb = BP_HEAD
-    oka = okb + n
-    ok1 = oka + n
-    ok2 = ok1 + n
-    omod = ok2 + n
-    work = mem[0:n * n + 4 * n]
-    acc = mem[n * n + 4 * n:n * n + 5 * n]
+    okb = L.dof_offset(_KB, n)
+    oka = L.dof_offset(_KA, n)
+    ok1 = L.dof_offset(_K1, n)
+    ok2 = L.dof_offset(_K2, n)
+    omod = L.dof_offset(_MODEL, n)
+    work = mem[:L.dof_offset(_ACC, n)]
+    acc = mem[L.dof_offset(_ACC, n):L.dof_offset(_MEM_N, n)]
     inside = True
     for i in range(n):
         z1 = y[i] - r[i]
@@ -172,7 +185,7 @@ class BLFController(Controller):
                                self._model_pp])
 
     def initial_memory(self) -> np.ndarray:
-        return np.zeros(el_scratch_size(self.n) + self.n)
+        return np.zeros(BLF_MEMORY.size_at(self.n))
 
     def error_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """``(-k_a, k_b)`` (rad); ``k_a = k_b`` for the symmetric law."""

@@ -25,41 +25,52 @@ from .attitude import attitude_error, desired_attitude
 from ..sim.scratch import stack_f64
 from .base import Controller, three_numbers
 
-# parameter vector layout
-_KX, _KV, _KR, _KW, _M, _J, _G = 0, 3, 6, 9, 12, 13, 22
-_NP = 23
+#: parameter vector ``cp`` of :func:`geometric_step`
+GEOMETRIC_PARAMS = L.Layout("geometric.params", "parameters of geometric_step (SE(3) baseline)", [
+    L.Field("k_x", 3, "N/m", "position gain"),
+    L.Field("k_v", 3, "N s/m", "velocity gain"),
+    L.Field("k_R", 3, "N m/rad", "attitude gain"),
+    L.Field("k_w", 3, "N m s/rad", "body-rate gain"),
+    L.Field("mass", (), "kg", "nominal mass m̄"),
+    L.Field("inertia", (3, 3), "kg m^2", "nominal inertia J̄, row-major"),
+    L.Field("gravity", (), "m/s^2", "gravity the law assumes"),
+])
+_KX, _KV = GEOMETRIC_PARAMS.offset("k_x"), GEOMETRIC_PARAMS.offset("k_v")
+_KR, _KW = GEOMETRIC_PARAMS.offset("k_R"), GEOMETRIC_PARAMS.offset("k_w")
+_M, _J, _G = GEOMETRIC_PARAMS.offset("mass"), GEOMETRIC_PARAMS.offset("inertia"), GEOMETRIC_PARAMS.offset("gravity")
+_NP = GEOMETRIC_PARAMS.n
 
 
 @njit(cache=True)
 def geometric_step(t, y, r, cp, mem, u, e):
     R = carray(stack_f64(9), (3, 3))
     Rd = carray(stack_f64(9), (3, 3))
-    quat_to_rot(y[6:10], R)
+    quat_to_rot(y[L.QX_Q0:L.QX_Q0 + 4], R)
     m = cp[_M]
     f = carray(stack_f64(3), (3,))
     for i in range(3):
         ep = y[i] - r[i]
-        ev = y[3 + i] - r[3 + i]
+        ev = y[L.QX_V0 + i] - r[L.QR_V0 + i]
         e[i] = ep
-        f[i] = -cp[_KX + i] * ep - cp[_KV + i] * ev + m * r[6 + i]
+        f[i] = -cp[_KX + i] * ep - cp[_KV + i] * ev + m * r[L.QR_A0 + i]
     f[2] += m * cp[_G]
     desired_attitude(f[0], f[1], f[2], r[L.QR_YAW], Rd)
-    u[0] = f[0] * R[0, 2] + f[1] * R[1, 2] + f[2] * R[2, 2]
+    u[L.QU_THRUST] = f[0] * R[0, 2] + f[1] * R[1, 2] + f[2] * R[2, 2]
     eR = carray(stack_f64(3), (3,))
     attitude_error(Rd, R, eR)
     # RᵀR_d (0, 0, ψ̇_d) = ψ̇_d Rᵀ (R_d e3)
     yr = r[L.QR_YAW_RATE]
-    w = y[10:13]
+    w = y[L.QX_W0:L.QX_W0 + 3]
     Jw = carray(stack_f64(3), (3,))
     for i in range(3):
         Jw[i] = cp[_J + 3 * i] * w[0] + cp[_J + 3 * i + 1] * w[1] + cp[_J + 3 * i + 2] * w[2]
     for i in range(3):
         wd = yr * (R[0, i] * Rd[0, 2] + R[1, i] * Rd[1, 2] + R[2, i] * Rd[2, 2])
-        e[3 + i] = eR[i]
-        u[1 + i] = -cp[_KR + i] * eR[i] - cp[_KW + i] * (w[i] - wd)
-    u[1] += w[1] * Jw[2] - w[2] * Jw[1]
-    u[2] += w[2] * Jw[0] - w[0] * Jw[2]
-    u[3] += w[0] * Jw[1] - w[1] * Jw[0]
+        e[L.QE_ATT0 + i] = eR[i]
+        u[L.QU_M0 + i] = -cp[_KR + i] * eR[i] - cp[_KW + i] * (w[i] - wd)
+    u[L.QU_M0] += w[1] * Jw[2] - w[2] * Jw[1]
+    u[L.QU_M0 + 1] += w[2] * Jw[0] - w[0] * Jw[2]
+    u[L.QU_M0 + 2] += w[0] * Jw[1] - w[1] * Jw[0]
 
 
 class GeometricController(Controller):

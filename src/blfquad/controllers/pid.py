@@ -31,17 +31,36 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..models.manipulator import EL_NDOF, el_model_params, el_model_torques, el_scratch_size
+from .. import layout as L
+from ..models.manipulator import EL_NDOF, EL_SCRATCH, el_model_params, el_model_torques
 from .base import Controller
 from .blf import BLFController
 
-# --- parameter vector: [n, Kp (n), Ki (n), Kd (n), nominal model ...] ------------------------
-PP_N = 0
-PP_HEAD = 1
-# --- memory: [t_prev, started, ζ (n), scratch (n² + 4n), acc (n)] ------------------------------
-PM_T_PREV = 0
-PM_STARTED = 1
-PM_HEAD = 2
+#: parameter vector ``cp`` of :func:`pid_step`: the DoF, the gains per joint, the nominal model
+PID_PARAMS = L.Layout("pid.params", "parameters of pid_step (computed-torque PID)", [
+    L.Field("n", (), "", "degrees of freedom n"),
+    L.Field("kp", L.DOF, "1/s^2", "proportional gain"),
+    L.Field("ki", L.DOF, "1/s^3", "integral gain"),
+    L.Field("kd", L.DOF, "1/s", "derivative gain"),
+    L.Field("model", L.REST, "", "nominal model (layout manipulator.params)"),
+])
+PP_N = PID_PARAMS.offset("n")
+PP_HEAD = PID_PARAMS.offset("kp")
+_KP, _KI, _KD = PID_PARAMS.coefficients("kp"), PID_PARAMS.coefficients("ki"), PID_PARAMS.coefficients("kd")
+_MODEL = PID_PARAMS.coefficients("model")
+#: memory of :func:`pid_step`: the last call's time, whether it ran, the integral, scratch
+PID_MEMORY = L.Layout("pid.memory", "memory of pid_step", [
+    L.Field("t_prev", (), "s", "time of the last call"),
+    L.Field("started", (), "flag", "1 once a call has run"),
+    L.Field("integral", L.DOF, "rad s", "the error's integral ζ"),
+    *EL_SCRATCH.fields,
+    L.Field("acc", L.DOF, "rad/s^2", "desired acceleration"),
+])
+PM_T_PREV = PID_MEMORY.offset("t_prev")
+PM_STARTED = PID_MEMORY.offset("started")
+PM_HEAD = PID_MEMORY.offset("integral")
+_WORK = PID_MEMORY.coefficients(EL_SCRATCH.fields[0].name)
+_ACC, _MEM_N = PID_MEMORY.coefficients("acc"), PID_MEMORY.size_coefficients
 
 
 @njit(cache=True)
@@ -51,10 +70,10 @@ def pid_step(t, y, r, cp, mem, u, e):
     ``y = (q, q̇)``, ``r = (q_d, q̇_d, q̈_d)``, ``u = τ`` (N·m), ``e = q - q_d`` (rad).
     """
     n = int(cp[PP_N])
-    okp = PP_HEAD
-    oki = okp + n
-    okd = oki + n
-    omod = okd + n
+    okp = L.dof_offset(_KP, n)
+    oki = L.dof_offset(_KI, n)
+    okd = L.dof_offset(_KD, n)
+    omod = L.dof_offset(_MODEL, n)
     dt = 0.0
     if mem[PM_STARTED] > 0.0:
         dt = t - mem[PM_T_PREV]
@@ -63,8 +82,8 @@ def pid_step(t, y, r, cp, mem, u, e):
     mem[PM_T_PREV] = t
     mem[PM_STARTED] = 1.0
     integ = mem[PM_HEAD:PM_HEAD + n]
-    work = mem[PM_HEAD + n:PM_HEAD + 2 * n + n * n + 4 * n]
-    acc = mem[PM_HEAD + n + n * n + 4 * n:PM_HEAD + 2 * n + n * n + 4 * n]
+    work = mem[L.dof_offset(_WORK, n):L.dof_offset(_ACC, n)]
+    acc = mem[L.dof_offset(_ACC, n):L.dof_offset(_MEM_N, n)]
     for i in range(n):
         z = y[i] - r[i]
         e[i] = z
@@ -155,4 +174,4 @@ class ComputedTorquePID(Controller):
         return np.concatenate([[float(self.n)], self.kp, self.ki, self.kd, self._model_pp])
 
     def initial_memory(self) -> np.ndarray:
-        return np.zeros(PM_HEAD + 2 * self.n + el_scratch_size(self.n))
+        return np.zeros(PID_MEMORY.size_at(self.n))

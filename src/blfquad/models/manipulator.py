@@ -66,46 +66,82 @@ from typing import Literal
 import numpy as np
 from numba import njit
 
+from .. import layout as L
 from ..disturbances.sensors import Sensor
 from .actuators import DirectTorque
 from .base import Plant
 
 GRAVITY = 9.81  # m/s², as printed in the thesis
 
-# --- parameter vector of every EL model (header, then per-joint blocks) ---------------------
-EL_MODEL = 0  # model id, see MODEL_*
-EL_NDOF = 1  # n
-EL_D_OMEGA = 2  # disturbance frequency, rad/s
-EL_HEAD = 3  # friction (n) starts here, then disturbance amplitude (n), then the model block
+#: parameter vector of every EL model: header, per-joint blocks, then the model's own block
+EL_PARAMS = L.Layout("manipulator.params", "Euler-Lagrange plant / nominal model parameters", [
+    L.Field("model", (), "code", "model id, see MODEL_*"),
+    L.Field("ndof", (), "", "degrees of freedom n"),
+    L.Field("d_omega", (), "rad/s", "disturbance frequency"),
+    L.Field("friction", L.DOF, "N m", "Coulomb friction coefficient per joint"),
+    L.Field("disturbance", L.DOF, "N m", "disturbance amplitude per joint"),
+    L.Field("block", L.REST, "", "the model's own block (TWO_LINK for MODEL_TWO_LINK)"),
+])
+EL_MODEL = EL_PARAMS.offset("model")  # model id, see MODEL_*
+EL_NDOF = EL_PARAMS.offset("ndof")  # n
+EL_D_OMEGA = EL_PARAMS.offset("d_omega")  # disturbance frequency, rad/s
+EL_HEAD = EL_PARAMS.offset("friction")  # friction (n), then disturbance amplitude (n), then the block
+#: offsets of the per-joint blocks as coefficients in n (layout.dof_offset), for compiled code
+_EL_FRICTION = EL_PARAMS.coefficients("friction")
+_EL_DISTURBANCE = EL_PARAMS.coefficients("disturbance")
+_EL_BLOCK = EL_PARAMS.coefficients("block")
 
 MODEL_TWO_LINK = 1
 
-# --- the two-link block, offsets from el_model_offset(2) ---------------------------------------
-TL_M1, TL_M2, TL_L1, TL_L2, TL_G, TL_CORIOLIS = 0, 1, 2, 3, 4, 5
-TL_N = 6
+#: the two-link block, offsets from el_model_offset(2)
+TWO_LINK = L.Layout("manipulator.two_link", "block of the two-link arm in manipulator.params", [
+    L.Field("m1", (), "kg", "mass of link 1"),
+    L.Field("m2", (), "kg", "mass of link 2"),
+    L.Field("l1", (), "m", "length of link 1"),
+    L.Field("l2", (), "m", "length of link 2"),
+    L.Field("gravity", (), "m/s^2", "gravitational acceleration"),
+    L.Field("coriolis", (), "code", "CORIOLIS_PRINTED or CORIOLIS_CONSISTENT"),
+])
+TL_M1, TL_M2 = TWO_LINK.offset("m1"), TWO_LINK.offset("m2")
+TL_L1, TL_L2 = TWO_LINK.offset("l1"), TWO_LINK.offset("l2")
+TL_G, TL_CORIOLIS = TWO_LINK.offset("gravity"), TWO_LINK.offset("coriolis")
+TL_N = TWO_LINK.n
 CORIOLIS_PRINTED = 0.0
 CORIOLIS_CONSISTENT = 1.0
 _CORIOLIS_CODES = {"printed": CORIOLIS_PRINTED, "consistent": CORIOLIS_CONSISTENT}
 
+#: scratch of the EL terms: the mass matrix, then C q̇, g, f and the right-hand side of the solve
+EL_SCRATCH = L.Layout("manipulator.scratch", "scratch of el_model_torques and el_deriv", [
+    L.Field("M", (L.DOF, L.DOF), "kg m^2", "mass matrix, row-major"),
+    L.Field("cqd", L.DOF, "N m", "Coriolis torque C q̇"),
+    L.Field("g", L.DOF, "N m", "gravity torque"),
+    L.Field("f", L.DOF, "N m", "friction torque"),
+    L.Field("b", L.DOF, "N m", "right-hand side of the solve for q̈ (el_deriv)"),
+])
+_S_M, _S_CQD = EL_SCRATCH.coefficients("M"), EL_SCRATCH.coefficients("cqd")
+_S_G, _S_F = EL_SCRATCH.coefficients("g"), EL_SCRATCH.coefficients("f")
+_S_B = EL_SCRATCH.coefficients("b")
+_S_N = EL_SCRATCH.size_coefficients  # the scratch's length
+
 
 def el_friction_offset(n: int) -> int:
     """Index of the first Coulomb friction coefficient in an EL parameter vector."""
-    return EL_HEAD
+    return EL_PARAMS.offset("friction", n)
 
 
 def el_disturbance_offset(n: int) -> int:
     """Index of the first disturbance amplitude in an EL parameter vector."""
-    return EL_HEAD + n
+    return EL_PARAMS.offset("disturbance", n)
 
 
 def el_model_offset(n: int) -> int:
     """Index where the model-specific block of an EL parameter vector starts."""
-    return EL_HEAD + 2 * n
+    return EL_PARAMS.offset("block", n)
 
 
 def el_scratch_size(n: int) -> int:
     """Length of the scratch vector :func:`el_model_torques` needs: M (n²) and four n-vectors."""
-    return n * n + 4 * n
+    return EL_SCRATCH.size_at(n)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -200,12 +236,12 @@ def el_terms(q, qd, pp, M, cqd, g, f):
     An unknown model id fills NaN, which the engine reports as a non-finite state or command.
     """
     n = q.shape[0]
-    fo = EL_HEAD
+    fo = L.dof_offset(_EL_FRICTION, n)
     for i in range(n):
         v = qd[i]
         s = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
         f[i] = pp[fo + i] * s
-    o = EL_HEAD + 2 * n
+    o = L.dof_offset(_EL_BLOCK, n)
     model = int(pp[EL_MODEL])
     if model == MODEL_TWO_LINK and n == 2:
         two_link_terms(q, qd, pp, o, M, cqd, g)
@@ -221,7 +257,7 @@ def el_terms(q, qd, pp, M, cqd, g, f):
 def el_coriolis_matrix(q, qd, pp, C):
     """Fill the Coriolis matrix ``C`` (n*n, row-major, N·m·s) of the model in ``pp``."""
     n = q.shape[0]
-    o = EL_HEAD + 2 * n
+    o = L.dof_offset(_EL_BLOCK, n)
     if int(pp[EL_MODEL]) == MODEL_TWO_LINK and n == 2:
         c11, c12, c21, c22 = two_link_coriolis(q, qd, pp, o)
         C[0] = c11
@@ -238,7 +274,7 @@ def el_disturbance(t, pp, d):
     """External disturbance torque ``d_i = A_i sin(ω t)`` (n,), N·m, at time ``t`` (s)."""
     n = d.shape[0]
     s = np.sin(pp[EL_D_OMEGA] * t)
-    o = EL_HEAD + n
+    o = L.dof_offset(_EL_DISTURBANCE, n)
     for i in range(n):
         d[i] = pp[o + i] * s
 
@@ -252,11 +288,10 @@ def el_model_torques(q, qd, pp, acc, work, tau):
     :func:`el_scratch_size` ``(n)``.
     """
     n = q.shape[0]
-    nn = n * n
-    M = work[0:nn]
-    cqd = work[nn:nn + n]
-    g = work[nn + n:nn + 2 * n]
-    f = work[nn + 2 * n:nn + 3 * n]
+    M = work[L.dof_offset(_S_M, n):L.dof_offset(_S_CQD, n)]
+    cqd = work[L.dof_offset(_S_CQD, n):L.dof_offset(_S_G, n)]
+    g = work[L.dof_offset(_S_G, n):L.dof_offset(_S_F, n)]
+    f = work[L.dof_offset(_S_F, n):L.dof_offset(_S_B, n)]
     el_terms(q, qd, pp, M, cqd, g, f)
     for i in range(n):
         s = cqd[i] + g[i] + f[i]
@@ -273,13 +308,12 @@ def el_deriv(t, x, tau, pp, out):
     for n of a few joints this costs far less than the solve).
     """
     n = x.shape[0] // 2
-    nn = n * n
-    w = np.empty(nn + 4 * n)
-    M = w[0:nn]
-    cqd = w[nn:nn + n]
-    g = w[nn + n:nn + 2 * n]
-    f = w[nn + 2 * n:nn + 3 * n]
-    b = w[nn + 3 * n:nn + 4 * n]
+    w = np.empty(L.dof_offset(_S_N, n))
+    M = w[L.dof_offset(_S_M, n):L.dof_offset(_S_CQD, n)]
+    cqd = w[L.dof_offset(_S_CQD, n):L.dof_offset(_S_G, n)]
+    g = w[L.dof_offset(_S_G, n):L.dof_offset(_S_F, n)]
+    f = w[L.dof_offset(_S_F, n):L.dof_offset(_S_B, n)]
+    b = w[L.dof_offset(_S_B, n):L.dof_offset(_S_N, n)]
     q = x[0:n]
     qd = x[n:2 * n]
     el_terms(q, qd, pp, M, cqd, g, f)
