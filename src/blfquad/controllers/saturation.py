@@ -67,21 +67,36 @@ from ..rotations import quat_to_rot
 from ..sim.scratch import stack_f64
 from .robust import FullStateBLFController, RobustGains, RSBController, robust_step
 
-# the auxiliary block, appended after the robust law's own parameters; its offset is cp[-1]
-_A_NR = 0          # length of the robust law's memory (its memory comes first)
-_A_C = 1           # auxiliary-system rate c, 1/s
-_A_KAPPA = 2       # clamp of χ1 as a fraction of the position bound
-_A_MBAR = 3        # nominal mass, kg
-_A_K = 4           # position bounds (3), m
-_A_PRIORITY = 7    # 1: deliver the attitude-first wrench (prioritize), 0: the law's own
-_A_KE = 8          # the law's own error bounds (up to 12: k_p, k_q[, k_2p, k_2q])
-_A_NGUARD = 20     # how many of them end the flight (NaN command) when reached
-_A_AP = 21         # allocation parameters (layout QA_*)
-_A_N = 21 + L.QA_N
-# the auxiliary memory, after the robust law's: initialised flag, last time, χ1 (3), χ2 (3),
-# Δ (3) held over the next interval
-_M_INIT, _M_T, _M_CHI1, _M_CHI2, _M_DELTA = 0, 1, 2, 5, 8
-_M_N = 11
+#: the auxiliary block, appended after the robust law's own parameters; its offset is cp[-1]
+AW_PARAMS = L.Layout("saturation.params", "auxiliary block of aw_robust_step (after the law's)", [
+    L.Field("n_memory", (), "", "length of the robust law's memory (its memory comes first)"),
+    L.Field("c", (), "1/s", "auxiliary-system rate c"),
+    L.Field("kappa", (), "", "clamp of χ1 as a fraction of the position bound"),
+    L.Field("mass", (), "kg", "nominal mass"),
+    L.Field("k_p", 3, "m", "position bounds"),
+    L.Field("priority", (), "flag", "1: deliver the attitude-first wrench, 0: the law's own"),
+    L.Field("k_e", 12, "m, rad, m/s, rad/s", "the law's own error bounds (k_p, k_q[, k_2p, k_2q])"),
+    L.Field("n_guard", (), "", "how many of them end the flight (NaN command) when reached"),
+    L.Field("allocation", L.QA_N, "", "allocation parameters (layout rotors.allocation)"),
+    L.Field("start", (), "", "where the block starts in cp (read as cp[-1])"),
+])
+_A_NR, _A_C = AW_PARAMS.offset("n_memory"), AW_PARAMS.offset("c")
+_A_KAPPA, _A_MBAR = AW_PARAMS.offset("kappa"), AW_PARAMS.offset("mass")
+_A_K, _A_PRIORITY = AW_PARAMS.offset("k_p"), AW_PARAMS.offset("priority")
+_A_KE, _A_NGUARD = AW_PARAMS.offset("k_e"), AW_PARAMS.offset("n_guard")
+_A_AP = AW_PARAMS.offset("allocation")
+_A_N = _A_START = AW_PARAMS.offset("start")
+#: the auxiliary memory, after the robust law's
+AW_MEMORY = L.Layout("saturation.memory", "auxiliary memory of aw_robust_step (after the law's)", [
+    L.Field("init", (), "flag", "1 once the first step has run"),
+    L.Field("t", (), "s", "time of the last step"),
+    L.Field("chi1", 3, "m", "auxiliary state χ1"),
+    L.Field("chi2", 3, "m/s", "auxiliary state χ2"),
+    L.Field("delta", 3, "m/s^2", "Δ held over the next interval"),
+])
+_M_INIT, _M_T = AW_MEMORY.offset("init"), AW_MEMORY.offset("t")
+_M_CHI1, _M_CHI2, _M_DELTA = AW_MEMORY.offset("chi1"), AW_MEMORY.offset("chi2"), AW_MEMORY.offset("delta")
+_M_N = AW_MEMORY.n
 
 
 @njit(cache=True)
@@ -214,7 +229,7 @@ def aw_robust_step(t, y, r, cp, mem, u, e):
     if dt > 0.0:
         aux_advance(c, dt, chi1, chi2, delta, bound)
     rm = carray(stack_f64(18), (18,))  # a literal: the stack slots are sized at compile time
-    for j in range(18):  # L.QR_N
+    for j in range(L.QR_N):
         rm[j] = r[j]
     for i in range(3):
         d1 = -c * chi1[i] + chi2[i]           # χ̇1
@@ -222,8 +237,8 @@ def aw_robust_step(t, y, r, cp, mem, u, e):
         rm[i] += chi1[i]
         if abs(chi1[i]) >= bound[i] and d1 * chi1[i] > 0.0:
             continue                          # held at the clamp: no outward rate
-        rm[3 + i] += d1
-        rm[6 + i] += -c * d1 + d2             # χ̈1
+        rm[L.QR_V0 + i] += d1
+        rm[L.QR_A0 + i] += -c * d1 + d2             # χ̈1
     robust_step(t, y, rm, cp, mem[:nr], u, e)
     outside = False
     # the barriers' domain: z̃ = z_p − χ1, then (rsb-aw) the law's own z_q
@@ -239,11 +254,11 @@ def aw_robust_step(t, y, r, cp, mem, u, e):
     # attitude first: the deliverable wrench nearest the law's, and its thrust change, fed to
     # the auxiliary system over the next interval
     R = carray(stack_f64(9), (3, 3))
-    quat_to_rot(y[6:10], R)
+    quat_to_rot(y[L.QX_Q0:L.QX_Q0 + 4], R)
     if cp[off + _A_PRIORITY] != 0.0:
         w = carray(stack_f64(4), (4,))
         prioritize(u, ap, w)
-        dT = w[0] - u[0]
+        dT = w[L.QU_THRUST] - u[L.QU_THRUST]
         for j in range(4):
             u[j] = w[j]
     else:
@@ -302,7 +317,7 @@ class _SaturationAware:
     def params(self) -> np.ndarray:
         base = super().params()  # type: ignore[misc]
         g = self.gains  # type: ignore[attr-defined]
-        block = np.zeros(_A_N + 1)
+        block = np.zeros(AW_PARAMS.n)
         block[_A_NR] = len(super().initial_memory())  # type: ignore[misc]
         block[_A_C] = self.aw_rate
         block[_A_KAPPA] = self.aw_limit
@@ -313,7 +328,7 @@ class _SaturationAware:
         block[_A_MBAR] = g.mass
         block[_A_K:_A_K + 3] = g.position_bound
         block[_A_AP:_A_AP + L.QA_N] = pack_allocation(self.vehicle)
-        block[-1] = base.shape[0]  # where the block starts
+        block[_A_START] = base.shape[0]  # where the block starts
         return np.ascontiguousarray(np.r_[base, block])
 
     def initial_memory(self) -> np.ndarray:
@@ -325,7 +340,7 @@ class _SaturationAware:
         if mem is None:
             raise RuntimeError("no update() yet: the auxiliary system starts at the first command")
         nr = len(super().initial_memory())  # type: ignore[misc]
-        return mem[nr + _M_CHI1: nr + _M_CHI2 + 3].copy()
+        return mem[nr + _M_CHI1: nr + _M_CHI2 + AW_MEMORY.size("chi2")].copy()
 
 
 class RSBAWController(_SaturationAware, RSBController):
