@@ -130,21 +130,46 @@ _FEATURE_REFINE = 5
 # ---------------------------------------------------------------------------------------------
 # packed world vector ``wp`` (private layout, written by World.params, read by world_clearance)
 # ---------------------------------------------------------------------------------------------
-_WP_N_OBS = 0  # number of obstacles
-_WP_RADIUS = 1  # footprint radius R_f, m
-_WP_Z_LO = 2  # footprint bottom along body z, m
-_WP_Z_HI = 3  # footprint top along body z, m
-_WP_SPHERE = 4  # radius of the footprint's bounding sphere about its mid-height centre, m
-_WP_HAS_BOX = 5  # 1.0 when the world has bounds
-_WP_BOX = 8  # world bounds: x, y, z minimum then x, y, z maximum, m
-_WP_HEAD = 16
-# obstacle record: type, first feature record (absolute index into wp), feature count, geometry
-# (9 floats), whether a contact ends the flight (1.0) or is recorded and flown through (0.0)
-_OB_TYPE, _OB_FEAT, _OB_NFEAT, _OB_G, _OB_ENDS = 0, 1, 2, 3, 12
-_OB_N = 16
-# feature record: kind, inflation radius (m), geometry
-_FT_KIND, _FT_INFL, _FT_G = 0, 1, 2
-_FT_N = 12
+WORLD_HEADER = L.Layout("world.header", "head of the packed world wp (obstacle records follow)", [
+    L.Field("n_obstacles", (), "", "number of obstacles"),
+    L.Field("radius", (), "m", "footprint radius R_f"),
+    L.Field("z_lo", (), "m", "footprint bottom along body z"),
+    L.Field("z_hi", (), "m", "footprint top along body z"),
+    L.Field("sphere", (), "m", "radius of the footprint's bounding sphere about its mid-height centre"),
+    L.Field("has_box", (), "flag", "1 when the world has bounds"),
+    L.Field("spare_a", 2, "", "unused (the offsets predate the declaration)"),
+    L.Field("box", (2, 3), "m", "world bounds: x, y, z minimum then x, y, z maximum"),
+    L.Field("spare_b", 2, "", "unused"),
+])
+_WP_N_OBS = WORLD_HEADER.offset("n_obstacles")
+_WP_RADIUS = WORLD_HEADER.offset("radius")
+_WP_Z_LO, _WP_Z_HI = WORLD_HEADER.offset("z_lo"), WORLD_HEADER.offset("z_hi")
+_WP_SPHERE = WORLD_HEADER.offset("sphere")
+_WP_HAS_BOX = WORLD_HEADER.offset("has_box")
+_WP_BOX = WORLD_HEADER.offset("box")
+_WP_BOX_HI = _WP_BOX + 3  # the maximum corner
+_WP_HEAD = WORLD_HEADER.n
+#: obstacle record, one per obstacle after the header
+WORLD_OBSTACLE = L.Layout("world.obstacle", "one obstacle record of the packed world", [
+    L.Field("type", (), "code", "_GROUND, _BOX, _PIPE or _RING"),
+    L.Field("first_feature", (), "", "first feature record (absolute index into wp)"),
+    L.Field("n_features", (), "", "feature count"),
+    L.Field("geometry", 9, "m", "the obstacle's own geometry (its pack)"),
+    L.Field("ends_flight", (), "flag", "1: a contact ends the flight, 0: recorded and flown through"),
+    L.Field("spare", 3, "", "unused"),
+])
+_OB_TYPE, _OB_FEAT = WORLD_OBSTACLE.offset("type"), WORLD_OBSTACLE.offset("first_feature")
+_OB_NFEAT, _OB_G = WORLD_OBSTACLE.offset("n_features"), WORLD_OBSTACLE.offset("geometry")
+_OB_ENDS = WORLD_OBSTACLE.offset("ends_flight")
+_OB_N = WORLD_OBSTACLE.n
+#: feature record (the features of all obstacles follow the obstacle records)
+WORLD_FEATURE = L.Layout("world.feature", "one feature record of the packed world", [
+    L.Field("kind", (), "code", "_CIRCLE or _SEGMENT"),
+    L.Field("inflation", (), "m", "inflation radius"),
+    L.Field("geometry", 10, "m", "the feature's geometry"),
+])
+_FT_KIND, _FT_INFL, _FT_G = WORLD_FEATURE.offset("kind"), WORLD_FEATURE.offset("inflation"), WORLD_FEATURE.offset("geometry")
+_FT_N = WORLD_FEATURE.n
 
 _GROUND, _BOX, _PIPE, _RING = 0, 1, 2, 3
 _CIRCLE, _SEGMENT = 0, 1
@@ -827,8 +852,8 @@ def world_clearance(t, x, wp, clearance):
     bx, by, bz = rf * r01, rf * r11, rf * r21
     code = WORLD_FREE
     if wp[_WP_HAS_BOX] != 0.0 and not (
-            wp[_WP_BOX] <= px <= wp[_WP_BOX + 3] and wp[_WP_BOX + 1] <= py <= wp[_WP_BOX + 4]
-            and wp[_WP_BOX + 2] <= pz <= wp[_WP_BOX + 5]):
+            wp[_WP_BOX] <= px <= wp[_WP_BOX_HI] and wp[_WP_BOX + 1] <= py <= wp[_WP_BOX_HI + 1]
+            and wp[_WP_BOX + 2] <= pz <= wp[_WP_BOX_HI + 2]):
         code |= WORLD_OUTSIDE
     for j in range(int(wp[_WP_N_OBS])):
         b = _WP_HEAD + j * _OB_N
@@ -958,14 +983,15 @@ class World:
         wp[_WP_SPHERE] = fp.bounding_radius
         if self.bounds is not None:
             wp[_WP_HAS_BOX] = 1.0
-            wp[_WP_BOX:_WP_BOX + 6] = (*self.bounds[0], *self.bounds[1])
+            wp[WORLD_HEADER.slice("box")] = (*self.bounds[0], *self.bounds[1])
         f = _WP_HEAD + n * _OB_N
         for j, (rec, feats) in enumerate(records):
             b = _WP_HEAD + j * _OB_N
-            wp[b + _OB_TYPE] = rec[0]
+            kind, *geometry = rec  # (type, geometry...)
+            wp[b + _OB_TYPE] = kind
             wp[b + _OB_FEAT] = f
             wp[b + _OB_NFEAT] = len(feats)
-            wp[b + _OB_G:b + _OB_G + len(rec) - 1] = rec[1:]
+            wp[b + _OB_G:b + _OB_G + len(geometry)] = geometry
             wp[b + _OB_ENDS] = float(getattr(self.obstacles[j], "ends_flight", False))
             for feat in feats:
                 wp[f:f + len(feat)] = feat
