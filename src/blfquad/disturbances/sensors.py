@@ -67,11 +67,22 @@ def _prefix_sense(t, x, sp, noise_row, y):
         y[i] = x[i]
 
 
+_Q0, _V0, _W0 = L.QX_Q0, L.QX_V0, L.QX_W0  # state and measurement share these offsets
+#: noise row of the full-state quadrotor sensor: additive on p, v, ω; a small rotation on q
+STATE_NOISE = L.Layout("sensors.state_noise", "noise row of the quadrotor state sensor", [
+    L.Field("pos", 3, "m", "position noise"),
+    L.Field("vel", 3, "m/s", "velocity noise"),
+    L.Field("att", 3, "rad", "small body rotation applied to the attitude"),
+    L.Field("omega", 3, "rad/s", "body-rate noise"),
+])
+_NZ_V, _NZ_A, _NZ_W = STATE_NOISE.offset("vel"), STATE_NOISE.offset("att"), STATE_NOISE.offset("omega")
+
+
 @njit(cache=True, inline="always")
 def perturbed_quaternion(x, d0, d1, d2):
     """The state's attitude turned by the small body rotation ``d`` (rad):
     ``q ⊗ (1, d/2)``, renormalised."""
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    qw, qx, qy, qz = x[_Q0], x[_Q0 + 1], x[_Q0 + 2], x[_Q0 + 3]
     dx, dy, dz = 0.5 * d0, 0.5 * d1, 0.5 * d2
     mw = qw - qx * dx - qy * dy - qz * dz
     mx = qx + qw * dx + qy * dz - qz * dy
@@ -87,9 +98,10 @@ def _quadrotor_sense(t, x, sp, nz, y):
     # right, q_meas = q ⊗ exp(δ/2) to first order, then renormalised.
     for i in range(3):
         y[i] = x[i] + nz[i]
-        y[3 + i] = x[3 + i] + nz[3 + i]
-        y[10 + i] = x[10 + i] + nz[9 + i]
-    y[6], y[7], y[8], y[9] = perturbed_quaternion(x, nz[6], nz[7], nz[8])
+        y[_V0 + i] = x[_V0 + i] + nz[_NZ_V + i]
+        y[_W0 + i] = x[_W0 + i] + nz[_NZ_W + i]
+    y[_Q0], y[_Q0 + 1], y[_Q0 + 2], y[_Q0 + 3] = perturbed_quaternion(
+        x, nz[_NZ_A], nz[_NZ_A + 1], nz[_NZ_A + 2])
 
 
 @njit(cache=True, inline="always")
@@ -113,7 +125,13 @@ def dropout_windows(dropouts, owner: str) -> np.ndarray:
     return np.array(out)
 
 
-_QS_HAVE, _QS_Y, _QS_DROP = 0, 1, 1 + L.QY_N  # held-sample flag, held sample, windows
+#: state of the holding quadrotor sensor (fresh per run): held-sample flag, sample, windows
+HOLD_STATE = L.Layout("sensors.hold", "parameters / state of the quadrotor sensor with dropouts", [
+    L.Field("have", (), "flag", "1 once a sample is held"),
+    L.Field("y", L.QY_N, "", "the held sample (layout quadrotor.measurement)"),
+    L.Field("dropouts", L.REST, "s", "dropout windows: count, then start/end pairs"),
+])
+_QS_HAVE, _QS_Y, _QS_DROP = HOLD_STATE.offset("have"), HOLD_STATE.offset("y"), HOLD_STATE.offset("dropouts")
 
 
 @njit(cache=True)
@@ -144,7 +162,7 @@ class QuadrotorSensor(Sensor):
         before (a motion-capture dropout fault).
     """
 
-    n_noise = 12
+    n_noise = STATE_NOISE.n
 
     def __init__(self, rate=None, std_position=0.0, std_velocity=0.0, std_attitude=0.0,
                  std_rate=0.0, dropouts=()):
@@ -173,16 +191,45 @@ class QuadrotorSensor(Sensor):
 
 
 # --- motion capture ----------------------------------------------------------------------------
-# parameter/state vector of the mocap sensor (fresh per run: the engine copies params())
-_MC_DT, _MC_LAT, _MC_AV, _MC_AW, _MC_INIT, _MC_HEAD = 0, 1, 2, 3, 4, 5
-_MC_PREV = 6  # previous delivered pose (p 3, q 4)
-_MC_V = 13  # filtered velocity estimate (3)
-_MC_W = 16  # filtered body-rate estimate (3)
-_MC_GYRO = 19  # 1: body rates from the onboard gyro, 0: from mocap finite differences
-_MC_DEC, _MC_CNT = 20, 21  # sensor calls per capture, calls so far
-_MC_ANCHOR = 22  # 1: a dropout ended, the next delivered pose re-anchors the differences
-_MC_DROPS = 23  # index in sp of the dropout windows (count, then start/end pairs)
-_MC_FIFO = 24  # (latency + 1) poses of 7
+#: a pose as motion capture delivers it
+POSE = L.Layout("sensors.pose", "a motion-capture pose", [
+    L.Field("pos", 3, "m", "position"),
+    L.Field("quat", 4, "", "attitude quaternion (w, x, y, z)"),
+])
+_PQ, _POSE_N = POSE.offset("quat"), POSE.n
+#: parameter/state vector of the mocap sensor (fresh per run: the engine copies params())
+MOCAP_STATE = L.Layout("sensors.mocap", "parameters / state of the motion-capture sensor", [
+    L.Field("dt", (), "s", "capture interval"),
+    L.Field("latency", (), "", "captures between capture and delivery"),
+    L.Field("alpha_v", (), "", "velocity low-pass coefficient per capture"),
+    L.Field("alpha_w", (), "", "body-rate low-pass coefficient per capture"),
+    L.Field("init", (), "flag", "1 once the first capture filled the FIFO"),
+    L.Field("head", (), "", "FIFO head"),
+    L.Field("prev", POSE.n, "m, -", "previous delivered pose (layout sensors.pose)"),
+    L.Field("v", 3, "m/s", "filtered velocity estimate"),
+    L.Field("w", 3, "rad/s", "filtered body-rate estimate"),
+    L.Field("gyro", (), "flag", "1: body rates from the onboard gyro, 0: from mocap differences"),
+    L.Field("decimation", (), "", "sensor calls per capture"),
+    L.Field("count", (), "", "calls so far"),
+    L.Field("anchor", (), "flag", "1: a dropout ended, the next pose re-anchors the differences"),
+    L.Field("drops", (), "", "index in sp of the dropout windows (count, then start/end pairs)"),
+    L.Field("fifo", L.REST, "m, -", "(latency + 1) poses, then the dropout windows"),
+])
+_MC_DT, _MC_LAT = MOCAP_STATE.offset("dt"), MOCAP_STATE.offset("latency")
+_MC_AV, _MC_AW = MOCAP_STATE.offset("alpha_v"), MOCAP_STATE.offset("alpha_w")
+_MC_INIT, _MC_HEAD = MOCAP_STATE.offset("init"), MOCAP_STATE.offset("head")
+_MC_PREV, _MC_V, _MC_W = MOCAP_STATE.offset("prev"), MOCAP_STATE.offset("v"), MOCAP_STATE.offset("w")
+_MC_GYRO = MOCAP_STATE.offset("gyro")
+_MC_DEC, _MC_CNT = MOCAP_STATE.offset("decimation"), MOCAP_STATE.offset("count")
+_MC_ANCHOR, _MC_DROPS = MOCAP_STATE.offset("anchor"), MOCAP_STATE.offset("drops")
+_MC_FIFO = MOCAP_STATE.offset("fifo")
+#: noise row of the mocap sensor
+MOCAP_NOISE = L.Layout("sensors.mocap_noise", "noise row of the motion-capture sensor", [
+    L.Field("pos", 3, "m", "position noise"),
+    L.Field("att", 3, "rad", "small body rotation of the attitude"),
+    L.Field("gyro", 3, "rad/s", "gyro noise"),
+])
+_MZ_A, _MZ_G = MOCAP_NOISE.offset("att"), MOCAP_NOISE.offset("gyro")
 
 
 @njit(cache=True)
@@ -193,22 +240,22 @@ def _mocap_capture(x, sp, nz, deliver):
     delivered after re-anchors the differences instead of differencing across the gap."""
     dt = sp[_MC_DT]
     depth = int(sp[_MC_LAT]) + 1
-    mw, mx, my, mz = perturbed_quaternion(x, nz[3], nz[4], nz[5])
+    mw, mx, my, mz = perturbed_quaternion(x, nz[_MZ_A], nz[_MZ_A + 1], nz[_MZ_A + 2])
     head = int(sp[_MC_HEAD])
     first = sp[_MC_INIT] == 0.0
     for j in range(depth if first else 1):  # the first sample fills the FIFO: at rest before
         if not first:
             head = (head + 1) % depth
-        b = _MC_FIFO + 7 * (j if first else head)
+        b = _MC_FIFO + _POSE_N * (j if first else head)
         for i in range(3):
             sp[b + i] = x[i] + nz[i]
-        sp[b + 3], sp[b + 4], sp[b + 5], sp[b + 6] = mw, mx, my, mz
+        sp[b + _PQ], sp[b + _PQ + 1], sp[b + _PQ + 2], sp[b + _PQ + 3] = mw, mx, my, mz
     sp[_MC_HEAD] = head
-    out = _MC_FIFO + 7 * ((head + 1) % depth)
+    out = _MC_FIFO + _POSE_N * ((head + 1) % depth)
     if first:
-        for i in range(7):
+        for i in range(_POSE_N):
             sp[_MC_PREV + i] = sp[out + i]
-        for i in range(6):
+        for i in range(6):  # v and w
             sp[_MC_V + i] = 0.0
         sp[_MC_INIT] = 1.0
     if not deliver:
@@ -216,11 +263,12 @@ def _mocap_capture(x, sp, nz, deliver):
         return
     if sp[_MC_ANCHOR] > 0.0:
         sp[_MC_ANCHOR] = 0.0
-        for i in range(7):
+        for i in range(_POSE_N):
             sp[_MC_PREV + i] = sp[out + i]
         return
-    pw, px, py, pz = sp[_MC_PREV + 3], sp[_MC_PREV + 4], sp[_MC_PREV + 5], sp[_MC_PREV + 6]
-    cw, cx, cy, cz = sp[out + 3], sp[out + 4], sp[out + 5], sp[out + 6]
+    pq, oq = _MC_PREV + _PQ, out + _PQ
+    pw, px, py, pz = sp[pq], sp[pq + 1], sp[pq + 2], sp[pq + 3]
+    cw, cx, cy, cz = sp[oq], sp[oq + 1], sp[oq + 2], sp[oq + 3]
     if pw * cw + px * cx + py * cy + pz * cz < 0.0:  # same hemisphere as the previous sample
         cw, cx, cy, cz = -cw, -cx, -cy, -cz
     # δq = q_prev* ⊗ q_now ≈ (1, ω dt / 2) in body axes
@@ -235,7 +283,7 @@ def _mocap_capture(x, sp, nz, deliver):
         sp[_MC_V + i] += sp[_MC_AV] * (v_raw - sp[_MC_V + i])
         sp[_MC_W + i] += sp[_MC_AW] * (w_raw[i] - sp[_MC_W + i])
         sp[_MC_PREV + i] = sp[out + i]
-    sp[_MC_PREV + 3], sp[_MC_PREV + 4], sp[_MC_PREV + 5], sp[_MC_PREV + 6] = cw, cx, cy, cz
+    sp[pq], sp[pq + 1], sp[pq + 2], sp[pq + 3] = cw, cx, cy, cz
 
 
 @njit(cache=True)
@@ -246,11 +294,11 @@ def _mocap_sense(t, x, sp, nz, y):
     gyro = sp[_MC_GYRO] > 0.0
     for i in range(3):
         y[i] = sp[_MC_PREV + i]
-        y[3 + i] = sp[_MC_V + i]
+        y[_V0 + i] = sp[_MC_V + i]
         # body rates: the onboard gyro (now, at every call) or the mocap finite difference
-        y[10 + i] = x[10 + i] + nz[6 + i] if gyro else sp[_MC_W + i]
+        y[_W0 + i] = x[_W0 + i] + nz[_MZ_G + i] if gyro else sp[_MC_W + i]
     for i in range(4):
-        y[6 + i] = sp[_MC_PREV + 3 + i]
+        y[_Q0 + i] = sp[_MC_PREV + _PQ + i]
 
 
 class MotionCaptureSensor(Sensor):
@@ -291,7 +339,7 @@ class MotionCaptureSensor(Sensor):
         estimate) is held; the gyro keeps reading.
     """
 
-    n_noise = 9
+    n_noise = MOCAP_NOISE.n
 
     def __init__(self, rate=60, latency_samples=1, std_position=5e-4, std_attitude=2e-3,
                  velocity_cutoff=8.0, rate_cutoff=15.0, gyro=True, std_gyro=3e-3,
@@ -332,7 +380,7 @@ class MotionCaptureSensor(Sensor):
 
     def params(self) -> np.ndarray:
         dt = 1.0 / self.capture_rate
-        n = _MC_FIFO + 7 * (self.latency_samples + 1)
+        n = _MC_FIFO + _POSE_N * (self.latency_samples + 1)
         sp = np.zeros(n + self.dropouts.shape[0])
         sp[_MC_DROPS] = n
         sp[n:] = self.dropouts
