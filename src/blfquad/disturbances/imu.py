@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .. import layout as L
 from ..rotations import quat_to_rot_scalars
 
 GRAVITY = 9.81  # m/s², as models.quadrotor
@@ -41,9 +42,23 @@ ICM20602 = dict(gyro_noise_density=0.004 * np.pi / 180.0,     # rad/s/√Hz
                 gyro_bias_walk=1e-5,                           # rad/s²/√Hz (ours, see above)
                 accel_bias_walk=1e-4)                          # m/s³/√Hz (ours, see above)
 
-# columns of an IMU noise row (see ImuModel.draw)
-IMU_NG, IMU_NA, IMU_BG, IMU_BA = 0, 3, 6, 9
-IMU_NOISE = 12
+#: columns of an IMU noise row (see ImuModel.draw)
+IMU_NOISE_ROW = L.Layout("imu.noise", "noise row of an IMU sample", [
+    L.Field("gyro_noise", 3, "rad/s", "white gyro noise"),
+    L.Field("accel_noise", 3, "m/s^2", "white accelerometer noise"),
+    L.Field("gyro_bias", 3, "rad/s", "gyro bias (initial value plus random walk)"),
+    L.Field("accel_bias", 3, "m/s^2", "accelerometer bias (initial value plus random walk)"),
+])
+IMU_NG, IMU_NA = IMU_NOISE_ROW.offset("gyro_noise"), IMU_NOISE_ROW.offset("accel_noise")
+IMU_BG, IMU_BA = IMU_NOISE_ROW.offset("gyro_bias"), IMU_NOISE_ROW.offset("accel_bias")
+IMU_NOISE = IMU_NOISE_ROW.n
+#: one IMU reading (a row of ImuModel.sample)
+IMU_READING = L.Layout("imu.reading", "one IMU reading", [
+    L.Field("gyro", 3, "rad/s", "body rate"),
+    L.Field("accel", 3, "m/s^2", "specific force, body axes"),
+])
+_RG, _RA = IMU_READING.offset("gyro"), IMU_READING.offset("accel")
+_Q0, _V0, _W0 = L.QX_Q0, L.QX_V0, L.QX_W0
 
 
 @njit(cache=True, inline="always")
@@ -53,17 +68,18 @@ def imu_measure(x, v_prev, rate, nz, off, gyro, acc):
     (world, m/s) was recorded ``1/rate`` s ago; noise and bias from ``nz[off:off + 12]``
     (white gyro, white accel, gyro bias, accel bias).  ``v_prev`` is set to the current
     velocity."""
-    R00, R01, R02, R10, R11, R12, R20, R21, R22 = quat_to_rot_scalars(x[6], x[7], x[8], x[9])
-    a0 = (x[3] - v_prev[0]) * rate
-    a1 = (x[4] - v_prev[1]) * rate
-    a2 = (x[5] - v_prev[2]) * rate + GRAVITY
+    R00, R01, R02, R10, R11, R12, R20, R21, R22 = quat_to_rot_scalars(
+        x[_Q0], x[_Q0 + 1], x[_Q0 + 2], x[_Q0 + 3])
+    a0 = (x[_V0] - v_prev[0]) * rate
+    a1 = (x[_V0 + 1] - v_prev[1]) * rate
+    a2 = (x[_V0 + 2] - v_prev[2]) * rate + GRAVITY
     for i in range(3):
-        v_prev[i] = x[3 + i]
+        v_prev[i] = x[_V0 + i]
     acc[0] = R00 * a0 + R10 * a1 + R20 * a2
     acc[1] = R01 * a0 + R11 * a1 + R21 * a2
     acc[2] = R02 * a0 + R12 * a1 + R22 * a2
     for i in range(3):
-        gyro[i] = x[10 + i] + nz[off + IMU_NG + i] + nz[off + IMU_BG + i]
+        gyro[i] = x[_W0 + i] + nz[off + IMU_NG + i] + nz[off + IMU_BG + i]
         acc[i] += nz[off + IMU_NA + i] + nz[off + IMU_BA + i]
 
 
@@ -71,7 +87,7 @@ def imu_measure(x, v_prev, rate, nz, off, gyro, acc):
 def imu_series(xs, rate, noise, out):
     """IMU samples of the states ``xs`` (S, 17) taken at ``rate`` Hz into ``out`` (S, 6):
     gyro then accelerometer.  The first sample treats the vehicle as unaccelerated before."""
-    v_prev = xs[0, 3:6].copy()
+    v_prev = xs[0, _V0:_V0 + 3].copy()
     g = np.empty(3)
     a = np.empty(3)
     zero = np.zeros(IMU_NOISE)
@@ -81,8 +97,8 @@ def imu_series(xs, rate, noise, out):
         else:
             imu_measure(xs[k], v_prev, rate, zero, 0, g, a)
         for i in range(3):
-            out[k, i] = g[i]
-            out[k, 3 + i] = a[i]
+            out[k, _RG + i] = g[i]
+            out[k, _RA + i] = a[i]
 
 
 class ImuModel:
@@ -196,6 +212,6 @@ class ImuModel:
             if self.accel_bias is not None:
                 noise[:, IMU_BA:IMU_BA + 3] = self.accel_bias
             self._add_jumps(noise)
-        out = np.empty((xs.shape[0], 6))
+        out = np.empty((xs.shape[0], IMU_READING.n))
         imu_series(xs, float(self.rate), noise, out)
         return out
