@@ -25,7 +25,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-ATT_Q, ATT_B, ATT_N = 0, 4, 7  # offsets in the filter state
+from .. import layout as L
+
+#: state of the attitude filter
+ATTITUDE_STATE = L.Layout("attitude.state", "state of the Mahony attitude filter", [
+    L.Field("q", 4, "", "attitude estimate, quaternion (w, x, y, z)"),
+    L.Field("b", 3, "rad/s", "gyro bias estimate"),
+])
+ATT_Q, ATT_B, ATT_N = ATTITUDE_STATE.offset("q"), ATTITUDE_STATE.offset("b"), ATTITUDE_STATE.n
 
 
 @njit(cache=True, inline="always")

@@ -33,9 +33,33 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-KF_AXIS = 9  # p, v, b, then P00 P01 P02 P11 P12 P22
-KF_N = 3 * KF_AXIS
-_ENTRY = KF_N + 3  # a buffered prior: filter state and the acceleration that led to it
+from .. import layout as L
+
+#: the filter of one world axis: its state (p, v, b) and the upper triangle of its covariance
+KF_AXIS_STATE = L.Layout("kalman.axis", "position/velocity/bias filter of one world axis", [
+    L.Field("p", (), "m", "position"),
+    L.Field("v", (), "m/s", "velocity"),
+    L.Field("b", (), "m/s^2", "acceleration bias"),
+    L.Field("P00", (), "m^2", "covariance of (p, v, b), upper triangle, row by row"),
+    L.Field("P01", (), "m^2/s", ""),
+    L.Field("P02", (), "m^2/s^2", ""),
+    L.Field("P11", (), "m^2/s^2", ""),
+    L.Field("P12", (), "m^2/s^3", ""),
+    L.Field("P22", (), "m^2/s^4", ""),
+])
+_XP, _XV, _XB = KF_AXIS_STATE.offset("p"), KF_AXIS_STATE.offset("v"), KF_AXIS_STATE.offset("b")
+_P00, _P01, _P02 = KF_AXIS_STATE.offset("P00"), KF_AXIS_STATE.offset("P01"), KF_AXIS_STATE.offset("P02")
+_P11, _P12, _P22 = KF_AXIS_STATE.offset("P11"), KF_AXIS_STATE.offset("P12"), KF_AXIS_STATE.offset("P22")
+KF_AXIS = KF_AXIS_STATE.n
+KF_P, KF_V = _XP, _XV  # for the filter's readers
+KF_N = 3 * KF_AXIS  # x, y, z
+#: a buffered prior of the delayed-measurement ring: filter state and the acceleration that led to it
+KF_ENTRY = L.Layout("kalman.entry", "one prior in the filter's ring buffer", [
+    L.Field("filter", KF_N, "", "the three axes' filters (kalman.axis each)"),
+    L.Field("accel", 3, "m/s^2", "the acceleration input that led to it"),
+])
+_ACC = KF_ENTRY.offset("accel")
+_ENTRY = KF_ENTRY.n
 
 
 def kf_buffer_size(delay_steps: int) -> int:
@@ -51,13 +75,13 @@ def kf_init(s, off, p, v, std_p, std_v, std_b):
     for ax in range(3):
         b = off + KF_AXIS * ax
         s[b] = p[ax]
-        s[b + 1] = v[ax]
-        s[b + 2] = 0.0
+        s[b + _XV] = v[ax]
+        s[b + _XB] = 0.0
         for i in range(6):
-            s[b + 3 + i] = 0.0
-        s[b + 3] = std_p * std_p
-        s[b + 6] = std_v * std_v
-        s[b + 8] = std_b * std_b
+            s[b + _P00 + i] = 0.0
+        s[b + _P00] = std_p * std_p
+        s[b + _P11] = std_v * std_v
+        s[b + _P22] = std_b * std_b
 
 
 @njit(cache=True)
@@ -68,7 +92,7 @@ def kf_store(s, off, buf, boff, n, delay):
     for i in range(KF_N):
         buf[e + i] = s[off + i]
     for i in range(3):
-        buf[e + KF_N + i] = 0.0
+        buf[e + _ACC + i] = 0.0
 
 
 @njit(cache=True, inline="always")
@@ -83,23 +107,23 @@ def kf_predict(s, off, a0, a1, a2, T, std_a, std_bw):
     for ax in range(3):
         am = a0 if ax == 0 else (a1 if ax == 1 else a2)
         o = off + KF_AXIS * ax
-        p, v, bb = s[o], s[o + 1], s[o + 2]
+        p, v, bb = s[o], s[o + _XV], s[o + _XB]
         ac = am - bb
         s[o] = p + T * v + g0 * ac
-        s[o + 1] = v + T * ac
-        Pa, Pb, Pe = s[o + 3], s[o + 4], s[o + 5]
-        Pf, Pg, Ph = s[o + 6], s[o + 7], s[o + 8]
+        s[o + _XV] = v + T * ac
+        Pa, Pb, Pe = s[o + _P00], s[o + _P01], s[o + _P02]
+        Pf, Pg, Ph = s[o + _P11], s[o + _P12], s[o + _P22]
         r00 = Pa + T * Pb + c * Pe
         r01 = Pb + T * Pf + c * Pg
         r02 = Pe + T * Pg + c * Ph
         r11 = Pf + d * Pg
         r12 = Pg + d * Ph
-        s[o + 3] = r00 + T * r01 + c * r02 + q * g0 * g0
-        s[o + 4] = r01 + d * r02 + q * g0 * T
-        s[o + 5] = r02
-        s[o + 6] = r11 + d * r12 + q * T * T
-        s[o + 7] = r12
-        s[o + 8] = Ph + std_bw * std_bw
+        s[o + _P00] = r00 + T * r01 + c * r02 + q * g0 * g0
+        s[o + _P01] = r01 + d * r02 + q * g0 * T
+        s[o + _P02] = r02
+        s[o + _P11] = r11 + d * r12 + q * T * T
+        s[o + _P12] = r12
+        s[o + _P22] = Ph + std_bw * std_bw
 
 
 @njit(cache=True, inline="always")
@@ -109,18 +133,18 @@ def kf_update(s, off, z0, z1, z2, std_p):
     for ax in range(3):
         z = z0 if ax == 0 else (z1 if ax == 1 else z2)
         o = off + KF_AXIS * ax
-        P0, P1, P2 = s[o + 3], s[o + 4], s[o + 5]
+        P0, P1, P2 = s[o + _P00], s[o + _P01], s[o + _P02]
         S = P0 + r
         y = z - s[o]
         s[o] += P0 / S * y
-        s[o + 1] += P1 / S * y
-        s[o + 2] += P2 / S * y
-        s[o + 3] -= P0 * P0 / S
-        s[o + 4] -= P0 * P1 / S
-        s[o + 5] -= P0 * P2 / S
-        s[o + 6] -= P1 * P1 / S
-        s[o + 7] -= P1 * P2 / S
-        s[o + 8] -= P2 * P2 / S
+        s[o + _XV] += P1 / S * y
+        s[o + _XB] += P2 / S * y
+        s[o + _P00] -= P0 * P0 / S
+        s[o + _P01] -= P0 * P1 / S
+        s[o + _P02] -= P0 * P2 / S
+        s[o + _P11] -= P1 * P1 / S
+        s[o + _P12] -= P1 * P2 / S
+        s[o + _P22] -= P2 * P2 / S
 
 
 @njit(cache=True)
@@ -137,7 +161,7 @@ def kf_step(s, off, buf, boff, n, delay, a, T, std_a, std_bw, has_z, z, std_p):
     for i in range(KF_N):
         buf[e + i] = s[off + i]
     for i in range(3):
-        buf[e + KF_N + i] = a[i]
+        buf[e + _ACC + i] = a[i]
     if not has_z:
         return
     m = n - delay
@@ -151,7 +175,7 @@ def kf_step(s, off, buf, boff, n, delay, a, T, std_a, std_bw, has_z, z, std_p):
         buf[e + i] = s[off + i]
     for j in range(m + 1, n + 1):
         e = boff + _ENTRY * (j % H)
-        kf_predict(s, off, buf[e + KF_N], buf[e + KF_N + 1], buf[e + KF_N + 2], T, std_a,
+        kf_predict(s, off, buf[e + _ACC], buf[e + _ACC + 1], buf[e + _ACC + 2], T, std_a,
                    std_bw)
         for i in range(KF_N):
             buf[e + i] = s[off + i]
@@ -207,16 +231,16 @@ class PositionVelocityKF:
     def estimate(self) -> np.ndarray:
         """``(p, v)`` now, (6,)."""
         s = self.state.reshape(3, KF_AXIS)
-        return np.r_[s[:, 0], s[:, 1]]
+        return np.r_[s[:, _XP], s[:, _XV]]
 
     @property
     def bias(self) -> np.ndarray:
         """Estimated acceleration bias (world axes), m/s²."""
-        return self.state.reshape(3, KF_AXIS)[:, 2].copy()
+        return self.state.reshape(3, KF_AXIS)[:, _XB].copy()
 
     def covariance(self, axis: int = 0) -> np.ndarray:
         """The 3x3 covariance of ``(p, v, b)`` on ``axis``."""
-        P0, P1, P2, P11, P12, P22 = self.state[KF_AXIS * axis + 3:KF_AXIS * axis + 9]
+        P0, P1, P2, P11, P12, P22 = self.state[KF_AXIS * axis + _P00:KF_AXIS * (axis + 1)]
         return np.array([[P0, P1, P2], [P1, P11, P12], [P2, P12, P22]])
 
 

@@ -29,23 +29,54 @@ import numpy as np
 from numba import njit
 
 from ..disturbances.imu import GRAVITY, IMU_NOISE, ImuModel, imu_measure
-from ..disturbances.sensors import Sensor, dropout_windows, in_dropout, perturbed_quaternion
+from ..disturbances.sensors import POSE, Sensor, dropout_windows, in_dropout, perturbed_quaternion
 from .. import layout as L
-from .attitude import ATT_B, ATT_N, mahony_update
-from .kalman import KF_AXIS, KF_N, kf_buffer_size, kf_init, kf_step, kf_store
+from .attitude import ATT_B, ATT_N, ATT_Q, mahony_update
+from .kalman import KF_AXIS, KF_N, KF_P, KF_V, kf_buffer_size, kf_init, kf_step, kf_store
 
-# layout of sp
-_RATE, _DT, _DEC, _LAT, _OUT, _CNT, _STDP, _STDA = 0, 1, 2, 3, 4, 5, 6, 7
-_KP, _KI, _KACC, _KHEAD, _HEAD = 8, 9, 10, 11, 12
-_STDBW, _STDB0 = 13, 14  # the position filter's bias random walk per step, initial bias std
-_DROPS = 15  # index in sp of the mocap dropout windows (count, then start/end pairs)
-_VPREV = 16  # 3
-_ATT = _VPREV + 3  # 7
-_KF = _ATT + ATT_N  # KF_N
-_PUB = _KF + KF_N  # 6: published p, v
-_FIFO = _PUB + 6  # (lat + 1) x 7
-_NMOCAP = 6  # mocap noise columns (position 3, attitude 3), then the IMU's 12
-N_NOISE = _NMOCAP + IMU_NOISE
+#: parameters / state of the onboard estimator (fresh per run: the engine copies params())
+ONBOARD_STATE = L.Layout("onboard.state", "parameters / state of onboard_sense", [
+    L.Field("rate", (), "Hz", "IMU rate (this sensor's)"),
+    L.Field("dt", (), "s", "IMU period"),
+    L.Field("decimation", (), "", "IMU samples per capture"),
+    L.Field("latency", (), "", "captures between capture and delivery"),
+    L.Field("output_every", (), "", "IMU samples per published position/velocity"),
+    L.Field("count", (), "", "calls so far"),
+    L.Field("std_p", (), "m", "the position filter's measurement std"),
+    L.Field("std_a", (), "m/s^2", "the position filter's acceleration-error std per step"),
+    L.Field("k_p", (), "", "attitude-filter gain k_p"),
+    L.Field("k_i", (), "", "attitude-filter gain k_i"),
+    L.Field("k_acc", (), "", "attitude-filter gain k_acc"),
+    L.Field("k_head", (), "", "attitude-filter gain k_head"),
+    L.Field("heading", (), "flag", "1: correct yaw with the delivered mocap heading"),
+    L.Field("std_bw", (), "m/s^2", "the position filter's bias random walk per step"),
+    L.Field("std_b0", (), "m/s^2", "the position filter's initial bias std"),
+    L.Field("drops", (), "", "index in sp of the mocap dropout windows (count, then start/end pairs)"),
+    L.Field("v_prev", 3, "m/s", "velocity at the last IMU sample"),
+    L.Field("att", ATT_N, "", "attitude filter (layout attitude.state)"),
+    L.Field("kf", KF_N, "", "position filter (layout kalman.axis, x y z)"),
+    L.Field("pub", 6, "m, m/s", "published position, velocity"),
+    L.Field("fifo", L.REST, "", "(latency + 1) poses (sensors.pose), the filter's ring, the windows"),
+])
+_O = ONBOARD_STATE.offset
+_RATE, _DT, _DEC, _LAT, _OUT, _CNT = _O("rate"), _O("dt"), _O("decimation"), _O("latency"), _O("output_every"), _O("count")
+_STDP, _STDA = _O("std_p"), _O("std_a")
+_KP, _KI, _KACC, _KHEAD, _HEAD = _O("k_p"), _O("k_i"), _O("k_acc"), _O("k_head"), _O("heading")
+_STDBW, _STDB0 = _O("std_bw"), _O("std_b0")
+_DROPS = _O("drops")
+_VPREV, _ATT, _KF, _PUB, _FIFO = _O("v_prev"), _O("att"), _O("kf"), _O("pub"), _O("fifo")
+_PUB_V = _PUB + 3  # the published velocity
+del _O
+#: noise row: the mocap's columns, then the IMU's
+ONBOARD_NOISE = L.Layout("onboard.noise", "noise row of onboard_sense", [
+    L.Field("pos", 3, "m", "motion-capture position noise"),
+    L.Field("att", 3, "rad", "motion-capture attitude (small body rotation)"),
+    L.Field("imu", IMU_NOISE, "", "the IMU's row (layout imu.noise)"),
+])
+_NZ_ATT, _NMOCAP = ONBOARD_NOISE.offset("att"), ONBOARD_NOISE.offset("imu")
+N_NOISE = ONBOARD_NOISE.n
+_PQ, _POSE_N = POSE.offset("quat"), POSE.n
+_Q0, _V0, _W0 = L.QX_Q0, L.QX_V0, L.QX_W0
 
 
 @njit(cache=True)
@@ -55,27 +86,27 @@ def onboard_sense(t, x, sp, nz, y):
     dec = int(sp[_DEC])
     lat = int(sp[_LAT])
     depth = lat + 1
-    buf0 = _FIFO + 7 * depth
+    buf0 = _FIFO + _POSE_N * depth
     gyro = np.empty(3)
     acc = np.empty(3)
     if n == 0:
         for i in range(3):
-            sp[_VPREV + i] = x[3 + i]
+            sp[_VPREV + i] = x[_V0 + i]
     imu_measure(x, sp[_VPREV:_VPREV + 3], sp[_RATE], nz, _NMOCAP, gyro, acc)
     capture = n % dec == 0
     k = n // dec  # capture index
     if capture:  # push the noisy pose; the first capture fills the FIFO (at rest before)
-        mw, mx, my, mz = perturbed_quaternion(x, nz[3], nz[4], nz[5])
+        mw, mx, my, mz = perturbed_quaternion(x, nz[_NZ_ATT], nz[_NZ_ATT + 1], nz[_NZ_ATT + 2])
         for j in range(depth if n == 0 else 1):
             slot = j if n == 0 else k % depth
-            b = _FIFO + 7 * slot
+            b = _FIFO + _POSE_N * slot
             for i in range(3):
                 sp[b + i] = x[i] + nz[i]
-            sp[b + 3], sp[b + 4], sp[b + 5], sp[b + 6] = mw, mx, my, mz
-    out = _FIFO + 7 * ((k + 1) % depth)  # the capture taken lat captures before capture k
+            sp[b + _PQ], sp[b + _PQ + 1], sp[b + _PQ + 2], sp[b + _PQ + 3] = mw, mx, my, mz
+    out = _FIFO + _POSE_N * ((k + 1) % depth)  # the capture taken lat captures before capture k
     if n == 0:
         for i in range(4):
-            sp[_ATT + i] = sp[out + 3 + i]
+            sp[_ATT + ATT_Q + i] = sp[out + _PQ + i]
         for i in range(3):
             sp[_ATT + ATT_B + i] = 0.0
         z0 = sp[out:out + 3].copy()
@@ -83,11 +114,12 @@ def onboard_sense(t, x, sp, nz, y):
         kf_init(sp, _KF, z0, v0, sp[_STDP], 0.01, sp[_STDB0])
         kf_store(sp, _KF, sp, buf0, 0, lat * dec)
     dropped = in_dropout(t, sp, int(sp[_DROPS]))  # a mocap dropout: nothing delivered
-    mahony_update(sp, _ATT, gyro, acc, sp[out + 3:out + 7], sp[_HEAD] > 0.0 and not dropped,
+    mahony_update(sp, _ATT, gyro, acc, sp[out + _PQ:out + _POSE_N], sp[_HEAD] > 0.0 and not dropped,
                   sp[_DT],
                   sp[_KP], sp[_KI], sp[_KACC], sp[_KHEAD])
     # world acceleration from the estimated attitude
-    qw, qx, qy, qz = sp[_ATT], sp[_ATT + 1], sp[_ATT + 2], sp[_ATT + 3]
+    q0 = _ATT + ATT_Q
+    qw, qx, qy, qz = sp[q0], sp[q0 + 1], sp[q0 + 2], sp[q0 + 3]
     a = np.empty(3)
     a[0] = ((1.0 - 2.0 * (qy * qy + qz * qz)) * acc[0] + 2.0 * (qx * qy - qw * qz) * acc[1]
             + 2.0 * (qx * qz + qw * qy) * acc[2])
@@ -101,14 +133,15 @@ def onboard_sense(t, x, sp, nz, y):
                 capture and not dropped, z, sp[_STDP])
     if n % int(sp[_OUT]) == 0:
         for ax in range(3):
-            sp[_PUB + ax] = sp[_KF + KF_AXIS * ax]
-            sp[_PUB + 3 + ax] = sp[_KF + KF_AXIS * ax + 1]
-    for i in range(6):
-        y[i] = sp[_PUB + i]
-    for i in range(4):
-        y[6 + i] = sp[_ATT + i]
+            sp[_PUB + ax] = sp[_KF + KF_AXIS * ax + KF_P]
+            sp[_PUB_V + ax] = sp[_KF + KF_AXIS * ax + KF_V]
     for i in range(3):
-        y[10 + i] = gyro[i] - sp[_ATT + ATT_B + i]
+        y[i] = sp[_PUB + i]
+        y[_V0 + i] = sp[_PUB_V + i]
+    for i in range(4):
+        y[_Q0 + i] = sp[_ATT + ATT_Q + i]
+    for i in range(3):
+        y[_W0 + i] = gyro[i] - sp[_ATT + ATT_B + i]
 
 
 class OnboardEstimator(Sensor):
@@ -192,7 +225,7 @@ class OnboardEstimator(Sensor):
     def params(self) -> np.ndarray:
         dec = self.imu.rate // self.mocap_rate
         depth = self.latency_samples + 1
-        n = _FIFO + 7 * depth + kf_buffer_size(self.latency_samples * dec)
+        n = _FIFO + _POSE_N * depth + kf_buffer_size(self.latency_samples * dec)
         sp = np.zeros(n + self.dropouts.shape[0])
         sp[_DROPS] = n
         sp[n:] = self.dropouts
