@@ -332,11 +332,15 @@ def pack_quadrotor(cfg: QuadrotorConfig) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 # compiled dynamics
 # ---------------------------------------------------------------------------------------------
+#: state offsets (layout.QUAD_STATE), short for the compiled dynamics
+_P, _V, _Q, _W, _RO = L.QX_P0, L.QX_V0, L.QX_Q0, L.QX_W0, L.QX_ROTOR0
+
+
 @njit(cache=True)
 def quadrotor_deriv(t, x, w_cmd, pp, out):
     """State derivative of the quadrotor (engine ``deriv`` signature; docs in module header)."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_to_rot_scalars(x[6], x[7], x[8], x[9])
-    wx, wy, wz = x[10], x[11], x[12]
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_to_rot_scalars(x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3])
+    wx, wy, wz = x[_W], x[_W + 1], x[_W + 2]
     m = pp[L.QP_MASS]
     cx, cy, cz = pp[L.QP_COM0], pp[L.QP_COM0 + 1], pp[L.QP_COM0 + 2]
     kf = pp[L.QP_KF]
@@ -344,9 +348,9 @@ def quadrotor_deriv(t, x, w_cmd, pp, out):
     cd = pp[L.QP_ROTOR_DRAG]
     cr = pp[L.QP_ROLL_MOMENT]
     # airspeed of O in body axes
-    ax = x[3] - pp[L.QP_WIND0]
-    ay = x[4] - pp[L.QP_WIND0 + 1]
-    az = x[5] - pp[L.QP_WIND0 + 2]
+    ax = x[_V] - pp[L.QP_WIND0]
+    ay = x[_V + 1] - pp[L.QP_WIND0 + 1]
+    az = x[_V + 2] - pp[L.QP_WIND0 + 2]
     vbx = r00 * ax + r10 * ay + r20 * az
     vby = r01 * ax + r11 * ay + r21 * az
     fbx = 0.0
@@ -356,7 +360,7 @@ def quadrotor_deriv(t, x, w_cmd, pp, out):
     ty = pp[L.QP_T0 + 1]
     tz = pp[L.QP_T0 + 2]
     for i in range(4):
-        w = x[13 + i]
+        w = x[_RO + i]
         rx = pp[L.QP_RP0 + 3 * i]
         ry = pp[L.QP_RP0 + 3 * i + 1]
         rz = pp[L.QP_RP0 + 3 * i + 2]
@@ -399,36 +403,36 @@ def quadrotor_deriv(t, x, w_cmd, pp, out):
     ex = (dwy * cz - dwz * cy) + (wy * wcz - wz * wcy)
     ey = (dwz * cx - dwx * cz) + (wz * wcx - wx * wcz)
     ez = (dwx * cy - dwy * cx) + (wx * wcy - wy * wcx)
-    out[0] = x[3]
-    out[1] = x[4]
-    out[2] = x[5]
-    out[3] = Fx / m - (r00 * ex + r01 * ey + r02 * ez)
-    out[4] = Fy / m - (r10 * ex + r11 * ey + r12 * ez)
-    out[5] = Fz / m - (r20 * ex + r21 * ey + r22 * ez)
+    out[_P] = x[_V]
+    out[_P + 1] = x[_V + 1]
+    out[_P + 2] = x[_V + 2]
+    out[_V] = Fx / m - (r00 * ex + r01 * ey + r02 * ez)
+    out[_V + 1] = Fy / m - (r10 * ex + r11 * ey + r12 * ez)
+    out[_V + 2] = Fz / m - (r20 * ex + r21 * ey + r22 * ez)
     # quaternion kinematics with the unnormalised q (post_step renormalises)
-    pw, px, py, pz = x[6], x[7], x[8], x[9]
-    out[6] = -0.5 * (px * wx + py * wy + pz * wz)
-    out[7] = 0.5 * (pw * wx + py * wz - pz * wy)
-    out[8] = 0.5 * (pw * wy + pz * wx - px * wz)
-    out[9] = 0.5 * (pw * wz + px * wy - py * wx)
-    out[10] = dwx
-    out[11] = dwy
-    out[12] = dwz
+    pw, px, py, pz = x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3]
+    out[_Q] = -0.5 * (px * wx + py * wy + pz * wz)
+    out[_Q + 1] = 0.5 * (pw * wx + py * wz - pz * wy)
+    out[_Q + 2] = 0.5 * (pw * wy + pz * wx - px * wz)
+    out[_Q + 3] = 0.5 * (pw * wz + px * wy - py * wx)
+    out[_W] = dwx
+    out[_W + 1] = dwy
+    out[_W + 2] = dwz
     w_lo = pp[L.QP_W_MIN]
     w_hi = pp[L.QP_W_MAX]
     for i in range(4):
         c = min(max(w_cmd[i], w_lo), w_hi)
-        w = x[13 + i]
+        w = x[_RO + i]
         tau = pp[L.QP_TAU_UP] if c > w else pp[L.QP_TAU_DOWN]
-        out[13 + i] = (c - w) / tau
+        out[_RO + i] = (c - w) / tau
 
 
 @njit(cache=True)
 def quadrotor_post_step(x, pp):
     """Renormalise the quaternion and keep it in the ``w >= 0`` hemisphere."""
-    n = np.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
-    s = 1.0 / n if x[6] >= 0.0 else -1.0 / n
-    for i in range(6, 10):
+    n = np.sqrt(x[_Q] * x[_Q] + x[_Q + 1] * x[_Q + 1] + x[_Q + 2] * x[_Q + 2] + x[_Q + 3] * x[_Q + 3])
+    s = 1.0 / n if x[_Q] >= 0.0 else -1.0 / n
+    for i in range(_Q, _Q + 4):
         x[i] *= s
 
 

@@ -9,12 +9,21 @@ from .. import layout as L
 from .base import Reference
 
 
+#: parameters of :class:`HoverReference`
+HOVER_PARAMS = L.Layout("references.hover", "parameters of the hover reference", [
+    L.Field("position", 3, "m", "the point held"),
+    L.Field("yaw", (), "rad", "heading"),
+])
+_H_POS, _H_YAW = HOVER_PARAMS.offset("position"), HOVER_PARAMS.offset("yaw")
+
+
 @njit(cache=True)
 def _hover_ref(t, rp, r):
     for i in range(L.QR_N):
         r[i] = 0.0
-    r[0], r[1], r[2] = rp[0], rp[1], rp[2]
-    r[L.QR_YAW] = rp[3]
+    for i in range(3):
+        r[L.QR_P0 + i] = rp[_H_POS + i]
+    r[L.QR_YAW] = rp[_H_YAW]
 
 
 class HoverReference(Reference):
@@ -37,9 +46,25 @@ class HoverReference(Reference):
         return np.array([*self.position, self.yaw])
 
 
+#: parameters of :class:`CircleReference`
+CIRCLE_PARAMS = L.Layout("references.circle", "parameters of the circle reference", [
+    L.Field("center", 3, "m", "centre (the circle lies in z = center[2])"),
+    L.Field("radius", (), "m", "radius"),
+    L.Field("rate", (), "rad/s", "angular rate"),
+    L.Field("phase", (), "rad", "angle at t = 0"),
+    L.Field("yaw", (), "rad", "constant heading"),
+])
+_C_C, _C_RAD = CIRCLE_PARAMS.offset("center"), CIRCLE_PARAMS.offset("radius")
+_C_W, _C_PH, _C_YAW = CIRCLE_PARAMS.offset("rate"), CIRCLE_PARAMS.offset("phase"), CIRCLE_PARAMS.offset("yaw")
+#: first index of derivative k of the position in the reference (p, v, a, j, s are consecutive)
+_R_DERIV = L.QR_P0
+_R_STRIDE = L.QR_V0 - L.QR_P0
+
+
 @njit(cache=True)
 def _circle_ref(t, rp, r):
-    cx, cy, cz, rad, w, ph, yaw = rp[0], rp[1], rp[2], rp[3], rp[4], rp[5], rp[6]
+    cx, cy, cz = rp[_C_C], rp[_C_C + 1], rp[_C_C + 2]
+    rad, w, ph, yaw = rp[_C_RAD], rp[_C_W], rp[_C_PH], rp[_C_YAW]
     a = w * t + ph
     c, s = np.cos(a), np.sin(a)
     # p = c0 + rad (cos a, sin a, 0); the k-th derivative multiplies by w^k and turns 90°
@@ -47,13 +72,14 @@ def _circle_ref(t, rp, r):
     vals_c = (c, -s, -c, s, c)
     vals_s = (s, c, -s, -c, s)
     for k in range(5):
-        r[3 * k] = rad * wk * vals_c[k]
-        r[3 * k + 1] = rad * wk * vals_s[k]
-        r[3 * k + 2] = 0.0
+        o = _R_DERIV + _R_STRIDE * k
+        r[o] = rad * wk * vals_c[k]
+        r[o + 1] = rad * wk * vals_s[k]
+        r[o + 2] = 0.0
         wk *= w
-    r[0] += cx
-    r[1] += cy
-    r[2] = cz
+    r[L.QR_P0] += cx
+    r[L.QR_P0 + 1] += cy
+    r[L.QR_P0 + 2] = cz
     r[L.QR_YAW] = yaw
     r[L.QR_YAW_RATE] = 0.0
     r[L.QR_YAW_ACC] = 0.0

@@ -22,8 +22,19 @@ from .. import layout as L
 from ..estimation.kalman import ca_kalman_track
 from .base import Reference
 
-_RATE, _LAT, _WIN, _ZD, _NS = 0, 1, 2, 3, 4
-_W0 = 5  # then 3 * window filter weights, then the samples (n, 2)
+#: parameters of the least-squares mocap reference
+LSQ_PARAMS = L.Layout("references.mocap_lsq", "parameters of the mocap-tracked reference (lsq)", [
+    L.Field("rate", (), "Hz", "capture rate"),
+    L.Field("latency", (), "", "delivery delay in samples"),
+    L.Field("window", (), "", "samples in the least-squares fit"),
+    L.Field("z_d", (), "m", "constant altitude"),
+    L.Field("n_samples", (), "", "number of samples"),
+    L.Field("data", L.REST, "m", "3 x window filter weights (p, v, a), then the samples (n, 2)"),
+])
+_RATE, _LAT, _WIN = LSQ_PARAMS.offset("rate"), LSQ_PARAMS.offset("latency"), LSQ_PARAMS.offset("window")
+_ZD, _NS, _W0 = LSQ_PARAMS.offset("z_d"), LSQ_PARAMS.offset("n_samples"), LSQ_PARAMS.offset("data")
+#: position, velocity and acceleration blocks of the reference, x and y only
+_RP, _RV, _RA, _RZ = L.QR_P0, L.QR_V0, L.QR_A0, L.QR_P0 + 2
 
 
 @dataclass(frozen=True)
@@ -130,13 +141,23 @@ def _mocap_ref(t, rp, r):
             acc0 += rp[_W0 + j] * v
             acc1 += rp[_W0 + win + j] * v
             acc2 += rp[_W0 + 2 * win + j] * v
-        r[ax] = acc0
-        r[3 + ax] = acc1
-        r[6 + ax] = acc2
-    r[2] = rp[_ZD]
+        r[_RP + ax] = acc0
+        r[_RV + ax] = acc1
+        r[_RA + ax] = acc2
+    r[_RZ] = rp[_ZD]
 
 
-_KF_RATE, _KF_LAT, _KF_ZD, _KF_NS, _KF_S0 = 0, 1, 2, 3, 4  # then (n, 3, 2): p, v, a per sample
+#: parameters of the Kalman mocap reference
+KF_PARAMS = L.Layout("references.mocap_kf", "parameters of the mocap-tracked reference (kf)", [
+    L.Field("rate", (), "Hz", "capture rate"),
+    L.Field("latency", (), "", "delivery delay in samples"),
+    L.Field("z_d", (), "m", "constant altitude"),
+    L.Field("n_samples", (), "", "number of samples"),
+    L.Field("estimates", L.REST, "m, m/s, m/s^2", "(n, 3, 2): p, v, a (x, y) per sample"),
+])
+_KF_RATE, _KF_LAT, _KF_ZD = KF_PARAMS.offset("rate"), KF_PARAMS.offset("latency"), KF_PARAMS.offset("z_d")
+_KF_NS, _KF_S0 = KF_PARAMS.offset("n_samples"), KF_PARAMS.offset("estimates")
+_KF_SAMPLE = 6  # floats per sample: (p, v, a) x (x, y)
 
 
 @njit(cache=True)
@@ -155,13 +176,13 @@ def _mocap_ref_kf(t, rp, r):
         tau = 0.0
     if k > ns - 1:
         k = ns - 1
-    b = _KF_S0 + 6 * k
+    b = _KF_S0 + _KF_SAMPLE * k
     for ax in range(2):
         p, v, a = rp[b + ax], rp[b + 2 + ax], rp[b + 4 + ax]
-        r[ax] = p + v * tau + 0.5 * a * tau * tau
-        r[3 + ax] = v + a * tau
-        r[6 + ax] = a
-    r[2] = rp[_KF_ZD]
+        r[_RP + ax] = p + v * tau + 0.5 * a * tau * tau
+        r[_RV + ax] = v + a * tau
+        r[_RA + ax] = a
+    r[_RZ] = rp[_KF_ZD]
 
 
 class MocapTrackedReference(Reference):
