@@ -45,11 +45,15 @@ from numba import njit
 from .. import layout as L
 from .base import Reference
 
-# --- packed parameter vector header ----------------------------------------------------------
-_RP_NSEG = 0
-_RP_NPOS = 1
-_RP_NYAW = 2
-_RP_HEADER = 3
+#: packed parameter vector of :func:`piecewise_ref` (module docstring)
+PIECEWISE_PARAMS = L.Layout("references.piecewise", "parameters of piecewise_ref", [
+    L.Field("n_segments", (), "", "number of segments m"),
+    L.Field("n_pos", (), "", "coefficients per position polynomial"),
+    L.Field("n_yaw", (), "", "coefficients per yaw polynomial"),
+    L.Field("data", L.REST, "s, m, rad", "the m + 1 knots, then the position and yaw coefficients"),
+])
+_RP_NSEG, _RP_NPOS = PIECEWISE_PARAMS.offset("n_segments"), PIECEWISE_PARAMS.offset("n_pos")
+_RP_NYAW, _RP_HEADER = PIECEWISE_PARAMS.offset("n_yaw"), PIECEWISE_PARAMS.offset("data")
 
 # first index of position derivative k (k = 0..4) in the quadrotor reference
 _POS_DERIV0 = (L.QR_POS.start, L.QR_VEL.start, L.QR_ACC.start, L.QR_JERK.start,

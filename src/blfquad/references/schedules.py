@@ -29,14 +29,26 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .. import layout as L
+
 SCHED_CONST, SCHED_EXP, SCHED_SEGMENTS = 0, 1, 2
 #: most levels a segment schedule may have (switch times: one fewer)
 MAX_LEVELS = 33
-# packed block: [kind, σ0, λ, T, n_levels, levels[MAX_LEVELS], times[MAX_LEVELS − 1]]
-_S_KIND, _S_S0, _S_LAM, _S_T, _S_N, _S_LEV = 0, 1, 2, 3, 4, 5
-_S_TIM = _S_LEV + MAX_LEVELS
+#: one packed schedule (a block of a law's parameters, e.g. robust.params' schedule_p)
+SCHEDULE = L.Layout("schedules.schedule", "a packed bound schedule σ(t)", [
+    L.Field("kind", (), "code", "SCHED_CONST, SCHED_EXP or SCHED_SEGMENTS"),
+    L.Field("sigma0", (), "", "initial value σ0 (exponential)"),
+    L.Field("rate", (), "1/s", "decay rate λ (exponential)"),
+    L.Field("transition", (), "s", "smooth transition time T (segments)"),
+    L.Field("n_levels", (), "", "number of levels (segments)"),
+    L.Field("levels", MAX_LEVELS, "", "the levels (segments)"),
+    L.Field("times", MAX_LEVELS - 1, "s", "the switch times (segments)"),
+])
+_S_KIND, _S_S0, _S_LAM = SCHEDULE.offset("kind"), SCHEDULE.offset("sigma0"), SCHEDULE.offset("rate")
+_S_T, _S_N, _S_LEV = SCHEDULE.offset("transition"), SCHEDULE.offset("n_levels"), SCHEDULE.offset("levels")
+_S_TIM = SCHEDULE.offset("times")
 #: length of one packed schedule
-SCHEDULE_SIZE = _S_TIM + MAX_LEVELS - 1
+SCHEDULE_SIZE = SCHEDULE.n
 #: default largest relative rate ``|σ̇/σ|`` a schedule may have, 1/s
 MAX_RELATIVE_RATE = 20.0
 _SMOOTH_D1 = 1.875                 # max s'(x) = 30 x²(1 − x)² at x = ½
