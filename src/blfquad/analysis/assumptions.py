@@ -150,8 +150,8 @@ def check_assumptions(mission, controller, result) -> AssumptionReport:
     # initial errors
     if result.n:
         # the law's bounds at the start (a funnel law's k(0), not its steady k)
-        k = controller.error_bounds_at([result.t[0]])[1][0, :6]
-        ratio0 = float(np.max(np.abs(result.e[0, :6]) / k))
+        k = controller.error_bounds_at([result.t[0]])[1][0, :L.QE_N]
+        ratio0 = float(np.max(np.abs(result.e[0, :L.QE_N]) / k))
         items.append(AssumptionItem(
             "initial errors", ratio0 < 1.0, ratio0, 1.0,
             f"initial errors: largest |e(0)|/bound = {ratio0:.3f} {'<' if ratio0 < 1 else '≥'} 1"))
@@ -294,7 +294,7 @@ def _lumped_rows(deriv, t, X, rows, pp, A, m, g, mbar, I, Idiag, Jbar, R_all, eu
         gyro = (wy * iwz - wz * iwy, wz * iwx - wx * iwz, wx * iwy - wy * iwx)
         for i in range(3):
             Iwd = I[i, 0] * out[p_w] + I[i, 1] * out[p_w + 1] + I[i, 2] * out[p_w + 2]
-            v[i] = wrench[1 + i] - (Iwd + gyro[i])
+            v[i] = wrench[L.QU_M0 + i] - (Iwd + gyro[i])
         for j in range(3):  # d_q + ΔC q̇
             rhs[j] = W[0, j] * v[0] + W[1, j] * v[1] + W[2, j] * v[2]
             for i in range(3):

@@ -662,11 +662,11 @@ def moment_authority(limits: RotorLimits, wrench, allocation: str
     c = None if allocation == "attitude-priority" else float(min(max(u[0], T_lo), T_hi))
     auth = []
     for j in range(3):
-        M = float(u[1 + j])
-        direction = Ai[:, 1 + j] * (1.0 if M >= 0.0 else -1.0)  # w² per N·m of |M_j|
+        M = float(u[L.QU_M0 + j])
+        direction = Ai[:, L.QU_M0 + j] * (1.0 if M >= 0.0 else -1.0)  # w² per N·m of |M_j|
         auth.append(_largest_scale(b, direction, lo, hi, c))
-    t = _largest_scale(b, Ai[:, 1:] @ u[1:], lo, hi, c)
-    combined = 0.0 if not np.any(u[1:]) else (np.inf if t <= 0.0 else 1.0 / t)
+    t = _largest_scale(b, Ai[:, L.QU_MOMENT] @ u[L.QU_MOMENT], lo, hi, c)
+    combined = 0.0 if not np.any(u[L.QU_MOMENT]) else (np.inf if t <= 0.0 else 1.0 / t)
     return (T_lo, T_hi), (auth[0], auth[1], auth[2]), float(combined)
 
 
@@ -696,12 +696,12 @@ def start_demand(mission, controller, x0=None, vehicle=None) -> StartDemand:
     if engage is not None:
         r = engage.at_engage(y, r)
     u, _ = law(0.0, y, r)
-    if not np.all(np.isfinite(u[:4])):
+    if not np.all(np.isfinite(u[:L.QU_N])):
         raise FeasibilityError(f"controller {controller.name!r}: its command at t = 0 is not "
-                               f"finite ({u[:4]}): the start is outside the law's domain")
+                               f"finite ({u[:L.QU_N]}): the start is outside the law's domain")
     allocation = str(getattr(veh, "allocation", "clip"))
-    rng, auth, comb = moment_authority(RotorLimits.of(veh), u[:4], allocation)
-    return StartDemand(float(u[0]), rng, (float(u[1]), float(u[2]), float(u[3])), auth, comb,
+    rng, auth, comb = moment_authority(RotorLimits.of(veh), u[:L.QU_N], allocation)
+    return StartDemand(float(u[0]), rng, tuple(float(m) for m in u[L.QU_MOMENT]), auth, comb,
                        allocation, engage is not None)
 
 
@@ -925,7 +925,7 @@ def saturation_near_bounds(result, limits: RotorLimits, within: float = 0.1,
         raise ValueError(f"within must be in (0, 1], got {within!r}")
     if result.n < 2:
         return 0.0
-    w2 = result.u[:, :4] @ limits.A_inv.T
+    w2 = result.u[:, :L.QU_N] @ limits.A_inv.T
     lo, hi = limits.w_min ** 2, limits.w_max ** 2
     scale = max(hi, 1.0)
     at_limit = np.any((w2 >= hi - tol * scale) | (w2 <= lo + tol * scale), axis=1)

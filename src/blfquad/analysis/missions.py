@@ -76,7 +76,7 @@ def rate_metrics(mission, result: SimResult) -> list[dict]:
         return [dict(name=n, rms=float("nan"), peak=float("nan"), time_outside=float("nan"))
                 for n in RATE_AXES]
     ev = result.x[:, L.QX_VEL] - result.r[:, L.QR_VEL]
-    eq = np.gradient(result.e[:, 3:6], result.t, axis=0)
+    eq = np.gradient(result.e[:, L.QE_ATT], result.t, axis=0)
     kdot = mission.rate_bounds
     dt = float(result.t[1] - result.t[0])
     for i, (name, col) in enumerate(zip(RATE_AXES, np.c_[ev, eq].T)):
@@ -105,13 +105,13 @@ def drop_transient(mission, result: SimResult, band: float = 0.05, window: float
         if td is None or result.n == 0 or td > result.t[-1]:
             continue
         sel = (result.t >= td) & (result.t <= td + window)
-        ez = result.e[sel, 2]
+        ez = result.e[sel, L.QE_POS.start + 2]  # the z error
         ts = result.t[sel]
         outside = np.nonzero(np.abs(ez) > band)[0]
         settle = 0.0 if outside.size == 0 else (
             float(ts[outside[-1] + 1] - td) if outside[-1] + 1 < ts.size else float("nan"))
         k = int(np.argmax(np.abs(ez))) if ez.size else 0
-        pre = result.e[(result.t >= td - before) & (result.t < td), 2]
+        pre = result.e[(result.t >= td - before) & (result.t < td), L.QE_POS.start + 2]
         base = float(np.mean(pre)) if pre.size else float("nan")
         j = int(np.argmax(ez)) if ez.size else 0
         peak = float(ez[j]) if ez.size else float("nan")

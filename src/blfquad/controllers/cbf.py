@@ -147,8 +147,8 @@ class CBFController(PythonLevelController):
     def barrier_rows(self, y, r) -> tuple[np.ndarray, np.ndarray]:
         """Bounds ``lo ≤ a ≤ hi`` (m/s², per axis) that the six barrier conditions
         ``ḧ + 2α ḣ + α² h ≥ δ`` of ``h± = k_p ∓ e`` put on the commanded acceleration."""
-        e = y[0:3] - r[0:3]
-        ev = y[3:6] - r[3:6]
+        e = y[L.QX_POS] - r[L.QR_POS]
+        ev = y[L.QX_VEL] - r[L.QR_VEL]
         k1, k0 = 2.0 * self.alpha, self.alpha ** 2
         ad = r[L.QR_ACC]
         hi = ad - k1 * ev + k0 * (self.position_bound - e) - self.margin
@@ -196,8 +196,8 @@ class _CBFSession:
 
     def filter(self, y, r) -> FilterStep:
         """Solve the CBF-QP at measurement ``y`` and reference ``r``."""
-        e = y[0:3] - r[0:3]
-        ev = y[3:6] - r[3:6]
+        e = y[L.QX_POS] - r[L.QR_POS]
+        ev = y[L.QX_VEL] - r[L.QR_VEL]
         a_nom = -(self.kx * e + self.kv * ev) / self.m + r[L.QR_ACC]
         blo, bhi = self.ctrl.barrier_rows(y, r)
         self.qp.update(q=-2.0 * a_nom, l=np.r_[blo, self.in_lo], u=np.r_[bhi, self.in_hi])
@@ -223,13 +223,13 @@ class _CBFSession:
                 raise E.ControllerStop(
                     "the CBF-QP was infeasible (the barrier conditions cannot hold within the "
                     "thrust limits) at position error "
-                    f"({', '.join(f'{v:.3f}' for v in y[0:3] - r[0:3])}) m")
+                    f"({', '.join(f'{v:.3f}' for v in y[L.QX_POS] - r[L.QR_POS])}) m")
             self.ctrl.infeasible_steps += 1
             a = self.relax(step.a_nominal, y, r)
         # the geometric law with the filtered force: its a_d term carries a + (k_x e + k_v ė)/m̄
         r2 = self.r2
         r2[:] = r
-        ep = y[0:3] - r[0:3]
-        ev = y[3:6] - r[3:6]
-        r2[6:9] = a + (self.kx * ep + self.kv * ev) / self.m
+        ep = y[L.QX_POS] - r[L.QR_POS]
+        ev = y[L.QX_VEL] - r[L.QR_VEL]
+        r2[L.QR_ACC] = a + (self.kx * ep + self.kv * ev) / self.m
         geometric_step(t, y, r2, self.cp, self.mem, u, e)

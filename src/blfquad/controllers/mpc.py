@@ -260,8 +260,8 @@ class MPCSession:
         return W, X, S, res.info.status
 
     def __call__(self, t, y, r, u, e):
-        ep = y[0:3] - r[0:3]
-        ev = y[3:6] - r[3:6]
+        ep = y[L.QX_POS] - r[L.QR_POS]
+        ev = y[L.QX_VEL] - r[L.QR_VEL]
         if self.ctrl.tau_d > 0 and self.prev_ev is not None and t > self.prev_t:
             dt = t - self.prev_t
             seen = (ev - self.prev_ev) / dt - self.prev_w
@@ -278,5 +278,5 @@ class MPCSession:
         self.prev_ev, self.prev_w, self.prev_t = ev.copy(), w.copy(), t
         r2 = self.r2
         r2[:] = r
-        r2[6:9] = a + (self.kx * ep + self.kv * ev) / self.m
+        r2[L.QR_ACC] = a + (self.kx * ep + self.kv * ev) / self.m
         geometric_step(t, y, r2, self.cp, self.mem, u, e)

@@ -157,7 +157,7 @@ def prioritize(u, ap, out):
     pitch alone do not fit are they scaled down too (yaw then 0).  ``out = u`` whenever ``u``
     is deliverable.  The allocation ``ap`` has the layout ``QA_*``.
     """
-    mx, my, mz = u[1], u[2], u[3]
+    mx, my, mz = u[L.QU_M0], u[L.QU_M0 + 1], u[L.QU_M0 + 2]
     t_lo, t_hi = _thrust_band(u[0], mx, my, mz, ap)
     if t_lo > t_hi:
         lo_s, hi_s = 0.0, 1.0  # the largest share of the yaw moment that fits

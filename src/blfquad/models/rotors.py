@@ -242,8 +242,8 @@ def allocate_attitude_priority(u, ap, w_cmd, sat):
         for i in range(4):
             a0 = L.QA_AINV0 + 4 * i
             b[i] = ap[a0]
-            rp[i] = ap[a0 + 1] * u[1] + ap[a0 + 2] * u[2]
-            yw[i] = ap[a0 + 3] * u[3]
+            rp[i] = ap[a0 + 1] * u[L.QU_M0] + ap[a0 + 2] * u[L.QU_M0 + 1]
+            yw[i] = ap[a0 + 3] * u[L.QU_M0 + 2]
             zero[i] = 0.0
         s = _largest_fit(zero, rp, b, lo, hi)           # 1. roll/pitch scale
         for i in range(4):

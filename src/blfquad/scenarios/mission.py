@@ -671,7 +671,7 @@ class Mission(MissionData):
             raise ConfigError(
                 f"{self.source}: start.position = {list(self.spec.start.position)}: initial "
                 f"{'xyz'[i]} error {e0[i]:+.3g} m is outside the bound ±{k[i]:g} m{widened} "
-                f"(the reference starts at {r0[:3].round(3).tolist()}); the constrained problem "
+                f"(the reference starts at {r0[L.QR_POS].round(3).tolist()}); the constrained problem "
                 f"is infeasible from this start")
         self.reference_clearance(raise_on_contact=True)
 

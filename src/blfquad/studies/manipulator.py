@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import layout as L
 from ..analysis.metrics import ComponentMetrics, error_metrics
 from ..controllers.base import Controller
 from ..controllers.blf import DEFAULT_K1, DEFAULT_K2, AsymmetricBLF, BLFController, SymmetricBLF
@@ -198,7 +199,8 @@ def _initial(reference, x0):
     if x0.shape != (4,):
         raise ValueError(f"x0 must be (q1, q2, q1dot, q2dot), shape (4,), got {x0.shape}")
     r0 = reference.evaluate(0.0)
-    return x0, np.array([x0[:2] - r0[:2], x0[2:] - r0[2:4]])
+    s = L.el_slices(2)
+    return x0, np.array([x0[s["q"]] - r0[s["q_d"]], x0[s["qdot"]] - r0[s["qdot_d"]]])
 
 
 def _compare(name, description, blf: BLFController, reference, duration, physics_rate, x0,
