@@ -226,8 +226,8 @@ def test_c_struct_declares_every_float():
 @pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc) on this machine")
 def test_c_structs_compile(tmp_path):
     src = ["#include <stddef.h>"]
-    for i, (key, lay) in enumerate(sorted(LAYOUTS.items())):
-        src.append(lay.c_struct(f"layout_{i}_t", n=2 if lay.symbolic else None))
+    for key, lay in sorted(LAYOUTS.items()):
+        src.append(lay.c_struct(key.replace(".", "_") + "_t", n=2 if lay.symbolic else None))
     path = tmp_path / "layouts.c"
     path.write_text("\n".join(src), encoding="utf-8")
     done = subprocess.run(["cc", "-std=c99", "-Wall", "-Werror", "-fsyntax-only", str(path)],
