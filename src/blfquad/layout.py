@@ -118,6 +118,11 @@ class Field:
         object.__setattr__(self, "shape", shape)
 
     @property
+    def dims(self) -> tuple:
+        """The shape as a tuple (``()`` for a scalar or a :data:`REST` field)."""
+        return () if self.rest or not isinstance(self.shape, tuple) else self.shape
+
+    @property
     def rest(self) -> bool:
         """True for a :data:`REST` field (size unknown to this layout)."""
         return self.shape == REST
@@ -126,7 +131,7 @@ class Field:
     def size_coefficients(self) -> tuple[int, ...]:
         """The size as ``(c0, c1, c2)``: ``c0 + c1 n + c2 n²`` floats."""
         c: tuple[int, ...] = (1,) + (0,) * (_DEGREE - 1)
-        for d in self.shape:
+        for d in self.dims:
             c = _poly_mul(c, (0, 1, 0) if d == DOF else (d, 0, 0))
         return c
 
@@ -251,9 +256,9 @@ class Layout:
                 where, shape = f"{_poly_text(off)}:", "rest"
             else:
                 end = tuple(x + y for x, y in zip(off, f.size_coefficients))
-                scalar = not f.shape
+                scalar = not f.dims
                 where = _poly_text(off) if scalar else f"{_poly_text(off)}:{_poly_text(end)}"
-                shape = "scalar" if scalar else " x ".join(map(str, f.shape))
+                shape = "scalar" if scalar else " x ".join(map(str, f.dims))
             rows.append(f"| {where} | `{f.name}` | {shape} | {f.unit or '-'} | {f.meaning} |")
         return "\n".join(rows) + "\n"
 
@@ -286,7 +291,7 @@ class Layout:
                 continue
             if self._at(f.size_coefficients, n, "a size") == 0:
                 continue  # C has no empty arrays; the field takes no float
-            dims = "".join(f"[{n if d == DOF else d}]" for d in f.shape)
+            dims = "".join(f"[{n if d == DOF else d}]" for d in f.dims)
             lines.append(f"    float {f.name}{dims};  /* {_c_comment(note)} */")
         lines.append(f"}} {name};")
         lines.append(f"typedef char {name}_has_{size}_floats"
