@@ -183,7 +183,8 @@ def test_existing_constants_keep_their_values():
     assert (world._WP_BOX, world._WP_HEAD, world._OB_ENDS, world._OB_N, world._FT_N) == (
         8, 16, 12, 16, 12)
     assert (sensors._MC_FIFO, sensors._QS_DROP, imu.IMU_NOISE, kalman.KF_N) == (24, 14, 12, 27)
-    assert (onboard._FIFO, onboard.N_NOISE, schedules.SCHEDULE_SIZE, robust._NP) == (59, 18, 70, 194)
+    assert (onboard._FIFO, onboard.N_NOISE, schedules.SCHEDULE_SIZE) == (59, 18, 70)
+    assert robust._NP == 194
 
 
 def test_dof_offsets_in_compiled_code():
@@ -215,6 +216,27 @@ def test_table_lists_every_field():
     assert "| 4:13 | `inertia` | 3 x 3 | kg m^2 |" in text
     assert all(f"`{f.name}`" in text for f in L.QUAD_PARAMS.fields)
     assert "| 1 + n:1 + 2n | `k_a` | n |" in L.LAYOUTS["blf.params"].table()
+
+
+DOCS = Path(__file__).parents[1] / "docs" / "layouts.md"
+DOCS_HEAD = """# Packed vectors
+
+Generated from the declarations (`blfquad.layout.Layout`): `tests/test_records.py` checks that
+this file is current and rewrites it when it is not (commit the result).  `n` is the degrees of
+freedom of an Euler–Lagrange law; "the rest" is a tail whose own layout is named in its row.
+
+"""
+
+
+def layouts_markdown() -> str:
+    return DOCS_HEAD + L.tables()
+
+
+def test_docs_list_every_layout():
+    want = layouts_markdown()
+    if not DOCS.exists() or DOCS.read_text(encoding="utf-8") != want:
+        DOCS.write_text(want, encoding="utf-8")  # regenerated: commit it
+        pytest.fail(f"{DOCS} was out of date and has been regenerated; commit it")
 
 
 def test_c_struct_declares_every_float():

@@ -223,13 +223,17 @@ class Layout:
                        f"{', '.join(f.name for f in self.fields)}")
 
     def coefficients(self, name: str) -> tuple[int, ...]:
-        """Offset of field ``name`` as ``(c0, c1, c2)``: ``c0 + c1 n + c2 n²`` (for compiled code)."""
+        """Offset of field ``name`` as ``(c0, c1, c2)``, ``c0 + c1 n + c2 n²`` (for compiled code)."""
         self.field(name)
         return self._offsets[name]
 
     def offset(self, name: str, n: int | None = None) -> int:
         """Index of the first float of field ``name`` (for ``n`` DoF if the layout has them)."""
         return self._at(self.coefficients(name), n, f"the offset of {name!r}")
+
+    def offsets(self, *names: str) -> tuple[int, ...]:
+        """:meth:`offset` of each of ``names`` (``_A, _B = LAYOUT.offsets("a", "b")``)."""
+        return tuple(self.offset(name) for name in names)
 
     def size(self, name: str, n: int | None = None) -> int:
         """Number of floats of field ``name``."""
@@ -311,8 +315,9 @@ def dof_offset(c, n):
 
 
 def tables() -> str:
-    """The Markdown tables of every declared layout, in declaration order."""
-    return "\n".join(lay.table() for lay in LAYOUTS.values())
+    """The Markdown tables of every layout declared so far (modules declare theirs on import),
+    sorted by key."""
+    return "\n".join(LAYOUTS[k].table() for k in sorted(LAYOUTS))
 
 
 # --- quadrotor plant state --------------------------------------------------------------
@@ -330,8 +335,8 @@ QX_OMEGA = QUAD_STATE.slice("omega")
 QX_ROTOR = QUAD_STATE.slice("rotor")
 QX_N = QUAD_STATE.n
 #: scalar index helpers used inside compiled code (numba handles ints best)
-QX_P0, QX_Q0 = QUAD_STATE.offset("pos"), QUAD_STATE.offset("quat")
-QX_V0, QX_W0, QX_ROTOR0 = QUAD_STATE.offset("vel"), QUAD_STATE.offset("omega"), QUAD_STATE.offset("rotor")
+QX_P0, QX_Q0 = QUAD_STATE.offsets("pos", "quat")
+QX_V0, QX_W0, QX_ROTOR0 = QUAD_STATE.offsets("vel", "omega", "rotor")
 
 # --- quadrotor measurement ----------------------------------------------------------------
 QUAD_MEASUREMENT = Layout("quadrotor.measurement",
@@ -432,9 +437,9 @@ QP_TORQUE_EXT = QUAD_PARAMS.slice("torque_ext")
 QP_ROTOR_EFF = QUAD_PARAMS.slice("rotor_eff")
 QP_N = QUAD_PARAMS.n
 #: first index of each vector field, for compiled code
-QP_I0, QP_IINV0, QP_RP0, QP_RD0 = QP_INERTIA.start, QP_INERTIA_INV.start, QP_ROTOR_POS.start, QP_ROTOR_DIR.start
-QP_WIND0, QP_F0, QP_T0, QP_COM0 = QP_WIND.start, QP_FORCE_EXT.start, QP_TORQUE_EXT.start, QP_COM.start
-QP_EFF0 = QP_ROTOR_EFF.start
+QP_I0, QP_IINV0, QP_RP0, QP_RD0 = QUAD_PARAMS.offsets("inertia", "inertia_inv", "rotor_pos", "rotor_dir")
+QP_WIND0, QP_F0, QP_T0, QP_COM0 = QUAD_PARAMS.offsets("wind", "force_ext", "torque_ext", "com")
+QP_EFF0 = QUAD_PARAMS.offset("rotor_eff")
 
 # --- rotor allocation parameter vector ------------------------------------------------------
 # Maps a wrench command to rotor-speed commands: w^2 = A_inv @ (T, Mx, My, Mz), then keeps

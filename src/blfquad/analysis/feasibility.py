@@ -701,7 +701,8 @@ def start_demand(mission, controller, x0=None, vehicle=None) -> StartDemand:
                                f"finite ({u[:L.QU_N]}): the start is outside the law's domain")
     allocation = str(getattr(veh, "allocation", "clip"))
     rng, auth, comb = moment_authority(RotorLimits.of(veh), u[:L.QU_N], allocation)
-    return StartDemand(float(u[0]), rng, (float(u[L.QU_M0]), float(u[L.QU_M0 + 1]), float(u[L.QU_M0 + 2])), auth, comb,
+    moments = (float(u[L.QU_M0]), float(u[L.QU_M0 + 1]), float(u[L.QU_M0 + 2]))
+    return StartDemand(float(u[0]), rng, moments, auth, comb,
                        allocation, engage is not None)
 
 

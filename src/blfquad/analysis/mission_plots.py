@@ -63,7 +63,8 @@ def plot_path_3d(report, path=None, dpi=150) -> Figure:
     fig.subplots_adjust(left=0.0, right=1.0, bottom=0.02, top=0.95)
     ax = fig.add_subplot(projection="3d")
     ref = mission.reference.evaluate(np.linspace(0, mission.spec.duration, 800))
-    ax.plot(*ref[:, L.QR_POS].T, color="black", linewidth=0.8, linestyle=(0, (1, 1)), label="reference")
+    ax.plot(*ref[:, L.QR_POS].T, color="black", linewidth=0.8, linestyle=(0, (1, 1)),
+            label="reference")
     _draw_world(ax, mission.world)
     th = np.linspace(0, 2 * np.pi, 40)
     for plan in mission.payloads:
@@ -84,7 +85,8 @@ def plot_path_3d(report, path=None, dpi=150) -> Figure:
     ax.set_title(f"{mission.name}: paths (x: where each dropped payload landed)")
     ax.legend(loc="upper left", fontsize="small")
     try:
-        ax.set_box_aspect(np.ptp(np.r_[ref[:, L.QR_POS], *[f.result.x[:, L.QX_POS] for f in report.flights]],
+        flown = [f.result.x[:, L.QX_POS] for f in report.flights]
+        ax.set_box_aspect(np.ptp(np.r_[ref[:, L.QR_POS], *flown],
                                  axis=0) + 0.5)
     except (ValueError, TypeError):
         pass

@@ -35,9 +35,9 @@ GEOMETRIC_PARAMS = L.Layout("geometric.params", "parameters of geometric_step (S
     L.Field("inertia", (3, 3), "kg m^2", "nominal inertia J̄, row-major"),
     L.Field("gravity", (), "m/s^2", "gravity the law assumes"),
 ])
-_KX, _KV = GEOMETRIC_PARAMS.offset("k_x"), GEOMETRIC_PARAMS.offset("k_v")
-_KR, _KW = GEOMETRIC_PARAMS.offset("k_R"), GEOMETRIC_PARAMS.offset("k_w")
-_M, _J, _G = GEOMETRIC_PARAMS.offset("mass"), GEOMETRIC_PARAMS.offset("inertia"), GEOMETRIC_PARAMS.offset("gravity")
+_KX, _KV = GEOMETRIC_PARAMS.offsets("k_x", "k_v")
+_KR, _KW = GEOMETRIC_PARAMS.offsets("k_R", "k_w")
+_M, _J, _G = GEOMETRIC_PARAMS.offsets("mass", "inertia", "gravity")
 _NP = GEOMETRIC_PARAMS.n
 
 

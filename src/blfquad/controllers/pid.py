@@ -46,7 +46,8 @@ PID_PARAMS = L.Layout("pid.params", "parameters of pid_step (computed-torque PID
 ])
 PP_N = PID_PARAMS.offset("n")
 PP_HEAD = PID_PARAMS.offset("kp")
-_KP, _KI, _KD = PID_PARAMS.coefficients("kp"), PID_PARAMS.coefficients("ki"), PID_PARAMS.coefficients("kd")
+_KP, _KI = PID_PARAMS.coefficients("kp"), PID_PARAMS.coefficients("ki")
+_KD = PID_PARAMS.coefficients("kd")
 _MODEL = PID_PARAMS.coefficients("model")
 #: memory of :func:`pid_step`: the last call's time, whether it ran, the integral, scratch
 PID_MEMORY = L.Layout("pid.memory", "memory of pid_step", [

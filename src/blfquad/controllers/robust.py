@@ -161,21 +161,23 @@ ROBUST_PARAMS = L.Layout("robust.params", "parameters of robust_step (RSB, SMC, 
     L.Field("sigma_q", (), "1/s", "inner-loop leakage σ_q"),
     L.Field("funnel", (), "flag", "1: funnel terms on (κ̄, κ̄̇, k(t)); 0: the static law"),
     L.Field("funnel_beta", (), "1/s^2", "β ≥ 0 of κ̄ = √((k̇/k)² + β)"),
-    L.Field("schedule_p", SCHEDULE_SIZE, "", "position-bound schedule σ_p(t) (references.schedules)"),
+    L.Field("schedule_p", SCHEDULE_SIZE, "", "position-bound schedule σ_p(t) (schedules.schedule)"),
     L.Field("schedule_q", SCHEDULE_SIZE, "", "attitude-bound schedule σ_q(t)"),
 ])
-_P = ROBUST_PARAMS.offset
-_MODE = _P("mode")
-_KP, _KQ, _KPD, _KQD = _P("k_p"), _P("k_q"), _P("k_pd"), _P("k_qd")
-_L1P, _L2P, _L1Q, _L2Q = _P("lambda1_p"), _P("lambda2_p"), _P("lambda1_q"), _P("lambda2_q")
-_MBAR, _JBAR, _G = _P("mass"), _P("inertia"), _P("gravity")
-_EP, _EQ, _EPSP, _EPSQ, _DPB, _DQB = _P("E_p"), _P("E_q"), _P("eps_p"), _P("eps_q"), _P("dist_p"), _P("dist_q")
-_FW, _FZ = _P("filter_w"), _P("filter_zeta")
-_RHOF, _ROB, _HALF, _SATF, _INNER = _P("rho_form"), _P("robust"), _P("half"), _P("sat_form"), _P("inner")
-_ADAPT, _GAP, _SGP, _GAQ, _SGQ = _P("adapt"), _P("gamma_p"), _P("sigma_p"), _P("gamma_q"), _P("sigma_q")
-_FUN, _FBETA, _FSCHP, _FSCHQ = _P("funnel"), _P("funnel_beta"), _P("schedule_p"), _P("schedule_q")
+_MODE = ROBUST_PARAMS.offset("mode")
+_KP, _KQ, _KPD, _KQD = ROBUST_PARAMS.offsets("k_p", "k_q", "k_pd", "k_qd")
+_L1P, _L2P, _L1Q, _L2Q = ROBUST_PARAMS.offsets("lambda1_p", "lambda2_p", "lambda1_q", "lambda2_q")
+_MBAR, _JBAR, _G = ROBUST_PARAMS.offsets("mass", "inertia", "gravity")
+_EP, _EQ, _EPSP, _EPSQ = ROBUST_PARAMS.offsets("E_p", "E_q", "eps_p", "eps_q")
+_DPB, _DQB = ROBUST_PARAMS.offsets("dist_p", "dist_q")
+_FW, _FZ = ROBUST_PARAMS.offsets("filter_w", "filter_zeta")
+_RHOF, _ROB, _HALF = ROBUST_PARAMS.offsets("rho_form", "robust", "half")
+_SATF, _INNER = ROBUST_PARAMS.offsets("sat_form", "inner")
+_ADAPT = ROBUST_PARAMS.offset("adapt")
+_GAP, _SGP, _GAQ, _SGQ = ROBUST_PARAMS.offsets("gamma_p", "sigma_p", "gamma_q", "sigma_q")
+_FUN, _FBETA = ROBUST_PARAMS.offsets("funnel", "funnel_beta")
+_FSCHP, _FSCHQ = ROBUST_PARAMS.offsets("schedule_p", "schedule_q")
 _FUN_END = _NP = ROBUST_PARAMS.n
-del _P
 _V = L.QX_V0  # first velocity entry of the measurement
 
 #: tracking error of the robust laws: the quadrotor error (RSB, SMC), then, for the full-state
@@ -185,8 +187,8 @@ FULL_STATE_ERROR = L.Layout("robust.full_state_error", "tracking error of the fu
     L.Field("z2_pos", 3, "m/s", "outer-loop auxiliary error z_2p"),
     L.Field("z2_att", 3, "rad/s", "inner-loop auxiliary error z_2q"),
 ])
-_E_P, _E_Q = FULL_STATE_ERROR.offset("pos"), FULL_STATE_ERROR.offset("att")
-_E_Z2P, _E_Z2Q = FULL_STATE_ERROR.offset("z2_pos"), FULL_STATE_ERROR.offset("z2_att")
+_E_P, _E_Q = FULL_STATE_ERROR.offsets("pos", "att")
+_E_Z2P, _E_Z2Q = FULL_STATE_ERROR.offsets("z2_pos", "z2_att")
 _NE_FULL = FULL_STATE_ERROR.n
 RHO_THESIS, RHO_LUMPED = 0, 1
 RHO_FORMS = ("thesis", "lumped")
@@ -205,10 +207,10 @@ ROBUST_MEMORY = L.Layout("robust.memory", "memory of robust_step", [
     L.Field("rho_range", 4, "m/s^2, rad/s^2", "switching gains flown: ρ_p min, max, ρ_q min, max"),
     L.Field("K_max", 6, "per φ", "largest value each K̂ (p then q) reached"),
 ])
-_M_INIT, _M_T = ROBUST_MEMORY.offset("init"), ROBUST_MEMORY.offset("t")
-_M_F, _M_U = ROBUST_MEMORY.offset("filter"), ROBUST_MEMORY.offset("filter_in")
-_M_KP, _M_KQ = ROBUST_MEMORY.offset("K_p"), ROBUST_MEMORY.offset("K_q")
-_M_RHO, _M_KMAX = ROBUST_MEMORY.offset("rho_range"), ROBUST_MEMORY.offset("K_max")
+_M_INIT, _M_T = ROBUST_MEMORY.offsets("init", "t")
+_M_F, _M_U = ROBUST_MEMORY.offsets("filter", "filter_in")
+_M_KP, _M_KQ = ROBUST_MEMORY.offsets("K_p", "K_q")
+_M_RHO, _M_KMAX = ROBUST_MEMORY.offsets("rho_range", "K_max")
 _NMEM = ROBUST_MEMORY.n
 
 
@@ -529,7 +531,8 @@ def robust_step(t, y, r, cp, mem, u, e):
     if cp[_ROB] != 0.0:
         rho_p = rho_p_bound(rho_form, cp[_EP], mbar, g, cp[_DPB], nn)
         # adaptive laws: ρ_p = ρ_printed + K̂_p · (1, ‖ν̄_p‖, ‖ṗ‖²)
-        rho_p += _adapted_rho(mem, cp, 0.0, z2p, nn, y[_V] ** 2 + y[_V + 1] ** 2 + y[_V + 2] ** 2, dt_a)
+        v2 = y[_V] ** 2 + y[_V + 1] ** 2 + y[_V + 2] ** 2
+        rho_p += _adapted_rho(mem, cp, 0.0, z2p, nn, v2, dt_a)
         _track_range(mem, cp, 0.0, first, rho_p)
     per_axis = cp[_SATF] == 1.0
     s = rho_p * _sat_scale(z2p[0], z2p[1], z2p[2], cp[_EPSP])

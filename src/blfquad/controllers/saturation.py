@@ -80,10 +80,10 @@ AW_PARAMS = L.Layout("saturation.params", "auxiliary block of aw_robust_step (af
     L.Field("allocation", L.QA_N, "", "allocation parameters (layout rotors.allocation)"),
     L.Field("start", (), "", "where the block starts in cp (read as cp[-1])"),
 ])
-_A_NR, _A_C = AW_PARAMS.offset("n_memory"), AW_PARAMS.offset("c")
-_A_KAPPA, _A_MBAR = AW_PARAMS.offset("kappa"), AW_PARAMS.offset("mass")
-_A_K, _A_PRIORITY = AW_PARAMS.offset("k_p"), AW_PARAMS.offset("priority")
-_A_KE, _A_NGUARD = AW_PARAMS.offset("k_e"), AW_PARAMS.offset("n_guard")
+_A_NR, _A_C = AW_PARAMS.offsets("n_memory", "c")
+_A_KAPPA, _A_MBAR = AW_PARAMS.offsets("kappa", "mass")
+_A_K, _A_PRIORITY = AW_PARAMS.offsets("k_p", "priority")
+_A_KE, _A_NGUARD = AW_PARAMS.offsets("k_e", "n_guard")
 _A_AP = AW_PARAMS.offset("allocation")
 _A_N = _A_START = AW_PARAMS.offset("start")
 #: the auxiliary memory, after the robust law's
@@ -94,8 +94,8 @@ AW_MEMORY = L.Layout("saturation.memory", "auxiliary memory of aw_robust_step (a
     L.Field("chi2", 3, "m/s", "auxiliary state χ2"),
     L.Field("delta", 3, "m/s^2", "Δ held over the next interval"),
 ])
-_M_INIT, _M_T = AW_MEMORY.offset("init"), AW_MEMORY.offset("t")
-_M_CHI1, _M_CHI2, _M_DELTA = AW_MEMORY.offset("chi1"), AW_MEMORY.offset("chi2"), AW_MEMORY.offset("delta")
+_M_INIT, _M_T = AW_MEMORY.offsets("init", "t")
+_M_CHI1, _M_CHI2, _M_DELTA = AW_MEMORY.offsets("chi1", "chi2", "delta")
 _M_N = AW_MEMORY.n
 
 

@@ -49,15 +49,15 @@ IMU_NOISE_ROW = L.Layout("imu.noise", "noise row of an IMU sample", [
     L.Field("gyro_bias", 3, "rad/s", "gyro bias (initial value plus random walk)"),
     L.Field("accel_bias", 3, "m/s^2", "accelerometer bias (initial value plus random walk)"),
 ])
-IMU_NG, IMU_NA = IMU_NOISE_ROW.offset("gyro_noise"), IMU_NOISE_ROW.offset("accel_noise")
-IMU_BG, IMU_BA = IMU_NOISE_ROW.offset("gyro_bias"), IMU_NOISE_ROW.offset("accel_bias")
+IMU_NG, IMU_NA = IMU_NOISE_ROW.offsets("gyro_noise", "accel_noise")
+IMU_BG, IMU_BA = IMU_NOISE_ROW.offsets("gyro_bias", "accel_bias")
 IMU_NOISE = IMU_NOISE_ROW.n
 #: one IMU reading (a row of ImuModel.sample)
 IMU_READING = L.Layout("imu.reading", "one IMU reading", [
     L.Field("gyro", 3, "rad/s", "body rate"),
     L.Field("accel", 3, "m/s^2", "specific force, body axes"),
 ])
-_RG, _RA = IMU_READING.offset("gyro"), IMU_READING.offset("accel")
+_RG, _RA = IMU_READING.offsets("gyro", "accel")
 _Q0, _V0, _W0 = L.QX_Q0, L.QX_V0, L.QX_W0
 
 

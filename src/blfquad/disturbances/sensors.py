@@ -75,7 +75,7 @@ STATE_NOISE = L.Layout("sensors.state_noise", "noise row of the quadrotor state 
     L.Field("att", 3, "rad", "small body rotation applied to the attitude"),
     L.Field("omega", 3, "rad/s", "body-rate noise"),
 ])
-_NZ_V, _NZ_A, _NZ_W = STATE_NOISE.offset("vel"), STATE_NOISE.offset("att"), STATE_NOISE.offset("omega")
+_NZ_V, _NZ_A, _NZ_W = STATE_NOISE.offsets("vel", "att", "omega")
 
 
 @njit(cache=True, inline="always")
@@ -131,7 +131,7 @@ HOLD_STATE = L.Layout("sensors.hold", "parameters / state of the quadrotor senso
     L.Field("y", L.QY_N, "", "the held sample (layout quadrotor.measurement)"),
     L.Field("dropouts", L.REST, "s", "dropout windows: count, then start/end pairs"),
 ])
-_QS_HAVE, _QS_Y, _QS_DROP = HOLD_STATE.offset("have"), HOLD_STATE.offset("y"), HOLD_STATE.offset("dropouts")
+_QS_HAVE, _QS_Y, _QS_DROP = HOLD_STATE.offsets("have", "y", "dropouts")
 
 
 @njit(cache=True)
@@ -215,13 +215,13 @@ MOCAP_STATE = L.Layout("sensors.mocap", "parameters / state of the motion-captur
     L.Field("drops", (), "", "index in sp of the dropout windows (count, then start/end pairs)"),
     L.Field("fifo", L.REST, "m, -", "(latency + 1) poses, then the dropout windows"),
 ])
-_MC_DT, _MC_LAT = MOCAP_STATE.offset("dt"), MOCAP_STATE.offset("latency")
-_MC_AV, _MC_AW = MOCAP_STATE.offset("alpha_v"), MOCAP_STATE.offset("alpha_w")
-_MC_INIT, _MC_HEAD = MOCAP_STATE.offset("init"), MOCAP_STATE.offset("head")
-_MC_PREV, _MC_V, _MC_W = MOCAP_STATE.offset("prev"), MOCAP_STATE.offset("v"), MOCAP_STATE.offset("w")
+_MC_DT, _MC_LAT = MOCAP_STATE.offsets("dt", "latency")
+_MC_AV, _MC_AW = MOCAP_STATE.offsets("alpha_v", "alpha_w")
+_MC_INIT, _MC_HEAD = MOCAP_STATE.offsets("init", "head")
+_MC_PREV, _MC_V, _MC_W = MOCAP_STATE.offsets("prev", "v", "w")
 _MC_GYRO = MOCAP_STATE.offset("gyro")
-_MC_DEC, _MC_CNT = MOCAP_STATE.offset("decimation"), MOCAP_STATE.offset("count")
-_MC_ANCHOR, _MC_DROPS = MOCAP_STATE.offset("anchor"), MOCAP_STATE.offset("drops")
+_MC_DEC, _MC_CNT = MOCAP_STATE.offsets("decimation", "count")
+_MC_ANCHOR, _MC_DROPS = MOCAP_STATE.offsets("anchor", "drops")
 _MC_FIFO = MOCAP_STATE.offset("fifo")
 #: noise row of the mocap sensor
 MOCAP_NOISE = L.Layout("sensors.mocap_noise", "noise row of the motion-capture sensor", [
@@ -229,7 +229,7 @@ MOCAP_NOISE = L.Layout("sensors.mocap_noise", "noise row of the motion-capture s
     L.Field("att", 3, "rad", "small body rotation of the attitude"),
     L.Field("gyro", 3, "rad/s", "gyro noise"),
 ])
-_MZ_A, _MZ_G = MOCAP_NOISE.offset("att"), MOCAP_NOISE.offset("gyro")
+_MZ_A, _MZ_G = MOCAP_NOISE.offsets("att", "gyro")
 
 
 @njit(cache=True)

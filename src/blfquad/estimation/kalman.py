@@ -47,13 +47,13 @@ KF_AXIS_STATE = L.Layout("kalman.axis", "position/velocity/bias filter of one wo
     L.Field("P12", (), "m^2/s^3", ""),
     L.Field("P22", (), "m^2/s^4", ""),
 ])
-_XP, _XV, _XB = KF_AXIS_STATE.offset("p"), KF_AXIS_STATE.offset("v"), KF_AXIS_STATE.offset("b")
-_P00, _P01, _P02 = KF_AXIS_STATE.offset("P00"), KF_AXIS_STATE.offset("P01"), KF_AXIS_STATE.offset("P02")
-_P11, _P12, _P22 = KF_AXIS_STATE.offset("P11"), KF_AXIS_STATE.offset("P12"), KF_AXIS_STATE.offset("P22")
+_XP, _XV, _XB = KF_AXIS_STATE.offsets("p", "v", "b")
+_P00, _P01, _P02 = KF_AXIS_STATE.offsets("P00", "P01", "P02")
+_P11, _P12, _P22 = KF_AXIS_STATE.offsets("P11", "P12", "P22")
 KF_AXIS = KF_AXIS_STATE.n
 KF_P, KF_V = _XP, _XV  # for the filter's readers
 KF_N = 3 * KF_AXIS  # x, y, z
-#: a buffered prior of the delayed-measurement ring: filter state and the acceleration that led to it
+#: a buffered prior of the delayed-measurement ring: the filter and the acceleration that led to it
 KF_ENTRY = L.Layout("kalman.entry", "one prior in the filter's ring buffer", [
     L.Field("filter", KF_N, "", "the three axes' filters (kalman.axis each)"),
     L.Field("accel", 3, "m/s^2", "the acceleration input that led to it"),

@@ -51,29 +51,26 @@ ONBOARD_STATE = L.Layout("onboard.state", "parameters / state of onboard_sense",
     L.Field("heading", (), "flag", "1: correct yaw with the delivered mocap heading"),
     L.Field("std_bw", (), "m/s^2", "the position filter's bias random walk per step"),
     L.Field("std_b0", (), "m/s^2", "the position filter's initial bias std"),
-    L.Field("drops", (), "", "index in sp of the mocap dropout windows (count, then start/end pairs)"),
+    L.Field("drops", (), "", "index in sp of the mocap dropout windows (count, start/end pairs)"),
     L.Field("v_prev", 3, "m/s", "velocity at the last IMU sample"),
     L.Field("att", ATT_N, "", "attitude filter (layout attitude.state)"),
     L.Field("kf", KF_N, "", "position filter (layout kalman.axis, x y z)"),
     L.Field("pub", 6, "m, m/s", "published position, velocity"),
-    L.Field("fifo", L.REST, "", "(latency + 1) poses (sensors.pose), the filter's ring, the windows"),
+    L.Field("fifo", L.REST, "", "(latency + 1) sensors.pose, the filter's ring, the windows"),
 ])
-_O = ONBOARD_STATE.offset
-_RATE, _DT, _DEC, _LAT, _OUT, _CNT = _O("rate"), _O("dt"), _O("decimation"), _O("latency"), _O("output_every"), _O("count")
-_STDP, _STDA = _O("std_p"), _O("std_a")
-_KP, _KI, _KACC, _KHEAD, _HEAD = _O("k_p"), _O("k_i"), _O("k_acc"), _O("k_head"), _O("heading")
-_STDBW, _STDB0 = _O("std_bw"), _O("std_b0")
-_DROPS = _O("drops")
-_VPREV, _ATT, _KF, _PUB, _FIFO = _O("v_prev"), _O("att"), _O("kf"), _O("pub"), _O("fifo")
+_RATE, _DT, _DEC, _LAT = ONBOARD_STATE.offsets("rate", "dt", "decimation", "latency")
+_OUT, _CNT, _STDP, _STDA = ONBOARD_STATE.offsets("output_every", "count", "std_p", "std_a")
+_KP, _KI, _KACC, _KHEAD, _HEAD = ONBOARD_STATE.offsets("k_p", "k_i", "k_acc", "k_head", "heading")
+_STDBW, _STDB0, _DROPS = ONBOARD_STATE.offsets("std_bw", "std_b0", "drops")
+_VPREV, _ATT, _KF, _PUB, _FIFO = ONBOARD_STATE.offsets("v_prev", "att", "kf", "pub", "fifo")
 _PUB_V = _PUB + 3  # the published velocity
-del _O
 #: noise row: the mocap's columns, then the IMU's
 ONBOARD_NOISE = L.Layout("onboard.noise", "noise row of onboard_sense", [
     L.Field("pos", 3, "m", "motion-capture position noise"),
     L.Field("att", 3, "rad", "motion-capture attitude (small body rotation)"),
     L.Field("imu", IMU_NOISE, "", "the IMU's row (layout imu.noise)"),
 ])
-_NZ_ATT, _NMOCAP = ONBOARD_NOISE.offset("att"), ONBOARD_NOISE.offset("imu")
+_NZ_ATT, _NMOCAP = ONBOARD_NOISE.offsets("att", "imu")
 N_NOISE = ONBOARD_NOISE.n
 _PQ, _POSE_N = POSE.offset("quat"), POSE.n
 _Q0, _V0, _W0 = L.QX_Q0, L.QX_V0, L.QX_W0

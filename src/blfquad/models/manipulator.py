@@ -85,7 +85,7 @@ EL_PARAMS = L.Layout("manipulator.params", "Euler-Lagrange plant / nominal model
 EL_MODEL = EL_PARAMS.offset("model")  # model id, see MODEL_*
 EL_NDOF = EL_PARAMS.offset("ndof")  # n
 EL_D_OMEGA = EL_PARAMS.offset("d_omega")  # disturbance frequency, rad/s
-EL_HEAD = EL_PARAMS.offset("friction")  # friction (n), then disturbance amplitude (n), then the block
+EL_HEAD = EL_PARAMS.offset("friction")  # friction (n), disturbance amplitude (n), the block
 #: offsets of the per-joint blocks as coefficients in n (layout.dof_offset), for compiled code
 _EL_FRICTION = EL_PARAMS.coefficients("friction")
 _EL_DISTURBANCE = EL_PARAMS.coefficients("disturbance")
@@ -102,9 +102,9 @@ TWO_LINK = L.Layout("manipulator.two_link", "block of the two-link arm in manipu
     L.Field("gravity", (), "m/s^2", "gravitational acceleration"),
     L.Field("coriolis", (), "code", "CORIOLIS_PRINTED or CORIOLIS_CONSISTENT"),
 ])
-TL_M1, TL_M2 = TWO_LINK.offset("m1"), TWO_LINK.offset("m2")
-TL_L1, TL_L2 = TWO_LINK.offset("l1"), TWO_LINK.offset("l2")
-TL_G, TL_CORIOLIS = TWO_LINK.offset("gravity"), TWO_LINK.offset("coriolis")
+TL_M1, TL_M2 = TWO_LINK.offsets("m1", "m2")
+TL_L1, TL_L2 = TWO_LINK.offsets("l1", "l2")
+TL_G, TL_CORIOLIS = TWO_LINK.offsets("gravity", "coriolis")
 TL_N = TWO_LINK.n
 CORIOLIS_PRINTED = 0.0
 CORIOLIS_CONSISTENT = 1.0

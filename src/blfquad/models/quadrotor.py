@@ -339,7 +339,8 @@ _P, _V, _Q, _W, _RO = L.QX_P0, L.QX_V0, L.QX_Q0, L.QX_W0, L.QX_ROTOR0
 @njit(cache=True)
 def quadrotor_deriv(t, x, w_cmd, pp, out):
     """State derivative of the quadrotor (engine ``deriv`` signature; docs in module header)."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_to_rot_scalars(x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3])
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_to_rot_scalars(x[_Q], x[_Q + 1], x[_Q + 2],
+                                                                      x[_Q + 3])
     wx, wy, wz = x[_W], x[_W + 1], x[_W + 2]
     m = pp[L.QP_MASS]
     cx, cy, cz = pp[L.QP_COM0], pp[L.QP_COM0 + 1], pp[L.QP_COM0 + 2]
@@ -430,7 +431,8 @@ def quadrotor_deriv(t, x, w_cmd, pp, out):
 @njit(cache=True)
 def quadrotor_post_step(x, pp):
     """Renormalise the quaternion and keep it in the ``w >= 0`` hemisphere."""
-    n = np.sqrt(x[_Q] * x[_Q] + x[_Q + 1] * x[_Q + 1] + x[_Q + 2] * x[_Q + 2] + x[_Q + 3] * x[_Q + 3])
+    n = np.sqrt(x[_Q] * x[_Q] + x[_Q + 1] * x[_Q + 1] + x[_Q + 2] * x[_Q + 2]
+                + x[_Q + 3] * x[_Q + 3])
     s = 1.0 / n if x[_Q] >= 0.0 else -1.0 / n
     for i in range(_Q, _Q + 4):
         x[i] *= s

@@ -52,8 +52,8 @@ PIECEWISE_PARAMS = L.Layout("references.piecewise", "parameters of piecewise_ref
     L.Field("n_yaw", (), "", "coefficients per yaw polynomial"),
     L.Field("data", L.REST, "s, m, rad", "the m + 1 knots, then the position and yaw coefficients"),
 ])
-_RP_NSEG, _RP_NPOS = PIECEWISE_PARAMS.offset("n_segments"), PIECEWISE_PARAMS.offset("n_pos")
-_RP_NYAW, _RP_HEADER = PIECEWISE_PARAMS.offset("n_yaw"), PIECEWISE_PARAMS.offset("data")
+_RP_NSEG, _RP_NPOS = PIECEWISE_PARAMS.offsets("n_segments", "n_pos")
+_RP_NYAW, _RP_HEADER = PIECEWISE_PARAMS.offsets("n_yaw", "data")
 
 # first index of position derivative k (k = 0..4) in the quadrotor reference
 _POS_DERIV0 = (L.QR_POS.start, L.QR_VEL.start, L.QR_ACC.start, L.QR_JERK.start,

@@ -14,7 +14,7 @@ HOVER_PARAMS = L.Layout("references.hover", "parameters of the hover reference",
     L.Field("position", 3, "m", "the point held"),
     L.Field("yaw", (), "rad", "heading"),
 ])
-_H_POS, _H_YAW = HOVER_PARAMS.offset("position"), HOVER_PARAMS.offset("yaw")
+_H_POS, _H_YAW = HOVER_PARAMS.offsets("position", "yaw")
 
 
 @njit(cache=True)
@@ -54,8 +54,8 @@ CIRCLE_PARAMS = L.Layout("references.circle", "parameters of the circle referenc
     L.Field("phase", (), "rad", "angle at t = 0"),
     L.Field("yaw", (), "rad", "constant heading"),
 ])
-_C_C, _C_RAD = CIRCLE_PARAMS.offset("center"), CIRCLE_PARAMS.offset("radius")
-_C_W, _C_PH, _C_YAW = CIRCLE_PARAMS.offset("rate"), CIRCLE_PARAMS.offset("phase"), CIRCLE_PARAMS.offset("yaw")
+_C_C, _C_RAD = CIRCLE_PARAMS.offsets("center", "radius")
+_C_W, _C_PH, _C_YAW = CIRCLE_PARAMS.offsets("rate", "phase", "yaw")
 #: first index of derivative k of the position in the reference (p, v, a, j, s are consecutive)
 _R_DERIV = L.QR_P0
 _R_STRIDE = L.QR_V0 - L.QR_P0

@@ -44,8 +44,8 @@ SCHEDULE = L.Layout("schedules.schedule", "a packed bound schedule σ(t)", [
     L.Field("levels", MAX_LEVELS, "", "the levels (segments)"),
     L.Field("times", MAX_LEVELS - 1, "s", "the switch times (segments)"),
 ])
-_S_KIND, _S_S0, _S_LAM = SCHEDULE.offset("kind"), SCHEDULE.offset("sigma0"), SCHEDULE.offset("rate")
-_S_T, _S_N, _S_LEV = SCHEDULE.offset("transition"), SCHEDULE.offset("n_levels"), SCHEDULE.offset("levels")
+_S_KIND, _S_S0, _S_LAM = SCHEDULE.offsets("kind", "sigma0", "rate")
+_S_T, _S_N, _S_LEV = SCHEDULE.offsets("transition", "n_levels", "levels")
 _S_TIM = SCHEDULE.offset("times")
 #: length of one packed schedule
 SCHEDULE_SIZE = SCHEDULE.n

@@ -31,8 +31,8 @@ LSQ_PARAMS = L.Layout("references.mocap_lsq", "parameters of the mocap-tracked r
     L.Field("n_samples", (), "", "number of samples"),
     L.Field("data", L.REST, "m", "3 x window filter weights (p, v, a), then the samples (n, 2)"),
 ])
-_RATE, _LAT, _WIN = LSQ_PARAMS.offset("rate"), LSQ_PARAMS.offset("latency"), LSQ_PARAMS.offset("window")
-_ZD, _NS, _W0 = LSQ_PARAMS.offset("z_d"), LSQ_PARAMS.offset("n_samples"), LSQ_PARAMS.offset("data")
+_RATE, _LAT, _WIN = LSQ_PARAMS.offsets("rate", "latency", "window")
+_ZD, _NS, _W0 = LSQ_PARAMS.offsets("z_d", "n_samples", "data")
 #: position, velocity and acceleration blocks of the reference, x and y only
 _RP, _RV, _RA, _RZ = L.QR_P0, L.QR_V0, L.QR_A0, L.QR_P0 + 2
 
@@ -155,8 +155,8 @@ KF_PARAMS = L.Layout("references.mocap_kf", "parameters of the mocap-tracked ref
     L.Field("n_samples", (), "", "number of samples"),
     L.Field("estimates", L.REST, "m, m/s, m/s^2", "(n, 3, 2): p, v, a (x, y) per sample"),
 ])
-_KF_RATE, _KF_LAT, _KF_ZD = KF_PARAMS.offset("rate"), KF_PARAMS.offset("latency"), KF_PARAMS.offset("z_d")
-_KF_NS, _KF_S0 = KF_PARAMS.offset("n_samples"), KF_PARAMS.offset("estimates")
+_KF_RATE, _KF_LAT, _KF_ZD = KF_PARAMS.offsets("rate", "latency", "z_d")
+_KF_NS, _KF_S0 = KF_PARAMS.offsets("n_samples", "estimates")
 _KF_SAMPLE = 6  # floats per sample: (p, v, a) x (x, y)
 
 

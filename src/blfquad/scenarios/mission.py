@@ -671,8 +671,8 @@ class Mission(MissionData):
             raise ConfigError(
                 f"{self.source}: start.position = {list(self.spec.start.position)}: initial "
                 f"{'xyz'[i]} error {e0[i]:+.3g} m is outside the bound ±{k[i]:g} m{widened} "
-                f"(the reference starts at {r0[L.QR_POS].round(3).tolist()}); the constrained problem "
-                f"is infeasible from this start")
+                f"(the reference starts at {r0[L.QR_POS].round(3).tolist()}); the constrained "
+                f"problem is infeasible from this start")
         self.reference_clearance(raise_on_contact=True)
 
     def reference_clearance(self, rate: float = 20.0, raise_on_contact: bool = False) -> dict:

@@ -135,7 +135,7 @@ WORLD_HEADER = L.Layout("world.header", "head of the packed world wp (obstacle r
     L.Field("radius", (), "m", "footprint radius R_f"),
     L.Field("z_lo", (), "m", "footprint bottom along body z"),
     L.Field("z_hi", (), "m", "footprint top along body z"),
-    L.Field("sphere", (), "m", "radius of the footprint's bounding sphere about its mid-height centre"),
+    L.Field("sphere", (), "m", "radius of the footprint's bounding sphere about its mid-height"),
     L.Field("has_box", (), "flag", "1 when the world has bounds"),
     L.Field("spare_a", 2, "", "unused (the offsets predate the declaration)"),
     L.Field("box", (2, 3), "m", "world bounds: x, y, z minimum then x, y, z maximum"),
@@ -143,7 +143,7 @@ WORLD_HEADER = L.Layout("world.header", "head of the packed world wp (obstacle r
 ])
 _WP_N_OBS = WORLD_HEADER.offset("n_obstacles")
 _WP_RADIUS = WORLD_HEADER.offset("radius")
-_WP_Z_LO, _WP_Z_HI = WORLD_HEADER.offset("z_lo"), WORLD_HEADER.offset("z_hi")
+_WP_Z_LO, _WP_Z_HI = WORLD_HEADER.offsets("z_lo", "z_hi")
 _WP_SPHERE = WORLD_HEADER.offset("sphere")
 _WP_HAS_BOX = WORLD_HEADER.offset("has_box")
 _WP_BOX = WORLD_HEADER.offset("box")
@@ -155,11 +155,11 @@ WORLD_OBSTACLE = L.Layout("world.obstacle", "one obstacle record of the packed w
     L.Field("first_feature", (), "", "first feature record (absolute index into wp)"),
     L.Field("n_features", (), "", "feature count"),
     L.Field("geometry", 9, "m", "the obstacle's own geometry (its pack)"),
-    L.Field("ends_flight", (), "flag", "1: a contact ends the flight, 0: recorded and flown through"),
+    L.Field("ends_flight", (), "flag", "1: a contact ends the flight, 0: recorded, flown through"),
     L.Field("spare", 3, "", "unused"),
 ])
-_OB_TYPE, _OB_FEAT = WORLD_OBSTACLE.offset("type"), WORLD_OBSTACLE.offset("first_feature")
-_OB_NFEAT, _OB_G = WORLD_OBSTACLE.offset("n_features"), WORLD_OBSTACLE.offset("geometry")
+_OB_TYPE, _OB_FEAT = WORLD_OBSTACLE.offsets("type", "first_feature")
+_OB_NFEAT, _OB_G = WORLD_OBSTACLE.offsets("n_features", "geometry")
 _OB_ENDS = WORLD_OBSTACLE.offset("ends_flight")
 _OB_N = WORLD_OBSTACLE.n
 #: feature record (the features of all obstacles follow the obstacle records)
@@ -168,7 +168,7 @@ WORLD_FEATURE = L.Layout("world.feature", "one feature record of the packed worl
     L.Field("inflation", (), "m", "inflation radius"),
     L.Field("geometry", 10, "m", "the feature's geometry"),
 ])
-_FT_KIND, _FT_INFL, _FT_G = WORLD_FEATURE.offset("kind"), WORLD_FEATURE.offset("inflation"), WORLD_FEATURE.offset("geometry")
+_FT_KIND, _FT_INFL, _FT_G = WORLD_FEATURE.offsets("kind", "inflation", "geometry")
 _FT_N = WORLD_FEATURE.n
 
 _GROUND, _BOX, _PIPE, _RING = 0, 1, 2, 3
