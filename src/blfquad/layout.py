@@ -10,13 +10,17 @@ bound to module-level ``int`` constants, which Numba freezes into the compiled c
         Field("gain", 3, "1/s", "proportional gain per axis"),
         Field("mass", (), "kg", "nominal mass"),
     ])
-    _GAIN, _MASS, _NP = MY_PARAMS.offset("gain"), MY_PARAMS.offset("mass"), MY_PARAMS.n
+    _GAIN, _MASS = MY_PARAMS.offsets("gain", "mass")
+    _NP = MY_PARAMS.n
 
-The same declaration gives a documentation table (:meth:`Layout.table`) and the C struct of the
+A field sized by the degrees of freedom of an Euler–Lagrange law uses :data:`DOF`; a last field
+:data:`REST` takes the rest of the vector (another layout's block).  Every layout's table is in
+``docs/layouts.md``.  The same declaration gives a documentation table (:meth:`Layout.table`) and the C struct of the
 firmware port (:meth:`Layout.c_struct`).  The layouts shared across the package live here; a
 layout private to one compiled law is declared in that law's module with the same facility
 (every declaration registers itself in :data:`LAYOUTS`, which ``tests/test_records.py`` checks).
-Nothing else slices a packed vector by a literal number.  All quantities are SI, angles in
+Nothing else indexes a packed vector by a hand-counted number (``tests/test_records.py`` scans
+the package for it).  All quantities are SI, angles in
 radians, world frame ENU (z up), body frame FLU (x forward, y left, z up).
 
 Quadrotor plant state ``x`` (length :data:`QX_N` = 17)
