@@ -157,7 +157,14 @@ KF_PARAMS = L.Layout("references.mocap_kf", "parameters of the mocap-tracked ref
 ])
 _KF_RATE, _KF_LAT, _KF_ZD = KF_PARAMS.offsets("rate", "latency", "z_d")
 _KF_NS, _KF_S0 = KF_PARAMS.offsets("n_samples", "estimates")
-_KF_SAMPLE = 6  # floats per sample: (p, v, a) x (x, y)
+#: one sample of the Kalman estimates in KF_PARAMS' tail
+KF_SAMPLE = L.Layout("references.mocap_kf_sample", "one estimate of the Kalman mocap reference", [
+    L.Field("p", 2, "m", "position x, y"),
+    L.Field("v", 2, "m/s", "velocity x, y"),
+    L.Field("a", 2, "m/s^2", "acceleration x, y"),
+])
+_KS_P, _KS_V, _KS_A = KF_SAMPLE.offsets("p", "v", "a")
+_KF_SAMPLE = KF_SAMPLE.n
 
 
 @njit(cache=True)
@@ -178,7 +185,7 @@ def _mocap_ref_kf(t, rp, r):
         k = ns - 1
     b = _KF_S0 + _KF_SAMPLE * k
     for ax in range(2):
-        p, v, a = rp[b + ax], rp[b + 2 + ax], rp[b + 4 + ax]
+        p, v, a = rp[b + _KS_P + ax], rp[b + _KS_V + ax], rp[b + _KS_A + ax]
         r[_RP + ax] = p + v * tau + 0.5 * a * tau * tau
         r[_RV + ax] = v + a * tau
         r[_RA + ax] = a
