@@ -42,17 +42,22 @@ def _outcome(kind: str, time=None, message="") -> object:
 
 def _flight(name, end, kind="completed", time=None, ratios=(0.5,) * 6, rms=(1.0,) * 6,
             events=(), drops=(), transient=None, hits=(), clearance=1.0, rates=None,
-            message=""):
+            message="", stopped=None):
     """A flight recorded at 50 Hz up to ``end`` s.
 
     ``ratios`` are the engine's largest |e|/bound per axis; ``events`` are ``(axis, t0, t1,
     ratio)``: the recorded error of ``axis`` is ``ratio`` x its upper bound in ``[t0, t1]`` (zero
-    elsewhere)."""
+    elsewhere).  ``stopped``: the engine stopped it at the outcome ``time`` (``stopped_at``);
+    by default when the kind always ends a flight, or a bound violated at the record's end."""
     t = np.round(np.arange(0.0, end + 1e-9, REC), 6)
     e = np.zeros((t.size, 6))
     for ax, t0, t1, r in events:
         e[(t >= t0) & (t <= t1), ax] = r * BOUNDS[1][ax]
-    res = NS(t=t, e=e, n=t.size, outcome=_outcome(kind, time, message))
+    if stopped is None:
+        stopped = time is not None and (OutcomeKind(kind).ends_flight or (
+            kind == "bound violated" and abs(time - end) <= REC))
+    res = NS(t=t, e=e, n=t.size, outcome=_outcome(kind, time, message),
+             stopped_at=float(time) if stopped else None)
     metrics = [NS(name=a, rms=float(v), peak=float(v), peak_ratio=float(r), duration=end)
                for a, v, r in zip(C.AXES, rms, ratios)]
     return NS(controller=name, result=res, metrics=metrics, drops=list(drops),
@@ -135,7 +140,8 @@ def test_span_of_a_quick_run_does_not_cover_the_thesis():
 
 
 def test_crashed_is_lost_whenever_it_happens():
-    at_end = C.flight_span(_flight("rsb", 64.0, kind="crashed", time=64.0).result, 64.0, 64.0)
+    at_end = C.flight_span(_flight("rsb", 64.0, kind="crashed", time=64.0, stopped=False).result,
+                           64.0, 64.0)  # at the last step: the engine flew every step
     early = C.flight_span(_flight("rsb", 12.0, kind="crashed", time=12.01).result, 64.0, 64.0)
     assert at_end.lost and not at_end.ended
     assert early.lost and early.ended and early.end == pytest.approx(12.01)
@@ -218,10 +224,11 @@ def test_a_crash_after_the_release_leaves_the_landing_decided():
     assert v["inside"].status == C.FAILS
 
 
-def test_a_non_finite_command_decides_nothing_about_the_errors():
+def test_a_non_finite_command_loses_the_vehicle_and_decides_stays_inside():
+    # the controller failed: a real vehicle's motors get no usable command (OutcomeKind rule)
     rsb = _good_rsb(end=10.0, kind="command not finite", time=10.0)
     v = _by_start(C.mission_claims(_pipe([rsb, _bad_smc()])))
-    assert v["inside"].status == C.UNTESTED and "inside up to then" in v["inside"].evidence
+    assert v["inside"].status == C.FAILS and "command not finite" in v["inside"].evidence
 
 
 def test_an_infeasible_start_is_not_tested():
@@ -354,7 +361,8 @@ def test_tray_early_end_is_not_a_verdict_on_the_landing():
 # --- chapter 2 -------------------------------------------------------------------------------
 def _manip_run(label, end, kind="completed", left=False, ratio=0.5):
     res = NS(t=np.arange(0.0, end + 1e-9, 0.001), n=int(end / 0.001) + 1,
-             outcome=_outcome(kind, None if kind == "completed" else end))
+             outcome=_outcome(kind, None if kind == "completed" else end),
+             stopped_at=None if kind == "completed" else end)
     ms = [NS(name=q, peak_ratio=ratio, left_bounds=left) for q in ("q1", "q2")]
     return NS(label=label, result=res, metrics=ms)
 

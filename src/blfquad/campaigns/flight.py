@@ -41,7 +41,7 @@ import pyarrow as pa
 from .. import layout as L
 from ..disturbances.sensors import QuadrotorSensor
 from ..models.quadrotor import Payload, QuadrotorPlant
-from ..sim.result import OutcomeKind, SimResult
+from ..sim.result import ERROR_OUTCOME, OutcomeKind, SimResult
 from ..analysis.metrics import error_metrics
 from ..scenarios.mission import Fault, fault_events, mission_events, sensor_faults
 from ..sim.simulate import simulate
@@ -55,9 +55,6 @@ from .spec import (PARAMETERS, Campaign, check_start_errors, horizontal, perturb
                    tray_overrides, varied_gusts, varied_payload, varied_wind)
 
 AXES = L.QE_NAMES  # x, y, z (m), phi, theta, psi (rad)
-
-#: Outcome written for a run whose set-up or measurement raised (a bug, never a flight result).
-ERROR_OUTCOME = "error"
 
 
 def row_schema(campaign: Campaign) -> pa.Schema:
@@ -389,7 +386,7 @@ class Flyer:
             bound_violated=bool(np.any(res.time_outside > 0) or np.any(res.peak_ratio >= 1.0))
             and not infeasible,
             collided=bool(flight.hit_obstacles), crashed=oc.kind is OutcomeKind.CRASHED,
-            failed=oc.kind in (OutcomeKind.DIVERGED, OutcomeKind.COMMAND_NOT_FINITE),
+            failed=oc.kind.fails_numerically,
             infeasible_start=infeasible, flown_s=flight.flown_s,
             physics_steps=int(round(flight.flown_s * self.physics_rate)),
             max_peak_ratio=float(np.max(res.peak_ratio)),
@@ -439,7 +436,8 @@ class Flyer:
                 row[f.name] = 0
             else:
                 row[f.name] = ""
-        row.update(outcome=ERROR_OUTCOME, message=message, failed=True)
+        row.update(outcome=ERROR_OUTCOME, message=message,
+                   failed=OutcomeKind.of(ERROR_OUTCOME).fails_numerically)
         return row
 
     def fly_chunk(self, controller: str, runs: Sequence[int],

@@ -56,13 +56,12 @@ from .. import layout as L
 from ..controllers.open_loop import ConstantWrench
 from ..models.rotors import allocation_matrix
 from ..sim import engine as E
+from ..sim.result import OutcomeKind
 from ..sim.simulate import Limits
 from ..studies import load_mission
 
 #: The action levels a :class:`MissionEnv` takes.
 ACTIONS = ("wrench", "rotor_speeds")
-#: Engine outcomes that end an episode (``terminated``).
-ENDING = {E.CRASHED: "crashed", E.DIVERGED: "diverged", E.COMMAND_NOT_FINITE: "command not finite"}
 OBS_N = L.QY_N + L.QR_N
 
 
@@ -346,12 +345,13 @@ class MissionEnv(gym.Env):
         reward = self.control_dt * max(0.0, 1.0 - float(np.sum(ratio * ratio)))
         cost_bounds = float(np.sum(np.maximum(ratio - 1.0, 0.0)))
         cost_contact = 1.0 if info[E.INFO_FIRST_COLLISION_STEP] >= 0 else 0.0
-        terminated = status in ENDING
+        kind = OutcomeKind.from_status(status)  # the outcome rule ends an episode
+        terminated = kind is not None and kind.ends_flight
         truncated = not terminated and self._k >= self.n_periods
         if terminated:
             reward = 0.0
         self._done = terminated or truncated
-        outcome = ENDING.get(status, "flying")
+        outcome = kind.value if terminated and kind is not None else "flying"
         obs = self._obs()
         if not np.all(np.isfinite(obs)):
             obs = np.nan_to_num(obs, nan=0.0)

@@ -46,15 +46,13 @@ from ..analysis.tables import write_json
 from ..campaigns.runner import read_saved, run_campaign, write_parquet
 from ..campaigns.spec import Campaign, load_campaign
 from ..campaigns.summary import wilson_interval
+from ..sim.result import OutcomeKind
 
 _E = html.escape
 
 TABLE = "comparison.parquet"
 SUMMARY = "comparison.json"
 FIGURE = "comparison.png"
-
-#: Outcomes after which a flight did not fly on (besides a horizon not reached).
-ENDED = ("crashed", "diverged", "command not finite", "error", "infeasible start")
 
 
 #: The tuning statement of the packaged comparisons.
@@ -256,12 +254,14 @@ def _median(a: np.ndarray) -> float:
 
 
 def completed_mask(table: pa.Table, horizon: float, rate: int) -> np.ndarray:
-    """Flights that flew the whole ``horizon`` (s) and did not end crashed, diverged, with a
-    non-finite command or in an error (the module docstring's *completed*); shape (rows,)."""
+    """Flights that flew the whole ``horizon`` (s) and whose outcome does not end a flight
+    (``OutcomeKind.of(outcome).ends_flight``: crashed, diverged, a non-finite command, an
+    infeasible start, an error; the module docstring's *completed*); shape (rows,)."""
     flown = column(table, "flown_s").astype(float)
     outcome = column(table, "outcome").astype(str)
     reached = np.isfinite(flown) & (flown >= horizon - 1.0 / rate)
-    return reached & ~np.isin(outcome, ENDED)
+    ended = {v: OutcomeKind.of(v).ends_flight for v in set(outcome.tolist())}
+    return reached & ~np.array([ended[v] for v in outcome.tolist()], dtype=bool)
 
 
 def comparison_stats(table: pa.Table, controllers, horizon: float, rate: int) -> dict:

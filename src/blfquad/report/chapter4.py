@@ -7,8 +7,8 @@ beside the thesis's numbers (re-flown through ``load_mission`` + ``fly_mission``
 cells fly the mission's own seed, so that flight is the map's row), the drop transient and the
 tray landing of both controllers in every cell, and the claims decided on the map with counts.
 
-Which cells decide what (the spans of the rows, ``flown_s`` as :func:`blfquad.studies.flown_span`
-measures it):
+Which cells decide what (the spans of the rows, ``flown_s`` as
+:meth:`blfquad.sim.result.SimResult.flown_span` measures it):
 
 * a flight that ended before the release (37 s) is **not reached**: its landing and transient
   are not shown and it decides no release claim;

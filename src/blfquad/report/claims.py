@@ -8,16 +8,19 @@ hold``, ``partly`` or ``not tested``.
 
 Which part of a flight can decide a claim
 -----------------------------------------
-One rule, :func:`flight_span`, says how much of a flight is usable: the flight's data reach
-``Span.end`` s, its horizon was ``Span.horizon`` s and the thesis flew ``Span.thesis`` s.  A flight
-*ended* when it stopped before its horizon (a BLF law leaving its bound, a crash, a non-finite
-state or command); a *quick* run covers only part of the thesis's mission.  From that:
+:func:`flight_span` says how much of a flight is usable, by the outcome rule of
+:class:`blfquad.sim.result.OutcomeKind` / :class:`~blfquad.sim.result.SimResult` (``ended``,
+``lost``, ``flown_span``): the flight's data reach ``Span.end`` s, its horizon was
+``Span.horizon`` s and the thesis flew ``Span.thesis`` s.  A flight *ended* when the engine stopped
+it before its horizon (a BLF law leaving its bound, a crash, a non-finite state or command); a
+*quick* run covers only part of the thesis's mission.  From that:
 
 * "keeps the errors inside their bounds" (for all t): a bound reached in the flown span decides
-  it (does not hold); so does an end by leaving a bound, a crash (``crashed``: ground contact,
-  the world box, non-physical speeds), a collision that ended the flight, or a non-finite state.
-  It holds only over a flight that covered the thesis's whole horizon.  Any other short span
-  (a quick horizon, a non-finite command, an infeasible start) decides nothing: not tested.
+  it (does not hold); so does an end by leaving a bound or a lost vehicle (a crash --
+  ``crashed``: ground contact, the world box, non-physical speeds --, a collision that ended the
+  flight, a non-finite state or command).  It holds only over a flight that covered the thesis's
+  whole horizon.  Any other short span (a quick horizon, an infeasible start) decides nothing:
+  not tested.
 * "SMC violates the bounds (in a window)" (there exists t): a violation seen in the window decides
   it (holds); "no violation" needs the flight to reach the window's end.
 * RMS comparisons are made only over the thesis's horizon, with every flight concerned having
@@ -43,6 +46,8 @@ from importlib import resources
 
 import numpy as np
 
+from ..sim.result import run_ended, run_flown_span, run_lost
+
 HOLDS = "holds"
 FAILS = "does not hold"
 PARTLY = "partly"
@@ -50,10 +55,6 @@ UNTESTED = "not tested"
 
 AXES = ("x", "y", "z", "phi", "theta", "psi")
 
-#: Outcome kinds (``outcome.kind.value``) after which the vehicle is gone: the flight cannot go
-#: on, so they decide "keeps the errors inside" and "passes through" for that controller.
-#: ``crashed`` is the engine's ground-contact / world-box / non-physical-speed end.
-LOST_KINDS = ("crashed", "diverged")
 #: Seconds after a release over which the altitude transient is measured (the default ``window``
 #: of :func:`blfquad.analysis.missions.drop_transient`).
 RELEASE_WINDOW = 10.0
@@ -106,9 +107,12 @@ class Span:
     kind : str
         ``outcome.kind.value``.
     ended : bool
-        The flight stopped before its horizon.
+        The flight stopped before its horizon (``SimResult.ended``).
     message : str
         The outcome's message.
+    lost : bool
+        The vehicle was lost (``SimResult.lost``): after it the flight decides "keeps the errors
+        inside" and "passes through" for that controller.
     """
 
     end: float
@@ -117,11 +121,7 @@ class Span:
     kind: str
     ended: bool
     message: str = ""
-
-    @property
-    def lost(self) -> bool:
-        """The vehicle was lost: a crash, a non-finite state, or a contact that ended the flight."""
-        return self.kind in LOST_KINDS or (self.ended and self.kind == "collided")
+    lost: bool = False
 
     @property
     def left_bound(self) -> bool:
@@ -169,38 +169,28 @@ class Span:
 
 
 def flight_span(result, horizon: float, thesis: float | None = None) -> Span:
-    """The usable span of a run: the one rule every claim applies.
+    """The usable span of a run: the outcome rule (:mod:`blfquad.sim.result`) that every claim
+    applies.
 
     Parameters
     ----------
     result : SimResult
-        Reads ``t``, ``n`` and ``outcome`` (``kind.value``, ``time``, ``message``).
+        Reads ``outcome`` (``kind``, ``message``) and ``stopped_at`` (the engine's end).
     horizon : float
         The run's horizon, s.
     thesis : float, optional
         The horizon the thesis flew, s (default ``horizon``).
 
-    A run *ended* when its record stops more than one recording period before ``horizon``; its
-    end is then the later of the last sample and the outcome time (otherwise ``horizon``).
-    Kinds that do not stop a flight (a bound violated by a controller that flies on, a contact)
-    keep their first-event time in ``outcome.time``, which is why the record, not that time,
-    decides "ended".
+    A run *ended* when the engine stopped it early; its end is then where it stopped (otherwise
+    ``horizon``).  Kinds that do not stop a flight (a bound violated by a controller that flies
+    on, a contact) keep their first-event time in ``outcome.time``, which is why the engine's
+    end, not that time, decides "ended".
     """
     oc = result.outcome
-    kind = oc.kind.value
-    n = int(result.n)
-    t = np.asarray(result.t, float)
-    last = float(t[-1]) if n else 0.0
-    step = float(t[-1] - t[-2]) if n > 1 else 0.0
-    ended = n == 0 or last < horizon - step - _TOL
-    end = float(horizon)  # a flight that did not end flew to its horizon (the last sample may
-    if ended:             # fall up to one recording period short of it)
-        end = last
-        if oc.time is not None and np.isfinite(oc.time):
-            end = max(last, min(float(oc.time), horizon))
-    return Span(end=end, horizon=float(horizon), thesis=float(horizon if thesis is None
-                                                               else thesis),
-                kind=kind, ended=bool(ended), message=str(getattr(oc, "message", "")))
+    return Span(end=run_flown_span(result, horizon), horizon=float(horizon),
+                thesis=float(horizon if thesis is None else thesis), kind=oc.kind.value,
+                ended=run_ended(result), message=str(getattr(oc, "message", "")),
+                lost=run_lost(result))
 
 
 @lru_cache(maxsize=None)

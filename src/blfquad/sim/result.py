@@ -17,7 +17,26 @@ from .. import layout as L
 
 
 class OutcomeKind(enum.Enum):
-    """How a run ended."""
+    """How a run ended, with what each kind means for the flight beside it.
+
+    The one outcome rule of the project (studies, claims, baselines, envs and campaigns ask it):
+
+    * :attr:`ends_flight` -- the engine always stops the run on this kind: ``diverged``,
+      ``command not finite``, ``infeasible start``, ``crashed``.  ``bound violated`` and
+      ``collided`` stop a run only when it asked (``stop_on_violation``, ``stop_on_collision``);
+      :attr:`SimResult.ended` knows whether this run stopped.
+    * :attr:`loses_vehicle` -- after this kind the vehicle is gone: ``crashed`` (ground, world
+      box, beyond the physical limits), ``diverged`` (a non-finite state) and ``command not
+      finite`` (the controller failed: a real vehicle's motors get no usable command).  A contact
+      that ended the flight is lost too (:attr:`SimResult.lost`).
+    * :attr:`fails_numerically` -- the closed loop itself failed (``diverged``, ``command not
+      finite``): the campaigns' ``failed`` column.
+
+    A campaign's rows hold the kinds as strings, and one more: ``"error"``
+    (:data:`ERROR_OUTCOME`, a Python exception while setting up or flying the run; not an engine
+    outcome).  :meth:`of` reads both: an error ends the flight (nothing was flown after it) and
+    fails, but does not say the vehicle was lost (the harness failed, not the flight).
+    """
 
     COMPLETED = "completed"
     BOUND_VIOLATED = "bound violated"
@@ -26,6 +45,70 @@ class OutcomeKind(enum.Enum):
     COMMAND_NOT_FINITE = "command not finite"
     COLLIDED = "collided"
     CRASHED = "crashed"
+
+    @property
+    def ends_flight(self) -> bool:
+        """The engine stops every run that ends with this kind (nothing is flown after it)."""
+        return self in _ENDS_FLIGHT
+
+    @property
+    def loses_vehicle(self) -> bool:
+        """The vehicle is gone after this kind (see the class docstring)."""
+        return self in _LOSES_VEHICLE
+
+    @property
+    def fails_numerically(self) -> bool:
+        """The closed loop failed: a non-finite state or command."""
+        return self in (OutcomeKind.DIVERGED, OutcomeKind.COMMAND_NOT_FINITE)
+
+    @classmethod
+    def of(cls, value: str) -> OutcomeRow:
+        """The rule for an outcome *string* of a campaign row (``OutcomeKind.value`` or
+        :data:`ERROR_OUTCOME`).
+
+        Examples
+        --------
+        >>> OutcomeKind.of("command not finite").loses_vehicle
+        True
+        >>> OutcomeKind.of("error").ends_flight, OutcomeKind.of("error").loses_vehicle
+        (True, False)
+        """
+        if value == ERROR_OUTCOME:
+            return OutcomeRow(value, ends_flight=True, loses_vehicle=False,
+                              fails_numerically=True)
+        kind = cls(value)
+        return OutcomeRow(value, kind.ends_flight, kind.loses_vehicle, kind.fails_numerically)
+
+    @classmethod
+    def from_status(cls, status: int) -> OutcomeKind | None:
+        """The kind of an engine status code (``info[INFO_STATUS]``); None for the engine's
+        internal ``NOISE_EXHAUSTED`` (the run is flown again)."""
+        from . import engine as E
+
+        return {E.COMPLETED: cls.COMPLETED, E.BOUND_VIOLATED: cls.BOUND_VIOLATED,
+                E.DIVERGED: cls.DIVERGED, E.INFEASIBLE_START: cls.INFEASIBLE_START,
+                E.COMMAND_NOT_FINITE: cls.COMMAND_NOT_FINITE, E.COLLIDED: cls.COLLIDED,
+                E.CRASHED: cls.CRASHED}.get(int(status))
+
+
+_ENDS_FLIGHT = frozenset({OutcomeKind.DIVERGED, OutcomeKind.COMMAND_NOT_FINITE,
+                          OutcomeKind.INFEASIBLE_START, OutcomeKind.CRASHED})
+_LOSES_VEHICLE = frozenset({OutcomeKind.CRASHED, OutcomeKind.DIVERGED,
+                            OutcomeKind.COMMAND_NOT_FINITE})
+
+#: The outcome of a campaign run whose set-up or measurement raised a Python exception (a bug,
+#: never a flight result; not an :class:`OutcomeKind`).
+ERROR_OUTCOME = "error"
+
+
+@dataclass(frozen=True)
+class OutcomeRow:
+    """The outcome rule for one outcome string of a campaign row (:meth:`OutcomeKind.of`)."""
+
+    value: str
+    ends_flight: bool
+    loses_vehicle: bool
+    fails_numerically: bool
 
 
 @dataclass(frozen=True)
@@ -302,6 +385,14 @@ class SimResult:
         bounds are static.  :meth:`bounds_at_records` reads both cases.
     held_reference : HeldReference
         What :attr:`r` is evaluated from.
+    horizon : float or None
+        The time the run was to fly to, s (start plus duration).
+    stopped_at : float or None
+        When the engine stopped the run before its last step, s (the engine's end step,
+        ``info[INFO_STEP]``); None when it flew every step.  It decides :attr:`ended`.
+
+    The outcome rule of a run (with :class:`OutcomeKind`'s): :attr:`ended`, :attr:`lost` and
+    :meth:`flown_span`.
     """
 
     t: np.ndarray
@@ -324,11 +415,36 @@ class SimResult:
     clearance: dict = field(default_factory=dict)
     controller_memory: np.ndarray | None = None
     bounds_t: tuple | None = None
+    horizon: float | None = None
+    stopped_at: float | None = None
 
     @functools.cached_property
     def r(self) -> np.ndarray:
         """Reference held by the controller at each recording time, shape (N, nr)."""
         return self.held_reference.values()
+
+    # --- the outcome rule --------------------------------------------------------------------
+    @property
+    def ended(self) -> bool:
+        """The engine stopped the run before its horizon (nothing was flown after
+        :attr:`stopped_at`): any :attr:`OutcomeKind.ends_flight` kind before the last step, or a
+        bound violated / a contact when the run was asked to stop on it."""
+        return run_ended(self)
+
+    @property
+    def lost(self) -> bool:
+        """The vehicle was lost: :attr:`OutcomeKind.loses_vehicle`, or a contact that ended the
+        flight."""
+        return run_lost(self)
+
+    def flown_span(self, horizon: float | None = None) -> float:
+        """How long the flight lasted, s: :attr:`stopped_at` if it :attr:`ended`, else
+        ``horizon`` (default the run's own :attr:`horizon`; a controller that is only monitored
+        flies on after a violation)."""
+        h = self.horizon if horizon is None else horizon
+        if h is None:
+            raise ValueError("this result does not record its horizon: pass flown_span(horizon)")
+        return run_flown_span(self, h)
 
     def bounds_at_records(self) -> tuple[np.ndarray, np.ndarray]:
         """``(lower, upper)`` at each recording time, each shape (N, ne): :attr:`bounds_t`, or
@@ -413,6 +529,22 @@ class SimResult:
         import pyarrow.parquet as pq
 
         pq.write_table(self.to_arrow(), str(path))
+
+
+def run_ended(result) -> bool:
+    """:attr:`SimResult.ended` of anything with ``stopped_at`` (a result or a stand-in)."""
+    return result.stopped_at is not None
+
+
+def run_lost(result) -> bool:
+    """:attr:`SimResult.lost` of anything with ``outcome`` and ``stopped_at``."""
+    kind = result.outcome.kind
+    return kind.loses_vehicle or (kind is OutcomeKind.COLLIDED and run_ended(result))
+
+
+def run_flown_span(result, horizon: float) -> float:
+    """:meth:`SimResult.flown_span` of anything with ``stopped_at``, against ``horizon`` (s)."""
+    return float(result.stopped_at) if run_ended(result) else float(horizon)
 
 
 @dataclass(frozen=True)

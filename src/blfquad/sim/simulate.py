@@ -518,6 +518,9 @@ def _finish(prep: _Prepared, n_written: int, t0: float, seed,
         events=prep.meta["events"], event_states=b.event_states.copy(),
         clearance=dict(zip(prep.meta["obstacle_names"], b.clearance.tolist())),
         controller_memory=np.array(prep.args[_CONTROL].memory, copy=True),
+        horizon=t0 + timing.n_steps * prep.dt, stopped_at=(  # the engine's fact: it stopped early
+            t0 + int(info[E.INFO_STEP]) * prep.dt if int(info[E.INFO_STEP]) < timing.n_steps
+            else None),
     )
 
 

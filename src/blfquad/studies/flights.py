@@ -22,24 +22,9 @@ from ..analysis.missions import (AXES, RATE_AXES, SCALES, UNITS, drop_transient,
                                  rate_metrics, thesis_table)
 from ..controllers.base import Controller
 from ..controllers.robust import RobustLaw
-from ..sim.result import OutcomeKind, SimResult
+from ..sim.result import SimResult
 from ..sim.simulate import simulate_many
 from .controllers import build_controllers, nominal_of
-
-#: Outcomes after which a flight does not go on (its numbers cover only the span it flew).
-_ENDING = (OutcomeKind.DIVERGED, OutcomeKind.COMMAND_NOT_FINITE, OutcomeKind.INFEASIBLE_START,
-           OutcomeKind.CRASHED)
-
-
-def flown_span(result: SimResult, controller: Controller, horizon: float) -> float:
-    """How long the flight lasted, s: the outcome time if the flight ended there, else the
-    horizon (a controller that is only monitored flies on after a violation)."""
-    oc = result.outcome
-    ended = oc.kind in _ENDING or (oc.kind is OutcomeKind.BOUND_VIOLATED
-                                   and controller.stop_on_violation)
-    if ended and oc.time is not None:
-        return float(oc.time)
-    return float(horizon)
 
 
 @dataclass
@@ -126,7 +111,7 @@ def measure_flight(mission, name: str, controller: Controller, result: SimResult
         saturation_time=result.saturation.fraction * flown,
         assumptions=(check_assumptions(mission, controller, result) if assumptions
                      else AssumptionReport(name)),
-        flown_s=flown_span(result, controller, mission.spec.duration),
+        flown_s=result.flown_span(mission.spec.duration),
         horizon_s=float(mission.spec.duration), nominal=nominal_of(controller),
         attitude_error_form=getattr(controller, "attitude_error_form", ""),
         rate_metrics=rate_metrics(mission, result),
