@@ -23,8 +23,9 @@ at all.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -60,11 +61,53 @@ class Command:
     error: np.ndarray
 
 
+class MissionLike(Protocol):
+    """What :meth:`Controller.for_mission` may read of a mission (the controllers sit below
+    ``scenarios`` and ``studies``, so they know a mission only by this protocol;
+    :class:`blfquad.studies.Mission` is one).
+
+    Attributes
+    ----------
+    kind : str
+        ``"waypoints"``, ``"tray"``, ... (the robust laws start from the chapter's gains).
+    spec : object
+        ``spec.bounds`` (``position``, ``attitude``, ``velocity``, ``attitude_rate``: 3 numbers
+        each, m, rad, m/s, rad/s), ``spec.vehicle`` (the vehicle's name).
+    nominal : object
+        The flight software's model of the vehicle: ``mass`` (kg), ``inertia`` (3, kg m²).
+    rate_bounds : object or None
+        The velocity and rate bounds, None when the mission states none.
+    vehicle : object
+        The vehicle flown (its rotors and limits).
+    source : str
+        Where the mission came from (for messages).
+    """
+
+    kind: str
+    spec: Any
+    nominal: Any
+    rate_bounds: Any
+    vehicle: Any
+    source: str
+
+    def schedules(self) -> dict:
+        """The mission's bound schedules as controller keywords (``position_schedule``, ...)."""
+        ...
+
+
+def nominal_values(mass, inertia) -> dict:
+    """``{"mass": kg, "inertia": [3 kg m²]}``: what :meth:`Controller.nominal_model` reports."""
+    return dict(mass=float(mass), inertia=list(inertia))
+
+
 class Controller(ABC):
     """Base class of all controllers.
 
     Subclasses set the class attributes and implement :meth:`params` and, if they keep state,
-    :meth:`initial_memory`.
+    :meth:`initial_memory`.  A controller that a mission builds by name (the registry,
+    :mod:`blfquad.controllers.registry`) may override :meth:`for_mission` (how it takes the
+    mission's bounds and nominal model) and :meth:`nominal_model`; ``docs/controllers.md``
+    walks through adding one.
 
     Attributes
     ----------
@@ -91,8 +134,34 @@ class Controller(ABC):
     error_names: tuple[str, ...]
     stop_on_violation: bool = False
 
+    @property
+    def attitude_error_form(self) -> str:
+        """How the law writes its attitude error, for tables (``""``: not stated)."""
+        return ""
+
     def __init__(self):
         self._mem = None
+
+    @classmethod
+    def for_mission(cls, mission: MissionLike, gains: Mapping[str, Any]) -> Controller:
+        """This controller built for ``mission`` with ``gains`` (the mission's ``[gains.<name>]``
+        merged with any overrides).
+
+        The default ignores the mission: ``cls(**gains)``.  Model-based controllers override it
+        to fly the mission's bounds and nominal model.  ``TypeError`` or ``ValueError`` name a
+        bad gain (:func:`blfquad.studies.build_controller` wraps them in a ``ConfigError``).
+        """
+        return cls(**gains)
+
+    def nominal_model(self) -> dict | None:
+        """The nominal mass (kg) and inertia (kg m²) a model-based controller flies with
+        (:func:`nominal_values`); None for a model-free one (the default)."""
+        return None
+
+    def adaptation(self, memory=None) -> dict | None:
+        """What an adaptive law adapted, read from a flight's final memory; None (the default)
+        for a controller that does not adapt."""
+        return None
 
     @property
     @abstractmethod

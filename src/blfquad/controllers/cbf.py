@@ -54,8 +54,8 @@ import numpy as np
 from .. import layout as L
 from ..models.quadrotor import GRAVITY, QuadrotorConfig, load_vehicle
 from ..sim import engine as E
-from .base import PythonLevelController, three_numbers
-from .geometric import GeometricController, geometric_step
+from .base import MissionLike, PythonLevelController, nominal_values, three_numbers
+from .geometric import GeometricController, geometric_step, mission_nominal
 
 
 def _osqp():
@@ -91,6 +91,17 @@ class FilterStep:
     a_nominal: np.ndarray
     a: np.ndarray
     feasible: bool
+
+
+def tube_keywords(mission: MissionLike, gains) -> tuple[QuadrotorConfig, dict]:
+    """``(nominal, gains)`` of a position-tube controller (CBF, MPC) on ``mission``: the
+    mission's nominal model on its vehicle (:func:`~blfquad.controllers.geometric.mission_nominal`)
+    and the gains with, unless they set it, the mission's position bounds as
+    ``position_bound``."""
+    gains = dict(gains)
+    nominal = mission_nominal(mission, gains)
+    gains.setdefault("position_bound", tuple(mission.spec.bounds.position))
+    return nominal, gains
 
 
 class CBFController(PythonLevelController):
@@ -164,6 +175,16 @@ class CBFController(PythonLevelController):
         lo = np.array([t_min / m - GRAVITY, -np.inf, -np.inf, -np.inf, -np.inf])
         hi = np.array([t_max / (m * math.sqrt(1.0 + 2.0 * c * c)) - GRAVITY] + [c * GRAVITY] * 4)
         return A, lo, hi
+
+    @classmethod
+    def for_mission(cls, mission: MissionLike, gains) -> CBFController:
+        """On the mission's nominal model, in the mission's position tube
+        (:func:`~blfquad.controllers.cbf.tube_keywords`)."""
+        nominal, gains = tube_keywords(mission, gains)
+        return cls(nominal=nominal, **gains)
+
+    def nominal_model(self) -> dict:
+        return nominal_values(self.nominal.mass, self.nominal.inertia)
 
     def python_session(self) -> Callable:
         return _CBFSession(self)

@@ -15,6 +15,8 @@ omitted as in RotorS.  Default gains: RotorS ``rotors_gazebo/resource/lee_contro
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from numba import carray, njit
 
@@ -23,7 +25,7 @@ from ..models.quadrotor import GRAVITY, QuadrotorConfig, load_vehicle
 from ..rotations import quat_to_rot
 from .attitude import attitude_error, desired_attitude
 from ..sim.scratch import stack_f64
-from .base import Controller, three_numbers
+from .base import Controller, MissionLike, nominal_values, three_numbers
 
 # parameter vector layout
 _KX, _KV, _KR, _KW, _M, _J, _G = 0, 3, 6, 9, 12, 13, 22
@@ -60,6 +62,15 @@ def geometric_step(t, y, r, cp, mem, u, e):
     u[1] += w[1] * Jw[2] - w[2] * Jw[1]
     u[2] += w[2] * Jw[0] - w[0] * Jw[2]
     u[3] += w[0] * Jw[1] - w[1] * Jw[0]
+
+
+def mission_nominal(mission: MissionLike, gains: dict) -> QuadrotorConfig:
+    """The nominal vehicle a model-based controller flies on ``mission``: the mission's vehicle
+    (its rotor limits) with the mission's nominal mass and inertia, or the controller's own
+    ``mass`` / ``inertia`` gains, which this takes out of ``gains``."""
+    nominal = load_vehicle(mission.spec.vehicle)
+    return dataclasses.replace(nominal, mass=float(gains.pop("mass", mission.nominal.mass)),
+                               inertia=tuple(gains.pop("inertia", mission.nominal.inertia)))
 
 
 class GeometricController(Controller):
@@ -103,6 +114,15 @@ class GeometricController(Controller):
         for name, v in dict(position_gain=position_gain, velocity_gain=velocity_gain,
                             attitude_gain=attitude_gain, rate_gain=rate_gain).items():
             self.gains[name] = three_numbers(v, f"GeometricController.{name}")
+
+    @classmethod
+    def for_mission(cls, mission: MissionLike, gains) -> GeometricController:
+        """On the mission's nominal model (:func:`mission_nominal`), with ``gains``."""
+        gains = dict(gains)
+        return cls(nominal=mission_nominal(mission, gains), **gains)
+
+    def nominal_model(self) -> dict:
+        return nominal_values(self.nominal.mass, self.nominal.inertia)
 
     def params(self) -> np.ndarray:
         cp = np.zeros(_NP)

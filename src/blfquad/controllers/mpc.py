@@ -48,8 +48,8 @@ import numpy as np
 
 from .. import layout as L
 from ..models.quadrotor import GRAVITY, QuadrotorConfig, load_vehicle
-from .base import PythonLevelController, three_numbers
-from .cbf import osqp_solver, thrust_limits
+from .base import MissionLike, PythonLevelController, nominal_values, three_numbers
+from .cbf import osqp_solver, thrust_limits, tube_keywords
 from .geometric import GeometricController, geometric_step
 
 
@@ -138,6 +138,16 @@ class MPCController(PythonLevelController):
     def error_bounds(self):
         k = self.position_bound
         return (np.r_[-k, np.full(3, -np.inf)], np.r_[k, np.full(3, np.inf)])
+
+    @classmethod
+    def for_mission(cls, mission: MissionLike, gains) -> MPCController:
+        """On the mission's nominal model, in the mission's position tube
+        (:func:`~blfquad.controllers.cbf.tube_keywords`)."""
+        nominal, gains = tube_keywords(mission, gains)
+        return cls(nominal=nominal, **gains)
+
+    def nominal_model(self) -> dict:
+        return nominal_values(self.nominal.mass, self.nominal.inertia)
 
     def python_session(self) -> Callable:
         return MPCSession(self)

@@ -123,7 +123,7 @@ from .attitude import (attitude_el_model, attitude_el_model_sc, attitude_error_r
 from ..references.schedules import (SCHEDULE_SIZE, BoundSchedule, ConstantSchedule, kappa_bar,
                                     kappa_bar_many, schedule_eval)
 from ..sim.scratch import stack_f64
-from .base import Controller, three_numbers
+from .base import Controller, MissionLike, nominal_values, three_numbers
 
 MODE_SMC, MODE_RSB, MODE_FULL_STATE = 0, 1, 2
 
@@ -845,6 +845,32 @@ class _RobustLaw(Controller):
                             + renamed_hint(unknown))
         self.gains = RobustGains(**{**base.__dict__, **overrides}) if overrides else base
 
+    @classmethod
+    def for_mission(cls, mission: MissionLike, gains) -> _RobustLaw:
+        """From the thesis's printed gains of the mission's chapter (:meth:`RobustGains.chapter4`
+        for the tray, :meth:`RobustGains.thesis_chapter3` otherwise) with the mission's bounds
+        (``position_bound``, ``attitude_bound``, and the velocity and rate bounds where the
+        mission states them) and nominal model, then ``gains``; a wrapper's own keywords come
+        from :meth:`_mission_options`."""
+        gains = dict(gains)
+        own = cls._mission_options(mission, gains)
+        base = RobustGains.chapter4() if mission.kind == "tray" else RobustGains.thesis_chapter3()
+        b = mission.spec.bounds
+        kw = dict(position_bound=tuple(b.position), attitude_bound=tuple(b.attitude),
+                  mass=mission.nominal.mass, inertia=tuple(mission.nominal.inertia))
+        if mission.rate_bounds is not None:
+            kw.update(velocity_bound=tuple(b.velocity), attitude_rate_bound=tuple(b.attitude_rate))
+        return cls(RobustGains(**{**base.__dict__, **kw, **gains}), **own)
+
+    @classmethod
+    def _mission_options(cls, mission: MissionLike, gains: dict) -> dict:
+        """The keywords besides the gains a wrapper of the law takes on ``mission``, taken out of
+        ``gains`` (the law itself: none)."""
+        return {}
+
+    def nominal_model(self) -> dict:
+        return nominal_values(self.gains.mass, self.gains.inertia)
+
     @property
     def step_fn(self):
         return robust_step
@@ -1053,6 +1079,13 @@ class _FunnelLaw:
                  attitude_schedule=None, **overrides):
         super().__init__(gains, **overrides)  # type: ignore[call-arg]  # a mixin: the law is next
         self._set_schedules(position_schedule, attitude_schedule)
+
+    @classmethod
+    def _mission_options(cls, mission: MissionLike, gains: dict) -> dict:
+        """The law flies the mission's bound schedules (``[bounds.schedule]``)."""
+        own = super()._mission_options(mission, gains)  # type: ignore[misc]
+        own.update(mission.schedules())
+        return own
 
     def error_bounds(self):
         """The bounds at ``t = 0`` (the start the law must begin inside)."""

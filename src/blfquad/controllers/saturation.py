@@ -65,6 +65,7 @@ from ..models.quadrotor import load_vehicle
 from ..models.rotors import allocate_attitude_priority, pack_allocation
 from ..rotations import quat_to_rot
 from ..sim.scratch import stack_f64
+from .base import MissionLike
 from .robust import FullStateBLFController, RobustGains, RSBController, robust_step
 
 # the auxiliary block, appended after the robust law's own parameters; its offset is cp[-1]
@@ -274,9 +275,8 @@ class _SaturationAware:
         Any :class:`RobustGains` field.
     """
 
-    #: keywords this wrapper takes besides the RobustGains fields (studies.build_controller)
+    #: keywords this wrapper takes besides the RobustGains fields (:meth:`_mission_options`)
     own_options = ("aw_rate", "aw_limit", "aw_priority")
-    needs_vehicle = True
     #: leading errors whose bound, once reached, ends the flight with a NaN command
     guarded_errors = 3
 
@@ -294,6 +294,15 @@ class _SaturationAware:
                              f"{aw_priority!r}")
         self.aw_rate, self.aw_limit = float(aw_rate), float(aw_limit)
         self.aw_priority = bool(aw_priority)
+
+    @classmethod
+    def _mission_options(cls, mission: MissionLike, gains: dict) -> dict:
+        """Its own options out of ``gains``, and the mission's vehicle (whose rotors it
+        anticipates)."""
+        own = super()._mission_options(mission, gains)  # type: ignore[misc]
+        own.update({n: gains.pop(n) for n in cls.own_options if n in gains})
+        own["vehicle"] = mission.vehicle
+        return own
 
     @property
     def step_fn(self):

@@ -7,7 +7,7 @@ measure them (:func:`fly_mission`, :func:`measure_flight`) and write a mission's
 :mod:`blfquad.studies.manipulator`.
 """
 
-from .controllers import build_controller, build_controllers, nominal_of
+from .controllers import build_controller, build_controllers
 from .flights import (ControllerFlight, MissionReport, flight_kwargs, fly_mission,
                       measure_flight)
 from .missions import Mission, load_mission, mission_from_data
@@ -15,5 +15,5 @@ from .outputs import mission_text, write_mission_outputs
 
 __all__ = ["ControllerFlight", "Mission", "MissionReport", "build_controller",
            "build_controllers", "flight_kwargs", "fly_mission", "load_mission",
-           "measure_flight", "mission_from_data", "mission_text", "nominal_of",
+           "measure_flight", "mission_from_data", "mission_text",
            "write_mission_outputs"]

@@ -21,10 +21,9 @@ from ..analysis.metrics import ComponentMetrics, error_metrics
 from ..analysis.missions import (AXES, RATE_AXES, SCALES, UNITS, drop_transient, payload_drops,
                                  rate_metrics, thesis_table)
 from ..controllers.base import Controller
-from ..controllers.robust import RobustLaw
 from ..sim.result import SimResult
 from ..sim.simulate import simulate_many
-from .controllers import build_controllers, nominal_of
+from .controllers import build_controllers
 
 
 @dataclass
@@ -45,7 +44,7 @@ class ControllerFlight:
     attitude_error_form: str = ""
     rate_metrics: list = field(default_factory=list)
     drop_transient: dict = field(default_factory=dict)
-    adaptation: dict | None = None  # an adaptive law's adapted gains (RobustLaw.adaptation)
+    adaptation: dict | None = None  # an adaptive law's adapted gains (Controller.adaptation)
 
     @property
     def max_ratio(self) -> float:
@@ -112,13 +111,12 @@ def measure_flight(mission, name: str, controller: Controller, result: SimResult
         assumptions=(check_assumptions(mission, controller, result) if assumptions
                      else AssumptionReport(name)),
         flown_s=result.flown_span(mission.spec.duration),
-        horizon_s=float(mission.spec.duration), nominal=nominal_of(controller),
-        attitude_error_form=getattr(controller, "attitude_error_form", ""),
+        horizon_s=float(mission.spec.duration), nominal=controller.nominal_model(),
+        attitude_error_form=controller.attitude_error_form,
         rate_metrics=rate_metrics(mission, result),
         drop_transient=drop_transient(mission, result),
-        adaptation=(controller.adaptation(result.controller_memory)
-                    if isinstance(controller, RobustLaw) and result.controller_memory is not None
-                    else None),
+        adaptation=(None if result.controller_memory is None
+                    else controller.adaptation(result.controller_memory)),
     )
 
 
