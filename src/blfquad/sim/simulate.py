@@ -706,6 +706,9 @@ def _finish(run: Run, n_written: int, keep_views: bool = False) -> SimResult:
         events=list(run.events), event_states=b.event_states.copy(),
         clearance=dict(zip(run.obstacle_names, b.clearance.tolist())),
         controller_memory=np.array(control.memory, copy=True),
+        horizon=t0 + timing.n_steps * run.dt, stopped_at=(  # the engine's fact: it stopped early
+            t0 + int(info[E.INFO_STEP]) * run.dt if int(info[E.INFO_STEP]) < timing.n_steps
+            else None),
     )
 
 
