@@ -303,6 +303,112 @@ def rk4_step(deriv, t, h, x, u_in, pp, k1, k2, k3, k4, xt):
         x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
+@njit(cache=True, inline="always")
+def _start_info(info, n_steps):
+    """``info`` of a run that has not ended yet (it completes at ``n_steps``)."""
+    info[INFO_STATUS] = COMPLETED
+    info[INFO_STEP] = n_steps
+    info[INFO_FIRST_VIOLATION_STEP] = -1
+    info[INFO_FIRST_VIOLATION_INDEX] = -1
+    info[INFO_FIRST_COLLISION_STEP] = -1
+    info[INFO_FIRST_COLLISION_OBSTACLE] = -1
+    info[INFO_CRASH_CAUSE] = CRASH_NONE
+    info[INFO_CRASH_INDEX] = -1
+
+
+@njit(cache=True, inline="always")
+def _envelope_row(x, lim_slices, lim_max2):
+    """The first row of the state envelope that ``x`` exceeds (``|x[slice]|² > max²``), -1 if
+    none."""
+    for i in range(lim_max2.shape[0]):
+        s2 = 0.0
+        for j in range(lim_slices[i, 0], lim_slices[i, 1]):
+            s2 += x[j] * x[j]
+        if s2 > lim_max2[i]:
+            return i
+    return -1
+
+
+@njit(cache=True, inline="always")
+def _judge_errors(e, lo, hi, own, peak_ratio, viol_steps):
+    """Book each error's ratio to its bound and the steps it spends outside; returns the first
+    component outside its bounds (or NaN, or the engaged law's own error ``own``), -1 if none."""
+    violated = -1
+    for i in range(e.shape[0]):
+        ei = e[i]
+        if ei >= 0.0:
+            ratio = ei / hi[i]
+        else:
+            ratio = ei / lo[i]
+        if ratio > peak_ratio[i]:
+            peak_ratio[i] = ratio
+        if ei <= lo[i] or ei >= hi[i] or ei != ei or i == own:
+            viol_steps[i] += 1
+            if violated < 0:
+                violated = i
+    return violated
+
+
+@njit(cache=True, inline="always")
+def _book_violation(k, violated, e, info, E_rec, stop_on_violation):
+    """Book error ``violated`` outside its bounds at step ``k``; True when the run ends there
+    (an infeasible start, or a controller that stops on a violation)."""
+    if k == 0:
+        _copy_into(E_rec[0], e)
+        info[INFO_STATUS] = INFEASIBLE_START
+        info[INFO_STEP] = 0
+        info[INFO_FIRST_VIOLATION_STEP] = 0
+        info[INFO_FIRST_VIOLATION_INDEX] = violated
+        return True
+    if info[INFO_FIRST_VIOLATION_STEP] < 0:
+        info[INFO_FIRST_VIOLATION_STEP] = k
+        info[INFO_FIRST_VIOLATION_INDEX] = violated
+        if info[INFO_STATUS] == COMPLETED:  # a collision stays the headline
+            info[INFO_STATUS] = BOUND_VIOLATED
+    if stop_on_violation:
+        info[INFO_STEP] = k
+        return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _record_row(rec, t, x, r, u, e, T_rec, X_rec, R_rec, U_rec, E_rec, nr_rec):
+    """Write row ``rec`` of the record.  Element loops: a row assignment (``X_rec[rec] = x``)
+    goes through Numba's general broadcasting setitem, several times slower for rows this
+    short."""
+    T_rec[rec] = t
+    for i in range(x.shape[0]):
+        X_rec[rec, i] = x[i]
+    for i in range(nr_rec):
+        R_rec[rec, i] = r[i]
+    for i in range(u.shape[0]):
+        U_rec[rec, i] = u[i]
+    for i in range(e.shape[0]):
+        E_rec[rec, i] = e[i]
+
+
+@njit(inline="always")  # not cached: it takes function arguments (as rk4_step)
+def _advance(deriv, post_step, t, t_end, x, u_in, pp, k1, k2, k3, k4, xt, event_times,
+             event_params, event_states, next_event):
+    """Integrate ``x`` from ``t`` to ``t_end`` (s), splitting at the event times inside; each
+    event's state is stored and its parameters applied.  Returns the next event's index."""
+    n_events = event_times.shape[0]
+    tc = t
+    while True:  # one call site of the inlined RK4 step (each copy costs compile time)
+        at_event = next_event < n_events and event_times[next_event] <= t_end
+        ts = event_times[next_event] if at_event else t_end
+        if ts > tc:
+            rk4_step(deriv, tc, ts - tc, x, u_in, pp, k1, k2, k3, k4, xt)
+            tc = ts
+            if at_event:
+                post_step(x, pp)
+        if not at_event:
+            return next_event
+        _copy_into(event_states[next_event], x)
+        _copy_into(pp, event_params[next_event])
+        next_event += 1
+
+
 def run_loop(timing, plant, sensor, control, world, out):
     """Fly one closed-loop run; fill the recording arrays and ``out.info``.
 
@@ -349,7 +455,6 @@ def run_loop(timing, plant, sensor, control, world, out):
     viol_steps, peak_ratio, sat = out.viol_steps, out.peak_ratio, out.sat
     clearance, event_states, info = out.clearance, out.event_states, out.info
     x_end, x_contact = out.x_end, out.x_contact
-    n_lim = lim_max.shape[0]
     lim_max2 = lim_max * lim_max
     nx = plant.x0.shape[0]
     ne = control.n_error
@@ -376,14 +481,7 @@ def run_loop(timing, plant, sensor, control, world, out):
         _copy_into(pp, event_params[next_event])
         next_event += 1
 
-    info[INFO_STATUS] = COMPLETED
-    info[INFO_STEP] = n_steps
-    info[INFO_FIRST_VIOLATION_STEP] = -1
-    info[INFO_FIRST_VIOLATION_INDEX] = -1
-    info[INFO_FIRST_COLLISION_STEP] = -1
-    info[INFO_FIRST_COLLISION_OBSTACLE] = -1
-    info[INFO_CRASH_CAUSE] = CRASH_NONE
-    info[INFO_CRASH_INDEX] = -1
+    _start_info(info, n_steps)
     for j in range(next_event):
         _copy_into(event_states[j], x)
     n_sense = 0
@@ -394,33 +492,25 @@ def run_loop(timing, plant, sensor, control, world, out):
     for k in range(n_steps + 1):
         t = t0 + k * dt
         # The state at step k (the start included) against the world and the envelope: a
-        # contact is booked, a crash ends the run before step k is recorded.  (The envelope is
-        # written out here: a function call taking the arrays measured slower.)
+        # contact is booked, a crash ends the run before step k is recorded.
         code = world_fn(t, x, wp, clearance)
-        over = -1
-        for i in range(n_lim):
-            s2 = 0.0
-            for j in range(lim_slices[i, 0], lim_slices[i, 1]):
-                                s2 += x[j] * x[j]
-            if s2 > lim_max2[i]:
-                                over = i
-                                break
+        over = _envelope_row(x, lim_slices, lim_max2)
         if code != WORLD_FREE or over >= 0:
             if not _book(k, x, code, over, clearance, info, x_contact):
-                                break
+                break
             if stop_on_collision and code & WORLD_CONTACT and k > 0:
-                                info[INFO_STEP] = k
-                                break
+                info[INFO_STEP] = k
+                break
         if to_sense == 0:
             to_sense = sens_every
             if n_sense < noise.shape[0]:
-                                sense(t, x, sp, noise[n_sense], y)
+                sense(t, x, sp, noise[n_sense], y)
             elif noise_ends_run:  # the caller drew only a first part: it flies the run again
-                                info[INFO_STATUS] = NOISE_EXHAUSTED
-                                info[INFO_STEP] = k
-                                break
+                info[INFO_STATUS] = NOISE_EXHAUSTED
+                info[INFO_STEP] = k
+                break
             else:
-                                sense(t, x, sp, zero_noise, y)
+                sense(t, x, sp, zero_noise, y)
             n_sense += 1
         to_sense -= 1
         if to_ctrl == 0:
@@ -435,84 +525,33 @@ def run_loop(timing, plant, sensor, control, world, out):
                 ctrl_step(t, y, r_fly, cp, mem, u, e)
             else:
                 ctrl_step(t, y, r, cp, mem, u, e)
-            if n_tab > 0:
-                row = n_ctrl if n_ctrl < n_tab else n_tab - 1
-                for i in range(ne):
-                    lo[i] = lo_steps[row, i]
-                    hi[i] = hi_steps[row, i]
+            if n_tab > 0:  # a funnel's bounds at this control step (its last row after)
+                row = min(n_ctrl, n_tab - 1)
+                _copy_into(lo, lo_steps[row])
+                _copy_into(hi, hi_steps[row])
             # engaged: e against the mission's reference; `own`, a position error of the law's
             # own (against the reference it flies) outside the bounds
             own = engage_error(t, ep, eng_off, eng_basis, e, lo, hi) if engaged else -1
             n_ctrl += 1
-            violated = -1
-            for i in range(ne):
-                                ei = e[i]
-                                if ei >= 0.0:
-                                    ratio = ei / hi[i]
-                                else:
-                                    ratio = ei / lo[i]
-                                if ratio > peak_ratio[i]:
-                                    peak_ratio[i] = ratio
-                                if ei <= lo[i] or ei >= hi[i] or ei != ei or i == own:
-                                    viol_steps[i] += 1
-                                    if violated < 0:
-                                        violated = i
-            if violated >= 0:
-                                if k == 0:
-                                    _copy_into(E_rec[0], e)
-                                    info[INFO_STATUS] = INFEASIBLE_START
-                                    info[INFO_STEP] = 0
-                                    info[INFO_FIRST_VIOLATION_STEP] = 0
-                                    info[INFO_FIRST_VIOLATION_INDEX] = violated
-                                    break
-                                if info[INFO_FIRST_VIOLATION_STEP] < 0:
-                                    info[INFO_FIRST_VIOLATION_STEP] = k
-                                    info[INFO_FIRST_VIOLATION_INDEX] = violated
-                                    if info[INFO_STATUS] == COMPLETED:  # a collision stays the headline
-                                        info[INFO_STATUS] = BOUND_VIOLATED
-                                if stop_on_violation:
-                                    info[INFO_STEP] = k
-                                    break
+            violated = _judge_errors(e, lo, hi, own, peak_ratio, viol_steps)
+            if violated >= 0 and _book_violation(k, violated, e, info, E_rec, stop_on_violation):
+                break
             if not _all_finite(u):
-                                info[INFO_STATUS] = COMMAND_NOT_FINITE
-                                info[INFO_STEP] = k
-                                break
+                info[INFO_STATUS] = COMMAND_NOT_FINITE
+                info[INFO_STEP] = k
+                break
             actuate(u, ap, u_in, sat)
         to_ctrl -= 1
         if to_rec == 0:
             to_rec = rec_every
-            # element loops: a row assignment (X_rec[rec] = x) goes through Numba's general
-            # broadcasting setitem, several times slower for rows this short
-            T_rec[rec] = t
-            for i in range(nx):
-                                X_rec[rec, i] = x[i]
-            for i in range(nr_rec):
-                                R_rec[rec, i] = r[i]
-            for i in range(nu):
-                                U_rec[rec, i] = u[i]
-            for i in range(ne):
-                                E_rec[rec, i] = e[i]
+            _record_row(rec, t, x, r, u, e, T_rec, X_rec, R_rec, U_rec, E_rec, nr_rec)
             rec += 1
         to_rec -= 1
         if k == n_steps:
             break
         # Integrate from t to t + dt, splitting at event times inside the step.
-        t_end = t0 + (k + 1) * dt
-        # One call site of the inlined RK4 step (each copy costs compile time).
-        tc = t
-        while True:
-            at_event = next_event < n_events and event_times[next_event] <= t_end
-            ts = event_times[next_event] if at_event else t_end
-            if ts > tc:
-                rk4_step(deriv, tc, ts - tc, x, u_in, pp, k1, k2, k3, k4, xt)
-                tc = ts
-                if at_event:
-                    post_step(x, pp)
-            if not at_event:
-                break
-            _copy_into(event_states[next_event], x)
-            _copy_into(pp, event_params[next_event])
-            next_event += 1
+        next_event = _advance(deriv, post_step, t, t0 + (k + 1) * dt, x, u_in, pp, k1, k2, k3,
+                              k4, xt, event_times, event_params, event_states, next_event)
         post_step(x, pp)
         if not _all_finite(x):
             info[INFO_STATUS] = DIVERGED
