@@ -30,9 +30,9 @@ import numpy as np
 from numba import njit
 
 from .. import layout as L
+from ..models.base import GRAVITY
 from ..rotations import quat_to_rot_scalars
 
-GRAVITY = 9.81  # m/s², as models.quadrotor
 
 #: ICM-20602 datasheet values (SI): noise densities and initial-bias half-ranges.
 ICM20602 = dict(gyro_noise_density=0.004 * np.pi / 180.0,     # rad/s/√Hz

@@ -69,9 +69,8 @@ from numba import njit
 from .. import layout as L
 from ..disturbances.sensors import Sensor
 from .actuators import DirectTorque
-from .base import Plant
+from .base import GRAVITY, Plant
 
-GRAVITY = 9.81  # m/s², as printed in the thesis
 
 #: parameter vector of every EL model: header, per-joint blocks, then the model's own block
 EL_PARAMS = L.Layout("manipulator.params", "Euler-Lagrange plant / nominal model parameters", [

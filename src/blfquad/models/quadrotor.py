@@ -39,10 +39,9 @@ from pydantic import Field, field_validator, model_validator
 from .. import layout as L
 from ..rotations import quat_to_rot_scalars
 from ..config import ConfigError, StrictModel, load_toml
-from .base import Plant
+from .base import GRAVITY, Plant
 from .rotors import ALLOCATIONS
 
-GRAVITY = 9.81  # m/s², as in the thesis and RotorS worlds
 
 _VEHICLES = resources.files("blfquad.models") / "vehicles"
 
