@@ -1,12 +1,15 @@
 """One run of a campaign: from its seed to the inputs, the flight and one table row.
 
 :class:`Flyer` holds what every run of a campaign shares and is built once per worker process:
-the :class:`~blfquad.scenarios.mission.Mission` (validated, its minimum-snap reference solved,
-its clearance checked), the world, the rotor allocation and the controllers whose gains are not
-varied.  Per run it changes only what the run varies: the payloads carried (mass, centre of
-mass) through new pick/drop events, the mean wind through the vehicle configuration, the first
-gust through its events, the initial state, the sensor noise and the varied gains, then flies the
-run with :func:`blfquad.sim.simulate` and measures it.
+the campaign's :class:`~blfquad.scenarios.mission.Mission` (validated, its minimum-snap reference
+solved, its clearance checked) and the mission file's data with the campaign's overrides.  Every
+run, of either mission kind, is flown one way: its sampled values become mission overrides
+(:func:`~blfquad.campaigns.spec.run_overrides`, with the run's seed as the mission's ``seed``),
+merged over the campaign's mission file, loaded (:func:`~blfquad.studies.missions.derive_mission`,
+which keeps the campaign mission's solved reference and world where the run leaves them) and
+flown as ``blfquad run MISSION --set ...`` flies it: each controller built for the run's mission
+(:func:`~blfquad.studies.build_controller`, so it flies the run's nominal model and gains) and
+flown with :func:`~blfquad.studies.flight_kwargs`.
 
 The row (see :func:`row_schema`) holds the run's identity (``run``, ``controller``, ``seed``),
 its sampled inputs (``input.<parameter>``) and a few derived ones (heaviest payload, wind speed),
@@ -15,16 +18,9 @@ the outcome and every metric: per-axis peak ``|e|``/bound ratios and time outsid
 obstacle, the landing miss of every payload and rotor saturation; with the campaign's
 ``compute_steps > 0`` also the compute per control step (:func:`compute_row`).
 
-A tray mission (chapter 4) is flown differently: its parameters (``architecture``,
-``law.rate``, ``mocap.*``, ``gains.<controller>.<keyword>``; categorical ones as level indices,
-:class:`~blfquad.campaigns.spec.Parameter`; and ``payload.*``, ``wind.*``, ``gust.*``,
-``start.d*`` with their waypoint meaning) are merged over the mission file, with the run's seed
-as the mission's ``seed``, and the mission is loaded and flown exactly as ``blfquad run tray
---set ...`` flies it (:func:`~blfquad.campaigns.spec.tray_overrides`,
-:func:`~blfquad.studies.flight_kwargs`).  Its rows
-add what the chapter-4 verdicts read (:data:`TRAY_COLUMNS`): whether the flight reached the
-release, the drop transient of :func:`~blfquad.analysis.missions.drop_transient` and the RMS of
-the velocity and attitude-rate errors.
+A tray mission's rows add what the chapter-4 verdicts read (:data:`TRAY_COLUMNS`): whether the
+flight reached the release, the drop transient of :func:`~blfquad.analysis.missions.drop_transient`
+and the RMS of the velocity and attitude-rate errors.
 """
 
 from __future__ import annotations
@@ -39,20 +35,16 @@ import numpy as np
 import pyarrow as pa
 
 from .. import layout as L
-from ..disturbances.sensors import QuadrotorSensor
-from ..models.quadrotor import Payload, QuadrotorPlant
-from ..sim.result import OutcomeKind, SimResult
 from ..analysis.metrics import error_metrics
-from ..scenarios.mission import Fault, fault_events, mission_events, sensor_faults
-from ..sim.simulate import simulate
-from ..controllers import registry
+from ..config import loads_toml, merge
 from ..controllers.base import step_times_us
-from ..controllers.geometric import GeometricController
-from ..controllers.robust import RobustLaw
-from ..config import merge
-from ..studies import build_controller, flight_kwargs, measure_flight, mission_from_data
-from .spec import (PARAMETERS, Campaign, check_start_errors, horizontal, perturbed_start, start_bounds,
-                   tray_overrides, varied_gusts, varied_payload, varied_wind)
+from ..models.quadrotor import Payload
+from ..sim.result import OutcomeKind, SimResult
+from ..sim.simulate import simulate
+from ..studies import build_controller, measure_flight
+from ..studies.flights import mission_kwargs
+from ..studies.missions import derive_mission
+from .spec import Campaign, check_start_errors, horizontal, run_overrides, start_bounds
 
 AXES = L.QE_NAMES  # x, y, z (m), phi, theta, psi (rad)
 
@@ -133,7 +125,7 @@ def _targets(mission):
 
 @dataclasses.dataclass(frozen=True)
 class RunSetup:
-    """Everything one run flies with (the keyword arguments of :func:`simulate` and more).
+    """Everything one run flies with.
 
     Attributes
     ----------
@@ -146,9 +138,10 @@ class RunSetup:
         Mean wind, world frame, m/s.
     kwargs : dict
         For :func:`blfquad.sim.simulate`, without the controller and its bounds
-        (:meth:`Flyer.build` adds both: a funnel law is monitored against its own ``k(t)``).
-    mission : Mission, optional
-        The run's own mission (tray missions: the file with the run's parameters merged in).
+        (:func:`~blfquad.studies.flights.mission_kwargs` of ``mission``; :meth:`Flyer.build`
+        adds both: a funnel law is monitored against its own ``k(t)``).
+    mission : Mission
+        The run's own mission: the campaign's with the run's values merged in.
     """
 
     seed: int
@@ -156,33 +149,7 @@ class RunSetup:
     payloads: list
     wind_mean: tuple
     kwargs: dict
-    mission: object = None
-
-
-def varied_faults(faults: Sequence[Fault], v: dict) -> list[Fault]:
-    """The scenario's ``faults`` with the sampled ``fault.*`` values of ``v``: the first rotor
-    fault's (or a new one on rotor 0) index, efficiency and time; the first mocap dropout's (or a
-    new one) time and duration."""
-    out = list(faults)
-    for kind, prefix, fields_ in (("rotor", "fault.rotor_", ("index", "efficiency", "time")),
-                                  ("mocap_dropout", "fault.dropout_", ("time", "duration"))):
-        given = {f: v[prefix + f] for f in fields_ if prefix + f in v}
-        if not given:
-            continue
-        at = next((i for i, f in enumerate(out) if f.kind == kind), None)
-        base = (out[at].model_dump(exclude_none=True) if at is not None
-                else {"kind": kind, "index": 0} if kind == "rotor" else {"kind": kind})
-        if "index" in given:
-            if given["index"] != int(given["index"]):
-                raise ValueError(f"fault.rotor_index = {given['index']:g} must be 0, 1, 2 or 3 "
-                                 f"(vary it with choice:0,1,2,3)")
-            given["index"] = int(given["index"])
-        fault = Fault(**{**base, **given})
-        if at is None:
-            out.append(fault)
-        else:
-            out[at] = fault
-    return out
+    mission: object
 
 
 class Flyer:
@@ -200,57 +167,33 @@ class Flyer:
         # build every lazily computed part now: a Dask worker's threads share this object
         _ = (m.vehicle, m.plant, m.reference, m.world, m.payloads, m.events)
         self.schema = row_schema(campaign)
-        self.actuator = m.plant.default_actuator()
-        self.world = m.world
         self.start_bounds = start_bounds(m)  # how far a sampled start may reach (spec.py)
         self.attitude_limits = campaign.attitude_limits()  # ... and turn, in the laws' errors
         self.targets = _targets(m)
         self.physics_rate = m.spec.rates.physics
-        self.sensor_rate = campaign.spec.sensor_rate or m.spec.rates.sensor
-        self._controllers: dict = {}
-        vary = campaign.inputs
-        self.gain_names = {c: {n.split(".", 2)[2]: n for n in vary if n.startswith(f"gains.{c}.")}
-                           for c in campaign.spec.controllers}
         self.tray = m.kind == "tray"
-        if self.tray:
-            from ..config import loads_toml
-
-            self._tray_data = merge(loads_toml(campaign.scenario_text, campaign.scenario_path),
-                                    campaign.spec.overrides)
+        # the mission file as the campaign flies it (its [overrides], the designed reading's
+        # gains): every run merges its own values over it
+        self._data = merge(loads_toml(campaign.scenario_text, campaign.scenario_path),
+                           campaign.spec.overrides)
+        self._source = f"{campaign.scenario_path} (with the campaign's and the run's values)"
 
     # --- set-up ------------------------------------------------------------------------------
-    def controller(self, name: str, values: dict):
-        """The controller ``name`` with this run's gains (cached when none are varied)."""
-        varied = self.gain_names.get(name) or {}
-        model = self._model_gains(name, values)
-        if not varied and not model:
-            if name not in self._controllers:
-                self._controllers[name] = build_controller(self.mission, name)
-            return self._controllers[name]
-        # the nominal model and the robust laws' boundary layers shared by every controller
-        # first, then the controller's own gains.<name>.<keyword> over them
-        return build_controller(self.mission, name,
-                                {**model, **{k: values[n] for k, n in varied.items()}})
+    def controller(self, name: str, setup: RunSetup):
+        """The controller ``name`` of ``setup``'s run: built for the run's mission, so with its
+        nominal model and gains (:func:`~blfquad.studies.build_controller`)."""
+        return build_controller(setup.mission, name)
 
-    def _model_gains(self, name: str, values: dict) -> dict:
-        """``nominal.*`` and ``robust.*`` of this run as constructor keywords of ``name`` (none
-        for a controller without a nominal model / without boundary layers)."""
-        if not any(k.startswith(("nominal.", "robust.")) for k in values):
-            return {}
-        cls = registry.QUADROTOR_CONTROLLERS[name]
-        out: dict = {}
-        if issubclass(cls, RobustLaw) or cls is GeometricController:
-            nom = self.mission.nominal
-            if "nominal.mass" in values:
-                out["mass"] = float(values["nominal.mass"])
-            if "nominal.inertia_scale" in values:
-                out["inertia"] = tuple(float(values["nominal.inertia_scale"]) * float(j)
-                                       for j in nom.inertia)
-        if issubclass(cls, RobustLaw):
-            for k in ("eps_p", "eps_q"):
-                if f"robust.{k}" in values:
-                    out[k] = float(values[f"robust.{k}"])
-        return out
+    def overrides(self, seed: int, values: dict, record_rate: int | None = None) -> dict:
+        """The mission overrides of the run with seed ``seed`` and values ``values``: its
+        parameters (:func:`~blfquad.campaigns.spec.run_overrides`) and the campaign's record
+        rate and (waypoint missions) sensor rate as ``rates.record`` / ``rates.sensor``."""
+        over = run_overrides(values, seed, self.mission)
+        rates = over.setdefault("rates", {})
+        rates["record"] = int(record_rate or self.campaign.spec.record_rate)
+        if not self.tray and self.campaign.spec.sensor_rate is not None:
+            rates["sensor"] = int(self.campaign.spec.sensor_rate)
+        return over
 
     def setup(self, seed: int, record_rate: int | None = None,
               run: int | None = None) -> RunSetup:
@@ -264,62 +207,19 @@ class Flyer:
             Hz; default the campaign's (only the recorded trajectory depends on it).
         run : int, optional
             The run's index (a campaign with a design needs it).
-        """
-        m = self.mission
-        v = self.campaign.sample(seed, run)
-        if self.tray:
-            return self._tray_setup(seed, v, record_rate)
-        payloads = [varied_payload(plan.payload, v) for plan in m.payloads]
-        mean = varied_wind(m.wind_mean, v)
-        gusts = varied_gusts(m.gusts, v)
-        events = mission_events([(plan.pick_time, plan.drop_time, pl)
-                                 for plan, pl in zip(m.payloads, payloads)], mean, gusts)
-        faults = varied_faults(m.spec.faults, v)
-        events = sorted(events + fault_events(faults), key=lambda e: e.time)
-        dropouts, _ = sensor_faults(faults, None)
-        vehicle = m.vehicle if mean == tuple(m.vehicle.wind) else m.vehicle.with_wind(mean)
-        if "motors.time_constant_scale" in v:
-            tau = float(v["motors.time_constant_scale"])
-            vehicle = dataclasses.replace(vehicle, time_constant_up=vehicle.time_constant_up * tau,
-                                          time_constant_down=vehicle.time_constant_down * tau)
-        if "allocation" in v:
-            vehicle = dataclasses.replace(vehicle, allocation=PARAMETERS["allocation"].label(
-                v["allocation"], "allocation"))
-        plant = m.plant if vehicle is m.vehicle else QuadrotorPlant(vehicle)
-        # initial state: the scenario's hover start plus the sampled errors; the campaign check
-        # excludes a start outside the bounds, this one never flies it
-        x0 = perturbed_start(m, v, plant)
-        self._check_start(m, x0, v, seed)
-        sensor = None
-        stds = {f: v[f"sensor.{f}"] for f in ("std_position", "std_velocity", "std_attitude",
-                                              "std_rate") if f"sensor.{f}" in v}
-        if stds or self.sensor_rate is not None or dropouts:
-            sensor = QuadrotorSensor(rate=self.sensor_rate, dropouts=dropouts, **stds)
-        rates = m.rates()
-        rates["record_rate"] = int(record_rate or self.campaign.spec.record_rate)
-        if "rates.control" in v:
-            control = v["rates.control"]
-            if control != int(control) or self.physics_rate % int(control):
-                raise ValueError(f"seed {seed}: rates.control = {control:g} Hz does not divide "
-                                 f"the physics rate {self.physics_rate} Hz")
-            rates["control_rate"] = int(control)
-        kwargs = dict(plant=plant, reference=m.reference, x0=x0, duration=m.spec.duration,
-                      sensor=sensor,
-                      actuator=self.actuator if plant is m.plant else plant.default_actuator(),
-                      events=events,
-                      world=self.world, engage=m.engage, seed=int(seed), **rates)
-        return RunSetup(int(seed), v, payloads, mean, kwargs)
 
-    def _tray_setup(self, seed: int, v: dict, record_rate: int | None) -> RunSetup:
-        source = f"{self.campaign.scenario_path} (with the campaign's and the run's values)"
-        mission = mission_from_data(merge(self._tray_data, tray_overrides(v, seed, self.mission)),
-                                    source)
+        Raises
+        ------
+        RuntimeError
+            For a sampled start outside the bounds (never flown).
+        """
+        v = self.campaign.sample(seed, run)
+        over = self.overrides(seed, v, record_rate)
+        mission = derive_mission(self.mission, merge(self._data, over), self._source)
         self._check_start(mission, mission.x0(), v, seed)
-        # the rest of simulate's keywords depend on the controller (its bounds): Flyer.build
-        kwargs = dict(record_rate=int(record_rate or self.campaign.spec.record_rate))
         wind = tuple(float(w) for w in mission.vehicle.wind)
-        return RunSetup(int(seed), v, [p.payload for p in mission.payloads], wind, kwargs,
-                        mission)
+        return RunSetup(int(seed), v, [p.payload for p in mission.payloads], wind,
+                        mission_kwargs(mission), mission)
 
     def _check_start(self, mission, x0, values: dict, seed: int) -> None:
         """Refuse a sampled start outside the bounds (the position bounds, the attitude in the
@@ -332,17 +232,11 @@ class Flyer:
 
     def build(self, name: str, setup: RunSetup) -> tuple:
         """The controller ``name`` of ``setup``'s run and the keyword arguments of
-        :func:`~blfquad.sim.simulate` that fly it."""
-        if setup.mission is None:
-            ctrl = self.controller(name, setup.values)
-            # each controller against its own bounds, as `blfquad run` monitors it: the
-            # mission's [bounds], or a funnel law's k(t) (Mission.bounds_for)
-            return ctrl, dict(setup.kwargs, bounds=self.mission.bounds_for(ctrl))
-        ctrl = build_controller(setup.mission, name)  # the run's gains are in its mission
-        kw = flight_kwargs(setup.mission, ctrl)  # exactly as `blfquad run` flies the mission
-        kw.pop("controller")
-        kw.update(setup.kwargs)
-        return ctrl, kw
+        :func:`~blfquad.sim.simulate` that fly it, exactly as :func:`~blfquad.studies.flight_kwargs`
+        (``blfquad run``) gives them: each controller against its own bounds, the mission's
+        ``[bounds]`` or a funnel law's ``k(t)`` (``Mission.bounds_for``)."""
+        ctrl = self.controller(name, setup)
+        return ctrl, dict(setup.kwargs, bounds=setup.mission.bounds_for(ctrl))
 
     # --- flying and measuring ----------------------------------------------------------------
     def fly(self, run: int, seed: int, controller: str,
@@ -378,8 +272,7 @@ class Flyer:
 
     def _measure(self, setup: RunSetup, name: str, ctrl, res: SimResult) -> dict:
         row = self._inputs(setup.values, setup.payloads, setup.wind_mean)
-        mission = setup.mission or self.mission
-        flight = measure_flight(mission, name, ctrl, res, assumptions=False,
+        flight = measure_flight(setup.mission, name, ctrl, res, assumptions=False,
                                 payloads={p.name: p for p in setup.payloads})
         oc = res.outcome
         infeasible = oc.kind is OutcomeKind.INFEASIBLE_START

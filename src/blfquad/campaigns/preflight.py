@@ -18,7 +18,6 @@ missed drop, which follows from those); a run whose start the campaign refused
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 from collections import Counter
 from collections.abc import Sequence
@@ -36,17 +35,9 @@ FAILURE_COLUMNS = ("bound_violated", "collided", "crashed", "failed")
 
 
 def run_mission(mission, setup):
-    """The campaign's ``mission`` as run ``setup`` (a :class:`~blfquad.campaigns.flight.RunSetup`)
-    flies it: its vehicle (mean wind, allocation, motors), its pick/drop/gust/fault events and its
-    payloads; a tray run's own mission as it is."""
-    if setup.mission is not None:
-        return setup.mission
-    m = copy.copy(mission)  # the cached parts live in __dict__: override the run's ones
-    plant = setup.kwargs["plant"]
-    m.__dict__.update(vehicle=plant.config, plant=plant, events=list(setup.kwargs["events"]),
-                      payloads=[dataclasses.replace(plan, payload=pl)
-                                for plan, pl in zip(mission.payloads, setup.payloads)])
-    return m
+    """The mission run ``setup`` (a :class:`~blfquad.campaigns.flight.RunSetup`) flies: the
+    campaign's ``mission`` with the run's values (vehicle, events, payloads, start)."""
+    return setup.mission
 
 
 def preflight(campaign: Campaign, runs: int | None = None,
@@ -89,7 +80,7 @@ def preflight(campaign: Campaign, runs: int | None = None,
                          reasons=[f"start refused: {err}"]) for name in names]
             continue
         mission = run_mission(flyer.mission, setup)
-        x0 = setup.kwargs.get("x0") if setup.mission is None else mission.x0()
+        x0 = mission.x0()
         for name in names:
             ctrl, _ = flyer.build(name, setup)
             rep = check_feasibility(mission, ctrl, rate=rate, name=name, x0=x0, fractions=False)

@@ -586,20 +586,41 @@ def parameter_help() -> str:
     return "\n".join(lines)
 
 
-#: prefixes of the parameters a tray run expresses over its mission's own tables (payload,
-#: wind, gusts, start), as :func:`tray_overrides` writes them
-_TRAY_PHYSICS = ("payload.", "wind.", "gust.", "start.")
+#: prefixes of the parameters a run expresses over its mission's own tables (payload, wind,
+#: gusts, start), as :func:`run_overrides` writes them
+_PHYSICS = ("payload.", "wind.", "gust.", "start.")
+
+#: the parameters that are a mission file's key as they are named (``gains.<controller>.<key>``
+#: too), by mission kind; the others are written over the mission's tables by
+#: :func:`run_overrides`
+MISSION_KEYS = {
+    "waypoints": ("sensor.std_position", "sensor.std_velocity", "sensor.std_attitude",
+                  "sensor.std_rate", "nominal.mass", "rates.control",
+                  "motors.time_constant_scale", "allocation"),
+    "tray": ("architecture", "allocation", "mocap.std_position", "mocap.std_attitude",
+             "mocap.latency_samples"),
+}
 
 
-def tray_overrides(values: dict, seed: int, mission=None) -> dict:
-    """The mission overrides of a tray run: its parameters (categories by their labels) as the
-    mission file's keys, and its seed as the mission's ``seed`` (what ``blfquad run tray --set``
-    would take; :mod:`blfquad.campaigns.flight` flies them).
+def run_overrides(values: dict, seed: int, mission=None) -> dict:
+    """The mission overrides of one run: the one rule by which a campaign's parameters become
+    mission file values (what ``blfquad run MISSION --set`` would take), for both mission kinds;
+    :mod:`blfquad.campaigns.flight` merges them over the campaign's mission and flies it.
 
-    The payload, wind, gust and start parameters mean what they mean for a waypoint mission
-    (:func:`varied_payload`, :func:`varied_wind`, :func:`varied_gusts`, :func:`perturbed_start`)
-    and are written over ``mission``'s own ``[payload]``, ``[disturbance] wind/gusts`` and
-    ``[start]`` (``start.d*`` added to its offset and angles).
+    * Every parameter named like a mission key (:data:`MISSION_KEYS`, ``gains.<controller>.
+      <keyword>``) sets that key; a categorical one (``allocation``, ``architecture``, a gain of
+      :data:`CATEGORICAL_GAINS`) its label.
+    * The others are transformations of the mission's own values: ``payload.*``
+      (:func:`varied_payload`) rewrite the payloads (waypoint ``payloads``, tray ``[payload]``);
+      ``wind.*`` and ``gust.*`` (:func:`varied_wind`, :func:`varied_gusts`) the mean wind and the
+      first gust (waypoint ``[wind]``, tray ``[disturbance]``); ``start.d*`` add to the start
+      (waypoint ``[start] position/roll/pitch/yaw/velocity``, tray ``[start] offset`` and
+      angles); ``fault.*`` set the first rotor fault and mocap dropout of ``faults``
+      (:func:`varied_faults`); ``nominal.inertia_scale`` scales ``nominal.inertia``;
+      ``robust.eps_p``/``eps_q`` set ``gains.<law>.eps_p``/``eps_q`` of every robust law (a
+      law's own ``gains.<law>.eps_p`` wins); ``law.rate`` is ``rates.control`` under the tray's
+      architecture ``mocap`` and ``onboard.control_rate`` under ``onboard``.
+    * The run's seed is the mission's ``seed``.
 
     Parameters
     ----------
@@ -607,43 +628,43 @@ def tray_overrides(values: dict, seed: int, mission=None) -> dict:
         The run's values, by parameter name.
     seed : int
         The run's seed.
-    mission : TrayMission, optional
-        The campaign's tray mission (needed by the payload, wind, gust and start parameters).
+    mission : Mission, optional
+        The campaign's mission, without the run's values (needed by every transformation; a
+        tray mission is assumed without it).
 
     Raises
     ------
     ValueError
-        Naming a parameter whose value the mission cannot take (not an integer, not a level).
+        Naming a parameter whose value the mission cannot take (not an integer, not a level, not
+        a parameter of this mission kind).
     """
+    kind = "tray" if mission is None else mission.kind
     out: dict = {"seed": int(seed)}
-    physics = [n for n in values if n.startswith(_TRAY_PHYSICS)]
+    physics = [n for n in values if n.startswith(_PHYSICS)]
     if physics:
         if mission is None:
-            raise ValueError(f"{physics[0]}: a tray run's payload, wind, gust and start values "
-                             f"are written over its mission's (none given)")
-        out.update(_tray_physics(values, mission))
+            raise ValueError(f"{physics[0]}: a run's payload, wind, gust and start values are "
+                             f"written over its mission's (none given)")
+        merge_into(out, _tray_physics(values, mission) if kind == "tray"
+                   else _waypoint_physics(values, mission))
+    if kind != "tray":
+        merge_into(out, _waypoint_transforms(values, mission))
     for name, v in values.items():
-        if name in physics:
+        if name in physics or (kind != "tray" and name in _TRANSFORMS):
             continue
-        if name in ("architecture", "allocation"):
-            out[name] = PARAMETERS[name].label(v, name)
-        elif name == "law.rate":
-            if v != int(v):
-                raise ValueError(f"law.rate = {v:g} Hz is not a whole number of Hz")
-        elif name.startswith("mocap."):
-            key = name.split(".", 1)[1]
-            if key == "latency_samples":
-                if v != int(v):
-                    raise ValueError(f"mocap.latency_samples = {v:g} is not an integer")
-                v = int(v)
-            out.setdefault("mocap", {})[key] = float(v) if key != "latency_samples" else v
-        elif name.startswith("gains."):
+        if name.startswith("gains."):
             _, ctrl, key = name.split(".", 2)
             value = (CATEGORICAL_GAINS[key][int(v)] if key in CATEGORICAL_GAINS else float(v))
             out.setdefault("gains", {}).setdefault(ctrl, {})[key] = value
+        elif name == "law.rate" and kind == "tray":
+            if v != int(v):
+                raise ValueError(f"law.rate = {v:g} Hz is not a whole number of Hz")
+        elif name in MISSION_KEYS.get(kind, ()):
+            _set_key(out, name, _key_value(name, v))
         else:
-            raise ValueError(f"{name}: not a tray-mission parameter")
-    if "law.rate" in values:  # after the architecture: the key depends on it
+            raise ValueError(f"{name}: not a {'tray' if kind == 'tray' else 'waypoint'}-mission "
+                             f"parameter")
+    if kind == "tray" and "law.rate" in values:  # after the architecture: the key depends on it
         rate = int(values["law.rate"])
         if out.get("architecture") == "onboard":
             out.setdefault("onboard", {})["control_rate"] = rate
@@ -655,9 +676,120 @@ def tray_overrides(values: dict, seed: int, mission=None) -> dict:
     return out
 
 
+#: the waypoint-mission parameters :func:`_waypoint_transforms` writes
+_TRANSFORMS = ("nominal.inertia_scale", "robust.eps_p", "robust.eps_q", "fault.rotor_efficiency",
+               "fault.rotor_time", "fault.rotor_index", "fault.dropout_time",
+               "fault.dropout_duration")
+
+
+def merge_into(out: dict, extra: dict) -> None:
+    """``extra`` merged into ``out`` in place (nested tables key by key)."""
+    for k, v in extra.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            merge_into(out[k], v)
+        else:
+            out[k] = v
+
+
+def _set_key(out: dict, name: str, value) -> None:
+    *tables, key = name.split(".")
+    for t in tables:
+        out = out.setdefault(t, {})
+    out[key] = value
+
+
+def _key_value(name: str, v: float):
+    """A mission key's value from a sampled float: a category's label, an integer, a float."""
+    if PARAMETERS[name].labels:
+        return PARAMETERS[name].label(v, name)
+    if name in ("rates.control", "mocap.latency_samples"):
+        if v != int(v):
+            raise ValueError(f"{name} = {v:g} is not an integer")
+        return int(v)
+    return float(v)
+
+
+def varied_faults(faults, v: dict) -> list:
+    """The mission's ``faults`` with the sampled ``fault.*`` values of ``v``: the first rotor
+    fault's (or a new one on rotor 0) index, efficiency and time; the first mocap dropout's (or a
+    new one) time and duration."""
+    from ..scenarios.mission import Fault
+
+    out = list(faults)
+    for kind, prefix, fields_ in (("rotor", "fault.rotor_", ("index", "efficiency", "time")),
+                                  ("mocap_dropout", "fault.dropout_", ("time", "duration"))):
+        given = {f: v[prefix + f] for f in fields_ if prefix + f in v}
+        if not given:
+            continue
+        at = next((i for i, f in enumerate(out) if f.kind == kind), None)
+        base = (out[at].model_dump(exclude_none=True) if at is not None
+                else {"kind": kind, "index": 0} if kind == "rotor" else {"kind": kind})
+        if "index" in given:
+            if given["index"] != int(given["index"]):
+                raise ValueError(f"fault.rotor_index = {given['index']:g} must be 0, 1, 2 or 3 "
+                                 f"(vary it with choice:0,1,2,3)")
+            given["index"] = int(given["index"])
+        fault = Fault(**{**base, **given})
+        if at is None:
+            out.append(fault)
+        else:
+            out[at] = fault
+    return out
+
+
+def _waypoint_transforms(values: dict, mission) -> dict:
+    """The ``nominal.inertia``, ``gains.<robust law>.eps_*`` and ``faults`` overrides of a
+    waypoint run (see :func:`run_overrides`)."""
+    out: dict = {}
+    if "nominal.inertia_scale" in values:
+        scale = float(values["nominal.inertia_scale"])
+        out["nominal"] = {"inertia": [scale * float(j) for j in mission.nominal.inertia]}
+    eps = {k: float(values[f"robust.{k}"]) for k in ("eps_p", "eps_q") if f"robust.{k}" in values}
+    if eps:
+        from ..controllers import registry
+        from ..controllers.robust import RobustLaw
+
+        out["gains"] = {name: dict(eps) for name, cls in registry.QUADROTOR_CONTROLLERS.items()
+                        if issubclass(cls, RobustLaw)}
+    if any(n.startswith("fault.") for n in values):
+        out["faults"] = [f.model_dump(exclude_none=True)
+                         for f in varied_faults(mission.spec.faults, values)]
+    return out
+
+
+def _waypoint_physics(values: dict, mission) -> dict:
+    """The ``payloads``, ``[wind]`` and ``[start]`` overrides of a waypoint run (see
+    :func:`run_overrides`)."""
+    out: dict = {}
+    if any(n.startswith("payload.") for n in values):
+        tables = []
+        for spec, plan in zip(mission.spec.payloads, mission.payloads):
+            p = varied_payload(plan.payload, values)
+            tables.append({**spec.model_dump(exclude_none=True), "mass": p.mass,
+                           "com": list(p.com), "inertia": list(p.inertia)})
+        out["payloads"] = tables
+    wind: dict = {}
+    if any(n.startswith("wind.") for n in values):
+        wind["mean"] = list(varied_wind(mission.wind_mean, values))
+    if any(n.startswith("gust.") for n in values):
+        wind["gusts"] = [{"start": float(s), "duration": float(d), "velocity": list(vel)}
+                         for s, d, vel in varied_gusts(mission.gusts, values)]
+    if wind:
+        out["wind"] = wind
+    if any(n.startswith("start.") for n in values):
+        pos, yaw, roll, pitch = mission.start_pose()
+        d = [values.get(f"start.d{a}", 0.0) for a in "xyz"]
+        out["start"] = {"position": [float(c) for c in np.asarray(pos, float) + d],
+                        "yaw": yaw + values.get("start.dyaw", 0.0),
+                        "roll": roll + values.get("start.droll", 0.0),
+                        "pitch": pitch + values.get("start.dpitch", 0.0),
+                        "velocity": [values.get(f"start.dv{a}", 0.0) for a in "xyz"]}
+    return out
+
+
 def _tray_physics(values: dict, mission) -> dict:
     """The ``[payload]``, ``[disturbance]`` and ``[start]`` overrides of a tray run (see
-    :func:`tray_overrides`)."""
+    :func:`run_overrides`)."""
     out: dict = {}
     base = mission.payload
     p = varied_payload(base, values)
@@ -1013,7 +1145,7 @@ class Campaign:
             where = f"{self.source}: design, run {i}"
             values = {n: float(c[i]) for n, c in self.spec.design.items()}
             try:
-                over = tray_overrides(values, self.spec.seed, self.mission)
+                over = run_overrides(values, self.spec.seed, self.mission)
             except ValueError as err:
                 raise ConfigError(f"{where}: {err}") from None
             key = json.dumps(over, sort_keys=True)

@@ -168,8 +168,15 @@ class EngageTable(StrictModel):
 
 
 class _Start(StrictModel):
+    """``[start]``: hovering at ``position`` (m) with the Euler angles ``roll``, ``pitch``,
+    ``yaw`` (rad, ZYX) and the world ``velocity`` (m/s); a campaign's sampled start errors are
+    written here (:func:`blfquad.campaigns.spec.run_overrides`)."""
+
     position: Vec3
     yaw: float = 0.0
+    roll: float = 0.0
+    pitch: float = 0.0
+    velocity: Vec3 = (0.0, 0.0, 0.0)
 
 
 class Gust(StrictModel):
@@ -253,6 +260,24 @@ def sensor_faults(faults, architecture: str | None) -> tuple[list, list]:
     return drops, jumps
 
 
+class SensorNoise(StrictModel):
+    """``[sensor]``: white measurement noise of the mission's sensor, standard deviations of the
+    position (m), velocity (m/s), attitude (rad, per axis) and body rate (rad/s)
+    (:class:`~blfquad.disturbances.sensors.QuadrotorSensor`)."""
+
+    std_position: float = Field(0.0, ge=0)
+    std_velocity: float = Field(0.0, ge=0)
+    std_attitude: float = Field(0.0, ge=0)
+    std_rate: float = Field(0.0, ge=0)
+
+
+class Motors(StrictModel):
+    """``[motors]``: ``time_constant_scale`` multiplies the vehicle file's motor time constants
+    (up and down)."""
+
+    time_constant_scale: float = Field(1.0, gt=0)
+
+
 class _Wind(StrictModel):
     mean: Vec3 = (0.0, 0.0, 0.0)
     gusts: list[Gust] = []
@@ -333,6 +358,10 @@ class ScenarioFile(StrictModel):
     engage: EngageTable = EngageTable(time=0.0)
     #: how the rotors desaturate (models.rotors): default the vehicle file's [rotors] allocation
     allocation: Literal["clip", "attitude-priority"] | None = None
+    #: the sensor's noise; absent: the mission's sensor is perfect (and only sampled at
+    #: rates.sensor if that is given)
+    sensor: SensorNoise | None = None
+    motors: Motors = Motors()
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -457,9 +486,18 @@ class PayloadPlan:
 
 
 def vehicle_of(spec) -> QuadrotorConfig:
-    """The vehicle a mission file names, with the file's ``allocation`` where it sets one."""
+    """The vehicle a mission file names, with the file's ``allocation`` where it sets one and
+    its motor time constants scaled by ``[motors] time_constant_scale`` (a file with that
+    table)."""
     cfg = load_vehicle(spec.vehicle)
-    return cfg if spec.allocation is None else replace(cfg, allocation=spec.allocation)
+    if spec.allocation is not None:
+        cfg = replace(cfg, allocation=spec.allocation)
+    motors = getattr(spec, "motors", None)
+    if motors is not None and motors.time_constant_scale != 1.0:
+        tau = motors.time_constant_scale
+        cfg = replace(cfg, time_constant_up=cfg.time_constant_up * tau,
+                      time_constant_down=cfg.time_constant_down * tau)
+    return cfg
 
 
 class MissionData:
@@ -604,11 +642,13 @@ class Mission(MissionData):
         """The mission's sensor: perfect state feedback, at ``rates.sensor`` if given, holding
         its last sample through each ``mocap_dropout`` fault."""
         drops, _ = sensor_faults(self.spec.faults, None)
-        if self.spec.rates.sensor is None and not drops:
+        noise = self.spec.sensor
+        if self.spec.rates.sensor is None and not drops and noise is None:
             return None
         from ..disturbances.sensors import QuadrotorSensor
 
-        return QuadrotorSensor(rate=self.spec.rates.sensor, dropouts=drops)
+        return QuadrotorSensor(rate=self.spec.rates.sensor, dropouts=drops,
+                               **(noise.model_dump() if noise is not None else {}))
 
     def drop_target(self, plan: PayloadPlan):
         """The fixed disc a payload should land on."""
@@ -640,22 +680,37 @@ class Mission(MissionData):
         return gust_tuples(self.spec.wind.gusts)
 
     def start_pose(self) -> tuple[np.ndarray, float, float, float]:
-        """``(position (3,) m, yaw, roll, pitch rad)`` of the start (``[start]``; level)."""
-        return np.array(self.spec.start.position, float), float(self.spec.start.yaw), 0.0, 0.0
+        """``(position (3,) m, yaw, roll, pitch rad)`` of the start (``[start]``)."""
+        st = self.spec.start
+        return np.array(st.position, float), float(st.yaw), float(st.roll), float(st.pitch)
 
     def x0(self) -> np.ndarray:
-        """Initial state: hovering at the start (rotors at the airframe's hover speed)."""
-        return start_state(self.plant, *self.start_pose())
+        """Initial state: at the start with its velocity (rotors at the airframe's hover
+        speed)."""
+        return start_state(self.plant, *self.start_pose(), self.spec.start.velocity)
 
     def rates(self) -> dict:
         r = self.spec.rates
         return dict(physics_rate=r.physics, control_rate=r.control, record_rate=r.record)
 
+    def share_parts(self, other) -> bool:
+        """Take ``other``'s solved reference and built world if this mission's waypoints,
+        obstacles and vehicle file are ``other``'s (a campaign run's mission and its campaign's:
+        :func:`blfquad.studies.missions.derive_mission`); whether it did."""
+        if not isinstance(other, Mission):
+            return False
+        a, b = self.spec, other.spec
+        if (a.waypoints, a.obstacles, a.vehicle) != (b.waypoints, b.obstacles, b.vehicle):
+            return False
+        self.__dict__.update(reference=other.reference, world=other.world)
+        return True
+
     # --- checks before flight -------------------------------------------------------------
-    def check(self) -> None:
-        """Validate what the schema alone cannot: obstacles, the initial error, the reference's
-        clearance (the controllers' gains are checked where they are built,
-        :func:`blfquad.studies.build_controllers`)."""
+    def check(self, clearance: bool = True) -> None:
+        """Validate what the schema alone cannot: obstacles, the initial error and (unless
+        ``clearance`` is false: a mission sharing a checked one's reference and world,
+        :meth:`share_parts`) the reference's clearance (the controllers' gains are checked where
+        they are built, :func:`blfquad.studies.build_controllers`)."""
         _ = self.world
         r0 = self.reference.evaluate(0.0)
         e0 = np.asarray(self.spec.start.position) - r0[L.QR_POS]
@@ -673,7 +728,8 @@ class Mission(MissionData):
                 f"{'xyz'[i]} error {e0[i]:+.3g} m is outside the bound ±{k[i]:g} m{widened} "
                 f"(the reference starts at {r0[:3].round(3).tolist()}); the constrained problem "
                 f"is infeasible from this start")
-        self.reference_clearance(raise_on_contact=True)
+        if clearance:
+            self.reference_clearance(raise_on_contact=True)
 
     def reference_clearance(self, rate: float = 20.0, raise_on_contact: bool = False) -> dict:
         """Smallest clearance (m) of a level vehicle flying the reference exactly, per obstacle.

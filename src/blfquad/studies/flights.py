@@ -137,13 +137,19 @@ def measure_flight(mission, name: str, controller: Controller, result: SimResult
     )
 
 
-def flight_kwargs(mission, controller: Controller) -> dict:
-    """The keyword arguments of :func:`blfquad.sim.simulate` that fly ``mission``."""
-    return dict(plant=mission.plant, controller=controller, reference=mission.reference,
-                x0=mission.x0(), duration=mission.spec.duration, events=mission.events,
-                world=mission.world, bounds=mission.bounds_for(controller),
+def mission_kwargs(mission) -> dict:
+    """The keyword arguments of :func:`blfquad.sim.simulate` that fly ``mission``, without the
+    controller and its bounds (:func:`flight_kwargs` adds both)."""
+    return dict(plant=mission.plant, reference=mission.reference, x0=mission.x0(),
+                duration=mission.spec.duration, events=mission.events, world=mission.world,
                 sensor=mission.sensor(), engage=mission.engage, seed=mission.seed,
                 **mission.rates())
+
+
+def flight_kwargs(mission, controller: Controller) -> dict:
+    """The keyword arguments of :func:`blfquad.sim.simulate` that fly ``mission``."""
+    return dict(mission_kwargs(mission), controller=controller,
+                bounds=mission.bounds_for(controller))
 
 
 @dataclass

@@ -95,6 +95,34 @@ def mission_from_data(data: dict, source: str) -> Mission:
     return mission
 
 
+def derive_mission(base, data: dict, source: str) -> Mission:
+    """A mission that differs from the loaded mission ``base`` by a few values (a campaign's run):
+    ``data`` (``base``'s file with the run's overrides merged in) validated and checked as
+    :func:`mission_from_data` does, without building every controller of the file again (the
+    controller flown validates its gains as it is built).  Where the run leaves the waypoints,
+    the obstacles and the vehicle as they are, it shares ``base``'s solved reference and world
+    (cached per worker: no minimum-snap solve per run) and its clearance check (the same for the
+    same reference, world and footprint).
+
+    Parameters
+    ----------
+    base : Mission
+        The campaign's mission, loaded and checked.
+    data : dict
+        The parsed mission file with the run's overrides.
+    source : str
+        For messages.
+    """
+    schema, cls = _kind_of(data)
+    mission = cls(validate(schema, data, source), source)
+    share = getattr(mission, "share_parts", None)
+    if share is not None and share(base):
+        mission.check(clearance=False)
+    else:
+        mission.check()
+    return mission
+
+
 def load_mission(name_or_path: str | Path, overrides: dict | None = None) -> Mission:
     """Load, validate and check a mission: a packaged name (``pipe``, ``ring``, ``tray``) or a
     TOML file of either kind.
