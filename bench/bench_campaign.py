@@ -120,7 +120,7 @@ def main() -> None:
     flyer = Flyer(campaign)
     setups = [flyer.setup(run_seed(campaign.spec.seed, i)) for i in range(args.runs)]
     t = time.perf_counter()
-    results = [simulate(controller=flyer.controller(args.controller, s.values), **s.kwargs)
+    results = [simulate(controller=flyer.controller(args.controller, s), **s.kwargs)
                for s in setups]
     seq = time.perf_counter() - t
     same = all(r.outcome.kind.value == o and float(np.max(r.peak_ratio)) == p
@@ -139,12 +139,12 @@ def main() -> None:
     for label, change in variants.items():
         with EngineClock(engine) as clock:
             for s in setups:
-                simulate(controller=flyer.controller(args.controller, s.values),
+                simulate(controller=flyer.controller(args.controller, s),
                          **dict(s.kwargs, **change))
         clocks[label] = clock
     with EngineClock(engine) as clock:
         for s in setups:
-            simulate(controller=flyer.controller("geometric", s.values), **s.kwargs)
+            simulate(controller=flyer.controller("geometric", s), **s.kwargs)
     clocks["the geometric controller"] = clock
     c, w = clocks["mission"], clocks["without the world check"]
     print(f"engine per physics step in these flights (CPU time of the engine calls only): "
@@ -158,7 +158,7 @@ def main() -> None:
           f"{plant_seconds_per_step() * 1e6:.3f} us")
     print(f"  at the mission's cost, {executor.workers} cores fly at most "
           f"{executor.workers / c.per_step:,.0f} vehicle-steps/s (engine only, no start-up)")
-    runs = [dict(controller=flyer.controller(args.controller, s.values), **s.kwargs)
+    runs = [dict(controller=flyer.controller(args.controller, s), **s.kwargs)
             for s in setups]
     t = time.perf_counter()
     simulate_many(runs)

@@ -16,6 +16,7 @@ from blfquad.campaigns import grid as G
 from blfquad.campaigns.flight import ERROR_OUTCOME, Flyer
 from blfquad.campaigns.runner import InProcessExecutor
 from blfquad.campaigns.spec import load_campaign
+from blfquad.config import ConfigError
 from blfquad.scenarios.mission import scenario_path
 
 
@@ -36,6 +37,9 @@ def test_new_parameters_reach_the_controllers_the_plant_and_the_rates():
     f = Flyer(c)
     s = f.setup(int(c.seeds()[0]))
     assert s.kwargs["control_rate"] == 250
+    # every value is the run's mission's: the keys `blfquad run --set` would set
+    assert s.mission.spec.rates.control == 250 and s.mission.nominal.mass == 1.33
+    assert s.mission.spec.motors.time_constant_scale == 2.0
     vehicle = c.mission.vehicle
     assert s.kwargs["plant"].config.time_constant_up == pytest.approx(
         2.0 * vehicle.time_constant_up)
@@ -43,10 +47,10 @@ def test_new_parameters_reach_the_controllers_the_plant_and_the_rates():
         2.0 * vehicle.time_constant_down)
     printed = np.asarray(c.mission.nominal.inertia, float)
     for name in ("rsb", "smc"):
-        g = f.controller(name, s.values).gains
+        g = f.controller(name, s).gains
         assert (g.mass, g.eps_p, g.eps_q) == (1.33, 0.4, 0.3)
         np.testing.assert_allclose(g.inertia, 0.5 * printed)
-    geo = f.controller("geometric", s.values)
+    geo = f.controller("geometric", s)
     assert geo.nominal.mass == 1.33
     np.testing.assert_allclose(geo.nominal.inertia, 0.5 * printed)
     # a controller's own gains.<name>.<keyword> wins over the shared value
@@ -54,7 +58,20 @@ def test_new_parameters_reach_the_controllers_the_plant_and_the_rates():
                        vary={**vary, "gains.rsb.eps_p": {"dist": "fixed", "value": 0.7}},
                        overrides={"duration": 0.1})
     f2 = Flyer(c2)
-    assert f2.controller("rsb", f2.setup(int(c2.seeds()[0])).values).gains.eps_p == 0.7
+    assert f2.controller("rsb", f2.setup(int(c2.seeds()[0]))).gains.eps_p == 0.7
+    # the nominal model reaches the CBF filter and the MPC too (every model-based controller)
+    c3 = load_campaign(scenario_path("pipe"), changes={"runs": 1, "controllers": ["cbf", "mpc"]},
+                       vary=_fixed(nominal__mass=1.33), overrides={"duration": 0.1})
+    f3 = Flyer(c3)
+    s3 = f3.setup(int(c3.seeds()[0]))
+    assert [f3.controller(n, s3).nominal.mass for n in ("cbf", "mpc")] == [1.33, 1.33]
+
+
+def test_a_campaign_parameter_that_is_no_mission_key_is_refused_as_a_mission_value():
+    with pytest.raises(ConfigError, match=r"robust\.eps_p is a campaign parameter.*"
+                                          r"--vary robust\.eps_p=VALUE"):
+        load_campaign(scenario_path("pipe"), changes={"runs": 1, "controllers": ["rsb"]},
+                      overrides={"robust": {"eps_p": 0.2}})
 
 
 def test_a_control_rate_that_does_not_divide_the_physics_rate_is_refused():

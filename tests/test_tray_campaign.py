@@ -14,7 +14,7 @@ import pytest
 
 from blfquad import layout as L
 from blfquad.campaigns.flight import Flyer
-from blfquad.campaigns.spec import load_campaign, tray_overrides
+from blfquad.campaigns.spec import load_campaign, run_overrides
 from blfquad.config import ConfigError
 from blfquad.rotations import quat_to_euler_np
 
@@ -143,10 +143,10 @@ def test_a_tray_start_the_position_loop_would_tilt_out_of_its_bound_is_refused()
                   vary=vary)
 
 
-def test_a_tray_gust_needs_all_its_fields_and_tray_overrides_need_the_mission():
+def test_a_tray_gust_needs_all_its_fields_and_run_overrides_need_the_mission():
     with pytest.raises(ConfigError, match=r"vary\.gust\.speed: the scenario has no gust.*"
                                           r"gust\.start"):
         load_campaign("tray", changes={"controllers": ["smc"], "runs": 2},
                       vary={"gust.speed": fixed(1.0)})
     with pytest.raises(ValueError, match=r"payload\.mass_scale"):
-        tray_overrides({"payload.mass_scale": 1.1}, 0)
+        run_overrides({"payload.mass_scale": 1.1}, 0)

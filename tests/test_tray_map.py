@@ -16,7 +16,7 @@ import pytest
 
 from blfquad.campaigns import tray_map as T
 from blfquad.campaigns.runner import CampaignError, InProcessExecutor
-from blfquad.campaigns.spec import load_campaign, tray_overrides
+from blfquad.campaigns.spec import load_campaign, run_overrides
 from blfquad.config import ConfigError
 from blfquad.report import chapter4 as C4
 from blfquad.scenarios.mission import scenario_path
@@ -57,7 +57,7 @@ def test_the_factorial_covers_every_cell_exactly_once():
     assert set(c.seeds().tolist()) == {spec.seed}
     for i in (0, 37, 143):
         v = c.sample(c.seed_of(i), i)
-        over = tray_overrides(v, c.seed_of(i))
+        over = run_overrides(v, c.seed_of(i))
         assert over == {"seed": spec.seed, **T.cell_overrides(cells[i])}
     with pytest.raises(ValueError, match="index 0..143"):
         c.sample(0)

@@ -30,6 +30,7 @@ import json
 import math
 import traceback
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -149,7 +150,7 @@ class RunSetup:
     payloads: list
     wind_mean: tuple
     kwargs: dict
-    mission: object
+    mission: Any
 
 
 class Flyer:

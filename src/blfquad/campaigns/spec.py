@@ -575,11 +575,37 @@ def check_start_errors(mission, x0, values: dict, kp, limits, why, where: str) -
                              f"±{k:.4g} {unit} ({rule})")
 
 
+#: What each campaign parameter that is not itself a mission key writes into the run's mission
+#: (:func:`run_overrides`), by name prefix: for ``--help``, the docs and the messages.
+WRITES = {
+    "payload.": "payloads (tray: payload)",
+    "wind.": "wind.mean (tray: disturbance.wind)",
+    "gust.": "wind.gusts (tray: disturbance.gusts)",
+    "start.": "start (tray: start.offset and angles)",
+    "nominal.inertia_scale": "nominal.inertia",
+    "robust.": "gains.<every robust law>",
+    "fault.": "faults",
+    "law.rate": "rates.control (mocap) / onboard.control_rate (onboard)",
+}
+
+
+def writes(name: str) -> str:
+    """The mission keys parameter ``name`` writes (:data:`WRITES`); ``name`` itself for a
+    parameter that is a mission key."""
+    return next((w for k, w in WRITES.items() if name == k or (k.endswith(".")
+                                                               and name.startswith(k))), name)
+
+
 def parameter_help() -> str:
-    """One line per parameter, for ``--help``."""
+    """One line per parameter, for ``--help``: what it is and the mission key it sets (``-> KEY``
+    where that is not the parameter's own name, :func:`run_overrides`)."""
     where = {("waypoints",): " (waypoint missions)", _TRAY: " (tray missions)"}
-    lines = [f"  {name:22s} [{p.unit}] {p.help}{where.get(p.missions, '')}"
-             for name, p in PARAMETERS.items()]
+    lines = ["  each one is the mission key of its name (as in the mission file and `blfquad run "
+             "--set`), or writes the keys after ->"]
+    for name, p in PARAMETERS.items():
+        key = writes(name)
+        lines.append(f"  {name:22s} [{p.unit}] {p.help}{where.get(p.missions, '')}"
+                     + ("" if key == name else f" -> {key}"))
     lines.append(f"  {'payload.NAME.FIELD':22s} one payload's mass, mass_scale, com_dx/dy/dz")
     lines.append(f"  {'gains.CTRL.KEYWORD':22s} a controller constructor keyword, e.g. "
                  f"gains.rsb.mass")
@@ -1296,6 +1322,27 @@ def _read_toml(path: Path) -> dict:
     return loads_toml(read_text(path, "campaign or scenario file"), path)
 
 
+def _flat_keys(data, prefix: str = "") -> list[str]:
+    if not isinstance(data, dict):
+        return [prefix]
+    return [k for key, v in data.items()
+            for k in _flat_keys(v, f"{prefix}.{key}" if prefix else str(key))]
+
+
+def _check_override_names(overrides, source: str) -> None:
+    """Refuse a campaign parameter that is not a mission key given as a mission value
+    (``[overrides]``, ``--set``): it has one name, and it is a ``[vary]`` name (a fixed value
+    is ``--vary NAME=VALUE``); the message names the mission keys it writes."""
+    if not isinstance(overrides, dict):
+        return
+    for key in _flat_keys(overrides):
+        if key in PARAMETERS and writes(key) != key:
+            raise ConfigError(
+                f"{source}: overrides: {key} is a campaign parameter, not a key of the mission "
+                f"file (it writes {writes(key)}): vary it, a fixed value as --vary {key}=VALUE "
+                f"or {key} = {{ dist = \"fixed\", value = ... }} in [vary]")
+
+
 def load_campaign(name_or_path: str | Path, changes: dict | None = None,
                   vary: dict | None = None, overrides: dict | None = None) -> Campaign:
     """Load, validate and check a campaign.
@@ -1352,6 +1399,7 @@ def load_campaign(name_or_path: str | Path, changes: dict | None = None,
         data["vary"] = {**data.get("vary", {}), **_flatten_vary(vary)}
     if overrides:
         data["overrides"] = merge(data.get("overrides", {}), overrides)
+    _check_override_names(data.get("overrides"), source)
     if "controllers" not in data and isinstance(data.get("scenario"), str):
         data["controllers"] = None  # filled from the scenario below
     scen = data.get("scenario")
