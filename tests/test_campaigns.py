@@ -522,3 +522,21 @@ def test_wilson_limits_are_exact_at_zero_and_all():
         assert lo == 0.0 and 0.0 < hi < 1.0
         lo, hi = wilson_interval(n, n)
         assert hi == 1.0 and 0.0 < lo < 1.0
+
+
+def test_a_varied_run_flies_exactly_its_values_as_mission_overrides(campaign_file):
+    """One way to build a flight: run i of a campaign is `blfquad run` of the mission with the
+    run's values as --set overrides (spec.run_overrides), bit for bit."""
+    from blfquad.config import merge
+    from blfquad.studies import fly_mission, load_mission
+
+    c = load_campaign(campaign_file, changes={"controllers": ["rsb", "geometric"]})
+    f = Flyer(c)
+    seed = run_seed(c.spec.seed, 1)
+    over = merge(c.spec.overrides, f.overrides(seed, c.sample(seed)))
+    assert over["seed"] == seed and "payloads" in over and "start" in over
+    mission = load_mission(c.scenario_path, over)
+    for flight in fly_mission(mission, ["rsb", "geometric"]).flights:
+        row, res = f.fly(1, seed, flight.controller)
+        assert np.array_equal(res.x, flight.result.x) and np.array_equal(res.e, flight.result.e)
+        assert row["outcome"] == flight.result.outcome.kind.value
