@@ -3,7 +3,9 @@
 A scenario file names the vehicle, the rates, the error bounds, the start, the wind (mean and
 gusts), the obstacles, the payloads (mass, centre of mass, when they are picked up and dropped,
 where they should land) and the waypoints of a minimum-snap reference, plus per-controller gain
-overrides.  :class:`ScenarioFile` validates it (errors name the field and the value) and
+overrides; optionally the sensor's noise (``[sensor]``), a factor on the motor time constants
+(``[motors]``), the rotor allocation and faults.  These are the keys a campaign's parameters set
+(:func:`blfquad.campaigns.spec.run_overrides`).  :class:`ScenarioFile` validates it (errors name the field and the value) and
 :class:`Mission` turns it into a plant, a reference, events and a world;
 :func:`blfquad.studies.load_mission` loads it and :mod:`blfquad.studies` flies it.  The packaged thesis scenarios are ``pipe`` and ``ring``.
 """
