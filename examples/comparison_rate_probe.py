@@ -1,6 +1,6 @@
 """Which part of the comparison's conditions the robust BLF cannot fly: control rate × start errors.
 
-Flies the comparison's pipe campaign (``report.baselines.comparison_campaign``: the packaged
+Flies the comparison's pipe campaign (``thesis.baselines.comparison_campaign``: the packaged
 randomisation plus the rotor fault) for the compiled laws only, runs 0..11 (the comparison's
 seeds), at 100, 200, 250 and 500 Hz, with the campaign's start errors and with them fixed at 0,
 and prints how many runs each law completes and completes inside every bound.  It isolates the
@@ -17,7 +17,7 @@ import numpy as np
 
 from blfquad.campaigns.flight import Flyer
 from blfquad.campaigns.spec import run_seed
-from blfquad.report.baselines import FAULTS, ComparisonSpec, comparison_campaign
+from blfquad.thesis.baselines import FAULTS, ComparisonSpec, comparison_campaign
 
 START_OFF = {f"start.d{a}": {"dist": "fixed", "value": 0.0} for a in ("x", "y", "z", "yaw")}
 

@@ -1,4 +1,4 @@
-"""The controller comparison (``report.baselines``, ``reproduce --baselines``): the same runs at
+"""The controller comparison (``thesis.baselines``, ``reproduce --baselines``): the same runs at
 one control rate for every controller, compute per step measured in the flight's process, early
 ended runs never counted or compared as full ones, and a report section that renders."""
 
@@ -17,7 +17,8 @@ pytest.importorskip("osqp")
 
 from blfquad.campaigns.runner import InProcessExecutor  # noqa: E402
 from blfquad.controllers.base import step_times_us  # noqa: E402
-from blfquad.report.baselines import (FAULTS, ComparisonSpec, baselines_html,  # noqa: E402
+from blfquad.report.sections import baselines_html  # noqa: E402
+from blfquad.thesis.baselines import (FAULTS, ComparisonSpec,  # noqa: E402
                                       comparison_campaign, comparison_stats, completed_mask,
                                       load_comparison, run_comparison)
 from browser import needs_chromium, run_chromium, selfcheck  # noqa: E402
@@ -171,7 +172,7 @@ def test_the_section_shows_the_measured_table(tiny):
 @needs_chromium
 def test_the_report_page_with_the_section_renders_in_chromium(tiny, tmp_path):
     from blfquad.report.html import write_report
-    from blfquad.report.reproduce import Reproduction
+    from blfquad.report.content import Reproduction
 
     rep = Reproduction(tiny.out, [], quick=True, baselines=tiny)
     page = write_report(rep, tiny.out / "report.html")
@@ -185,7 +186,7 @@ def test_the_report_page_with_the_section_renders_in_chromium(tiny, tmp_path):
 
 def test_the_figure_draws_rates_of_none_and_all(tmp_path):
     # 0/10 and 13/13: Wilson limits a rounding error inside the rate broke the error bars
-    from blfquad.report.baselines import ComparisonResult, rate_stats, write_comparison_figure
+    from blfquad.thesis.baselines import ComparisonResult, rate_stats, write_comparison_figure
 
     def entry(k, n, us):
         return dict(kept=rate_stats(k, n), compute_median_us=us, compute_p99_us=3 * us)
@@ -215,7 +216,7 @@ def test_compute_columns_only_where_asked_and_part_of_the_fingerprint():
 def test_reproduce_has_a_baselines_option():
     import argparse
 
-    from blfquad.report.cli import add_reproduce
+    from blfquad.thesis.cli import add_reproduce
 
     p = argparse.ArgumentParser()
     add_reproduce(p.add_subparsers())
@@ -226,9 +227,9 @@ def test_reproduce_has_a_baselines_option():
 def test_the_tray_comparison_sits_inside_the_baselines_section(tiny, tmp_path):
     """``--baselines`` also flies chapter 4's law with the baselines on the tray campaign at its
     own law rate; its tables are a block of the one baselines section, not a second section."""
-    from blfquad.report.baselines import QUICK_TRAY_COMPARISON, TRAY_COMPARISON
+    from blfquad.thesis.baselines import QUICK_TRAY_COMPARISON, TRAY_COMPARISON
     from blfquad.report.html import build_html
-    from blfquad.report.reproduce import Reproduction
+    from blfquad.report.content import Reproduction
 
     assert TRAY_COMPARISON.controllers[0] == "fsblf"
     assert TRAY_COMPARISON.rate_of("future_tray") == 600

@@ -1,4 +1,4 @@
-"""The thesis's future work, compared (issue #16; ``report.future_work``, ``reproduce
+"""The thesis's future work, compared (issue #16; ``thesis.future_work``, ``reproduce
 --future-work``): campaigns monitor a funnel law against its own k(t), starts beyond the steady
 bounds are flown and counted, the comparison runs end to end with the future-work controller
 set, and its report section renders the measured numbers."""
@@ -16,10 +16,10 @@ from blfquad.campaigns.flight import Flyer
 from blfquad.campaigns.runner import InProcessExecutor
 from blfquad.campaigns.spec import load_campaign, start_bounds
 from blfquad.config import ConfigError
-from blfquad.report.baselines import ComparisonSpec
-from blfquad.report.future_work import (CONTROLLERS, INFEASIBLE, TRAY_CONTROLLERS, FutureWork,
-                                        feasibility_stats, future_work_html,
-                                        future_work_markdown, run_future_work)
+from blfquad.thesis.baselines import ComparisonSpec
+from blfquad.report.sections import future_work_html, future_work_markdown
+from blfquad.thesis.future_work import (CONTROLLERS, INFEASIBLE, TRAY_CONTROLLERS, FutureWork,
+                                        feasibility_stats, run_future_work)
 
 K_Z = 0.16  # m, the pipe mission's steady altitude bound
 SIGMA0 = 2.0  # the future_* campaigns' funnel factor at t = 0

@@ -18,7 +18,9 @@ LAYERS = [
     {"scenarios"},
     {"analysis"},
     {"studies"},
-    {"campaigns", "report", "adapters", "envs"},
+    {"campaigns", "adapters", "envs"},
+    {"report"},  # renders what it is given; flies nothing
+    {"thesis"},  # the reproduction: readings' studies, claims, maps, chapter studies
     {"cli", "__main__"},
 ]
 LAYER = {name: i for i, names in enumerate(LAYERS) for name in names}

@@ -1,4 +1,4 @@
-"""The reproducibility map (campaigns.grid): the new varied parameters reach the flight, the
+"""The reproducibility map (thesis.map_chapter3): the new varied parameters reach the flight, the
 claims are decided by their stated rules, and a coarse map flies, resumes, reloads and reaches the
 report."""
 
@@ -12,11 +12,11 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from blfquad.campaigns import grid as G
 from blfquad.campaigns.flight import ERROR_OUTCOME, Flyer
 from blfquad.campaigns.runner import InProcessExecutor
 from blfquad.campaigns.spec import load_campaign
 from blfquad.scenarios.mission import scenario_path
+from blfquad.thesis import map_chapter3 as G
 
 
 def _fixed(**values):
@@ -166,7 +166,7 @@ def test_a_coarse_map_flies_resumes_and_reloads(tmp_path):
 
 @pytest.mark.slow  # seconds each; CI runs it (-m slow)
 def test_reproduce_map_writes_the_table_and_the_figures_into_the_report(tmp_path):
-    from blfquad.report.reproduce import reproduce
+    from blfquad.thesis.reproduce import reproduce
 
     spec = G.MapSpec(runs=2, horizon={"pipe": 0.3}, missions=("pipe",), chunk_size=2,
                      levels={"robust.eps_p": (0.1, 1.0), "rates.control": (100.0, 500.0)})

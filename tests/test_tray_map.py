@@ -1,5 +1,5 @@
-"""The chapter-4 map (campaigns.tray_map) through the campaign engine and the report's chapter-4
-section (report.chapter4): the factorial flies every cell once, categories survive Parquet, an
+"""The chapter-4 map (thesis.map_chapter4) through the campaign engine and the report's chapter-4
+section (thesis.chapter4): the factorial flies every cell once, categories survive Parquet, an
 interrupted map resumes without flying anything twice, a flight that ended before the release is
 "not reached" and never compared, and the section renders (also in Chromium)."""
 
@@ -14,12 +14,13 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from blfquad.campaigns import tray_map as T
 from blfquad.campaigns.runner import CampaignError, InProcessExecutor
 from blfquad.campaigns.spec import load_campaign, tray_overrides
 from blfquad.config import ConfigError
-from blfquad.report import chapter4 as C4
+from blfquad.report.sections import chapter4_html
 from blfquad.scenarios.mission import scenario_path
+from blfquad.thesis import chapter4 as C4
+from blfquad.thesis import map_chapter4 as T
 from browser import needs_chromium, run_chromium, selfcheck
 
 #: mocap at 60 Hz (fsblf leaves its bounds at once: not reached; SMC reaches the release) and
@@ -186,7 +187,7 @@ def test_a_flight_that_ended_before_the_release_is_not_reached_and_never_compare
     assert order.status == "not tested" and "shorter than the thesis's 76 s" in order.evidence
     # SMC does not land on the tray's edge here, fsblf lands on it: not "holds"
     assert land.status == "does not hold"
-    html = section.html(section.map.out)
+    html = chapter4_html(section, section.map.out)
     tr = re.search(r'<tr data-fsblf="not reached" data-smc="partial">(.*?)</tr>', html).group(1)
     assert re.search(r'data-col="fsblf_miss_m"></td>', tr)
     assert "not reached (ended at t = 0." in tr
@@ -199,7 +200,7 @@ def test_tables_4_1_and_4_2_hold_each_best_cell_beside_the_thesis(section):
     assert [r["controller"] for r in ours] == ["fsblf", "smc"]
     assert {r["controller"] for r in t41.rows if r["source"] == "thesis"} == {"fsblf", "smc"}
     assert t41.csv.is_file()
-    html = section.html(section.map.out)
+    html = chapter4_html(section, section.map.out)
     # 48 s of the thesis's 76 s: shown, never marked against the thesis
     assert html.count('data-compared="no"') == 4
     assert "over 48 s of the thesis" in html
@@ -211,7 +212,8 @@ def _page(section, name):
     """A report page holding only the chapter-4 section (in the map's folder, which holds the
     section's CSV files)."""
     from blfquad.report.html import write_report
-    from blfquad.report.reproduce import Reproduction, front_lines
+    from blfquad.report.content import Reproduction
+    from blfquad.report.terminal import front_lines
 
     out = section.map.out
     rep = Reproduction(out, [], quick=False, chapter4=section)
@@ -238,7 +240,7 @@ def test_the_section_renders_in_headless_chromium(section, tmp_path):
 
 def test_the_rms_ordering_is_decided_only_where_both_fly_the_whole_horizon(small_map,
                                                                           monkeypatch):
-    import blfquad.report.claims as claims
+    import blfquad.thesis.claims as claims
 
     monkeypatch.setattr(claims, "thesis_horizon", lambda study: 48.0)  # as if the thesis flew 48 s
     v = C4.ordering_claim(small_map)

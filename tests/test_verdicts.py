@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 from blfquad.analysis.tables import Column
-from blfquad.report import claims as C
 from blfquad.report.html import ended_from_summary, not_compared, table_html
 from blfquad.sim.result import Outcome, OutcomeKind
+from blfquad.thesis import claims as C
 
 REC = 0.02  # s, the scenarios' 50 Hz recording
 BOUNDS = (np.array([-0.3, -0.3, -0.16, -0.5, -0.5, -0.25]),

@@ -396,7 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
                      "sweep and reproduce take with --overrides")
     des.set_defaults(func=_run_design)
     from .campaigns.cli import add_commands
-    from .report.cli import add_reproduce
+    from .thesis.cli import add_reproduce
 
     add_commands(sub, _Parser)  # sweep, replay
     add_reproduce(sub, _Parser)  # reproduce

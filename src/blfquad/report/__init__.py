@@ -1,15 +1,34 @@
-"""``blfquad reproduce``: the thesis's studies end to end, as a report a person can read.
+"""The report: renders what it is given (studies' tables, verdicts, figures, 3D scenes, the
+thesis package's sections) as the self-contained ``report.html`` and as terminal text; it flies
+nothing.
 
-:func:`reproduce` runs the studies and writes the results folder; :func:`write_report` /
-:func:`build_html` make the self-contained ``report.html``; :func:`manipulator_claims` /
-:func:`mission_claims` state the thesis's claims with verdicts from a run; :func:`plot_joint_torques` draws a manipulator's inputs.
+:func:`build_html` / :func:`write_report` make the page of a :class:`Reproduction`;
+:func:`mission_scene` is a mission's 3D view; :func:`plot_joint_torques` draws a manipulator's
+inputs; :func:`terminal_summary` is the text ``blfquad reproduce`` prints.  The HTML is built
+with the few helpers of :mod:`blfquad.report.markup` (escaping in one place).
+
+The names that fly and decide (``reproduce``, ``manipulator_claims``, ``mission_claims``,
+``STUDY_ORDER``, ``QUICK_DURATIONS``) live in :mod:`blfquad.thesis`; they stay importable from
+here, loaded on first use, for code written before the move.
 """
 
-from .claims import Verdict, manipulator_claims, mission_claims
+import importlib
+
+from .content import Reproduction, StudyOutput, Verdict
 from .figures import plot_joint_torques
 from .html import build_html, mission_scene, write_report
-from .reproduce import QUICK_DURATIONS, STUDY_ORDER, Reproduction, reproduce, terminal_summary
+from .terminal import study_text, terminal_summary
 
-__all__ = ["QUICK_DURATIONS", "STUDY_ORDER", "Reproduction", "Verdict", "build_html",
-           "manipulator_claims", "mission_claims", "mission_scene", "plot_joint_torques",
-           "reproduce", "terminal_summary", "write_report"]
+#: names that moved to the thesis package (PEP 562: imported on first use, never by report)
+_MOVED = {"reproduce": "reproduce", "STUDY_ORDER": "reproduce", "QUICK_DURATIONS": "reproduce",
+          "manipulator_claims": "claims", "mission_claims": "claims"}
+
+__all__ = ["QUICK_DURATIONS", "Reproduction", "STUDY_ORDER", "StudyOutput", "Verdict",  # noqa: F822
+           "build_html", "manipulator_claims", "mission_claims", "mission_scene",
+           "plot_joint_torques", "reproduce", "study_text", "terminal_summary", "write_report"]
+
+
+def __getattr__(name: str):
+    if name in _MOVED:
+        return getattr(importlib.import_module(f"blfquad.thesis.{_MOVED[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,4 +1,4 @@
-"""The self-contained ``report.html`` of a :class:`~blfquad.report.reproduce.Reproduction`.
+"""The self-contained ``report.html`` of a :class:`~blfquad.thesis.reproduce.Reproduction`.
 
 One file, no network: CSS inline, figures as base64 PNG data URIs, the 3D flight views drawn by
 plotly.js (the copy the ``plotly`` package ships, embedded once in ``<script id="plotly-bundle">``)
@@ -14,8 +14,6 @@ the tests read it from a headless browser.
 
 from __future__ import annotations
 
-import base64
-import html
 import json
 import math
 from pathlib import Path
@@ -23,9 +21,14 @@ from pathlib import Path
 import numpy as np
 
 from ..scenarios.world import plane_basis
-from .claims import FAILS, HOLDS, PARTLY, UNTESTED, thesis_horizon
+from .markup import esc, figure, png_uri, verdict_item
+from .results_table import ended_from_summary, not_compared, table_html, tolerance
+from .sections import baselines_html, chapter4_html, future_work_html, map_html, nested_html
 
-_E = html.escape
+__all__ = ["build_html", "ended_from_summary", "mission_scene", "not_compared", "table_html",
+           "write_report"]
+
+_E = esc
 
 
 # --- the 3D scene ----------------------------------------------------------------------------
@@ -399,145 +402,6 @@ window.addEventListener('load',function(){
 })();
 """
 
-_BADGE = {HOLDS: "b-holds", FAILS: "b-fails", PARTLY: "b-partly", UNTESTED: "b-untested"}
-
-
-def _png_uri(path: Path) -> str:
-    return "data:image/png;base64," + base64.b64encode(Path(path).read_bytes()).decode("ascii")
-
-
-def _is_num(v) -> bool:
-    return isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
-
-
-def _ratio_mark(ours: float, theirs: float) -> tuple[str, str]:
-    """(css class, annotation) marking our number against the thesis's."""
-    if not (math.isfinite(ours) and math.isfinite(theirs)):
-        return "", ""
-    if theirs == 0.0:
-        d = ours - theirs
-        return ("close" if abs(d) < 1e-3 else "worse"), f"Δ{d:+.3g}"
-    r = ours / theirs
-    cls = "worse" if r > 1.25 else "better" if r < 0.8 else "close"
-    return cls, f"×{r:.3g}"
-
-
-def _tol(horizon: float) -> float:
-    return 1e-3 * abs(horizon) + 1e-6
-
-
-def ended_from_summary(rows, horizon: float) -> dict[str, str]:
-    """``{controller: "ended at t = … s (outcome)"}`` from a mission's summary rows (``flown_s``,
-    ``outcome``) for the flights that stopped before ``horizon`` s; the fallback for error rows
-    that do not say how long their flight lasted."""
-    out = {}
-    for r in rows:
-        flown, name = r.get("flown_s"), r.get("controller")
-        if name is None or not _is_num(flown):
-            continue
-        if float(flown) < horizon - _tol(horizon):
-            out[name] = f"ended at t = {float(flown):.2f} s ({r.get('outcome', 'stopped')})"
-    return out
-
-
-def not_compared(row: dict, horizon: float | None = None, thesis: float | None = None,
-                 ended: dict | None = None) -> str:
-    """Why our ``row`` is not compared with the thesis's (``""`` when it is).
-
-    A row is compared only if its flight covered the whole horizon and that horizon is the one
-    the thesis flew.  Reads the row's ``ended`` (text, ``""`` for a whole flight), ``flown_s`` and
-    ``horizon_s``; without them, ``ended`` (controller -> text, e.g. from
-    :func:`ended_from_summary`) and ``horizon`` (s) stand in.  ``thesis``: the thesis's horizon,
-    s (None: unknown, not checked).
-    """
-    h_raw = row.get("horizon_s", horizon)
-    h = float(h_raw) if h_raw is not None and _is_num(h_raw) else None
-    text = row.get("ended")
-    if text is None and _is_num(row.get("flown_s")) and h is not None:
-        flown = float(row["flown_s"])
-        text = f"ended at t = {flown:.2f} s" if flown < h - _tol(h) else ""
-    if text is None:
-        text = (ended or {}).get(row.get("controller"), "")
-    if text:
-        return str(text)
-    if thesis is not None and h is not None and abs(h - thesis) > _tol(thesis):
-        return (f"over {h:g} s of the thesis's {thesis:g} s" if h < thesis else
-                f"over {h:g} s; the thesis flew {thesis:g} s")
-    return ""
-
-
-def table_html(table, out: Path, thesis: float | None = None, horizon: float | None = None,
-               ended: dict | None = None) -> str:
-    """A results table as HTML; for ``compare`` tables the thesis's row of each controller sits
-    above ours and our numbers are marked against it (×ratio; red worse by > 25 %, green better
-    by > 20 %, yellow within that) — only where our flight covered the thesis's horizon
-    (:func:`not_compared`); other rows show their numbers uncoloured, with the reason beside the
-    controller (``data-compared="no"``).
-
-    Parameters
-    ----------
-    thesis : float, optional
-        The horizon the thesis flew, s.
-    horizon : float, optional
-        Our run's horizon, s, for rows without ``horizon_s``.
-    ended : dict, optional
-        Controller -> "ended at …" for rows without ``ended``/``flown_s``.
-    """
-    from ..analysis.tables import format_cell
-
-    rel = Path(table.csv).relative_to(out).as_posix()
-    rows = list(enumerate(table.rows))
-    refs = {}
-    if table.compare:
-        refs = {r["controller"]: r for _, r in rows if r.get("source") == "thesis"}
-        order = []
-        for ctrl in dict.fromkeys(r["controller"] for _, r in rows):
-            mine = [(i, r) for i, r in rows if r["controller"] == ctrl]
-            order += [(i, r) for i, r in mine if r.get("source") == "thesis"]
-            order += [(i, r) for i, r in mine if r.get("source") != "thesis"]
-        rows = order
-    why = {i: not_compared(r, horizon, thesis, ended) for i, r in rows
-           if refs and r.get("source", "ours") != "thesis"}
-    note_col = next((c.key for c in table.columns if c.key == "controller"),
-                    table.columns[0].key if table.columns else None)
-    h = []
-    skipped = [(table.rows[i].get("controller", "?"), w) for i, w in why.items() if w]
-    if skipped:
-        h.append('<p class="uncompared">Not compared with the thesis (no colour, no ×ratio): '
-                 + "; ".join(f"{_E(str(c))} {_E(w)}" for c, w in skipped) + ".</p>")
-    # a table whose rows are named by (source, controller) keeps both columns in view
-    key2 = " key2" if [c.key for c in table.columns[:2]] == ["source", "controller"] else ""
-    h.append(f'<div class="scroll"><table class="results{key2}" data-csv="{_E(rel)}" '
-             f'data-table="{_E(table.key)}"><thead><tr>')
-    h += [f"<th>{_E(c.header)}</th>" for c in table.columns]
-    h.append("</tr></thead><tbody>")
-    for i, r in rows:
-        src = r.get("source", "ours")
-        reason = why.get(i, "")
-        attrs = f' data-compared="no" data-note="{_E(reason)}"' if reason else ""
-        h.append(f'<tr data-csv-row="{i}" class="{_E(str(src))}"{attrs}>')
-        ref = refs.get(r.get("controller")) if src != "thesis" and not reason else None
-        for c in table.columns:
-            v = r.get(c.key)
-            if _is_num(v):
-                cls, note, title = ("", "", "")
-                if ref is not None and _is_num(ref.get(c.key)):
-                    cls, note = _ratio_mark(float(v), float(ref[c.key]))
-                    title = f' title="thesis {float(ref[c.key]):g}"' if note else ""
-                note_html = f'<span class="ratio">{_E(note)}</span>' if note else ""
-                h.append(f'<td class="{_E(("num " + cls).strip())}" data-col="{_E(c.key)}" '
-                         f'data-value="{float(v)!r}"{title}><span class="v">'
-                         f"{_E(format_cell(v, c.fmt))}</span>{note_html}</td>")
-            else:
-                note = (f'<span class="note">{_E(reason)}</span>' if reason and c.key == note_col
-                        else "")
-                h.append(f'<td data-col="{_E(c.key)}"><span class="v">{_E(format_cell(v, c.fmt))}'
-                         f"</span>{note}</td>")
-        h.append("</tr>")
-    h.append("</tbody></table></div>")
-    return "".join(h)
-
-
 def _assumptions_html(items) -> str:
     out = []
     for _, lines in items:
@@ -561,8 +425,8 @@ def _legend(scene) -> str:
 
 def _study_html(s, out: Path, k: int) -> str:
     folder = _E(s.folder.relative_to(out).as_posix())
-    th = thesis_horizon(s.name)
-    of = (f" of the thesis's {th:g} s" if th is not None and abs(th - s.duration) > _tol(th)
+    th = s.thesis_horizon
+    of = (f" of the thesis's {th:g} s" if th is not None and abs(th - s.duration) > tolerance(th)
           else "")
     anchor = s.name if getattr(s, "reading", "thesis") == "thesis" else f"{s.name}-{s.reading}"
     h = [f'<section id="{_E(anchor)}"><h2>{_E(s.title)}</h2>',
@@ -571,10 +435,7 @@ def _study_html(s, out: Path, k: int) -> str:
     summary = next((t for t in s.tables if t.key == "summary"), None)
     ended = ended_from_summary(summary.rows, s.duration) if summary is not None else {}
     h.append("<h3>The thesis's claims, checked on our run</h3><ul class=\"claims\">")
-    for v in s.claims:
-        h.append(f'<li><span class="badge {_BADGE.get(v.status, "")}">{_E(v.status)}</span>'
-                 f"{_E(v.claim)}<br><span class=\"evidence\">{_E(v.evidence)}"
-                 f"{' — ' + _E(v.source) if v.source else ''}</span></li>")
+    h += [verdict_item(v) for v in s.claims]
     h.append("</ul><h3>Outcome of each run</h3><ul>")
     h += [f"<li><b>{_E(lbl)}</b>: {_E(o)}</li>" for lbl, o in s.outcomes]
     h += [f"<li>{_E(d)}</li>" for d in s.drops]
@@ -598,9 +459,7 @@ def _study_html(s, out: Path, k: int) -> str:
                  + json.dumps(fig, separators=(",", ":")).replace("</", "<\\/")
                  + "</script>")
     h.append("<h3>Figures</h3>")
-    for cap, p in s.figures:
-        h.append(f'<figure><img class="figure" alt="{_E(cap)}" src="{_png_uri(p)}">'
-                 f"<figcaption>{_E(cap)} (<code>{_E(Path(p).name)}</code>)</figcaption></figure>")
+    h += [figure(cap, png_uri(p), Path(p).name) for cap, p in s.figures]
     h.append("<h3>Assumption check of each run</h3>")
     h.append(_assumptions_html(s.assumptions) if s.assumptions else "<p>No check for this "
              "study.</p>")
@@ -608,71 +467,8 @@ def _study_html(s, out: Path, k: int) -> str:
     return "".join(h)
 
 
-def _map_html(m, out: Path) -> str:
-    """The reproducibility map's section (:class:`~blfquad.campaigns.grid.MapResult`)."""
-    from ..campaigns.grid import CLAIMS, LABELS
-
-    sp = m.spec
-    try:
-        table_rel = str((Path(m.out) / "map.parquet").relative_to(out))
-    except ValueError:
-        table_rel = str(Path(m.out) / "map.parquet")
-    horizon = ", ".join(f"{k} {v:g} s" for k, v in sp.horizon.items()) or "the whole missions"
-    h = ['<section id="map"><h2>Reproducibility map: where each claim holds</h2>',
-         f'<p class="meta">{sp.runs} configurations per mission, each flown by '
-         f'{", ".join(c.upper() for c in sp.controllers)} (paired: the same draw and seed) in '
-         f'{", ".join(sp.missions)} over {_E(horizon)}; campaign seed {sp.seed}. Every '
-         "configuration draws each parameter uniformly from its levels (a random sample of the "
-         "level grid with replacement), so the share of runs where a claim holds estimates the "
-         "share of the grid where it holds, with a 95 % Wilson interval. The rows are kept in "
-         f"<code>{_E(table_rel)}</code> (one per flight, column <code>mission</code> first; "
-         "<code>blfquad.campaigns.grid.load_map</code> reloads them without flying).</p>",
-         '<div class="scroll"><table class="results"><thead><tr><th>parameter</th>'
-         "<th>levels</th>"]
-    missions = list(m.references)
-    for mis in missions:
-        h.append(f"<th>thesis ({_E(mis)})</th><th>designed reading ({_E(mis)})</th>")
-    h.append("</tr></thead><tbody>")
-    for name, levels in sp.levels.items():
-        h.append(f"<tr><td>{_E(LABELS.get(name, name))} <code>{_E(name)}</code></td>"
-                 f"<td>{_E(', '.join(f'{v:g}' for v in levels))}</td>")
-        for mis in missions:
-            ref = m.references[mis]
-            h.append(f'<td class="num">{ref["thesis"][name]:.4g}</td>'
-                     f'<td class="num">{ref["designed"][name]:.4g}</td>')
-        h.append("</tr>")
-    h.append("</tbody></table></div>")
-    h.append('<div class="scroll"><table class="results" data-table="map-claims"><thead><tr>'
-             "<th>mission</th><th>claim</th><th>holds in (share of the grid)</th>"
-             "<th>rule (from the rows)</th></tr></thead><tbody>")
-    rules = {c.key: c for c in CLAIMS}
-    for mis, fr in m.fractions.items():
-        for key, f in fr.items():
-            c = rules[key]
-            h.append(f'<tr data-claim="{_E(key)}" data-mission="{_E(mis)}" '
-                     f'data-k="{f.k}" data-n="{f.n}"><td>{_E(mis)}</td><td>{_E(c.text)}</td>'
-                     f"<td>{_E(f.text())}</td><td>{_E(c.rule)}</td></tr>")
-        for ctrl, f in m.completion.get(mis, {}).items():
-            h.append(f"<tr><td>{_E(mis)}</td><td>{_E(ctrl.upper())} completes the horizon</td>"
-                     f"<td>{_E(f.text())}</td><td>outcome 'completed'</td></tr>")
-    h.append("</tbody></table></div>")
-    h.append('<p class="meta">Heatmaps: the runs projected onto two parameters (the others '
-             "marginalised). Colour: the median largest |e|/bound of the cell's runs (green "
-             "below 1, red above; capped at 2) or, for a claim, the share of the cell's runs "
-             "where it holds; text: completed (or holding) runs / runs; hatched //: no run of "
-             "the cell completed; dotted: no run drawn there. <b>T</b> (black): the thesis's "
-             "printed values; <b>D</b> (blue, dashed): the designed reading's (nearest "
-             "levels); ★: the cell with the most successes, then the smallest ratio.</p>")
-    for cap, fig in m.figures:
-        h.append(f'<figure><img class="figure" alt="{_E(cap)}" src="{_png_uri(fig)}">'
-                 f"<figcaption>{_E(cap)} (<code>{_E(Path(fig).name)}</code>)</figcaption>"
-                 "</figure>")
-    h.append("</section>")
-    return "".join(h)
-
-
 def build_html(rep) -> str:
-    """The report page of a :class:`~blfquad.report.reproduce.Reproduction` as a string."""
+    """The report page of a :class:`~blfquad.thesis.reproduce.Reproduction` as a string."""
     from importlib.metadata import PackageNotFoundError, version
 
     try:
@@ -707,23 +503,19 @@ def _build(rep, version) -> str:
     body = "".join(_study_html(s, out, k) for k, s in enumerate(rep.studies))
     if getattr(rep, "map", None) is not None:
         nav += '<a href="#map">map</a>'
-        body += _map_html(rep.map, out)
-    if getattr(rep, "chapter4", None) is not None:  # report/chapter4.py renders its section
+        body += map_html(rep.map, out, png_uri)
+    if getattr(rep, "chapter4", None) is not None:
         nav += '<a href="#chapter4">chapter-4 map</a>'
-        body += rep.chapter4.html(out)
-    if getattr(rep, "baselines", None) is not None:  # report.baselines owns the section
-        from .baselines import baselines_html, nested_html
-
+        body += chapter4_html(rep.chapter4, out)
+    if getattr(rep, "baselines", None) is not None:
         nav += '<a href="#baselines">baselines</a>'
         tray = getattr(rep, "baselines_tray", None)
-        extra = "" if tray is None else nested_html(tray, out, _png_uri,
+        extra = "" if tray is None else nested_html(tray, out, png_uri,
                                                     section_id="baselines-tray")
-        body += baselines_html(rep.baselines, out, png_uri=_png_uri, extra=extra)
-    if getattr(rep, "future_work", None) is not None:  # report.future_work owns the section
-        from .future_work import future_work_html
-
+        body += baselines_html(rep.baselines, out, png_uri=png_uri, extra=extra)
+    if getattr(rep, "future_work", None) is not None:
         nav += '<a href="#future-work">future work</a>'
-        body += future_work_html(rep.future_work, out, png_uri=_png_uri)
+        body += future_work_html(rep.future_work, out, png_uri=png_uri)
     return (
         "<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
         "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"

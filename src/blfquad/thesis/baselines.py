@@ -1,4 +1,4 @@
-"""A campaign comparison of controllers, and its report section (``blfquad reproduce --baselines``).
+"""A campaign comparison of controllers (``blfquad reproduce --baselines``).
 
 :func:`run_comparison` flies, per mission, one Monte Carlo campaign (the packaged campaign of
 that name: its payload mass/COM, wind, gust, start-error and sensor-noise distributions, its
@@ -10,8 +10,8 @@ the first recorded samples of its own flight (:func:`blfquad.campaigns.flight.co
 recorded at the control rate so that the samples are consecutive control steps).
 :func:`comparison_stats` turns the rows into the table, :func:`write_comparison_figure` draws
 the bound-keeping rate (Wilson 95 % interval) against the compute per step (log axis), and
-:func:`baselines_html` is the report's section.  Nothing in here is specific to a controller:
-the same four calls compare any list of registered quadrotor controllers (e.g. new BLF
+:func:`blfquad.report.sections.baselines_html` renders the report's section.  Nothing in here
+is specific to a controller: the same three calls compare any list of registered quadrotor controllers (e.g. new BLF
 variants).
 
 What counts (each flight)
@@ -31,12 +31,11 @@ rows, column ``mission`` first), ``comparison.json`` (the spec and the statistic
 
 from __future__ import annotations
 
-import html
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pyarrow as pa
@@ -46,8 +45,7 @@ from ..analysis.tables import write_json
 from ..campaigns.runner import read_saved, run_campaign, write_parquet
 from ..campaigns.spec import Campaign, load_campaign
 from ..campaigns.summary import wilson_interval
-
-_E = html.escape
+from ..report.sections import rate_text
 
 TABLE = "comparison.parquet"
 SUMMARY = "comparison.json"
@@ -214,10 +212,16 @@ class ComparisonResult:
     seeds: dict = field(default_factory=dict)
     elapsed: float = 0.0
     figure: Path | None = None
+    table_name: ClassVar[str] = TABLE  # the files' names, for the report's section
+    figure_name: ClassVar[str] = FIGURE
 
     def summary(self) -> dict:
         return dict(spec=self.spec.as_dict(), horizons=self.horizons, seeds=self.seeds,
                     elapsed_s=self.elapsed, stats=self.stats)
+
+    def made_by(self) -> str:
+        """The command line that flies this comparison (:func:`command`)."""
+        return command(self.spec, self.out)
 
     def lines(self) -> list[str]:
         """One line per mission and controller, for the terminal."""
@@ -240,14 +244,6 @@ def rate_stats(k: int, n: int) -> dict:
     ``rate``, ``low``, ``high``)."""
     lo, hi = wilson_interval(k, n)
     return dict(count=int(k), flights=int(n), rate=k / n if n else math.nan, low=lo, high=hi)
-
-
-def rate_text(r: dict) -> str:
-    """A :func:`rate_stats` as ``"40 % [22, 61] (8/20)"`` (``"n/a"`` without flights)."""
-    if not r["flights"]:
-        return "n/a"
-    return (f"{100 * r['rate']:.0f} % [{100 * r['low']:.0f}, {100 * r['high']:.0f}] "
-            f"({r['count']}/{r['flights']})")
 
 
 def _median(a: np.ndarray) -> float:
@@ -410,119 +406,5 @@ def command(spec: ComparisonSpec, out: str | Path = "results/baselines") -> str:
     if d["tuning"] == NO_TUNING:
         del d["tuning"]
     args = ", ".join(f"{k}={tuple(v) if isinstance(v, list) else v!r}" for k, v in d.items())
-    return ('python -c "from blfquad.report.baselines import ComparisonSpec, run_comparison; '
+    return ('python -c "from blfquad.thesis.baselines import ComparisonSpec, run_comparison; '
             f"run_comparison('{out}', ComparisonSpec({args}))\"")
-
-
-def _num(v: float, fmt: str) -> str:
-    return format(v, fmt) if isinstance(v, (int, float)) and math.isfinite(v) else "—"
-
-
-def nested_html(result: ComparisonResult, out: Path,
-                png_uri: Callable[[Path], str] | None = None, *, section_id: str,
-                made_by: str | None = None) -> str:
-    """A comparison's tables and figure as a block inside another comparison's section (its
-    ``extra``): :func:`baselines_html` without a heading of its own."""
-    inner = baselines_html(result, out, png_uri, section_id=section_id, title="",
-                           made_by=made_by)
-    return inner.replace(f'<section id="{section_id}"><h2></h2>', "<div>", 1).replace(
-        "</section>", "</div>")
-
-
-def baselines_html(result: ComparisonResult, out: Path,
-                   png_uri: Callable[[Path], str] | None = None, *,
-                   section_id: str = "baselines",
-                   title: str = "Controller comparison: bound-keeping and compute per step on "
-                                "the same runs",
-                   made_by: str | None = None, extra: str = "") -> str:
-    """The report section of a comparison: the table per mission and the figure.
-
-    Parameters
-    ----------
-    result : ComparisonResult
-    out : Path
-        The report's folder (paths are shown relative to it).
-    png_uri : callable, optional
-        Path -> ``src`` of an embedded image (the report's own); without it the figure is
-        linked by its relative path.
-    section_id, title : str
-        The section's anchor and heading (another comparison's section, e.g.
-        :mod:`blfquad.report.future_work`).
-    made_by : str, optional
-        The command shown (default :func:`command` of the spec).
-    extra : str
-        HTML placed after the tables (another comparison's own tables).
-    """
-    sp = result.spec
-    try:
-        folder = str(Path(result.out).relative_to(out))
-    except ValueError:
-        folder = str(result.out)
-    horizon = ", ".join(f"{m} {h:g} s" for m, h in result.horizons.items())
-    seeds = ", ".join(f"{m} {s}" for m, s in result.seeds.items())
-    rates = ", ".join(f"{m} {sp.rate_of(m)} Hz" for m in result.horizons)
-    h = [f'<section id="{_E(section_id)}"><h2>{_E(title)}</h2>',
-         f'<p class="meta">{sp.runs} runs per mission, each flown by '
-         f'{_E(", ".join(sp.controllers))} on the same sampled conditions (the same run seeds: '
-         "payload mass and COM, wind, gust, start errors, sensor noise of the packaged "
-         f"campaign) at one control rate per mission ({_E(rates)}) for every controller; horizons "
-         f"{_E(horizon)}; campaign seeds {_E(seeds)}; also varied: "
-         f"{_E(', '.join(sp.vary) or 'nothing')}. {_E(sp.tuning)} <i>Completed</i>: flew the whole horizon and did not crash, diverge or "
-         "stop; <i>kept bounds</i>: completed inside every position and attitude bound. Rates "
-         "with 95 % Wilson intervals; RMS, peak and saturation: medians over the completed "
-         "flights only (— none completed; a run that ended early is never compared with a "
-         "full one). Compute per control step: each flight's controller stepped again, in the "
-         f"flying process, on the first {sp.compute_steps} control steps of its own flight "
-         "(medians over flights of each flight's median and 99th percentile; compiled laws "
-         "through their Numba dispatcher, which adds ≈0.3–1 µs, Python-level ones through "
-         "their session). Made by <code>"
-         f"{_E(made_by or command(sp, result.out))}</code>; rows in "
-         f"<code>{_E(folder)}/{TABLE}</code>.</p>"]
-    for mission, per in result.stats.items():
-        h.append(f'<h3>{_E(mission)}</h3><div class="scroll"><table class="results" '
-                 f'data-table="{_E(section_id)}-{_E(mission)}"><thead><tr><th>controller</th>'
-                 "<th>kept bounds</th><th>completed</th><th>collided</th>"
-                 "<th>RMS position [m]</th><th>peak |e|/bound</th><th>saturated [s]</th>"
-                 "<th>compute median [µs]</th><th>compute p99 [µs]</th>"
-                 "<th>outcomes</th></tr></thead><tbody>")
-        for ctrl, s in per.items():
-            oc = ", ".join(f"{k} {v}" for k, v in s["outcomes"].items())
-            h.append(f'<tr data-controller="{_E(ctrl)}" data-kept="{s["kept"]["count"]}" '
-                     f'data-n="{s["flights"]}"><td>{_E(ctrl)}</td>'
-                     f'<td>{_E(rate_text(s["kept"]))}</td>'
-                     f'<td>{_E(rate_text(s["completed"]))}</td>'
-                     f'<td class="num">{s["collided"]}</td>'
-                     f'<td class="num">{_num(s["rms_position_m"], ".3f")}</td>'
-                     f'<td class="num">{_num(s["peak_ratio"], ".2f")}</td>'
-                     f'<td class="num">{_num(s["saturation_s"], ".2f")}</td>'
-                     f'<td class="num">{_num(s["compute_median_us"], ".3g")}</td>'
-                     f'<td class="num">{_num(s["compute_p99_us"], ".3g")}</td>'
-                     f"<td>{_E(oc)}</td></tr>")
-        h.append("</tbody></table></div>")
-    h.append(extra)
-    if result.figure is not None:
-        src = png_uri(result.figure) if png_uri else f"{folder}/{FIGURE}"
-        cap = ("Bound-keeping rate (95 % Wilson interval) against compute per control step "
-               "(log axis: median marker, line to the 99th percentile)")
-        h.append(f'<figure><img class="figure" alt="{_E(cap)}" src="{_E(src)}">'
-                 f"<figcaption>{_E(cap)} (<code>{FIGURE}</code>)</figcaption></figure>")
-    h.append("</section>")
-    return "".join(h)
-
-
-def comparison_markdown(result: ComparisonResult) -> str:
-    """The tables as Markdown (for the README)."""
-    lines = []
-    for mission, per in result.stats.items():
-        lines += [f"**{mission}** ({result.spec.runs} runs, {result.spec.rate_of(mission)} Hz, "
-                  f"{result.horizons[mission]:g} s)", "",
-                  "| controller | kept bounds | completed | RMS pos. [m] | peak \\|e\\|/k | "
-                  "saturated [s] | compute median / p99 [µs] |", "|---|---|---|---|---|---|---|"]
-        for ctrl, s in per.items():
-            lines.append(f"| {ctrl} | {rate_text(s['kept'])} | {rate_text(s['completed'])} | "
-                         f"{_num(s['rms_position_m'], '.3f')} | {_num(s['peak_ratio'], '.2f')} |"
-                         f" {_num(s['saturation_s'], '.2f')} | "
-                         f"{_num(s['compute_median_us'], '.3g')} / "
-                         f"{_num(s['compute_p99_us'], '.3g')} |")
-        lines.append("")
-    return "\n".join(lines)

@@ -1,6 +1,6 @@
-"""The report's chapter-4 section: the thesis's chapter-4 claims answered on the chapter-4 map.
+"""The chapter-4 section's content: the thesis's chapter-4 claims answered on the chapter-4 map.
 
-:func:`chapter4` flies (or resumes) the map of :mod:`blfquad.campaigns.tray_map` and builds a
+:func:`chapter4` flies (or resumes) the map of :mod:`blfquad.thesis.map_chapter4` and builds a
 :class:`Chapter4`: the map's C/B/D/· tables, which architecture the tray mission flies by
 default and what the map says of it, tables 4.1 and 4.2 for the *best cell of each controller*
 beside the thesis's numbers (re-flown through ``load_mission`` + ``fly_mission``: the map's
@@ -12,7 +12,7 @@ measures it):
 
 * a flight that ended before the release (37 s) is **not reached**: its landing and transient
   are not shown and it decides no release claim;
-* a flight that ended less than :data:`~blfquad.report.claims.RELEASE_WINDOW` s after the
+* a flight that ended less than :data:`~blfquad.thesis.claims.RELEASE_WINDOW` s after the
   release shows its landing, but its transient is a partial window: shown as such, never
   compared;
 * RMS orderings (tables 4.1/4.2) are compared only in cells where both controllers flew the
@@ -24,13 +24,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
-from ..campaigns.tray_map import (ARCHITECTURES, FULL_TRAY_MAP, QUICK_TRAY_MAP, SYMBOLS,
-                                  TrayMapResult, TrayMapSpec, best_cell, cell_command,
-                                  cell_overrides, run_tray_map, symbol, symbol_tables)
 from ..studies.outputs import Table
-from .claims import FAILS, HOLDS, PARTLY, RELEASE_WINDOW, UNTESTED, Verdict
+from .claims import FAILS, HOLDS, PARTLY, RELEASE_WINDOW, UNTESTED, Verdict, thesis_horizon
+from .map_chapter4 import (ARCHITECTURES, FULL_TRAY_MAP, QUICK_TRAY_MAP, SYMBOLS, TrayMapResult,
+                           TrayMapSpec, best_cell, cell_command, cell_overrides, run_tray_map,
+                           symbol, symbol_tables)
 
 PROPOSED = "fsblf"
 SMC = "smc"
@@ -199,7 +199,8 @@ def ordering_claim(result: TrayMapResult) -> MapVerdict:
                                                          for a in order.get("4.2", [])]
     claim = ("the proposed law's RMS errors are below SMC's on every axis of tables 4.1 and 4.2 "
              "where the thesis prints them so")
-    from .claims import thesis_horizon
+
+    from .claims import thesis_horizon  # looked up at call time (a test replaces it)
 
     thesis = thesis_horizon("tray")
     if thesis is not None and result.horizon < thesis - _TOL:
@@ -302,6 +303,8 @@ class Chapter4:
     best: dict = field(default_factory=dict)      # controller -> dict(run, cell, command)
     tables: list[Table] = field(default_factory=list)
     quick: bool = False
+    thesis_horizon: float | None = None  # the thesis's tray horizon, s (tables 4.1/4.2)
+    symbols: ClassVar[dict[str, str]] = SYMBOLS  # the map's symbols and what each means
 
     def lines(self) -> list[str]:
         """One line each: the default architecture and the claims (terminal, report front)."""
@@ -312,9 +315,9 @@ class Chapter4:
             out.append(f"best cell of {c}: {b['text']}")
         return out
 
-    def html(self, out: Path) -> str:
-        """The section as HTML (:func:`chapter4_html`)."""
-        return chapter4_html(self, out)
+    def symbol_tables(self) -> list[dict]:
+        """The map's C/B/D/· tables (:func:`~blfquad.thesis.map_chapter4.symbol_tables`)."""
+        return symbol_tables(self.map)
 
     def summary(self) -> dict:
         return dict(map=self.map.summary(), default_architecture=self.default_architecture,
@@ -330,7 +333,8 @@ def build_section(result: TrayMapResult, folder: Path | None = None,
     cell for tables 4.1/4.2 (CSV files in ``folder``)."""
     default, why = architecture_text(result)
     claims = [landing_claim(result), transient_claim(result), ordering_claim(result)]
-    sec = Chapter4(result, default, why, claims, transient_rows(result), quick=quick)
+    sec = Chapter4(result, default, why, claims, transient_rows(result), quick=quick,
+                   thesis_horizon=thesis_horizon("tray"))
     if fly_best:
         reports = best_reports(result)
         for c, (run, cell, _) in reports.items():
@@ -353,101 +357,3 @@ def chapter4(out: str | Path, spec: TrayMapSpec | None = None, *, quick: bool = 
     spec = spec or (QUICK_TRAY_MAP if quick else FULL_TRAY_MAP)
     result = run_tray_map(out, spec, executor=executor, progress=progress)
     return build_section(result, Path(out) / "chapter4", quick=quick)
-
-
-# ---------------------------------------------------------------------------------------------
-# HTML
-# ---------------------------------------------------------------------------------------------
-_SYMBOL_CLASS = {"C": "sym-c", "B": "sym-b", "D": "sym-d", "·": "sym-x"}
-CSS = (".sym-c{background:#dff3e4}.sym-b{background:#fffbe6}.sym-d{background:#fde2e1}"
-       ".sym-x{color:#999}table.symbols td{text-align:center;font-family:monospace}")
-
-
-def chapter4_html(sec: Chapter4, out: Path) -> str:
-    """The section as HTML (``<section id="chapter4">``)."""
-    from html import escape as _E
-
-    from ..analysis.tables import format_cell
-    from .claims import thesis_horizon
-    from .html import table_html
-
-    m = sec.map
-    sp = m.spec
-    try:
-        where = (Path(m.out) / "tray_map.parquet").relative_to(out).as_posix()
-    except ValueError:
-        where = str(Path(m.out) / "tray_map.parquet")
-    badge = {HOLDS: "b-holds", FAILS: "b-fails", PARTLY: "b-partly", UNTESTED: "b-untested"}
-    h = [f'<section id="chapter4"><style>{CSS}</style>'
-         "<h2>Chapter 4 on the map: which architecture flies the thesis's gains</h2>",
-         f'<p class="meta">A full factorial of {len(m.cells)} cells, each flown once by '
-         f'{", ".join(sp.controllers)} over {m.horizon:g} s with the mission\'s seed '
-         f"{sp.seed} (every cell the same noise draws: cells differ only by their parameters): "
-         "architecture × law rate × motion-capture noise (attitude 4 rad/m × position) × "
-         "latency × ε_p × saturation form, through the campaign engine. Rows in "
-         f"<code>{_E(where)}</code> (categories as level indices, labels in the field "
-         "metadata).</p>",
-         f"<p><b>Default architecture: {_E(sec.default_architecture)}.</b> "
-         f"{_E(sec.architecture_reason)}</p>",
-         "<h3>The thesis's chapter-4 claims, decided on the map</h3><ul class=\"claims\">"]
-    for v in sec.claims:
-        h.append(f'<li data-claim="{_E(v.claim)}"><span class="badge '
-                 f'{badge.get(v.status, "")}">{_E(v.status)}</span>{_E(v.claim)}<br>'
-                 f'<span class="evidence">{_E(v.evidence)} — {_E(v.source)}</span>'
-                 + (f'<br><span class="meta" data-holds-in="{len(v.holds_in)}">holds in runs '
-                    f'{_E(", ".join(map(str, v.holds_in)) or "none")} of the '
-                    f'{len(v.decided_in)} that decide it (the run column below)</span>'
-                    if isinstance(v, MapVerdict) and v.decided_in else "") + "</li>")
-    h.append("</ul><h3>The map</h3><p class=\"meta\">"
-             + "; ".join(f"<b>{_E(k)}</b> {_E(v)}" for k, v in SYMBOLS.items())
-             + ". Columns: motion-capture noise (mm) / latency (captures).</p>")
-    for tab in symbol_tables(m):
-        h.append(f"<h4>ε_p = {tab['eps_p']:g}</h4><div class=\"scroll\"><table class=\"results "
-                 f"symbols\" data-table=\"tray-map\" data-eps=\"{tab['eps_p']:g}\"><thead><tr>"
-                 "<th>architecture</th><th>law rate [Hz]</th><th>saturation</th>"
-                 "<th>controller</th>"
-                 + "".join(f"<th>{n * 1e3:g}/{lat}</th>" for n, lat in tab["columns"])
-                 + "</tr></thead><tbody>")
-        for r in tab["rows"]:
-            h.append(f"<tr><td>{_E(r['architecture'])}</td><td>{r['rate']}</td>"
-                     f"<td>{_E(r['saturation'])}</td><td>{_E(r['controller'])}</td>"
-                     + "".join(f'<td class="{_SYMBOL_CLASS[s]}" data-symbol="{_E(s)}">{_E(s)}'
-                               "</td>" for s in r["symbols"]) + "</tr>")
-        h.append("</tbody></table></div>")
-    if sec.best:
-        h.append("<h3>Tables 4.1 and 4.2: each controller in its best cell</h3><ul>")
-        for c, b in sec.best.items():
-            h.append(f"<li><b>{_E(c)}</b>: {_E(b['text'])} ({_E(b['symbol'])}, largest "
-                     f"|e|/bound {b['max_ratio']:.3f}) — <code>{_E(b['command'])}</code></li>")
-        h.append("</ul><p class=\"meta\">Best cell: completed inside every bound with the "
-                 "smallest largest |e|/bound; if none completed, the longest flight.</p>")
-        th = thesis_horizon("tray")
-        for t in sec.tables:
-            h.append(f"<h4>{_E(t.title)}</h4>")
-            h.append(table_html(t, out, thesis=th, horizon=m.horizon))
-    cols = [("run", "run"), ("cell", "cell")]
-    for c in sp.controllers:
-        cols += [(f"{c}_symbol", c), (f"{c}_miss_m", "miss [m]"), (f"{c}_rise", "rise [m]"),
-                 (f"{c}_peak", "peak e_z [m]"), (f"{c}_settle_time", "settle [s]"),
-                 (f"{c}_note", "")]
-    h.append("<details class=\"detail\"><summary>Drop transient and tray landing in every cell "
-             "(a flight that ended before the release: not reached, no numbers)</summary>"
-             "<p class=\"meta\">rise: largest e_z in the 10 s after the release minus the mean "
-             "e_z over the 7 s before it; settle: until |e_z| stays inside ±0.05 m (blank: "
-             "not within the window).</p><div class=\"scroll\"><table class=\"results\" "
-             "data-table=\"tray-transients\"><thead><tr>"
-             + "".join(f"<th>{_E(hd)}</th>" for _, hd in cols) + "</tr></thead><tbody>")
-    for r in sec.transients:
-        states = " ".join(f'data-{c}="{_E(r[f"{c}_state"])}"' for c in sp.controllers)
-        h.append(f"<tr {states}>")
-        for k, _ in cols:
-            val = r.get(k)
-            if isinstance(val, float) and not math.isfinite(val):
-                val = None
-            text = ("" if val is None else format_cell(val, ".3f") if isinstance(val, float)
-                    else str(val))
-            h.append(f'<td data-col="{_E(k)}">{_E(text)}</td>')
-        h.append("</tr>")
-    h.append("</tbody></table></div></details></section>")
-    return "".join(h)
-

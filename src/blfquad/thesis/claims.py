@@ -43,10 +43,7 @@ from importlib import resources
 
 import numpy as np
 
-HOLDS = "holds"
-FAILS = "does not hold"
-PARTLY = "partly"
-UNTESTED = "not tested"
+from ..report.content import FAILS, HOLDS, PARTLY, UNTESTED, Verdict  # what a claim says
 
 AXES = ("x", "y", "z", "phi", "theta", "psi")
 
@@ -58,36 +55,6 @@ LOST_KINDS = ("crashed", "diverged")
 #: of :func:`blfquad.analysis.missions.drop_transient`).
 RELEASE_WINDOW = 10.0
 _TOL = 1e-6
-
-
-@dataclass(frozen=True)
-class Verdict:
-    """One thesis claim and what our run says about it.
-
-    Attributes
-    ----------
-    claim : str
-        The thesis's claim in one line.
-    status : str
-        :data:`HOLDS`, :data:`FAILS`, :data:`PARTLY` or :data:`UNTESTED`.
-    evidence : str
-        The number(s) that decide it, in plain words (for :data:`UNTESTED`: why not).
-    source : str
-        Where the thesis says it (chapter / section).
-    """
-
-    claim: str
-    status: str
-    evidence: str
-    source: str = ""
-
-    def line(self) -> str:
-        """``[holds] claim — evidence`` for the terminal."""
-        return f"[{self.status}] {self.claim}: {self.evidence}"
-
-    def as_dict(self) -> dict:
-        return dict(claim=self.claim, status=self.status, evidence=self.evidence,
-                    source=self.source)
 
 
 # --- the usable span of a flight -------------------------------------------------------------

@@ -87,7 +87,8 @@ def add_reproduce(subparsers, parser_class=None) -> argparse.ArgumentParser:
 def run_reproduce(args) -> int:
     """Run ``blfquad reproduce`` for parsed ``args``; returns the exit code."""
     from ..config import user_overrides
-    from .reproduce import parse_only, reproduce, study_text, terminal_summary
+    from ..report.terminal import study_text, terminal_summary
+    from .reproduce import parse_only, reproduce
 
     try:
         overrides = user_overrides(args.overrides, args.set)
@@ -186,7 +187,7 @@ def warm_up(studies, controllers=None, file=None) -> float:
 
 
 def main(argv=None) -> int:
-    """Stand-alone entry (``python -m blfquad.report.cli ...``) until the main CLI dispatches."""
+    """Stand-alone entry (``python -m blfquad.thesis.cli ...``) until the main CLI dispatches."""
     parser = argparse.ArgumentParser(prog="blfquad")
     sub = parser.add_subparsers(dest="command", required=True)
     add_reproduce(sub)

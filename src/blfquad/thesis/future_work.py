@@ -5,7 +5,7 @@ The thesis closes with three open problems, built in this library as controllers
 gain for unknown uncertainty bounds (``rsb-adaptive``, ``fsblf-adaptive``; ``docs/adaptive.md``)
 and a saturation-aware law (``rsb-aw``, ``fsblf-aw``; ``docs/actuator_limits.md``).  This module
 compares them with the thesis's law (``rsb``; on the tray ``fsblf``), SMC and geometric through
-the generic comparison of :mod:`blfquad.report.baselines` (the same sampled runs for every
+the generic comparison of :mod:`blfquad.thesis.baselines` (the same sampled runs for every
 controller, one control rate per mission, completion and bound-keeping rates with Wilson
 intervals, RMS, saturation time, compute per step), on the packaged campaigns
 ``campaigns/data/future_*.toml``:
@@ -29,24 +29,22 @@ intervals, RMS, saturation time, compute per step), on the packaged campaigns
 
 Since a comparison flies one controller list on every mission, the tray campaign is flown
 by its own comparison (:data:`FUTURE_TRAY`) into the sub-folder ``tray`` of the results, and
-both are shown in one section (:func:`future_work_html`).
+both are shown in one section (:func:`blfquad.report.sections.future_work_html`).
 """
 
 from __future__ import annotations
 
-import html
-from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import ClassVar
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 
-from .baselines import (ComparisonResult, ComparisonSpec, baselines_html, column,
-                        completed_mask, comparison_markdown, load_comparison, nested_html, rate_stats,
-                        rate_text, run_comparison)
+from ..report.sections import rate_text
+from .baselines import (ComparisonResult, ComparisonSpec, column, completed_mask,
+                        load_comparison, rate_stats, run_comparison)
 
-_E = html.escape
 
 #: The controllers of the waypoint missions (pipe, ring, infeasible start).
 CONTROLLERS = ("rsb", "rsb-funnel", "rsb-adaptive", "rsb-aw", "smc", "geometric")
@@ -154,6 +152,7 @@ class FutureWork:
     feasibility: dict | None = None
     made_by: str = ""
     notes: list = field(default_factory=list)
+    infeasible: ClassVar[str] = INFEASIBLE  # the mission of the feasibility count
 
     def summary(self) -> dict:
         return dict(main=self.main.summary(),
@@ -165,6 +164,10 @@ class FutureWork:
         if self.feasibility:
             out.append(feasibility_text(self.feasibility))
         return out
+
+    def feasibility_text(self) -> str:
+        """:func:`feasibility_text` of the count (``""`` without one)."""
+        return feasibility_text(self.feasibility) if self.feasibility else ""
 
 
 def feasibility_text(fs: dict) -> str:
@@ -220,51 +223,3 @@ def load_future_work(out: str | Path, quick: bool = False) -> FutureWork:
     m = load_comparison(out)
     t = load_comparison(out / "tray") if (out / "tray").is_dir() else None
     return FutureWork(m, t, _feasibility_of(m), command(quick))
-
-
-def _feasibility_html(fs: dict) -> str:
-    def rng(v, fmt):
-        return "—" if not v else f"{v[1]:{fmt}} ({v[0]:{fmt}}–{v[2]:{fmt}})"
-
-    rows = [("runs", str(fs["runs"])),
-            (f"refused as infeasible start by {fs['static']}", rate_text(fs["infeasible"])),
-            ("of those: |e_z(0)|/k_z, median (range)", rng(fs["start_ratio_z"], ".2f")),
-            (f"of those: started by {fs['funnel']}", rate_text(fs["started"])),
-            (f"of those: completed by {fs['funnel']}", rate_text(fs["completed"])),
-            (f"of those: kept k(t) throughout ({fs['funnel']})", rate_text(fs["kept"])),
-            (f"of those: {fs['funnel']} flew [s], median (range)", rng(fs["flown_s"], ".2f")),
-            (f"of those: {fs['funnel']}'s largest |e|/k(t)", rng(fs["peak_ratio"], ".2f"))]
-    for name, r in fs["feasible"].items():
-        rows.append((f"feasible starts: {name} kept bounds", rate_text(r["kept"])))
-    body = "".join(f"<tr><td>{_E(a)}</td><td>{_E(b)}</td></tr>" for a, b in rows)
-    return (f'<h3>Infeasible starts the funnel makes feasible ({_E(INFEASIBLE)})</h3>'
-            '<p class="meta">The same runs flown by the static law and its funnel form: starts '
-            "whose altitude error lies beyond the steady bound k_z (drawn up to 1.5 k_z, lateral "
-            "and yaw start errors 0) are refused by the engine for every static law; the funnel "
-            "law starts inside its k(0) = 2 k. Its rows are monitored against its own k(t).</p>"
-            f'<table class="results" data-table="future-feasibility">{body}</table>')
-
-
-def future_work_html(fw: FutureWork, out: Path,
-                     png_uri: Callable[[Path], str] | None = None) -> str:
-    """The report's section "The thesis's future work, compared"."""
-    extra = ""
-    if fw.tray is not None:
-        # the tray comparison's tables inside this section (its own figure follows them)
-        extra += nested_html(fw.tray, out, png_uri, section_id="future-tray",
-                             made_by=fw.made_by)
-    if fw.feasibility:
-        extra += _feasibility_html(fw.feasibility)
-    return baselines_html(fw.main, out, png_uri, section_id="future-work",
-                          title="The thesis's future work, compared", made_by=fw.made_by,
-                          extra=extra)
-
-
-def future_work_markdown(fw: FutureWork) -> str:
-    """The tables and the feasibility count as Markdown (for docs/future_work.md)."""
-    text = comparison_markdown(fw.main)
-    if fw.tray is not None:
-        text += "\n" + comparison_markdown(fw.tray)
-    if fw.feasibility:
-        text += "\n" + feasibility_text(fw.feasibility) + "\n"
-    return text

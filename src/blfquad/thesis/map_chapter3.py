@@ -36,6 +36,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pyarrow as pa
@@ -44,9 +45,9 @@ import pyarrow.parquet as pq
 
 from ..analysis.plots import new_figure, save_figure
 from ..atomic import atomic_write_text
-from .runner import CampaignError, run_campaign, write_parquet
-from .spec import Campaign, load_campaign
-from .summary import wilson_interval
+from ..campaigns.runner import CampaignError, run_campaign, write_parquet
+from ..campaigns.spec import Campaign, load_campaign
+from ..campaigns.summary import wilson_interval
 
 #: Levels of every mapped parameter (the thesis's printed value among them where it prints one).
 MAP_LEVELS: dict[str, tuple[float, ...]] = {
@@ -359,6 +360,12 @@ class MapResult:
     references: dict = field(default_factory=dict)  # mission -> thesis/designed -> point
     figures: list = field(default_factory=list)     # (caption, path)
     elapsed: float = 0.0
+    labels: ClassVar[dict[str, str]] = LABELS  # parameter -> words, for the report
+
+    @property
+    def rules(self) -> dict[str, MapClaim]:
+        """Each claim by its key (its words and its rule, for the report)."""
+        return {c.key: c for c in CLAIMS}
 
     def summary(self) -> dict:
         claims = {c.key: dict(text=c.text, rule=c.rule) for c in CLAIMS}

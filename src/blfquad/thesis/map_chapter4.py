@@ -42,8 +42,8 @@ import numpy as np
 import pyarrow as pa
 
 from ..atomic import atomic_write_text
-from .runner import read_saved, run_campaign, write_parquet
-from .spec import Campaign, load_campaign
+from ..campaigns.runner import read_saved, run_campaign, write_parquet
+from ..campaigns.spec import Campaign, load_campaign
 
 #: Motion-capture attitude noise per unit of position noise, rad/m (0.5 mm ↔ 2 mrad, the
 #: mission's defaults).

@@ -12,31 +12,27 @@ one results folder::
                              path3d.png, position_errors.png, attitude_errors.png,
                              control_inputs.png, claims.json
       map/                   with ``map=True``: map.parquet, map.json, figures/, the campaigns
-                             (:mod:`blfquad.campaigns.grid`); with the tray study also
+                             (:mod:`blfquad.thesis.map_chapter3`); with the tray study also
                              tray_map.parquet, tray_map.json, tray/, chapter4/ (the chapter-4
-                             map, :mod:`blfquad.report.chapter4`)
+                             map, :mod:`blfquad.thesis.chapter4`)
 
-and returns a :class:`Reproduction` (the same content, in memory) for printing and for
-:mod:`blfquad.report.html`.  The tables and figures are the ones ``blfquad run <study>`` writes.
+and returns a :class:`~blfquad.report.content.Reproduction` (the same content, in memory) that
+:mod:`blfquad.report` renders (``report.html``, the terminal text).  The tables and figures are the ones ``blfquad run <study>`` writes.
 """
 
 from __future__ import annotations
 
 import math
-
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from ..studies.outputs import Table
-from .claims import Verdict, manipulator_claims, mission_claims
-
-if TYPE_CHECKING:
-    from ..campaigns.grid import MapResult
+from ..report.content import Reproduction, StudyOutput
+from ..report.terminal import front_lines
+from .claims import manipulator_claims, mission_claims, thesis_horizon
 
 #: Studies in the thesis's order.
 STUDY_ORDER = ("manipulator-sym", "manipulator-asym", "pipe", "ring", "tray")
@@ -51,66 +47,6 @@ TITLES = {
     "tray": "Chapter 4 — payload drop into a moving ground robot's tray",
 }
 _STEPS = {"manipulator-sym": 2, "manipulator-asym": 3, "pipe": 3, "ring": 3, "tray": 3}
-
-
-@dataclass
-class StudyOutput:
-    """Everything one study contributes to the report."""
-
-    name: str
-    title: str
-    description: str
-    folder: Path
-    duration: float
-    tables: list[Table] = field(default_factory=list)
-    figures: list[tuple[str, Path]] = field(default_factory=list)
-    claims: list[Verdict] = field(default_factory=list)
-    assumptions: list[tuple[str, list[str]]] = field(default_factory=list)
-    outcomes: list[tuple[str, str]] = field(default_factory=list)
-    drops: list[str] = field(default_factory=list)
-    scene: dict | None = None
-    files: list[Path] = field(default_factory=list)
-    elapsed: float = 0.0
-    reading: str = "thesis"
-    changes: list[str] = field(default_factory=list)
-    flights: list[dict] = field(default_factory=list)
-    reason: str = ""
-
-    @property
-    def key(self) -> str:
-        """``study`` for the thesis's reading, ``study (designed)`` for the designed one."""
-        return self.name if self.reading == "thesis" else f"{self.name} ({self.reading})"
-
-    def verdict_counts(self) -> dict[str, int]:
-        out: dict[str, int] = {}
-        for v in self.claims:
-            out[v.status] = out.get(v.status, 0) + 1
-        return out
-
-    def as_dict(self, root: Path) -> dict:
-        return dict(reading=self.reading, title=self.title, changes=self.changes,
-                    reason=self.reason,
-                    horizon_s=self.duration, elapsed_s=self.elapsed, flights=self.flights,
-                    outcomes=dict(self.outcomes), claims=[v.as_dict() for v in self.claims],
-                    files=[str(p.relative_to(root)) for p in self.files])
-
-
-@dataclass
-class Reproduction:
-    """The result of :func:`reproduce`."""
-
-    out: Path
-    studies: list[StudyOutput]
-    quick: bool
-    elapsed: float = 0.0
-    report: Path | None = None
-    front: list[str] = field(default_factory=list)
-    design_rule: str = ""
-    map: MapResult | None = None
-    chapter4: Any = None  # report.chapter4.Chapter4, with --map and the tray study
-    baselines: Any = None  # report.baselines.ComparisonResult with ``baselines=True``
-    baselines_tray: Any = None  # the same on the tray mission (chapter 4)
-    future_work: Any = None  # report.future_work.FutureWork with ``future_work=True``
 
 
 def parse_only(text: str | None) -> list[str]:
@@ -148,7 +84,7 @@ class _Progress:
 def _run_manipulator(name: str, duration: float, folder: Path, prog: _Progress) -> StudyOutput:
     from ..studies import manipulator as M
     from ..studies.outputs import write_manipulator_outputs
-    from .figures import plot_joint_torques
+    from ..report.figures import plot_joint_torques
 
     prog.doing(f"{name}: flying BLF and PID")
     study = (M.symmetric_study if name == "manipulator-sym" else M.asymmetric_study)(
@@ -160,7 +96,8 @@ def _run_manipulator(name: str, duration: float, folder: Path, prog: _Progress) 
         gains = M.gain_study(duration=duration)
         prog.step()
     prog.doing(f"{name}: tables and figures")
-    out = StudyOutput(name, TITLES[name], study.description, folder, duration)
+    out = StudyOutput(name, TITLES[name], study.description, folder, duration,
+                      thesis_horizon=thesis_horizon(name))
     files = write_manipulator_outputs(study, folder, gains)
     fig = folder / "torques.png"
     plot_joint_torques([(r.label, r.result) for r in study.runs],
@@ -198,7 +135,7 @@ def _manip_assumptions(study, run) -> list[str]:
 def _run_mission(name: str, reading, controllers, folder: Path,
                  prog: _Progress) -> StudyOutput:
     from ..studies import fly_mission, load_mission, write_mission_outputs
-    from .html import mission_scene
+    from ..report.html import mission_scene
 
     mission = load_mission(name, reading.overrides)
     names = list(controllers or mission.spec.controllers)
@@ -209,7 +146,7 @@ def _run_mission(name: str, reading, controllers, folder: Path,
     prog.doing(f"{name} ({reading.key}): tables and figures")
     out = StudyOutput(name, f"{TITLES[name]} — {reading.title}", mission.spec.description,
                       folder, float(mission.spec.duration), reading=reading.key,
-                      changes=list(reading.changes))
+                      changes=list(reading.changes), thesis_horizon=thesis_horizon(name))
     out.flights = [dict(controller=f.controller, outcome=f.result.outcome.kind.value,
                         outcome_time_s=f.result.outcome.time, message=f.result.outcome.message,
                         flown_s=f.flown_s, horizon_s=f.horizon_s, ended=f.ended,
@@ -268,7 +205,7 @@ def _fly_comparisons(rep: Reproduction, out: Path, quick: bool, baselines: bool,
                      prog: _Progress) -> None:
     """The campaign comparisons of :func:`reproduce` (``--baselines``, ``--future-work``), each
     its own report section; their lines go to the front page."""
-    if baselines:  # the controller comparison (report.baselines), its own section
+    if baselines:  # the controller comparison (thesis.baselines), its own section
         from .baselines import (FULL_COMPARISON, QUICK_COMPARISON, QUICK_TRAY_COMPARISON,
                                 TRAY_COMPARISON, run_comparison)
 
@@ -284,7 +221,7 @@ def _fly_comparisons(rep: Reproduction, out: Path, quick: bool, baselines: bool,
                                                 executor=executor, progress=progress)
             rep.front += [f"baselines: {line}" for line in rep.baselines_tray.lines()]
         prog.step()
-    if future_work:  # the thesis's future work, compared (report.future_work)
+    if future_work:  # the thesis's future work, compared (thesis.future_work)
         from .future_work import run_future_work
 
         prog.doing("future work: rsb/fsblf, funnel, adaptive, aw, smc, geometric")
@@ -347,28 +284,28 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
     on_study : callable, optional
         Called with each study's output as soon as it is written (the CLI prints it).
     map : bool
-        Also fly the reproducibility map (:mod:`blfquad.campaigns.grid`) into ``out/map``:
-        :data:`~blfquad.campaigns.grid.QUICK_MAP` with ``quick``, else
-        :data:`~blfquad.campaigns.grid.FULL_MAP`; rerunning resumes it.
+        Also fly the reproducibility map (:mod:`blfquad.thesis.map_chapter3`) into ``out/map``:
+        :data:`~blfquad.thesis.map_chapter3.QUICK_MAP` with ``quick``, else
+        :data:`~blfquad.thesis.map_chapter3.FULL_MAP`; rerunning resumes it.
     map_spec : MapSpec, optional
         The map to fly instead.
     tray_map_spec : TrayMapSpec, optional
         With ``map`` and the tray study: the chapter-4 map to fly instead of
-        :data:`~blfquad.campaigns.tray_map.QUICK_TRAY_MAP` (``quick``) or
-        :data:`~blfquad.campaigns.tray_map.FULL_TRAY_MAP` (:mod:`blfquad.report.chapter4`,
+        :data:`~blfquad.thesis.map_chapter4.QUICK_TRAY_MAP` (``quick``) or
+        :data:`~blfquad.thesis.map_chapter4.FULL_TRAY_MAP` (:mod:`blfquad.thesis.chapter4`,
         into ``out/map``).
     executor : optional
         The map's campaign executor (default local processes on every core; a
         :class:`~blfquad.campaigns.dask_runner.DaskExecutor` for a cluster).
     baselines : bool
-        Also fly the controller comparison (:mod:`blfquad.report.baselines`) into
-        ``out/baselines``: :data:`~blfquad.report.baselines.QUICK_COMPARISON` with ``quick``,
-        else :data:`~blfquad.report.baselines.FULL_COMPARISON`; rerunning resumes it.
+        Also fly the controller comparison (:mod:`blfquad.thesis.baselines`) into
+        ``out/baselines``: :data:`~blfquad.thesis.baselines.QUICK_COMPARISON` with ``quick``,
+        else :data:`~blfquad.thesis.baselines.FULL_COMPARISON`; rerunning resumes it.
     baselines_spec : ComparisonSpec, optional
         The comparison to fly instead.
     future_work : bool
         Also fly the comparison of the thesis's future-work variants
-        (:mod:`blfquad.report.future_work`) into ``out/future_work``; rerunning resumes it.
+        (:mod:`blfquad.thesis.future_work`) into ``out/future_work``; rerunning resumes it.
 
     Returns
     -------
@@ -427,14 +364,14 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
         rep = Reproduction(out, studies, quick, design_rule=DESIGN_RULE)
         rep.front = front_lines(rep)
         if map:
-            from ..campaigns.grid import FULL_MAP, QUICK_MAP, run_map
+            from .map_chapter3 import FULL_MAP, QUICK_MAP, run_map
 
             spec = map_spec or (QUICK_MAP if quick else FULL_MAP)
             prog.doing(f"map: {spec.runs} configurations × {', '.join(spec.controllers)} in "
                        f"{', '.join(spec.missions)}")
             rep.map = run_map(out / "map", spec, executor=executor, progress=progress)
             prog.step()
-        if map and "tray" in names:  # chapter 4 on its own map (report/chapter4.py)
+        if map and "tray" in names:  # chapter 4 on its own map (thesis/chapter4.py)
             from .chapter4 import chapter4
 
             prog.doing("chapter-4 map: architecture × rate × noise × latency × ε_p × form")
@@ -456,7 +393,7 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
         summary.update(_sections_summary(rep))
         write_json(out / "summary.json", summary)
         if html:
-            from .html import write_report
+            from ..report.html import write_report
 
             prog.doing("writing report.html")
             rep.elapsed = time.perf_counter() - t_start
@@ -469,102 +406,3 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
     return rep
 
 
-def _reading_line(s: StudyOutput) -> str:
-    """The claims' tally, then the reason (missions) or which flights ended early."""
-    counts = s.verdict_counts()
-    tally = ", ".join(f"{counts[k]} {k}" for k in ("holds", "partly", "does not hold",
-                                                   "not tested") if counts.get(k))
-    ended = [f"{f['controller']} {f['ended']}" for f in s.flights if f["ended"]
-             and not s.reason.startswith(f["controller"] + " ")]
-    parts = [tally or "no claims"] + ([s.reason] if s.reason else []) + ended
-    return "; ".join(parts)
-
-
-def front_lines(rep: Reproduction) -> list[str]:
-    """One line per study and reading: the claims' tally and which flights ended early."""
-    lines = []
-    for s in rep.studies:
-        label = "thesis values" if s.reading == "thesis" else "designed"
-        lines.append(f"{s.name} [{label}]: {_reading_line(s)}")
-    if rep.map is not None:
-        lines += [f"map: {line}" for line in rep.map.lines()]
-    if rep.chapter4 is not None:
-        lines += [f"chapter-4 map: {line}" for line in rep.chapter4.lines()]
-    return lines
-
-
-#: Columns a narrow terminal keeps first (the rest stay in the CSV files).
-TABLE_PRIORITY = ("source", "controller", "joint", "rms_x", "rms_y", "rms_z", "rms", "peak",
-                  "peak_ratio", "outcome", "peak_x", "peak_y", "peak_z", "rms_vx", "rms_vy",
-                  "rms_vz", "ended", "rms_phi", "rms_theta", "rms_psi", "peak_phi",
-                  "peak_theta", "peak_psi")
-_VERDICT_STYLE = {"holds": "bold green", "does not hold": "bold red", "partly": "bold yellow",
-                  "not tested": "dim"}
-
-
-def _verdict_line(v, width: int, colour: bool) -> str:
-    from ..analysis.tables import wrap_text
-
-    return wrap_text(f" {v.claim}: {v.evidence}", width, indent=2, hang=4,
-                     lead=f"[{v.status}]", lead_style=_VERDICT_STYLE.get(v.status),
-                     colour=colour)
-
-
-def study_text(s: StudyOutput, quick: bool = False, width: int | None = None,
-               colour: bool = False) -> str:
-    """One study's side-by-side tables (thesis vs ours), what its reading changed and its
-    claims, as printed when the study finishes — no line longer than ``width`` (default: the
-    terminal's).  Tables keep the columns of :data:`TABLE_PRIORITY` first; every column is in
-    the study's CSV files.  ``colour``: ANSI colours (verdicts, rows that ended early)."""
-    from ..analysis.tables import render_table, terminal_width, wrap_text
-
-    w = width or terminal_width()
-    parts = [wrap_text(f"== {s.title} ({s.duration:g} s{', quick' if quick else ''})", w,
-                       indent=0, hang=3, style="bold blue" if colour else None, colour=colour)]
-    parts += [wrap_text(f"changed from the thesis: {c}", w, indent=3, hang=2, colour=colour)
-              for c in s.changes]
-    # the results folder: OUT/study for chapter 2, OUT/study/reading for the missions
-    root = s.folder.parent if s.name.startswith("manipulator") else s.folder.parent.parent
-    for t in s.tables:
-        if t.key in ("errors", "rate_errors"):
-            try:
-                where = Path(t.csv).relative_to(root).as_posix()
-            except ValueError:
-                where = str(t.csv)
-            parts.append(render_table(
-                t.rows, t.columns, w, title=t.title, priority=TABLE_PRIORITY, where=where,
-                colour=colour, row_style=lambda r: ("dim" if r.get("source") == "thesis" else
-                                                    "red" if r.get("ended") else None)))
-    parts += [_verdict_line(v, w, colour) for v in s.claims]
-    return "\n".join(parts + [""])
-
-
-def terminal_summary(rep: Reproduction, tables: bool = True, width: int | None = None,
-                     colour: bool = False) -> str:
-    """Every study's text (unless ``tables`` is False: already printed as each finished), then
-    the summary block: one line per study and reading (wrapped at ``width``), the claims'
-    tally, where the report and the results folder are."""
-    from ..analysis.tables import terminal_width, wrap_text
-
-    w = width or terminal_width()
-    parts = [study_text(s, rep.quick, w, colour) for s in rep.studies] if tables else []
-    parts.append(wrap_text("== summary", w, indent=0, style="bold blue" if colour else None,
-                           colour=colour))
-    for line in front_lines(rep):
-        head, sep, rest = line.partition(": ")
-        parts.append(wrap_text(rest if sep else head, w, indent=2, hang=4,
-                               lead=head + ": " if sep else "",
-                               lead_style="bold" if colour else None, colour=colour))
-    counts: dict[str, int] = {}
-    for s in rep.studies:
-        for k, n in s.verdict_counts().items():
-            counts[k] = counts.get(k, 0) + n
-    if counts:
-        parts.append(wrap_text(", ".join(f"{n} {k}" for k, n in counts.items()), w, indent=2,
-                               hang=4, lead="claims: ", colour=colour))
-    if rep.report is not None:
-        parts.append(wrap_text(str(rep.report), w, indent=0, hang=2, lead="report: ",
-                               colour=colour))
-    parts.append(wrap_text(f"{rep.out} ({rep.elapsed:.1f} s)", w, indent=0, hang=2,
-                           lead="results folder: ", colour=colour))
-    return "\n".join(parts)
