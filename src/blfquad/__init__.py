@@ -4,17 +4,18 @@ The public API, re-exported explicitly.  Roles (``docs/architecture.md``): plant
 :mod:`blfquad.models`, controllers in :mod:`blfquad.controllers`, references in
 :mod:`blfquad.references`, sensors and disturbances in :mod:`blfquad.disturbances`, missions and
 worlds in :mod:`blfquad.scenarios`, the engine in :mod:`blfquad.sim`, metrics, tables and
-figures in :mod:`blfquad.analysis`, flying and measuring missions in :mod:`blfquad.studies`.  Array layouts are documented in :mod:`blfquad.layout`.
+figures in :mod:`blfquad.analysis`, flying and measuring missions in :mod:`blfquad.studies`,
+the thesis's reproduction in :mod:`blfquad.thesis` (``reproduce``) and its rendering in
+:mod:`blfquad.report`.  Array layouts are documented in :mod:`blfquad.layout`.
 """
-
-from typing import TYPE_CHECKING
 
 from ._cache import configure as _configure_cache
 
 _configure_cache()  # before any compiled module: Numba reads its cache folder once
 
-# The public API by module, imported on first use (PEP 562): ``import blfquad`` stays light, so
-# the ``blfquad`` command's heavy imports (Numba, the compiled modules) happen inside its ``main``,
+# The public API by module, listed once: ``__all__``, ``dir()`` and the lazy imports derive from
+# it.  Names are imported on first use (PEP 562): ``import blfquad`` stays light, so the
+# ``blfquad`` command's heavy imports (Numba, the compiled modules) happen inside its ``main``,
 # where Ctrl-C ends with one line and exit code 130.
 _API = {
     ".config": ("ConfigError",),
@@ -37,27 +38,10 @@ _API = {
     ".sim.result": ("BatchResult", "EventRecord", "Outcome", "OutcomeKind", "Saturation",
                     "SimResult"),
     ".sim.simulate": ("Event", "Limits", "simulate", "simulate_batch", "simulate_many"),
+    ".report.html": ("build_html", "write_report"),
+    ".thesis.reproduce": ("reproduce",),
 }
 _WHERE = {name: module for module, names in _API.items() for name in names}
-
-
-if TYPE_CHECKING:  # the same names, for type checkers and IDEs
-    from .config import ConfigError
-    from .controllers.base import Command, Controller
-    from .controllers.blf import AsymmetricBLF, SymmetricBLF
-    from .controllers.geometric import GeometricController
-    from .controllers.open_loop import ConstantWrench
-    from .controllers.pid import ComputedTorquePID
-    from .controllers.robust import BLFNominalController, FullStateBLFAdaptiveController, FullStateBLFController, FullStateBLFNominalController, RobustGains, RSBAdaptiveController, RSBController, SMCController
-    from .disturbances.sensors import QuadrotorSensor, Sensor
-    from .models.manipulator import ManipulatorConfig, ManipulatorPlant
-    from .models.quadrotor import Payload, QuadrotorConfig, QuadrotorPlant, load_vehicle
-    from .models.rotors import RotorAllocator
-    from .references.euler_lagrange import SinusoidReference
-    from .references.polynomial import MinimumJerkSegments, MinimumSnapTrajectory
-    from .references.quadrotor import CircleReference, HoverReference
-    from .sim.result import BatchResult, EventRecord, Outcome, OutcomeKind, Saturation, SimResult
-    from .sim.simulate import Event, Limits, simulate, simulate_batch, simulate_many
 
 
 def __getattr__(name: str):
