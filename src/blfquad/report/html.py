@@ -1,4 +1,4 @@
-"""The self-contained ``report.html`` of a :class:`~blfquad.thesis.reproduce.Reproduction`.
+"""The self-contained ``report.html`` of a :class:`~blfquad.report.content.Reproduction`.
 
 One file, no network: CSS inline, figures as base64 PNG data URIs, the 3D flight views drawn by
 plotly.js (the copy the ``plotly`` package ships, embedded once in ``<script id="plotly-bundle">``)
@@ -21,14 +21,13 @@ from pathlib import Path
 import numpy as np
 
 from ..scenarios.world import plane_basis
-from .markup import esc, figure, png_uri, verdict_item
+from .markup import el, esc, figure, png_uri, section, verdict_item
 from .results_table import ended_from_summary, not_compared, table_html, tolerance
 from .sections import baselines_html, chapter4_html, future_work_html, map_html, nested_html
 
 __all__ = ["build_html", "ended_from_summary", "mission_scene", "not_compared", "table_html",
            "write_report"]
 
-_E = esc
 
 
 # --- the 3D scene ----------------------------------------------------------------------------
@@ -205,7 +204,7 @@ def mission_scene(report) -> dict:
         data.append(dict(type="scatter3d", mode="lines", name=f.controller, legendgroup=f.controller,
                          **_xyz(p[k]), line=dict(color=colour, width=4, dash=_dash(ls)),
                          customdata=cd,
-                         hovertemplate=(f"<b>{_E(f.controller)}</b><br>t = %{{customdata[0]:.2f}} s"
+                         hovertemplate=(f"<b>{esc(f.controller)}</b><br>t = %{{customdata[0]:.2f}} s"
                                         "<br>position error (%{customdata[1]:.3f}, "
                                         "%{customdata[2]:.3f}, %{customdata[3]:.3f}) m"
                                         f"<br>bound ±({btxt}) m<br>largest |e|/bound "
@@ -216,7 +215,7 @@ def mission_scene(report) -> dict:
                          legendgroup=f.controller, showlegend=False, **_xyz(p[:1]),
                          marker=dict(size=7, color=colour, symbol="diamond",
                                      line=dict(color="#000000", width=1)),
-                         hovertemplate=f"{_E(f.controller)} at the slider's time<extra></extra>"))
+                         hovertemplate=f"{esc(f.controller)} at the slider's time<extra></extra>"))
         for d in f.drops:
             rt = float(d.release_time)
             events.append((rt, f"{f.controller} releases {d.target}"))
@@ -405,16 +404,14 @@ window.addEventListener('load',function(){
 def _assumptions_html(items) -> str:
     out = []
     for _, lines in items:
-        body = []
-        for ln in lines:
-            cls = "fail" if "FAIL" in ln else "ok" if "[ok]" in ln or "hold" in ln else ""
-            body.append(f'<span class="{cls}">{_E(ln)}</span>')
-        out.append('<div class="assume">' + "\n".join(body) + "</div>")
+        body = [el("span", ln, cls="fail" if "FAIL" in ln else
+                   "ok" if "[ok]" in ln or "hold" in ln else "") for ln in lines]
+        out.append(el("div", html="\n".join(body), cls="assume"))
     return "".join(out)
 
 
 def _legend(scene) -> str:
-    names = ", ".join(f'<b style="color:{p["color"]}">{_E(p["label"])}</b>'
+    names = ", ".join(f'<b style="color:{p["color"]}">{esc(p["label"])}</b>'
                       for p in scene.get("paths", []))
     return ('<div class="hint">Paths: ' + names + ". Click a legend entry to hide or show it "
             "(double-click: only it); drag to rotate, scroll to zoom, right-drag to pan; hover a "
@@ -423,52 +420,54 @@ def _legend(scene) -> str:
             "orange circles the drop targets.</div>")
 
 
+def _anchor(s) -> str:
+    """A study's section id: its name, with ``-designed`` for the designed reading."""
+    return s.name if getattr(s, "reading", "thesis") == "thesis" else f"{s.name}-{s.reading}"
+
+
 def _study_html(s, out: Path, k: int) -> str:
-    folder = _E(s.folder.relative_to(out).as_posix())
     th = s.thesis_horizon
     of = (f" of the thesis's {th:g} s" if th is not None and abs(th - s.duration) > tolerance(th)
           else "")
-    anchor = s.name if getattr(s, "reading", "thesis") == "thesis" else f"{s.name}-{s.reading}"
-    h = [f'<section id="{_E(anchor)}"><h2>{_E(s.title)}</h2>',
-         (f'<p class="meta">{_E(s.description)} — horizon {s.duration:g} s{_E(of)}, ran in '
-          f"{s.elapsed:.1f} s; files in <code>{folder}/</code></p>")]
+    h = [el("p", cls="meta", html=(
+        f"{esc(s.description)} — horizon {s.duration:g} s{esc(of)}, ran in {s.elapsed:.1f} s; "
+        f"files in <code>{esc(s.folder.relative_to(out).as_posix())}/</code>"))]
     summary = next((t for t in s.tables if t.key == "summary"), None)
     ended = ended_from_summary(summary.rows, s.duration) if summary is not None else {}
-    h.append("<h3>The thesis's claims, checked on our run</h3><ul class=\"claims\">")
-    h += [verdict_item(v) for v in s.claims]
-    h.append("</ul><h3>Outcome of each run</h3><ul>")
-    h += [f"<li><b>{_E(lbl)}</b>: {_E(o)}</li>" for lbl, o in s.outcomes]
-    h += [f"<li>{_E(d)}</li>" for d in s.drops]
-    h.append("</ul><details class=\"detail\"><summary>Tables, 3D view, figures and assumption "
-             "checks of this study</summary>")
+    h.append(el("h3", "The thesis's claims, checked on our run")
+             + el("ul", html="".join(verdict_item(v) for v in s.claims), cls="claims"))
+    h.append(el("h3", "Outcome of each run") + el("ul", html="".join(
+        [el("li", html=f"<b>{esc(lbl)}</b>: {esc(o)}") for lbl, o in s.outcomes]
+        + [el("li", d) for d in s.drops])))
+    d = [el("summary", "Tables, 3D view, figures and assumption checks of this study")]
     for t in s.tables:
-        h.append(f"<h3>{_E(t.title)}</h3>")
+        d.append(el("h3", t.title))
         if t.compare and not any(r.get("source") == "thesis" for r in t.rows):
-            h.append("<p>The thesis publishes no table for this study.</p>")
-        h.append(table_html(t, out, thesis=th, horizon=s.duration, ended=ended))
+            d.append(el("p", "The thesis publishes no table for this study."))
+        d.append(table_html(t, out, thesis=th, horizon=s.duration, ended=ended))
     if not any(t.compare for t in s.tables):
-        h.append("<p class=\"meta\">The thesis gives figures, not a table, for this study: "
-                 "the table above is ours only.</p>")
+        d.append(el("p", cls="meta", text="The thesis gives figures, not a table, for this "
+                    "study: the table above is ours only."))
     if s.scene is not None:
         sid = f"scene-{k}"
         fig = {k: s.scene[k] for k in ("data", "layout", "frames") if k in s.scene}
-        h.append("<h3>3D view of each flight</h3><div class=\"viewer\">"
-                 f'<div class="view3d" data-scene="{sid}" role="img" aria-label="3D paths">'
-                 "</div>" + _legend(s.scene) + "</div>")
-        h.append(f'<script type="application/json" id="{sid}">'
+        d.append(el("h3", "3D view of each flight") + el("div", cls="viewer", html=(
+            el("div", cls="view3d", data_scene=sid, role="img", aria_label="3D paths")
+            + _legend(s.scene))))
+        d.append(f'<script type="application/json" id="{sid}">'
                  + json.dumps(fig, separators=(",", ":")).replace("</", "<\\/")
                  + "</script>")
-    h.append("<h3>Figures</h3>")
-    h += [figure(cap, png_uri(p), Path(p).name) for cap, p in s.figures]
-    h.append("<h3>Assumption check of each run</h3>")
-    h.append(_assumptions_html(s.assumptions) if s.assumptions else "<p>No check for this "
-             "study.</p>")
-    h.append("</details></section>")
-    return "".join(h)
+    d.append(el("h3", "Figures"))
+    d += [figure(cap, png_uri(p), Path(p).name) for cap, p in s.figures]
+    d.append(el("h3", "Assumption check of each run"))
+    d.append(_assumptions_html(s.assumptions) if s.assumptions else
+             el("p", "No check for this study."))
+    h.append(el("details", html="".join(d), cls="detail"))
+    return section(_anchor(s), s.title, "".join(h))
 
 
 def build_html(rep) -> str:
-    """The report page of a :class:`~blfquad.thesis.reproduce.Reproduction` as a string."""
+    """The report page of a :class:`~blfquad.report.content.Reproduction` as a string."""
     from importlib.metadata import PackageNotFoundError, version
 
     try:
@@ -488,18 +487,14 @@ def _build(rep, version) -> str:
     mode = ("quick run (shortened horizons: a first look; no table is compared with the "
             "thesis's, and a claim about a part of the mission the run does not reach is not "
             "tested)" if rep.quick else "full horizons")
-    def anchor(s):
-        return s.name if getattr(s, "reading", "thesis") == "thesis" else f"{s.name}-{s.reading}"
-
-    nav = "".join(f'<a href="#{_E(anchor(s))}">{_E(getattr(s, "key", s.name))}</a>'
+    nav = "".join(el("a", getattr(s, "key", s.name), href=f"#{_anchor(s)}")
                   for s in rep.studies)
     front = getattr(rep, "front", None) or []
-    glance = ("<section id=\"glance\"><h2>At a glance</h2><p class=\"meta\">One line per study "
-              "and reading: the claims' verdicts, the proposed controller's outcome and the "
-              "number our measurements found decisive. The designed reading: "
-              f"{_E(getattr(rep, 'design_rule', ''))}.</p><ul class=\"claims\">"
-              + "".join(f"<li>{_E(line)}</li>" for line in front) + "</ul></section>"
-              if front else "")
+    glance = section("glance", "At a glance", el("p", cls="meta", text=(
+        "One line per study and reading: the claims' verdicts, the proposed controller's "
+        "outcome and the number our measurements found decisive. The designed reading: "
+        f"{getattr(rep, 'design_rule', '')}.")) + el("ul", cls="claims", html="".join(
+            el("li", line) for line in front))) if front else ""
     body = "".join(_study_html(s, out, k) for k, s in enumerate(rep.studies))
     if getattr(rep, "map", None) is not None:
         nav += '<a href="#map">map</a>'
@@ -522,8 +517,8 @@ def _build(rep, version) -> str:
         "<title>blfquad reproduce: the thesis's studies</title>"
         f"<style>{_CSS}</style><script>{_HEAD_JS}</script></head><body><main>"
         "<h1>The thesis's studies, reproduced with blfquad</h1>"
-        f"<p class=\"meta\">blfquad {_E(str(version))}; {mode}; "
-        f"{len(rep.studies)} studies in {rep.elapsed:.1f} s; claims: {_E(tally) or 'none'}.</p>"
+        f"<p class=\"meta\">blfquad {esc(str(version))}; {mode}; "
+        f"{len(rep.studies)} studies in {rep.elapsed:.1f} s; claims: {esc(tally) or 'none'}.</p>"
         "<p class=\"meta\">The thesis's numbers come from Gazebo/RotorS (chapter 3) and a real "
         "quadrotor (chapter 4); ours from this project's simulator. In the tables the thesis's "
         "row of each controller sits above ours (grey); where our flight covered the horizon "

@@ -1,5 +1,6 @@
-"""The thesis's reproduction: its readings' studies, claims and their rules, maps and chapter
-studies, flown and decided here and handed to :mod:`blfquad.report` to render.
+"""The thesis's reproduction: its studies (flown in both readings of
+:mod:`blfquad.studies.readings`), its claims and their rules, its maps and chapter studies, flown
+and decided here and handed to :mod:`blfquad.report` to render.
 
 :func:`reproduce` (``blfquad reproduce``) flies the studies and writes the results folder;
 :mod:`~blfquad.thesis.claims` states the thesis's claims with verdicts from a run;
