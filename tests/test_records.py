@@ -39,11 +39,6 @@ ALLOWED = {
     ("design.py", "law[1:1 + nf]"): "rows of the design model's law matrix (command, nf filter "
                                     "rows, errors), stacked in the lines above",
     ("design.py", "law[1 + nf:]"): "the error rows of the same law matrix",
-    # owned by other parts of #24 this round; a declaration there is more than a one-line edit
-    ("mission.py", "ap[1]"): "envs' rotor-speed actuator parameters (w_min, w_max): pending, "
-                             "envs/ is being changed by another part of #24",
-    ("claims.py", "u[:, 1:4]"): "pending: report/claims.py moves to thesis/ in another part of "
-                                "#24; then u[:, L.QU_MOMENT]",
 }
 
 

@@ -66,13 +66,21 @@ ACTIONS = ("wrench", "rotor_speeds")
 OBS_N = L.QY_N + L.QR_N
 
 
+#: Parameters of the rotor-speed action's actuator (:func:`clip_rotor_speeds`).
+SPEED_CLIP = L.Layout("envs.speed_clip", "rotor limits of the rotor-speed action's actuator", [
+    L.Field("w_min", (), "rad/s", "lowest rotor speed"),
+    L.Field("w_max", (), "rad/s", "highest rotor speed"),
+])
+_W_MIN, _W_MAX = SPEED_CLIP.offsets("w_min", "w_max")
+
+
 @njit(cache=True)
 def clip_rotor_speeds(u, ap, u_in, sat):
     """Actuator of the rotor-speed action (engine ``actuate`` signature): the commanded speeds
-    clipped to ``[ap[0], ap[1]]`` rad/s, the rotor limits; counts clipped control steps."""
+    clipped to the rotor limits ``ap`` (:data:`SPEED_CLIP`); counts clipped control steps."""
     clipped = False
     for i in range(u.shape[0]):
-        w = min(max(u[i], ap[0]), ap[1])
+        w = min(max(u[i], ap[_W_MIN]), ap[_W_MAX])
         if w != u[i]:
             clipped = True
         u_in[i] = w

@@ -1,4 +1,4 @@
-"""The self-contained ``report.html`` of a :class:`~blfquad.report.reproduce.Reproduction`.
+"""The self-contained ``report.html`` of a :class:`~blfquad.report.content.Reproduction`.
 
 One file, no network: CSS inline, figures as base64 PNG data URIs, the 3D flight views drawn by
 plotly.js (the copy the ``plotly`` package ships, embedded once in ``<script id="plotly-bundle">``)
@@ -14,8 +14,6 @@ the tests read it from a headless browser.
 
 from __future__ import annotations
 
-import base64
-import html
 import json
 import math
 from pathlib import Path
@@ -23,9 +21,13 @@ from pathlib import Path
 import numpy as np
 
 from ..scenarios.world import plane_basis
-from .claims import FAILS, HOLDS, PARTLY, UNTESTED, thesis_horizon
+from .markup import el, esc, figure, png_uri, section, verdict_item
+from .results_table import ended_from_summary, not_compared, table_html, tolerance
+from .sections import baselines_html, chapter4_html, future_work_html, map_html, nested_html
 
-_E = html.escape
+__all__ = ["build_html", "ended_from_summary", "mission_scene", "not_compared", "table_html",
+           "write_report"]
+
 
 
 # --- the 3D scene ----------------------------------------------------------------------------
@@ -202,7 +204,7 @@ def mission_scene(report) -> dict:
         data.append(dict(type="scatter3d", mode="lines", name=f.controller, legendgroup=f.controller,
                          **_xyz(p[k]), line=dict(color=colour, width=4, dash=_dash(ls)),
                          customdata=cd,
-                         hovertemplate=(f"<b>{_E(f.controller)}</b><br>t = %{{customdata[0]:.2f}} s"
+                         hovertemplate=(f"<b>{esc(f.controller)}</b><br>t = %{{customdata[0]:.2f}} s"
                                         "<br>position error (%{customdata[1]:.3f}, "
                                         "%{customdata[2]:.3f}, %{customdata[3]:.3f}) m"
                                         f"<br>bound ±({btxt}) m<br>largest |e|/bound "
@@ -213,7 +215,7 @@ def mission_scene(report) -> dict:
                          legendgroup=f.controller, showlegend=False, **_xyz(p[:1]),
                          marker=dict(size=7, color=colour, symbol="diamond",
                                      line=dict(color="#000000", width=1)),
-                         hovertemplate=f"{_E(f.controller)} at the slider's time<extra></extra>"))
+                         hovertemplate=f"{esc(f.controller)} at the slider's time<extra></extra>"))
         for d in f.drops:
             rt = float(d.release_time)
             events.append((rt, f"{f.controller} releases {d.target}"))
@@ -399,158 +401,17 @@ window.addEventListener('load',function(){
 })();
 """
 
-_BADGE = {HOLDS: "b-holds", FAILS: "b-fails", PARTLY: "b-partly", UNTESTED: "b-untested"}
-
-
-def _png_uri(path: Path) -> str:
-    return "data:image/png;base64," + base64.b64encode(Path(path).read_bytes()).decode("ascii")
-
-
-def _is_num(v) -> bool:
-    return isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
-
-
-def _ratio_mark(ours: float, theirs: float) -> tuple[str, str]:
-    """(css class, annotation) marking our number against the thesis's."""
-    if not (math.isfinite(ours) and math.isfinite(theirs)):
-        return "", ""
-    if theirs == 0.0:
-        d = ours - theirs
-        return ("close" if abs(d) < 1e-3 else "worse"), f"Δ{d:+.3g}"
-    r = ours / theirs
-    cls = "worse" if r > 1.25 else "better" if r < 0.8 else "close"
-    return cls, f"×{r:.3g}"
-
-
-def _tol(horizon: float) -> float:
-    return 1e-3 * abs(horizon) + 1e-6
-
-
-def ended_from_summary(rows, horizon: float) -> dict[str, str]:
-    """``{controller: "ended at t = … s (outcome)"}`` from a mission's summary rows (``flown_s``,
-    ``outcome``) for the flights that stopped before ``horizon`` s; the fallback for error rows
-    that do not say how long their flight lasted."""
-    out = {}
-    for r in rows:
-        flown, name = r.get("flown_s"), r.get("controller")
-        if name is None or not _is_num(flown):
-            continue
-        if float(flown) < horizon - _tol(horizon):
-            out[name] = f"ended at t = {float(flown):.2f} s ({r.get('outcome', 'stopped')})"
-    return out
-
-
-def not_compared(row: dict, horizon: float | None = None, thesis: float | None = None,
-                 ended: dict | None = None) -> str:
-    """Why our ``row`` is not compared with the thesis's (``""`` when it is).
-
-    A row is compared only if its flight covered the whole horizon and that horizon is the one
-    the thesis flew.  Reads the row's ``ended`` (text, ``""`` for a whole flight), ``flown_s`` and
-    ``horizon_s``; without them, ``ended`` (controller -> text, e.g. from
-    :func:`ended_from_summary`) and ``horizon`` (s) stand in.  ``thesis``: the thesis's horizon,
-    s (None: unknown, not checked).
-    """
-    h_raw = row.get("horizon_s", horizon)
-    h = float(h_raw) if h_raw is not None and _is_num(h_raw) else None
-    text = row.get("ended")
-    if text is None and _is_num(row.get("flown_s")) and h is not None:
-        flown = float(row["flown_s"])
-        text = f"ended at t = {flown:.2f} s" if flown < h - _tol(h) else ""
-    if text is None:
-        text = (ended or {}).get(row.get("controller"), "")
-    if text:
-        return str(text)
-    if thesis is not None and h is not None and abs(h - thesis) > _tol(thesis):
-        return (f"over {h:g} s of the thesis's {thesis:g} s" if h < thesis else
-                f"over {h:g} s; the thesis flew {thesis:g} s")
-    return ""
-
-
-def table_html(table, out: Path, thesis: float | None = None, horizon: float | None = None,
-               ended: dict | None = None) -> str:
-    """A results table as HTML; for ``compare`` tables the thesis's row of each controller sits
-    above ours and our numbers are marked against it (×ratio; red worse by > 25 %, green better
-    by > 20 %, yellow within that) — only where our flight covered the thesis's horizon
-    (:func:`not_compared`); other rows show their numbers uncoloured, with the reason beside the
-    controller (``data-compared="no"``).
-
-    Parameters
-    ----------
-    thesis : float, optional
-        The horizon the thesis flew, s.
-    horizon : float, optional
-        Our run's horizon, s, for rows without ``horizon_s``.
-    ended : dict, optional
-        Controller -> "ended at …" for rows without ``ended``/``flown_s``.
-    """
-    from ..analysis.tables import format_cell
-
-    rel = Path(table.csv).relative_to(out).as_posix()
-    rows = list(enumerate(table.rows))
-    refs = {}
-    if table.compare:
-        refs = {r["controller"]: r for _, r in rows if r.get("source") == "thesis"}
-        order = []
-        for ctrl in dict.fromkeys(r["controller"] for _, r in rows):
-            mine = [(i, r) for i, r in rows if r["controller"] == ctrl]
-            order += [(i, r) for i, r in mine if r.get("source") == "thesis"]
-            order += [(i, r) for i, r in mine if r.get("source") != "thesis"]
-        rows = order
-    why = {i: not_compared(r, horizon, thesis, ended) for i, r in rows
-           if refs and r.get("source", "ours") != "thesis"}
-    note_col = next((c.key for c in table.columns if c.key == "controller"),
-                    table.columns[0].key if table.columns else None)
-    h = []
-    skipped = [(table.rows[i].get("controller", "?"), w) for i, w in why.items() if w]
-    if skipped:
-        h.append('<p class="uncompared">Not compared with the thesis (no colour, no ×ratio): '
-                 + "; ".join(f"{_E(str(c))} {_E(w)}" for c, w in skipped) + ".</p>")
-    # a table whose rows are named by (source, controller) keeps both columns in view
-    key2 = " key2" if [c.key for c in table.columns[:2]] == ["source", "controller"] else ""
-    h.append(f'<div class="scroll"><table class="results{key2}" data-csv="{_E(rel)}" '
-             f'data-table="{_E(table.key)}"><thead><tr>')
-    h += [f"<th>{_E(c.header)}</th>" for c in table.columns]
-    h.append("</tr></thead><tbody>")
-    for i, r in rows:
-        src = r.get("source", "ours")
-        reason = why.get(i, "")
-        attrs = f' data-compared="no" data-note="{_E(reason)}"' if reason else ""
-        h.append(f'<tr data-csv-row="{i}" class="{_E(str(src))}"{attrs}>')
-        ref = refs.get(r.get("controller")) if src != "thesis" and not reason else None
-        for c in table.columns:
-            v = r.get(c.key)
-            if _is_num(v):
-                cls, note, title = ("", "", "")
-                if ref is not None and _is_num(ref.get(c.key)):
-                    cls, note = _ratio_mark(float(v), float(ref[c.key]))
-                    title = f' title="thesis {float(ref[c.key]):g}"' if note else ""
-                note_html = f'<span class="ratio">{_E(note)}</span>' if note else ""
-                h.append(f'<td class="{_E(("num " + cls).strip())}" data-col="{_E(c.key)}" '
-                         f'data-value="{float(v)!r}"{title}><span class="v">'
-                         f"{_E(format_cell(v, c.fmt))}</span>{note_html}</td>")
-            else:
-                note = (f'<span class="note">{_E(reason)}</span>' if reason and c.key == note_col
-                        else "")
-                h.append(f'<td data-col="{_E(c.key)}"><span class="v">{_E(format_cell(v, c.fmt))}'
-                         f"</span>{note}</td>")
-        h.append("</tr>")
-    h.append("</tbody></table></div>")
-    return "".join(h)
-
-
 def _assumptions_html(items) -> str:
     out = []
     for _, lines in items:
-        body = []
-        for ln in lines:
-            cls = "fail" if "FAIL" in ln else "ok" if "[ok]" in ln or "hold" in ln else ""
-            body.append(f'<span class="{cls}">{_E(ln)}</span>')
-        out.append('<div class="assume">' + "\n".join(body) + "</div>")
+        body = [el("span", ln, cls="fail" if "FAIL" in ln else
+                   "ok" if "[ok]" in ln or "hold" in ln else "") for ln in lines]
+        out.append(el("div", html="\n".join(body), cls="assume"))
     return "".join(out)
 
 
 def _legend(scene) -> str:
-    names = ", ".join(f'<b style="color:{p["color"]}">{_E(p["label"])}</b>'
+    names = ", ".join(f'<b style="color:{p["color"]}">{esc(p["label"])}</b>'
                       for p in scene.get("paths", []))
     return ('<div class="hint">Paths: ' + names + ". Click a legend entry to hide or show it "
             "(double-click: only it); drag to rotate, scroll to zoom, right-drag to pan; hover a "
@@ -559,120 +420,54 @@ def _legend(scene) -> str:
             "orange circles the drop targets.</div>")
 
 
+def _anchor(s) -> str:
+    """A study's section id: its name, with ``-designed`` for the designed reading."""
+    return s.name if getattr(s, "reading", "thesis") == "thesis" else f"{s.name}-{s.reading}"
+
+
 def _study_html(s, out: Path, k: int) -> str:
-    folder = _E(s.folder.relative_to(out).as_posix())
-    th = thesis_horizon(s.name)
-    of = (f" of the thesis's {th:g} s" if th is not None and abs(th - s.duration) > _tol(th)
+    th = s.thesis_horizon
+    of = (f" of the thesis's {th:g} s" if th is not None and abs(th - s.duration) > tolerance(th)
           else "")
-    anchor = s.name if getattr(s, "reading", "thesis") == "thesis" else f"{s.name}-{s.reading}"
-    h = [f'<section id="{_E(anchor)}"><h2>{_E(s.title)}</h2>',
-         (f'<p class="meta">{_E(s.description)} — horizon {s.duration:g} s{_E(of)}, ran in '
-          f"{s.elapsed:.1f} s; files in <code>{folder}/</code></p>")]
+    h = [el("p", cls="meta", html=(
+        f"{esc(s.description)} — horizon {s.duration:g} s{esc(of)}, ran in {s.elapsed:.1f} s; "
+        f"files in <code>{esc(s.folder.relative_to(out).as_posix())}/</code>"))]
     summary = next((t for t in s.tables if t.key == "summary"), None)
     ended = ended_from_summary(summary.rows, s.duration) if summary is not None else {}
-    h.append("<h3>The thesis's claims, checked on our run</h3><ul class=\"claims\">")
-    for v in s.claims:
-        h.append(f'<li><span class="badge {_BADGE.get(v.status, "")}">{_E(v.status)}</span>'
-                 f"{_E(v.claim)}<br><span class=\"evidence\">{_E(v.evidence)}"
-                 f"{' — ' + _E(v.source) if v.source else ''}</span></li>")
-    h.append("</ul><h3>Outcome of each run</h3><ul>")
-    h += [f"<li><b>{_E(lbl)}</b>: {_E(o)}</li>" for lbl, o in s.outcomes]
-    h += [f"<li>{_E(d)}</li>" for d in s.drops]
-    h.append("</ul><details class=\"detail\"><summary>Tables, 3D view, figures and assumption "
-             "checks of this study</summary>")
+    h.append(el("h3", "The thesis's claims, checked on our run")
+             + el("ul", html="".join(verdict_item(v) for v in s.claims), cls="claims"))
+    h.append(el("h3", "Outcome of each run") + el("ul", html="".join(
+        [el("li", html=f"<b>{esc(lbl)}</b>: {esc(o)}") for lbl, o in s.outcomes]
+        + [el("li", d) for d in s.drops])))
+    d = [el("summary", "Tables, 3D view, figures and assumption checks of this study")]
     for t in s.tables:
-        h.append(f"<h3>{_E(t.title)}</h3>")
+        d.append(el("h3", t.title))
         if t.compare and not any(r.get("source") == "thesis" for r in t.rows):
-            h.append("<p>The thesis publishes no table for this study.</p>")
-        h.append(table_html(t, out, thesis=th, horizon=s.duration, ended=ended))
+            d.append(el("p", "The thesis publishes no table for this study."))
+        d.append(table_html(t, out, thesis=th, horizon=s.duration, ended=ended))
     if not any(t.compare for t in s.tables):
-        h.append("<p class=\"meta\">The thesis gives figures, not a table, for this study: "
-                 "the table above is ours only.</p>")
+        d.append(el("p", cls="meta", text="The thesis gives figures, not a table, for this "
+                    "study: the table above is ours only."))
     if s.scene is not None:
         sid = f"scene-{k}"
         fig = {k: s.scene[k] for k in ("data", "layout", "frames") if k in s.scene}
-        h.append("<h3>3D view of each flight</h3><div class=\"viewer\">"
-                 f'<div class="view3d" data-scene="{sid}" role="img" aria-label="3D paths">'
-                 "</div>" + _legend(s.scene) + "</div>")
-        h.append(f'<script type="application/json" id="{sid}">'
+        d.append(el("h3", "3D view of each flight") + el("div", cls="viewer", html=(
+            el("div", cls="view3d", data_scene=sid, role="img", aria_label="3D paths")
+            + _legend(s.scene))))
+        d.append(f'<script type="application/json" id="{sid}">'
                  + json.dumps(fig, separators=(",", ":")).replace("</", "<\\/")
                  + "</script>")
-    h.append("<h3>Figures</h3>")
-    for cap, p in s.figures:
-        h.append(f'<figure><img class="figure" alt="{_E(cap)}" src="{_png_uri(p)}">'
-                 f"<figcaption>{_E(cap)} (<code>{_E(Path(p).name)}</code>)</figcaption></figure>")
-    h.append("<h3>Assumption check of each run</h3>")
-    h.append(_assumptions_html(s.assumptions) if s.assumptions else "<p>No check for this "
-             "study.</p>")
-    h.append("</details></section>")
-    return "".join(h)
-
-
-def _map_html(m, out: Path) -> str:
-    """The reproducibility map's section (:class:`~blfquad.campaigns.grid.MapResult`)."""
-    from ..campaigns.grid import CLAIMS, LABELS
-
-    sp = m.spec
-    try:
-        table_rel = str((Path(m.out) / "map.parquet").relative_to(out))
-    except ValueError:
-        table_rel = str(Path(m.out) / "map.parquet")
-    horizon = ", ".join(f"{k} {v:g} s" for k, v in sp.horizon.items()) or "the whole missions"
-    h = ['<section id="map"><h2>Reproducibility map: where each claim holds</h2>',
-         f'<p class="meta">{sp.runs} configurations per mission, each flown by '
-         f'{", ".join(c.upper() for c in sp.controllers)} (paired: the same draw and seed) in '
-         f'{", ".join(sp.missions)} over {_E(horizon)}; campaign seed {sp.seed}. Every '
-         "configuration draws each parameter uniformly from its levels (a random sample of the "
-         "level grid with replacement), so the share of runs where a claim holds estimates the "
-         "share of the grid where it holds, with a 95 % Wilson interval. The rows are kept in "
-         f"<code>{_E(table_rel)}</code> (one per flight, column <code>mission</code> first; "
-         "<code>blfquad.campaigns.grid.load_map</code> reloads them without flying).</p>",
-         '<div class="scroll"><table class="results"><thead><tr><th>parameter</th>'
-         "<th>levels</th>"]
-    missions = list(m.references)
-    for mis in missions:
-        h.append(f"<th>thesis ({_E(mis)})</th><th>designed reading ({_E(mis)})</th>")
-    h.append("</tr></thead><tbody>")
-    for name, levels in sp.levels.items():
-        h.append(f"<tr><td>{_E(LABELS.get(name, name))} <code>{_E(name)}</code></td>"
-                 f"<td>{_E(', '.join(f'{v:g}' for v in levels))}</td>")
-        for mis in missions:
-            ref = m.references[mis]
-            h.append(f'<td class="num">{ref["thesis"][name]:.4g}</td>'
-                     f'<td class="num">{ref["designed"][name]:.4g}</td>')
-        h.append("</tr>")
-    h.append("</tbody></table></div>")
-    h.append('<div class="scroll"><table class="results" data-table="map-claims"><thead><tr>'
-             "<th>mission</th><th>claim</th><th>holds in (share of the grid)</th>"
-             "<th>rule (from the rows)</th></tr></thead><tbody>")
-    rules = {c.key: c for c in CLAIMS}
-    for mis, fr in m.fractions.items():
-        for key, f in fr.items():
-            c = rules[key]
-            h.append(f'<tr data-claim="{_E(key)}" data-mission="{_E(mis)}" '
-                     f'data-k="{f.k}" data-n="{f.n}"><td>{_E(mis)}</td><td>{_E(c.text)}</td>'
-                     f"<td>{_E(f.text())}</td><td>{_E(c.rule)}</td></tr>")
-        for ctrl, f in m.completion.get(mis, {}).items():
-            h.append(f"<tr><td>{_E(mis)}</td><td>{_E(ctrl.upper())} completes the horizon</td>"
-                     f"<td>{_E(f.text())}</td><td>outcome 'completed'</td></tr>")
-    h.append("</tbody></table></div>")
-    h.append('<p class="meta">Heatmaps: the runs projected onto two parameters (the others '
-             "marginalised). Colour: the median largest |e|/bound of the cell's runs (green "
-             "below 1, red above; capped at 2) or, for a claim, the share of the cell's runs "
-             "where it holds; text: completed (or holding) runs / runs; hatched //: no run of "
-             "the cell completed; dotted: no run drawn there. <b>T</b> (black): the thesis's "
-             "printed values; <b>D</b> (blue, dashed): the designed reading's (nearest "
-             "levels); ★: the cell with the most successes, then the smallest ratio.</p>")
-    for cap, fig in m.figures:
-        h.append(f'<figure><img class="figure" alt="{_E(cap)}" src="{_png_uri(fig)}">'
-                 f"<figcaption>{_E(cap)} (<code>{_E(Path(fig).name)}</code>)</figcaption>"
-                 "</figure>")
-    h.append("</section>")
-    return "".join(h)
+    d.append(el("h3", "Figures"))
+    d += [figure(cap, png_uri(p), Path(p).name) for cap, p in s.figures]
+    d.append(el("h3", "Assumption check of each run"))
+    d.append(_assumptions_html(s.assumptions) if s.assumptions else
+             el("p", "No check for this study."))
+    h.append(el("details", html="".join(d), cls="detail"))
+    return section(_anchor(s), s.title, "".join(h))
 
 
 def build_html(rep) -> str:
-    """The report page of a :class:`~blfquad.report.reproduce.Reproduction` as a string."""
+    """The report page of a :class:`~blfquad.report.content.Reproduction` as a string."""
     from importlib.metadata import PackageNotFoundError, version
 
     try:
@@ -692,46 +487,38 @@ def _build(rep, version) -> str:
     mode = ("quick run (shortened horizons: a first look; no table is compared with the "
             "thesis's, and a claim about a part of the mission the run does not reach is not "
             "tested)" if rep.quick else "full horizons")
-    def anchor(s):
-        return s.name if getattr(s, "reading", "thesis") == "thesis" else f"{s.name}-{s.reading}"
-
-    nav = "".join(f'<a href="#{_E(anchor(s))}">{_E(getattr(s, "key", s.name))}</a>'
+    nav = "".join(el("a", getattr(s, "key", s.name), href=f"#{_anchor(s)}")
                   for s in rep.studies)
     front = getattr(rep, "front", None) or []
-    glance = ("<section id=\"glance\"><h2>At a glance</h2><p class=\"meta\">One line per study "
-              "and reading: the claims' verdicts, the proposed controller's outcome and the "
-              "number our measurements found decisive. The designed reading: "
-              f"{_E(getattr(rep, 'design_rule', ''))}.</p><ul class=\"claims\">"
-              + "".join(f"<li>{_E(line)}</li>" for line in front) + "</ul></section>"
-              if front else "")
+    glance = section("glance", "At a glance", el("p", cls="meta", text=(
+        "One line per study and reading: the claims' verdicts, the proposed controller's "
+        "outcome and the number our measurements found decisive. The designed reading: "
+        f"{getattr(rep, 'design_rule', '')}.")) + el("ul", cls="claims", html="".join(
+            el("li", line) for line in front))) if front else ""
     body = "".join(_study_html(s, out, k) for k, s in enumerate(rep.studies))
     if getattr(rep, "map", None) is not None:
         nav += '<a href="#map">map</a>'
-        body += _map_html(rep.map, out)
-    if getattr(rep, "chapter4", None) is not None:  # report/chapter4.py renders its section
+        body += map_html(rep.map, out, png_uri)
+    if getattr(rep, "chapter4", None) is not None:
         nav += '<a href="#chapter4">chapter-4 map</a>'
-        body += rep.chapter4.html(out)
-    if getattr(rep, "baselines", None) is not None:  # report.baselines owns the section
-        from .baselines import baselines_html, nested_html
-
+        body += chapter4_html(rep.chapter4, out)
+    if getattr(rep, "baselines", None) is not None:
         nav += '<a href="#baselines">baselines</a>'
         tray = getattr(rep, "baselines_tray", None)
-        extra = "" if tray is None else nested_html(tray, out, _png_uri,
+        extra = "" if tray is None else nested_html(tray, out, png_uri,
                                                     section_id="baselines-tray")
-        body += baselines_html(rep.baselines, out, png_uri=_png_uri, extra=extra)
-    if getattr(rep, "future_work", None) is not None:  # report.future_work owns the section
-        from .future_work import future_work_html
-
+        body += baselines_html(rep.baselines, out, png_uri=png_uri, extra=extra)
+    if getattr(rep, "future_work", None) is not None:
         nav += '<a href="#future-work">future work</a>'
-        body += future_work_html(rep.future_work, out, png_uri=_png_uri)
+        body += future_work_html(rep.future_work, out, png_uri=png_uri)
     return (
         "<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
         "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
         "<title>blfquad reproduce: the thesis's studies</title>"
         f"<style>{_CSS}</style><script>{_HEAD_JS}</script></head><body><main>"
         "<h1>The thesis's studies, reproduced with blfquad</h1>"
-        f"<p class=\"meta\">blfquad {_E(str(version))}; {mode}; "
-        f"{len(rep.studies)} studies in {rep.elapsed:.1f} s; claims: {_E(tally) or 'none'}.</p>"
+        f"<p class=\"meta\">blfquad {esc(str(version))}; {mode}; "
+        f"{len(rep.studies)} studies in {rep.elapsed:.1f} s; claims: {esc(tally) or 'none'}.</p>"
         "<p class=\"meta\">The thesis's numbers come from Gazebo/RotorS (chapter 3) and a real "
         "quadrotor (chapter 4); ours from this project's simulator. In the tables the thesis's "
         "row of each controller sits above ours (grey); where our flight covered the horizon "

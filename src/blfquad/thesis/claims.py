@@ -46,12 +46,9 @@ from importlib import resources
 
 import numpy as np
 
+from .. import layout as L
+from ..report.content import FAILS, HOLDS, PARTLY, UNTESTED, Verdict  # what a claim says
 from ..sim.result import run_ended, run_flown_span, run_lost
-
-HOLDS = "holds"
-FAILS = "does not hold"
-PARTLY = "partly"
-UNTESTED = "not tested"
 
 AXES = ("x", "y", "z", "phi", "theta", "psi")
 
@@ -59,36 +56,6 @@ AXES = ("x", "y", "z", "phi", "theta", "psi")
 #: of :func:`blfquad.analysis.missions.drop_transient`).
 RELEASE_WINDOW = 10.0
 _TOL = 1e-6
-
-
-@dataclass(frozen=True)
-class Verdict:
-    """One thesis claim and what our run says about it.
-
-    Attributes
-    ----------
-    claim : str
-        The thesis's claim in one line.
-    status : str
-        :data:`HOLDS`, :data:`FAILS`, :data:`PARTLY` or :data:`UNTESTED`.
-    evidence : str
-        The number(s) that decide it, in plain words (for :data:`UNTESTED`: why not).
-    source : str
-        Where the thesis says it (chapter / section).
-    """
-
-    claim: str
-    status: str
-    evidence: str
-    source: str = ""
-
-    def line(self) -> str:
-        """``[holds] claim — evidence`` for the terminal."""
-        return f"[{self.status}] {self.claim}: {self.evidence}"
-
-    def as_dict(self) -> dict:
-        return dict(claim=self.claim, status=self.status, evidence=self.evidence,
-                    source=self.source)
 
 
 # --- the usable span of a flight -------------------------------------------------------------
@@ -581,7 +548,7 @@ NOMINAL_OF = {"rsb": "blf-nominal", "fsblf": "fsblf-nominal"}
 def _peak_moment(flight) -> float:
     """Largest commanded body moment ‖(M_x, M_y, M_z)‖ recorded, N·m."""
     u = np.asarray(flight.result.u, float)
-    return float(np.max(np.linalg.norm(u[:, 1:4], axis=1))) if u.size else float("nan")
+    return float(np.max(np.linalg.norm(u[:, L.QU_MOMENT], axis=1))) if u.size else float("nan")
 
 
 def _footnote(report, prop: str, src: str) -> Verdict:
