@@ -80,8 +80,8 @@ def main() -> None:
     from blfquad.campaigns import LocalExecutor, load_campaign, run_campaign, run_seed
     from blfquad.campaigns.flight import Flyer
     from blfquad.campaigns.runner import warm_up
-    from blfquad.studies import load_mission as load_scenario
     from blfquad.sim.simulate import simulate, simulate_many
+    from blfquad.studies import load_mission as load_scenario
     from blfquad.studies.controllers import build_controller
 
     campaign = load_campaign("pipe", changes={"runs": args.runs,

@@ -37,9 +37,14 @@ from rotorpy.wind.default_winds import NoWind
 from rotorpy.world import World
 
 from blfquad import CircleReference, QuadrotorPlant, simulate
-from blfquad.adapters.rotorpy import (BlfquadMultirotor, convert_params,
-                                     geometric_like_se3control, hummingbird_params,
-                                     state_from_flat, state_to_x)
+from blfquad.adapters.rotorpy import (
+    BlfquadMultirotor,
+    convert_params,
+    geometric_like_se3control,
+    hummingbird_params,
+    state_from_flat,
+    state_to_x,
+)
 
 DURATION = 20.0  # s
 RATE = 100  # Hz, control (and RotorPy's step)

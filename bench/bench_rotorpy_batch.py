@@ -344,8 +344,9 @@ def main() -> None:
         print(f"RotorPy's batched simulator is not available ({why}): comparison skipped.\n"
               f"To compare, make a peer environment (nothing in blfquad needs torch):\n  {INSTALL}")
         return
-    import torch
     from importlib.metadata import version
+
+    import torch
 
     from blfquad.adapters.rotorpy import hummingbird_params
 

@@ -17,11 +17,11 @@ import tomllib
 
 import numpy as np
 
-from blfquad.controllers.design import payload_responses
 from blfquad import simulate
+from blfquad.analysis.loop import mission_payload_transitions
+from blfquad.controllers.design import payload_responses
 from blfquad.studies import load_mission
 from blfquad.studies.controllers import build_controller
-from blfquad.analysis.loop import mission_payload_transitions
 from blfquad.studies.flights import flight_kwargs
 from blfquad.studies.missions import scenario_path
 from blfquad.studies.readings import designed

@@ -27,8 +27,12 @@ from scipy.optimize import brentq
 from blfquad import RSBController, simulate_many
 from blfquad import layout as L
 from blfquad.controllers.robust import robust_step
-from blfquad.models.quadrotor import (QuadrotorPlant, load_vehicle, quadrotor_deriv,
-                                      quadrotor_post_step)
+from blfquad.models.quadrotor import (
+    QuadrotorPlant,
+    load_vehicle,
+    quadrotor_deriv,
+    quadrotor_post_step,
+)
 from blfquad.models.rotors import allocate, pack_allocation
 from blfquad.scenarios.mission import load_scenario
 

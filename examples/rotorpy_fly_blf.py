@@ -26,8 +26,12 @@ from rotorpy.trajectories.circular_traj import ThreeDCircularTraj
 from rotorpy.vehicles.multirotor import Multirotor
 from rotorpy.wind.default_winds import SinusoidWind
 
-from blfquad.adapters.rotorpy import (ABSTRACTIONS, RotorPyController, hummingbird_params,
-                                     state_from_flat)
+from blfquad.adapters.rotorpy import (
+    ABSTRACTIONS,
+    RotorPyController,
+    hummingbird_params,
+    state_from_flat,
+)
 from blfquad.controllers import robust
 
 # What the flight software believes (m̄ kg, J̄ kg·m²); the Hummingbird is 0.5 kg,

@@ -2,16 +2,22 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
 from blfquad import layout as L
 from blfquad.analysis.assumptions import adaptive_obligations, check_assumptions
 from blfquad.config import merge
 from blfquad.controllers import registry
-from blfquad.controllers.robust import (FullStateBLFAdaptiveController, FullStateBLFController,
-                                       RobustGains, RSBAdaptiveController, RSBController,
-                                       adapt_gain)
+from blfquad.controllers.robust import (
+    FullStateBLFAdaptiveController,
+    FullStateBLFController,
+    RobustGains,
+    RSBAdaptiveController,
+    RSBController,
+    adapt_gain,
+)
 from blfquad.models.quadrotor import QuadrotorPlant, load_vehicle
 from blfquad.references.quadrotor import HoverReference
 from blfquad.rotations import euler_to_quat_np

@@ -11,8 +11,13 @@ from numba import njit
 from blfquad import layout as L
 from blfquad.config import ConfigError
 from blfquad.models.quadrotor import Payload, QuadrotorPlant, load_vehicle
-from blfquad.models.rotors import (ALLOCATIONS, RotorAllocator, allocate, allocation_matrix,
-                                   pack_allocation)
+from blfquad.models.rotors import (
+    ALLOCATIONS,
+    RotorAllocator,
+    allocate,
+    allocation_matrix,
+    pack_allocation,
+)
 
 PELICAN = load_vehicle("pelican")
 X450 = load_vehicle("x450")

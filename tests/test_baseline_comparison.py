@@ -15,13 +15,20 @@ import pytest
 
 pytest.importorskip("osqp")
 
+from browser import needs_chromium, run_chromium, selfcheck  # noqa: E402
+
 from blfquad.campaigns.runner import InProcessExecutor  # noqa: E402
 from blfquad.controllers.base import step_times_us  # noqa: E402
 from blfquad.report.sections import baselines_html  # noqa: E402
-from blfquad.thesis.baselines import (FAULTS, ComparisonSpec,  # noqa: E402
-                                      comparison_campaign, comparison_stats, completed_mask,
-                                      load_comparison, run_comparison)
-from browser import needs_chromium, run_chromium, selfcheck  # noqa: E402
+from blfquad.thesis.baselines import (  # noqa: E402
+    FAULTS,
+    ComparisonSpec,
+    comparison_campaign,
+    comparison_stats,
+    completed_mask,
+    load_comparison,
+    run_comparison,
+)
 
 CONTROLLERS = ("rsb", "cbf", "mpc", "smc", "geometric")
 #: 2 runs, 1.5 s of pipe with the printed ε_p = 0.1 for the robust laws (at 100 Hz their outer
@@ -145,8 +152,8 @@ def test_bad_specs_name_the_field():
 
 
 def test_step_times_follow_the_inputs_and_refuse_mismatched_lengths():
-    from blfquad.controllers.geometric import GeometricController
     from blfquad import layout as L
+    from blfquad.controllers.geometric import GeometricController
 
     ctrl = GeometricController()
     n = 50
@@ -171,8 +178,8 @@ def test_the_section_shows_the_measured_table(tiny):
 
 @needs_chromium
 def test_the_report_page_with_the_section_renders_in_chromium(tiny, tmp_path):
-    from blfquad.report.html import write_report
     from blfquad.report.content import Reproduction
+    from blfquad.report.html import write_report
 
     rep = Reproduction(tiny.out, [], quick=True, baselines=tiny)
     page = write_report(rep, tiny.out / "report.html")
@@ -227,9 +234,9 @@ def test_reproduce_has_a_baselines_option():
 def test_the_tray_comparison_sits_inside_the_baselines_section(tiny, tmp_path):
     """``--baselines`` also flies chapter 4's law with the baselines on the tray campaign at its
     own law rate; its tables are a block of the one baselines section, not a second section."""
-    from blfquad.thesis.baselines import QUICK_TRAY_COMPARISON, TRAY_COMPARISON
-    from blfquad.report.html import build_html
     from blfquad.report.content import Reproduction
+    from blfquad.report.html import build_html
+    from blfquad.thesis.baselines import QUICK_TRAY_COMPARISON, TRAY_COMPARISON
 
     assert TRAY_COMPARISON.controllers[0] == "fsblf"
     assert TRAY_COMPARISON.rate_of("future_tray") == 600

@@ -25,8 +25,15 @@ import pytest
 
 from blfquad.campaigns.cli import main
 from blfquad.campaigns.flight import Flyer
-from blfquad.campaigns.runner import (CHUNKS, TABLE, InProcessExecutor, LocalExecutor,
-                                      plan_tasks, read_results, run_campaign)
+from blfquad.campaigns.runner import (
+    CHUNKS,
+    TABLE,
+    InProcessExecutor,
+    LocalExecutor,
+    plan_tasks,
+    read_results,
+    run_campaign,
+)
 from blfquad.campaigns.spec import load_campaign, parameter_rng, run_seed
 from blfquad.campaigns.summary import summarize, wilson_interval
 from blfquad.config import ConfigError

@@ -11,14 +11,21 @@ from blfquad.controllers.geometric import GeometricController
 from blfquad.controllers.mpc import MPCController
 from blfquad.controllers.open_loop import ConstantWrench
 from blfquad.controllers.pid import ComputedTorquePID
-from blfquad.controllers.robust import (BLFNominalController, FullStateBLFAdaptiveController,
-                                      FullStateBLFController, FullStateBLFFunnelController,
-                                      FullStateBLFNominalController, RSBAdaptiveController,
-                                      RSBController, RSBFunnelController, SMCController)
-from blfquad.references.schedules import ExponentialSchedule
+from blfquad.controllers.robust import (
+    BLFNominalController,
+    FullStateBLFAdaptiveController,
+    FullStateBLFController,
+    FullStateBLFFunnelController,
+    FullStateBLFNominalController,
+    RSBAdaptiveController,
+    RSBController,
+    RSBFunnelController,
+    SMCController,
+)
 from blfquad.controllers.saturation import FullStateBLFAWController, RSBAWController
 from blfquad.models.manipulator import ManipulatorPlant
 from blfquad.models.quadrotor import QuadrotorPlant
+from blfquad.references.schedules import ExponentialSchedule
 from blfquad.sim.engine import ensure_role
 
 QUAD = QuadrotorPlant("pelican")

@@ -13,9 +13,9 @@ import pytest
 
 from blfquad import layout as L
 from blfquad.controllers import design as D
+
 # the law's memory layout (private to robust.py; a test may read it to set the filter state)
-from blfquad.controllers.robust import (_M_F, _M_INIT, _M_T, _M_U, MODE_RSB, RobustGains,
-                                        robust_step)
+from blfquad.controllers.robust import _M_F, _M_INIT, _M_T, _M_U, MODE_RSB, RobustGains, robust_step
 from blfquad.models.quadrotor import GRAVITY, load_vehicle, pack_quadrotor, quadrotor_deriv
 
 VEH = load_vehicle("pelican")
@@ -256,8 +256,7 @@ def test_design_mission_overrides_round_trip(tmp_path):
     import tomllib
 
     from blfquad.studies import build_controller, load_mission
-    from blfquad.studies.design import design_mission, toml_text
-    from blfquad.studies.design import assumption2_nominal
+    from blfquad.studies.design import assumption2_nominal, design_mission, toml_text
 
     mission = load_mission("pipe")
     d = design_mission(mission, ["rsb", "blf-nominal"])
@@ -291,8 +290,8 @@ def test_design_mission_overrides_round_trip(tmp_path):
 
 
 def test_design_mission_reads_the_tray_timing():
-    from blfquad.studies import load_mission
     from blfquad.analysis.loop import mission_timing
+    from blfquad.studies import load_mission
 
     mission = load_mission("tray", {"architecture": "mocap"})
     fc, fs, lat, notes = mission_timing(mission)

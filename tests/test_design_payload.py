@@ -8,8 +8,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from blfquad.controllers.design import (PayloadTransition, _nu_z, _nu_z_batch, design_payload_z,
-                                        hover_point, moment_thrust_floor, payload_responses)
+from blfquad.controllers.design import (
+    PayloadTransition,
+    _nu_z,
+    _nu_z_batch,
+    design_payload_z,
+    hover_point,
+    moment_thrust_floor,
+    payload_responses,
+)
 from blfquad.controllers.robust import MODE_RSB, RobustGains
 from blfquad.models.quadrotor import GRAVITY, load_vehicle
 

@@ -10,8 +10,8 @@ gym = pytest.importorskip("gymnasium")
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 from blfquad import layout as L  # noqa: E402
-from blfquad.envs import ENV_ID, MissionEnv, make_vector_env  # noqa: E402
 from blfquad import simulate  # noqa: E402
+from blfquad.envs import ENV_ID, MissionEnv, make_vector_env  # noqa: E402
 from blfquad.studies import build_controller, flight_kwargs, load_mission  # noqa: E402
 
 

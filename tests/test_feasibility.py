@@ -8,8 +8,12 @@ import numpy as np
 import pytest
 
 from blfquad import layout as L
-from blfquad.analysis.feasibility import (FeasibilityError, RotorLimits, check_feasibility,
-                                          feasibility_text)
+from blfquad.analysis.feasibility import (
+    FeasibilityError,
+    RotorLimits,
+    check_feasibility,
+    feasibility_text,
+)
 from blfquad.models.quadrotor import load_vehicle
 from blfquad.studies import build_controller, fly_mission, mission_from_data
 

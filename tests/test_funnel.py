@@ -4,21 +4,31 @@ import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from blfquad import layout as L
+from blfquad.analysis.metrics import bound_ratios
 from blfquad.config import ConfigError
 from blfquad.controllers import robust as R
 from blfquad.controllers.open_loop import ConstantWrench
 from blfquad.controllers.registry import DESCRIPTIONS, QUADROTOR_CONTROLLERS
-from blfquad.controllers.robust import (FullStateBLFController, FullStateBLFFunnelController,
-                                        RobustGains, RSBController, RSBFunnelController)
+from blfquad.controllers.robust import (
+    FullStateBLFController,
+    FullStateBLFFunnelController,
+    RobustGains,
+    RSBController,
+    RSBFunnelController,
+)
 from blfquad.models.quadrotor import QuadrotorPlant, load_vehicle
 from blfquad.references.quadrotor import HoverReference
-from blfquad.references.schedules import (ConstantSchedule, ExponentialSchedule, SegmentSchedule,
-                                          kappa_bar)
+from blfquad.references.schedules import (
+    ConstantSchedule,
+    ExponentialSchedule,
+    SegmentSchedule,
+    kappa_bar,
+)
 from blfquad.rotations import euler_to_quat_np
-from blfquad.analysis.metrics import bound_ratios
 from blfquad.sim.result import OutcomeKind
 from blfquad.sim.simulate import simulate
 from blfquad.studies import build_controller, fly_mission, load_mission

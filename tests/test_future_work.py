@@ -16,10 +16,16 @@ from blfquad.campaigns.flight import Flyer
 from blfquad.campaigns.runner import InProcessExecutor
 from blfquad.campaigns.spec import load_campaign, start_bounds
 from blfquad.config import ConfigError
-from blfquad.thesis.baselines import ComparisonSpec
 from blfquad.report.sections import future_work_html, future_work_markdown
-from blfquad.thesis.future_work import (CONTROLLERS, INFEASIBLE, TRAY_CONTROLLERS, FutureWork,
-                                        feasibility_stats, run_future_work)
+from blfquad.thesis.baselines import ComparisonSpec
+from blfquad.thesis.future_work import (
+    CONTROLLERS,
+    INFEASIBLE,
+    TRAY_CONTROLLERS,
+    FutureWork,
+    feasibility_stats,
+    run_future_work,
+)
 
 K_Z = 0.16  # m, the pipe mission's steady altitude bound
 SIGMA0 = 2.0  # the future_* campaigns' funnel factor at t = 0

@@ -1,7 +1,8 @@
 """Attitude helpers and the geometric SE(3) controller flying the Pelican plant."""
 
 import numpy as np
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from blfquad import layout as L

@@ -6,9 +6,10 @@ import json
 import numpy as np
 import pytest
 
-from blfquad.studies import fly_mission
 from blfquad.config import ConfigError
+from blfquad.studies import fly_mission
 from blfquad.studies import load_mission as load_scenario
+
 
 @pytest.mark.parametrize("scenario", ["pipe", "ring"])
 def test_rsb_keeps_every_error_inside_its_bounds_in_the_designed_reading(scenario):

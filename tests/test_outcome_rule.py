@@ -10,6 +10,7 @@ fly); the contact and the crash are free falls of the pelican with its rotors st
 import numpy as np
 import pytest
 from numba import njit
+from test_engine import _Scalar, _ZeroRef  # the scalar plant x' = x² + u and its zero reference
 
 from blfquad import layout as L
 from blfquad.controllers.base import Controller
@@ -18,7 +19,6 @@ from blfquad.references.quadrotor import HoverReference
 from blfquad.scenarios.world import Ground, World
 from blfquad.sim.result import ERROR_OUTCOME, OutcomeKind
 from blfquad.sim.simulate import simulate
-from test_engine import _Scalar, _ZeroRef  # the scalar plant x' = x² + u and its zero reference
 
 
 @njit(cache=True)

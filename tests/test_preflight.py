@@ -5,12 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from blfquad.analysis.feasibility import (LOOP_MARGIN_FLAG, RotorLimits, check_feasibility,
-                                          moment_authority, start_demand)
+from blfquad import layout as L
+from blfquad.analysis.feasibility import (
+    LOOP_MARGIN_FLAG,
+    RotorLimits,
+    check_feasibility,
+    moment_authority,
+    start_demand,
+)
 from blfquad.analysis.loop import loop_margin
 from blfquad.campaigns.preflight import confusion, reason_kind
 from blfquad.models.rotors import allocate, pack_allocation
-from blfquad import layout as L
 from blfquad.scenarios.mission import start_state
 from blfquad.studies import build_controller
 from blfquad.studies.readings import load_reading

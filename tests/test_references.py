@@ -234,7 +234,7 @@ def test_reproduces_a_single_rest_to_rest_polynomial():
     s = Polynomial([0, 0, 0, 0, 35, -84, 70, -20])  # rest-to-rest, s(0) = 0, s(1) = 1
 
     def exact(t, k):
-        return (p1 - p0)[None, :] * s.deriv(k)(((t - t0) / (t1 - t0)))[:, None] / (t1 - t0) ** k \
+        return (p1 - p0)[None, :] * s.deriv(k)((t - t0) / (t1 - t0))[:, None] / (t1 - t0) ** k \
             + (p0[None, :] if k == 0 else 0.0)
 
     times = np.array([t0, 1.3, 2.0, 4.4, t1])

@@ -12,11 +12,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from browser import needs_chromium, run_chromium, selfcheck
 
 from blfquad.thesis import claims as C
 from blfquad.thesis.cli import add_reproduce, main
 from blfquad.thesis.reproduce import parse_only, reproduce
-from browser import needs_chromium, run_chromium, selfcheck
 
 ONLY = "manipulator-sym,pipe"
 

@@ -2,15 +2,27 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from blfquad import layout as L
-from blfquad.controllers.attitude import (attitude_el_model, attitude_error,
-                                          attitude_error_rate, attitude_error_rate_scaled,
-                                          attitude_error_scaled, euler_rate_matrix, euler_rates)
-from blfquad.controllers.robust import (BLFNominalController, RobustGains, RSBController,
-                                       SMCController, command_filter_transition)
+from blfquad.controllers.attitude import (
+    attitude_el_model,
+    attitude_error,
+    attitude_error_rate,
+    attitude_error_rate_scaled,
+    attitude_error_scaled,
+    euler_rate_matrix,
+    euler_rates,
+)
+from blfquad.controllers.robust import (
+    BLFNominalController,
+    RobustGains,
+    RSBController,
+    SMCController,
+    command_filter_transition,
+)
 from blfquad.references.quadrotor import CircleReference, HoverReference
 from blfquad.rotations import euler_to_quat_np, quat_to_rot_np
 from blfquad.sim.result import OutcomeKind

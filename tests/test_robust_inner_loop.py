@@ -12,8 +12,12 @@ import pytest
 from numpy.testing import assert_allclose
 
 from blfquad import layout as L
-from blfquad.controllers.robust import (FULL_STATE_ERROR_NAMES, RobustGains, RSBController,
-                                        SMCController)
+from blfquad.controllers.robust import (
+    FULL_STATE_ERROR_NAMES,
+    RobustGains,
+    RSBController,
+    SMCController,
+)
 from blfquad.references.quadrotor import CircleReference
 from blfquad.rotations import euler_to_quat_np
 from blfquad.sim.simulate import simulate

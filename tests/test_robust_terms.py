@@ -3,15 +3,24 @@ they rest on (Assumption 2), and that the compiled law uses exactly them."""
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from blfquad import layout as L
-from blfquad.controllers.attitude import (attitude_el_model, euler_rate_matrix, matrix_norm2,
-                                          sym3_eig_extremes)
-from blfquad.controllers.robust import (BLFNominalController, FullStateBLFController,
-                                        FullStateBLFNominalController, RobustGains,
-                                        RSBController)
+from blfquad.controllers.attitude import (
+    attitude_el_model,
+    euler_rate_matrix,
+    matrix_norm2,
+    sym3_eig_extremes,
+)
+from blfquad.controllers.robust import (
+    BLFNominalController,
+    FullStateBLFController,
+    FullStateBLFNominalController,
+    RobustGains,
+    RSBController,
+)
 from blfquad.rotations import euler_to_quat_np, quat_to_euler_np, quat_to_rot_np
 
 G = 9.81

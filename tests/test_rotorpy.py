@@ -38,12 +38,23 @@ from rotorpy.world import World  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
 from blfquad import (  # noqa: E402
-    CircleReference, GeometricController, QuadrotorPlant, RSBController,
+    CircleReference,
+    GeometricController,
+    QuadrotorPlant,
+    RSBController,
 )
 from blfquad import simulate as our_simulate  # noqa: E402
 from blfquad.adapters.rotorpy import (  # noqa: E402
-    ABSTRACTIONS, BlfquadMultirotor, RotorPyController, convert_params, hummingbird_params,
-    measurement_from_state, reference_from_flat, state_from_flat, state_to_x, x_to_state,
+    ABSTRACTIONS,
+    BlfquadMultirotor,
+    RotorPyController,
+    convert_params,
+    hummingbird_params,
+    measurement_from_state,
+    reference_from_flat,
+    state_from_flat,
+    state_to_x,
+    x_to_state,
 )
 from blfquad.models.rotors import allocation_matrix  # noqa: E402
 from blfquad.rotations import quat_to_rot_np  # noqa: E402

@@ -19,8 +19,12 @@ from numpy.testing import assert_array_equal
 
 from blfquad.controllers.geometric import GeometricController
 from blfquad.controllers.robust import RSBController
-from blfquad.disturbances.sensors import (MotionCaptureSensor, QuadrotorSensor, Sensor,
-                                          draw_scaled_normal)
+from blfquad.disturbances.sensors import (
+    MotionCaptureSensor,
+    QuadrotorSensor,
+    Sensor,
+    draw_scaled_normal,
+)
 from blfquad.estimation.onboard import OnboardEstimator
 from blfquad.references.quadrotor import CircleReference
 from blfquad.scenarios.world import Footprint, Ground, Pipe, Ring, World

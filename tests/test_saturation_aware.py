@@ -7,8 +7,7 @@ import pytest
 from blfquad import layout as L
 from blfquad.analysis.feasibility import RotorLimits
 from blfquad.controllers.registry import QUADROTOR_CONTROLLERS
-from blfquad.controllers.saturation import (RSBAWController, aux_advance, prioritize,
-                                            thrust_excess)
+from blfquad.controllers.saturation import RSBAWController, aux_advance, prioritize, thrust_excess
 from blfquad.models.quadrotor import load_vehicle
 from blfquad.models.rotors import pack_allocation
 from blfquad.studies import build_controller, fly_mission, mission_from_data

@@ -13,6 +13,7 @@ from dataclasses import replace
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from browser import needs_chromium, run_chromium, selfcheck
 
 from blfquad.campaigns.runner import CampaignError, InProcessExecutor
 from blfquad.campaigns.spec import load_campaign, run_overrides
@@ -21,7 +22,6 @@ from blfquad.report.sections import chapter4_html
 from blfquad.scenarios.mission import scenario_path
 from blfquad.thesis import chapter4 as C4
 from blfquad.thesis import map_chapter4 as T
-from browser import needs_chromium, run_chromium, selfcheck
 
 #: mocap at 60 Hz (fsblf leaves its bounds at once: not reached; SMC reaches the release) and
 #: onboard at 600 Hz (both complete), noiseless, one capture late, ε_p = 1, over 48 s: the 10 s
@@ -211,8 +211,8 @@ def test_tables_4_1_and_4_2_hold_each_best_cell_beside_the_thesis(section):
 def _page(section, name):
     """A report page holding only the chapter-4 section (in the map's folder, which holds the
     section's CSV files)."""
-    from blfquad.report.html import write_report
     from blfquad.report.content import Reproduction
+    from blfquad.report.html import write_report
     from blfquad.report.terminal import front_lines
 
     out = section.map.out

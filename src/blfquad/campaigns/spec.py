@@ -55,8 +55,16 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import ConfigDict, Field, model_validator
 
-from ..config import (MAX_CAMPAIGN_STEPS, MAX_RUNS, ConfigError, StrictModel, loads_toml, merge,
-                      read_text, validate)
+from ..config import (
+    MAX_CAMPAIGN_STEPS,
+    MAX_RUNS,
+    ConfigError,
+    StrictModel,
+    loads_toml,
+    merge,
+    read_text,
+    validate,
+)
 from ..controllers.robust import SATURATION_FORMS
 
 #: Version of the row format and of the sampling rules; part of every campaign's fingerprint.

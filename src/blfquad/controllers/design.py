@@ -71,8 +71,16 @@ from scipy.linalg import expm
 from scipy.optimize import brentq
 
 from ..models.quadrotor import GRAVITY, QuadrotorConfig, load_vehicle
-from .robust import (MODE_FULL_STATE, MODE_RSB, MODE_SMC, RHO_FORMS, RobustGains, barrier_gain,
-                     command_filter_transition, rho_p_bound)
+from .robust import (
+    MODE_FULL_STATE,
+    MODE_RSB,
+    MODE_SMC,
+    RHO_FORMS,
+    RobustGains,
+    barrier_gain,
+    command_filter_transition,
+    rho_p_bound,
+)
 
 #: The loops :func:`closed_loop` models: the two horizontal axes with their attitude loops, the
 #: height and yaw loops, and the attitude loops alone (outer loop open: ``θ_d = 0``).

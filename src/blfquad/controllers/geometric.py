@@ -23,8 +23,8 @@ from numba import carray, njit
 from .. import layout as L
 from ..models.quadrotor import GRAVITY, QuadrotorConfig, load_vehicle
 from ..rotations import quat_to_rot
-from .attitude import attitude_error, desired_attitude
 from ..sim.scratch import stack_f64
+from .attitude import attitude_error, desired_attitude
 from .base import Controller, MissionLike, nominal_values, three_numbers
 
 #: parameter vector ``cp`` of :func:`geometric_step`

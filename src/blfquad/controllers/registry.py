@@ -6,10 +6,17 @@ from .base import Controller
 from .cbf import CBFController
 from .geometric import GeometricController
 from .mpc import MPCController
-from .robust import (BLFNominalController, FullStateBLFAdaptiveController, FullStateBLFController,
-                     FullStateBLFFunnelController, FullStateBLFNominalController,
-                     RSBAdaptiveController, RSBController, RSBFunnelController,
-                     SMCController)
+from .robust import (
+                     BLFNominalController,
+                     FullStateBLFAdaptiveController,
+                     FullStateBLFController,
+                     FullStateBLFFunnelController,
+                     FullStateBLFNominalController,
+                     RSBAdaptiveController,
+                     RSBController,
+                     RSBFunnelController,
+                     SMCController,
+)
 from .saturation import FullStateBLFAWController, RSBAWController
 
 QUADROTOR_CONTROLLERS: dict[str, type[Controller]] = {

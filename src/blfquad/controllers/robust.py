@@ -116,13 +116,29 @@ from numba import carray, njit
 
 from .. import layout as L
 from ..models.quadrotor import GRAVITY
+from ..references.schedules import (
+    SCHEDULE_SIZE,
+    BoundSchedule,
+    ConstantSchedule,
+    kappa_bar,
+    kappa_bar_many,
+    schedule_eval,
+)
 from ..rotations import euler_to_rot, quat_to_rot, rot_to_euler
-from .attitude import (attitude_el_model, attitude_el_model_sc, attitude_error_rate_scaled, attitude_error_scaled,
-                       desired_attitude, euler_rate_matrix, euler_rates, inv3, matrix_norm2,
-                       sym3_eig_min, unit_coriolis_sc)
-from ..references.schedules import (SCHEDULE_SIZE, BoundSchedule, ConstantSchedule, kappa_bar,
-                                    kappa_bar_many, schedule_eval)
 from ..sim.scratch import stack_f64
+from .attitude import (
+    attitude_el_model,
+    attitude_el_model_sc,
+    attitude_error_rate_scaled,
+    attitude_error_scaled,
+    desired_attitude,
+    euler_rate_matrix,
+    euler_rates,
+    inv3,
+    matrix_norm2,
+    sym3_eig_min,
+    unit_coriolis_sc,
+)
 from .base import Controller, MissionLike, nominal_values, three_numbers
 
 MODE_SMC, MODE_RSB, MODE_FULL_STATE = 0, 1, 2

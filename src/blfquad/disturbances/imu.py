@@ -33,7 +33,6 @@ from .. import layout as L
 from ..models.base import GRAVITY
 from ..rotations import quat_to_rot_scalars
 
-
 #: ICM-20602 datasheet values (SI): noise densities and initial-bias half-ranges.
 ICM20602 = dict(gyro_noise_density=0.004 * np.pi / 180.0,     # rad/s/√Hz
                 accel_noise_density=100e-6 * GRAVITY,          # m/s²/√Hz

@@ -28,9 +28,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .. import layout as L
 from ..disturbances.imu import GRAVITY, IMU_NOISE, ImuModel, imu_measure
 from ..disturbances.sensors import POSE, Sensor, dropout_windows, in_dropout, perturbed_quaternion
-from .. import layout as L
 from .attitude import ATT_B, ATT_N, ATT_Q, mahony_update
 from .kalman import KF_AXIS, KF_N, KF_P, KF_V, kf_buffer_size, kf_init, kf_step, kf_store
 

@@ -71,7 +71,6 @@ from ..disturbances.sensors import Sensor
 from .actuators import DirectTorque
 from .base import GRAVITY, Plant
 
-
 #: parameter vector of every EL model: header, per-joint blocks, then the model's own block
 EL_PARAMS = L.Layout("manipulator.params", "Euler-Lagrange plant / nominal model parameters", [
     L.Field("model", (), "code", "model id, see MODEL_*"),

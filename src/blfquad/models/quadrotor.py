@@ -37,11 +37,10 @@ from numba import njit
 from pydantic import Field, field_validator, model_validator
 
 from .. import layout as L
-from ..rotations import quat_to_rot_scalars
 from ..config import ConfigError, StrictModel, load_toml
+from ..rotations import quat_to_rot_scalars
 from .base import GRAVITY, Plant
 from .rotors import ALLOCATIONS
-
 
 _VEHICLES = resources.files("blfquad.models") / "vehicles"
 

@@ -36,7 +36,7 @@ Packed parameter vector ``rp`` (read by :func:`piecewise_ref`)
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 from math import factorial
 
 import numpy as np
@@ -148,7 +148,7 @@ def _falling(j: int, k: int) -> float:
     return float(factorial(j) // factorial(j - k)) if k <= j else 0.0
 
 
-@lru_cache(maxsize=None)
+@cache
 def _cost_matrix(r: int, n: int) -> np.ndarray:
     """``Q`` with ``cᵀ Q c = ∫₀¹ (d^r q/dτ^r)² dτ`` for ``q = sum_{j<n} c_j τ^j``, shape (n, n)."""
     Q = np.zeros((n, n))
@@ -159,7 +159,7 @@ def _cost_matrix(r: int, n: int) -> np.ndarray:
     return Q
 
 
-@lru_cache(maxsize=None)
+@cache
 def _hermite(r: int) -> tuple[np.ndarray, np.ndarray]:
     """Hermite basis of degree ``2r - 1`` on τ ∈ [0, 1].
 

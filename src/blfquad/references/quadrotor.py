@@ -8,7 +8,6 @@ from numba import njit
 from .. import layout as L
 from .base import Reference
 
-
 #: parameters of :class:`HoverReference`
 HOVER_PARAMS = L.Layout("references.hover", "parameters of the hover reference", [
     L.Field("position", 3, "m", "the point held"),

@@ -7,7 +7,6 @@ colours *and* line styles of :data:`blfquad.analysis.plots.STYLES`, axis labels 
 from __future__ import annotations
 
 from pathlib import Path
-
 from typing import TYPE_CHECKING
 
 from ..analysis.plots import STYLES, as_items, new_figure, save_figure

@@ -26,9 +26,13 @@ from .. import layout as L
 from ..config import ConfigError, StrictModel, check_flight_size
 from ..models.quadrotor import Payload, QuadrotorConfig, QuadrotorPlant, load_vehicle
 from ..references.polynomial import MinimumSnapTrajectory
+from ..references.schedules import (
+    MAX_RELATIVE_RATE,
+    BoundSchedule,
+    ExponentialSchedule,
+    SegmentSchedule,
+)
 from ..rotations import euler_to_quat_np
-from ..references.schedules import (MAX_RELATIVE_RATE, BoundSchedule, ExponentialSchedule,
-                                    SegmentSchedule)
 from ..sim.engage import Engage
 from ..sim.simulate import Event
 from . import world as W

@@ -25,10 +25,9 @@ targets, ...):
 from __future__ import annotations
 
 from functools import cached_property
-
-import numpy as np
 from typing import Literal
 
+import numpy as np
 from pydantic import Field, StrictBool, model_validator
 
 from .. import layout as L
@@ -40,9 +39,23 @@ from ..models.quadrotor import Payload, QuadrotorPlant
 from ..references.tracking import MocapTrackedReference, RobotCircle
 from ..sim.simulate import Event
 from . import world as W
-from .mission import (BoundsSchedule, EngageTable, Fault, Gust, MissionData, NominalModel,
-                      PayloadPlan, Rates, check_controller_names, fault_events, gust_tuples,
-                      mission_events, sensor_faults, start_state, vehicle_of)
+from .mission import (
+    BoundsSchedule,
+    EngageTable,
+    Fault,
+    Gust,
+    MissionData,
+    NominalModel,
+    PayloadPlan,
+    Rates,
+    check_controller_names,
+    fault_events,
+    gust_tuples,
+    mission_events,
+    sensor_faults,
+    start_state,
+    vehicle_of,
+)
 
 Vec3 = tuple[float, float, float]
 

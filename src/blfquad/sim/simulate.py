@@ -15,9 +15,15 @@ import numpy as np
 from .. import layout as L
 from . import engine as E
 from .engage import engage_of
-from .result import (BatchResult, EventRecord, HeldReference, Outcome, OutcomeKind, Saturation,
-                     SimResult)
-
+from .result import (
+    BatchResult,
+    EventRecord,
+    HeldReference,
+    Outcome,
+    OutcomeKind,
+    Saturation,
+    SimResult,
+)
 
 #: What an :class:`Event` does, for code that selects events (``"custom"``: anything else).
 EVENT_KINDS = ("pick", "drop", "gust", "push", "fault", "custom")

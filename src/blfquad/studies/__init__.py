@@ -8,8 +8,7 @@ measure them (:func:`fly_mission`, :func:`measure_flight`) and write a mission's
 """
 
 from .controllers import build_controller, build_controllers
-from .flights import (ControllerFlight, MissionReport, flight_kwargs, fly_mission,
-                      measure_flight)
+from .flights import ControllerFlight, MissionReport, flight_kwargs, fly_mission, measure_flight
 from .missions import Mission, load_mission, mission_from_data
 from .outputs import mission_text, write_mission_outputs
 

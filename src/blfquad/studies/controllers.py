@@ -26,7 +26,6 @@ from ..controllers import registry
 from ..controllers.base import Controller
 from ..controllers.robust import renamed_hint
 
-
 #: Controllers built with a mission's own gains, per mission (they hold no state between flights:
 #: the engine hands each flight fresh memory), so loading validates them and flying reuses them.
 _BUILT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()

@@ -18,8 +18,7 @@ from pathlib import Path
 import numpy as np
 
 # the loop model's verdict lives in analysis (the pre-flight check uses it); re-exported here
-from ..analysis.loop import (MODE_NAMES, mission_fast, mission_payload_transitions,
-                             mission_timing)
+from ..analysis.loop import MODE_NAMES, mission_fast, mission_payload_transitions, mission_timing
 from ..atomic import atomic_write_text
 from ..controllers import registry
 from ..controllers.design import DEFAULT_MARGIN, DesignResult, design
@@ -129,8 +128,8 @@ def mission_disturbance(mission, payload_scale=None, com_offset=None,
     """
     from dataclasses import replace as _replace
 
-    from ..analysis.feasibility import required_wrench, rotor_drag, stated_winds
     from .. import layout as L
+    from ..analysis.feasibility import required_wrench, rotor_drag, stated_winds
 
     duration = float(mission.spec.duration)
     ts = np.arange(0.0, duration + 1e-9, 1.0 / float(rate))
@@ -260,8 +259,7 @@ def noise_rows(mission, gains, mode: str, masses, duration: float | None = None)
     (:func:`~blfquad.controllers.design.noise_response`), the hover offset ``μ``, the bound
     ``k``, the headroom ``(k − |μ|)/σ`` and the expected exceedances over the mission
     (:func:`~blfquad.controllers.design.expected_exceedances`).  ``[]`` for other missions."""
-    from ..controllers.design import (OnboardNoise, expected_exceedances, loop_model,
-                                      noise_response)
+    from ..controllers.design import OnboardNoise, expected_exceedances, loop_model, noise_response
     sensor = mission.sensor()
     if mission_fast(mission) != "attitude":
         return []

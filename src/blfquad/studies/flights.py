@@ -18,8 +18,16 @@ import numpy as np
 
 from ..analysis.assumptions import AssumptionReport, check_assumptions
 from ..analysis.metrics import ComponentMetrics, error_metrics
-from ..analysis.missions import (AXES, RATE_AXES, SCALES, UNITS, drop_transient, payload_drops,
-                                 rate_metrics, thesis_table)
+from ..analysis.missions import (
+    AXES,
+    RATE_AXES,
+    SCALES,
+    UNITS,
+    drop_transient,
+    payload_drops,
+    rate_metrics,
+    thesis_table,
+)
 from ..controllers.base import Controller
 from ..sim.result import SimResult
 from ..sim.simulate import simulate_many

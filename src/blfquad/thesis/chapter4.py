@@ -28,9 +28,20 @@ from typing import Any, ClassVar
 
 from ..studies.outputs import Table
 from .claims import FAILS, HOLDS, PARTLY, RELEASE_WINDOW, UNTESTED, Verdict, thesis_horizon
-from .map_chapter4 import (ARCHITECTURES, FULL_TRAY_MAP, QUICK_TRAY_MAP, SYMBOLS, TrayMapResult,
-                           TrayMapSpec, best_cell, cell_command, cell_overrides, run_tray_map,
-                           symbol, symbol_tables)
+from .map_chapter4 import (
+    ARCHITECTURES,
+    FULL_TRAY_MAP,
+    QUICK_TRAY_MAP,
+    SYMBOLS,
+    TrayMapResult,
+    TrayMapSpec,
+    best_cell,
+    cell_command,
+    cell_overrides,
+    run_tray_map,
+    symbol,
+    symbol_tables,
+)
 
 PROPOSED = "fsblf"
 SMC = "smc"

@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import tomllib
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from importlib import resources
 
 import numpy as np
@@ -160,7 +160,7 @@ def flight_span(result, horizon: float, thesis: float | None = None) -> Span:
                 lost=run_lost(result))
 
 
-@lru_cache(maxsize=None)
+@cache
 def thesis_horizon(study: str) -> float | None:
     """The horizon the thesis flew for ``study`` (``pipe``, ``ring``, ``tray``), s.
 

@@ -35,16 +35,22 @@ both are shown in one section (:func:`blfquad.report.sections.future_work_html`)
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import ClassVar
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pyarrow as pa
 
 from ..report.sections import rate_text
-from .baselines import (ComparisonResult, ComparisonSpec, column, completed_mask,
-                        load_comparison, rate_stats, run_comparison)
-
+from .baselines import (
+    ComparisonResult,
+    ComparisonSpec,
+    column,
+    completed_mask,
+    load_comparison,
+    rate_stats,
+    run_comparison,
+)
 
 #: The controllers of the waypoint missions (pipe, ring, infeasible start).
 CONTROLLERS = ("rsb", "rsb-funnel", "rsb-adaptive", "rsb-aw", "smc", "geometric")

@@ -82,9 +82,9 @@ class _Progress:
 
 # --- chapter 2 -------------------------------------------------------------------------------
 def _run_manipulator(name: str, duration: float, folder: Path, prog: _Progress) -> StudyOutput:
+    from ..report.figures import plot_joint_torques
     from ..studies import manipulator as M
     from ..studies.outputs import write_manipulator_outputs
-    from ..report.figures import plot_joint_torques
 
     prog.doing(f"{name}: flying BLF and PID")
     study = (M.symmetric_study if name == "manipulator-sym" else M.asymmetric_study)(
@@ -134,8 +134,8 @@ def _manip_assumptions(study, run) -> list[str]:
 # --- chapters 3 and 4 ------------------------------------------------------------------------
 def _run_mission(name: str, reading, controllers, folder: Path,
                  prog: _Progress) -> StudyOutput:
-    from ..studies import fly_mission, load_mission, write_mission_outputs
     from ..report.html import mission_scene
+    from ..studies import fly_mission, load_mission, write_mission_outputs
 
     mission = load_mission(name, reading.overrides)
     names = list(controllers or mission.spec.controllers)
@@ -175,8 +175,8 @@ def _run_mission(name: str, reading, controllers, folder: Path,
 def _reason(mission, report) -> str:
     """The proposed controller's outcome and the number our measurements found decisive: its
     outer-loop gain against the hover model's boundary (docs/design.md)."""
-    from ..studies import build_controller
     from ..analysis.loop import loop_margin
+    from ..studies import build_controller
 
     f = next((f for f in report.flights if f.controller == mission.proposed), None)
     if f is None:
@@ -206,8 +206,13 @@ def _fly_comparisons(rep: Reproduction, out: Path, quick: bool, baselines: bool,
     """The campaign comparisons of :func:`reproduce` (``--baselines``, ``--future-work``), each
     its own report section; their lines go to the front page."""
     if baselines:  # the controller comparison (thesis.baselines), its own section
-        from .baselines import (FULL_COMPARISON, QUICK_COMPARISON, QUICK_TRAY_COMPARISON,
-                                TRAY_COMPARISON, run_comparison)
+        from .baselines import (
+            FULL_COMPARISON,
+            QUICK_COMPARISON,
+            QUICK_TRAY_COMPARISON,
+            TRAY_COMPARISON,
+            run_comparison,
+        )
 
         cspec = baselines_spec or (QUICK_COMPARISON if quick else FULL_COMPARISON)
         prog.doing(f"baselines: {cspec.runs} runs × {', '.join(cspec.controllers)} in "
