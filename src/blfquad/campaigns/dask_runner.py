@@ -23,7 +23,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Iterator, Sequence
 
-from .runner import CampaignError, Event, Task
+from .runner import CampaignError, TaskEvent, Task
 from .spec import Campaign
 
 _FLYERS: dict = {}
@@ -120,8 +120,8 @@ class DaskExecutor:
                 raise CampaignError(f"worker {worker} has blfquad {v['blfquad']}, this machine "
                                     f"{here['blfquad']}: results would not be comparable")
 
-    def execute(self, campaign: Campaign, tasks: Sequence[Task]) -> Iterator[Event]:
-        """Submit ``tasks``; yield :class:`~blfquad.campaigns.runner.Event` s as they finish."""
+    def execute(self, campaign: Campaign, tasks: Sequence[Task]) -> Iterator[TaskEvent]:
+        """Submit ``tasks``; yield :class:`~blfquad.campaigns.runner.TaskEvent` s as they finish."""
         distributed = _import_distributed()
         client, owned = self._connect()
         futures = {}
@@ -140,11 +140,11 @@ class DaskExecutor:
                 try:
                     table = fut.result()
                 except distributed.KilledWorker as err:
-                    yield Event("failed", t, reason=f"its workers kept dying ({err})")
+                    yield TaskEvent("failed", t, reason=f"its workers kept dying ({err})")
                 except Exception as err:  # noqa: BLE001 - reported with the runs it concerns
-                    yield Event("failed", t, reason=f"{type(err).__name__}: {err}")
+                    yield TaskEvent("failed", t, reason=f"{type(err).__name__}: {err}")
                 else:
-                    yield Event("done", t, table=table)
+                    yield TaskEvent("done", t, table=table)
         finally:
             if futures:
                 client.cancel(list(futures), force=True)

@@ -101,7 +101,7 @@ class Task:
 
 
 @dataclass
-class Event:
+class TaskEvent:
     """What an executor reports to :func:`run_campaign`.
 
     ``kind`` is ``"tick"`` (one flight of ``task`` done), ``"done"`` (``table`` holds the
@@ -501,152 +501,16 @@ class LocalExecutor:
         self.worker_pids: list[int] = []  # every worker started, for reports and tests
         self.description = f"{self.workers} local worker process(es)"
 
-    def execute(self, campaign: Campaign, tasks: Sequence[Task]) -> Iterator[Event]:
-        """Fly ``tasks``; yield :class:`Event` s as they happen (see :class:`Event`)."""
-        ctx = mp.get_context(self.start_method)
-        payload = {**campaign.to_payload(), "parent_pid": os.getpid()}
-        by_id = dict(enumerate(tasks))
-        queue = deque(by_id)
-        attempts = {i: 0 for i in by_id}
-        pool: list[_Worker] = []
-
-        def start() -> None:
-            parent, child = ctx.Pipe(duplex=True)
-            # type: ignore: typeshed's BaseContext (what get_context(str) returns) declares
-            # no Process; every concrete context has one
-            p = ctx.Process(  # type: ignore[attr-defined]
-                target=_worker_main, args=(child, payload), daemon=True,
-                name="blfquad-campaign-worker")
-            with _sigint_ignored():  # the worker is born ignoring Ctrl-C (the parent handles it)
-                p.start()
-            child.close()
-            self.worker_pids.append(p.pid)
-            pool.append(_Worker(p, parent))
-
-        def lost(w: _Worker, reason: str) -> Iterator[Event]:
-            w.alive = False
-            try:
-                w.conn.close()
-            except OSError:
-                pass
-            w.process.join(timeout=5)
-            tid, w.task_id = w.task_id, None
-            if tid is not None:
-                yield from retry(tid, reason)
-
-        def retry(tid: int, reason: str) -> Iterator[Event]:
-            attempts[tid] += 1
-            if attempts[tid] <= self.retries:
-                queue.appendleft(tid)
-                yield Event("retry", by_id[tid], reason=f"{reason}; attempt {attempts[tid] + 1} "
-                                                        f"of {self.retries + 1}")
-            else:
-                yield Event("failed", by_id[tid], reason=f"{reason}; gave up after "
-                                                         f"{attempts[tid]} attempt(s)")
-
-        init_failures = []
+    def execute(self, campaign: Campaign, tasks: Sequence[Task]) -> Iterator[TaskEvent]:
+        """Fly ``tasks``; yield :class:`TaskEvent` s as they happen (see :class:`TaskEvent`)."""
+        pool = _Pool(self, campaign, tasks)
         try:
             if self.warm_up:
                 warm_up(campaign)
-            for _ in range(min(self.workers, len(queue))):
-                start()
-            while True:
-                pool[:] = [w for w in pool if w.alive]
-                busy = [w for w in pool if w.task_id is not None]
-                if not queue and not busy:
-                    break
-                while len(pool) < min(self.workers, len(queue) + len(busy)):
-                    start()
-                for w in pool:
-                    if w.task_id is None and queue:
-                        tid = queue.popleft()
-                        t = by_id[tid]
-                        try:
-                            w.conn.send((tid, t.controller, list(t.runs)))
-                            w.task_id = tid
-                        except (OSError, BrokenPipeError):
-                            queue.appendleft(tid)
-                            yield from lost(w, "worker pipe closed")
-                handles: dict[Connection | int, _Worker] = {}
-                for w in pool:
-                    if w.alive:
-                        handles[w.conn] = w
-                        handles[w.process.sentinel] = w
-                for h in wait(list(handles), timeout=1.0):
-                    # wait() returns items of its argument; typeshed widens them
-                    w = handles[cast("Connection | int", h)]
-                    if not w.alive:
-                        continue
-                    if h is w.conn:
-                        try:
-                            kind, tid, data = w.conn.recv()
-                        except (EOFError, OSError):
-                            yield from lost(w, self._death(w))
-                            continue
-                        if kind == "tick":
-                            yield Event("tick", by_id[tid])
-                        elif kind == "done":
-                            w.task_id = None
-                            yield Event("done", by_id[tid], table=data)
-                        elif kind == "error":
-                            w.task_id = None
-                            yield from retry(tid, f"task raised: {data.strip().splitlines()[-1]}")
-                        elif kind == "init-error":
-                            init_failures.append(data)
-                            if len(init_failures) >= 3:
-                                raise CampaignError(f"workers could not start "
-                                                    f"({len(init_failures)} times); the last "
-                                                    f"one said:\n{data}")
-                            # it exits; its task goes back to the queue (no attempt charged)
-                            # and a new worker is started above
-                            w.alive = False
-                            w.process.join(timeout=5)
-                            if w.task_id is not None:
-                                queue.appendleft(w.task_id)
-                                yield Event("retry", by_id[w.task_id], reason=(
-                                    "a worker could not start: "
-                                    + data.strip().splitlines()[-1]))
-                                w.task_id = None
-                    elif not w.process.is_alive() or w.process.exitcode is not None:
-                        # drain what it sent before dying, then count the death
-                        try:
-                            while w.conn.poll():
-                                kind, tid, data = w.conn.recv()
-                                if kind == "tick":
-                                    yield Event("tick", by_id[tid])
-                                elif kind == "done":
-                                    w.task_id = None
-                                    yield Event("done", by_id[tid], table=data)
-                        except (EOFError, OSError):
-                            pass
-                        yield from lost(w, self._death(w))
+            yield from pool.fly()
         finally:
-            for w in pool:
-                if w.alive:
-                    try:
-                        if w.task_id is None:
-                            w.conn.send(None)
-                    except (OSError, BrokenPipeError):
-                        pass
-            # Idle workers were told to stop; one still busy was interrupted mid-task.  Neither
-            # holds anything unsaved (the parent writes every chunk), so an interpreter that is
-            # slow to tear down is not waited for.
-            deadline = time.monotonic() + 0.5
-            for w in pool:
-                if not w.alive:
-                    continue
-                if w.task_id is None:
-                    w.process.join(timeout=max(0.0, deadline - time.monotonic()))
-                if w.process.is_alive():
-                    w.process.terminate()
-                    w.process.join(timeout=5)
-                if w.process.is_alive():
-                    w.process.kill()
-                    w.process.join(timeout=5)
-                try:
-                    w.conn.close()
-                except OSError:
-                    pass
+            pool.shut_down()
+
 
     @staticmethod
     def _death(w: _Worker) -> str:
@@ -661,6 +525,175 @@ class LocalExecutor:
         return f"worker pid {w.process.pid} died (exit code {code})"
 
 
+class _Pool:
+    """The worker processes of one :meth:`LocalExecutor.execute` call and the tasks they fly:
+    which task each worker holds, the queue, the attempts, and what a message, a dead worker or
+    the end does to them."""
+
+    def __init__(self, executor: LocalExecutor, campaign: Campaign, tasks: Sequence[Task]):
+        self.executor = executor
+        self.ctx = mp.get_context(executor.start_method)
+        self.payload = {**campaign.to_payload(), "parent_pid": os.getpid()}
+        self.by_id = dict(enumerate(tasks))
+        self.queue = deque(self.by_id)
+        self.attempts = {i: 0 for i in self.by_id}
+        self.workers: list[_Worker] = []
+        self.init_failures: list[str] = []
+
+    def fly(self) -> Iterator[TaskEvent]:
+        """Hand out the tasks and report what the workers say until every task is settled."""
+        n = self.executor.workers
+        for _ in range(min(n, len(self.queue))):
+            self.start()
+        while True:
+            self.workers[:] = [w for w in self.workers if w.alive]
+            busy = [w for w in self.workers if w.task_id is not None]
+            if not self.queue and not busy:
+                return
+            while len(self.workers) < min(n, len(self.queue) + len(busy)):
+                self.start()
+            yield from self.assign()
+            handles: dict[Connection | int, _Worker] = {}
+            for w in self.workers:
+                if w.alive:
+                    handles[w.conn] = w
+                    handles[w.process.sentinel] = w
+            for h in wait(list(handles), timeout=1.0):
+                # wait() returns items of its argument; typeshed widens them
+                w = handles[cast("Connection | int", h)]
+                if not w.alive:
+                    continue
+                if h is w.conn:
+                    yield from self.receive(w)
+                elif not w.process.is_alive() or w.process.exitcode is not None:
+                    yield from self.drain(w)
+
+    def start(self) -> None:
+        parent, child = self.ctx.Pipe(duplex=True)
+        # type: ignore: typeshed's BaseContext (what get_context(str) returns) declares
+        # no Process; every concrete context has one
+        p = self.ctx.Process(  # type: ignore[attr-defined]
+            target=_worker_main, args=(child, self.payload), daemon=True,
+            name="blfquad-campaign-worker")
+        with _sigint_ignored():  # the worker is born ignoring Ctrl-C (the parent handles it)
+            p.start()
+        child.close()
+        self.executor.worker_pids.append(p.pid)
+        self.workers.append(_Worker(p, parent))
+
+    def assign(self) -> Iterator[TaskEvent]:
+        """Send the next queued task to every idle worker."""
+        for w in self.workers:
+            if w.task_id is None and self.queue:
+                tid = self.queue.popleft()
+                t = self.by_id[tid]
+                try:
+                    w.conn.send((tid, t.controller, list(t.runs)))
+                    w.task_id = tid
+                except (OSError, BrokenPipeError):
+                    self.queue.appendleft(tid)
+                    yield from self.lost(w, "worker pipe closed")
+
+    def receive(self, w: _Worker) -> Iterator[TaskEvent]:
+        """One message of worker ``w``: a flight done, a task's rows, its error, or its start
+        failing."""
+        try:
+            kind, tid, data = w.conn.recv()
+        except (EOFError, OSError):
+            yield from self.lost(w, LocalExecutor._death(w))
+            return
+        if kind == "error":
+            w.task_id = None
+            yield from self.retry(tid, f"task raised: {data.strip().splitlines()[-1]}")
+        elif kind == "init-error":
+            yield from self.not_started(w, data)
+        else:
+            yield from self.report(w, kind, tid, data)
+
+    def report(self, w: _Worker, kind: str, tid: int, data) -> Iterator[TaskEvent]:
+        """A ``"tick"`` (one flight) or ``"done"`` (the task's rows) of worker ``w``."""
+        if kind == "tick":
+            yield TaskEvent("tick", self.by_id[tid])
+        elif kind == "done":
+            w.task_id = None
+            yield TaskEvent("done", self.by_id[tid], table=data)
+
+    def not_started(self, w: _Worker, data: str) -> Iterator[TaskEvent]:
+        """Worker ``w`` could not build its flyer: it exits; its task goes back to the queue (no
+        attempt charged) and a new worker is started; the third such failure ends the campaign."""
+        self.init_failures.append(data)
+        if len(self.init_failures) >= 3:
+            raise CampaignError(f"workers could not start ({len(self.init_failures)} times); "
+                                f"the last one said:\n{data}")
+        w.alive = False
+        w.process.join(timeout=5)
+        if w.task_id is not None:
+            self.queue.appendleft(w.task_id)
+            yield TaskEvent("retry", self.by_id[w.task_id], reason=(
+                "a worker could not start: " + data.strip().splitlines()[-1]))
+            w.task_id = None
+
+    def drain(self, w: _Worker) -> Iterator[TaskEvent]:
+        """Worker ``w`` died: report what it sent before dying, then count the death."""
+        try:
+            while w.conn.poll():
+                kind, tid, data = w.conn.recv()
+                yield from self.report(w, kind, tid, data)
+        except (EOFError, OSError):
+            pass
+        yield from self.lost(w, LocalExecutor._death(w))
+
+    def lost(self, w: _Worker, reason: str) -> Iterator[TaskEvent]:
+        w.alive = False
+        try:
+            w.conn.close()
+        except OSError:
+            pass
+        w.process.join(timeout=5)
+        tid, w.task_id = w.task_id, None
+        if tid is not None:
+            yield from self.retry(tid, reason)
+
+    def retry(self, tid: int, reason: str) -> Iterator[TaskEvent]:
+        self.attempts[tid] += 1
+        n, retries = self.attempts[tid], self.executor.retries
+        if n <= retries:
+            self.queue.appendleft(tid)
+            yield TaskEvent("retry", self.by_id[tid],
+                            reason=f"{reason}; attempt {n + 1} of {retries + 1}")
+        else:
+            yield TaskEvent("failed", self.by_id[tid],
+                            reason=f"{reason}; gave up after {n} attempt(s)")
+
+    def shut_down(self) -> None:
+        """Tell idle workers to stop, stop the busy ones; nothing is lost (the parent writes
+        every chunk), so an interpreter slow to tear down is not waited for."""
+        for w in self.workers:
+            if w.alive:
+                try:
+                    if w.task_id is None:
+                        w.conn.send(None)
+                except (OSError, BrokenPipeError):
+                    pass
+        deadline = time.monotonic() + 0.5
+        for w in self.workers:
+            if not w.alive:
+                continue
+            if w.task_id is None:
+                w.process.join(timeout=max(0.0, deadline - time.monotonic()))
+            if w.process.is_alive():
+                w.process.terminate()
+                w.process.join(timeout=5)
+            if w.process.is_alive():
+                w.process.kill()
+                w.process.join(timeout=5)
+            try:
+                w.conn.close()
+            except OSError:
+                pass
+
+
+
 class InProcessExecutor:
     """Fly tasks one after another in this process (debugging, tiny campaigns, notebooks).
 
@@ -669,12 +702,12 @@ class InProcessExecutor:
 
     description = "this process"
 
-    def execute(self, campaign: Campaign, tasks: Sequence[Task]) -> Iterator[Event]:
+    def execute(self, campaign: Campaign, tasks: Sequence[Task]) -> Iterator[TaskEvent]:
         from .flight import Flyer
 
         flyer = Flyer(campaign)
         for t in tasks:
-            yield Event("done", t, table=flyer.fly_chunk(t.controller, t.runs))
+            yield TaskEvent("done", t, table=flyer.fly_chunk(t.controller, t.runs))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -751,7 +784,7 @@ def _progress(total: int, initial: int, enabled: bool):
 
 
 def run_campaign(campaign: Campaign, out: str | Path, *, executor=None, progress: bool = True,
-                 restart: bool = False, on_event: Callable[[Event], None] | None = None
+                 restart: bool = False, on_event: Callable[[TaskEvent], None] | None = None
                  ) -> CampaignReport:
     """Fly every flight of ``campaign`` not yet in ``out``; write chunks and the final table.
 
@@ -768,7 +801,7 @@ def run_campaign(campaign: Campaign, out: str | Path, *, executor=None, progress
     restart : bool
         Discard what the folder holds first.
     on_event : callable, optional
-        Called with every executor :class:`Event` (after it is handled).
+        Called with every executor :class:`TaskEvent` (after it is handled).
 
     Returns
     -------
