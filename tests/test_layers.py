@@ -12,7 +12,7 @@ ROOT = Path(blfquad.__file__).parent
 
 #: Layers, lowest first; a module may import from its own layer or below.
 LAYERS = [
-    {"layout", "rotations", "config", "atomic", "_cache", "background"},
+    {"layout", "constants", "rotations", "config", "atomic", "_cache", "background"},
     {"models", "references", "disturbances", "estimation", "sim"},
     {"controllers"},
     {"scenarios"},

@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit
 
 from .. import layout as L
-from ..models.base import GRAVITY
+from ..constants import GRAVITY
 from ..rotations import quat_to_rot_scalars
 
 #: ICM-20602 datasheet values (SI): noise densities and initial-bias half-ranges.

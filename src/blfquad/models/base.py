@@ -7,10 +7,6 @@ from typing import Any
 
 import numpy as np
 
-#: Standard gravity, m/s², as the thesis prints it and RotorS's worlds use it: every plant,
-#: sensor and controller model of the package takes it from here.
-GRAVITY = 9.81
-
 
 class Plant(ABC):
     """A simulated physical system (never a controller's design model).

@@ -67,9 +67,10 @@ import numpy as np
 from numba import njit
 
 from .. import layout as L
+from ..constants import GRAVITY
 from ..disturbances.sensors import Sensor
 from .actuators import DirectTorque
-from .base import GRAVITY, Plant
+from .base import Plant
 
 #: parameter vector of every EL model: header, per-joint blocks, then the model's own block
 EL_PARAMS = L.Layout("manipulator.params", "Euler-Lagrange plant / nominal model parameters", [

@@ -38,8 +38,9 @@ from pydantic import Field, field_validator, model_validator
 
 from .. import layout as L
 from ..config import ConfigError, StrictModel, load_toml
+from ..constants import GRAVITY
 from ..rotations import quat_to_rot_scalars
-from .base import GRAVITY, Plant
+from .base import Plant
 from .rotors import ALLOCATIONS
 
 _VEHICLES = resources.files("blfquad.models") / "vehicles"
