@@ -812,12 +812,11 @@ def design(vehicle, masses, nominal_mass: float, nominal_inertia, control_rate: 
     chosen: dict[str, Any] = {"mass": g.mass, "inertia": list(g.inertia)}
     if disturbance is not None:  # ---- step 0: the disturbance bounds only rise ----------
         g = _raise_disturbance(g, disturbance, notes, chosen)
-    args = dict(sensor_rate=sensor_rate, latency=latency, motor_scale=motor_scale, robust=robust,
-                fast=fast)
 
     def inner_gm(gg):
-        return min(gain_margin(vehicle, gg, mode, m, control_rate, axis=a, inertia=I, **args)
-                   for m, I in zip(masses, inertias) for a in ("pitch", "roll", "yaw"))
+        return min(gain_margin(vehicle, gg, mode, m, control_rate, sensor_rate, latency,
+                               motor_scale, axis=a, inertia=inertia, robust=robust, fast=fast)
+                   for m, inertia in zip(masses, inertias) for a in ("pitch", "roll", "yaw"))
 
     gm = inner_gm(g)
     if gm >= margin:
@@ -850,8 +849,9 @@ def design(vehicle, masses, nominal_mass: float, nominal_inertia, control_rate: 
     chosen["eps_q"] = g.eps_q
 
     def boundaries(gg):
-        return [loop_gain_boundary(vehicle, gg, mode, m, control_rate, inertia=I, **args)
-                for m, I in zip(masses, inertias)]
+        return [loop_gain_boundary(vehicle, gg, mode, m, control_rate, sensor_rate, latency,
+                                   motor_scale, inertia=inertia, robust=robust, fast=fast)
+                for m, inertia in zip(masses, inertias)]
 
     bs = boundaries(g)
     if robust:
@@ -898,8 +898,8 @@ def design(vehicle, masses, nominal_mass: float, nominal_inertia, control_rate: 
     ratios = [b.G_star / G for b, G in zip(bs, Gs)]
     k = int(np.argmin(ratios))
     rad = max(spectral_radius(vehicle, g, mode, m, control_rate, sensor_rate, latency,
-                              motor_scale, inertia=I, robust=robust, fast=fast)
-              for m, I in zip(masses, inertias))
+                              motor_scale, inertia=inertia, robust=robust, fast=fast)
+              for m, inertia in zip(masses, inertias))
     return DesignResult(gains=chosen, G_max=float(max(Gs)), G_star=float(bs[k].G_star),
                         margin=float(ratios[k]), spectral_radius=float(rad),
                         inner_margin=float(inner_gm(g)), notes=tuple(notes), z_design=zd)

@@ -389,6 +389,8 @@ class MotionCaptureSensor(Sensor):
         sp[_MC_AV] = 1.0 - np.exp(-2.0 * np.pi * self.velocity_cutoff * dt)
         sp[_MC_AW] = 1.0 - np.exp(-2.0 * np.pi * self.rate_cutoff * dt)
         sp[_MC_GYRO] = 1.0 if self.gyro else 0.0
+        if self.rate is None:  # __init__ sets the call rate; None only if reassigned since
+            raise ValueError("MotionCaptureSensor.rate (the call rate, Hz) must be set, got None")
         sp[_MC_DEC] = self.rate // self.capture_rate
         return sp
 

@@ -136,14 +136,12 @@ class BoundsSchedule(StrictModel):
         if not self.applies_to or len(set(self.applies_to)) != len(self.applies_to):
             raise ValueError(f"applies_to must name position and/or attitude once each, got "
                              f"{self.applies_to}")
-        if self.kind == "exponential":
-            ExponentialSchedule(self.initial, self.rate, self.max_relative_rate)
-        elif self.kind == "segments":
-            SegmentSchedule(tuple(self.levels), tuple(self.times), self.transition,
-                            self.max_relative_rate)
+        if self.kind != "passages":
+            schedule_of(self)  # built as a flight builds it, and so checked
         else:  # the intervals come from the mission; check the levels and the rate now
-            SegmentSchedule((self.loose, self.tight), (0.0,), self.transition,
-                            self.max_relative_rate)
+            v = self.model_dump()  # _kind_fields above: the fields of this kind are given
+            SegmentSchedule((v["loose"], v["tight"]), (0.0,), v["transition"],
+                            v["max_relative_rate"])
         return self
 
 

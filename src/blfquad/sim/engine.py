@@ -69,6 +69,7 @@ import subprocess
 import sys
 import threading
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numba import njit, objmode, prange, typeof, types
@@ -745,7 +746,9 @@ def _stacked_type(rec):
 #: the rows each run wrote, (B,)).
 RUN_BATCH_SIG = types.void(Timing.numba_type,
                                            *(_stacked_type(rec) for rec in RECORDS[1:]), _IV)
-_LOOP = None  # the compiled run_loop, bound by compiled_batch() before it compiles run_batch
+# the compiled run_loop (a Numba dispatcher: untyped), bound by compiled_batch() before it
+# compiles run_batch
+_LOOP: Any = None
 
 
 def run_batch(timing, plant, sensor, control, world, out, written):

@@ -14,20 +14,29 @@ at every iteration.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 from llvmlite import ir
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+if TYPE_CHECKING:
+    # the signature compiled code calls; Numba types the decorated object by its typing
+    # function's, (typingctx, n)
+    def stack_f64(n: int) -> Any:
+        """Pointer to ``n`` (a literal int) float64 slots in the caller's stack frame."""
 
-@intrinsic(prefer_literal=True)
-def stack_f64(typingctx, n):
-    """Pointer to ``n`` (a literal int) float64 slots in the caller's stack frame."""
-    if not isinstance(n, types.IntegerLiteral):
-        return None
-    size = n.literal_value
+else:
 
-    def codegen(context, builder, sig, args):
-        return cgutils.alloca_once(builder, ir.DoubleType(), size=size)
+    @intrinsic(prefer_literal=True)
+    def stack_f64(typingctx, n):
+        """Pointer to ``n`` (a literal int) float64 slots in the caller's stack frame."""
+        if not isinstance(n, types.IntegerLiteral):
+            return None
+        size = n.literal_value
 
-    return types.CPointer(types.float64)(n), codegen
+        def codegen(context, builder, sig, args):
+            return cgutils.alloca_once(builder, ir.DoubleType(), size=size)
+
+        return types.CPointer(types.float64)(n), codegen

@@ -246,7 +246,10 @@ class RunSpec:
         record_rate = self.record_rate
         if record_rate is None:  # decimated by default: what a figure needs, not every step
             record_rate = default_record_rate(physics_rate)
-        elif record_rate == "full":
+        elif isinstance(record_rate, str):
+            if record_rate != "full":
+                raise ValueError(f"record_rate must be a positive integer number of Hz or "
+                                 f"'full', got {record_rate!r}")
             record_rate = physics_rate
         rec_every = _divisor(physics_rate, record_rate, "record_rate")
         duration = self.duration
