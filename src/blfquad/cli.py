@@ -150,8 +150,9 @@ def _robust_names(text: str | None) -> list[str] | None:
         return None
     other = [n for n in names if not issubclass(registry.QUADROTOR_CONTROLLERS[n], RobustLaw)]
     if other:
+        laws = [n for n, c in registry.QUADROTOR_CONTROLLERS.items() if issubclass(c, RobustLaw)]
         raise BadInput(f"--controllers: {other} are not robust laws: nothing to design (robust "
-                       f"laws: {[n for n, c in registry.QUADROTOR_CONTROLLERS.items() if issubclass(c, RobustLaw)]})")
+                       f"laws: {laws})")
     return names
 
 

@@ -15,13 +15,13 @@ bound to module-level ``int`` constants, which Numba freezes into the compiled c
 
 A field sized by the degrees of freedom of an Euler–Lagrange law uses :data:`DOF`; a last field
 :data:`REST` takes the rest of the vector (another layout's block).  Every layout's table is in
-``docs/layouts.md``.  The same declaration gives a documentation table (:meth:`Layout.table`) and the C struct of the
-firmware port (:meth:`Layout.c_struct`).  The layouts shared across the package live here; a
-layout private to one compiled law is declared in that law's module with the same facility
-(every declaration registers itself in :data:`LAYOUTS`, which ``tests/test_records.py`` checks).
-Nothing else indexes a packed vector by a hand-counted number (``tests/test_records.py`` scans
-the package for it).  All quantities are SI, angles in
-radians, world frame ENU (z up), body frame FLU (x forward, y left, z up).
+``docs/layouts.md``.  The same declaration gives a documentation table (:meth:`Layout.table`) and
+the C struct of the firmware port (:meth:`Layout.c_struct`).  The layouts shared across the package
+live here; a layout private to one compiled law is declared in that law's module with the same
+facility (every declaration registers itself in :data:`LAYOUTS`, which ``tests/test_records.py``
+checks).  Nothing else indexes a packed vector by a hand-counted number (``tests/test_records.py``
+scans the package for it).  All quantities are SI, angles in radians, world frame ENU (z up), body
+frame FLU (x forward, y left, z up).
 
 Quadrotor plant state ``x`` (length :data:`QX_N` = 17)
     ``p`` (3)  position of the body-frame origin O (the airframe's geometric centre, where
@@ -227,7 +227,8 @@ class Layout:
                        f"{', '.join(f.name for f in self.fields)}")
 
     def coefficients(self, name: str) -> tuple[int, ...]:
-        """Offset of field ``name`` as ``(c0, c1, c2)``, ``c0 + c1 n + c2 n²`` (for compiled code)."""
+        """Offset of field ``name`` as ``(c0, c1, c2)``, ``c0 + c1 n + c2 n²`` (for compiled
+        code)."""
         self.field(name)
         return self._offsets[name]
 
@@ -441,7 +442,8 @@ QP_TORQUE_EXT = QUAD_PARAMS.slice("torque_ext")
 QP_ROTOR_EFF = QUAD_PARAMS.slice("rotor_eff")
 QP_N = QUAD_PARAMS.n
 #: first index of each vector field, for compiled code
-QP_I0, QP_IINV0, QP_RP0, QP_RD0 = QUAD_PARAMS.offsets("inertia", "inertia_inv", "rotor_pos", "rotor_dir")
+QP_I0, QP_IINV0, QP_RP0, QP_RD0 = QUAD_PARAMS.offsets("inertia", "inertia_inv", "rotor_pos",
+                                                      "rotor_dir")
 QP_WIND0, QP_F0, QP_T0, QP_COM0 = QUAD_PARAMS.offsets("wind", "force_ext", "torque_ext", "com")
 QP_EFF0 = QUAD_PARAMS.offset("rotor_eff")
 

@@ -128,7 +128,7 @@ def check_assumptions(mission, controller, result) -> AssumptionReport:
             f"mass ratio, {label}", ratio <= gains.E_p, ratio, gains.E_p,
             f"Assumption 2, mass, {label} ({a:g}-{b:g} s): |m̄/m − 1| = |{mbar:g}/{m:.3f} − 1| "
             f"= {ratio:.3f} {'≤' if ratio <= gains.E_p else '>'} E_p = {gains.E_p:g}"))
-        I = cfg.inertia_about_com()
+        Ib = cfg.inertia_about_com()
         sel = (result.t >= a) & (result.t < b)
         eul = quat_to_euler_np(result.x[sel][:, L.QX_QUAT]) if np.any(sel) else np.zeros((1, 3))
         # J(q)⁻¹ J̄(q) at up to 200 attitudes of the phase, all at once
@@ -137,7 +137,7 @@ def check_assumptions(mission, controller, result) -> AssumptionReport:
         for i, (phi, theta, _) in enumerate(samples):
             euler_rate_matrix(phi, theta, W[i])
         Wt = W.transpose(0, 2, 1)
-        G = np.linalg.solve(Wt @ I @ W, Wt @ np.diag(Jbar) @ W)
+        G = np.linalg.solve(Wt @ Ib @ W, Wt @ np.diag(Jbar) @ W)
         worst = float(np.max(np.linalg.norm(G - np.eye(3), 2, axis=(1, 2))))
         sym = 0.5 * (G + G.transpose(0, 2, 1))
         bq_min = min(bq_min, float(np.min(np.linalg.eigvalsh(sym)[:, 0])))
@@ -146,7 +146,7 @@ def check_assumptions(mission, controller, result) -> AssumptionReport:
             f"inertia ratio, {label}", worst <= gains.E_q, worst, gains.E_q,
             f"Assumption 2, inertia, {label} ({a:g}-{b:g} s): max of ‖J⁻¹J̄ − I‖ = {worst:.3f} "
             f"{'≤' if worst <= gains.E_q else '>'} E_q = {gains.E_q:g} (J̄ = diag{_fmt(Jbar)}, "
-            f"true diag(I) = {_fmt(np.diag(I))} kg m²)"))
+            f"true diag(I) = {_fmt(np.diag(Ib))} kg m²)"))
     # initial errors
     if result.n:
         # the law's bounds at the start (a funnel law's k(0), not its steady k)
@@ -238,11 +238,11 @@ def lumped_disturbances(mission, controller, result) -> tuple[np.ndarray, ...]:
         sel = np.nonzero((result.t >= a) & (result.t < b if b < mission.spec.duration else True))[0]
         if sel.size == 0:
             continue
-        I = np.ascontiguousarray(cfg.inertia_about_com(), dtype=float)
+        Ib = np.ascontiguousarray(cfg.inertia_about_com(), dtype=float)
         _lumped_kernel()(plant.deriv, t, X, sel, plant.pack(cfg),
                      np.ascontiguousarray(allocation_matrix(cfg), dtype=float),
-                     float(cfg.total_mass()), float(cfg.gravity), float(gains.mass), I,
-                     np.ascontiguousarray(np.diag(I)), Jbar, R_all, eul_all, dp, dq)
+                     float(cfg.total_mass()), float(cfg.gravity), float(gains.mass), Ib,
+                     np.ascontiguousarray(np.diag(Ib)), Jbar, R_all, eul_all, dp, dq)
     return dp, dq, *uncertainty_bounds(controller, result)
 
 
@@ -257,10 +257,10 @@ def _lumped_kernel():
     return njit(sig, cache=True)(_lumped_rows)
 
 
-def _lumped_rows(deriv, t, X, rows, pp, A, m, g, mbar, I, Idiag, Jbar, R_all, eul_all, dp, dq):
+def _lumped_rows(deriv, t, X, rows, pp, A, m, g, mbar, Ib, Idiag, Jbar, R_all, eul_all, dp, dq):
     """:func:`lumped_disturbances` at the recorded ``rows`` of one payload phase (compiled:
     a Python loop over a 124 s mission's rows took seconds).  ``d_p = R (f e₃) − m v̇ − m g e₃``
-    and ``d_q = Wᵀ(τ − (I ω̇ + ω × I ω))`` from the true plant's own derivative."""
+    and ``d_q = Wᵀ(τ − (I_b ω̇ + ω × I_b ω))`` from the true plant's own derivative."""
     nx = X.shape[1]
     p_v, p_w, p_r = L.QX_VEL.start, L.QX_OMEGA.start, L.QX_ROTOR.start
     x, out, u = np.empty(nx), np.empty(nx), np.empty(4)
@@ -288,12 +288,12 @@ def _lumped_rows(deriv, t, X, rows, pp, A, m, g, mbar, I, Idiag, Jbar, R_all, eu
         euler_rates(phi, theta, x[p_w:p_w + 3], qdot)
         attitude_el_model(phi, theta, qdot, Idiag, J, C)
         attitude_el_model(phi, theta, qdot, Jbar, Jb, Cb)
-        iwx = I[0, 0] * wx + I[0, 1] * wy + I[0, 2] * wz
-        iwy = I[1, 0] * wx + I[1, 1] * wy + I[1, 2] * wz
-        iwz = I[2, 0] * wx + I[2, 1] * wy + I[2, 2] * wz
+        iwx = Ib[0, 0] * wx + Ib[0, 1] * wy + Ib[0, 2] * wz
+        iwy = Ib[1, 0] * wx + Ib[1, 1] * wy + Ib[1, 2] * wz
+        iwz = Ib[2, 0] * wx + Ib[2, 1] * wy + Ib[2, 2] * wz
         gyro = (wy * iwz - wz * iwy, wz * iwx - wx * iwz, wx * iwy - wy * iwx)
         for i in range(3):
-            Iwd = I[i, 0] * out[p_w] + I[i, 1] * out[p_w + 1] + I[i, 2] * out[p_w + 2]
+            Iwd = Ib[i, 0] * out[p_w] + Ib[i, 1] * out[p_w + 1] + Ib[i, 2] * out[p_w + 2]
             v[i] = wrench[L.QU_M0 + i] - (Iwd + gyro[i])
         for j in range(3):  # d_q + ΔC q̇
             rhs[j] = W[0, j] * v[0] + W[1, j] * v[1] + W[2, j] * v[2]
@@ -333,5 +333,6 @@ def _rho_q_rows(form, E_q, d_q, eul, omega, Jbar, bq):
         euler_rates(phi, theta, omega[k], qdot)
         attitude_el_model(phi, theta, qdot, Jbar, Jb, Cb)
         rho_q_factors(E_q, Jb, phi, theta, qdot, Jbar, fac)
-        bq[k] = rho_q_bound(form, E_q, d_q, 0.0, np.sqrt(qdot[0] ** 2 + qdot[1] ** 2 + qdot[2] ** 2),
+        bq[k] = rho_q_bound(form, E_q, d_q, 0.0,
+                            np.sqrt(qdot[0] ** 2 + qdot[1] ** 2 + qdot[2] ** 2),
                             fac[0], fac[1]) * (1.0 - E_q)

@@ -20,7 +20,8 @@ def mission_columns(report):
     err_cols = [Column("source", "source"), Column("controller", "controller")]
     for kind in ("rms", "peak"):
         for ax, unit in zip(L.QE_NAMES, ("m",) * 3 + ("deg",) * 3):
-            err_cols.append(Column(f"{kind}_{ax}", f"{kind} {ax} [{unit}]", ".3f" if unit == "m" else ".2f"))
+            err_cols.append(Column(f"{kind}_{ax}", f"{kind} {ax} [{unit}]",
+                                   ".3f" if unit == "m" else ".2f"))
     err_cols += [Column("flown_s", "flown [s]", ".2f"), Column("ended", "ended early")]
     sum_cols = [Column("controller", "controller"), Column("outcome", "outcome"),
                 Column("flown_s", "flown [s]", ".1f"), Column("max_ratio", "max |e|/bound", ".3f"),
@@ -44,5 +45,6 @@ def rate_columns():
     cols = [Column("source", "source"), Column("controller", "controller")]
     for kind in ("rms", "peak"):
         for ax, unit in zip(L.QE_RATE_NAMES, ("m/s",) * 3 + ("deg/s",) * 3):
-            cols.append(Column(f"{kind}_{ax}", f"{kind} {ax} [{unit}]", ".3f" if unit == "m/s" else ".2f"))
+            cols.append(Column(f"{kind}_{ax}", f"{kind} {ax} [{unit}]",
+                               ".3f" if unit == "m/s" else ".2f"))
     return cols + [Column("flown_s", "flown [s]", ".2f"), Column("ended", "ended early")]

@@ -24,10 +24,10 @@ What "worst case" covers — three questions, each along the mission's reference
 3. **The law at its bounds** (the *feasible fraction*): for each error axis and both signs, the
    error is pushed from zero toward its bound — a position offset along that world axis with the
    attitude following the law's desired attitude (the reference's attitude where the law's force
-   points down: rotors cannot pull, and turning over is not flying), or a rotation of the body about that body axis
-   away from the desired attitude — and the fraction ``|e_i| / k_i`` of the bound (the error
-   *the controller reports*) at which the demand first leaves ``[ω_min, ω_max]`` is found by a
-   scan and bisection (to about 1e-3 of the bound).  A fraction of 1 means the demand stays
+   points down: rotors cannot pull, and turning over is not flying), or a rotation of the body about
+   that body axis away from the desired attitude — and the fraction ``|e_i| / k_i`` of the bound
+   (the error *the controller reports*) at which the demand first leaves ``[ω_min, ω_max]`` is found
+   by a scan and bisection (to about 1e-3 of the bound).  A fraction of 1 means the demand stays
    within the rotors up to 0.999 of the bound (up to where the law is defined).
 
 4. **The start transient**: the law's command at the first control step, from the mission's start

@@ -4,8 +4,9 @@
 discrete-time hover loop model (:func:`blfquad.controllers.design.loop_gain_boundary`, at the
 mission's control and sensor rates and latency, :func:`mission_timing`) at every payload phase's
 true mass; :func:`mission_payload_transitions` lists the mission's payload steps for the z loop's
-payload model (:func:`blfquad.controllers.design.payload_responses`).  It lives in analysis so that both the design rule (:mod:`blfquad.studies.design`) and
-the pre-flight check (:mod:`blfquad.analysis.feasibility`) use the one definition.
+payload model (:func:`blfquad.controllers.design.payload_responses`).  It lives in analysis so
+that both the design rule (:mod:`blfquad.studies.design`) and the pre-flight check
+(:mod:`blfquad.analysis.feasibility`) use the one definition.
 """
 
 from __future__ import annotations
@@ -125,7 +126,8 @@ def mission_payload_transitions(mission, scale: float = 1.0, times: bool = False
     out = []
     for (_, t, a), (_, _, b) in zip(phases, phases[1:]):
         na, nb = {p.name: p for p in a.payloads}, {p.name: p for p in b.payloads}
-        changed = [p for n, p in na.items() if n not in nb] + [p for n, p in nb.items() if n not in na]
+        changed = ([p for n, p in na.items() if n not in nb]
+                   + [p for n, p in nb.items() if n not in na])
         if not changed:
             continue
         m = s * GRAVITY * sum((p.mass * np.asarray(p.com, float) for p in changed), np.zeros(3))

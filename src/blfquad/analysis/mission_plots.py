@@ -46,7 +46,8 @@ def _draw_world(ax, world):
         elif isinstance(ob, W.Ring):
             u, v = plane_basis(ob.normal)
             r = ob.diameter / 2 + ob.tube_radius  # tube centre line
-            pts = np.asarray(ob.center)[:, None] + r * (np.outer(u, np.cos(th)) + np.outer(v, np.sin(th)))
+            pts = (np.asarray(ob.center)[:, None]
+                   + r * (np.outer(u, np.cos(th)) + np.outer(v, np.sin(th))))
             ax.plot(*pts, color="0.3", linewidth=2.5)
         elif isinstance(ob, W.Box):
             c, s = np.asarray(ob.center), np.asarray(ob.size) / 2

@@ -4,9 +4,9 @@ A table is a list of rows (dicts) and a list of :class:`Column` saying which key
 what header and number format.  :func:`format_table` lays a table out at its natural width;
 :func:`render_table` fits it into a terminal of a given width (headers wrap, text cells wrap,
 columns of low priority are left out and named — the files keep every column) and
-:func:`wrap_text` wraps a long line with a hanging indent.  Files are written atomically: to a temporary file in the target
-folder, then :func:`os.replace` onto the final name, so a reader never sees half a file and an
-interrupted run never leaves a truncated one.
+:func:`wrap_text` wraps a long line with a hanging indent.  Files are written atomically: to a
+temporary file in the target folder, then :func:`os.replace` onto the final name, so a reader
+never sees half a file and an interrupted run never leaves a truncated one.
 """
 
 from __future__ import annotations

@@ -28,8 +28,8 @@ negative ``std``, a truncation window with no probability mass), supports that l
 parameter's physical domain (a payload mass that can be ``<= 0``) and initial errors that can
 start outside the mission's bounds (attitude ones in the robust laws' own error coordinates,
 ``|2c sin Δ| < k``: :func:`attitude_start_limits`; a tray mission's at ``t = 0`` against every
-controller's bounds, :meth:`Campaign._check_tray_start`).  Every failure is a :class:`~blfquad.config.ConfigError`
-naming the field.
+controller's bounds, :meth:`Campaign._check_tray_start`).  Every failure is a
+:class:`~blfquad.config.ConfigError` naming the field.
 
 Randomness: run ``i`` has the seed ``run_seed(seed, i)`` (63 bits, from
 ``SeedSequence(seed, spawn_key=(i,))``).  Each parameter is drawn from its own generator
@@ -317,7 +317,8 @@ class Parameter:
 
 def categorical(labels: tuple, unit: str, help: str, missions: tuple) -> Parameter:
     """A :class:`Parameter` whose values are the indices of ``labels``."""
-    return Parameter(unit, f"{help} (level index: {', '.join(f'{i} = {lab}' for i, lab in enumerate(labels))})",
+    levels = ", ".join(f"{i} = {lab}" for i, lab in enumerate(labels))
+    return Parameter(unit, f"{help} (level index: {levels})",
                      0.0, float(len(labels) - 1), labels=tuple(labels), missions=missions)
 
 

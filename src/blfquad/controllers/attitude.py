@@ -64,7 +64,8 @@ def vee(S, out):
 
 @njit(cache=True)
 def attitude_error_scaled(Rd, R, c, out):
-    """``out = c (R_dᵀ R − Rᵀ R_d)^∨`` (3,): ``c = 1`` the thesis's eq. (z_q), ``c = ½`` Mellinger's.
+    """``out = c (R_dᵀ R − Rᵀ R_d)^∨`` (3,): ``c = 1`` the thesis's eq. (z_q), ``c = ½``
+    Mellinger's.
 
     For ``R = R_d exp([δ]×)`` it is ``2c sin(|δ|) δ/|δ|``, i.e. ``≈ 2c δ`` (rad) for small ``δ``.
     """

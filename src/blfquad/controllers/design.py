@@ -23,7 +23,8 @@ matrix; in short, per loop:
   at the hover point, one control step, with the command filter's state ``(x_1, x_2, u)``::
 
       ν = −Λ1p v − B0p p − (Λ2p + κ_p)(v + Λ1p p),     θ_d = (m̄/(m g)) ν
-      filter: (x_1 − u, x_2) ← Φ (x_1 − u, x_2),  q̇_d = x_2,  q̈_d = ω_f²(θ_d − x_1) − 2ζω_f x_2,  u ← θ_d
+      filter: (x_1 − u, x_2) ← Φ (x_1 − u, x_2),  q̇_d = x_2,
+              q̈_d = ω_f²(θ_d − x_1) − 2ζω_f x_2,  u ← θ_d
       z_q = 2c(θ − θ_d),  ż_q = 2c(ω − q̇_d),  z_2q = ω + Λ1q z_q − q̇_d   (Euler rate ≈ ω)
       ν_q = −Λ1q ż_q + q̈_d − B0q z_q − (Λ2q + κ_q) z_2q,   M_c = J̄ ν_q
 
@@ -177,7 +178,8 @@ def _barrier(mode: int, z: float, z2: float, k: float, kdot: float, lam: float) 
     return float(barrier_gain(mode, z, z2, k, kdot, lam))
 
 
-def _nu_z(gains: RobustGains, mode: int, robust: bool, z: float, v: float) -> tuple[float, float, float]:
+def _nu_z(gains: RobustGains, mode: int, robust: bool, z: float,
+          v: float) -> tuple[float, float, float]:
     """``(ν_z, ν̄_z, ρ_p)`` of the outer law along z at height error ``z``, rate ``v``, level, the
     horizontal errors zero (so ``‖ν̄‖ = |ν̄_z|`` and ``‖z_2‖ = |z_2z|``)."""
     lam, l2 = gains.lambda1_p[2], gains.lambda2_p[2]
@@ -217,7 +219,8 @@ def hover_point(gains: RobustGains, mode, mass: float, robust: bool = True) -> H
     wide = gains.saturation == "vector"
     kappa_p = rho / (max(abs(z2), gains.eps_p) if wide else gains.eps_p)
     d = 1e-7 * k if mode != MODE_SMC else 1e-7
-    dz = (_nu_z(gains, mode, robust, z + d, 0.0)[0] - _nu_z(gains, mode, robust, z - d, 0.0)[0]) / (2 * d)
+    dz = ((_nu_z(gains, mode, robust, z + d, 0.0)[0] - _nu_z(gains, mode, robust, z - d, 0.0)[0])
+          / (2 * d))
     dv = (_nu_z(gains, mode, robust, z, d)[0] - _nu_z(gains, mode, robust, z, -d)[0]) / (2 * d)
     rho_q = gains.rho_q(0.0, 0.0, 0.0, np.zeros(3)) if robust else 0.0
     return HoverPoint(z=float(z), nu_bar_z=float(nub), rho_p=float(rho), kappa_p=float(kappa_p),
@@ -340,9 +343,9 @@ def loop_model(vehicle, gains: RobustGains, mode, mass: float, axis: str = "x",
     v = _vehicle(vehicle)
     mass = _positive("mass", mass)
     fc = _rate("control_rate", control_rate)
-    I = (np.diag(v.inertia_about_com()) if inertia is None else
+    J = (np.diag(v.inertia_about_com()) if inertia is None else
          np.asarray([_positive("inertia", a) for a in np.ravel(inertia)], float))
-    if I.shape != (3,):
+    if J.shape != (3,):
         raise ValueError(f"inertia must be 3 numbers (kg·m²), got {inertia!r}")
     hp = hover_point(gains, mode, mass, robust)
     tau = motor_time_constant(v, motor_scale)
@@ -362,7 +365,7 @@ def loop_model(vehicle, gains: RobustGains, mode, mass: float, axis: str = "x",
     l1q, l2q = gains.lambda1_q[j], gains.lambda2_q[j]
     b0q = _barrier0(mode, gains.attitude_bound[j], gains.attitude_rate_bound[j], l1q)
     kq = hp.kappa_q
-    Jb, Ij = gains.inertia[j], I[j]
+    Jb, Ij = gains.inertia[j], J[j]
     if axis in ("yaw", "pitch", "roll"):
         damp = cpsi if axis == "yaw" else rz * rz * cv
         A = np.array([[0.0, 1.0, 0.0], [0.0, -damp / Ij, 1.0 / Ij], [0.0, 0.0, -1.0 / tau]])
@@ -407,7 +410,8 @@ def loop_model(vehicle, gains: RobustGains, mode, mass: float, axis: str = "x",
     nuq = -l1q * zqd + qdd - b0q * zq - (l2q + kq) * z2q
     K = (Jb * nuq)[None, :]
     F = np.vstack([x1n, x2n, th_d])
-    states = ("p", "v", "theta", "omega", "M") if axis == "x" else ("p", "v", "-phi", "-omega", "-M")
+    states = (("p", "v", "theta", "omega", "M") if axis == "x" else
+              ("p", "v", "-phi", "-omega", "-M"))
     Eh = np.vstack([P, V + l1p * P, zq, z2q])
     ref = np.r_[K[:, 7], F[:, 7], Eh[:, 7]]
     return LoopModel(axis, states, A, B, C, K[:, :7], F[:, :7], hp, FAST_CHANNELS[fast]["h"],
@@ -603,8 +607,8 @@ def loop_gain_boundary(vehicle, gains: RobustGains, mode, mass: float, control_r
 
     if not robust:
         r = radius(1.0)
-        return Boundary(float("inf") if r < 1 else float("nan"), float("nan"), "" if r < 1 else worst_axis(1.0),
-                        "no robust input: ε_p has no effect")
+        return Boundary(float("inf") if r < 1 else float("nan"), float("nan"),
+                        "" if r < 1 else worst_axis(1.0), "no robust input: ε_p has no effect")
     if radius(1e6) >= 1.0:
         return Boundary(float("nan"), float("nan"), worst_axis(1e6),
                         "unstable even at ε_p → ∞ (the nominal part alone)")
@@ -1521,7 +1525,8 @@ class ZDesign:
 def z_candidates(gains: RobustGains) -> tuple[np.ndarray, np.ndarray]:
     """The grid :func:`design_payload_z` searches, stated before flight: ``Λ1p,z`` the base value
     and 0.25, 0.5, 1, 2, 4 1/s; ``Λ2p,z`` 16 values geometric from a quarter to 8 × the base
-    (to 3 significant digits; both 1/s).  Returns the candidates as two arrays of the same shape (n,)."""
+    (to 3 significant digits; both 1/s).  Returns the candidates as two arrays of the same shape
+    (n,)."""
     l1 = np.unique(np.r_[gains.lambda1_p[2], 0.25, 0.5, 1.0, 2.0, 4.0])
     grid = np.geomspace(gains.lambda2_p[2] / 4, gains.lambda2_p[2] * 8, 16)
     l2 = np.unique(np.r_[gains.lambda2_p[2], [float(f"{x:.3g}") for x in grid]])
@@ -1543,8 +1548,8 @@ def design_payload_z(vehicle, gains: RobustGains, mode, transitions, control_rat
     transition's holding moment).  If some candidates meet every usage ≤ 1, the one with the
     smallest ``Λ1p,z`` (changed from the base only if needed), then the smallest ``Λ2p,z`` (the
     least gain that does, leaving the most room for what the model leaves out: sensor noise
-    reaches the thrust in proportion to it); else the one with the smallest worst usage (the best compromise; ``feasible`` is False and the note says
-    by how much it misses).
+    reaches the thrust in proportion to it); else the one with the smallest worst usage (the best
+    compromise; ``feasible`` is False and the note says by how much it misses).
 
     Parameters
     ----------
@@ -1595,7 +1600,8 @@ def design_payload_z(vehicle, gains: RobustGains, mode, transitions, control_rat
     j = next((int(i) for i in met if gm_of(int(i)) >= margin), None)
     feasible = j is not None
     if j is None:
-        j = next((int(i) for i in np.argsort(worst, kind="stable") if gm_of(int(i)) >= margin), None)
+        j = next((int(i) for i in np.argsort(worst, kind="stable") if gm_of(int(i)) >= margin),
+                 None)
     if j is None:
         raise ValueError(f"no z gains on the grid keep the z loop's gain margin {margin:g}")
     i = j

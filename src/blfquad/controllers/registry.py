@@ -40,16 +40,21 @@ DESCRIPTIONS = {
     "rsb": "robust symmetric BLF, position + attitude bounds (thesis ch. 3)",
     "smc": "sliding-mode control with the RSB's surfaces and bounds (thesis baseline)",
     "geometric": "geometric SE(3) tracking (Lee et al. 2010, RotorS gains)",
-    "fsblf": "full-state robust BLF: position, attitude, velocity and Euler-rate bounds (thesis ch. 4)",
-    "blf-nominal": "the ch. 3 BLF without its robust input (rho = 0): same surfaces, barriers, nominal model",
+    "fsblf": "full-state robust BLF: position, attitude, velocity and Euler-rate bounds "
+             "(thesis ch. 4)",
+    "blf-nominal": "the ch. 3 BLF without its robust input (rho = 0): same surfaces, barriers, "
+                   "nominal model",
     "fsblf-nominal": "the ch. 4 full-state BLF without its robust input (rho = 0)",
     "cbf": "CBF-QP safety filter (exponential CBFs of the position tube, OSQP) over geometric; "
            "Python-level, slower",
     "mpc": "linear MPC of the position error, bounds as state constraints (OSQP); "
            "Python-level, slower",
-    "rsb-adaptive": "the ch. 3 RSB with its switching gain rho adapted online (unknown bounds; docs/adaptive.md)",
-    "fsblf-adaptive": "the ch. 4 full-state BLF with its switching gain rho adapted online (docs/adaptive.md)",
-    "rsb-funnel": "rsb with time-varying (funnel) bounds k(t) from [bounds.schedule] (docs/funnel.md)",
+    "rsb-adaptive": "the ch. 3 RSB with its switching gain rho adapted online (unknown bounds; "
+                    "docs/adaptive.md)",
+    "fsblf-adaptive": "the ch. 4 full-state BLF with its switching gain rho adapted online "
+                      "(docs/adaptive.md)",
+    "rsb-funnel": "rsb with time-varying (funnel) bounds k(t) from [bounds.schedule] "
+                  "(docs/funnel.md)",
     "fsblf-funnel": "fsblf with time-varying (funnel) bounds k(t) from [bounds.schedule]",
     "rsb-aw": "RSB with a thrust-saturation auxiliary system (Chen-Ge-Ren-style anti-windup "
               "through the rotor allocation; docs/actuator_limits.md)",

@@ -287,7 +287,8 @@ def _kappa2(on, k, a, kdot, lam, kbd, beta):
 
 @njit(cache=True)
 def command_filter_transition(wf, zeta, dt, Phi):
-    """Exact transition ``Φ = exp(A dt)`` (2, 2) of the command filter, ``A = [[0, 1], [−ω², −2ζω]]``.
+    """Exact transition ``Φ = exp(A dt)`` (2, 2) of the command filter,
+    ``A = [[0, 1], [−ω², −2ζω]]``.
 
     The filter ``ẍ = ω²(u − x) − 2ζω ẋ`` with ``u`` held over ``dt`` (zero-order hold) maps
     ``(x − u, ẋ)`` by ``Φ``.  With ``a = ζω`` and ``(A + aI)² = (a² − ω²) I``::
@@ -709,10 +710,11 @@ class RobustGains:
       sensitivity studies.
 
     ``attitude_error_half`` (default ``True``) chooses Mellinger's ``z_q = ½(R_dᵀR − RᵀR_d)^∨``
-    (``z_q ≈`` the rotation angle, the only form the thesis's own tables fit: ``docs/robust_law.md``,
-    "Which attitude error, and why"), or, with ``False``, ``(R_dᵀR − RᵀR_d)^∨`` as the thesis
-    prints it (about twice the angle; :meth:`thesis_chapter3` and :meth:`chapter4` fly it);
-    :attr:`attitude_error_form` names the one flown.
+    (``z_q ≈`` the rotation angle, the only form the thesis's own tables fit:
+    ``docs/robust_law.md``, "Which attitude error, and why"), or, with ``False``,
+    ``(R_dᵀR − RᵀR_d)^∨`` as the thesis prints it (about twice the angle;
+    :meth:`thesis_chapter3` and :meth:`chapter4` fly it); :attr:`attitude_error_form` names the
+    one flown.
     """
 
     position_bound: tuple = (0.3, 0.3, 0.16)
@@ -758,7 +760,8 @@ class RobustGains:
         for f in ("E_p", "E_q"):
             v = getattr(self, f)
             if not (0.0 <= v < 1.0):
-                raise ValueError(f"RobustGains.{f} must satisfy 0 <= {f} < 1 (Assumption 2), got {v!r}")
+                raise ValueError(f"RobustGains.{f} must satisfy 0 <= {f} < 1 (Assumption 2), "
+                                 f"got {v!r}")
         for f in ("disturbance_p", "disturbance_q", "funnel_beta"):
             v = getattr(self, f)
             if not np.isfinite(v) or v < 0:
@@ -810,10 +813,10 @@ class RobustGains:
         """
         return cls(position_bound=(0.2, 0.2, 0.2), attitude_bound=(0.174, 0.174, 0.174),
                    velocity_bound=(0.55, 0.55, 0.7), attitude_rate_bound=(0.43, 0.43, 0.174),
-                   lambda1_p=(0.5, 0.5, 0.5), lambda2_p=(10.0, 10.0, 10.0), lambda1_q=(20.0, 20.0, 12.0),
-                   lambda2_q=(15.0, 15.0, 15.0), mass=1.5, inertia=(0.02, 0.02, 0.04),
-                   E_p=0.3, E_q=0.3, eps_p=0.1, eps_q=1.0, disturbance_p=1.73,
-                   disturbance_q=0.173, attitude_error_half=False)
+                   lambda1_p=(0.5, 0.5, 0.5), lambda2_p=(10.0, 10.0, 10.0),
+                   lambda1_q=(20.0, 20.0, 12.0), lambda2_q=(15.0, 15.0, 15.0), mass=1.5,
+                   inertia=(0.02, 0.02, 0.04), E_p=0.3, E_q=0.3, eps_p=0.1, eps_q=1.0,
+                   disturbance_p=1.73, disturbance_q=0.173, attitude_error_half=False)
 
     @classmethod
     def field_names(cls) -> list[str]:
@@ -944,7 +947,8 @@ class _RobustLaw(Controller):
 
     @property
     def attitude_error_form(self) -> str:
-        """``"thesis (no 1/2)"`` or ``"Mellinger (1/2)"``: the ``z_q`` this law flies and reports."""
+        """``"thesis (no 1/2)"`` or ``"Mellinger (1/2)"``: the ``z_q`` this law flies and
+        reports."""
         return self.gains.attitude_error_form
 
     def params(self) -> np.ndarray:

@@ -1,8 +1,9 @@
 """Sensor models: what a controller measures of the true state.
 
 A sensor has a compiled ``fn(t, x, sp, noise_row, y)``, a sampling rate (an integer divisor of
-the physics rate; ``None`` samples it when the controller runs) and, if noisy, draws its noise up front
-from the run's explicit :class:`numpy.random.Generator` so runs are reproducible from the seed.
+the physics rate; ``None`` samples it when the controller runs) and, if noisy, draws its noise up
+front from the run's explicit :class:`numpy.random.Generator` so runs are reproducible from the
+seed.
 """
 
 from __future__ import annotations
@@ -349,7 +350,8 @@ class MotionCaptureSensor(Sensor):
         super().__init__(L.QY_N, call_rate)
         for k, v in dict(rate=rate, call_rate=call_rate).items():
             if v is None or int(v) != v or v <= 0:
-                raise ValueError(f"MotionCaptureSensor.{k} must be a positive integer (Hz), got {v!r}")
+                raise ValueError(f"MotionCaptureSensor.{k} must be a positive integer (Hz), "
+                                 f"got {v!r}")
         if call_rate % rate:
             raise ValueError(f"MotionCaptureSensor.call_rate {call_rate} Hz must be a multiple of "
                              f"the capture rate {rate} Hz")

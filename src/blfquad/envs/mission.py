@@ -309,8 +309,8 @@ class MissionEnv(gym.Env):
     # --- the Gymnasium interface ---------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start the mission at its start state; ``seed`` seeds the sensor noise (the mission's
-        own seed reproduces :func:`blfquad.simulate`'s noise) and the start offset.  ``options={"x0": state}``
-        starts elsewhere (17 entries, layout ``QX_*``)."""
+        own seed reproduces :func:`blfquad.simulate`'s noise) and the start offset.
+        ``options={"x0": state}`` starts elsewhere (17 entries, layout ``QX_*``)."""
         super().reset(seed=seed)
         x0 = self.mission.x0() if not options or "x0" not in options else options["x0"]
         self._x[:] = np.asarray(x0, float)

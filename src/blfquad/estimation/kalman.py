@@ -208,7 +208,8 @@ class PositionVelocityKF:
         if int(delay_steps) != delay_steps or delay_steps < 0:
             raise ValueError(f"PositionVelocityKF.delay_steps must be an integer >= 0, got "
                              f"{delay_steps!r}")
-        self.dt, self.std_accel, self.std_position = float(dt), float(std_accel), float(std_position)
+        self.dt, self.std_accel = float(dt), float(std_accel)
+        self.std_position = float(std_position)
         self.delay = int(delay_steps)
         self.std_bias_walk = float(std_bias_walk)
         self.state = np.zeros(KF_N)

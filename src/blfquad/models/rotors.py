@@ -120,8 +120,8 @@ def allocate(u, ap, w_cmd, sat):
     ``[w_min, w_max]``; updates ``sat``.  The engine's ``actuate`` role.
 
     ``ap[QA_MODE]`` chooses how: :data:`~blfquad.layout.QA_MODE_CLIP` clips each rotor's
-    ``w² = (A⁻¹ u)_i`` to ``[w_min², w_max²]`` alone; :data:`~blfquad.layout.QA_MODE_ATTITUDE_PRIORITY`
-    is :func:`allocate_attitude_priority`.
+    ``w² = (A⁻¹ u)_i`` to ``[w_min², w_max²]`` alone;
+    :data:`~blfquad.layout.QA_MODE_ATTITUDE_PRIORITY` is :func:`allocate_attitude_priority`.
 
     Parameters
     ----------

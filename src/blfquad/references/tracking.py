@@ -233,7 +233,8 @@ class MocapTrackedReference(Reference):
                              f"{jerk_density!r}")
         self.estimator, self.jerk_density = estimator, float(jerk_density)
         if int(window) != window or window < 3:
-            raise ValueError(f"MocapTrackedReference.window must be an integer >= 3, got {window!r}")
+            raise ValueError(f"MocapTrackedReference.window must be an integer >= 3, got "
+                             f"{window!r}")
         if int(rate) != rate or rate <= 0:
             raise ValueError(f"MocapTrackedReference.rate must be a positive integer, got {rate!r}")
         self.robot, self.altitude, self.rate = robot, float(altitude), int(rate)

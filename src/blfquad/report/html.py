@@ -201,10 +201,11 @@ def mission_scene(report) -> dict:
         btxt = ", ".join(f"{b:.3g}" for b in bound)
         cols = np.round(np.column_stack([t[k], e[k], ratio]), 4).tolist()
         cd = [[v if math.isfinite(v) else None for v in row] for row in cols]
-        data.append(dict(type="scatter3d", mode="lines", name=f.controller, legendgroup=f.controller,
-                         **_xyz(p[k]), line=dict(color=colour, width=4, dash=_dash(ls)),
-                         customdata=cd,
-                         hovertemplate=(f"<b>{esc(f.controller)}</b><br>t = %{{customdata[0]:.2f}} s"
+        data.append(dict(type="scatter3d", mode="lines", name=f.controller,
+                         legendgroup=f.controller, **_xyz(p[k]),
+                         line=dict(color=colour, width=4, dash=_dash(ls)), customdata=cd,
+                         hovertemplate=(f"<b>{esc(f.controller)}</b><br>"
+                                        "t = %{customdata[0]:.2f} s"
                                         "<br>position error (%{customdata[1]:.3f}, "
                                         "%{customdata[2]:.3f}, %{customdata[3]:.3f}) m"
                                         f"<br>bound ±({btxt}) m<br>largest |e|/bound "
@@ -240,8 +241,9 @@ def mission_scene(report) -> dict:
             markers.append(_line(_circle(c, (0, 0, 1), plan.target_radius, 32),
                                  f"target {plan.payload.name}", "#e6a000", width=4,
                                  legend=True, group="targets"))
-            markers.append(dict(type="scatter3d", mode="markers", name=f"target {plan.payload.name}",
-                                legendgroup="targets", showlegend=False, **_xyz([c]),
+            markers.append(dict(type="scatter3d", mode="markers",
+                                name=f"target {plan.payload.name}", legendgroup="targets",
+                                showlegend=False, **_xyz([c]),
                                 marker=dict(size=4, color="#e6a000", symbol="cross"),
                                 hoverinfo="name"))
     every = np.concatenate(allp)
@@ -384,7 +386,8 @@ window.addEventListener('load',function(){
     res.figures++;
     try{
       if(!(img.complete&&img.naturalWidth>0))return;
-      var w=Math.min(320,img.naturalWidth),h=Math.max(1,Math.round(img.naturalHeight*w/img.naturalWidth));
+      var w=Math.min(320,img.naturalWidth);
+      var h=Math.max(1,Math.round(img.naturalHeight*w/img.naturalWidth));
       var cv=document.createElement('canvas');cv.width=w;cv.height=h;
       var ctx=cv.getContext('2d');ctx.drawImage(img,0,0,w,h);
       var n=nonblank(cv);img.dataset.nonblank=String(n);if(n>0.002*w*h)res.figures_ok++;
@@ -395,7 +398,8 @@ window.addEventListener('load',function(){
       res.views++;if(div.dataset.rendered==='yes'&&Number(div.dataset.nonblank)>500)res.views_ok++;});
     (performance.getEntriesByType('resource')||[]).forEach(function(e){
       if(!/^(data|blob):/.test(e.name))res.network.push(e.name);});
-    var el=document.getElementById('selfcheck');el.textContent=JSON.stringify(res);el.dataset.done='yes';
+    var el=document.getElementById('selfcheck');
+    el.textContent=JSON.stringify(res);el.dataset.done='yes';
   });
 });
 })();

@@ -5,9 +5,10 @@ gusts), the obstacles, the payloads (mass, centre of mass, when they are picked 
 where they should land) and the waypoints of a minimum-snap reference, plus per-controller gain
 overrides; optionally the sensor's noise (``[sensor]``), a factor on the motor time constants
 (``[motors]``), the rotor allocation and faults.  These are the keys a campaign's parameters set
-(:func:`blfquad.campaigns.spec.run_overrides`).  :class:`ScenarioFile` validates it (errors name the field and the value) and
-:class:`Mission` turns it into a plant, a reference, events and a world;
-:func:`blfquad.studies.load_mission` loads it and :mod:`blfquad.studies` flies it.  The packaged thesis scenarios are ``pipe`` and ``ring``.
+(:func:`blfquad.campaigns.spec.run_overrides`).  :class:`ScenarioFile` validates it (errors name the
+field and the value) and :class:`Mission` turns it into a plant, a reference, events and a world;
+:func:`blfquad.studies.load_mission` loads it and :mod:`blfquad.studies` flies it.  The packaged
+thesis scenarios are ``pipe`` and ``ring``.
 """
 
 from __future__ import annotations
@@ -195,7 +196,7 @@ class Gust(StrictModel):
 
 #: the faults a ``[[faults]]`` table may declare, and the fields each one needs
 FAULT_FIELDS = {
-    "rotor": ("time", "index", "efficiency"),        # rotor `index` keeps `efficiency` of its thrust
+    "rotor": ("time", "index", "efficiency"),        # rotor `index` keeps `efficiency` of thrust
     "gust": ("time", "duration", "vector"),          # wind step, m/s (world), added for `duration`
     "force": ("time", "duration", "vector"),         # external force step, N (world)
     "mocap_dropout": ("time", "duration"),           # no new pose for `duration`
@@ -542,7 +543,8 @@ class MissionData:
         return {f"{k}_schedule": (self.bound_schedule if k in on else None)
                 for k in ("position", "attitude")}
 
-    def passage_intervals(self, margin: float = 0.0, rate: float = 50.0) -> list[tuple[float, float]]:
+    def passage_intervals(self, margin: float = 0.0,
+                          rate: float = 50.0) -> list[tuple[float, float]]:
         """``(t_in, t_out)`` (s) of each stretch of the reference inside a pipe or ring.
 
         A reference point is inside when its projection on the passage's axis lies between the
@@ -565,8 +567,8 @@ class MissionData:
 
 
 class Mission(MissionData):
-    """A validated chapter-3-style scenario (see :func:`blfquad.studies.load_mission`): what the mission is;
-    :mod:`blfquad.studies` flies it."""
+    """A validated chapter-3-style scenario (see :func:`blfquad.studies.load_mission`): what the
+    mission is; :mod:`blfquad.studies` flies it."""
 
     kind = "waypoints"
     #: velocity / Euler-rate bounds ``k̇`` (only the full-state missions state them)
@@ -620,7 +622,8 @@ class Mission(MissionData):
             try:
                 obstacles.append(kinds[ob.type](**fields_))
             except (TypeError, ValueError) as err:
-                raise ConfigError(f"{self.source}: obstacles[{i}] ({ob.type} {ob.name!r}): {err}") from None
+                raise ConfigError(f"{self.source}: obstacles[{i}] ({ob.type} {ob.name!r}): "
+                                  f"{err}") from None
         return W.World(tuple(obstacles))
 
     @property

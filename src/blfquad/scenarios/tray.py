@@ -222,7 +222,8 @@ class TrayFile(StrictModel):
             elif arch == "mocap":
                 r = data.get("rates", {})
                 r = r if isinstance(r, dict) else r.model_dump()
-                loops = f"; whole law {r.get('control', _TrayRates.model_fields['control'].default)} Hz"
+                control = r.get("control", _TrayRates.model_fields["control"].default)
+                loops = f"; whole law {control} Hz"
         except (AttributeError, TypeError):  # malformed tables: the field validators say why
             loops = ""
         return {**data, "description": f"{desc} [architecture: {arch}{loops}]".strip()}
@@ -447,9 +448,9 @@ class TrayMission(MissionData):
         names = ("vx", "vy", "vz", "phi_rate", "theta_rate", "psi_rate")
         for name, e, k in zip(names, err, self.rate_bounds):
             if abs(e) >= k:
-                raise ConfigError(f"{self.source}: the initial {name} error {e:+.3g} is outside its "
-                                  f"bound ±{k:g}: the constrained problem is infeasible from "
-                                  f"this start")
+                raise ConfigError(f"{self.source}: the initial {name} error {e:+.3g} is outside "
+                                  f"its bound ±{k:g}: the constrained problem is infeasible "
+                                  f"from this start")
 
     def payload_phases(self):
         """``(t_start, t_end, config)`` with and without the payload."""

@@ -43,9 +43,10 @@ the smallest of two sets of exact point distances:
 1. *footprint points against the obstacle's exact signed distance function (SDF)* — pipes and
    boxes: the bottom and top rim circles of the cylinder (:data:`N_RIM` = 16 points each, at
    body angles ``2πk/16`` from body x); for pipes also the middle circle and the two end-face
-   centres (the extreme points against a pipe's convex outside), refined as below.  Pipe wall: the 2-D SDF of the annular meridian
-   rectangle ``[r_i, r_o] × [0, L]`` (exact for a solid of revolution, end rims included); box:
-   the standard box SDF; ground: the exact lowest point of the tilted cylinder, no sampling;
+   centres (the extreme points against a pipe's convex outside), refined as below.  Pipe wall:
+   the 2-D SDF of the annular meridian rectangle ``[r_i, r_o] × [0, L]`` (exact for a solid of
+   revolution, end rims included); box: the standard box SDF; ground: the exact lowest point of
+   the tilted cylinder, no sampling;
 2. *obstacle features against the footprint cylinder's exact SDF*, so that an edge or a thin
    tube cannot slip between rim points — the four end-rim edge circles of a pipe, the twelve
    edges of a box (corners are their ends) and the ring's tube centre line: a torus is exactly
@@ -86,12 +87,13 @@ Cost.  Each obstacle is first tested with a bounding sphere: the footprint lies 
 positive (no contact possible) and at least ``best − RECORD_RTOL · bound`` with ``best`` its
 recorded minimum (:data:`RECORD_RTOL` = 2 %); features are culled likewise.  A run's
 ``clearance`` record is therefore within 2 % (plus the bounds above) of the minimum over its
-steps, a tolerance that vanishes at contact; :meth:`World.clearances` is never culled.  Measured on one core of the development machine (a
-shared 2.6 GHz Xeon VM, so ±20 %): 0.25 µs per check on average over a 19 s mission path
-through a six-obstacle world (two pipes, a ring, two boxes, ground) with the running record,
-0.07 µs while hovering in a pipe, 0.4–0.9 µs for a step at which one pipe, ring or box is
-evaluated in full (approaching it head-on), 4 µs if all six are (a run's first step, or
-:meth:`World.clearances`).  The engine's own physics step costs about 0.7 µs there.
+steps, a tolerance that vanishes at contact; :meth:`World.clearances` is never culled.
+Measured on one core of the development machine (a shared 2.6 GHz Xeon VM, so ±20 %): 0.25 µs
+per check on average over a 19 s mission path through a six-obstacle world (two pipes, a ring,
+two boxes, ground) with the running record, 0.07 µs while hovering in a pipe, 0.4–0.9 µs for a
+step at which one pipe, ring or box is evaluated in full (approaching it head-on), 4 µs if all
+six are (a run's first step, or :meth:`World.clearances`).  The engine's own physics step costs
+about 0.7 µs there.
 """
 
 from __future__ import annotations

@@ -156,7 +156,7 @@ def _record(name: str, doc: str, **fields):
     cls = collections.namedtuple(name, list(fields), module=__name__,  # type: ignore[misc]
                                  defaults=defaults or None)  # type: ignore[misc]
     cls.__doc__ = (f"{doc}\n\nFields\n------\n"
-                                   + "\n".join(f"{k} : {f[0]}\n    {f[1]}" for k, f in fields.items()))
+                   + "\n".join(f"{k} : {f[0]}\n    {f[1]}" for k, f in fields.items()))
     declared = tuple(f[0] for f in fields.values())
     setattr(cls, "numba_type", types.NamedTuple(declared, cls))  # noqa: B010 (a dynamic class)
     keep = tuple(isinstance(t, (FunctionType, types.Number, types.Boolean)) for t in declared)
@@ -762,15 +762,15 @@ def run_batch(timing, plant, sensor, control, world, out, written):
         sensor_b = SensorArgs(sensor.sense, sensor.params[b], sensor.ny, sensor.noise[b],
                               sensor.noise_ends_run)
         control_b = ControlArgs(control.ref, control.ref_params[b], control.step, control.params[b],
-                                control.memory[b], control.n_command, control.n_error, control.lower[b],
-                                control.upper[b], control.stop_on_violation,
+                                control.memory[b], control.n_command, control.n_error,
+                                control.lower[b], control.upper[b], control.stop_on_violation,
                                 control.lower_steps[b], control.upper_steps[b],
                                 control.engage[b])
         world_b = WorldArgs(world.check, world.params[b], world.stop_on_collision,
-                                world.limit_slices[b], world.limit_max[b])
+                            world.limit_slices[b], world.limit_max[b])
         out_b = Buffers(out.t[b], out.x[b], out.r[b], out.u[b], out.e[b], out.viol_steps[b],
-                                out.peak_ratio[b], out.sat[b], out.clearance[b], out.event_states[b],
-                                out.x_end[b], out.x_contact[b], out.info[b])
+                        out.peak_ratio[b], out.sat[b], out.clearance[b], out.event_states[b],
+                        out.x_end[b], out.x_contact[b], out.info[b])
         written[b] = _LOOP(timing, plant_b, sensor_b, control_b, world_b, out_b)
 
 

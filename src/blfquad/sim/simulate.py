@@ -560,7 +560,8 @@ def _bound_table(fn, t: np.ndarray, ne: int) -> tuple[np.ndarray, np.ndarray]:
     if not np.all(ok):
         j, i = np.argwhere(~ok)[0]
         raise ValueError(f"time-varying bounds must satisfy lower < 0 < upper, got lower = "
-                         f"{float(lo[j, i])!r}, upper = {float(hi[j, i])!r} for error {i} at t = {t[j]:g} s")
+                         f"{float(lo[j, i])!r}, upper = {float(hi[j, i])!r} for error {i} at "
+                         f"t = {t[j]:g} s")
     return lo, hi
 
 
@@ -653,7 +654,8 @@ def _outcome(info, run: Run) -> Outcome:
         clr = run.buffers.clearance
         names_o = run.obstacle_names
         first_o = names_o[int(info[E.INFO_FIRST_COLLISION_OBSTACLE])]
-        others = [names_o[j] for j in range(len(names_o)) if clr[j] <= 0.0 and names_o[j] != first_o]
+        others = [names_o[j] for j in range(len(names_o))
+                  if clr[j] <= 0.0 and names_o[j] != first_o]
         also = f" (later also {', '.join(others)})" if others else ""
         extra = (f"; earlier, {viol}" if viol and first < hit else
                  f"; then {viol}" if viol else "")

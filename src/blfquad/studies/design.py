@@ -105,8 +105,8 @@ def mission_disturbance(mission, payload_scale=None, com_offset=None,
     :func:`~blfquad.analysis.feasibility.stated_winds`) and, with ``wind_speed``, a wind of that
     speed from any direction:
 
-    * force: ``‖F_drag + F_ext‖``, the rotors' H-force (:func:`~blfquad.analysis.feasibility.rotor_drag`)
-      plus the stated external force;
+    * force: ``‖F_drag + F_ext‖``, the rotors' H-force
+      (:func:`~blfquad.analysis.feasibility.rotor_drag`) plus the stated external force;
     * moment: ``‖c × T e3‖``, the moment about O of the thrust that holds the composite centre
       of mass ``c`` (:func:`~blfquad.analysis.feasibility.required_wrench`; at hover
       ``T = m g`` and ``m c = Σ m_p c_p``, so it is ``g ‖Σ m_p (c_p,x, c_p,y)‖``, a carried
@@ -266,9 +266,11 @@ def noise_rows(mission, gains, mode: str, masses, duration: float | None = None)
     fc = mission_timing(mission)[0]
     nz = OnboardNoise.of(sensor, getattr(mission, "reference", None))
     T = float(mission.spec.duration if duration is None else duration)
-    k2p = [v + l * k for v, l, k in zip(gains.velocity_bound, gains.lambda1_p, gains.position_bound)]
-    k2q = [v + l * k for v, l, k in zip(gains.attitude_rate_bound, gains.lambda1_q,
-                                        gains.attitude_bound)]
+    # the bounds of the second surfaces, k_2 = k_v + Λ1 k (per axis)
+    k2p = [v + lam * k for v, lam, k in zip(gains.velocity_bound, gains.lambda1_p,
+                                            gains.position_bound)]
+    k2q = [v + lam * k for v, lam, k in zip(gains.attitude_rate_bound, gains.lambda1_q,
+                                            gains.attitude_bound)]
     rows = []
     for m in masses:
         for ax in ("x", "z"):
@@ -366,12 +368,11 @@ def design_mission(mission, controllers=None, margin: float = DEFAULT_MARGIN,
         if key in done:
             results[name] = done[key]
             continue
-        results[name] = done[key] = design(mission.vehicle, masses, m_bar, J_bar, fc, sensor_rate=fs,
-                               latency=lat, base_gains=ctrl.gains,
-                               mode=MODE_NAMES[int(ctrl.mode)], margin=margin,
-                               robust=bool(ctrl.robust), motor_scale=motor_scale,
-                               inertias=inertias, fast=fast,
-                               payload_steps=steps or None, disturbance=dist)
+        results[name] = done[key] = design(
+            mission.vehicle, masses, m_bar, J_bar, fc, sensor_rate=fs, latency=lat,
+            base_gains=ctrl.gains, mode=MODE_NAMES[int(ctrl.mode)], margin=margin,
+            robust=bool(ctrl.robust), motor_scale=motor_scale, inertias=inertias, fast=fast,
+            payload_steps=steps or None, disturbance=dist)
     from ..controllers.design import NOISE_BUDGET
     noise = {}
     for name, res in results.items():

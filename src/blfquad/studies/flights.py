@@ -68,7 +68,8 @@ class ControllerFlight:
         return f"ended at t = {self.flown_s:.2f} s ({oc.kind.value.replace('_', ' ')})"
 
     def summary_row(self) -> dict[str, Any]:
-        row: dict[str, Any] = dict(controller=self.controller, outcome=self.result.outcome.kind.value,
+        row: dict[str, Any] = dict(controller=self.controller,
+                   outcome=self.result.outcome.kind.value,
                    flown_s=self.flown_s,
                    max_ratio=self.max_ratio,
                    time_outside_s=float(np.max(self.result.time_outside)),

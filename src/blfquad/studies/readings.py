@@ -102,7 +102,8 @@ def _changes(mission, design) -> list[str]:
 
 def _fmt(v) -> str:
     return (f"{v:.3g}" if isinstance(v, float) else
-            "(" + ", ".join(f"{x:.3g}" for x in v) + ")" if isinstance(v, (tuple, list)) else str(v))
+            "(" + ", ".join(f"{x:.3g}" for x in v) + ")" if isinstance(v, (tuple, list)) else
+            str(v))
 
 
 def designed(name_or_path, user: dict | None = None, controllers=None,

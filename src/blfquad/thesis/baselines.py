@@ -11,8 +11,8 @@ recorded at the control rate so that the samples are consecutive control steps).
 :func:`comparison_stats` turns the rows into the table, :func:`write_comparison_figure` draws
 the bound-keeping rate (Wilson 95 % interval) against the compute per step (log axis), and
 :func:`blfquad.report.sections.baselines_html` renders the report's section.  Nothing in here
-is specific to a controller: the same three calls compare any list of registered quadrotor controllers (e.g. new BLF
-variants).
+is specific to a controller: the same three calls compare any list of registered quadrotor
+controllers (e.g. new BLF variants).
 
 What counts (each flight)
     *completed*: flew the whole horizon (``flown_s`` reaches it) and ended neither crashed, nor
@@ -280,14 +280,16 @@ def comparison_stats(table: pa.Table, controllers, horizon: float, rate: int) ->
     done = completed_mask(table, horizon, rate)
     kept = done & ~column(table, "bound_violated").astype(bool)
     rms = np.sqrt(sum(column(table, f"rms.{a}").astype(float) ** 2 for a in "xyz"))
-    sat = column(table, "saturation_fraction").astype(float) * column(table, "flown_s").astype(float)
+    sat = (column(table, "saturation_fraction").astype(float)
+           * column(table, "flown_s").astype(float))
     out = {}
     for name in controllers:
         sel = ctrl == name
         n = int(sel.sum())
         c = sel & done
         out[name] = dict(
-            flights=n, completed=rate_stats(int(c.sum()), n), kept=rate_stats(int((sel & kept).sum()), n),
+            flights=n, completed=rate_stats(int(c.sum()), n),
+            kept=rate_stats(int((sel & kept).sum()), n),
             collided=int((sel & column(table, "collided").astype(bool)).sum()),
             rms_position_m=_median(rms[c]),
             peak_ratio=_median(column(table, "max_peak_ratio").astype(float)[c]),

@@ -141,8 +141,9 @@ def _colour(stream) -> bool:
     return bool(getattr(stream, "isatty", lambda: False)()) or bool(os.environ.get("FORCE_COLOR"))
 
 
-#: Seconds Numba takes, on one core of the machine it was measured on, to compile the engine and the controllers of a
-#: study kind the first time (measured cold: no cache); later runs load them from the cache.
+#: Seconds Numba takes, on one core of the machine it was measured on, to compile the engine and
+#: the controllers of a study kind the first time (measured cold: no cache); later runs load them
+#: from the cache.
 COMPILE_ESTIMATE_S = {"manipulator": 9.0, "waypoints": 14.0, "tray": 3.0}
 
 

@@ -12,10 +12,10 @@ distributions, from the campaign seed), a random sample of the level grid's cell
 replacement.  The fraction of runs in which a claim holds is therefore an unbiased estimate of the
 fraction of the grid (every cell weighted alike) where it holds, and its Wilson interval is an
 honest binomial interval; a full factorial of the seven parameters (4·3·4·3·4·3·4 = 6912 cells)
-would not fit in minutes.  ``FULL_MAP`` flies 400
-configurations per mission, ``QUICK_MAP`` 12 over 4 s (CI).  Both controllers fly every run (paired: the same draw, the same
-seed), and both missions use the same seed, so run ``i`` is the same configuration in pipe and
-ring.  The heatmaps project the runs onto two parameters at a time (the others marginalised).
+would not fit in minutes.  ``FULL_MAP`` flies 400 configurations per mission, ``QUICK_MAP`` 12
+over 4 s (CI).  Both controllers fly every run (paired: the same draw, the same seed), and both
+missions use the same seed, so run ``i`` is the same configuration in pipe and ring.  The heatmaps
+project the runs onto two parameters at a time (the others marginalised).
 
 Folder (``OUT`` = ``reproduce --out`` ``/map``)::
 

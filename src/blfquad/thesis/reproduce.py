@@ -17,7 +17,8 @@ one results folder::
                              map, :mod:`blfquad.thesis.chapter4`)
 
 and returns a :class:`~blfquad.report.content.Reproduction` (the same content, in memory) that
-:mod:`blfquad.report` renders (``report.html``, the terminal text).  The tables and figures are the ones ``blfquad run <study>`` writes.
+:mod:`blfquad.report` renders (``report.html``, the terminal text).  The tables and figures are
+the ones ``blfquad run <study>`` writes.
 """
 
 from __future__ import annotations
@@ -67,7 +68,8 @@ class _Progress:
         from tqdm import tqdm
 
         self.bar = tqdm(total=total, disable=not enabled, file=sys.stderr, unit="step",
-                        bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} steps [{elapsed}<{remaining}]",
+                        bar_format=("{l_bar}{bar}| {n_fmt}/{total_fmt} steps "
+                                    "[{elapsed}<{remaining}]"),
                         dynamic_ncols=True)
 
     def doing(self, text: str):
