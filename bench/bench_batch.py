@@ -115,15 +115,17 @@ def main() -> None:
               f"target 2 GB), flown in {wall:.0f} s")
     if importlib.util.find_spec("crazyflow") is None:
         print("\ncrazyflow is not installed: comparison skipped.  To compare (in a separate "
-              "environment if you like): pip install crazyflow==0.4.0  (JAX; learnsyslab/crazyflow)")
+              "environment if you like): pip install crazyflow==0.4.0  "
+              "(JAX; learnsyslab/crazyflow)")
     else:
         cf = _crazyflow(B, D)
-        print(f"\ncrazyflow {cf['version']} (JAX, CPU), B = {B}, {D:g} s, first-principles dynamics, "
-              f"RK4 at 1 kHz, state control at 100 Hz:")
+        print(f"\ncrazyflow {cf['version']} (JAX, CPU), B = {B}, {D:g} s, first-principles "
+              f"dynamics, RK4 at 1 kHz, state control at 100 Hz:")
         print(f"  {cf['wall']:.3g} drone-steps/s wall, {cf['cpu']:.3g} per CPU-second "
               f"(compile excluded: {cf['compile']:.1f} s)")
         print(f"  blfquad / crazyflow, same B, physics and control rates: "
-              f"{ours['wall'] / cf['wall']:.2f}x wall, {ours['cpu'] / cf['cpu']:.2f}x per CPU-second "
+              f"{ours['wall'] / cf['wall']:.2f}x wall, "
+              f"{ours['cpu'] / cf['cpu']:.2f}x per CPU-second "
               f"(target >= 5x per CPU-second; the plant's RK4 alone would be "
               f"{1 / plant_step / cf['cpu']:.2f}x)")
     if importlib.util.find_spec("rotorpy") is None or importlib.util.find_spec("torch") is None:

@@ -43,10 +43,9 @@ def bench_flight(mission, name: str) -> None:
 def main() -> None:
     print(f"{'mission':8s} {'controller':10s} {'flown [s]':>9s} {'wall [ms]':>10s} "
           f"{'x real time':>12s} {'without world [ms]':>19s}  outcome")
-    for mission, names in ((load_mission("pipe", {"nominal": {"mass": 1.345}, "gains": {"rsb": {"eps_p": 0.5}}}),
-                            ("rsb", "smc", "geometric")),
-                           (load_mission("ring", {"nominal": {"mass": 1.345}, "gains": {"rsb": {"eps_p": 0.5}}}),
-                            ("rsb", "smc", "geometric")),
+    tuned = {"nominal": {"mass": 1.345}, "gains": {"rsb": {"eps_p": 0.5}}}
+    for mission, names in ((load_mission("pipe", tuned), ("rsb", "smc", "geometric")),
+                           (load_mission("ring", tuned), ("rsb", "smc", "geometric")),
                            (load_mission("tray"), ("fsblf", "smc"))):
         for name in names:
             bench_flight(mission, name)

@@ -2,9 +2,9 @@
 
 Prints, from one run of this script:
 
-* the per-step CPU time of ``simulate``'s defaults (1 kHz physics and control, 100 Hz recording) under
-  the geometric controller and the RSB, as ratios to the bare reference RK4 loop
-  (``bare_loop.py``) measured in the same process (targets: geometric <= 3x, RSB <= 5x),
+* the per-step CPU time of ``simulate``'s defaults (1 kHz physics and control, 100 Hz
+  recording) under the geometric controller and the RSB, as ratios to the bare reference RK4
+  loop (``bare_loop.py``) measured in the same process (targets: geometric <= 3x, RSB <= 5x),
 * the cold start of each law (a fresh process with an empty Numba cache: import + compile + one
   60 s flight), with the engine compiled in a second process (the default) and without,
 * the warm start (a fresh process reusing that cache, best of 3) and, for scale, Numba's own

@@ -375,7 +375,7 @@ def main() -> None:
              for rate, r in zip((100, 1000), ours)]
 
     vs = B * D  # vehicle-simulated-seconds per batch
-    print(f"\n{'batch (best of %d)' % args.repeat:60s} {'wall s':>7s} {'CPU s':>7s} "
+    print(f"\n{f'batch (best of {args.repeat})':60s} {'wall s':>7s} {'CPU s':>7s} "
           f"{'worst':>7s} {'veh-s/wall-s':>12s} {'veh-s/CPU-s':>11s} {'RMS err cm':>10s} "
           f"{'gap cm':>7s}")
     for name, r in rows:
@@ -401,7 +401,8 @@ def main() -> None:
     spread = max(r["rms"] for _, r in rows) - min(r["rms"] for _, r in rows)
     gap = max(path_gap(rows[0][1], r) for _, r in rows)
     print(f"RMS position errors agree within {100 * spread:.2f} cm, paths within {100 * gap:.2f} cm"
-          + ("" if max(spread, gap) < 0.02 else "  -- NOT comparable flights: check before quoting"))
+          + ("" if max(spread, gap) < 0.02 else
+             "  -- NOT comparable flights: check before quoting"))
     exits = {name: r["exits"] for name, r in rows[:3] if r["exits"] != {"TIMEOUT"}}
     if exits:
         print(f"RotorPy runs that did not fly the whole duration (exit statuses): {exits}")

@@ -186,7 +186,8 @@ def main():
               f"{fmt(a):>7} {fmt(b):>7} {ratio:>6.2f} {ok:>5}")
     print(f"{len(cells) - misses}/{len(cells)} cells within 15 %")
     if args.mission:
-        print("\npipe mission, first 12 s (c = 1, motors ×1): largest G completing / smallest ending")
+        print("\npipe mission, first 12 s (c = 1, motors ×1): largest G completing / "
+              "smallest ending")
         for mb in (1.33, 2.0):
             for fc in (100, 500):
                 p = predicted((fc, 1.0, mb, False))

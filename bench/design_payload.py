@@ -1,4 +1,5 @@
-"""Check the z loop's payload-step model against flights (issue #23, docs/design.md "Payload steps").
+"""Check the z loop's payload-step model against flights (issue #23, docs/design.md "Payload
+steps").
 
 For each payload scale ``s`` (both payloads' masses × s) the mission is flown with the designed
 overrides (or ``--lambda2z``/``--lambda1z``), deterministically (no mocap noise: the model has
@@ -80,9 +81,10 @@ def main():
             if t_ev > res.t[-1]:
                 continue
             fp, fw0, fw1 = window(res, t_ev, t_ev + 2.0, k)
+            kind = res.outcome.kind
             print(f"| {s:g} | {g.lambda1_p[2]:g} | {g.lambda2_p[2]:g} | {tr.label} | {t_ev:g} | "
                   f"{r.peak:.3f} | {fp:.3f} | {r.w_min:.0f} | {fw0:.0f} | {r.w_max:.0f} | "
-                  f"{fw1:.0f} | {res.outcome.kind.value if hasattr(res.outcome.kind, 'value') else res.outcome.kind} |")
+                  f"{fw1:.0f} | {kind.value if hasattr(kind, 'value') else kind} |")
         print(f"<!-- {time.time() - t:.0f} s -->")
 
 

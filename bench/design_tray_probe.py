@@ -5,7 +5,8 @@ the first violation, its time, the largest |e|/bound per barriered error, the ro
 time and the RMS of each barriered error over a window.  Used to find *where* and *why* the
 designed fsblf leaves its bounds (docs/design.md, "Where the tray fails").
 
-    PYTHONPATH=src nice python bench/design_tray_probe.py --variants "base;noise0;lat0" [--duration 10]
+    PYTHONPATH=src nice python bench/design_tray_probe.py --variants "base;noise0;lat0" \
+        [--duration 10]
 
 Variants are named in ``VARIANTS``; ``--base`` is a JSON dict of overrides (default: the designed
 reading computed by :func:`blfquad.studies.design.design_mission` on the ½ form).

@@ -1,4 +1,5 @@
-"""Clip vs attitude-priority allocation on the pipe mission's first 2 s (docs/actuator_limits.md §5).
+"""Clip vs attitude-priority allocation on the pipe mission's first 2 s
+(docs/actuator_limits.md §5).
 
     PYTHONPATH=src python examples/allocation_start_offsets.py
 
@@ -102,7 +103,8 @@ def main() -> None:
             flown = res.outcome.time if res.outcome.time is not None else \
                 (res.t[-1] if res.t.size else 0.0)
             print(f"{label:34s} {name:18s} {res.outcome.kind.value:16s} {flown:9.3f} "
-                  f"{res.saturation.fraction:9.3f}  {'' if res.outcome.ok else res.outcome.message}")
+                  f"{res.saturation.fraction:9.3f}  "
+                  f"{'' if res.outcome.ok else res.outcome.message}")
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 
     PYTHONPATH=src python3 examples/ch3_sensitivity.py table --mass 1.33   # one factor at a time
     PYTHONPATH=src python3 examples/ch3_sensitivity.py grid --scenario pipe # eps_p x mbar
-    PYTHONPATH=src python3 examples/ch3_sensitivity.py linear               # hover-linearised G_crit
+    PYTHONPATH=src python3 examples/ch3_sensitivity.py linear  # hover-linearised G_crit
 
 ``table`` and ``grid`` fly the packaged missions with the compiled engine (as ``blfquad run``
 does, without figures); ``linear`` linearises one control period of the real law + plant +
@@ -94,7 +94,8 @@ def table(args):
 
 
 def grid(args):
-    masses, eps = [1.055, 1.2, 1.33, 1.5, 1.75, 2.0], [0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.7, 1.0]
+    masses = [1.055, 1.2, 1.33, 1.5, 1.75, 2.0]
+    eps = [0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.7, 1.0]
     cases = [((m, e), {"gains": {"rsb": {"mass": m, "eps_p": e}}}) for m in masses for e in eps]
     rows = {lab: r for lab, *r in fly(args.scenario, cases)}
     print(f"{args.scenario}: 'ok' = flew the mission inside every bound, else the time of the "

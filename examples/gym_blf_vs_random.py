@@ -57,7 +57,8 @@ def main() -> None:
     ap.add_argument("--mission", default="pipe")
     ap.add_argument("--vehicles", type=int, default=8)
     ap.add_argument("--duration", type=float, default=5.0, help="episode length, s")
-    ap.add_argument("--controller", default="blf-nominal", help="the BLF controller (registry name)")
+    ap.add_argument("--controller", default="blf-nominal",
+                    help="the BLF controller (registry name)")
     ap.add_argument("--spread", type=float, default=0.05, help="start offset per axis, m")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()

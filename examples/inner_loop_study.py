@@ -1,4 +1,5 @@
-"""Issue #23 B/C: the inner loop's form × the attitude error's factor, on pipe (rsb) and tray (fsblf).
+"""Issue #23 B/C: the inner loop's form × the attitude error's factor, on pipe (rsb) and tray
+(fsblf).
 
 Four flights per mission, one thing varied at a time: ``attitude_error_half`` ∈ {False (c = 1,
 printed), True (c = ½)} × ``inner_loop`` ∈ {"printed", "consistent"}; every other value is the
@@ -51,7 +52,8 @@ def study(mission: str) -> None:
         ended = f.result.outcome.message if not f.result.outcome.ok else ""
         print(f"| {'1/2' if half else '1'} | {form} | {f.result.outcome.kind.value} | "
               f"{f.flown_s:.3f} | {' '.join(f'{pr[i]:.3f}' for i in cols)} | "
-              f"{' '.join(f'{v:.3f}' for v in rms[:3])} | {' '.join(f'{v:.2f}' for v in rms[3:6])} |"
+              f"{' '.join(f'{v:.3f}' for v in rms[:3])} | "
+              f"{' '.join(f'{v:.2f}' for v in rms[3:6])} |"
               + (f" {ended[:90]}" if ended else ""))
 
 

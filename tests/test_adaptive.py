@@ -1,4 +1,5 @@
-"""The adaptive switching gain of the robust laws (rsb-adaptive, fsblf-adaptive; docs/adaptive.md)."""
+"""The adaptive switching gain of the robust laws (rsb-adaptive, fsblf-adaptive;
+docs/adaptive.md)."""
 
 import numpy as np
 import pytest
@@ -224,7 +225,8 @@ def test_proof_obligations_decide_by_the_numbers():
     exact = {i.name: i for i in adaptive_obligations(
         RobustGains(adapt_rate_p=(20.0, 1.0, 0.0)), 0.0, 0.0, -0.1)}
     assert exact["adaptive: regressor ‖ν̄_p‖ adapted"].holds
-    assert exact["adaptive: layer residual, p"].holds and exact["adaptive: layer residual, p"].value == 0
+    residual = exact["adaptive: layer residual, p"]
+    assert residual.holds and residual.value == 0
     assert not exact["adaptive: inner input gain"].holds
 
 

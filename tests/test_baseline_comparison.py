@@ -173,7 +173,8 @@ def test_the_section_shows_the_measured_table(tiny):
     for ctrl, s in tiny.stats["pipe"].items():
         m = re.search(rf'<tr data-controller="{ctrl}" data-kept="(\d+)" data-n="(\d+)">', text)
         assert m and int(m.group(1)) == s["kept"]["count"] and int(m.group(2)) == TINY.runs
-    assert f"{TINY.rate} Hz" in text and html.escape(TINY.tuning) in text and "fault.rotor_time" in text
+    assert f"{TINY.rate} Hz" in text and html.escape(TINY.tuning) in text
+    assert "fault.rotor_time" in text
 
 
 @needs_chromium

@@ -51,7 +51,8 @@ def _all_subclasses(cls):
 
 
 def test_every_concrete_controller_is_checked_here():
-    concrete = {c for c in _all_subclasses(Controller) if not getattr(c, "__abstractmethods__", None)
+    concrete = {c for c in _all_subclasses(Controller)
+                if not getattr(c, "__abstractmethods__", None)
                 and not c.__name__.startswith("_") and c.__module__.startswith("blfquad")}
     checked = {type(c) for c in CONTROLLERS}
     bases = {c for c in concrete if any(issubclass(k, c) and k is not c for k in checked)}

@@ -44,21 +44,31 @@ class _Scalar(Plant):
     name, kind, nx, n_input, config = "blowup", "scalar", 1, 1, None
     deriv = property(lambda self: _blowup)
     post_step = property(lambda self: _noop)
-    pack = lambda self, cfg: np.zeros(1)
-    default_sensor = lambda self: Sensor(1)
-    default_actuator = lambda self: DirectTorque(1)
+
+    def pack(self, cfg):
+        return np.zeros(1)
+
+    def default_sensor(self):
+        return Sensor(1)
+
+    def default_actuator(self):
+        return DirectTorque(1)
 
 
 class _ZeroRef(Reference):
     plant_kind, size = "scalar", 1
     fn = property(lambda self: _zero_ref)
-    params = lambda self: np.zeros(1)
+
+    def params(self):
+        return np.zeros(1)
 
 
 class _Zero(Controller):
     name, plant_kind, command_level, n_command, n_error = "zero", "scalar", "joint_torque", 1, 1
     step_fn = property(lambda self: _zero_ctrl)
-    params = lambda self: np.zeros(1)
+
+    def params(self):
+        return np.zeros(1)
 
 
 def test_a_diverging_run_ends_as_diverged_not_nan():
@@ -120,7 +130,8 @@ def test_batch_equals_runs_one_by_one(pelican, rng):
         x0 = pelican.hover_state(ref.evaluate(0.0)[:3] + rng.uniform(-0.1, 0.1, 3))
         runs.append(dict(plant=pelican, controller=GeometricController(), reference=ref,
                          x0=x0, duration=2.0, record_rate=100,
-                         sensor=QuadrotorSensor(std_position=0.01), seed=int(rng.integers(1 << 31))))
+                         sensor=QuadrotorSensor(std_position=0.01),
+                         seed=int(rng.integers(1 << 31))))
     batch = simulate_batch(runs, workers=2)
     assert batch.x.shape == (3, 201, L.QX_N)
     for b, kw in enumerate(runs):

@@ -129,7 +129,8 @@ def test_the_funnel_block_comes_after_the_existing_parameters():
 def test_with_a_constant_schedule_and_beta_zero_the_funnel_law_is_the_plain_one(plain, funnel):
     """k(t) ≡ k and β = 0: κ̄ = κ̄̇ = 0, so commands and errors equal the plain law's to the
     bit, over successive steps (the command filter's memory included)."""
-    a, b = plain(), funnel(position_schedule=ConstantSchedule(), attitude_schedule=ConstantSchedule())
+    a = plain()
+    b = funnel(position_schedule=ConstantSchedule(), attitude_schedule=ConstantSchedule())
     for k, (y, r) in enumerate(_random_states(40, 3)):
         ca, cb = a.update(0.002 * k, y, r), b.update(0.002 * k, y, r)
         assert np.array_equal(ca.values, cb.values) and np.array_equal(ca.error, cb.error)
@@ -292,7 +293,8 @@ def test_errors_stay_inside_the_funnel_from_random_starts_inside_k0(p, yaw):
     assert res.outcome.ok, res.outcome  # none refused: every start is inside k(0), z_q(0) too
     assert np.all(res.peak_ratio < 1.0), res.peak_ratio
     # and the funnel did narrow: the bound at the end is within 14 % of k∞ (σ(2) = 1 + 2e⁻²)
-    assert np.allclose(res.bounds_t[1][-1, :3], (1 + 2 * np.exp(-2.0)) * np.asarray(_EXACT.position_bound))
+    assert np.allclose(res.bounds_t[1][-1, :3],
+                       (1 + 2 * np.exp(-2.0)) * np.asarray(_EXACT.position_bound))
 
 
 def test_the_tray_mission_declares_a_schedule_for_the_full_state_funnel():

@@ -137,7 +137,8 @@ def test_the_section_renders_the_measured_numbers(tiny):
     assert "The thesis&#x27;s future work, compared" in text
     assert "blfquad reproduce --only pipe --future-work" in text
     assert f'data-table="future-work-{INFEASIBLE}"' in text
-    assert 'data-table="future-tray-future_tray"' in text and 'data-table="future-feasibility"' in text
+    assert 'data-table="future-tray-future_tray"' in text
+    assert 'data-table="future-feasibility"' in text
     for ctrl, s in tiny.main.stats[INFEASIBLE].items():
         m = re.search(rf'<tr data-controller="{re.escape(ctrl)}" data-kept="(\d+)" '
                       rf'data-n="(\d+)">', text)

@@ -416,9 +416,9 @@ def test_ctrl_c_while_the_command_imports_its_modules_is_exit_130_one_line(tmp_p
     import sys
     import time
 
+    out = str(tmp_path / "out")
     code = ("import sys, blfquad; assert 'numba' not in sys.modules; "
-            "from blfquad.cli import main; sys.exit(main(['run', 'pipe', '--out', %r]))"
-            % str(tmp_path / "out"))
+            f"from blfquad.cli import main; sys.exit(main(['run', 'pipe', '--out', {out!r}]))")
     proc = subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True)
     time.sleep(0.4)  # inside main: importing, compiling or flying, wherever it lands
     proc.send_signal(signal.SIGINT)

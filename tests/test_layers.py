@@ -72,7 +72,8 @@ def test_every_package_has_a_layer():
 def test_no_import_runs_up_the_layers():
     up = [(src, mod) for src, mod, _ in _edges()
           if _top(src) and _top(mod) and LAYER[_top(mod)] > LAYER[_top(src)]]
-    assert not up, "imports that run back up the layers:\n" + "\n".join(f"{a} -> {b}" for a, b in up)
+    assert not up, ("imports that run back up the layers:\n"
+                    + "\n".join(f"{a} -> {b}" for a, b in up))
 
 
 def test_no_private_name_crosses_a_module():

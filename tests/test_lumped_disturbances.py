@@ -25,7 +25,7 @@ def _numpy_terms(mission, controller, res, k):
     out = np.empty(L.QX_N)
     mission.plant.deriv(float(t), x, x[L.QX_ROTOR].copy(), mission.plant.pack(cfg), out)
     wrench = allocation_matrix(cfg) @ x[L.QX_ROTOR] ** 2
-    m, g, I = cfg.total_mass(), cfg.gravity, cfg.inertia_about_com()
+    m, g, inertia = cfg.total_mass(), cfg.gravity, cfg.inertia_about_com()
     e3 = np.array([0.0, 0.0, 1.0])
     R = quat_to_rot_np(x[L.QX_QUAT][None])[0]
     d_p = R @ (wrench[0] * e3) - m * out[L.QX_VEL] - m * g * e3
@@ -36,9 +36,9 @@ def _numpy_terms(mission, controller, res, k):
     J, C, Jb, Cb = (np.empty((3, 3)) for _ in range(4))
     euler_rate_matrix(phi, theta, W)
     euler_rates(phi, theta, w, qdot)
-    attitude_el_model(phi, theta, qdot, np.ascontiguousarray(np.diag(I)), J, C)
+    attitude_el_model(phi, theta, qdot, np.ascontiguousarray(np.diag(inertia)), J, C)
     attitude_el_model(phi, theta, qdot, np.asarray(controller.gains.inertia, float), Jb, Cb)
-    d_q = W.T @ (wrench[1:] - (I @ wdot + np.cross(w, I @ w)))
+    d_q = W.T @ (wrench[1:] - (inertia @ wdot + np.cross(w, inertia @ w)))
     return dp, np.linalg.norm(np.linalg.solve(J, d_q + (C - Cb) @ qdot))
 
 

@@ -92,7 +92,8 @@ def test_cli_runs_the_tray_study_and_writes_both_tables(tmp_path, capsys):
     report = json.loads((tmp_path / "report.json").read_text())
     assert {r["controller"] for r in report["rates"]} >= {"fsblf", "smc"}
     thesis = [r for r in report["rates"] if r["source"] == "thesis"]
-    assert [r["rms_vx"] for r in thesis] == [0.21, 0.19]  # printed beside ours, never asserted on ours
+    # printed beside ours, never asserted on ours
+    assert [r["rms_vx"] for r in thesis] == [0.21, 0.19]
     for name in ("rate_errors.csv", "velocity_errors.png", "attitude_rate_errors.png"):
         assert (tmp_path / name).stat().st_size > 0
     # 60 Hz capture cannot be read by a 100 Hz controller: a bad-input exit naming both rates

@@ -47,9 +47,12 @@ def test_plus_layout_moments_have_the_right_signs(pelican):
     w = np.full(4, 500.0)
     base = alloc.wrench(w)
     front, left, back = 0, 1, 2  # rotor order of the plus layout (right = 3)
-    w_left = w.copy(); w_left[left] += 10
-    w_front = w.copy(); w_front[front] += 10
-    w_cw = w.copy(); w_cw[[front, back]] += 10  # front/back spin clockwise
+    w_left = w.copy()
+    w_left[left] += 10
+    w_front = w.copy()
+    w_front[front] += 10
+    w_cw = w.copy()
+    w_cw[[front, back]] += 10  # front/back spin clockwise
     assert alloc.wrench(w_left)[1] - base[1] > 0  # left rotor faster: roll right-side down (+x)
     assert alloc.wrench(w_front)[2] - base[2] < 0  # front faster: nose up (−y moment)
     assert alloc.wrench(w_cw)[3] - base[3] > 0  # CW rotors faster: reaction yaws body CCW
@@ -67,17 +70,18 @@ def _torque_free(pelican, payload=None):
     return plant, x0
 
 
-@pytest.mark.parametrize("payload", [None, Payload(0.3, com=(0.04, -0.02, -0.08), inertia=(1e-3, 2e-3, 1e-3))])
+@pytest.mark.parametrize("payload", [None, Payload(0.3, com=(0.04, -0.02, -0.08),
+                                                   inertia=(1e-3, 2e-3, 1e-3))])
 def test_torque_free_rotation_conserves_momentum_and_energy(pelican, payload):
     plant, x0 = _torque_free(pelican, payload)
     res = simulate(plant, ConstantWrench(), HoverReference(), x0, 5.0, record_rate=10)
     assert res.outcome.ok
     cfg = plant.config
-    I, c = cfg.inertia_about_com(), cfg.com()
+    inertia, c = cfg.inertia_about_com(), cfg.com()
     R = quat_to_rot_np(res.x[:, L.QX_QUAT])
     w = res.x[:, L.QX_OMEGA]
-    h_world = np.einsum("nij,jk,nk->ni", R, I, w)
-    energy = 0.5 * np.einsum("ni,ij,nj->n", w, I, w)
+    h_world = np.einsum("nij,jk,nk->ni", R, inertia, w)
+    energy = 0.5 * np.einsum("ni,ij,nj->n", w, inertia, w)
     assert_allclose(h_world, np.broadcast_to(h_world[0], h_world.shape), rtol=0,
                     atol=1e-9 * np.linalg.norm(h_world[0]))
     assert_allclose(energy, np.full_like(energy, energy[0]), rtol=1e-9)

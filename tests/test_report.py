@@ -75,7 +75,8 @@ def test_claims_have_verdicts_with_numbers(quick_run):
             assert v["claim"] and v["evidence"]
             if v["status"] != C.UNTESTED:
                 assert re.search(r"\d", v["evidence"]), v
-    pipe = {v["claim"]: v for v in json.loads((quick_run / "pipe" / "thesis" / "claims.json").read_text())}
+    claims = json.loads((quick_run / "pipe" / "thesis" / "claims.json").read_text())
+    pipe = {v["claim"]: v for v in claims}
     drop = next(v for k, v in pipe.items() if k.startswith("B1 lands"))
     assert drop["status"] == C.UNTESTED  # the 20 s quick horizon ends before the 34.5 s release
     assert "34.5" in drop["evidence"]

@@ -210,7 +210,8 @@ def test_command_filter_is_stable_and_exact_at_the_samples(rate, zeta):
 def test_semi_implicit_euler_was_unstable_at_60_hz():
     """The map the law used before: x2 += dt·(ω²(u − x1) − 2ζω x2); x1 += dt·x2."""
     w, z, dt = 50.0, 1.0, 1.0 / 60
-    M = np.array([[1 - dt * dt * w * w, dt * (1 - 2 * z * w * dt)], [-dt * w * w, 1 - 2 * z * w * dt]])
+    M = np.array([[1 - dt * dt * w * w, dt * (1 - 2 * z * w * dt)],
+                  [-dt * w * w, 1 - 2 * z * w * dt]])
     assert np.max(np.abs(np.linalg.eigvals(M))) == pytest.approx(1.0168, abs=1e-4)
 
 

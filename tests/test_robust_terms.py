@@ -106,10 +106,10 @@ def test_the_inverse_inertia_and_coriolis_bounds_hold_for_every_inertia_assumpti
     gains = RobustGains(inertia=JBAR, E_q=0.3)
     Ib = np.asarray(JBAR)
     lo, hi = Ib / (1 + gains.E_q), Ib / (1 - gains.E_q)  # I_k range from |Ī_k/I_k − 1| ≤ E_q
-    I = lo + np.asarray(u) * (hi - lo)
+    inertia = lo + np.asarray(u) * (hi - lo)
     qd = np.asarray(qd, float)
     J, C, Jb, Cb = (np.empty((3, 3)) for _ in range(4))
-    attitude_el_model(phi, theta, qd, I, J, C)
+    attitude_el_model(phi, theta, qd, inertia, J, C)
     attitude_el_model(phi, theta, qd, Ib, Jb, Cb)
     t = gains.rho_q_terms(phi, theta, qd)
     assert np.linalg.norm(np.linalg.inv(J), 2) <= t["inv_J_bound"] * (1 + 1e-9)
@@ -118,14 +118,15 @@ def test_the_inverse_inertia_and_coriolis_bounds_hold_for_every_inertia_assumpti
 
 def test_assumption_2_bounds_each_principal_inertia_ratio():
     """J⁻¹J̄ − I = W⁻¹(diag(Ī/I) − I)W is similar to diag(Ī/I) − I, and a matrix norm is at least
-    the spectral radius: ‖J⁻¹J̄ − I‖ ≤ E_q forces |Ī_k/I_k − 1| ≤ E_q (the step of ρ_q's ΔC bound)."""
-    I = np.array([0.01, 0.012, 0.02])
+    the spectral radius: ‖J⁻¹J̄ − I‖ ≤ E_q forces |Ī_k/I_k − 1| ≤ E_q (the step of ρ_q's ΔC
+    bound)."""
+    inertia = np.array([0.01, 0.012, 0.02])
     Ib = np.array(JBAR)
     W = np.empty((3, 3))
     euler_rate_matrix(0.4, -0.3, W)
-    M = np.linalg.solve(W.T @ np.diag(I) @ W, W.T @ np.diag(Ib) @ W) - np.eye(3)
-    assert_allclose(np.sort(np.linalg.eigvals(M).real), np.sort(Ib / I - 1), atol=1e-12)
-    assert np.linalg.norm(M, 2) >= np.max(np.abs(Ib / I - 1)) - 1e-12
+    M = np.linalg.solve(W.T @ np.diag(inertia) @ W, W.T @ np.diag(Ib) @ W) - np.eye(3)
+    assert_allclose(np.sort(np.linalg.eigvals(M).real), np.sort(Ib / inertia - 1), atol=1e-12)
+    assert np.linalg.norm(M, 2) >= np.max(np.abs(Ib / inertia - 1)) - 1e-12
 
 
 def test_closed_form_symmetric_eigenvalues_and_spectral_norm(rng):

@@ -1,4 +1,5 @@
-"""The typed hand-off into the engine: a frozen RunSpec (checked once) -> prepare() -> a frozen Run."""
+"""The typed hand-off into the engine: a frozen RunSpec (checked once) -> prepare() -> a frozen
+Run."""
 
 from __future__ import annotations
 
