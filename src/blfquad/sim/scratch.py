@@ -22,8 +22,8 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 if TYPE_CHECKING:
-    # the signature compiled code calls; Numba types the decorated object by its typing
-    # function's, (typingctx, n)
+    # the signature compiled code calls: Numba's stub types an intrinsic's call as its typing
+    # function's, (typingctx, n) -> Never, which leaves every body after it unreachable to mypy
     def stack_f64(n: int) -> Any:
         """Pointer to ``n`` (a literal int) float64 slots in the caller's stack frame."""
 
