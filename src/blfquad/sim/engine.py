@@ -69,6 +69,7 @@ import subprocess
 import sys
 import threading
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numba import njit, objmode, prange, typeof, types
@@ -155,7 +156,7 @@ def _record(name: str, doc: str, **fields):
     cls = collections.namedtuple(name, list(fields), module=__name__,  # type: ignore[misc]
                                  defaults=defaults or None)  # type: ignore[misc]
     cls.__doc__ = (f"{doc}\n\nFields\n------\n"
-                                   + "\n".join(f"{k} : {f[0]}\n    {f[1]}" for k, f in fields.items()))
+                   + "\n".join(f"{k} : {f[0]}\n    {f[1]}" for k, f in fields.items()))
     declared = tuple(f[0] for f in fields.values())
     setattr(cls, "numba_type", types.NamedTuple(declared, cls))  # noqa: B010 (a dynamic class)
     keep = tuple(isinstance(t, (FunctionType, types.Number, types.Boolean)) for t in declared)
@@ -745,7 +746,9 @@ def _stacked_type(rec):
 #: the rows each run wrote, (B,)).
 RUN_BATCH_SIG = types.void(Timing.numba_type,
                                            *(_stacked_type(rec) for rec in RECORDS[1:]), _IV)
-_LOOP = None  # the compiled run_loop, bound by compiled_batch() before it compiles run_batch
+# the compiled run_loop (a Numba dispatcher: untyped), bound by compiled_batch() before it
+# compiles run_batch
+_LOOP: Any = None
 
 
 def run_batch(timing, plant, sensor, control, world, out, written):
@@ -759,15 +762,15 @@ def run_batch(timing, plant, sensor, control, world, out, written):
         sensor_b = SensorArgs(sensor.sense, sensor.params[b], sensor.ny, sensor.noise[b],
                               sensor.noise_ends_run)
         control_b = ControlArgs(control.ref, control.ref_params[b], control.step, control.params[b],
-                                control.memory[b], control.n_command, control.n_error, control.lower[b],
-                                control.upper[b], control.stop_on_violation,
+                                control.memory[b], control.n_command, control.n_error,
+                                control.lower[b], control.upper[b], control.stop_on_violation,
                                 control.lower_steps[b], control.upper_steps[b],
                                 control.engage[b])
         world_b = WorldArgs(world.check, world.params[b], world.stop_on_collision,
-                                world.limit_slices[b], world.limit_max[b])
+                            world.limit_slices[b], world.limit_max[b])
         out_b = Buffers(out.t[b], out.x[b], out.r[b], out.u[b], out.e[b], out.viol_steps[b],
-                                out.peak_ratio[b], out.sat[b], out.clearance[b], out.event_states[b],
-                                out.x_end[b], out.x_contact[b], out.info[b])
+                        out.peak_ratio[b], out.sat[b], out.clearance[b], out.event_states[b],
+                        out.x_end[b], out.x_contact[b], out.info[b])
         written[b] = _LOOP(timing, plant_b, sensor_b, control_b, world_b, out_b)
 
 

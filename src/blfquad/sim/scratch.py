@@ -14,20 +14,29 @@ at every iteration.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 from llvmlite import ir
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+if TYPE_CHECKING:
+    # the signature compiled code calls: Numba's stub types an intrinsic's call as its typing
+    # function's, (typingctx, n) -> Never, which leaves every body after it unreachable to mypy
+    def stack_f64(n: int) -> Any:
+        """Pointer to ``n`` (a literal int) float64 slots in the caller's stack frame."""
 
-@intrinsic(prefer_literal=True)
-def stack_f64(typingctx, n):
-    """Pointer to ``n`` (a literal int) float64 slots in the caller's stack frame."""
-    if not isinstance(n, types.IntegerLiteral):
-        return None
-    size = n.literal_value
+else:
 
-    def codegen(context, builder, sig, args):
-        return cgutils.alloca_once(builder, ir.DoubleType(), size=size)
+    @intrinsic(prefer_literal=True)
+    def stack_f64(typingctx, n):
+        """Pointer to ``n`` (a literal int) float64 slots in the caller's stack frame."""
+        if not isinstance(n, types.IntegerLiteral):
+            return None
+        size = n.literal_value
 
-    return types.CPointer(types.float64)(n), codegen
+        def codegen(context, builder, sig, args):
+            return cgutils.alloca_once(builder, ir.DoubleType(), size=size)
+
+        return types.CPointer(types.float64)(n), codegen

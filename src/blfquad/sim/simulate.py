@@ -246,7 +246,10 @@ class RunSpec:
         record_rate = self.record_rate
         if record_rate is None:  # decimated by default: what a figure needs, not every step
             record_rate = default_record_rate(physics_rate)
-        elif record_rate == "full":
+        elif isinstance(record_rate, str):
+            if record_rate != "full":
+                raise ValueError(f"record_rate must be a positive integer number of Hz or "
+                                 f"'full', got {record_rate!r}")
             record_rate = physics_rate
         rec_every = _divisor(physics_rate, record_rate, "record_rate")
         duration = self.duration
@@ -557,7 +560,8 @@ def _bound_table(fn, t: np.ndarray, ne: int) -> tuple[np.ndarray, np.ndarray]:
     if not np.all(ok):
         j, i = np.argwhere(~ok)[0]
         raise ValueError(f"time-varying bounds must satisfy lower < 0 < upper, got lower = "
-                         f"{float(lo[j, i])!r}, upper = {float(hi[j, i])!r} for error {i} at t = {t[j]:g} s")
+                         f"{float(lo[j, i])!r}, upper = {float(hi[j, i])!r} for error {i} at "
+                         f"t = {t[j]:g} s")
     return lo, hi
 
 
@@ -650,7 +654,8 @@ def _outcome(info, run: Run) -> Outcome:
         clr = run.buffers.clearance
         names_o = run.obstacle_names
         first_o = names_o[int(info[E.INFO_FIRST_COLLISION_OBSTACLE])]
-        others = [names_o[j] for j in range(len(names_o)) if clr[j] <= 0.0 and names_o[j] != first_o]
+        others = [names_o[j] for j in range(len(names_o))
+                  if clr[j] <= 0.0 and names_o[j] != first_o]
         also = f" (later also {', '.join(others)})" if others else ""
         extra = (f"; earlier, {viol}" if viol and first < hit else
                  f"; then {viol}" if viol else "")
