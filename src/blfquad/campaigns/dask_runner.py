@@ -23,7 +23,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Iterator, Sequence
 
-from .runner import CampaignError, TaskEvent, Task
+from .runner import CampaignError, Task, TaskEvent
 from .spec import Campaign
 
 _FLYERS: dict = {}
