@@ -6,9 +6,9 @@ from numpy.testing import assert_array_equal
 
 from blfquad.controllers.geometric import GeometricController
 from blfquad.controllers.robust import RSBController
-from blfquad.disturbances.sensors import QuadrotorSensor
 from blfquad.models.quadrotor import Payload, QuadrotorPlant
 from blfquad.references.quadrotor import CircleReference
+from blfquad.sensors.state import QuadrotorSensor
 from blfquad.sim import engine as E
 from blfquad.sim.simulate import Event, simulate, simulate_batch, simulate_many
 

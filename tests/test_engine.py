@@ -9,11 +9,11 @@ from blfquad import layout as L
 from blfquad.controllers.base import Controller
 from blfquad.controllers.geometric import GeometricController
 from blfquad.controllers.open_loop import ConstantWrench
-from blfquad.disturbances.sensors import QuadrotorSensor, Sensor
 from blfquad.models.actuators import DirectTorque
 from blfquad.models.base import Plant
 from blfquad.references.base import Reference
 from blfquad.references.quadrotor import CircleReference, HoverReference
+from blfquad.sensors.state import QuadrotorSensor, Sensor
 from blfquad.sim.result import OutcomeKind
 from blfquad.sim.simulate import simulate, simulate_batch
 

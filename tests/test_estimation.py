@@ -6,8 +6,8 @@ import pytest
 import scipy.linalg as sl
 from numpy.testing import assert_allclose
 
-from blfquad.disturbances.imu import GRAVITY, ICM20602, ImuModel
 from blfquad.estimation import MahonyFilter, PositionVelocityKF, ca_kalman_track
+from blfquad.sensors.imu import GRAVITY, ICM20602, ImuModel
 
 
 def _static(n, quat=(1.0, 0.0, 0.0, 0.0)):

@@ -9,12 +9,12 @@ import pytest
 from blfquad import layout as L
 from blfquad.config import ConfigError
 from blfquad.controllers.open_loop import ConstantWrench
-from blfquad.disturbances.imu import ImuModel
-from blfquad.disturbances.sensors import MotionCaptureSensor, QuadrotorSensor
 from blfquad.models.quadrotor import QuadrotorPlant, pack_quadrotor
 from blfquad.references.quadrotor import HoverReference
 from blfquad.scenarios.mission import fault_events
 from blfquad.scenarios.world import Ground, World
+from blfquad.sensors.imu import ImuModel
+from blfquad.sensors.state import MotionCaptureSensor, QuadrotorSensor
 from blfquad.sim.result import OutcomeKind
 from blfquad.sim.simulate import Event, simulate
 from blfquad.studies import fly_mission, load_mission

@@ -11,11 +11,11 @@ from numpy.testing import assert_allclose
 from blfquad import layout as L
 from blfquad.controllers.open_loop import ConstantWrench
 from blfquad.controllers.robust import FullStateBLFController, RobustGains
-from blfquad.disturbances.sensors import MotionCaptureSensor
 from blfquad.models.quadrotor import QuadrotorPlant, load_vehicle
 from blfquad.references.quadrotor import HoverReference
 from blfquad.references.tracking import MocapTrackedReference, RobotCircle
 from blfquad.rotations import euler_to_quat_np
+from blfquad.sensors.state import MotionCaptureSensor
 from blfquad.sim.result import OutcomeKind
 from blfquad.sim.simulate import simulate
 
@@ -102,7 +102,7 @@ def test_mocap_velocity_estimate_lags_and_converges():
     y = np.empty(L.QY_N)
     sp = sensor.params()
     noise = np.zeros(sensor.n_noise)
-    from blfquad.disturbances.sensors import _mocap_sense
+    from blfquad.sensors.state import _mocap_sense
 
     for i in range(40):
         x = x0.copy()

@@ -13,7 +13,7 @@ ROOT = Path(blfquad.__file__).parent
 #: Layers, lowest first; a module may import from its own layer or below.
 LAYERS = [
     {"layout", "constants", "rotations", "config", "atomic", "_cache", "background"},
-    {"models", "references", "disturbances", "estimation", "sim"},
+    {"models", "references", "sensors", "estimation", "sim"},
     {"controllers"},
     {"scenarios"},
     {"analysis"},

@@ -156,11 +156,12 @@ def test_offsets_are_contiguous_and_sum_to_n(key):
 
 def test_existing_constants_keep_their_values():
     from blfquad.controllers import blf, geometric, pid, robust, saturation
-    from blfquad.disturbances import imu, sensors
     from blfquad.estimation import kalman, onboard
     from blfquad.models import manipulator
     from blfquad.references import schedules
     from blfquad.scenarios import world
+    from blfquad.sensors import imu
+    from blfquad.sensors import state as sensors
     assert (L.QX_N, L.QY_N, L.QR_N, L.QU_N, L.QE_N) == (17, 13, 18, 4, 6)
     assert L.QP_N == 60 and L.QA_N == 35 and L.SAT_N == 4 and L.QG_N == 34 and L.QG_OFFSET_N == 17
     assert (L.QP_I0, L.QP_IINV0, L.QP_RP0, L.QP_RD0, L.QP_WIND0, L.QP_F0, L.QP_T0, L.QP_COM0,

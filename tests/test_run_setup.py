@@ -19,15 +19,15 @@ from numpy.testing import assert_array_equal
 
 from blfquad.controllers.geometric import GeometricController
 from blfquad.controllers.robust import RSBController
-from blfquad.disturbances.sensors import (
+from blfquad.estimation.onboard import OnboardEstimator
+from blfquad.references.quadrotor import CircleReference
+from blfquad.scenarios.world import Footprint, Ground, Pipe, Ring, World
+from blfquad.sensors.state import (
     MotionCaptureSensor,
     QuadrotorSensor,
     Sensor,
     draw_scaled_normal,
 )
-from blfquad.estimation.onboard import OnboardEstimator
-from blfquad.references.quadrotor import CircleReference
-from blfquad.scenarios.world import Footprint, Ground, Pipe, Ring, World
 from blfquad.sim import simulate as S
 from blfquad.sim.result import OutcomeKind
 

@@ -5,9 +5,9 @@ import pytest
 from numpy.testing import assert_allclose
 
 from blfquad.config import ConfigError
-from blfquad.disturbances.imu import ImuModel
 from blfquad.estimation import OnboardEstimator
 from blfquad.references.tracking import MocapTrackedReference, RobotCircle
+from blfquad.sensors.imu import ImuModel
 from blfquad.sim.result import OutcomeKind
 from blfquad.studies import fly_mission, load_mission
 

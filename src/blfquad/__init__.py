@@ -2,7 +2,7 @@
 
 The public API, re-exported explicitly.  Roles (``docs/architecture.md``): plants in
 :mod:`blfquad.models`, controllers in :mod:`blfquad.controllers`, references in
-:mod:`blfquad.references`, sensors and disturbances in :mod:`blfquad.disturbances`, missions and
+:mod:`blfquad.references`, sensors in :mod:`blfquad.sensors`, missions and
 worlds in :mod:`blfquad.scenarios`, the engine in :mod:`blfquad.sim`, metrics, tables and
 figures in :mod:`blfquad.analysis`, flying and measuring missions in :mod:`blfquad.studies`,
 the thesis's reproduction in :mod:`blfquad.thesis` (``reproduce``) and its rendering in
@@ -28,7 +28,7 @@ _API = {
                             "FullStateBLFController", "FullStateBLFNominalController",
                             "RobustGains", "RSBAdaptiveController", "RSBController",
                             "SMCController"),
-    ".disturbances.sensors": ("QuadrotorSensor", "Sensor"),
+    ".sensors.state": ("QuadrotorSensor", "Sensor"),
     ".models.manipulator": ("ManipulatorConfig", "ManipulatorPlant"),
     ".models.quadrotor": ("Payload", "QuadrotorConfig", "QuadrotorPlant", "load_vehicle"),
     ".models.rotors": ("RotorAllocator",),

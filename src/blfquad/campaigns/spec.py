@@ -1026,7 +1026,7 @@ class Campaign:
     # --- the scenario --------------------------------------------------------------------
     @property
     def mission(self):
-        """The scenario as a :class:`~blfquad.scenarios.mission.Mission`, built once."""
+        """The scenario as a :class:`~blfquad.scenarios.mission.WaypointMission`, built once."""
         if "mission" not in self._cache:
             self._cache["mission"] = build_mission(self.scenario_text, self.spec.overrides,
                                                    self.scenario_path)

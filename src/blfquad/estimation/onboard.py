@@ -6,9 +6,9 @@ delivery FIFO, Mahony's attitude filter, the position/velocity Kalman filter and
 buffer, the published estimate — lives in its parameter/state array ``sp``, which the engine
 copies fresh for each run and which persists across calls.  Each call (one IMU sample):
 
-1. the IMU measures gyro and specific force (:func:`blfquad.disturbances.imu.imu_measure`);
+1. the IMU measures gyro and specific force (:func:`blfquad.sensors.imu.imu_measure`);
 2. every ``imu_rate / mocap_rate`` calls the cameras capture the pose (noise as
-   :class:`~blfquad.disturbances.sensors.MotionCaptureSensor`), delivered ``latency_samples``
+   :class:`~blfquad.sensors.state.MotionCaptureSensor`), delivered ``latency_samples``
    captures later;
 3. the attitude filter (:func:`blfquad.estimation.attitude.mahony_update`) steps on gyro,
    accelerometer and the delivered mocap heading;
@@ -29,8 +29,8 @@ import numpy as np
 from numba import njit
 
 from .. import layout as L
-from ..disturbances.imu import GRAVITY, IMU_NOISE, ImuModel, imu_measure
-from ..disturbances.sensors import POSE, Sensor, dropout_windows, in_dropout, perturbed_quaternion
+from ..sensors.imu import GRAVITY, IMU_NOISE, ImuModel, imu_measure
+from ..sensors.state import POSE, Sensor, dropout_windows, in_dropout, perturbed_quaternion
 from .attitude import ATT_B, ATT_N, ATT_Q, mahony_update
 from .kalman import KF_AXIS, KF_N, KF_P, KF_V, kf_buffer_size, kf_init, kf_step, kf_store
 

@@ -68,7 +68,7 @@ from numba import njit
 
 from .. import layout as L
 from ..constants import GRAVITY
-from ..disturbances.sensors import Sensor
+from ..sensors.state import Sensor
 from .actuators import DirectTorque
 from .base import Plant
 

@@ -473,7 +473,7 @@ class QuadrotorPlant(Plant):
         return pack_quadrotor(config)
 
     def default_sensor(self):
-        from ..disturbances.sensors import QuadrotorSensor
+        from ..sensors.state import QuadrotorSensor
 
         return QuadrotorSensor()
 

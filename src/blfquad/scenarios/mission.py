@@ -6,9 +6,9 @@ where they should land) and the waypoints of a minimum-snap reference, plus per-
 overrides; optionally the sensor's noise (``[sensor]``), a factor on the motor time constants
 (``[motors]``), the rotor allocation and faults.  These are the keys a campaign's parameters set
 (:func:`blfquad.campaigns.spec.run_overrides`).  :class:`ScenarioFile` validates it (errors name the
-field and the value) and :class:`Mission` turns it into a plant, a reference, events and a world;
-:func:`blfquad.studies.load_mission` loads it and :mod:`blfquad.studies` flies it.  The packaged
-thesis scenarios are ``pipe`` and ``ring``.
+field and the value) and :class:`WaypointMission` turns it into a plant, a reference, events and
+a world; :func:`blfquad.studies.load_mission` loads it and :mod:`blfquad.studies` flies it.
+The packaged thesis scenarios are ``pipe`` and ``ring``.
 """
 
 from __future__ import annotations
@@ -268,7 +268,7 @@ def sensor_faults(faults, architecture: str | None) -> tuple[list, list]:
 class SensorNoise(StrictModel):
     """``[sensor]``: white measurement noise of the mission's sensor, standard deviations of the
     position (m), velocity (m/s), attitude (rad, per axis) and body rate (rad/s)
-    (:class:`~blfquad.disturbances.sensors.QuadrotorSensor`)."""
+    (:class:`~blfquad.sensors.state.QuadrotorSensor`)."""
 
     std_position: float = Field(0.0, ge=0)
     std_velocity: float = Field(0.0, ge=0)
@@ -566,7 +566,7 @@ class MissionData:
         return out
 
 
-class Mission(MissionData):
+class WaypointMission(MissionData):
     """A validated chapter-3-style scenario (see :func:`blfquad.studies.load_mission`): what the
     mission is; :mod:`blfquad.studies` flies it."""
 
@@ -652,7 +652,7 @@ class Mission(MissionData):
         noise = self.spec.sensor
         if self.spec.rates.sensor is None and not drops and noise is None:
             return None
-        from ..disturbances.sensors import QuadrotorSensor
+        from ..sensors.state import QuadrotorSensor
 
         return QuadrotorSensor(rate=self.spec.rates.sensor, dropouts=drops,
                                **(noise.model_dump() if noise is not None else {}))
@@ -704,7 +704,7 @@ class Mission(MissionData):
         """Take ``other``'s solved reference and built world if this mission's waypoints,
         obstacles and vehicle file are ``other``'s (a campaign run's mission and its campaign's:
         :func:`blfquad.studies.missions.derive_mission`); whether it did."""
-        if not isinstance(other, Mission):
+        if not isinstance(other, WaypointMission):
             return False
         a, b = self.spec, other.spec
         if (a.waypoints, a.obstacles, a.vehicle) != (b.waypoints, b.obstacles, b.vehicle):

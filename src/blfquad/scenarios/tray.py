@@ -7,7 +7,7 @@ targets, ...):
 
 * the reference is the robot's motion-capture position (:class:`MocapTrackedReference`);
 * the vehicle is measured as the mission's ``architecture`` says (:data:`ARCHITECTURES`):
-  ``"mocap"`` — :class:`~blfquad.disturbances.sensors.MotionCaptureSensor`, the whole law at
+  ``"mocap"`` — :class:`~blfquad.sensors.state.MotionCaptureSensor`, the whole law at
   ``rates.control`` (60 Hz) on the held mocap pose, finite-difference velocity and the gyro;
   ``"onboard"`` — :class:`~blfquad.estimation.OnboardEstimator`, an IMU at ``onboard.imu_rate``
   with a Mahony attitude filter and a position/velocity Kalman filter on the delayed mocap
@@ -32,11 +32,11 @@ from pydantic import Field, StrictBool, model_validator
 
 from .. import layout as L
 from ..config import ConfigError, StrictModel, check_flight_size
-from ..disturbances.imu import ImuModel
-from ..disturbances.sensors import MotionCaptureSensor
 from ..estimation import OnboardEstimator
 from ..models.quadrotor import Payload, QuadrotorPlant
 from ..references.tracking import MocapTrackedReference, RobotCircle
+from ..sensors.imu import ImuModel
+from ..sensors.state import MotionCaptureSensor
 from ..sim.simulate import Event
 from . import world as W
 from .mission import (

@@ -1,9 +1,9 @@
 """What a mission offers the studies, and the one loader that reads any mission file.
 
 Two kinds of mission ship with blfquad: waypoint missions through obstacles (chapter 3's pipe and
-ring, :class:`blfquad.scenarios.mission.Mission`) and the chapter-4 experiment following a ground
-robot (:class:`blfquad.scenarios.tray.TrayMission`).  Both implement :class:`Mission`; a user's
-own mission kind does too, and everything above (``run``, ``reproduce``, campaigns) flies it.
+ring, :class:`blfquad.scenarios.mission.WaypointMission`) and the chapter-4 experiment following a
+ground robot (:class:`blfquad.scenarios.tray.TrayMission`).  Both implement :class:`Mission`; a
+user's own mission kind does too, and everything above (``run``, ``reproduce``, campaigns) flies it.
 :func:`load_mission` chooses the kind from the *parsed* file (a ``[robot]`` table makes it a tray
 mission), never from the file's text.
 """
@@ -16,8 +16,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from ..config import ConfigError, read_toml, validate
-from ..scenarios.mission import Mission as WaypointMission
-from ..scenarios.mission import ScenarioFile, scenario_path
+from ..scenarios.mission import ScenarioFile, WaypointMission, scenario_path
 from ..scenarios.tray import TrayFile, TrayMission
 
 
