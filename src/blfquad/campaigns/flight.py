@@ -1,15 +1,15 @@
 """One run of a campaign: from its seed to the inputs, the flight and one table row.
 
-:class:`Flyer` holds what every run of a campaign shares and is built once per worker process:
-the campaign's :class:`~blfquad.scenarios.mission.WaypointMission` (validated, its
-minimum-snap reference solved, its clearance checked) and the mission file's data with the
-campaign's overrides.  Every run, of either mission kind, is flown one way: its sampled values
-become mission overrides (:func:`~blfquad.campaigns.spec.run_overrides`, with the run's seed as
-the mission's ``seed``), merged over the campaign's mission file, loaded (:func:`~blfquad.studies.missions.derive_mission`,
-which keeps the campaign mission's solved reference and world where the run leaves them) and
-flown as ``blfquad run MISSION --set ...`` flies it: each controller built for the run's mission
-(:func:`~blfquad.studies.build_controller`, so it flies the run's nominal model and gains) and
-flown with :func:`~blfquad.studies.flight_kwargs`.
+:class:`Flyer` holds what every run of a campaign shares and is built once per worker process: the
+campaign's :class:`~blfquad.scenarios.mission.WaypointMission` (validated, its minimum-snap
+reference solved, its clearance checked) and the mission file's data with the campaign's overrides.
+Every run, of either mission kind, is flown one way: its sampled values become mission overrides
+(:func:`~blfquad.campaigns.spec.run_overrides`, with the run's seed as the mission's ``seed``),
+merged over the campaign's mission file, loaded (:func:`~blfquad.studies.missions.derive_mission`,
+which keeps the campaign mission's solved reference and world where the run leaves them) and flown
+as ``blfquad run MISSION --set ...`` flies it: each controller built for the run's mission
+(:func:`~blfquad.studies.build_controller`, so it flies the run's nominal model and gains) and flown
+with :func:`~blfquad.studies.flight_kwargs`.
 
 The row (see :func:`row_schema`) holds the run's identity (``run``, ``controller``, ``seed``),
 its sampled inputs (``input.<parameter>``) and a few derived ones (heaviest payload, wind speed),
