@@ -13,6 +13,7 @@ nav:
   - The reproduction and what it found: reproduction.md
   - Background:
       - Architecture: architecture.md
+      - Packed vectors (layouts): layouts.md
       - The robust law: robust_law.md
       - Chapter 3 findings: chapter3_findings.md
       - Chapter 4 on a real flight stack: chapter4_findings.md
