@@ -23,6 +23,7 @@ from blfquad.controllers.robust import (
     SMCController,
 )
 from blfquad.controllers.saturation import FullStateBLFAWController, RSBAWController
+from blfquad.envs.mission import HoldRotorSpeeds
 from blfquad.models.manipulator import ManipulatorPlant
 from blfquad.models.quadrotor import QuadrotorPlant
 from blfquad.references.schedules import ExponentialSchedule
@@ -37,7 +38,8 @@ CONTROLLERS = [
     RSBAdaptiveController(), FullStateBLFAdaptiveController(),
     RSBFunnelController(position_schedule=ExponentialSchedule(2.0, 1.0)),
     FullStateBLFFunnelController(position_schedule=ExponentialSchedule(2.0, 1.0)),
-    RSBAWController(), FullStateBLFAWController(), ConstantWrench(), CBFController(),
+    RSBAWController(), FullStateBLFAWController(), ConstantWrench(), HoldRotorSpeeds(),
+    CBFController(),
     MPCController(),
     SymmetricBLF(kb=0.06), AsymmetricBLF(ka=0.06, kb=0.1), ComputedTorquePID(kp=500.0, kd=30.0),
 ]
@@ -75,7 +77,7 @@ def _sample_io(ctrl):
 def test_controller_interface(ctrl):
     assert isinstance(ctrl.name, str) and ctrl.name
     assert ctrl.plant_kind in ("quadrotor", "euler_lagrange")
-    assert ctrl.command_level in ("wrench", "joint_torque")
+    assert ctrl.command_level in ("wrench", "joint_torque", "rotor_speeds")
     cp = ctrl.params()
     assert cp.ndim == 1 and cp.dtype == np.float64 and cp.flags.c_contiguous
     mem = ctrl.initial_memory()

@@ -49,7 +49,8 @@ class Command:
     Attributes
     ----------
     level : str
-        ``"wrench"`` (collective thrust N, body moments N·m) or ``"joint_torque"`` (N·m).
+        ``"wrench"`` (collective thrust N, body moments N·m), ``"joint_torque"`` (N·m) or
+        ``"rotor_speeds"`` (rad/s, four rotors: the Gymnasium env's rotor-speed action, held).
     values : ndarray
         The command in that level's layout (see :mod:`blfquad.layout`).
     error : ndarray
