@@ -533,7 +533,7 @@ def test_wilson_limits_are_exact_at_zero_and_all():
 
 def test_a_varied_run_flies_exactly_its_values_as_mission_overrides(campaign_file):
     """One way to build a flight: run i of a campaign is `blfquad run` of the mission with the
-    run's values as --set overrides (spec.run_overrides), bit for bit."""
+    run's values as --set overrides (parameters.run_overrides), bit for bit."""
     from blfquad.config import merge
     from blfquad.studies import fly_mission, load_mission
 

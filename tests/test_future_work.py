@@ -13,8 +13,9 @@ import pytest
 
 from blfquad import layout as L
 from blfquad.campaigns.flight import Flyer
+from blfquad.campaigns.parameters import start_bounds
 from blfquad.campaigns.runner import InProcessExecutor
-from blfquad.campaigns.spec import load_campaign, start_bounds
+from blfquad.campaigns.spec import load_campaign
 from blfquad.config import ConfigError
 from blfquad.report.sections import future_work_html, future_work_markdown
 from blfquad.thesis.baselines import ComparisonSpec

@@ -14,7 +14,8 @@ import pytest
 
 from blfquad import layout as L
 from blfquad.campaigns.flight import Flyer
-from blfquad.campaigns.spec import load_campaign, run_overrides
+from blfquad.campaigns.parameters import run_overrides
+from blfquad.campaigns.spec import load_campaign
 from blfquad.config import ConfigError
 from blfquad.rotations import quat_to_euler_np
 

@@ -15,8 +15,9 @@ import pyarrow.parquet as pq
 import pytest
 from browser import needs_chromium, run_chromium, selfcheck
 
+from blfquad.campaigns.parameters import run_overrides
 from blfquad.campaigns.runner import CampaignError, InProcessExecutor
-from blfquad.campaigns.spec import load_campaign, run_overrides
+from blfquad.campaigns.spec import load_campaign
 from blfquad.config import ConfigError
 from blfquad.report.sections import chapter4_html
 from blfquad.scenarios.mission import scenario_path

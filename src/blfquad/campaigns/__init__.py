@@ -1,11 +1,13 @@
 """Monte Carlo robustness campaigns: local processes by default, a Dask cluster optionally.
 
 A campaign (:mod:`~blfquad.campaigns.spec`, a TOML file) samples payload masses and centres of
-mass, winds and gusts, initial errors, sensor noise and gains from one campaign seed and flies
-every sampled run with every controller through the compiled engine; the
-:mod:`~blfquad.campaigns.runner` writes one Parquet row per flight in atomic chunks and resumes
-an interrupted campaign; :mod:`~blfquad.campaigns.summary` turns the table into rates with
-Wilson intervals, worst cases and figures.
+mass, winds and gusts, initial errors, sensor noise and gains (the parameters of
+:mod:`~blfquad.campaigns.parameters`, drawn from the distributions of
+:mod:`~blfquad.campaigns.distributions`) from one campaign seed and flies every sampled run with
+every controller through the compiled engine; the :mod:`~blfquad.campaigns.runner` writes one
+Parquet row per flight in atomic chunks and resumes an interrupted campaign;
+:mod:`~blfquad.campaigns.summary` turns the table into rates with Wilson intervals, worst cases
+and figures.
 
 Four runs of the packaged pipe campaign, shortened to 2 s, flown in this process into a
 temporary folder (``run_campaign(campaign, "results/campaigns/pipe")`` flies on every core and
@@ -29,8 +31,9 @@ import importlib
 _EXPORTS = {
     "runner": ["CampaignError", "CampaignReport", "LocalExecutor", "ResultStore", "Task",
                "read_results", "run_campaign"],
-    "spec": ["PARAMETERS", "Campaign", "CampaignFile", "load_campaign", "packaged_campaigns",
-             "parse_distribution_text", "run_seed"],
+    "distributions": ["parse_distribution_text"],
+    "parameters": ["PARAMETERS"],
+    "spec": ["Campaign", "CampaignFile", "load_campaign", "packaged_campaigns", "run_seed"],
     "summary": ["format_summary", "summarize", "wilson_interval", "write_figures"],
 }
 _WHERE = {name: mod for mod, names in _EXPORTS.items() for name in names}

@@ -42,7 +42,7 @@ def _first_line(err: Exception) -> str:
 
 
 def _parse_vary(items) -> dict:
-    from .spec import parse_distribution_text
+    from .distributions import parse_distribution_text
 
     out = {}
     for item in items or ():
@@ -359,7 +359,8 @@ def _positive_seconds(text: str) -> float:
 
 def add_commands(subparsers, parser_class=argparse.ArgumentParser) -> None:
     """Register ``sweep`` and ``replay`` on ``subparsers`` (each with a ``func`` default)."""
-    from .spec import packaged_campaigns, parameter_help
+    from .parameters import parameter_help
+    from .spec import packaged_campaigns
 
     fmt = argparse.RawDescriptionHelpFormatter
     sw = subparsers.add_parser(

@@ -4,12 +4,13 @@
 campaign's :class:`~blfquad.scenarios.mission.WaypointMission` (validated, its minimum-snap
 reference solved, its clearance checked) and the mission file's data with the campaign's overrides.
 Every run, of either mission kind, is flown one way: its sampled values become mission overrides
-(:func:`~blfquad.campaigns.spec.run_overrides`, with the run's seed as the mission's ``seed``),
-merged over the campaign's mission file, loaded (:func:`~blfquad.studies.missions.derive_mission`,
-which keeps the campaign mission's solved reference and world where the run leaves them) and flown
-as ``blfquad run MISSION --set ...`` flies it: each controller built for the run's mission
-(:func:`~blfquad.studies.build_controller`, so it flies the run's nominal model and gains) and flown
-with :func:`~blfquad.studies.flight_kwargs`.
+(:func:`~blfquad.campaigns.parameters.run_overrides`, with the run's seed as the mission's
+``seed``), merged over the campaign's mission file, loaded
+(:func:`~blfquad.studies.missions.derive_mission`, which keeps the campaign mission's solved
+reference and world where the run leaves them) and flown as ``blfquad run MISSION --set ...``
+flies it: each controller built for the run's mission (:func:`~blfquad.studies.build_controller`,
+so it flies the run's nominal model and gains) and flown with
+:func:`~blfquad.studies.flight_kwargs`.
 
 The row (see :func:`row_schema`) holds the run's identity (``run``, ``controller``, ``seed``),
 its sampled inputs (``input.<parameter>``) and a few derived ones (heaviest payload, wind speed),
@@ -45,7 +46,8 @@ from ..sim.simulate import simulate
 from ..studies import build_controller, measure_flight
 from ..studies.flights import mission_kwargs
 from ..studies.missions import derive_mission
-from .spec import Campaign, check_start_errors, horizontal, run_overrides, start_bounds
+from .parameters import check_start_errors, horizontal, run_overrides, start_bounds
+from .spec import Campaign
 
 AXES = L.QE_NAMES  # x, y, z (m), phi, theta, psi (rad)
 
@@ -165,7 +167,7 @@ class Flyer:
         # build every lazily computed part now: a Dask worker's threads share this object
         _ = (m.vehicle, m.plant, m.reference, m.world, m.payloads, m.events)
         self.schema = row_schema(campaign)
-        self.start_bounds = start_bounds(m)  # how far a sampled start may reach (spec.py)
+        self.start_bounds = start_bounds(m)  # how far a sampled start may reach (parameters.py)
         self.attitude_limits = campaign.attitude_limits()  # ... and turn, in the laws' errors
         self.targets = _targets(m)
         self.physics_rate = m.spec.rates.physics
@@ -184,7 +186,7 @@ class Flyer:
 
     def overrides(self, seed: int, values: dict, record_rate: int | None = None) -> dict:
         """The mission overrides of the run with seed ``seed`` and values ``values``: its
-        parameters (:func:`~blfquad.campaigns.spec.run_overrides`) and the campaign's record
+        parameters (:func:`~blfquad.campaigns.parameters.run_overrides`) and the campaign's record
         rate and (waypoint missions) sensor rate as ``rates.record`` / ``rates.sensor``."""
         over = run_overrides(values, seed, self.mission)
         rates = over.setdefault("rates", {})
@@ -221,7 +223,7 @@ class Flyer:
 
     def _check_start(self, mission, x0, values: dict, seed: int) -> None:
         """Refuse a sampled start outside the bounds (the position bounds, the attitude in the
-        laws' own error coordinates: :func:`~blfquad.campaigns.spec.check_start_errors`)."""
+        laws' own error coordinates: :func:`~blfquad.campaigns.parameters.check_start_errors`)."""
         try:
             check_start_errors(mission, x0, values, self.start_bounds[0], *self.attitude_limits,
                                where=f"seed {seed}")

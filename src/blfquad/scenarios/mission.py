@@ -5,9 +5,10 @@ gusts), the obstacles, the payloads (mass, centre of mass, when they are picked 
 where they should land) and the waypoints of a minimum-snap reference, plus per-controller gain
 overrides; optionally the sensor's noise (``[sensor]``), a factor on the motor time constants
 (``[motors]``), the rotor allocation and faults.  These are the keys a campaign's parameters set
-(:func:`blfquad.campaigns.spec.run_overrides`).  :class:`ScenarioFile` validates it (errors name the
-field and the value) and :class:`WaypointMission` turns it into a plant, a reference, events and
-a world; :func:`blfquad.studies.load_mission` loads it and :mod:`blfquad.studies` flies it.
+(:func:`blfquad.campaigns.parameters.run_overrides`).  :class:`ScenarioFile` validates it
+(errors name the field and the value) and :class:`WaypointMission` turns it into a plant, a
+reference, events and a world; :func:`blfquad.studies.load_mission` loads it and
+:mod:`blfquad.studies` flies it.
 The packaged thesis scenarios are ``pipe`` and ``ring``.
 """
 
@@ -175,7 +176,7 @@ class EngageTable(StrictModel):
 class _Start(StrictModel):
     """``[start]``: hovering at ``position`` (m) with the Euler angles ``roll``, ``pitch``,
     ``yaw`` (rad, ZYX) and the world ``velocity`` (m/s); a campaign's sampled start errors are
-    written here (:func:`blfquad.campaigns.spec.run_overrides`)."""
+    written here (:func:`blfquad.campaigns.parameters.run_overrides`)."""
 
     position: Vec3
     yaw: float = 0.0

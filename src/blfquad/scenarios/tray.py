@@ -19,7 +19,7 @@ targets, ...):
   missions' :class:`~blfquad.scenarios.mission.Gust` tables, added to the mean wind);
 * ``[start]`` (default: at rest on the set-point): ``offset`` (m) from the robot's set-point at
   ``t = 0`` and the Euler angles ``roll``, ``pitch``, ``yaw`` (rad), where a campaign's
-  ``start.d*`` errors go (:func:`blfquad.campaigns.spec.run_overrides`).
+  ``start.d*`` errors go (:func:`blfquad.campaigns.parameters.run_overrides`).
 """
 
 from __future__ import annotations

@@ -60,11 +60,11 @@ NO_TUNING = ("No gain of any controller was tuned for this comparison: the BLF a
              "model.")
 
 #: The faults of the hardening work drawn in every run of a comparison (campaign parameters,
-#: ``campaigns.spec.PARAMETERS``): one rotor, drawn among the four, keeps 60-100 % of its thrust
-#: from a time drawn in 10-50 s on (1 = healthy).  Motion-capture dropouts are left out: on the
-#: pipe and ring missions a dropout holds the whole measurement, body rates included, and alone
-#: brings the BLFs' bound-keeping down to 13-17 % (the README's fault table), which would hide
-#: every other difference.
+#: ``campaigns.parameters.PARAMETERS``): one rotor, drawn among the four, keeps 60-100 % of its
+#: thrust from a time drawn in 10-50 s on (1 = healthy).  Motion-capture dropouts are left out:
+#: on the pipe and ring missions a dropout holds the whole measurement, body rates included, and
+#: alone brings the BLFs' bound-keeping down to 13-17 % (the README's fault table), which would
+#: hide every other difference.
 FAULTS = {
     "fault.rotor_efficiency": {"dist": "uniform", "low": 0.6, "high": 1.0},
     "fault.rotor_time": {"dist": "uniform", "low": 10.0, "high": 50.0},

@@ -48,7 +48,7 @@ from ..campaigns.spec import Campaign, load_campaign
 #: Motion-capture attitude noise per unit of position noise, rad/m (0.5 mm ↔ 2 mrad, the
 #: mission's defaults).
 ATTITUDE_PER_POSITION = 4.0
-ARCHITECTURES = ("mocap", "onboard")   # level index = position (spec.PARAMETERS' labels)
+ARCHITECTURES = ("mocap", "onboard")   # level index = position (parameters.PARAMETERS' labels)
 SATURATIONS = ("vector", "axis")        # controllers.robust.SATURATION_FORMS
 CONTROLLERS = ("fsblf", "smc")
 TABLE = "tray_map.parquet"
