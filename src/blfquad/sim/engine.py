@@ -388,26 +388,38 @@ def _record_row(rec, t, x, r, u, e, T_rec, X_rec, R_rec, U_rec, E_rec, nr_rec):
         E_rec[rec, i] = e[i]
 
 
-@njit(inline="always")  # not cached: it takes function arguments (as rk4_step)
-def _advance(deriv, post_step, t, t_end, x, u_in, pp, k1, k2, k3, k4, xt, event_times,
-             event_params, event_states, next_event):
-    """Integrate ``x`` from ``t`` to ``t_end`` (s), splitting at the event times inside; each
-    event's state is stored and its parameters applied.  Returns the next event's index."""
-    n_events = event_times.shape[0]
-    tc = t
-    while True:  # one call site of the inlined RK4 step (each copy costs compile time)
-        at_event = next_event < n_events and event_times[next_event] <= t_end
-        ts = event_times[next_event] if at_event else t_end
-        if ts > tc:
-            rk4_step(deriv, tc, ts - tc, x, u_in, pp, k1, k2, k3, k4, xt)
-            tc = ts
-            if at_event:
-                post_step(x, pp)
-        if not at_event:
-            return next_event
-        _copy_into(event_states[next_event], x)
+@njit(cache=True, inline="always")
+def _apply_due_events(t0, event_times, event_params, pp):
+    """Apply the events at or before ``t0`` (s) to the plant parameters ``pp`` before the first
+    step; returns the index of the first event still to come."""
+    next_event = 0
+    while next_event < event_times.shape[0] and event_times[next_event] <= t0:
         _copy_into(pp, event_params[next_event])
         next_event += 1
+    return next_event
+
+
+@njit(cache=True, inline="always")
+def _ends_at_contact(k, x, code, over, clearance, info, x_contact, stop_on_collision):
+    """Book a world contact or an envelope row exceeded at step ``k`` (:func:`_book`); True when
+    the run ends there: a crash, or a contact in a run that stops on contact (after the start)."""
+    if not _book(k, x, code, over, clearance, info, x_contact):
+        return True
+    if stop_on_collision and code & WORLD_CONTACT and k > 0:
+        info[INFO_STEP] = k
+        return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _funnel_bounds(n_ctrl, lo_steps, hi_steps, lo, hi):
+    """A funnel's bounds at control step ``n_ctrl`` into ``lo``, ``hi`` (its last row after the
+    table ends); nothing for constant bounds (an empty table)."""
+    n_tab = lo_steps.shape[0]
+    if n_tab > 0:
+        row = min(n_ctrl, n_tab - 1)
+        _copy_into(lo, lo_steps[row])
+        _copy_into(hi, hi_steps[row])
 
 
 def run_loop(timing, plant, sensor, control, world, out):
@@ -476,11 +488,7 @@ def run_loop(timing, plant, sensor, control, world, out):
     e = np.zeros(ne)
     u_in = np.zeros(plant.n_input)
     n_events = event_times.shape[0]
-    next_event = 0
-    # Events at or before t0 apply before the first step.
-    while next_event < n_events and event_times[next_event] <= t0:
-        _copy_into(pp, event_params[next_event])
-        next_event += 1
+    next_event = _apply_due_events(t0, event_times, event_params, pp)
 
     _start_info(info, n_steps)
     for j in range(next_event):
@@ -496,12 +504,9 @@ def run_loop(timing, plant, sensor, control, world, out):
         # contact is booked, a crash ends the run before step k is recorded.
         code = world_fn(t, x, wp, clearance)
         over = _envelope_row(x, lim_slices, lim_max2)
-        if code != WORLD_FREE or over >= 0:
-            if not _book(k, x, code, over, clearance, info, x_contact):
-                break
-            if stop_on_collision and code & WORLD_CONTACT and k > 0:
-                info[INFO_STEP] = k
-                break
+        if (code != WORLD_FREE or over >= 0) and _ends_at_contact(
+                k, x, code, over, clearance, info, x_contact, stop_on_collision):
+            break
         if to_sense == 0:
             to_sense = sens_every
             if n_sense < noise.shape[0]:
@@ -526,10 +531,7 @@ def run_loop(timing, plant, sensor, control, world, out):
                 ctrl_step(t, y, r_fly, cp, mem, u, e)
             else:
                 ctrl_step(t, y, r, cp, mem, u, e)
-            if n_tab > 0:  # a funnel's bounds at this control step (its last row after)
-                row = min(n_ctrl, n_tab - 1)
-                _copy_into(lo, lo_steps[row])
-                _copy_into(hi, hi_steps[row])
+            _funnel_bounds(n_ctrl, lo_steps, hi_steps, lo, hi)
             # engaged: e against the mission's reference; `own`, a position error of the law's
             # own (against the reference it flies) outside the bounds
             own = engage_error(t, ep, eng_off, eng_basis, e, lo, hi) if engaged else -1
@@ -551,8 +553,23 @@ def run_loop(timing, plant, sensor, control, world, out):
         if k == n_steps:
             break
         # Integrate from t to t + dt, splitting at event times inside the step.
-        next_event = _advance(deriv, post_step, t, t0 + (k + 1) * dt, x, u_in, pp, k1, k2, k3,
-                              k4, xt, event_times, event_params, event_states, next_event)
+        # (written out here: through an inline helper taking deriv and post_step, the step
+        # cost about 6 % more)
+        t_end = t0 + (k + 1) * dt
+        tc = t
+        while True:  # one call site of the inlined RK4 step (each copy costs compile time)
+            at_event = next_event < n_events and event_times[next_event] <= t_end
+            ts = event_times[next_event] if at_event else t_end
+            if ts > tc:
+                rk4_step(deriv, tc, ts - tc, x, u_in, pp, k1, k2, k3, k4, xt)
+                tc = ts
+                if at_event:
+                    post_step(x, pp)
+            if not at_event:
+                break
+            _copy_into(event_states[next_event], x)
+            _copy_into(pp, event_params[next_event])
+            next_event += 1
         post_step(x, pp)
         if not _all_finite(x):
             info[INFO_STATUS] = DIVERGED
