@@ -118,8 +118,10 @@ class Controller(ABC):
         ``"quadrotor"`` or ``"euler_lagrange"``: which measurement/reference layouts it reads.
     command_level : str
         Level of the command it writes (see :class:`Command`).
-    n_command, n_error : int
-        Lengths of ``u`` and ``e``.
+    n_command : int
+        Length of ``u``.
+    n_error : int
+        Length of ``e``.
     error_names : tuple of str
         Names of the ``n_error`` error components, for tables and messages.
     stop_on_violation : bool

@@ -343,6 +343,9 @@ class HeldReference:
 class SimResult:
     """One simulated run.
 
+    The outcome rule of a run, with :class:`OutcomeKind`'s, is read from :attr:`ended`,
+    :attr:`lost` and :meth:`flown_span`.
+
     Attributes
     ----------
     t : ndarray, shape (N,)
@@ -391,8 +394,6 @@ class SimResult:
         When the engine stopped the run before its last step, s (the engine's end step,
         ``info[INFO_STEP]``); None when it flew every step.  It decides :attr:`ended`.
 
-    The outcome rule of a run (with :class:`OutcomeKind`'s): :attr:`ended`, :attr:`lost` and
-    :meth:`flown_span`.
     """
 
     t: np.ndarray

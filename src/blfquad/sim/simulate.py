@@ -196,10 +196,16 @@ class RunSpec:
     ----------
     n_steps : int
         Physics steps of the run (``duration * physics_rate``).
-    ctrl_every, sens_every, rec_every : int
-        Physics steps per control step, per sensor sample and per recorded row.
-    flown_sensor, flown_actuator
-        ``sensor`` and ``actuator``, or the plant's defaults when they are None.
+    ctrl_every : int
+        Physics steps per control step.
+    sens_every : int
+        Physics steps per sensor sample.
+    rec_every : int
+        Physics steps per recorded row.
+    flown_sensor : Sensor
+        ``sensor``, or the plant's default when it is None.
+    flown_actuator : object
+        ``actuator``, or the plant's default when it is None.
     """
 
     plant: Any
