@@ -114,7 +114,7 @@ def test_docs_table():
     """docs/architecture.md's floor table lists LAYERS, top floor first, package for package."""
     import re
 
-    doc = (ROOT.parents[1] / "docs" / "architecture.md").read_text(encoding="utf-8")
+    doc = (Path(__file__).parents[1] / "docs" / "architecture.md").read_text(encoding="utf-8")
     rows = [line for line in doc.splitlines() if re.match(r"\| \d+ \|", line)]
     drawn = [(int(r.split("|")[1]), set(re.findall(r"`([\w]+)`", r.split("|")[2]))) for r in rows]
     declared = [(i, set(names)) for i, names in reversed(list(enumerate(LAYERS)))]
