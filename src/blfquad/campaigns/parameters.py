@@ -254,6 +254,13 @@ def varied_gusts(gusts, values: dict) -> list[tuple[float, float, tuple]]:
             *gusts[1:]]
 
 
+def _gust_tables(gusts, values: dict) -> list[dict]:
+    """:func:`varied_gusts` as the mission file's gust tables (both mission kinds spell a gust
+    ``start``, ``duration``, ``velocity``)."""
+    return [{"start": float(s), "duration": float(d), "velocity": list(vel)}
+            for s, d, vel in varied_gusts(gusts, values)]
+
+
 def perturbed_start(mission, values: dict, plant=None) -> np.ndarray:
     """The initial state of a run: the mission's :meth:`start_pose` plus the sampled
     ``start.dx/dy/dz`` (m, world), ``start.droll/dpitch/dyaw`` (rad, added to the Euler
@@ -562,8 +569,7 @@ def _waypoint_physics(values: dict, mission) -> dict:
     if any(n.startswith("wind.") for n in values):
         wind["mean"] = list(varied_wind(mission.wind_mean, values))
     if any(n.startswith("gust.") for n in values):
-        wind["gusts"] = [{"start": float(s), "duration": float(d), "velocity": list(vel)}
-                         for s, d, vel in varied_gusts(mission.gusts, values)]
+        wind["gusts"] = _gust_tables(mission.gusts, values)
     if wind:
         out["wind"] = wind
     if any(n.startswith("start.") for n in values):
@@ -589,8 +595,7 @@ def _tray_physics(values: dict, mission) -> dict:
     if any(n.startswith("wind.") for n in values):
         dist["wind"] = list(varied_wind(mission.wind_mean, values))
     if any(n.startswith("gust.") for n in values):
-        dist["gusts"] = [{"start": float(s), "duration": float(d), "velocity": list(vel)}
-                         for s, d, vel in varied_gusts(mission.gusts, values)]
+        dist["gusts"] = _gust_tables(mission.gusts, values)
     if dist:
         out["disturbance"] = dist
     if any(n.startswith("start.") for n in values):
