@@ -83,12 +83,19 @@ class OutcomeKind(enum.Enum):
     def from_status(cls, status: int) -> OutcomeKind | None:
         """The kind of an engine status code (``info[INFO_STATUS]``); None for the engine's
         internal ``NOISE_EXHAUSTED`` (the run is flown again)."""
-        from . import engine as E
+        return _status_kinds().get(int(status))
 
-        return {E.COMPLETED: cls.COMPLETED, E.BOUND_VIOLATED: cls.BOUND_VIOLATED,
-                E.DIVERGED: cls.DIVERGED, E.INFEASIBLE_START: cls.INFEASIBLE_START,
-                E.COMMAND_NOT_FINITE: cls.COMMAND_NOT_FINITE, E.COLLIDED: cls.COLLIDED,
-                E.CRASHED: cls.CRASHED}.get(int(status))
+
+@functools.cache
+def _status_kinds() -> dict[int, OutcomeKind]:
+    """Engine status code -> kind, built once (the engine is imported on first use: reading
+    results needs no compiler)."""
+    from . import engine as E
+
+    return {E.COMPLETED: OutcomeKind.COMPLETED, E.BOUND_VIOLATED: OutcomeKind.BOUND_VIOLATED,
+            E.DIVERGED: OutcomeKind.DIVERGED, E.INFEASIBLE_START: OutcomeKind.INFEASIBLE_START,
+            E.COMMAND_NOT_FINITE: OutcomeKind.COMMAND_NOT_FINITE,
+            E.COLLIDED: OutcomeKind.COLLIDED, E.CRASHED: OutcomeKind.CRASHED}
 
 
 _ENDS_FLIGHT = frozenset({OutcomeKind.DIVERGED, OutcomeKind.COMMAND_NOT_FINITE,
