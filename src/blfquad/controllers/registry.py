@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from .base import Controller
+from .c_law import FullStateBLFCController, RSBCController
 from .cbf import CBFController
 from .geometric import GeometricController
 from .mpc import MPCController
@@ -34,6 +35,8 @@ QUADROTOR_CONTROLLERS: dict[str, type[Controller]] = {
     "fsblf-funnel": FullStateBLFFunnelController,
     "rsb-aw": RSBAWController,
     "fsblf-aw": FullStateBLFAWController,
+    "rsb-c": RSBCController,
+    "fsblf-c": FullStateBLFCController,
 }
 
 DESCRIPTIONS = {
@@ -59,4 +62,7 @@ DESCRIPTIONS = {
     "rsb-aw": "RSB with a thrust-saturation auxiliary system (Chen-Ge-Ren-style anti-windup "
               "through the rotor allocation; docs/actuator_limits.md)",
     "fsblf-aw": "full-state BLF with the same thrust-saturation auxiliary system",
+    "rsb-c": "rsb flown by its C99 float32 port (csrc/blf_law.c, the Crazyflie app's law; "
+             "needs a C compiler)",
+    "fsblf-c": "fsblf flown by its C99 float32 port (needs a C compiler)",
 }
