@@ -420,6 +420,17 @@ QUAD_PARAMS = Layout("quadrotor.params", "quadrotor plant parameters (composite 
     Field("force_ext", 3, "N", "external force on the COM, world frame"),
     Field("torque_ext", 3, "N m", "external torque, body axes"),
     Field("rotor_eff", 4, "", "thrust efficiency of each rotor, 1 healthy, 0 lost (faults)"),
+    # options of identified models (drone-models' Crazyflies); all 0 = off, the plain model
+    Field("kf_lin", (), "N/(rad/s)", "thrust's linear term: thrust = kf w^2 + kf_lin w + kf_0"),
+    Field("kf_0", (), "N", "thrust's constant term"),
+    Field("torque_poly", 3, "N m, N m/(rad/s), N m/(rad/s)^2",
+          "reaction torque c0 + c1 w + c2 w^2 (used when torque_mode is 1)"),
+    Field("torque_mode", (), "code", "0: reaction torque km * thrust; 1: torque_poly"),
+    Field("speed_coupling", 2, "1/(rad/s)",
+          "kappa up/down: w' = (c - w)(1 + kappa (c + w - 2 w_ref)) / tau"),
+    Field("w_ref", (), "rad/s", "speed at which tau_up/tau_down are the rotors' time constants"),
+    Field("linear_drag", 3, "N/(m/s)", "body drag -d_k v_k on O's airspeed, body axes"),
+    Field("rotor_inertia", (), "kg m^2", "each rotor's inertia about its axis (gyroscopic)"),
 ])
 QP_MASS = QUAD_PARAMS.offset("mass")
 QP_COM = QUAD_PARAMS.slice("com")
@@ -446,22 +457,40 @@ QP_I0, QP_IINV0, QP_RP0, QP_RD0 = QUAD_PARAMS.offsets("inertia", "inertia_inv", 
                                                       "rotor_dir")
 QP_WIND0, QP_F0, QP_T0, QP_COM0 = QUAD_PARAMS.offsets("wind", "force_ext", "torque_ext", "com")
 QP_EFF0 = QUAD_PARAMS.offset("rotor_eff")
+QP_KF_LIN = QUAD_PARAMS.offset("kf_lin")
+QP_KF_0 = QUAD_PARAMS.offset("kf_0")
+QP_TORQUE_POLY = QUAD_PARAMS.slice("torque_poly")
+QP_TQ0 = QP_TORQUE_POLY.start
+QP_TORQUE_MODE = QUAD_PARAMS.offset("torque_mode")
+QP_SPEED_COUPLING = QUAD_PARAMS.slice("speed_coupling")
+QP_KAPPA0 = QP_SPEED_COUPLING.start
+QP_W_REF = QUAD_PARAMS.offset("w_ref")
+QP_LINEAR_DRAG = QUAD_PARAMS.slice("linear_drag")
+QP_LD0 = QP_LINEAR_DRAG.start
+QP_ROTOR_INERTIA = QUAD_PARAMS.offset("rotor_inertia")
 
 # --- rotor allocation parameter vector ------------------------------------------------------
 # Maps a wrench command to rotor-speed commands: w^2 = A_inv @ (T, Mx, My, Mz), then keeps
-# every w^2 in [w_min^2, w_max^2] the way QA_MODE says (blfquad.models.rotors).
+# every w^2 in [w_min^2, w_max^2] the way QA_MODE says (blfquad.models.rotors).  With a thrust
+# polynomial kf w^2 + kf_lin w + kf_0 the algebra is the same in the virtual speed v, v^2 = g(w)
+# = w^2 + b1 w + b0 (thrust kf v^2), and w = g^-1(v^2) is the last step.
 ALLOCATION = Layout("rotors.allocation", "rotor allocation parameters (wrench -> rotor speeds)", [
     Field("ainv", (4, 4), "", "wrench -> w^2, row-major"),
     Field("a", (4, 4), "", "w^2 -> wrench, row-major (to report the clipped wrench)"),
-    Field("w_min", (), "rad/s", "smallest rotor speed"),
-    Field("w_max", (), "rad/s", "largest rotor speed"),
+    Field("w_min", (), "rad/s", "smallest (virtual) rotor speed sqrt(g(w_min))"),
+    Field("w_max", (), "rad/s", "largest (virtual) rotor speed sqrt(g(w_max))"),
     Field("mode", (), "code", "QA_MODE_CLIP or QA_MODE_ATTITUDE_PRIORITY"),
+    Field("thrust_poly", 2, "rad/s, (rad/s)^2",
+          "(kf_lin/kf, kf_0/kf): rotor speed w = g^-1(v^2) of the virtual speed v, "
+          "g(w) = w^2 + b1 w + b0; both 0: w = v"),
 ])
 QA_AINV = ALLOCATION.slice("ainv")
 QA_A = ALLOCATION.slice("a")
 QA_W_MIN = ALLOCATION.offset("w_min")
 QA_W_MAX = ALLOCATION.offset("w_max")
 QA_MODE = ALLOCATION.offset("mode")
+QA_THRUST_POLY = ALLOCATION.slice("thrust_poly")
+QA_TP0 = QA_THRUST_POLY.start
 QA_N = ALLOCATION.n
 QA_AINV0, QA_A0 = QA_AINV.start, QA_A.start
 #: values of ``ap[QA_MODE]``: clip each rotor's w^2 alone / keep roll-pitch, then yaw

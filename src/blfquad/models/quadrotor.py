@@ -21,7 +21,18 @@ a CCW rotor's reaction torque is -z, as in RotorS), rotor drag (H-force)
 airspeed (ground velocity minus wind, body axes) without its rotor-axis component — the RotorS
 ``gazebo_motor_model`` aerodynamics, so wind reaches the vehicle through airspeed.  A COM offset
 makes the thrusts' moment arms about the COM unequal: the gravity torque of an off-centre payload.
-Rotor gyroscopic and inertial effects are not modelled.
+
+Options of identified models (drone-models' Crazyflies, ``vehicles/cf*.toml``), each off by
+default (and then the equations above hold bit for bit):
+
+- a thrust polynomial ``f_i = η_i (k_f w² + k_1 w + k_0)`` (``thrust_linear``, ``thrust_offset``);
+- a reaction-torque polynomial ``η_i (c_0 + c_1 w + c_2 w²)`` in place of ``k_m f_i``
+  (``reaction_torque``);
+- speed-dependent motor lag ``ẇ_i = (c - w)(1 + κ (c + w - 2 w_ref)) / τ_i``, i.e.
+  ``a (c - w) + b (c² - w²)`` (``speed_coupling`` κ up/down, ``reference_speed`` w_ref);
+- linear body drag ``-D v_b`` on O's airspeed, applied at O (``linear_drag``, diagonal D);
+- rotor inertia ``J_r`` (``rotor_inertia``): the spin-up reaction ``-s_i J_r ẇ_i e3`` and the
+  gyroscopic moment ``-ω × (J_r Σ s_i w_i e3)`` about the COM.
 """
 
 from __future__ import annotations
@@ -56,6 +67,15 @@ class _BodyFile(StrictModel):
     rotor_offset_top: float = 0.0
     rotor_radius: float = Field(gt=0)
     height: float = Field(gt=0)
+    #: N/(m/s), body axes: a force -d_k v_k on O's airspeed (drone-models' drag_matrix); off = 0
+    linear_drag: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @field_validator("linear_drag")
+    @classmethod
+    def _nonnegative(cls, v):
+        if min(v) < 0:
+            raise ValueError(f"every linear drag coefficient must be >= 0 N/(m/s), got {list(v)}")
+        return v
 
     @field_validator("inertia")
     @classmethod
@@ -68,9 +88,20 @@ class _BodyFile(StrictModel):
 class _RotorFile(StrictModel):
     directions: tuple[int, int, int, int]
     motor_constant: float = Field(gt=0)
+    #: thrust = motor_constant w² + thrust_linear w + thrust_offset (N; w in rad/s)
+    thrust_linear: float = 0.0
+    thrust_offset: float = 0.0
     moment_constant: float = Field(gt=0)
-    time_constant_up: float = Field(gt=0)
-    time_constant_down: float = Field(gt=0)
+    #: reaction torque c0 + c1 w + c2 w² (N·m) in place of moment_constant × thrust; the
+    #: allocator (what the flight software knows) still uses moment_constant
+    reaction_torque: tuple[float, float, float] | None = None
+    #: either a time constant (s) or rates [a, b]: w' = a (c - w) + b (c² - w²), per direction
+    time_constant_up: float | None = Field(None, gt=0)
+    time_constant_down: float | None = Field(None, gt=0)
+    speed_rate_up: tuple[float, float] | None = None
+    speed_rate_down: tuple[float, float] | None = None
+    #: kg m², each rotor (propeller + motor bell) about its axis: gyroscopic and spin-up torques
+    rotor_inertia: float = Field(0.0, ge=0)
     max_rot_velocity: float = Field(gt=0)
     min_rot_velocity: float = Field(ge=0)
     rotor_drag_coefficient: float = Field(ge=0)
@@ -93,6 +124,14 @@ class _RotorFile(StrictModel):
                 f"min_rot_velocity {self.min_rot_velocity} must be below "
                 f"max_rot_velocity {self.max_rot_velocity}"
             )
+        for way in ("up", "down"):
+            tau, rate = getattr(self, f"time_constant_{way}"), getattr(self, f"speed_rate_{way}")
+            if (tau is None) == (rate is None):
+                raise ValueError(f"give either time_constant_{way} (s) or speed_rate_{way} "
+                                 f"([a, b]), not {'both' if tau is not None else 'neither'}")
+            if rate is not None and (min(rate) < 0 or max(rate) <= 0):
+                raise ValueError(f"speed_rate_{way} must be [a, b] with a, b >= 0 and one > 0, "
+                                 f"got {list(rate)}")
         return self
 
 
@@ -172,11 +211,37 @@ class QuadrotorConfig:
     rotor_efficiency: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     #: the actuator stage's allocation: "clip" or "attitude-priority" (models.rotors.ALLOCATIONS)
     allocation: str = "clip"
+    # --- options of identified models (drone-models' Crazyflies); the defaults are "off" and
+    # leave the plant's equations as they were, bit for bit
+    #: N/(rad/s) and N: thrust = motor_constant w² + thrust_linear w + thrust_offset
+    thrust_linear: float = 0.0
+    thrust_offset: float = 0.0
+    #: (c0, c1, c2): reaction torque c0 + c1 w + c2 w² (N·m) instead of moment_constant × thrust
+    reaction_torque: tuple[float, float, float] | None = None
+    #: (κ_up, κ_down), 1/(rad/s): w' = (c - w)(1 + κ (c + w - 2 w_ref)) / τ, so τ is the time
+    #: constant of small steps about ``w_ref`` (``reference_speed``, rad/s)
+    speed_coupling: tuple[float, float] = (0.0, 0.0)
+    reference_speed: float = 0.0
+    #: N/(m/s), body axes: force -d_k v_k on O's airspeed, applied at O
+    linear_drag: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: kg·m², each rotor about its spin axis (gyroscopic torque and spin-up reaction)
+    rotor_inertia: float = 0.0
 
     def __post_init__(self):
         if self.allocation not in ALLOCATIONS:
             raise ValueError(f"QuadrotorConfig.allocation must be one of {list(ALLOCATIONS)}, "
                              f"got {self.allocation!r}")
+        slope = 2.0 * self.motor_constant * self.min_rot_velocity + self.thrust_linear
+        if self.has_thrust_polynomial() and (
+                slope <= 0 or self.rotor_thrust(self.min_rot_velocity) < 0):
+            raise ValueError(
+                f"QuadrotorConfig: the thrust {self.motor_constant} w² + {self.thrust_linear} w + "
+                f"{self.thrust_offset} must be >= 0 and rising from min_rot_velocity "
+                f"{self.min_rot_velocity} rad/s (its slope there is {slope})")
+        if min(self.speed_coupling) < 0 or min(self.linear_drag) < 0 or self.rotor_inertia < 0:
+            raise ValueError(f"QuadrotorConfig: speed_coupling {self.speed_coupling}, linear_drag "
+                             f"{self.linear_drag} and rotor_inertia {self.rotor_inertia} must be "
+                             f">= 0")
 
     # --- derived quantities -------------------------------------------------------------
     def rotor_positions(self) -> np.ndarray:
@@ -211,9 +276,29 @@ class QuadrotorConfig:
             total = total + shifted(p.mass, p.inertia, p.com)
         return total
 
+    def has_thrust_polynomial(self) -> bool:
+        """Whether the thrust has a linear or constant term (else it is ``k_f w²``)."""
+        return self.thrust_linear != 0.0 or self.thrust_offset != 0.0
+
+    def rotor_thrust(self, w):
+        """Thrust of one healthy rotor at speed ``w`` (rad/s, scalar or array), N."""
+        w = np.asarray(w, float)
+        return self.motor_constant * w * w + self.thrust_linear * w + self.thrust_offset
+
+    def rotor_speed_for_thrust(self, f):
+        """The rotor speed (rad/s) whose thrust is ``f`` (N, scalar or array): the larger root
+        of the thrust polynomial, ``sqrt(f / k_f)`` for a plain ``k_f w²``."""
+        f = np.asarray(f, float)
+        kf, k1 = self.motor_constant, self.thrust_linear
+        if not self.has_thrust_polynomial():
+            return np.sqrt(f / kf)
+        return (-k1 + np.sqrt(k1 * k1 + 4.0 * kf * (f - self.thrust_offset))) / (2.0 * kf)
+
     def hover_rotor_speed(self) -> float:
         """Rotor speed at which four rotors carry the total weight, rad/s."""
-        return float(np.sqrt(self.total_mass() * self.gravity / (4 * self.motor_constant)))
+        if not self.has_thrust_polynomial():
+            return float(np.sqrt(self.total_mass() * self.gravity / (4 * self.motor_constant)))
+        return float(self.rotor_speed_for_thrust(self.total_mass() * self.gravity / 4.0))
 
     # --- modified copies (what events apply) ------------------------------------------------
     def with_payload(self, payload: Payload) -> QuadrotorConfig:
@@ -287,18 +372,49 @@ _VEHICLE_CACHE: dict[tuple, QuadrotorConfig] = {}
 
 def _read_vehicle(path: Path) -> QuadrotorConfig:
     f = load_toml(_VehicleFile, path)
+    r = f.rotors
+    # rates [a, b] (w' = a (c - w) + b (c² - w²)) become the time constant of small steps about
+    # the bare vehicle's hover speed, τ = 1/(a + 2 b w_ref), and the coupling κ = b τ: the same
+    # equation, with a τ that the design rule and [motors] time_constant_scale can use
+    w_ref = 0.0
+    if r.speed_rate_up is not None or r.speed_rate_down is not None:
+        kf, k1 = r.motor_constant, r.thrust_linear
+        weight = f.body.mass * GRAVITY / 4.0
+        w_ref = (-k1 + float(np.sqrt(k1 * k1 + 4.0 * kf * (weight - r.thrust_offset)))) / (2 * kf)
+    taus: list[float] = []
+    kappas: list[float] = []
+    for tau, rate in ((r.time_constant_up, r.speed_rate_up),
+                      (r.time_constant_down, r.speed_rate_down)):
+        if rate is None:
+            assert tau is not None  # _RotorFile asks for one of the two
+            taus.append(float(tau))
+            kappas.append(0.0)
+        else:
+            t = 1.0 / (rate[0] + 2.0 * rate[1] * w_ref)
+            taus.append(t)
+            kappas.append(rate[1] * t)
+    try:
+        return _config_of_file(f, taus, kappas, w_ref)
+    except ValueError as e:
+        raise ConfigError(f"{path}: {e}") from None
+
+
+def _config_of_file(f: _VehicleFile, taus, kappas, w_ref) -> QuadrotorConfig:
     return QuadrotorConfig(
         name=f.name, layout=f.layout, mass=f.body.mass, inertia=f.body.inertia,
         arm_length=f.body.arm_length, rotor_offset_top=f.body.rotor_offset_top,
         rotor_radius=f.body.rotor_radius, height=f.body.height,
         directions=f.rotors.directions, motor_constant=f.rotors.motor_constant,
         moment_constant=f.rotors.moment_constant,
-        time_constant_up=f.rotors.time_constant_up,
-        time_constant_down=f.rotors.time_constant_down,
+        time_constant_up=taus[0], time_constant_down=taus[1],
         max_rot_velocity=f.rotors.max_rot_velocity, min_rot_velocity=f.rotors.min_rot_velocity,
         rotor_drag_coefficient=f.rotors.rotor_drag_coefficient,
         rolling_moment_coefficient=f.rotors.rolling_moment_coefficient,
         allocation=f.rotors.allocation,
+        thrust_linear=f.rotors.thrust_linear, thrust_offset=f.rotors.thrust_offset,
+        reaction_torque=f.rotors.reaction_torque,
+        speed_coupling=(kappas[0], kappas[1]), reference_speed=w_ref,
+        linear_drag=f.body.linear_drag, rotor_inertia=f.rotors.rotor_inertia,
     )
 
 
@@ -325,6 +441,15 @@ def pack_quadrotor(cfg: QuadrotorConfig) -> np.ndarray:
     pp[L.QP_FORCE_EXT] = cfg.force_ext
     pp[L.QP_TORQUE_EXT] = cfg.torque_ext
     pp[L.QP_ROTOR_EFF] = cfg.rotor_efficiency
+    pp[L.QP_KF_LIN] = cfg.thrust_linear
+    pp[L.QP_KF_0] = cfg.thrust_offset
+    if cfg.reaction_torque is not None:
+        pp[L.QP_TORQUE_POLY] = cfg.reaction_torque
+        pp[L.QP_TORQUE_MODE] = 1.0
+    pp[L.QP_SPEED_COUPLING] = cfg.speed_coupling
+    pp[L.QP_W_REF] = cfg.reference_speed
+    pp[L.QP_LINEAR_DRAG] = cfg.linear_drag
+    pp[L.QP_ROTOR_INERTIA] = cfg.rotor_inertia
     return pp
 
 
@@ -353,18 +478,64 @@ def quadrotor_deriv(t, x, w_cmd, pp, out):
     az = x[_V + 2] - pp[L.QP_WIND0 + 2]
     vbx = r00 * ax + r10 * ay + r20 * az
     vby = r01 * ax + r11 * ay + r21 * az
+    # rotor speeds' derivatives first (the rotors' spin-up reaction needs them)
+    w_lo = pp[L.QP_W_MIN]
+    w_hi = pp[L.QP_W_MAX]
+    w_ref = pp[L.QP_W_REF]
+    for i in range(4):
+        c = min(max(w_cmd[i], w_lo), w_hi)
+        w = x[_RO + i]
+        if c > w:
+            tau = pp[L.QP_TAU_UP]
+            kap = pp[L.QP_KAPPA0]
+        else:
+            tau = pp[L.QP_TAU_DOWN]
+            kap = pp[L.QP_KAPPA0 + 1]
+        if kap == 0.0:
+            out[_RO + i] = (c - w) / tau
+        else:  # = a (c - w) + b (c² - w²) with a = (1 - 2 κ w_ref)/τ, b = κ/τ
+            out[_RO + i] = (c - w) * (1.0 + kap * (c + w - 2.0 * w_ref)) / tau
+    kf1 = pp[L.QP_KF_LIN]
+    kf0 = pp[L.QP_KF_0]
+    poly = kf1 != 0.0 or kf0 != 0.0
+    torque_poly = pp[L.QP_TORQUE_MODE] != 0.0
     fbx = 0.0
     fby = 0.0
     fbz = 0.0
     tx = pp[L.QP_T0]
     ty = pp[L.QP_T0 + 1]
     tz = pp[L.QP_T0 + 2]
+    # linear body drag on O's airspeed, applied at O: force -d v_b, moment (0 - c) × force
+    d0, d1, d2 = pp[L.QP_LD0], pp[L.QP_LD0 + 1], pp[L.QP_LD0 + 2]
+    if d0 != 0.0 or d1 != 0.0 or d2 != 0.0:
+        vbz = r02 * ax + r12 * ay + r22 * az
+        ldx, ldy, ldz = -d0 * vbx, -d1 * vby, -d2 * vbz
+        fbx += ldx
+        fby += ldy
+        fbz += ldz
+        tx -= cy * ldz - cz * ldy
+        ty -= cz * ldx - cx * ldz
+        tz -= cx * ldy - cy * ldx
+    # rotors' inertia: spin-up reaction -s J_r w' e3 and gyroscopic -ω × (J_r Σ s w e3)
+    jr = pp[L.QP_ROTOR_INERTIA]
+    if jr != 0.0:
+        h = 0.0
+        for i in range(4):
+            s_i = pp[L.QP_RD0 + i]
+            h += s_i * x[_RO + i]
+            tz -= s_i * jr * out[_RO + i]
+        h *= jr
+        tx -= wy * h
+        ty += wx * h
     for i in range(4):
         w = x[_RO + i]
         rx = pp[L.QP_RP0 + 3 * i]
         ry = pp[L.QP_RP0 + 3 * i + 1]
         rz = pp[L.QP_RP0 + 3 * i + 2]
-        f = kf * w * w * pp[L.QP_EFF0 + i]  # a healthy rotor's efficiency is exactly 1
+        if poly:
+            f = (kf * w * w + kf1 * w + kf0) * pp[L.QP_EFF0 + i]
+        else:
+            f = kf * w * w * pp[L.QP_EFF0 + i]  # a healthy rotor's efficiency is exactly 1
         # hub airspeed perpendicular to the rotor axis (body z): v_b + ω × r, x/y parts
         hx = vbx + (wy * rz - wz * ry)
         hy = vby + (wz * rx - wx * rz)
@@ -380,7 +551,11 @@ def quadrotor_deriv(t, x, w_cmd, pp, out):
         lz = rz - cz
         tx += ly * f - lz * dy - aw * cr * hx
         ty += lz * dx - lx * f - aw * cr * hy
-        tz += lx * dy - ly * dx - pp[L.QP_RD0 + i] * km * f
+        if torque_poly:
+            q = pp[L.QP_TQ0] + pp[L.QP_TQ0 + 1] * w + pp[L.QP_TQ0 + 2] * w * w
+            tz += lx * dy - ly * dx - pp[L.QP_RD0 + i] * q * pp[L.QP_EFF0 + i]
+        else:
+            tz += lx * dy - ly * dx - pp[L.QP_RD0 + i] * km * f
     # ω̇ = I⁻¹ (τ - ω × I ω)
     I0 = L.QP_I0
     iwx = pp[I0] * wx + pp[I0 + 1] * wy + pp[I0 + 2] * wz
@@ -418,13 +593,6 @@ def quadrotor_deriv(t, x, w_cmd, pp, out):
     out[_W] = dwx
     out[_W + 1] = dwy
     out[_W + 2] = dwz
-    w_lo = pp[L.QP_W_MIN]
-    w_hi = pp[L.QP_W_MAX]
-    for i in range(4):
-        c = min(max(w_cmd[i], w_lo), w_hi)
-        w = x[_RO + i]
-        tau = pp[L.QP_TAU_UP] if c > w else pp[L.QP_TAU_DOWN]
-        out[_RO + i] = (c - w) / tau
 
 
 @njit(cache=True)

@@ -17,6 +17,12 @@ keeps the rotors in range in one of two ways (:data:`ALLOCATIONS`, the vehicle's
 
 Both report how often and by how much the wrench they deliver differs from the one commanded
 (``sat``, layout ``SAT_*``).
+
+A vehicle whose thrust is a polynomial ``k_f w² + k_1 w + k_0`` (the identified Crazyflies) is
+allocated by the same algebra in the *virtual speed* ``v``, ``v² = g(w) = w² + (k_1/k_f) w +
+k_0/k_f`` (so the thrust is ``k_f v²`` and ``A`` is unchanged); the limits become
+``sqrt(g(w_min))`` and ``sqrt(g(w_max))``, and :func:`allocate` returns ``w = g⁻¹(v²)``.  For a
+plain ``k_f w²`` vehicle ``v = w`` and nothing changes.
 """
 
 from __future__ import annotations
@@ -50,6 +56,21 @@ class RotorGeometry(Protocol):
     def rotor_positions(self) -> np.ndarray: ...
 
 
+def _thrust_poly(cfg) -> tuple[float, float]:
+    """``(b1, b0) = (k_1/k_f, k_0/k_f)`` of the vehicle's thrust polynomial (0, 0 if none)."""
+    kf = cfg.motor_constant
+    return (getattr(cfg, "thrust_linear", 0.0) / kf, getattr(cfg, "thrust_offset", 0.0) / kf)
+
+
+def virtual_speed(cfg, w):
+    """The virtual speed ``v = sqrt(g(w))`` (rad/s) of rotor speeds ``w`` (module docstring)."""
+    b1, b0 = _thrust_poly(cfg)
+    w = np.asarray(w, float)
+    if b1 == 0.0 and b0 == 0.0:
+        return w
+    return np.sqrt(w * w + b1 * w + b0)
+
+
 def allocation_matrix(cfg: RotorGeometry) -> np.ndarray:
     """``A`` (4, 4) with ``wrench = A @ w**2`` for the vehicle's rotor geometry."""
     r = cfg.rotor_positions()
@@ -78,14 +99,20 @@ def pack_allocation(cfg: RotorGeometry, allocation: str | None = None) -> np.nda
     ainv = np.linalg.inv(A)
     ap[L.QA_AINV] = ainv.ravel()
     ap[L.QA_A] = A.ravel()
-    ap[L.QA_W_MIN] = cfg.min_rot_velocity
-    ap[L.QA_W_MAX] = cfg.max_rot_velocity
+    b1, b0 = _thrust_poly(cfg)
+    if b1 == 0.0 and b0 == 0.0:
+        ap[L.QA_W_MIN] = cfg.min_rot_velocity
+        ap[L.QA_W_MAX] = cfg.max_rot_velocity
+    else:
+        ap[L.QA_W_MIN] = float(virtual_speed(cfg, cfg.min_rot_velocity))
+        ap[L.QA_W_MAX] = float(virtual_speed(cfg, cfg.max_rot_velocity))
+        ap[L.QA_THRUST_POLY] = (b1, b0)
     ap[L.QA_MODE] = ALLOCATIONS[mode]
     if mode == "attitude-priority":
         # the algorithm needs the zero-moment wrench to be deliverable with some collective:
         # every rotor's w² grows with the thrust (b_i > 0) and [lo/b_i, hi/b_i] intersect
         b = ainv[:, 0]
-        lo, hi = cfg.min_rot_velocity ** 2, cfg.max_rot_velocity ** 2
+        lo, hi = ap[L.QA_W_MIN] ** 2, ap[L.QA_W_MAX] ** 2
         if np.any(b <= 0) or np.max(lo / b) > np.min(hi / b):
             raise ValueError(f"allocation 'attitude-priority' needs every rotor's w² to grow with "
                              f"the collective thrust and a thrust with zero moments in range; "
@@ -120,8 +147,10 @@ def allocate(u, ap, w_cmd, sat):
     ``[w_min, w_max]``; updates ``sat``.  The engine's ``actuate`` role.
 
     ``ap[QA_MODE]`` chooses how: :data:`~blfquad.layout.QA_MODE_CLIP` clips each rotor's
-    ``w² = (A⁻¹ u)_i`` to ``[w_min², w_max²]`` alone;
+    ``w² = (A⁻¹ u)_i`` to ``[w_min², w_max²]`` alone (:func:`allocate_clip`);
     :data:`~blfquad.layout.QA_MODE_ATTITUDE_PRIORITY` is :func:`allocate_attitude_priority`.
+    Both work in the virtual speed ``v`` (module docstring); a thrust polynomial's ``w =
+    g⁻¹(v²)`` is taken last.
 
     Parameters
     ----------
@@ -139,7 +168,19 @@ def allocate(u, ap, w_cmd, sat):
     """
     if ap[L.QA_MODE] == L.QA_MODE_ATTITUDE_PRIORITY:
         allocate_attitude_priority(u, ap, w_cmd, sat)
-        return
+    else:
+        allocate_clip(u, ap, w_cmd, sat)
+    b1 = ap[L.QA_TP0]
+    b0 = ap[L.QA_TP0 + 1]
+    if b1 != 0.0 or b0 != 0.0:  # virtual speeds v -> rotor speeds w = g⁻¹(v²)
+        for i in range(4):
+            w_cmd[i] = 0.5 * (-b1 + np.sqrt(b1 * b1 - 4.0 * (b0 - w_cmd[i] * w_cmd[i])))
+
+
+@njit(cache=True)
+def allocate_clip(u, ap, w_cmd, sat):
+    """Each rotor's ``v² = (A⁻¹ u)_i`` clipped to ``[v_min², v_max²]`` alone; out: the virtual
+    speeds ``v`` (= the rotor speeds for a ``k_f w²`` vehicle).  Arguments as :func:`allocate`."""
     lo = ap[L.QA_W_MIN] ** 2
     hi = ap[L.QA_W_MAX] ** 2
     clipped = False
@@ -302,5 +343,6 @@ class RotorAllocator:
         return w, bool(sat[L.SAT_STEPS] > 0)
 
     def wrench(self, rotor_speeds) -> np.ndarray:
-        """Wrench (T, Mx, My, Mz) of rotor speeds (rad/s) — the forward map."""
-        return self.A @ np.asarray(rotor_speeds, float) ** 2
+        """Wrench (T, Mx, My, Mz) of rotor speeds (rad/s) — the forward map (the nominal one:
+        the yaw moment is ``k_m`` × thrust)."""
+        return self.A @ virtual_speed(self.config, rotor_speeds) ** 2
