@@ -379,3 +379,36 @@ def test_open_loop_flight_matches_drone_models_to_integrator_precision(name):
     for coarse, fine in ((errs[0], errs[1]), (errs[1], errs[2])):
         ratio = np.max(coarse[:L.QX_ROTOR.start]) / np.max(fine[:L.QX_ROTOR.start])
         assert 12.0 < ratio < 20.0, ratio
+
+
+def _edited(tmp_path, old, new):
+    from importlib import resources
+
+    text = (resources.files("blfquad.models") / "vehicles" / "cf2x_L250.toml").read_text()
+    assert old in text
+    path = tmp_path / "edited.toml"
+    path.write_text(text.replace(old, new), encoding="utf-8")
+    return path
+
+
+def test_bad_identified_options_are_refused_with_the_field_named(tmp_path):
+    from blfquad.config import ConfigError
+
+    both = _edited(tmp_path, "speed_rate_up = [", "time_constant_up = 0.1\nspeed_rate_up = [")
+    with pytest.raises(ConfigError, match="time_constant_up.*speed_rate_up.*both"):
+        load_vehicle(both)
+    neither = _edited(tmp_path, "speed_rate_down = [", "# speed_rate_down = [")
+    with pytest.raises(ConfigError, match="time_constant_down.*speed_rate_down.*neither"):
+        load_vehicle(neither)
+    negative = _edited(tmp_path, "speed_rate_up = [7.355623702172756, 0.0]",
+                       "speed_rate_up = [-1.0, 0.0]")
+    with pytest.raises(ConfigError, match=r"speed_rate_up.*\[-1.0, 0.0\]"):
+        load_vehicle(negative)
+    # a thrust that falls with the speed at min_rot_velocity (k_1 < -2 k_f w_min) has no
+    # well-defined rotor speed for a thrust: refused, with the numbers
+    falling = _edited(tmp_path, "thrust_linear = -5.139618793500024e-06", "thrust_linear = -1e-4")
+    with pytest.raises(ConfigError, match="edited.toml.*thrust.*rising from min_rot_velocity"):
+        load_vehicle(falling)
+    drag = _edited(tmp_path, "linear_drag = [0.01471782", "linear_drag = [-0.01471782")
+    with pytest.raises(ConfigError, match="linear_drag"):
+        load_vehicle(drag)

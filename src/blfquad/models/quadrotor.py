@@ -235,9 +235,10 @@ class QuadrotorConfig:
         if self.has_thrust_polynomial() and (
                 slope <= 0 or self.rotor_thrust(self.min_rot_velocity) < 0):
             raise ValueError(
-                f"QuadrotorConfig: the thrust {self.motor_constant} w² + {self.thrust_linear} w + "
+                f"QuadrotorConfig: the thrust motor_constant w² + thrust_linear w + "
+                f"thrust_offset = {self.motor_constant} w² + {self.thrust_linear} w + "
                 f"{self.thrust_offset} must be >= 0 and rising from min_rot_velocity "
-                f"{self.min_rot_velocity} rad/s (its slope there is {slope})")
+                f"{self.min_rot_velocity} rad/s (its slope there is {slope} N/(rad/s))")
         if min(self.speed_coupling) < 0 or min(self.linear_drag) < 0 or self.rotor_inertia < 0:
             raise ValueError(f"QuadrotorConfig: speed_coupling {self.speed_coupling}, linear_drag "
                              f"{self.linear_drag} and rotor_inertia {self.rotor_inertia} must be "
