@@ -412,3 +412,18 @@ def test_bad_identified_options_are_refused_with_the_field_named(tmp_path):
     drag = _edited(tmp_path, "linear_drag = [0.01471782", "linear_drag = [-0.01471782")
     with pytest.raises(ConfigError, match="linear_drag"):
         load_vehicle(drag)
+
+
+@needs_dm
+@pytest.mark.parametrize("name", CRAZYFLIES)
+def test_thrust_limits_read_through_the_polynomial(name):
+    """What the CBF filter and the pre-flight check take as the collective-thrust range is four
+    times drone-models' per-motor limits (k_f w_max² alone would overstate the L250's by 10 %)."""
+    from blfquad.analysis.feasibility import RotorLimits
+    from blfquad.controllers.cbf import thrust_limits
+
+    p = _dm_params(name)
+    cfg = load_vehicle(name)
+    want = (4 * float(p["thrust_min"]), 4 * float(p["thrust_max"]))
+    assert_allclose(thrust_limits(cfg), want, rtol=1e-13)
+    assert_allclose(RotorLimits.of(cfg).max_thrust(), want[1], rtol=1e-13)

@@ -69,7 +69,7 @@ import numpy as np
 from .. import layout as L
 from ..controllers.attitude import desired_attitude
 from ..models.quadrotor import GRAVITY
-from ..models.rotors import ALLOCATIONS, allocation_matrix
+from ..models.rotors import ALLOCATIONS, allocation_matrix, virtual_speed
 from ..rotations import euler_to_quat_np, quat_to_rot_np
 from .loop import LoopMargin, loop_margin, mission_payload_transitions, mission_timing
 
@@ -102,7 +102,9 @@ class RotorLimits:
     A : ndarray, shape (4, 4)
         ``wrench = A @ w**2`` (N, N·m from (rad/s)²).
     w_min, w_max : float
-        Rotor-speed limits, rad/s.
+        Rotor-speed limits, rad/s: for a vehicle whose thrust is a polynomial (the Crazyflies)
+        the *virtual* speeds ``sqrt(g(w))`` of :mod:`blfquad.models.rotors`, in which
+        ``wrench = A @ v**2`` holds exactly.
     """
 
     A: np.ndarray
@@ -120,6 +122,9 @@ class RotorLimits:
     @classmethod
     def of(cls, vehicle) -> RotorLimits:
         """The limits of a :class:`~blfquad.models.rotors.RotorGeometry` (a vehicle config)."""
+        if getattr(vehicle, "thrust_linear", 0.0) or getattr(vehicle, "thrust_offset", 0.0):
+            lo, hi = virtual_speed(vehicle, [vehicle.min_rot_velocity, vehicle.max_rot_velocity])
+            return cls(allocation_matrix(vehicle), float(lo), float(hi))
         return cls(allocation_matrix(vehicle), float(vehicle.min_rot_velocity),
                    float(vehicle.max_rot_velocity))
 

@@ -78,7 +78,11 @@ def osqp_solver(P, q, A, lo, hi):
 
 
 def thrust_limits(vehicle: QuadrotorConfig) -> tuple[float, float]:
-    """Collective thrust range (N) at the vehicle's rotor-speed limits, ``4 k_f ω²``."""
+    """Collective thrust range (N) at the vehicle's rotor-speed limits, ``4 k_f ω²`` (or four
+    times the vehicle's thrust polynomial, :meth:`QuadrotorConfig.rotor_thrust`)."""
+    if vehicle.has_thrust_polynomial():
+        lo, hi = vehicle.rotor_thrust([vehicle.min_rot_velocity, vehicle.max_rot_velocity])
+        return (4.0 * float(lo), 4.0 * float(hi))
     return (4.0 * vehicle.motor_constant * vehicle.min_rot_velocity ** 2,
             4.0 * vehicle.motor_constant * vehicle.max_rot_velocity ** 2)
 
