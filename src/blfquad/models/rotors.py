@@ -226,9 +226,11 @@ def _largest_fit(base, d, b, lo, hi):
 def allocate_attitude_priority(u, ap, w_cmd, sat):
     """Attitude-priority allocation: roll/pitch first, collective thrust next, yaw last.
 
-    The engine's ``actuate`` role, as :func:`allocate`.  With ``b = A⁻¹ e_T`` (A⁻¹'s thrust
-    column, ``b_i > 0``), ``ρ_i = (A⁻¹)_{i1} Mx + (A⁻¹)_{i2} My`` (roll/pitch) and
-    ``γ_i = (A⁻¹)_{i3} Mz`` (yaw), the rotors are commanded::
+    Called by :func:`allocate` (the engine's ``actuate`` role); its ``w`` are the virtual speeds
+    ``v`` (module docstring: the rotor speeds for a ``k_f w²`` vehicle).  With
+    ``b = A⁻¹ e_T`` (A⁻¹'s thrust column, ``b_i > 0``),
+    ``ρ_i = (A⁻¹)_{i1} Mx + (A⁻¹)_{i2} My`` (roll/pitch) and ``γ_i = (A⁻¹)_{i3} Mz`` (yaw), the
+    rotors are commanded::
 
         w_i² = c b_i + s ρ_i + μ γ_i,     lo = w_min² <= w_i² <= hi = w_max²
 
