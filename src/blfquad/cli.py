@@ -189,6 +189,35 @@ def _run_feasibility(args) -> int:
     return EXIT_OK
 
 
+def _run_crazyflie_app(args) -> int:
+    """``blfquad crazyflie-app``: write a mission's robust law as a Crazyflie out-of-tree app;
+    with ``--check``, first fly the mission through the app's ``controllerOutOfTree``."""
+    from . import __version__
+    from .adapters import crazyflie_app as A
+    from .config import ConfigError
+    from .controllers import c_law
+    from .controllers.robust import RobustLaw
+    from .studies import build_controller
+
+    try:
+        mission, reading = _load(args)
+        law = build_controller(mission, args.controller)
+        if not isinstance(law, RobustLaw):
+            raise BadInput(f"--controller {args.controller}: not a robust law (the app flies "
+                           f"rsb, fsblf, smc or the nominal laws)")
+        provenance = (f"Mission {mission.spec.name} ({args.reading or 'designed'} reading), "
+                      f"controller {args.controller}, blfquad {__version__}.")
+        if args.check:
+            print(A.check_text(A.check_app(mission, law, provenance, args.firmware)))
+        paths = A.write_app(Path(args.out), law, provenance)
+    except (BadInput, ConfigError, ValueError, A.AppError, c_law.CLawError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(f"wrote the app ({len(paths)} files) to {args.out}: {args.out}/README.md says how to "
+          f"build and flash it")
+    return EXIT_OK
+
+
 def _run_preflight(args) -> int:
     """``blfquad feasibility CAMPAIGN --campaign``: the pre-flight check of each run of a
     campaign, and with ``--results`` its agreement with the flights."""
@@ -396,6 +425,28 @@ def build_parser() -> argparse.ArgumentParser:
                      help="write the designed values as an overrides file (TOML) that run, "
                      "sweep and reproduce take with --overrides")
     des.set_defaults(func=_run_design)
+    app = sub.add_parser("crazyflie-app", help="write a mission's robust law as a Crazyflie "
+                         "out-of-tree controller app (docs/crazyflie.md)",
+                         description="Write the folder of a Crazyflie firmware out-of-tree "
+                         "controller app flying a mission's robust BLF law in C (float32) with "
+                         "the gains of the reading: copy it into a firmware checkout, build and "
+                         "flash it (its README.md). --check first builds the app against a "
+                         "firmware tree's headers and flies the mission through the app's "
+                         "controllerOutOfTree beside the C law.")
+    app.add_argument("out", metavar="FOLDER", help="the app folder to write (new or empty, or "
+                     "an app written before)")
+    app.add_argument("--mission", dest="study", default="crazyflie",
+                     help="the mission whose law to write (default crazyflie)")
+    app.add_argument("--controller", default="rsb",
+                     help="the robust law: rsb (default), fsblf, smc, blf-nominal, ...")
+    _reading_options(app)
+    app.add_argument("--set", action="append", metavar="KEY=VALUE",
+                     help="override a mission value first (e.g. --set rates.control=1000)")
+    app.add_argument("--check", action="store_true",
+                     help="fly the mission through the app first (needs a firmware tree)")
+    app.add_argument("--firmware", default=None, metavar="PATH",
+                     help="the firmware tree for --check (default $CRAZYFLIE_FIRMWARE)")
+    app.set_defaults(func=_run_crazyflie_app)
     from .campaigns.cli import add_commands
     from .thesis.cli import add_reproduce
 
