@@ -60,3 +60,24 @@ DESCRIPTIONS = {
               "through the rotor allocation; docs/actuator_limits.md)",
     "fsblf-aw": "full-state BLF with the same thrust-saturation auxiliary system",
 }
+
+
+def register(name: str, cls: type[Controller], description: str) -> None:
+    """Add a controller defined above this floor under ``name`` (e.g. an adapter's, which
+    registers its names when it is imported: the registry imports nothing of it).
+
+    Raises
+    ------
+    ValueError
+        ``name`` is taken by another class, or ``cls`` is not a quadrotor controller.
+    """
+    if not (isinstance(cls, type) and issubclass(cls, Controller)):
+        raise ValueError(f"register: {name!r} must name a Controller subclass, got {cls!r}")
+    if getattr(cls, "plant_kind", None) != "quadrotor":
+        raise ValueError(f"register: {name!r} ({cls.__name__}) is not a quadrotor controller "
+                         f"(plant_kind {getattr(cls, 'plant_kind', None)!r})")
+    known = QUADROTOR_CONTROLLERS.get(name)
+    if known is not None and known is not cls:
+        raise ValueError(f"register: the name {name!r} is taken by {known.__name__}")
+    QUADROTOR_CONTROLLERS[name] = cls
+    DESCRIPTIONS[name] = description
