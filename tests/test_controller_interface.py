@@ -55,7 +55,9 @@ def _all_subclasses(cls):
 def test_every_concrete_controller_is_checked_here():
     concrete = {c for c in _all_subclasses(Controller)
                 if not getattr(c, "__abstractmethods__", None)
-                and not c.__name__.startswith("_") and c.__module__.startswith("blfquad")}
+                and not c.__name__.startswith("_") and c.__module__.startswith("blfquad")
+                # they need a Crazyflie firmware tree: test_crazyflie_firmware walks them
+                and c.__module__ != "blfquad.adapters.crazyflie_firmware"}
     checked = {type(c) for c in CONTROLLERS}
     bases = {c for c in concrete if any(issubclass(k, c) and k is not c for k in checked)}
     assert concrete - bases <= checked, f"add to CONTROLLERS: {concrete - bases - checked}"
