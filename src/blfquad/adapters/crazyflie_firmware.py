@@ -525,18 +525,24 @@ def _roll_pitch_yaw(qw, qx, qy, qz):
     return roll, pitch, yaw
 
 
-def flat_body_rates(acc, jerk, yaw, yaw_rate, gravity: float = 9.81) -> np.ndarray:
+def flat_body_rates(acc, jerk, yaw, yaw_rate, gravity: float = 9.81) -> tuple[float, float, float]:
     """Body rates (rad/s) of the flat output, as the firmware's ``poly4d_eval`` computes the
-    high-level commander's ``omega`` (``pptraj.c``; its ``GRAV`` = 9.81 m/s²)."""
-    thrust = np.array([acc[0], acc[1], acc[2] + gravity])
-    z_b = thrust / np.linalg.norm(thrust)
-    x_w = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-    y_b = np.cross(z_b, x_w)
-    y_b /= np.linalg.norm(y_b)
-    x_b = np.cross(y_b, z_b)
-    j = np.asarray(jerk, float)
-    h_w = (j - (j @ z_b) * z_b) / np.linalg.norm(thrust)
-    return np.array([-(h_w @ y_b), h_w @ x_b, z_b[2] * yaw_rate])
+    high-level commander's ``omega`` (``pptraj.c``; its ``GRAV`` = 9.81 m/s²): with the thrust
+    direction ``z_b = (a + g e3)/|a + g e3|``, ``y_b ∝ z_b × (cos ψ, sin ψ, 0)``,
+    ``x_b = y_b × z_b`` and ``h = (j - (j·z_b) z_b)/|a + g e3|``:
+    ``(-h·y_b, h·x_b, z_b,z ψ̇)``.  Scalar arithmetic (it runs at every control step)."""
+    tx, ty, tz = float(acc[0]), float(acc[1]), float(acc[2]) + gravity
+    tn = math.sqrt(tx * tx + ty * ty + tz * tz)
+    zx, zy, zz = tx / tn, ty / tn, tz / tn
+    cx, cy = math.cos(yaw), math.sin(yaw)
+    yx, yy, yz = -zz * cy, zz * cx, zx * cy - zy * cx  # z_b × (cx, cy, 0)
+    yn = math.sqrt(yx * yx + yy * yy + yz * yz)
+    yx, yy, yz = yx / yn, yy / yn, yz / yn
+    xx, xy, xz = yy * zz - yz * zy, yz * zx - yx * zz, yx * zy - yy * zx  # y_b × z_b
+    jx, jy, jz = float(jerk[0]), float(jerk[1]), float(jerk[2])
+    jz_b = jx * zx + jy * zy + jz * zz
+    hx, hy, hz = (jx - jz_b * zx) / tn, (jy - jz_b * zy) / tn, (jz - jz_b * zz) / tn
+    return (-(hx * yx + hy * yy + hz * yz), hx * xx + hy * xy + hz * xz, zz * yaw_rate)
 
 
 class FirmwareSession:
@@ -610,32 +616,34 @@ class FirmwareSession:
         """Fill ``state_t``, ``sensorData_t`` and ``setpoint_t`` from the measurement ``y`` and
         the reference ``r`` (blfquad layouts) as the firmware's estimator and high-level
         commander fill them (module docstring)."""
+        y, r = np.asarray(y, float).tolist(), np.asarray(r, float).tolist()
         pos, vel, quat, att = self._st
-        pos.x, pos.y, pos.z = float(y[L.QX_P0]), float(y[L.QX_P0 + 1]), float(y[L.QX_P0 + 2])
-        vel.x, vel.y, vel.z = float(y[L.QX_V0]), float(y[L.QX_V0 + 1]), float(y[L.QX_V0 + 2])
-        qw, qx, qy, qz = (float(y[L.QX_Q0 + i]) for i in range(4))
+        pos.x, pos.y, pos.z = y[L.QX_P0], y[L.QX_P0 + 1], y[L.QX_P0 + 2]
+        vel.x, vel.y, vel.z = y[L.QX_V0], y[L.QX_V0 + 1], y[L.QX_V0 + 2]
+        qw, qx, qy, qz = y[L.QX_Q0:L.QX_Q0 + 4]
         n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         qw, qx, qy, qz = qw / n, qx / n, qy / n, qz / n
         quat.x, quat.y, quat.z, quat.w = qx, qy, qz, qw
         roll, pitch, yaw = _roll_pitch_yaw(qw, qx, qy, qz)
         att.roll, att.pitch, att.yaw = math.degrees(roll), -math.degrees(pitch), math.degrees(yaw)
         gyro, acc = self._se
-        gyro.x, gyro.y, gyro.z = (math.degrees(float(y[L.QX_W0 + i])) for i in range(3))
+        gyro.x, gyro.y, gyro.z = (math.degrees(w) for w in y[L.QX_W0:L.QX_W0 + 3])
         # the accelerometer at rest, Rᵀ e3 in g (third row of R): logged only by the controllers
         acc.x = 2 * (qx * qz - qw * qy)
         acc.y = 2 * (qy * qz + qw * qx)
         acc.z = qw * qw - qx * qx - qy * qy + qz * qz
         sp_pos, sp_vel, sp_acc, sp_jerk, sp_att, sp_rate = self._sp
         self.setpoint.timestamp = tick
-        sp_pos.x, sp_pos.y, sp_pos.z = (float(r[L.QR_P0 + i]) for i in range(3))
-        sp_vel.x, sp_vel.y, sp_vel.z = (float(r[L.QR_V0 + i]) for i in range(3))
-        sp_acc.x, sp_acc.y, sp_acc.z = (float(r[L.QR_A0 + i]) for i in range(3))
-        sp_jerk.x, sp_jerk.y, sp_jerk.z = (float(r[L.QR_J0 + i]) for i in range(3))
-        yaw_d = float(r[L.QR_YAW])
+        sp_pos.x, sp_pos.y, sp_pos.z = r[L.QR_P0:L.QR_P0 + 3]
+        sp_vel.x, sp_vel.y, sp_vel.z = r[L.QR_V0:L.QR_V0 + 3]
+        acc_d, jerk_d = r[L.QR_A0:L.QR_A0 + 3], r[L.QR_J0:L.QR_J0 + 3]
+        sp_acc.x, sp_acc.y, sp_acc.z = acc_d
+        sp_jerk.x, sp_jerk.y, sp_jerk.z = jerk_d
+        yaw_d = r[L.QR_YAW]
         sp_att.roll = sp_att.pitch = 0.0
         sp_att.yaw = math.degrees(yaw_d)
-        w = flat_body_rates(r[L.QR_ACC], r[L.QR_JERK], yaw_d, float(r[L.QR_YAW_RATE]))
-        sp_rate.roll, sp_rate.pitch, sp_rate.yaw = (math.degrees(float(x)) for x in w)
+        w = flat_body_rates(acc_d, jerk_d, yaw_d, r[L.QR_YAW_RATE])
+        sp_rate.roll, sp_rate.pitch, sp_rate.yaw = (math.degrees(x) for x in w)
 
     def run_controller(self, tick: int) -> None:
         """One call of the firmware controller at ``stabilizerStep = tick`` (init at the first)."""
