@@ -503,3 +503,22 @@ def test_controller_interface(build, cls):
     np.testing.assert_array_equal(again.values, cmd.values)
     with pytest.raises(ValueError, match="measurement"):
         ctrl.update(0.001, np.full(13, np.nan), r)
+
+
+@needs_firmware
+def test_interleaved_flights_of_a_global_state_controller_are_refused(build):
+    from blfquad.sim.simulate import simulate_many
+
+    plant = QuadrotorPlant(VEHICLE)
+    specs = [dict(plant=plant, controller=F.FirmwareController(k), reference=HoverReference(),
+                  x0=plant.hover_state((0, 0, 1)), duration=0.3, physics_rate=1000,
+                  control_rate=1000) for k in ("pid", "pid")]
+    alone = simulate_many(specs, workers=1)  # one after another: both fly, the same flight
+    assert np.array_equal(alone[0].x, alone[1].x)
+    s0 = F.FirmwareController("pid").python_session()
+    s1 = F.FirmwareController("pid").python_session()
+    y, r = hover_y(), ref()
+    s0(0.0, y, r, np.zeros(4), np.zeros(6))
+    s1(0.0, y, r, np.zeros(4), np.zeros(6))
+    with pytest.raises(RuntimeError, match="C globals.*workers=1"):
+        s0(0.001, y, r, np.zeros(4), np.zeros(6))

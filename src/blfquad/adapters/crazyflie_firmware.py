@@ -53,6 +53,29 @@ Brescianini keep their state in C globals: two flights of the same one cannot in
 process (a flight that finds another one stepped the same globals since its last step stops
 with an error naming it; run such flights one after another).
 
+What the firmware's controllers do on blfquad's Crazyflie (``tests/test_crazyflie_firmware.py``
+pins each; firmware commit 2a18fc2, ``cf2_defconfig``):
+
+* **Their nominal mass is the firmware's** ``CF_MASS`` (0.029 kg; the identified ``cf2x_L250``
+  weighs 0.0319 kg).  Lee and Brescianini have no height integrator, so they settle below the
+  setpoint by ``(m - m̄) g / (m̄ k_z)``: 0.140 m (Lee, ``Kpos_P.z = 7``) and 0.088 m
+  (Brescianini, ``1/tau_z² = 11.1``); PID and Mellinger integrate it out, slowly.
+* **Brescianini turns its horizontal force with twice the heading**: its desired attitude is
+  ``qqmul(pitch-roll, yaw)`` and the firmware's ``qqmul(q, p)`` composes as ``p ⊗ q`` (its own
+  ``qvrot`` shows it, against the comment in ``math3d.h``).  Right at heading 0, wrong way at
+  π/2: away from heading 0 it oscillates with a growing amplitude (a hover at heading 0.3 rad
+  swings 0.38 rad in attitude after 6 s here).  Its attitude error is written for
+  Hamilton's product (``q⁻¹ ⊗ q_d``, a body-frame error), which the firmware's reverses.
+* **Brescianini returns NaN torques for some exactly level states** with no horizontal error
+  (``acosf`` of a float32 dot product just below 1 passes its arc-minute test, the cross
+  product is exactly zero, ``vnormalize`` divides by it), about 9 % of random exactly level
+  states; the motors then get nothing until its next 100 Hz update.  A measurement with any
+  noise does not meet it.  :attr:`FirmwareSession.nonfinite_steps` counts such steps.
+* **PID starts a flight with the motors off until its position loop first runs** (tick 0 of a
+  flight from t = 0 runs it) and ``controllerPidInit`` does not reset all of its statics; a
+  session starts it as from boot through the firmware's own reset path (see
+  :meth:`FirmwareSession._reset_pid_statics`).
+
 Registering: :func:`register` adds ``cf-pid``, ``cf-mellinger``, ``cf-lee`` and
 ``cf-brescianini`` to :data:`blfquad.controllers.registry.QUADROTOR_CONTROLLERS` through
 :func:`blfquad.controllers.registry.register` (a floor-2 function this floor-6 module calls:
@@ -654,7 +677,8 @@ class FirmwareSession:
                 raise RuntimeError(
                     f"cffirmware's {self.kind} controller keeps its state in C globals and another "
                     f"flight of it stepped since this one's last step: fly {self.ctrl.name} "
-                    f"flights one after another, not interleaved")
+                    f"flights one after another, not interleaved (simulate_many(..., "
+                    f"workers=1))")
             _GLOBAL_OWNER[self.kind] = id(self)
         if not self._started:
             if self.kind == "pid":
