@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 
 import numpy as np
 import pytest
@@ -138,8 +139,24 @@ def test_bad_options_are_named():
 @needs_firmware
 def test_the_build_is_cached(build):
     assert build.folder.parent == F.cache_root() and (build.folder / "build").is_dir()
+    assert build.folder.name == f"{build.identity}-{sys.implementation.cache_tag}"
+    assert build.build_seconds is None or build.build_seconds > 0  # timed when it was built
     again = F.build_bindings(TREE)
     assert again is build
+
+
+@needs_firmware
+def test_a_cached_build_runs_no_make(build, monkeypatch):
+    """A new process (no build remembered) finds the build on disk and runs nothing."""
+    monkeypatch.setattr(F, "_BUILDS", {})
+
+    def no_make(*args, **kwargs):
+        raise AssertionError("make ran although the build is cached")
+
+    monkeypatch.setattr(F, "_run", no_make)
+    again = F.build_bindings(TREE)
+    assert again.folder == build.folder and again.build_seconds is None
+    assert again.module is build.module
     assert build.platform["THRUST_MAX"] * 4 == pytest.approx(
         build.module.powerDistributionGetMaxThrust())
 

@@ -190,7 +190,8 @@ class FirmwareBuild:
     identity : str
         :func:`tree_identity` of it.
     folder : Path
-        The cached copy; the bindings are in ``folder / "build"``.
+        The cached copy (``<identity>-<python tag>``); the bindings are in
+        ``folder / "build"``.
     build_seconds : float or None
         Wall time of the build, s (None: the cached build was used).
     platform : dict
@@ -267,7 +268,8 @@ def build_bindings(tree: str | os.PathLike | None = None, cache: str | os.PathLi
                    ) -> FirmwareBuild:
     """Build (or find built) the firmware's Python bindings and import ``cffirmware``.
 
-    The tree is copied to ``cache / identity`` (default :func:`cache_root`), where
+    The tree is copied to ``cache / "<identity>-<python tag>"`` (default :func:`cache_root`;
+    e.g. ``e0fe6ceed78f9243-cpython-311``), where
     ``make cf2_defconfig && make bindings_python`` runs with this interpreter
     (``PYTHON=sys.executable``); the copy is renamed into place only when the build succeeded,
     so an interrupted build is never taken for a cached one.  A cached build is reused without
@@ -299,7 +301,8 @@ def build_bindings(tree: str | os.PathLike | None = None, cache: str | os.PathLi
         if root == path or path in root.parents:
             raise FirmwareError(f"the cache folder {str(root)!r} is inside the firmware tree "
                                 f"{str(path)!r}: the build would copy itself")
-        folder = root / identity
+        # the extension is built for this interpreter: one folder per tree and Python ABI
+        folder = root / f"{identity}-{sys.implementation.cache_tag}"
         env = dict(os.environ)
         env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
         seconds = None
@@ -310,7 +313,7 @@ def build_bindings(tree: str | os.PathLike | None = None, cache: str | os.PathLi
                     raise FirmwareError(f"building the Crazyflie firmware's bindings needs "
                                         f"`{tool}`: {hint}")
             root.mkdir(parents=True, exist_ok=True)
-            work = Path(tempfile.mkdtemp(prefix=f"{identity}.partial-", dir=root))
+            work = Path(tempfile.mkdtemp(prefix=f"{folder.name}.partial-", dir=root))
             try:
                 t0 = time.perf_counter()
                 shutil.copytree(path, work, dirs_exist_ok=True,
