@@ -426,9 +426,9 @@ def test_the_horizontal_force_points_at_the_target_at_any_heading(build, kind):
 @needs_firmware
 def test_brescianini_nan_on_an_exactly_level_state(build):
     """The firmware's Brescianini returns NaN torques for some exactly level states with no
-    horizontal error (float32 acosf of a dot product just below 1 passes the arc-minute test,
-    the cross product is exactly zero, vnormalize divides by it): the motors get no thrust
-    until its next 100 Hz update.  A measurement with any noise never meets it (the flights
+    horizontal error (vnormalize's z · (1/z) = 1 - 2⁻²⁴ passes the arc-minute test, and the
+    rotation axis is vnormalize of a zero cross product): the motors get no thrust until its
+    next 100 Hz update.  A measurement with any noise never meets it (the flights
     above use one)."""
     s = F.FirmwareController("brescianini").python_session()
     y = hover_y(p=(0.0, 0.0, 0.9985500960046881), v=(0.0, 0.0, -0.03342467174734079))

@@ -66,10 +66,12 @@ pins each; firmware commit 2a18fc2, ``cf2_defconfig``):
   π/2: away from heading 0 it oscillates with a growing amplitude (a hover at heading 0.3 rad
   swings 0.38 rad in attitude after 6 s here).  Its attitude error is written for
   Hamilton's product (``q⁻¹ ⊗ q_d``, a body-frame error), which the firmware's reverses.
-* **Brescianini returns NaN torques for some exactly level states** with no horizontal error
-  (``acosf`` of a float32 dot product just below 1 passes its arc-minute test, the cross
-  product is exactly zero, ``vnormalize`` divides by it), about 9 % of random exactly level
-  states; the motors then get nothing until its next 100 Hz update.  A measurement with any
+* **Brescianini returns NaN torques for some exactly level states** with no horizontal error:
+  ``vnormalize`` scales by ``1/|v|``, so its desired thrust direction ``(0, 0, z)`` becomes
+  ``z · (1/z) = 1 - 2⁻²⁴`` for some ``z`` (float32); ``acosf`` of that is 3.45e-4 rad, above
+  its arc-minute test (2.9e-4 rad), and the rotation axis is then ``vnormalize`` of an exactly
+  zero cross product.  About 9 % of random exactly level states; the motors get nothing until
+  its next 100 Hz update.  A measurement with any
   noise does not meet it.  :attr:`FirmwareSession.nonfinite_steps` counts such steps.
 * **PID starts a flight with the motors off until its position loop first runs** (tick 0 of a
   flight from t = 0 runs it) and ``controllerPidInit`` does not reset all of its statics; a
