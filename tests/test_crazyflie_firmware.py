@@ -539,3 +539,16 @@ def test_interleaved_flights_of_a_global_state_controller_are_refused(build):
     s1(0.0, y, r, np.zeros(4), np.zeros(6))
     with pytest.raises(RuntimeError, match="C globals.*workers=1"):
         s0(0.001, y, r, np.zeros(4), np.zeros(6))
+
+
+@needs_firmware
+def test_a_controller_pickles_with_its_tree_not_its_bindings(build):
+    import pickle
+
+    ctrl = F.FirmwareController("lee", firmware=build)
+    ctrl.update(0.0, hover_y(), ref())
+    back = pickle.loads(pickle.dumps(ctrl))
+    assert back._firmware == build.tree and back.last_session is None
+    assert back.build.folder == build.folder  # built again from the cache: the same bindings
+    assert np.array_equal(back.update(0.0, hover_y(), ref()).values,
+                          F.FirmwareController("lee").update(0.0, hover_y(), ref()).values)

@@ -538,6 +538,15 @@ class FirmwareController(PythonLevelController):
             self._firmware = build_bindings(self._firmware)
         return self._firmware
 
+    def __getstate__(self) -> dict:
+        """Pickled (e.g. for another process) with the tree, not the imported bindings."""
+        state = self.__dict__.copy()
+        if isinstance(state["_firmware"], FirmwareBuild):
+            state["_firmware"] = state["_firmware"].tree
+        state["last_session"] = None
+        state["_door"] = state["_mem"] = None  # a fresh Python door (update) over there
+        return state
+
     def python_session(self) -> Callable:
         """A fresh :class:`FirmwareSession` (also kept as :attr:`last_session`, to read its
         counters after a flight)."""
