@@ -552,3 +552,57 @@ def test_a_controller_pickles_with_its_tree_not_its_bindings(build):
     assert back.build.folder == build.folder  # built again from the cache: the same bindings
     assert np.array_equal(back.update(0.0, hover_y(), ref()).values,
                           F.FirmwareController("lee").update(0.0, hover_y(), ref()).values)
+
+
+CF_MISSION = """
+name = "cf-hop"
+description = "Crazyflie: hover, then a 0.3 m minimum-snap step"
+duration = 4.0
+vehicle = "cf2x_L250"
+controllers = ["cf-mellinger", "cf-lee"]
+
+[rates]
+physics = 1000
+control = 1000   # the firmware's main loop
+record = 100
+
+[nominal]
+mass = 0.0319
+inertia = [16.8e-6, 16.8e-6, 29.8e-6]
+
+[bounds]
+position = [0.1, 0.1, 0.1]
+attitude = [0.5, 0.5, 0.5]
+
+[start]
+position = [0.0, 0.0, 1.0]
+yaw = 0.0
+
+[[waypoints]]
+t = 0.0
+position = [0.0, 0.0, 1.0]
+stop = true
+[[waypoints]]
+t = 1.0
+position = [0.0, 0.0, 1.0]
+stop = true
+[[waypoints]]
+t = 3.0
+position = [0.3, 0.0, 1.0]
+stop = true
+"""
+
+
+@needs_firmware
+def test_a_mission_file_flies_them(build, registered, tmp_path):
+    """A mission file naming cf-mellinger and cf-lee flies through studies, end to end: Lee's
+    height offset (CF_MASS, no integrator: 0.140 m) leaves the mission's 0.1 m bound."""
+    from blfquad.studies import load_mission
+    from blfquad.studies.flights import fly_mission
+
+    path = tmp_path / "cf_hop.toml"
+    path.write_text(CF_MISSION)
+    rows = {r["controller"]: r for r in fly_mission(load_mission(path), workers=1).summary_rows()}
+    assert rows["cf-mellinger"]["outcome"] == "completed" and rows["cf-mellinger"]["flown_s"] == 4.0
+    assert rows["cf-mellinger"]["max_ratio"] < 1.0
+    assert rows["cf-lee"]["outcome"] == "bound violated" and rows["cf-lee"]["max_ratio"] > 1.0
