@@ -282,8 +282,8 @@ def test_force_torque_reaches_the_vehicle_as_the_firmware_meant(build, axis):
     c = s.control
     c.controlMode = cf.controlModeForceTorque
     c.thrustSi, c.torqueX, c.torqueY, c.torqueZ = asked
-    w = s.rotor_speeds(s.motors())
-    got = allocation_matrix(s.ctrl.vehicle) @ (w * w)
+    f = s.rotor_thrusts(s.motors())
+    got = allocation_matrix(s.ctrl.vehicle) @ (f / s.ctrl.vehicle.motor_constant)
     scale = np.ones(4)
     scale[3] = s.ctrl.vehicle.moment_constant / build.platform["THRUST2TORQUE"]
     assert scale[3] != 1.0
@@ -387,9 +387,10 @@ def test_each_hovers_and_steps_to_a_waypoint(build, kind):
     if k_z is not None:  # no integrator: the proportional offset of the weight error
         dz = -(vehicle.mass - m_fw) * vehicle.gravity / (m_fw * k_z)
         assert e[end, 2].mean() == pytest.approx(dz, rel=0.05), kind
-    else:  # PID, Mellinger: their integrators take the weight error out, slowly
-        assert np.abs(e[after, 2]).max() < 0.1, kind
+    else:  # PID, Mellinger: their integrators take the weight error out, slowly (smaller at
+        # the end than in the hover, and within 3 cm)
         assert np.abs(e[end, 2]).mean() < np.abs(e[hover, 2]).mean(), kind
+        assert np.abs(e[end, 2]).max() < 0.03, kind
     assert ctrl.last_session.nonfinite_steps == 0 and ctrl.last_session.capped_steps == 0
 
 

@@ -37,13 +37,14 @@ and the motors:
    firmware's cubic thrust-of-motor-voltage curve at the low-passed battery voltage; the
    bindings' ``powerDistributionCap`` caps the PWM.  The motor's thrust is the firmware's own
    curve at that PWM (so the firmware's thrust model is taken as the truth; its capping and its
-   zero below ``THRUST_MIN`` are what the vehicle gets), and each rotor's speed
-   ``ω = sqrt(f / k_f)`` with the vehicle's ``k_f``.  Motor ``Mk`` is matched to the vehicle's
+   zero below ``THRUST_MIN`` are what the vehicle gets), and each rotor's speed the one of the
+   vehicle's thrust curve giving ``f`` (``QuadrotorConfig.rotor_speed_for_thrust``).  Motor ``Mk`` is matched to the vehicle's
    rotor by its quadrant and spin (M1 front-right, M2 back-right, M3 back-left, M4 front-left;
    M1, M3 CCW), checked against the vehicle file.
-4. **The command.**  ``command="wrench"`` (default) writes the wrench those rotor speeds
-   produce, ``A ω²`` with the vehicle's allocation matrix ``A``: the plant's default allocator
-   inverts it back to the same rotor speeds, so every mission can fly these controllers
+4. **The command.**  ``command="wrench"`` (default) writes the wrench those motor thrusts
+   produce, ``A f / k_f`` with the vehicle's allocation matrix ``A`` (which maps ``k_f ω²``,
+   the thrust of a plain curve): the plant's default allocator inverts it back to the same
+   rotor speeds, so every mission can fly these controllers
    unchanged.  ``command="rotor_speeds"`` writes the four speeds themselves (rad/s, the
    vehicle's rotor order), for the rotor-speed actuator
    (:class:`blfquad.envs.mission.RotorSpeedClip`, :func:`rotor_speed_actuator`).
@@ -630,6 +631,7 @@ class FirmwareSession:
         self.capped_steps = 0
         self.nonfinite_steps = 0
         v = ctrl.vehicle
+        self.vehicle = v
         self.kf = v.motor_constant
         self.A = allocation_matrix(v)
         self.order = ctrl.order
@@ -751,11 +753,11 @@ class FirmwareSession:
         pwm[0], pwm[1], pwm[2], pwm[3] = cap.m1, cap.m2, cap.m3, cap.m4
         return np.array([self.model.thrust(int(p), vs) for p in pwm])
 
-    def rotor_speeds(self, thrust_m) -> np.ndarray:
-        """rad/s of the vehicle's rotors (its order) giving motor thrusts ``thrust_m`` (M1..M4)."""
-        w = np.empty(4)
-        w[self.order] = np.sqrt(np.maximum(thrust_m, 0.0) / self.kf)
-        return w
+    def rotor_thrusts(self, thrust_m) -> np.ndarray:
+        """Motor thrusts ``thrust_m`` (M1..M4, N) in the vehicle's rotor order, none negative."""
+        f = np.empty(4)
+        f[self.order] = np.maximum(thrust_m, 0.0)
+        return f
 
     def tick_of(self, t: float) -> int:
         """``stabilizerStep`` of time ``t`` (s): ``round(t · 1000)``; refuses any other rate."""
@@ -777,11 +779,11 @@ class FirmwareSession:
         self.ticks.append(tick)
         self.fill(tick, y, r)
         self.run_controller(tick)
-        w = self.rotor_speeds(self.motors())
-        if self.ctrl.command_level == "rotor_speeds":
-            u[:] = w
-        else:
-            u[:] = self.A @ (w * w)
+        f = self.rotor_thrusts(self.motors())
+        if self.ctrl.command_level == "rotor_speeds":  # the speeds of the vehicle's thrust curve
+            u[:] = np.maximum(self.vehicle.rotor_speed_for_thrust(f), 0.0)
+        else:  # the wrench of those thrusts: A maps k_f w², i.e. thrust / k_f per rotor
+            u[:] = self.A @ (f / self.kf)
         for i in range(3):
             e[L.QE_POS.start + i] = y[L.QX_P0 + i] - r[L.QR_P0 + i]
         q = [float(y[L.QX_Q0 + i]) for i in range(4)]
