@@ -6,6 +6,7 @@ import pytest
 from blfquad import layout as L
 from blfquad.controllers.base import Command, Controller
 from blfquad.controllers.blf import AsymmetricBLF, SymmetricBLF
+from blfquad.controllers.c_law import FullStateBLFCController, RSBCController
 from blfquad.controllers.cbf import CBFController
 from blfquad.controllers.geometric import GeometricController
 from blfquad.controllers.mpc import MPCController
@@ -39,6 +40,7 @@ CONTROLLERS = [
     RSBFunnelController(position_schedule=ExponentialSchedule(2.0, 1.0)),
     FullStateBLFFunnelController(position_schedule=ExponentialSchedule(2.0, 1.0)),
     RSBAWController(), FullStateBLFAWController(), ConstantWrench(), HoldRotorSpeeds(),
+    RSBCController(), FullStateBLFCController(),  # the C port (needs a C compiler)
     CBFController(),
     MPCController(),
     SymmetricBLF(kb=0.06), AsymmetricBLF(ka=0.06, kb=0.1), ComputedTorquePID(kp=500.0, kd=30.0),

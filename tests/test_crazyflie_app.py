@@ -70,9 +70,9 @@ def test_app_refuses_a_law_the_c_port_does_not_fly():
         A.gains_header(build_controller(mission, "rsb-adaptive"), "a test")
 
 
-def test_firmware_tree_is_checked(tmp_path):
-    with pytest.raises(A.AppError, match="not a Crazyflie firmware tree"):
-        A.firmware_tree(tmp_path)
+def test_the_firmware_tree_is_checked_before_building(law, tmp_path):
+    with pytest.raises(A.FirmwareError, match="not a crazyflie-firmware tree"):
+        A.build_host_app(law, "a test", tmp_path)
 
 
 @needs_firmware

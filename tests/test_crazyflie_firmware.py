@@ -373,7 +373,6 @@ def test_each_hovers_and_steps_to_a_waypoint(build, kind):
     res = _step_flight(ctrl, yaw)
     assert res.outcome.kind.name == "COMPLETED"
     t, e = res.t, res.e
-    after = t > 0.5
     hover = (t > 1.0) & (t <= 1.5)
     end = t > 5.0
     vehicle = load_vehicle(VEHICLE)

@@ -210,7 +210,7 @@ def _run_crazyflie_app(args) -> int:
         if args.check:
             print(A.check_text(A.check_app(mission, law, provenance, args.firmware)))
         paths = A.write_app(Path(args.out), law, provenance)
-    except (BadInput, ConfigError, ValueError, A.AppError, c_law.CLawError) as err:
+    except (BadInput, ConfigError, ValueError, A.FirmwareError, c_law.CLawError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     print(f"wrote the app ({len(paths)} files) to {args.out}: {args.out}/README.md says how to "
@@ -471,6 +471,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _main(argv: Sequence[str] | None = None) -> int:
+    from .adapters.crazyflie_firmware import register_if_configured
+
+    register_if_configured()  # cf-pid, ... with a firmware tree (docs/crazyflie.md)
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     try:

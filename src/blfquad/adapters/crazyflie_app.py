@@ -34,6 +34,7 @@ from .._cache import user_cache_dir
 from ..atomic import atomic_write_text
 from ..controllers import c_law
 from ..controllers.robust import ROBUST_PARAMS, RobustLaw
+from .crazyflie_firmware import FirmwareError, firmware_tree
 
 #: The app's files: path in the app folder -> source in ``csrc`` (``None``: generated).
 APP_LAYOUT = {
@@ -59,8 +60,9 @@ FIRMWARE_INCLUDES = ("src/modules/interface", "src/modules/interface/controller"
 APP_RATE = 1000.0
 
 
-class AppError(RuntimeError):
-    """The app could not be written or built (the message says why)."""
+class AppError(FirmwareError):
+    """The app could not be written or built (the message says why; a missing or wrong
+    firmware tree is the :class:`FirmwareError` it derives from)."""
 
 
 def _c_float(x: float) -> str:
@@ -169,30 +171,11 @@ def write_app(out: Path, law: RobustLaw, provenance: str) -> list[Path]:
     return written
 
 
-def firmware_tree(path: str | Path | None = None) -> Path:
-    """The firmware tree to build against: ``path`` or ``$CRAZYFLIE_FIRMWARE``.
-
-    Raises
-    ------
-    AppError
-        Neither is given, or it is not a Crazyflie firmware tree.
-    """
-    given = path if path is not None else os.environ.get("CRAZYFLIE_FIRMWARE")
-    if not given:
-        raise AppError("no firmware tree: set CRAZYFLIE_FIRMWARE to a crazyflie-firmware "
-                       "checkout (or pass its path)")
-    tree = Path(given).expanduser()
-    if not (tree / "src/modules/interface/controller/controller.h").is_file():
-        raise AppError(f"{tree} is not a Crazyflie firmware tree (no "
-                       f"src/modules/interface/controller/controller.h)")
-    return tree
-
-
 def build_host_app(law: RobustLaw, provenance: str, tree: str | Path | None = None,
                    cache: Path | None = None) -> Path:
     """Compile the app for ``law`` with the firmware's headers (``UNIT_TEST_MODE``) and the host
     harness ``oot_host.c`` into a shared library; its path (cached by the sources' hash)."""
-    fw = firmware_tree(tree)
+    fw = firmware_tree(tree)  # FirmwareError naming the path if it is not one
     cc = c_law.compiler()
     files = app_files(law, provenance)
     harness = (c_law.source_dir() / "oot_host.c").read_text(encoding="utf-8")

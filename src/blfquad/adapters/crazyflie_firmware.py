@@ -38,9 +38,9 @@ and the motors:
    bindings' ``powerDistributionCap`` caps the PWM.  The motor's thrust is the firmware's own
    curve at that PWM (so the firmware's thrust model is taken as the truth; its capping and its
    zero below ``THRUST_MIN`` are what the vehicle gets), and each rotor's speed the one of the
-   vehicle's thrust curve giving ``f`` (``QuadrotorConfig.rotor_speed_for_thrust``).  Motor ``Mk`` is matched to the vehicle's
-   rotor by its quadrant and spin (M1 front-right, M2 back-right, M3 back-left, M4 front-left;
-   M1, M3 CCW), checked against the vehicle file.
+   vehicle's thrust curve giving ``f`` (``QuadrotorConfig.rotor_speed_for_thrust``).  Motor
+   ``Mk`` is matched to the vehicle's rotor by its quadrant and spin (M1 front-right, M2
+   back-right, M3 back-left, M4 front-left; M1, M3 CCW), checked against the vehicle file.
 4. **The command.**  ``command="wrench"`` (default) writes the wrench those motor thrusts
    produce, ``A f / k_f`` with the vehicle's allocation matrix ``A`` (which maps ``k_f ω²``,
    the thrust of a plain curve): the plant's default allocator inverts it back to the same
@@ -858,3 +858,13 @@ def register() -> None:
     firmware tree."""
     for cls in NAMED.values():
         registry.register(cls.name, cls, FIRMWARE_CONTROLLERS[cls.kind_flown][1])
+
+
+def register_if_configured() -> bool:
+    """:func:`register` when a firmware tree is configured (``$CRAZYFLIE_FIRMWARE`` is set):
+    what the command line and the campaign workers call, so that a user who has pointed blfquad
+    at a firmware can name ``cf-pid`` and the others anywhere.  Whether it registered."""
+    if not os.environ.get("CRAZYFLIE_FIRMWARE"):
+        return False
+    register()
+    return True

@@ -37,6 +37,7 @@ import numpy as np
 import pyarrow as pa
 
 from .. import layout as L
+from ..adapters.crazyflie_firmware import register_if_configured
 from ..analysis.metrics import error_metrics
 from ..config import loads_toml, merge
 from ..controllers.base import step_times_us
@@ -48,6 +49,8 @@ from ..studies.flights import mission_kwargs
 from ..studies.missions import derive_mission
 from .parameters import check_start_errors, horizontal, run_overrides, start_bounds
 from .spec import Campaign
+
+register_if_configured()  # cf-pid, ... by name, in workers too (docs/crazyflie.md)
 
 AXES = L.QE_NAMES  # x, y, z (m), phi, theta, psi (rad)
 

@@ -63,6 +63,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
+from ..adapters.crazyflie_firmware import register_if_configured
 from ..config import (
     MAX_CAMPAIGN_STEPS,
     MAX_RUNS,
@@ -89,6 +90,8 @@ from .parameters import (
     start_errors,
     writes,
 )
+
+register_if_configured()  # cf-pid, ... by name, in workers too (docs/crazyflie.md)
 
 #: Version of the row format and of the sampling rules; part of every campaign's fingerprint.
 FORMAT_VERSION = 1

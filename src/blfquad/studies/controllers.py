@@ -51,8 +51,10 @@ def build_controller(mission, name: str, overrides: Mapping | None = None) -> Co
     if not overrides and name in _BUILT.get(mission, {}):
         return _BUILT[mission][name]
     if name not in registry.QUADROTOR_CONTROLLERS:
+        hint = ("; the Crazyflie firmware's controllers need a firmware tree: set "
+                "CRAZYFLIE_FIRMWARE=PATH (docs/crazyflie.md)") if name.startswith("cf-") else ""
         raise ConfigError(f"unknown controller {name!r} (known: "
-                          f"{sorted(registry.QUADROTOR_CONTROLLERS)})")
+                          f"{sorted(registry.QUADROTOR_CONTROLLERS)}){hint}")
     cls = registry.QUADROTOR_CONTROLLERS[name]
     gains = {**mission.spec.gains.get(name, {}), **dict(overrides or {})}
     try:
