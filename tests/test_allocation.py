@@ -257,3 +257,76 @@ def test_the_saturation_aware_law_predicts_the_thrust_of_the_vehicle_s_allocatio
         for u in wide_wrenches(PELICAN, 200, seed=5):
             w, _ = run(u, ap)
             assert abs(thrust_excess(u, ap) - ((A @ w ** 2)[0] - u[0])) < 1e-9
+
+
+# --- a thrust polynomial (the identified Crazyflies): the same algebra in virtual speeds ------
+CRAZYFLIES = ("cf2x_L250", "cf21B_500")
+
+
+def motor_thrusts(cfg, n, seed, over=0.0):
+    """``n`` sets of four motor thrusts (n, 4), N: uniform in the rotors' thrust range, widened
+    by ``over`` x that range on each side (clipped at 0)."""
+    lo, hi = cfg.rotor_thrust(cfg.min_rot_velocity), cfg.rotor_thrust(cfg.max_rot_velocity)
+    rng = np.random.default_rng(seed)
+    return np.maximum(rng.uniform(lo - over * (hi - lo), hi + over * (hi - lo), (n, 4)), 0.0)
+
+
+@pytest.mark.parametrize("name", CRAZYFLIES)
+@pytest.mark.parametrize("mode", sorted(ALLOCATIONS))
+def test_a_thrust_polynomial_in_range_gives_the_speeds_of_the_thrusts(name, mode):
+    """The wrench ``A f / k_f`` of motor thrusts ``f`` within the rotors' range is allocated to
+    the speeds whose thrusts (``k_f w² + k_1 w + k_0``) are ``f``, in either mode."""
+    cfg = load_vehicle(name)
+    assert cfg.has_thrust_polynomial()
+    A, ap = allocation_matrix(cfg), pack_allocation(cfg, mode)
+    for f in motor_thrusts(cfg, 500, seed=7):
+        w, sat = run(A @ (f / cfg.motor_constant), ap)
+        np.testing.assert_allclose(w, cfg.rotor_speed_for_thrust(f), rtol=1e-12)
+        np.testing.assert_allclose(cfg.rotor_thrust(w), f, rtol=1e-10)
+        assert sat[L.SAT_STEPS] == 0
+
+
+@pytest.mark.parametrize("name", CRAZYFLIES)
+def test_a_thrust_polynomial_clipped_is_each_rotor_speed_clipped_to_its_limits(name):
+    """Out of range, "clip" in virtual speeds is the rotor-speed action's clip of the real
+    speeds (:func:`blfquad.envs.mission.clip_rotor_speeds`) to [w_min, w_max]: the limits are
+    the virtual speeds of the real ones, so both clip the same rotors at the same speeds."""
+    from blfquad.envs.mission import RotorSpeedClip
+
+    cfg = load_vehicle(name)
+    A, ap = allocation_matrix(cfg), pack_allocation(cfg, "clip")
+    clip = RotorSpeedClip(cfg)
+    cp = clip.params()
+    n_low = n_high = 0
+    for f in motor_thrusts(cfg, 1000, seed=8, over=0.3):
+        w, sat = run(A @ (f / cfg.motor_constant), ap)
+        w_clip, sat_clip = np.empty(4), np.zeros(L.SAT_N)
+        clip.fn(cfg.rotor_speed_for_thrust(f), cp, w_clip, sat_clip)
+        np.testing.assert_allclose(w, w_clip, rtol=1e-12)
+        assert sat[L.SAT_STEPS] == sat_clip[L.SAT_STEPS]
+        n_low += int(np.any(w_clip == cfg.min_rot_velocity))
+        n_high += int(np.any(w_clip == cfg.max_rot_velocity))
+    assert n_low > 200 and n_high > 200  # both limits met, often
+
+
+def test_held_rotor_speeds_fly_as_their_wrench_through_the_clip_allocator():
+    """In the engine on cf2x_L250: rotor-speed commands held through the rotor-speed clip fly
+    the flight of their wrench ``A f(w) / k_f`` through the plant's allocator in "clip" mode,
+    one rotor above w_max and one below w_min (the actuate stage and the polynomial's packed
+    terms, end to end)."""
+    from blfquad.controllers.open_loop import ConstantWrench
+    from blfquad.envs.mission import HoldRotorSpeeds, RotorSpeedClip
+    from blfquad.references.quadrotor import HoverReference
+    from blfquad.sim.simulate import simulate
+
+    cfg = load_vehicle("cf2x_L250")
+    plant = QuadrotorPlant(cfg)
+    w_c = np.array([1.1 * cfg.max_rot_velocity, 0.9 * cfg.min_rot_velocity, 2100.0, 1900.0])
+    wrench = allocation_matrix(cfg) @ (cfg.rotor_thrust(w_c) / cfg.motor_constant)
+    kw = dict(reference=HoverReference((0.0, 0.0, 1.0)), x0=plant.hover_state((0, 0, 1)),
+              duration=0.1, physics_rate=1000, control_rate=500, record_rate="full")
+    a = simulate(plant, HoldRotorSpeeds(w_c), actuator=RotorSpeedClip(cfg), **kw)
+    b = simulate(plant, ConstantWrench(wrench), actuator=RotorAllocator(cfg, "clip"), **kw)
+    assert a.saturation.fraction == b.saturation.fraction == 1.0
+    np.testing.assert_allclose(b.x[-1, L.QX_ROTOR], a.x[-1, L.QX_ROTOR], rtol=1e-12)
+    assert np.abs(a.x[:, L.QX_POS] - b.x[:, L.QX_POS]).max() < 1e-12
