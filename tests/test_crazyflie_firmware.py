@@ -373,7 +373,6 @@ def test_each_hovers_and_steps_to_a_waypoint(build, kind):
     res = _step_flight(ctrl, yaw)
     assert res.outcome.kind.name == "COMPLETED"
     t, e = res.t, res.e
-    after = t > 0.5
     hover = (t > 1.0) & (t <= 1.5)
     end = t > 5.0
     vehicle = load_vehicle(VEHICLE)
@@ -457,14 +456,22 @@ def test_a_mission_builds_them_by_name(registered):
 @needs_firmware
 def test_rotor_speed_command_flies_the_same_flight(build):
     """command="rotor_speeds" through the rotor-speed clip flies the flight the wrench command
-    flies through the plant's allocator (it inverts A ω² back to the same ω)."""
+    flies through the plant's allocator in "clip" mode (it inverts A f / k_f back to the same ω
+    and clips each rotor alone, as the rotor-speed clip does).  The flight meets the rotors'
+    limits (the firmware's motor model gives a motor up to 0.14 N here, the vehicle 0.12 N), so
+    the vehicle's own "attitude-priority" allocation flies another flight (2.4e-3 m apart)."""
+    from blfquad.models.rotors import RotorAllocator
+
     plant = QuadrotorPlant(VEHICLE)
+    v = load_vehicle(VEHICLE)
     kw = dict(reference=HoverReference((0.1, 0.0, 1.05), yaw=0.2), x0=plant.hover_state((0, 0, 1)),
               duration=1.0, physics_rate=1000, control_rate=1000)
-    a = simulate(plant, F.FirmwareController("mellinger"), **kw)
-    v = load_vehicle(VEHICLE)
+    a = simulate(plant, F.FirmwareController("mellinger"), actuator=RotorAllocator(v, "clip"),
+                 **kw)
     b = simulate(plant, F.FirmwareController("mellinger", command="rotor_speeds"),
                  actuator=F.rotor_speed_actuator(v), **kw)
+    assert b.saturation.steps > 0  # the clip acted
+    assert a.saturation.steps == b.saturation.steps
     assert np.abs(a.x[:, L.QX_POS] - b.x[:, L.QX_POS]).max() < 1e-9
 
 
