@@ -38,16 +38,20 @@ and the motors:
    bindings' ``powerDistributionCap`` caps the PWM.  The motor's thrust is the firmware's own
    curve at that PWM (so the firmware's thrust model is taken as the truth; its capping and its
    zero below ``THRUST_MIN`` are what the vehicle gets), and each rotor's speed the one of the
-   vehicle's thrust curve giving ``f`` (``QuadrotorConfig.rotor_speed_for_thrust``).  Motor ``Mk`` is matched to the vehicle's
-   rotor by its quadrant and spin (M1 front-right, M2 back-right, M3 back-left, M4 front-left;
-   M1, M3 CCW), checked against the vehicle file.
+   vehicle's thrust curve giving ``f`` (``QuadrotorConfig.rotor_speed_for_thrust``).  Motor
+   ``Mk`` is matched to the vehicle's rotor by its quadrant and spin (M1 front-right, M2
+   back-right, M3 back-left, M4 front-left; M1, M3 CCW), checked against the vehicle file.
 4. **The command.**  ``command="wrench"`` (default) writes the wrench those motor thrusts
    produce, ``A f / k_f`` with the vehicle's allocation matrix ``A`` (which maps ``k_f ω²``,
    the thrust of a plain curve): the plant's default allocator inverts it back to the same
    rotor speeds, so every mission can fly these controllers
    unchanged.  ``command="rotor_speeds"`` writes the four speeds themselves (rad/s, the
    vehicle's rotor order), for the rotor-speed actuator
-   (:class:`blfquad.envs.mission.RotorSpeedClip`, :func:`rotor_speed_actuator`).
+   (:class:`blfquad.envs.mission.RotorSpeedClip`, :func:`rotor_speed_actuator`).  The two fly
+   the same flight while every motor's thrust is within the vehicle's rotor limits; beyond
+   them the rotor-speed clip clips each rotor alone (the allocator's ``"clip"`` mode), while
+   the vehicle's ``allocation`` decides the wrench path (``cf2x_L250``'s
+   ``"attitude-priority"`` keeps roll/pitch and gives up thrust and yaw instead).
 
 The gains are the firmware's defaults (whatever the given tree compiles in).  PID and
 Brescianini keep their state in C globals: two flights of the same one cannot interleave in one
