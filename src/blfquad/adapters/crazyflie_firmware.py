@@ -47,7 +47,11 @@ and the motors:
    rotor speeds, so every mission can fly these controllers
    unchanged.  ``command="rotor_speeds"`` writes the four speeds themselves (rad/s, the
    vehicle's rotor order), for the rotor-speed actuator
-   (:class:`blfquad.envs.mission.RotorSpeedClip`, :func:`rotor_speed_actuator`).
+   (:class:`blfquad.envs.mission.RotorSpeedClip`, :func:`rotor_speed_actuator`).  The two fly
+   the same flight while every motor's thrust is within the vehicle's rotor limits; beyond
+   them the rotor-speed clip clips each rotor alone (the allocator's ``"clip"`` mode), while
+   the vehicle's ``allocation`` decides the wrench path (``cf2x_L250``'s
+   ``"attitude-priority"`` keeps roll/pitch and gives up thrust and yaw instead).
 
 The gains are the firmware's defaults (whatever the given tree compiles in).  PID and
 Brescianini keep their state in C globals: two flights of the same one cannot interleave in one
