@@ -11,6 +11,7 @@ nav:
   - Your own controller: controllers.md
   - Campaigns (local and Dask): campaigns.md
   - RotorPy: rotorpy.md
+  - Fly it on a Crazyflie: crazyflie.md
   - The reproduction and what it found: reproduction.md
   - Background:
       - Architecture: architecture.md

@@ -31,6 +31,8 @@ from numba import njit
 from blfquad import layout as L
 from blfquad.controllers import c_law
 from blfquad.controllers.robust import ROBUST_MEMORY, robust_step
+
+N_MEMORY = ROBUST_MEMORY.n
 from blfquad.studies import build_controller, load_mission
 
 STEPS = 200_000
@@ -41,7 +43,7 @@ M4_CPI = (1.2, 2.0)
 
 @njit(cache=False)
 def _numba_loop(y, r, cp, n, dt):
-    mem = np.zeros(ROBUST_MEMORY.n)
+    mem = np.zeros(N_MEMORY)
     u = np.zeros(4)
     e = np.zeros(12)
     s = 0.0
