@@ -515,6 +515,13 @@ def _build(rep, version) -> str:
     if getattr(rep, "future_work", None) is not None:
         nav += '<a href="#future-work">future work</a>'
         body += future_work_html(rep.future_work, out, png_uri=png_uri)
+    if getattr(rep, "crazyflie", None) is not None:
+        nav += '<a href="#crazyflie">crazyflie</a>'
+        body += baselines_html(rep.crazyflie, out, png_uri=png_uri, section_id="crazyflie",
+                               title="On a Crazyflie: the BLF laws (compiled and as the app's C "
+                                     "law) beside the firmware's own controllers",
+                               made_by=("CRAZYFLIE_FIRMWARE=PATH blfquad reproduce --only pipe"
+                                        + (" --quick" if rep.quick else "") + " --crazyflie"))
     return (
         "<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
         "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"

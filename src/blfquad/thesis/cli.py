@@ -76,6 +76,11 @@ def add_reproduce(subparsers, parser_class=None) -> argparse.ArgumentParser:
                    "on starts beyond the steady z bound, the fsblf forms on the tray (50 runs "
                    "each; --quick: 2 runs of 2 s) into OUT/future_work; the report's section "
                    "'The thesis's future work, compared'")
+    p.add_argument("--crazyflie", action="store_true",
+                   help="also fly the BLF laws (rsb, and rsb-c: the C law of the Crazyflie app) "
+                   "beside geometric and, with CRAZYFLIE_FIRMWARE set, the Crazyflie firmware's "
+                   "PID, Mellinger, Lee and Brescianini on 20 runs of the crazyflie campaign at "
+                   "1 kHz (--quick: 2 runs of 4 s) into OUT/crazyflie (docs/crazyflie.md)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
                    help="fly the map (and the comparison) on this Dask scheduler instead of "
                    "local processes")
@@ -120,7 +125,7 @@ def run_reproduce(args) -> int:
         rep = reproduce(only=only, out=args.out, quick=args.quick, controllers=ctrls,
                         progress=not args.no_progress, overrides=overrides, on_study=show,
                         map=args.map, executor=executor, baselines=args.baselines,
-                        future_work=args.future_work,
+                        future_work=args.future_work, crazyflie=args.crazyflie,
                         reading_keys=None if args.reading == "both" else [args.reading])
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -204,9 +204,9 @@ def _write_claims(study: StudyOutput):
 
 def _fly_comparisons(rep: Reproduction, out: Path, quick: bool, baselines: bool,
                      baselines_spec: Any, future_work: bool, executor: Any, progress: bool,
-                     prog: _Progress) -> None:
-    """The campaign comparisons of :func:`reproduce` (``--baselines``, ``--future-work``), each
-    its own report section; their lines go to the front page."""
+                     prog: _Progress, crazyflie: bool = False) -> None:
+    """The campaign comparisons of :func:`reproduce` (``--baselines``, ``--future-work``,
+    ``--crazyflie``), each its own report section; their lines go to the front page."""
     if baselines:  # the controller comparison (thesis.baselines), its own section
         from .baselines import (
             FULL_COMPARISON,
@@ -236,6 +236,14 @@ def _fly_comparisons(rep: Reproduction, out: Path, quick: bool, baselines: bool,
                                           progress=progress)
         rep.front += [f"future work: {line}" for line in rep.future_work.lines()]
         prog.step()
+    if crazyflie:  # the BLF laws beside the Crazyflie firmware's controllers (thesis.crazyflie)
+        from .crazyflie import crazyflie_spec, run_crazyflie
+
+        prog.doing(f"crazyflie: {', '.join(crazyflie_spec(quick).controllers)}")
+        rep.crazyflie = run_crazyflie(out / "crazyflie", quick, executor=executor,
+                                      progress=progress)
+        rep.front += [f"crazyflie: {line}" for line in rep.crazyflie.lines()]
+        prog.step()
 
 
 def _sections_summary(rep: Reproduction) -> dict:
@@ -252,6 +260,8 @@ def _sections_summary(rep: Reproduction) -> dict:
                                             folder="baselines/tray")
     if rep.future_work is not None:
         out["future_work"] = dict(rep.future_work.summary(), folder="future_work")
+    if rep.crazyflie is not None:
+        out["crazyflie"] = dict(rep.crazyflie.summary(), folder="crazyflie")
     return out
 
 
@@ -263,7 +273,8 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
               map: bool = False, map_spec: Any = None, executor: Any = None,
               tray_map_spec: Any = None, baselines: bool = False,
               baselines_spec: Any = None, future_work: bool = False,
-              reading_keys: Sequence[str] | None = None) -> Reproduction:
+              reading_keys: Sequence[str] | None = None,
+              crazyflie: bool = False) -> Reproduction:
     """Run the thesis's studies and write the results folder and ``report.html``.
 
     Parameters
@@ -313,6 +324,9 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
     future_work : bool
         Also fly the comparison of the thesis's future-work variants
         (:mod:`blfquad.thesis.future_work`) into ``out/future_work``; rerunning resumes it.
+    crazyflie : bool
+        Also fly the BLF laws beside the Crazyflie firmware's controllers on the crazyflie
+        campaign (:mod:`blfquad.thesis.crazyflie`) into ``out/crazyflie``.
 
     Returns
     -------
@@ -345,7 +359,7 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
 
     n_steps = sum(_STEPS[n] * (1 if n.startswith("manipulator") else len(keys)) for n in names)
     prog = _Progress(n_steps + int(html) + int(map) + int(map and "tray" in names)
-                     + int(baselines) + int(future_work), progress)
+                     + int(baselines) + int(future_work) + int(crazyflie), progress)
     studies: list[StudyOutput] = []
     runs: list[Callable[[], StudyOutput]]
     try:
@@ -385,7 +399,7 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
             rep.chapter4 = chapter4(out / "map", tray_map_spec, quick=quick, executor=executor,
                                     progress=progress)
         _fly_comparisons(rep, out, quick, baselines, baselines_spec, future_work, executor,
-                         progress, prog)
+                         progress, prog, crazyflie)
         by_study: dict[str, dict] = {}
         for s in studies:
             configs = by_study.setdefault(s.name, {})
