@@ -63,6 +63,7 @@ control (MIL-F-9490D asks 6 dB and 45° for every loop), chosen before any fligh
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -718,6 +719,164 @@ def _stable_nominal_gain(g: RobustGains, masses, boundaries) -> float:
     return math.nan
 
 
+#: The grid of the bandwidth step (:func:`bandwidth_gains`), stated before flight, in units of the
+#: motors' corner frequency ``ω_m = 1/τ̄`` (1/s): the roll/pitch ``Λ1q``, ``Λ2q`` and the x/y
+#: ``Λ1p``, ``Λ2p`` (yaw and z keep theirs).  The same box bounds the refinement.
+BANDWIDTH_GRID = {"lambda1_q": (0.03, 0.1, 0.3, 1.0, 3.0),
+                  "lambda2_q": (1.0, 3.0, 10.0, 30.0, 100.0, 300.0),
+                  "lambda1_p": (0.003, 0.01, 0.03, 0.1, 0.3, 1.0),
+                  "lambda2_p": (0.1, 0.3, 1.0, 3.0, 10.0)}
+
+
+@dataclass(frozen=True)
+class BandwidthDesign:
+    """What :func:`bandwidth_gains` chose.
+
+    Attributes
+    ----------
+    lambda1_q, lambda2_q : float
+        Roll/pitch ``Λ1q``, ``Λ2q``, 1/s.
+    lambda1_p, lambda2_p : float
+        x/y ``Λ1p``, ``Λ2p``, 1/s.
+    radius : float
+        The objective at the choice: the largest spectral radius per control period over the
+        masses, the loops and the actuator gains ``{1/margin, 1, margin}`` (< 1: met).
+    decay : float
+        ``−ln(radius) f_c``, 1/s: the slowest decay rate over that set.
+    loop, mass, factor : str, float, float
+        Where the objective is attained (loop name, kg, actuator gain factor).
+    note : str
+    lambda1_z, lambda2_z : float or None
+        ``Λ1p,z``, ``Λ2p,z`` (1/s) when the height loop is unstable at ``ε_p → ∞`` with its base
+        gains and was chosen the same way on the ``z`` loop; None when kept.
+    """
+
+    lambda1_q: float
+    lambda2_q: float
+    lambda1_p: float
+    lambda2_p: float
+    radius: float
+    decay: float
+    loop: str
+    mass: float
+    factor: float
+    note: str
+    lambda1_z: float | None = None
+    lambda2_z: float | None = None
+
+
+def bandwidth_gains(vehicle, gains: RobustGains, mode, masses, control_rate: int,
+                    sensor_rate: int | None = None, latency: float = 0.0,
+                    margin: float = DEFAULT_MARGIN, motor_scale: float = 1.0, inertias=None,
+                    robust: bool = True, fast: str = "none") -> BandwidthDesign:
+    """Choose the horizontal loop gains from the vehicle's bandwidth, before flight, when the
+    base gains leave no stable outer loop (docs/design.md, "Slow motors: the bandwidth step").
+
+    The rule: with ``ε_p → ∞`` (the nominal part alone) and the gains' ``ε_q``, choose the
+    roll/pitch ``(Λ1q, Λ2q)`` and x/y ``(Λ1p, Λ2p)`` that minimise the largest spectral radius per
+    control period of the sampled hover loops ``x``, ``y`` and the attitude loops alone
+    ``pitch``, ``roll``, over every mass and over the actuator gain ``k ∈ {1/margin, 1, margin}``
+    on ``u = k K (y, f)`` (the gain margin both ways): the fastest slowest mode the model allows
+    with the margin.  First the best point of :data:`BANDWIDTH_GRID` (times ``1/τ̄``; the first
+    in grid order on a tie), then Nelder–Mead in ``log Λ`` from it, kept inside the grid's box.
+
+    Raises
+    ------
+    ValueError
+        When even the best gains leave the objective ``≥ 1``: the loop, the mass, the gain factor,
+        the spectral radius, the barrier's stiffness ``1/k_p²`` and the motors' ``1/τ̄``.
+    """
+    from scipy.optimize import minimize
+
+    mode_i = _mode(mode)
+    masses = [_positive("masses", m) for m in np.atleast_1d(masses)]
+    inertias = [None] * len(masses) if inertias is None else list(inertias)
+    margin = _positive("margin", margin)
+    v = _vehicle(vehicle)
+    wm = 1.0 / motor_time_constant(v, motor_scale)
+    keys = ("lambda1_q", "lambda2_q", "lambda1_p", "lambda2_p")
+    base = replace(gains, eps_p=1e9 * max(gains.eps_p, 1.0)) if robust else gains
+    Js = [np.diag(v.inertia_about_com()) if i is None else np.ravel(i) for i in inertias]
+    mirror = (all(abs(J[0] - J[1]) <= 1e-12 * abs(J[1]) for J in Js)
+              and abs(gains.inertia[0] - gains.inertia[1]) <= 1e-12 * abs(gains.inertia[1]))
+    axes = ("x",) if mirror else ("x", "y")
+    factors = (1.0 / margin, 1.0, margin)
+
+    def radius(gg, axes_):
+        out = (0.0, "", 0.0, 0.0)
+        for m, inertia in zip(masses, inertias):
+            for axis in axes_:
+                model = loop_model(v, gg, mode_i, m, axis, control_rate, motor_scale, inertia,
+                                   robust, fast)
+                for k in factors:
+                    Phi, n = sampled_loop(replace(model, K=model.K * k), control_rate,
+                                          sensor_rate, latency)
+                    r = float(np.max(np.abs(np.linalg.eigvals(Phi)))) ** (1.0 / n)
+                    if r > out[0]:
+                        out = (r, axis, m, k)
+        return out
+
+    def search(names, setter, axes_):
+        """Grid then bounded Nelder–Mead in log Λ; the choice (4 significant digits) and its
+        objective ``(radius, loop, mass, factor)``."""
+        lo = np.log([wm * min(BANDWIDTH_GRID[k]) for k in names])
+        hi = np.log([wm * max(BANDWIDTH_GRID[k]) for k in names])
+        grid = [np.log([wm * a for a in p]) for p in
+                itertools.product(*(BANDWIDTH_GRID[k] for k in names))]
+        scores = [radius(setter(np.exp(x)), axes_)[0] for x in grid]
+        x0 = grid[int(np.argmin(scores))]
+        res = minimize(lambda x: radius(setter(np.exp(np.clip(x, lo, hi))), axes_)[0], x0,
+                       method="Nelder-Mead", bounds=list(zip(lo, hi)),
+                       options=dict(maxiter=800, xatol=1e-4, fatol=1e-9))
+        x = np.clip(res.x, lo, hi) if res.fun < min(scores) else x0
+        lam = [float(f"{a:.4g}") for a in np.exp(x)]
+        return lam, radius(setter(np.array(lam)), axes_)
+
+    def horizontal(lam, gg=base):
+        l1q, l2q, l1p, l2p = (float(a) for a in lam)
+        return replace(gg, lambda1_q=(l1q, l1q, gg.lambda1_q[2]),
+                       lambda2_q=(l2q, l2q, gg.lambda2_q[2]),
+                       lambda1_p=(l1p, l1p, gg.lambda1_p[2]),
+                       lambda2_p=(l2p, l2p, gg.lambda2_p[2]))
+
+    (l1q, l2q, l1p, l2p), (r, axis, m, k) = search(keys, horizontal, axes)
+    gg = horizontal((l1q, l2q, l1p, l2p))
+    b0p = _barrier0(mode_i, gg.position_bound[0], gg.velocity_bound[0], l1p)
+    b0q = _barrier0(mode_i, gg.attitude_bound[1], gg.attitude_rate_bound[1], l1q)
+    why = (f"the barrier's stiffness B0p = {b0p:.3g} 1/s² (√ = {math.sqrt(b0p):.3g} rad/s, "
+           f"k_p = {gg.position_bound[0]:g} m) and B0q = {b0q:.3g} 1/s² against the motors' "
+           f"corner 1/τ̄ = {wm:.3g} rad/s at {control_rate} Hz")
+
+    def fail(what, r, axis, m, k):
+        raise ValueError(f"no loop gains keep the {axis!r} loop stable with the gain margin "
+                         f"{margin:g}: the best ({what} 1/s, on the grid BANDWIDTH_GRID × 1/τ̄ and "
+                         f"its refinement) leaves the spectral radius {r:.6f} ≥ 1 per control "
+                         f"period at m = {m:g} kg and actuator gain ×{k:g}; {why}")
+
+    if r >= 1.0:
+        fail(f"Λ1q = {l1q:.3g}, Λ2q = {l2q:.3g}, Λ1p = {l1p:.3g}, Λ2p = {l2p:.3g}", r, axis, m, k)
+    decay = -math.log(r) * control_rate
+    note = (f"the base Λ leave no stable outer loop at ε_p → ∞: Λ from the vehicle's bandwidth "
+            f"(Λ1q = {l1q:.4g}, Λ2q = {l2q:.4g}, Λ1p = {l1p:.4g}, Λ2p = {l2p:.4g} 1/s for "
+            f"roll/pitch and x/y): the fastest slowest mode over the masses and the actuator "
+            f"gains ×{1 / margin:g}..×{margin:g}, spectral radius {r:.6f} per control period "
+            f"(decay {decay:.3g} 1/s, binding on {axis!r} at {m:g} kg, ×{k:g}); {why}")
+    lz: tuple = (None, None)
+    if radius(base, ("z",))[0] >= 1.0:  # the height loop too needs its Λ from the bandwidth
+
+        def vertical(lam):
+            return replace(base, lambda1_p=(*base.lambda1_p[:2], float(lam[0])),
+                           lambda2_p=(*base.lambda2_p[:2], float(lam[1])))
+
+        lam, (rz, az, mz, kz) = search(("lambda1_p", "lambda2_p"), vertical, ("z",))
+        if rz >= 1.0:
+            fail(f"Λ1p,z = {lam[0]:.3g}, Λ2p,z = {lam[1]:.3g}", rz, az, mz, kz)
+        lz = (lam[0], lam[1])
+        note += (f"; z likewise: Λ1p,z = {lam[0]:.4g}, Λ2p,z = {lam[1]:.4g} 1/s (spectral "
+                 f"radius {rz:.6f}, decay {-math.log(rz) * control_rate:.3g} 1/s)")
+    return BandwidthDesign(l1q, l2q, l1p, l2p, r, decay, axis, m, k, note, *lz)
+
+
 def _raise_disturbance(g: RobustGains, disturbance, notes: list, chosen: dict) -> RobustGains:
     """Step 0 of :func:`design`: ``g`` with ``disturbance_p``, ``disturbance_q`` raised to
     ``disturbance = (d_p N, d_q N·m)`` where larger; records them in ``chosen`` and ``notes``."""
@@ -845,6 +1004,10 @@ def design(vehicle, masses, nominal_mass: float, nominal_inertia, control_rate: 
                              lambda2_q=tuple(s * a for a in g.lambda2_q))
                 lo, hi = (s, hi) if inner_gm(gs) >= margin else (lo, s)
             s = lo
+            if s <= 0.0:
+                raise ValueError(f"the attitude and yaw loops alone keep no gain margin {margin:g} "
+                                 f"at any scale of Λ1q, Λ2q (ε_q = {g.eps_q:.3g} rad/s): with the "
+                                 f"base gains it is {gm:.2f}")
             g = replace(g, lambda1_q=tuple(s * a for a in g.lambda1_q),
                         lambda2_q=tuple(s * a for a in g.lambda2_q))
             chosen.update(lambda1_q=list(g.lambda1_q), lambda2_q=list(g.lambda2_q))
@@ -866,12 +1029,25 @@ def design(vehicle, masses, nominal_mass: float, nominal_inertia, control_rate: 
                         default=math.nan)
             if math.isnan(worst):  # unstable at ε_p → ∞ at every mass: first make it stable
                 worst = _stable_nominal_gain(g, masses, boundaries)
-            budget = 0.5 * worst / (g.mass * margin)  # nominal part: half the allowed gain
-            s = max((budget - g.lambda1_p[0]) / g.lambda2_p[0], 0.05)
-            g = replace(g, lambda2_p=tuple(s * a for a in g.lambda2_p))
-            chosen["lambda2_p"] = list(g.lambda2_p)
-            notes.append(f"even ε_p → ∞ misses the margin: Λ2p scaled by {s:.3f} so the "
-                         f"nominal part uses half of G*/margin")
+            if math.isnan(worst):  # at every Λ2p scale too: the Λ from the vehicle's bandwidth
+                bw = bandwidth_gains(vehicle, g, mode, masses, control_rate, sensor_rate,
+                                     latency, margin, motor_scale, inertias, robust, fast)
+                lz = (g.lambda1_p[2], g.lambda2_p[2]) if bw.lambda1_z is None else (
+                    bw.lambda1_z, bw.lambda2_z)
+                g = replace(g, lambda1_q=(bw.lambda1_q, bw.lambda1_q, g.lambda1_q[2]),
+                            lambda2_q=(bw.lambda2_q, bw.lambda2_q, g.lambda2_q[2]),
+                            lambda1_p=(bw.lambda1_p, bw.lambda1_p, lz[0]),
+                            lambda2_p=(bw.lambda2_p, bw.lambda2_p, lz[1]))
+                chosen.update(lambda1_q=list(g.lambda1_q), lambda2_q=list(g.lambda2_q),
+                              lambda1_p=list(g.lambda1_p), lambda2_p=list(g.lambda2_p))
+                notes.append(bw.note)
+            else:
+                budget = 0.5 * worst / (g.mass * margin)  # nominal part: half the allowed gain
+                s = max((budget - g.lambda1_p[0]) / g.lambda2_p[0], 0.05)
+                g = replace(g, lambda2_p=tuple(s * a for a in g.lambda2_p))
+                chosen["lambda2_p"] = list(g.lambda2_p)
+                notes.append(f"even ε_p → ∞ misses the margin: Λ2p scaled by {s:.3f} so the "
+                             f"nominal part uses half of G*/margin")
             bs = boundaries(g)
             need = [_eps_for_gain(g, m, b.G_star / margin) if np.isfinite(b.G_star) else
                     (0.0 if b.G_star == float("inf") else None) for m, b in zip(masses, bs)]

@@ -35,14 +35,23 @@ def assumption2_nominal(mission) -> tuple[float, tuple[float, float, float]]:
     """Nominal mass (kg) and diagonal inertia (kg·m²) by the thesis's Assumption-2 remark ("one
     can design m̄ from (mass)"): the value that makes the largest ``|m̄/m − 1|`` over the
     mission's payload phases smallest, the harmonic mean of the lightest and heaviest mass, and
-    the same per axis for the phases' inertias about the centre of mass."""
+    the same per axis for the phases' inertias about the centre of mass (mass to 4 decimals,
+    inertia to 5 decimals or 3 significant digits, whichever keeps more)."""
     phases = mission.payload_phases()
     masses = [cfg.total_mass() for _, _, cfg in phases]
     inertias = np.array([np.diag(cfg.inertia_about_com()) for _, _, cfg in phases])
     mass = _harmonic(min(masses), max(masses))
     lo, hi = inertias.min(0), inertias.max(0)
-    ixx, iyy, izz = (round(float(_harmonic(lo[i], hi[i])), 5) for i in range(3))
+    ixx, iyy, izz = (_round_inertia(float(_harmonic(lo[i], hi[i]))) for i in range(3))
     return round(mass, 4), (ixx, iyy, izz)
+
+
+def _round_inertia(j: float) -> float:
+    """``j`` (kg·m²) to 5 decimals, or to 3 significant digits where 5 decimals keep fewer (below
+    10⁻³ kg·m²: a Crazyflie's 1.68e-5 would otherwise become 2e-5)."""
+    if j <= 0 or not math.isfinite(j):
+        return j
+    return round(j, max(5, 2 - math.floor(math.log10(j))))
 
 
 @dataclass(frozen=True)
