@@ -897,6 +897,52 @@ def _raise_disturbance(g: RobustGains, disturbance, notes: list, chosen: dict) -
     return g
 
 
+def _inner_step(g: RobustGains, inner_gm, margin: float, robust: bool, notes: list,
+                chosen: dict) -> tuple[RobustGains, bool]:
+    """Step 1 of :func:`design` (the attitude and yaw loops alone): ``(gains, scaled_out)``,
+    ``scaled_out`` True when no common scale of ``Λ1q, Λ2q`` meets the margin (a robust law's
+    roll/pitch Λ are then left to the bandwidth step)."""
+    gm = inner_gm(g)
+    scaled_out = False
+    if gm >= margin:
+        notes.append(f"ε_q = {g.eps_q:g} rad/s kept: the attitude and yaw loops alone have gain "
+                     f"margin {gm:.2f} ≥ {margin:g}")
+    else:
+        ok = None
+        for f in np.geomspace(1.0, 1e3, 31)[1:]:
+            if robust and inner_gm(replace(g, eps_q=g.eps_q * f)) >= margin:
+                ok = g.eps_q * f
+                break
+        if ok is not None:
+            g = replace(g, eps_q=float(ok))
+            notes.append(f"ε_q raised to {ok:.3g} rad/s: with the base value the inner loops' "
+                         f"gain margin was {gm:.2f} < {margin:g}")
+        else:
+            g = replace(g, eps_q=g.eps_q * 1e3) if robust else g
+            lo, hi = 0.0, 1.0
+            for _ in range(30):
+                s = 0.5 * (lo + hi)
+                gs = replace(g, lambda1_q=tuple(s * a for a in g.lambda1_q),
+                             lambda2_q=tuple(s * a for a in g.lambda2_q))
+                lo, hi = (s, hi) if inner_gm(gs) >= margin else (lo, s)
+            s = lo
+            if s <= 0.0 and not robust:
+                raise ValueError(f"the attitude and yaw loops alone keep no gain margin {margin:g} "
+                                 f"at any scale of Λ1q, Λ2q: with the base gains it is {gm:.2f}")
+            if s <= 0.0:  # no common scale: the roll/pitch Λ come from the bandwidth step
+                scaled_out = True
+                notes.append(f"inner loops lack margin ({gm:.2f} < {margin:g}) even with ε_q = "
+                             f"{g.eps_q:.3g} rad/s at every scale of Λ1q, Λ2q: left to the "
+                             f"bandwidth step")
+            else:
+                g = replace(g, lambda1_q=tuple(s * a for a in g.lambda1_q),
+                            lambda2_q=tuple(s * a for a in g.lambda2_q))
+                chosen.update(lambda1_q=list(g.lambda1_q), lambda2_q=list(g.lambda2_q))
+                notes.append(f"inner loops lack margin ({gm:.2f} < {margin:g}) even with ε_q = "
+                             f"{g.eps_q:.3g} rad/s: Λ1q, Λ2q scaled by {s:.3f}")
+    return g, scaled_out
+
+
 def design(vehicle, masses, nominal_mass: float, nominal_inertia, control_rate: int,
            sensor_rate: int | None = None, latency: float = 0.0,
            base_gains: RobustGains | None = None, mode="rsb", margin: float = DEFAULT_MARGIN,
@@ -981,38 +1027,7 @@ def design(vehicle, masses, nominal_mass: float, nominal_inertia, control_rate: 
                                motor_scale, axis=a, inertia=inertia, robust=robust, fast=fast)
                    for m, inertia in zip(masses, inertias) for a in ("pitch", "roll", "yaw"))
 
-    gm = inner_gm(g)
-    if gm >= margin:
-        notes.append(f"ε_q = {g.eps_q:g} rad/s kept: the attitude and yaw loops alone have gain "
-                     f"margin {gm:.2f} ≥ {margin:g}")
-    else:
-        ok = None
-        for f in np.geomspace(1.0, 1e3, 31)[1:]:
-            if robust and inner_gm(replace(g, eps_q=g.eps_q * f)) >= margin:
-                ok = g.eps_q * f
-                break
-        if ok is not None:
-            g = replace(g, eps_q=float(ok))
-            notes.append(f"ε_q raised to {ok:.3g} rad/s: with the base value the inner loops' "
-                         f"gain margin was {gm:.2f} < {margin:g}")
-        else:
-            g = replace(g, eps_q=g.eps_q * 1e3) if robust else g
-            lo, hi = 0.0, 1.0
-            for _ in range(30):
-                s = 0.5 * (lo + hi)
-                gs = replace(g, lambda1_q=tuple(s * a for a in g.lambda1_q),
-                             lambda2_q=tuple(s * a for a in g.lambda2_q))
-                lo, hi = (s, hi) if inner_gm(gs) >= margin else (lo, s)
-            s = lo
-            if s <= 0.0:
-                raise ValueError(f"the attitude and yaw loops alone keep no gain margin {margin:g} "
-                                 f"at any scale of Λ1q, Λ2q (ε_q = {g.eps_q:.3g} rad/s): with the "
-                                 f"base gains it is {gm:.2f}")
-            g = replace(g, lambda1_q=tuple(s * a for a in g.lambda1_q),
-                        lambda2_q=tuple(s * a for a in g.lambda2_q))
-            chosen.update(lambda1_q=list(g.lambda1_q), lambda2_q=list(g.lambda2_q))
-            notes.append(f"inner loops lack margin ({gm:.2f} < {margin:g}) even with ε_q = "
-                         f"{g.eps_q:.3g} rad/s: Λ1q, Λ2q scaled by {s:.3f}")
+    g, scaled_out = _inner_step(g, inner_gm, margin, robust, notes, chosen)
     chosen["eps_q"] = g.eps_q
 
     def boundaries(gg):
@@ -1021,13 +1036,14 @@ def design(vehicle, masses, nominal_mass: float, nominal_inertia, control_rate: 
                 for m, inertia in zip(masses, inertias)]
 
     bs = boundaries(g)
+    bandwidth = False  # the horizontal Λ came from the bandwidth step
     if robust:
         need = [_eps_for_gain(g, m, b.G_star / margin) if np.isfinite(b.G_star) else
                 (0.0 if b.G_star == float("inf") else None) for m, b in zip(masses, bs)]
         if any(e is None for e in need):
             worst = min((b.G_star * m for m, b in zip(masses, bs) if np.isfinite(b.G_star)),
                         default=math.nan)
-            if math.isnan(worst):  # unstable at ε_p → ∞ at every mass: first make it stable
+            if math.isnan(worst) and not scaled_out:  # unstable at ε_p → ∞ at every mass
                 worst = _stable_nominal_gain(g, masses, boundaries)
             if math.isnan(worst):  # at every Λ2p scale too: the Λ from the vehicle's bandwidth
                 bw = bandwidth_gains(vehicle, g, mode, masses, control_rate, sensor_rate,
@@ -1041,6 +1057,7 @@ def design(vehicle, masses, nominal_mass: float, nominal_inertia, control_rate: 
                 chosen.update(lambda1_q=list(g.lambda1_q), lambda2_q=list(g.lambda2_q),
                               lambda1_p=list(g.lambda1_p), lambda2_p=list(g.lambda2_p))
                 notes.append(bw.note)
+                bandwidth = True
             else:
                 budget = 0.5 * worst / (g.mass * margin)  # nominal part: half the allowed gain
                 s = max((budget - g.lambda1_p[0]) / g.lambda2_p[0], 0.05)
@@ -1080,6 +1097,14 @@ def design(vehicle, masses, nominal_mass: float, nominal_inertia, control_rate: 
     rad = max(spectral_radius(vehicle, g, mode, m, control_rate, sensor_rate, latency,
                               motor_scale, inertia=inertia, robust=robust, fast=fast)
               for m, inertia in zip(masses, inertias))
+    if bandwidth and rad >= 1.0:  # e.g. yaw, which the bandwidth step does not choose
+        rs = {(a, m): spectral_radius(vehicle, g, mode, m, control_rate, sensor_rate, latency,
+                                      motor_scale, (a,), inertia, robust, fast)
+              for m, inertia in zip(masses, inertias) for a in ("x", "y", "z", "yaw")}
+        a, m = max(rs, key=lambda key: rs[key])
+        raise ValueError(f"the design leaves the {a!r} loop unstable at m = {m:g} kg: spectral "
+                         f"radius {rs[(a, m)]:.6f} ≥ 1 per control period after the bandwidth "
+                         f"step")
     return DesignResult(gains=chosen, G_max=float(max(Gs)), G_star=float(bs[k].G_star),
                         margin=float(ratios[k]), spectral_radius=float(rad),
                         inner_margin=float(inner_gm(g)), notes=tuple(notes), z_design=zd)
