@@ -107,3 +107,20 @@ def test_nominal_inertia_keeps_three_significant_digits(cf):
     """The Assumption-2 J̄ of a 1.7e-5 kg·m² vehicle is not rounded to 2e-5 (19 % off)."""
     mission, d = cf
     assert d.nominal["inertia"] == [1.74e-05, 1.74e-05, 2.99e-05]
+
+
+def test_designed_rsb_flies_through_the_gate_inside_its_bounds(cf):
+    """The check, not the tuning: the first 5 s of the mission (take-off hover, through the gate
+    at 4.5 s) with the designed gains keep every error inside its bound, no contact."""
+    from blfquad.config import merge
+    from blfquad.studies import fly_mission
+
+    _, d = cf
+    over = merge({"gains": {"rsb": {"attitude_error_half": True}}, "duration": 5.0},
+                 d.overrides())
+    mission = load_mission("crazyflie", over)
+    (flight,) = fly_mission(mission, ["rsb"]).flights
+    res = flight.result
+    assert res.outcome.ok, res.outcome
+    assert np.all(res.peak_ratio < 1.0), res.peak_ratio
+    assert not flight.hit_obstacles
