@@ -178,10 +178,12 @@ def build_host_app(law: RobustLaw, provenance: str, tree: str | Path | None = No
     fw = firmware_tree(tree)  # FirmwareError naming the path if it is not one
     cc = c_law.compiler()
     files = app_files(law, provenance)
-    harness = (c_law.source_dir() / "oot_host.c").read_text(encoding="utf-8")
+    harness = {name: (c_law.source_dir() / name).read_text(encoding="utf-8")
+               for name in ("oot_host.c", "blf_convert.h")}
     flags = (*c_law.CFLAGS, "-Wno-unused-variable", "-Wno-unused-const-variable",
              "-DUNIT_TEST_MODE", "-DCONFIG_CONTROLLER_OOT")
-    key = hashlib.sha256(repr((sorted(files.items()), harness, cc, flags, str(fw.resolve())))
+    key = hashlib.sha256(repr((sorted(files.items()), sorted(harness.items()), cc, flags,
+                               str(fw.resolve())))
                          .encode()).hexdigest()[:16]
     folder = (cache or user_cache_dir().parent / "crazyflie_app") / key
     lib = folder / "libblf_app.so"
@@ -193,7 +195,8 @@ def build_host_app(law: RobustLaw, provenance: str, tree: str | Path | None = No
             p = Path(tmp, rel)
             p.parent.mkdir(parents=True, exist_ok=True)
             p.write_text(text, encoding="utf-8")
-        Path(tmp, "src", "oot_host.c").write_text(harness, encoding="utf-8")
+        for name, text in harness.items():
+            Path(tmp, "src", name).write_text(text, encoding="utf-8")
         incs = [f"-I{fw / d}" for d in FIRMWARE_INCLUDES]
         out = Path(tmp, lib.name)
         cmd = [cc, *flags, "-fPIC", "-shared", "-Isrc", *incs, "-o", str(out),

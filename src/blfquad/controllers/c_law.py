@@ -57,7 +57,7 @@ RECORDS = (
 )
 #: The law's sources (package data); ``blf_host.c`` is the host's door, not the firmware's.
 LAW_SOURCES = ("blf_law.h", "blf_law.c")
-HOST_SOURCES = ("blf_host.c",)
+HOST_SOURCES = ("blf_host.c", "blf_convert.h")
 CFLAGS = ("-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off")
 
 

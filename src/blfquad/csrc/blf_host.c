@@ -15,24 +15,11 @@
 #define float double /* the double-precision test build (see blf_law.c) */
 #endif
 
+#include "blf_convert.h"
 #include "blf_law.h"
 
 #define FLOATS(T) (sizeof(T) / sizeof(float))
 #define T_SLOT (offsetof(blf_memory_t, t) / sizeof(float)) /* the memory's time, s */
-
-static void narrow(const double *src, void *dst, unsigned n)
-{
-    float *d = (float *)dst;
-    for (unsigned i = 0; i < n; i++)
-        d[i] = (float)src[i];
-}
-
-static void widen(const void *src, double *dst, unsigned n)
-{
-    const float *s = (const float *)src;
-    for (unsigned i = 0; i < n; i++)
-        dst[i] = (double)s[i];
-}
 
 unsigned blf_host_sizes(unsigned which)
 {
@@ -50,7 +37,7 @@ unsigned blf_host_sizes(unsigned which)
 int blf_host_check(const double *cp)
 {
     blf_params_t p;
-    narrow(cp, &p, FLOATS(p));
+    blf_narrow(cp, &p, FLOATS(p));
     return blf_check_params(&p);
 }
 
@@ -64,17 +51,17 @@ void blf_host_step(double t, const double *y, const double *r, const double *cp,
     blf_reference_t rm;
     blf_command_t um;
     blf_error_t em;
-    narrow(cp, &p, FLOATS(p));
-    narrow(mem, &m, FLOATS(m));
-    narrow(y, &ym, FLOATS(ym));
-    narrow(r, &rm, FLOATS(rm));
+    blf_narrow(cp, &p, FLOATS(p));
+    blf_narrow(mem, &m, FLOATS(m));
+    blf_narrow(y, &ym, FLOATS(ym));
+    blf_narrow(r, &rm, FLOATS(rm));
     /* the interval in double, as the compiled law takes it; the memory keeps the time */
     double dt = m.init != 0.0f ? t - mem[T_SLOT] : 0.0;
     blf_step(&p, &m, (float)dt, &ym, &rm, &um, &em);
-    widen(&m, mem, FLOATS(m));
+    blf_widen(&m, mem, FLOATS(m));
     mem[T_SLOT] = t;
-    widen(&um, u, FLOATS(um));
-    widen(&em, e, n_e < (long)FLOATS(em) ? (unsigned)n_e : FLOATS(em));
+    blf_widen(&um, u, FLOATS(um));
+    blf_widen(&em, e, n_e < (long)FLOATS(em) ? (unsigned)n_e : FLOATS(em));
 }
 
 /* Mean wall time of one blf_step, ns, over n steps of the same inputs dt apart (so the
@@ -87,9 +74,9 @@ double blf_host_step_ns(const double *y, const double *r, const double *cp, doub
     blf_reference_t rm;
     blf_command_t um;
     blf_error_t em;
-    narrow(cp, &p, FLOATS(p));
-    narrow(y, &ym, FLOATS(ym));
-    narrow(r, &rm, FLOATS(rm));
+    blf_narrow(cp, &p, FLOATS(p));
+    blf_narrow(y, &ym, FLOATS(ym));
+    blf_narrow(r, &rm, FLOATS(rm));
     blf_reset(&m);
     volatile float sink = 0.0f;
     struct timespec a, b;

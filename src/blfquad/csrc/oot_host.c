@@ -16,6 +16,7 @@
 #include "controller.h"
 #include "stabilizer_types.h"
 
+#include "blf_convert.h"
 #include "blf_records.h"
 
 #define RAD_TO_DEG 57.29577951f
@@ -34,14 +35,6 @@ int oot_host_init(void)
 /* The app's last barriered errors (position, attitude, z_2p, z_2q). */
 const blf_error_t *controllerBlfError(void);
 
-/* A float64 vector of blfquad's as its float32 record (blf_records.h). */
-static void narrow(const double *src, void *dst, unsigned n)
-{
-    float *d = (float *)dst;
-    for (unsigned i = 0; i < n; i++)
-        d[i] = (float)src[i];
-}
-
 /* One stabilizer tick (tick 0 starts a flight: the firmware's start-up first): y the
  * measurement, r the reference (blfquad's records); out the wrench u, the error e (n_e). */
 void oot_host_step(unsigned tick, const double *y, const double *r, double *u, double *e,
@@ -51,8 +44,8 @@ void oot_host_step(unsigned tick, const double *y, const double *r, double *u, d
         oot_host_init();
     blf_measurement_t ym;
     blf_reference_t rm;
-    narrow(y, &ym, sizeof(ym) / sizeof(float));
-    narrow(r, &rm, sizeof(rm) / sizeof(float));
+    blf_narrow(y, &ym, sizeof(ym) / sizeof(float));
+    blf_narrow(r, &rm, sizeof(rm) / sizeof(float));
     state_t state;
     sensorData_t sensors;
     setpoint_t setpoint;
@@ -96,10 +89,7 @@ void oot_host_step(unsigned tick, const double *y, const double *r, double *u, d
     setpoint.attitudeRate.yaw = RAD_TO_DEG * rm.yaw_rate;
     controllerOutOfTree(&control, &setpoint, &sensors, &state, (stabilizerStep_t)tick);
     blf_command_t um = {control.thrustSi, {control.torqueX, control.torqueY, control.torqueZ}};
-    const float *f = (const float *)&um;
-    for (unsigned i = 0; i < sizeof(um) / sizeof(float); i++)
-        u[i] = f[i];
-    const float *ef = (const float *)controllerBlfError();
-    for (long i = 0; i < n_e && i < (long)(sizeof(blf_error_t) / sizeof(float)); i++)
-        e[i] = ef[i];
+    blf_widen(&um, u, sizeof(um) / sizeof(float));
+    unsigned ne = sizeof(blf_error_t) / sizeof(float);
+    blf_widen(controllerBlfError(), e, n_e < (long)ne ? (unsigned)n_e : ne);
 }
