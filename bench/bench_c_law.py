@@ -31,9 +31,9 @@ from numba import njit
 from blfquad import layout as L
 from blfquad.controllers import c_law
 from blfquad.controllers.robust import ROBUST_MEMORY, robust_step
+from blfquad.studies import build_controller, load_mission
 
 N_MEMORY = ROBUST_MEMORY.n
-from blfquad.studies import build_controller, load_mission
 
 STEPS = 200_000
 DT = 1e-3
