@@ -11,6 +11,10 @@ from blfquad.adapters.crazyflie_firmware import register_if_configured
 from blfquad.thesis.baselines import column
 from blfquad.thesis.crazyflie import FIRMWARE, crazyflie_spec, run_crazyflie
 
+# a campaign in worker processes (each compiles the engine and, with a tree, imports the
+# firmware's bindings): minutes, so in CI's slow run
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):

@@ -20,10 +20,6 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import hashlib
-import os
-import subprocess
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -174,39 +170,24 @@ def write_app(out: Path, law: RobustLaw, provenance: str) -> list[Path]:
 def build_host_app(law: RobustLaw, provenance: str, tree: str | Path | None = None,
                    cache: Path | None = None) -> Path:
     """Compile the app for ``law`` with the firmware's headers (``UNIT_TEST_MODE``) and the host
-    harness ``oot_host.c`` into a shared library; its path (cached by the sources' hash)."""
-    fw = firmware_tree(tree)  # FirmwareError naming the path if it is not one
-    cc = c_law.compiler()
+    harness ``oot_host.c`` into a shared library; its path (cached by the sources' hash).
+
+    Raises
+    ------
+    FirmwareError
+        ``tree`` (or ``$CRAZYFLIE_FIRMWARE``) is not a firmware tree.
+    CLawError
+        No compiler, or the build failed.
+    """
+    fw = firmware_tree(tree)
     files = app_files(law, provenance)
-    harness = {name: (c_law.source_dir() / name).read_text(encoding="utf-8")
-               for name in ("oot_host.c", "blf_convert.h")}
-    flags = (*c_law.CFLAGS, "-Wno-unused-variable", "-Wno-unused-const-variable",
-             "-DUNIT_TEST_MODE", "-DCONFIG_CONTROLLER_OOT")
-    key = hashlib.sha256(repr((sorted(files.items()), sorted(harness.items()), cc, flags,
-                               str(fw.resolve())))
-                         .encode()).hexdigest()[:16]
-    folder = (cache or user_cache_dir().parent / "crazyflie_app") / key
-    lib = folder / "libblf_app.so"
-    if lib.exists():
-        return lib
-    folder.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=folder) as tmp:
-        for rel, text in files.items():
-            p = Path(tmp, rel)
-            p.parent.mkdir(parents=True, exist_ok=True)
-            p.write_text(text, encoding="utf-8")
-        for name, text in harness.items():
-            Path(tmp, "src", name).write_text(text, encoding="utf-8")
-        incs = [f"-I{fw / d}" for d in FIRMWARE_INCLUDES]
-        out = Path(tmp, lib.name)
-        cmd = [cc, *flags, "-fPIC", "-shared", "-Isrc", *incs, "-o", str(out),
-               "src/controller_blf.c", "src/blf_law.c", "src/oot_host.c", "-lm"]
-        done = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
-        if done.returncode != 0:
-            raise AppError(f"building the app against {fw} failed ({' '.join(cmd)}):\n"
-                           f"{done.stderr.strip()[-3000:]}")
-        os.replace(out, lib)
-    return lib
+    for name in ("oot_host.c", "blf_convert.h"):
+        files[f"src/{name}"] = (c_law.source_dir() / name).read_text(encoding="utf-8")
+    args = ["-Wno-unused-variable", "-Wno-unused-const-variable", "-DUNIT_TEST_MODE",
+            "-DCONFIG_CONTROLLER_OOT", "-Isrc", *(f"-I{fw / d}" for d in FIRMWARE_INCLUDES)]
+    return c_law.build_shared(files, ["src/controller_blf.c", "src/blf_law.c", "src/oot_host.c"],
+                              args, cache or user_cache_dir().parent / "crazyflie_app",
+                              "libblf_app.so")
 
 
 @functools.cache

@@ -95,6 +95,40 @@ def compiler() -> str:
     return cc
 
 
+def build_shared(files: dict[str, str], sources: list[str], args: list[str], folder: Path,
+                 name: str) -> Path:
+    """Compile ``sources`` of ``files`` (relative path -> text, written to a scratch folder)
+    with ``cc CFLAGS args -fPIC -shared`` into ``folder/<hash>/name``; its path.  Cached by the
+    hash of the files, the compiler and the arguments; the library appears atomically, so a
+    concurrent build sees the whole library or none.
+
+    Raises
+    ------
+    CLawError
+        No compiler, or the build failed (with the compiler's message).
+    """
+    cc = compiler()
+    cmd = [cc, *CFLAGS, *args, "-fPIC", "-shared"]
+    key = hashlib.sha256(repr((sorted(files.items()), cmd, sources)).encode()).hexdigest()[:16]
+    lib = folder / key / name
+    if lib.exists():
+        return lib
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
+        for rel, text in files.items():
+            path = Path(tmp, rel)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(text, encoding="utf-8")
+        out = Path(tmp, name)
+        full = [*cmd, "-o", str(out), *sources, "-lm"]
+        done = subprocess.run(full, cwd=tmp, capture_output=True, text=True)
+        if done.returncode != 0:
+            raise CLawError(f"building {name} failed ({' '.join(full)}):\n"
+                            f"{done.stderr.strip()[-3000:]}")
+        os.replace(out, lib)
+    return lib
+
+
 def build_host_library(cache: Path | None = None, double: bool = False) -> Path:
     """Compile the law and its host door into a shared library; its path.
 
@@ -105,34 +139,12 @@ def build_host_library(cache: Path | None = None, double: bool = False) -> Path:
     double : bool
         Build the same source in double precision (``-DBLF_DOUBLE``: the records and the
         arithmetic in double), the test build that separates a porting error from rounding.
-
-    Raises
-    ------
-    CLawError
-        No compiler, or the build failed (with the compiler's message).
     """
-    cc = compiler()
     files = law_files()
     for name in HOST_SOURCES:
         files[name] = (source_dir() / name).read_text(encoding="utf-8")
-    flags = CFLAGS + (("-DBLF_DOUBLE",) if double else ())
-    key = hashlib.sha256(repr((sorted(files.items()), cc, flags)).encode()).hexdigest()[:16]
-    folder = (cache or user_cache_dir().parent / "c_law") / key
-    lib = folder / "libblf_law.so"
-    if lib.exists():
-        return lib
-    folder.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=folder) as tmp:
-        for name, text in files.items():
-            Path(tmp, name).write_text(text, encoding="utf-8")
-        out = Path(tmp, lib.name)
-        cmd = [cc, *flags, "-fPIC", "-shared", "-o", str(out), "blf_law.c", "blf_host.c", "-lm"]
-        done = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
-        if done.returncode != 0:
-            raise CLawError(f"building the C law failed ({' '.join(cmd)}):\n"
-                            f"{done.stderr.strip()[-2000:]}")
-        os.replace(out, lib)  # atomic: a concurrent build sees the whole library or none
-    return lib
+    return build_shared(files, ["blf_law.c", "blf_host.c"], ["-DBLF_DOUBLE"] if double else [],
+                        cache or user_cache_dir().parent / "c_law", "libblf_law.so")
 
 
 @functools.cache
