@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
+from .. import layout as L
 from .._cache import user_cache_dir
 from ..atomic import atomic_write_text
 from ..controllers import c_law
@@ -284,7 +285,8 @@ def check_app(mission, law: RobustLaw, provenance: str, tree: str | Path | None 
     a = simulate(**flight_kwargs(mission, law))
     b = simulate(**flight_kwargs(mission, app))
     n = min(len(a.t), len(b.t))
-    dp = float(np.max(np.linalg.norm(a.x[:n, :3] - b.x[:n, :3], axis=1))) if n else 0.0
+    dp = (float(np.max(np.linalg.norm(a.x[:n, L.QX_POS] - b.x[:n, L.QX_POS], axis=1))) if n
+          else 0.0)
     return AppCheck(str(mission.spec.name), law.name, str(a.outcome), str(b.outcome), dp,
                     float(np.max(a.peak_ratio)), float(np.max(b.peak_ratio)),
                     float(b.flown_span()))
