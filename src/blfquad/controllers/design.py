@@ -1248,7 +1248,8 @@ class NoiseResponse:
     rate: np.ndarray
 
 
-def noise_response(model: LoopModel, control_rate: int, noise: OnboardNoise) -> NoiseResponse:
+def noise_response(model: LoopModel, control_rate: int,
+                   noise: OnboardNoise | StateNoise) -> NoiseResponse:
     """Covariance of the barriered errors of ``model`` (its ``E`` rows, as the law computes them
     from its *estimates*) under the white noise of ``noise``, through the onboard estimator.
 
@@ -1270,10 +1271,18 @@ def noise_response(model: LoopModel, control_rate: int, noise: OnboardNoise) -> 
     Requires ``imu_rate = control_rate`` (one tick does IMU, estimator and law, as the tray's
     onboard stack) and a horizontal (``"x"``, ``"y"``) or the ``"z"`` loop.
 
+    With a :class:`StateNoise` (a waypoint mission's state sensor) there is no estimator: each
+    capture is ``C x + n`` with ``n`` white per sample (std per measured state,
+    :meth:`StateNoise.channel_std`), sampled, delayed and held as :func:`sampled_loop` does;
+    every loop of :data:`AXES` is modelled, and the statistics are over the control ticks of one
+    hyperperiod.
+
     Returns
     -------
     NoiseResponse
     """
+    if isinstance(noise, StateNoise):
+        return _state_noise_response(model, control_rate, noise)
     from scipy.linalg import solve_discrete_lyapunov
     fc = _rate("control_rate", control_rate)
     if noise.imu_rate != fc or fc % noise.mocap_rate:
@@ -1423,6 +1432,171 @@ def noise_response(model: LoopModel, control_rate: int, noise: OnboardNoise) -> 
         dvar += np.diag(Dz @ Sm @ Dz.T) / dec
         M = post[t] @ pre[t]
         P = M[:Nx] @ S @ M[:Nx].T
+    rms, rstep = np.sqrt(np.maximum(var, 0.0)), np.sqrt(np.maximum(dvar, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rate = np.where(rms > 0, rstep * fc / (2.0 * np.pi * rms), 0.0)
+    return NoiseResponse(model.axis, model.errors, rms, rstep, rate)
+
+
+
+@dataclass(frozen=True)
+class StateNoise:
+    """The white noise of a state sensor (:class:`~blfquad.sensors.state.QuadrotorSensor`, a
+    waypoint mission's ``[sensor]``) as the covariance model of :func:`noise_response` sees it.
+
+    The sensor measures every state directly — position, velocity (world frame, measured, not
+    differenced), attitude (a small body rotation) and body rate — and adds to each sample an
+    independent Gaussian draw of the stated standard deviation; the sample reaches the law
+    ``latency_samples`` samples late and is held until the next.  SI units.
+
+    Attributes
+    ----------
+    sensor_rate : int
+        Hz: one noise draw per sample.
+    std_position : float
+        m, per axis.
+    std_velocity : float
+        m/s, per axis.
+    std_attitude : float
+        rad, the small body rotation per axis (at level: roll, pitch, yaw).
+    std_rate : float
+        rad/s, per body axis.
+    latency_samples : int
+        Samples between capture and delivery (0 for a waypoint mission's sensor).
+    """
+
+    sensor_rate: int
+    std_position: float = 0.0
+    std_velocity: float = 0.0
+    std_attitude: float = 0.0
+    std_rate: float = 0.0
+    latency_samples: int = 0
+
+    def __post_init__(self):
+        _rate("StateNoise.sensor_rate", self.sensor_rate)
+        for k in ("std_position", "std_velocity", "std_attitude", "std_rate"):
+            v = getattr(self, k)
+            if not np.isfinite(v) or v < 0:
+                raise ValueError(f"StateNoise.{k} must be a finite number >= 0, got {v!r}")
+        if int(self.latency_samples) != self.latency_samples or self.latency_samples < 0:
+            raise ValueError(f"StateNoise.latency_samples must be an integer >= 0, got "
+                             f"{self.latency_samples!r}")
+
+    @property
+    def noisy(self) -> bool:
+        """Whether any channel carries noise."""
+        return any((self.std_position, self.std_velocity, self.std_attitude, self.std_rate))
+
+    @classmethod
+    def of(cls, sensor, control_rate: int) -> StateNoise:
+        """From a :class:`~blfquad.sensors.state.QuadrotorSensor` (its ``std`` per channel and
+        its rate; ``rate = None`` samples at ``control_rate``, Hz)."""
+        from ..sensors.state import STATE_NOISE, QuadrotorSensor
+        if not isinstance(sensor, QuadrotorSensor):
+            raise TypeError(f"StateNoise.of takes a QuadrotorSensor, got "
+                            f"{type(sensor).__name__}")
+        std = np.asarray(sensor.std, float)
+        pos, vel, att, om = (float(np.max(std[STATE_NOISE.slice(f)]))
+                             for f in ("pos", "vel", "att", "omega"))
+        rate = control_rate if sensor.rate is None else sensor.rate
+        return cls(int(rate), pos, vel, att, om)
+
+    def channel_std(self, state: str) -> float:
+        """The noise std of a :class:`LoopModel` measured state by name (``"p"``, ``"z"``: m;
+        ``"v"``, ``"v_z"``: m/s; an angle: rad; a rate: rad/s; a mirrored ``"-…"`` alike)."""
+        name = state.lstrip("-")
+        if name in ("p", "z"):
+            return float(self.std_position)
+        if name in ("v", "v_z"):
+            return float(self.std_velocity)
+        if name in ("theta", "phi", "psi"):
+            return float(self.std_attitude)
+        if name in ("omega", "rate"):
+            return float(self.std_rate)
+        raise ValueError(f"StateNoise: no noise channel for the measured state {state!r}")
+
+
+def _state_noise_response(model: LoopModel, control_rate: int,
+                          noise: StateNoise) -> NoiseResponse:
+    """:func:`noise_response` for a :class:`StateNoise` sensor: :func:`sampled_loop`'s timing
+    (base tick ``1/lcm(f_c, f_s)``, a FIFO of ``L`` samples, the held sample read at each
+    control tick) with the noise ``n`` added to each capture, ``y = C x + n``."""
+    from scipy.linalg import solve_discrete_lyapunov
+    if model.fast:
+        raise NotImplementedError(f"StateNoise: a state sensor has no fresh channels, the loop "
+                                  f"model reads rows {model.fast} afresh")
+    fc, fs = _rate("control_rate", control_rate), int(noise.sensor_rate)
+    L = int(noise.latency_samples)
+    base = fc * fs // math.gcd(fc, fs)
+    ce, se = base // fc, base // fs
+    hyper = base // math.gcd(fc, fs)
+    n, ny, nf, ne = model.A.shape[0], model.C.shape[0], model.F.shape[0], model.E.shape[0]
+    ix = np.arange(n)
+    iu = n
+    iy = np.arange(n + 1, n + 1 + ny)
+    ib = [np.arange(n + 1 + ny * (k + 1), n + 1 + ny * (k + 2)) for k in range(L)]
+    i_f = np.arange(n + 1 + ny * (L + 1), n + 1 + ny * (L + 1) + nf)
+    iz = np.arange(n + 1 + ny * (L + 1) + nf, n + 1 + ny * (L + 1) + nf + ne)
+    Nx = int(iz[-1]) + 1
+    iw = np.arange(Nx, Nx + ny)
+    NZ = Nx + ny
+    std = np.array([noise.channel_std(model.states[j]) for j in range(ny)])
+    S = np.eye(NZ)  # sensor tick: capture C x + n
+    first = iy if L == 0 else ib[0]
+    if L:
+        S[iy, :] = 0.0
+        S[iy, ib[-1]] = np.eye(ny)
+        for k in range(L - 1, 0, -1):
+            S[ib[k], :] = 0.0
+            S[ib[k], ib[k - 1]] = np.eye(ny)
+    S[first, :] = 0.0
+    S[np.ix_(first, ix)] = model.C
+    S[first, iw] = 1.0
+    yf = np.r_[iy, i_f]
+    rows = np.vstack([model.K, model.F, model.E]) if nf else np.vstack([model.K, model.E])
+    law = np.zeros((rows.shape[0], NZ))
+    law[:, yf] = rows
+    Ctl = np.eye(NZ)  # control tick: u, f, and the errors remembered for the next step
+    Ctl[iu, :] = law[0]
+    if nf:
+        Ctl[i_f, :] = law[1:1 + nf]
+    Ctl[iz, :] = law[1 + nf:]
+    Ez = law[1 + nf:].copy()
+    Dz = Ez.copy()
+    Dz[:, iz] -= np.eye(ne)
+    Ad, Bd = zoh(model.A, model.B, 1.0 / base)
+    Pl = np.eye(NZ)
+    Pl[np.ix_(ix, ix)] = Ad
+    Pl[ix, iu] = Bd[:, 0]
+    W = np.diag(std ** 2)
+    zero = np.zeros((ny, ny))
+    pre, post, Wt, ctl = [], [], [], []
+    for k in range(hyper):
+        pre.append(S if k % se == 0 else np.eye(NZ))
+        Wt.append(W if k % se == 0 else zero)
+        ctl.append(k % ce == 0)
+        post.append(Pl @ Ctl if k % ce == 0 else Pl)
+    Phi, Q = np.eye(Nx), np.zeros((Nx, Nx))
+    for k in range(hyper):
+        M = post[k] @ pre[k]
+        A_, B_ = M[:Nx, :Nx], M[:Nx, Nx:]
+        Phi = A_ @ Phi
+        Q = A_ @ Q @ A_.T + B_ @ Wt[k] @ B_.T
+    if float(np.max(np.abs(np.linalg.eigvals(Phi)))) >= 1.0:
+        nan = np.full(ne, np.nan)
+        return NoiseResponse(model.axis, model.errors, nan, nan, nan)
+    P = solve_discrete_lyapunov(Phi, Q)
+    var, dvar = np.zeros(ne), np.zeros(ne)
+    nc = hyper // ce
+    for k in range(hyper):
+        Sg = np.zeros((NZ, NZ))
+        Sg[:Nx, :Nx], Sg[Nx:, Nx:] = P, Wt[k]
+        if ctl[k]:
+            Sm = pre[k] @ Sg @ pre[k].T
+            var += np.diag(Ez @ Sm @ Ez.T) / nc
+            dvar += np.diag(Dz @ Sm @ Dz.T) / nc
+        M = post[k] @ pre[k]
+        P = M[:Nx] @ Sg @ M[:Nx].T
     rms, rstep = np.sqrt(np.maximum(var, 0.0)), np.sqrt(np.maximum(dvar, 0.0))
     with np.errstate(divide="ignore", invalid="ignore"):
         rate = np.where(rms > 0, rstep * fc / (2.0 * np.pi * rms), 0.0)

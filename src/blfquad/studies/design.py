@@ -262,18 +262,42 @@ def write_toml(path: str | Path, data: dict) -> Path:
     return atomic_write_text(path, toml_text(data))
 
 
-def noise_rows(mission, gains, mode: str, masses, duration: float | None = None) -> list[dict]:
-    """The noise condition of a law with ``gains`` on ``mission`` (onboard architecture only):
-    per mass, loop and barriered error the predicted RMS ``σ``
-    (:func:`~blfquad.controllers.design.noise_response`), the hover offset ``μ``, the bound
-    ``k``, the headroom ``(k − |μ|)/σ`` and the expected exceedances over the mission
-    (:func:`~blfquad.controllers.design.expected_exceedances`).  ``[]`` for other missions."""
-    from ..controllers.design import OnboardNoise, expected_exceedances, loop_model, noise_response
+def mission_noise(mission):
+    """``(noise, fast, axes)``: the mission's sensor noise as :func:`noise_rows` models it, or
+    None without noise.
+
+    The tray's ``onboard`` architecture: its estimator stack
+    (:class:`~blfquad.controllers.design.OnboardNoise`, attitude fresh at each tick; the x and
+    z loops).  A waypoint mission's state sensor with some ``[sensor]`` noise
+    (:class:`~blfquad.controllers.design.StateNoise`, every state sampled at the sensor rate;
+    the x, z and yaw loops).  Anything else (no sensor, a noiseless one, the tray's ``mocap``
+    architecture: its finite-difference velocity is not modelled): None.
+    """
+    from ..controllers.design import OnboardNoise, StateNoise
+    from ..sensors.state import QuadrotorSensor
     sensor = mission.sensor()
-    if mission_fast(mission) != "attitude":
+    fast = mission_fast(mission)
+    if fast == "attitude":
+        return OnboardNoise.of(sensor, getattr(mission, "reference", None)), fast, ("x", "z")
+    if isinstance(sensor, QuadrotorSensor) and fast == "none":
+        nz = StateNoise.of(sensor, mission_timing(mission)[0])
+        return (nz, fast, ("x", "z", "yaw")) if nz.noisy else None
+    return None
+
+
+def noise_rows(mission, gains, mode: str, masses, duration: float | None = None) -> list[dict]:
+    """The noise condition of a law with ``gains`` on ``mission``: per mass, loop and barriered
+    error the predicted RMS ``σ`` (:func:`~blfquad.controllers.design.noise_response` on the
+    noise of :func:`mission_noise`), the hover offset ``μ``, the bound ``k``, the headroom
+    ``(k − |μ|)/σ`` and the expected exceedances over the mission
+    (:func:`~blfquad.controllers.design.expected_exceedances`).  ``[]`` for a mission without
+    modelled sensor noise.  The x loop stands for y (its mirror)."""
+    from ..controllers.design import expected_exceedances, loop_model, noise_response
+    found = mission_noise(mission)
+    if found is None:
         return []
+    nz, fast, axes = found
     fc = mission_timing(mission)[0]
-    nz = OnboardNoise.of(sensor, getattr(mission, "reference", None))
     T = float(mission.spec.duration if duration is None else duration)
     # the bounds of the second surfaces, k_2 = k_v + Λ1 k (per axis)
     k2p = [v + lam * k for v, lam, k in zip(gains.velocity_bound, gains.lambda1_p,
@@ -282,13 +306,18 @@ def noise_rows(mission, gains, mode: str, masses, duration: float | None = None)
                                             gains.attitude_bound)]
     rows = []
     for m in masses:
-        for ax in ("x", "z"):
-            lm = loop_model(mission.vehicle, gains, mode, m, ax, fc, fast="attitude")
+        for ax in axes:
+            lm = loop_model(mission.vehicle, gains, mode, m, ax, fc, fast=fast)
             r = noise_response(lm, fc, nz)
             # the x loop's attitude is pitch (index 1); y mirrors x
-            bounds = ([gains.position_bound[0], k2p[0], gains.attitude_bound[1], k2q[1]]
-                      if ax == "x" else [gains.position_bound[2], k2p[2]])
-            means = [0.0] * 4 if ax == "x" else [lm.hover.z, gains.lambda1_p[2] * lm.hover.z]
+            if ax == "x":
+                bounds = [gains.position_bound[0], k2p[0], gains.attitude_bound[1], k2q[1]]
+                means = [0.0] * 4
+            elif ax == "z":
+                bounds = [gains.position_bound[2], k2p[2]]
+                means = [lm.hover.z, gains.lambda1_p[2] * lm.hover.z]
+            else:
+                bounds, means = [gains.attitude_bound[2], k2q[2]], [0.0, 0.0]
             for name, sg, nu, k, mu in zip(r.errors, r.rms, r.rate, bounds, means):
                 rows.append(dict(mass=float(m), loop=ax, error=name, sigma=float(sg),
                                  mean=float(mu), bound=float(k),
@@ -394,7 +423,7 @@ def design_mission(mission, controllers=None, margin: float = DEFAULT_MARGIN,
             continue
         noise[name] = rows
         total = sum(r["exceedances"] for r in rows)
-        w = min(rows, key=lambda r: r["headroom"] if np.isfinite(r["headroom"]) else -1.0)
+        w = min(rows, key=lambda r: -1.0 if math.isnan(r["headroom"]) else r["headroom"])
         notes.append(f"{name}: noise condition {'met' if total <= NOISE_BUDGET else 'NOT met'}: "
                      f"expected exceedances per flight {total:.2g} (budget {NOISE_BUDGET:g}); "
                      f"least headroom {w['headroom']:.3g} σ on {w['error']} of the {w['loop']} "
