@@ -16,13 +16,16 @@ import math
 import sys
 import tempfile
 from collections import Counter
+from dataclasses import replace
 
 import numpy as np
 
 from blfquad.campaigns.runner import run_campaign
 from blfquad.campaigns.spec import load_campaign
 from blfquad.config import merge
+from blfquad.controllers.design import GRAVITY, StateNoise, loop_model, noise_response
 from blfquad.controllers.robust import RobustLaw
+from blfquad.models.rotors import allocation_matrix
 from blfquad.studies.controllers import build_controller
 from blfquad.studies.design import MODE_NAMES, noise_rows
 from blfquad.studies.missions import load_mission
@@ -51,6 +54,30 @@ def predicted(overrides: dict, std: float) -> tuple[float, float, str]:
             f"{w['error']} of {w['loop']} at {w['mass']:g} kg, σ = {w['sigma']:.3g}")
 
 
+def moment_headroom(overrides: dict, std: float) -> float:
+    """Not the noise condition: the allocator's pitch-moment authority at hover (every rotor in
+    ``[w_min², w_max²]`` at ``T = m g``) over the model's RMS of the commanded pitch moment
+    (the x loop's actuator command, :func:`noise_response` with ``K`` as an extra error row),
+    the least over the masses — how many σ of noise-driven moment the rotors can deliver."""
+    m = load_mission("crazyflie", merge(overrides, {"sensor": {"std_position": std}}))
+    law = build_controller(m, "rsb")
+    assert isinstance(law, RobustLaw)
+    v = m.vehicle
+    Ainv = np.linalg.inv(allocation_matrix(v))
+    lo, hi = v.min_rot_velocity ** 2, v.max_rot_velocity ** 2
+    nz = StateNoise.of(m.sensor(), 1000)
+    worst = math.inf
+    for mass in sorted({round(c.total_mass(), 9) for _, _, c in m.payload_phases()}):
+        base, d = Ainv @ np.array([mass * GRAVITY, 0, 0, 0]), Ainv @ np.array([0, 0, 1.0, 0])
+        auth = min(min((hi - b) / (s * x) if s * x > 0 else (lo - b) / (s * x)
+                       for b, x in zip(base, d) if x != 0) for s in (1.0, -1.0))
+        lm = loop_model(v, law.gains, MODE_NAMES[int(law.mode)], mass, "x", 1000)
+        lm = replace(lm, E=np.vstack([lm.E, lm.K]), errors=(*lm.errors, "M_c"))
+        sig = noise_response(lm, 1000, nz).rms[-1]
+        worst = min(worst, auth / sig if sig > 0 else math.inf)
+    return worst
+
+
 def main() -> None:
     runs = int(sys.argv[1]) if len(sys.argv) > 1 else 10
     col = [s for s in LEVELS for _ in range(runs)]
@@ -58,12 +85,13 @@ def main() -> None:
     camp = load_campaign("crazyflie", changes={
         "runs": len(col), "controllers": ["rsb"], "name": "noise-condition",
         "vary": fixed(NOMINAL), "design": {"sensor.std_position": col}})
-    print(f"designed rsb on crazyflie; {runs} flights per level, only the noise varied")
+    print(f"designed rsb on crazyflie; {runs} flights per level, only the noise varied; 'sat %': "
+          f"median share of control steps with a rotor at its limit")
     with tempfile.TemporaryDirectory() as out:
         t = run_campaign(camp, out, progress=False).table.to_pandas()
     t["std"] = t["input.sensor.std_position"]
-    print(f"{'std_position':>12} {'E[exits]/flight':>16} {'headroom σ':>11}  {'kept':>6}  "
-          f"first left (median t)")
+    print(f"{'std_position':>12} {'E[exits]/flight':>16} {'headroom σ':>11} {'M auth/σ':>9} "
+          f"{'kept':>6} {'sat %':>6}  first left (median t)")
     for s in LEVELS:
         e, h, where = predicted(camp.spec.overrides, s)
         g = t[np.isclose(t["std"], s)]
@@ -71,8 +99,10 @@ def main() -> None:
         first = dict(Counter(m.split(" left")[0] for m in g["message"] if " left" in m))
         when = g.loc[g["outcome"] != "completed", "outcome_time_s"].dropna()
         tmed = float(np.median(when)) if len(when) else math.nan
-        print(f"{s * 1e3:>9.2f} mm {e:>16.3g} {h:>11.3g}  {kept:>2d}/{len(g):<3d}  {first} "
-              f"({tmed:.2f} s)   [{where}]", flush=True)
+        sat = 100 * float(np.median(g["saturation_fraction"]))
+        mh = moment_headroom(camp.spec.overrides, s) if s > 0 else math.inf
+        print(f"{s * 1e3:>9.2f} mm {e:>16.3g} {h:>11.3g} {mh:>9.3g} {kept:>2d}/{len(g):<3d} "
+              f"{sat:>6.1f}  {first} ({tmed:.2f} s)   [{where}]", flush=True)
 
 
 if __name__ == "__main__":
