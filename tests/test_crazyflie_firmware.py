@@ -113,7 +113,16 @@ def registered(monkeypatch):
 
 
 def test_importing_the_adapter_registers_nothing():
-    assert not any(n.startswith("cf-") for n in registry.QUADROTOR_CONTROLLERS)
+    """In a fresh process (this one's registry may hold what other tests registered)."""
+    import subprocess
+    import sys
+
+    code = ("import blfquad.adapters.crazyflie_firmware, blfquad.campaigns.flight; "
+            "from blfquad.controllers import registry; "
+            "print(any(n.startswith('cf-') for n in registry.QUADROTOR_CONTROLLERS))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == "False"
 
 
 def test_the_four_are_registered_names(registered):

@@ -15,7 +15,10 @@ def quad_controllers():
     from blfquad.studies import build_controller, load_mission
 
     m = load_mission("pipe", {})
-    return {name: build_controller(m, name, {}) for name in registry.QUADROTOR_CONTROLLERS}
+    # the firmware's (cf-..., registered with a firmware tree) fly only a Crazyflie and need the
+    # tree: tests/test_crazyflie_firmware.py holds them to the same checks
+    return {name: build_controller(m, name, {}) for name in registry.QUADROTOR_CONTROLLERS
+            if not name.startswith("cf-")}
 
 
 def _hover():

@@ -866,8 +866,9 @@ def register() -> None:
 
 def register_if_configured() -> bool:
     """:func:`register` when a firmware tree is configured (``$CRAZYFLIE_FIRMWARE`` is set):
-    what the command line and the campaign workers call, so that a user who has pointed blfquad
-    at a firmware can name ``cf-pid`` and the others anywhere.  Whether it registered."""
+    what the command line calls at start, and a campaign where it names a ``cf-`` controller
+    (its check and each worker), so that a user who has pointed blfquad at a firmware can name
+    ``cf-pid`` and the others anywhere.  Whether it registered."""
     if not os.environ.get("CRAZYFLIE_FIRMWARE"):
         return False
     register()

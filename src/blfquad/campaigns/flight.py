@@ -50,8 +50,6 @@ from ..studies.missions import derive_mission
 from .parameters import check_start_errors, horizontal, run_overrides, start_bounds
 from .spec import Campaign
 
-register_if_configured()  # cf-pid, ... by name, in workers too (docs/crazyflie.md)
-
 AXES = L.QE_NAMES  # x, y, z (m), phi, theta, psi (rad)
 
 
@@ -184,7 +182,10 @@ class Flyer:
     # --- set-up ------------------------------------------------------------------------------
     def controller(self, name: str, setup: RunSetup):
         """The controller ``name`` of ``setup``'s run: built for the run's mission, so with its
-        nominal model and gains (:func:`~blfquad.studies.build_controller`)."""
+        nominal model and gains (:func:`~blfquad.studies.build_controller`); a firmware
+        controller (``cf-...``) is registered in this worker first."""
+        if name.startswith("cf-"):
+            register_if_configured()
         return build_controller(setup.mission, name)
 
     def overrides(self, seed: int, values: dict, record_rate: int | None = None) -> dict:

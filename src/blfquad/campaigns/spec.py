@@ -91,8 +91,6 @@ from .parameters import (
     writes,
 )
 
-register_if_configured()  # cf-pid, ... by name, in workers too (docs/crazyflie.md)
-
 #: Version of the row format and of the sampling rules; part of every campaign's fingerprint.
 FORMAT_VERSION = 1
 
@@ -161,6 +159,8 @@ class CampaignFile(StrictModel):
     def _controllers(self):
         from ..controllers import registry
 
+        if any(n.startswith("cf-") for n in self.controllers):
+            register_if_configured()  # the firmware's, named here (docs/crazyflie.md)
         for name in self.controllers:
             if name not in registry.QUADROTOR_CONTROLLERS:
                 raise ValueError(f"unknown controller {name!r} (known: "

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..adapters.crazyflie_firmware import register_if_configured
 from ..controllers.registry import QUADROTOR_CONTROLLERS
 from .baselines import ComparisonResult, ComparisonSpec, run_comparison
 
@@ -30,6 +31,7 @@ TUNING = ("No gain was tuned for this comparison: rsb and rsb-c fly the crazyfli
 def crazyflie_spec(quick: bool) -> ComparisonSpec:
     """The comparison ``reproduce --crazyflie`` flies: 20 runs of the whole 20 s mission
     (``quick``: 2 runs of 4 s), the firmware's controllers included when they are registered."""
+    register_if_configured()
     fw = tuple(n for n in FIRMWARE if n in QUADROTOR_CONTROLLERS)
     controllers = ("rsb", "rsb-c", "geometric", *fw)
     if quick:
