@@ -124,6 +124,14 @@ commander's setpoint at 1 kHz and returns the wrench (`controlModeForceTorque`);
 - The setpoint must be an absolute position (`modeAbs`, e.g. the high-level commander); with
   none (`mode.z` disabled) the app commands no thrust.
 
+## Before flying
+
+`--check` flew the mission as its file states its sensor. Real motion capture is noisy: state
+its noise in the mission's `[sensor]` and run `blfquad design` on it, whose noise condition
+says whether these gains tolerate it. On blfquad's crazyflie mission the designed rsb keeps its
+bounds with 0.1 mm of position noise but not with 0.25 mm, where the noise saturates the rotors
+(docs/crazyflie.md).
+
 ## What was not tested
 
 The radio, the real estimator and its timing, the motors' real response, and flashing: blfquad
