@@ -10,6 +10,7 @@ from __future__ import annotations
 import enum
 import functools
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -533,10 +534,15 @@ class SimResult:
         return pa.Table.from_arrays(cols, schema=pa.schema(fields, metadata=meta))
 
     def to_parquet(self, path) -> None:
-        """Write :meth:`to_arrow` to a Parquet file at ``path`` (pyarrow is a dependency)."""
+        """Write :meth:`to_arrow` to a Parquet file at ``path`` atomically (pyarrow is a
+        dependency); :class:`~blfquad.atomic.TargetError` if ``path`` is not a regular file
+        blfquad may replace."""
         import pyarrow.parquet as pq
 
-        pq.write_table(self.to_arrow(), str(path))
+        from ..atomic import atomic_write
+
+        table = self.to_arrow()
+        atomic_write(Path(path), lambda tmp: pq.write_table(table, tmp))
 
 
 def run_ended(result) -> bool:
