@@ -1283,7 +1283,6 @@ def noise_response(model: LoopModel, control_rate: int,
     """
     if isinstance(noise, StateNoise):
         return _state_noise_response(model, control_rate, noise)
-    from scipy.linalg import solve_discrete_lyapunov
     fc = _rate("control_rate", control_rate)
     if noise.imu_rate != fc or fc % noise.mocap_rate:
         raise NotImplementedError(f"noise_response models imu_rate = control_rate with the "
@@ -1387,14 +1386,7 @@ def noise_response(model: LoopModel, control_rate: int,
         law[:, iref[0]] = -rows[:, 0]
         law[:, iref[1]] = -rows[:, 1]
         law[:, iref[2]] = model.ref
-    Ctl = eye()
-    Ctl[iu, :] = law[0]
-    if nf:
-        Ctl[i_f, :] = law[1:1 + nf]
-    Ctl[iz, :] = law[1 + nf:]
-    Ez = law[1 + nf:].copy()  # the errors at the control moment (before step 5)
-    Dz = Ez.copy()
-    Dz[:, iz] -= np.eye(ne)  # their change since the last control tick
+    Ctl, Ez, Dz = _control_tick(law, nf, ne, NZ, iu, i_f, iz)  # Ez before step 5
     # 6. plant over one tick
     Ad, Bd = zoh(model.A, model.B, T)
     Pl = eye()
@@ -1411,27 +1403,57 @@ def noise_response(model: LoopModel, control_rate: int,
         pre.append(fr @ m)
         post.append(Pl @ Ctl)
     Wt = [W if t == 0 else np.diag([W[0, 0], W[1, 1], 0.0, 0.0]) for t in range(dec)]
-    # monodromy on X = Z[:Nx] and the noise it accumulates over one capture period
+    return _periodic_response(model, fc, Nx, pre, post, Wt, Ez, Dz, [True] * dec)
+
+
+def _control_tick(law: np.ndarray, nf: int, ne: int, NZ: int, iu, i_f, iz):
+    """The control tick's map of the augmented state from the law's rows ``law`` (u, then the
+    filter's ``nf`` rows, then the ``ne`` errors): ``(Ctl, Ez, Dz)`` — the tick's matrix, the
+    errors at the control moment and their change since the last control tick."""
+    Ctl = np.eye(NZ)
+    Ctl[iu, :] = law[0]
+    if nf:
+        Ctl[i_f, :] = law[1:1 + nf]
+    Ctl[iz, :] = law[1 + nf:]
+    Ez = law[1 + nf:].copy()
+    Dz = Ez.copy()
+    Dz[:, iz] -= np.eye(ne)
+    return Ctl, Ez, Dz
+
+
+def _periodic_response(model: LoopModel, fc: int, Nx: int, pre, post, Wt, Ez, Dz,
+                       counted) -> NoiseResponse:
+    """The steady noise response of a periodic sampled loop: over one period of ticks ``k``
+    the augmented state ``Z = (X, w)`` maps by ``pre[k]`` to the tick's moment and by
+    ``post[k]`` to the next tick, with white noise ``w`` of covariance ``Wt[k]``.  The
+    monodromy on ``X = Z[:Nx]`` and the noise it gathers give the periodic Lyapunov solution;
+    the errors' variance (``Ez``) and that of their change per control step (``Dz``) are
+    averaged over the ticks where ``counted[k]`` (the control moments).  NaN when unstable."""
+    from scipy.linalg import solve_discrete_lyapunov
+
+    ne = Ez.shape[0]
+    NZ = pre[0].shape[0]
     Phi, Q = np.eye(Nx), np.zeros((Nx, Nx))
-    for t in range(dec):
-        M = post[t] @ pre[t]
+    for k in range(len(pre)):
+        M = post[k] @ pre[k]
         A_, B_ = M[:Nx, :Nx], M[:Nx, Nx:]
         Phi = A_ @ Phi
-        Q = A_ @ Q @ A_.T + B_ @ Wt[t] @ B_.T
-    rho = float(np.max(np.abs(np.linalg.eigvals(Phi))))
-    if rho >= 1.0:
+        Q = A_ @ Q @ A_.T + B_ @ Wt[k] @ B_.T
+    if float(np.max(np.abs(np.linalg.eigvals(Phi)))) >= 1.0:
         nan = np.full(ne, np.nan)
         return NoiseResponse(model.axis, model.errors, nan, nan, nan)
     P = solve_discrete_lyapunov(Phi, Q)
     var, dvar = np.zeros(ne), np.zeros(ne)
-    for t in range(dec):
-        S = np.zeros((NZ, NZ))
-        S[:Nx, :Nx], S[Nx:, Nx:] = P, Wt[t]
-        Sm = pre[t] @ S @ pre[t].T
-        var += np.diag(Ez @ Sm @ Ez.T) / dec
-        dvar += np.diag(Dz @ Sm @ Dz.T) / dec
-        M = post[t] @ pre[t]
-        P = M[:Nx] @ S @ M[:Nx].T
+    nc = sum(bool(c) for c in counted)
+    for k in range(len(pre)):
+        Sg = np.zeros((NZ, NZ))
+        Sg[:Nx, :Nx], Sg[Nx:, Nx:] = P, Wt[k]
+        if counted[k]:
+            Sm = pre[k] @ Sg @ pre[k].T
+            var += np.diag(Ez @ Sm @ Ez.T) / nc
+            dvar += np.diag(Dz @ Sm @ Dz.T) / nc
+        M = post[k] @ pre[k]
+        P = M[:Nx] @ Sg @ M[:Nx].T
     rms, rstep = np.sqrt(np.maximum(var, 0.0)), np.sqrt(np.maximum(dvar, 0.0))
     with np.errstate(divide="ignore", invalid="ignore"):
         rate = np.where(rms > 0, rstep * fc / (2.0 * np.pi * rms), 0.0)
@@ -1521,7 +1543,6 @@ def _state_noise_response(model: LoopModel, control_rate: int,
     """:func:`noise_response` for a :class:`StateNoise` sensor: :func:`sampled_loop`'s timing
     (base tick ``1/lcm(f_c, f_s)``, a FIFO of ``L`` samples, the held sample read at each
     control tick) with the noise ``n`` added to each capture, ``y = C x + n``."""
-    from scipy.linalg import solve_discrete_lyapunov
     if model.fast:
         raise NotImplementedError(f"StateNoise: a state sensor has no fresh channels, the loop "
                                   f"model reads rows {model.fast} afresh")
@@ -1556,14 +1577,7 @@ def _state_noise_response(model: LoopModel, control_rate: int,
     rows = np.vstack([model.K, model.F, model.E]) if nf else np.vstack([model.K, model.E])
     law = np.zeros((rows.shape[0], NZ))
     law[:, yf] = rows
-    Ctl = np.eye(NZ)  # control tick: u, f, and the errors remembered for the next step
-    Ctl[iu, :] = law[0]
-    if nf:
-        Ctl[i_f, :] = law[1:1 + nf]
-    Ctl[iz, :] = law[1 + nf:]
-    Ez = law[1 + nf:].copy()
-    Dz = Ez.copy()
-    Dz[:, iz] -= np.eye(ne)
+    Ctl, Ez, Dz = _control_tick(law, nf, ne, NZ, iu, i_f, iz)
     Ad, Bd = zoh(model.A, model.B, 1.0 / base)
     Pl = np.eye(NZ)
     Pl[np.ix_(ix, ix)] = Ad
@@ -1576,31 +1590,7 @@ def _state_noise_response(model: LoopModel, control_rate: int,
         Wt.append(W if k % se == 0 else zero)
         ctl.append(k % ce == 0)
         post.append(Pl @ Ctl if k % ce == 0 else Pl)
-    Phi, Q = np.eye(Nx), np.zeros((Nx, Nx))
-    for k in range(hyper):
-        M = post[k] @ pre[k]
-        A_, B_ = M[:Nx, :Nx], M[:Nx, Nx:]
-        Phi = A_ @ Phi
-        Q = A_ @ Q @ A_.T + B_ @ Wt[k] @ B_.T
-    if float(np.max(np.abs(np.linalg.eigvals(Phi)))) >= 1.0:
-        nan = np.full(ne, np.nan)
-        return NoiseResponse(model.axis, model.errors, nan, nan, nan)
-    P = solve_discrete_lyapunov(Phi, Q)
-    var, dvar = np.zeros(ne), np.zeros(ne)
-    nc = hyper // ce
-    for k in range(hyper):
-        Sg = np.zeros((NZ, NZ))
-        Sg[:Nx, :Nx], Sg[Nx:, Nx:] = P, Wt[k]
-        if ctl[k]:
-            Sm = pre[k] @ Sg @ pre[k].T
-            var += np.diag(Ez @ Sm @ Ez.T) / nc
-            dvar += np.diag(Dz @ Sm @ Dz.T) / nc
-        M = post[k] @ pre[k]
-        P = M[:Nx] @ Sg @ M[:Nx].T
-    rms, rstep = np.sqrt(np.maximum(var, 0.0)), np.sqrt(np.maximum(dvar, 0.0))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rate = np.where(rms > 0, rstep * fc / (2.0 * np.pi * rms), 0.0)
-    return NoiseResponse(model.axis, model.errors, rms, rstep, rate)
+    return _periodic_response(model, fc, Nx, pre, post, Wt, Ez, Dz, ctl)
 
 
 #: The noise condition's budget: expected exceedances of any barriered error per flight.
