@@ -63,7 +63,7 @@ def numba_ns(y, r, cp) -> float:
     return float(best)
 
 
-def hover_inputs(law):
+def hover_inputs():
     """A hover measurement 2 cm off the reference, with a small tilt and spin."""
     y = np.zeros(L.QY_N)
     y[L.QX_POS] = (0.02, -0.01, 1.0)
@@ -123,7 +123,7 @@ def main() -> None:
     for mission, name in (("crazyflie", "rsb"), ("tray", "fsblf")):
         law = build_controller(load_mission(mission), name)
         cp = law.params()
-        y, r = hover_inputs(law)
+        y, r = hover_inputs()
         c_ns = min(c_law.step_ns(law, y, r, DT, STEPS) for _ in range(3))
         n_ns = numba_ns(y, r, cp)
         print(f"  {mission:9s} {name:6s} C {c_ns:7.0f} ns/step   Numba {n_ns:7.0f} ns/step   "

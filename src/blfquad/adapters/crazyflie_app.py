@@ -31,7 +31,7 @@ from .._cache import user_cache_dir
 from ..atomic import atomic_write_text
 from ..controllers import c_law
 from ..controllers.robust import ROBUST_PARAMS, RobustLaw
-from .crazyflie_firmware import FirmwareError, firmware_tree
+from .crazyflie_firmware import MAIN_LOOP_RATE, FirmwareError, firmware_tree
 
 #: The app's files: path in the app folder -> source in ``csrc`` (``None``: generated).
 APP_LAYOUT = {
@@ -53,8 +53,8 @@ FIRMWARE_INCLUDES = ("src/modules/interface", "src/modules/interface/controller"
                      "src/modules/interface/kalman_core", "src/modules/interface/outlierfilter",
                      "src/hal/interface", "src/utils/interface/lighthouse", "src/utils/interface",
                      "src/config", "src/drivers/interface", "src/platform/interface")
-#: The control rate the app runs the law at (its ``BLF_RATE``, the firmware's main loop).
-APP_RATE = 1000.0
+#: The control rate the app runs the law at (its ``BLF_RATE``: the firmware's main loop), Hz.
+APP_RATE = MAIN_LOOP_RATE
 
 
 class AppError(FirmwareError):

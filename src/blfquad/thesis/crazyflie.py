@@ -15,12 +15,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..adapters.crazyflie_firmware import register_if_configured
+from ..adapters.crazyflie_firmware import NAMED, register_if_configured
 from ..controllers.registry import QUADROTOR_CONTROLLERS
 from .baselines import ComparisonResult, ComparisonSpec, run_comparison
 
 #: The firmware's controllers (registered with a firmware tree: blfquad.adapters.crazyflie_firmware)
-FIRMWARE = ("cf-pid", "cf-mellinger", "cf-lee", "cf-brescianini")
+FIRMWARE = tuple(NAMED)
 #: What is tuned: nothing.
 TUNING = ("No gain was tuned for this comparison: rsb and rsb-c fly the crazyflie mission's "
           "designed reading (docs/design.md: chosen before flight from the vehicle, the rates "
