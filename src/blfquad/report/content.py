@@ -34,12 +34,29 @@ class Verdict:
         The number(s) that decide it, in plain words (for :data:`UNTESTED`: why not).
     source : str
         Where the thesis says it (chapter / section).
+    short : str
+        The claim in a few words, for the front page ("rsb inside its position bounds");
+        ``""``: the claim itself.
+    number : str
+        The deciding number in a few words ("largest |e|/bound 1.06, θ"); for
+        :data:`UNTESTED`, why not; ``""``: the evidence.
     """
 
     claim: str
     status: str
     evidence: str
     source: str = ""
+    short: str = ""
+    number: str = ""
+
+    @property
+    def name(self) -> str:
+        """:attr:`short`, or the claim when it has none."""
+        return self.short or self.claim
+
+    def deciding(self) -> str:
+        """:attr:`number`, or the evidence when it has none."""
+        return self.number or self.evidence
 
     def line(self) -> str:
         """``[holds] claim — evidence`` for the terminal."""
@@ -47,8 +64,50 @@ class Verdict:
 
     def as_dict(self) -> dict:
         return dict(claim=self.claim, status=self.status, evidence=self.evidence,
-                    source=self.source)
+                    source=self.source, short=self.name, number=self.deciding())
 
+
+#: The order verdicts are listed in, and each one's verb for one claim and for several.
+ORDER = (HOLDS, PARTLY, FAILS, UNTESTED)
+_VERBS = {HOLDS: ("holds", "hold"), PARTLY: ("holds partly", "hold partly"),
+          FAILS: ("does not hold", "do not hold"), UNTESTED: ("not tested", "not tested")}
+
+
+def tally(counts: dict[str, int]) -> str:
+    """``"1 holds, 2 do not hold, 4 not tested"``: the counts of each verdict in
+    :data:`ORDER`, with the verb agreeing with its number (``""`` when there are none)."""
+    return ", ".join(f"{counts[k]} {_VERBS[k][counts[k] != 1]}" for k in ORDER
+                     if counts.get(k)) + "".join(
+        f", {n} {k}" for k, n in counts.items() if k not in ORDER and n)
+
+
+def glance(claims: list[Verdict]) -> list[tuple[str, list[tuple[str, str]], str]]:
+    """The claims grouped by verdict in :data:`ORDER`: ``[(status, [(name, number)], why)]``.
+
+    A decided claim carries its deciding number; the not-tested ones carry none, and their
+    group's ``why`` lists the reasons once each (the first clause of each claim's reason), so
+    that a quick run does not repeat "the run covers 20 s of the thesis's 64 s" on every
+    claim.  ``why`` is ``""`` for the other groups."""
+    out = []
+    for k in ORDER + tuple(sorted({v.status for v in claims} - set(ORDER))):
+        group = [v for v in claims if v.status == k]
+        if not group:
+            continue
+        if k == UNTESTED:
+            why = "; ".join(dict.fromkeys(v.deciding().split("; ")[0] for v in group))
+            out.append((k, [(v.name, "") for v in group], why))
+        else:
+            out.append((k, [(v.name, v.deciding()) for v in group], ""))
+    return out
+
+
+def glance_text(claims: list[Verdict]) -> str:
+    """:func:`glance` as one line: ``"holds: SMC leaves its x, y, z bounds (|e|/bound x 8.85);
+    not tested: rsb lower RMS than SMC, ... [why: the run covers 20 s of the thesis's 64 s]"``."""
+    return "; ".join(f"{k}: " + ", ".join(name + (f" ({num})" if num else "")
+                                          for name, num in items)
+                     + (f" [why: {why}]" if why else "")
+                     for k, items, why in glance(claims))
 
 
 @dataclass

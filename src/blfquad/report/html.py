@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from ..scenarios.world import plane_basis
-from .markup import el, esc, figure, png_uri, section, verdict_item
+from .content import tally
+from .markup import BADGE, el, esc, figure, png_uri, section, verdict_item
 from .results_table import ended_from_summary, not_compared, table_html, tolerance
 from .sections import baselines_html, chapter4_html, future_work_html, map_html, nested_html
 
@@ -310,6 +311,7 @@ p.uncompared{font-size:.88em;color:#8a4b00}
 .ratio{font-size:.8em;color:#666;margin-left:.3em}
 .scroll{overflow-x:auto}
 ul.claims{list-style:none;padding-left:0}ul.claims li{margin:.35em 0}
+ul.glance .badge{min-width:0}
 .badge{display:inline-block;min-width:7.5em;text-align:center;border-radius:3px;padding:0 .4em;
   margin-right:.5em;font-size:.85em;font-weight:600}
 .b-holds{background:#1b9e77;color:#fff}.b-fails{background:#d62728;color:#fff}
@@ -470,6 +472,24 @@ def _study_html(s, out: Path, k: int) -> str:
     return section(_anchor(s), s.title, "".join(h))
 
 
+def _glance_item(s) -> str:
+    """A study's line of "At a glance": ``study [reading]:``, each verdict's badge and its
+    claims (short name, deciding number), then the reason (:func:`report.terminal.front_lines`
+    has the same words as text)."""
+    from .content import glance
+
+    label = "thesis values" if s.reading == "thesis" else "designed"
+    groups = [el("span", k, cls=f"badge {BADGE.get(k, '')}") + " " + esc(", ".join(
+        name + (f" ({num})" if num else "") for name, num in items))
+        + (" " + el("span", f"[why: {why}]", cls="evidence") if why else "")
+        for k, items, why in glance(s.claims)] or ["no claims"]
+    ended = [f"{f['controller']} {f['ended']}" for f in s.flights if f["ended"]
+             and not s.reason.startswith(f["controller"] + " ")]
+    tail = "; ".join(([s.reason] if s.reason else []) + ended)
+    return el("li", html=esc(f"{s.name} [{label}]: ") + "; ".join(groups)
+              + ("<br>" + el("span", tail, cls="evidence") if tail else ""))
+
+
 def build_html(rep) -> str:
     """The report page of a :class:`~blfquad.report.content.Reproduction` as a string."""
     from importlib.metadata import PackageNotFoundError, version
@@ -487,18 +507,21 @@ def _build(rep, version) -> str:
     for s in rep.studies:
         for v in s.claims:
             counts[v.status] = counts.get(v.status, 0) + 1
-    tally = ", ".join(f"{n} {k}" for k, n in counts.items())
+    counted = tally(counts)
     mode = ("quick run (shortened horizons: a first look; no table is compared with the "
             "thesis's, and a claim about a part of the mission the run does not reach is not "
             "tested)" if rep.quick else "full horizons")
     nav = "".join(el("a", getattr(s, "key", s.name), href=f"#{_anchor(s)}")
                   for s in rep.studies)
     front = getattr(rep, "front", None) or []
+    n_studies = len(rep.studies) if len(front) >= len(rep.studies) else 0
     glance = section("glance", "At a glance", el("p", cls="meta", text=(
-        "One line per study and reading: the claims' verdicts, the proposed controller's "
-        "outcome and the number our measurements found decisive. The designed reading: "
-        f"{getattr(rep, 'design_rule', '')}.")) + el("ul", cls="claims", html="".join(
-            el("li", line) for line in front))) if front else ""
+        "One line per study and reading: each claim in a few words under its verdict, with "
+        "the number that decides it (in brackets); then the proposed controller's outcome and "
+        "the number our measurements found decisive. The designed reading: "
+        f"{getattr(rep, 'design_rule', '')}.")) + el("ul", cls="claims glance", html="".join(
+            [_glance_item(s) for s in rep.studies[:n_studies]]
+            + [el("li", line) for line in front[n_studies:]]))) if front else ""
     body = "".join(_study_html(s, out, k) for k, s in enumerate(rep.studies))
     if getattr(rep, "map", None) is not None:
         nav += '<a href="#map">map</a>'
@@ -529,7 +552,7 @@ def _build(rep, version) -> str:
         f"<style>{_CSS}</style><script>{_HEAD_JS}</script></head><body><main>"
         "<h1>The thesis's studies, reproduced with blfquad</h1>"
         f"<p class=\"meta\">blfquad {esc(str(version))}; {mode}; "
-        f"{len(rep.studies)} studies in {rep.elapsed:.1f} s; claims: {esc(tally) or 'none'}.</p>"
+        f"{len(rep.studies)} studies in {rep.elapsed:.1f} s; claims: {esc(counted) or 'none'}.</p>"
         "<p class=\"meta\">The thesis's numbers come from Gazebo/RotorS (chapter 3) and a real "
         "quadrotor (chapter 4); ours from this project's simulator. In the tables the thesis's "
         "row of each controller sits above ours (grey); where our flight covered the horizon "

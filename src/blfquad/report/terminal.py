@@ -8,22 +8,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .content import Reproduction, StudyOutput
+from .content import Reproduction, StudyOutput, glance_text, tally
 
 
 def _reading_line(s: StudyOutput) -> str:
-    """The claims' tally, then the reason (missions) or which flights ended early."""
-    counts = s.verdict_counts()
-    tally = ", ".join(f"{counts[k]} {k}" for k in ("holds", "partly", "does not hold",
-                                                   "not tested") if counts.get(k))
+    """Each claim by its short name under its verdict, with its deciding number; then the
+    reason (missions) or which flights ended early."""
     ended = [f"{f['controller']} {f['ended']}" for f in s.flights if f["ended"]
              and not s.reason.startswith(f["controller"] + " ")]
-    parts = [tally or "no claims"] + ([s.reason] if s.reason else []) + ended
+    parts = [glance_text(s.claims) or "no claims"] + ([s.reason] if s.reason else []) + ended
     return "; ".join(parts)
 
 
 def front_lines(rep: Reproduction) -> list[str]:
-    """One line per study and reading: the claims' tally and which flights ended early."""
+    """One line per study and reading: each claim with its verdict and deciding number, and
+    which flights ended early."""
     lines = []
     for s in rep.studies:
         label = "thesis values" if s.reading == "thesis" else "designed"
@@ -102,7 +101,7 @@ def terminal_summary(rep: Reproduction, tables: bool = True, width: int | None =
         for k, n in s.verdict_counts().items():
             counts[k] = counts.get(k, 0) + n
     if counts:
-        parts.append(wrap_text(", ".join(f"{n} {k}" for k, n in counts.items()), w, indent=2,
+        parts.append(wrap_text(tally(counts), w, indent=2,
                                hang=4, lead="claims: ", colour=colour))
     if rep.report is not None:
         parts.append(wrap_text(str(rep.report), w, indent=0, hang=2, lead="report: ",

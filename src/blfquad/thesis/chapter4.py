@@ -161,7 +161,7 @@ def landing_claim(result: TrayMapResult) -> MapVerdict:
           f"release: {PROPOSED} {only[PROPOSED]}, SMC {only[SMC]} cells; the others are not "
           f"reached and decide nothing")
     return MapVerdict(claim, _grade(k, len(both)), ev, SOURCE,
-                      tuple(r["run"] for r in both), tuple(where))
+                      decided_in=tuple(r["run"] for r in both), holds_in=tuple(where))
 
 
 def transient_claim(result: TrayMapResult) -> MapVerdict:
@@ -186,7 +186,7 @@ def transient_claim(result: TrayMapResult) -> MapVerdict:
           f"The window not flown in full (the flight or the horizon ended inside it; not "
           f"compared): {PROPOSED} {partial[PROPOSED]}, SMC {partial[SMC]} cells")
     return MapVerdict(claim, _grade(k, len(both)), ev, SOURCE,
-                      tuple(r["run"] for r in both), tuple(where))
+                      decided_in=tuple(r["run"] for r in both), holds_in=tuple(where))
 
 
 def thesis_order() -> dict[str, list[str]]:
@@ -230,7 +230,7 @@ def ordering_claim(result: TrayMapResult) -> MapVerdict:
           f"all {len(axes)} axes in {k_all}; per axis " + ", ".join(
               f"{short[n.split('.')[0]]}{n.split('.')[1]} {v}" for n, v in per_axis.items()))
     return MapVerdict(claim, _grade(k_all, len(full)), ev, SOURCE,
-                      tuple(p[i]["run"] for i in full), tuple(where))
+                      decided_in=tuple(p[i]["run"] for i in full), holds_in=tuple(where))
 
 
 def architecture_text(result: TrayMapResult) -> tuple[str, str]:

@@ -213,14 +213,16 @@ def _passes_part(span: Span, hit: bool) -> bool | None:
 
 
 def _verdict(claim: str, parts: list[tuple[bool | None, bool]], evidence: str, src: str,
-             why: list[str]) -> Verdict:
-    """Grade ``parts`` (``(decided, wanted)`` pairs); any undecided part: not tested, ``why``."""
+             why: list[str], short: str = "", number: str = "") -> Verdict:
+    """Grade ``parts`` (``(decided, wanted)`` pairs); any undecided part: not tested, ``why``.
+    ``short``, ``number``: the claim's and its deciding number's few words (the front page's);
+    a not-tested verdict's number is its reason."""
     if not parts or any(p is None for p, _ in parts):
         reasons = "; ".join(dict.fromkeys(w for w in why if w)) or "nothing to decide it"
         return Verdict(claim, UNTESTED, reasons + (f" (so far: {evidence})" if evidence else ""),
-                       src)
+                       src, short, reasons)
     n_ok = sum(p == want for p, want in parts)
-    return Verdict(claim, _grade(n_ok, len(parts)), evidence, src)
+    return Verdict(claim, _grade(n_ok, len(parts)), evidence, src, short, number)
 
 
 def _grade(n_ok: int, n: int) -> str:
@@ -259,24 +261,28 @@ def manipulator_claims(study, gains=None) -> list[Verdict]:
     out = []
     blf, pid = _manip_run(study, "BLF"), _manip_run(study, "PID")
     claim = f"the BLF keeps both joint errors inside the {kind} bounds"
+    short = "BLF inside the bounds"
     if blf is None:
-        out.append(Verdict(claim, UNTESTED, "no BLF run", src))
+        out.append(Verdict(claim, UNTESTED, "no BLF run", src, short))
     else:
         span = flight_span(blf.result, study.duration)
         ratio, joint = _worst(blf)
         ev = (f"largest |e|/bound = {ratio:.3f} ({joint}) over {span.end:g} s"
               + (f"; {span.outcome_text()}" if span.kind != "completed" else ""))
         why = [f"BLF {span.stop_text()}: {span.message}" if span.ended else span.short_of("BLF")]
-        out.append(_verdict(claim, [(_inside_part(span, _left(blf)), True)], ev, src, why))
+        out.append(_verdict(claim, [(_inside_part(span, _left(blf)), True)], ev, src, why,
+                            short, f"largest |e|/bound {ratio:.2f}, {joint}"))
     claim = "the similarly tuned PID violates the bounds"
+    short = "PID leaves the bounds"
     if pid is None:
-        out.append(Verdict(claim, UNTESTED, "no PID run", src))
+        out.append(Verdict(claim, UNTESTED, "no PID run", src, short))
     else:
         span = flight_span(pid.result, study.duration)
         ratio, joint = _worst(pid)
         ev = f"PID largest |e|/bound = {ratio:.3f} ({joint}); >= 1 means a violation"
         out.append(_verdict(claim, [(_seen_part(span, _left(pid), span.horizon), True)], ev,
-                            src, [span.short_of("PID")]))
+                            src, [span.short_of("PID")], short,
+                            f"PID largest |e|/bound {ratio:.2f}, {joint}"))
     if gains is not None:
         claim = "with every (K1, K2) pair of the gain study the errors obey the bounds regardless"
         blfs = [r for r in gains.runs if r.label.startswith("BLF")]
@@ -288,7 +294,9 @@ def manipulator_claims(study, gains=None) -> list[Verdict]:
               f"{worst:.3f}")
         why = [s.stop_text() and f"{r.label} {s.stop_text()}: {s.message}" or
                s.short_of(r.label) for r, s, (p, _) in zip(blfs, spans, parts) if p is None]
-        out.append(_verdict(claim, parts, ev, "ch. 2, gain study", why or ["no BLF run"]))
+        out.append(_verdict(claim, parts, ev, "ch. 2, gain study", why or ["no BLF run"],
+                            "every gain pair inside",
+                            f"{len(inside)} of {len(blfs)} inside, largest |e|/bound {worst:.2f}"))
     return out
 
 
@@ -335,17 +343,18 @@ def _missing(names) -> str:
     return "not run: " + ", ".join(names)
 
 
-def _absent(claim, src, **flights) -> Verdict | None:
+def _absent(claim, src, short="", **flights) -> Verdict | None:
     """A not-tested verdict naming the controllers that were not run, or None if all were."""
     gone = [n for n, f in flights.items() if f is None]
-    return Verdict(claim, UNTESTED, _missing(gone), src) if gone else None
+    return Verdict(claim, UNTESTED, _missing(gone), src, short) if gone else None
 
 
 def _stays_inside(report, proposed, comps, what, src) -> Verdict:
     f = _flight(report, proposed)
     claim = f"the proposed controller ({proposed}) keeps the {what} errors inside their bounds"
+    short = f"{proposed} inside its {what} bounds"
     if f is None:
-        return Verdict(claim, UNTESTED, _missing([proposed]), src)
+        return Verdict(claim, UNTESTED, _missing([proposed]), src, short)
     span = usable_span(report, f)
     r = _ratios(f)[list(comps)]
     k = int(np.argmax(r))
@@ -359,14 +368,18 @@ def _stays_inside(report, proposed, comps, what, src) -> Verdict:
         why = [f"{proposed}: {span.kind} (the theorem assumes a start inside the bounds)"]
     elif span.ended and part is None:
         why = [f"{proposed} {span.stop_text()}: inside up to then"]
-    return _verdict(claim, [(part, True)], ev, src, why)
+    number = (f"{span.kind} at {span.end:.2f} s, " if span.ended or span.lost else "") + (
+        f"largest |e|/bound {r[k]:.2f}, {AXES[comps[k]]}")
+    return _verdict(claim, [(part, True)], ev, src, why, short, number)
 
 
 def _smc_breaks(report, comps, claim, src, window=None) -> Verdict:
     """'SMC violates the bounds of ``comps``' (in ``window`` = (t0, t1), s, else the mission)."""
     f = _flight(report, "smc")
+    short = (f"SMC leaves its {', '.join(AXES[i] for i in comps)} bound"
+             + ("s" if len(comps) > 1 else "") + (" while carrying" if window else ""))
     if f is None:
-        return Verdict(claim, UNTESTED, _missing(["smc"]), src)
+        return Verdict(claim, UNTESTED, _missing(["smc"]), src, short)
     span = usable_span(report, f)
     bounds = report.mission.bounds
     if window is None:
@@ -376,7 +389,8 @@ def _smc_breaks(report, comps, claim, src, window=None) -> Verdict:
     else:
         t0, t1 = float(window[0]), min(float(window[1]), span.thesis)
         if not span.covers(t0):
-            return Verdict(claim, UNTESTED, span.short_of("SMC", t0), src)
+            return Verdict(claim, UNTESTED, span.short_of("SMC", t0), src, short,
+                           span.short_of("SMC", t0))
         ratios = [(i, _window_ratio(f, bounds, [i], t0, t1)[0]) for i in comps]
         where = f" in {t0:g}-{min(t1, span.end):g} s"
     parts, texts = [], []
@@ -387,14 +401,16 @@ def _smc_breaks(report, comps, claim, src, window=None) -> Verdict:
         texts.append(f"{AXES[i]} {r:.2f}" + (f" (first at {first:.1f} s)" if first is not None
                                              else ""))
     ev = "SMC |e|/bound" + where + ": " + ", ".join(texts)
-    return _verdict(claim, parts, ev, src, [span.short_of("SMC", t1)])
+    number = "|e|/bound " + ", ".join(f"{AXES[i]} {r:.2f}" for i, r in ratios)
+    return _verdict(claim, parts, ev, src, [span.short_of("SMC", t1)], short, number)
 
 
 def _smc_attitude(report, proposed, src) -> Verdict:
     claim = ("SMC stays inside the attitude bounds but with larger attitude errors than the "
              "proposed controller")
+    short = f"SMC inside its attitude bounds, larger errors than {proposed}"
     f, p = _flight(report, "smc"), _flight(report, proposed)
-    gone = _absent(claim, src, smc=f, **{proposed: p})
+    gone = _absent(claim, src, short, smc=f, **{proposed: p})
     if gone:
         return gone
     sf, sp = usable_span(report, f), usable_span(report, p)
@@ -411,13 +427,16 @@ def _smc_attitude(report, proposed, src) -> Verdict:
     why = [sf.short_of("SMC"), sp.short_of(proposed)]
     if larger is None:
         why.append("the RMS comparison needs both flights over the thesis's whole horizon")
-    return _verdict(claim, [(inside, True), (larger, True)], ev, src, why)
+    number = f"SMC attitude |e|/bound {np.max(r):.2f}" + (
+        "" if larger is None else f", larger RMS on {sum(a > b for a, b in zip(rs, rp))} of 3")
+    return _verdict(claim, [(inside, True), (larger, True)], ev, src, why, short, number)
 
 
 def _rms_lower(report, proposed, src) -> Verdict:
     claim = f"the proposed controller ({proposed}) has lower RMS errors than SMC on every axis"
+    short = f"{proposed} lower RMS than SMC"
     f, p = _flight(report, "smc"), _flight(report, proposed)
-    gone = _absent(claim, src, smc=f, **{proposed: p})
+    gone = _absent(claim, src, short, smc=f, **{proposed: p})
     if gone:
         return gone
     sf, sp = usable_span(report, f), usable_span(report, p)
@@ -425,24 +444,27 @@ def _rms_lower(report, proposed, src) -> Verdict:
         why = [sp.short_of(proposed) or sp.stop_text() and f"{proposed} {sp.stop_text()}",
                sf.short_of("smc") or sf.stop_text() and f"smc {sf.stop_text()}",
                "the RMS over part of the mission is not the mission's RMS"]
-        return _verdict(claim, [(None, True)], "", src, why)
+        return _verdict(claim, [(None, True)], "", src, why, short)
     lower = [a for a, ms, mp in zip(AXES, f.metrics, p.metrics) if mp.rms < ms.rms]
     ev = f"lower on {len(lower)} of 6 axes ({', '.join(lower) or 'none'})"
-    return Verdict(claim, _grade(len(lower), 6), ev, src)
+    return Verdict(claim, _grade(len(lower), 6), ev, src, short, f"lower on {len(lower)} of 6")
 
 
 def _drop_claim(report, proposed, payload, src, where="on its drop point") -> Verdict:
     claim = f"{payload} lands {where} with the proposed controller but not with SMC"
+    short = f"{payload} on target with {proposed}, not with SMC"
     plan = next((p for p in report.mission.payloads if p.payload.name == payload), None)
     if plan is None or plan.drop_time is None:
-        return Verdict(claim, UNTESTED, f"no release of {payload} in this scenario", src)
+        return Verdict(claim, UNTESTED, f"no release of {payload} in this scenario", src, short)
     td = float(plan.drop_time)
     if report.mission.spec.duration < td:
-        return Verdict(claim, UNTESTED, f"the horizon ({report.mission.spec.duration:g} s) ends "
-                       f"before the release at {td:g} s", src)
+        reason = (f"the horizon ({report.mission.spec.duration:g} s) ends before the release "
+                  f"at {td:g} s")
+        return Verdict(claim, UNTESTED, reason, src, short, reason)
     parts: list[tuple[bool | None, bool]] = []  # (decided, wanted)
     texts: list[str] = []
     why: list[str] = []
+    misses: list[str] = []
     for name, want in ((proposed, True), ("smc", False)):
         f = _flight(report, name)
         if f is None:
@@ -454,19 +476,24 @@ def _drop_claim(report, proposed, payload, src, where="on its drop point") -> Ve
         if d is not None:
             hit = bool(d.hit)
             texts.append(f"{name} miss {d.miss_distance:.3f} m ({'on' if hit else 'off'} target)")
+            misses.append(f"{name} {d.miss_distance:.2f} m")
         elif span.covers(td):  # flew past the release with no landing: released below the surface
             hit = False
             texts.append(f"{name} flew past the release at {td:g} s but {payload} has no landing")
+            misses.append(f"{name}: no landing")
         else:
             hit = None
             why.append(span.short_of(name, td) + " (the release)")
         parts.append((hit, want))
-    return _verdict(claim, parts, "; ".join(texts), src, why)
+    return _verdict(claim, parts, "; ".join(texts), src, why, short,
+                    "miss " + ", ".join(misses))
 
 
 def _passes(report, proposed, kinds, src) -> Verdict:
     claim = (f"the vehicle passes through the {kinds} with the proposed controller, not with "
              "SMC")
+    short = f"through the {kinds} with {proposed}, not with SMC"
+    hits: list[str] = []
     parts: list[tuple[bool | None, bool]] = []  # (decided, wanted)
     texts: list[str] = []
     why: list[str] = []
@@ -480,22 +507,24 @@ def _passes(report, proposed, kinds, src) -> Verdict:
         part = _passes_part(span, bool(f.hit_obstacles))
         parts.append((part, want))
         cl = min((v for k, v in f.min_clearance.items() if k != "ground"), default=float("nan"))
+        hits.append(f"{name} {', '.join(f.hit_obstacles) or 'none'}")
         texts.append(f"{name}: min clearance {cl:.3f} m, hit {', '.join(f.hit_obstacles) or 'none'}"
                      + (f", {span.stop_text()}" if span.ended else "")
                      + (f" ({span.kind})" if span.lost and not span.ended else ""))
         if part is None:
             why.append(span.short_of(name))
-    return _verdict(claim, parts, "; ".join(texts), src, why)
+    return _verdict(claim, parts, "; ".join(texts), src, why, short, "hit " + ", ".join(hits))
 
 
 def _altitude_at_release(report, proposed, src) -> Verdict:
     claim = "SMC climbs sharply at the release while the proposed controller holds altitude"
+    short = f"SMC climbs at the release, {proposed} holds altitude"
     f, p = _flight(report, "smc"), _flight(report, proposed)
-    gone = _absent(claim, src, smc=f, **{proposed: p})
+    gone = _absent(claim, src, short, smc=f, **{proposed: p})
     if gone:
         return gone
     if not report.mission.payloads or report.mission.payloads[0].drop_time is None:
-        return Verdict(claim, UNTESTED, "no release in this scenario", src)
+        return Verdict(claim, UNTESTED, "no release in this scenario", src, short)
     plan = report.mission.payloads[0]
     name, td = plan.payload.name, float(plan.drop_time)
     t1 = td + RELEASE_WINDOW
@@ -521,7 +550,8 @@ def _altitude_at_release(report, proposed, src) -> Verdict:
             why.append(span.short_of(who, t1) + f" ({RELEASE_WINDOW:g} s after the release)")
     ev = ("largest altitude error after the release: " + ", ".join(texts)
           + f" (z bound {zb:g} m)") if texts else ""
-    return _verdict(claim, parts, ev, src, why)
+    return _verdict(claim, parts, ev, src, why, short,
+                    "altitude error " + ", ".join(texts) + f", bound {zb:g} m")
 
 
 def _rates_inside(report, prop, src) -> Verdict | None:
@@ -538,7 +568,9 @@ def _rates_inside(report, prop, src) -> Verdict | None:
     if span.ended and not measured:
         ev = f"{prop} {span.stop_text()}: {p.result.outcome.message}"
     part = _inside_part(span, measured and t_out > 0)
-    return _verdict(claim, [(part, True)], ev, src, [span.short_of(prop)])
+    return _verdict(claim, [(part, True)], ev, src, [span.short_of(prop)],
+                    f"{prop} inside its rate bounds",
+                    f"{t_out:.3f} s beyond them" if measured else ev)
 
 
 #: The thesis's non-robust counterpart of each proposed law (its footnote, chapter 4).
@@ -564,31 +596,35 @@ def _footnote(report, prop: str, src: str) -> Verdict:
     nom = NOMINAL_OF.get(prop, "")
     claim = (f"without the robust term ({nom}) the errors approach the bounds with high inputs, "
              f"or the vehicle crashes, under the payload changes and disturbances")
+    short = f"{nom} (no robust term) nears its bounds or crashes"
     fn, fp = _flight(report, nom), _flight(report, prop)
     if fn is None:
-        return Verdict(claim, UNTESTED, f"not run: {nom}", src)
+        return Verdict(claim, UNTESTED, f"not run: {nom}", src, short, f"not run: {nom}")
     sn = usable_span(report, fn)
     rn, mn = float(np.max(_ratios(fn))), _peak_moment(fn)
     ev = f"{nom}: largest |e|/bound {rn:.3f}, peak moment {mn:.3g} N·m"
+    number = (f"{nom} {sn.kind} at {sn.end:.2f} s, " if sn.ended or sn.lost else f"{nom} ") + (
+        f"largest |e|/bound {rn:.2f}")
     if sn.lost or sn.left_bound or rn >= 1.0:
         ev += f"; {sn.outcome_text()}"
         sp = None if fp is None else usable_span(report, fp)
         if sp is not None and sp.end > sn.end + _TOL:
-            return Verdict(claim, HOLDS, ev, src)
+            return Verdict(claim, HOLDS, ev, src, short, number)
         why = (f"not run: {prop}" if sp is None else
                f"{prop} {sp.stop_text() or 'ended'} too, no later than {nom}: the run cannot "
                f"isolate what the robust term buys")
-        return _verdict(claim, [(None, True)], ev, src, [why])
+        return _verdict(claim, [(None, True)], ev, src, [why], short)
     if not sn.full:
-        return _verdict(claim, [(None, True)], ev, src, [sn.short_of(nom)])
+        return _verdict(claim, [(None, True)], ev, src, [sn.short_of(nom)], short)
     if fp is None or not usable_span(report, fp).full:
         why = "not run" if fp is None else usable_span(report, fp).stop_text()
         return Verdict(claim, FAILS, ev + f" over the whole mission, inside every bound "
-                       f"({prop} {why})", src)
+                       f"({prop} {why})", src, short, number + ", inside every bound")
     rp, mp = float(np.max(_ratios(fp))), _peak_moment(fp)
     n_ok = int(rn > rp) + int(mn > mp)
     ev += f"; {prop}: {rp:.3f}, {mp:.3g} N·m"
-    return Verdict(claim, _grade(n_ok, 2), ev, src)
+    return Verdict(claim, _grade(n_ok, 2), ev, src, short,
+                   f"{nom} {rn:.2f}, {mn:.3g} N·m against {prop} {rp:.2f}, {mp:.3g} N·m")
 
 
 def mission_claims(report) -> list[Verdict]:
@@ -637,7 +673,8 @@ def mission_claims(report) -> list[Verdict]:
             _rms_lower(report, prop, src),
             _drop_claim(report, prop, report.mission.payloads[0].payload.name, src,
                         where="inside the moving tray") if report.mission.payloads else
-            Verdict("the payload lands in the tray", UNTESTED, "no payload", src),
+            Verdict("the payload lands in the tray", UNTESTED, "no payload", src,
+                    "the payload in the tray"),
             _altitude_at_release(report, prop, src),
             _footnote(report, prop, "ch. 4, footnote on standard BLF controllers"),
         ]
