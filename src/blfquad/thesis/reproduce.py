@@ -176,7 +176,11 @@ def _run_mission(name: str, reading, controllers, folder: Path,
 
 def _reason(mission, report) -> str:
     """The proposed controller's outcome and the number our measurements found decisive: its
-    outer-loop gain against the hover model's boundary (docs/design.md)."""
+    outer-loop gain ``G`` against the hover model's boundary ``G*``
+    (:func:`blfquad.analysis.loop.loop_margin`, docs/design.md), in plain words: the rate (1/s)
+    at which the position loop corrects a velocity error, and the rate beyond which the model
+    predicts the loop oscillates with a growing amplitude.  Both numbers come from the model
+    (the flown grid of docs/chapter3_findings.md was measured before it)."""
     from ..analysis.loop import loop_margin
     from ..studies import build_controller
 
@@ -189,10 +193,13 @@ def _reason(mission, report) -> str:
     lm = loop_margin(mission, build_controller(mission, f.controller))
     if lm is None:
         return what
-    bound = (f"the model's boundary {lm.G_star:.0f} 1/s" if math.isfinite(lm.G_star) else
-             "a loop the model finds unstable at any ε_p")
-    return (f"{what}; outer-loop velocity gain {lm.G:.0f} 1/s at {lm.mass:.3g} kg against "
-            f"{bound} (docs/design.md)")
+    gain = (f"its position loop corrects a velocity error at {lm.G:.0f} 1/s (at "
+            f"{lm.mass:.3g} kg)")
+    if not math.isfinite(lm.G_star):
+        return f"{what}; {gain}: the hover model (docs/design.md) finds it unstable at any gain"
+    side = "above" if lm.G > lm.G_star else "below"
+    return (f"{what}; {gain}, {side} the {lm.G_star:.0f} 1/s beyond which the hover model "
+            f"(docs/design.md) predicts a growing oscillation")
 
 
 def _write_claims(study: StudyOutput):
