@@ -13,7 +13,16 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .. import layout as L
-from .plots import STYLES, new_figure, plot_errors, save_figure, stacked_axes
+from .plots import (
+    LEGEND_ROW,
+    legend_above,
+    legend_rows,
+    new_figure,
+    plot_errors,
+    save_figure,
+    stacked_axes,
+    style_of,
+)
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -25,7 +34,8 @@ def _save(fig, path, dpi):
     return fig
 
 
-def _draw_world(ax, world):
+def draw_world(ax, world) -> None:
+    """Draw the obstacles of ``world`` (pipes, rings, boxes) on the 3D axes ``ax``."""
     from ..scenarios import world as W
     from ..scenarios.world import plane_basis
 
@@ -66,7 +76,7 @@ def plot_path_3d(report, path=None, dpi=150) -> Figure:
     ref = mission.reference.evaluate(np.linspace(0, mission.spec.duration, 800))
     ax.plot(*ref[:, L.QR_POS].T, color="black", linewidth=0.8, linestyle=(0, (1, 1)),
             label="reference")
-    _draw_world(ax, mission.world)
+    draw_world(ax, mission.world)
     th = np.linspace(0, 2 * np.pi, 40)
     for plan in mission.payloads:
         if plan.target_center is not None:
@@ -75,7 +85,7 @@ def plot_path_3d(report, path=None, dpi=150) -> Figure:
                     np.full_like(th, c[2]), color="#e6a000", linewidth=1.5)
             ax.text(c[0], c[1], c[2], f" target {plan.payload.name}", fontsize="small")
     for j, f in enumerate(report.flights):
-        colour, ls = STYLES[j % len(STYLES)]
+        colour, ls = style_of(j)
         p = f.result.x[:, L.QX_POS]
         ax.plot(*p.T, color=colour, linestyle=ls, linewidth=1.4, label=f.controller)
         for d in f.drops:
@@ -151,21 +161,49 @@ def plot_rate_errors(report, out_dir, dpi=150) -> list[Path]:
     plot_errors(rate_runs, names=names, unit="m/s", bounds=(-kdot, kdot), components=(0, 1, 2),
                 title=f"{report.mission.name}: velocity errors", path=paths[0], dpi=dpi)
     plot_errors(rate_runs, names=names, unit="deg/s", scale=np.degrees(1.0), bounds=(-kdot, kdot),
-                components=(3, 4, 5), title=f"{report.mission.name}: attitude-rate errors",
-                path=paths[1], dpi=dpi)
+                components=(3, 4, 5), title=f"{report.mission.name}: attitude-rate errors "
+                f"(finite differences of the recorded attitude error)", path=paths[1], dpi=dpi,
+                clip=RATE_CLIP, linewidth=0.7)
     return paths
 
 
+#: The attitude-rate figure shows ±this many times each bound (the finite differences of a
+#: noisy attitude reach ±200 deg/s and would hide the bounds); the panel names what is beyond.
+RATE_CLIP = 4.0
+
+
+def delivered_thrust(mission, result) -> np.ndarray:
+    """Collective thrust the rotors deliver at each record, N: ``Σ η_i f(w_i)`` of the recorded
+    rotor speeds (``QuadrotorConfig.rotor_thrust``), ``η_i`` each rotor's efficiency after the
+    mission's rotor-fault events up to that time.  Never negative for a rotor thrust
+    ``k_f w²``; the commanded ``u1`` of a law can be (the allocation clips it)."""
+    cfg = mission.vehicle
+    w = np.asarray(result.x[:, L.QX_ROTOR], float)
+    f = cfg.rotor_thrust(w)
+    eff = np.ones_like(f)
+    for ev in sorted((e for e in mission.events if e.kind == "fault"), key=lambda e: e.time):
+        new = ev.apply(cfg)
+        if hasattr(new, "rotor_efficiency"):
+            cfg = new
+            eff[np.asarray(result.t) >= ev.time - 1e-12] = cfg.rotor_efficiency
+    return np.sum(eff * f, axis=1)
+
+
 def plot_control_inputs(report, path=None, dpi=150) -> Figure:
-    """Collective thrust (N) and body moments (N·m) commanded by each controller."""
-    fig, axes = stacked_axes(4, 2.1)
-    labels = ("thrust u1 [N]", "roll moment u2 [N m]", "pitch moment u3 [N m]",
-              "yaw moment u4 [N m]")
+    """The collective thrust the rotors deliver (N, :func:`delivered_thrust`) and the body
+    moments (N·m) each controller commands; the legend above the panels."""
+    rows = legend_rows(len(report.flights))
+    fig, axes = stacked_axes(4, 2.1, top_extra=rows * LEGEND_ROW)
+    labels = ("delivered thrust [N]", "commanded roll\nmoment u2 [N m]",
+              "commanded pitch\nmoment u3 [N m]", "commanded yaw\nmoment u4 [N m]")
     for j, f in enumerate(report.flights):
-        colour, ls = STYLES[j % len(STYLES)]
-        for i, ax in enumerate(axes):
-            ax.plot(f.result.t, f.result.u[:, i], color=colour, linestyle=ls, linewidth=1.0,
-                    label=f.controller)
+        colour, ls = style_of(j)
+        kw = dict(color=colour, linestyle=ls, linewidth=1.0, label=f.controller,
+                  zorder=2 + len(report.flights) - j)
+        if f.result.n:
+            axes[0].plot(f.result.t, delivered_thrust(report.mission, f.result), **kw)
+        for i, ax in enumerate(axes[1:], start=1):
+            ax.plot(f.result.t, f.result.u[:, i], **kw)
     for ax, lab in zip(axes, labels):
         ax.set_ylabel(lab)
         ax.grid(True, linewidth=0.4, alpha=0.5)
@@ -176,8 +214,9 @@ def plot_control_inputs(report, path=None, dpi=150) -> Figure:
             axes[0].text(t, axes[0].get_ylim()[1], label, rotation=90, fontsize="x-small",
                          va="top")
     axes[-1].set_xlabel("time [s]")
-    axes[0].legend(loc="upper right", fontsize="small")
-    fig.suptitle(f"{report.mission.name}: control inputs")
+    legend_above(fig, axes[:1], rows)
+    fig.suptitle(f"{report.mission.name}: control inputs (thrust: from the recorded rotor "
+                 f"speeds)", y=1 - 0.08 / fig.get_figheight(), va="top")
     return _save(fig, path, dpi)
 
 

@@ -32,6 +32,41 @@ STYLES = (
 BOUND_STYLE = dict(color="black", linestyle=(0, (2, 2)), linewidth=1.0)
 
 
+def style_of(j: int) -> tuple[str, object]:
+    """The (colour, line style) of the ``j``-th run: :data:`STYLES` in order, then every colour
+    with the next line style, so that no two of the first 36 runs share both."""
+    n = len(STYLES)
+    return STYLES[j % n][0], STYLES[(j + j // n) % n][1]
+
+
+#: Height of one legend row above the panels, inches.
+LEGEND_ROW = 0.24
+
+
+def legend_rows(entries: int, ncol: int = 3) -> int:
+    """Rows a legend of ``entries`` entries in ``ncol`` columns takes."""
+    return -(-max(int(entries), 0) // ncol)
+
+
+def legend_above(fig, axes, rows: int, ncol: int = 3) -> None:
+    """The legend of the entries drawn in ``axes`` (deduplicated by label) between the title and
+    the first panel, in the ``rows`` × :data:`LEGEND_ROW` inches :func:`stacked_axes` left for
+    it (``top_extra``): it covers no data, bound or tick label."""
+    handles, labels, seen = [], [], set()
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in seen:
+                seen.add(lab)
+                handles.append(h)
+                labels.append(lab)
+    if not handles:
+        return
+    height = fig.get_figheight()
+    fig.legend(handles, labels, loc="upper center", ncol=ncol, fontsize="small",
+               frameon=False, bbox_to_anchor=(0.5, 1 - 0.42 / height),
+               borderaxespad=0.0, handlelength=3.0)
+
+
 def new_figure(width: float, height: float,
                layout: Literal["constrained", "tight"] | None = "constrained") -> Figure:
     """An empty figure of ``width`` x ``height`` inches on the Agg canvas (no display, the
@@ -47,16 +82,19 @@ def new_figure(width: float, height: float,
     return fig
 
 
-def stacked_axes(n: int, panel_height: float, width: float = 8.0):
+def stacked_axes(n: int, panel_height: float, width: float = 8.0, top_extra: float = 0.0):
     """A figure of ``n`` panels stacked over a shared time axis, ``panel_height`` inches each,
-    room for a title, y labels and the time label: ``(figure, axes of shape (n,))``.
+    room for a title, y labels and the time label: ``(figure, axes of shape (n,))``;
+    ``top_extra`` inches more between the title and the first panel (a legend's rows,
+    :func:`legend_above`).
 
     Margins are fixed in inches: the constrained layout computed them from the drawn labels at
     every save, a third of the drawing time of ``blfquad reproduce``'s figures."""
-    height = panel_height * n + 0.6
+    height = panel_height * n + 0.6 + top_extra
     fig = new_figure(width, height, layout=None)
     fig.subplots_adjust(left=0.85 / width, right=1 - 0.15 / width, bottom=0.5 / height,
-                        top=1 - 0.55 / height, hspace=0.3 / (panel_height - 0.3))
+                        top=1 - (0.55 + top_extra) / height,
+                        hspace=0.3 / (panel_height - 0.3))
     return fig, fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
 
 
@@ -81,7 +119,8 @@ def as_items(runs) -> list[tuple[str, SimResult]]:
 def plot_errors(runs, *, names: Sequence[str] | None = None, unit: str = "rad",
                 scale: float = 1.0, bounds=None, title: str | None = None,
                 components: Sequence[int] | None = None, path: str | Path | None = None,
-                dpi: int = 150) -> Figure:
+                dpi: int = 150, styles: Sequence[tuple[str, object]] | None = None,
+                clip: float | None = None, linewidth: float | None = None) -> Figure:
     """Tracking error of each run against time, one panel per error component.
 
     Parameters
@@ -103,6 +142,15 @@ def plot_errors(runs, *, names: Sequence[str] | None = None, unit: str = "rad",
     path : str or Path, optional
         Save as PNG (or the suffix's format) there; folders are created.
     dpi : int
+    styles : sequence of (colour, line style), optional
+        One per run (default :func:`style_of`).
+    clip : float, optional
+        Show each panel's y axis only to ``clip`` × its largest finite bound; a panel whose
+        traces go beyond says so, with each clipped run's range (the traces are not altered).
+    linewidth : float, optional
+        Line width of every run (default 1.6 for the first, 1.3 for the others).
+
+    The legend sits above the panels (it covers no data); the first run is drawn on top.
 
     Returns
     -------
@@ -120,13 +168,18 @@ def plot_errors(runs, *, names: Sequence[str] | None = None, unit: str = "rad",
         lo, hi = items[0][1].error_lower, items[0][1].error_upper
     else:
         lo, hi = (np.broadcast_to(np.asarray(b, float), (ne,)) for b in bounds)
-    fig, axes = stacked_axes(len(idx), 2.6)
+    if styles is not None and len(styles) != len(items):
+        raise ValueError(f"styles must have one entry per run ({len(items)}), got {len(styles)}")
+    funnels = sum(getattr(r, "bounds_t", None) is not None and r.n > 0 for _, r in items)
+    bounded = any(np.isfinite(lo[i]) or np.isfinite(hi[i]) for i in idx)
+    rows = legend_rows(len(items) + funnels + int(bounded))
+    fig, axes = stacked_axes(len(idx), 2.6, top_extra=rows * LEGEND_ROW)
     for ax, i in zip(axes, idx):
         for j, (label, res) in enumerate(items):
-            colour, ls = STYLES[j % len(STYLES)]
-            lw = 1.6 if j == 0 else 1.3
+            colour, ls = style_of(j) if styles is None else styles[j]
+            lw = linewidth or (1.6 if j == 0 else 1.3)
             ax.plot(res.t, res.e[:, i] * scale, color=colour, linestyle=ls, linewidth=lw,
-                    label=label)
+                    label=label, zorder=2 + len(items) - j)
             tv = getattr(res, "bounds_t", None)
             if tv is not None and res.n:  # a funnel law's own k(t), in its colour
                 ax.plot(res.t, tv[1][:, i] * scale, color=colour, linestyle=":", linewidth=1.0,
@@ -140,11 +193,28 @@ def plot_errors(runs, *, names: Sequence[str] | None = None, unit: str = "rad",
         ax.axhline(0.0, color="0.75", linewidth=0.6, zorder=0)
         ax.set_ylabel(f"{names[i]} error [{unit}]")
         ax.grid(True, linewidth=0.4, alpha=0.5)
+        finite = [abs(b) for b in (lo[i], hi[i]) if np.isfinite(b)]
+        if clip is not None and finite:
+            _clip_panel(ax, items, i, scale, float(clip) * max(finite) * scale, unit)
     axes[-1].set_xlabel("time [s]")
-    axes[0].legend(loc="upper right", fontsize="small", ncol=min(len(items) + 1, 3),
-                   framealpha=0.9)
+    legend_above(fig, axes, rows)
     if title:
-        fig.suptitle(title)
+        fig.suptitle(title, y=1 - 0.08 / fig.get_figheight(), va="top")
     if path is not None:
         save_figure(fig, path, dpi)
     return fig
+
+
+def _clip_panel(ax, items, i: int, scale: float, lim: float, unit: str) -> None:
+    """Limit ``ax`` to ``±lim`` (display units) and, if a trace goes beyond, name each such
+    run's range in the panel's corner."""
+    beyond = []
+    for label, res in items:
+        v = res.e[:, i] * scale
+        v = v[np.isfinite(v)]
+        if v.size and (v.min() < -lim or v.max() > lim):
+            beyond.append(f"{label} {v.min():.0f} to {v.max():.0f}")
+    ax.set_ylim(-1.05 * lim, 1.05 * lim)
+    if beyond:  # above the panel, where no trace covers it
+        ax.set_title(f"axis clipped at ±{lim:.3g} {unit}; range: " + ", ".join(beyond),
+                     fontsize="x-small", loc="left", pad=2)

@@ -176,13 +176,30 @@ def write_manipulator_outputs(study, out: Path, gains=None) -> StudyFiles:
         pid_default = [("PID matched to the default gains", r.result) for r in study.runs
                        if not r.label.startswith("BLF")]
         fig = out / "gain_study.png"
-        plot_errors([(r.label, r.result) for r in gains.runs] + pid_default, names=ERROR_NAMES,
-                    unit="rad", bounds=(gains.lower, gains.upper),
-                    title="gain study: " + gains.description, path=fig)
+        runs = [(r.label, r.result) for r in gains.runs] + pid_default
+        plot_errors(runs, names=ERROR_NAMES, unit="rad", bounds=(gains.lower, gains.upper),
+                    title="gain study: " + gains.description, path=fig,
+                    styles=gain_study_styles([label for label, _ in runs]))
         done.figures.append(("gain study: BLF with each (K1, K2) pair, the PID matched to each "
                              "pair and to the default gains", fig))
     done.files += [p for _, p in done.figures]
     return done
+
+
+def gain_study_styles(labels: list[str]) -> list[tuple[str, object]]:
+    """(colour, line style) of each run of the gain study: one colour per (K1, K2) pair (the
+    text after ``BLF `` / ``PID matched to ``), the BLF solid and its matched PID dashed, so
+    that no two runs share both and each pair reads together."""
+    from ..analysis.plots import STYLES
+
+    pairs: dict[str, int] = {}
+    out: list[tuple[str, object]] = []
+    for label in labels:
+        blf = label.startswith("BLF ")
+        key = label[len("BLF "):] if blf else label.removeprefix("PID matched to ")
+        k = pairs.setdefault(key, len(pairs))
+        out.append((STYLES[k % len(STYLES)][0], "-" if blf else (0, (5, 2))))
+    return out
 
 
 def manipulator_text(study, files: StudyFiles, width: int | None = None) -> str:
