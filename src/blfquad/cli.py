@@ -96,6 +96,11 @@ def _run_mission(args) -> list[str]:
     from .analysis.tables import terminal_width, wrap_text
     from .studies import fly_mission, mission_text, write_mission_outputs
 
+    animate = getattr(args, "animate", None)
+    if animate is not None:  # refused before flying: a suffix, ffmpeg, the target
+        from .analysis.animation import check_animation_target
+
+        check_animation_target(animate)
     mission, reading = _load(args)
     controllers = _controller_list(args.controllers)
     width = terminal_width()
@@ -108,7 +113,13 @@ def _run_mission(args) -> list[str]:
     report = fly_mission(mission, controllers)
     files = write_mission_outputs(report, args.out)
     print(mission_text(report, files.tables))
-    return [str(p) for p in files.files]
+    written = [str(p) for p in files.files]
+    if animate is not None:
+        from .analysis.animation import MAX_FRAMES, animate_mission
+
+        print(f"animating the flight (at most {MAX_FRAMES} frames) ...", flush=True)
+        written.append(str(animate_mission(report, animate)))
+    return written
 
 
 def _run_design(args) -> int:
@@ -376,6 +387,13 @@ def build_parser() -> argparse.ArgumentParser:
                      help="missions: override a scenario value, e.g. --set gains.rsb.mass=1.33 "
                      "or --set wind.mean=[0,2,0] (repeatable; VALUE is a TOML literal)")
     _reading_options(run)
+    from .analysis.animation import FPS, MAX_FRAMES
+
+    run.add_argument("--animate", metavar="FILE", default=None,
+                     help=f"missions: also write the 3D flight (paths, the position bounds "
+                     f"around the reference, obstacles, payload events) as an animation: .gif, "
+                     f"or .mp4 with ffmpeg on PATH; at most {MAX_FRAMES} frames at {FPS} per "
+                     f"second")
     sub.add_parser("list", help="list the studies")
     feas = sub.add_parser("feasibility", help="pre-flight check of a mission against the rotor "
                           "limits: margins and each bound's feasible fraction (no flight)",
@@ -502,9 +520,9 @@ def _main(argv: Sequence[str] | None = None) -> int:
               f"{', '.join(sorted(STUDIES))}, or a .toml scenario file)", file=sys.stderr)
         return EXIT_BAD_INPUT
     if study.run is not _run_mission and (args.controllers or args.set or args.overrides
-                                          or args.reading):
-        print(f"error: --controllers, --set, --overrides and --reading apply to missions, not "
-              f"{args.study}", file=sys.stderr)
+                                          or args.reading or args.animate):
+        print(f"error: --controllers, --set, --overrides, --reading and --animate apply to "
+              f"missions, not {args.study}", file=sys.stderr)
         return EXIT_BAD_INPUT
     if args.duration is None:
         args.duration = study.default_duration
