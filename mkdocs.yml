@@ -26,7 +26,17 @@ nav:
       - Actuator limits: actuator_limits.md
       - Unknown uncertainty bounds (adaptive rho): adaptive.md
       - The future work, compared: future_work.md
-  - API reference: reference/api.md
+  - Examples (executed): examples/index.md
+  - API reference:
+      - Overview: reference/api.md
+      - simulate: reference/simulate.md
+      - QuadrotorPlant: reference/quadrotor.md
+      - GeometricController: reference/geometric.md
+      - MissionEnv: reference/mission_env.md
+hooks:
+  - docs/hooks/gallery.py
+exclude_docs: |
+  hooks/
 plugins:
   - search
   - mkdocstrings:
