@@ -26,7 +26,7 @@ CLAIMS = [
             "largest |e|/bound = 1.057 (z)", "ch. 3", "rsb inside its position bounds",
             "largest |e|/bound 1.06, z"),
     Verdict("SMC violates all three position bounds", HOLDS, "SMC |e|/bound: x 8.85",
-            "ch. 3", "SMC leaves its x, y, z bounds", "|e|/bound x 8.85"),
+            "ch. 3", "SMC leaves its x/y/z bounds", "|e|/bound x 8.85"),
     Verdict("the proposed controller (rsb) has lower RMS errors than SMC", UNTESTED,
             QUICK + "; the RMS over part of the mission is not the mission's RMS", "ch. 3",
             "rsb lower RMS than SMC", QUICK + "; the RMS over part of the mission ..."),
@@ -44,14 +44,14 @@ def test_tally_agrees_in_number():
 def test_glance_names_each_claim_under_its_verdict_with_its_number():
     groups = glance(CLAIMS)
     assert [k for k, _, _ in groups] == [HOLDS, FAILS, UNTESTED]
-    assert groups[0][1] == [("SMC leaves its x, y, z bounds", "|e|/bound x 8.85")]
+    assert groups[0][1] == [("SMC leaves its x/y/z bounds", "|e|/bound x 8.85")]
     assert [n for n, _ in groups[1][1]] == ["rsb inside its position bounds",
                                             "second failing claim"]
     # not tested: named without a number, each distinct reason once
     assert groups[2][1] == [("rsb lower RMS than SMC", ""), ("B1 on target", "")]
     assert groups[2][2] == QUICK
     text = glance_text(CLAIMS)
-    assert text.startswith("holds: SMC leaves its x, y, z bounds (|e|/bound x 8.85); "
+    assert text.startswith("holds: SMC leaves its x/y/z bounds (|e|/bound x 8.85); "
                            "does not hold: rsb inside its position bounds (largest |e|/bound "
                            "1.06, z)")
     assert text.count(QUICK) == 1 and "2 does not hold" not in text
@@ -82,5 +82,5 @@ def test_front_line_summary_and_page_name_the_claims(tmp_path):
     glance_html = page[page.index('<section id="glance">'):]
     glance_html = glance_html[:glance_html.index("</section>")]
     assert glance_html.count('class="badge b-fails"') == 1  # one badge per verdict group
-    assert "SMC leaves its x, y, z bounds (|e|/bound x 8.85)" in glance_html
+    assert "SMC leaves its x/y/z bounds (|e|/bound x 8.85)" in glance_html
     assert "claims: 1 holds, 2 do not hold, 2 not tested" in page

@@ -142,6 +142,8 @@ def animate_mission(report, path, *, max_frames: int = MAX_FRAMES, dpi: int = 80
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
+    for axis in ("x", "y", "z"):  # a flat box (a mission seen from afar) crowds its ticks
+        ax.locator_params(axis=axis, nbins=4)
     ax.legend(loc="upper left", fontsize="small")
     events = [(float(e.time), e.label) for e in mission.events]
     title = fig.suptitle("")

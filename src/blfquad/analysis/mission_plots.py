@@ -207,8 +207,9 @@ def plot_control_inputs(report, path=None, dpi=150) -> Figure:
     for ax, lab in zip(axes, labels):
         ax.set_ylabel(lab)
         ax.grid(True, linewidth=0.4, alpha=0.5)
+    t_end = max((float(f.result.t[-1]) for f in report.flights if f.result.n), default=0.0)
     for t, label in report.mission.events and [(e.time, e.label) for e in report.mission.events]:
-        if label.startswith(("pick", "drop")):
+        if label.startswith(("pick", "drop")) and t <= t_end:  # not past the flights' end
             for ax in axes:
                 ax.axvline(t, color="0.7", linewidth=0.6)
             axes[0].text(t, axes[0].get_ylim()[1], label, rotation=90, fontsize="x-small",

@@ -102,7 +102,7 @@ def glance(claims: list[Verdict]) -> list[tuple[str, list[tuple[str, str]], str]
 
 
 def glance_text(claims: list[Verdict]) -> str:
-    """:func:`glance` as one line: ``"holds: SMC leaves its x, y, z bounds (|e|/bound x 8.85);
+    """:func:`glance` as one line: ``"holds: SMC leaves its x/y/z bounds (|e|/bound x 8.85);
     not tested: rsb lower RMS than SMC, ... [why: the run covers 20 s of the thesis's 64 s]"``."""
     return "; ".join(f"{k}: " + ", ".join(name + (f" ({num})" if num else "")
                                           for name, num in items)

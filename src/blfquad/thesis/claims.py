@@ -376,7 +376,7 @@ def _stays_inside(report, proposed, comps, what, src) -> Verdict:
 def _smc_breaks(report, comps, claim, src, window=None) -> Verdict:
     """'SMC violates the bounds of ``comps``' (in ``window`` = (t0, t1), s, else the mission)."""
     f = _flight(report, "smc")
-    short = (f"SMC leaves its {', '.join(AXES[i] for i in comps)} bound"
+    short = (f"SMC leaves its {'/'.join(AXES[i] for i in comps)} bound"
              + ("s" if len(comps) > 1 else "") + (" while carrying" if window else ""))
     if f is None:
         return Verdict(claim, UNTESTED, _missing(["smc"]), src, short)
@@ -408,7 +408,7 @@ def _smc_breaks(report, comps, claim, src, window=None) -> Verdict:
 def _smc_attitude(report, proposed, src) -> Verdict:
     claim = ("SMC stays inside the attitude bounds but with larger attitude errors than the "
              "proposed controller")
-    short = f"SMC inside its attitude bounds, larger errors than {proposed}"
+    short = f"SMC inside its attitude bounds with larger errors than {proposed}"
     f, p = _flight(report, "smc"), _flight(report, proposed)
     gone = _absent(claim, src, short, smc=f, **{proposed: p})
     if gone:
@@ -452,7 +452,7 @@ def _rms_lower(report, proposed, src) -> Verdict:
 
 def _drop_claim(report, proposed, payload, src, where="on its drop point") -> Verdict:
     claim = f"{payload} lands {where} with the proposed controller but not with SMC"
-    short = f"{payload} on target with {proposed}, not with SMC"
+    short = f"{payload} on target with {proposed} but not SMC"
     plan = next((p for p in report.mission.payloads if p.payload.name == payload), None)
     if plan is None or plan.drop_time is None:
         return Verdict(claim, UNTESTED, f"no release of {payload} in this scenario", src, short)
@@ -492,7 +492,7 @@ def _drop_claim(report, proposed, payload, src, where="on its drop point") -> Ve
 def _passes(report, proposed, kinds, src) -> Verdict:
     claim = (f"the vehicle passes through the {kinds} with the proposed controller, not with "
              "SMC")
-    short = f"through the {kinds} with {proposed}, not with SMC"
+    short = f"through the {kinds} with {proposed} but not SMC"
     hits: list[str] = []
     parts: list[tuple[bool | None, bool]] = []  # (decided, wanted)
     texts: list[str] = []
@@ -518,7 +518,7 @@ def _passes(report, proposed, kinds, src) -> Verdict:
 
 def _altitude_at_release(report, proposed, src) -> Verdict:
     claim = "SMC climbs sharply at the release while the proposed controller holds altitude"
-    short = f"SMC climbs at the release, {proposed} holds altitude"
+    short = f"SMC climbs at the release while {proposed} holds altitude"
     f, p = _flight(report, "smc"), _flight(report, proposed)
     gone = _absent(claim, src, short, smc=f, **{proposed: p})
     if gone:
