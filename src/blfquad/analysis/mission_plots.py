@@ -93,6 +93,7 @@ def plot_path_3d(report, path=None, dpi=150) -> Figure:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
+    ax.locator_params(axis="z", nbins=4)  # a flat mission's box crowds its z ticks
     ax.set_title(f"{mission.name}: paths (x: where each dropped payload landed)")
     ax.legend(loc="upper left", fontsize="small")
     try:
@@ -194,8 +195,8 @@ def plot_control_inputs(report, path=None, dpi=150) -> Figure:
     moments (N·m) each controller commands; the legend above the panels."""
     rows = legend_rows(len(report.flights))
     fig, axes = stacked_axes(4, 2.1, top_extra=rows * LEGEND_ROW)
-    labels = ("delivered thrust [N]", "commanded roll\nmoment u2 [N m]",
-              "commanded pitch\nmoment u3 [N m]", "commanded yaw\nmoment u4 [N m]")
+    labels = ("delivered thrust [N]", "roll moment u2 [N m]", "pitch moment u3 [N m]",
+              "yaw moment u4 [N m]")
     for j, f in enumerate(report.flights):
         colour, ls = style_of(j)
         kw = dict(color=colour, linestyle=ls, linewidth=1.0, label=f.controller,
@@ -216,8 +217,8 @@ def plot_control_inputs(report, path=None, dpi=150) -> Figure:
                          va="top")
     axes[-1].set_xlabel("time [s]")
     legend_above(fig, axes[:1], rows)
-    fig.suptitle(f"{report.mission.name}: control inputs (thrust: from the recorded rotor "
-                 f"speeds)", y=1 - 0.08 / fig.get_figheight(), va="top")
+    fig.suptitle(f"{report.mission.name}: delivered thrust (of the rotor speeds), commanded "
+                 f"moments", y=1 - 0.08 / fig.get_figheight(), va="top")
     return _save(fig, path, dpi)
 
 

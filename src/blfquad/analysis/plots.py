@@ -43,12 +43,17 @@ def style_of(j: int) -> tuple[str, object]:
 LEGEND_ROW = 0.24
 
 
-def legend_rows(entries: int, ncol: int = 3) -> int:
-    """Rows a legend of ``entries`` entries in ``ncol`` columns takes."""
-    return -(-max(int(entries), 0) // ncol)
+def legend_ncol(entries: int) -> int:
+    """Columns of a legend of ``entries`` entries: one row for up to four, else three."""
+    return max(1, int(entries)) if entries <= 4 else 3
 
 
-def legend_above(fig, axes, rows: int, ncol: int = 3) -> None:
+def legend_rows(entries: int) -> int:
+    """Rows a legend of ``entries`` entries takes in :func:`legend_ncol` columns."""
+    return -(-max(int(entries), 0) // legend_ncol(entries))
+
+
+def legend_above(fig, axes, rows: int) -> None:
     """The legend of the entries drawn in ``axes`` (deduplicated by label) between the title and
     the first panel, in the ``rows`` × :data:`LEGEND_ROW` inches :func:`stacked_axes` left for
     it (``top_extra``): it covers no data, bound or tick label."""
@@ -62,7 +67,8 @@ def legend_above(fig, axes, rows: int, ncol: int = 3) -> None:
     if not handles:
         return
     height = fig.get_figheight()
-    fig.legend(handles, labels, loc="upper center", ncol=ncol, fontsize="small",
+    fig.legend(handles, labels, loc="upper center", ncol=legend_ncol(len(handles)),
+               fontsize="small",
                frameon=False, bbox_to_anchor=(0.5, 1 - 0.42 / height),
                borderaxespad=0.0, handlelength=3.0)
 
