@@ -431,6 +431,13 @@ QUAD_PARAMS = Layout("quadrotor.params", "quadrotor plant parameters (composite 
     Field("w_ref", (), "rad/s", "speed at which tau_up/tau_down are the rotors' time constants"),
     Field("linear_drag", 3, "N/(m/s)", "body drag -d_k v_k on O's airspeed, body axes"),
     Field("rotor_inertia", (), "kg m^2", "each rotor's inertia about its axis (gyroscopic)"),
+    # a turbulence table (models.turbulence) as a tail of the vector, after every fixed field of
+    # the plant (a plant that extends this layout appends it after its own); 0 = no turbulence
+    Field("turb_start", (), "index", "where the turbulence table (rows x 3, world m/s, "
+          "row-major) starts in the vector; 0: none"),
+    Field("turb_rate", (), "Hz", "rows of the turbulence table per second"),
+    Field("turb_rows", (), "", "rows of the turbulence table (held after the last)"),
+    Field("turb_t0", (), "s", "time of the turbulence table's first row"),
 ])
 QP_MASS = QUAD_PARAMS.offset("mass")
 QP_COM = QUAD_PARAMS.slice("com")
@@ -468,6 +475,8 @@ QP_W_REF = QUAD_PARAMS.offset("w_ref")
 QP_LINEAR_DRAG = QUAD_PARAMS.slice("linear_drag")
 QP_LD0 = QP_LINEAR_DRAG.start
 QP_ROTOR_INERTIA = QUAD_PARAMS.offset("rotor_inertia")
+QP_TURB_START, QP_TURB_RATE, QP_TURB_ROWS, QP_TURB_T0 = QUAD_PARAMS.offsets(
+    "turb_start", "turb_rate", "turb_rows", "turb_t0")
 
 # --- rotor allocation parameter vector ------------------------------------------------------
 # Maps a wrench command to rotor-speed commands: w^2 = A_inv @ (T, Mx, My, Mz), then keeps

@@ -53,6 +53,7 @@ from ..constants import GRAVITY
 from ..rotations import quat_to_rot_scalars
 from .base import Plant
 from .rotors import ALLOCATIONS
+from .turbulence import turbulence_at
 
 _VEHICLES = resources.files("blfquad.models") / "vehicles"
 
@@ -473,10 +474,19 @@ def quadrotor_deriv(t, x, w_cmd, pp, out):
     km = pp[L.QP_KM]
     cd = pp[L.QP_ROTOR_DRAG]
     cr = pp[L.QP_ROLL_MOMENT]
-    # airspeed of O in body axes
-    ax = x[_V] - pp[L.QP_WIND0]
-    ay = x[_V + 1] - pp[L.QP_WIND0 + 1]
-    az = x[_V + 2] - pp[L.QP_WIND0 + 2]
+    # airspeed of O in body axes; the wind is the mean wind plus the turbulence table's value
+    # at t when the parameter vector carries one (models.turbulence)
+    wnx = pp[L.QP_WIND0]
+    wny = pp[L.QP_WIND0 + 1]
+    wnz = pp[L.QP_WIND0 + 2]
+    if pp[L.QP_TURB_START] != 0.0:
+        tbx, tby, tbz = turbulence_at(t, pp)
+        wnx += tbx
+        wny += tby
+        wnz += tbz
+    ax = x[_V] - wnx
+    ay = x[_V + 1] - wny
+    az = x[_V + 2] - wnz
     vbx = r00 * ax + r10 * ay + r20 * az
     vby = r01 * ax + r11 * ay + r21 * az
     # rotor speeds' derivatives first (the rotors' spin-up reaction needs them)
@@ -613,6 +623,11 @@ class QuadrotorPlant(Plant):
     ----------
     config : QuadrotorConfig or str, default "pelican"
         Vehicle configuration or the name of a packaged vehicle file.
+    turbulence : Dryden, optional
+        Atmospheric turbulence added to the configuration's wind
+        (:class:`~blfquad.models.turbulence.Dryden`); each run draws its own table from its
+        seed (:func:`blfquad.sim.simulate.prepare`).  Default none: the wind is the
+        configuration's alone, bit for bit as without this option.
 
     Examples
     --------
@@ -626,9 +641,10 @@ class QuadrotorPlant(Plant):
     nx = L.QX_N
     n_input = 4
 
-    def __init__(self, config: QuadrotorConfig | str = "pelican"):
+    def __init__(self, config: QuadrotorConfig | str = "pelican", turbulence=None):
         self.config = load_vehicle(config) if isinstance(config, str) else config
         self.name = self.config.name
+        self.turbulence = turbulence
 
     @property
     def deriv(self):

@@ -418,7 +418,8 @@ _REC_FIELDS = ("t", "x", "r", "u", "e")
 
 
 def prepare(spec: RunSpec, *, rec_rows: Mapping[str, np.ndarray] | None = None,
-            noise: np.ndarray | None = None, first_noise: int | None = None) -> Run:
+            noise: np.ndarray | None = None, first_noise: int | None = None,
+            plant_params: np.ndarray | None = None) -> Run:
     """Pack the engine's records of one run (see :func:`simulate`).
 
     Parameters
@@ -435,6 +436,9 @@ def prepare(spec: RunSpec, *, rec_rows: Mapping[str, np.ndarray] | None = None,
         (``draw_noise.prefix_consistent``) and the controller is compiled: the engine then
         stops with ``NOISE_EXHAUSTED`` at the first sample past them, and ``Run.noise_rest``
         says what is left to draw (:func:`_full_noise`).
+    plant_params : (P,) array, optional
+        The plant's parameter vector already made for this run (its turbulence table drawn: a
+        run flown again keeps it, even without a seed); default made here.
 
     Returns
     -------
@@ -452,8 +456,19 @@ def prepare(spec: RunSpec, *, rec_rows: Mapping[str, np.ndarray] | None = None,
         cfg = ev.apply(cfg)
         vectors.append(plant.pack(cfg))
     pp0 = plant.params()
+    n_fixed = pp0.shape[0]
     event_times = np.array([float(ev.time) for ev in events], float)
-    event_params = np.array(vectors, float).reshape(len(vectors), pp0.shape[0])
+    event_params = np.array(vectors, float).reshape(len(vectors), n_fixed)
+    # A plant with turbulence (``plant.turbulence``, models.turbulence.Dryden) carries this run's
+    # table as a tail of its parameters, drawn from the run's seed on its own stream; events
+    # replace the fixed part only (the engine copies an event row's length), keeping the tail.
+    turbulence = getattr(plant, "turbulence", None)
+    if plant_params is not None:
+        pp0 = plant_params
+    elif turbulence is not None:
+        pp0 = turbulence.attach(pp0, spec.seed, t0, n_steps / physics_rate)
+    if turbulence is not None and pp0.shape[0] > n_fixed:
+        event_params = turbulence.carry(event_params, pp0)
 
     ne = controller.n_error
     # time-varying bounds: a callable t -> (lo, hi) of shape (len(t), ne), evaluated at every
@@ -793,10 +808,12 @@ def simulate(plant, controller, reference, x0, duration: float, *, physics_rate:
         against ``reference`` (position; attitude errors are the law's own).  Default: none,
         the controller flies ``reference`` from the start.  Quadrotor plants only.
     seed : int, optional
-        Seed of the run's random generator (sensor noise); recorded in the result.  A long run's
-        noise may be drawn in two parts (:data:`FIRST_NOISE_SAMPLES`, then the rest if the run
-        outlives them, flown again from the start): the same noise and the same result as one
-        draw, without drawing a whole mission's noise for a run that ends in its first second.
+        Seed of the run's random generator (sensor noise; a plant's turbulence draws from its
+        own stream under it, ``models.turbulence.turbulence_rng``); recorded in the result.  A
+        long run's noise may be drawn in two parts (:data:`FIRST_NOISE_SAMPLES`, then the rest if
+        the run outlives them, flown again from the start): the same noise and the same result
+        as one draw, without drawing a whole mission's noise for a run that ends in its first
+        second.
     t0 : float
         Start time, s.
 
@@ -859,7 +876,7 @@ def _fly_rest(runs: list[Run], written: list[int], workers: int | None) -> None:
     for i in again:
         bufs = runs[i].buffers
         runs[i] = prepare(runs[i].spec, rec_rows={k: getattr(bufs, k) for k in _REC_FIELDS},
-                          noise=_full_noise(runs[i]))
+                          noise=_full_noise(runs[i]), plant_params=runs[i].plant.params)
     for i, n in zip(again, _fly([runs[i] for i in again], workers)):
         written[i] = n
 
