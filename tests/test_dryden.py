@@ -202,3 +202,121 @@ def _still(plant, pp, t, x, w):
     out = np.empty(L.QX_N)
     quadrotor_deriv(t, x, w, pp, out)
     return out[L.QX_VEL]
+
+
+# --- in flight ----------------------------------------------------------------------------------
+def _hover_flight(turbulence, events=(), seed=1, duration=3.0):
+    from blfquad.controllers.open_loop import ConstantWrench
+    from blfquad.references.quadrotor import HoverReference
+    from blfquad.sim.simulate import simulate
+
+    plant = QuadrotorPlant(QuadrotorPlant("pelican").config.with_wind((1.0, 0.5, 0.0)),
+                           turbulence=turbulence)
+    hover = ConstantWrench([plant.config.total_mass() * plant.config.gravity, 0, 0, 0])
+    x0 = plant.hover_state((0.0, 0.0, 2.0))
+    return simulate(plant, hover, HoverReference((0.0, 0.0, 2.0)), x0, duration, seed=seed,
+                    events=events, record_rate="full")
+
+
+def test_turbulence_moves_the_vehicle_and_events_keep_it():
+    from blfquad.sim.simulate import Event
+
+    d = Dryden.of_intensity("light", altitude=2.0, airspeed=2.0)
+    calm, gusty = _hover_flight(None), _hover_flight(d)
+    assert calm.outcome.ok and gusty.outcome.ok
+    assert not np.array_equal(calm.x, gusty.x)
+    # same seed: the same flight; another seed: another one
+    assert_array_equal(gusty.x, _hover_flight(d).x)
+    assert not np.array_equal(gusty.x, _hover_flight(d, seed=2).x)
+    # an event that changes nothing keeps the table (events replace the fixed part only); an
+    # event dropping the turbulence would change the flight after it
+    same = Event(1.3, lambda c: c, "nothing", kind="custom")
+    assert_array_equal(gusty.x, _hover_flight(d, events=[same]).x)
+    # zero intensity: the flight without turbulence, bit for bit
+    assert_array_equal(calm.x, _hover_flight(Dryden(0.0, 2.0, 2.0)).x)
+
+
+def test_prepared_run_carries_the_table_past_events_and_keeps_the_sensor_noise():
+    from blfquad.sim.simulate import RunSpec, prepare
+    from blfquad.studies import flight_kwargs, load_mission
+    from blfquad.studies.controllers import build_controller
+
+    over = {"duration": 30.0, "sensor": {"std_position": 0.01}}
+    calm = load_mission("pipe", over)
+    gusty = load_mission("pipe", over | {"wind": {"kind": "dryden", "intensity": "moderate"}})
+    runs = []
+    for m in (calm, gusty):
+        ctrl = build_controller(m, "rsb")
+        runs.append(prepare(RunSpec(**flight_kwargs(m, ctrl))))
+    a, b = runs
+    assert a.plant.params.shape == (L.QP_N,) and a.plant.params[L.QP_TURB_START] == 0
+    d = gusty.turbulence
+    n = d.rows(30.0)
+    assert b.plant.params.shape == (L.QP_N + 3 * n,) and b.plant.params[L.QP_TURB_RATE] == d.rate
+    assert b.plant.event_params.shape == (len(gusty.events), L.QP_N)
+    assert np.all(b.plant.event_params[:, L.QP_TURB_START] == L.QP_N)
+    assert_array_equal(b.sensor.noise, a.sensor.noise)  # its own stream: the noise is untouched
+    # the mission's defaults: its mean height and the mean wind plus its mean ground speed
+    assert math.isclose(d.w20, INTENSITIES["moderate"])
+    assert d.airspeed > math.hypot(1.4142, 1.4142) and math.isclose(d.heading, math.pi / 4,
+                                                                     rel_tol=1e-4)
+
+
+def test_mission_wind_table_errors_name_the_field():
+    from blfquad.config import ConfigError
+    from blfquad.studies import load_mission
+
+    for wind, match in (({"intensity": "light"}, "kind"), ({"kind": "dryden"}, "one of"),
+                        ({"kind": "dryden", "w20": 1.0, "intensity": "light"}, "one of"),
+                        ({"kind": "dryden", "intensity": "strong"}, "intensity"),
+                        ({"kind": "dryden", "w20": 1.0, "altitude": 500.0}, "altitude")):
+        with pytest.raises(ConfigError, match=match):
+            load_mission("pipe", {"wind": wind})
+    zero = load_mission("pipe", {"wind": {"kind": "dryden", "w20": 0.0}})
+    assert zero.turbulence is None and zero.plant.turbulence is None
+
+
+CAMPAIGN = """
+name = "turbulence"
+scenario = "hover_drop.toml"
+runs = 8
+seed = 20261224
+controllers = ["geometric"]
+chunk_size = 4
+reading = "thesis"              # the printed gains: no design step (fast)
+record_rate = 10
+[vary]
+turbulence.intensity = { dist = "choice", values = [0, 1, 2, 3] }
+"""
+
+
+def test_a_campaign_varies_the_turbulence_level(tmp_path):
+    from test_campaigns import write_campaign
+
+    from blfquad.campaigns.flight import Flyer
+    from blfquad.campaigns.parameters import TURBULENCE_LEVELS
+    from blfquad.campaigns.spec import load_campaign, run_seed
+    from blfquad.config import merge
+    from blfquad.studies import fly_mission, load_mission
+
+    c = load_campaign(write_campaign(tmp_path, CAMPAIGN))
+    f = Flyer(c)
+    table = f.fly_chunk("geometric", list(range(8)))
+    levels = table.column("input.turbulence.intensity").to_pylist()
+    assert set(levels) >= {0.0, 3.0}
+    for i, level in enumerate(levels):
+        plant = f.setup(run_seed(c.spec.seed, i)).kwargs["plant"]
+        label = TURBULENCE_LEVELS[int(level)]
+        if label == "none":
+            assert plant.turbulence is None
+        else:
+            assert plant.turbulence.w20 == INTENSITIES[label]
+    # a turbulent run is `blfquad run` of the mission with the run's values, bit for bit
+    i = next(i for i, v in enumerate(levels) if v > 0)
+    seed = run_seed(c.spec.seed, i)
+    over = merge(c.spec.overrides, f.overrides(seed, c.sample(seed)))
+    assert over["wind"]["kind"] == "dryden"
+    (flight,) = fly_mission(load_mission(c.scenario_path, over), ["geometric"]).flights
+    row, res = f.fly(i, seed, "geometric")
+    assert np.array_equal(res.x, flight.result.x)
+    assert row["outcome"] == flight.result.outcome.kind.value

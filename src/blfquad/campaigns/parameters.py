@@ -11,7 +11,8 @@ drawn from :mod:`blfquad.campaigns.distributions`):
 * :func:`run_overrides`, the one rule by which a run's sampled values become the mission file
   values it flies (:data:`MISSION_KEYS` set their own key; payload, wind, gust, start and fault
   values are written over the mission's own: :func:`varied_payload`, :func:`varied_wind`,
-  :func:`varied_gusts`, :func:`varied_faults`), and :func:`merge_into`;
+  :func:`varied_gusts`, :func:`varied_turbulence`, :func:`varied_faults`), and
+  :func:`merge_into`;
 * the bounds and checks of a sampled start: :func:`start_bounds`, :func:`perturbed_start`,
   :func:`start_errors`, :func:`attitude_start_limits` (in the robust laws' own error
   coordinates, ``|2c sin Δ| < k``) and :func:`check_start_errors`.
@@ -74,6 +75,8 @@ def categorical(labels: tuple, unit: str, help: str, missions: tuple) -> Paramet
 
 _TRAY = ("tray",)
 _BOTH = ("waypoints", "tray")
+#: the categories of ``turbulence.intensity``: none, then MIL-F-8785C's named levels
+TURBULENCE_LEVELS = ("none", "light", "moderate", "severe")
 
 
 #: The fields a payload parameter can vary: ``payload.<field>`` (every payload) and
@@ -99,6 +102,11 @@ PARAMETERS: dict[str, Parameter] = {
                             "scenario unless wind.direction is varied)", 0.0, missions=_BOTH),
     "wind.direction": Parameter("rad", "direction the mean wind blows towards, from world +x "
                                 "towards +y", missions=_BOTH),
+    "turbulence.w20": Parameter("m/s", "Dryden turbulence (MIL-F-8785C): the wind speed at 20 ft "
+                                "(6.1 m) that sets its intensity, sigma_w = 0.1 W20 (0: none)",
+                                0.0, missions=_BOTH),
+    "turbulence.intensity": categorical(TURBULENCE_LEVELS, "", "Dryden turbulence level: W20 = "
+                                        "0, 15, 30, 45 kt", _BOTH),
     "gust.start": Parameter("s", "start of the scenario's first gust", 0.0, missions=_BOTH),
     "gust.duration": Parameter("s", "duration of the first gust", 0.0, low_open=True,
                                missions=_BOTH),
@@ -254,6 +262,24 @@ def varied_gusts(gusts, values: dict) -> list[tuple[float, float, tuple]]:
             *gusts[1:]]
 
 
+def varied_turbulence(values: dict) -> dict | None:
+    """The turbulence level of a run as a mission's turbulence fields (``w20``, ``intensity``:
+    the one given, the other None so that it replaces the mission's), or None when the run
+    varies neither ``turbulence.w20`` nor ``turbulence.intensity``."""
+    w20, level = values.get("turbulence.w20"), values.get("turbulence.intensity")
+    if w20 is None and level is None:
+        return None
+    if w20 is not None and level is not None:
+        raise ValueError("turbulence.w20 and turbulence.intensity both set the turbulence "
+                         "level: vary one of them")
+    if w20 is not None:
+        return {"w20": float(w20), "intensity": None}
+    assert level is not None
+    label = PARAMETERS["turbulence.intensity"].label(float(level), "turbulence.intensity")
+    return ({"w20": 0.0, "intensity": None} if label == "none"
+            else {"w20": None, "intensity": label})
+
+
 def _gust_tables(gusts, values: dict) -> list[dict]:
     """:func:`varied_gusts` as the mission file's gust tables (both mission kinds spell a gust
     ``start``, ``duration``, ``velocity``)."""
@@ -352,6 +378,7 @@ WRITES = {
     "payload.": "payloads (tray: payload)",
     "wind.": "wind.mean (tray: disturbance.wind)",
     "gust.": "wind.gusts (tray: disturbance.gusts)",
+    "turbulence.": "wind.kind = dryden, wind.w20 / wind.intensity (tray: disturbance.turbulence)",
     "start.": "start (tray: start.offset and angles)",
     "nominal.inertia_scale": "nominal.inertia",
     "robust.": "gains.<every robust law>",
@@ -385,7 +412,7 @@ def parameter_help() -> str:
 
 #: prefixes of the parameters a run expresses over its mission's own tables (payload, wind,
 #: gusts, start), as :func:`run_overrides` writes them
-_PHYSICS = ("payload.", "wind.", "gust.", "start.")
+_PHYSICS = ("payload.", "wind.", "gust.", "start.", "turbulence.")
 
 #: the parameters that are a mission file's key as they are named (``gains.<controller>.<key>``
 #: too), by mission kind; the others are written over the mission's tables by
@@ -410,7 +437,9 @@ def run_overrides(values: dict, seed: int, mission=None) -> dict:
     * The others are transformations of the mission's own values: ``payload.*``
       (:func:`varied_payload`) rewrite the payloads (waypoint ``payloads``, tray ``[payload]``);
       ``wind.*`` and ``gust.*`` (:func:`varied_wind`, :func:`varied_gusts`) the mean wind and the
-      first gust (waypoint ``[wind]``, tray ``[disturbance]``); ``start.d*`` add to the start
+      first gust (waypoint ``[wind]``, tray ``[disturbance]``); ``turbulence.*``
+      (:func:`varied_turbulence`) the Dryden level (waypoint ``[wind]`` with ``kind =
+      "dryden"``, tray ``[disturbance.turbulence]``); ``start.d*`` add to the start
       (waypoint ``[start] position/roll/pitch/yaw/velocity``, tray ``[start] offset`` and
       angles); ``fault.*`` set the first rotor fault and mocap dropout of ``faults``
       (:func:`varied_faults`); ``nominal.inertia_scale`` scales ``nominal.inertia``;
@@ -570,6 +599,9 @@ def _waypoint_physics(values: dict, mission) -> dict:
         wind["mean"] = list(varied_wind(mission.wind_mean, values))
     if any(n.startswith("gust.") for n in values):
         wind["gusts"] = _gust_tables(mission.gusts, values)
+    turbulence = varied_turbulence(values)
+    if turbulence is not None:
+        wind.update(kind="dryden", **turbulence)
     if wind:
         out["wind"] = wind
     if any(n.startswith("start.") for n in values):
@@ -596,6 +628,9 @@ def _tray_physics(values: dict, mission) -> dict:
         dist["wind"] = list(varied_wind(mission.wind_mean, values))
     if any(n.startswith("gust.") for n in values):
         dist["gusts"] = _gust_tables(mission.gusts, values)
+    turbulence = varied_turbulence(values)
+    if turbulence is not None:
+        dist["turbulence"] = turbulence
     if dist:
         out["disturbance"] = dist
     if any(n.startswith("start.") for n in values):

@@ -1,10 +1,11 @@
 """Quadrotor missions as data: scenario files (TOML) validated on load, built into runnable parts.
 
-A scenario file names the vehicle, the rates, the error bounds, the start, the wind (mean and
-gusts), the obstacles, the payloads (mass, centre of mass, when they are picked up and dropped,
-where they should land) and the waypoints of a minimum-snap reference, plus per-controller gain
-overrides; optionally the sensor's noise (``[sensor]``), a factor on the motor time constants
-(``[motors]``), the rotor allocation and faults.  These are the keys a campaign's parameters set
+A scenario file names the vehicle, the rates, the error bounds, the start, the wind (mean, gusts
+and, with ``kind = "dryden"``, Dryden turbulence), the obstacles, the payloads (mass, centre of
+mass, when they are picked up and dropped, where they should land) and the waypoints of a
+minimum-snap reference, plus per-controller gain overrides; optionally the sensor's noise
+(``[sensor]``), a factor on the motor time constants (``[motors]``), the rotor allocation and
+faults.  These are the keys a campaign's parameters set
 (:func:`blfquad.campaigns.parameters.run_overrides`).  :class:`ScenarioFile` validates it
 (errors name the field and the value) and :class:`WaypointMission` turns it into a plant, a
 reference, events and a world; :func:`blfquad.studies.load_mission` loads it and
@@ -27,6 +28,13 @@ from pydantic import ConfigDict, Field, StrictBool, field_validator, model_valid
 from .. import layout as L
 from ..config import ConfigError, StrictModel, check_flight_size
 from ..models.quadrotor import Payload, QuadrotorConfig, QuadrotorPlant, load_vehicle
+from ..models.turbulence import (
+    INTENSITIES,
+    MAX_ALTITUDE,
+    Dryden,
+    advection_speed,
+    heading_of,
+)
 from ..references.polynomial import MinimumSnapTrajectory
 from ..references.schedules import (
     MAX_RELATIVE_RATE,
@@ -284,9 +292,57 @@ class Motors(StrictModel):
     time_constant_scale: float = Field(1.0, gt=0)
 
 
-class _Wind(StrictModel):
+class Turbulence(StrictModel):
+    """Dryden turbulence (MIL-F-8785C, :mod:`blfquad.models.turbulence`): the fields of a
+    waypoint mission's ``[wind]`` with ``kind = "dryden"`` and of a tray mission's
+    ``[disturbance.turbulence]``.  Give ``intensity`` or ``w20``; ``altitude`` defaults to the
+    mission's mean flight height and ``airspeed`` to the mean wind speed plus the reference's
+    mean ground speed (:func:`dryden_of`)."""
+
+    intensity: Literal["light", "moderate", "severe"] | None = None
+    #: wind speed at 20 ft (6.1 m), m/s; 0: no turbulence (the flight is the one without)
+    w20: float | None = Field(None, ge=0, allow_inf_nan=False)
+    #: m above ground (z = 0), at most 304.8 m (1000 ft, the low-altitude model)
+    altitude: float | None = Field(None, gt=0, le=MAX_ALTITUDE, allow_inf_nan=False)
+    #: m/s, the speed that carries the frozen field past the vehicle (at least 1 m/s is used)
+    airspeed: float | None = Field(None, ge=0, allow_inf_nan=False)
+
+    def _level(self, what: str):
+        if (self.intensity is None) == (self.w20 is None):
+            raise ValueError(f"{what}give one of intensity (light, moderate, severe) or w20 "
+                             f"(m/s), got intensity = {self.intensity!r}, w20 = {self.w20!r}")
+        return self
+
+    @model_validator(mode="after")
+    def _one_level(self):
+        return self._level("") if type(self) is Turbulence else self
+
+
+class _Wind(Turbulence):
+    """``[wind]``: the mean wind, its gusts and (``kind = "dryden"``) turbulence."""
+
+    kind: Literal["mean", "dryden"] = "mean"
     mean: Vec3 = (0.0, 0.0, 0.0)
     gusts: list[Gust] = []
+
+    @model_validator(mode="after")
+    def _kind(self):
+        if self.kind == "dryden":
+            return self._level('kind = "dryden": ')
+        given = [k for k in ("intensity", "w20", "altitude", "airspeed")
+                 if getattr(self, k) is not None]
+        if given:
+            raise ValueError(f"{given[0]} = {getattr(self, given[0])!r} is a turbulence "
+                             f"field: set kind = \"dryden\" (kind \"mean\" is the mean wind "
+                             f"and gusts alone)")
+        return self
+
+    def turbulence(self) -> Turbulence | None:
+        """The turbulence table, or None for ``kind = "mean"``."""
+        if self.kind != "dryden":
+            return None
+        return Turbulence(intensity=self.intensity, w20=self.w20, altitude=self.altitude,
+                          airspeed=self.airspeed)
 
 
 class _Payload(StrictModel):
@@ -424,6 +480,52 @@ def scenario_path(name_or_path: str | Path) -> Path:
 def packaged_scenarios() -> list[str]:
     """Names of the scenarios shipped with blfquad."""
     return sorted(p.name.removesuffix(".toml") for p in _DATA.iterdir() if p.name.endswith(".toml"))
+
+
+def dryden_of(table: Turbulence | None, mean_wind, reference, duration: float,
+              where: str) -> Dryden | None:
+    """The :class:`~blfquad.models.turbulence.Dryden` turbulence a mission's table declares, or
+    None (no table, or ``w20 = 0``: no turbulence at all).
+
+    Parameters
+    ----------
+    table : Turbulence or None
+    mean_wind : 3 floats
+        The mission's mean wind, world, m/s: its direction is the ``u`` axis'.
+    reference : Reference
+        The mission's reference, sampled at 10 Hz over ``duration`` for the defaults: the
+        altitude is its mean height ``z`` (the ground is ``z = 0``), the advection speed
+        :func:`~blfquad.models.turbulence.advection_speed` of the mean wind and the reference's
+        mean ground speed (its path length over ``duration``).
+    duration : float
+        s.
+    where : str
+        The table's name in messages (``"wind"``, ``"disturbance.turbulence"``).
+
+    Raises
+    ------
+    ConfigError
+        When the default altitude is outside the low-altitude model's (0, 304.8] m.
+    """
+    if table is None:
+        return None
+    w20 = INTENSITIES[table.intensity] if table.intensity is not None else float(table.w20 or 0)
+    if w20 == 0.0:
+        return None
+    altitude, airspeed = table.altitude, table.airspeed
+    if altitude is None or airspeed is None:
+        ts = np.linspace(0.0, float(duration), max(2, int(10 * duration) + 1))
+        pos = np.asarray(reference.evaluate(ts))[:, L.QR_POS]
+        if altitude is None:
+            altitude = float(np.mean(pos[:, 2]))
+            if not 0.0 < altitude <= MAX_ALTITUDE:
+                raise ConfigError(f"{where}.altitude: the mission's mean flight height is "
+                                  f"{altitude:.4g} m, outside the low-altitude Dryden model's "
+                                  f"(0, {MAX_ALTITUDE:g}] m; give {where}.altitude")
+        if airspeed is None:
+            path = float(np.sum(np.linalg.norm(np.diff(pos, axis=0), axis=1)))
+            airspeed = advection_speed(mean_wind, path / float(duration))
+    return Dryden(w20, altitude, airspeed, heading_of(mean_wind))
 
 
 def mission_events(loads, wind_mean, gusts) -> list[Event]:
@@ -583,8 +685,14 @@ class WaypointMission(MissionData):
         return vehicle_of(self.spec).with_wind(self.spec.wind.mean)
 
     @cached_property
+    def turbulence(self) -> Dryden | None:
+        """The ``[wind]`` turbulence (``kind = "dryden"``), or None."""
+        return dryden_of(self.spec.wind.turbulence(), self.wind_mean, self.reference,
+                         self.spec.duration, "wind")
+
+    @cached_property
     def plant(self) -> QuadrotorPlant:
-        return QuadrotorPlant(self.vehicle)
+        return QuadrotorPlant(self.vehicle, turbulence=self.turbulence)
 
     @cached_property
     def reference(self) -> MinimumSnapTrajectory:

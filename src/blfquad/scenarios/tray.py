@@ -16,7 +16,10 @@ targets, ...):
 * the payload carried from the start is released at ``drop_time`` and must land in a tray that
   moves with the robot (:class:`~blfquad.scenarios.payload_drop.MovingDropTarget`);
 * ``[disturbance]``: the mean ``wind``, force ``pushes`` and wind ``gusts`` (the waypoint
-  missions' :class:`~blfquad.scenarios.mission.Gust` tables, added to the mean wind);
+  missions' :class:`~blfquad.scenarios.mission.Gust` tables, added to the mean wind), and
+  ``[disturbance.turbulence]``: Dryden turbulence on top (``intensity`` or ``w20``, optional
+  ``altitude`` and ``airspeed``: a waypoint mission's ``[wind]`` turbulence fields,
+  :class:`~blfquad.scenarios.mission.Turbulence`);
 * ``[start]`` (default: at rest on the set-point): ``offset`` (m) from the robot's set-point at
   ``t = 0`` and the Euler angles ``roll``, ``pitch``, ``yaw`` (rad), where a campaign's
   ``start.d*`` errors go (:func:`blfquad.campaigns.parameters.run_overrides`).
@@ -34,6 +37,7 @@ from .. import layout as L
 from ..config import ConfigError, StrictModel, check_flight_size
 from ..estimation import OnboardEstimator
 from ..models.quadrotor import Payload, QuadrotorPlant
+from ..models.turbulence import Dryden
 from ..references.tracking import MocapTrackedReference, RobotCircle
 from ..sensors.imu import ImuModel
 from ..sensors.state import MotionCaptureSensor
@@ -48,7 +52,9 @@ from .mission import (
     NominalModel,
     PayloadPlan,
     Rates,
+    Turbulence,
     check_controller_names,
+    dryden_of,
     fault_events,
     gust_tuples,
     mission_events,
@@ -152,6 +158,7 @@ class _Disturbance(StrictModel):
     wind: Vec3 = (0.0, 0.0, 0.0)    # m/s, world: the mean wind
     pushes: list[_Push] = []
     gusts: list[Gust] = []          # wind steps on top of the mean (as a waypoint mission's)
+    turbulence: Turbulence | None = None  # Dryden turbulence on top (a waypoint [wind]'s fields)
 
 
 class _Start(StrictModel):
@@ -283,8 +290,14 @@ class TrayMission(MissionData):
             .with_payload(self.payload)
 
     @cached_property
+    def turbulence(self) -> Dryden | None:
+        """The ``[disturbance.turbulence]`` Dryden turbulence, or None."""
+        return dryden_of(self.spec.disturbance.turbulence, self.wind_mean, self.reference,
+                         self.spec.duration, "disturbance.turbulence")
+
+    @cached_property
     def plant(self) -> QuadrotorPlant:
-        return QuadrotorPlant(self.vehicle)
+        return QuadrotorPlant(self.vehicle, turbulence=self.turbulence)
 
     @cached_property
     def reference(self) -> MocapTrackedReference:
