@@ -320,3 +320,15 @@ def test_a_campaign_varies_the_turbulence_level(tmp_path):
     row, res = f.fly(i, seed, "geometric")
     assert np.array_equal(res.x, flight.result.x)
     assert row["outcome"] == flight.result.outcome.kind.value
+
+
+def test_the_terminal_says_the_wind_was_turbulent():
+    from types import SimpleNamespace
+
+    from blfquad.studies import load_mission, mission_text
+
+    light = load_mission("pipe", {"wind": {"kind": "dryden", "intensity": "light"}})
+    text = mission_text(SimpleNamespace(mission=light, flights=[]), [], width=100)
+    assert "Dryden turbulence, W20 7.72 m/s" in text and "docs/world.md" in text
+    calm = load_mission("pipe")
+    assert "Dryden" not in mission_text(SimpleNamespace(mission=calm, flights=[]), [], width=100)

@@ -114,6 +114,12 @@ def mission_text(report, tables: list[Table], width: int | None = None) -> str:
         parts += [render_table(t.rows, t.columns, w, title=t.title, priority=TERMINAL_PRIORITY,
                                where=str(t.csv)), ""]
     lines = []
+    turb = getattr(report.mission, "turbulence", None)
+    if turb is not None:  # say that the wind was turbulent, and how (docs/world.md)
+        lines.append((2, f"wind: mean {list(report.mission.wind_mean)} m/s plus Dryden "
+                         f"turbulence, W20 {turb.w20:.3g} m/s, sigma u/v/w "
+                         f"{'/'.join(f'{s:.2f}' for s in turb.sigma)} m/s, V {turb.speed:.2f} "
+                         f"m/s, from seed {report.mission.seed} (docs/world.md)"))
     moving = report.mission.kind == "tray"
     for f in report.flights:
         lines.append((2, f"{f.controller}: {f.result.outcome}"))
