@@ -265,3 +265,69 @@ def test_bad_cables_are_refused_naming_the_field(pelican):
     xq = pelican.hover_state((0.0, 0.0, 2.0))
     with pytest.raises(ValueError, match="beyond the cable length"):
         plant.load_state(xq, (0.0, 0.0, 0.5))
+
+
+# --- the cable payload in a mission ------------------------------------------------------------
+@pytest.fixture(scope="module")
+def slung_flights():
+    """The packaged slung mission in the designed reading, flown by a BLF law and the geometric
+    baseline."""
+    from blfquad.studies import fly_mission
+    from blfquad.studies.readings import load_reading
+
+    mission, _ = load_reading("slung", "designed")
+    return mission, fly_mission(mission, ["rsb", "geometric"], workers=1)
+
+
+def test_a_cable_mission_flies_picks_carries_and_delivers(slung_flights):
+    """Pick-up from the ground, carry, lowering onto the target, release: the laws keep flying
+    to the end, the payload hangs on the cable in between and comes to rest on the target."""
+    mission, report = slung_flights
+    plan = mission.cable_payloads[0]
+    assert isinstance(mission.plant, S.SlungQuadrotorPlant)
+    for f in report.flights:
+        res = f.result
+        assert f.flown_s == pytest.approx(mission.spec.duration), (f.controller, res.outcome)
+        z_load = res.signal("load_z")
+        assert np.all(z_load[res.t < plan.pick_time] == plan.position[2])  # resting
+        carried = (res.signal("cable_taut") == 1.0) & (res.signal("load_grounded") == 0.0)
+        assert np.max(z_load[carried]) > 1.0  # lifted on the cable
+        assert f.swing[plan.name]["carried_s"] > 8.0
+        assert 0.0 < f.swing[plan.name]["rms_deg"] <= f.swing[plan.name]["max_deg"] < 30.0
+        (drop,) = f.drops
+        assert drop.target == plan.name and drop.release_time == plan.release_time
+        assert_allclose(drop.landing.point, res.x[-1, LP], atol=0)  # where it rests
+        assert drop.hit, (f.controller, drop.landing.point)
+        row = f.summary_row()
+        assert row[f"swing_max_{plan.name}_deg"] == f.swing[plan.name]["max_deg"]
+    rsb = report.flights[0]
+    assert rsb.controller == "rsb" and rsb.result.outcome.ok, rsb.result.outcome
+
+
+def test_missions_without_a_cable_keep_the_plain_plant():
+    from blfquad.studies import load_mission
+
+    mission = load_mission("pipe")
+    assert type(mission.plant) is QuadrotorPlant and mission.x0().shape == (L.QX_N,)
+    assert mission.cable_payloads == []
+
+
+def test_cable_mission_files_are_checked(tmp_path):
+    import tomllib
+    from importlib import resources
+
+    from blfquad.config import ConfigError
+    from blfquad.studies.missions import mission_from_data
+
+    text = (resources.files("blfquad.scenarios") / "data" / "slung.toml").read_text("utf-8")
+    data = tomllib.loads(text)
+    far = dict(data, cable_payloads=[dict(data["cable_payloads"][0], position=[3.0, 0.0, 0.0])])
+    with pytest.raises(ConfigError, match=r"cable_payloads\[0\].*beyond the cable length"):
+        mission_from_data(far, "far.toml")
+    two = dict(data, cable_payloads=[data["cable_payloads"][0],
+                                     dict(data["cable_payloads"][0], name="L2")])
+    with pytest.raises(ConfigError, match="one cable payload"):
+        mission_from_data(two, "two.toml")
+    late = dict(data, cable_payloads=[dict(data["cable_payloads"][0], release_time=0.5)])
+    with pytest.raises(ConfigError, match="release_time"):
+        mission_from_data(late, "late.toml")

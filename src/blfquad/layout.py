@@ -343,6 +343,18 @@ QX_N = QUAD_STATE.n
 QX_P0, QX_Q0 = QUAD_STATE.offsets("pos", "quat")
 QX_V0, QX_W0, QX_ROTOR0 = QUAD_STATE.offsets("vel", "omega", "rotor")
 
+# --- quadrotor with a cable-suspended payload (models.slung) ------------------------------
+# The quadrotor's 17 entries first, unchanged (sensors, controllers, worlds and results read
+# them), then the payload's; the two flags have zero derivative (the post-step switches them).
+SLUNG_STATE = Layout("slung.state", "cable-suspended payload plant state x", [
+    *QUAD_STATE.fields,
+    Field("load_pos", 3, "m", "payload (point mass) position, world frame"),
+    Field("load_vel", 3, "m/s", "payload velocity, world frame"),
+    Field("cable_taut", (), "flag", "1 the cable is taut (the constraint holds), 0 slack"),
+    Field("load_grounded", (), "flag", "1 the payload rests on the ground, 0 in the air"),
+])
+SX_N = SLUNG_STATE.n
+
 # --- quadrotor measurement ----------------------------------------------------------------
 QUAD_MEASUREMENT = Layout("quadrotor.measurement",
                           "quadrotor measurement y: the state without the rotor speeds",

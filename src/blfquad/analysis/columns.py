@@ -33,7 +33,12 @@ def mission_columns(report):
                 Column("attitude_error", "attitude error z_q")]
     payloads = [p.payload.name for p in report.mission.payloads
                 if report.mission.drop_target(p) is not None]
+    cables = getattr(report.mission, "cable_payloads", [])
+    payloads += [p.name for p in cables if report.mission.drop_target(p) is not None]
     sum_cols += [Column(f"miss_{n}_m", f"miss {n} [m]", ".3f") for n in payloads]
+    for p in cables:
+        sum_cols += [Column(f"swing_max_{p.name}_deg", f"max swing {p.name} [deg]", ".1f"),
+                     Column(f"swing_rms_{p.name}_deg", f"rms swing {p.name} [deg]", ".1f")]
     if report.mission.rate_bounds is not None:
         sum_cols.append(Column("rate_time_outside_s", "max time beyond k̇ [s]", ".2f"))
     if any(getattr(f, "adaptation", None) for f in report.flights):  # adaptive laws flown

@@ -63,6 +63,90 @@ def payload_drops(mission, result: SimResult, payloads=None) -> list:
                                     com_above_base=mission.com_above_base))
         except ValueError:  # released below the surface: no ballistic landing to report
             continue
+    return out + cable_drops(mission, result)
+
+
+def cable_drops(mission, result: SimResult) -> list:
+    """Where every cable payload released during ``result`` came to rest, against its target,
+    from the simulated payload's own state (:mod:`blfquad.models.slung`).
+
+    The release state is the payload's at the release event; the landing is the first recorded
+    row after it at which the payload rests on the ground (its point is where it rests: the
+    plant holds a landed payload still; its time is that row's, so it is late by less than one
+    recording interval; its velocity the payload's at the last recorded row before).  A payload
+    released while resting on the ground (lowered onto the target) lands where it rests, at the
+    release.  A payload still in the air when the record ends has no landing and is left out.
+
+    Returns a list of :class:`~blfquad.scenarios.payload_drop.DropOutcome` (target named after
+    the payload).
+    """
+    from ..scenarios.payload_drop import DropOutcome, Landing
+
+    out: list = []
+    plans = getattr(mission, "cable_payloads", [])
+    if not plans or result.n == 0 or result.event_states is None:
+        return out
+    from ..models.slung import SX_GROUNDED, SX_LOAD_POS, SX_LOAD_VEL
+
+    for plan in plans:
+        target = mission.drop_target(plan)
+        if target is None or plan.release_time is None or plan.release_time > result.t[-1]:
+            continue
+        hits = [i for i, e in enumerate(result.events) if e.kind == "drop"
+                and e.payload == plan.name]
+        if len(hits) != 1:
+            continue
+        i = hits[0]
+        x = np.array(result.event_states[i], dtype=float)
+        if not np.all(np.isfinite(x)):
+            continue
+        t_rel = float(result.events[i].time)
+        p0, v0 = x[SX_LOAD_POS].copy(), x[SX_LOAD_VEL].copy()
+        if x[SX_GROUNDED] != 0.0:
+            landing = Landing(t_rel, 0.0, p0, np.zeros(3))
+        else:
+            rows = np.flatnonzero((result.t > t_rel) & (result.x[:, SX_GROUNDED] != 0.0))
+            if rows.size == 0:
+                continue
+            k = int(rows[0])
+            vel = result.x[k - 1, SX_LOAD_VEL] if result.t[k - 1] > t_rel else v0
+            landing = Landing(float(result.t[k]), float(result.t[k]) - t_rel,
+                              result.x[k, SX_LOAD_POS].copy(), np.array(vel, float))
+        center = np.asarray(target.center, float)
+        out.append(DropOutcome(
+            target=target.name, release_time=t_rel, release_position=p0, release_velocity=v0,
+            landing=landing, surface_center=center, surface_velocity=np.zeros(3),
+            relative_point=landing.point - center, relative_velocity=landing.velocity,
+            miss_distance=target.miss_distance(landing.point, center),
+            hit=target.hit(landing.point, center)))
+    return out
+
+
+def swing_metrics(mission, result: SimResult) -> dict:
+    """The swing of each cable payload during its carry: the cable's angle from the downward
+    vertical (:func:`blfquad.models.slung.swing_angle`), degrees, over the recorded rows from its
+    pick-up to its release (or the record's end) at which the cable is taut and the payload in
+    the air.
+
+    Returns ``{name: {max_deg, rms_deg, carried_s}}`` (``carried_s``: the rows' span, s, at the
+    recording rate; NaN angles for a payload never lifted); empty for a mission without one.
+    """
+    plans = getattr(mission, "cable_payloads", [])
+    if not plans:
+        return {}
+    from ..models.slung import swing_angle
+
+    out = {}
+    dt = float(result.t[1] - result.t[0]) if result.n > 1 else 0.0
+    for plan in plans:
+        end = np.inf if plan.release_time is None else plan.release_time
+        sel = (result.t >= plan.pick_time) & (result.t < end)
+        ang = swing_angle(result.x[sel], plan.cable.attach) if np.any(sel) else np.zeros(0)
+        ang = ang[np.isfinite(ang)] * DEG
+        out[plan.name] = dict(max_deg=float(np.max(ang)) if ang.size else float("nan"),
+                              rms_deg=float(np.sqrt(np.mean(ang ** 2))) if ang.size
+                              else float("nan"),
+                              carried_s=float(ang.size * dt))
     return out
 
 
@@ -100,8 +184,9 @@ def drop_transient(mission, result: SimResult, band: float = 0.05, window: float
     record covers (less than ``window`` for a flight that ended inside it: its numbers are
     those of a partial window).  A release after the record's end gives no entry."""
     out = {}
-    for plan in mission.payloads:
-        td = plan.drop_time
+    releases = [(p.payload.name, p.drop_time) for p in mission.payloads]
+    releases += [(p.name, p.release_time) for p in getattr(mission, "cable_payloads", [])]
+    for name, td in releases:
         if td is None or result.n == 0 or td > result.t[-1]:
             continue
         sel = (result.t >= td) & (result.t <= td + window)
@@ -115,7 +200,7 @@ def drop_transient(mission, result: SimResult, band: float = 0.05, window: float
         base = float(np.mean(pre)) if pre.size else float("nan")
         j = int(np.argmax(ez)) if ez.size else 0
         peak = float(ez[j]) if ez.size else float("nan")
-        out[plan.payload.name] = dict(max_excursion=float(ez[k]) if ez.size else float("nan"),
+        out[name] = dict(max_excursion=float(ez[k]) if ez.size else float("nan"),
                                       settle_time=settle, band=band, before=base, peak=peak,
                                       peak_time=float(ts[j] - td) if ez.size else float("nan"),
                                       rise=peak - base,

@@ -80,14 +80,8 @@ from .quadrotor import (
 )
 
 # --- the packed vectors -------------------------------------------------------------------
-#: the plant state: the quadrotor's 17 entries first, unchanged, then the load's
-SLUNG_STATE = L.Layout("slung.state", "cable-suspended payload plant state x", [
-    *L.QUAD_STATE.fields,
-    L.Field("load_pos", 3, "m", "payload (point mass) position, world frame"),
-    L.Field("load_vel", 3, "m/s", "payload velocity, world frame"),
-    L.Field("cable_taut", (), "flag", "1 the cable is taut (the constraint holds), 0 slack"),
-    L.Field("load_grounded", (), "flag", "1 the payload rests on the ground, 0 in the air"),
-])
+#: the plant state (declared in :mod:`blfquad.layout`: results name its columns)
+SLUNG_STATE = L.SLUNG_STATE
 #: the cable's own parameters, after every fixed field of the quadrotor's
 CABLE_FIELDS = (
     L.Field("cable_length", (), "m", "cable length L (massless, inextensible)"),
@@ -101,7 +95,7 @@ SLUNG_PARAMS = L.Layout("slung.params",
                         "cable-suspended payload plant parameters: the quadrotor's, then the "
                         "cable's", [*(f for f in L.QUAD_PARAMS.fields if not f.rest),
                                     *CABLE_FIELDS])
-SX_N = SLUNG_STATE.n
+SX_N = L.SX_N
 SP_N = SLUNG_PARAMS.n
 SX_LOAD_POS = SLUNG_STATE.slice("load_pos")
 SX_LOAD_VEL = SLUNG_STATE.slice("load_vel")
@@ -545,17 +539,24 @@ class SlungQuadrotorPlant(QuadrotorPlant):
         return x
 
     def hover_state(self, position=(0.0, 0.0, 0.0), yaw: float = 0.0) -> np.ndarray:
-        """At rest at ``position`` (m), heading ``yaw`` (rad), the payload hanging at rest under
-        the attach point (taut, if attached) and the rotors at the speed that carries both.
+        """At rest at ``position`` (m), heading ``yaw`` (rad), the payload at rest under the
+        attach point: hanging on the taut cable with the rotors carrying both, or, detached or
+        where the cable reaches the ground, resting on the ground below (rotors carrying the
+        vehicle alone).
 
         An equilibrium when the COM and the attach point lie under the rotor plane's centre.
         """
         xq = super().hover_state(position, yaw)
-        cfg = self.config
-        if self.cable.attached:
-            weight = (cfg.total_mass() + self.cable.mass) * cfg.gravity / 4.0
+        cfg, cab = self.config, self.cable
+        anchor = xq[L.QX_POS] + quat_to_rot_np(xq[L.QX_QUAT]) @ np.asarray(cab.attach)
+        if cab.attached and anchor[2] - cab.length >= cab.ground_height:
+            weight = (cfg.total_mass() + cab.mass) * cfg.gravity / 4.0
             xq[L.QX_ROTOR] = cfg.rotor_speed_for_thrust(weight)
-        return self.load_state(xq)
+            return self.load_state(xq)
+        if anchor[2] < cab.ground_height:
+            raise ValueError(f"the attach point (z = {anchor[2]:.4g} m) is below the ground "
+                             f"(ground_height {cab.ground_height} m)")
+        return self.load_state(xq, (anchor[0], anchor[1], cab.ground_height))
 
 
 def swing_angle(x: np.ndarray, attach=(0.0, 0.0, 0.0)) -> np.ndarray:

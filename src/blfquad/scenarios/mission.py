@@ -27,6 +27,7 @@ from pydantic import ConfigDict, Field, StrictBool, field_validator, model_valid
 from .. import layout as L
 from ..config import ConfigError, StrictModel, check_flight_size
 from ..models.quadrotor import Payload, QuadrotorConfig, QuadrotorPlant, load_vehicle
+from ..models.slung import Cable, SlungQuadrotorPlant
 from ..references.polynomial import MinimumSnapTrajectory
 from ..references.schedules import (
     MAX_RELATIVE_RATE,
@@ -307,6 +308,40 @@ class _Payload(StrictModel):
         return self
 
 
+class CablePayloadTable(StrictModel):
+    """``[[cable_payloads]]``: a point-mass payload on a cable (:mod:`blfquad.models.slung`).
+
+    It rests on the ground at ``position`` (m, world; its z is the ground's height there), is
+    hooked on at ``pick_time`` (s: the vehicle must then be within ``length`` of it) and released
+    at ``release_time`` (s, optional); ``target`` (m, world centre) and ``target_radius`` (m) are
+    where it should come to rest.  ``mass`` (kg), ``length`` (m), ``attach`` (the attach point
+    from O, body axes, m) and ``drag`` (N/(m/s)², the payload's quadratic drag, default 0).  The
+    controllers are not told about it: it is a disturbance they meet."""
+
+    name: str
+    mass: float = Field(gt=0)
+    length: float = Field(gt=0)
+    attach: Vec3 = (0.0, 0.0, 0.0)
+    position: Vec3
+    pick_time: float = Field(ge=0)
+    release_time: float | None = None
+    target: Vec3 | None = None
+    target_radius: float = Field(0.2, gt=0)
+    drag: float = Field(0.0, ge=0)
+
+    @model_validator(mode="after")
+    def _order(self):
+        if self.release_time is not None and self.release_time <= self.pick_time:
+            raise ValueError(f"cable payload {self.name}: release_time {self.release_time} s "
+                             f"must come after pick_time {self.pick_time} s")
+        for name in ("attach", "position") + (("target",) if self.target is not None else ()):
+            v = getattr(self, name)
+            if not all(np.isfinite(v)) or max(abs(x) for x in v) > MAX_DISTANCE:
+                raise ValueError(f"cable payload {self.name}: {name} must be 3 finite numbers "
+                                 f"within {MAX_DISTANCE:g} m, got {list(v)}")
+        return self
+
+
 class _Waypoint(StrictModel):
     t: float
     position: Vec3
@@ -356,6 +391,8 @@ class ScenarioFile(StrictModel):
     wind: _Wind = _Wind()
     obstacles: list[_Obstacle] = []
     payloads: list[_Payload] = []
+    #: a payload on a cable (models.slung); absent: the plant is the plain quadrotor
+    cable_payloads: list[CablePayloadTable] = []
     waypoints: list[_Waypoint] = Field(min_length=2)
     nominal: NominalModel = NominalModel(mass=2.0, inertia=(0.02, 0.02, 0.04))
     gains: dict[str, dict] = {}
@@ -384,9 +421,12 @@ class ScenarioFile(StrictModel):
         ts = [w.t for w in self.waypoints]
         if any(b <= a for a, b in zip(ts, ts[1:])):
             raise ValueError(f"waypoints.t must increase strictly, got {ts}")
-        names = [p.name for p in self.payloads]
+        names = [p.name for p in self.payloads] + [p.name for p in self.cable_payloads]
         if len(set(names)) != len(names):
             raise ValueError(f"payload names must be unique, got {names}")
+        if len(self.cable_payloads) > 1:
+            raise ValueError(f"cable_payloads: the plant carries one cable payload, got "
+                             f"{len(self.cable_payloads)} ({names[len(self.payloads):]})")
         return self
 
 
@@ -491,6 +531,35 @@ class PayloadPlan:
     target_radius: float
 
 
+@dataclass(frozen=True)
+class CablePlan:
+    """A cable payload of the mission (``[[cable_payloads]]``): the cable (detached at the
+    start), where it rests, when it is hooked on and released, where it should come to rest."""
+
+    name: str
+    cable: Cable
+    position: np.ndarray
+    pick_time: float
+    release_time: float | None
+    target_center: np.ndarray | None
+    target_radius: float
+
+
+def cable_events(plans) -> list[Event]:
+    """Each cable payload hooked on at its ``pick_time`` (kind ``"pick"``) and released at its
+    ``release_time`` (kind ``"drop"``): the plant's ``cable_attached`` set and cleared."""
+    def hook(on):
+        return lambda c: c.with_cable_attached(on)
+
+    evs = []
+    for p in plans:
+        evs.append(Event(p.pick_time, hook(True), f"pick {p.name}", kind="pick", payload=p.name))
+        if p.release_time is not None:
+            evs.append(Event(p.release_time, hook(False), f"release {p.name}", kind="drop",
+                             payload=p.name))
+    return evs
+
+
 def vehicle_of(spec) -> QuadrotorConfig:
     """The vehicle a mission file names, with the file's ``allocation`` where it sets one and
     its motor time constants scaled by ``[motors] time_constant_scale`` (a file with that
@@ -584,7 +653,21 @@ class WaypointMission(MissionData):
 
     @cached_property
     def plant(self) -> QuadrotorPlant:
-        return QuadrotorPlant(self.vehicle)
+        if not self.cable_payloads:
+            return QuadrotorPlant(self.vehicle)
+        return SlungQuadrotorPlant(self.vehicle, self.cable_payloads[0].cable)
+
+    @cached_property
+    def cable_payloads(self) -> list[CablePlan]:
+        """The ``[[cable_payloads]]`` (at most one), detached at the start."""
+        return [CablePlan(name=c.name, cable=Cable(c.length, c.mass, attach=c.attach,
+                                                   attached=False, ground_height=c.position[2],
+                                                   drag=c.drag, name=c.name),
+                          position=np.array(c.position, float), pick_time=c.pick_time,
+                          release_time=c.release_time,
+                          target_center=None if c.target is None else np.array(c.target, float),
+                          target_radius=c.target_radius)
+                for c in self.spec.cable_payloads]
 
     @cached_property
     def reference(self) -> MinimumSnapTrajectory:
@@ -610,6 +693,7 @@ class WaypointMission(MissionData):
     def events(self) -> list[Event]:
         evs = mission_events([(p.pick_time, p.drop_time, p.payload) for p in self.payloads],
                              self.wind_mean, self.gusts)
+        evs += cable_events(self.cable_payloads)
         return sorted(evs + fault_events(self.spec.faults), key=lambda e: e.time)
 
     @cached_property
@@ -658,15 +742,16 @@ class WaypointMission(MissionData):
         return QuadrotorSensor(rate=self.spec.rates.sensor, dropouts=drops,
                                **(noise.model_dump() if noise is not None else {}))
 
-    def drop_target(self, plan: PayloadPlan):
-        """The fixed disc a payload should land on."""
+    def drop_target(self, plan: PayloadPlan | CablePlan):
+        """The fixed disc a payload (rigid or on the cable) should land on."""
         from .payload_drop import DropTarget
 
         if plan.target_center is None:
             return None
         c = plan.target_center
         center = (float(c[0]), float(c[1]), float(c[2]))
-        return DropTarget(plan.payload.name, center, radius=plan.target_radius)
+        name = plan.name if isinstance(plan, CablePlan) else plan.payload.name
+        return DropTarget(name, center, radius=plan.target_radius)
 
     com_above_base = 0.0  # payload COM height above its bottom, m (targets are the ground here)
 
@@ -694,8 +779,12 @@ class WaypointMission(MissionData):
 
     def x0(self) -> np.ndarray:
         """Initial state: at the start with its velocity (rotors at the airframe's hover
-        speed)."""
-        return start_state(self.plant, *self.start_pose(), self.spec.start.velocity)
+        speed); a cable payload rests where its table puts it, the cable slack."""
+        x = start_state(self.plant, *self.start_pose(), self.spec.start.velocity)
+        if not self.cable_payloads:
+            return x
+        assert isinstance(self.plant, SlungQuadrotorPlant)
+        return self.plant.load_state(x[:L.QX_N], self.cable_payloads[0].position)
 
     def rates(self) -> dict:
         r = self.spec.rates
@@ -736,8 +825,31 @@ class WaypointMission(MissionData):
                 f"{'xyz'[i]} error {e0[i]:+.3g} m is outside the bound ±{k[i]:g} m{widened} "
                 f"(the reference starts at {r0[L.QR_POS].round(3).tolist()}); the constrained "
                 f"problem is infeasible from this start")
+        for i, plan in enumerate(self.cable_payloads):
+            self._check_cable(i, plan)
         if clearance:
             self.reference_clearance(raise_on_contact=True)
+
+    def _check_cable(self, i: int, plan: CablePlan) -> None:
+        """The vehicle, on its reference at ``pick_time``, must be within the cable's length
+        of the resting payload (it is hooked on there)."""
+        r = self.reference.evaluate(plan.pick_time)
+        yaw = float(r[L.QR_YAW])
+        rot = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0],
+                        [0.0, 0.0, 1.0]])
+        anchor = r[L.QR_POS] + rot @ np.asarray(plan.cable.attach)
+        dist = float(np.linalg.norm(anchor - plan.position))
+        if dist > plan.cable.length:
+            raise ConfigError(
+                f"{self.source}: cable_payloads[{i}] ({plan.name!r}): at pick_time = "
+                f"{plan.pick_time:g} s the reference puts the attach point {dist:.3f} m from "
+                f"the payload at {plan.position.round(3).tolist()}, beyond the cable length "
+                f"{plan.cable.length:g} m; move the payload, the waypoints or pick_time")
+        if plan.position[2] >= anchor[2]:
+            raise ConfigError(
+                f"{self.source}: cable_payloads[{i}] ({plan.name!r}): position z = "
+                f"{plan.position[2]:g} m is not below the attach point (z = {anchor[2]:.3f} m "
+                f"at pick_time = {plan.pick_time:g} s)")
 
     def reference_clearance(self, rate: float = 20.0, raise_on_contact: bool = False) -> dict:
         """Smallest clearance (m) of a level vehicle flying the reference exactly, per obstacle.
@@ -748,7 +860,7 @@ class WaypointMission(MissionData):
         """
         ts = np.arange(0.0, self.spec.duration + 1e-9, 1.0 / rate)
         refs = self.reference.evaluate(ts)
-        x = self.x0()
+        x = self.x0()[:L.QX_N]
         worst = {name: (np.inf, 0.0) for name in self.world.obstacle_names()}
         for t, r in zip(ts, refs):
             x[L.QX_POS] = r[L.QR_POS]
@@ -770,7 +882,7 @@ class WaypointMission(MissionData):
         cuts = sorted({0.0, self.spec.duration, *[e.time for e in loads]})
         phases = []
         for a, b in zip(cuts, cuts[1:]):
-            cfg = self.vehicle
+            cfg = self.plant.config  # the vehicle (with its cable payload, if any)
             for ev in loads:
                 if ev.time <= a:
                     cfg = ev.apply(cfg)

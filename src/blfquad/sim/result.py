@@ -266,6 +266,16 @@ def _quadrotor_layout(nx: int, nr: int, nu: int, ne: int) -> list[tuple[str, str
     return out
 
 
+#: the columns of the cable payload's state (layout.SLUNG_STATE after the quadrotor's)
+_SLUNG_COLUMNS = [(name, "x", L.SLUNG_STATE.offset(field) + i, unit)
+                  for field, names, unit in (("load_pos", ("load_x", "load_y", "load_z"), "m"),
+                                             ("load_vel", ("load_vx", "load_vy", "load_vz"),
+                                              "m/s"),
+                                             ("cable_taut", ("cable_taut",), "flag"),
+                                             ("load_grounded", ("load_grounded",), "flag"))
+                  for i, name in enumerate(names)]
+
+
 def _el_layout(nx: int, nr: int, nu: int, ne: int) -> list[tuple[str, str, int, str]]:
     n = nu
     out = [(f"q{i + 1}", "x", i, "rad") for i in range(n)]
@@ -287,6 +297,8 @@ def signal_layout(nx: int, nr: int, nu: int, ne: int) -> list[tuple[str, str, in
     ``sx_d ..``, ``yaw_d``, ``yaw_rate_d``, ``yaw_acc_d``; command ``thrust`` (N),
     ``moment_x/y/z`` (N m); error ``e_x e_y e_z`` (m), ``e_phi e_theta e_psi`` (rad) and, for
     controllers that report them, the rate errors ``e_vx ..`` (m/s), ``e_phi_rate ..`` (rad/s).
+    A quadrotor with a cable payload (``nx`` = 25, ``models.slung``): the same, then
+    ``load_x load_y load_z`` (m), ``load_vx ..`` (m/s), ``cable_taut``, ``load_grounded``.
     An n-DoF Euler–Lagrange system (revolute joints): ``q1..qn`` (rad), ``dq1..`` (rad/s),
     ``q1_d``, ``dq1_d``, ``ddq1_d``, ``tau1..`` (N m), ``e_q1..`` (rad).  Other widths get
     ``x0, x1, ...`` without units.
@@ -298,6 +310,9 @@ def signal_layout(nx: int, nr: int, nu: int, ne: int) -> list[tuple[str, str, in
     """
     if nx == L.QX_N and nr == L.QR_N:
         return _quadrotor_layout(nx, nr, nu, ne)
+    if nx == L.SX_N and nr == L.QR_N:  # a quadrotor carrying a cable payload (models.slung)
+        rows = _quadrotor_layout(L.QX_N, nr, nu, ne)
+        return rows[:L.QX_N] + _SLUNG_COLUMNS + rows[L.QX_N:]
     if nx == 2 * nu and nr == 3 * nu:
         return _el_layout(nx, nr, nu, ne)
     return [(f"{a}{i}", a, i, "") for a, n in (("x", nx), ("r", nr), ("u", nu), ("e", ne))

@@ -26,6 +26,7 @@ from ..analysis.missions import (
     drop_transient,
     payload_drops,
     rate_metrics,
+    swing_metrics,
     thesis_table,
 )
 from ..controllers.base import Controller
@@ -53,6 +54,8 @@ class ControllerFlight:
     rate_metrics: list = field(default_factory=list)
     drop_transient: dict = field(default_factory=dict)
     adaptation: dict | None = None  # an adaptive law's adapted gains (Controller.adaptation)
+    #: per cable payload: the swing during its carry (analysis.missions.swing_metrics)
+    swing: dict = field(default_factory=dict)
 
     @property
     def max_ratio(self) -> float:
@@ -84,6 +87,9 @@ class ControllerFlight:
                             f"({', '.join(f'{v:g}' for v in self.nominal['inertia'])}) kg m²"))
         for d in self.drops:
             row[f"miss_{d.target}_m"] = d.miss_distance
+        for name, sw in self.swing.items():
+            row[f"swing_max_{name}_deg"] = sw["max_deg"]
+            row[f"swing_rms_{name}_deg"] = sw["rms_deg"]
         if self.adaptation is not None:
             (a, b), (c, d) = self.adaptation["rho_p_range"], self.adaptation["rho_q_range"]
             row["adapted_rho"] = f"ρ_p {a:.3g}–{b:.3g} m/s², ρ_q {c:.3g}–{d:.3g} rad/s²"
@@ -126,6 +132,7 @@ def measure_flight(mission, name: str, controller: Controller, result: SimResult
         drop_transient=drop_transient(mission, result),
         adaptation=(None if result.controller_memory is None
                     else controller.adaptation(result.controller_memory)),
+        swing=swing_metrics(mission, result),
     )
 
 
@@ -208,6 +215,8 @@ class MissionReport:
                    for f in self.flights for d in f.drops],
             clearance={f.controller: f.min_clearance for f in self.flights},
             outcomes={f.controller: str(f.result.outcome) for f in self.flights},
+            **({"swing": {f.controller: f.swing for f in self.flights}}
+               if any(f.swing for f in self.flights) else {}),
             nominal={f.controller: f.nominal for f in self.flights},
         )
 

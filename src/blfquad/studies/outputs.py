@@ -123,6 +123,10 @@ def mission_text(report, tables: list[Table], width: int | None = None) -> str:
                          f"{d.miss_distance:.3f} m from the "
                          f"{'moving tray' if moving else 'target'}'s centre "
                          f"({'on' if d.hit else 'off'} target)"))
+        for name, sw in f.swing.items():
+            lines.append((4, f"{name} on its cable: swing from the vertical max "
+                             f"{sw['max_deg']:.1f}°, rms {sw['rms_deg']:.1f}° over "
+                             f"{sw['carried_s']:.1f} s carried"))
         for name, tr in f.drop_transient.items():
             settle = (f"back inside ±{tr['band']:g} m for good after {tr['settle_time']:.2f} s"
                       if tr["settle_time"] == tr["settle_time"] else
