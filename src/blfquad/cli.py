@@ -284,6 +284,9 @@ STUDIES: dict[str, Study] = {
     "tray": Study("chapter 4 experiment: follow a ground robot under 60 Hz motion capture, drop "
                   "0.3 kg into its tray at t = 37 s (full-state BLF vs SMC by default)",
                   _run_mission, default_duration=None),
+    "slung": Study("a 0.2 kg load on a 0.5 m cable: picked from the ground, carried through a "
+                   "ring, lowered onto a target (issue #26; RSB, geometric, SMC)", _run_mission,
+                   default_duration=None),
     "manipulator-sym": Study(
         "chapter 2, symmetric bounds: 2-DoF arm, q_d = sin t, |z| < 0.06 rad, BLF vs matched PID",
         _run_manipulator),

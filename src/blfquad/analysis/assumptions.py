@@ -88,7 +88,11 @@ def _fmt(v) -> str:
 
 def _phase_label(cfg) -> str:
     names = [p.name for p in cfg.payloads]
-    return "carrying " + " + ".join(names) if names else "without payload"
+    text = "carrying " + " + ".join(names) if names else "without payload"
+    cable = getattr(cfg, "cable", None)  # a cable payload (models.slung): a disturbance in d_p
+    if cable is not None and cable.attached:
+        text += f", {cable.name} hooked on its cable (a disturbance)"
+    return text
 
 
 def check_assumptions(mission, controller, result) -> AssumptionReport:

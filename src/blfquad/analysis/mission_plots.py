@@ -68,22 +68,28 @@ def plot_path_3d(report, path=None, dpi=150) -> Figure:
             label="reference")
     _draw_world(ax, mission.world)
     th = np.linspace(0, 2 * np.pi, 40)
-    for plan in mission.payloads:
+    cables = getattr(mission, "cable_payloads", [])
+    targets = [(p.payload.name, p) for p in mission.payloads] + [(p.name, p) for p in cables]
+    for name, plan in targets:
         if plan.target_center is not None:
             c = plan.target_center
             ax.plot(c[0] + plan.target_radius * np.cos(th), c[1] + plan.target_radius * np.sin(th),
                     np.full_like(th, c[2]), color="#e6a000", linewidth=1.5)
-            ax.text(c[0], c[1], c[2], f" target {plan.payload.name}", fontsize="small")
+            ax.text(c[0], c[1], c[2], f" target {name}", fontsize="small")
     for j, f in enumerate(report.flights):
         colour, ls = STYLES[j % len(STYLES)]
         p = f.result.x[:, L.QX_POS]
         ax.plot(*p.T, color=colour, linestyle=ls, linewidth=1.4, label=f.controller)
+        if cables and f.result.x.shape[1] == L.SX_N:  # the cable payload's path, thin
+            ax.plot(*f.result.x[:, L.SLUNG_STATE.slice("load_pos")].T, color=colour,
+                    linestyle=ls, linewidth=0.6, alpha=0.7)
         for d in f.drops:
             ax.scatter(*d.landing.point, color=colour, marker="x", s=40)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.set_title(f"{mission.name}: paths (x: where each dropped payload landed)")
+    ax.set_title(f"{mission.name}: paths (x: where each dropped payload landed"
+                 + ("; thin: the cable payload's" if cables else "") + ")")
     ax.legend(loc="upper left", fontsize="small")
     try:
         flown = [f.result.x[:, L.QX_POS] for f in report.flights]
