@@ -6,6 +6,7 @@ nav:
   - Home: index.md
   - Getting started: getting_started.md
   - Your own mission file: missions.md
+  - A payload on a cable: slung.md
   - Vehicles (Pelican, x450, Crazyflies): vehicles.md
   - Bounds that hold (design rule, engage, pre-flight check): design.md
   - Your own controller: controllers.md
