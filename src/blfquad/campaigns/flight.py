@@ -77,6 +77,10 @@ def row_schema(campaign: Campaign) -> pa.Schema:
     cols += [(f"clearance_m.{n}", f64) for n in m.world.obstacle_names()]
     for p in _targets(m):
         cols += [(f"miss_m.{p.payload.name}", f64), (f"drop_hit.{p.payload.name}", b)]
+    for c in _cable_targets(m):
+        cols += [(f"miss_m.{c.name}", f64), (f"drop_hit.{c.name}", b)]
+    for c in getattr(m, "cable_payloads", ()):  # the swing during the carry (degrees)
+        cols += [(f"swing_max_deg.{c.name}", f64), (f"swing_rms_deg.{c.name}", f64)]
     cols += [("saturation_fraction", f64), ("saturation_max_thrust_excess_N", f64)]
     if m.kind == "tray":
         cols += [(c, b if c == "reached_release" else f64) for c in tray_columns(m)]
@@ -115,6 +119,12 @@ def compute_row(ctrl, res: SimResult, steps: int) -> dict:
     return {COMPUTE_COLUMNS[0]: float(np.median(us)) if us.size else math.nan,
             COMPUTE_COLUMNS[1]: float(np.percentile(us, 99)) if us.size else math.nan,
             COMPUTE_COLUMNS[2]: int(us.size)}
+
+
+def _cable_targets(mission):
+    """Cable payloads with a target released during the mission (as :func:`_targets`)."""
+    return [c for c in getattr(mission, "cable_payloads", ()) if c.target_center is not None
+            and c.release_time is not None and c.release_time <= mission.spec.duration]
 
 
 def _targets(mission):
@@ -171,6 +181,7 @@ class Flyer:
         self.start_bounds = start_bounds(m)  # how far a sampled start may reach (parameters.py)
         self.attitude_limits = campaign.attitude_limits()  # ... and turn, in the laws' errors
         self.targets = _targets(m)
+        self.cable_targets = _cable_targets(m)
         self.physics_rate = m.spec.rates.physics
         self.tray = m.kind == "tray"
         # the mission file as the campaign flies it (its [overrides], the designed reading's
@@ -302,11 +313,14 @@ class Flyer:
             row[f"clearance_m.{obstacle}"] = float(c)
         landed = {d.target: d for d in flight.drops}
         missed = False
-        for plan in self.targets:
-            d = landed.get(plan.payload.name)  # none: released after the end, or below ground
-            row[f"miss_m.{plan.payload.name}"] = math.nan if d is None else float(d.miss_distance)
-            row[f"drop_hit.{plan.payload.name}"] = d is not None and bool(d.hit)
+        for name in [p.payload.name for p in self.targets] + [c.name for c in self.cable_targets]:
+            d = landed.get(name)  # none: released after the end, below ground, still falling
+            row[f"miss_m.{name}"] = math.nan if d is None else float(d.miss_distance)
+            row[f"drop_hit.{name}"] = d is not None and bool(d.hit)
             missed = missed or d is None or not d.hit
+        for name, sw in flight.swing.items():
+            row[f"swing_max_deg.{name}"] = float(sw["max_deg"])
+            row[f"swing_rms_deg.{name}"] = float(sw["rms_deg"])
         row["drop_missed"] = missed
         row["saturation_fraction"] = float(res.saturation.fraction)
         row["saturation_max_thrust_excess_N"] = float(res.saturation.max_thrust_excess)

@@ -111,3 +111,4 @@ class Reproduction:
     baselines_tray: Any = None  # the same on the tray mission (chapter 4)
     future_work: Any = None  # thesis.future_work.FutureWork with ``future_work=True``
     crazyflie: Any = None  # thesis.baselines.ComparisonResult with ``crazyflie=True``
+    world: Any = None  # thesis.world.WorldResult with ``world=True``

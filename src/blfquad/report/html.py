@@ -23,7 +23,14 @@ import numpy as np
 from ..scenarios.world import plane_basis
 from .markup import el, esc, figure, png_uri, section, verdict_item
 from .results_table import ended_from_summary, not_compared, table_html, tolerance
-from .sections import baselines_html, chapter4_html, future_work_html, map_html, nested_html
+from .sections import (
+    baselines_html,
+    chapter4_html,
+    future_work_html,
+    map_html,
+    nested_html,
+    world_tables_html,
+)
 
 __all__ = ["build_html", "ended_from_summary", "mission_scene", "not_compared", "table_html",
            "write_report"]
@@ -522,6 +529,13 @@ def _build(rep, version) -> str:
                                      "law) beside the firmware's own controllers",
                                made_by=("CRAZYFLIE_FIRMWARE=PATH blfquad reproduce --only pipe"
                                         + (" --quick" if rep.quick else "") + " --crazyflie"))
+    if getattr(rep, "world", None) is not None:
+        nav += '<a href="#world">slung load</a>'
+        body += baselines_html(rep.world, out, png_uri=png_uri, section_id="world",
+                               title="Beyond the thesis: a load on a cable in Dryden turbulence",
+                               made_by=("blfquad reproduce --only pipe"
+                                        + (" --quick" if rep.quick else "") + " --world"),
+                               extra=world_tables_html(rep.world))
     return (
         "<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
         "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"

@@ -262,6 +262,32 @@ def _comparison_body(result, out: Path, png_uri, section_id: str, made_by: str |
     return "".join(h)
 
 
+def world_tables_html(result) -> str:
+    """The slung-payload comparison's own tables: bound-keeping per bin of each binned input
+    (``result.bins``) and the load's swing and landing per controller (``result.load``)."""
+    h = []
+    for label, rows in result.bins.items():
+        ctrls = list(rows[0]["rates"]) if rows else []
+        body = [tr([td(f"{r['low']:g}–{r['high']:g}")]
+                   + [td(rate_text(r["rates"][c])) for c in ctrls]) for r in rows]
+        h.append(el("h3", f"Kept every bound, by {label} (95 % Wilson)"))
+        h.append(table([label, *ctrls], body))
+    if result.load:
+        h.append(el("h3", "The load: swing during the carry and landing"))
+        body = [tr([td(c), td(_num(s["swing_max_deg"], ".1f"), num=True),
+                    td(_num(s["miss_m"], ".3f"), num=True),
+                    td(f"{s['landed']}/{s['flights']}", num=True),
+                    td(f"{s['on_target']}/{s['flights']}", num=True)])
+                for c, s in result.load.items()]
+        h.append(table(["controller", "largest swing [deg] (median)",
+                        "landing miss [m] (median)", "landed", "on target"], body))
+        h.append(el("p", cls="meta", text=(
+            "Swing: the cable's angle from the downward vertical while the load hangs taut in "
+            "the air between pick-up and release, at the record rate; medians over the "
+            "completed flights. A load still in the air when the flight ended has no landing.")))
+    return "".join(h)
+
+
 def comparison_markdown(result) -> str:
     """A comparison's tables as Markdown (for the README)."""
     lines = []

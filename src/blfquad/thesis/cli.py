@@ -81,6 +81,11 @@ def add_reproduce(subparsers, parser_class=None) -> argparse.ArgumentParser:
                    "beside geometric and, with CRAZYFLIE_FIRMWARE set, the Crazyflie firmware's "
                    "PID, Mellinger, Lee and Brescianini on 20 runs of the crazyflie campaign at "
                    "1 kHz (--quick: 2 runs of 4 s) into OUT/crazyflie (docs/crazyflie.md)")
+    p.add_argument("--world", action="store_true",
+                   help="also fly every waypoint-mission controller on 20 runs of the slung "
+                   "campaign: a load picked from the ground on a cable, carried through a ring "
+                   "in Dryden turbulence (none to moderate) and lowered onto a target (--quick: "
+                   "2 runs of 6 s) into OUT/world (docs/world.md)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
                    help="fly the map (and the comparison) on this Dask scheduler instead of "
                    "local processes")
@@ -126,6 +131,7 @@ def run_reproduce(args) -> int:
                         progress=not args.no_progress, overrides=overrides, on_study=show,
                         map=args.map, executor=executor, baselines=args.baselines,
                         future_work=args.future_work, crazyflie=args.crazyflie,
+                        world=args.world,
                         reading_keys=None if args.reading == "both" else [args.reading])
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -204,9 +204,10 @@ def _write_claims(study: StudyOutput):
 
 def _fly_comparisons(rep: Reproduction, out: Path, quick: bool, baselines: bool,
                      baselines_spec: Any, future_work: bool, executor: Any, progress: bool,
-                     prog: _Progress, crazyflie: bool = False) -> None:
+                     prog: _Progress, crazyflie: bool = False, world: bool = False) -> None:
     """The campaign comparisons of :func:`reproduce` (``--baselines``, ``--future-work``,
-    ``--crazyflie``), each its own report section; their lines go to the front page."""
+    ``--crazyflie``, ``--world``), each its own report section; their lines go to the front
+    page."""
     if baselines:  # the controller comparison (thesis.baselines), its own section
         from .baselines import (
             FULL_COMPARISON,
@@ -244,6 +245,13 @@ def _fly_comparisons(rep: Reproduction, out: Path, quick: bool, baselines: bool,
                                       progress=progress)
         rep.front += [f"crazyflie: {line}" for line in rep.crazyflie.lines()]
         prog.step()
+    if world:  # a load on a cable in Dryden turbulence (thesis.world)
+        from .world import run_world, world_spec
+
+        prog.doing(f"world: slung load in turbulence, {', '.join(world_spec(quick).controllers)}")
+        rep.world = run_world(out / "world", quick, executor=executor, progress=progress)
+        rep.front += [f"world: {line}" for line in rep.world.lines()]
+        prog.step()
 
 
 def _sections_summary(rep: Reproduction) -> dict:
@@ -262,6 +270,9 @@ def _sections_summary(rep: Reproduction) -> dict:
         out["future_work"] = dict(rep.future_work.summary(), folder="future_work")
     if rep.crazyflie is not None:
         out["crazyflie"] = dict(rep.crazyflie.summary(), folder="crazyflie")
+    if rep.world is not None:
+        out["world"] = dict(rep.world.summary(), folder="world", bins=rep.world.bins,
+                            load=rep.world.load)
     return out
 
 
@@ -274,7 +285,7 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
               tray_map_spec: Any = None, baselines: bool = False,
               baselines_spec: Any = None, future_work: bool = False,
               reading_keys: Sequence[str] | None = None,
-              crazyflie: bool = False) -> Reproduction:
+              crazyflie: bool = False, world: bool = False) -> Reproduction:
     """Run the thesis's studies and write the results folder and ``report.html``.
 
     Parameters
@@ -327,6 +338,9 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
     crazyflie : bool
         Also fly the BLF laws beside the Crazyflie firmware's controllers on the crazyflie
         campaign (:mod:`blfquad.thesis.crazyflie`) into ``out/crazyflie``.
+    world : bool
+        Also fly every waypoint-mission controller on the slung-payload campaign in Dryden
+        turbulence (:mod:`blfquad.thesis.world`) into ``out/world``.
 
     Returns
     -------
@@ -359,7 +373,8 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
 
     n_steps = sum(_STEPS[n] * (1 if n.startswith("manipulator") else len(keys)) for n in names)
     prog = _Progress(n_steps + int(html) + int(map) + int(map and "tray" in names)
-                     + int(baselines) + int(future_work) + int(crazyflie), progress)
+                     + int(baselines) + int(future_work) + int(crazyflie) + int(world),
+                     progress)
     studies: list[StudyOutput] = []
     runs: list[Callable[[], StudyOutput]]
     try:
@@ -399,7 +414,7 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
             rep.chapter4 = chapter4(out / "map", tray_map_spec, quick=quick, executor=executor,
                                     progress=progress)
         _fly_comparisons(rep, out, quick, baselines, baselines_spec, future_work, executor,
-                         progress, prog, crazyflie)
+                         progress, prog, crazyflie, world)
         by_study: dict[str, dict] = {}
         for s in studies:
             configs = by_study.setdefault(s.name, {})
