@@ -21,7 +21,7 @@ def test_cable_parameters_set_the_missions_cable_payload():
 
 
 def test_cable_parameters_refused_on_a_mission_without_a_cable():
-    with pytest.raises(ValueError, match="cable.length: mission 'pipe' has no cable payload"):
+    with pytest.raises(ValueError, match="cable.length: the mission .pipe. has no cable payload"):
         run_overrides({"cable.length": 0.8}, seed=7, mission=load_mission("pipe"))
 
 

@@ -107,10 +107,6 @@ PARAMETERS: dict[str, Parameter] = {
                                 0.0, missions=_BOTH),
     "turbulence.intensity": categorical(TURBULENCE_LEVELS, "", "Dryden turbulence level: W20 = "
                                         "0, 15, 30, 45 kt", _BOTH),
-    "cable.length": Parameter("m", "length of the cable of the mission's cable payload "
-                              "([[cable_payloads]]; the pick-up must stay within reach)", 0.0,
-                              low_open=True),
-    "cable.mass": Parameter("kg", "mass of the mission's cable payload", 0.0, low_open=True),
     "gust.start": Parameter("s", "start of the scenario's first gust", 0.0, missions=_BOTH),
     "gust.duration": Parameter("s", "duration of the first gust", 0.0, low_open=True,
                                missions=_BOTH),
@@ -416,7 +412,7 @@ def parameter_help() -> str:
 
 #: prefixes of the parameters a run expresses over its mission's own tables (payload, wind,
 #: gusts, start), as :func:`run_overrides` writes them
-_PHYSICS = ("payload.", "wind.", "gust.", "start.", "turbulence.", "cable.")
+_PHYSICS = ("payload.", "wind.", "gust.", "start.", "turbulence.")
 
 #: the parameters that are a mission file's key as they are named (``gains.<controller>.<key>``
 #: too), by mission kind; the others are written over the mission's tables by
@@ -443,8 +439,7 @@ def run_overrides(values: dict, seed: int, mission=None) -> dict:
       ``wind.*`` and ``gust.*`` (:func:`varied_wind`, :func:`varied_gusts`) the mean wind and the
       first gust (waypoint ``[wind]``, tray ``[disturbance]``); ``turbulence.*``
       (:func:`varied_turbulence`) the Dryden level (waypoint ``[wind]`` with ``kind =
-      "dryden"``, tray ``[disturbance.turbulence]``); ``cable.length``/``cable.mass`` the
-      waypoint mission's ``[[cable_payloads]]``; ``start.d*`` add to the start
+      "dryden"``, tray ``[disturbance.turbulence]``); ``start.d*`` add to the start
       (waypoint ``[start] position/roll/pitch/yaw/velocity``, tray ``[start] offset`` and
       angles); ``fault.*`` set the first rotor fault and mocap dropout of ``faults``
       (:func:`varied_faults`); ``nominal.inertia_scale`` scales ``nominal.inertia``;
@@ -599,13 +594,6 @@ def _waypoint_physics(values: dict, mission) -> dict:
             tables.append({**spec.model_dump(exclude_none=True), "mass": p.mass,
                            "com": list(p.com), "inertia": list(p.inertia)})
         out["payloads"] = tables
-    cable = {k: float(values[f"cable.{k}"]) for k in ("length", "mass") if f"cable.{k}" in values}
-    if cable:
-        if not mission.spec.cable_payloads:
-            raise ValueError(f"cable.{next(iter(cable))}: mission {mission.spec.name!r} has no "
-                             f"cable payload ([[cable_payloads]])")
-        out["cable_payloads"] = [{**c.model_dump(exclude_none=True), **cable}
-                                 for c in mission.spec.cable_payloads]
     wind: dict = {}
     if any(n.startswith("wind.") for n in values):
         wind["mean"] = list(varied_wind(mission.wind_mean, values))
