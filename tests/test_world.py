@@ -65,3 +65,27 @@ def test_quick_world_section_flies_every_controller(tmp_path):
         assert "error" not in s["outcomes"], (ctrl, s["outcomes"])
     assert (tmp_path / "world" / "world.json").exists()
     assert all(np.isfinite(res.load[c]["swing_max_deg"]) for c in ("rsb", "mpc"))
+
+
+def test_waypoint_rate_bounds_both_or_neither():
+    from blfquad.config import ConfigError
+    from blfquad.studies import load_mission as load
+
+    with pytest.raises((ValueError, ConfigError), match="bounds.velocity is given without "
+                                                        "bounds.attitude_rate"):
+        load("slung", overrides={"bounds": {"attitude_rate": None}})
+
+
+def test_full_state_law_is_judged_on_the_missions_rate_bounds():
+    from blfquad.controllers.robust import FullStateBLFController
+
+    m = load_mission("slung")
+    ctrl = FullStateBLFController.for_mission(m, {})
+    lo, hi = m.bounds_for(ctrl)
+    b = m.spec.bounds
+    lam_p = np.asarray(ctrl.gains.lambda1_p)
+    # the z_2 bounds k_2 = kdot + Lambda_1 k of the mission's own velocity and position bounds
+    assert np.allclose(hi[6:9], np.asarray(b.velocity) + lam_p * np.asarray(b.position))
+    assert np.array_equal(lo, -hi) and hi.shape == (12,)
+    with pytest.raises(ValueError, match="give \\[bounds\\] velocity and attitude_rate"):
+        load_mission("pipe").bounds_for(ctrl)

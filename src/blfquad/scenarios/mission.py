@@ -159,12 +159,24 @@ class BoundsSchedule(StrictModel):
 class _Bounds(StrictModel):
     position: Vec3
     attitude: Vec3
+    #: the full-state laws' velocity (m/s) and Euler-rate (rad/s) error bounds; both or neither
+    velocity: Vec3 | None = None
+    attitude_rate: Vec3 | None = None
     schedule: BoundsSchedule | None = None
 
-    @field_validator("position", "attitude")
+    @field_validator("position", "attitude", "velocity", "attitude_rate")
     @classmethod
     def _pos(cls, v, info):
-        return _positive3(v, f"bounds.{info.field_name}")
+        return None if v is None else _positive3(v, f"bounds.{info.field_name}")
+
+    @model_validator(mode="after")
+    def _rates_together(self):
+        if (self.velocity is None) != (self.attitude_rate is None):
+            given = "velocity" if self.velocity is not None else "attitude_rate"
+            raise ValueError(f"bounds.{given} is given without "
+                             f"bounds.{'attitude_rate' if given == 'velocity' else 'velocity'}: "
+                             f"the full-state laws bound both")
+        return self
 
 
 class EngageTable(StrictModel):
@@ -743,10 +755,14 @@ class WaypointMission(MissionData):
     mission is; :mod:`blfquad.studies` flies it."""
 
     kind = "waypoints"
-    #: velocity / Euler-rate bounds ``k̇`` (only the full-state missions state them)
-    rate_bounds: np.ndarray | None = None
-
     spec: ScenarioFile
+
+    @property
+    def rate_bounds(self) -> np.ndarray | None:
+        """Velocity (m/s) and Euler-rate (rad/s) bounds ``k̇``, shape (6,), where ``[bounds]``
+        states them (``velocity``, ``attitude_rate``: the full-state laws fly then), else None."""
+        b = self.spec.bounds
+        return None if b.velocity is None else np.r_[b.velocity, b.attitude_rate]
 
     # --- the parts ----------------------------------------------------------------------
     @cached_property
@@ -834,9 +850,12 @@ class WaypointMission(MissionData):
             return controller.error_bounds_at
         lo, hi = self.bounds
         if controller.n_error > lo.shape[0]:
+            if self.rate_bounds is not None and controller.n_error == 12:
+                return controller.error_bounds()  # the full-state law's own z_2 bounds
             raise ConfigError(f"{self.source}: controller {controller.name!r} reports "
                               f"{controller.n_error} errors but the scenario bounds only "
-                              f"position and attitude")
+                              f"position and attitude (give [bounds] velocity and "
+                              f"attitude_rate for the full-state laws)")
         return lo[: controller.n_error], hi[: controller.n_error]
 
     def sensor(self):

@@ -82,7 +82,7 @@ def add_reproduce(subparsers, parser_class=None) -> argparse.ArgumentParser:
                    "PID, Mellinger, Lee and Brescianini on 20 runs of the crazyflie campaign at "
                    "1 kHz (--quick: 2 runs of 4 s) into OUT/crazyflie (docs/crazyflie.md)")
     p.add_argument("--world", action="store_true",
-                   help="also fly every waypoint-mission controller on 20 runs of the slung "
+                   help="also fly every controller of the Pelican on 20 runs of the slung "
                    "campaign: a load picked from the ground on a cable, carried through a ring "
                    "in Dryden turbulence (none to moderate) and lowered onto a target (--quick: "
                    "2 runs of 6 s) into OUT/world (docs/world.md)")

@@ -9,8 +9,10 @@ runs; the comparison is :func:`blfquad.thesis.baselines.run_comparison`'s, and t
 the bound-keeping rate per bin of turbulence level and of cable length (Wilson 95 % intervals),
 and the swing and landing of the load.
 
-The full-state laws (``fsblf`` and its variants) are not flown: they need velocity and Euler-rate
-bounds, which a waypoint mission does not state (they fly the tray mission).
+The slung mission states velocity and Euler-rate bounds beside the position and attitude ones,
+so the full-state laws fly it too.  Not flown: the funnel laws (they need a ``[bounds.schedule]``),
+the C port ``rsb-c`` (``rsb`` in float32: ``tests/test_c_law.py`` shows they agree) and the
+Crazyflie firmware's laws (a 32 g vehicle's gains, not the Pelican's).
 """
 
 from __future__ import annotations
@@ -35,9 +37,10 @@ from .baselines import (
 
 #: The mission and its campaign.
 MISSION = "slung"
-#: Every registered controller that flies a waypoint mission with position and attitude bounds,
-#: besides variants that differ only in an option (the C port ``rsb-c`` equals ``rsb``).
-CONTROLLERS = ("rsb", "rsb-adaptive", "rsb-aw", "smc", "blf-nominal", "geometric", "cbf", "mpc")
+#: Every registered controller that flies the mission's static bounds on the Pelican (see the
+#: module docstring for those left out).
+CONTROLLERS = ("rsb", "rsb-adaptive", "rsb-aw", "blf-nominal", "fsblf", "fsblf-adaptive",
+               "fsblf-aw", "fsblf-nominal", "smc", "geometric", "cbf", "mpc")
 #: Bins of the report's tables: (input column, label, unit, edges).  The turbulence bins are the
 #: handbook's levels (W20 of 15 kt = 7.7 m/s "light", 30 kt = 15.4 m/s "moderate").
 BINS = (("input.turbulence.w20", "turbulence W20", "m/s", (0.0, 2.5, 7.7, 15.4)),
