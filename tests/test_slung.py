@@ -331,3 +331,18 @@ def test_cable_mission_files_are_checked(tmp_path):
     late = dict(data, cable_payloads=[dict(data["cable_payloads"][0], release_time=0.5)])
     with pytest.raises(ConfigError, match="release_time"):
         mission_from_data(late, "late.toml")
+
+
+def test_campaign_parameters_vary_the_cable():
+    from blfquad.campaigns.parameters import run_overrides
+    from blfquad.studies import load_mission
+
+    mission = load_mission("slung")
+    over = run_overrides({"cable.length": 0.7, "cable.mass": 0.35}, 3, mission)
+    (table,) = over["cable_payloads"]
+    assert table["length"] == 0.7 and table["mass"] == 0.35 and table["name"] == "L1"
+    varied = load_mission("slung", {k: v for k, v in over.items() if k != "seed"})
+    assert varied.plant.cable.length == 0.7 and varied.plant.cable.mass == 0.35
+    assert varied.plant.params()[S.SLUNG_PARAMS.offset("cable_length")] == 0.7
+    with pytest.raises(ValueError, match="no cable payload"):
+        run_overrides({"cable.mass": 0.3}, 0, load_mission("pipe"))

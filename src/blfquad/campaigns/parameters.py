@@ -150,6 +150,9 @@ PARAMETERS: dict[str, Parameter] = {
                                     "holds its last sample)", 0.0),
     "fault.dropout_duration": Parameter("s", "duration of the motion-capture dropout", 0.0,
                                         low_open=True),
+    "cable.length": Parameter("m", "cable length of the mission's cable payload", 0.0,
+                              low_open=True),
+    "cable.mass": Parameter("kg", "mass of the mission's cable payload", 0.0, low_open=True),
     # the tray mission's (chapter 4) measurement chain; a run flies the mission file with these
     # values merged over it (see campaigns.flight), as `blfquad run tray --set KEY=VALUE` would
     "allocation": categorical(("clip", "attitude-priority"), "", "how the rotors desaturate "
@@ -356,6 +359,7 @@ WRITES = {
     "nominal.inertia_scale": "nominal.inertia",
     "robust.": "gains.<every robust law>",
     "fault.": "faults",
+    "cable.": "cable_payloads",
     "law.rate": "rates.control (mocap) / onboard.control_rate (onboard)",
 }
 
@@ -476,7 +480,7 @@ def run_overrides(values: dict, seed: int, mission=None) -> dict:
 #: the waypoint-mission parameters :func:`_waypoint_transforms` writes
 _TRANSFORMS = ("nominal.inertia_scale", "robust.eps_p", "robust.eps_q", "fault.rotor_efficiency",
                "fault.rotor_time", "fault.rotor_index", "fault.dropout_time",
-               "fault.dropout_duration")
+               "fault.dropout_duration", "cable.length", "cable.mass")
 
 
 def merge_into(out: dict, extra: dict) -> None:
@@ -551,6 +555,14 @@ def _waypoint_transforms(values: dict, mission) -> dict:
     if any(n.startswith("fault.") for n in values):
         out["faults"] = [f.model_dump(exclude_none=True)
                          for f in varied_faults(mission.spec.faults, values)]
+    cable = {n.removeprefix("cable."): float(values[n]) for n in ("cable.length", "cable.mass")
+             if n in values}
+    if cable:
+        tables = getattr(mission.spec, "cable_payloads", [])
+        if not tables:
+            raise ValueError(f"cable.{next(iter(cable))}: the mission {mission.name!r} has no "
+                             f"cable payload ([[cable_payloads]])")
+        out["cable_payloads"] = [{**tables[0].model_dump(exclude_none=True), **cable}]
     return out
 
 
