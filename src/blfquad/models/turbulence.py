@@ -1,7 +1,7 @@
 """Dryden atmospheric turbulence: low-altitude intensities and scales, exact discrete filters.
 
 The model is the Dryden form of MIL-F-8785C (*Flying Qualities of Piloted Airplanes*, 1980,
-§3.7.2) as repeated in MIL-HDBK-1797 (1997, Appendix A, §4.9): the turbulence velocity is a
+§3.7, atmospheric disturbances) as repeated in MIL-HDBK-1797 (1997): the turbulence velocity is a
 frozen random field carried past the vehicle at the speed ``V`` (Taylor's hypothesis), with the
 spatial power spectral densities (one-sided, spatial frequency ``Ω`` rad/m)::
 
@@ -16,9 +16,9 @@ the altitude ``h`` in feet::
     σ_w = 0.1 W20,   σ_u / σ_w = σ_v / σ_w = 1 / (0.177 + 0.000823 h)^0.4
 
 where ``W20`` is the wind speed at 20 ft (6.1 m); the specification's "light", "moderate" and
-"severe" turbulence are ``W20`` = 15, 30 and 45 knots (MIL-F-8785C Fig. 11;
-:data:`INTENSITIES`).  These are MIL-F-8785C's forms: MIL-HDBK-1797 writes the same spectra with
-``L_w = h / 2`` and ``L_v = L_u / 2`` and a ``2 L`` in the formulas, which is the same process.
+"severe" turbulence are ``W20`` = 15, 30 and 45 knots (:data:`INTENSITIES`).  These are
+MIL-F-8785C's forms: MIL-HDBK-1797 writes the same spectra with ``L_w = h / 2`` and
+``L_v = L_u / 2`` and a ``2 L`` in the formulas, which is the same process.
 
 Choices made here (``docs/world.md`` says why):
 
