@@ -55,7 +55,7 @@ def test_load_stats_medians_over_completed_flights_and_landings():
 
 @pytest.mark.slow
 def test_quick_world_section_flies_every_controller(tmp_path):
-    from blfquad.thesis.world import CONTROLLERS, run_world
+    from blfquad.thesis.world import CONTROLLERS, PIPE_CONTROLLERS, run_world
 
     res = run_world(tmp_path / "world", quick=True, progress=False)
     stats = res.stats["slung"]
@@ -64,6 +64,8 @@ def test_quick_world_section_flies_every_controller(tmp_path):
         assert s["flights"] == 2, ctrl
         assert "error" not in s["outcomes"], (ctrl, s["outcomes"])
     assert (tmp_path / "world" / "world.json").exists()
+    t = res.turbulence.stats["turbulence"]
+    assert set(t) == set(PIPE_CONTROLLERS) and all(s["flights"] == 2 for s in t.values())
     assert all(np.isfinite(res.load[c]["swing_max_deg"]) for c in ("rsb", "mpc"))
 
 
@@ -89,3 +91,11 @@ def test_full_state_law_is_judged_on_the_missions_rate_bounds():
     assert np.array_equal(lo, -hi) and hi.shape == (12,)
     with pytest.raises(ValueError, match="give \\[bounds\\] velocity and attitude_rate"):
         load_mission("pipe").bounds_for(ctrl)
+
+
+def test_level_bins_name_each_level():
+    table = pa.table({"controller": ["a"] * 4, "input.turbulence.intensity": [0.0, 1.0, 3.0, 3.0]})
+    rows = binned_rates(table, ["a"], np.ones(4, bool), "input.turbulence.intensity",
+                        (-0.5, 0.5, 1.5, 2.5, 3.5), ("none", "light", "moderate", "severe"))
+    assert [(r["label"], r["rates"]["a"]["flights"]) for r in rows] == [
+        ("none", 1), ("light", 1), ("moderate", 0), ("severe", 2)]

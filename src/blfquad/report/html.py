@@ -535,7 +535,7 @@ def _build(rep, version) -> str:
                                title="Beyond the thesis: a load on a cable in Dryden turbulence",
                                made_by=("blfquad reproduce --only pipe"
                                         + (" --quick" if rep.quick else "") + " --world"),
-                               extra=world_tables_html(rep.world))
+                               extra=world_tables_html(rep.world, out, png_uri))
     return (
         "<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
         "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"

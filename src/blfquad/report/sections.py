@@ -262,16 +262,11 @@ def _comparison_body(result, out: Path, png_uri, section_id: str, made_by: str |
     return "".join(h)
 
 
-def world_tables_html(result) -> str:
+def world_tables_html(result, out: Path, png_uri: Callable[[Path], str] | None = None) -> str:
     """The slung-payload comparison's own tables: bound-keeping per bin of each binned input
-    (``result.bins``) and the load's swing and landing per controller (``result.load``)."""
-    h = []
-    for label, rows in result.bins.items():
-        ctrls = list(rows[0]["rates"]) if rows else []
-        body = [tr([td(f"{r['low']:g}–{r['high']:g}")]
-                   + [td(rate_text(r["rates"][c])) for c in ctrls]) for r in rows]
-        h.append(el("h3", f"Kept every bound, by {label} (95 % Wilson)"))
-        h.append(table([label, *ctrls], body))
+    (``result.bins``), the load's swing and landing per controller (``result.load``), then the
+    turbulence comparison (``result.turbulence``) nested with its rates per level."""
+    h = _bin_tables(result)
     if result.load:
         h.append(el("h3", "The load: swing during the carry and landing"))
         body = [tr([td(c), td(_num(s["swing_max_deg"], ".1f"), num=True),
@@ -285,7 +280,23 @@ def world_tables_html(result) -> str:
             "Swing: the cable's angle from the downward vertical while the load hangs taut in "
             "the air between pick-up and release, at the record rate; medians over the "
             "completed flights. A load still in the air when the flight ended has no landing.")))
+    t = getattr(result, "turbulence", None)
+    if t is not None:
+        h.append(el("h3", "The thesis's pipe mission in Dryden turbulence"))
+        h.append(nested_html(t, out, png_uri, section_id="world-turbulence"))
+        h += _bin_tables(t)
     return "".join(h)
+
+
+def _bin_tables(result) -> list[str]:
+    h = []
+    for label, rows in result.bins.items():
+        ctrls = list(rows[0]["rates"]) if rows else []
+        body = [tr([td(r.get("label") or f"{r['low']:g}–{r['high']:g}")]
+                   + [td(rate_text(r["rates"][c])) for c in ctrls]) for r in rows]
+        h.append(el("h3", f"Kept every bound, by {label} (95 % Wilson)"))
+        h.append(table([label, *ctrls], body))
+    return h
 
 
 def comparison_markdown(result) -> str:
