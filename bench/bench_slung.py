@@ -1,6 +1,7 @@
 """Cost per physics step of the cable-payload plant (models.slung) against the plain quadrotor.
 
-Two measurements, each the best of three runs in this process (after a warm-up that compiles):
+Two measurements, each the best of five interleaved rounds in this process (after a warm-up that
+compiles), so the ratios come from one run:
 
 1. the plant alone: a compiled loop of RK4 steps plus the post-step (the engine's inner step,
    without controller, sensor or recording), at hover (the payload hanging on the taut cable:
@@ -38,31 +39,34 @@ def _steps(deriv, post_step, x, u, pp, n, dt):
         post_step(x, pp)
 
 
-def plant_seconds_per_step(plant, x0, n=200_000, dt=1e-3) -> float:
-    """Seconds per RK4 step + post-step of ``plant`` from ``x0`` (rotor commands held)."""
+def _plant_run(plant, x0, n, dt):
     pp = plant.params()
     u = np.ascontiguousarray(x0[L.QX_ROTOR])
-    _steps(plant.deriv, plant.post_step, x0.copy(), u, pp, 10, dt)  # compile
-    best = np.inf
-    for _ in range(3):  # the best of three: the machine is shared
-        x = x0.copy()
-        t = time.perf_counter()
-        _steps(plant.deriv, plant.post_step, x, u, pp, n, dt)
-        best = min(best, (time.perf_counter() - t) / n)
-    return best
+    x = x0.copy()
+    t = time.perf_counter()
+    _steps(plant.deriv, plant.post_step, x, u, pp, n, dt)
+    return (time.perf_counter() - t) / n
 
 
-def loop_seconds_per_step(plant, x0, thrust, duration=20.0) -> float:
-    """Seconds per physics step of a closed-loop flight through the engine."""
+def _loop_run(plant, x0, thrust, duration):
     ctrl = ConstantWrench([thrust, 0.0, 0.0, 0.0])
-    simulate(plant, ctrl, HoverReference(tuple(x0[L.QX_POS])), x0, 0.1)  # compile / load
-    best = np.inf
-    for _ in range(3):  # the best of three: the machine is shared
-        t = time.perf_counter()
-        res = simulate(plant, ctrl, HoverReference(tuple(x0[L.QX_POS])), x0, duration)
-        best = min(best, time.perf_counter() - t)
-        assert res.outcome.ok, res.outcome
-    return best / (duration * 1000)
+    t = time.perf_counter()
+    res = simulate(plant, ctrl, HoverReference(tuple(x0[L.QX_POS])), x0, duration)
+    elapsed = time.perf_counter() - t
+    assert res.outcome.ok, res.outcome
+    return elapsed / (duration * 1000)
+
+
+def best_of(cases, run, repeats=5):
+    """The smallest time of each case over ``repeats`` rounds, the cases interleaved within a
+    round (so a load that changes during the bench weighs on every case alike)."""
+    for args in cases.values():  # compile / load
+        run(*args, warm=True)
+    best = dict.fromkeys(cases, np.inf)
+    for _ in range(repeats):
+        for name, args in cases.items():
+            best[name] = min(best[name], run(*args))
+    return best
 
 
 def main() -> None:
@@ -73,21 +77,30 @@ def main() -> None:
     x_plain = plain.hover_state((0.0, 0.0, 2.0))
     x_taut = slung.hover_state((0.0, 0.0, 2.0))
     x_free = detached.hover_state((0.0, 0.0, 2.0))
-    rows = [("plain quadrotor (17 states)", plant_seconds_per_step(plain, x_plain)),
-            ("slung, payload hanging taut (25)", plant_seconds_per_step(slung, x_taut)),
-            ("slung, payload detached on the ground", plant_seconds_per_step(detached, x_free))]
-    print("plant alone: RK4 step + post-step, 1 kHz")
-    base = rows[0][1]
-    for name, s in rows:
-        print(f"  {name:40s} {s * 1e9:8.0f} ns/step   x{s / base:5.2f}")
+
+    def plant_run(plant, x0, warm=False):
+        return _plant_run(plant, x0, 10 if warm else 100_000, 1e-3)
+
+    cases = {"plain quadrotor (17 states)": (plain, x_plain),
+             "slung, payload hanging taut (25)": (slung, x_taut),
+             "slung, payload detached on the ground": (detached, x_free)}
+    rows = best_of(cases, plant_run)
+    print("plant alone: RK4 step + post-step, 1 kHz (best of 5 interleaved rounds)")
+    base = rows["plain quadrotor (17 states)"]
+    for name, sec in rows.items():
+        print(f"  {name:40s} {sec * 1e9:8.0f} ns/step   x{sec / base:5.2f}")
     g = cfg.gravity
-    loops = [("plain quadrotor", loop_seconds_per_step(plain, x_plain, cfg.total_mass() * g)),
-             ("slung, payload hanging taut",
-              loop_seconds_per_step(slung, x_taut, (cfg.total_mass() + 0.3) * g))]
+
+    def loop_run(plant, x0, thrust, warm=False):
+        return _loop_run(plant, x0, thrust, 0.1 if warm else 10.0)
+
+    loops = {"plain quadrotor": (plain, x_plain, cfg.total_mass() * g),
+             "slung, payload hanging taut": (slung, x_taut, (cfg.total_mass() + 0.3) * g)}
+    rows = best_of(loops, loop_run)
     print("closed loop through the engine (constant hover wrench, 500 Hz control, 50 Hz record)")
-    base = loops[0][1]
-    for name, s in loops:
-        print(f"  {name:40s} {s * 1e9:8.0f} ns/step   x{s / base:5.2f}")
+    base = rows["plain quadrotor"]
+    for name, sec in rows.items():
+        print(f"  {name:40s} {sec * 1e9:8.0f} ns/step   x{sec / base:5.2f}")
 
 
 if __name__ == "__main__":
