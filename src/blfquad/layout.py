@@ -343,6 +343,18 @@ QX_N = QUAD_STATE.n
 QX_P0, QX_Q0 = QUAD_STATE.offsets("pos", "quat")
 QX_V0, QX_W0, QX_ROTOR0 = QUAD_STATE.offsets("vel", "omega", "rotor")
 
+# --- quadrotor with a cable-suspended payload (models.slung) ------------------------------
+# The quadrotor's 17 entries first, unchanged (sensors, controllers, worlds and results read
+# them), then the payload's; the two flags have zero derivative (the post-step switches them).
+SLUNG_STATE = Layout("slung.state", "cable-suspended payload plant state x", [
+    *QUAD_STATE.fields,
+    Field("load_pos", 3, "m", "payload (point mass) position, world frame"),
+    Field("load_vel", 3, "m/s", "payload velocity, world frame"),
+    Field("cable_taut", (), "flag", "1 the cable is taut (the constraint holds), 0 slack"),
+    Field("load_grounded", (), "flag", "1 the payload rests on the ground, 0 in the air"),
+])
+SX_N = SLUNG_STATE.n
+
 # --- quadrotor measurement ----------------------------------------------------------------
 QUAD_MEASUREMENT = Layout("quadrotor.measurement",
                           "quadrotor measurement y: the state without the rotor speeds",
@@ -431,6 +443,13 @@ QUAD_PARAMS = Layout("quadrotor.params", "quadrotor plant parameters (composite 
     Field("w_ref", (), "rad/s", "speed at which tau_up/tau_down are the rotors' time constants"),
     Field("linear_drag", 3, "N/(m/s)", "body drag -d_k v_k on O's airspeed, body axes"),
     Field("rotor_inertia", (), "kg m^2", "each rotor's inertia about its axis (gyroscopic)"),
+    # a turbulence table (models.turbulence) as a tail of the vector, after every fixed field of
+    # the plant (a plant that extends this layout appends it after its own); 0 = no turbulence
+    Field("turb_start", (), "index", "where the turbulence table (rows x 3, world m/s, "
+          "row-major) starts in the vector; 0: none"),
+    Field("turb_rate", (), "Hz", "rows of the turbulence table per second"),
+    Field("turb_rows", (), "", "rows of the turbulence table (held after the last)"),
+    Field("turb_t0", (), "s", "time of the turbulence table's first row"),
 ])
 QP_MASS = QUAD_PARAMS.offset("mass")
 QP_COM = QUAD_PARAMS.slice("com")
@@ -468,6 +487,8 @@ QP_W_REF = QUAD_PARAMS.offset("w_ref")
 QP_LINEAR_DRAG = QUAD_PARAMS.slice("linear_drag")
 QP_LD0 = QP_LINEAR_DRAG.start
 QP_ROTOR_INERTIA = QUAD_PARAMS.offset("rotor_inertia")
+QP_TURB_START, QP_TURB_RATE, QP_TURB_ROWS, QP_TURB_T0 = QUAD_PARAMS.offsets(
+    "turb_start", "turb_rate", "turb_rows", "turb_t0")
 
 # --- rotor allocation parameter vector ------------------------------------------------------
 # Maps a wrench command to rotor-speed commands: w^2 = A_inv @ (T, Mx, My, Mz), then keeps
