@@ -3,9 +3,9 @@
 ``N`` vehicles fly the first seconds of a mission (default the pipe) as one
 :mod:`gymnasium.vector` environment (:func:`blfquad.envs.make_vector_env`), each from the mission's
 start plus a seeded offset of up to ``--spread`` m per axis.  Two policies read the same
-observation (measurement, reference) and command the same wrench action: the BLF of thesis ch. 3
-(``blf-nominal``: its surfaces and barriers on the mission's nominal model; any registry name with
-``--controller``), one controller per vehicle fed through
+observation (measurement, reference) and command the same wrench action: ``blf-nominal`` (the
+BLF of thesis ch. 3 without its robust input, ρ = 0: its surfaces and barriers on the mission's
+nominal model; any registry name with ``--controller``), one controller per vehicle fed through
 :meth:`~blfquad.controllers.base.Controller.update`, and a uniform random policy over the action
 space.
 
@@ -22,11 +22,13 @@ from __future__ import annotations
 
 import argparse
 import copy
+import textwrap
 import time
 
 import numpy as np
 
 from blfquad import layout as L
+from blfquad.controllers.registry import DESCRIPTIONS
 from blfquad.envs import make_vector_env
 from blfquad.studies import build_controller, load_mission
 
@@ -84,6 +86,9 @@ def main() -> None:
     print(f"{args.mission}: {args.vehicles} vehicles, {args.duration:g} s episodes "
           f"({mission.rates()['control_rate']} Hz control), start offsets up to "
           f"{args.spread:g} m, wrench action")
+    print(textwrap.fill(f"{args.controller}: "
+                        f"{DESCRIPTIONS.get(args.controller, 'a registry controller')}", 80,
+                        subsequent_indent="  "))
     print(f"{'policy':<12}{'return':>10}{'(max)':>8}{'cost':>12}{'cost steps':>12}"
           f"{'crash rate':>12}{'wall s':>8}")
     for name, policy in ((args.controller, blf), ("random", random)):

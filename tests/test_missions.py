@@ -40,6 +40,21 @@ def test_with_the_thesis_nominal_mass_the_assumption_check_says_why_there_is_no_
     assert not rep.holds and "FAIL" in rep.lines()[0]
 
 
+def test_a_law_without_a_blf_theorem_gets_no_assumption_line():
+    """geometric has no BLF theorem: nothing is checked, so no line may say its assumptions
+    hold (issue #28, item 5); the RSB beside it is still checked and says so."""
+    from blfquad.studies import mission_text
+
+    mission = load_scenario("pipe", {"duration": 0.5})
+    report = fly_mission(mission, ["rsb", "geometric"])
+    rsb, geo = report.flights
+    assert geo.assumptions.items == [] and geo.assumptions.lines() == []
+    assert geo.assumptions.as_dict()["holds"] is None
+    assert rsb.assumptions.items and rsb.assumptions.lines()[0].startswith("rsb: ")
+    text = mission_text(report, [])
+    assert "geometric: the theorem" not in text and "rsb: the theorem" in text
+
+
 @pytest.mark.parametrize("override, field", [
     ({"bounds": {"position": [0.3, -0.3, 0.16]}}, "bounds.position"),
     ({"controllers": ["rsb", "pid9000"]}, "pid9000"),

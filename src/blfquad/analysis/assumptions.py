@@ -58,7 +58,9 @@ class AssumptionItem:
 
 @dataclass(frozen=True)
 class AssumptionReport:
-    """The assumption check of one run; ``holds`` only if every item holds."""
+    """The assumption check of one run; ``holds`` only if every item holds (vacuously for a
+    law without a theorem: :meth:`lines` says nothing then and :meth:`as_dict` has
+    ``holds: None``)."""
 
     controller: str
     items: list = field(default_factory=list)
@@ -68,7 +70,11 @@ class AssumptionReport:
         return all(i.holds for i in self.items)
 
     def lines(self) -> list[str]:
-        """Plain-language lines, failing items first."""
+        """Plain-language lines, failing items first; none for a law without a BLF theorem
+        (geometric, PID, SMC's ancestors, cbf, mpc, the firmware's laws: nothing is checked, and
+        a line saying its assumptions hold would claim a guarantee it does not have)."""
+        if not self.items:
+            return []
         head = (f"{self.controller}: the theorem's assumptions hold along this flight"
                 if self.holds else
                 f"{self.controller}: the theorem's assumptions FAIL on part of this flight; the "
@@ -77,7 +83,7 @@ class AssumptionReport:
         return [head] + [f"  [{'ok' if i.holds else 'FAILS'}] {i.detail}" for i in items]
 
     def as_dict(self) -> dict:
-        return dict(controller=self.controller, holds=self.holds,
+        return dict(controller=self.controller, holds=self.holds if self.items else None,
                     items=[dict(name=i.name, holds=i.holds, value=i.value, limit=i.limit,
                                 detail=i.detail) for i in self.items])
 
