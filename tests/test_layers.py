@@ -12,7 +12,8 @@ ROOT = Path(blfquad.__file__).parent
 
 #: Layers, lowest first; a module may import from its own layer or below.
 LAYERS = [
-    {"layout", "constants", "rotations", "config", "atomic", "_cache", "background"},
+    {"layout", "constants", "rotations", "config", "atomic", "_cache", "background",
+     "progress"},
     {"models", "references", "sensors", "estimation", "sim"},
     {"controllers"},
     {"scenarios"},

@@ -777,10 +777,11 @@ class CampaignReport:
 
 
 def _progress(total: int, initial: int, enabled: bool):
-    from tqdm.auto import tqdm
+    """A tqdm bar on a terminal; in a log, plain lines (at most one every 10 s and the last)."""
+    from ..progress import bar
 
-    return tqdm(total=total, initial=initial, unit="flight", disable=not enabled,
-                dynamic_ncols=True, file=sys.stderr, smoothing=0.1, desc="flights")
+    return bar(total, initial=initial, unit="flight", disable=not enabled, every=10.0,
+               dynamic_ncols=True, file=sys.stderr, smoothing=0.1, desc="flights")
 
 
 def run_campaign(campaign: Campaign, out: str | Path, *, executor=None, progress: bool = True,

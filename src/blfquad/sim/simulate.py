@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 import threading
+import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, fields, replace
@@ -868,10 +869,105 @@ def _fly(runs: list[Run], workers: int | None) -> list[int]:
     """Run the compiled engine on each prepared run, on ``workers`` threads."""
     workers = workers or os.cpu_count() or 1
     loop = E.compiled_loop()
-    if workers == 1 or len(runs) == 1:
-        return [loop(*r.args) for r in runs]
-    with ThreadPoolExecutor(max_workers=min(workers, len(runs))) as pool:
-        return list(pool.map(lambda r: loop(*r.args), runs))
+    with _watched(runs):
+        if workers == 1 or len(runs) == 1:
+            return [loop(*r.args) for r in runs]
+        with ThreadPoolExecutor(max_workers=min(workers, len(runs))) as pool:
+            return list(pool.map(lambda r: loop(*r.args), runs))
+
+
+# --- progress of long flights: a thread reads how far the recording has got ------------------
+# The engine is one compiled call per run (or batch) and releases the GIL: while it flies, a
+# Python thread reads its recorded times (``buffers.t``, written row by row; the rows not yet
+# written are NaN, filled before the flight), so progress costs the flight nothing and changes
+# none of its numbers (the engine overwrites every row it writes; rows past the end are never
+# read).
+_WATCHERS: list[tuple[Callable[[float, float, float], None], float]] = []
+
+
+class watch_flights:  # noqa: N801 (used as a context manager, like open)
+    """While active, every engine call in this process (:func:`simulate`,
+    :func:`simulate_many`, :func:`simulate_batch`) reports its progress to ``callback``.
+
+    Parameters
+    ----------
+    callback : callable
+        ``callback(done_s, total_s, wall_s)`` every ``every`` seconds of wall time during an
+        engine call and once at its end (``done_s == total_s``), from a helper thread: the
+        simulated seconds flown so far and in all, summed over the call's runs, and the wall
+        time since the call started (s).  A run that ends early (a crash) counts whole at the
+        end.
+    every : float
+        Seconds of wall time between two reports (> 0).
+
+    Examples
+    --------
+    >>> from blfquad.sim.simulate import watch_flights
+    >>> with watch_flights(lambda done, total, wall: print(f"{done:.0f}/{total:.0f} s")):
+    ...     pass  # fly here
+    """
+
+    def __init__(self, callback: Callable[[float, float, float], None], every: float = 0.5):
+        if not (every > 0):
+            raise ValueError(f"watch_flights: every must be > 0 s, got {every!r}")
+        self.entry = (callback, float(every))
+
+    def __enter__(self):
+        _WATCHERS.append(self.entry)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        _WATCHERS.remove(self.entry)
+
+
+def _flown_s(t: np.ndarray, t0: float) -> float:
+    """Simulated seconds recorded in ``t`` (its written rows, then NaN), by bisection."""
+    lo, hi = 0, t.shape[0]  # rows [0, lo) written, [hi, n) not
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if t[mid] == t[mid]:
+            lo = mid + 1
+        else:
+            hi = mid
+    return float(t[lo - 1]) - t0 if lo > 0 else 0.0
+
+
+class _watched:  # noqa: N801
+    """Around one engine call of ``runs``: a reporting thread when :func:`watch_flights` is on."""
+
+    def __init__(self, runs: list[Run]):
+        self.runs = runs if _WATCHERS else []
+        self.stop = threading.Event()
+        self.thread: threading.Thread | None = None
+
+    def _report(self, end: bool = False) -> None:
+        total = sum(r.timing.n_steps * r.timing.dt for r in self.runs)
+        done = total if end else sum(min(_flown_s(r.buffers.t, r.timing.t0),
+                                         r.timing.n_steps * r.timing.dt) for r in self.runs)
+        wall = time.perf_counter() - self.started
+        for callback, _ in list(_WATCHERS):
+            callback(min(done, total), total, wall)
+
+    def _loop(self) -> None:
+        every = min(e for _, e in _WATCHERS) if _WATCHERS else 0.5
+        while not self.stop.wait(every):
+            self._report()
+
+    def __enter__(self):
+        self.started = time.perf_counter()
+        if self.runs:
+            for r in self.runs:
+                r.buffers.t[:] = np.nan
+            self.thread = threading.Thread(target=self._loop, name="flight-progress",
+                                           daemon=True)
+            self.thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.thread is not None:
+            self.stop.set()
+            self.thread.join()
+            self._report(end=True)
 
 
 def _stack_for_kernel(runs: list[Run]) -> tuple[tuple, list[Run]] | None:
@@ -922,8 +1018,8 @@ def _fly_kernel(runs: list[Run], workers: int | None) -> tuple[list[Run], list[i
     import numba
 
     written = np.zeros(len(runs), np.int64)
-    with _KERNEL_LOCK:  # one batch kernel at a time: it uses every core, and Numba's
-        _run_kernel(numba, args, written, workers)  # workqueue layer allows no concurrent one
+    with _KERNEL_LOCK, _watched(flown):  # one batch kernel at a time: it uses every core, and
+        _run_kernel(numba, args, written, workers)  # Numba's workqueue allows no concurrent one
     return flown, written.tolist()
 
 

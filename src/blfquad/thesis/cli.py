@@ -146,12 +146,6 @@ def _colour(stream) -> bool:
     return bool(getattr(stream, "isatty", lambda: False)()) or bool(os.environ.get("FORCE_COLOR"))
 
 
-#: Seconds Numba takes, on one core of the machine it was measured on, to compile the engine and
-#: the controllers of a study kind the first time (measured cold: no cache); later runs load them
-#: from the cache.
-COMPILE_ESTIMATE_S = {"manipulator": 9.0, "waypoints": 14.0, "tray": 3.0}
-
-
 def compiled_cache_present() -> bool:
     """Whether Numba's on-disk cache already holds the compiled closed loop."""
     import os
@@ -164,31 +158,52 @@ def compiled_cache_present() -> bool:
     return any(any(f.rglob("engine.run_loop-*.nbi")) for f in folders if f.is_dir())
 
 
-def warm_up(studies, controllers=None, file=None) -> float:
-    """Compile (or load from Numba's cache) what ``studies`` fly, by flying each for a few
-    steps; when nothing is cached yet, say so on ``file`` with an estimate, so a progress bar
-    does not sit at 0 while Numba compiles.  Returns the seconds it took."""
-    import time
-
-    from ..studies import fly_mission, load_mission
-
+def study_kinds(studies) -> list[str]:
+    """The warm-up kinds ``studies`` need (the keys of the compile profile), in warm-up order:
+    ``manipulator``, ``waypoints`` (pipe, ring), ``tray``."""
     kinds = {"manipulator" if s.startswith("manipulator") else
              "tray" if s == "tray" else "waypoints" for s in studies}
+    return [k for k in ("manipulator", "waypoints", "tray") if k in kinds]
+
+
+def warm_up(studies, controllers=None, file=None) -> float:
+    """Compile (or load from Numba's cache) what ``studies`` fly, by flying each for a few
+    steps, so a progress bar does not sit at 0 while Numba compiles.  When nothing is cached
+    yet, report each compile on ``file`` with an estimate of the time left
+    (:mod:`blfquad.progress`: the profile measured on one machine, scaled to this one
+    and, once compiles have finished, to their measured pace).  Returns the seconds it took."""
+    import contextlib
+    import time
+
+    from ..progress import CompileWatch, load_profile, machine_factor, planned
+    from ..studies import fly_mission, load_mission
+
+    kinds = study_kinds(studies)
     t0 = time.perf_counter()
     cold = not compiled_cache_present()
+    watch: contextlib.AbstractContextManager = contextlib.nullcontext()
     if cold and file is not None:
-        est = sum(COMPILE_ESTIMATE_S[k] for k in kinds)
-        print(f"compiling (first run only, ≈ {est:.0f} s) ...", file=file, flush=True)
-    if "manipulator" in kinds:
-        from ..studies.manipulator import symmetric_study
+        profile = load_profile()
+        plan = planned(profile, kinds) if controllers is None else []
+        factor = machine_factor(profile)
+        est = factor * sum(s for _, s in plan)
+        print("compiling (first run only" + (f", about {est:.0f} s on this machine now" if plan
+                                              else "") + ") ...", file=file, flush=True)
+        watch = CompileWatch(plan, factor, file=file)
+    with watch as w:
+        if "manipulator" in kinds:
+            from ..studies.manipulator import symmetric_study
 
-        symmetric_study(duration=0.01)
-    for kind, name in (("waypoints", "pipe" if "pipe" in studies else "ring"), ("tray", "tray")):
-        if kind in kinds:
-            fly_mission(load_mission(name, {"duration": 0.01}), controllers)
+            symmetric_study(duration=0.01)
+        for kind, name in (("waypoints", "pipe" if "pipe" in studies else "ring"),
+                           ("tray", "tray")):
+            if kind in kinds:
+                fly_mission(load_mission(name, {"duration": 0.01}), controllers)
     took = time.perf_counter() - t0
     if cold and file is not None:
-        print(f"compiled in {took:.0f} s (cached for the next runs)", file=file, flush=True)
+        n = len(w.top) if w is not None else 0
+        print(f"compiled {n} functions in {took:.0f} s (cached for the next runs)", file=file,
+              flush=True)
     return took
 
 

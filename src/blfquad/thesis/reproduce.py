@@ -62,15 +62,17 @@ def parse_only(text: str | None) -> list[str]:
 
 
 class _Progress:
-    """A tqdm bar over study steps on stderr (silent when disabled)."""
+    """A tqdm bar over study steps on stderr, plain lines when stderr is not a terminal
+    (silent when disabled)."""
 
     def __init__(self, total: int, enabled: bool):
-        from tqdm import tqdm
+        from ..progress import bar
 
-        self.bar = tqdm(total=total, disable=not enabled, file=sys.stderr, unit="step",
-                        bar_format=("{l_bar}{bar}| {n_fmt}/{total_fmt} steps "
-                                    "[{elapsed}<{remaining}]"),
-                        dynamic_ncols=True)
+        # a log (not a terminal) gets one plain line per step instead of tqdm's \r frames
+        self.bar = bar(total, disable=not enabled, file=sys.stderr, unit="step", every=math.inf,
+                       bar_format=("{l_bar}{bar}| {n_fmt}/{total_fmt} steps "
+                                   "[{elapsed}<{remaining}]"),
+                       dynamic_ncols=True)
 
     def doing(self, text: str):
         self.bar.set_description_str(text, refresh=True)
@@ -159,7 +161,8 @@ def _run_mission(name: str, reading, controllers, folder: Path,
     prog.doing(f"{name}: claims")
     out.claims = mission_claims(report)
     out.outcomes = [(f.controller, str(f.result.outcome)) for f in report.flights]
-    out.assumptions = [(f.controller, f.assumptions.lines()) for f in report.flights]
+    out.assumptions = [(f.controller, f.assumptions.lines()) for f in report.flights
+                       if f.assumptions.items]  # a law without a theorem has nothing checked
     for f in report.flights:
         for d in f.drops:
             out.drops.append(f"{f.controller}: {d.target} released at {d.release_time:g} s "
