@@ -69,8 +69,11 @@ def test_reproduce_and_campaign_progress_in_a_log_hold_no_carriage_return(monkey
 def test_the_estimate_follows_the_pace_of_the_compiles_done():
     plan = [("a", 2.0), ("b", 4.0)]
     assert estimate_left(plan, [], factor=1.5) == pytest.approx(9.0)  # before: profile x factor
-    # "a" took twice its profile time here: "b" is expected to as well
-    assert estimate_left(plan, [Compiled("a", 4.0, 0)], factor=1.5) == pytest.approx(8.0)
+    # "a" took twice its profile time here: "b" is expected to as well (no prior weight) ...
+    assert estimate_left(plan, [Compiled("a", 4.0, 0)], 1.5, prior=0.0) == pytest.approx(8.0)
+    # ... or between the probe's 1.5 and that pace, by their weights (2 s here, 10 s prior)
+    assert estimate_left(plan, [Compiled("a", 4.0, 0)], 1.5, prior=10.0) == pytest.approx(
+        4.0 * (4.0 + 15.0) / 12.0)
     assert estimate_left(plan, [Compiled("a", 4.0, 0), Compiled("b", 7.0, 0)], 1.0) == 0.0
     assert planned({"kinds": {"x": plan, "y": [["b", 9.0], ["c", 1.0]]}}, ["x", "y"]) == [
         ("a", 2.0), ("b", 4.0), ("c", 1.0)]  # a function shared by two kinds compiles once

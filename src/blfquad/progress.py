@@ -13,13 +13,13 @@ steps the progress counts.
 
 The estimate (:func:`estimate_left`) comes from a profile measured on one machine: the seconds
 each top-level compile took there (``compile_profile.json`` beside this file, written by
-``bench/cold_reproduce.py --profile``).  Before any compile it is that profile's sum scaled by
-:func:`machine_factor` (a 0.1 s pure-Python probe timed here and on the profile's machine:
-Numba's compiler is Python code on one core, so the probe slows down with it under load; the
-profile's probe was timed in each profiled process just before its compile); once
-a compile has finished, the remaining profile time is scaled by the ratio of the time the
-finished compiles took here to their profile time (the load of the last minutes, not of the
-first 0.1 s).
+``bench/cold_reproduce.py profile``).  Before any compile it is that profile's sum scaled by
+:func:`machine_factor` (a 0.15 s pure-Python probe timed here and, in each profiled process,
+before and after its compile: Numba's compiler is Python code on one core, so the probe slows
+down with it under load).  As compiles finish, the scale moves from the probe's to the pace of
+the compiles done here (their time over their profile time; :data:`PRIOR_S`), which follows the
+load of the last minutes rather than of the first 0.15 s.  docs/compile_time.md has the
+measured error.
 """
 
 from __future__ import annotations
@@ -127,9 +127,9 @@ def function_name(dispatcher) -> str:
 
 def probe_seconds(repeat: int = 6) -> float:
     """Seconds of a fixed piece of pure-Python work (dicts, tuples, small objects, as Numba's
-    typing does), the mean of ``repeat`` (about 0.025 s each on a free core of the profile's
-    machine).  The mean, not the best: on a loaded machine the process gets part of a core,
-    and the probe should see that share as the compile will."""
+    typing does), the mean of ``repeat`` (about 0.025 s each on a free core of this machine).
+    The mean, not the best: on a loaded machine the process gets part of a core, and the probe
+    should see that share as the compile will."""
     total = 0.0
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -171,16 +171,26 @@ def planned(profile: dict, kinds) -> list[tuple[str, float]]:
     return out
 
 
-def estimate_left(plan: list[tuple[str, float]], done: list[Compiled], factor: float) -> float:
-    """Seconds left: the profile time of the planned compiles not yet done, times the ratio of
-    the time the done ones took here to their profile time (``factor`` while none is done or
-    the done ones are not in the plan)."""
+#: Profile seconds of compiles the probe's ``factor`` counts as (its weight against the pace
+#: of the compiles done here): one function's compile time moves with the load by a factor of
+#: up to 4 between two cold runs (pid_step 5.2 s in the profile, 1.3 s in the next run), so the
+#: pace replaces the probe only gradually.  In the cold reproduce of docs/compile_time.md the
+#: time left was 0.8-2.5 times the real one without this weight, 0.8-1.6 times with it.
+PRIOR_S = 30.0
+
+
+def estimate_left(plan: list[tuple[str, float]], done: list[Compiled], factor: float,
+                  prior: float = PRIOR_S) -> float:
+    """Seconds left: the profile time of the planned compiles not yet done, times a scale
+    between ``factor`` (:func:`machine_factor`) and the ratio of the time the done ones took
+    here to their profile time, ``(here + factor * prior) / (profile + prior)``."""
     ref = dict(plan)
     top = [c for c in done if c.depth == 0]
     names = {c.name for c in top}
     done_ref = sum(ref.get(c.name, 0.0) for c in top)
     done_here = sum(c.seconds for c in top if c.name in ref)
-    scale = done_here / done_ref if done_ref > 0.5 else factor
+    scale = ((done_here + factor * prior) / (done_ref + prior) if done_ref + prior > 0
+             else factor)
     return scale * sum(s for n, s in plan if n not in names)
 
 
