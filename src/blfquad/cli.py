@@ -105,10 +105,32 @@ def _run_mission(args) -> list[str]:
     print(wrap_text(f"reading: {reading.key} ({reading.title})"
                     + (": " + "; ".join(reading.changes) if reading.changes else ""),
                     width, indent=0, hang=2))
-    report = fly_mission(mission, controllers)
+    with _flight_progress(mission.name, controllers):
+        report = fly_mission(mission, controllers)
     files = write_mission_outputs(report, args.out)
     print(mission_text(report, files.tables))
     return [str(p) for p in files.files]
+
+
+def _flight_progress(name: str, controllers):
+    """Progress on stderr while a mission flies: each compile on a first run (with an estimate
+    for the packaged missions flown with their own controllers) and, for flights that take more
+    than a few seconds, the simulated time flown (:mod:`blfquad.progress`)."""
+    import contextlib
+
+    from .progress import CompileWatch, FlightLine, load_profile, machine_factor, planned
+    from .sim.simulate import watch_flights
+    from .thesis.cli import compiled_cache_present
+
+    stack = contextlib.ExitStack()
+    if not compiled_cache_present():
+        profile = load_profile()
+        kind = {"pipe": "waypoints", "ring": "waypoints", "tray": "tray"}.get(name)
+        plan = planned(profile, [kind]) if kind and controllers is None else []
+        print("compiling (first run only) ...", file=sys.stderr, flush=True)
+        stack.enter_context(CompileWatch(plan, machine_factor(profile), file=sys.stderr))
+    stack.enter_context(watch_flights(FlightLine(sys.stderr), every=1.0))
+    return stack
 
 
 def _run_design(args) -> int:
@@ -125,9 +147,9 @@ def _run_design(args) -> int:
             r = designed(args.study, overrides, _robust_names(args.controllers))
         except ConfigError as err:
             raise ConfigError(_name_the_set_option(str(err), args.set or [])) from None
-        if r.design is not None:
-            print(r.design.text())
         width = terminal_width()
+        if r.design is not None:
+            print("\n".join(wrap_lines(r.design.text(), width)))
         for c in r.changes:
             print(wrap_text(c, width, indent=0, hang=2, lead="changed: "))
         if args.write:
@@ -295,7 +317,50 @@ STUDIES: dict[str, Study] = {
 
 
 # --- parser --------------------------------------------------------------------------------
+class LineFormatter(argparse.RawDescriptionHelpFormatter):
+    """argparse's help layout at the terminal's width (``COLUMNS``, 80 when not a terminal),
+    descriptions and epilogs kept line by line as written but each line longer than the width
+    wrapped, its continuation lines under its text (a ``name   text`` line: under the text)."""
+
+    def __init__(self, prog, **kwargs):
+        from .analysis.tables import terminal_width
+
+        kwargs.setdefault("width", terminal_width(80) - 2)
+        super().__init__(prog, **kwargs)
+
+    def _fill_text(self, text, width, indent):
+        return "\n".join(wrap_lines(text, width, indent))
+
+
+def wrap_lines(text: str, width: int, indent: str = "") -> list[str]:
+    """``text``'s lines, each longer than ``width`` wrapped at spaces; a continuation is
+    indented to where the line's text starts (after its leading spaces and, in a
+    ``name   text`` line, after the first run of two or more spaces; an indented line's
+    continuation two spaces deeper)."""
+    import re
+    import textwrap
+
+    out = []
+    for line in text.splitlines():
+        line = indent + line
+        if len(line) <= width:
+            out.append(line.rstrip())
+            continue
+        m = re.match(r"(\s*\S+\s{2,})", line)
+        lead = len(line) - len(line.lstrip())
+        hang = len(m.group(1)) if m and len(m.group(1)) < width // 2 else lead + 2 * (lead > 0)
+        out += textwrap.wrap(line, width, subsequent_indent=" " * hang,
+                             break_on_hyphens=False) or [""]
+    return out
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        if kwargs.get("formatter_class") in (None, argparse.HelpFormatter,
+                                             argparse.RawDescriptionHelpFormatter):
+            kwargs["formatter_class"] = LineFormatter
+        super().__init__(*args, **kwargs)
+
     def error(self, message):  # argparse's own exit(2) keeps the usage line; we return instead
         raise BadInput(f"{self.prog}: {message}")
 
@@ -487,8 +552,11 @@ def _main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return EXIT_BAD_INPUT
     if args.command == "list":
-        for k, v in STUDIES.items():
-            print(f"{k:18s} {v.help}")
+        from .analysis.tables import terminal_width
+
+        for line in wrap_lines("\n".join(f"{k:18s} {v.help}" for k, v in STUDIES.items()),
+                               terminal_width(80)):
+            print(line)
         return EXIT_OK
     if getattr(args, "func", None) is not None:  # sweep, replay, reproduce
         return args.func(args)

@@ -853,9 +853,13 @@ def _operating(curve, thrust: float, kz: float, current: float) -> float:
     return f if abs(f) > abs(current) else current
 
 
-def feasibility_text(report: FeasibilityReport) -> str:
-    """The terminal text of a :class:`FeasibilityReport`: the verdict and two tables."""
-    from .tables import Column, format_table
+def feasibility_text(report: FeasibilityReport, width: int | None = None) -> str:
+    """The terminal text of a :class:`FeasibilityReport`: the verdict and two tables, no line
+    longer than ``width`` columns (default: the terminal's, :func:`~.tables.terminal_width`;
+    lines wrap, and columns that do not fit are left out and named: ``--json`` keeps them)."""
+    from .tables import Column, render_table, terminal_width, wrap_text
+
+    w = width or terminal_width()
 
     verdict = "ACHIEVABLE" if report.achievable else "NOT ACHIEVABLE"
     lines = [f"{report.mission} / {report.controller}: {verdict} "
@@ -886,23 +890,26 @@ def feasibility_text(report: FeasibilityReport) -> str:
     lines += [f"flags: {'; '.join(flags) if flags else 'none'}"]
     lines += [f"not covered by the theorem (no failure predicted): {'; '.join(warns)}"] \
         if warns else []
+    lines = [wrap_text(ln, w, indent=0, hang=2) for ln in lines]
     lines.append("")
-    lines.append(format_table(report.phase_rows(), [
+    lines.append(render_table(report.phase_rows(), [
         Column("phase", "payload phase"), Column("mass", "true mass [kg]", ".3f"),
         Column("thrust", "max thrust needed [N]", ".2f"),
         Column("margin_max", "w_max - w [rad/s]", ".1f"),
         Column("margin_min", "w - w_min [rad/s]", ".1f"), Column("time", "worst at [s]", "g"),
         Column("operating", "law's z operating point [e/k]", "+.3f"),
         Column("thrust_weight", "T_max/(m g)", ".2f"), Column("mass_ratio", "|m̄/m-1|", ".3f"),
-        Column("assumption2", "<= E_p"), Column("ok", "feasible")],
-        title="what the vehicle needs (true mass, strongest stated wind)"))
+        Column("assumption2", "<= E_p"), Column("ok", "feasible")], w,
+        title="what the vehicle needs (true mass, strongest stated wind)",
+        priority=("phase", "ok", "margin_max", "margin_min", "thrust", "mass", "thrust_weight",
+                  "mass_ratio", "assumption2", "time"), where="the --json report"))
     lines.append("")
-    lines.append(format_table(report.fraction_rows(), [
+    lines.append(render_table(report.fraction_rows(), [
         Column("axis", "axis"), Column("sign", "dir"),
         Column("fraction", "feasible fraction |e|/k", ".3f"), Column("time", "worst at [s]", "g"),
-        Column("limit", "limit hit")],
+        Column("limit", "limit hit")], w,
         title="feasible fraction: share of each bound usable before the law's demand leaves the "
-              "rotors (1 = none up to 0.999)"))
+              "rotors (1 = none up to 0.999)", where="the --json report"))
     return "\n".join(lines)
 
 

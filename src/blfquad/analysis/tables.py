@@ -82,7 +82,7 @@ def format_table(rows: Sequence[dict], columns: Sequence[Column], title: str | N
     return "\n".join(out)
 
 
-def terminal_width(default: int = 100) -> int:
+def terminal_width(default: int = 80) -> int:
     """Columns of the terminal (``COLUMNS`` first, then the terminal itself, else ``default``)."""
     import shutil
 
