@@ -194,6 +194,7 @@ def _run_crazyflie_app(args) -> int:
     with ``--check``, first fly the mission through the app's ``controllerOutOfTree``."""
     from . import __version__
     from .adapters import crazyflie_app as A
+    from .atomic import results_folder
     from .config import ConfigError
     from .controllers import c_law
     from .controllers.robust import RobustLaw
@@ -209,7 +210,8 @@ def _run_crazyflie_app(args) -> int:
                       f"controller {args.controller}, blfquad {__version__}.")
         if args.check:
             print(A.check_text(A.check_app(mission, law, provenance, args.firmware)))
-        paths = A.write_app(Path(args.out), law, provenance)
+        with results_folder(args.out, "FOLDER"):  # nothing in it written through a link
+            paths = A.write_app(Path(args.out), law, provenance)
     except (BadInput, ConfigError, ValueError, A.FirmwareError, c_law.CLawError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -516,10 +518,11 @@ def _main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     else:
         args.out = Path(args.out)
+    from .atomic import results_folder
+
     try:
-        if args.out.exists() and not args.out.is_dir():
-            raise BadInput(f"--out {args.out} exists and is not a folder")
-        paths = study.run(args)
+        with results_folder(args.out):  # checked first; nothing under it written via a link
+            paths = study.run(args)
     except (BadInput, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT

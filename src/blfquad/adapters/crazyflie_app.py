@@ -28,7 +28,7 @@ from numba import njit
 
 from .. import layout as L
 from .._cache import user_cache_dir
-from ..atomic import atomic_write_text
+from ..atomic import atomic_write_text, make_folder
 from ..controllers import c_law
 from ..controllers.robust import ROBUST_PARAMS, RobustLaw
 from .crazyflie_firmware import MAIN_LOOP_RATE, FirmwareError, firmware_tree
@@ -170,7 +170,7 @@ def write_app(out: Path, law: RobustLaw, provenance: str) -> list[Path]:
     written = []
     for rel, text in app_files(law, provenance).items():
         path = out / rel
-        path.parent.mkdir(parents=True, exist_ok=True)
+        make_folder(path.parent)
         atomic_write_text(path, text)
         written.append(path)
     return written

@@ -132,6 +132,7 @@ def _campaign_from_args(args):
 
 def run_sweep(args) -> int:
     """``blfquad sweep``: returns the exit code."""
+    from ..atomic import check_results_folder, results_folder
     from ..config import ConfigError
     from .runner import CampaignError, LocalExecutor, run_campaign
 
@@ -143,7 +144,7 @@ def run_sweep(args) -> int:
         scheduler = _scheduler(args.scheduler) if args.scheduler is not None else None
         out = _out_folder(args.out)
         campaign = _campaign_from_args(args)
-        out = out or Path("results") / "campaigns" / campaign.spec.name
+        out = check_results_folder(out or Path("results") / "campaigns" / campaign.spec.name)
         executor: LocalExecutor | DaskExecutor
         if scheduler:
             from .dask_runner import DaskExecutor
@@ -158,8 +159,9 @@ def run_sweep(args) -> int:
               f"{s.runs * len(s.controllers)} flights, seed {s.seed}, "
               f"{len(s.vary)} varied parameter(s)")
         print(f"on {executor.description}; results in {out}")
-        report = run_campaign(campaign, out, executor=executor, progress=not args.no_progress,
-                              restart=args.restart)
+        with results_folder(out):  # checked first; nothing under it written via a link
+            report = run_campaign(campaign, out, executor=executor,
+                                  progress=not args.no_progress, restart=args.restart)
     except (_BadInput, ConfigError, ValueError) as err:
         return _err(_first_line(err))
     except CampaignError as err:
@@ -191,7 +193,8 @@ def run_sweep(args) -> int:
               f"command to retry them", file=sys.stderr)
         return EXIT_FAILURE
     try:
-        return _write_summary(campaign, report.table, out, args)
+        with results_folder(out):
+            return _write_summary(campaign, report.table, out, args)
     except KeyboardInterrupt:
         print(f"interrupted while writing the summary: every flight is in {out}; rerun the same "
               f"command to write it", file=sys.stderr)

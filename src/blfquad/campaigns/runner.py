@@ -54,7 +54,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from ..atomic import atomic_write
+from ..atomic import atomic_write, make_folder
 from ..config import ConfigError
 from .spec import Campaign
 
@@ -199,7 +199,7 @@ class ResultStore:
     def lock(self) -> None:
         """Take the folder's exclusive lock (``.lock``, holding our PID), or raise naming the
         PID of the writer that holds it."""
-        self.out.mkdir(parents=True, exist_ok=True)
+        make_folder(self.out)
         fd = os.open(self.out / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -235,7 +235,7 @@ class ResultStore:
             for p in [*self.chunks.glob("*.parquet"), self.out / TABLE]:
                 p.unlink(missing_ok=True)
             self.checksums = {}
-        self.chunks.mkdir(parents=True, exist_ok=True)
+        make_folder(self.chunks)
         for tmp in [*self.chunks.glob(".*.tmp"), *self.out.glob(".*.tmp")]:
             tmp.unlink(missing_ok=True)
         # a chunk without a checksum was written by a writer killed before it recorded it (or

@@ -21,6 +21,7 @@ import numpy as np
 import pyarrow as pa
 
 from ..analysis.plots import STYLES, new_figure, save_figure
+from ..atomic import make_folder
 from .flight import AXES
 
 if TYPE_CHECKING:
@@ -296,7 +297,7 @@ def write_figures(table: pa.Table, out_dir: str | Path, controllers=None, bins: 
                   dpi: int = 130) -> list[Path]:
     """The campaign's figures as PNG files in ``out_dir``; returns their paths."""
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    make_folder(out_dir)
     figs = {
         "violation_vs_payload_mass.png": plot_rate_against(
             table, "payload_mass_max_kg", label="heaviest payload carried [kg]", bins=bins,

@@ -42,6 +42,7 @@ import pyarrow as pa
 
 from ..analysis.plots import save_figure
 from ..analysis.tables import write_json
+from ..atomic import make_folder
 from ..campaigns.runner import read_saved, run_campaign, write_parquet
 from ..campaigns.spec import Campaign, load_campaign
 from ..campaigns.summary import wilson_interval
@@ -325,7 +326,7 @@ def run_comparison(out: str | Path, spec: ComparisonSpec = FULL_COMPARISON, *, e
     """
     t0 = time.perf_counter()
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     tables, stats, horizons, seeds = [], {}, {}, {}
     for mission in spec.missions:
         campaign = comparison_campaign(mission, spec)

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
+from ..atomic import make_folder
 from ..studies.outputs import Table
 from .claims import FAILS, HOLDS, PARTLY, RELEASE_WINDOW, UNTESTED, Verdict, thesis_horizon
 from .map_chapter4 import (
@@ -356,7 +357,7 @@ def build_section(result: TrayMapResult, folder: Path | None = None,
                                command=cell_command(cell, (c,), None if not quick else
                                                     result.horizon))
         folder = Path(folder if folder is not None else result.out / "chapter4")
-        folder.mkdir(parents=True, exist_ok=True)
+        make_folder(folder)
         sec.tables = best_tables(reports, folder)
     return sec
 

@@ -34,7 +34,7 @@ def add_reproduce(subparsers, parser_class=None) -> argparse.ArgumentParser:
                                                  QUICK_DURATIONS.items()))
     p.add_argument("--only", default=None, metavar="STUDIES",
                    help="comma-separated studies (default all: " + ",".join(STUDY_ORDER) + ")")
-    p.add_argument("--out", type=Path, default=Path("results/reproduce"),
+    p.add_argument("--out", default="results/reproduce",
                    help="results folder (default results/reproduce)")
     p.add_argument("--quick", action="store_true",
                    help="shorter horizons, for a first look")
@@ -91,6 +91,7 @@ def add_reproduce(subparsers, parser_class=None) -> argparse.ArgumentParser:
 
 def run_reproduce(args) -> int:
     """Run ``blfquad reproduce`` for parsed ``args``; returns the exit code."""
+    from ..atomic import check_results_folder, results_folder
     from ..config import user_overrides
     from ..report.terminal import study_text, terminal_summary
     from .reproduce import parse_only, reproduce
@@ -100,8 +101,8 @@ def run_reproduce(args) -> int:
         only = parse_only(args.only)
         ctrls = ([c.strip() for c in args.controllers.split(",") if c.strip()]
                  if args.controllers else None)
-        if args.out.exists() and not args.out.is_dir():
-            raise ValueError(f"--out {args.out} exists and is not a folder")
+        # before any work: an empty, unwritable or linked path, or a link inside the folder
+        args.out = check_results_folder(args.out)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -122,11 +123,12 @@ def run_reproduce(args) -> int:
             from ..campaigns.dask_runner import DaskExecutor
 
             executor = DaskExecutor(args.scheduler)
-        rep = reproduce(only=only, out=args.out, quick=args.quick, controllers=ctrls,
-                        progress=not args.no_progress, overrides=overrides, on_study=show,
-                        map=args.map, executor=executor, baselines=args.baselines,
-                        future_work=args.future_work, crazyflie=args.crazyflie,
-                        reading_keys=None if args.reading == "both" else [args.reading])
+        with results_folder(args.out):  # nothing under it is written through a link
+            rep = reproduce(only=only, out=args.out, quick=args.quick, controllers=ctrls,
+                            progress=not args.no_progress, overrides=overrides, on_study=show,
+                            map=args.map, executor=executor, baselines=args.baselines,
+                            future_work=args.future_work, crazyflie=args.crazyflie,
+                            reading_keys=None if args.reading == "both" else [args.reading])
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -44,7 +44,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from ..analysis.plots import new_figure, save_figure
-from ..atomic import atomic_write_text
+from ..atomic import atomic_write_text, make_folder
 from ..campaigns.runner import CampaignError, run_campaign, write_parquet
 from ..campaigns.spec import Campaign, load_campaign
 from ..campaigns.summary import wilson_interval
@@ -422,7 +422,7 @@ def run_map(out: str | Path, spec: MapSpec, *, executor=None, progress: bool = T
 
     t0 = time.perf_counter()
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     tables = []
     for mission in spec.missions:
         campaign = map_campaign(mission, spec)

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from ..atomic import atomic_write_text
+from ..atomic import atomic_write_text, make_folder
 from ..campaigns.runner import read_saved, run_campaign, write_parquet
 from ..campaigns.spec import Campaign, load_campaign
 
@@ -304,7 +304,7 @@ def run_tray_map(out: str | Path, spec: TrayMapSpec = FULL_TRAY_MAP, *, executor
 
     t0 = time.perf_counter()
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     rep = run_campaign(tray_map_campaign(spec), out / CAMPAIGN, executor=executor,
                        progress=progress)
     table = rep.finished("tray map")
