@@ -86,10 +86,15 @@ simulate(p, GeometricController(), HoverReference((0, 0, 1)), p.hover_state((0, 
      "from blfquad.controllers.robust import RSBController; "
      "RSBController(position_bound=(0.3,))"),
     ("RSB update 5 m outside a 0.3 m bound", ["bound"], """
+import warnings
 from blfquad.controllers.robust import RSBController
 from blfquad.references.quadrotor import HoverReference
 c = RSBController(); y = np.zeros(13); y[6] = 1.0; y[0] = 5.0
-c.update(0.0, y, HoverReference((0, 0, 0)).evaluate(0.0))
+with warnings.catch_warnings(record=True) as w:
+    warnings.simplefilter("always")
+    c.update(0.0, y, HoverReference((0, 0, 0)).evaluate(0.0))
+said = [str(x.message) for x in w if "bound" in str(x.message)]
+if said: outcome("warned: " + said[0][:120])
 """),
     ("RSB update y[0] = 1e300", ["measurement"], """
 from blfquad.controllers.robust import RSBController

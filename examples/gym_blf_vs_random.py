@@ -64,8 +64,9 @@ def main() -> None:
     args = ap.parse_args()
 
     mission = load_mission(args.mission)
+    # the BLF law commands the wrench in SI units: the physical action box, not [-1, 1]
     venv = make_vector_env(mission, args.vehicles, duration=args.duration,
-                           start_spread=args.spread)
+                           start_spread=args.spread, normalize_actions=False)
     base = build_controller(mission, args.controller)
     ctrls = [copy.deepcopy(base) for _ in range(args.vehicles)]
 
@@ -73,7 +74,9 @@ def main() -> None:
         out = np.zeros((len(ctrls), L.QU_N))
         for i, c in enumerate(ctrls):
             if alive[i]:
-                out[i] = c.update(t[i], obs[i, :L.QY_N], obs[i, L.QY_N:]).values
+                # beyond its bound the episode's cost books it: the law computes on
+                out[i] = c.update(t[i], obs[i, :L.QY_N], obs[i, L.QY_N:],
+                                  outside_bounds="compute").values
         return out
 
     venv.action_space.seed(args.seed)

@@ -161,7 +161,7 @@ def _run_feasibility(args) -> int:
     import json
 
     from .analysis.feasibility import FeasibilityError, check_feasibility, feasibility_text
-    from .atomic import atomic_write_text
+    from .atomic import atomic_write_text, check_writable
     from .config import ConfigError
     from .studies import build_controller
 
@@ -172,6 +172,8 @@ def _run_feasibility(args) -> int:
               file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
+        if args.json is not None:  # an unwritable or non-file target: refused before the work
+            check_writable(args.json, "--json")
         mission, _ = _load(args)
         names = _controller_list(args.controllers) or list(mission.spec.controllers)
         reports = []
@@ -180,12 +182,16 @@ def _run_feasibility(args) -> int:
                                     name=name)
             print(feasibility_text(rep) + "\n")
             reports.append(rep.as_dict())
-        if args.json:
+        if args.json is not None:
             path = atomic_write_text(args.json, json.dumps(reports, indent=2, default=float))
             print(f"wrote {path}")
     except (BadInput, ConfigError, FeasibilityError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as err:  # the machine, not the input (a disk filled meanwhile)
+        print(f"error: cannot write {err.filename or args.json}: {err.strerror or err}",
+              file=sys.stderr)
+        return EXIT_FAILURE
     return EXIT_OK
 
 
@@ -226,12 +232,14 @@ def _run_preflight(args) -> int:
     import json
 
     from .analysis.feasibility import FeasibilityError
-    from .atomic import atomic_write_text
+    from .atomic import atomic_write_text, check_writable
     from .campaigns.preflight import confusion, confusion_text, preflight
     from .campaigns.spec import load_campaign
     from .config import ConfigError, user_overrides
 
     try:
+        if args.json is not None:
+            check_writable(args.json, "--json")
         changes: dict = {}
         names = _controller_list(args.controllers)
         if names:
@@ -253,12 +261,16 @@ def _run_preflight(args) -> int:
             for r in rows:
                 print(f"run {r['run']:4d} {r['controller']}: "
                       f"{'; '.join(r['reasons']) if r['flagged'] else 'no flag'}")
-        if args.json:
+        if args.json is not None:
             path = atomic_write_text(args.json, json.dumps(out, indent=2, default=float))
             print(f"wrote {path}")
     except (BadInput, ConfigError, FeasibilityError, ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as err:
+        print(f"error: cannot write {err.filename or args.json}: {err.strerror or err}",
+              file=sys.stderr)
+        return EXIT_FAILURE
     return EXIT_OK
 
 

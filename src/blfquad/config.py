@@ -39,6 +39,11 @@ def _admits_bool(annotation: Any) -> bool:
     return _some_member(annotation, lambda a: a is bool or a is Any)
 
 
+def _admits_str(annotation: Any) -> bool:
+    return _some_member(annotation, lambda a: a is str or a is Any
+                        or typing.get_origin(a) is typing.Literal)
+
+
 def _is_number(annotation: Any) -> bool:
     return _some_member(annotation, lambda a: a in (int, float))
 
@@ -71,6 +76,12 @@ class StrictModel(BaseModel):
                         f.annotation):
                     raise ValueError(f"{name} = {str(v).lower()}: expected a number, not a "
                                      f"boolean")
+                if isinstance(v, str) and _is_number(f.annotation) and not _admits_str(
+                        f.annotation):  # index = "0" is not the integer 0
+                    raise ValueError(f"{name} = {v!r}: expected a number, not a string")
+                if (isinstance(v, (list, tuple)) and any(isinstance(x, str) for x in v)
+                        and _is_vector(f.annotation)):
+                    raise ValueError(f"{name}: expected numbers, not strings, got {list(v)}")
                 if (isinstance(v, (list, tuple)) and any(isinstance(x, bool) for x in v)
                         and _is_vector(f.annotation)):
                     raise ValueError(f"{name}: expected numbers, not booleans, got "
@@ -81,6 +92,12 @@ class StrictModel(BaseModel):
 # ---------------------------------------------------------------------------------------------
 # limits: what a run or a campaign may ask for before any work starts
 # ---------------------------------------------------------------------------------------------
+class MissingExtra(ImportError, ValueError):
+    """An optional dependency (an extra of ``pip install 'blfquad[...]'``) is not installed; the
+    message names the extra.  Also a ``ValueError``: the command line reports it as input the
+    user can fix (exit 2, one line), as ``README.md`` says."""
+
+
 @dataclass(frozen=True)
 class Limit:
     """An upper bound on the size of the work, raised by the environment variable ``env``."""
@@ -121,19 +138,41 @@ MAX_RUNS = Limit("BLFQUAD_MAX_RUNS", 1e6, "runs")
 #: physics steps of a whole campaign (runs x controllers x steps per flight): 1e11 is about a
 #: day on one core
 MAX_CAMPAIGN_STEPS = Limit("BLFQUAD_MAX_CAMPAIGN_STEPS", 1e11, "physics steps in the campaign")
+#: reference samples of one pre-flight feasibility check (duration x rate): each costs ~0.1 s
+#: (the law at the bounds, scanned), so 1e4 is minutes of CPU
+MAX_FEASIBILITY_SAMPLES = Limit("BLFQUAD_MAX_FEASIBILITY_SAMPLES", 1e4,
+                                "reference samples of the feasibility check")
 #: bytes a recorded sample takes (state, reference, command, error, bounds; generous)
 RECORD_SAMPLE_BYTES = 8 * 80
 
 
-def check_flight_size(duration: float, physics: int, record: int, waypoints: int | None = None
-                      ) -> None:
-    """Refuse (``ValueError`` naming the fields) a flight too large to simulate here."""
+def check_flight_size(duration: float, physics: int, record: int, waypoints: int | None = None,
+                      whole_steps: bool = False) -> None:
+    """Refuse (``ValueError`` naming the fields) a flight too large to simulate here; with
+    ``whole_steps``, also a duration that is not a whole number (>= 1) of physics steps (a
+    mission file's, checked on load rather than when it flies)."""
+    steps = duration * physics
+    if whole_steps and not (steps >= 1.0 - 1e-9 and abs(steps - round(steps)) <= 1e-6 *
+                            max(1.0, steps)):
+        raise ValueError(f"duration = {duration:g} s is not a whole number (>= 1) of physics "
+                         f"steps at rates.physics = {physics} Hz (give a multiple of "
+                         f"{1.0 / physics:g} s)")
     MAX_FLIGHT_STEPS.check(duration * physics, f"duration = {duration:g} s at rates.physics = "
                            f"{physics} Hz")
     MAX_RECORD_BYTES.check(duration * record * RECORD_SAMPLE_BYTES,
                            f"duration = {duration:g} s at rates.record = {record} Hz")
     if waypoints is not None:
         MAX_WAYPOINTS.check(waypoints, "waypoints")
+
+
+def check_feasibility_size(duration: float, rate: float) -> None:
+    """Refuse (``ValueError`` naming the rate) a feasibility check too large to run here, or one
+    whose rate samples the reference fewer than twice."""
+    if not (duration * rate >= 1.0):
+        raise ValueError(f"rate = {rate:g} Hz samples the mission's {duration:g} s reference "
+                         f"fewer than twice: give a rate >= {1.0 / duration:.3g} Hz")
+    MAX_FEASIBILITY_SAMPLES.check(duration * rate + 1, f"rate = {rate:g} Hz over the mission's "
+                                  f"{duration:g} s")
 
 
 def describe_validation_error(err: ValidationError, source: str) -> str:

@@ -73,7 +73,9 @@ def _require_rotorpy():
     try:
         import rotorpy  # noqa: F401
     except ImportError as err:  # pragma: no cover - exercised only without the extra
-        raise ImportError(
+        from ..config import MissingExtra
+
+        raise MissingExtra(
             "this needs RotorPy, the optional extra: pip install 'blfquad[rotorpy]' "
             "(or pip install 'rotorpy>=3,<4')"
         ) from err
@@ -430,8 +432,9 @@ class RotorPyController:
         dict
             RotorPy control dict (keys in the class notes).
         """
+        # the violation is booked below (terminate), as the engine books it: compute on
         cmd = self.controller.update(t, measurement_from_state(state),
-                                     reference_from_flat(flat_output))
+                                     reference_from_flat(flat_output), outside_bounds="compute")
         u, e = cmd.values, cmd.error
         if self.first_violation is None:
             out = (e <= self.error_lower) | (e >= self.error_upper) | np.isnan(e)

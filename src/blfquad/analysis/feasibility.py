@@ -67,6 +67,7 @@ from typing import Any
 import numpy as np
 
 from .. import layout as L
+from ..config import check_feasibility_size
 from ..controllers.attitude import desired_attitude
 from ..models.quadrotor import GRAVITY
 from ..models.rotors import ALLOCATIONS, allocation_matrix, virtual_speed
@@ -420,6 +421,12 @@ class _Law:
                 getattr(controller, "command_level", None) != "wrench":
             raise FeasibilityError(f"controller {getattr(controller, 'name', controller)!r}: the "
                                    f"check needs a quadrotor wrench-level controller")
+        if getattr(controller, "python_level", False):
+            raise FeasibilityError(f"controller {getattr(controller, 'name', controller)!r}: "
+                                   f"a Python-level law (an optimisation solved per step), "
+                                   f"which the check cannot evaluate at its thousands of "
+                                   f"probes; it checks compiled wrench-level laws (rsb, smc, "
+                                   f"fsblf, geometric, ...)")
         self.c = controller
         self.fn = controller.step_fn
         self.cp = controller.params()
@@ -739,11 +746,17 @@ def check_feasibility(mission, controller, rate: float = 2.0, name: str | None =
     FeasibilityError
         For a controller the check cannot evaluate, or a bad ``rate``.
     """
+    if isinstance(rate, bool) or not isinstance(rate, (int, float, np.integer, np.floating)):
+        raise TypeError(f"rate must be a number of Hz, got {rate!r} ({type(rate).__name__})")
     if not (np.isfinite(rate) and rate > 0):
         raise FeasibilityError(f"rate must be > 0 Hz, got {rate!r}")
+    duration = float(mission.spec.duration)
+    try:
+        check_feasibility_size(duration, float(rate))  # before any work, as a flight's size
+    except ValueError as err:
+        raise FeasibilityError(str(err)) from None
     law = _Law(controller)
     limits = RotorLimits.of(mission.vehicle)
-    duration = float(mission.spec.duration)
     ts = np.arange(0.0, duration + 1e-9, 1.0 / rate)
     refs = mission.reference.evaluate(ts)
     lo_b, hi_b = mission.bounds_for(controller)

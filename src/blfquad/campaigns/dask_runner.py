@@ -61,7 +61,9 @@ def _import_distributed():
     try:
         import distributed
     except ImportError:
-        raise CampaignError("--scheduler needs the 'distributed' package: "
+        from ..config import MissingExtra
+
+        raise MissingExtra("--scheduler needs the 'distributed' package: "
                             "pip install 'blfquad[dask]'") from None
     return distributed
 

@@ -22,6 +22,7 @@ at all.
 
 from __future__ import annotations
 
+import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -32,10 +33,28 @@ import numpy as np
 from ..sim import engine as E
 
 
+class OutsideBoundsWarning(UserWarning):
+    """:meth:`Controller.update` of a BLF law at an error on or beyond its bounds, where the law
+    is undefined and the engine ends a flight: the command returned is the compiled law's."""
+
+
 def three_numbers(value, name: str, zero_ok: bool = False) -> np.ndarray:
-    """``value`` (a number or 3 of them) as a float array of shape (3,), each finite and > 0
-    (``>= 0`` with ``zero_ok``); ``ValueError`` naming ``name`` and the value otherwise."""
-    a = np.broadcast_to(np.asarray(value, float), (3,)).copy()
+    """``value`` (one number, repeated on the three axes, or exactly 3 of them) as a float
+    array of shape (3,), each finite and > 0 (``>= 0`` with ``zero_ok``); ``ValueError``
+    naming ``name`` and the value otherwise (a sequence of 1 or 2 numbers is not broadcast: it
+    is refused, as a mission file's 3-vectors are; ``TypeError`` for a string, a boolean, a
+    complex or an object)."""
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a number or 3 numbers, got {value!r}") from None
+    if raw.dtype == object or not (np.issubdtype(raw.dtype, np.floating)
+                                   or np.issubdtype(raw.dtype, np.integer)):
+        raise TypeError(f"{name} must be a number or 3 numbers, got {value!r}")
+    if raw.shape not in ((), (3,)):
+        raise ValueError(f"{name} must be a number or 3 numbers (one per axis), got {value!r} "
+                         f"(shape {raw.shape})")
+    a = np.broadcast_to(raw.astype(float), (3,)).copy()
     if not np.all(np.isfinite(a)) or np.any(a < 0 if zero_ok else a <= 0):
         raise ValueError(f"{name} must be 3 numbers {'>= 0' if zero_ok else '> 0'}, "
                          f"got {value!r}")
@@ -218,12 +237,16 @@ class Controller(ABC):
     def _checked(self, name: str, value, n: int, layout: str) -> np.ndarray:
         """``value`` as a contiguous float64 vector of length ``n``, or a ``ValueError``."""
         expected = f"a 1-D array of {n} finite floats {layout}"
-        a = np.asarray(value)
+        try:
+            a = np.asarray(value)
+        except (TypeError, ValueError) as err:  # ragged sequences
+            raise TypeError(f"{type(self).__name__}.update: {name} must be {expected}, got "
+                            f"{type(value).__name__} ({err})") from None
+        # real numbers only: a boolean mask, a complex or an object array is not a measurement
         if a.dtype == object or not (np.issubdtype(a.dtype, np.floating)
-                                     or np.issubdtype(a.dtype, np.integer)
-                                     or a.dtype == np.bool_):
-            raise ValueError(f"{type(self).__name__}.update: {name} must be {expected}, got "
-                             f"dtype {a.dtype}")
+                                     or np.issubdtype(a.dtype, np.integer)):
+            raise TypeError(f"{type(self).__name__}.update: {name} must be {expected}, got "
+                            f"dtype {a.dtype}")
         if a.ndim != 1 or a.shape[0] != n:
             raise ValueError(f"{type(self).__name__}.update: {name} must be {expected}, got "
                              f"shape {a.shape}")
@@ -234,7 +257,8 @@ class Controller(ABC):
                              f"entry must be finite ({expected})")
         return a
 
-    def update(self, t: float, measurement, reference) -> Command:
+    def update(self, t: float, measurement, reference, *,
+               outside_bounds: str = "warn") -> Command:
         """Compute one command outside the engine (same compiled law as in simulation).
 
         Parameters
@@ -245,16 +269,32 @@ class Controller(ABC):
             Measurement in the plant kind's layout (e.g. quadrotor ``y``, 13 entries).
         reference : array_like
             Reference in the plant kind's layout.
+        outside_bounds : {"warn", "raise", "compute"}
+            For a law undefined outside its error bounds (:attr:`stop_on_violation`, the BLF
+            laws), when the error is on or beyond them (where the engine ends such a flight):
+            ``"warn"`` (default; the n-DoF :class:`~blfquad.controllers.blf.BLFController`
+            raises) returns the command the compiled law computes there and issues one
+            :class:`OutsideBoundsWarning` naming the component; ``"raise"`` refuses with a
+            ``ValueError`` naming it; ``"compute"`` returns the command silently (an adapter
+            that books the violation itself, as :mod:`blfquad.adapters.rotorpy` does).
 
         Raises
         ------
+        TypeError
+            A measurement or reference that is not an array of real numbers (a boolean,
+            complex or object array).
         ValueError
             Before any compiled code runs, naming the argument and the expected layout: an
-            input of the wrong length or dimension, a non-numeric dtype, a NaN or infinite
-            entry (a controller never returns a command computed from an invalid
-            measurement), a non-finite ``t`` or a quadrotor quaternion of (near) zero norm.
-            Integer and float32 inputs are cast to float64.
+            input of the wrong length or dimension, a NaN or infinite entry (a controller never
+            returns a command computed from an invalid measurement), a non-finite ``t`` or a
+            quadrotor quaternion of (near) zero norm.  After the law: an error outside the
+            bounds of a BLF law (``outside_bounds="raise"``), or a command that is not finite
+            (an input so large that the law overflows).  Integer and float32 inputs are cast to
+            float64.
         """
+        if outside_bounds not in ("warn", "raise", "compute"):
+            raise ValueError(f"outside_bounds must be 'warn', 'raise' or 'compute', got "
+                             f"{outside_bounds!r}")
         try:
             tf = float(t)
         except (TypeError, ValueError):
@@ -276,8 +316,53 @@ class Controller(ABC):
             self._cp = self.params()
         u = np.empty(self.n_command)
         e = np.empty(self.n_error)
-        self.step_fn(tf, y, r, self._cp, self._mem, u, e)
-        return Command(self.command_level, u, e)
+        try:
+            self.step_fn(tf, y, r, self._cp, self._mem, u, e)
+        except ZeroDivisionError:  # compiled division by an overflowed (inf/inf) quantity
+            u[:] = np.nan
+        cmd = Command(self.command_level, u, e)
+        finite = bool(np.all(np.isfinite(u)))
+        big = int(np.argmax(np.abs(y))) if y.size else 0
+        where = (f"at this measurement (its largest entry measurement[{big}] = {y[big]:.3g}) "
+                 f"or reference")
+        if np.all(np.isfinite(self.error_bounds()[1])):
+            # a bounded law (BLF, saturation-aware, safety filter, MPC): beyond its bounds
+            # (a BLF law's, stop_on_violation), or where one of its barriers or constraints is
+            # undefined (the saturation-aware laws answer NaN there, which ends a flight), its
+            # own answer is returned as computed, with a warning (or refused, or silently:
+            # outside_bounds)
+            outside = self.stop_on_violation and self._outside(tf, e, outside_bounds)
+            if not outside and not finite and outside_bounds != "compute":
+                msg = (f"{type(self).__name__}.update: the command is not finite {where}: the "
+                       f"law is undefined there (a barrier beyond its bound) or overflows")
+                if outside_bounds == "raise":
+                    raise ValueError(msg)
+                warnings.warn(msg, OutsideBoundsWarning, stacklevel=2)
+        elif not finite:  # a law defined everywhere: the input made it overflow
+            raise ValueError(f"{type(self).__name__}.update: the command is not finite {where} "
+                             f"(the law overflows or has no solution there)")
+        return cmd
+
+    def _outside(self, t: float, e: np.ndarray, mode: str) -> bool:
+        """Whether ``e`` is on or beyond the bounds at ``t``; then a ``ValueError`` (``mode``
+        ``"raise"``) or an :class:`OutsideBoundsWarning` (``"warn"``) naming the component."""
+        lo, hi = self.error_bounds_at([t]) if self.time_varying_bounds else self.error_bounds()
+        lo, hi = np.ravel(lo), np.ravel(hi)
+        with np.errstate(invalid="ignore"):
+            bad = np.flatnonzero(~((e > lo) & (e < hi)))
+        if bad.size == 0:
+            return False
+        if mode != "compute":
+            i = int(bad[0])
+            names = getattr(self, "error_names", ())
+            what = names[i] if i < len(names) else f"e[{i}]"
+            msg = (f"{type(self).__name__}.update: error {what} = {e[i]:.6g} is outside its "
+                   f"bounds ({lo[i]:g}, {hi[i]:g}), where the BLF law is undefined")
+            if mode == "raise":
+                raise ValueError(msg)
+            warnings.warn(msg + " (the command is what the compiled law computes there; a "
+                          "flight ends here)", OutsideBoundsWarning, stacklevel=3)
+        return True
 
 
 class PythonLevelController(Controller):
@@ -313,11 +398,12 @@ class PythonLevelController(Controller):
             self._door = None
         super().reset()
 
-    def update(self, t: float, measurement, reference) -> Command:
+    def update(self, t: float, measurement, reference, *,
+               outside_bounds: str = "warn") -> Command:
         if self._mem is None:
             self.reset()
             self._door = E.register_python_step(self.python_session())
-        cmd = super().update(t, measurement, reference)
+        cmd = super().update(t, measurement, reference, outside_bounds=outside_bounds)
         err = E.PYTHON_ERRORS.pop(self._door, None) if self._door is not None else None
         if err is not None:
             raise err

@@ -229,8 +229,10 @@ class BLFController(Controller):
             raise ValueError(f"side must be 'tight', 'upper' or 'lower', got {side!r}")
         return self.K1 * self.K2 * k**2 + 1.0 / k**2, self.K1 * k**2 + self.K2
 
-    def update(self, t: float, measurement, reference) -> Command:
-        """One command outside the engine; raises ``ValueError`` outside the bounds.
+    def update(self, t: float, measurement, reference, *,
+               outside_bounds: str = "raise") -> Command:
+        """One command outside the engine; raises ``ValueError`` outside the bounds
+        (:meth:`Controller.update <blfquad.controllers.base.Controller.update>`).
 
         Parameters
         ----------
@@ -240,21 +242,11 @@ class BLFController(Controller):
             ``(q, q̇)``, rad and rad/s.
         reference : array_like, shape (3n,)
             ``(q_d, q̇_d, q̈_d)``.
+        outside_bounds : {"raise", "warn", "compute"}
+            As for every controller, but ``"raise"`` by default: an error on or beyond the
+            bounds, where the BLF law is undefined, is refused.
         """
-        y = np.asarray(measurement, float)
-        r = np.asarray(reference, float)
-        if y.shape != (2 * self.n,) or r.shape != (3 * self.n,):
-            raise ValueError(f"measurement must have shape ({2 * self.n},) and reference "
-                             f"({3 * self.n},), got {y.shape} and {r.shape}")
-        cmd = super().update(t, y, r)
-        lo, hi = self.error_bounds()
-        bad = np.flatnonzero((cmd.error <= lo) | (cmd.error >= hi))
-        if bad.size:
-            i = int(bad[0])
-            raise ValueError(f"{self.name}: error {self.error_names[i]} = {cmd.error[i]:.6g} rad "
-                             f"is outside its bounds ({lo[i]:g}, {hi[i]:g}) rad, where the BLF "
-                             f"law is undefined")
-        return cmd
+        return super().update(t, measurement, reference, outside_bounds=outside_bounds)
 
 
 class SymmetricBLF(BLFController):

@@ -52,6 +52,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .. import layout as L
+from ..config import MissingExtra
 from ..models.quadrotor import GRAVITY, QuadrotorConfig, load_vehicle
 from ..sim import engine as E
 from .base import MissionLike, PythonLevelController, nominal_values, three_numbers
@@ -62,7 +63,7 @@ def _osqp():
     try:
         import osqp
     except ImportError:  # pragma: no cover - depends on the environment
-        raise ImportError("the CBF and MPC baselines need OSQP: pip install 'blfquad[baselines]' "
+        raise MissingExtra("the CBF and MPC baselines need OSQP: pip install 'blfquad[baselines]' "
                           "(or pip install osqp)") from None
     return osqp
 

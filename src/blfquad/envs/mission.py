@@ -13,17 +13,27 @@ is the action, and its records are packed as every flight's are, by
 
 Spaces
 ------
-observation : Box(-inf, inf, (31,), float64)
+observation : Box(-OBS_HIGH, OBS_HIGH, (31,), float64)
     The measurement ``y`` (13: position m, velocity m/s, quaternion, body rates rad/s — the
     mission's sensor, noise included) then the reference ``r`` (18: desired position and its
     four derivatives, yaw, yaw rate, yaw acceleration) at the period's start; the layouts of
     :mod:`blfquad.layout`.  ``y, r = obs[:13], obs[13:]`` is what a blfquad controller reads.
-action : Box(low, high, (4,), float64)
-    ``action="wrench"``: collective thrust (N) and body moments (N·m), bounded by what the rotors
-    can produce per axis (thrust ``[4 k_f ω_min², 4 k_f ω_max²]``, moment j ``±Σ_i |A_ji| ω_max²``
-    with ``A`` the allocation matrix); ``action="rotor_speeds"``: rotor-speed commands (rad/s) in
-    ``[ω_min, ω_max]``.  ``normalize_actions=True`` maps ``[-1, 1]⁴`` affinely onto the same box.
-    An action outside the box is not refused: the rotor allocation saturates it as on the vehicle.
+    The box is finite (:data:`OBS_HIGH`: positions within 10 km, speeds 1 km/s, body rates
+    1000 rad/s, the quaternion's entries 1.5, the reference's derivatives 1e4 in SI units) and
+    far beyond any flight the engine lets go on (its envelope, :class:`~blfquad.sim.simulate.
+    Limits`, ends one long before); a true state beyond it ends the episode as ``diverged``
+    and the observation is clipped into the box.  ``reset`` refuses a start state beyond it.
+action : Box(-1, 1, (4,), float64) (default) or Box(low, high, (4,), float64)
+    The physical command: ``action="wrench"``: collective thrust (N) and body moments (N·m),
+    bounded by what the rotors can produce per axis (thrust ``[4 k_f ω_min², 4 k_f ω_max²]``,
+    moment j ``±Σ_i |A_ji| ω_max²`` with ``A`` the allocation matrix); ``action="rotor_speeds"``:
+    rotor-speed commands (rad/s) in ``[ω_min, ω_max]``.  By default (``normalize_actions=True``)
+    the action is normalised: ``a ∈ [-1, 1]⁴`` is mapped affinely onto that box,
+    ``command = low + (a + 1) (high − low) / 2`` (:meth:`MissionEnv.command`; so ``-1`` is
+    ``low``, ``+1`` is ``high``); ``normalize_actions=False`` takes the physical command in SI
+    units.  An action outside the box is not refused: the rotor allocation saturates it as on
+    the vehicle.  An action of another shape or a non-real dtype is refused (``ValueError``,
+    ``TypeError`` naming ``action``).
 
 Reward and cost
 ---------------
@@ -64,6 +74,19 @@ from ..studies import load_mission
 #: The action levels a :class:`MissionEnv` takes.
 ACTIONS = ("wrench", "rotor_speeds")
 OBS_N = L.QY_N + L.QR_N
+
+
+def _obs_high() -> np.ndarray:
+    """The observation box's upper bound (its lower bound is minus it), SI units."""
+    y = np.empty(L.QY_N)
+    y[L.QX_POS], y[L.QX_VEL], y[L.QX_QUAT], y[L.QX_OMEGA] = 1e4, 1e3, 1.5, 1e3
+    r = np.full(L.QR_N, 1e4)
+    r[L.QR_POS] = 1e4
+    return np.r_[y, r]
+
+
+#: the observation box ``[-OBS_HIGH, OBS_HIGH]`` (module docstring): y then r, SI units
+OBS_HIGH = _obs_high()
 
 
 #: Parameters of the rotor-speed action's actuator (:func:`clip_rotor_speeds`).
@@ -146,8 +169,9 @@ class MissionEnv(gym.Env):
         (:func:`blfquad.studies.load_mission`).  Its plant, reference, sensor, events, world,
         position bounds, rates and start state are the environment's.
     action : {"wrench", "rotor_speeds"}
-    normalize_actions : bool, default False
-        Take actions in ``[-1, 1]⁴`` (mapped onto the physical box) instead of SI units.
+    normalize_actions : bool, default True
+        Take actions in ``[-1, 1]⁴`` (mapped affinely onto the physical box, :meth:`command`);
+        False: the physical command in SI units.
     duration : float, optional
         Episode length, s (default the mission's); a whole number of control periods.
     overrides : dict, optional
@@ -169,7 +193,7 @@ class MissionEnv(gym.Env):
     metadata: dict[str, Any] = {"render_modes": []}
 
     def __init__(self, mission: Any = "pipe", *, action: str = "wrench",
-                 normalize_actions: bool = False, duration: float | None = None,
+                 normalize_actions: bool = True, duration: float | None = None,
                  overrides: dict | None = None, limits: Any = None,
                  start_spread: float = 0.0, render_mode: str | None = None):
         if render_mode is not None:
@@ -185,8 +209,15 @@ class MissionEnv(gym.Env):
         if plant.kind != "quadrotor":
             raise ValueError(f"MissionEnv flies quadrotor missions, not {plant.kind}")
         self.action_kind = action
-        if not start_spread >= 0.0:
-            raise ValueError(f"start_spread must be >= 0 m, got {start_spread!r}")
+        for name, value in (("start_spread", start_spread), ("duration", duration)):
+            if value is None and name == "duration":
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer,
+                                                                 np.floating)):
+                raise TypeError(f"{name} must be a number, got {value!r}")
+            if not np.isfinite(value) or value < 0 or (name == "duration" and value == 0):
+                need = "> 0 s" if name == "duration" else ">= 0 m"
+                raise ValueError(f"{name} must be finite and {need}, got {value!r}")
         self.start_spread = float(start_spread)
         self.normalize_actions = bool(normalize_actions)
         rates = mission.rates()
@@ -222,7 +253,7 @@ class MissionEnv(gym.Env):
             self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float64)
         else:
             self.action_space = spaces.Box(low, high, (4,), np.float64)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (OBS_N,), np.float64)
+        self.observation_space = spaces.Box(-OBS_HIGH, OBS_HIGH, (OBS_N,), np.float64)
 
         self._bind(run)
         self._x = np.zeros(L.QX_N)
@@ -313,9 +344,18 @@ class MissionEnv(gym.Env):
         ``options={"x0": state}`` starts elsewhere (17 entries, layout ``QX_*``)."""
         super().reset(seed=seed)
         x0 = self.mission.x0() if not options or "x0" not in options else options["x0"]
-        self._x[:] = np.asarray(x0, float)
+        x = _real_vector("x0", x0, L.QX_N, "the plant state, layout QX_*")
+        if float(np.linalg.norm(x[L.QX_QUAT])) < 1e-9:
+            raise ValueError("x0[6:10] (the attitude quaternion w, x, y, z) has zero norm")
         if self.start_spread > 0.0:
-            self._x[L.QX_POS] += self.np_random.uniform(-self.start_spread, self.start_spread, 3)
+            x[L.QX_POS] += self.np_random.uniform(-self.start_spread, self.start_spread, 3)
+        high = OBS_HIGH[:L.QY_N]
+        for name, sl in (("position", L.QX_POS), ("velocity", L.QX_VEL),
+                         ("body rates", L.QX_OMEGA)):
+            if np.any(np.abs(x[sl]) > high[sl]):
+                raise ValueError(f"x0: the {name} {x[sl].tolist()} is beyond the observation "
+                                 f"box (±{high[sl][0]:g} SI units)")
+        self._x[:] = x
         self._k = 0
         n_sense = self.n_periods * self.ctrl_every // self.sens_every + 1
         self._noise = np.ascontiguousarray(self.sensor.draw_noise(self.np_random, n_sense), float)
@@ -326,8 +366,11 @@ class MissionEnv(gym.Env):
         return self._obs(), self._info(0.0, 0.0, "flying")
 
     def command(self, action) -> np.ndarray:
-        """The physical command (N, N·m or rad/s) of ``action``."""
-        a = np.asarray(action, float).reshape(4)
+        """The physical command (N, N·m or rad/s) of ``action``: itself, or with normalised
+        actions ``low + (action + 1) (high − low) / 2``.  ``TypeError`` / ``ValueError`` name
+        ``action`` if it is not 4 real numbers (a non-finite entry is flown: the engine ends the
+        episode, ``command not finite``)."""
+        a = _real_vector("action", action, 4, "the action", finite=False)
         if not self.normalize_actions:
             return a
         return self._act_low + (a + 1.0) * 0.5 * (self._act_high - self._act_low)
@@ -361,8 +404,34 @@ class MissionEnv(gym.Env):
         obs = self._obs()
         if not np.all(np.isfinite(obs)):
             obs = np.nan_to_num(obs, nan=0.0)
+        if not terminated and not np.all(np.abs(obs) <= OBS_HIGH):
+            # beyond the observation box (far beyond any flight): the flight has diverged
+            terminated, truncated, reward = True, False, 0.0
+            outcome, self._done = OutcomeKind.DIVERGED.value, True
+        obs = np.clip(obs, -OBS_HIGH, OBS_HIGH)
         return obs, float(reward), terminated, truncated, self._info(cost_bounds, cost_contact,
                                                                      outcome)
+
+
+def _real_vector(name: str, value, n: int, what: str, finite: bool = True) -> np.ndarray:
+    """``value`` as a float64 vector of ``n`` real entries (a copy), or a ``TypeError`` /
+    ``ValueError`` naming ``name``."""
+    if value is None:
+        raise TypeError(f"{name} must be {n} real numbers ({what}), got None")
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"{name} must be {n} real numbers ({what}): {err}") from None
+    if a.dtype == object or not (np.issubdtype(a.dtype, np.floating)
+                                 or np.issubdtype(a.dtype, np.integer)):
+        raise TypeError(f"{name} must be {n} real numbers ({what}), got dtype {a.dtype}")
+    if a.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},) ({what}), got {a.shape}")
+    a = np.array(a, dtype=np.float64)
+    if finite and not np.all(np.isfinite(a)):
+        bad = int(np.flatnonzero(~np.isfinite(a))[0])
+        raise ValueError(f"{name}[{bad}] = {a[bad]}: every entry must be finite ({what})")
+    return a
 
 
 def make_vector_env(mission: Any = "pipe", num_envs: int = 4, *, asynchronous: bool = False,
@@ -374,6 +443,8 @@ def make_vector_env(mission: Any = "pipe", num_envs: int = 4, *, asynchronous: b
     (:class:`gymnasium.vector.AsyncVectorEnv`), else in turn
     (:class:`gymnasium.vector.SyncVectorEnv`).
     """
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
     if not isinstance(mission, (str, Path)):
         fns = [lambda: MissionEnv(mission, **kwargs) for _ in range(num_envs)]
     else:

@@ -627,6 +627,10 @@ class QuadrotorPlant(Plant):
     n_input = 4
 
     def __init__(self, config: QuadrotorConfig | str = "pelican"):
+        if not isinstance(config, (str, QuadrotorConfig)):
+            raise TypeError(f"QuadrotorPlant(config): config must be a QuadrotorConfig or the "
+                            f"name of a packaged vehicle (str), got {config!r} "
+                            f"({type(config).__name__})")
         self.config = load_vehicle(config) if isinstance(config, str) else config
         self.name = self.config.name
 

@@ -206,7 +206,8 @@ class SegmentSchedule(BoundSchedule):
     levels : sequence of float
         ``σ_0 … σ_n`` (> 0), ``σ_0`` from ``t = −∞``; at most :data:`MAX_LEVELS`.
     times : sequence of float
-        ``τ_1 … τ_n`` (s), the start of each transition; ``τ_{j+1} ≥ τ_j + transition``.
+        ``τ_1 … τ_n`` (s, ``τ_1 ≥ 0``: a flight starts at 0), the start of each transition;
+        ``τ_{j+1} ≥ τ_j + transition``.
     transition : float
         ``T`` (s, > 0): each transition ends at ``τ_j + T``.
     max_relative_rate : float
@@ -232,6 +233,10 @@ class SegmentSchedule(BoundSchedule):
                              f"({len(lev) - 1}), got {len(tim)}: {list(tim)}")
         if not all(np.isfinite(tim)):
             raise ValueError(f"schedule.times must be finite, got {list(tim)}")
+        if tim and tim[0] < 0.0:  # a flight starts at t = 0: levels[0] holds from there
+            raise ValueError(f"schedule.times[0] = {tim[0]:g} s is before the flight starts "
+                             f"(t = 0 s): switch times must be >= 0 (levels[0] holds from the "
+                             f"start)")
         T = _positive(self.transition, "schedule.transition")
         for j in range(1, len(tim)):
             if tim[j] < tim[j - 1] + T:

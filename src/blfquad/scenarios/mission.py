@@ -380,7 +380,7 @@ class ScenarioFile(StrictModel):
         if len(set(self.controllers)) != len(self.controllers):
             raise ValueError(f"controllers must be unique, got {self.controllers}")
         check_flight_size(self.duration, self.rates.physics, self.rates.record,
-                          len(self.waypoints))
+                          len(self.waypoints), whole_steps=True)
         ts = [w.t for w in self.waypoints]
         if any(b <= a for a, b in zip(ts, ts[1:])):
             raise ValueError(f"waypoints.t must increase strictly, got {ts}")

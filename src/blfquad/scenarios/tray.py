@@ -235,7 +235,8 @@ class TrayFile(StrictModel):
             raise ValueError("controllers = []: name at least one controller to fly")
         if len(set(self.controllers)) != len(self.controllers):
             raise ValueError(f"controllers must be unique, got {self.controllers}")
-        check_flight_size(self.duration, self.rates.physics, self.rates.record)
+        check_flight_size(self.duration, self.rates.physics, self.rates.record,
+                          whole_steps=True)
         if self.architecture != "onboard" and any(f.kind == "imu_bias" for f in self.faults):
             raise ValueError("faults: an 'imu_bias' fault needs an IMU: architecture = "
                              "\"onboard\"")

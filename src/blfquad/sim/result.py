@@ -510,7 +510,9 @@ class SimResult:
         try:
             import pandas as pd
         except ImportError as err:  # pragma: no cover - depends on the environment
-            raise ImportError("SimResult.to_frame needs pandas, which blfquad does not install: "
+            from ..config import MissingExtra
+
+            raise MissingExtra("SimResult.to_frame needs pandas, which blfquad does not install: "
                               "pip install pandas (or use to_parquet, which needs only pyarrow)"
                               ) from err
         layout = self._layout()

@@ -13,6 +13,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .. import layout as L
+from ..config import check_flight_size
 from . import engine as E
 from .engage import engage_of
 from .result import (
@@ -137,6 +138,16 @@ def default_record_rate(physics_rate: int) -> int:
                if physics_rate % d == 0)
 
 
+def _real(name: str, value, optional: bool = False) -> None:
+    """``TypeError`` naming ``name`` unless ``value`` is a real number (not a bool or a string;
+    ``None`` too when ``optional``)."""
+    if optional and value is None:
+        return
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
+                                                                     np.floating)):
+        raise TypeError(f"{name} must be a number, got {value!r} ({type(value).__name__})")
+
+
 def _divisor(physics_rate: int, rate: int | None, what: str) -> int:
     if rate is None:
         return 1
@@ -236,6 +247,8 @@ class RunSpec:
 
     def __post_init__(self):
         put = object.__setattr__  # frozen: the normalised values are set once, here
+        for name in ("duration", "physics_rate", "control_rate"):
+            _real(name, getattr(self, name), optional=name == "control_rate")
         physics_rate = self.physics_rate
         if int(physics_rate) != physics_rate or physics_rate <= 0:
             raise ValueError(f"physics_rate must be a positive integer number of Hz, got "
@@ -261,6 +274,8 @@ class RunSpec:
         duration = self.duration
         if not np.isfinite(duration) or duration <= 0:
             raise ValueError(f"duration must be > 0 s, got {duration}")
+        # the one size check of a flight (as a mission file's): before any array is made
+        check_flight_size(float(duration), physics_rate, physics_rate // rec_every)
         n_steps = int(round(duration * physics_rate))
         if abs(n_steps - duration * physics_rate) > 1e-6 * max(1.0, n_steps):
             raise ValueError(f"duration {duration} s is not a whole number of physics steps at "
@@ -271,6 +286,9 @@ class RunSpec:
                              f"{x0.shape}")
         if not np.all(np.isfinite(x0)):
             raise ValueError(f"x0 must be finite, got {x0}")
+        if plant.kind == "quadrotor" and float(np.linalg.norm(x0[L.QX_QUAT])) < 1e-9:
+            raise ValueError("x0[6:10] (the attitude quaternion w, x, y, z) has zero norm: "
+                             "give a unit quaternion, e.g. (1, 0, 0, 0) for level")
         x0.flags.writeable = False  # prepare() hands the engine a copy
         events = tuple(sorted(self.events, key=lambda ev: ev.time))
         for ev in events:
@@ -449,7 +467,12 @@ def prepare(spec: RunSpec, *, rec_rows: Mapping[str, np.ndarray] | None = None,
     cfg = plant.config
     vectors = []
     for ev in events:
-        cfg = ev.apply(cfg)
+        new = ev.apply(cfg)
+        if not isinstance(new, type(cfg)):  # e.g. an action that forgot to return the config
+            raise TypeError(f"event {ev.label!r} at t = {ev.time:g} s: its apply(config) "
+                            f"returned {type(new).__name__}, not the new "
+                            f"{type(cfg).__name__}")
+        cfg = new
         vectors.append(plant.pack(cfg))
     pp0 = plant.params()
     event_times = np.array([float(ev.time) for ev in events], float)
