@@ -259,12 +259,13 @@ def cli_cases(tmp: Path) -> list[tuple[str, list[str], int, Path, object]]:
                         "--out", str(d / "o"))
 
     case("[bounds.schedule] times = [-1.0]", lambda d: scenario(
-        d, '[bounds.schedule]\nkind = "segments"\nlevels = [1.0, 0.5]\ntimes = [-1.0]\n'))
+        d, '[bounds.schedule]\nkind = "segments"\nlevels = [1.0, 0.5]\ntimes = [-1.0]\n'
+        'transition = 0.5\n'))
     case('[[faults]] index = "0"', lambda d: scenario(
         d, '[[faults]]\nkind = "rotor"\ntime = 1.0\nindex = "0"\nefficiency = 0.5\n'))
-    case("--set bounds.position=[0.3]",
+    case("--set gains.rsb.position_bound=[0.3]",
          lambda d: _blfquad("run", "pipe", "--controllers", "rsb", "--set",
-                            "bounds.position=[0.3]", "--duration", "1", "--out",
+                            "gains.rsb.position_bound=[0.3]", "--duration", "1", "--out",
                             str(d / "o")))
 
     def under_file(d):
@@ -339,11 +340,10 @@ def sigint_during_summary(tmp: Path) -> tuple[bool, str]:
                     str(out), "--no-progress")
     p = subprocess.Popen(argv, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
                          start_new_session=True)
-    t0 = time.time()
-    while time.time() - t0 < TIMEOUT and p.poll() is None:  # the runs table: the flights ended
-        if (out / "runs.parquet").exists() or list(out.glob("chunks/*.parquet")):
+    assert p.stdout is not None
+    for line in p.stdout:  # "flew N flight(s) ..." is printed when the flights have ended
+        if line.startswith(("flew ", "all ")):
             break
-        time.sleep(0.02)
     if p.poll() is not None:
         return False, f"ended (rc {p.returncode}) before the summary could be interrupted"
     p.send_signal(signal.SIGINT)

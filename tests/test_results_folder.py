@@ -106,3 +106,22 @@ def test_an_empty_out_is_refused(tmp_path, capsys, monkeypatch, command):
     assert cli.main(command + ["--out", ""]) == 2
     assert "empty" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_ctrl_c_after_the_work_while_exiting_is_not_a_death_by_sigint(tmp_path):
+    """A Ctrl-C once the command's work has ended (the process exiting: pools, caches) leaves
+    the command's exit code, not rc -2 with no message (issue #27, item 8)."""
+    import subprocess
+    import sys
+
+    code = ("import os, signal, sys, time\n"
+            "from blfquad import cli\n"
+            "sys.argv = ['blfquad', 'list']\n"
+            "rc = cli.main()\n"
+            "os.kill(os.getpid(), signal.SIGINT)\n"
+            "time.sleep(0.2)\n"
+            "sys.exit(rc)\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       cwd=tmp_path, env=dict(os.environ))
+    assert p.returncode == 0, p.stderr
+    assert "Traceback" not in p.stderr

@@ -476,12 +476,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``blfquad`` command; returns the exit code.
 
     Ctrl-C anywhere ends with one line and exit code 130 (a sweep keeps its finished chunks).
+    As the command (``argv`` None: reading ``sys.argv``), a Ctrl-C once the work has ended
+    (while the process exits: worker pools, caches) is ignored: the exit code is the work's,
+    not a death by SIGINT with no message.
     """
+    import signal
+
     try:
-        return _main(argv)
+        code = _main(argv)
     except KeyboardInterrupt:
+        code = EXIT_INTERRUPTED
         print("interrupted (Ctrl-C)", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    if argv is None and _in_main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return code
+
+
+def _in_main_thread() -> bool:
+    """True in the main thread (the only one that may set a signal handler)."""
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
 
 
 def _main(argv: Sequence[str] | None = None) -> int:
