@@ -32,7 +32,8 @@ PY = sys.executable
 
 #: Python-API cases: (label, names the message must contain, code).  The code runs after
 #: ``import numpy as np``; it may call ``outcome(text)`` to report a documented terminal
-#: outcome (counted clear) and must otherwise raise.
+#: outcome (counted clear), an ``OutsideBoundsWarning`` is one (a BLF law says it is undefined
+#: there), and it must otherwise raise.
 API = [
     ("QuadrotorPlant(5)", ["vehicle"],
      "from blfquad.models.quadrotor import QuadrotorPlant; QuadrotorPlant(5)"),
@@ -166,14 +167,20 @@ if term: outcome(info["outcome"])
 ]
 
 _API_HARNESS = """
-import sys, numpy as np
+import sys, warnings, numpy as np
 class _Outcome(Exception):
     pass
 def outcome(text):
     raise _Outcome(text)
 NAMES = {names!r}
+_said = warnings.catch_warnings(record=True)
+_caught = _said.__enter__()
+warnings.simplefilter("always")
 try:
 {code}
+    _bound = [str(w.message) for w in _caught if w.category.__name__ == "OutsideBoundsWarning"]
+    if _bound:  # the documented outcome: a BLF law says it is undefined there
+        outcome("warned: " + _bound[0][:120])
 except _Outcome as e:
     print("CLEAR outcome:", e)
 except (ValueError, TypeError) as e:
@@ -371,9 +378,9 @@ def main() -> int:
                 for lbl, a, rc, c, p in cli_cases(Path(tmp))]
         rows += [(lbl, lambda lbl=lbl, n=n, c=c: run_api(lbl, n, c)) for lbl, n, c in API]
         rows.append(("SIGINT during a sweep's summary", lambda: sigint_during_summary(Path(tmp))))
-        only = os.environ.get("HOSTILE_ONLY")
+        only = [w.lower() for w in os.environ.get("HOSTILE_ONLY", "").split("|") if w]
         for label, fn in rows:
-            if only and only.lower() not in label.lower():
+            if only and not any(w in label.lower() for w in only):
                 continue
             t0 = time.time()
             ok, why = fn()

@@ -55,7 +55,7 @@ def test_every_controller_refuses_a_measurement_that_is_not_real(quad_controller
 @pytest.mark.parametrize("bad", [np.zeros(4, complex), np.array([None] * 4),
                                  np.zeros(4, bool)])
 def test_the_n_dof_blf_refuses_non_real_measurements(cls, args, bad):
-    with pytest.raises(TypeError, match="measurement"):
+    with pytest.raises(ValueError, match="measurement must be .* got dtype"):
         cls(*args).update(0.0, bad, np.zeros(6))
 
 

@@ -240,13 +240,13 @@ class Controller(ABC):
         try:
             a = np.asarray(value)
         except (TypeError, ValueError) as err:  # ragged sequences
-            raise TypeError(f"{type(self).__name__}.update: {name} must be {expected}, got "
-                            f"{type(value).__name__} ({err})") from None
+            raise ValueError(f"{type(self).__name__}.update: {name} must be {expected}, got "
+                             f"{type(value).__name__} ({err})") from None
         # real numbers only: a boolean mask, a complex or an object array is not a measurement
         if a.dtype == object or not (np.issubdtype(a.dtype, np.floating)
                                      or np.issubdtype(a.dtype, np.integer)):
-            raise TypeError(f"{type(self).__name__}.update: {name} must be {expected}, got "
-                            f"dtype {a.dtype}")
+            raise ValueError(f"{type(self).__name__}.update: {name} must be {expected}, got "
+                             f"dtype {a.dtype}")
         if a.ndim != 1 or a.shape[0] != n:
             raise ValueError(f"{type(self).__name__}.update: {name} must be {expected}, got "
                              f"shape {a.shape}")
@@ -280,12 +280,10 @@ class Controller(ABC):
 
         Raises
         ------
-        TypeError
-            A measurement or reference that is not an array of real numbers (a boolean,
-            complex or object array).
         ValueError
             Before any compiled code runs, naming the argument and the expected layout: an
-            input of the wrong length or dimension, a NaN or infinite entry (a controller never
+            input that is not an array of real numbers (a boolean, complex or object array),
+            of the wrong length or dimension, a NaN or infinite entry (a controller never
             returns a command computed from an invalid measurement), a non-finite ``t`` or a
             quadrotor quaternion of (near) zero norm.  After the law: an error outside the
             bounds of a BLF law (``outside_bounds="raise"``), or a command that is not finite
