@@ -340,13 +340,23 @@ def run_api(label, names, code) -> tuple[bool, str]:
     return out.startswith("CLEAR"), out
 
 
-def sigint_during_summary(tmp: Path) -> tuple[bool, str]:
-    """SIGINT to a sweep after its flights, while it writes the summary: one line, rc 130."""
-    out = tmp / "sigint"
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def sigint_during_summary(tmp: Path, unbuffered: bool = True) -> tuple[bool, str]:
+    """SIGINT to a sweep once it prints that its flights ended.  ``unbuffered``: the line comes
+    at once, so the signal lands while it writes the summary (documented: one line, rc 130);
+    else (stdout a pipe, block-buffered, as when a user pipes the output) the line comes as the
+    process exits, so the signal lands after the work (documented: the work's rc 0, no
+    traceback; it was a death by SIGINT, rc -2, with no message)."""
+    out = tmp / f"sigint-{unbuffered}"
     argv = _blfquad("sweep", "pipe", "--runs", "2", "--duration", "0.5", "--out",
                     str(out), "--no-progress")
+    env = dict(os.environ, PYTHONUNBUFFERED="1") if unbuffered else None
+    # Ctrl-C as at a terminal: a child of a background job inherits SIGINT ignored
     p = subprocess.Popen(argv, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-                         start_new_session=True)
+                         start_new_session=True, env=env, preexec_fn=_default_sigint)
     assert p.stdout is not None
     for line in p.stdout:  # "flew N flight(s) ..." is printed when the flights have ended
         if line.startswith(("flew ", "all ")):
@@ -360,12 +370,14 @@ def sigint_during_summary(tmp: Path) -> tuple[bool, str]:
         os.killpg(p.pid, signal.SIGKILL)
         return False, "did not end after SIGINT"
     why = []
-    if p.returncode != 130:
-        why.append(f"rc {p.returncode} (documented 130)")
-    bad = _one_line(err)
+    want = 130 if unbuffered else 0
+    if p.returncode != want:
+        why.append(f"rc {p.returncode} (documented {want})")
+    bad = _one_line(err) if unbuffered else ("traceback on stderr" if "Traceback" in err
+                                             else None)
     if bad:
         why.append(bad)
-    return not why, "; ".join(why) or err.strip()[:140]
+    return not why, "; ".join(why) or err.strip()[:140] or f"rc {p.returncode}"
 
 
 def main() -> int:
@@ -378,6 +390,8 @@ def main() -> int:
                 for lbl, a, rc, c, p in cli_cases(Path(tmp))]
         rows += [(lbl, lambda lbl=lbl, n=n, c=c: run_api(lbl, n, c)) for lbl, n, c in API]
         rows.append(("SIGINT during a sweep's summary", lambda: sigint_during_summary(Path(tmp))))
+        rows.append(("SIGINT as a finished sweep exits (stdout piped)",
+                     lambda: sigint_during_summary(Path(tmp), unbuffered=False)))
         only = [w.lower() for w in os.environ.get("HOSTILE_ONLY", "").split("|") if w]
         for label, fn in rows:
             if only and not any(w in label.lower() for w in only):

@@ -121,7 +121,12 @@ def test_ctrl_c_after_the_work_while_exiting_is_not_a_death_by_sigint(tmp_path):
             "os.kill(os.getpid(), signal.SIGINT)\n"
             "time.sleep(0.2)\n"
             "sys.exit(rc)\n")
+    import signal
+
+    def default_sigint():  # as at a terminal (a background job's children inherit it ignored)
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
-                       cwd=tmp_path, env=dict(os.environ))
+                       cwd=tmp_path, env=dict(os.environ), preexec_fn=default_sigint)
     assert p.returncode == 0, p.stderr
     assert "Traceback" not in p.stderr
