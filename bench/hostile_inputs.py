@@ -345,11 +345,10 @@ def _default_sigint() -> None:
 
 
 def sigint_during_summary(tmp: Path, unbuffered: bool = True) -> tuple[bool, str]:
-    """SIGINT to a sweep once it prints that its flights ended.  ``unbuffered``: the line comes
-    at once, so the signal lands while it writes the summary (documented: one line, rc 130);
-    else (stdout a pipe, block-buffered, as when a user pipes the output) the line comes as the
-    process exits, so the signal lands after the work (documented: the work's rc 0, no
-    traceback; it was a death by SIGINT, rc -2, with no message)."""
+    """SIGINT to a sweep once it prints that its flights ended (unbuffered: at once), so the
+    signal lands while it writes the summary: documented one line, rc 130.  (A Ctrl-C after
+    the work, as the process exits, is tests/test_results_folder.py's case: it keeps the
+    work's exit code.)"""
     out = tmp / f"sigint-{unbuffered}"
     argv = _blfquad("sweep", "pipe", "--runs", "2", "--duration", "0.5", "--out",
                     str(out), "--no-progress")
@@ -390,8 +389,6 @@ def main() -> int:
                 for lbl, a, rc, c, p in cli_cases(Path(tmp))]
         rows += [(lbl, lambda lbl=lbl, n=n, c=c: run_api(lbl, n, c)) for lbl, n, c in API]
         rows.append(("SIGINT during a sweep's summary", lambda: sigint_during_summary(Path(tmp))))
-        rows.append(("SIGINT as a finished sweep exits (stdout piped)",
-                     lambda: sigint_during_summary(Path(tmp), unbuffered=False)))
         only = [w.lower() for w in os.environ.get("HOSTILE_ONLY", "").split("|") if w]
         for label, fn in rows:
             if only and not any(w in label.lower() for w in only):
