@@ -6,6 +6,8 @@ nav:
   - Home: index.md
   - Getting started: getting_started.md
   - Your own mission file: missions.md
+  - "Wind: Dryden turbulence": world.md
+  - A payload on a cable: slung.md
   - Vehicles (Pelican, x450, Crazyflies): vehicles.md
   - Bounds that hold (design rule, engage, pre-flight check): design.md
   - Your own controller: controllers.md
@@ -26,7 +28,17 @@ nav:
       - Actuator limits: actuator_limits.md
       - Unknown uncertainty bounds (adaptive rho): adaptive.md
       - The future work, compared: future_work.md
-  - API reference: reference/api.md
+  - Examples (executed): examples/index.md
+  - API reference:
+      - Overview: reference/api.md
+      - simulate: reference/simulate.md
+      - QuadrotorPlant: reference/quadrotor.md
+      - GeometricController: reference/geometric.md
+      - MissionEnv: reference/mission_env.md
+hooks:
+  - docs/hooks/gallery.py
+exclude_docs: |
+  hooks/
 plugins:
   - search
   - mkdocstrings:

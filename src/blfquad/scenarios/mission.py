@@ -1,10 +1,11 @@
 """Quadrotor missions as data: scenario files (TOML) validated on load, built into runnable parts.
 
-A scenario file names the vehicle, the rates, the error bounds, the start, the wind (mean and
-gusts), the obstacles, the payloads (mass, centre of mass, when they are picked up and dropped,
-where they should land) and the waypoints of a minimum-snap reference, plus per-controller gain
-overrides; optionally the sensor's noise (``[sensor]``), a factor on the motor time constants
-(``[motors]``), the rotor allocation and faults.  These are the keys a campaign's parameters set
+A scenario file names the vehicle, the rates, the error bounds, the start, the wind (mean, gusts
+and, with ``kind = "dryden"``, Dryden turbulence), the obstacles, the payloads (mass, centre of
+mass, when they are picked up and dropped, where they should land) and the waypoints of a
+minimum-snap reference, plus per-controller gain overrides; optionally the sensor's noise
+(``[sensor]``), a factor on the motor time constants (``[motors]``), the rotor allocation and
+faults.  These are the keys a campaign's parameters set
 (:func:`blfquad.campaigns.parameters.run_overrides`).  :class:`ScenarioFile` validates it
 (errors name the field and the value) and :class:`WaypointMission` turns it into a plant, a
 reference, events and a world; :func:`blfquad.studies.load_mission` loads it and
@@ -27,6 +28,14 @@ from pydantic import ConfigDict, Field, StrictBool, field_validator, model_valid
 from .. import layout as L
 from ..config import ConfigError, StrictModel, check_flight_size
 from ..models.quadrotor import Payload, QuadrotorConfig, QuadrotorPlant, load_vehicle
+from ..models.slung import Cable, SlungQuadrotorPlant
+from ..models.turbulence import (
+    INTENSITIES,
+    MAX_ALTITUDE,
+    Dryden,
+    advection_speed,
+    heading_of,
+)
 from ..references.polynomial import MinimumSnapTrajectory
 from ..references.schedules import (
     MAX_RELATIVE_RATE,
@@ -150,12 +159,24 @@ class BoundsSchedule(StrictModel):
 class _Bounds(StrictModel):
     position: Vec3
     attitude: Vec3
+    #: the full-state laws' velocity (m/s) and Euler-rate (rad/s) error bounds; both or neither
+    velocity: Vec3 | None = None
+    attitude_rate: Vec3 | None = None
     schedule: BoundsSchedule | None = None
 
-    @field_validator("position", "attitude")
+    @field_validator("position", "attitude", "velocity", "attitude_rate")
     @classmethod
     def _pos(cls, v, info):
-        return _positive3(v, f"bounds.{info.field_name}")
+        return None if v is None else _positive3(v, f"bounds.{info.field_name}")
+
+    @model_validator(mode="after")
+    def _rates_together(self):
+        if (self.velocity is None) != (self.attitude_rate is None):
+            given = "velocity" if self.velocity is not None else "attitude_rate"
+            raise ValueError(f"bounds.{given} is given without "
+                             f"bounds.{'attitude_rate' if given == 'velocity' else 'velocity'}: "
+                             f"the full-state laws bound both")
+        return self
 
 
 class EngageTable(StrictModel):
@@ -284,9 +305,57 @@ class Motors(StrictModel):
     time_constant_scale: float = Field(1.0, gt=0)
 
 
-class _Wind(StrictModel):
+class Turbulence(StrictModel):
+    """Dryden turbulence (MIL-F-8785C, :mod:`blfquad.models.turbulence`): the fields of a
+    waypoint mission's ``[wind]`` with ``kind = "dryden"`` and of a tray mission's
+    ``[disturbance.turbulence]``.  Give ``intensity`` or ``w20``; ``altitude`` defaults to the
+    mission's mean flight height and ``airspeed`` to the mean wind speed plus the reference's
+    mean ground speed (:func:`dryden_of`)."""
+
+    intensity: Literal["light", "moderate", "severe"] | None = None
+    #: wind speed at 20 ft (6.1 m), m/s; 0: no turbulence (the flight is the one without)
+    w20: float | None = Field(None, ge=0, allow_inf_nan=False)
+    #: m above ground (z = 0), at most 304.8 m (1000 ft, the low-altitude model)
+    altitude: float | None = Field(None, gt=0, le=MAX_ALTITUDE, allow_inf_nan=False)
+    #: m/s, the speed that carries the frozen field past the vehicle (at least 1 m/s is used)
+    airspeed: float | None = Field(None, ge=0, allow_inf_nan=False)
+
+    def _level(self, what: str):
+        if (self.intensity is None) == (self.w20 is None):
+            raise ValueError(f"{what}give one of intensity (light, moderate, severe) or w20 "
+                             f"(m/s), got intensity = {self.intensity!r}, w20 = {self.w20!r}")
+        return self
+
+    @model_validator(mode="after")
+    def _one_level(self):
+        return self._level("") if type(self) is Turbulence else self
+
+
+class _Wind(Turbulence):
+    """``[wind]``: the mean wind, its gusts and (``kind = "dryden"``) turbulence."""
+
+    kind: Literal["mean", "dryden"] = "mean"
     mean: Vec3 = (0.0, 0.0, 0.0)
     gusts: list[Gust] = []
+
+    @model_validator(mode="after")
+    def _kind(self):
+        if self.kind == "dryden":
+            return self._level('kind = "dryden": ')
+        given = [k for k in ("intensity", "w20", "altitude", "airspeed")
+                 if getattr(self, k) is not None]
+        if given:
+            raise ValueError(f"{given[0]} = {getattr(self, given[0])!r} is a turbulence "
+                             f"field: set kind = \"dryden\" (kind \"mean\" is the mean wind "
+                             f"and gusts alone)")
+        return self
+
+    def turbulence(self) -> Turbulence | None:
+        """The turbulence table, or None for ``kind = "mean"``."""
+        if self.kind != "dryden":
+            return None
+        return Turbulence(intensity=self.intensity, w20=self.w20, altitude=self.altitude,
+                          airspeed=self.airspeed)
 
 
 class _Payload(StrictModel):
@@ -304,6 +373,40 @@ class _Payload(StrictModel):
         if self.drop_time is not None and self.drop_time <= self.pick_time:
             raise ValueError(f"payload {self.name}: drop_time {self.drop_time} s must come after "
                              f"pick_time {self.pick_time} s")
+        return self
+
+
+class CablePayloadTable(StrictModel):
+    """``[[cable_payloads]]``: a point-mass payload on a cable (:mod:`blfquad.models.slung`).
+
+    It rests on the ground at ``position`` (m, world; its z is the ground's height there), is
+    hooked on at ``pick_time`` (s: the vehicle must then be within ``length`` of it) and released
+    at ``release_time`` (s, optional); ``target`` (m, world centre) and ``target_radius`` (m) are
+    where it should come to rest.  ``mass`` (kg), ``length`` (m), ``attach`` (the attach point
+    from O, body axes, m) and ``drag`` (N/(m/s)², the payload's quadratic drag, default 0).  The
+    controllers are not told about it: it is a disturbance they meet."""
+
+    name: str
+    mass: float = Field(gt=0)
+    length: float = Field(gt=0)
+    attach: Vec3 = (0.0, 0.0, 0.0)
+    position: Vec3
+    pick_time: float = Field(ge=0)
+    release_time: float | None = None
+    target: Vec3 | None = None
+    target_radius: float = Field(0.2, gt=0)
+    drag: float = Field(0.0, ge=0)
+
+    @model_validator(mode="after")
+    def _order(self):
+        if self.release_time is not None and self.release_time <= self.pick_time:
+            raise ValueError(f"cable payload {self.name}: release_time {self.release_time} s "
+                             f"must come after pick_time {self.pick_time} s")
+        for name in ("attach", "position") + (("target",) if self.target is not None else ()):
+            v = getattr(self, name)
+            if not all(np.isfinite(v)) or max(abs(x) for x in v) > MAX_DISTANCE:
+                raise ValueError(f"cable payload {self.name}: {name} must be 3 finite numbers "
+                                 f"within {MAX_DISTANCE:g} m, got {list(v)}")
         return self
 
 
@@ -356,6 +459,8 @@ class ScenarioFile(StrictModel):
     wind: _Wind = _Wind()
     obstacles: list[_Obstacle] = []
     payloads: list[_Payload] = []
+    #: a payload on a cable (models.slung); absent: the plant is the plain quadrotor
+    cable_payloads: list[CablePayloadTable] = []
     waypoints: list[_Waypoint] = Field(min_length=2)
     nominal: NominalModel = NominalModel(mass=2.0, inertia=(0.02, 0.02, 0.04))
     gains: dict[str, dict] = {}
@@ -384,9 +489,12 @@ class ScenarioFile(StrictModel):
         ts = [w.t for w in self.waypoints]
         if any(b <= a for a, b in zip(ts, ts[1:])):
             raise ValueError(f"waypoints.t must increase strictly, got {ts}")
-        names = [p.name for p in self.payloads]
+        names = [p.name for p in self.payloads] + [p.name for p in self.cable_payloads]
         if len(set(names)) != len(names):
             raise ValueError(f"payload names must be unique, got {names}")
+        if len(self.cable_payloads) > 1:
+            raise ValueError(f"cable_payloads: the plant carries one cable payload, got "
+                             f"{len(self.cable_payloads)} ({names[len(self.payloads):]})")
         return self
 
 
@@ -424,6 +532,52 @@ def scenario_path(name_or_path: str | Path) -> Path:
 def packaged_scenarios() -> list[str]:
     """Names of the scenarios shipped with blfquad."""
     return sorted(p.name.removesuffix(".toml") for p in _DATA.iterdir() if p.name.endswith(".toml"))
+
+
+def dryden_of(table: Turbulence | None, mean_wind, reference, duration: float,
+              where: str) -> Dryden | None:
+    """The :class:`~blfquad.models.turbulence.Dryden` turbulence a mission's table declares, or
+    None (no table, or ``w20 = 0``: no turbulence at all).
+
+    Parameters
+    ----------
+    table : Turbulence or None
+    mean_wind : 3 floats
+        The mission's mean wind, world, m/s: its direction is the ``u`` axis'.
+    reference : Reference
+        The mission's reference, sampled at 10 Hz over ``duration`` for the defaults: the
+        altitude is its mean height ``z`` (the ground is ``z = 0``), the advection speed
+        :func:`~blfquad.models.turbulence.advection_speed` of the mean wind and the reference's
+        mean ground speed (its path length over ``duration``).
+    duration : float
+        s.
+    where : str
+        The table's name in messages (``"wind"``, ``"disturbance.turbulence"``).
+
+    Raises
+    ------
+    ConfigError
+        When the default altitude is outside the low-altitude model's (0, 304.8] m.
+    """
+    if table is None:
+        return None
+    w20 = INTENSITIES[table.intensity] if table.intensity is not None else float(table.w20 or 0)
+    if w20 == 0.0:
+        return None
+    altitude, airspeed = table.altitude, table.airspeed
+    if altitude is None or airspeed is None:
+        ts = np.linspace(0.0, float(duration), max(2, int(10 * duration) + 1))
+        pos = np.asarray(reference.evaluate(ts))[:, L.QR_POS]
+        if altitude is None:
+            altitude = float(np.mean(pos[:, 2]))
+            if not 0.0 < altitude <= MAX_ALTITUDE:
+                raise ConfigError(f"{where}.altitude: the mission's mean flight height is "
+                                  f"{altitude:.4g} m, outside the low-altitude Dryden model's "
+                                  f"(0, {MAX_ALTITUDE:g}] m; give {where}.altitude")
+        if airspeed is None:
+            path = float(np.sum(np.linalg.norm(np.diff(pos, axis=0), axis=1)))
+            airspeed = advection_speed(mean_wind, path / float(duration))
+    return Dryden(w20, altitude, airspeed, heading_of(mean_wind))
 
 
 def mission_events(loads, wind_mean, gusts) -> list[Event]:
@@ -489,6 +643,35 @@ class PayloadPlan:
     target: W.Box | None
     target_center: np.ndarray | None
     target_radius: float
+
+
+@dataclass(frozen=True)
+class CablePlan:
+    """A cable payload of the mission (``[[cable_payloads]]``): the cable (detached at the
+    start), where it rests, when it is hooked on and released, where it should come to rest."""
+
+    name: str
+    cable: Cable
+    position: np.ndarray
+    pick_time: float
+    release_time: float | None
+    target_center: np.ndarray | None
+    target_radius: float
+
+
+def cable_events(plans) -> list[Event]:
+    """Each cable payload hooked on at its ``pick_time`` (kind ``"pick"``) and released at its
+    ``release_time`` (kind ``"drop"``): the plant's ``cable_attached`` set and cleared."""
+    def hook(on):
+        return lambda c: c.with_cable_attached(on)
+
+    evs = []
+    for p in plans:
+        evs.append(Event(p.pick_time, hook(True), f"pick {p.name}", kind="pick", payload=p.name))
+        if p.release_time is not None:
+            evs.append(Event(p.release_time, hook(False), f"release {p.name}", kind="drop",
+                             payload=p.name))
+    return evs
 
 
 def vehicle_of(spec) -> QuadrotorConfig:
@@ -572,10 +755,14 @@ class WaypointMission(MissionData):
     mission is; :mod:`blfquad.studies` flies it."""
 
     kind = "waypoints"
-    #: velocity / Euler-rate bounds ``k̇`` (only the full-state missions state them)
-    rate_bounds: np.ndarray | None = None
-
     spec: ScenarioFile
+
+    @property
+    def rate_bounds(self) -> np.ndarray | None:
+        """Velocity (m/s) and Euler-rate (rad/s) bounds ``k̇``, shape (6,), where ``[bounds]``
+        states them (``velocity``, ``attitude_rate``: the full-state laws fly then), else None."""
+        b = self.spec.bounds
+        return None if b.velocity is None else np.r_[b.velocity, b.attitude_rate]
 
     # --- the parts ----------------------------------------------------------------------
     @cached_property
@@ -583,8 +770,29 @@ class WaypointMission(MissionData):
         return vehicle_of(self.spec).with_wind(self.spec.wind.mean)
 
     @cached_property
+    def turbulence(self) -> Dryden | None:
+        """The ``[wind]`` turbulence (``kind = "dryden"``), or None."""
+        return dryden_of(self.spec.wind.turbulence(), self.wind_mean, self.reference,
+                         self.spec.duration, "wind")
+
+    @cached_property
     def plant(self) -> QuadrotorPlant:
-        return QuadrotorPlant(self.vehicle)
+        if not self.cable_payloads:
+            return QuadrotorPlant(self.vehicle, turbulence=self.turbulence)
+        return SlungQuadrotorPlant(self.vehicle, self.cable_payloads[0].cable,
+                                   turbulence=self.turbulence)
+
+    @cached_property
+    def cable_payloads(self) -> list[CablePlan]:
+        """The ``[[cable_payloads]]`` (at most one), detached at the start."""
+        return [CablePlan(name=c.name, cable=Cable(c.length, c.mass, attach=c.attach,
+                                                   attached=False, ground_height=c.position[2],
+                                                   drag=c.drag, name=c.name),
+                          position=np.array(c.position, float), pick_time=c.pick_time,
+                          release_time=c.release_time,
+                          target_center=None if c.target is None else np.array(c.target, float),
+                          target_radius=c.target_radius)
+                for c in self.spec.cable_payloads]
 
     @cached_property
     def reference(self) -> MinimumSnapTrajectory:
@@ -610,6 +818,7 @@ class WaypointMission(MissionData):
     def events(self) -> list[Event]:
         evs = mission_events([(p.pick_time, p.drop_time, p.payload) for p in self.payloads],
                              self.wind_mean, self.gusts)
+        evs += cable_events(self.cable_payloads)
         return sorted(evs + fault_events(self.spec.faults), key=lambda e: e.time)
 
     @cached_property
@@ -641,9 +850,12 @@ class WaypointMission(MissionData):
             return controller.error_bounds_at
         lo, hi = self.bounds
         if controller.n_error > lo.shape[0]:
+            if self.rate_bounds is not None and controller.n_error == 12:
+                return controller.error_bounds()  # the full-state law's own z_2 bounds
             raise ConfigError(f"{self.source}: controller {controller.name!r} reports "
                               f"{controller.n_error} errors but the scenario bounds only "
-                              f"position and attitude")
+                              f"position and attitude (give [bounds] velocity and "
+                              f"attitude_rate for the full-state laws)")
         return lo[: controller.n_error], hi[: controller.n_error]
 
     def sensor(self):
@@ -658,15 +870,16 @@ class WaypointMission(MissionData):
         return QuadrotorSensor(rate=self.spec.rates.sensor, dropouts=drops,
                                **(noise.model_dump() if noise is not None else {}))
 
-    def drop_target(self, plan: PayloadPlan):
-        """The fixed disc a payload should land on."""
+    def drop_target(self, plan: PayloadPlan | CablePlan):
+        """The fixed disc a payload (rigid or on the cable) should land on."""
         from .payload_drop import DropTarget
 
         if plan.target_center is None:
             return None
         c = plan.target_center
         center = (float(c[0]), float(c[1]), float(c[2]))
-        return DropTarget(plan.payload.name, center, radius=plan.target_radius)
+        name = plan.name if isinstance(plan, CablePlan) else plan.payload.name
+        return DropTarget(name, center, radius=plan.target_radius)
 
     com_above_base = 0.0  # payload COM height above its bottom, m (targets are the ground here)
 
@@ -694,8 +907,12 @@ class WaypointMission(MissionData):
 
     def x0(self) -> np.ndarray:
         """Initial state: at the start with its velocity (rotors at the airframe's hover
-        speed)."""
-        return start_state(self.plant, *self.start_pose(), self.spec.start.velocity)
+        speed); a cable payload rests where its table puts it, the cable slack."""
+        x = start_state(self.plant, *self.start_pose(), self.spec.start.velocity)
+        if not self.cable_payloads:
+            return x
+        assert isinstance(self.plant, SlungQuadrotorPlant)
+        return self.plant.load_state(x[:L.QX_N], self.cable_payloads[0].position)
 
     def rates(self) -> dict:
         r = self.spec.rates
@@ -736,8 +953,31 @@ class WaypointMission(MissionData):
                 f"{'xyz'[i]} error {e0[i]:+.3g} m is outside the bound ±{k[i]:g} m{widened} "
                 f"(the reference starts at {r0[L.QR_POS].round(3).tolist()}); the constrained "
                 f"problem is infeasible from this start")
+        for i, plan in enumerate(self.cable_payloads):
+            self._check_cable(i, plan)
         if clearance:
             self.reference_clearance(raise_on_contact=True)
+
+    def _check_cable(self, i: int, plan: CablePlan) -> None:
+        """The vehicle, on its reference at ``pick_time``, must be within the cable's length
+        of the resting payload (it is hooked on there)."""
+        r = self.reference.evaluate(plan.pick_time)
+        yaw = float(r[L.QR_YAW])
+        rot = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0],
+                        [0.0, 0.0, 1.0]])
+        anchor = r[L.QR_POS] + rot @ np.asarray(plan.cable.attach)
+        dist = float(np.linalg.norm(anchor - plan.position))
+        if dist > plan.cable.length:
+            raise ConfigError(
+                f"{self.source}: cable_payloads[{i}] ({plan.name!r}): at pick_time = "
+                f"{plan.pick_time:g} s the reference puts the attach point {dist:.3f} m from "
+                f"the payload at {plan.position.round(3).tolist()}, beyond the cable length "
+                f"{plan.cable.length:g} m; move the payload, the waypoints or pick_time")
+        if plan.position[2] >= anchor[2]:
+            raise ConfigError(
+                f"{self.source}: cable_payloads[{i}] ({plan.name!r}): position z = "
+                f"{plan.position[2]:g} m is not below the attach point (z = {anchor[2]:.3f} m "
+                f"at pick_time = {plan.pick_time:g} s)")
 
     def reference_clearance(self, rate: float = 20.0, raise_on_contact: bool = False) -> dict:
         """Smallest clearance (m) of a level vehicle flying the reference exactly, per obstacle.
@@ -748,7 +988,7 @@ class WaypointMission(MissionData):
         """
         ts = np.arange(0.0, self.spec.duration + 1e-9, 1.0 / rate)
         refs = self.reference.evaluate(ts)
-        x = self.x0()
+        x = self.x0()[:L.QX_N]
         worst = {name: (np.inf, 0.0) for name in self.world.obstacle_names()}
         for t, r in zip(ts, refs):
             x[L.QX_POS] = r[L.QR_POS]
@@ -770,7 +1010,7 @@ class WaypointMission(MissionData):
         cuts = sorted({0.0, self.spec.duration, *[e.time for e in loads]})
         phases = []
         for a, b in zip(cuts, cuts[1:]):
-            cfg = self.vehicle
+            cfg = self.plant.config  # the vehicle (with its cable payload, if any)
             for ev in loads:
                 if ev.time <= a:
                     cfg = ev.apply(cfg)

@@ -114,6 +114,12 @@ def mission_text(report, tables: list[Table], width: int | None = None) -> str:
         parts += [render_table(t.rows, t.columns, w, title=t.title, priority=TERMINAL_PRIORITY,
                                where=str(t.csv)), ""]
     lines = []
+    turb = getattr(report.mission, "turbulence", None)
+    if turb is not None:  # say that the wind was turbulent, and how (docs/world.md)
+        lines.append((2, f"wind: mean {list(report.mission.wind_mean)} m/s plus Dryden "
+                         f"turbulence, W20 {turb.w20:.3g} m/s, sigma u/v/w "
+                         f"{'/'.join(f'{s:.2f}' for s in turb.sigma)} m/s, V {turb.speed:.2f} "
+                         f"m/s, from seed {report.mission.seed} (docs/world.md)"))
     moving = report.mission.kind == "tray"
     for f in report.flights:
         lines.append((2, f"{f.controller}: {f.result.outcome}"))
@@ -123,6 +129,10 @@ def mission_text(report, tables: list[Table], width: int | None = None) -> str:
                          f"{d.miss_distance:.3f} m from the "
                          f"{'moving tray' if moving else 'target'}'s centre "
                          f"({'on' if d.hit else 'off'} target)"))
+        for name, sw in f.swing.items():
+            lines.append((4, f"{name} on its cable: swing from the vertical max "
+                             f"{sw['max_deg']:.1f}°, rms {sw['rms_deg']:.1f}° over "
+                             f"{sw['carried_s']:.1f} s carried"))
         for name, tr in f.drop_transient.items():
             settle = (f"back inside ±{tr['band']:g} m for good after {tr['settle_time']:.2f} s"
                       if tr["settle_time"] == tr["settle_time"] else
@@ -176,13 +186,30 @@ def write_manipulator_outputs(study, out: Path, gains=None) -> StudyFiles:
         pid_default = [("PID matched to the default gains", r.result) for r in study.runs
                        if not r.label.startswith("BLF")]
         fig = out / "gain_study.png"
-        plot_errors([(r.label, r.result) for r in gains.runs] + pid_default, names=ERROR_NAMES,
-                    unit="rad", bounds=(gains.lower, gains.upper),
-                    title="gain study: " + gains.description, path=fig)
+        runs = [(r.label, r.result) for r in gains.runs] + pid_default
+        plot_errors(runs, names=ERROR_NAMES, unit="rad", bounds=(gains.lower, gains.upper),
+                    title="gain study: " + gains.description, path=fig,
+                    styles=gain_study_styles([label for label, _ in runs]))
         done.figures.append(("gain study: BLF with each (K1, K2) pair, the PID matched to each "
                              "pair and to the default gains", fig))
     done.files += [p for _, p in done.figures]
     return done
+
+
+def gain_study_styles(labels: list[str]) -> list[tuple[str, object]]:
+    """(colour, line style) of each run of the gain study: one colour per (K1, K2) pair (the
+    text after ``BLF `` / ``PID matched to ``), the BLF solid and its matched PID dashed, so
+    that no two runs share both and each pair reads together."""
+    from ..analysis.plots import STYLES
+
+    pairs: dict[str, int] = {}
+    out: list[tuple[str, object]] = []
+    for label in labels:
+        blf = label.startswith("BLF ")
+        key = label[len("BLF "):] if blf else label.removeprefix("PID matched to ")
+        k = pairs.setdefault(key, len(pairs))
+        out.append((STYLES[k % len(STYLES)][0], "-" if blf else (0, (5, 2))))
+    return out
 
 
 def manipulator_text(study, files: StudyFiles, width: int | None = None) -> str:
