@@ -194,7 +194,7 @@ def _run_feasibility(args) -> int:
     import json
 
     from .analysis.feasibility import FeasibilityError, check_feasibility, feasibility_text
-    from .atomic import atomic_write_text
+    from .atomic import atomic_write_text, check_writable
     from .config import ConfigError
     from .studies import build_controller
 
@@ -205,6 +205,8 @@ def _run_feasibility(args) -> int:
               file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
+        if args.json is not None:  # an unwritable or non-file target: refused before the work
+            check_writable(args.json, "--json")
         mission, _ = _load(args)
         names = _controller_list(args.controllers) or list(mission.spec.controllers)
         reports = []
@@ -213,12 +215,16 @@ def _run_feasibility(args) -> int:
                                     name=name)
             print(feasibility_text(rep) + "\n")
             reports.append(rep.as_dict())
-        if args.json:
+        if args.json is not None:
             path = atomic_write_text(args.json, json.dumps(reports, indent=2, default=float))
             print(f"wrote {path}")
     except (BadInput, ConfigError, FeasibilityError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as err:  # the machine, not the input (a disk filled meanwhile)
+        print(f"error: cannot write {err.filename or args.json}: {err.strerror or err}",
+              file=sys.stderr)
+        return EXIT_FAILURE
     return EXIT_OK
 
 
@@ -227,6 +233,7 @@ def _run_crazyflie_app(args) -> int:
     with ``--check``, first fly the mission through the app's ``controllerOutOfTree``."""
     from . import __version__
     from .adapters import crazyflie_app as A
+    from .atomic import results_folder
     from .config import ConfigError
     from .controllers import c_law
     from .controllers.robust import RobustLaw
@@ -242,7 +249,8 @@ def _run_crazyflie_app(args) -> int:
                       f"controller {args.controller}, blfquad {__version__}.")
         if args.check:
             print(A.check_text(A.check_app(mission, law, provenance, args.firmware)))
-        paths = A.write_app(Path(args.out), law, provenance)
+        with results_folder(args.out, "FOLDER"):  # nothing in it written through a link
+            paths = A.write_app(Path(args.out), law, provenance)
     except (BadInput, ConfigError, ValueError, A.FirmwareError, c_law.CLawError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -257,12 +265,14 @@ def _run_preflight(args) -> int:
     import json
 
     from .analysis.feasibility import FeasibilityError
-    from .atomic import atomic_write_text
+    from .atomic import atomic_write_text, check_writable
     from .campaigns.preflight import confusion, confusion_text, preflight
     from .campaigns.spec import load_campaign
     from .config import ConfigError, user_overrides
 
     try:
+        if args.json is not None:
+            check_writable(args.json, "--json")
         changes: dict = {}
         names = _controller_list(args.controllers)
         if names:
@@ -284,12 +294,16 @@ def _run_preflight(args) -> int:
             for r in rows:
                 print(f"run {r['run']:4d} {r['controller']}: "
                       f"{'; '.join(r['reasons']) if r['flagged'] else 'no flag'}")
-        if args.json:
+        if args.json is not None:
             path = atomic_write_text(args.json, json.dumps(out, indent=2, default=float))
             print(f"wrote {path}")
     except (BadInput, ConfigError, FeasibilityError, ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as err:
+        print(f"error: cannot write {err.filename or args.json}: {err.strerror or err}",
+              file=sys.stderr)
+        return EXIT_FAILURE
     return EXIT_OK
 
 
@@ -548,12 +562,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``blfquad`` command; returns the exit code.
 
     Ctrl-C anywhere ends with one line and exit code 130 (a sweep keeps its finished chunks).
+    As the command (``argv`` None: reading ``sys.argv``), a Ctrl-C once the work has ended
+    (while the process exits: worker pools, caches) is ignored: the exit code is the work's,
+    not a death by SIGINT with no message.
     """
+    import signal
+
     try:
-        return _main(argv)
+        code = _main(argv)
     except KeyboardInterrupt:
+        code = EXIT_INTERRUPTED
         print("interrupted (Ctrl-C)", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    if argv is None and _in_main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return code
+
+
+def _in_main_thread() -> bool:
+    """True in the main thread (the only one that may set a signal handler)."""
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
 
 
 def _main(argv: Sequence[str] | None = None) -> int:
@@ -605,10 +634,11 @@ def _main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     else:
         args.out = Path(args.out)
+    from .atomic import results_folder
+
     try:
-        if args.out.exists() and not args.out.is_dir():
-            raise BadInput(f"--out {args.out} exists and is not a folder")
-        paths = study.run(args)
+        with results_folder(args.out):  # checked first; nothing under it written via a link
+            paths = study.run(args)
     except (BadInput, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT

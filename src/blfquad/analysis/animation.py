@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import layout as L
-from ..atomic import atomic_write, check_target
+from ..atomic import atomic_write, check_target, make_folder
 from .mission_plots import draw_world
 from .plots import new_figure, style_of
 
@@ -92,7 +92,7 @@ def animate_mission(report, path, *, max_frames: int = MAX_FRAMES, dpi: int = 80
     from matplotlib import animation
 
     path = check_animation_target(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(path.parent)  # inside a results folder: no link followed
     mission = report.mission
     flights = [f for f in report.flights if f.result.n]
     if not flights:
