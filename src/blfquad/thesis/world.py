@@ -186,7 +186,7 @@ def run_world(out: str | Path, quick: bool, executor=None, progress: bool = True
     from ..studies import load_mission
 
     out = Path(out)
-    load = load_mission(MISSION).cable_payloads[0].name
+    load = load_mission(MISSION).cable_payloads[0].name  # type: ignore[attr-defined]
     result = _binned(out, world_spec(quick), BINS, executor, progress, load)
     result.turbulence = _binned(out / TURBULENCE, turbulence_spec(quick), LEVEL_BINS, executor,
                                 progress)
