@@ -313,19 +313,8 @@ def slung_deriv(t, x, w_cmd, pp, out):
             x, pp, out, grounded, r00, r01, r02, r10, r11, r12, r20, r21, r22)
         if T < 0.0:  # a cable cannot push (the post-step makes it slack)
             T = 0.0
-        # ω̇ += T g; a_O += T n / m - R (T g × c)
-        dwx, dwy, dwz = T * gx, T * gy, T * gz
-        out[_W] += dwx
-        out[_W + 1] += dwy
-        out[_W + 2] += dwz
-        cx, cy, cz = pp[L.QP_COM0], pp[L.QP_COM0 + 1], pp[L.QP_COM0 + 2]
-        ex = dwy * cz - dwz * cy
-        ey = dwz * cx - dwx * cz
-        ez = dwx * cy - dwy * cx
-        tm = T / pp[L.QP_MASS]
-        out[_V] += tm * nx - (r00 * ex + r01 * ey + r02 * ez)
-        out[_V + 1] += tm * ny - (r10 * ex + r11 * ey + r12 * ez)
-        out[_V + 2] += tm * nz - (r20 * ex + r21 * ey + r22 * ez)
+        _pull_vehicle(out, T, nx, ny, nz, gx, gy, gz, pp, r00, r01, r02, r10, r11, r12,
+                      r20, r21, r22)
         if not grounded:
             tl = T / pp[_ML]
             out[_LV] = aLx - tl * nx
@@ -336,6 +325,26 @@ def slung_deriv(t, x, w_cmd, pp, out):
         out[_LV] = aLx
         out[_LV + 1] = aLy
         out[_LV + 2] = aLz
+
+
+@njit(cache=True, inline="always")
+def _pull_vehicle(a, T, nx, ny, nz, gx, gy, gz, pp, r00, r01, r02, r10, r11, r12, r20, r21, r22):
+    """Add to the vehicle's rates in ``a`` (a derivative, or the state for an impulse) what a
+    pull ``T`` along the unit ``n`` (world) at the attach point does: ``ω̇ += T g`` (``g =
+    J⁻¹(r_a × Rᵀn)``, :func:`_cable_geometry`) and ``a_O += T n / m − R (T g × c)`` (O is not the
+    COM ``c``)."""
+    dwx, dwy, dwz = T * gx, T * gy, T * gz
+    a[_W] += dwx
+    a[_W + 1] += dwy
+    a[_W + 2] += dwz
+    cx, cy, cz = pp[L.QP_COM0], pp[L.QP_COM0 + 1], pp[L.QP_COM0 + 2]
+    ex = dwy * cz - dwz * cy
+    ey = dwz * cx - dwx * cz
+    ez = dwx * cy - dwy * cx
+    tm = T / pp[L.QP_MASS]
+    a[_V] += tm * nx - (r00 * ex + r01 * ey + r02 * ez)
+    a[_V + 1] += tm * ny - (r10 * ex + r11 * ey + r12 * ez)
+    a[_V + 2] += tm * nz - (r20 * ex + r21 * ey + r22 * ez)
 
 
 @njit(cache=True)
@@ -359,19 +368,8 @@ def _cable_impulse(x, pp, grounded, r00, r01, r02, r10, r11, r12, r20, r21, r22)
         inv_ml = 1.0 / pp[_ML]
     w = nx * ddx + ny * ddy + nz * ddz
     P = w / (inv_ml + 1.0 / pp[L.QP_MASS] + b)
-    # vehicle: ω += P g, v_O += P n / m - R (P g × c); load: v_L -= P n / m_L
-    dwx, dwy, dwz = P * gx, P * gy, P * gz
-    x[_W] += dwx
-    x[_W + 1] += dwy
-    x[_W + 2] += dwz
-    cx, cy, cz = pp[L.QP_COM0], pp[L.QP_COM0 + 1], pp[L.QP_COM0 + 2]
-    ex = dwy * cz - dwz * cy
-    ey = dwz * cx - dwx * cz
-    ez = dwx * cy - dwy * cx
-    pm = P / pp[L.QP_MASS]
-    x[_V] += pm * nx - (r00 * ex + r01 * ey + r02 * ez)
-    x[_V + 1] += pm * ny - (r10 * ex + r11 * ey + r12 * ez)
-    x[_V + 2] += pm * nz - (r20 * ex + r21 * ey + r22 * ez)
+    # the vehicle as by a force P along n (an impulse: x's rates); load: v_L -= P n / m_L
+    _pull_vehicle(x, P, nx, ny, nz, gx, gy, gz, pp, r00, r01, r02, r10, r11, r12, r20, r21, r22)
     if not grounded:
         pl = P * inv_ml
         x[_LV] -= pl * nx
