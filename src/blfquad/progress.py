@@ -230,12 +230,8 @@ class FlightLine:
         if not self._tty and now - self._last < self.every:
             return
         left = f", about {_duration(wall / done * (total - done))} left" if done > 0 else ""
-        text = f"{self.what}: {done:.1f} of {total:.1f} s simulated ({done / total:.0%}){left}"
-        if self._tty:
-            width = _columns(self.file)
-            print("\r" + text[: width - 1].ljust(width - 1), end="", file=self.file, flush=True)
-        else:
-            print(text, file=self.file, flush=True)
+        status(f"{self.what}: {done:.1f} of {total:.1f} s simulated ({done / total:.0%}){left}",
+               self.file, self._tty)
         self._last, self._shown = now, True
         self.lines += 1
 
@@ -261,7 +257,7 @@ class CompileWatch:
         self.file = file
         self.done: list[Compiled] = []
         self._stack: list[tuple[str, float]] = []
-        self._tty = bool(getattr(file, "isatty", lambda: False)())
+        self._tty = is_terminal(file)
         self._listener: object = None
         self.started = time.perf_counter()
 
@@ -315,12 +311,7 @@ class CompileWatch:
         count = f"{n}/{len(self.plan)}" if self.plan and n <= len(self.plan) else f"{n}"
         left = (f", about {_duration(estimate_left(self.plan, self.done, self.factor))} left"
                 if self.plan else "")
-        text = f"compiling {count}: {name}{left}"
-        if self._tty:
-            width = _columns(self.file)
-            print("\r" + text[: width - 1].ljust(width - 1), end="", file=self.file, flush=True)
-        else:
-            print(text, file=self.file, flush=True)
+        status(f"compiling {count}: {name}{left}", self.file, self._tty)
 
     def table(self) -> list[tuple[str, float, int]]:
         """(name, seconds, callees compiled inside) of each top-level compile, in order."""
@@ -332,6 +323,16 @@ class CompileWatch:
             else:
                 inner += c.depth == 1
         return out
+
+
+def status(text: str, file, tty: bool) -> None:
+    """Show ``text`` as a status line: rewritten in place, cut to the width, on a terminal; a
+    plain line otherwise (a log keeps every line)."""
+    if tty:
+        width = _columns(file)
+        print("\r" + text[: width - 1].ljust(width - 1), end="", file=file, flush=True)
+    else:
+        print(text, file=file, flush=True)
 
 
 def _columns(stream) -> int:
