@@ -1,0 +1,325 @@
+"""Per-call cost of the robust step (RSB) and of its pieces (issue #29).
+
+Times, in one process, compiled loops that call on the same ``M`` inputs (hover states with
+random tilts, rates and position errors, a circle reference, ``t`` advancing 1 ms per call):
+
+* ``robust_step`` (the RSB with a 10 % uncertainty, thesis ρ form: every term runs) and
+  ``geometric_step`` (the reference cost),
+* each helper ``robust_step`` calls, alone, on the inputs it sees there (rotation and Euler
+  angles, the ρ_q factors and their eigen-solves, the command-filter transition, the attitude
+  error and its rate, ``W`` and its inverse, the desired attitude, the attitude model).
+
+Repeats are interleaved (every variant once per round), and the min and median over rounds of
+the ns per call are printed, with every variant's ratio to ``geometric_step`` of the same run.
+The numbers are CPU time per call (``time.process_time_ns``) and change with the load; compare
+the ratios.
+
+Usage: ``python bench/bench_robust_step.py [--rounds N]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+from numba import carray, njit
+
+from blfquad import layout as L
+from blfquad.controllers import robust as rb
+from blfquad.controllers.attitude import (
+    attitude_el_model_sc,
+    attitude_error_rate_scaled,
+    attitude_error_scaled,
+    desired_attitude,
+    euler_rate_matrix,
+    euler_rates,
+    inv3,
+    matrix_norm2,
+    sym3_eig_min,
+    unit_coriolis_sc,
+)
+from blfquad.controllers.geometric import GeometricController, geometric_step
+from blfquad.controllers.robust import RSBController, command_filter_transition, robust_step
+from blfquad.models.quadrotor import QuadrotorPlant
+from blfquad.references.quadrotor import CircleReference
+from blfquad.rotations import quat_to_rot, rot_to_euler
+from blfquad.sim.scratch import stack_f64
+
+M = 1000  # distinct inputs, cycled
+
+
+def inputs(seed: int = 29):
+    """``(t, Y, Rf)``: ``M`` times (s), states (M, 17) and references (M, 18)."""
+    rng = np.random.default_rng(seed)
+    plant = QuadrotorPlant("pelican")
+    ref = CircleReference(center=(0, 0, 1.5), radius=1.0, angular_rate=0.6)
+    t = np.arange(M) * 1e-3
+    Rf = np.array([ref.evaluate(ti) for ti in t])
+    Y = np.zeros((M, L.QX_N))
+    for k in range(M):
+        y = plant.hover_state(Rf[k, :3])
+        y[:3] += rng.normal(0.0, 0.05, 3)
+        y[3:6] = Rf[k, 3:6] + rng.normal(0.0, 0.1, 3)
+        q = np.r_[1.0, rng.normal(0.0, 0.05, 3)]  # tilts of a few degrees
+        y[L.QX_Q0:L.QX_Q0 + 4] = q / np.linalg.norm(q)
+        y[L.QX_W0:L.QX_W0 + 3] = rng.normal(0.0, 0.3, 3)
+        Y[k] = y
+    return t, Y, Rf
+
+
+@njit
+def loop_step(fn, n, t, Y, Rf, cp, mem, u, e):
+    acc = 0.0
+    m = t.shape[0]
+    for i in range(n):
+        k = i % m
+        fn(t[k] + (i // m) * m * 1e-3, Y[k], Rf[k], cp, mem, u, e)
+        acc += u[0] + u[1]
+    return acc
+
+
+@njit
+def loop_euler(n, Y):
+    R = carray(stack_f64(9), (3, 3))
+    eul = carray(stack_f64(3), (3,))
+    acc = 0.0
+    for i in range(n):
+        y = Y[i % Y.shape[0]]
+        quat_to_rot(y[L.QX_Q0:L.QX_Q0 + 4], R)
+        rot_to_euler(R, eul)
+        acc += eul[0] + eul[2]
+    return acc
+
+
+@njit
+def loop_euler_rates(n, E, Y):
+    out = carray(stack_f64(3), (3,))
+    acc = 0.0
+    for i in range(n):
+        k = i % Y.shape[0]
+        euler_rates(E[k, 0], E[k, 1], Y[k, L.QX_W0:L.QX_W0 + 3], out)
+        acc += out[0] + out[2]
+    return acc
+
+
+@njit
+def loop_model(n, E, QD, inertia):
+    J = carray(stack_f64(9), (3, 3))
+    C = carray(stack_f64(9), (3, 3))
+    acc = 0.0
+    for i in range(n):
+        k = i % E.shape[0]
+        attitude_el_model_sc(np.sin(E[k, 0]), np.cos(E[k, 0]), np.sin(E[k, 1]),
+                             np.cos(E[k, 1]), QD[k], inertia, J, C)
+        acc += J[0, 0] + C[1, 2]
+    return acc
+
+
+@njit
+def loop_rho_q(n, E, QD, Js, inertia, E_q):
+    fac = carray(stack_f64(2), (2,))
+    acc = 0.0
+    for i in range(n):
+        k = i % E.shape[0]
+        rb.rho_q_factors_sc(E_q, Js[k], np.sin(E[k, 0]), np.cos(E[k, 0]), np.sin(E[k, 1]),
+                            np.cos(E[k, 1]), QD[k], inertia, fac)
+        acc += fac[0] + fac[1]
+    return acc
+
+
+@njit
+def loop_eig_min(n, Js):
+    acc = 0.0
+    for i in range(n):
+        acc += sym3_eig_min(Js[i % Js.shape[0]])
+    return acc
+
+
+@njit
+def loop_unit_coriolis_norms(n, E, QD):
+    C = carray(stack_f64(9), (3, 3))
+    acc = 0.0
+    for i in range(n):
+        k = i % E.shape[0]
+        sf, cf, st, ct = np.sin(E[k, 0]), np.cos(E[k, 0]), np.sin(E[k, 1]), np.cos(E[k, 1])
+        for a in range(3):
+            unit_coriolis_sc(sf, cf, st, ct, QD[k], a, C)
+            acc += matrix_norm2(C)
+    return acc
+
+
+@njit
+def loop_unit_coriolis(n, E, QD):
+    C = carray(stack_f64(9), (3, 3))
+    acc = 0.0
+    for i in range(n):
+        k = i % E.shape[0]
+        sf, cf, st, ct = np.sin(E[k, 0]), np.cos(E[k, 0]), np.sin(E[k, 1]), np.cos(E[k, 1])
+        for a in range(3):
+            unit_coriolis_sc(sf, cf, st, ct, QD[k], a, C)
+            acc += C[0, 1] + C[2, 2]
+    return acc
+
+
+@njit
+def loop_norm2(n, Ms):
+    acc = 0.0
+    for i in range(n):
+        for a in range(3):
+            acc += matrix_norm2(Ms[(i + a) % Ms.shape[0]])
+    return acc
+
+
+@njit
+def loop_filter(n, w, zeta, dt):
+    Phi = carray(stack_f64(4), (2, 2))
+    acc = 0.0
+    for i in range(n):
+        command_filter_transition(w, zeta, dt * (1.0 + 1e-12 * (i & 1)), Phi)
+        acc += Phi[0, 0] + Phi[1, 0]
+    return acc
+
+
+@njit
+def loop_att_err(n, RDs, Rs, EOM, c):
+    out = carray(stack_f64(3), (3,))
+    out2 = carray(stack_f64(3), (3,))
+    acc = 0.0
+    for i in range(n):
+        k = i % Rs.shape[0]
+        attitude_error_scaled(RDs[k], Rs[k], c, out)
+        attitude_error_rate_scaled(RDs[k], Rs[k], EOM[k], c, out2)
+        acc += out[0] + out2[1]
+    return acc
+
+
+@njit
+def loop_w_inv(n, E, ED):
+    W = carray(stack_f64(9), (3, 3))
+    Wd = carray(stack_f64(9), (3, 3))
+    Wi = carray(stack_f64(9), (3, 3))
+    acc = 0.0
+    for i in range(n):
+        k = i % E.shape[0]
+        euler_rate_matrix(ED[k, 0], ED[k, 1], Wd)
+        euler_rate_matrix(E[k, 0], E[k, 1], W)
+        inv3(W, Wi)
+        acc += Wi[0, 1] + Wd[1, 2]
+    return acc
+
+
+@njit
+def loop_desired(n, F, Rf):
+    Rd = carray(stack_f64(9), (3, 3))
+    eul = carray(stack_f64(3), (3,))
+    acc = 0.0
+    for i in range(n):
+        k = i % F.shape[0]
+        desired_attitude(F[k, 0], F[k, 1], F[k, 2], Rf[k, L.QR_YAW], Rd)
+        rot_to_euler(Rd, eul)
+        acc += eul[0] + eul[1]
+    return acc
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--rounds", type=int, default=15)
+    ap.add_argument("--calls", type=int, default=100_000)
+    args = ap.parse_args()
+    plant = QuadrotorPlant("pelican")
+    cfg = plant.config
+    law = RSBController(mass=cfg.total_mass(), inertia=cfg.inertia, E_p=0.1, E_q=0.1)
+    cp = law.params()
+    geo = GeometricController()
+    gcp = geo.params()
+    t, Y, Rf = inputs()
+    n = args.calls
+    # the helpers' inputs, as robust_step builds them from (t, Y, Rf)
+    Rs = np.zeros((M, 3, 3))
+    E = np.zeros((M, 3))
+    QD = np.zeros((M, 3))
+    for k in range(M):
+        quat_to_rot(Y[k, L.QX_Q0:L.QX_Q0 + 4], Rs[k])
+        rot_to_euler(Rs[k], E[k])
+        euler_rates(E[k, 0], E[k, 1], Y[k, L.QX_W0:L.QX_W0 + 3], QD[k])
+    inertia = cp[rb._JBAR:rb._JBAR + 3].copy()
+    Js = np.zeros((M, 3, 3))
+    Cs = np.zeros((3, 3))
+    for k in range(M):
+        attitude_el_model_sc(np.sin(E[k, 0]), np.cos(E[k, 0]), np.sin(E[k, 1]), np.cos(E[k, 1]),
+                             QD[k], inertia, Js[k], Cs)
+    F = np.array([[0.3, -0.2, cfg.total_mass() * 9.81]]) + np.random.default_rng(1).normal(
+        0.0, 0.5, (M, 3))
+    RDs = np.zeros((M, 3, 3))
+    ED = np.zeros((M, 3))
+    for k in range(M):
+        desired_attitude(F[k, 0], F[k, 1], F[k, 2], Rf[k, L.QR_YAW], RDs[k])
+        rot_to_euler(RDs[k], ED[k])
+    EOM = np.random.default_rng(2).normal(0.0, 0.2, (M, 3))
+    E_q = float(cp[rb._EQ])
+    u, e = np.zeros(L.QU_N), np.zeros(L.QE_N)
+
+    def rsb():
+        mem = law.initial_memory()
+        return loop_step(robust_step, n, t, Y, Rf, cp, mem, u, e)
+
+    def geometric():
+        return loop_step(geometric_step, n, t, Y, Rf, gcp, np.zeros(1), u, e)
+
+    def ablated(**over):
+        """``robust_step`` with one part switched off through its parameters: the difference
+        to the full step is that part's cost inside the step (shared terms included)."""
+        acp = RSBController(mass=cfg.total_mass(), inertia=cfg.inertia,
+                            **{"E_p": 0.1, "E_q": 0.1, **over}).params()
+
+        def run():
+            return loop_step(robust_step, n, t, Y, Rf, acp, law.initial_memory(), u, e)
+        return run
+
+    def nominal():
+        ncp = cp.copy()
+        ncp[rb._ROB] = 0.0
+        return loop_step(robust_step, n, t, Y, Rf, ncp, law.initial_memory(), u, e)
+
+    variants = {
+        "robust_step (RSB)": rsb,
+        "geometric_step": geometric,
+        "robust_step, E_q = 0 (no ΔC norms)": ablated(E_q=0.0),
+        "robust_step, lumped ρ (no ρ_q factors)": ablated(rho_form="lumped"),
+        "robust_step, no Δν (nominal BLF)": nominal,
+        "quat_to_rot + rot_to_euler": lambda: loop_euler(n, Y),
+        "euler_rates": lambda: loop_euler_rates(n, E, Y),
+        "attitude_el_model_sc (J, C)": lambda: loop_model(n, E, QD, inertia),
+        "rho_q_factors_sc": lambda: loop_rho_q(n, E, QD, Js, inertia, E_q),
+        "  sym3_eig_min(J)": lambda: loop_eig_min(n, Js),
+        "  3 x unit_coriolis + matrix_norm2": lambda: loop_unit_coriolis_norms(n, E, QD),
+        "  3 x unit_coriolis": lambda: loop_unit_coriolis(n, E, QD),
+        "  3 x matrix_norm2": lambda: loop_norm2(n, Js),
+        "command_filter_transition": lambda: loop_filter(n, float(cp[rb._FW]),
+                                                         float(cp[rb._FZ]), 1e-3),
+        "attitude_error(_rate)_scaled": lambda: loop_att_err(n, RDs, Rs, EOM, 0.5),
+        "euler_rate_matrix x2 + inv3": lambda: loop_w_inv(n, E, ED),
+        "desired_attitude + rot_to_euler": lambda: loop_desired(n, F, Rf),
+    }
+    for f in variants.values():  # compile and warm
+        f()
+    times: dict[str, list[float]] = {k: [] for k in variants}
+    for _ in range(args.rounds):
+        for name, f in variants.items():
+            t0 = time.process_time_ns()
+            f()
+            times[name].append((time.process_time_ns() - t0) / n)
+    gmin = min(times["geometric_step"])
+    gmed = statistics.median(times["geometric_step"])
+    print(f"ns per call, {args.rounds} interleaved rounds of {n} calls; ratios to geometric_step "
+          "of this run")
+    print(f"{'variant':38s} {'min ns':>8s} {'median':>8s} {'min/geo':>8s} {'med/geo':>8s}")
+    for name, ts in times.items():
+        lo, med = min(ts), statistics.median(ts)
+        print(f"{name:38s} {lo:8.1f} {med:8.1f} {lo / gmin:8.2f} {med / gmed:8.2f}")
+
+
+if __name__ == "__main__":
+    main()
