@@ -125,7 +125,7 @@ from ..references.schedules import (
     schedule_eval,
 )
 from ..rotations import euler_to_rot, quat_to_rot, rot_to_euler
-from ..sim.scratch import stack_f64
+from ..sim.scratch import borrowed, stack_f64
 from .attitude import (
     attitude_el_model,
     attitude_el_model_sc,
@@ -504,6 +504,14 @@ def _inner_z2(consistent, z, zdot, lam, qdot, qd_dot):
 @njit(cache=True)
 def robust_step(t, y, r, cp, mem, u, e):
     """RSB / SMC / full-state BLF step (engine controller signature; see module docstring)."""
+    # the body takes its arrays borrowed: no atomic reference counts in it (sim.scratch.borrowed)
+    _robust_body(t, borrowed(y), borrowed(r), borrowed(cp), borrowed(mem), borrowed(u),
+                 borrowed(e))
+
+
+@njit(cache=True)
+def _robust_body(t, y, r, cp, mem, u, e):
+    """:func:`robust_step`'s arithmetic, on arrays that are not reference-counted."""
     mode = int(cp[_MODE])
     R = carray(stack_f64(9), (3, 3))
     Rd = carray(stack_f64(9), (3, 3))

@@ -40,3 +40,42 @@ else:
             return cgutils.alloca_once(builder, ir.DoubleType(), size=size)
 
         return types.CPointer(types.float64)(n), codegen
+
+
+if TYPE_CHECKING:
+
+    def borrowed(a: Any) -> Any:
+        """``a`` as a view that compiled code does not reference-count (see below)."""
+
+else:
+
+    @intrinsic
+    def borrowed(typingctx, a):
+        """``a`` (an array) as the same view without its owner: the result's ``meminfo`` and
+        ``parent`` are null, so Numba's reference counting of it is a null test instead of an
+        atomic add on the owner's count.
+
+        Why: Numba increfs every array argument on entry to a compiled function and decrefs it
+        on exit; its pruning pass removes those pairs only when the function's control flow is
+        simple, and a controller step's is not (loops, branches): ``robust_step`` paid about 20
+        atomic adds (an uncontended ``lock add`` and a call, several ns each) per call, 30 % of
+        its time by ``perf``.  A step that takes its arrays through ``borrowed`` into a body
+        function pays none there.
+
+        Rules: the result must not outlive the call that received ``a`` (the caller's reference
+        keeps the memory alive only that long): never store it, return it or put it in a
+        container; take it at the top of a step, for that step's body.
+        """
+        if not isinstance(a, types.Array):
+            return None
+
+        def codegen(context, builder, sig, args):
+            src = context.make_array(sig.args[0])(context, builder, value=args[0])
+            out = context.make_array(sig.return_type)(context, builder)
+            for name in ("nitems", "itemsize", "data", "shape", "strides"):
+                setattr(out, name, getattr(src, name))
+            out.meminfo = cgutils.get_null_value(out.meminfo.type)
+            out.parent = cgutils.get_null_value(out.parent.type)
+            return out._getvalue()
+
+        return a(a), codegen
