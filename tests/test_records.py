@@ -170,8 +170,9 @@ def test_existing_constants_keep_their_values():
             L.QP_EFF0) == (4, 13, 31, 43, 47, 50, 53, 1, 56)
     assert L.QX_QUAT == slice(6, 10) and L.QR_YAW_ACC == 17 and L.QA_MODE == 34
     assert (robust._L1P, robust._L2P, robust._L1Q, robust._L2Q) == (13, 16, 19, 22)
-    assert (robust._INNER, robust._FSCHP, robust._NP) == (42, 54, 54 + 2 * schedules.SCHEDULE_SIZE)
-    assert (robust._M_F, robust._M_KMAX, robust._NMEM) == (2, 18, 24)
+    assert (robust._INNER, robust._FSCHP, robust._DI) == (42, 54, 54 + 2 * schedules.SCHEDULE_SIZE)
+    # _NMEM 24 -> 29 and _NP 194 -> 197: the filter's Φ cache and the derived δI, appended (#29)
+    assert (robust._M_F, robust._M_KMAX, robust._M_PHI, robust._NMEM) == (2, 18, 25, 29)
     assert (geometric._KX, geometric._KV, geometric._KR, geometric._KW, geometric._M,
             geometric._J, geometric._G, geometric._NP) == (0, 3, 6, 9, 12, 13, 22, 23)
     assert (saturation._A_AP, saturation._A_N, saturation._M_DELTA, saturation._M_N) == (
@@ -182,7 +183,7 @@ def test_existing_constants_keep_their_values():
         8, 16, 12, 16, 12)
     assert (sensors._MC_FIFO, sensors._QS_DROP, imu.IMU_NOISE, kalman.KF_N) == (24, 14, 12, 27)
     assert (onboard._FIFO, onboard.N_NOISE, schedules.SCHEDULE_SIZE) == (59, 18, 70)
-    assert robust._NP == 194
+    assert (robust._DI, robust._NP) == (194, 197)
 
 
 def test_dof_offsets_in_compiled_code():

@@ -179,6 +179,10 @@ ROBUST_PARAMS = L.Layout("robust.params", "parameters of robust_step (RSB, SMC, 
     L.Field("funnel_beta", (), "1/s^2", "β ≥ 0 of κ̄ = √((k̇/k)² + β)"),
     L.Field("schedule_p", SCHEDULE_SIZE, "", "position-bound schedule σ_p(t) (schedules.schedule)"),
     L.Field("schedule_q", SCHEDULE_SIZE, "", "attitude-bound schedule σ_q(t)"),
+    # derived by pack() from the fields above, constant per flight (issue #29): the step reads
+    # them instead of recomputing them at every call; the same arithmetic, so the same bits
+    L.Field("delta_inertia", 3, "kg m^2",
+            "derived: δI_k = E_q Ī_k/(1 − E_q), the weights of the ΔC bound (rho_q_factors)"),
 ])
 _MODE = ROBUST_PARAMS.offset("mode")
 _KP, _KQ, _KPD, _KQD = ROBUST_PARAMS.offsets("k_p", "k_q", "k_pd", "k_qd")
@@ -193,7 +197,8 @@ _ADAPT = ROBUST_PARAMS.offset("adapt")
 _GAP, _SGP, _GAQ, _SGQ = ROBUST_PARAMS.offsets("gamma_p", "sigma_p", "gamma_q", "sigma_q")
 _FUN, _FBETA = ROBUST_PARAMS.offsets("funnel", "funnel_beta")
 _FSCHP, _FSCHQ = ROBUST_PARAMS.offsets("schedule_p", "schedule_q")
-_FUN_END = _NP = ROBUST_PARAMS.n
+_DI = ROBUST_PARAMS.offset("delta_inertia")
+_NP = ROBUST_PARAMS.n
 _V = L.QX_V0  # first velocity entry of the measurement
 
 #: tracking error of the robust laws: the quadrotor error (RSB, SMC), then, for the full-state
@@ -212,7 +217,8 @@ SATURATION_FORMS = ("vector", "axis")
 INNER_LOOP_FORMS = ("printed", "consistent")
 #: memory of :func:`robust_step`: initialised flag, last time, command-filter states, the filter
 #: inputs of the last step (held over the next interval), and the adaptive switching gain's state
-#: (zero and unused unless cp[_ADAPT] = 1; what AdaptiveRobustLaw.adaptation reports)
+#: (zero and unused unless cp[_ADAPT] = 1; what AdaptiveRobustLaw.adaptation reports), then the
+#: command filter's transition for the last interval (a cache keyed by the interval)
 ROBUST_MEMORY = L.Layout("robust.memory", "memory of robust_step", [
     L.Field("init", (), "flag", "1 once the first step has run"),
     L.Field("t", (), "s", "time of the last step"),
@@ -222,11 +228,16 @@ ROBUST_MEMORY = L.Layout("robust.memory", "memory of robust_step", [
     L.Field("K_q", 3, "per φ", "adapted inner-loop coefficients K̂_q"),
     L.Field("rho_range", 4, "m/s^2, rad/s^2", "switching gains flown: ρ_p min, max, ρ_q min, max"),
     L.Field("K_max", 6, "per φ", "largest value each K̂ (p then q) reached"),
+    # a cache, not state (issue #29): at a fixed control rate every interval is the same, so
+    # Φ is computed once per flight instead of once per step (the same numbers by construction)
+    L.Field("filter_dt", (), "s", "interval of filter_phi (0: none yet)"),
+    L.Field("filter_phi", 4, "", "command-filter transition Φ(filter_dt), row-major"),
 ])
 _M_INIT, _M_T = ROBUST_MEMORY.offsets("init", "t")
 _M_F, _M_U = ROBUST_MEMORY.offsets("filter", "filter_in")
 _M_KP, _M_KQ = ROBUST_MEMORY.offsets("K_p", "K_q")
 _M_RHO, _M_KMAX = ROBUST_MEMORY.offsets("rho_range", "K_max")
+_M_FDT, _M_PHI = ROBUST_MEMORY.offsets("filter_dt", "filter_phi")
 _NMEM = ROBUST_MEMORY.n
 
 
@@ -367,13 +378,30 @@ def rho_q_factors(E_q, Jbar_q, phi, theta, qdot, inertia, out):
 @njit(cache=True)
 def rho_q_factors_sc(E_q, Jbar_q, sf, cf, st, ct, qdot, inertia, out):
     """:func:`rho_q_factors` from the sines and cosines of roll and pitch."""
+    dI = carray(stack_f64(3), (3,))
+    delta_inertia(E_q, inertia, dI)
+    rho_q_factors_weighted(E_q, dI, Jbar_q, sf, cf, st, ct, qdot, out)
+
+
+@njit(cache=True)
+def delta_inertia(E_q, inertia, out):
+    """``out[k] = δI_k = E_q Ī_k / (1 − E_q)`` (kg·m²), the bound of ``|ΔI_k|`` that weighs
+    ``‖C_k‖`` in :func:`rho_q_factors` (constant per flight: :meth:`RobustGains.pack` stores it
+    in ``cp``, computed by this function so the step's numbers are these)."""
+    for k in range(3):
+        out[k] = E_q * inertia[k] / (1.0 - E_q)
+
+
+@njit(cache=True)
+def rho_q_factors_weighted(E_q, dI, Jbar_q, sf, cf, st, ct, qdot, out):
+    """:func:`rho_q_factors_sc` with the weights ``dI`` of :func:`delta_inertia` given."""
     out[0] = (1.0 + E_q) / sym3_eig_min(Jbar_q)
     dC = 0.0
     if E_q > 0.0:
         Ck = carray(stack_f64(9), (3, 3))
         for k in range(3):
             unit_coriolis_sc(sf, cf, st, ct, qdot, k, Ck)  # the model with inertia e_k
-            dC += E_q * inertia[k] / (1.0 - E_q) * matrix_norm2(Ck)
+            dC += dI[k] * matrix_norm2(Ck)
     out[1] = dC
 
 
@@ -501,6 +529,25 @@ def _inner_z2(consistent, z, zdot, lam, qdot, qd_dot):
     return qdot - (-lam * z + qd_dot)
 
 
+@njit(cache=True, inline="always")
+def _advance_filter(mem, wf, zf, dt):
+    """Advance the command filter's states in ``mem`` over ``dt > 0`` with the inputs held
+    since the last step.  ``Φ(dt)`` is kept in ``mem`` with its ``dt`` and recomputed only when
+    the interval changes: at a fixed control rate once per flight, the same numbers."""
+    if dt != mem[_M_FDT]:  # a new interval (the first, or a changed rate)
+        Phi = carray(stack_f64(4), (2, 2))
+        command_filter_transition(wf, zf, dt, Phi)
+        mem[_M_FDT] = dt
+        mem[_M_PHI], mem[_M_PHI + 1] = Phi[0, 0], Phi[0, 1]
+        mem[_M_PHI + 2], mem[_M_PHI + 3] = Phi[1, 0], Phi[1, 1]
+    p00, p01, p10, p11 = mem[_M_PHI], mem[_M_PHI + 1], mem[_M_PHI + 2], mem[_M_PHI + 3]
+    for j in range(2):
+        e1 = mem[_M_F + 2 * j] - mem[_M_U + j]
+        x2 = mem[_M_F + 2 * j + 1]
+        mem[_M_F + 2 * j] = mem[_M_U + j] + p00 * e1 + p01 * x2
+        mem[_M_F + 2 * j + 1] = p10 * e1 + p11 * x2
+
+
 @njit(cache=True)
 def robust_step(t, y, r, cp, mem, u, e):
     """RSB / SMC / full-state BLF step (engine controller signature; see module docstring)."""
@@ -588,13 +635,7 @@ def _robust_body(t, y, r, cp, mem, u, e):
     dt = t - mem[_M_T]
     mem[_M_T] = t
     if dt > 0.0:  # advance over the last interval, driven by the input held since then (ZOH)
-        Phi = carray(stack_f64(4), (2, 2))
-        command_filter_transition(wf, zf, dt, Phi)
-        for j in range(2):
-            e1 = mem[_M_F + 2 * j] - mem[_M_U + j]
-            x2 = mem[_M_F + 2 * j + 1]
-            mem[_M_F + 2 * j] = mem[_M_U + j] + Phi[0, 0] * e1 + Phi[0, 1] * x2
-            mem[_M_F + 2 * j + 1] = Phi[1, 0] * e1 + Phi[1, 1] * x2
+        _advance_filter(mem, wf, zf, dt)
     for j in range(2):
         x1, x2 = mem[_M_F + 2 * j], mem[_M_F + 2 * j + 1]
         mem[_M_U + j] = eul_d[j]  # held until the next step
@@ -643,7 +684,7 @@ def _robust_body(t, y, r, cp, mem, u, e):
         fac = carray(stack_f64(2), (2,))
         fac[:] = 0.0
         if rho_form == RHO_THESIS:
-            rho_q_factors_sc(cp[_EQ], J, sf, cf, st, ct, qdot, cp[_JBAR:_JBAR + 3], fac)
+            rho_q_factors_weighted(cp[_EQ], cp[_DI:_DI + 3], J, sf, cf, st, ct, qdot, fac)
         qn = np.sqrt(qdot[0] ** 2 + qdot[1] ** 2 + qdot[2] ** 2)
         rho_q = rho_q_bound(rho_form, cp[_EQ], cp[_DQB], nq, qn, fac[0], fac[1])
         # adaptive laws: ρ_q = ρ_printed + K̂_q · (1, ‖ν̄_q‖, ‖q̇‖²)
@@ -901,6 +942,7 @@ class RobustGains:
             cp[_FBETA] = self.funnel_beta
             cp[_FSCHP:_FSCHP + SCHEDULE_SIZE] = (position_schedule or ConstantSchedule()).pack()
             cp[_FSCHQ:_FSCHQ + SCHEDULE_SIZE] = (attitude_schedule or ConstantSchedule()).pack()
+        delta_inertia(cp[_EQ], cp[_JBAR:_JBAR + 3], cp[_DI:_DI + 3])  # derived, per flight
         return cp
 
 
@@ -978,7 +1020,7 @@ class _RobustLaw(Controller):
 
         Parameters
         ----------
-        memory : ndarray, shape (24,), optional
+        memory : ndarray, shape (29,), optional
             A flight's final memory (``SimResult.controller_memory``); default the memory of
             the last :meth:`update`.
 

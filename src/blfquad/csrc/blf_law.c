@@ -410,12 +410,18 @@ void blf_step(const blf_params_t *p, blf_memory_t *m, float dt, const blf_measur
     }
     m->t += dt;
     if (dt > 0.0f) {  /* advance over the last interval, driven by the input held since (ZOH) */
-        float Phi[2][2];
-        command_filter_transition(wf, zf, dt, Phi);
+        if (dt != m->filter_dt) {  /* a new interval: its Φ, kept (at a fixed rate: once) */
+            float Phi[2][2];
+            command_filter_transition(wf, zf, dt, Phi);
+            m->filter_dt = dt;
+            m->filter_phi[0] = Phi[0][0]; m->filter_phi[1] = Phi[0][1];
+            m->filter_phi[2] = Phi[1][0]; m->filter_phi[3] = Phi[1][1];
+        }
+        const float *P = m->filter_phi;
         for (int j = 0; j < 2; j++) {
             float e1 = m->filter[2 * j] - m->filter_in[j], x2 = m->filter[2 * j + 1];
-            m->filter[2 * j] = m->filter_in[j] + Phi[0][0] * e1 + Phi[0][1] * x2;
-            m->filter[2 * j + 1] = Phi[1][0] * e1 + Phi[1][1] * x2;
+            m->filter[2 * j] = m->filter_in[j] + P[0] * e1 + P[1] * x2;
+            m->filter[2 * j + 1] = P[2] * e1 + P[3] * x2;
         }
     }
     for (int j = 0; j < 2; j++) {

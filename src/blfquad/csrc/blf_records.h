@@ -3,7 +3,7 @@
 #ifndef BLF_RECORDS_H
 #define BLF_RECORDS_H
 
-/* robust.params: parameters of robust_step (RSB, SMC, full-state BLF) (194 floats) */
+/* robust.params: parameters of robust_step (RSB, SMC, full-state BLF) (197 floats) */
 typedef struct {
     float mode;  /* code; MODE_SMC, MODE_RSB or MODE_FULL_STATE */
     float k_p[3];  /* m; position error bound per axis */
@@ -39,10 +39,11 @@ typedef struct {
     float funnel_beta;  /* 1/s^2; β ≥ 0 of κ̄ = √((k̇/k)² + β) */
     float schedule_p[70];  /* position-bound schedule σ_p(t) (schedules.schedule) */
     float schedule_q[70];  /* attitude-bound schedule σ_q(t) */
+    float delta_inertia[3];  /* kg m^2; derived: δI_k = E_q Ī_k/(1 − E_q), the weights of the ΔC bound (rho_q_factors) */
 } blf_params_t;
-typedef char blf_params_t_has_194_floats[(sizeof(blf_params_t) == 194 * sizeof(float)) ? 1 : -1];
+typedef char blf_params_t_has_197_floats[(sizeof(blf_params_t) == 197 * sizeof(float)) ? 1 : -1];
 
-/* robust.memory: memory of robust_step (24 floats) */
+/* robust.memory: memory of robust_step (29 floats) */
 typedef struct {
     float init;  /* flag; 1 once the first step has run */
     float t;  /* s; time of the last step */
@@ -52,8 +53,10 @@ typedef struct {
     float K_q[3];  /* per φ; adapted inner-loop coefficients K̂_q */
     float rho_range[4];  /* m/s^2, rad/s^2; switching gains flown: ρ_p min, max, ρ_q min, max */
     float K_max[6];  /* per φ; largest value each K̂ (p then q) reached */
+    float filter_dt;  /* s; interval of filter_phi (0: none yet) */
+    float filter_phi[4];  /* command-filter transition Φ(filter_dt), row-major */
 } blf_memory_t;
-typedef char blf_memory_t_has_24_floats[(sizeof(blf_memory_t) == 24 * sizeof(float)) ? 1 : -1];
+typedef char blf_memory_t_has_29_floats[(sizeof(blf_memory_t) == 29 * sizeof(float)) ? 1 : -1];
 
 /* quadrotor.measurement: quadrotor measurement y: the state without the rotor speeds (13 floats) */
 typedef struct {
