@@ -16,7 +16,8 @@ Prints, from one run of this script:
 All timings are process CPU time (best of several), so other jobs on the machine change them
 less than wall time; the ratios are what to compare between machines.
 
-Usage: ``python bench/bench_realtime.py`` (``--starts``: only the cold and warm starts)
+Usage: ``python bench/bench_realtime.py`` (``--starts``: only the cold and warm starts;
+``--steps``: only the per-step costs, the first block)
 """
 
 from __future__ import annotations
@@ -93,7 +94,7 @@ def start_times() -> None:
     print(f"  Numba's floor: import Numba, load one cached function and call it: {floor:.2f} s")
 
 
-def main() -> None:
+def main(steps_only: bool = False) -> None:
     import numpy as np
 
     from blfquad.controllers.geometric import GeometricController
@@ -125,6 +126,8 @@ def main() -> None:
         step = cpu_best(lambda law=law: simulate(plant, law, ref, x0, duration)) / n
         print(f"  {name:9s}: {step * 1e6:.3f} us = {step / bare:.2f}x the bare loop "
               f"(target <= {targets[name]:g}x), {1 / (step * 1000):.0f}x real time")
+    if steps_only:
+        return
 
     start_times()
 
@@ -163,4 +166,4 @@ if __name__ == "__main__":
     if "--starts" in sys.argv[1:]:
         start_times()
     else:
-        main()
+        main(steps_only="--steps" in sys.argv[1:])

@@ -173,6 +173,18 @@ def loop_norm2(n, Ms):
 
 
 @njit
+def loop_eig_trig(n, X):
+    """The transcendental part of four ``_sym3_eig`` solves (ρ_q's ``λ_min(J̄)`` and three
+    ``‖C_k‖₂``): an ``arccos`` and a ``cos`` each, on arguments in [-1, 1]."""
+    acc = 0.0
+    for i in range(n):
+        for a in range(4):
+            x = X[(i + a) % X.shape[0]]
+            acc += np.cos(np.arccos(x) / 3.0 + 2.0 * np.pi / 3.0 * (a & 1))
+    return acc
+
+
+@njit
 def loop_filter(n, w, zeta, dt):
     Phi = carray(stack_f64(4), (2, 2))
     acc = 0.0
@@ -259,6 +271,7 @@ def main() -> None:
         rot_to_euler(RDs[k], ED[k])
     EOM = np.random.default_rng(2).normal(0.0, 0.2, (M, 3))
     E_q = float(cp[rb._EQ])
+    X = np.random.default_rng(3).uniform(-1.0, 1.0, M)
     u, e = np.zeros(L.QU_N), np.zeros(L.QE_N)
 
     def rsb():
@@ -297,6 +310,7 @@ def main() -> None:
         "  3 x unit_coriolis + matrix_norm2": lambda: loop_unit_coriolis_norms(n, E, QD),
         "  3 x unit_coriolis": lambda: loop_unit_coriolis(n, E, QD),
         "  3 x matrix_norm2": lambda: loop_norm2(n, Js),
+        "  4 x (arccos + cos) of the eig solves": lambda: loop_eig_trig(n, X),
         "command_filter_transition": lambda: loop_filter(n, float(cp[rb._FW]),
                                                          float(cp[rb._FZ]), 1e-3),
         "attitude_error(_rate)_scaled": lambda: loop_att_err(n, RDs, Rs, EOM, 0.5),
@@ -319,6 +333,32 @@ def main() -> None:
     for name, ts in times.items():
         lo, med = min(ts), statistics.median(ts)
         print(f"{name:38s} {lo:8.1f} {med:8.1f} {lo / gmin:8.2f} {med / gmed:8.2f}")
+    floor(times, gmin)
+
+
+TARGET_RATIO = 200.0 / 86.0  # issue #29: robust_step <= 200 ns where geometric_step took 84-88
+
+
+def floor(times: dict[str, list[float]], gmin: float) -> None:
+    """Print whether the target is met and, if not, what stands in its way, from this run."""
+    best = {k: min(v) for k, v in times.items()}
+    rsb = best["robust_step (RSB)"]
+    nominal = best["robust_step, no Δν (nominal BLF)"]
+    lumped = best["robust_step, lumped ρ (no ρ_q factors)"]
+    trig = best["  4 x (arccos + cos) of the eig solves"]
+    target = TARGET_RATIO * gmin
+    print(f"\ntarget: robust_step <= 200 ns at geometric_step's 86 ns, i.e. <= {TARGET_RATIO:.2f}"
+          f" x geometric_step = {target:.0f} ns in this run; measured {rsb:.0f} ns "
+          f"({rsb / gmin:.2f}x): {'met' if rsb <= target else 'NOT met'}")
+    if rsb > target:
+        print(f"  why: the law without its robust input (nominal BLF, the same step with ρ = 0) "
+              f"already costs {nominal:.0f} ns ({nominal / gmin:.2f}x), the lumped ρ form (no "
+              f"ρ_q factors) {lumped:.0f} ns; the thesis form's ρ_q factors add "
+              f"{rsb - lumped:.0f} ns, of which the arccos and cos of their four symmetric 3x3 "
+              f"eigen-solves (λ_min(J̄(q)), ‖C_k(q, q̇)‖₂, k = 0..2: functions of the state, "
+              f"not constant per flight) are {trig:.0f} ns alone.  A step that keeps the law's "
+              f"numbers bit for bit costs at least nominal + that = {nominal + trig:.0f} ns "
+              f"({(nominal + trig) / gmin:.2f}x).")
 
 
 if __name__ == "__main__":
