@@ -7,7 +7,14 @@ random tilts, rates and position errors, a circle reference, ``t`` advancing 1 m
   ``geometric_step`` (the reference cost),
 * each helper ``robust_step`` calls, alone, on the inputs it sees there (rotation and Euler
   angles, the ρ_q factors and their eigen-solves, the command-filter transition, the attitude
-  error and its rate, ``W`` and its inverse, the desired attitude, the attitude model).
+  error and its rate, ``W`` and its inverse, the desired attitude, the attitude model),
+* ``robust_step`` with parts switched off through its parameters (``E_q = 0``: no ``ΔC``
+  norms; the lumped ρ form: no ρ_q factors; ``robust = 0``: no Δν at all, the nominal BLF),
+  whose differences to the full step are those parts' cost inside it.
+
+It ends with the target (``robust_step`` ≤ 200 ns, i.e. 2.33x the 86 ns ``geometric_step`` of
+the issue) met or not and, if not, the floor of a bit-identical step from this run's numbers:
+the nominal law plus the four eigen-solves of ρ_q's factors.
 
 Repeats are interleaved (every variant once per round), and the min and median over rounds of
 the ns per call are printed, with every variant's ratio to ``geometric_step`` of the same run.
@@ -173,14 +180,15 @@ def loop_norm2(n, Ms):
 
 
 @njit
-def loop_eig_trig(n, X):
-    """The transcendental part of four ``_sym3_eig`` solves (ρ_q's ``λ_min(J̄)`` and three
-    ``‖C_k‖₂``): an ``arccos`` and a ``cos`` each, on arguments in [-1, 1]."""
+def loop_eig_solves(n, Js, Cs):
+    """The four symmetric eigen-solves of ρ_q's factors on the step's own matrices:
+    ``λ_min(J̄(q))`` and ``‖C_k(q, q̇)‖₂ = √λ_max(C_kᵀC_k)``, k = 0..2."""
     acc = 0.0
     for i in range(n):
-        for a in range(4):
-            x = X[(i + a) % X.shape[0]]
-            acc += np.cos(np.arccos(x) / 3.0 + 2.0 * np.pi / 3.0 * (a & 1))
+        k = i % Js.shape[0]
+        acc += sym3_eig_min(Js[k])
+        for a in range(3):
+            acc += matrix_norm2(Cs[k, a])
     return acc
 
 
@@ -258,10 +266,10 @@ def main() -> None:
         euler_rates(E[k, 0], E[k, 1], Y[k, L.QX_W0:L.QX_W0 + 3], QD[k])
     inertia = cp[rb._JBAR:rb._JBAR + 3].copy()
     Js = np.zeros((M, 3, 3))
-    Cs = np.zeros((3, 3))
+    Cm = np.zeros((3, 3))
     for k in range(M):
         attitude_el_model_sc(np.sin(E[k, 0]), np.cos(E[k, 0]), np.sin(E[k, 1]), np.cos(E[k, 1]),
-                             QD[k], inertia, Js[k], Cs)
+                             QD[k], inertia, Js[k], Cm)
     F = np.array([[0.3, -0.2, cfg.total_mass() * 9.81]]) + np.random.default_rng(1).normal(
         0.0, 0.5, (M, 3))
     RDs = np.zeros((M, 3, 3))
@@ -271,7 +279,11 @@ def main() -> None:
         rot_to_euler(RDs[k], ED[k])
     EOM = np.random.default_rng(2).normal(0.0, 0.2, (M, 3))
     E_q = float(cp[rb._EQ])
-    X = np.random.default_rng(3).uniform(-1.0, 1.0, M)
+    Cs = np.zeros((M, 3, 3, 3))  # the unit Coriolis matrices C_k the step takes norms of
+    for k in range(M):
+        sc = np.sin(E[k, 0]), np.cos(E[k, 0]), np.sin(E[k, 1]), np.cos(E[k, 1])
+        for a in range(3):
+            unit_coriolis_sc(*sc, QD[k], a, Cs[k, a])
     u, e = np.zeros(L.QU_N), np.zeros(L.QE_N)
 
     def rsb():
@@ -309,8 +321,8 @@ def main() -> None:
         "  sym3_eig_min(J)": lambda: loop_eig_min(n, Js),
         "  3 x unit_coriolis + matrix_norm2": lambda: loop_unit_coriolis_norms(n, E, QD),
         "  3 x unit_coriolis": lambda: loop_unit_coriolis(n, E, QD),
-        "  3 x matrix_norm2": lambda: loop_norm2(n, Js),
-        "  4 x (arccos + cos) of the eig solves": lambda: loop_eig_trig(n, X),
+        "  3 x matrix_norm2 (of C_k)": lambda: loop_norm2(n, Cs.reshape(-1, 3, 3)),
+        "  the 4 eigen-solves (λ_min J, 3 norms)": lambda: loop_eig_solves(n, Js, Cs),
         "command_filter_transition": lambda: loop_filter(n, float(cp[rb._FW]),
                                                          float(cp[rb._FZ]), 1e-3),
         "attitude_error(_rate)_scaled": lambda: loop_att_err(n, RDs, Rs, EOM, 0.5),
@@ -345,7 +357,7 @@ def floor(times: dict[str, list[float]], gmin: float) -> None:
     rsb = best["robust_step (RSB)"]
     nominal = best["robust_step, no Δν (nominal BLF)"]
     lumped = best["robust_step, lumped ρ (no ρ_q factors)"]
-    trig = best["  4 x (arccos + cos) of the eig solves"]
+    eig = best["  the 4 eigen-solves (λ_min J, 3 norms)"]
     target = TARGET_RATIO * gmin
     print(f"\ntarget: robust_step <= 200 ns at geometric_step's 86 ns, i.e. <= {TARGET_RATIO:.2f}"
           f" x geometric_step = {target:.0f} ns in this run; measured {rsb:.0f} ns "
@@ -354,11 +366,12 @@ def floor(times: dict[str, list[float]], gmin: float) -> None:
         print(f"  why: the law without its robust input (nominal BLF, the same step with ρ = 0) "
               f"already costs {nominal:.0f} ns ({nominal / gmin:.2f}x), the lumped ρ form (no "
               f"ρ_q factors) {lumped:.0f} ns; the thesis form's ρ_q factors add "
-              f"{rsb - lumped:.0f} ns, of which the arccos and cos of their four symmetric 3x3 "
-              f"eigen-solves (λ_min(J̄(q)), ‖C_k(q, q̇)‖₂, k = 0..2: functions of the state, "
-              f"not constant per flight) are {trig:.0f} ns alone.  A step that keeps the law's "
-              f"numbers bit for bit costs at least nominal + that = {nominal + trig:.0f} ns "
-              f"({(nominal + trig) / gmin:.2f}x).")
+              f"{rsb - lumped:.0f} ns, of which their four symmetric 3x3 eigen-solves "
+              f"(λ_min(J̄(q)) and ‖C_k(q, q̇)‖₂, k = 0..2: functions of the state, not constant "
+              f"per flight; each an arccos and a cos) are {eig:.0f} ns alone.  A step that keeps "
+              f"the law's numbers bit for bit costs at least nominal + those = "
+              f"{nominal + eig:.0f} ns ({(nominal + eig) / gmin:.2f}x), "
+              f"{'above' if nominal + eig > target else 'below'} the target.")
 
 
 if __name__ == "__main__":
