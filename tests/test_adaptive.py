@@ -12,6 +12,7 @@ from blfquad.analysis.assumptions import adaptive_obligations, check_assumptions
 from blfquad.config import merge
 from blfquad.controllers import registry
 from blfquad.controllers.robust import (
+    ROBUST_MEMORY,
     FullStateBLFAdaptiveController,
     FullStateBLFController,
     RobustGains,
@@ -122,7 +123,7 @@ def test_adaptation_reads_a_memory_of_the_right_shape():
     c = RSBAdaptiveController()
     with pytest.raises(RuntimeError, match="no update"):
         c.adaptation()
-    with pytest.raises(ValueError, match=r"shape \(24,\), got \(8,\)"):
+    with pytest.raises(ValueError, match=rf"shape \({ROBUST_MEMORY.n},\), got \(8,\)"):
         c.adaptation(np.zeros(8))
 
 
@@ -172,7 +173,7 @@ def test_a_flight_returns_the_controller_memory_alone_and_in_a_batch():
               duration=2.0)
     alone = simulate(**kw).controller_memory
     batch = [r.controller_memory for r in simulate_many([kw, kw])]  # the parallel kernel
-    assert alone.shape == (24,) and alone[0] == 1.0  # initialised
+    assert alone.shape == (ROBUST_MEMORY.n,) and alone[0] == 1.0  # initialised
     for m in batch:
         assert_array_equal(m, alone)
 

@@ -15,7 +15,16 @@ from blfquad import layout as L
 from blfquad.controllers import design as D
 
 # the law's memory layout (private to robust.py; a test may read it to set the filter state)
-from blfquad.controllers.robust import _M_F, _M_INIT, _M_T, _M_U, MODE_RSB, RobustGains, robust_step
+from blfquad.controllers.robust import (
+    _M_F,
+    _M_INIT,
+    _M_T,
+    _M_U,
+    MODE_RSB,
+    ROBUST_MEMORY,
+    RobustGains,
+    robust_step,
+)
 from blfquad.models.quadrotor import GRAVITY, load_vehicle, pack_quadrotor, quadrotor_deriv
 
 VEH = load_vehicle("pelican")
@@ -41,7 +50,7 @@ def _law_jacobian(g: RobustGains, hp: D.HoverPoint, fc: int):
         y[0], y[2], y[3] = p, hp.z, v
         y[6], y[8] = math.cos(th / 2), math.sin(th / 2)  # pitch θ about body y
         y[11] = om
-        mem = np.zeros(24)
+        mem = np.zeros(ROBUST_MEMORY.n)
         mem[_M_INIT], mem[_M_T] = 1.0, t - dt
         mem[_M_F + 2], mem[_M_F + 3], mem[_M_U + 1] = x1, x2, uf
         r = np.zeros(L.QR_N)
@@ -76,7 +85,7 @@ def test_z_law_linearisation_matches_compiled_law():
     def thrust(dz, dv):
         y = np.zeros(L.QY_N)
         y[2], y[5], y[6] = hp.z + dz, dv, 1.0
-        mem = np.zeros(24)
+        mem = np.zeros(ROBUST_MEMORY.n)
         u, e = np.zeros(4), np.zeros(6)
         robust_step(0.0, y, np.zeros(L.QR_N), cp, mem, u, e)
         return u[0]

@@ -119,7 +119,9 @@ def _random_states(n, seed):
 
 def test_the_funnel_block_comes_after_the_existing_parameters():
     assert (R._MODE, R._SATF) == (0, 41)
-    assert R._FUN == R._SGQ + 1 and R._FUN_END == R._NP  # after the adaptive block
+    assert R._FUN == R._SGQ + 1  # after the adaptive block
+    # then only the block pack() derives (issue #29)
+    assert R._FUN_END == R._DI and R._DI + 3 == R._NP
     assert RSBController().params().shape == RSBFunnelController().params().shape
     assert RSBController().params()[R._FUN] == 0.0 and RSBFunnelController().params()[R._FUN] == 1.0
 

@@ -198,6 +198,7 @@ _GAP, _SGP, _GAQ, _SGQ = ROBUST_PARAMS.offsets("gamma_p", "sigma_p", "gamma_q", 
 _FUN, _FBETA = ROBUST_PARAMS.offsets("funnel", "funnel_beta")
 _FSCHP, _FSCHQ = ROBUST_PARAMS.offsets("schedule_p", "schedule_q")
 _DI = ROBUST_PARAMS.offset("delta_inertia")
+_FUN_END = _DI  # the funnel block ends where the derived block begins
 _NP = ROBUST_PARAMS.n
 _V = L.QX_V0  # first velocity entry of the measurement
 
@@ -550,7 +551,14 @@ def _advance_filter(mem, wf, zf, dt):
 
 @njit(cache=True)
 def robust_step(t, y, r, cp, mem, u, e):
-    """RSB / SMC / full-state BLF step (engine controller signature; see module docstring)."""
+    """RSB / SMC / full-state BLF step (engine controller signature; see module docstring).
+
+    ``cp`` must hold at least ``ROBUST_PARAMS.n`` and ``mem`` ``ROBUST_MEMORY.n`` numbers
+    (``ValueError`` otherwise: compiled code does not check its indices, and a short memory
+    would be written past its end)."""
+    if cp.shape[0] < _NP or mem.shape[0] < _NMEM:
+        raise ValueError("robust_step: cp or mem is shorter than ROBUST_PARAMS.n or "
+                         "ROBUST_MEMORY.n (blfquad.controllers.robust)")
     # the body takes its arrays borrowed: no atomic reference counts in it (sim.scratch.borrowed)
     _robust_body(t, borrowed(y), borrowed(r), borrowed(cp), borrowed(mem), borrowed(u),
                  borrowed(e))
