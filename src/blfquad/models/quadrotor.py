@@ -51,6 +51,7 @@ from .. import layout as L
 from ..config import ConfigError, StrictModel, load_toml
 from ..constants import GRAVITY
 from ..rotations import quat_to_rot_scalars
+from ..sim.scratch import borrowed
 from .base import Plant
 from .rotors import ALLOCATIONS
 from .turbulence import turbulence_at
@@ -465,6 +466,12 @@ _P, _V, _Q, _W, _RO = L.QX_P0, L.QX_V0, L.QX_Q0, L.QX_W0, L.QX_ROTOR0
 @njit(cache=True)
 def quadrotor_deriv(t, x, w_cmd, pp, out):
     """State derivative of the quadrotor (engine ``deriv`` signature; docs in module header)."""
+    _quadrotor_deriv_body(t, borrowed(x), borrowed(w_cmd), borrowed(pp), borrowed(out))
+
+
+@njit(cache=True)
+def _quadrotor_deriv_body(t, x, w_cmd, pp, out):
+    """:func:`quadrotor_deriv` on arrays that are not reference-counted (``sim.scratch``)."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_to_rot_scalars(x[_Q], x[_Q + 1], x[_Q + 2],
                                                                       x[_Q + 3])
     wx, wy, wz = x[_W], x[_W + 1], x[_W + 2]
