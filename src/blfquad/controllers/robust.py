@@ -534,7 +534,9 @@ def _inner_z2(consistent, z, zdot, lam, qdot, qd_dot):
 def _advance_filter(mem, wf, zf, dt):
     """Advance the command filter's states in ``mem`` over ``dt > 0`` with the inputs held
     since the last step.  ``Φ(dt)`` is kept in ``mem`` with its ``dt`` and recomputed only when
-    the interval changes: at a fixed control rate once per flight, the same numbers."""
+    the interval changes: at a fixed control rate once per flight, the same numbers.  (The key
+    is the interval alone: a memory serves one parameter vector, as every flight gets a fresh
+    one from ``initial_memory()``.)"""
     if dt != mem[_M_FDT]:  # a new interval (the first, or a changed rate)
         Phi = carray(stack_f64(4), (2, 2))
         command_filter_transition(wf, zf, dt, Phi)
