@@ -411,6 +411,43 @@ def test_a_read_only_installation_caches_compiled_code_in_a_user_folder(tmp_path
     assert _cache.choose_cache_dir(tmp_path) is None  # writable: Numba's default, beside it
 
 
+@pytest.mark.parametrize("user_dir", [False, True])
+def test_a_cache_compiled_against_another_layout_is_dropped(tmp_path, monkeypatch, user_dir):
+    """Numba checks a cached function against its own file only; the layout's offsets it froze
+    in are another file's: a changed ``layout.py`` must drop the cache (and only then)."""
+    from numba.core.caching import UserProvidedCacheLocator
+
+    from blfquad import _cache
+
+    pkg = tmp_path / "pkg"
+    (pkg / "models").mkdir(parents=True)
+    (pkg / "layout.py").write_text("QP_N = 77\n")
+    (pkg / "models" / "plant.py").write_text("")
+    cache = tmp_path / "numba"
+    if user_dir:
+        monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
+        py = pkg / "models" / "plant.py"
+        assert _cache.cache_subpath(py) == UserProvidedCacheLocator.get_suitable_cache_subpath(
+            str(py))
+        folder = cache / _cache.cache_subpath(py)
+    else:
+        monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+        folder = pkg / "models" / "__pycache__"
+    folder.mkdir(parents=True)
+    files = [folder / "plant.deriv-10.py311.nbi", folder / "plant.deriv-10.py311.1.nbc"]
+    other = folder / "unrelated.txt"
+    for f in (*files, other):
+        f.write_text("x")
+    assert _cache.drop_stale(pkg) == 2  # no stamp yet: the cache may predate the stamps
+    assert not any(f.exists() for f in files) and other.exists()
+    for f in files:
+        f.write_text("x")
+    assert _cache.drop_stale(pkg) == 0 and all(f.exists() for f in files)  # same layout: kept
+    (pkg / "layout.py").write_text("QP_N = 81\n")
+    assert _cache.drop_stale(pkg) == 2 and not any(f.exists() for f in files)
+    assert _cache.drop_stale(pkg) == 0
+
+
 def test_ctrl_c_while_the_command_imports_its_modules_is_exit_130_one_line(tmp_path):
     """``import blfquad`` is light (the API loads on first use), so the heavy imports (Numba, the
     compiled modules) happen inside ``main``, which turns Ctrl-C into one line and exit 130."""

@@ -1,11 +1,13 @@
 """Where Numba keeps blfquad's compiled code: beside the sources when they are writable (the
-default), else in a user cache folder, so a read-only installation still imports and caches.
+default), else in a user cache folder, so a read-only installation still imports and caches;
+and dropping that code when the packed layouts it froze in have changed.
 
 Runs before any compiled module is imported (Numba reads ``NUMBA_CACHE_DIR`` when it loads).
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import warnings
 from pathlib import Path
@@ -28,11 +30,62 @@ def choose_cache_dir(package: Path = PACKAGE) -> Path | None:
 
 
 def configure() -> None:
-    """Point Numba at :func:`choose_cache_dir` if needed, and say where (once, as a warning)."""
+    """Point Numba at :func:`choose_cache_dir` if needed, and say where (once, as a warning);
+    then :func:`drop_stale`."""
     folder = choose_cache_dir()
-    if folder is None:
-        return
-    folder.mkdir(parents=True, exist_ok=True)
-    os.environ["NUMBA_CACHE_DIR"] = str(folder)
-    warnings.warn(f"blfquad's installation folder {PACKAGE} is not writable: compiled code is "
-                  f"cached in {folder} (set NUMBA_CACHE_DIR to choose another)", stacklevel=2)
+    if folder is not None:
+        folder.mkdir(parents=True, exist_ok=True)
+        os.environ["NUMBA_CACHE_DIR"] = str(folder)
+        warnings.warn(f"blfquad's installation folder {PACKAGE} is not writable: compiled code "
+                      f"is cached in {folder} (set NUMBA_CACHE_DIR to choose another)",
+                      stacklevel=2)
+    drop_stale()
+
+
+def cache_subpath(py_file: str | Path) -> str:
+    """The folder under ``NUMBA_CACHE_DIR`` where Numba caches a source's functions: its
+    folder's name and the SHA-1 of its absolute path (as
+    ``numba.core.caching.UserProvidedCacheLocator.get_suitable_cache_subpath``, which a test
+    compares with; written here so that ``import blfquad`` does not import Numba)."""
+    folder = os.path.dirname(os.path.abspath(py_file))
+    return f"{os.path.split(folder)[-1]}_{hashlib.sha1(folder.encode()).hexdigest()}"
+
+
+def _cache_files(package: Path, cache_dir: str | None):
+    """blfquad's cached compiled code (``*.nbi``, ``*.nbc``): beside each source in
+    ``__pycache__``, or where Numba puts a source's under ``cache_dir``."""
+    for py in package.rglob("*.py"):
+        folder = (Path(cache_dir) / cache_subpath(py) if cache_dir
+                  else py.parent / "__pycache__")
+        for pattern in (f"{py.stem}.*.nbi", f"{py.stem}.*.nbc"):
+            yield from folder.glob(pattern)
+
+
+def drop_stale(package: Path = PACKAGE) -> int:
+    """Remove blfquad's cached compiled code if ``layout.py`` changed since it was cached; return
+    how many files were removed.
+
+    Numba checks a cached function against its own source file only, but the offsets of the
+    packed vectors (:mod:`blfquad.layout`) are module constants it froze into the code: after an
+    edit or a ``git pull`` that changes ``layout.py`` alone, a cached plant or law would read
+    the old offsets.  A stamp of ``layout.py`` (SHA-256) beside the cache says which layout the
+    cache was compiled against; a cache without a stamp is dropped too (it may be older than the
+    stamps).  Folders that cannot be written are left alone.
+    """
+    cache_dir = os.environ.get("NUMBA_CACHE_DIR") or None
+    stamp_dir = Path(cache_dir) if cache_dir else package / "__pycache__"
+    stamp = stamp_dir / "blfquad-layout.sha256"
+    try:
+        want = hashlib.sha256((package / "layout.py").read_bytes()).hexdigest()
+        have = stamp.read_text().strip() if stamp.exists() else None
+        if have == want:
+            return 0
+        removed = 0
+        for f in _cache_files(package, cache_dir):
+            f.unlink(missing_ok=True)
+            removed += 1
+        stamp_dir.mkdir(parents=True, exist_ok=True)
+        stamp.write_text(want + "\n")
+        return removed
+    except OSError:  # a read-only installation with a read-only cache: nothing to keep current
+        return 0
