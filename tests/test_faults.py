@@ -57,6 +57,30 @@ def test_a_lost_rotor_uncontrolled_rolls_yaws_and_crashes_never_nan(pelican):
     assert np.all(np.abs(res.x[res.t < 0.2, 10:13]) < 1e-9)  # nothing before the fault
 
 
+def test_a_stuck_rotor_is_driven_to_its_speed_whatever_its_command(pelican):
+    cfg = pelican.config
+    assert cfg.rotor_stuck == (-1.0, -1.0, -1.0, -1.0)
+    x = pelican.hover_state((0, 0, 1))
+    w = x[L.QX_ROTOR].copy()
+    speed = 0.8 * w[1]
+    stuck = QuadrotorPlant(cfg.with_rotor_stuck(1, speed))
+    np.testing.assert_array_equal(pack_quadrotor(stuck.config)[L.QP_ROTOR_STUCK],
+                                  [-1, speed, -1, -1])
+    for cmd in (w, 1.2 * w, 0.5 * w):  # any command: rotor 1 behaves as if commanded `speed`
+        as_if = cmd.copy()
+        as_if[1] = speed
+        np.testing.assert_array_equal(stuck.derivative(0.0, x, cmd),
+                                      pelican.derivative(0.0, x, as_if))
+    assert stuck.derivative(0.0, x, w)[L.QX_ROTOR][1] < 0.0  # spinning down to `speed`
+    free = QuadrotorPlant(cfg.with_rotor_stuck(1, speed).with_rotor_stuck(1, -1.0))
+    np.testing.assert_array_equal(free.derivative(0.0, x, 1.2 * w),
+                                  pelican.derivative(0.0, x, 1.2 * w))
+    for index, value in ((4, speed), (0, cfg.max_rot_velocity * 1.01), (0, float("nan")),
+                         (0, -0.5)):
+        with pytest.raises(ValueError, match="rotor"):
+            cfg.with_rotor_stuck(index, value)
+
+
 # --- faults in a mission file -----------------------------------------------------------------
 SHORT = {"duration": 6.0, "controllers": ["rsb"]}
 
@@ -197,6 +221,33 @@ def test_sensor_faults_reach_a_tray_missions_sensors():
     np.testing.assert_array_equal(onboard.dropouts, [1, 3.0, 3.5])
 
 
+def test_a_rotor_stuck_at_full_speed_in_a_mission_ends_in_a_reported_outcome():
+    w_max = load_mission("pipe", SHORT).vehicle.max_rot_velocity
+    report = _fly([{"kind": "stuck_rotor", "index": 2, "speed": w_max, "time": 2.0}])
+    res = report.flights[0].result
+    assert res.outcome.kind is not OutcomeKind.COMPLETED
+    assert np.all(np.isfinite(res.x)) and str(res.outcome)
+    after = res.t > 2.5
+    assert np.allclose(res.x[after, L.QX_ROTOR.start + 2], w_max, rtol=1e-3)
+
+
+def test_a_stuck_speed_outside_the_vehicles_range_is_refused_before_flying():
+    with pytest.raises(ConfigError, match=r"faults\[0\]\.speed.*rad/s"):
+        _ = load_mission("pipe", {**SHORT, "faults": [
+            {"kind": "stuck_rotor", "index": 0, "speed": 1e5, "time": 1.0}]}).events
+
+
+@pytest.mark.parametrize("name, changes", [
+    ("pipe", {"faults": [{"kind": "rotor", "index": 0, "efficiency": 0.5, "time": 6.0}]}),
+    ("pipe", {"faults": [{"kind": "force", "time": 9.0, "duration": 1.0, "vector": [1, 0, 0]}]}),
+    ("tray", {"duration": 10.0, "faults": [{"kind": "mocap_dropout", "time": 12.0,
+                                            "duration": 0.5}]}),
+])
+def test_a_fault_at_or_after_the_missions_end_is_refused(name, changes):
+    with pytest.raises(ConfigError, match=r"faults\[0\]\.time.*mission's end"):
+        load_mission(name, {**SHORT, **changes} if name == "pipe" else changes)
+
+
 def test_a_mission_with_a_dropout_flies_to_a_reported_outcome():
     report = _fly([{"kind": "mocap_dropout", "time": 2.0, "duration": 0.5}])
     f = report.flights[0]
@@ -239,3 +290,47 @@ def test_a_campaign_fault_without_a_scenario_fault_needs_its_time():
     with pytest.raises(ConfigError, match="fault.rotor_efficiency"):
         load_campaign("pipe", vary={"fault.rotor_efficiency": _fixed(1.5),
                                     "fault.rotor_time": _fixed(1.0)})
+
+
+def test_a_campaign_varies_the_stuck_rotor_force_and_imu_bias_faults():
+    from blfquad.campaigns.flight import Flyer
+    from blfquad.campaigns.spec import load_campaign, run_seed
+
+    c = load_campaign("pipe", changes={"runs": 1, "controllers": ["rsb"]},
+                      overrides={"duration": 4.0}, vary={
+                          "fault.stuck_speed": {"dist": "uniform", "low": 500.0, "high": 600.0},
+                          "fault.stuck_time": _fixed(1.0),
+                          "fault.stuck_index": {"dist": "choice", "values": [3]},
+                          "fault.force_time": _fixed(2.0),
+                          "fault.force_duration": _fixed(0.5),
+                          "fault.force_y": _fixed(-1.5)})
+    flyer = Flyer(c)
+    setup = flyer.setup(run_seed(c.spec.seed, 0))
+    speed = setup.values["fault.stuck_speed"]
+    evs = {e.label: e for e in setup.kwargs["events"] if e.kind == "fault"}
+    stuck = next(e for label, e in evs.items() if label.startswith("rotor 3 stuck"))
+    assert stuck.time == 1.0
+    assert stuck.apply(flyer.mission.vehicle).rotor_stuck == (-1.0, -1.0, -1.0, speed)
+    on = evs["force fault on"]
+    assert (on.time, evs["force fault off"].time) == (2.0, 2.5)
+    np.testing.assert_array_equal(on.apply(flyer.mission.vehicle).force_ext, [0.0, -1.5, 0.0])
+    # the IMU bias of an onboard tray mission, its sensor's
+    t = load_campaign("tray", changes={"runs": 1, "controllers": ["fsblf"]},
+                      overrides={"architecture": "onboard", "duration": 6.0}, vary={
+                          "fault.bias_time": _fixed(1.0), "fault.bias_z": _fixed(0.05)})
+    jumps = Flyer(t).setup(run_seed(t.spec.seed, 0)).kwargs["sensor"].imu.bias_jumps
+    assert [(j[0], j[1], tuple(j[2])) for j in jumps] == [(1.0, "gyro", (0.0, 0.0, 0.05))]
+
+
+def test_a_campaign_fault_time_is_checked_against_the_missions_end():
+    from blfquad.campaigns.spec import load_campaign
+
+    with pytest.raises(ConfigError, match=r"fault.rotor_time.*mission's end"):
+        load_campaign("pipe", overrides={"duration": 20.0}, vary={
+            "fault.rotor_efficiency": _fixed(0.5),
+            "fault.rotor_time": {"dist": "uniform", "low": 10.0, "high": 25.0}})
+    with pytest.raises(ConfigError, match=r"fault.force_x, y or z"):
+        load_campaign("pipe", vary={"fault.force_time": _fixed(1.0),
+                                    "fault.force_duration": _fixed(1.0)})
+    with pytest.raises(ConfigError, match="tray"):
+        load_campaign("pipe", vary={"fault.bias_time": _fixed(1.0), "fault.bias_x": _fixed(0.1)})

@@ -165,7 +165,7 @@ def test_existing_constants_keep_their_values():
     assert (L.QX_N, L.QY_N, L.QR_N, L.QU_N, L.QE_N) == (17, 13, 18, 4, 6)
     # QP_N 60 -> 73 and QA_N 35 -> 37: the identified models' options, appended (issue #25)
     # QP_N 73 -> 77: the turbulence table's header, appended (issue #26)
-    assert L.QP_N == 77 and L.QA_N == 37 and L.SAT_N == 4 and L.QG_N == 34 and L.QG_OFFSET_N == 17
+    assert L.QP_N == 81 and L.QA_N == 37 and L.SAT_N == 4 and L.QG_N == 34 and L.QG_OFFSET_N == 17
     assert (L.QP_I0, L.QP_IINV0, L.QP_RP0, L.QP_RD0, L.QP_WIND0, L.QP_F0, L.QP_T0, L.QP_COM0,
             L.QP_EFF0) == (4, 13, 31, 43, 47, 50, 53, 1, 56)
     assert L.QX_QUAT == slice(6, 10) and L.QR_YAW_ACC == 17 and L.QA_MODE == 34
@@ -240,7 +240,7 @@ def test_docs_list_every_layout():
 def test_c_struct_declares_every_float():
     text = L.QUAD_PARAMS.c_struct("quad_params_t")
     assert "float inertia[3][3];  /* kg m^2; inertia about the COM" in text
-    assert "sizeof(quad_params_t) == 77 * sizeof(float)" in text
+    assert "sizeof(quad_params_t) == 81 * sizeof(float)" in text
 
 
 @pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc) on this machine")

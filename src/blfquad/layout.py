@@ -432,6 +432,8 @@ QUAD_PARAMS = Layout("quadrotor.params", "quadrotor plant parameters (composite 
     Field("force_ext", 3, "N", "external force on the COM, world frame"),
     Field("torque_ext", 3, "N m", "external torque, body axes"),
     Field("rotor_eff", 4, "", "thrust efficiency of each rotor, 1 healthy, 0 lost (faults)"),
+    Field("rotor_stuck", 4, "rad/s", "speed a stuck rotor is driven to whatever its command; "
+          "-1: free (faults)"),
     # options of identified models (drone-models' Crazyflies); all 0 = off, the plain model
     Field("kf_lin", (), "N/(rad/s)", "thrust's linear term: thrust = kf w^2 + kf_lin w + kf_0"),
     Field("kf_0", (), "N", "thrust's constant term"),
@@ -476,6 +478,8 @@ QP_I0, QP_IINV0, QP_RP0, QP_RD0 = QUAD_PARAMS.offsets("inertia", "inertia_inv", 
                                                       "rotor_dir")
 QP_WIND0, QP_F0, QP_T0, QP_COM0 = QUAD_PARAMS.offsets("wind", "force_ext", "torque_ext", "com")
 QP_EFF0 = QUAD_PARAMS.offset("rotor_eff")
+QP_ROTOR_STUCK = QUAD_PARAMS.slice("rotor_stuck")
+QP_STUCK0 = QUAD_PARAMS.offset("rotor_stuck")
 QP_KF_LIN = QUAD_PARAMS.offset("kf_lin")
 QP_KF_0 = QUAD_PARAMS.offset("kf_0")
 QP_TORQUE_POLY = QUAD_PARAMS.slice("torque_poly")

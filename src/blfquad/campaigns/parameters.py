@@ -75,6 +75,7 @@ def categorical(labels: tuple, unit: str, help: str, missions: tuple) -> Paramet
 
 _TRAY = ("tray",)
 _BOTH = ("waypoints", "tray")
+_BOTH = ("waypoints", "tray")
 #: the categories of ``turbulence.intensity``: none, then MIL-F-8785C's named levels
 TURBULENCE_LEVELS = ("none", "light", "moderate", "severe")
 
@@ -150,14 +151,31 @@ PARAMETERS: dict[str, Parameter] = {
     "motors.time_constant_scale": Parameter("1", "factor on the vehicle's motor time constants "
                                             "(up and down)", 0.0, low_open=True),
     "fault.rotor_efficiency": Parameter("1", "thrust left to the faulty rotor from "
-                                        "fault.rotor_time on (1 healthy, 0 lost)", 0.0, 1.0),
-    "fault.rotor_time": Parameter("s", "time of the rotor fault", 0.0),
+                                        "fault.rotor_time on (1 healthy, 0 lost)", 0.0, 1.0,
+                                        missions=_BOTH),
+    "fault.rotor_time": Parameter("s", "time of the rotor fault", 0.0, missions=_BOTH),
     "fault.rotor_index": Parameter("1", "the faulty rotor, 0..3 (default 0; an integer: "
-                                   "choice:0,1,2,3)", 0.0, 3.0),
+                                   "choice:0,1,2,3)", 0.0, 3.0, missions=_BOTH),
+    "fault.stuck_speed": Parameter("rad/s", "speed the stuck rotor is driven to from "
+                                   "fault.stuck_time on, whatever its command", 0.0,
+                                   missions=_BOTH),
+    "fault.stuck_time": Parameter("s", "time the rotor sticks", 0.0, missions=_BOTH),
+    "fault.stuck_index": Parameter("1", "the stuck rotor, 0..3 (default 0; choice:0,1,2,3)",
+                                   0.0, 3.0, missions=_BOTH),
+    "fault.force_time": Parameter("s", "start of the external force step", 0.0, missions=_BOTH),
+    "fault.force_duration": Parameter("s", "duration of the external force step", 0.0,
+                                      low_open=True, missions=_BOTH),
+    **{f"fault.force_{a}": Parameter("N", f"world {a} component of the external force step",
+                                     missions=_BOTH) for a in "xyz"},
+    "fault.bias_time": Parameter("s", "time of the IMU bias jump (an onboard tray mission)", 0.0,
+                                 missions=_TRAY),
+    **{f"fault.bias_{a}": Parameter("rad/s or m/s²", f"body {a} component of the IMU bias jump "
+                                    f"(the fault's sensor: gyro unless the mission's says accel)",
+                                    missions=_TRAY) for a in "xyz"},
     "fault.dropout_time": Parameter("s", "start of the motion-capture dropout (the sensor "
-                                    "holds its last sample)", 0.0),
+                                    "holds its last sample)", 0.0, missions=_BOTH),
     "fault.dropout_duration": Parameter("s", "duration of the motion-capture dropout", 0.0,
-                                        low_open=True),
+                                        low_open=True, missions=_BOTH),
     "cable.length": Parameter("m", "cable length of the mission's cable payload", 0.0,
                               low_open=True),
     "cable.mass": Parameter("kg", "mass of the mission's cable payload", 0.0, low_open=True),
@@ -445,8 +463,9 @@ def run_overrides(values: dict, seed: int, mission=None) -> dict:
       (:func:`varied_turbulence`) the Dryden level (waypoint ``[wind]`` with ``kind =
       "dryden"``, tray ``[disturbance.turbulence]``); ``start.d*`` add to the start
       (waypoint ``[start] position/roll/pitch/yaw/velocity``, tray ``[start] offset`` and
-      angles); ``fault.*`` set the first rotor fault and mocap dropout of ``faults``
-      (:func:`varied_faults`); ``nominal.inertia_scale`` scales ``nominal.inertia``;
+      angles); ``fault.*`` set the first fault of each kind in ``faults`` (rotor, stuck
+      rotor, force, IMU bias, mocap dropout; :func:`varied_faults`); ``nominal.inertia_scale``
+      scales ``nominal.inertia``;
       ``robust.eps_p``/``eps_q`` set ``gains.<law>.eps_p``/``eps_q`` of every robust law (a
       law's own ``gains.<law>.eps_p`` wins); ``law.rate`` is ``rates.control`` under the tray's
       architecture ``mocap`` and ``onboard.control_rate`` under ``onboard``.
@@ -479,8 +498,15 @@ def run_overrides(values: dict, seed: int, mission=None) -> dict:
                    else _waypoint_physics(values, mission))
     if kind != "tray":
         merge_into(out, _waypoint_transforms(values, mission))
+    faults = [n for n in values if n.startswith("fault.")]
+    if faults:
+        if mission is None:
+            raise ValueError(f"{faults[0]}: a run's faults are written over its mission's "
+                             f"(none given)")
+        out["faults"] = [f.model_dump(exclude_none=True)
+                         for f in varied_faults(mission.spec.faults, values)]
     for name, v in values.items():
-        if name in physics or (kind != "tray" and name in _TRANSFORMS):
+        if name in physics or name in faults or (kind != "tray" and name in _TRANSFORMS):
             continue
         if name.startswith("gains."):
             _, ctrl, key = name.split(".", 2)
@@ -507,9 +533,8 @@ def run_overrides(values: dict, seed: int, mission=None) -> dict:
 
 
 #: the waypoint-mission parameters :func:`_waypoint_transforms` writes
-_TRANSFORMS = ("nominal.inertia_scale", "robust.eps_p", "robust.eps_q", "fault.rotor_efficiency",
-               "fault.rotor_time", "fault.rotor_index", "fault.dropout_time",
-               "fault.dropout_duration", "cable.length", "cable.mass")
+_TRANSFORMS = ("nominal.inertia_scale", "robust.eps_p", "robust.eps_q", "cable.length",
+               "cable.mass")
 
 
 def merge_into(out: dict, extra: dict) -> None:
@@ -539,24 +564,41 @@ def _key_value(name: str, v: float):
     return float(v)
 
 
+#: the faults campaign parameters set: (kind, parameter prefix, scalar fields, whether
+#: ``PREFIX{x,y,z}`` set the components of its ``vector``, the fields that have no default)
+FAULT_PARAMETERS = (
+    ("rotor", "fault.rotor_", ("index", "efficiency", "time"), False, ("efficiency", "time")),
+    ("stuck_rotor", "fault.stuck_", ("index", "speed", "time"), False, ("speed", "time")),
+    ("force", "fault.force_", ("time", "duration"), True, ("time", "duration")),
+    ("imu_bias", "fault.bias_", ("time",), True, ("time",)),
+    ("mocap_dropout", "fault.dropout_", ("time", "duration"), False, ("time", "duration")),
+)
+
+
 def varied_faults(faults, v: dict) -> list:
-    """The mission's ``faults`` with the sampled ``fault.*`` values of ``v``: the first rotor
-    fault's (or a new one on rotor 0) index, efficiency and time; the first mocap dropout's (or a
-    new one) time and duration."""
+    """The mission's ``faults`` with the sampled ``fault.*`` values of ``v``
+    (:data:`FAULT_PARAMETERS`): for each kind, the first such fault of the mission (or a new one:
+    on rotor 0, with a zero vector) with the sampled fields and vector components."""
     from ..scenarios.mission import Fault
 
     out = list(faults)
-    for kind, prefix, fields_ in (("rotor", "fault.rotor_", ("index", "efficiency", "time")),
-                                  ("mocap_dropout", "fault.dropout_", ("time", "duration"))):
+    for kind, prefix, fields_, vector, _ in FAULT_PARAMETERS:
         given = {f: v[prefix + f] for f in fields_ if prefix + f in v}
-        if not given:
+        axes = {i: v[prefix + a] for i, a in enumerate("xyz") if vector and prefix + a in v}
+        if not given and not axes:
             continue
         at = next((i for i, f in enumerate(out) if f.kind == kind), None)
-        base = (out[at].model_dump(exclude_none=True) if at is not None
-                else {"kind": kind, "index": 0} if kind == "rotor" else {"kind": kind})
+        base = (out[at].model_dump(exclude_none=True) if at is not None else {"kind": kind})
+        if at is None and "index" in fields_:
+            base["index"] = 0
+        if axes:
+            vec = list(base.get("vector", (0.0, 0.0, 0.0)))
+            for i, value in axes.items():
+                vec[i] = float(value)
+            given["vector"] = vec
         if "index" in given:
             if given["index"] != int(given["index"]):
-                raise ValueError(f"fault.rotor_index = {given['index']:g} must be 0, 1, 2 or 3 "
+                raise ValueError(f"{prefix}index = {given['index']:g} must be 0, 1, 2 or 3 "
                                  f"(vary it with choice:0,1,2,3)")
             given["index"] = int(given["index"])
         fault = Fault(**{**base, **given})
@@ -581,9 +623,6 @@ def _waypoint_transforms(values: dict, mission) -> dict:
 
         out["gains"] = {name: dict(eps) for name, cls in registry.QUADROTOR_CONTROLLERS.items()
                         if issubclass(cls, RobustLaw)}
-    if any(n.startswith("fault.") for n in values):
-        out["faults"] = [f.model_dump(exclude_none=True)
-                         for f in varied_faults(mission.spec.faults, values)]
     cable = {n.removeprefix("cable."): float(values[n]) for n in ("cable.length", "cable.mass")
              if n in values}
     if cable:

@@ -77,6 +77,7 @@ from ..config import (
 from .distributions import Distribution, Fixed
 from .parameters import (
     CATEGORICAL_GAINS,
+    FAULT_PARAMETERS,
     PARAMETERS,
     PAYLOAD_FIELDS,
     START_ANGLES,
@@ -350,6 +351,10 @@ class Campaign:
                 raise ConfigError(f"{where}: values in [{lo:g}, {hi:g}] {param.unit} are "
                                   f"possible, outside the domain {lb}{param.low:.6g}, "
                                   f"{param.high:.6g}{hb} {param.unit}{rule}")
+            if name.startswith("fault.") and name.endswith("_time") and hi >= m.spec.duration:
+                raise ConfigError(f"{where}: times up to {hi:g} s are possible, not before the "
+                                  f"mission's end (duration = {m.spec.duration:g} s): the fault "
+                                  f"would never happen in such a run")
             if name.startswith("gains."):
                 self._check_gain(name, lo, hi, where)
         self._check_conflicts()
@@ -517,12 +522,15 @@ class Campaign:
 
     def _check_faults(self) -> None:
         kinds = {f.kind for f in self.mission.spec.faults}
-        for kind, need in (("rotor", ("fault.rotor_efficiency", "fault.rotor_time")),
-                           ("mocap_dropout", ("fault.dropout_time", "fault.dropout_duration"))):
-            prefix = need[0].rsplit("_", 1)[0] + "_"
-            varied = [n for n in self.spec.vary if n.startswith(prefix)]
-            missing = [n for n in need if n not in self.spec.vary]
-            if varied and kind not in kinds and missing:
+        varies = set(self.spec.vary) | set(self.spec.design)
+        for kind, prefix, _, vector, need in FAULT_PARAMETERS:
+            varied = [n for n in varies if n.startswith(prefix)]
+            if not varied or kind in kinds:
+                continue
+            missing = [prefix + f for f in need if prefix + f not in varies]
+            if vector and not any(prefix + a in varies for a in "xyz"):
+                missing.append(f"{prefix}x, y or z")
+            if missing:
                 raise ConfigError(f"{self.source}: vary.{varied[0]}: the scenario has no "
                                   f"{kind!r} fault to take the other fields from; vary "
                                   f"{', '.join(missing)} too (a fixed value: NAME=VALUE)")

@@ -210,6 +210,9 @@ class QuadrotorConfig:
     #: thrust efficiency of each rotor (1 healthy, 0.8 a rotor that lost 20 % of its thrust,
     #: 0 a rotor gone): multiplies its thrust and hence its reaction torque
     rotor_efficiency: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    #: the speed (rad/s) each rotor is stuck at whatever its command (a stuck motor or ESC: its
+    #: own dynamics still drive it there), -1 a free rotor
+    rotor_stuck: tuple[float, float, float, float] = (-1.0, -1.0, -1.0, -1.0)
     #: the actuator stage's allocation: "clip" or "attitude-priority" (models.rotors.ALLOCATIONS)
     allocation: str = "clip"
     # --- options of identified models (drone-models' Crazyflies); the defaults are "off" and
@@ -330,6 +333,20 @@ class QuadrotorConfig:
         eff[int(index)] = float(efficiency)
         return dataclasses.replace(self, rotor_efficiency=(eff[0], eff[1], eff[2], eff[3]))
 
+    def with_rotor_stuck(self, index: int, speed: float) -> QuadrotorConfig:
+        """A copy whose rotor ``index`` (0..3) is stuck: driven to ``speed`` (rad/s, within the
+        rotors' ``[min_rot_velocity, max_rot_velocity]``) whatever it is commanded (a stuck
+        motor or ESC fault); ``speed = -1`` frees it again."""
+        if isinstance(index, bool) or int(index) != index or not 0 <= index <= 3:
+            raise ValueError(f"rotor index must be 0, 1, 2 or 3, got {index!r}")
+        lo, hi = self.min_rot_velocity, self.max_rot_velocity
+        if speed != -1.0 and not (np.isfinite(speed) and lo <= speed <= hi):
+            raise ValueError(f"stuck rotor speed must be within [{lo:g}, {hi:g}] rad/s (or -1: "
+                             f"free), got {speed!r}")
+        stuck = list(self.rotor_stuck)
+        stuck[int(index)] = float(speed)
+        return dataclasses.replace(self, rotor_stuck=(stuck[0], stuck[1], stuck[2], stuck[3]))
+
     def with_external(self, force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0)) -> QuadrotorConfig:
         """A copy with an external force (world, N) and torque (body, N·m)."""
         return dataclasses.replace(
@@ -443,6 +460,7 @@ def pack_quadrotor(cfg: QuadrotorConfig) -> np.ndarray:
     pp[L.QP_FORCE_EXT] = cfg.force_ext
     pp[L.QP_TORQUE_EXT] = cfg.torque_ext
     pp[L.QP_ROTOR_EFF] = cfg.rotor_efficiency
+    pp[L.QP_ROTOR_STUCK] = cfg.rotor_stuck
     pp[L.QP_KF_LIN] = cfg.thrust_linear
     pp[L.QP_KF_0] = cfg.thrust_offset
     if cfg.reaction_torque is not None:
@@ -495,6 +513,8 @@ def quadrotor_deriv(t, x, w_cmd, pp, out):
     w_ref = pp[L.QP_W_REF]
     for i in range(4):
         c = min(max(w_cmd[i], w_lo), w_hi)
+        if pp[L.QP_STUCK0 + i] >= 0.0:  # a stuck rotor ignores its command
+            c = pp[L.QP_STUCK0 + i]
         w = x[_RO + i]
         if c > w:
             tau = pp[L.QP_TAU_UP]

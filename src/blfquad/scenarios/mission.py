@@ -219,6 +219,7 @@ class Gust(StrictModel):
 #: the faults a ``[[faults]]`` table may declare, and the fields each one needs
 FAULT_FIELDS = {
     "rotor": ("time", "index", "efficiency"),        # rotor `index` keeps `efficiency` of thrust
+    "stuck_rotor": ("time", "index", "speed"),       # rotor `index` driven to `speed` rad/s
     "gust": ("time", "duration", "vector"),          # wind step, m/s (world), added for `duration`
     "force": ("time", "duration", "vector"),         # external force step, N (world)
     "mocap_dropout": ("time", "duration"),           # no new pose for `duration`
@@ -229,18 +230,19 @@ FAULT_FIELDS = {
 class Fault(StrictModel):
     """One ``[[faults]]`` entry: ``kind`` and the fields :data:`FAULT_FIELDS` names for it."""
 
-    kind: Literal["rotor", "gust", "force", "mocap_dropout", "imu_bias"]
+    kind: Literal["rotor", "stuck_rotor", "gust", "force", "mocap_dropout", "imu_bias"]
     time: float = Field(ge=0)
     duration: float | None = Field(None, gt=0)
     index: int | None = Field(None, ge=0, le=3)
     efficiency: float | None = Field(None, ge=0, le=1)
+    speed: float | None = Field(None, ge=0)  # stuck_rotor only, rad/s (the plant checks its range)
     vector: Vec3 | None = None
     sensor: Literal["gyro", "accel"] | None = None  # imu_bias only; default "gyro"
 
     @model_validator(mode="after")
     def _fields(self):
         _kind_fields(self, "fault", FAULT_FIELDS[self.kind],
-                     ("duration", "index", "efficiency", "vector"))
+                     ("duration", "index", "efficiency", "speed", "vector"))
         if self.sensor is not None and self.kind != "imu_bias":
             raise ValueError(f"sensor applies to an 'imu_bias' fault, not {self.kind!r}")
         if self.vector is not None and not all(np.isfinite(self.vector)):
@@ -248,12 +250,26 @@ class Fault(StrictModel):
         return self
 
 
-def fault_events(faults) -> list[Event]:
-    """The plant events of ``faults`` (rotor, gust and force faults; sensor faults are the
-    sensor's): a rotor's efficiency set at its time, a gust or force added for its duration
-    (on top of whatever wind or force is in force then, so they compose with other events)."""
+def check_fault_times(faults, duration: float) -> None:
+    """``ValueError`` naming the first fault of ``faults`` that starts at or after the mission's
+    end (``duration``, s): such a fault would silently never happen."""
+    for i, f in enumerate(faults):
+        if f.time >= duration:
+            raise ValueError(f"faults[{i}].time = {f.time:g} s is not before the mission's end "
+                             f"(duration = {duration:g} s): the {f.kind} fault would never "
+                             f"happen")
+
+
+def fault_events(faults, vehicle: QuadrotorConfig | None = None) -> list[Event]:
+    """The plant events of ``faults`` (rotor, stuck-rotor, gust and force faults; sensor faults
+    are the sensor's): a rotor's efficiency or stuck speed set at its time, a gust or force added
+    for its duration (on top of whatever wind or force is in force then, so they compose with
+    other events)."""
     def rotor(i, eff):
         return lambda c: c.with_rotor_efficiency(i, eff)
+
+    def stuck(i, speed):
+        return lambda c: c.with_rotor_stuck(i, speed)
 
     def wind(v):
         return lambda c: c.with_wind(np.add(c.wind, v))
@@ -262,10 +278,18 @@ def fault_events(faults) -> list[Event]:
         return lambda c: c.with_external(np.add(c.force_ext, v), c.torque_ext)
 
     evs = []
-    for f in faults:
+    for i, f in enumerate(faults):
+        if f.kind == "stuck_rotor" and vehicle is not None:
+            try:  # the vehicle's speed range, checked before flying
+                vehicle.with_rotor_stuck(f.index, f.speed)
+            except ValueError as err:
+                raise ConfigError(f"faults[{i}].speed: {err}") from None
         if f.kind == "rotor":
             evs.append(Event(f.time, rotor(f.index, f.efficiency),
                              f"rotor {f.index} at {f.efficiency:.0%}", kind="fault"))
+        elif f.kind == "stuck_rotor":
+            evs.append(Event(f.time, stuck(f.index, f.speed),
+                             f"rotor {f.index} stuck at {f.speed:g} rad/s", kind="fault"))
         elif f.kind in ("gust", "force"):
             make = wind if f.kind == "gust" else push
             v = np.asarray(f.vector, float)
@@ -486,6 +510,7 @@ class ScenarioFile(StrictModel):
             raise ValueError(f"controllers must be unique, got {self.controllers}")
         check_flight_size(self.duration, self.rates.physics, self.rates.record,
                           len(self.waypoints), whole_steps=True)
+        check_fault_times(self.faults, self.duration)
         ts = [w.t for w in self.waypoints]
         if any(b <= a for a, b in zip(ts, ts[1:])):
             raise ValueError(f"waypoints.t must increase strictly, got {ts}")
@@ -819,7 +844,7 @@ class WaypointMission(MissionData):
         evs = mission_events([(p.pick_time, p.drop_time, p.payload) for p in self.payloads],
                              self.wind_mean, self.gusts)
         evs += cable_events(self.cable_payloads)
-        return sorted(evs + fault_events(self.spec.faults), key=lambda e: e.time)
+        return sorted(evs + fault_events(self.spec.faults, self.vehicle), key=lambda e: e.time)
 
     @cached_property
     def world(self) -> W.World:

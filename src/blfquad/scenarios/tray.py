@@ -54,6 +54,7 @@ from .mission import (
     Rates,
     Turbulence,
     check_controller_names,
+    check_fault_times,
     dryden_of,
     fault_events,
     gust_tuples,
@@ -244,6 +245,7 @@ class TrayFile(StrictModel):
             raise ValueError(f"controllers must be unique, got {self.controllers}")
         check_flight_size(self.duration, self.rates.physics, self.rates.record,
                           whole_steps=True)
+        check_fault_times(self.faults, self.duration)
         if self.architecture != "onboard" and any(f.kind == "imu_bias" for f in self.faults):
             raise ValueError("faults: an 'imu_bias' fault needs an IMU: architecture = "
                              "\"onboard\"")
@@ -388,7 +390,7 @@ class TrayMission(MissionData):
             evs.append(Event(push.start, push_on(push.force), "push on", kind="push"))
             evs.append(Event(push.start + push.duration, push_off, "push off", kind="push"))
         evs += mission_events([], self.wind_mean, self.gusts)  # the gusts, as a waypoint mission's
-        return sorted(evs + fault_events(self.spec.faults), key=lambda e: e.time)
+        return sorted(evs + fault_events(self.spec.faults, self.vehicle), key=lambda e: e.time)
 
     @property
     def wind_mean(self) -> tuple[float, float, float]:
