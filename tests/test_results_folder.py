@@ -89,6 +89,7 @@ def test_bad_folders_are_refused(tmp_path, case):
     ["reproduce", "--quick", "--only", "pipe", "--map", "--no-progress", "--out"],
     ["run", "pipe", "--duration", "1", "--out"],
     ["sweep", "pipe", "--runs", "1", "--duration", "0.5", "--no-progress", "--out"],
+    ["replay", "pipe", "--run", "0", "--controller", "rsb", "--out"],
 ])
 def test_every_command_with_out_refuses_a_planted_link_with_one_line_exit_2(tmp_path, capsys,
                                                                              argv):

@@ -235,10 +235,9 @@ def run_replay(args) -> int:
     """``blfquad replay``: fly one run of a campaign again; returns the exit code."""
     import numpy as np
 
-    from ..analysis.plots import plot_errors
-    from ..analysis.tables import write_json
+    from ..atomic import TargetError, check_results_folder, results_folder
     from ..config import ConfigError
-    from .flight import AXES, Flyer
+    from .flight import Flyer
     from .runner import MANIFEST, CampaignError, read_results
     from .spec import load_campaign
 
@@ -284,8 +283,25 @@ def run_replay(args) -> int:
     out = Path(args.out) if args.out else (
         (source if table is not None else Path("results") / "campaigns" / s.name)
         / "replay" / f"seed-{seed}")
+    try:
+        check_results_folder(out)  # before flying; nothing under it written via a link
+    except TargetError as err:
+        return _err(_first_line(err))
+    with results_folder(out):
+        return _replay_flights(flyer, table, source, s.name, seed, run, ctrls, record, out)
+
+
+def _replay_flights(flyer, table, source, campaign: str, seed: int, run: int, ctrls, record,
+                    out: Path) -> int:
+    """Fly and draw ``replay``'s flights into ``out`` (a checked results folder)."""
+    import numpy as np
+
+    from ..analysis.plots import plot_errors
+    from ..analysis.tables import write_json
+    from .flight import AXES
+
     setup = flyer.setup(seed, run=run if run >= 0 else None)
-    print(f"replay of campaign {s.name}, run {run if run >= 0 else '?'} (seed {seed}):")
+    print(f"replay of campaign {campaign}, run {run if run >= 0 else '?'} (seed {seed}):")
     for name, value in setup.values.items():
         print(f"  {name} = {value:.6g}")
     status = EXIT_OK
@@ -316,7 +332,7 @@ def run_replay(args) -> int:
                 p = out / f"{ctrl}-{tag}-errors.png"
                 plot_errors([(ctrl, res)], names=list(AXES), unit=unit, scale=scale,
                             components=comps, path=p,
-                            title=f"{s.name} seed {seed}, {ctrl}: {row['outcome']}")
+                            title=f"{campaign} seed {seed}, {ctrl}: {row['outcome']}")
                 written.append(p)
         written.append(write_json(out / f"{ctrl}-row.json", row))
     print("wrote " + ", ".join(str(p) for p in written))
