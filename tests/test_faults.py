@@ -329,6 +329,9 @@ def test_a_campaign_fault_time_is_checked_against_the_missions_end():
         load_campaign("pipe", overrides={"duration": 20.0}, vary={
             "fault.rotor_efficiency": _fixed(0.5),
             "fault.rotor_time": {"dist": "uniform", "low": 10.0, "high": 25.0}})
+    with pytest.raises(ConfigError, match=r"fault.stuck_speed.*rotor range"):
+        load_campaign("pipe", vary={"fault.stuck_speed": _fixed(1e4),
+                                    "fault.stuck_time": _fixed(1.0)})
     with pytest.raises(ConfigError, match=r"fault.force_x, y or z"):
         load_campaign("pipe", vary={"fault.force_time": _fixed(1.0),
                                     "fault.force_duration": _fixed(1.0)})

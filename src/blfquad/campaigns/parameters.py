@@ -75,7 +75,6 @@ def categorical(labels: tuple, unit: str, help: str, missions: tuple) -> Paramet
 
 _TRAY = ("tray",)
 _BOTH = ("waypoints", "tray")
-_BOTH = ("waypoints", "tray")
 #: the categories of ``turbulence.intensity``: none, then MIL-F-8785C's named levels
 TURBULENCE_LEVELS = ("none", "light", "moderate", "severe")
 

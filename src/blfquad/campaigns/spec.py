@@ -355,6 +355,12 @@ class Campaign:
                 raise ConfigError(f"{where}: times up to {hi:g} s are possible, not before the "
                                   f"mission's end (duration = {m.spec.duration:g} s): the fault "
                                   f"would never happen in such a run")
+            if name == "fault.stuck_speed":
+                v = m.vehicle
+                if lo < v.min_rot_velocity or hi > v.max_rot_velocity:
+                    raise ConfigError(f"{where}: speeds in [{lo:g}, {hi:g}] rad/s are possible, "
+                                      f"outside the vehicle's rotor range [{v.min_rot_velocity:g},"
+                                      f" {v.max_rot_velocity:g}] rad/s")
             if name.startswith("gains."):
                 self._check_gain(name, lo, hi, where)
         self._check_conflicts()
