@@ -21,11 +21,11 @@ from blfquad.campaigns.runner import InProcessExecutor  # noqa: E402
 from blfquad.controllers.base import step_times_us  # noqa: E402
 from blfquad.report.sections import baselines_html  # noqa: E402
 from blfquad.thesis.baselines import (  # noqa: E402
-    FAULTS,
     ComparisonSpec,
     comparison_campaign,
     comparison_stats,
     completed_mask,
+    faults_within,
     load_comparison,
     run_comparison,
 )
@@ -36,7 +36,7 @@ CONTROLLERS = ("rsb", "cbf", "mpc", "smc", "geometric")
 #: bound within 0.2 s (seeded), the other laws fly the horizon
 TINY = ComparisonSpec(missions=("pipe",), controllers=CONTROLLERS, runs=2, rate=100,
                       horizon={"pipe": 1.5}, compute_steps=60, chunk_size=2,
-                      vary={**FAULTS, "robust.eps_p": {"dist": "fixed", "value": 0.1}})
+                      vary={**faults_within(1.5), "robust.eps_p": {"dist": "fixed", "value": 0.1}})
 
 
 @pytest.fixture(scope="module")

@@ -73,6 +73,13 @@ FAULTS = {
 }
 
 
+def faults_within(horizon: float) -> dict:
+    """:data:`FAULTS` for flights cut to ``horizon`` (s): the fault time drawn in 20-80 % of it,
+    as 10-50 s is of the pipe's 64 s (a fault time the horizon cannot reach is refused)."""
+    return {**FAULTS, "fault.rotor_time": {"dist": "uniform", "low": 0.2 * horizon,
+                                           "high": 0.8 * horizon}}
+
+
 @dataclass(frozen=True)
 class ComparisonSpec:
     """What a comparison flies.
@@ -167,9 +174,10 @@ class ComparisonSpec:
 #: 100 Hz the RSB leaves its attitude bound within a second of every pipe run, even without
 #: start errors; at 250 Hz it flies 8 of 12 without them, as at 500 Hz (README).
 FULL_COMPARISON = ComparisonSpec()
-#: ``reproduce --baselines --quick`` and the tests: 2 runs, 2 s of each mission.
+#: ``reproduce --baselines --quick`` and the tests: 2 runs, 2 s of each mission (the rotor fault
+#: inside them).
 QUICK_COMPARISON = ComparisonSpec(runs=2, horizon={"pipe": 2.0, "ring": 2.0}, compute_steps=100,
-                                  chunk_size=2)
+                                  chunk_size=2, vary=faults_within(2.0))
 #: ``reproduce --baselines``, chapter 4: the chapter-4 law (fsblf) with the same baselines on the
 #: tray campaign of the future-work comparison (``campaigns/data/future_tray.toml``: mocap noise
 #: 0-1 mm and the mission's seed; a tray campaign varies no payload, wind, start error or rotor
