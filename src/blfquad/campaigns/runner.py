@@ -19,7 +19,9 @@ row depends only on the campaign's fingerprint and the run's seed, the final tab
 to an uninterrupted campaign's, whatever the interruptions, the chunk size or the executor.
 Raising ``runs`` or adding a controller later reuses what is there.
 
-Workers: each worker process builds the mission once and flies its tasks one run at a time.  A
+Workers: local worker processes are this interpreter's, started once (ahead of the first
+campaign with :func:`start_workers`, else by it) and reused by every later campaign of the
+process; each builds a campaign's mission once and flies its tasks one run at a time.  A
 worker that dies (killed, out of memory, a crash in compiled code) is replaced and its task is
 flown again, up to ``retries`` more times; a task that still fails is reported with its runs
 (none is dropped silently) and the campaign ends with exit code 1, so that a rerun retries it.
@@ -29,6 +31,7 @@ A Python exception inside one run is not a worker death: it becomes that run's r
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import errno
 import fcntl
@@ -365,7 +368,7 @@ def _first(err: Exception) -> str:
 
 
 # ---------------------------------------------------------------------------------------------
-# the local executor: worker processes on this machine
+# the local executor: warm worker processes on this machine
 # ---------------------------------------------------------------------------------------------
 def default_workers() -> int:
     """Cores this process may use."""
@@ -389,20 +392,39 @@ def _watch_parent(parent: int | None, period: float = 0.5) -> None:
     threading.Thread(target=watch, name="blfquad-parent-watch", daemon=True).start()
 
 
-def _worker_main(conn: Connection, payload: dict) -> None:
-    """A local worker: build the mission once, then fly the tasks it is sent until told to stop."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    _watch_parent(payload.get("parent_pid"))
-    try:
-        from .flight import Flyer
+#: Missions a worker keeps built (one :class:`~blfquad.campaigns.flight.Flyer` per campaign,
+#: the most recently sent): the campaigns of one ``reproduce`` come back to a mission at most a
+#: few campaigns later, and a Flyer is small next to the worker's imports.
+FLYERS_KEPT = 4
 
-        flyer = Flyer(Campaign.from_payload(payload))
+
+def _send_quietly(conn: Connection, msg) -> None:
+    try:
+        conn.send(msg)
+    except (OSError, EOFError):
+        pass
+
+
+def _worker_main(conn: Connection, parent_pid: int | None) -> None:
+    """A local worker: import what flying needs, then serve the parent until told to stop.
+
+    From the parent: ``("campaign", key, payload)`` (build that campaign's
+    :class:`~blfquad.campaigns.flight.Flyer`, kept under ``key``), ``("task", task_id, key,
+    controller, runs)`` (fly them with the Flyer of ``key``) or None (stop).  To the parent:
+    ``("tick", task_id, None)`` after every flight, ``("done", task_id, table)``, ``("error",
+    task_id, traceback)`` (the task raised outside a run) and ``("init-error", key, traceback)``
+    (this worker cannot fly: it exits).  The imports come before any message, so a worker
+    started ahead of its first campaign is warm when the campaign arrives; they load nothing
+    compiled, so they cannot race the parent's :func:`warm_up` on Numba's cache files.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    _watch_parent(parent_pid)
+    try:
+        from .flight import Flyer  # most of a worker's start: NumPy, Numba, the package
     except BaseException:
-        try:
-            conn.send(("init-error", None, traceback.format_exc()))
-        except (OSError, EOFError):
-            pass
+        _send_quietly(conn, ("init-error", None, traceback.format_exc()))
         return
+    flyers: dict[str, Flyer] = {}
     while True:
         try:
             msg = conn.recv()
@@ -410,13 +432,23 @@ def _worker_main(conn: Connection, payload: dict) -> None:
             return
         if msg is None:
             return
-        task_id, controller, runs = msg
+        if msg[0] == "campaign":
+            _, key, payload = msg
+            try:
+                flyers[key] = Flyer(Campaign.from_payload(payload))
+            except BaseException:
+                _send_quietly(conn, ("init-error", key, traceback.format_exc()))
+                return
+            while len(flyers) > FLYERS_KEPT:  # oldest first (the parent mirrors this)
+                del flyers[next(iter(flyers))]
+            continue
+        _, task_id, key, controller, runs = msg
 
         def tick(tid: int = task_id) -> None:
             conn.send(("tick", tid, None))
 
         try:
-            table = flyer.fly_chunk(controller, runs, tick=tick)
+            table = flyers[key].fly_chunk(controller, runs, tick=tick)
             conn.send(("done", task_id, table))
         except (EOFError, OSError, BrokenPipeError):
             return
@@ -427,8 +459,8 @@ def _worker_main(conn: Connection, payload: dict) -> None:
 def warm_up(campaign: Campaign) -> None:
     """Compile (or load from Numba's cache) everything the campaign's flights run.
 
-    Flies run 0 of every controller for two physics steps in this process.  Worker processes
-    started afterwards find every function in the on-disk cache; without this, workers started
+    Flies run 0 of every controller for two physics steps in this process.  Workers sent the
+    campaign afterwards find every function in the on-disk cache; without this, workers flying
     together on a cold cache compile the same functions at once and can corrupt the cache index.
     """
     from ..sim.simulate import simulate
@@ -439,6 +471,25 @@ def warm_up(campaign: Campaign) -> None:
     for name in campaign.spec.controllers:
         ctrl, kw = flyer.build(name, setup)
         simulate(controller=ctrl, **dict(kw, duration=2.0 / flyer.physics_rate))
+
+
+def balance_tasks(tasks: Sequence[Task], workers: int, per_worker: int = 4) -> list[Task]:
+    """``tasks`` split (never merged) into pieces of at most ``ceil(flights / (workers ×
+    per_worker))`` runs, so that the workers end together.
+
+    A campaign smaller than ``workers × chunk_size`` otherwise ends on one worker flying its
+    last whole chunk while the others wait (40 runs in chunks of 25 on two workers: 25 against
+    15).  A piece is a task like any other (its own chunk, named by its runs), so resuming and
+    the final table do not depend on it; large campaigns keep their ``chunk_size``.
+    """
+    flights = sum(len(t) for t in tasks)
+    size = max(1, math.ceil(flights / (max(1, workers) * per_worker)))
+    out: list[Task] = []
+    for t in tasks:
+        pieces = math.ceil(len(t) / size)
+        step = math.ceil(len(t) / pieces)
+        out += [Task(t.controller, t.runs[i:i + step]) for i in range(0, len(t), step)]
+    return out
 
 
 @contextlib.contextmanager
@@ -460,6 +511,130 @@ class _Worker:
     conn: Connection
     task_id: int | None = None
     alive: bool = True
+    campaigns: list = field(default_factory=list)  # keys of the Flyers it holds, oldest first
+
+
+def _spawn_state() -> tuple:
+    """What a spawned worker inherits at its start and keeps: the environment, the import path
+    and the working folder.  Workers started under another state are not reused."""
+    return (tuple(sorted(os.environ.items())), tuple(sys.path), os.getcwd())
+
+
+class _Workers:
+    """Warm worker processes of this interpreter: started once (possibly ahead of the first
+    campaign, :func:`start_workers`), lent to one :meth:`LocalExecutor.execute` at a time and
+    stopped at exit (:func:`stop_workers`)."""
+
+    def __init__(self, start_method: str):
+        self.ctx = mp.get_context(start_method)
+        self.state = _spawn_state()
+        self.workers: list[_Worker] = []
+        self.lock = threading.Lock()  # held by the execute call flying on them
+
+    def live(self) -> list[_Worker]:
+        """The workers still running (a dead one is dropped; its death, if it held a task, was
+        handled by the run that lent it)."""
+        self.workers[:] = [w for w in self.workers if w.alive and w.process.is_alive()]
+        return list(self.workers)
+
+    def start(self) -> _Worker:
+        parent, child = self.ctx.Pipe(duplex=True)
+        # type: ignore: typeshed's BaseContext (what get_context(str) returns) declares
+        # no Process; every concrete context has one
+        p = self.ctx.Process(  # type: ignore[attr-defined]
+            target=_worker_main, args=(child, os.getpid()), daemon=True,
+            name="blfquad-campaign-worker")
+        with _sigint_ignored():  # the worker is born ignoring Ctrl-C (the parent handles it)
+            p.start()
+        child.close()
+        w = _Worker(p, parent)
+        self.workers.append(w)
+        return w
+
+    def fill(self, n: int) -> None:
+        """Start workers until ``n`` are running."""
+        for _ in range(n - len(self.live())):
+            self.start()
+
+    @staticmethod
+    def stop(w: _Worker) -> None:
+        """Stop worker ``w`` now: it holds nothing that is not in the parent (which writes every
+        chunk), so an interpreter slow to tear down is not waited for."""
+        w.alive = False
+        if w.process.is_alive():
+            w.process.terminate()
+            w.process.join(timeout=5)
+        if w.process.is_alive():
+            w.process.kill()
+            w.process.join(timeout=5)
+        try:
+            w.conn.close()
+        except OSError:
+            pass
+
+    def close(self) -> None:
+        for w in self.workers:
+            self.stop(w)
+        self.workers.clear()
+
+
+_POOLS: dict[str, _Workers] = {}
+_POOLS_LOCK = threading.Lock()
+
+
+def _shared_pool(start_method: str) -> _Workers:
+    """This interpreter's warm workers for ``start_method`` (replaced when the environment,
+    the import path or the working folder changed since they were started)."""
+    with _POOLS_LOCK:
+        if not _POOLS:
+            atexit.register(stop_workers)
+        pool = _POOLS.get(start_method)
+        if pool is not None and pool.state != _spawn_state() and pool.lock.acquire(False):
+            try:
+                pool.close()
+            finally:
+                pool.lock.release()
+            pool = None
+        if pool is None:
+            pool = _POOLS[start_method] = _Workers(start_method)
+        return pool
+
+
+def start_workers(workers: int | None = None, start_method: str = "spawn") -> None:
+    """Start this interpreter's warm campaign workers now, without waiting for them.
+
+    Call it before the work that precedes a campaign (loading and designing the mission,
+    compiling), so the workers' imports overlap it: :class:`LocalExecutor` then finds them
+    ready.  They stay until the interpreter exits (or :func:`stop_workers`) and fly every later
+    campaign of this process.  Does nothing while a campaign is flying on them.
+
+    Parameters
+    ----------
+    workers : int, optional
+        How many; default every core this process may use.
+    start_method : str
+        As :class:`LocalExecutor`'s.
+    """
+    pool = _shared_pool(start_method)
+    if pool.lock.acquire(False):
+        try:
+            pool.fill(int(workers or default_workers()))
+        finally:
+            pool.lock.release()
+
+
+def stop_workers() -> None:
+    """Stop this interpreter's warm campaign workers (registered with :mod:`atexit`)."""
+    with _POOLS_LOCK:
+        pools = list(_POOLS.values())
+        _POOLS.clear()
+    for pool in pools:
+        pool.close()
+
+
+def _payload_key(payload: dict) -> str:
+    text = json.dumps(payload, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
 class LocalExecutor:
@@ -482,6 +657,14 @@ class LocalExecutor:
 
     Notes
     -----
+    The workers are this interpreter's, not the executor's: started once (by the first
+    campaign, or ahead of it by :func:`start_workers`), they are reused by every later
+    campaign and every ``LocalExecutor`` of the process (each worker builds a campaign's
+    mission once and keeps the last :data:`FLYERS_KEPT`), and stopped at exit.  A campaign
+    started while another one is flying on them gets workers of its own, stopped when it ends.
+    Before the campaign's own warm-up, the executor tops the workers up so that their start
+    overlaps it; tasks are split by :func:`balance_tasks` so that the workers end together.
+
     A small pool of our own (pipes and process sentinels) rather than
     :class:`concurrent.futures.ProcessPoolExecutor`: when a worker dies the latter breaks the
     whole pool and fails every pending task alike, so it cannot tell which task was on the dead
@@ -498,19 +681,26 @@ class LocalExecutor:
         self.retries = int(retries)
         self.start_method = start_method
         self.warm_up = bool(warm_up)
-        self.worker_pids: list[int] = []  # every worker started, for reports and tests
+        self.worker_pids: list[int] = []  # every worker that flew for it, for reports and tests
         self.description = f"{self.workers} local worker process(es)"
 
     def execute(self, campaign: Campaign, tasks: Sequence[Task]) -> Iterator[TaskEvent]:
         """Fly ``tasks``; yield :class:`TaskEvent` s as they happen (see :class:`TaskEvent`)."""
-        pool = _Pool(self, campaign, tasks)
+        tasks = balance_tasks(tasks, self.workers)
+        shared = _shared_pool(self.start_method)
+        pool = shared if shared.lock.acquire(False) else _Workers(self.start_method)
+        run = _Run(self, pool, campaign, tasks)
         try:
+            run.enlist()  # before the warm-up: the workers' imports overlap it
             if self.warm_up:
                 warm_up(campaign)
-            yield from pool.fly()
+            yield from run.fly()
         finally:
-            pool.shut_down()
-
+            run.release()
+            if pool is shared:
+                pool.lock.release()
+            else:
+                pool.close()
 
     @staticmethod
     def _death(w: _Worker) -> str:
@@ -525,26 +715,43 @@ class LocalExecutor:
         return f"worker pid {w.process.pid} died (exit code {code})"
 
 
-class _Pool:
-    """The worker processes of one :meth:`LocalExecutor.execute` call and the tasks they fly:
-    which task each worker holds, the queue, the attempts, and what a message, a dead worker or
-    the end does to them."""
+def _pid(w: _Worker) -> int:
+    pid = w.process.pid
+    assert pid is not None  # started
+    return pid
 
-    def __init__(self, executor: LocalExecutor, campaign: Campaign, tasks: Sequence[Task]):
+
+class _Run:
+    """One :meth:`LocalExecutor.execute` call on borrowed workers: which task each worker
+    holds, the queue, the attempts, and what a message, a dead worker or the end does to them."""
+
+    def __init__(self, executor: LocalExecutor, pool: _Workers, campaign: Campaign,
+                 tasks: Sequence[Task]):
         self.executor = executor
-        self.ctx = mp.get_context(executor.start_method)
-        self.payload = {**campaign.to_payload(), "parent_pid": os.getpid()}
+        self.pool = pool
+        self.payload = campaign.to_payload()
+        self.key = _payload_key(self.payload)
         self.by_id = dict(enumerate(tasks))
         self.queue = deque(self.by_id)
         self.attempts = {i: 0 for i in self.by_id}
         self.workers: list[_Worker] = []
         self.init_failures: list[str] = []
 
+    def enlist(self) -> None:
+        """Take the workers this run needs from the pool, starting the missing ones."""
+        n = min(self.executor.workers, len(self.queue))
+        self.pool.fill(n)
+        self.workers = self.pool.live()[:n]
+        self.executor.worker_pids += [_pid(w) for w in self.workers]
+
+    def start(self) -> None:
+        w = self.pool.start()
+        self.executor.worker_pids.append(_pid(w))
+        self.workers.append(w)
+
     def fly(self) -> Iterator[TaskEvent]:
         """Hand out the tasks and report what the workers say until every task is settled."""
         n = self.executor.workers
-        for _ in range(min(n, len(self.queue))):
-            self.start()
         while True:
             self.workers[:] = [w for w in self.workers if w.alive]
             busy = [w for w in self.workers if w.task_id is not None]
@@ -568,27 +775,19 @@ class _Pool:
                 elif not w.process.is_alive() or w.process.exitcode is not None:
                     yield from self.drain(w)
 
-    def start(self) -> None:
-        parent, child = self.ctx.Pipe(duplex=True)
-        # type: ignore: typeshed's BaseContext (what get_context(str) returns) declares
-        # no Process; every concrete context has one
-        p = self.ctx.Process(  # type: ignore[attr-defined]
-            target=_worker_main, args=(child, self.payload), daemon=True,
-            name="blfquad-campaign-worker")
-        with _sigint_ignored():  # the worker is born ignoring Ctrl-C (the parent handles it)
-            p.start()
-        child.close()
-        self.executor.worker_pids.append(p.pid)
-        self.workers.append(_Worker(p, parent))
-
-    def assign(self) -> Iterator[TaskEvent]:
-        """Send the next queued task to every idle worker."""
-        for w in self.workers:
-            if w.task_id is None and self.queue:
+    def assign(self, only: _Worker | None = None) -> Iterator[TaskEvent]:
+        """Send the next queued task to every idle worker (or to ``only``), preceded by the
+        campaign when the worker does not hold its mission yet."""
+        for w in self.workers if only is None else [only]:
+            if w.alive and w.task_id is None and self.queue:
                 tid = self.queue.popleft()
                 t = self.by_id[tid]
                 try:
-                    w.conn.send((tid, t.controller, list(t.runs)))
+                    if self.key not in w.campaigns:
+                        w.conn.send(("campaign", self.key, self.payload))
+                        w.campaigns.append(self.key)
+                        del w.campaigns[:-FLYERS_KEPT]  # as the worker forgets them
+                    w.conn.send(("task", tid, self.key, t.controller, list(t.runs)))
                     w.task_id = tid
                 except (OSError, BrokenPipeError):
                     self.queue.appendleft(tid)
@@ -610,17 +809,23 @@ class _Pool:
         else:
             yield from self.report(w, kind, tid, data)
 
-    def report(self, w: _Worker, kind: str, tid: int, data) -> Iterator[TaskEvent]:
-        """A ``"tick"`` (one flight) or ``"done"`` (the task's rows) of worker ``w``."""
+    def report(self, w: _Worker, kind: str, tid: int, data,
+               more: bool = True) -> Iterator[TaskEvent]:
+        """A ``"tick"`` (one flight) or ``"done"`` (the task's rows) of worker ``w``; after a
+        ``"done"`` the worker gets its next task (unless ``more`` is false: it died) before the
+        parent writes the chunk, so that it does not wait for the disk."""
         if kind == "tick":
             yield TaskEvent("tick", self.by_id[tid])
         elif kind == "done":
             w.task_id = None
+            if more:
+                yield from self.assign(only=w)
             yield TaskEvent("done", self.by_id[tid], table=data)
 
     def not_started(self, w: _Worker, data: str) -> Iterator[TaskEvent]:
-        """Worker ``w`` could not build its flyer: it exits; its task goes back to the queue (no
-        attempt charged) and a new worker is started; the third such failure ends the campaign."""
+        """Worker ``w`` could not import or build its flyer: it exits; its task goes back to the
+        queue (no attempt charged) and a new worker is started; the third such failure ends the
+        campaign."""
         self.init_failures.append(data)
         if len(self.init_failures) >= 3:
             raise CampaignError(f"workers could not start ({len(self.init_failures)} times); "
@@ -638,7 +843,7 @@ class _Pool:
         try:
             while w.conn.poll():
                 kind, tid, data = w.conn.recv()
-                yield from self.report(w, kind, tid, data)
+                yield from self.report(w, kind, tid, data, more=False)
         except (EOFError, OSError):
             pass
         yield from self.lost(w, LocalExecutor._death(w))
@@ -665,33 +870,13 @@ class _Pool:
             yield TaskEvent("failed", self.by_id[tid],
                             reason=f"{reason}; gave up after {n} attempt(s)")
 
-    def shut_down(self) -> None:
-        """Tell idle workers to stop, stop the busy ones; nothing is lost (the parent writes
-        every chunk), so an interpreter slow to tear down is not waited for."""
+    def release(self) -> None:
+        """The run ends (every task settled, or Ctrl-C, an error, the caller stopping): a worker
+        still flying a task of it is stopped (its late messages must not reach the next run);
+        the idle ones stay in the pool, warm."""
         for w in self.workers:
-            if w.alive:
-                try:
-                    if w.task_id is None:
-                        w.conn.send(None)
-                except (OSError, BrokenPipeError):
-                    pass
-        deadline = time.monotonic() + 0.5
-        for w in self.workers:
-            if not w.alive:
-                continue
-            if w.task_id is None:
-                w.process.join(timeout=max(0.0, deadline - time.monotonic()))
-            if w.process.is_alive():
-                w.process.terminate()
-                w.process.join(timeout=5)
-            if w.process.is_alive():
-                w.process.kill()
-                w.process.join(timeout=5)
-            try:
-                w.conn.close()
-            except OSError:
-                pass
-
+            if w.alive and w.task_id is not None:
+                self.pool.stop(w)
 
 
 class InProcessExecutor:
