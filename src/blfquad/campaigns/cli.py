@@ -134,7 +134,7 @@ def run_sweep(args) -> int:
     """``blfquad sweep``: returns the exit code."""
     from ..atomic import check_results_folder, results_folder
     from ..config import ConfigError
-    from .runner import CampaignError, LocalExecutor, run_campaign
+    from .runner import CampaignError, LocalExecutor, run_campaign, start_workers
 
     try:
         if args.workers is not None and args.workers < 1:
@@ -142,6 +142,8 @@ def run_sweep(args) -> int:
         if args.retries < 0:
             raise _BadInput(f"--retries must be >= 0, got {args.retries}")
         scheduler = _scheduler(args.scheduler) if args.scheduler is not None else None
+        if not scheduler:  # their imports (~1 s each) overlap loading and designing the mission
+            start_workers(args.workers)
         out = _out_folder(args.out)
         campaign = _campaign_from_args(args)
         out = check_results_folder(out or Path("results") / "campaigns" / campaign.spec.name)
@@ -176,7 +178,8 @@ def run_sweep(args) -> int:
     rate = report.steps_per_second
     if report.flown:
         print(f"flew {report.flown} flight(s) in {report.wall_s:.1f} s "
-              f"({report.flown / report.wall_s:.1f} flights/s, {rate:,.0f} vehicle-steps/s)"
+              f"({report.flown / report.wall_s:.1f} flights/s, {rate:,.0f} vehicle-steps/s; "
+              f"the first flight ended {report.first_s:.1f} s in)"
               + (f"; reused {report.reused} already in {out}" if report.reused else ""))
     elif report.reused:
         print(f"all {report.reused} flights were already in {out}")
