@@ -568,6 +568,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     import signal
 
+    _one_blas_thread()
     try:
         code = _main(argv)
     except KeyboardInterrupt:
@@ -576,6 +577,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     if argv is None and _in_main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     return code
+
+
+def _one_blas_thread() -> None:
+    """Give OpenBLAS one thread in this command (and in the campaign workers it starts, which
+    inherit it), unless the user set ``OPENBLAS_NUM_THREADS`` or NumPy is already loaded.
+
+    The command's linear algebra is small matrices (the design rule's 4×4 to 6×6 matrix
+    exponentials and solves), where OpenBLAS's threads only add hand-overs; on a busy machine
+    the hand-over waits for a descheduled thread: on this 2-core machine at load 5, one 6×6
+    ``scipy.linalg.solve`` took 5.4 ms with the default threads and 18 µs with one, and
+    designing the pipe mission (``blfquad sweep pipe``'s first step) 17.6 s against 4.0 s.
+    Campaign workers are one process per core already.
+    """
+    import os
+
+    if "numpy" not in sys.modules:  # OpenBLAS reads it when it is loaded
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 def _in_main_thread() -> bool:
