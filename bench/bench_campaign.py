@@ -1,8 +1,18 @@
 """Throughput of a Monte Carlo campaign over the pipe mission, against the same runs one by one.
 
-Prints, for the packaged ``pipe`` campaign (64 s mission, 1 kHz physics, 500 Hz control, every
-parameter of ``campaigns/data/pipe.toml`` varied) and one controller:
+Prints, for the packaged ``pipe`` campaign (1 kHz physics, 500 Hz control, every parameter of
+``campaigns/data/pipe.toml`` varied; by default the issue's 40 runs of 20 s) and one controller:
 
+* **the whole command** ``blfquad sweep pipe --runs N --controllers C --workers W --duration D``
+  run as a subprocess (interpreter start, imports, designing the mission, worker start-up,
+  flying, summary and figures, exit), ``--repeats`` times: its physics steps per wall second
+  against W × the engine's own single-process per-step rate (the engine's CPU time per physics
+  step in the same flights, measured in this process before and after the commands), the share
+  of its wall time spent before the first flight ended ("start-up") and before the flying began
+  ("planning": imports and the design), and the same ratio for its flying alone; with
+  ``--compare-with SRC`` the same command with another checkout's ``src`` (e.g. the main
+  branch), interleaved, so before and after come from one run; when the 50 % target is out of
+  reach it says which fixed cost forbids it and from how many runs it would not;
 * the campaign's throughput in vehicle-steps per second (physics steps actually flown, summed over
   the runs, over the wall time of :func:`blfquad.campaigns.run_campaign`, worker start-up,
   Parquet writing and all), its flights per second and what that means for 2000 runs;
@@ -20,17 +30,22 @@ parameter of ``campaigns/data/pipe.toml`` varied) and one controller:
 The rows of the campaign and of the one-by-one flights are checked to be the same runs (equal
 outcomes and peak ratios).  Usage::
 
-    python bench/bench_campaign.py [--runs 200] [--controller rsb] [--workers N]
+    python bench/bench_campaign.py [--runs 40] [--duration 20] [--controller rsb] [--workers 2]
+        [--repeats 3] [--compare-with /path/to/other/src] [--command-only]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import resource
+import statistics
+import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(__file__))
 from bare_loop import bare_seconds_per_step, plant_seconds_per_step  # noqa: E402
@@ -67,25 +82,174 @@ class EngineClock:
         return self.cpu / max(self.steps, 1)
 
 
+#: Runs ``blfquad``'s own entry point (``blfquad.cli.main``, as the console script does) and
+#: reports the campaign's own clock (``CampaignReport.wall_s``, ``first_s``) on one extra line;
+#: the wrapping happens inside the sweep, after the command's own start-up, so the command's
+#: behaviour (its imports, its BLAS set-up, its workers) is the same as ``blfquad sweep``'s.
+WRAPPER = r"""
+import sys
+import blfquad.campaigns.cli as C
+from blfquad.cli import main
+_sweep = C.run_sweep
+def run_sweep(args):
+    import blfquad.campaigns.runner as R
+    _run = R.run_campaign
+    def run_campaign(*a, **k):
+        rep = _run(*a, **k)
+        print(f"BENCH flying_s={rep.wall_s!r} first_s={rep.first_s!r}", flush=True)
+        return rep
+    R.run_campaign = run_campaign
+    return _sweep(args)
+C.run_sweep = run_sweep
+sys.exit(main())
+"""
+
+
+def run_command(src: Path, args, out: str) -> dict:
+    """``blfquad sweep pipe ...`` (the importable ``src`` on the path) in a fresh interpreter:
+    its wall time, physics steps and the moments its phases ended (s after the start)."""
+    import pyarrow.parquet as pq
+
+    cmd = [sys.executable, "-c", WRAPPER, "sweep", "pipe", "--runs", str(args.runs),
+           "--controllers", args.controller, "--workers", str(args.workers), "--out", out,
+           "--no-progress", "--restart"]
+    if args.duration is not None:
+        cmd += ["--duration", f"{args.duration:g}"]
+    env = dict(os.environ, PYTHONPATH=str(src), PYTHONUNBUFFERED="1")
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env)
+    planned = flying = first = None
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        now = time.perf_counter() - t0
+        if line.startswith("campaign pipe:"):  # printed once the campaign is loaded (designed)
+            planned = now
+        m = re.match(r"BENCH flying_s=(\S+) first_s=(\S+)", line)
+        if m:
+            flying, first = float(m.group(1)), float(m.group(2))
+            flown_end = now
+    err = proc.stderr.read() if proc.stderr else ""
+    code = proc.wait()
+    wall = time.perf_counter() - t0
+    if code != 0 or planned is None or flying is None:
+        raise RuntimeError(f"{' '.join(cmd[3:])} with {src}: exit code {code}\n{err[-2000:]}")
+    steps = int(sum(pq.read_table(Path(out) / "runs.parquet",
+                                  columns=["physics_steps"]).column(0).to_pylist()))
+    start = flown_end - flying  # when run_campaign began
+    return dict(wall=wall, steps=steps, planned=planned, flying=flying,
+                first_end=start + first, after=wall - flown_end)
+
+
+def engine_per_step(engine, flyer, setups, controller: str) -> float:
+    """The compiled engine's CPU time per physics step over ``setups`` flown one by one in this
+    process (engine calls only: set-up, measuring and the result excluded)."""
+    from blfquad.sim.simulate import simulate
+
+    with EngineClock(engine) as clock:
+        for s in setups:
+            simulate(controller=flyer.controller(controller, s), **s.kwargs)
+    return clock.per_step
+
+
+def command_section(args, engine, flyer, setups) -> None:
+    """The whole command against the engine's own rate (see the module docstring)."""
+    import blfquad
+
+    ours = Path(blfquad.__file__).resolve().parents[1]
+    sources = {"this checkout": ours}
+    if args.compare_with:
+        sources[f"--compare-with {args.compare_with}"] = Path(args.compare_with).resolve()
+    per_step = [engine_per_step(engine, flyer, setups, args.controller)]
+    results: dict[str, list[dict]] = {k: [] for k in sources}
+    loads = [os.getloadavg()[0]]
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(args.repeats):  # interleaved: each repeat runs every source once
+            for label, src in sources.items():
+                results[label].append(run_command(src, args, f"{tmp}/{i}-{len(results)}"))
+                loads.append(os.getloadavg()[0])
+    per_step.append(engine_per_step(engine, flyer, setups, args.controller))
+    eng = statistics.mean(per_step)
+    ideal = args.workers / eng
+    dur = f" --duration {args.duration:g}" if args.duration is not None else ""
+    print(f"\nthe whole command `blfquad sweep pipe --runs {args.runs} --controllers "
+          f"{args.controller} --workers {args.workers}{dur}`, {args.repeats} interleaved "
+          f"repeat(s); load average {min(loads):.2f}-{max(loads):.2f} "
+          f"(/proc/loadavg: {open('/proc/loadavg').read().split()[:3]})")
+    print(f"  the engine's own rate, this process, same flights: {eng * 1e6:.3f} us per physics "
+          f"step ({', '.join(f'{p * 1e6:.3f}' for p in per_step)} before/after the commands) -> "
+          f"{args.workers} x {1 / eng:,.0f} = {ideal:,.0f} steps/s on {args.workers} cores")
+
+    def mm(xs, fmt="{:.2f}"):
+        return f"{fmt.format(min(xs))} / {fmt.format(statistics.median(xs))}"
+
+    for label, rs in results.items():
+        steps = rs[0]["steps"]
+        rate = [r["steps"] / r["wall"] for r in rs]
+        fly = [r["steps"] / r["flying"] for r in rs]
+        print(f"  {label} ({steps:,} physics steps), min / median:")
+        print(f"    whole command: wall {mm([r['wall'] for r in rs])} s -> "
+              f"{mm(rate, '{:,.0f}')} steps/s = {mm([x / ideal * 100 for x in rate], '{:.1f}')} % "
+              f"of {args.workers} x the engine's rate (target >= 50 %)")
+        print(f"    start-up share (before the first flight ended): "
+              f"{mm([r['first_end'] / r['wall'] * 100 for r in rs], '{:.0f}')} %, "
+              f"{mm([r['first_end'] for r in rs])} s; of which planning (interpreter, imports, "
+              f"loading and designing the mission) {mm([r['planned'] for r in rs])} s")
+        print(f"    flying alone (run_campaign: workers, warm-up, flights, chunks): "
+              f"{mm([r['flying'] for r in rs])} s -> {mm(fly, '{:,.0f}')} steps/s = "
+              f"{mm([x / ideal * 100 for x in fly], '{:.1f}')} %; after it (summary, figures, "
+              f"exit) {mm([r['after'] for r in rs])} s")
+    rs = results["this checkout"]
+    best = min(rs, key=lambda r: r["wall"])
+    if best["steps"] / best["wall"] < 0.5 * ideal:
+        fixed = best["wall"] - best["flying"]
+        budget = best["steps"] / (0.5 * ideal)
+        steady = best["steps"] / best["flying"]
+        why = (f"  50 % not reached: at 50 % this campaign's {best['steps']:,} steps would take "
+               f"{budget:.2f} s in all, but the command spends {fixed:.2f} s outside the flying "
+               f"({best['planned']:.2f} s before it: the interpreter, imports and designing the "
+               f"mission; {best['after']:.2f} s after it: summary, figures, exit)")
+        if steady > 0.5 * ideal:
+            need = 0.5 * ideal * fixed / (1 - 0.5 * ideal / steady)
+            runs = need / (best["steps"] / args.runs)
+            why += (f"; at the flying's own {steady / ideal * 100:.0f} % the command reaches "
+                    f"50 % from about {need:,.0f} physics steps ({runs:,.0f} such runs)")
+        else:
+            why += (f"; the flying itself reaches only {steady / ideal * 100:.0f} % (its own "
+                    f"start-up and per-flight work outside the engine)")
+        print(why)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--runs", type=int, default=200)
+    ap.add_argument("--runs", type=int, default=40)
+    ap.add_argument("--duration", type=float, default=20.0,
+                    help="s; 0 for the mission's own (64 s)")
     ap.add_argument("--controller", default="rsb")
-    ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--naive-runs", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=3, help="of the whole command")
+    ap.add_argument("--compare-with", default=None,
+                    help="another checkout's src folder: its command too, interleaved")
+    ap.add_argument("--command-only", action="store_true",
+                    help="only the whole command against the engine's rate")
     args = ap.parse_args()
+    args.duration = args.duration or None
 
     import numpy as np
 
     from blfquad.campaigns import LocalExecutor, load_campaign, run_campaign, run_seed
     from blfquad.campaigns.flight import Flyer
-    from blfquad.campaigns.runner import warm_up
+    from blfquad.campaigns.runner import stop_workers, warm_up
+    from blfquad.sim import engine
     from blfquad.sim.simulate import simulate, simulate_many
     from blfquad.studies import load_mission as load_scenario
     from blfquad.studies.controllers import build_controller
 
+    overrides = {} if args.duration is None else {"duration": args.duration}  # as --duration
     campaign = load_campaign("pipe", changes={"runs": args.runs,
-                                              "controllers": [args.controller]})
+                                              "controllers": [args.controller]},
+                             overrides=overrides)
     warm_up(campaign)  # compile once (or load Numba's cache) before anything is timed
     m = campaign.mission
     executor = LocalExecutor(args.workers)
@@ -93,11 +257,17 @@ def main() -> None:
           f"{m.spec.rates.physics} Hz physics / {m.spec.rates.control} Hz control, "
           f"{len(campaign.spec.vary)} varied parameters; {executor.description} on "
           f"{os.cpu_count()} cores (load average before: {os.getloadavg()[0]:.2f})")
+    flyer = Flyer(campaign)
+    setups = [flyer.setup(run_seed(campaign.spec.seed, i)) for i in range(args.runs)]
+    command_section(args, engine, flyer, setups)
+    if args.command_only:
+        return
 
     cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     with tempfile.TemporaryDirectory() as out:
         report = run_campaign(campaign, out, executor=executor, progress=False)
-    cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the workers, reaped at the end
+    stop_workers()  # the workers outlive a campaign: stop and reap them to read their CPU time
+    cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     worker_cpu = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
     assert report.complete, report.failures
     table = report.table
@@ -109,7 +279,8 @@ def main() -> None:
           f"(outcomes: {', '.join(f'{k} {v}' for k, v in kinds.items())})")
     steady = report.wall_s - report.first_s
     print(f"  of which {report.first_s:.2f} s until the first flight was done (worker start-up: "
-          f"imports, mission, Numba cache); after it: {steps / steady:,.0f} vehicle-steps/s")
+          f"imports, mission, Numba cache: the first campaign of this process); after it: "
+          f"{steps / steady:,.0f} vehicle-steps/s")
     print(f"  the workers used {worker_cpu:.1f} CPU-s for it ({steps / worker_cpu:,.0f} "
           f"vehicle-steps per CPU-second, start-up included); on {executor.workers} otherwise "
           f"idle cores that is {executor.workers * steps / worker_cpu:,.0f} vehicle-steps/s")
@@ -117,8 +288,6 @@ def main() -> None:
     print(f"  2000 full-length runs ({full:,.0f} steps) at this rate: {full / rate / 60:.1f} min "
           f"(runs that stop at a violation are shorter, so this is an upper bound)")
 
-    flyer = Flyer(campaign)
-    setups = [flyer.setup(run_seed(campaign.spec.seed, i)) for i in range(args.runs)]
     t = time.perf_counter()
     results = [simulate(controller=flyer.controller(args.controller, s), **s.kwargs)
                for s in setups]
@@ -129,8 +298,6 @@ def main() -> None:
     print(f"\none by one through simulate() in one process: {seq:.2f} s -> "
           f"{steps / seq:,.0f} vehicle-steps/s (same runs as the campaign's rows: {same})")
     print(f"speed-up of the campaign over one by one: {seq / report.wall_s:.2f}x")
-    from blfquad.sim import engine
-
     bare = bare_seconds_per_step()
     # one thing changed at a time: what each part of the flight costs per physics step
     variants = {"mission": {}, "without the world check": dict(world=None),
