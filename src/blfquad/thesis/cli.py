@@ -120,14 +120,20 @@ def run_reproduce(args) -> int:
 
             tqdm.write(study_text(study, args.quick, width, colour), file=sys.stdout)
 
-        if not args.no_progress:
-            warm_up(only, ctrls, file=sys.stderr)
-
         executor = None
         if args.scheduler:
             from ..campaigns.dask_runner import DaskExecutor
 
             executor = DaskExecutor(args.scheduler)
+        elif args.map or args.baselines or args.future_work or args.crazyflie or args.world:
+            from ..campaigns.runner import start_workers
+
+            # the campaigns' local workers import while the studies fly, and then serve
+            # every campaign of the reproduction
+            start_workers()
+
+        if not args.no_progress:
+            warm_up(only, ctrls, file=sys.stderr)
         with results_folder(args.out):  # nothing under it is written through a link
             rep = reproduce(only=only, out=args.out, quick=args.quick, controllers=ctrls,
                             progress=not args.no_progress, overrides=overrides, on_study=show,
