@@ -9,7 +9,8 @@ Prints, for the packaged ``pipe`` campaign (1 kHz physics, 500 Hz control, every
   against W × the engine's own single-process per-step rate (the engine's CPU time per physics
   step in the same flights, measured in this process before and after the commands), the share
   of its wall time spent before the first flight ended ("start-up") and before the flying began
-  ("planning": imports and the design), and the same ratio for its flying alone; with
+  ("planning": imports and the design), the same ratio for its flying alone, and the CPU time
+  it used (on a loaded machine it gets less than its cores' worth of wall time); with
   ``--compare-with SRC`` the same command with another checkout's ``src`` (e.g. the main
   branch), interleaved, so before and after come from one run; when the 50 % target is out of
   reach it says which fixed cost forbids it and from how many runs it would not;
@@ -116,6 +117,7 @@ def run_command(src: Path, args, out: str) -> dict:
     if args.duration is not None:
         cmd += ["--duration", f"{args.duration:g}"]
     env = dict(os.environ, PYTHONPATH=str(src), PYTHONUNBUFFERED="1")
+    cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env)
@@ -132,13 +134,15 @@ def run_command(src: Path, args, out: str) -> dict:
     err = proc.stderr.read() if proc.stderr else ""
     code = proc.wait()
     wall = time.perf_counter() - t0
+    cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the command and its reaped workers
+    cpu = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
     if code != 0 or planned is None or flying is None:
         raise RuntimeError(f"{' '.join(cmd[3:])} with {src}: exit code {code}\n{err[-2000:]}")
     steps = int(sum(pq.read_table(Path(out) / "runs.parquet",
                                   columns=["physics_steps"]).column(0).to_pylist()))
     start = flown_end - flying  # when run_campaign began
     return dict(wall=wall, steps=steps, planned=planned, flying=flying,
-                first_end=start + first, after=wall - flown_end)
+                first_end=start + first, after=wall - flown_end, cpu=cpu)
 
 
 def engine_per_step(engine, flyer, setups, controller: str) -> float:
@@ -199,6 +203,10 @@ def command_section(args, engine, flyer, setups) -> None:
               f"{mm([r['flying'] for r in rs])} s -> {mm(fly, '{:,.0f}')} steps/s = "
               f"{mm([x / ideal * 100 for x in fly], '{:.1f}')} %; after it (summary, figures, "
               f"exit) {mm([r['after'] for r in rs])} s")
+        print(f"    CPU time of the command and its workers: {mm([r['cpu'] for r in rs])} s = "
+              f"{mm([r['cpu'] / (args.workers * r['wall']) * 100 for r in rs], '{:.0f}')} % of "
+              f"{args.workers} cores over its wall time (the rest went to the machine's other "
+              f"jobs or sat idle)")
     rs = results["this checkout"]
     best = min(rs, key=lambda r: r["wall"])
     if best["steps"] / best["wall"] < 0.5 * ideal:
@@ -216,7 +224,12 @@ def command_section(args, engine, flyer, setups) -> None:
                     f"50 % from about {need:,.0f} physics steps ({runs:,.0f} such runs)")
         else:
             why += (f"; the flying itself reaches only {steady / ideal * 100:.0f} % (its own "
-                    f"start-up and per-flight work outside the engine)")
+                    f"start-up: workers' missions, warm-up, cache; the per-flight work outside "
+                    f"the engine; the cores' time other jobs took)")
+        share = best["cpu"] / (args.workers * best["wall"])
+        if share < 0.9:
+            why += (f"; and the command got {share * 100:.0f} % of the {args.workers} cores' "
+                    f"time over its wall time (load {min(loads):.1f}-{max(loads):.1f})")
         print(why)
 
 
