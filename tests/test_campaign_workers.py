@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -152,3 +154,15 @@ def test_a_campaign_started_while_another_flies_gets_workers_of_its_own(
     assert all(_gone(pid) for pid in inner["pids"])  # its own, stopped when it ended
     assert_tables_identical(report.table, in_process[small.spec.seed])
     assert_tables_identical(inner["report"].table, in_process[other.spec.seed])
+
+
+@pytest.mark.parametrize("preset, expected", [(None, "1"), ("3", "3")])
+def test_the_command_gives_openblas_one_thread_unless_the_user_chose(preset, expected):
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    if preset is not None:
+        env["OPENBLAS_NUM_THREADS"] = preset
+    code = ("import os, sys; from blfquad.cli import _one_blas_thread; _one_blas_thread(); "
+            "print(os.environ.get('OPENBLAS_NUM_THREADS'), 'numpy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == [expected, "False"]  # set before NumPy (and OpenBLAS) is loaded
