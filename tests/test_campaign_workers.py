@@ -20,6 +20,7 @@ import pytest
 from test_campaigns import assert_tables_identical, write_campaign
 
 from blfquad.campaigns.runner import (
+    CampaignError,
     InProcessExecutor,
     LocalExecutor,
     Task,
@@ -28,7 +29,7 @@ from blfquad.campaigns.runner import (
     run_campaign,
     start_workers,
 )
-from blfquad.campaigns.spec import load_campaign
+from blfquad.campaigns.spec import Campaign, load_campaign
 
 
 def _gone(pid: int, timeout: float = 10.0) -> bool:
@@ -166,3 +167,17 @@ def test_the_command_gives_openblas_one_thread_unless_the_user_chose(preset, exp
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          check=True).stdout.split()
     assert out == [expected, "False"]  # set before NumPy (and OpenBLAS) is loaded
+
+
+@pytest.mark.slow
+def test_a_campaign_its_workers_cannot_build_ends_in_an_error_and_the_next_one_flies(
+        small, in_process, tmp_path):
+    broken = Campaign(small.spec, "this is [not a mission", small.scenario_path, small.source)
+    executor = LocalExecutor(1, warm_up=False)  # the parent would find out first otherwise
+    with pytest.raises(CampaignError, match="workers could not start"):
+        run_campaign(broken, tmp_path / "broken", executor=executor, progress=False)
+    assert len(set(executor.worker_pids)) == 3  # each exited after saying why; replaced twice
+    assert all(_gone(pid) for pid in executor.worker_pids)
+    report = run_campaign(small, tmp_path / "good", executor=LocalExecutor(1), progress=False)
+    assert report.complete and not report.retries
+    assert_tables_identical(report.table, in_process[small.spec.seed])

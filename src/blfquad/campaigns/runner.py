@@ -435,6 +435,7 @@ def _worker_main(conn: Connection, parent_pid: int | None) -> None:
         if msg[0] == "campaign":
             _, key, payload = msg
             try:
+                flyers.pop(key, None)  # newest last, whatever was there
                 flyers[key] = Flyer(Campaign.from_payload(payload))
             except BaseException:
                 _send_quietly(conn, ("init-error", key, traceback.format_exc()))
@@ -580,14 +581,16 @@ class _Workers:
 
 _POOLS: dict[str, _Workers] = {}
 _POOLS_LOCK = threading.Lock()
+_AT_EXIT: list[bool] = []  # stop_workers registered with atexit
 
 
 def _shared_pool(start_method: str) -> _Workers:
     """This interpreter's warm workers for ``start_method`` (replaced when the environment,
     the import path or the working folder changed since they were started)."""
     with _POOLS_LOCK:
-        if not _POOLS:
+        if not _AT_EXIT:
             atexit.register(stop_workers)
+            _AT_EXIT.append(True)
         pool = _POOLS.get(start_method)
         if pool is not None and pool.state != _spawn_state() and pool.lock.acquire(False):
             try:
@@ -830,8 +833,7 @@ class _Run:
         if len(self.init_failures) >= 3:
             raise CampaignError(f"workers could not start ({len(self.init_failures)} times); "
                                 f"the last one said:\n{data}")
-        w.alive = False
-        w.process.join(timeout=5)
+        self.pool.stop(w)  # it exits by itself; this reaps it and closes its pipe
         if w.task_id is not None:
             self.queue.appendleft(w.task_id)
             yield TaskEvent("retry", self.by_id[w.task_id], reason=(
