@@ -14,6 +14,9 @@ Prints, for the packaged ``pipe`` campaign (1 kHz physics, 500 Hz control, every
   ``--compare-with SRC`` the same command with another checkout's ``src`` (e.g. the main
   branch), interleaved, so before and after come from one run; when the 50 % target is out of
   reach it says which fixed cost forbids it and from how many runs it would not;
+* ``--series K`` campaigns of the mission one after another in one fresh interpreter (as
+  ``blfquad reproduce`` flies its map and comparisons), each one's wall time and first flight,
+  for this checkout and ``--compare-with``'s, interleaved;
 * the campaign's throughput in vehicle-steps per second (physics steps actually flown, summed over
   the runs, over the wall time of :func:`blfquad.campaigns.run_campaign`, worker start-up,
   Parquet writing and all), its flights per second and what that means for 2000 runs;
@@ -145,6 +148,74 @@ def run_command(src: Path, args, out: str) -> dict:
                 first_end=start + first, after=wall - flown_end, cpu=cpu)
 
 
+#: ``--series K``: K campaigns of the same mission (seeds differ) one after another in one
+#: fresh interpreter, as ``blfquad reproduce`` flies its map and comparisons; prints each one's
+#: wall time (``run_campaign`` only: the mission is loaded and designed once, before) and the
+#: moment its first flight ended.  Only API that every checkout has, so ``--compare-with``
+#: runs it too.
+SERIES = r"""
+import json, sys, tempfile, time
+def main():
+    from blfquad.campaigns import LocalExecutor, load_campaign, run_campaign
+    runs, dur, ctrl, workers, k = sys.argv[1:6]
+    over = {"duration": float(dur)} if float(dur) > 0 else {}
+    c = load_campaign("pipe", changes={"runs": int(runs), "controllers": [ctrl]}, overrides=over)
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(int(k)):
+            ci = c.with_changes(seed=c.spec.seed + i)
+            t = time.perf_counter()
+            r = run_campaign(ci, f"{tmp}/{i}", executor=LocalExecutor(int(workers)),
+                             progress=False)
+            out.append(dict(wall=time.perf_counter() - t, first=r.first_s, steps=r.physics_steps))
+    print("SERIES " + json.dumps(out), flush=True)
+if __name__ == "__main__":
+    main()
+"""
+
+
+def run_series(src: Path, args) -> list[dict]:
+    """:data:`SERIES` with ``src`` on the path: one dict per campaign."""
+    import json
+
+    cmd = [sys.executable, "-c", SERIES, str(args.runs), f"{args.duration or 0:g}",
+           args.controller, str(args.workers), str(args.series)]
+    # one BLAS thread for both sources: only the untimed design before the campaigns uses it
+    env = dict(os.environ, PYTHONPATH=str(src),
+               OPENBLAS_NUM_THREADS=os.environ.get("OPENBLAS_NUM_THREADS", "1"))
+    res = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    for line in res.stdout.splitlines():
+        if line.startswith("SERIES "):
+            return json.loads(line[len("SERIES "):])
+    raise RuntimeError(f"campaign series with {src}: exit code {res.returncode}\n"
+                       f"{res.stderr[-2000:]}")
+
+
+def series_section(args, sources: dict, ideal: float) -> None:
+    """Campaigns one after another in one process (see :data:`SERIES`), every source, the
+    sources interleaved ``--repeats`` times; min / median per position in the series."""
+    results: dict[str, list[list[dict]]] = {k: [] for k in sources}
+    loads = [os.getloadavg()[0]]
+    for _ in range(args.repeats):
+        for label, src in sources.items():
+            results[label].append(run_series(src, args))
+            loads.append(os.getloadavg()[0])
+    print(f"\n{args.series} campaigns one after another in one process (as `reproduce` flies "
+          f"its map and comparisons; run_campaign only), {args.repeats} interleaved repeat(s), "
+          f"load average {min(loads):.2f}-{max(loads):.2f}; min / median:")
+    for label, reps in results.items():
+        print(f"  {label}:")
+        for i in range(args.series):
+            rs = [rep[i] for rep in reps]
+            walls = [r["wall"] for r in rs]
+            firsts = [r["first"] for r in rs]
+            rate = [r["steps"] / r["wall"] / ideal * 100 for r in rs]
+            print(f"    campaign {i + 1}: {min(walls):.2f} / {statistics.median(walls):.2f} s, "
+                  f"first flight ended {min(firsts):.2f} / {statistics.median(firsts):.2f} s in, "
+                  f"{min(rate):.1f} / {statistics.median(rate):.1f} % of {args.workers} x the "
+                  f"engine's rate")
+
+
 def engine_per_step(engine, flyer, setups, controller: str) -> float:
     """The compiled engine's CPU time per physics step over ``setups`` flown one by one in this
     process (engine calls only: set-up, measuring and the result excluded)."""
@@ -231,6 +302,8 @@ def command_section(args, engine, flyer, setups) -> None:
             why += (f"; and the command got {share * 100:.0f} % of the {args.workers} cores' "
                     f"time over its wall time (load {min(loads):.1f}-{max(loads):.1f})")
         print(why)
+    if args.series:
+        series_section(args, sources, ideal)
 
 
 def main() -> None:
@@ -244,6 +317,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3, help="of the whole command")
     ap.add_argument("--compare-with", default=None,
                     help="another checkout's src folder: its command too, interleaved")
+    ap.add_argument("--series", type=int, default=3,
+                    help="campaigns one after another in one process (0: none)")
     ap.add_argument("--command-only", action="store_true",
                     help="only the whole command against the engine's rate")
     args = ap.parse_args()

@@ -692,14 +692,16 @@ class LocalExecutor:
         tasks = balance_tasks(tasks, self.workers)
         shared = _shared_pool(self.start_method)
         pool = shared if shared.lock.acquire(False) else _Workers(self.start_method)
-        run = _Run(self, pool, campaign, tasks)
         try:
-            run.enlist()  # before the warm-up: the workers' imports overlap it
-            if self.warm_up:
-                warm_up(campaign)
-            yield from run.fly()
+            run = _Run(self, pool, campaign, tasks)
+            try:
+                run.enlist()  # before the warm-up: the workers' imports overlap it
+                if self.warm_up:
+                    warm_up(campaign)
+                yield from run.fly()
+            finally:
+                run.release()
         finally:
-            run.release()
             if pool is shared:
                 pool.lock.release()
             else:
