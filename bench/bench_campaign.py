@@ -7,7 +7,8 @@ Prints, for the packaged ``pipe`` campaign (1 kHz physics, 500 Hz control, every
   run as a subprocess (interpreter start, imports, designing the mission, worker start-up,
   flying, summary and figures, exit), ``--repeats`` times: its physics steps per wall second
   against W × the engine's own single-process per-step rate (the engine's CPU time per physics
-  step in the same flights, measured in this process before and after the commands), the share
+  step in the same flights, measured in this process before and after the commands: the
+  smaller), the share
   of its wall time spent before the first flight ended ("start-up") and before the flying began
   ("planning": imports and the design), the same ratio for its flying alone, and the CPU time
   it used (on a loaded machine it gets less than its cores' worth of wall time); with
@@ -244,7 +245,7 @@ def command_section(args, engine, flyer, setups) -> None:
                 results[label].append(run_command(src, args, f"{tmp}/{i}-{len(results)}"))
                 loads.append(os.getloadavg()[0])
     per_step.append(engine_per_step(engine, flyer, setups, args.controller))
-    eng = statistics.mean(per_step)
+    eng = min(per_step)  # the less disturbed of the two (a first pass also pays first touches)
     ideal = args.workers / eng
     dur = f" --duration {args.duration:g}" if args.duration is not None else ""
     print(f"\nthe whole command `blfquad sweep pipe --runs {args.runs} --controllers "
@@ -252,7 +253,8 @@ def command_section(args, engine, flyer, setups) -> None:
           f"repeat(s); load average {min(loads):.2f}-{max(loads):.2f} "
           f"(/proc/loadavg: {open('/proc/loadavg').read().split()[:3]})")
     print(f"  the engine's own rate, this process, same flights: {eng * 1e6:.3f} us per physics "
-          f"step ({', '.join(f'{p * 1e6:.3f}' for p in per_step)} before/after the commands) -> "
+          f"step, the smaller of {', '.join(f'{p * 1e6:.3f}' for p in per_step)} (before / after "
+          f"the commands) -> "
           f"{args.workers} x {1 / eng:,.0f} = {ideal:,.0f} steps/s on {args.workers} cores")
 
     def mm(xs, fmt="{:.2f}"):
