@@ -5,13 +5,11 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-import numpy as np
 import pytest
 
 from blfquad.controllers.design import (
     PayloadTransition,
     _nu_z,
-    _nu_z_batch,
     design_payload_z,
     hover_point,
     moment_thrust_floor,
@@ -24,12 +22,22 @@ G = RobustGains(mass=1.345, inertia=(0.01364, 0.01361, 0.02308), eps_p=3.111)
 V = load_vehicle("pelican")
 
 
-def test_vectorised_law_is_the_scalar_z_law():
-    z = np.array([-0.12, -0.03, 0.0, 0.05, 0.14])
-    v = np.array([0.4, -0.2, 0.0, 1.5, -3.0])  # inside and outside the layer ε_p
-    got = _nu_z_batch(G, MODE_RSB, True, z, v, 0.1, 6.0)
-    want = [_nu_z(G, MODE_RSB, True, float(a), float(b))[0] for a, b in zip(z, v)]
-    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+def test_the_z_law_is_the_rsb_law_written_out():
+    """``_nu_z`` (the law the design's z-loop simulation flies, compiled) against the RSB z law
+    of the thesis written out here: ν = −Λ1 v − z/(k² − z²) − Λ2 z2 − ρ_p z2/max(|z2|, ε_p),
+    ρ_p = (E_p |ν̄| + E_p g + (1 + E_p) d_p/m̄)/(1 − E_p), z2 = v + Λ1 z."""
+    g = replace(G, lambda1_p=(1.0, 1.0, 0.1), lambda2_p=(6.0, 6.0, 6.0))
+    k = g.position_bound[2]
+    for z, v in [(-0.12, 0.4), (-0.03, -0.2), (0.0, 0.0), (0.05, 1.5), (0.14, -3.0)]:
+        z2 = v + 0.1 * z  # inside and outside the layer ε_p
+        nub = -0.1 * v - z / (k * k - z * z) - 6.0 * z2
+        rho = (g.E_p * abs(nub) + g.E_p * GRAVITY + (1 + g.E_p) * g.disturbance_p / g.mass) / (
+            1 - g.E_p)
+        nu, nub_got, rho_got = _nu_z(g, MODE_RSB, True, z, v)
+        assert nub_got == pytest.approx(nub, rel=1e-12, abs=1e-12)
+        assert rho_got == pytest.approx(rho, rel=1e-12)
+        assert nu == pytest.approx(nub - rho * z2 / max(abs(z2), g.eps_p), rel=1e-12, abs=1e-12)
+        assert _nu_z(g, MODE_RSB, False, z, v) == (nub_got, nub_got, 0.0)
 
 
 def test_no_step_stays_at_the_hover_point():

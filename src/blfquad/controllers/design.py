@@ -69,6 +69,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+from numba import njit
 from scipy.linalg import expm
 from scipy.optimize import brentq
 
@@ -182,16 +183,25 @@ def _barrier(mode: int, z: float, z2: float, k: float, kdot: float, lam: float) 
 def _nu_z(gains: RobustGains, mode: int, robust: bool, z: float,
           v: float) -> tuple[float, float, float]:
     """``(ν_z, ν̄_z, ρ_p)`` of the outer law along z at height error ``z``, rate ``v``, level, the
-    horizontal errors zero (so ``‖ν̄‖ = |ν̄_z|`` and ``‖z_2‖ = |z_2z|``)."""
-    lam, l2 = gains.lambda1_p[2], gains.lambda2_p[2]
+    horizontal errors zero (so ``‖ν̄‖ = |ν̄_z|`` and ``‖z_2‖ = |z_2z|``): :func:`_nu_z_law`."""
+    nu, nub, rho = _nu_z_law(float(z), float(v), gains.lambda1_p[2], gains.lambda2_p[2],
+                             gains.position_bound[2], gains.velocity_bound[2], int(mode),
+                             bool(robust), RHO_FORMS.index(gains.rho_form), gains.E_p,
+                             gains.mass, gains.disturbance_p, gains.eps_p)
+    return float(nu), float(nub), float(rho)
+
+
+@njit(cache=True, inline="always")
+def _nu_z_law(z, v, lam, l2, k, kdot, mode, robust, form, E_p, mbar, d_p, eps_p):
+    """``(ν_z, ν̄_z, ρ_p)`` of the outer law along z (see :func:`_nu_z`) with gains ``lam =
+    Λ1p,z``, ``l2 = Λ2p,z``, bounds ``k``, ``kdot`` and the law's own barrier and ``ρ_p``
+    (:func:`~blfquad.controllers.robust.barrier_gain`, ``rho_p_bound``)."""
     z2 = v + lam * z
-    b = _barrier(mode, z, z2, gains.position_bound[2], gains.velocity_bound[2], lam)
-    nub = -lam * v - b * z - l2 * z2
-    rho = 0.0
-    if robust:
-        rho = float(rho_p_bound(RHO_FORMS.index(gains.rho_form), gains.E_p, gains.mass, GRAVITY,
-                                gains.disturbance_p, abs(nub)))
-    return nub - rho * z2 / max(abs(z2), gains.eps_p), nub, rho
+    nub = -lam * v - barrier_gain(mode, z, z2, k, kdot, lam) * z - l2 * z2
+    if not robust:
+        return nub, nub, 0.0
+    rho = rho_p_bound(form, E_p, mbar, GRAVITY, d_p, abs(nub))
+    return nub - rho * z2 / max(abs(z2), eps_p), nub, rho
 
 
 def hover_point(gains: RobustGains, mode, mass: float, robust: bool = True) -> HoverPoint:
@@ -1726,25 +1736,66 @@ def moment_thrust_floor(vehicle, moment) -> float:
     return worst
 
 
-def _nu_z_batch(gains: RobustGains, mode: int, robust: bool, z, v, lam, l2):
-    """``ν_z`` of the outer law along z (m/s²), vectorised over arrays ``z, v`` (m, m/s) and
-    gains ``lam = Λ1p,z``, ``l2 = Λ2p,z``: the expression of :func:`_nu_z` (level, horizontal
-    errors zero, reference at rest), with the compiled ``rho_p_bound`` of the law."""
-    k, kdot = gains.position_bound[2], gains.velocity_bound[2]
-    z2 = v + lam * z
-    if mode == MODE_SMC:
-        b = np.zeros_like(z)
-    else:
-        b = 1.0 / (k * k - z * z)
-        if mode == MODE_FULL_STATE:
-            k2 = kdot + lam * k
-            b = b * (k2 * k2 - z2 * z2)
-    nub = -lam * v - b * z - l2 * z2
-    if not robust:
-        return nub
-    rho = rho_p_bound(RHO_FORMS.index(gains.rho_form), gains.E_p, gains.mass, GRAVITY,
-                      gains.disturbance_p, np.abs(nub))
-    return nub - rho * z2 / np.maximum(np.abs(z2), gains.eps_p)
+@njit(cache=True)
+def _payload_kernel(z, l1, l2, w0, a, k, kdot, mode, robust, form, E_p, mbar, d_p, eps_p, kf,
+                    m1, wlo, whi, wlo2, whi2, tu, td, h, sub, steps, peak, tmin, tmax, wmin,
+                    wmax):
+    """The z loop of :func:`payload_responses` for each candidate ``i``: from height error
+    ``z[i]`` at rest with rotor speeds ``w0`` (4,), ``steps`` control steps of the law with
+    gains ``l1[i], l2[i]`` (``ν_z`` of :func:`_nu_z_law`, the error clipped inside the bound)
+    held over ``sub`` RK4 steps of ``h`` s of ``m1 z̈ = k_f Σ w² − m1 g`` and the rotors' lags;
+    writes the largest ``|z|/k`` (from ``peak[i]`` on), the commanded thrust's and the rotor
+    speeds' extremes into ``peak, tmin, tmax, wmin, wmax`` (n,).  Compiled because it was most
+    of a mission's design (a numpy loop: 10 of 14 s of a warm ``blfquad reproduce``)."""
+    g = GRAVITY
+    zmax = k * (1 - 1e-9)  # the law beyond the bound: see peak
+    wc = np.empty(4)
+    w = np.empty(4)
+    kw = np.empty((4, 4))
+    for i in range(z.shape[0]):
+        lam, g2 = l1[i], l2[i]
+        zi, vz = z[i], 0.0
+        for j in range(4):
+            w[j] = w0[j]
+        pk, t_lo, t_hi, w_lo, w_hi = peak[i], np.inf, -np.inf, wmin[i], wmax[i]
+        for _ in range(steps):
+            zl = min(max(zi, -zmax), zmax)
+            nu = _nu_z_law(zl, vz, lam, g2, k, kdot, mode, robust, form, E_p, mbar, d_p,
+                           eps_p)[0]
+            Tc = mbar * (g + nu)
+            t_lo, t_hi = min(t_lo, Tc), max(t_hi, Tc)
+            for j in range(4):
+                c = math.sqrt(min(max(Tc * a[j], wlo2), whi2))
+                wc[j] = min(max(c, wlo), whi)
+            for _ in range(sub):
+                # the four RK4 stages: kv[s] (m/s²) and kw[s, j] (rad/s²) at stage s
+                v1 = _payload_stage(vz, w, w, 0.0, wc, kf, m1, g, tu, td, kw, 0)
+                v2 = _payload_stage(vz + 0.5 * h * v1, w, kw[0], 0.5 * h, wc, kf, m1, g, tu,
+                                    td, kw, 1)
+                v3 = _payload_stage(vz + 0.5 * h * v2, w, kw[1], 0.5 * h, wc, kf, m1, g, tu,
+                                    td, kw, 2)
+                v4 = _payload_stage(vz + h * v3, w, kw[2], h, wc, kf, m1, g, tu, td, kw, 3)
+                zi = zi + h / 6 * (vz + 2 * (vz + 0.5 * h * v1) + 2 * (vz + 0.5 * h * v2)
+                                   + (vz + h * v3))
+                vz = vz + h / 6 * (v1 + 2 * v2 + 2 * v3 + v4)
+                for j in range(4):
+                    w[j] = w[j] + h / 6 * (kw[0, j] + 2 * kw[1, j] + 2 * kw[2, j] + kw[3, j])
+                pk = max(pk, abs(zi) / k)
+                w_lo = min(w_lo, min(w[0], w[1], w[2], w[3]))
+                w_hi = max(w_hi, max(w[0], w[1], w[2], w[3]))
+        peak[i], tmin[i], tmax[i], wmin[i], wmax[i] = pk, t_lo, t_hi, w_lo, w_hi
+
+
+@njit(cache=True, inline="always")
+def _payload_stage(vz, w, dw, step, wc, kf, m1, g, tu, td, kw, s):
+    """One RK4 stage of :func:`_payload_kernel` at rotor speeds ``w + step · dw``: writes the
+    rotors' rates into ``kw[s]`` and returns ``z̈`` (``vz`` is the stage's own ż)."""
+    acc = 0.0
+    for j in range(4):
+        wj = w[j] + step * dw[j] if step != 0.0 else w[j]
+        acc += wj * wj
+        kw[s, j] = (wc[j] - wj) / (tu if wc[j] > wj else td)
+    return kf * acc / m1 - g
 
 
 def payload_responses(vehicle, gains: RobustGains, mode, transition: PayloadTransition,
@@ -1807,10 +1858,7 @@ def payload_responses(vehicle, gains: RobustGains, mode, transition: PayloadTran
     tr = transition
     floor = moment_thrust_floor(v, tr.moment)
     a = np.linalg.inv(allocation_matrix(v))[:, 0]
-    kf = v.motor_constant
-    wlo2, whi2 = v.min_rot_velocity ** 2, v.max_rot_velocity ** 2
-    tu, td = v.time_constant_up * motor_scale, v.time_constant_down * motor_scale
-    g = GRAVITY
+    wlo, whi = v.min_rot_velocity, v.max_rot_velocity
     zb = np.full(n, np.nan)
     za = np.full(n, np.nan)
     for i in range(n):
@@ -1823,36 +1871,16 @@ def payload_responses(vehicle, gains: RobustGains, mode, transition: PayloadTran
             pass
     ok = np.isfinite(zb) & np.isfinite(za)
     z = np.where(ok, zb, 0.0)
-    vz = np.zeros(n)
-    w = np.tile(np.sqrt(np.clip(m0 * g * a, wlo2, whi2)), (n, 1))  # (n, 4): carries m0 at rest
+    wlo2, whi2 = wlo ** 2, whi ** 2
+    w0 = np.sqrt(np.clip(m0 * GRAVITY * a, wlo2, whi2))  # carries m0 at rest
     peak = np.abs(z) / k
     tmin, tmax = np.full(n, np.inf), np.full(n, -np.inf)
-    wmin, wmax = w.min(1), w.max(1)
-    h = 1.0 / fp
-    sub = fp // fc
-    steps = int(round(duration * fc))
-
-    def deriv(vz_, w_, wc_):
-        acc = kf * np.sum(w_ * w_, 1) / m1 - g
-        tau = np.where(wc_ > w_, tu, td)
-        return vz_, acc, (wc_ - w_) / tau
-
-    for _ in range(steps):
-        zl = np.clip(z, -k * (1 - 1e-9), k * (1 - 1e-9))  # the law beyond the bound: see peak
-        Tc = gains.mass * (g + _nu_z_batch(gains, mode, robust, zl, vz, l1, l2))
-        tmin, tmax = np.minimum(tmin, Tc), np.maximum(tmax, Tc)
-        wc = np.sqrt(np.clip(Tc[:, None] * a[None, :], wlo2, whi2))
-        wc = np.clip(wc, v.min_rot_velocity, v.max_rot_velocity)
-        for _ in range(sub):
-            k1 = deriv(vz, w, wc)
-            k2 = deriv(vz + 0.5 * h * k1[1], w + 0.5 * h * k1[2], wc)
-            k3 = deriv(vz + 0.5 * h * k2[1], w + 0.5 * h * k2[2], wc)
-            k4 = deriv(vz + h * k3[1], w + h * k3[2], wc)
-            z = z + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            vz = vz + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-            w = w + h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
-            peak = np.maximum(peak, np.abs(z) / k)
-            wmin, wmax = np.minimum(wmin, w.min(1)), np.maximum(wmax, w.max(1))
+    wmin, wmax = np.full(n, w0.min()), np.full(n, w0.max())
+    _payload_kernel(z, l1, l2, w0, a, k, gains.velocity_bound[2], mode, robust,
+                    RHO_FORMS.index(gains.rho_form), gains.E_p, gains.mass,
+                    gains.disturbance_p, gains.eps_p, v.motor_constant, m1, wlo, whi, wlo2, whi2,
+                    v.time_constant_up * motor_scale, v.time_constant_down * motor_scale,
+                    1.0 / fp, fp // fc, int(round(duration * fc)), peak, tmin, tmax, wmin, wmax)
     peak = np.where(ok, peak, np.inf)
     return [PayloadResponse(tr, float(peak[i]), float(zb[i]), float(za[i]), float(tmin[i]),
                             float(tmax[i]), float(wmin[i]), float(wmax[i]), floor)
