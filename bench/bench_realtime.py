@@ -87,7 +87,7 @@ def start_times() -> None:
             serial = _fresh_process(cache, law, BLFQUAD_BACKGROUND="0")
         print(f"  {law:9s}: empty cache {cold:.2f} s (target <= 5 s; {serial:.2f} s with the "
               f"engine compiled in this process, BLFQUAD_BACKGROUND=0); "
-              f"warm cache {warm:.2f} s (target <= 0.5 s)")
+              f"warm cache {warm:.2f} s (target <= 0.8 s)")
     with tempfile.TemporaryDirectory() as cache:
         _fresh_process(cache, script=FLOOR)
         floor = min(_fresh_process(cache, script=FLOOR) for _ in range(3))
