@@ -180,11 +180,14 @@ def _barrier(mode: int, z: float, z2: float, k: float, kdot: float, lam: float) 
     return float(barrier_gain(mode, z, z2, k, kdot, lam))
 
 
-def _nu_z(gains: RobustGains, mode: int, robust: bool, z: float,
-          v: float) -> tuple[float, float, float]:
+def _nu_z(gains: RobustGains, mode: int, robust: bool, z: float, v: float,
+          lam: float | None = None, l2: float | None = None) -> tuple[float, float, float]:
     """``(ν_z, ν̄_z, ρ_p)`` of the outer law along z at height error ``z``, rate ``v``, level, the
-    horizontal errors zero (so ``‖ν̄‖ = |ν̄_z|`` and ``‖z_2‖ = |z_2z|``): :func:`_nu_z_law`."""
-    nu, nub, rho = _nu_z_law(float(z), float(v), gains.lambda1_p[2], gains.lambda2_p[2],
+    horizontal errors zero (so ``‖ν̄‖ = |ν̄_z|`` and ``‖z_2‖ = |z_2z|``): :func:`_nu_z_law`;
+    ``lam``, ``l2``: ``Λ1p,z``, ``Λ2p,z`` in place of the gains' own."""
+    lam = gains.lambda1_p[2] if lam is None else lam
+    l2 = gains.lambda2_p[2] if l2 is None else l2
+    nu, nub, rho = _nu_z_law(float(z), float(v), float(lam), float(l2),
                              gains.position_bound[2], gains.velocity_bound[2], int(mode),
                              bool(robust), RHO_FORMS.index(gains.rho_form), gains.E_p,
                              gains.mass, gains.disturbance_p, gains.eps_p)
@@ -216,15 +219,8 @@ def hover_point(gains: RobustGains, mode, mass: float, robust: bool = True) -> H
     """
     mode = _mode(mode)
     mass = _positive("mass", mass)
-    need = GRAVITY * (mass / gains.mass - 1.0)  # ν_z at the hover point
     k = gains.position_bound[2]
-    span = k * (1.0 - 1e-9) if mode != MODE_SMC else 1e3
-    h = lambda z: _nu_z(gains, mode, robust, z, 0.0)[0] - need  # noqa: E731
-    lo, hi = -span, span
-    if h(lo) * h(hi) > 0:
-        raise ValueError(f"no hover point inside the height bound k_p,z = {k:g} m: the law needs "
-                         f"ν_z = {need:.3g} m/s² to carry {mass:g} kg with m̄ = {gains.mass:g} kg")
-    z = 0.0 if need == 0.0 else brentq(h, lo, hi, xtol=1e-14, rtol=1e-14)
+    z = _hover_z(gains, mode, mass, robust, gains.lambda1_p[2], gains.lambda2_p[2])
     _, nub, rho = _nu_z(gains, mode, robust, z, 0.0)
     z2 = gains.lambda1_p[2] * z
     wide = gains.saturation == "vector"
@@ -237,6 +233,21 @@ def hover_point(gains: RobustGains, mode, mass: float, robust: bool = True) -> H
     return HoverPoint(z=float(z), nu_bar_z=float(nub), rho_p=float(rho), kappa_p=float(kappa_p),
                       dnu_dz=float(dz), dnu_dv=float(dv), rho_q=float(rho_q),
                       kappa_q=float(rho_q / gains.eps_q))
+
+
+def _hover_z(gains: RobustGains, mode: int, mass: float, robust: bool, lam: float,
+             l2: float) -> float:
+    """The height error (m) of :func:`hover_point` with ``Λ1p,z = lam``, ``Λ2p,z = l2``
+    (``ValueError`` as there): the root of ``ν_z(z, 0) = g (m/m̄ − 1)`` inside the bound."""
+    need = GRAVITY * (mass / gains.mass - 1.0)  # ν_z at the hover point
+    k = gains.position_bound[2]
+    span = k * (1.0 - 1e-9) if mode != MODE_SMC else 1e3
+    h = lambda z: _nu_z(gains, mode, robust, z, 0.0, lam, l2)[0] - need  # noqa: E731
+    lo, hi = -span, span
+    if h(lo) * h(hi) > 0:
+        raise ValueError(f"no hover point inside the height bound k_p,z = {k:g} m: the law needs "
+                         f"ν_z = {need:.3g} m/s² to carry {mass:g} kg with m̄ = {gains.mass:g} kg")
+    return 0.0 if need == 0.0 else float(brentq(h, lo, hi, xtol=1e-14, rtol=1e-14))
 
 
 # --------------------------------------------------------------------------------------------
@@ -1861,12 +1872,11 @@ def payload_responses(vehicle, gains: RobustGains, mode, transition: PayloadTran
     wlo, whi = v.min_rot_velocity, v.max_rot_velocity
     zb = np.full(n, np.nan)
     za = np.full(n, np.nan)
-    for i in range(n):
-        gi = replace(gains, lambda1_p=(gains.lambda1_p[0], gains.lambda1_p[1], float(l1[i])),
-                     lambda2_p=(gains.lambda2_p[0], gains.lambda2_p[1], float(l2[i])))
+    valid = np.isfinite(l1) & np.isfinite(l2) & (l1 > 0) & (l2 > 0)  # RobustGains' rule
+    for i in np.flatnonzero(valid):
         try:
-            zb[i] = hover_point(gi, mode, m0, robust).z
-            za[i] = hover_point(gi, mode, m1, robust).z
+            zb[i] = _hover_z(gains, mode, m0, robust, float(l1[i]), float(l2[i]))
+            za[i] = _hover_z(gains, mode, m1, robust, float(l1[i]), float(l2[i]))
         except ValueError:
             pass
     ok = np.isfinite(zb) & np.isfinite(za)
