@@ -1757,7 +1757,8 @@ def _payload_kernel(z, l1, l2, w0, a, k, kdot, mode, robust, form, E_p, mbar, d_
     held over ``sub`` RK4 steps of ``h`` s of ``m1 z̈ = k_f Σ w² − m1 g`` and the rotors' lags;
     writes the largest ``|z|/k`` (from ``peak[i]`` on), the commanded thrust's and the rotor
     speeds' extremes into ``peak, tmin, tmax, wmin, wmax`` (n,).  Compiled because it was most
-    of a mission's design (a numpy loop: 10 of 14 s of a warm ``blfquad reproduce``)."""
+    of a mission's design (as a numpy loop, 10 of the 14 s a warm ``blfquad reproduce`` spent
+    designing, under cProfile)."""
     g = GRAVITY
     zmax = k * (1 - 1e-9)  # the law beyond the bound: see peak
     wc = np.empty(4)
@@ -1779,7 +1780,7 @@ def _payload_kernel(z, l1, l2, w0, a, k, kdot, mode, robust, form, E_p, mbar, d_
                 c = math.sqrt(min(max(Tc * a[j], wlo2), whi2))
                 wc[j] = min(max(c, wlo), whi)
             for _ in range(sub):
-                # the four RK4 stages: kv[s] (m/s²) and kw[s, j] (rad/s²) at stage s
+                # the four RK4 stages: z̈ in v1..v4 (m/s²), the rotors' rates in kw[s] (rad/s²)
                 v1 = _payload_stage(vz, w, w, 0.0, wc, kf, m1, g, tu, td, kw, 0)
                 v2 = _payload_stage(vz + 0.5 * h * v1, w, kw[0], 0.5 * h, wc, kf, m1, g, tu,
                                     td, kw, 1)
