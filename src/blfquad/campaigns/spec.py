@@ -356,11 +356,11 @@ class Campaign:
                                   f"mission's end (duration = {m.spec.duration:g} s): the fault "
                                   f"would never happen in such a run")
             if name == "fault.stuck_speed":
-                v = m.vehicle
-                if lo < v.min_rot_velocity or hi > v.max_rot_velocity:
+                try:  # the vehicle's own rule for a stuck rotor's speed, at both ends
+                    m.vehicle.with_rotor_stuck(0, lo).with_rotor_stuck(0, hi)
+                except ValueError as err:
                     raise ConfigError(f"{where}: speeds in [{lo:g}, {hi:g}] rad/s are possible, "
-                                      f"outside the vehicle's rotor range [{v.min_rot_velocity:g},"
-                                      f" {v.max_rot_velocity:g}] rad/s")
+                                      f"outside the vehicle's rotor range: {err}") from None
             if name.startswith("gains."):
                 self._check_gain(name, lo, hi, where)
         self._check_conflicts()

@@ -41,7 +41,7 @@ import dataclasses
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numba import njit
@@ -326,27 +326,29 @@ class QuadrotorConfig:
     def with_rotor_efficiency(self, index: int, efficiency: float) -> QuadrotorConfig:
         """A copy whose rotor ``index`` (0..3, order of ``directions``) produces ``efficiency``
         (0..1) of its nominal thrust (a rotor fault)."""
-        if isinstance(index, bool) or int(index) != index or not 0 <= index <= 3:
-            raise ValueError(f"rotor index must be 0, 1, 2 or 3, got {index!r}")
         if not np.isfinite(efficiency) or not 0.0 <= efficiency <= 1.0:
             raise ValueError(f"rotor efficiency must be within [0, 1], got {efficiency!r}")
-        eff = list(self.rotor_efficiency)
-        eff[int(index)] = float(efficiency)
-        return dataclasses.replace(self, rotor_efficiency=(eff[0], eff[1], eff[2], eff[3]))
+        return self._with_rotor("rotor_efficiency", index, efficiency)
 
     def with_rotor_stuck(self, index: int, speed: float) -> QuadrotorConfig:
         """A copy whose rotor ``index`` (0..3) is stuck: driven to ``speed`` (rad/s, within the
         rotors' ``[min_rot_velocity, max_rot_velocity]``) whatever it is commanded (a stuck
         motor or ESC fault); ``speed = -1`` frees it again."""
-        if isinstance(index, bool) or int(index) != index or not 0 <= index <= 3:
-            raise ValueError(f"rotor index must be 0, 1, 2 or 3, got {index!r}")
         lo, hi = self.min_rot_velocity, self.max_rot_velocity
         if speed != -1.0 and not (np.isfinite(speed) and lo <= speed <= hi):
             raise ValueError(f"stuck rotor speed must be within [{lo:g}, {hi:g}] rad/s (or -1: "
                              f"free), got {speed!r}")
-        stuck = list(self.rotor_stuck)
-        stuck[int(index)] = float(speed)
-        return dataclasses.replace(self, rotor_stuck=(stuck[0], stuck[1], stuck[2], stuck[3]))
+        return self._with_rotor("rotor_stuck", index, speed)
+
+    def _with_rotor(self, name: str, index: int, value: float) -> QuadrotorConfig:
+        """A copy with rotor ``index`` (0..3, checked) of the per-rotor field ``name`` set to
+        ``value``."""
+        if isinstance(index, bool) or int(index) != index or not 0 <= index <= 3:
+            raise ValueError(f"rotor index must be 0, 1, 2 or 3, got {index!r}")
+        values = list(getattr(self, name))
+        values[int(index)] = float(value)
+        changes: dict[str, Any] = {name: (values[0], values[1], values[2], values[3])}
+        return dataclasses.replace(self, **changes)
 
     def with_external(self, force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0)) -> QuadrotorConfig:
         """A copy with an external force (world, N) and torque (body, N·m)."""
