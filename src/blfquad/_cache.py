@@ -74,7 +74,9 @@ def drop_stale(package: Path = PACKAGE) -> int:
     """
     cache_dir = os.environ.get("NUMBA_CACHE_DIR") or None
     stamp_dir = Path(cache_dir) if cache_dir else package / "__pycache__"
-    stamp = stamp_dir / "blfquad-layout.sha256"
+    # one stamp per installation: two of them sharing a NUMBA_CACHE_DIR keep their own
+    stamp = stamp_dir / (f"blfquad-layout-{cache_subpath(package / 'layout.py')}.sha256"
+                         if cache_dir else "blfquad-layout.sha256")
     try:
         want = hashlib.sha256((package / "layout.py").read_bytes()).hexdigest()
         have = stamp.read_text().strip() if stamp.exists() else None
