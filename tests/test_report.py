@@ -124,6 +124,22 @@ def test_controllers_select_what_runs(tmp_path):
     assert not (tmp_path / "report.html").exists()
 
 
+
+def test_designed_readings_computed_beside_are_the_ones_computed_here(tmp_path, monkeypatch):
+    from blfquad import background
+
+    monkeypatch.setattr(background, "idle_core", lambda: True)
+    got = {}
+    for beside in (True, False):
+        out = tmp_path / str(beside)
+        rep = reproduce(only=["ring"], out=out, controllers=["rsb"], durations={"ring": 1.0},
+                        progress=False, html=False, reading_keys=["designed"],
+                        design_beside=beside)
+        got[beside] = ([s.changes for s in rep.studies],
+                       (out / "ring" / "designed" / "errors.csv").read_bytes())
+    assert got[True] == got[False] and got[True][0][0]  # the same, and changes were designed
+
+
 # --- the page ----------------------------------------------------------------------------------
 class _Page(HTMLParser):
     """Collects external references and the report's table cells."""

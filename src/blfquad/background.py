@@ -1,5 +1,7 @@
-"""Work beside the main process on an idle core: the cores this process may use and whether
-one is idle (the engine's first compile, :func:`blfquad.sim.engine.compile_in_background`).
+"""Work beside the main process on an idle core: the cores this process may use, whether one is
+idle, and :class:`Beside`, pure calls computed in a second process (the engine's first compile,
+:func:`blfquad.sim.engine.compile_in_background`; the designed readings of ``blfquad
+reproduce``, :func:`blfquad.thesis.reproduce.reproduce`).
 
 Drawing a mission's figures in forked children while the next mission flies was measured and
 left out: ``blfquad reproduce`` took 14.0-14.7 s with it against 12.9 s without, the main
@@ -39,3 +41,65 @@ def idle_core() -> bool:
     except (AttributeError, OSError):  # pragma: no cover - no load average (Windows)
         load = 0.0
     return n >= 2 and load < n - 0.5
+
+
+class Beside:
+    """Calls computed in one second process while this one goes on, where a core is idle.
+
+    :meth:`submit` returns a function that gives the call's result: the second process's when
+    it ran there, else the call made here when the result is asked for (as without this class).
+    The calls must be pure (their result depends on their arguments only) and their arguments
+    and results picklable; the second process is started with ``spawn`` (a fresh interpreter:
+    nothing of this process's threads or compiled state is copied).  A second process that
+    dies or cannot start leaves the call to this process.  Use it as a context manager: leaving
+    it drops what was not asked for.
+
+    Parameters
+    ----------
+    enabled : bool
+        False: every call is made here (as if no core were idle).
+    """
+
+    def __init__(self, enabled: bool = True) -> None:
+        import multiprocessing
+
+        self._pool = None
+        # not from a worker process: its own workers would compete with its parent's
+        if enabled and multiprocessing.parent_process() is None and idle_core():
+            from concurrent.futures import ProcessPoolExecutor
+
+            self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+
+    def submit(self, fn, *args, **kwargs):
+        """Start ``fn(*args, **kwargs)`` beside this process; returns a function of no arguments
+        that gives its result (or raises its error)."""
+        future = None
+        if self._pool is not None:
+            try:
+                future = self._pool.submit(fn, *args, **kwargs)
+            except RuntimeError:  # a broken or shut-down pool: compute it here
+                future = None
+
+        def result():
+            from concurrent.futures.process import BrokenProcessPool
+
+            if future is not None:
+                try:
+                    return future.result()
+                except BrokenProcessPool:  # the second process died: compute it here
+                    pass
+            return fn(*args, **kwargs)
+
+        return result
+
+    def close(self) -> None:
+        """Stop the second process; calls not yet asked for are dropped."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self) -> Beside:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -139,7 +139,7 @@ def run_reproduce(args) -> int:
                             progress=not args.no_progress, overrides=overrides, on_study=show,
                             map=args.map, executor=executor, baselines=args.baselines,
                             future_work=args.future_work, crazyflie=args.crazyflie,
-                            world=args.world,
+                            world=args.world, design_beside=True,
                             reading_keys=None if args.reading == "both" else [args.reading])
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)

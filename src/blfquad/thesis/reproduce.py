@@ -31,6 +31,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
+from ..background import Beside
 from ..report.content import Reproduction, StudyOutput
 from ..report.terminal import front_lines
 from .claims import manipulator_claims, mission_claims, thesis_horizon
@@ -136,11 +137,12 @@ def _manip_assumptions(study, run) -> list[str]:
 
 
 # --- chapters 3 and 4 ------------------------------------------------------------------------
-def _run_mission(name: str, reading, controllers, folder: Path,
+def _run_mission(name: str, get_reading: Callable[[], Any], controllers, folder: Path,
                  prog: _Progress) -> StudyOutput:
     from ..report.html import mission_scene
     from ..studies import fly_mission, load_mission, write_mission_outputs
 
+    reading = get_reading()
     mission = load_mission(name, reading.overrides)
     names = list(controllers or mission.spec.controllers)
     prog.doing(f"{name} ({reading.key}): flying {', '.join(names)} for "
@@ -295,7 +297,8 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
               tray_map_spec: Any = None, baselines: bool = False,
               baselines_spec: Any = None, future_work: bool = False,
               reading_keys: Sequence[str] | None = None,
-              crazyflie: bool = False, world: bool = False) -> Reproduction:
+              crazyflie: bool = False, world: bool = False,
+              design_beside: bool = False) -> Reproduction:
     """Run the thesis's studies and write the results folder and ``report.html``.
 
     Parameters
@@ -351,6 +354,11 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
     world : bool
         Also fly every waypoint-mission controller on the slung-payload campaign in Dryden
         turbulence (:mod:`blfquad.thesis.world`) into ``out/world``.
+    design_beside : bool
+        Compute the designed readings in a second process while the studies fly, where a core
+        is idle (:class:`~blfquad.background.Beside`; the results are the same).  The process is
+        started with ``spawn``: a script that passes True needs the ``if __name__ ==
+        "__main__":`` guard.  ``blfquad reproduce`` passes True.
 
     Returns
     -------
@@ -387,18 +395,26 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
                      progress)
     studies: list[StudyOutput] = []
     runs: list[Callable[[], StudyOutput]]
+    durs = {n: (durations or {}).get(n, QUICK_DURATIONS[n] if quick else None) for n in names}
+    users = {n: merge(overrides or {}, {} if d is None else {"duration": float(d)})
+             for n, d in durs.items() if not n.startswith("manipulator")}
+    beside = Beside(enabled=design_beside)
     try:
+        # the designed readings (the design rule: SciPy and the loop models, about a third of a
+        # warm reproduce) are computed beside the studies, on an idle core, as they fly
+        ahead = {(n, k): beside.submit(reading, n, k, u) for n, u in users.items()
+                 for k in keys if k != "thesis"}
         for name in names:
-            dur = (durations or {}).get(name, QUICK_DURATIONS[name] if quick else None)
+            dur = durs[name]
             if name.startswith("manipulator"):
                 from ..studies.manipulator import HORIZON
 
                 runs = [partial(_run_manipulator, name, HORIZON if dur is None else dur,
                                 out / name, prog)]
             else:
-                user = merge(overrides or {}, {} if dur is None else {"duration": float(dur)})
-                runs = [partial(_run_mission, name, r, controllers, out / name / r.key, prog)
-                        for r in (reading(name, k, user) for k in keys)]
+                runs = [partial(_run_mission, name,
+                                ahead.get((name, k), partial(reading, name, k, users[name])),
+                                controllers, out / name / k, prog) for k in keys]
             for run in runs:
                 t0 = time.perf_counter()
                 s = run()
@@ -447,6 +463,7 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
             prog.step()
         prog.doing("done")
     finally:
+        beside.close()
         prog.close()
     rep.elapsed = time.perf_counter() - t_start
     return rep
