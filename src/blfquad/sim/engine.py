@@ -79,6 +79,7 @@ from numba.core.typing.typeof import typeof_impl
 from .. import layout as L
 from ..background import idle_core
 from .engage import engage_capture, engage_error, engage_reference
+from .scratch import borrowed
 
 # --- role signatures (every role function is compiled for exactly these) ---------------------
 _V = types.float64[::1]
@@ -441,7 +442,11 @@ def run_loop(timing, plant, sensor, control, world, out):
         Number of recorded rows written (rows past it stay NaN; the Python side trims them).
     """
     # Every field is read once, here: reading an array field of a record inside the loop would
-    # take a new reference (an atomic increment and decrement) at each use.
+    # take a new reference (an atomic increment and decrement) at each use.  The roles get their
+    # arrays `borrowed` (sim.scratch): a role whose body branches keeps Numba's reference counts
+    # of its arguments (an atomic add each, in and out), about 15 % of a geometric flight's
+    # step by `perf` before; on a borrowed array they are a null test.  Each call site borrows
+    # from a variable that stays alive here, so no view outlives its owner.
     t0, dt, n_steps = timing.t0, timing.dt, timing.n_steps
     ctrl_every, sens_every, rec_every = timing.ctrl_every, timing.sens_every, timing.rec_every
     deriv, post_step, actuate = plant.deriv, plant.post_step, plant.actuate
@@ -502,7 +507,7 @@ def run_loop(timing, plant, sensor, control, world, out):
         t = t0 + k * dt
         # The state at step k (the start included) against the world and the envelope: a
         # contact is booked, a crash ends the run before step k is recorded.
-        code = world_fn(t, x, wp, clearance)
+        code = world_fn(t, borrowed(x), borrowed(wp), borrowed(clearance))
         over = _envelope_row(x, lim_slices, lim_max2)
         if (code != WORLD_FREE or over >= 0) and _ends_at_contact(
                 k, x, code, over, clearance, info, x_contact, stop_on_collision):
@@ -510,27 +515,29 @@ def run_loop(timing, plant, sensor, control, world, out):
         if to_sense == 0:
             to_sense = sens_every
             if n_sense < noise.shape[0]:
-                sense(t, x, sp, noise[n_sense], y)
+                sense(t, borrowed(x), borrowed(sp), borrowed(noise[n_sense]), borrowed(y))
             elif noise_ends_run:  # the caller drew only a first part: it flies the run again
                 info[INFO_STATUS] = NOISE_EXHAUSTED
                 info[INFO_STEP] = k
                 break
             else:
-                sense(t, x, sp, zero_noise, y)
+                sense(t, borrowed(x), borrowed(sp), borrowed(zero_noise), borrowed(y))
             n_sense += 1
         to_sense -= 1
         if to_ctrl == 0:
             to_ctrl = ctrl_every
-            ref_fn(t, rp, r)
+            ref_fn(t, borrowed(rp), borrowed(r))
             if engaged:  # the reference flown starts at the measured state (sim.engage); `r`
                 # stays the mission's (recorded, and what the errors are judged against)
                 if n_ctrl == 0:
                     engage_capture(t, y, r, ep, eng_off)
                 _copy_into(r_fly, r)
                 engage_reference(t, ep, eng_off, eng_basis, r_fly)
-                ctrl_step(t, y, r_fly, cp, mem, u, e)
+                ctrl_step(t, borrowed(y), borrowed(r_fly), borrowed(cp), borrowed(mem),
+                          borrowed(u), borrowed(e))
             else:
-                ctrl_step(t, y, r, cp, mem, u, e)
+                ctrl_step(t, borrowed(y), borrowed(r), borrowed(cp), borrowed(mem), borrowed(u),
+                          borrowed(e))
             _funnel_bounds(n_ctrl, lo_steps, hi_steps, lo, hi)
             # engaged: e against the mission's reference; `own`, a position error of the law's
             # own (against the reference it flies) outside the bounds
@@ -543,7 +550,7 @@ def run_loop(timing, plant, sensor, control, world, out):
                 info[INFO_STATUS] = COMMAND_NOT_FINITE
                 info[INFO_STEP] = k
                 break
-            actuate(u, ap, u_in, sat)
+            actuate(borrowed(u), borrowed(ap), borrowed(u_in), borrowed(sat))
         to_ctrl -= 1
         if to_rec == 0:
             to_rec = rec_every
@@ -561,16 +568,17 @@ def run_loop(timing, plant, sensor, control, world, out):
             at_event = next_event < n_events and event_times[next_event] <= t_end
             ts = event_times[next_event] if at_event else t_end
             if ts > tc:
-                rk4_step(deriv, tc, ts - tc, x, u_in, pp, k1, k2, k3, k4, xt)
+                rk4_step(deriv, tc, ts - tc, borrowed(x), borrowed(u_in), borrowed(pp),
+                         borrowed(k1), borrowed(k2), borrowed(k3), borrowed(k4), borrowed(xt))
                 tc = ts
                 if at_event:
-                    post_step(x, pp)
+                    post_step(borrowed(x), borrowed(pp))
             if not at_event:
                 break
             _copy_into(event_states[next_event], x)
             _copy_into(pp, event_params[next_event])
             next_event += 1
-        post_step(x, pp)
+        post_step(borrowed(x), borrowed(pp))
         if not _all_finite(x):
             info[INFO_STATUS] = DIVERGED
             info[INFO_STEP] = k + 1
