@@ -23,6 +23,7 @@ from numba.core.types import FunctionType
 
 from blfquad.scenarios.world import world_clearance
 from blfquad.sim.engine import WORLD_SIG, role_address
+from blfquad.sim.scratch import borrowed
 
 
 @njit(cache=True)
@@ -36,11 +37,12 @@ def _direct(xs, wp, clearance, reps):
 
 @njit(cache=True)
 def _pointer(fn, xs, wp, clearance, reps):
-    """``fn`` arrives as the engine's role does (a first-class function of ``WORLD_SIG``)."""
+    """``fn`` arrives and is called as the engine's role is (a first-class function of
+    ``WORLD_SIG``, its arrays borrowed: ``run_loop``)."""
     acc = 0
     for _ in range(reps):
         for k in range(xs.shape[0]):
-            acc += fn(0.0, xs[k], wp, clearance)
+            acc += fn(0.0, borrowed(xs[k]), borrowed(wp), borrowed(clearance))
     return acc
 
 
