@@ -23,6 +23,7 @@ nav:
       - Chapter 4 on a real flight stack: chapter4_findings.md
       - Gaps in the proofs: proofs.md
       - Compile time (cold start): compile_time.md
+      - Batches and SIMD across vehicles: batch.md
   - The thesis's future work:
       - Time-varying (funnel) bounds: funnel.md
       - Actuator limits: actuator_limits.md
