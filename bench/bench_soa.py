@@ -570,20 +570,35 @@ def report(args, plant) -> None:
     if not args.no_batch:
         from bench_batch import _runs
 
-        from blfquad.sim.simulate import simulate_batch
+        from blfquad.sim import simulate
 
-        simulate_batch(_runs(2, 0.01, 100))  # load the kernels
-        runs = _runs(args.vehicles, args.duration, 100)
-        steps = args.vehicles * int(round(args.duration * 1000))
-        c = time.process_time()
-        res = simulate_batch(runs)
-        batch = (time.process_time() - c) / steps
+        kernel: list[float] = []
+        run_kernel = simulate._run_kernel
+
+        def timed_kernel(*a):  # the compiled call alone, to split off the set-up around it
+            c = time.process_time()
+            run_kernel(*a)
+            kernel.append(time.process_time() - c)
+
+        simulate._run_kernel = timed_kernel
+        try:
+            simulate.simulate_batch(_runs(2, 0.01, 100))  # load the kernels
+            runs = _runs(args.vehicles, args.duration, 100)
+            steps = args.vehicles * int(round(args.duration * 1000))
+            c = time.process_time()
+            res = simulate.simulate_batch(runs)
+            batch = (time.process_time() - c) / steps
+        finally:
+            simulate._run_kernel = run_kernel
         assert all(o.ok for o in res.outcomes), res.outcomes[0]
         del res
-        print(f"  batch kernel (simulate_batch): {batch * 1e9:.1f} ns CPU per vehicle-step "
-              f"({1 / batch:.3g} per CPU-second) = the plant's RK4 {plant_aos * 1e9:.1f} ns "
-              f"(part 2's reference) + the rest (controller, sensor, the engine's step with "
-              f"its function-pointer calls, checks, recording) {(batch - plant_aos) * 1e9:.1f} ns")
+        fly = kernel[-1] / steps
+        print(f"  batch (simulate_batch): {batch * 1e9:.1f} ns CPU per vehicle-step "
+              f"({1 / batch:.3g} per CPU-second): set-up and results around the compiled call "
+              f"{(batch - fly) * 1e9:.1f} ns, the compiled call {fly * 1e9:.1f} ns = the plant's "
+              f"RK4 {plant_aos * 1e9:.1f} ns (part 2's reference) + the rest of the step "
+              f"(controller, sensor, the engine's step with its function-pointer calls, checks, "
+              f"recording) {(fly - plant_aos) * 1e9:.1f} ns")
     cf = None
     if args.no_crazyflow or importlib.util.find_spec("crazyflow") is None:
         print("  crazyflow not timed (not importable in this interpreter, or --no-crazyflow): "
@@ -608,7 +623,7 @@ def report(args, plant) -> None:
               "same process (drop --no-batch/--no-crazyflow; use crazyflow's interpreter)")
         return
     budget = 1 / (5 * cf)
-    rest = batch - plant_aos
+    rest = batch - plant_aos  # the set-up around the compiled call included
     print(f"  against the faster crazyflow run ({cf:.3g} per CPU-second):")
     print(f"  5x allows {budget * 1e9:.1f} ns per vehicle-step; the batch kernel takes "
           f"{batch * 1e9:.1f} ns ({1 / batch / cf:.2f}x)")
@@ -616,7 +631,7 @@ def report(args, plant) -> None:
         for key, what in (("soa", "the real body"), ("stub", "turbulence lookup stubbed")):
             proj = rest + plant[key]
             print(f"  the plant's RK4 as SoA ({what}, {plant[key] * 1e9:.1f} ns) + the rest "
-                  f"as it is ({rest * 1e9:.1f} ns) = {proj * 1e9:.1f} ns -> "
+                  f"as it is (with the set-up, {rest * 1e9:.1f} ns) = {proj * 1e9:.1f} ns -> "
                   f"{1 / proj / cf:.2f}x")
         need = budget - plant["stub"]
         if rest + plant["soa"] <= budget:
