@@ -75,11 +75,15 @@ DT = 1e-3
 # ---------------------------------------------------------------------------------------------
 # the SoA kernels.  A block of ``nb`` vehicles is one flat array: component ``i`` of vehicle
 # ``b`` at ``i * nb + b``.  ``nb`` is a constant of each compiled kernel (a closure value), so
-# every row's offset is a constant and LLVM sees the rows of one array as one object with known
-# distances (no runtime alias checks per row, which would stop the vectoriser).
+# every row's offset is a constant: LLVM sees the rows of one array as one object at known
+# distances, one alias check per pair of arrays instead of one per row (the design's reason;
+# not measured against a run-time ``nb``).
 # ---------------------------------------------------------------------------------------------
 def _bare_block_deriv(nb, opts):
-    """The bare plant's derivative (``bare_loop._bare_deriv``'s equations) over one block."""
+    """The bare plant's derivative (``bare_loop._bare_deriv``'s equations) over one block.
+
+    A copy by design, as the bare plant itself is the benches' own second implementation of a
+    quadrotor; :func:`measure` checks its states against ``bare_rk4``'s."""
 
     @njit(inline="always", **opts)
     def deriv(t, x, w, p, out):
