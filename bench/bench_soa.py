@@ -131,7 +131,7 @@ def _lane(typingctx, a, b, nb, n):
     Why: with ``a[b::nb]`` LLVM refuses the loop over the vehicles even with the turbulence
     lookup stubbed, "call instruction cannot be vectorized" (Numba's reference counts of each
     view, ``NRT_incref``/``NRT_decref``), and with ``borrowed(a)[b::nb]`` still, without a
-    reason; with this view the same loop vectorises (measured once, by LLVM's remarks)."""
+    reason; with this view the same loop vectorises (:func:`view_experiment` prints it)."""
     if not (isinstance(a, types.Array) and a.ndim == 1):
         return None
     view = types.Array(a.dtype, 1, "A")
@@ -160,7 +160,7 @@ def _no_turbulence(t, pp):
     return 0.0, 0.0, 0.0
 
 
-def _plant_block_deriv(nb, opts, stub_turbulence=False):
+def _plant_block_deriv(nb, opts, stub_turbulence=False, view="lane"):
     """blfquad's own derivative over one block: ``_quadrotor_deriv_body`` itself (the same
     Python function, compiled inline here) called per vehicle on the block's strided views
     (stride ``nb``, a constant), so no equation is copied.
@@ -168,20 +168,54 @@ def _plant_block_deriv(nb, opts, stub_turbulence=False):
     ``stub_turbulence`` compiles the same body with its turbulence-table lookup
     (``turbulence_at``, behind ``if pp[QP_TURB_START] != 0``) replaced by zeros: the experiment
     that isolates what stops the vectoriser.  Bit-identical on these flights (they have no
-    turbulence table), wrong on a turbulent one: not a plant."""
+    turbulence table), wrong on a turbulent one: not a plant.  ``view`` is how each vehicle's
+    view is made: ``"lane"`` (:func:`_lane`), or for :func:`view_experiment` ``"slice"``
+    (``x[b::nb]``) and ``"borrowed slice"`` (``borrowed(x)[b::nb]``)."""
     fn = _quadrotor_deriv_body.py_func
     if stub_turbulence:
         fn = FunctionType(fn.__code__, dict(vars(quadrotor), turbulence_at=_no_turbulence),
                           "body_without_turbulence")
     body = njit(inline="always", **opts)(fn)
 
-    @njit(inline="always", **opts)
-    def deriv(t, x, w, p, out):
-        pb = borrowed(p)
-        for b in range(nb):
-            body(t, _lane(x, b, nb, NX), _lane(w, b, nb, 4), pb, _lane(out, b, nb, NX))
+    if view == "lane":
+        @njit(inline="always", **opts)
+        def deriv(t, x, w, p, out):
+            pb = borrowed(p)
+            for b in range(nb):
+                body(t, _lane(x, b, nb, NX), _lane(w, b, nb, 4), pb, _lane(out, b, nb, NX))
+    elif view == "slice":
+        @njit(inline="always", **opts)
+        def deriv(t, x, w, p, out):
+            for b in range(nb):
+                body(t, x[b::nb], w[b::nb], p, out[b::nb])
+    else:
+        @njit(inline="always", **opts)
+        def deriv(t, x, w, p, out):
+            xb, wb, pb, ob = borrowed(x), borrowed(w), borrowed(p), borrowed(out)
+            for b in range(nb):
+                body(t, xb[b::nb], wb[b::nb], pb, ob[b::nb])
 
     return deriv
+
+
+def view_experiment(pp: np.ndarray, nb: int = 16) -> None:
+    """LLVM's remarks on one derivative over a block (the stubbed body, so that the
+    turbulence lookup is not what stops it) for each way of making the vehicles' views."""
+    opts = dict(fastmath=False, error_model="numpy", boundscheck=False)
+    x, w, out = np.zeros(NX * nb), np.zeros(4 * nb), np.zeros(NX * nb)
+    print(f"  how each vehicle's view is made (one derivative over a block of {nb}, turbulence "
+          f"lookup stubbed; LLVM's remarks):")
+    for view in ("slice", "borrowed slice", "lane"):
+        deriv = _plant_block_deriv(nb, opts, True, view)
+
+        @njit(**opts)
+        def one(x, w, p, out, deriv=deriv):
+            deriv(0.0, x, w, p, out)
+
+        rs: list[str] = []
+        with llvm_remarks(rs):
+            one(x, w, pp, out)
+        print(f"    {view:<15s} {remarks_text(rs)}")
 
 
 def _soa_kernels(deriv, nb, normalise, opts):
@@ -360,16 +394,21 @@ def llvm_remarks(into: list[str]):
                         for line in f if "remark" in line)
 
 
+_NOISE = "vectorization and interleaving are explicitly disabled"  # LLVM's scalar remainders
+
+
 def remarks_text(rs: list[str]) -> str:
-    """LLVM's verdict on the loops of one compiled kernel, from its remarks."""
+    """LLVM's verdict on the loops of one compiled kernel, from its remarks: the loops it
+    vectorised (and at what width), those it refused, and its reasons."""
     if not rs:
         return "LLVM: no remarks (loaded from the cache)"
     done = [r for r in rs if r.startswith("vectorized loop")]
+    refused = sum(r.startswith("loop not vectorized") and ":" not in r for r in rs)
     widths = sorted({r.split("width: ")[1].split(",")[0] for r in done})
     why = sorted({r.split("loop not vectorized: ")[1] for r in rs
-                  if r.startswith("loop not vectorized: ")})
-    return (f"LLVM: {len(done)} loops vectorised (width {'/'.join(widths) or '-'})"
-            + (f", not: {'; '.join(why)}" if why else ""))
+                  if r.startswith("loop not vectorized: ") and _NOISE not in r})
+    return (f"LLVM: {len(done)} loops vectorised (width {'/'.join(widths) or '-'}), "
+            f"{refused} refused" + (f" ({'; '.join(why)})" if why else ""))
 
 
 def stats(ts: list[float], steps: int) -> tuple[float, float]:
@@ -474,6 +513,7 @@ def main() -> None:
     B = args.vehicles
 
     llvm.set_option("", "-pass-remarks=loop-vectorize")
+    llvm.set_option("", "-pass-remarks-missed=loop-vectorize")
     llvm.set_option("", "-pass-remarks-analysis=loop-vectorize")
 
     # 1. the bare plant -------------------------------------------------------------------
@@ -538,6 +578,7 @@ def main() -> None:
                   f"not SIMD (inlined, numpy error model, one vehicle) "
                   f"{r2[0]['min'] / one['min']:.2f}x, SIMD across vehicles "
                   f"{one['min'] / best['min']:.2f}x; {remarks_text(best['remarks'])}")
+        view_experiment(pp)
         real = [e for e in r2 if e.get("nb", 1) > 1 and not e["stub"]]
         stubbed = [e for e in r2 if e.get("nb", 1) > 1 and e["stub"]]
         blocked = all(any("cannot identify array bounds" in r for r in e["remarks"])
@@ -558,8 +599,8 @@ def main() -> None:
             print("  (LLVM's remarks above are not the pattern this bench was written from: "
                   "the real body's lane loop refused with 'cannot identify array bounds', the "
                   "stubbed body's vectorised; read them)")
-    llvm.set_option("", "-pass-remarks=none-such-pass")  # quiet for the rest of the process
-    llvm.set_option("", "-pass-remarks-analysis=none-such-pass")
+    for kind in ("", "-missed", "-analysis"):  # quiet for the rest of the process
+        llvm.set_option("", f"-pass-remarks{kind}=none-such-pass")
     report(args, plant)
 
 
