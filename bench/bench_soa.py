@@ -269,8 +269,8 @@ def _soa_kernels(deriv, nb, normalise, opts):
 
 
 # ---------------------------------------------------------------------------------------------
-# the AoS references: bare_rk4 itself, one vehicle after another, and the same code with the
-# derivative compiled fastmath (its globals swapped: no copy of either)
+# the AoS references: bare_rk4 and _plant_rk4 themselves, one vehicle after another, and their
+# code recompiled with other options (the modules' globals swapped: no copy of either)
 # ---------------------------------------------------------------------------------------------
 @njit(cache=True)
 def _aos_bare(X, w, p, n, dt):
