@@ -27,7 +27,6 @@ def _compiled_tree(law: str) -> list:
     """The dispatchers a first flight of ``law`` compiles, in compile order (no duplicates)."""
     from blfquad.controllers.registry import QUADROTOR_CONTROLLERS
     from blfquad.models.quadrotor import QuadrotorPlant
-    from blfquad.models.rotors import allocate
     from blfquad.references.quadrotor import CircleReference
     from blfquad.sim.engine import ROLE_SIGNATURES
 
@@ -46,7 +45,8 @@ def _compiled_tree(law: str) -> list:
     plant = QuadrotorPlant("pelican")
     ref = CircleReference(center=(0, 0, 1.5), radius=1.0, angular_rate=0.6)
     roles = [(QUADROTOR_CONTROLLERS[law]().step_fn, "ctrl"), (plant.deriv, "deriv"),
-             (plant.post_step, "post_step"), (allocate, "actuate"), (ref.fn, "ref")]
+             (plant.post_step, "post_step"), (plant.default_actuator().fn, "actuate"),
+             (ref.fn, "ref")]
     listener = _Listener()
     event.register("numba:compile", listener)
     try:

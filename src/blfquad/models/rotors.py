@@ -120,7 +120,7 @@ def pack_allocation(cfg: RotorGeometry, allocation: str | None = None) -> np.nda
     return ap
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def record_saturation(u, ap, w_cmd, sat, clipped):
     """Count one control step in ``sat`` (layout ``SAT_*``) and, if ``clipped``, the norm of
     (delivered - commanded) wrench ``A w_cmd² - u`` (N, N·m mixed) and its thrust part (N)."""
@@ -170,14 +170,39 @@ def allocate(u, ap, w_cmd, sat):
         allocate_attitude_priority(u, ap, w_cmd, sat)
     else:
         allocate_clip(u, ap, w_cmd, sat)
+    _rotor_speeds(ap, w_cmd)
+
+
+@njit(cache=True, inline="always")
+def _rotor_speeds(ap, w_cmd):
+    """The virtual speeds ``w_cmd`` -> rotor speeds ``w = g⁻¹(v²)``, in place (module
+    docstring; nothing for a ``k_f w²`` vehicle)."""
     b1 = ap[L.QA_TP0]
     b0 = ap[L.QA_TP0 + 1]
-    if b1 != 0.0 or b0 != 0.0:  # virtual speeds v -> rotor speeds w = g⁻¹(v²)
+    if b1 != 0.0 or b0 != 0.0:
         for i in range(4):
             w_cmd[i] = 0.5 * (-b1 + np.sqrt(b1 * b1 - 4.0 * (b0 - w_cmd[i] * w_cmd[i])))
 
 
 @njit(cache=True)
+def actuate_clip(u, ap, w_cmd, sat):
+    """:func:`allocate` of a ``"clip"`` vehicle (``ap[QA_MODE]`` is ``QA_MODE_CLIP``): the
+    engine's ``actuate`` role of :class:`RotorAllocator` in that mode, which compiles the clip
+    path alone (a first flight does not compile the other mode's).  Arguments as
+    :func:`allocate`."""
+    allocate_clip(u, ap, w_cmd, sat)
+    _rotor_speeds(ap, w_cmd)
+
+
+@njit(cache=True)
+def actuate_attitude_priority(u, ap, w_cmd, sat):
+    """:func:`allocate` of an ``"attitude-priority"`` vehicle (``ap[QA_MODE]`` is
+    ``QA_MODE_ATTITUDE_PRIORITY``), as :func:`actuate_clip`."""
+    allocate_attitude_priority(u, ap, w_cmd, sat)
+    _rotor_speeds(ap, w_cmd)
+
+
+@njit(cache=True, inline="always")
 def allocate_clip(u, ap, w_cmd, sat):
     """Each rotor's ``v² = (A⁻¹ u)_i`` clipped to ``[v_min², v_max²]`` alone; out: the virtual
     speeds ``v`` (= the rotor speeds for a ``k_f w²`` vehicle).  Arguments as :func:`allocate`."""
@@ -306,6 +331,10 @@ def allocate_attitude_priority(u, ap, w_cmd, sat):
     record_saturation(u, ap, w_cmd, sat, finite and not inside)
 
 
+#: the engine's ``actuate`` role of each allocation (:func:`allocate` for that ``QA_MODE``)
+ACTUATE = {"clip": actuate_clip, "attitude-priority": actuate_attitude_priority}
+
+
 class RotorAllocator:
     """The actuator stage of a quadrotor: wrench commands to rotor-speed commands.
 
@@ -331,7 +360,9 @@ class RotorAllocator:
 
     @property
     def fn(self):
-        return allocate
+        """The engine's ``actuate`` role: :func:`allocate` of this allocator's mode alone
+        (:data:`ACTUATE`; :func:`allocate` itself would compile both modes' code)."""
+        return ACTUATE[self.allocation]
 
     def params(self) -> np.ndarray:
         return self._ap.copy()
@@ -341,7 +372,7 @@ class RotorAllocator:
         differs from ``wrench`` (some rotor's limit was met)."""
         w = np.empty(4)
         sat = np.zeros(L.SAT_N)
-        allocate(np.asarray(wrench, float), self._ap, w, sat)
+        self.fn(np.asarray(wrench, float), self._ap, w, sat)
         return w, bool(sat[L.SAT_STEPS] > 0)
 
     def wrench(self, rotor_speeds) -> np.ndarray:
