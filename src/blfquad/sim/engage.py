@@ -26,9 +26,12 @@ ends the run like a violation of the mission's bound.  Attitude errors are the l
 (against the attitude it commands, whose yaw is the blended one), and so are the full-state
 law's ``z_2`` errors.
 
-This module is the one place of the blend: the engine calls :func:`engage_capture`,
-:func:`engage_reference` and :func:`engage_error`; :class:`Engage` packs its parameters and
-evaluates the offset in Python (for checks and the pre-flight transient).
+This module is the one place of the blend: the engine calls :func:`engage_step` (its
+``engage`` hook, passed by address in ``ControlArgs.engage_step`` and called only in an engaged
+run, so a run without an engage never compiles the blend), which calls
+:func:`engage_capture`, :func:`engage_reference` and :func:`engage_error`; :class:`Engage`
+packs its parameters and evaluates the offset in Python (for checks and the pre-flight
+transient).
 """
 
 from __future__ import annotations
@@ -236,3 +239,37 @@ def engage_error(t, ep, off, basis, e, lo, hi):
             o += off[L.QG_DELTA0 + L.QG_CHANNELS * j + c] * basis[j, 0]
         e[L.QE_POS.start + c] = ec + o
     return own
+
+
+#: The phases of :func:`engage_step` (the engine's ``engage`` hook), at every control step
+#: of an engaged run: the first control step captures the offsets, then every one flies the
+#: blended reference, and after the law's step its errors are turned into the mission's.
+ENGAGE_CAPTURE = 0
+ENGAGE_FLY = 1
+ENGAGE_JUDGE = 2
+#: Length of the hook's work array: the offsets (``QG_OFFSET_N``), then the basis (QG_ORDERS, 5).
+ENGAGE_WORK_N = L.QG_OFFSET_N + 5 * L.QG_ORDERS
+
+
+@njit(cache=True)
+def engage_step(phase, t, y, r, ep, work, r_fly, e, lo, hi):
+    """The engine's ``engage`` hook (signature ``engine.ENGAGE_SIG``) at control step time ``t``.
+
+    ``ENGAGE_CAPTURE`` (the first control step) captures the offsets of the measurement ``y``
+    from the mission's reference ``r`` (:func:`engage_capture`), then does ``ENGAGE_FLY``:
+    ``r_fly`` is ``r`` with the offset added (:func:`engage_reference`), the reference the law
+    flies.  ``ENGAGE_JUDGE`` (after the law's step) turns its errors ``e`` into those against
+    the mission's reference and returns the first position component whose own error is outside
+    ``(lo, hi)`` (:func:`engage_error`); the other phases return -1.  ``work``
+    (``ENGAGE_WORK_N``,) keeps the offsets between calls and the basis' scratch.
+    """
+    off = work[:L.QG_OFFSET_N]
+    basis = work[L.QG_OFFSET_N:].reshape((L.QG_ORDERS, 5))
+    if phase == ENGAGE_JUDGE:
+        return engage_error(t, ep, off, basis, e, lo, hi)
+    if phase == ENGAGE_CAPTURE:
+        engage_capture(t, y, r, ep, off)
+    for i in range(r.shape[0]):
+        r_fly[i] = r[i]
+    engage_reference(t, ep, off, basis, r_fly)
+    return -1

@@ -35,6 +35,11 @@ Role signatures (all write into preallocated ``out`` arrays, return nothing):
     ends a flight (the ground); 0 (``WORLD_FREE``) otherwise.  A contact alone is recorded and the
     flight goes on (the plant models no contact forces); a crash or leaving the box ends it.
     (A world function returning a bool still serves: True is ``WORLD_CONTACT``.)
+``engage(phase, t, y, r, ep, work, r_fly, e, lo, hi) -> int``
+    the engage blend (:func:`blfquad.sim.engage.engage_step`, the only one), called only in a
+    run with an engage: it is a hook rather than code inside the loop so that the loop's first
+    compile does not compile the blend (about 1 s of the engine's 4 s; a run with an engage
+    compiles it on its own, once).
 
 The engine takes six records (:data:`RECORDS`: :class:`Timing`, :class:`PlantArgs`,
 :class:`SensorArgs`, :class:`ControlArgs`, :class:`WorldArgs`, :class:`Buffers`), namedtuples whose
@@ -78,7 +83,7 @@ from numba.core.typing.typeof import typeof_impl
 
 from .. import layout as L
 from ..background import idle_core
-from .engage import engage_capture, engage_error, engage_reference
+from .engage import ENGAGE_CAPTURE, ENGAGE_FLY, ENGAGE_JUDGE, ENGAGE_WORK_N
 from .scratch import borrowed
 
 # --- role signatures (every role function is compiled for exactly these) ---------------------
@@ -93,8 +98,11 @@ REF_SIG = types.void(_F, _V, _V)  # (t, rp, r)
 CTRL_SIG = types.void(_F, _V, _V, _V, _V, _V, _V)  # (t, y, r, cp, mem, u, e)
 ACTUATE_SIG = types.void(_V, _V, _V, _V)  # (u, ap, u_in, sat)
 WORLD_SIG = types.int64(_F, _V, _V, _V)  # (t, x, wp, clearance) -> WORLD_* flags
+# (phase, t, y, r, ep, work, r_fly, e, lo, hi) -> int: the engage blend (sim.engage.engage_step)
+ENGAGE_SIG = types.int64(_I, _F, _V, _V, _V, _V, _V, _V, _V, _V)
 ROLE_SIGNATURES = dict(deriv=DERIV_SIG, post_step=POST_STEP_SIG, sense=SENSE_SIG, ref=REF_SIG,
-                                       ctrl=CTRL_SIG, actuate=ACTUATE_SIG, world=WORLD_SIG)
+                                       ctrl=CTRL_SIG, actuate=ACTUATE_SIG, world=WORLD_SIG,
+                       engage=ENGAGE_SIG)
 
 # Status codes; the Python side turns them into an :class:`~blfquad.sim.result.Outcome`.
 COMPLETED = 0
@@ -183,6 +191,13 @@ def _record(name: str, doc: str, **fields):
     return cls
 
 
+@njit(cache=True)
+def no_engage(phase, t, y, r, ep, work, r_fly, e, lo, hi):
+    """The engage hook of a run without an engage (never called: the engine calls the hook
+    only when ``ControlArgs.engage`` is not empty)."""
+    return -1
+
+
 Timing = _record(
     "Timing", "The clock: integer physics steps and the rate divisors.",
     t0=(_F, "start time, s"),
@@ -232,6 +247,9 @@ ControlArgs = _record(
     upper_steps=(_M, "time-varying upper bounds, as ``lower_steps``", np.zeros((0, 0))),
     engage=(_V, "the engage blend (``sim.engage.Engage.pack``, layout ``QG_*``): the reference "
                 "flown starts at the measured state; (0,) (the default): none", np.zeros(0)),
+    engage_step=(FunctionType(ENGAGE_SIG), "the blend's hook (``sim.engage.engage_step``), "
+                 "called only when ``engage`` is not empty (the default, :func:`no_engage`, is "
+                 "never called)", no_engage),
 )
 WorldArgs = _record(
     "WorldArgs", "What ends a flight, checked at the start and after every physics step: the "
@@ -462,10 +480,9 @@ def run_loop(timing, plant, sensor, control, world, out):
         lo = lo.copy()
         hi = hi.copy()
     n_ctrl = 0
-    ep = control.engage
+    ep, engage_step = control.engage, control.engage_step
     engaged = ep.shape[0] > 0
-    eng_off = np.zeros(L.QG_OFFSET_N)
-    eng_basis = np.zeros((L.QG_ORDERS, 5))
+    eng_work = np.zeros(ENGAGE_WORK_N)  # the hook's offsets and scratch
     r_fly = np.zeros(out.r.shape[1])  # the reference the controller flies when engaged
     world_fn, wp, stop_on_collision = world.check, world.params, world.stop_on_collision
     lim_slices, lim_max = world.limit_slices, world.limit_max
@@ -529,10 +546,9 @@ def run_loop(timing, plant, sensor, control, world, out):
             ref_fn(t, borrowed(rp), borrowed(r))
             if engaged:  # the reference flown starts at the measured state (sim.engage); `r`
                 # stays the mission's (recorded, and what the errors are judged against)
-                if n_ctrl == 0:
-                    engage_capture(t, y, r, ep, eng_off)
-                _copy_into(r_fly, r)
-                engage_reference(t, ep, eng_off, eng_basis, r_fly)
+                engage_step(ENGAGE_CAPTURE if n_ctrl == 0 else ENGAGE_FLY, t, borrowed(y),
+                            borrowed(r), borrowed(ep), borrowed(eng_work), borrowed(r_fly),
+                            borrowed(e), borrowed(lo), borrowed(hi))
                 ctrl_step(t, borrowed(y), borrowed(r_fly), borrowed(cp), borrowed(mem),
                           borrowed(u), borrowed(e))
             else:
@@ -541,7 +557,9 @@ def run_loop(timing, plant, sensor, control, world, out):
             _funnel_bounds(n_ctrl, lo_steps, hi_steps, lo, hi)
             # engaged: e against the mission's reference; `own`, a position error of the law's
             # own (against the reference it flies) outside the bounds
-            own = engage_error(t, ep, eng_off, eng_basis, e, lo, hi) if engaged else -1
+            own = engage_step(ENGAGE_JUDGE, t, borrowed(y), borrowed(r), borrowed(ep),
+                              borrowed(eng_work), borrowed(r_fly), borrowed(e), borrowed(lo),
+                              borrowed(hi)) if engaged else -1
             n_ctrl += 1
             violated = _judge_errors(e, lo, hi, own, peak_ratio, viol_steps)
             if violated >= 0 and _book_violation(k, violated, e, info, E_rec, stop_on_violation):
@@ -790,7 +808,7 @@ def run_batch(timing, plant, sensor, control, world, out, written):
                                 control.memory[b], control.n_command, control.n_error,
                                 control.lower[b], control.upper[b], control.stop_on_violation,
                                 control.lower_steps[b], control.upper_steps[b],
-                                control.engage[b])
+                                control.engage[b], control.engage_step)
         world_b = WorldArgs(world.check, world.params[b], world.stop_on_collision,
                             world.limit_slices[b], world.limit_max[b])
         out_b = Buffers(out.t[b], out.x[b], out.r[b], out.u[b], out.e[b], out.viol_steps[b],

@@ -16,7 +16,7 @@ import numpy as np
 from .. import layout as L
 from ..config import check_flight_size
 from . import engine as E
-from .engage import engage_of
+from .engage import engage_of, engage_step
 from .result import (
     BatchResult,
     EventRecord,
@@ -579,7 +579,10 @@ def prepare(spec: RunSpec, *, rec_rows: Mapping[str, np.ndarray] | None = None,
                               n_command=nu, n_error=ne, lower=lo, upper=hi,
                               stop_on_violation=bool(controller.stop_on_violation),
                               lower_steps=lo_steps, upper_steps=hi_steps,
-                              engage=engage_params),
+                              engage=engage_params,
+                              engage_step=E.role_address(
+                                  engage_step if spec.engage is not None else E.no_engage,
+                                  "engage")),
         world=E.WorldArgs(check=E.role_address(world_fn, "world"), params=f64(wp),
                           stop_on_collision=bool(spec.stop_on_collision),
                           limit_slices=limit_slices,
