@@ -81,7 +81,6 @@ from numba import njit, objmode, prange, typeof, types
 from numba.core.types import FunctionType
 from numba.core.typing.typeof import typeof_impl
 
-from .. import layout as L
 from ..background import idle_core
 from .engage import ENGAGE_CAPTURE, ENGAGE_FLY, ENGAGE_JUDGE, ENGAGE_WORK_N
 from .scratch import borrowed
