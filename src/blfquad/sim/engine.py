@@ -604,14 +604,30 @@ def run_loop(timing, plant, sensor, control, world, out):
     return rec
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _first_smallest(a):
+    """``np.argmin(a)`` (the first NaN if any, else the first smallest; -1 for an empty ``a``,
+    where ``argmin`` raises), as a loop: Numba's ``argmin`` compiles two more functions (about
+    0.1 s of the engine's first compile)."""
+    if a.shape[0] == 0:
+        return -1
+    best = 0
+    for i in range(a.shape[0]):
+        if a[i] != a[i]:
+            return i
+        if a[i] < a[best]:
+            best = i
+    return best
+
+
+@njit(cache=True, inline="always")
 def _book(k, x, code, over, clearance, info, x_contact):
     """Book the world ``code`` and the envelope row ``over`` exceeded (-1: none) of the state
     ``x`` at step ``k`` in ``info``; False when the run crashed there."""
     if code & WORLD_CONTACT:
         if info[INFO_FIRST_COLLISION_STEP] < 0:
             info[INFO_FIRST_COLLISION_STEP] = k
-            info[INFO_FIRST_COLLISION_OBSTACLE] = np.argmin(clearance)
+            info[INFO_FIRST_COLLISION_OBSTACLE] = _first_smallest(clearance)
             _copy_into(x_contact, x)
         if info[INFO_STATUS] == COMPLETED or info[INFO_STATUS] == BOUND_VIOLATED:
             info[INFO_STATUS] = COLLIDED

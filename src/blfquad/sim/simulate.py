@@ -701,7 +701,8 @@ def _outcome(info, run: Run) -> Outcome:
         hit = int(info[E.INFO_FIRST_COLLISION_STEP])
         clr = run.buffers.clearance
         names_o = run.obstacle_names
-        first_o = names_o[int(info[E.INFO_FIRST_COLLISION_OBSTACLE])]
+        j_o = int(info[E.INFO_FIRST_COLLISION_OBSTACLE])  # -1: a world without obstacles
+        first_o = names_o[j_o] if 0 <= j_o < len(names_o) else "an obstacle"
         others = [names_o[j] for j in range(len(names_o))
                   if clr[j] <= 0.0 and names_o[j] != first_o]
         also = f" (later also {', '.join(others)})" if others else ""
