@@ -6,7 +6,9 @@ Prints, from one run of this script:
   recording) under the geometric controller and the RSB, as ratios to the bare reference RK4
   loop (``bare_loop.py``) measured in the same process (targets: geometric <= 3x, RSB <= 5x),
 * the cold start of each law (a fresh process with an empty Numba cache: import + compile + one
-  60 s flight), with the engine compiled in a second process (the default) and without,
+  60 s flight), with the engine compiled in a second process (the default) and without, and
+  its floor on two cores: importing and compiling the law's step alone (one compile unit that
+  the first flight waits for; the second process takes on the engine and the other roles),
 * the warm start (a fresh process reusing that cache, best of 3) and, for scale, Numba's own
   floor (import Numba, load one cached function, call it),
 * the real-time factor after warm-up, i.e. simulated seconds per CPU second, with the
@@ -51,6 +53,17 @@ assert res.outcome.ok, res.outcome
 print(time.perf_counter() - t0)
 """
 
+# the floor of a first flight on two cores: this process cannot fly before the law's step is
+# compiled (one compile unit, its helpers inside), whatever the second process takes on
+LAW_ONLY = FLIGHT.split("plant = QuadrotorPlant")[0] + """
+from blfquad.sim.engine import CTRL_SIG
+cfg = QuadrotorPlant("pelican").config
+law = (GeometricController() if sys.argv[1] == "geometric" else
+       RSBController(mass=cfg.total_mass(), inertia=cfg.inertia, E_p=0.1, E_q=0.1))
+law.step_fn.compile(CTRL_SIG.args)
+print(time.perf_counter() - t0)
+"""
+
 # the floor of any Numba program: import Numba, load one cached function and call it
 FLOOR = """
 import time
@@ -85,9 +98,15 @@ def start_times() -> None:
             warm = min(_fresh_process(cache, law) for _ in range(3))
         with tempfile.TemporaryDirectory() as cache:
             serial = _fresh_process(cache, law, BLFQUAD_BACKGROUND="0")
+        with tempfile.TemporaryDirectory() as cache:
+            floor = _fresh_process(cache, law, script=LAW_ONLY)
         print(f"  {law:9s}: empty cache {cold:.2f} s (target <= 5 s; {serial:.2f} s with the "
               f"engine compiled in this process, BLFQUAD_BACKGROUND=0); "
               f"warm cache {warm:.2f} s (target <= 0.8 s)")
+        verdict = ("the 5 s target is below it: the law's step alone, one compile unit, "
+                   "forbids it" if floor > 5.0 else "below the 5 s target")
+        print(f"  {'':9s}  floor: import and compile the law's step alone (the rest can compile "
+              f"in the second process) {floor:.2f} s; {verdict}")
     with tempfile.TemporaryDirectory() as cache:
         _fresh_process(cache, script=FLOOR)
         floor = min(_fresh_process(cache, script=FLOOR) for _ in range(3))

@@ -86,3 +86,42 @@ def test_a_warm_cache_compiles_nothing_more(tmp_path):
     subprocess.run([sys.executable, "-c", MISSION], env=env, check=True, capture_output=True)
     added = {p.name for p in tmp_path.rglob("*.nb*")} - first
     assert first and not added, sorted(added)
+
+
+def test_only_importable_cached_functions_are_shared_with_the_child():
+    from numba import njit
+
+    from blfquad.models.quadrotor import quadrotor_post_step
+
+    assert E._role_name(quadrotor_post_step, "post_step") == \
+        "blfquad.models.quadrotor:quadrotor_post_step:post_step"
+    local = njit(cache=True)(lambda x, pp: None)  # not importable by name in another process
+    assert E._role_name(local, "post_step") is None
+    assert E._role_name(njit(lambda x, pp: None), "post_step") is None  # no disk cache
+
+
+def test_a_role_is_claimed_by_one_process_only(tmp_path, monkeypatch):
+    monkeypatch.setattr(E, "_CLAIMS", str(tmp_path))
+    assert E._claim("m:f:deriv")
+    assert not E._claim("m:f:deriv")
+    assert E._claim("m:g:deriv")
+
+
+@pytest.mark.slow
+def test_the_child_compiles_the_roles_the_parent_has_not_claimed(tmp_path):
+    """The child's part of the shared roles (:func:`~blfquad.sim.engine._compile_claimed`)
+    compiles into the cache the names still free and leaves the one the parent claimed."""
+    claims, cache = tmp_path / "claims", tmp_path / "cache"
+    claims.mkdir()
+    mine = "blfquad.sim.engine:no_world:world"
+    theirs = "blfquad.models.quadrotor:quadrotor_post_step:post_step"
+    (claims / mine).mkdir()  # the parent's claim
+    script = ("import sys\nfrom blfquad.sim import engine as E\n"
+              "E._compile_claimed(sys.argv[1], sys.argv[2:])\n")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), BLFQUAD_BACKGROUND="0")
+    subprocess.run([sys.executable, "-c", script, str(claims), mine, theirs], env=env,
+                   check=True, capture_output=True)
+    cached = {p.name for p in cache.rglob("*.nbi")}
+    assert any("quadrotor_post_step" in n for n in cached), sorted(cached)
+    assert not any("no_world" in n for n in cached), sorted(cached)
+    assert (claims / theirs).is_dir()

@@ -70,8 +70,10 @@ import functools
 import itertools
 import multiprocessing
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import threading
 from collections.abc import Callable
 from typing import Any
@@ -736,13 +738,57 @@ def compiled_loop():
 
 # --- the first flight of an installation: the engine compiles beside the run's roles -------
 _BACKGROUND: subprocess.Popen | None = None
+_CLAIMS: str | None = None  # the folder where the two processes claim the shared roles
 _LOADED = False  # compiled_loop() has run in this process
-_BACKGROUND_SCRIPT = ("from blfquad.sim import engine as E\n"
+_BACKGROUND_SCRIPT = ("import sys\n"
+                      "from blfquad.sim import engine as E\n"
                       "E.compiled_loop()\n"
-                      "if {batch}: E.compiled_batch()\n")
+                      "if {batch}: E.compiled_batch()\n"
+                      "E._compile_claimed(sys.argv[1], sys.argv[2:])\n")
 
 
-def compile_in_background(batch: bool = False) -> None:
+def _role_name(fn, role: str) -> str | None:
+    """``module:qualname:role`` of a compiled role function another process can import and
+    whose compile lands in Numba's disk cache; None for any other (a closure, ``__main__``,
+    an uncached function: this process compiles it)."""
+    py = getattr(fn, "py_func", None)
+    cache = getattr(fn, "_cache", None)
+    if py is None or cache is None or type(cache).__name__ == "NullCache":
+        return None
+    mod, qual = py.__module__, py.__qualname__
+    if mod == "__main__" or "<" in qual or getattr(sys.modules.get(mod), qual, None) is not fn:
+        return None
+    return f"{mod}:{qual}:{role}"
+
+
+def _claim(name: str) -> bool:
+    """Claim the compile of ``name`` (:func:`_role_name`) for this process: True once, in
+    whichever of the two processes asks first (``mkdir`` is atomic)."""
+    if _CLAIMS is None:
+        return True
+    try:
+        os.mkdir(os.path.join(_CLAIMS, name))
+    except FileExistsError:
+        return False
+    except OSError:  # the folder is gone: nothing is shared any more
+        return True
+    return True
+
+
+def _compile_claimed(claims: str, names: list[str]) -> None:
+    """The child's part of the shared roles: after the engine, compile (into the cache) each
+    of ``names`` in order that the parent has not claimed yet."""
+    global _CLAIMS
+    import importlib
+
+    _CLAIMS = claims
+    for name in names:
+        mod, qual, role = name.split(":")
+        if _claim(name):
+            ensure_role(getattr(importlib.import_module(mod), qual), role)
+
+
+def compile_in_background(batch: bool = False, roles=()) -> None:
     """If the engine is not in Numba's cache yet, compile it in a second process.
 
     The first flight of a fresh installation compiles the engine (about 3 s here, 6 s more with
@@ -755,12 +801,20 @@ def compile_in_background(batch: bool = False) -> None:
     campaign's workers would each start one) or when a compile was already started.  If the
     child fails, the engine compiles here as before.
 
+    After the engine the child also compiles those of ``roles`` that this process has not
+    started yet (:func:`compile_roles`: the two take them from opposite ends of the list), so
+    whichever process is done first takes on the other's work: with a slow law (the RSB's
+    step, 6-7 s) the child compiles the plant's functions too.
+
     Parameters
     ----------
     batch : bool
         Also compile the parallel batch kernel (:func:`compiled_batch`).
+    roles : sequence of (function, role)
+        The run's role functions the child may compile (the plant's, the sensor's, ...):
+        those of the law are best left out, this process compiles them first.
     """
-    global _BACKGROUND
+    global _BACKGROUND, _CLAIMS
     if (_BACKGROUND is not None or _LOADED
             or multiprocessing.parent_process() is not None or not idle_core()):
         return
@@ -775,20 +829,56 @@ def compile_in_background(batch: bool = False) -> None:
     path = os.pathsep.join([package_root] + [p for p in os.environ.get("PYTHONPATH", "").split(
         os.pathsep) if p])
     env = dict(os.environ, BLFQUAD_BACKGROUND="0", PYTHONPATH=path)
-    _BACKGROUND = subprocess.Popen([sys.executable, "-c", _BACKGROUND_SCRIPT.format(batch=batch)],
+    names = [n for n in (_role_name(fn, role) for fn, role in roles) if n is not None]
+    _CLAIMS = tempfile.mkdtemp(prefix="blfquad-claims-")
+    _BACKGROUND = subprocess.Popen([sys.executable, "-c", _BACKGROUND_SCRIPT.format(batch=batch),
+                                    _CLAIMS, *names],
                                    env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                    stderr=subprocess.DEVNULL)
 
 
+def compile_roles(own, shared) -> None:
+    """Compile a run's role functions before its records are made, sharing the work with the
+    child of :func:`compile_in_background` when one runs.
+
+    ``own`` (the law's step: the slowest, and never left to the child) compiles here first;
+    then ``shared`` from its end, each one the child has not claimed yet, while the child
+    works through the same list from its start; if the child took some, this waits for it
+    and then loads them from the cache.  Without a child, nothing is shared: all compile here.
+
+    Parameters
+    ----------
+    own, shared : sequence of (function, role)
+        As :func:`ensure_role` takes them; ``shared`` in the order given to
+        :func:`compile_in_background`.
+    """
+    for fn, role in own:
+        ensure_role(fn, role)
+    if _BACKGROUND is None:
+        return
+    theirs = False
+    for fn, role in reversed(list(shared)):
+        name = _role_name(fn, role)
+        if name is None or _claim(name):
+            ensure_role(fn, role)
+        else:
+            theirs = True
+    if theirs:
+        _await_background()
+
+
 def _await_background() -> None:
-    global _BACKGROUND
+    global _BACKGROUND, _CLAIMS
     child, _BACKGROUND = _BACKGROUND, None
+    claims, _CLAIMS = _CLAIMS, None
     if child is None:
         return
     try:
         child.wait(timeout=600)
     except subprocess.TimeoutExpired:  # pragma: no cover - a hung compiler: compile here
         child.kill()
+    if claims is not None:
+        shutil.rmtree(claims, ignore_errors=True)
 
 
 # --- the batch kernel: B runs of one set-up in one compiled call ------------------------------

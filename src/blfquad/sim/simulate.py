@@ -463,7 +463,9 @@ def prepare(spec: RunSpec, *, rec_rows: Mapping[str, np.ndarray] | None = None,
     -------
     Run
     """
-    E.compile_in_background()  # a fresh installation: the engine compiles beside the roles
+    own, shared = _role_functions(spec)
+    E.compile_in_background(roles=shared)  # a fresh installation: the engine compiles beside
+    E.compile_roles(own, shared)  # the roles (and, if the law is slow, some of them too)
     plant, controller, reference = spec.plant, spec.controller, spec.reference
     sensor, actuator, world, t0 = spec.flown_sensor, spec.flown_actuator, spec.world, spec.t0
     n_steps, ctrl_every, physics_rate = spec.n_steps, spec.ctrl_every, spec.physics_rate
@@ -888,6 +890,23 @@ def _full_noise(run: Run) -> np.ndarray:
     return np.concatenate([run.sensor.noise, sensor.draw_noise(rng, n_rest)])
 
 
+def _role_functions(spec: RunSpec) -> tuple[list, list]:
+    """The compiled functions a run of ``spec`` passes to the engine, as ``(function, role)``:
+    the law's step (``own``), and the rest (``shared``: the plant's, actuator's, sensor's,
+    reference's, world's and the engage hook), which a first flight may leave to the engine's
+    compile in a second process (:func:`~blfquad.sim.engine.compile_roles`)."""
+    controller = spec.controller
+    ctrl_fn = (E.python_ctrl_step if callable(getattr(controller, "python_session", None))
+               else controller.step_fn)
+    plant = spec.plant
+    shared = [(plant.deriv, "deriv"), (plant.post_step, "post_step"),
+              (spec.flown_actuator.fn, "actuate"), (spec.flown_sensor.fn, "sense"),
+              (spec.reference.fn, "ref"),
+              (E.no_world if spec.world is None else spec.world.fn, "world"),
+              (engage_step if spec.engage is not None else E.no_engage, "engage")]
+    return [(ctrl_fn, "ctrl")], shared
+
+
 def _prepare_all(specs: Sequence[RunSpec]) -> list[Run]:
     """:func:`prepare` of each run with its noise's first part only (as :func:`simulate`
     draws it); :func:`_fly_rest` flies again those that outlive it."""
@@ -1120,7 +1139,8 @@ def simulate_many(runs: Sequence[RunSpec | Mapping[str, Any]], *,
         ``prange`` over runs); their recordings are views of one stacked array per field.
     """
     specs = [RunSpec.of(r) for r in runs]
-    E.compile_in_background(batch=len(specs) > 1)
+    if specs:
+        E.compile_in_background(batch=len(specs) > 1, roles=_role_functions(specs[0])[1])
     flown, written = _fly_all(_prepare_all(specs), workers)
     return [_finish(r, n) for r, n in zip(flown, written)]
 
@@ -1137,7 +1157,7 @@ def simulate_batch(runs: Sequence[RunSpec | Mapping[str, Any]], *,
     specs = [RunSpec.of(r) for r in runs]
     if not specs:
         raise ValueError("a batch needs at least one run")
-    E.compile_in_background(batch=len(specs) > 1)
+    E.compile_in_background(batch=len(specs) > 1, roles=_role_functions(specs[0])[1])
     prepared = _prepare_all(specs)
     shapes = {tuple(getattr(r.buffers, k).shape for k in _REC_FIELDS) for r in prepared}
     if len(shapes) > 1:  # runs of different lengths or layouts: fly them apart and pad (copies)
