@@ -1,5 +1,9 @@
 """The chapter-3 robust laws: attitude Euler–Lagrange model, RSB and its SMC twin."""
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -7,6 +11,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from blfquad import layout as L
+from blfquad.controllers import robust as robust_module
 from blfquad.controllers.attitude import (
     attitude_el_model,
     attitude_error,
@@ -340,3 +345,27 @@ def test_old_bound_names_say_what_they_became():
     mission = load_mission("pipe")
     with pytest.raises(ConfigError, match="k_q_rate is now attitude_rate_bound"):
         build_controller(mission, "fsblf", {"k_q_rate": (0.4, 0.4, 0.2)})
+
+
+STEP_HELPERS_CHECK = """
+from blfquad.controllers import robust as R
+from blfquad.sim.engine import CTRL_SIG
+for fn, args in R.STEP_HELPERS:
+    fn.compile(args)
+R.robust_step.compile(CTRL_SIG.args)
+for fn, args in R.STEP_HELPERS:
+    print(fn.__name__, len(fn.signatures), list(fn.signatures[0]) == list(args))
+"""
+
+
+@pytest.mark.slow
+def test_the_step_helpers_are_listed_with_the_types_the_step_calls_them_with(tmp_path):
+    """``STEP_HELPERS`` (what a first flight compiles in two processes before the step) names
+    each helper with the exact types ``_robust_body`` calls it with: compiled first for those
+    types, none of them gets another specialisation when the step compiles."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), BLFQUAD_BACKGROUND="0")
+    out = subprocess.run([sys.executable, "-c", STEP_HELPERS_CHECK], env=env, check=True,
+                         capture_output=True, text=True).stdout.split("\n")
+    rows = [line.split() for line in out if line]
+    assert len(rows) == len(robust_module.STEP_HELPERS)
+    assert all(row[1:] == ["1", "True"] for row in rows), rows

@@ -190,6 +190,13 @@ class Controller(ABC):
     def step_fn(self):
         """The compiled step function."""
 
+    #: The step's larger compiled helpers as ``(function, argument types)``, in the order the
+    #: step first calls them, with the exact types it calls them with: a first flight compiles
+    #: them in two processes at once before the step, which then finds them compiled
+    #: (:func:`blfquad.sim.engine.compile_roles`).  Empty (the default): the step compiles its
+    #: helpers inside its own compile.
+    step_helpers: tuple = ()
+
     @abstractmethod
     def params(self) -> np.ndarray:
         """Parameter vector ``cp``, shape (P,), read by the step function."""

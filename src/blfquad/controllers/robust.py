@@ -112,7 +112,7 @@ import math
 from dataclasses import dataclass, fields
 
 import numpy as np
-from numba import carray, njit
+from numba import carray, njit, types
 
 from .. import layout as L
 from ..models.quadrotor import GRAVITY
@@ -956,6 +956,26 @@ class RobustGains:
         return cp
 
 
+_TV, _TM = types.float64[::1], types.float64[:, ::1]  # argument types of the helpers
+_TF, _TI, _TB = types.float64, types.int64, types.boolean
+#: The helpers :func:`_robust_body` calls, in the order it first calls them, with the types it
+#: calls them with (``Controller.step_helpers``): about half of the step's first compile, which
+#: a first flight shares between two processes (``tests/test_robust.py`` checks the types).
+STEP_HELPERS = (
+    (schedule_eval, (_TV, _TI, _TF, _TV)),
+    (rho_p_bound, (_TI, _TF, _TF, _TF, _TF, _TF)),
+    (_adapted_rho, (_TV, _TV, _TF, _TV, _TF, _TF, _TF)),
+    (_track_range, (_TV, _TV, _TF, _TB, _TF)),
+    (desired_attitude, (_TF, _TF, _TF, _TF, _TM)),
+    (command_filter_transition, (_TF, _TF, _TF, _TM)),
+    (attitude_error_scaled, (_TM, _TM, _TF, _TV)),
+    (attitude_error_rate_scaled, (_TM, _TM, _TV, _TF, _TV)),
+    (attitude_el_model_sc, (_TF, _TF, _TF, _TF, _TV, _TV, _TM, _TM)),
+    (rho_q_factors_weighted, (_TF, _TV, _TM, _TF, _TF, _TF, _TF, _TV, _TV)),
+    (rho_q_bound, (_TI, _TF, _TF, _TF, _TF, _TF, _TF)),
+)
+
+
 class _RobustLaw(Controller):
     plant_kind = "quadrotor"
     command_level = "wrench"
@@ -1000,6 +1020,8 @@ class _RobustLaw(Controller):
 
     def nominal_model(self) -> dict:
         return nominal_values(self.gains.mass, self.gains.inertia)
+
+    step_helpers = STEP_HELPERS
 
     @property
     def step_fn(self):

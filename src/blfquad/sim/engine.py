@@ -65,6 +65,7 @@ time is split there, so the event takes effect at that instant, not at the next 
 
 from __future__ import annotations
 
+import atexit
 import collections
 import functools
 import itertools
@@ -75,6 +76,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -742,9 +744,14 @@ _CLAIMS: str | None = None  # the folder where the two processes claim the share
 _LOADED = False  # compiled_loop() has run in this process
 _BACKGROUND_SCRIPT = ("import sys\n"
                       "from blfquad.sim import engine as E\n"
+                      "cut = sys.argv.index('--')\n"
+                      "E._compile_claimed(sys.argv[1], sys.argv[2:cut])\n"
                       "E.compiled_loop()\n"
                       "if {batch}: E.compiled_batch()\n"
-                      "E._compile_claimed(sys.argv[1], sys.argv[2:])\n")
+                      "E._compile_claimed(sys.argv[1], sys.argv[cut + 1:])\n")
+#: argument types of a law's step helpers (Controller.step_helpers) by letter, to hand them to
+#: the child by name
+_ARG_CODES = {"V": _V, "M": _M, "f": _F, "i": _I, "b": types.boolean}
 
 
 def _role_name(fn, role: str) -> str | None:
@@ -759,6 +766,16 @@ def _role_name(fn, role: str) -> str | None:
     if mod == "__main__" or "<" in qual or getattr(sys.modules.get(mod), qual, None) is not fn:
         return None
     return f"{mod}:{qual}:{role}"
+
+
+def _helper_name(fn, args) -> str | None:
+    """``module:qualname:helper:codes`` of a step helper compiled for argument types ``args``
+    (:data:`_ARG_CODES`), None when it cannot be handed to the child (as :func:`_role_name`)."""
+    base = _role_name(fn, "helper")
+    letters = {t: c for c, t in _ARG_CODES.items()}
+    if base is None or any(a not in letters for a in args):
+        return None
+    return base + ":" + "".join(letters[a] for a in args)
 
 
 def _claim(name: str) -> bool:
@@ -783,12 +800,29 @@ def _compile_claimed(claims: str, names: list[str]) -> None:
 
     _CLAIMS = claims
     for name in names:
-        mod, qual, role = name.split(":")
-        if _claim(name):
-            ensure_role(getattr(importlib.import_module(mod), qual), role)
+        mod, qual, role, *codes = name.split(":")
+        if not _claim(name):
+            continue
+        fn = getattr(importlib.import_module(mod), qual)
+        if role == "helper":
+            fn.compile(tuple(_ARG_CODES[c] for c in codes[0]))
+        else:
+            ensure_role(fn, role)
+        with open(os.path.join(claims, name, "done"), "w"):  # the parent may wait for it
+            pass
 
 
-def compile_in_background(batch: bool = False, roles=()) -> None:
+def _await_claimed(names: list[str], timeout: float = 600.0) -> None:
+    """Wait until the child has compiled each of ``names`` (its ``done`` mark), or has ended."""
+    deadline = time.monotonic() + timeout
+    while names and _CLAIMS is not None and _BACKGROUND is not None \
+            and _BACKGROUND.poll() is None and time.monotonic() < deadline:
+        names = [n for n in names if not os.path.exists(os.path.join(_CLAIMS, n, "done"))]
+        if names:
+            time.sleep(0.01)
+
+
+def compile_in_background(batch: bool = False, roles=(), helpers=()) -> None:
     """If the engine is not in Numba's cache yet, compile it in a second process.
 
     The first flight of a fresh installation compiles the engine (about 3 s here, 6 s more with
@@ -804,7 +838,10 @@ def compile_in_background(batch: bool = False, roles=()) -> None:
     After the engine the child also compiles those of ``roles`` that this process has not
     started yet (:func:`compile_roles`: the two take them from opposite ends of the list), so
     whichever process is done first takes on the other's work: with a slow law (the RSB's
-    step, 6-7 s) the child compiles the plant's functions too.
+    step, 6-7 s) the child compiles the plant's functions too.  Before the engine it compiles
+    the law's larger helpers (``helpers``) from the end of their list while this process
+    takes them from the start, so the law's step, the one compile this process waits for,
+    finds them in the cache.
 
     Parameters
     ----------
@@ -813,6 +850,8 @@ def compile_in_background(batch: bool = False, roles=()) -> None:
     roles : sequence of (function, role)
         The run's role functions the child may compile (the plant's, the sensor's, ...):
         those of the law are best left out, this process compiles them first.
+    helpers : sequence of (function, argument types)
+        The law's step helpers (:attr:`~blfquad.controllers.base.Controller.step_helpers`).
     """
     global _BACKGROUND, _CLAIMS
     if (_BACKGROUND is not None or _LOADED
@@ -830,28 +869,43 @@ def compile_in_background(batch: bool = False, roles=()) -> None:
         os.pathsep) if p])
     env = dict(os.environ, BLFQUAD_BACKGROUND="0", PYTHONPATH=path)
     names = [n for n in (_role_name(fn, role) for fn, role in roles) if n is not None]
+    first = [n for n in (_helper_name(fn, args) for fn, args in helpers) if n is not None]
     _CLAIMS = tempfile.mkdtemp(prefix="blfquad-claims-")
+    atexit.register(shutil.rmtree, _CLAIMS, True)  # also when no flight waits for the child
     _BACKGROUND = subprocess.Popen([sys.executable, "-c", _BACKGROUND_SCRIPT.format(batch=batch),
-                                    _CLAIMS, *names],
+                                    _CLAIMS, *first[::-1], "--", *names],
                                    env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                    stderr=subprocess.DEVNULL)
 
 
-def compile_roles(own, shared) -> None:
+def compile_roles(own, shared, helpers=()) -> None:
     """Compile a run's role functions before its records are made, sharing the work with the
     child of :func:`compile_in_background` when one runs.
 
-    ``own`` (the law's step: the slowest, and never left to the child) compiles here first;
-    then ``shared`` from its end, each one the child has not claimed yet, while the child
-    works through the same list from its start; if the child took some, this waits for it
-    and then loads them from the cache.  Without a child, nothing is shared: all compile here.
+    ``own`` (the law's step: the slowest, and never left to the child) compiles here first,
+    after the law's ``helpers`` from the start of their list up to the first the child (which
+    starts from their end) has taken, and once the child has compiled those; then ``shared``
+    from its end, each one the child has not claimed yet, while the child works through the
+    same list from its start; if the child took some, this waits for it and then loads them
+    from the cache.  Without a child, nothing is shared and the helpers compile inside the
+    step: all as before.
 
     Parameters
     ----------
     own, shared : sequence of (function, role)
         As :func:`ensure_role` takes them; ``shared`` in the order given to
         :func:`compile_in_background`.
+    helpers : sequence of (function, argument types)
+        As given to :func:`compile_in_background`.
     """
+    if _BACKGROUND is not None:
+        named = [(fn, args, name) for fn, args in helpers
+                 if (name := _helper_name(fn, args)) is not None]
+        for i, (fn, args, name) in enumerate(named):
+            if not _claim(name):  # the child has this one and all after it
+                _await_claimed([h[2] for h in named[i:]])
+                break
+            fn.compile(args)
     for fn, role in own:
         ensure_role(fn, role)
     if _BACKGROUND is None:

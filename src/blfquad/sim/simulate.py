@@ -463,9 +463,11 @@ def prepare(spec: RunSpec, *, rec_rows: Mapping[str, np.ndarray] | None = None,
     -------
     Run
     """
-    own, shared = _role_functions(spec)
-    E.compile_in_background(roles=shared)  # a fresh installation: the engine compiles beside
-    E.compile_roles(own, shared)  # the roles (and, if the law is slow, some of them too)
+    own, shared, helpers = _role_functions(spec)
+    # a fresh installation: the engine compiles beside the roles (and, with a slow law, some of
+    # them and of its helpers too)
+    E.compile_in_background(roles=shared, helpers=helpers)
+    E.compile_roles(own, shared, helpers)
     plant, controller, reference = spec.plant, spec.controller, spec.reference
     sensor, actuator, world, t0 = spec.flown_sensor, spec.flown_actuator, spec.world, spec.t0
     n_steps, ctrl_every, physics_rate = spec.n_steps, spec.ctrl_every, spec.physics_rate
@@ -890,11 +892,12 @@ def _full_noise(run: Run) -> np.ndarray:
     return np.concatenate([run.sensor.noise, sensor.draw_noise(rng, n_rest)])
 
 
-def _role_functions(spec: RunSpec) -> tuple[list, list]:
+def _role_functions(spec: RunSpec) -> tuple[list, list, tuple]:
     """The compiled functions a run of ``spec`` passes to the engine, as ``(function, role)``:
     the law's step (``own``), and the rest (``shared``: the plant's, actuator's, sensor's,
     reference's, world's and the engage hook), which a first flight may leave to the engine's
-    compile in a second process (:func:`~blfquad.sim.engine.compile_roles`)."""
+    compile in a second process (:func:`~blfquad.sim.engine.compile_roles`); and the law's
+    ``step_helpers``."""
     controller = spec.controller
     ctrl_fn = (E.python_ctrl_step if callable(getattr(controller, "python_session", None))
                else controller.step_fn)
@@ -904,7 +907,7 @@ def _role_functions(spec: RunSpec) -> tuple[list, list]:
               (spec.reference.fn, "ref"),
               (E.no_world if spec.world is None else spec.world.fn, "world"),
               (engage_step if spec.engage is not None else E.no_engage, "engage")]
-    return [(ctrl_fn, "ctrl")], shared
+    return [(ctrl_fn, "ctrl")], shared, tuple(getattr(controller, "step_helpers", ()))
 
 
 def _prepare_all(specs: Sequence[RunSpec]) -> list[Run]:
@@ -1140,7 +1143,8 @@ def simulate_many(runs: Sequence[RunSpec | Mapping[str, Any]], *,
     """
     specs = [RunSpec.of(r) for r in runs]
     if specs:
-        E.compile_in_background(batch=len(specs) > 1, roles=_role_functions(specs[0])[1])
+        _, shared, helpers = _role_functions(specs[0])
+        E.compile_in_background(batch=len(specs) > 1, roles=shared, helpers=helpers)
     flown, written = _fly_all(_prepare_all(specs), workers)
     return [_finish(r, n) for r, n in zip(flown, written)]
 
@@ -1157,7 +1161,8 @@ def simulate_batch(runs: Sequence[RunSpec | Mapping[str, Any]], *,
     specs = [RunSpec.of(r) for r in runs]
     if not specs:
         raise ValueError("a batch needs at least one run")
-    E.compile_in_background(batch=len(specs) > 1, roles=_role_functions(specs[0])[1])
+    _, shared, helpers = _role_functions(specs[0])
+    E.compile_in_background(batch=len(specs) > 1, roles=shared, helpers=helpers)
     prepared = _prepare_all(specs)
     shapes = {tuple(getattr(r.buffers, k).shape for k in _REC_FIELDS) for r in prepared}
     if len(shapes) > 1:  # runs of different lengths or layouts: fly them apart and pad (copies)
