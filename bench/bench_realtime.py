@@ -6,9 +6,10 @@ Prints, from one run of this script:
   recording) under the geometric controller and the RSB, as ratios to the bare reference RK4
   loop (``bare_loop.py``) measured in the same process (targets: geometric <= 3x, RSB <= 5x),
 * the cold start of each law (a fresh process with an empty Numba cache: import + compile + one
-  60 s flight), with the engine compiled in a second process (the default) and without, and
-  its floor on two cores: importing and compiling the law's step alone (one compile unit that
-  the first flight waits for; the second process takes on the engine and the other roles),
+  60 s flight), with the engine compiled in a second process (the default: it also takes on
+  the roles and the law's helpers the first has not started, ``engine.compile_roles``) and
+  without, and the floor of two processes: the one-process flight plus a second process's
+  start-up, shared evenly between two cores,
 * the warm start (a fresh process reusing that cache, best of 3) and, for scale, Numba's own
   floor (import Numba, load one cached function, call it),
 * the real-time factor after warm-up, i.e. simulated seconds per CPU second, with the
@@ -41,6 +42,13 @@ from blfquad.controllers.geometric import GeometricController
 from blfquad.controllers.robust import RSBController
 from blfquad.references.quadrotor import CircleReference
 from blfquad.sim.simulate import simulate
+from blfquad.sim import engine
+started = []  # whether the engine's compile went to a second process (only if a core is idle)
+begin = engine.compile_in_background
+def watch(*args, **kwargs):
+    begin(*args, **kwargs)
+    started.append(engine._BACKGROUND is not None)
+engine.compile_in_background = watch
 plant = QuadrotorPlant("pelican")
 cfg = plant.config
 ref = CircleReference(center=(0, 0, 1.5), radius=1.0, angular_rate=0.6)
@@ -50,17 +58,18 @@ law = (GeometricController() if sys.argv[1] == "geometric" else
        RSBController(mass=cfg.total_mass(), inertia=cfg.inertia, E_p=0.1, E_q=0.1))
 res = simulate(plant, law, ref, x0, 60.0)
 assert res.outcome.ok, res.outcome
+print("two processes" if any(started) else "one process (no idle core)")
 print(time.perf_counter() - t0)
 """
 
-# the floor of a first flight on two cores: this process cannot fly before the law's step is
-# compiled (one compile unit, its helpers inside), whatever the second process takes on
-LAW_ONLY = FLIGHT.split("plant = QuadrotorPlant")[0] + """
-from blfquad.sim.engine import CTRL_SIG
-cfg = QuadrotorPlant("pelican").config
-law = (GeometricController() if sys.argv[1] == "geometric" else
-       RSBController(mass=cfg.total_mass(), inertia=cfg.inertia, E_p=0.1, E_q=0.1))
-law.step_fn.compile(CTRL_SIG.args)
+# a second process's own start-up (Python, importing the engine, Numba's first compile): what
+# the two-process first flight adds to the work of the one-process one
+SECOND_START = """
+import time
+t0 = time.perf_counter()
+from numba import njit
+from blfquad.sim import engine
+njit(lambda x: x + 1.0)(1.0)
 print(time.perf_counter() - t0)
 """
 
@@ -85,7 +94,9 @@ def _fresh_process(cache_dir: str, law: str = "geometric", script: str = FLIGHT,
             f.write(script)
         out = subprocess.run([sys.executable, path, law], env=env, check=True,
                              capture_output=True, text=True)
-    return float(out.stdout.strip().splitlines()[-1])
+    lines = out.stdout.strip().splitlines()
+    _fresh_process.said = lines[-2] if len(lines) > 1 else ""  # type: ignore[attr-defined]
+    return float(lines[-1])
 
 
 def start_times() -> None:
@@ -95,18 +106,22 @@ def start_times() -> None:
     for law in ("geometric", "rsb"):
         with tempfile.TemporaryDirectory() as cache:
             cold = _fresh_process(cache, law)
+            how = _fresh_process.said  # type: ignore[attr-defined]
             warm = min(_fresh_process(cache, law) for _ in range(3))
         with tempfile.TemporaryDirectory() as cache:
             serial = _fresh_process(cache, law, BLFQUAD_BACKGROUND="0")
         with tempfile.TemporaryDirectory() as cache:
-            floor = _fresh_process(cache, law, script=LAW_ONLY)
-        print(f"  {law:9s}: empty cache {cold:.2f} s (target <= 5 s; {serial:.2f} s with the "
+            second = _fresh_process(cache, script=SECOND_START)
+        print(f"  {law:9s}: empty cache {cold:.2f} s ({how}, load "
+              f"{os.getloadavg()[0]:.1f}; target <= 5 s; {serial:.2f} s with the "
               f"engine compiled in this process, BLFQUAD_BACKGROUND=0); "
               f"warm cache {warm:.2f} s (target <= 0.8 s)")
-        verdict = ("the 5 s target is below it: the law's step alone, one compile unit, "
-                   "forbids it" if floor > 5.0 else "below the 5 s target")
-        print(f"  {'':9s}  floor: import and compile the law's step alone (the rest can compile "
-              f"in the second process) {floor:.2f} s; {verdict}")
+        # the one-process flight's work and the second process's start-up, shared perfectly
+        floor = (serial + second) / 2
+        verdict = ("above the 5 s target: its compiles forbid it on two cores, they must shrink"
+                   if floor > 5.0 else "below the 5 s target")
+        print(f"  {'':9s}  floor on two cores: (the one-process flight {serial:.2f} s + a second "
+              f"process's start-up {second:.2f} s) / 2 = {floor:.2f} s, {verdict}")
     with tempfile.TemporaryDirectory() as cache:
         _fresh_process(cache, script=FLOOR)
         floor = min(_fresh_process(cache, script=FLOOR) for _ in range(3))
