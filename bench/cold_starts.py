@@ -54,9 +54,9 @@ def main(argv=None) -> None:
                           f"({B._fresh_process.said}, load {load:.2f})", flush=True)
     for (law, mode, tree), runs in res.items():
         secs = [s for s, _ in runs]
+        loads = [ld for _, ld in runs]
         print(f"{law:9s} {mode:7s} {tree}: min {min(secs):.2f} median "
-              f"{statistics.median(secs):.2f} s (loads {min(l for _, l in runs):.1f}-"
-              f"{max(l for _, l in runs):.1f})")
+              f"{statistics.median(secs):.2f} s (loads {min(loads):.1f}-{max(loads):.1f})")
 
 
 if __name__ == "__main__":
