@@ -836,9 +836,10 @@ def compile_in_background(batch: bool = False, roles=(), helpers=()) -> None:
     child fails, the engine compiles here as before.
 
     After the engine the child also compiles those of ``roles`` that this process has not
-    started yet (:func:`compile_roles`: the two take them from opposite ends of the list), so
-    whichever process is done first takes on the other's work: with a slow law (the RSB's
-    step, 6-7 s) the child compiles the plant's functions too.  Before the engine it compiles
+    started yet (:func:`compile_roles`: both walk the list in its order, largest first, each
+    taking the next one the other has not), so whichever process is done first takes on the
+    other's work: with a slow law (the RSB's step, 6-7 s) the child compiles the plant's
+    functions too.  Before the engine it compiles
     the law's larger helpers (``helpers``) from the end of their list while this process
     takes them from the start, so the law's step, the one compile this process waits for,
     finds them in the cache.
@@ -885,16 +886,17 @@ def compile_roles(own, shared, helpers=()) -> None:
     ``own`` (the law's step: the slowest, and never left to the child) compiles here first,
     after the law's ``helpers`` from the start of their list up to the first the child (which
     starts from their end) has taken, and once the child has compiled those; then ``shared``
-    from its end, each one the child has not claimed yet, while the child works through the
-    same list from its start; if the child took some, this waits for it and then loads them
-    from the cache.  Without a child, nothing is shared and the helpers compile inside the
-    step: all as before.
+    in its order (largest first), each one the child has not claimed yet, while the child
+    works through the same list after the engine; if the child took some, this waits for it
+    and then loads them from the cache.  Without a child, nothing is shared and the helpers
+    compile inside the step: all as before.
 
     Parameters
     ----------
     own, shared : sequence of (function, role)
         As :func:`ensure_role` takes them; ``shared`` in the order given to
-        :func:`compile_in_background`.
+        :func:`compile_in_background`, the largest compiles first (each process takes the next
+        one free: the one done first does not wait idle for a large one taken last).
     helpers : sequence of (function, argument types)
         As given to :func:`compile_in_background`.
     """
@@ -911,7 +913,7 @@ def compile_roles(own, shared, helpers=()) -> None:
     if _BACKGROUND is None:
         return
     theirs = False
-    for fn, role in reversed(list(shared)):
+    for fn, role in shared:
         name = _role_name(fn, role)
         if name is None or _claim(name):
             ensure_role(fn, role)

@@ -902,11 +902,13 @@ def _role_functions(spec: RunSpec) -> tuple[list, list, tuple]:
     ctrl_fn = (E.python_ctrl_step if callable(getattr(controller, "python_session", None))
                else controller.step_fn)
     plant = spec.plant
-    shared = [(plant.deriv, "deriv"), (plant.post_step, "post_step"),
-              (spec.flown_actuator.fn, "actuate"), (spec.flown_sensor.fn, "sense"),
+    # the largest compiles first (each process takes the next one free): the engage blend
+    # (about 1.2 s, or the empty hook) and the plant's derivative (about 0.9 s) lead
+    shared = [(engage_step if spec.engage is not None else E.no_engage, "engage"),
+              (plant.deriv, "deriv"), (spec.flown_actuator.fn, "actuate"),
+              (spec.flown_sensor.fn, "sense"), (plant.post_step, "post_step"),
               (spec.reference.fn, "ref"),
-              (E.no_world if spec.world is None else spec.world.fn, "world"),
-              (engage_step if spec.engage is not None else E.no_engage, "engage")]
+              (E.no_world if spec.world is None else spec.world.fn, "world")]
     return [(ctrl_fn, "ctrl")], shared, tuple(getattr(controller, "step_helpers", ()))
 
 
