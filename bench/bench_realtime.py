@@ -8,8 +8,8 @@ Prints, from one run of this script:
 * the cold start of each law (a fresh process with an empty Numba cache: import + compile + one
   60 s flight), with the engine compiled in a second process (the default: it also takes on
   the roles and the law's helpers the first has not started, ``engine.compile_roles``) and
-  without, and the floor of two processes: the one-process flight plus a second process's
-  start-up, shared evenly between two cores,
+  without, and its floor on two cores: the CPU time of both processes of that run shared
+  evenly (no run on two cores is shorter),
 * the warm start (a fresh process reusing that cache, best of 3) and, for scale, Numba's own
   floor (import Numba, load one cached function, call it),
 * the real-time factor after warm-up, i.e. simulated seconds per CPU second, with the
@@ -59,17 +59,9 @@ law = (GeometricController() if sys.argv[1] == "geometric" else
 res = simulate(plant, law, ref, x0, 60.0)
 assert res.outcome.ok, res.outcome
 print("two processes" if any(started) else "one process (no idle core)")
-print(time.perf_counter() - t0)
-"""
-
-# a second process's own start-up (Python, importing the engine, Numba's first compile): what
-# the two-process first flight adds to the work of the one-process one
-SECOND_START = """
-import time
-t0 = time.perf_counter()
-from numba import njit
-from blfquad.sim import engine
-njit(lambda x: x + 1.0)(1.0)
+import resource  # CPU seconds of this process and of the child it waited for
+kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+print(time.process_time(), kids.ru_utime + kids.ru_stime)
 print(time.perf_counter() - t0)
 """
 
@@ -95,7 +87,8 @@ def _fresh_process(cache_dir: str, law: str = "geometric", script: str = FLIGHT,
         out = subprocess.run([sys.executable, path, law], env=env, check=True,
                              capture_output=True, text=True)
     lines = out.stdout.strip().splitlines()
-    _fresh_process.said = lines[-2] if len(lines) > 1 else ""  # type: ignore[attr-defined]
+    _fresh_process.lines = lines  # type: ignore[attr-defined]  # FLIGHT's: how, CPU, time
+    _fresh_process.said = lines[-3] if len(lines) > 2 else ""  # type: ignore[attr-defined]
     return float(lines[-1])
 
 
@@ -107,21 +100,20 @@ def start_times() -> None:
         with tempfile.TemporaryDirectory() as cache:
             cold = _fresh_process(cache, law)
             how = _fresh_process.said  # type: ignore[attr-defined]
+            cpu = [float(v) for v in _fresh_process.lines[-2].split()]  # type: ignore[attr-defined]
             warm = min(_fresh_process(cache, law) for _ in range(3))
         with tempfile.TemporaryDirectory() as cache:
             serial = _fresh_process(cache, law, BLFQUAD_BACKGROUND="0")
-        with tempfile.TemporaryDirectory() as cache:
-            second = _fresh_process(cache, script=SECOND_START)
         print(f"  {law:9s}: empty cache {cold:.2f} s ({how}, load "
               f"{os.getloadavg()[0]:.1f}; target <= 5 s; {serial:.2f} s with the "
               f"engine compiled in this process, BLFQUAD_BACKGROUND=0); "
               f"warm cache {warm:.2f} s (target <= 0.8 s)")
-        # the one-process flight's work and the second process's start-up, shared perfectly
-        floor = (serial + second) / 2
-        verdict = ("above the 5 s target: its compiles forbid it on two cores, they must shrink"
+        # no two-core run is shorter than its two processes' CPU time shared evenly
+        floor = sum(cpu) / 2
+        verdict = ("above the 5 s target: the compiles forbid it on two cores, they must shrink"
                    if floor > 5.0 else "below the 5 s target")
-        print(f"  {'':9s}  floor on two cores: (the one-process flight {serial:.2f} s + a second "
-              f"process's start-up {second:.2f} s) / 2 = {floor:.2f} s, {verdict}")
+        print(f"  {'':9s}  floor on two cores: the empty-cache run's CPU (this process "
+              f"{cpu[0]:.2f} s + the second {cpu[1]:.2f} s) / 2 = {floor:.2f} s, {verdict}")
     with tempfile.TemporaryDirectory() as cache:
         _fresh_process(cache, script=FLOOR)
         floor = min(_fresh_process(cache, script=FLOOR) for _ in range(3))
