@@ -228,6 +228,20 @@ def engine_per_step(engine, flyer, setups, controller: str) -> float:
     return clock.per_step
 
 
+def worker_import_floor(src: Path, n: int = 3) -> float:
+    """Wall time (s, best of ``n``) of a fresh interpreter importing what a campaign worker
+    imports before its first flight (``campaigns.flight.Flyer``): the least time before any
+    worker can fly, whatever the command does."""
+    env = dict(os.environ, PYTHONPATH=str(src))
+    best = float("inf")
+    for _ in range(n):
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "from blfquad.campaigns.flight import Flyer"],
+                       env=env, check=True)
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
 def command_section(args, engine, flyer, setups) -> None:
     """The whole command against the engine's own rate (see the module docstring)."""
     import blfquad
@@ -299,6 +313,11 @@ def command_section(args, engine, flyer, setups) -> None:
             why += (f"; the flying itself reaches only {steady / ideal * 100:.0f} % (its own "
                     f"start-up: workers' missions, warm-up, cache; the per-flight work outside "
                     f"the engine; the cores' time other jobs took)")
+        floor = worker_import_floor(ours)
+        why += (f"; a worker cannot fly before it has imported what flying needs (NumPy, Numba, "
+                f"SciPy, the package: {floor:.2f} s in a fresh interpreter here, best of 3), "
+                + ("so on this machine no command flying this few steps can reach 50 %"
+                   if floor >= budget else f"{floor / budget * 100:.0f} % of that budget"))
         share = best["cpu"] / (args.workers * best["wall"])
         if share < 0.9:
             why += (f"; and the command got {share * 100:.0f} % of the {args.workers} cores' "
