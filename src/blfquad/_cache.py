@@ -91,3 +91,13 @@ def drop_stale(package: Path = PACKAGE) -> int:
         return removed
     except OSError:  # a read-only installation with a read-only cache: nothing to keep current
         return 0
+
+
+def is_cached(dispatcher) -> bool | None:
+    """Whether Numba's on-disk cache holds an index for ``dispatcher`` (an ``njit(cache=True)``
+    function) as its source now is; None if it cannot tell (another Numba's internals, an
+    uncached function)."""
+    try:  # a private path of Numba's
+        return os.path.exists(dispatcher._cache._cache_file._index_path)
+    except AttributeError:  # pragma: no cover - depends on Numba's internals
+        return None

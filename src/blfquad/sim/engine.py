@@ -85,6 +85,7 @@ from numba import njit, objmode, prange, typeof, types
 from numba.core.types import FunctionType
 from numba.core.typing.typeof import typeof_impl
 
+from .._cache import is_cached
 from ..background import idle_core
 from .engage import ENGAGE_CAPTURE, ENGAGE_FLY, ENGAGE_JUDGE, ENGAGE_WORK_N
 from .scratch import borrowed
@@ -858,12 +859,9 @@ def compile_in_background(batch: bool = False, roles=(), helpers=()) -> None:
     if (_BACKGROUND is not None or _LOADED
             or multiprocessing.parent_process() is not None or not idle_core()):
         return
-    try:  # the index file Numba writes beside the compiled engine (a private path: if
-        # Numba moves it, nothing is started and the engine compiles here as before)
-        probe = njit(cache=True, nogil=True)(run_batch if batch else run_loop)
-        if os.path.exists(probe._cache._cache_file._index_path):  # type: ignore[attr-defined]
-            return
-    except AttributeError:  # pragma: no cover - depends on Numba's internals
+    # the index file Numba writes beside the compiled engine (if that cannot be told, nothing
+    # is started and the engine compiles here as before)
+    if is_cached(njit(cache=True, nogil=True)(run_batch if batch else run_loop)) is not False:
         return
     package_root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     path = os.pathsep.join([package_root] + [p for p in os.environ.get("PYTHONPATH", "").split(

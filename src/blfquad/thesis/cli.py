@@ -132,6 +132,12 @@ def run_reproduce(args) -> int:
             # every campaign of the reproduction
             start_workers()
 
+        from .._cache import is_cached
+        from ..controllers.design import _payload_kernel
+
+        # the designs beside the studies only once the design's kernel is cached: on a first run
+        # both processes would compile (and write to Numba's cache) the same functions at once
+        beside = is_cached(_payload_kernel) is True
         if not args.no_progress:
             warm_up(only, ctrls, file=sys.stderr)
         with results_folder(args.out):  # nothing under it is written through a link
@@ -139,7 +145,7 @@ def run_reproduce(args) -> int:
                             progress=not args.no_progress, overrides=overrides, on_study=show,
                             map=args.map, executor=executor, baselines=args.baselines,
                             future_work=args.future_work, crazyflie=args.crazyflie,
-                            world=args.world, design_beside=True,
+                            world=args.world, design_beside=beside,
                             reading_keys=None if args.reading == "both" else [args.reading])
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)

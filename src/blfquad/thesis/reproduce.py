@@ -358,7 +358,8 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
         Compute the designed readings in a second process while the studies fly, where a core
         is idle (:class:`~blfquad.background.Beside`; the results are the same).  The process is
         started with ``spawn``: a script that passes True needs the ``if __name__ ==
-        "__main__":`` guard.  ``blfquad reproduce`` passes True.
+        "__main__":`` guard.  ``blfquad reproduce`` passes True once the design's compiled
+        kernel is in Numba's cache (on a first run both processes would compile it at once).
 
     Returns
     -------
