@@ -110,8 +110,10 @@ info = a[5].info
 assert info[E.INFO_STATUS] == E.COMPLETED, info
 from numba.core.runtime.nrt import rtsys
 lib = rtsys._library
+import hashlib
 print("RESULT", best / int(info[E.INFO_STEP]) * 1e9, lib.get_pointer_to_function("NRT_incref"),
-      lib.get_pointer_to_function("NRT_decref"), float(a[5].x[-1, 0]))
+      lib.get_pointer_to_function("NRT_decref"),
+      hashlib.sha256(a[5].x_end.tobytes() + a[5].x.tobytes()).hexdigest())
 """
 
 
@@ -150,7 +152,7 @@ def main() -> None:
             ns, inc, dec, x_end = next(line.split()[1:] for line in out.splitlines()
                                        if line.startswith("RESULT"))
             if end_x is not None and x_end != end_x:
-                raise SystemExit(f"variant {v} flew another flight (x_end {x_end} != {end_x})")
+                raise SystemExit(f"variant {v} flew another flight (its recording differs)")
             end_x = x_end
             share = ""
             if perf:
@@ -159,7 +161,8 @@ def main() -> None:
                 pct = _atomic_share(rep, int(inc), int(dec))
                 share = f", {pct:.1f} % of samples in NRT_incref/decref"
             print(f"  borrowed: {v:9s} {float(ns):6.0f} ns per step{share}")
-    print("  (the same flight in every variant: its end state agrees bit for bit)")
+    print("  (the same flight in every variant: its end state and recorded states agree bit "
+          "for bit)")
 
 
 if __name__ == "__main__":
