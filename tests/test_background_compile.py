@@ -125,3 +125,23 @@ def test_the_child_compiles_the_roles_the_parent_has_not_claimed(tmp_path):
     assert any("quadrotor_post_step" in n for n in cached), sorted(cached)
     assert not any("no_world" in n for n in cached), sorted(cached)
     assert (claims / theirs).is_dir()
+
+
+def test_is_cached_tells_a_cached_function_from_an_uncompiled_or_stale_one(tmp_path, monkeypatch):
+    import importlib
+    import time
+
+    from blfquad._cache import is_cached
+
+    src = tmp_path / "stale_probe.py"
+    body = "from numba import njit\n@njit(cache=True)\ndef f(x):\n    return x + {}\n"
+    src.write_text(body.format(1.0))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    mod = importlib.import_module("stale_probe")
+    assert is_cached(mod.f) is False  # nothing compiled yet
+    assert mod.f(1.0) == 2.0
+    assert is_cached(mod.f) is True
+    time.sleep(1.1)  # a new modification time: the index's source stamp no longer matches
+    src.write_text(body.format(2.0))
+    mod = importlib.reload(mod)
+    assert is_cached(mod.f) is False

@@ -94,10 +94,11 @@ def drop_stale(package: Path = PACKAGE) -> int:
 
 
 def is_cached(dispatcher) -> bool | None:
-    """Whether Numba's on-disk cache holds an index for ``dispatcher`` (an ``njit(cache=True)``
-    function) as its source now is; None if it cannot tell (another Numba's internals, an
-    uncached function)."""
-    try:  # a private path of Numba's
-        return os.path.exists(dispatcher._cache._cache_file._index_path)
+    """Whether Numba's on-disk cache holds compiled code of ``dispatcher`` (an
+    ``njit(cache=True)`` function) for its source as it now is (an index left by an older
+    source reads as empty); None if it cannot tell (another Numba's internals, an uncached
+    function)."""
+    try:  # Numba's own index reader (private): it drops an index whose source stamp differs
+        return bool(dispatcher._cache._cache_file._load_index())
     except AttributeError:  # pragma: no cover - depends on Numba's internals
         return None

@@ -68,7 +68,10 @@ class Beside:
         if enabled and multiprocessing.parent_process() is None and idle_core():
             from concurrent.futures import ProcessPoolExecutor
 
-            self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+            try:
+                self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+            except (OSError, ImportError, NotImplementedError):  # no process support here
+                self._pool = None
 
     def submit(self, fn, *args, **kwargs):
         """Start ``fn(*args, **kwargs)`` beside this process; returns a function of no arguments

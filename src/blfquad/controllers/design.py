@@ -73,6 +73,7 @@ from numba import njit
 from scipy.linalg import expm
 from scipy.optimize import brentq
 
+from .._cache import is_cached
 from ..models.quadrotor import GRAVITY, QuadrotorConfig, load_vehicle
 from .robust import (
     MODE_FULL_STATE,
@@ -2026,3 +2027,9 @@ def design_payload_z(vehicle, gains: RobustGains, mode, transitions, control_rat
                 f"z gain margin {gm_of(i):.2f}")
     return ZDesign(float(l1[i]), float(l2[i]), float(worst[j]), float(gm_of(i)), feasible, rs,
                    note)
+
+
+def kernel_cached() -> bool:
+    """Whether the design's compiled payload-step kernel (:func:`payload_responses`) is in
+    Numba's on-disk cache, as this source compiles it (a design then compiles nothing)."""
+    return is_cached(_payload_kernel) is True

@@ -132,12 +132,11 @@ def run_reproduce(args) -> int:
             # every campaign of the reproduction
             start_workers()
 
-        from .._cache import is_cached
-        from ..controllers.design import _payload_kernel
+        from ..controllers.design import kernel_cached
 
         # the designs beside the studies only once the design's kernel is cached: on a first run
         # both processes would compile (and write to Numba's cache) the same functions at once
-        beside = is_cached(_payload_kernel) is True
+        beside = kernel_cached()
         if not args.no_progress:
             warm_up(only, ctrls, file=sys.stderr)
         with results_folder(args.out):  # nothing under it is written through a link
