@@ -344,17 +344,6 @@ def from_blocks(X: np.ndarray, nb: int, B: int) -> np.ndarray:
     return X.reshape(nblk, -1, nb).transpose(0, 2, 1).reshape(nblk * nb, -1)[:B]
 
 
-def cpu_times(fn, repeats: int) -> list[float]:
-    """Process CPU seconds of ``repeats`` calls of ``fn`` (after one warm-up call)."""
-    fn()
-    out = []
-    for _ in range(repeats):
-        t = time.process_time()
-        fn()
-        out.append(time.process_time() - t)
-    return out
-
-
 _PACKED = re.compile(r"^\s*v\w+p[ds]\s.*\b(zmm|ymm|xmm)\d+")
 _SCALAR = re.compile(r"^\s*v\w+s[d]\s.*\bxmm\d+")
 
@@ -409,10 +398,6 @@ def remarks_text(rs: list[str]) -> str:
                   if r.startswith("loop not vectorized: ") and _NOISE not in r})
     return (f"LLVM: {len(done)} loops vectorised (width {'/'.join(widths) or '-'}), "
             f"{refused} refused" + (f" ({'; '.join(why)})" if why else ""))
-
-
-def stats(ts: list[float], steps: int) -> tuple[float, float]:
-    return min(ts) / steps, float(np.median(ts)) / steps
 
 
 # ---------------------------------------------------------------------------------------------
