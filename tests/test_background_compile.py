@@ -27,6 +27,7 @@ print("started" if child is not None else "not started")
 (n,) = _fly([run], 1)
 print("child exit", None if child is None else child.returncode)
 print(_finish(run, n).x[-1, 2])
+print(type(child).__name__)
 """
 
 
@@ -64,6 +65,22 @@ def test_an_empty_cache_compiles_the_engine_in_a_child_with_the_same_flight(tmp_
     if background[0] != "started":  # the machine's load rose meanwhile
         pytest.skip("no core was idle when the flight started")
     assert background[1] == "child exit 0"
+    assert background[3] == "_Forked"  # one thread here: the child is a fork of this process
+
+
+def test_no_fork_while_another_thread_runs():
+    """A fork copies only the thread that forks, so a lock another thread holds would stay
+    locked in the child: with a second thread the child is a fresh interpreter instead."""
+    import threading
+
+    release = threading.Event()
+    other = threading.Thread(target=release.wait)
+    other.start()
+    try:
+        assert E._fork_child(["claims", "--"], batch=False) is None
+    finally:
+        release.set()
+        other.join()
 
 
 MISSION = """

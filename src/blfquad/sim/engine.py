@@ -86,7 +86,7 @@ from numba.core.types import FunctionType
 from numba.core.typing.typeof import typeof_impl
 
 from .._cache import is_cached
-from ..background import idle_core
+from ..background import ENV, idle_core
 from .engage import ENGAGE_CAPTURE, ENGAGE_FLY, ENGAGE_JUDGE, ENGAGE_WORK_N
 from .scratch import borrowed
 
@@ -829,9 +829,10 @@ def compile_in_background(batch: bool = False, roles=(), helpers=()) -> None:
     The first flight of a fresh installation compiles the engine (about 3 s here, 6 s more with
     the batch kernel) and then the plant's, sensor's and controller's functions, one after the
     other in one process.  Called before a run's roles are compiled, this starts a child
-    process that compiles the engine into the cache while this process compiles the roles; the
-    engine is then loaded from the cache (:func:`compiled_loop` waits for the child).  It does
-    nothing when the engine is cached, when no core is idle or the environment sets
+    process (a fork of this one when no other thread runs, :func:`_fork_child`, else a fresh
+    interpreter) that compiles the engine into the cache while this process compiles the roles;
+    the engine is then loaded from the cache (:func:`compiled_loop` waits for the child).  It
+    does nothing when the engine is cached, when no core is idle or the environment sets
     ``BLFQUAD_BACKGROUND=0`` (:func:`~blfquad.background.idle_core`), in a worker process (a
     campaign's workers would each start one) or when a compile was already started.  If the
     child fails, the engine compiles here as before.
@@ -871,10 +872,74 @@ def compile_in_background(batch: bool = False, roles=(), helpers=()) -> None:
     first = [n for n in (_helper_name(fn, args) for fn, args in helpers) if n is not None]
     _CLAIMS = tempfile.mkdtemp(prefix="blfquad-claims-")
     atexit.register(shutil.rmtree, _CLAIMS, True)  # also when no flight waits for the child
-    _BACKGROUND = subprocess.Popen([sys.executable, "-c", _BACKGROUND_SCRIPT.format(batch=batch),
-                                    _CLAIMS, *first[::-1], "--", *names],
-                                   env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                   stderr=subprocess.DEVNULL)
+    args = [_CLAIMS, *first[::-1], "--", *names]
+    _BACKGROUND = _fork_child(args, batch) or subprocess.Popen(
+        [sys.executable, "-c", _BACKGROUND_SCRIPT.format(batch=batch), *args], env=env,
+        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+class _Forked:
+    """The forked child of :func:`_fork_child`, with the part of ``subprocess.Popen`` the
+    engine uses (``poll``, ``wait``, ``kill``, ``returncode``)."""
+
+    def __init__(self, pid: int):
+        self.pid = pid
+        self.returncode: int | None = None
+
+    def _reap(self, flags: int) -> int | None:
+        if self.returncode is None:
+            pid, status = os.waitpid(self.pid, flags)
+            if pid != 0:
+                self.returncode = os.waitstatus_to_exitcode(status)
+        return self.returncode
+
+    def poll(self) -> int | None:
+        return self._reap(os.WNOHANG)
+
+    def wait(self, timeout: float | None = None) -> int:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self.poll() is None:
+            if deadline is not None and time.monotonic() > deadline:
+                raise subprocess.TimeoutExpired(f"fork {self.pid}", timeout or 0.0)
+            time.sleep(0.005)
+        return self.returncode  # type: ignore[return-value]
+
+    def kill(self) -> None:
+        if self.returncode is None:
+            os.kill(self.pid, 9)
+
+
+def _fork_child(args: list[str], batch: bool) -> _Forked | None:
+    """The engine's compile in a fork of this process, or None where forking is not safe (no
+    ``os.fork``, or other threads running: a lock one of them holds would stay locked in the
+    child) and the caller starts a fresh interpreter instead.
+
+    A fork starts with this process's imports and Numba's initialised compiler (0.7 s of CPU a
+    fresh interpreter spends first, issue #29); this process initialises Numba before forking,
+    which its own first compile would do anyway."""
+    if not hasattr(os, "fork") or threading.active_count() > 1:
+        return None
+    njit(lambda: 0).compile(())  # Numba's one-off initialisation, shared with the child
+    sys.stdout.flush()
+    sys.stderr.flush()
+    pid = os.fork()
+    if pid:
+        return _Forked(pid)
+    code = 1
+    try:  # the child: as _BACKGROUND_SCRIPT, then leave without this process's exit handlers
+        null = os.open(os.devnull, os.O_RDWR)
+        for fd in (0, 1, 2):
+            os.dup2(null, fd)
+        os.environ[ENV] = "0"
+        cut = args.index("--")
+        _compile_claimed(args[0], args[1:cut])
+        compiled_loop()
+        if batch:
+            compiled_batch()
+        _compile_claimed(args[0], args[cut + 1:])
+        code = 0
+    finally:
+        os._exit(code)
 
 
 def compile_roles(own, shared, helpers=()) -> None:
