@@ -5,7 +5,8 @@ Each run is a fresh process with an empty Numba cache flying ``bench_realtime.py
 load of the shared machine falls on both trees alike.  Modes: ``two`` (the engine's compile in a
 second process, with the idle-core test forced on: on a machine whose other core is busy the
 default would fall back to one process), ``one`` (``BLFQUAD_BACKGROUND=0``), ``default`` (as a
-user gets it).  Prints every run with the 1-minute load, then min / median per law, mode, tree.
+user gets it).  Prints every run with its CPU time (both processes) and the 1-minute load,
+then min / median per law, mode, tree.
 
 Usage: ``python bench/cold_starts.py --trees OLD/src NEW/src [--repeats 4] [--modes two one]
 [--laws geometric rsb]``
@@ -49,14 +50,18 @@ def main(argv=None) -> None:
                     with tempfile.TemporaryDirectory() as cache:
                         sec = B._fresh_process(cache, law, FORCED if mode == "two" else B.FLIGHT,
                                                **env)
-                    res.setdefault((law, mode, tree), []).append((sec, load))
-                    print(f"{i} {law:9s} {mode:7s} {tree}: {sec:.2f} s "
+                    # CPU seconds of the flight's process and of the second one (if it ran)
+                    cpu = sum(float(v) for v in B._fresh_process.lines[-2].split())
+                    res.setdefault((law, mode, tree), []).append((sec, load, cpu))
+                    print(f"{i} {law:9s} {mode:7s} {tree}: {sec:.2f} s, CPU {cpu:.2f} s "
                           f"({B._fresh_process.said}, load {load:.2f})", flush=True)
     for (law, mode, tree), runs in res.items():
-        secs = [s for s, _ in runs]
-        loads = [ld for _, ld in runs]
+        secs = [s for s, _, _ in runs]
+        loads = [ld for _, ld, _ in runs]
+        cpus = [c for _, _, c in runs]
         print(f"{law:9s} {mode:7s} {tree}: min {min(secs):.2f} median "
-              f"{statistics.median(secs):.2f} s (loads {min(loads):.1f}-{max(loads):.1f})")
+              f"{statistics.median(secs):.2f} s; CPU of both processes min {min(cpus):.2f} "
+              f"median {statistics.median(cpus):.2f} s (loads {min(loads):.1f}-{max(loads):.1f})")
 
 
 if __name__ == "__main__":

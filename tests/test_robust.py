@@ -348,24 +348,81 @@ def test_old_bound_names_say_what_they_became():
 
 
 STEP_HELPERS_CHECK = """
+import sys
 from blfquad.controllers import robust as R
 from blfquad.sim.engine import CTRL_SIG
-for fn, args in R.STEP_HELPERS:
+step, helpers = ((R.robust_step, R.STEP_HELPERS) if sys.argv[1] == "full" else
+                 (R.static_robust_step, R.STATIC_STEP_HELPERS))
+for fn, args in helpers:
     fn.compile(args)
-R.robust_step.compile(CTRL_SIG.args)
+step.compile(CTRL_SIG.args)
 for fn, args in R.STEP_HELPERS:
-    print(fn.__name__, len(fn.signatures), list(fn.signatures[0]) == list(args))
+    print(fn.__name__, len(fn.signatures), bool(fn.signatures) and
+          list(fn.signatures[0]) == list(args))
 """
 
 
 @pytest.mark.slow
-def test_the_step_helpers_are_listed_with_the_types_the_step_calls_them_with(tmp_path):
+@pytest.mark.parametrize("step", ["full", "static"])
+def test_the_step_helpers_are_listed_with_the_types_the_step_calls_them_with(tmp_path, step):
     """``STEP_HELPERS`` (what a first flight compiles in two processes before the step) names
     each helper with the exact types ``_robust_body`` calls it with: compiled first for those
-    types, none of them gets another specialisation when the step compiles."""
+    types, none of them gets another specialisation when the step compiles.  The static step
+    compiles exactly ``STATIC_STEP_HELPERS`` of them: not the funnel's and the adaptive gain's
+    (pruned before typing)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), BLFQUAD_BACKGROUND="0")
-    out = subprocess.run([sys.executable, "-c", STEP_HELPERS_CHECK], env=env, check=True,
+    out = subprocess.run([sys.executable, "-c", STEP_HELPERS_CHECK, step], env=env, check=True,
                          capture_output=True, text=True).stdout.split("\n")
     rows = [line.split() for line in out if line]
     assert len(rows) == len(robust_module.STEP_HELPERS)
-    assert all(row[1:] == ["1", "True"] for row in rows), rows
+    listed = {fn.__name__ for fn, _ in (robust_module.STEP_HELPERS if step == "full" else
+                                        robust_module.STATIC_STEP_HELPERS)}
+    assert 0 < len(listed) and (step == "full") == (len(listed) == len(rows))
+    for name, count, exact in rows:
+        assert (count, exact) == (("1", "True") if name in listed else ("0", "False")), rows
+
+
+STATIC_LAWS = ("rsb", "smc", "fsblf", "blf-nominal", "fsblf-nominal")
+
+
+@pytest.mark.parametrize("name", STATIC_LAWS)
+def test_the_static_step_is_the_full_step_to_the_bit(name, rng):
+    """A static law (no funnel, no adaptation) flies ``static_robust_step``: on random
+    measurements and references, with the memory carried over 30 steps, its commands, errors
+    and memory are ``robust_step``'s bit for bit (the pruned blocks' "off" values are written
+    in, the same operations)."""
+    from blfquad.controllers.registry import QUADROTOR_CONTROLLERS
+    law = QUADROTOR_CONTROLLERS[name](E_p=0.2, E_q=0.2)
+    assert law.static and law.step_fn is robust_module.static_robust_step
+    cp = law.params()
+    mems = [law.initial_memory(), law.initial_memory()]
+    ref = CircleReference(center=(0, 0, 1.0), radius=0.5, angular_rate=0.8)
+    for k in range(30):
+        t = 0.01 * k
+        r = ref.evaluate(t)
+        y = np.zeros(L.QX_N)
+        y[:3] = r[:3] + rng.normal(0.0, 0.03, 3)
+        y[3:6] = r[3:6] + rng.normal(0.0, 0.1, 3)
+        q = np.r_[1.0, rng.normal(0.0, 0.05, 3)]
+        y[L.QX_Q0:L.QX_Q0 + 4] = q / np.linalg.norm(q)
+        y[L.QX_W0:L.QX_W0 + 3] = rng.normal(0.0, 0.3, 3)
+        out = []
+        for fn, mem in zip((robust_module.robust_step, robust_module.static_robust_step), mems):
+            u, e = np.zeros(law.n_command), np.zeros(law.n_error)
+            fn(t, y, r, cp, mem, u, e)
+            out.append(np.r_[u, e, mem])
+        assert np.array_equal(out[0], out[1], equal_nan=True) and np.isfinite(out[0]).all()
+
+
+@pytest.mark.parametrize("name", ["rsb-adaptive", "rsb-funnel", "fsblf-adaptive"])
+def test_the_funnel_and_adaptive_laws_fly_the_full_step_and_the_static_one_refuses_them(name):
+    from blfquad.controllers.registry import QUADROTOR_CONTROLLERS
+    law = QUADROTOR_CONTROLLERS[name]()
+    assert not law.static and law.step_fn is robust_module.robust_step
+    assert law.step_helpers == robust_module.STEP_HELPERS
+    u, e = np.zeros(law.n_command), np.zeros(law.n_error)
+    y = np.zeros(L.QX_N)
+    y[L.QX_Q0] = 1.0
+    with pytest.raises(ValueError, match="funnel or adapt flag"):
+        robust_module.static_robust_step(0.0, y, np.zeros(L.QR_N), law.params(),
+                                         law.initial_memory(), u, e)

@@ -1,11 +1,13 @@
 """Robust position + attitude co-design for quadrotors: RSB (BLF, thesis ch. 3) and its SMC twin.
 
-One compiled law, :func:`robust_step`, implements the thesis's controller; the sliding-mode
-baseline is the same law without the barrier term, so the comparison isolates exactly what the
-barrier adds (the thesis compares them "for parity" with the same sliding surfaces), and the
-nominal laws (:class:`BLFNominalController`, :class:`FullStateBLFNominalController`, issue #18)
-are the same law without the robust input Δν.  ``docs/robust_law.md`` derives every term;
-``docs/chapter3_findings.md`` measures what they do on the chapter-3 missions.
+One law, :func:`robust_step`, implements the thesis's controller (compiled a second time
+without the funnel and adaptive blocks as :func:`static_robust_step`, what the static laws
+fly); the sliding-mode baseline is the same law without the barrier term, so the comparison
+isolates exactly what the barrier adds (the thesis compares them "for parity" with the same
+sliding surfaces), and the nominal laws (:class:`BLFNominalController`,
+:class:`FullStateBLFNominalController`, issue #18) are the same law without the robust input
+Δν.  ``docs/robust_law.md`` derives every term; ``docs/chapter3_findings.md`` measures what they
+do on the chapter-3 missions.
 
 Outer loop (world frame, per axis ``i``)::
 
@@ -551,6 +553,198 @@ def _advance_filter(mem, wf, zf, dt):
         mem[_M_F + 2 * j + 1] = p10 * e1 + p11 * x2
 
 
+def _robust_body_of(static: bool):  # noqa: C901 - the body's branches (below)
+    """:func:`robust_step`'s arithmetic, on arrays that are not reference-counted, compiled
+    with the funnel and adaptive blocks (``static = False``) or without them (``True``: the
+    laws with fixed bounds and a fixed switching gain, whose numbers those blocks do not change;
+    the same operations with the blocks' "off" values written in).  ``static`` is a closure
+    constant, so Numba prunes the branches it decides before typing: a first flight of a static
+    law neither types nor compiles the blocks' helpers (issue #29, cold start)."""
+
+    # one compiled function on purpose: split into calls it compiles slower and runs slower
+    # (docs/compile_time.md, "What did not pay")
+    @njit(cache=True)
+    def body(t, y, r, cp, mem, u, e):  # noqa: C901
+        mode = int(cp[_MODE])
+        R = carray(stack_f64(9), (3, 3))
+        Rd = carray(stack_f64(9), (3, 3))
+        quat_to_rot(y[L.QX_Q0:L.QX_Q0 + 4], R)
+        eul = carray(stack_f64(3), (3,))
+        rot_to_euler(R, eul)
+        w = y[L.QX_W0:L.QX_W0 + 3]
+        qdot = carray(stack_f64(3), (3,))
+        euler_rates(eul[0], eul[1], w, qdot)
+        mbar = cp[_MBAR]
+        g = cp[_G]
+        # the adaptive switching gain integrates over the control interval just ended (the
+        # command filter below moves mem[_M_T] on)
+        first = mem[_M_INIT] == 0.0
+        dt_a = 0.0 if first else t - mem[_M_T]
+
+        # ---- outer loop --------------------------------------------------------------------
+        zp = carray(stack_f64(3), (3,))
+        zpd = carray(stack_f64(3), (3,))
+        z2p = carray(stack_f64(3), (3,))
+        nup = carray(stack_f64(3), (3,))
+        # funnel (docs/funnel.md): k(t) = k σ(t), α = −(Λ1 + κ̄) z + ṗ_d, α̇ gains −κ̄ ż − κ̄̇ z;
+        # with the block off, σ = 1 and κ̄ = κ̄̇ = 0 and these are the static law's numbers
+        beta = cp[_FBETA]
+        fs_funnel = cp[_FUN] != 0.0 and mode == MODE_FULL_STATE  # the z_2 barrier's κ̄_2 term
+        fun = carray(stack_f64(8), (8,))
+        if static:  # what _funnel_terms gives with the block off
+            fun[:] = 0.0
+            fun[0] = fun[4] = 1.0
+        else:
+            _funnel_terms(cp, t, fun)
+        sgp, ap, kbp, kbdp = fun[0], fun[1], fun[2], fun[3]
+        sgq, aq, kbq, kbdq = fun[4], fun[5], fun[6], fun[7]
+        for i in range(3):
+            zp[i] = y[i] - r[i]
+            zpd[i] = y[L.QX_V0 + i] - r[L.QR_V0 + i]
+            lam = cp[_L1P + i] + kbp
+            z2p[i] = zpd[i] + lam * zp[i]
+            kt = cp[_KP + i] * sgp
+            b = barrier_gain(mode, zp[i], z2p[i], kt, cp[_KPD + i], lam)
+            nup[i] = ((-lam * zpd[i] - kbdp * zp[i] + r[L.QR_A0 + i]) - b * zp[i]
+                      - cp[_L2P + i] * z2p[i])
+            # (static: the 0 of _kappa2 for a funnel that is off, the same operations)
+            k2 = 0.0 if static else _kappa2(fs_funnel, kt, ap, cp[_KPD + i], lam,
+                                            kbdp, beta)
+            nup[i] -= k2 * z2p[i]
+        rho_form = int(cp[_RHOF])
+        nn = np.sqrt(nup[0] ** 2 + nup[1] ** 2 + nup[2] ** 2)
+        rho_p = 0.0
+        if cp[_ROB] != 0.0:
+            rho_p = rho_p_bound(rho_form, cp[_EP], mbar, g, cp[_DPB], nn)
+            # adaptive laws: ρ_p = ρ_printed + K̂_p · (1, ‖ν̄_p‖, ‖ṗ‖²)
+            v2 = y[_V] ** 2 + y[_V + 1] ** 2 + y[_V + 2] ** 2
+            if static:  # what _adapted_rho adds for a law that does not adapt
+                rho_p += 0.0
+            else:
+                rho_p += _adapted_rho(mem, cp, 0.0, z2p, nn, v2, dt_a)
+                _track_range(mem, cp, 0.0, first, rho_p)
+        per_axis = cp[_SATF] == 1.0
+        s = rho_p * _sat_scale(z2p[0], z2p[1], z2p[2], cp[_EPSP])
+        # (a loop rather than three unrolled lines: Numba's compile time grows with the number of
+        # operations written out, and each element is the same expression)
+        f = carray(stack_f64(3), (3,))
+        for i in range(3):
+            si = rho_p * _axis_scale(z2p[i], cp[_EPSP]) if per_axis else s
+            v = nup[i] - si * z2p[i]
+            if i == 2:
+                v += g
+            f[i] = mbar * v
+        desired_attitude(f[0], f[1], f[2], r[L.QR_YAW], Rd)
+        u[0] = f[0] * R[0, 2] + f[1] * R[1, 2] + f[2] * R[2, 2]
+
+        # ---- desired attitude rates: command filter on (φ_d, θ_d), analytic yaw ------------
+        eul_d = carray(stack_f64(3), (3,))
+        rot_to_euler(Rd, eul_d)
+        qd_dot = carray(stack_f64(3), (3,))
+        qd_ddot = carray(stack_f64(3), (3,))
+        wf, zf = cp[_FW], cp[_FZ]
+        if mem[_M_INIT] == 0.0:  # start at rest on the first command
+            mem[_M_INIT] = 1.0
+            mem[_M_F], mem[_M_F + 1] = eul_d[0], 0.0
+            mem[_M_F + 2], mem[_M_F + 3] = eul_d[1], 0.0
+            mem[_M_U], mem[_M_U + 1] = eul_d[0], eul_d[1]
+            mem[_M_T] = t
+        dt = t - mem[_M_T]
+        mem[_M_T] = t
+        if dt > 0.0:  # advance over the last interval, driven by the input held since then (ZOH)
+            _advance_filter(mem, wf, zf, dt)
+        for j in range(2):
+            x1, x2 = mem[_M_F + 2 * j], mem[_M_F + 2 * j + 1]
+            mem[_M_U + j] = eul_d[j]  # held until the next step
+            qd_dot[j] = x2
+            qd_ddot[j] = wf * wf * (eul_d[j] - x1) - 2.0 * zf * wf * x2
+        qd_dot[2] = r[L.QR_YAW_RATE]
+        qd_ddot[2] = r[L.QR_YAW_ACC]
+        consistent = cp[_INNER] == 1.0
+        _filtered_desired(consistent, mem, r[L.QR_YAW], eul_d, Rd)
+
+        # ---- inner loop --------------------------------------------------------------------
+        zq = carray(stack_f64(3), (3,))
+        c_err = cp[_HALF]
+        attitude_error_scaled(Rd, R, c_err, zq)
+        Wd = carray(stack_f64(9), (3, 3))
+        euler_rate_matrix(eul_d[0], eul_d[1], Wd)
+        # ω_d = W(q_d) q̇_d in the desired frame (once, not once per axis); e_Ω = ω − RᵀR_d ω_d
+        wd0 = Wd[0, 0] * qd_dot[0] + Wd[0, 1] * qd_dot[1] + Wd[0, 2] * qd_dot[2]
+        wd1 = Wd[1, 0] * qd_dot[0] + Wd[1, 1] * qd_dot[1] + Wd[1, 2] * qd_dot[2]
+        wd2 = Wd[2, 0] * qd_dot[0] + Wd[2, 1] * qd_dot[1] + Wd[2, 2] * qd_dot[2]
+        e_om = carray(stack_f64(3), (3,))
+        for a in range(3):
+            s_a = 0.0
+            for k in range(3):
+                s_a += R[k, a] * (Rd[k, 0] * wd0 + Rd[k, 1] * wd1 + Rd[k, 2] * wd2)
+            e_om[a] = w[a] - s_a
+        zq_dot = carray(stack_f64(3), (3,))
+        attitude_error_rate_scaled(Rd, R, e_om, c_err, zq_dot)
+        z2q = carray(stack_f64(3), (3,))
+        nuq = carray(stack_f64(3), (3,))
+        for i in range(3):
+            lam = cp[_L1Q + i] + kbq
+            z2q[i] = _inner_z2(consistent, zq[i], zq_dot[i], lam, qdot[i], qd_dot[i])
+            kt = cp[_KQ + i] * sgq
+            b = barrier_gain(mode, zq[i], z2q[i], kt, cp[_KQD + i], lam)
+            nuq[i] = ((-lam * zq_dot[i] - kbdq * zq[i] + qd_ddot[i]) - b * zq[i]
+                      - cp[_L2Q + i] * z2q[i])
+            # (static: the 0 of _kappa2 for a funnel that is off, the same operations)
+            k2 = 0.0 if static else _kappa2(fs_funnel, kt, aq, cp[_KQD + i], lam,
+                                            kbdq, beta)
+            nuq[i] -= k2 * z2q[i]
+        J = carray(stack_f64(9), (3, 3))
+        C = carray(stack_f64(9), (3, 3))
+        sf, cf = np.sin(eul[0]), np.cos(eul[0])  # once for the model and rho_q's factors
+        st, ct = np.sin(eul[1]), np.cos(eul[1])
+        attitude_el_model_sc(sf, cf, st, ct, qdot, cp[_JBAR:_JBAR + 3], J, C)
+        rho_q = 0.0
+        if cp[_ROB] != 0.0:
+            nq = np.sqrt(nuq[0] ** 2 + nuq[1] ** 2 + nuq[2] ** 2)
+            fac = carray(stack_f64(2), (2,))
+            fac[:] = 0.0
+            if rho_form == RHO_THESIS:
+                rho_q_factors_weighted(cp[_EQ], cp[_DI:_DI + 3], J, sf, cf, st, ct, qdot, fac)
+            qn = np.sqrt(qdot[0] ** 2 + qdot[1] ** 2 + qdot[2] ** 2)
+            rho_q = rho_q_bound(rho_form, cp[_EQ], cp[_DQB], nq, qn, fac[0], fac[1])
+            # adaptive laws: ρ_q = ρ_printed + K̂_q · (1, ‖ν̄_q‖, ‖q̇‖²)
+            if static:  # what _adapted_rho adds for a law that does not adapt
+                rho_q += 0.0
+            else:
+                rho_q += _adapted_rho(mem, cp, 1.0, z2q, nq, qn * qn, dt_a)
+                _track_range(mem, cp, 1.0, first, rho_q)
+        s = rho_q * _sat_scale(z2q[0], z2q[1], z2q[2], cp[_EPSQ])
+        nu = carray(stack_f64(3), (3,))
+        for i in range(3):
+            si = rho_q * _axis_scale(z2q[i], cp[_EPSQ]) if per_axis else s
+            nu[i] = nuq[i] - si * z2q[i]
+        tq = carray(stack_f64(3), (3,))
+        for a in range(3):
+            tq[a] = (J[a, 0] * nu[0] + J[a, 1] * nu[1] + J[a, 2] * nu[2]
+                     + C[a, 0] * qdot[0] + C[a, 1] * qdot[1] + C[a, 2] * qdot[2])
+        # τ_body = W⁻ᵀ τ_q
+        W = carray(stack_f64(9), (3, 3))
+        Winv = carray(stack_f64(9), (3, 3))
+        euler_rate_matrix(eul[0], eul[1], W)
+        inv3(W, Winv)
+        for a in range(3):
+            u[L.QU_M0 + a] = Winv[0, a] * tq[0] + Winv[1, a] * tq[1] + Winv[2, a] * tq[2]
+        for i in range(3):
+            e[_E_P + i] = zp[i]
+            e[_E_Q + i] = zq[i]
+        if e.shape[0] >= _NE_FULL:  # the full-state law's barriered auxiliary errors z_2p, z_2q
+            for i in range(3):
+                e[_E_Z2P + i] = z2p[i]
+                e[_E_Z2Q + i] = z2q[i]
+
+    return body
+
+
+_robust_body = _robust_body_of(False)
+_static_body = _robust_body_of(True)
+
+
 @njit(cache=True)
 def robust_step(t, y, r, cp, mem, u, e):
     """RSB / SMC / full-state BLF step (engine controller signature; see module docstring).
@@ -567,162 +761,18 @@ def robust_step(t, y, r, cp, mem, u, e):
 
 
 @njit(cache=True)
-def _robust_body(t, y, r, cp, mem, u, e):
-    """:func:`robust_step`'s arithmetic, on arrays that are not reference-counted."""
-    mode = int(cp[_MODE])
-    R = carray(stack_f64(9), (3, 3))
-    Rd = carray(stack_f64(9), (3, 3))
-    quat_to_rot(y[L.QX_Q0:L.QX_Q0 + 4], R)
-    eul = carray(stack_f64(3), (3,))
-    rot_to_euler(R, eul)
-    w = y[L.QX_W0:L.QX_W0 + 3]
-    qdot = carray(stack_f64(3), (3,))
-    euler_rates(eul[0], eul[1], w, qdot)
-    mbar = cp[_MBAR]
-    g = cp[_G]
-    # the adaptive switching gain integrates over the control interval just ended (the
-    # command filter below moves mem[_M_T] on)
-    first = mem[_M_INIT] == 0.0
-    dt_a = 0.0 if first else t - mem[_M_T]
-
-    # ---- outer loop --------------------------------------------------------------------
-    zp = carray(stack_f64(3), (3,))
-    zpd = carray(stack_f64(3), (3,))
-    z2p = carray(stack_f64(3), (3,))
-    nup = carray(stack_f64(3), (3,))
-    # funnel (docs/funnel.md): k(t) = k σ(t), α = −(Λ1 + κ̄) z + ṗ_d, α̇ gains −κ̄ ż − κ̄̇ z;
-    # with the block off, σ = 1 and κ̄ = κ̄̇ = 0 and these are the static law's numbers
-    beta = cp[_FBETA]
-    fs_funnel = cp[_FUN] != 0.0 and mode == MODE_FULL_STATE  # the z_2 barrier's κ̄_2 term
-    fun = carray(stack_f64(8), (8,))
-    _funnel_terms(cp, t, fun)
-    sgp, ap, kbp, kbdp = fun[0], fun[1], fun[2], fun[3]
-    sgq, aq, kbq, kbdq = fun[4], fun[5], fun[6], fun[7]
-    for i in range(3):
-        zp[i] = y[i] - r[i]
-        zpd[i] = y[L.QX_V0 + i] - r[L.QR_V0 + i]
-        lam = cp[_L1P + i] + kbp
-        z2p[i] = zpd[i] + lam * zp[i]
-        kt = cp[_KP + i] * sgp
-        b = barrier_gain(mode, zp[i], z2p[i], kt, cp[_KPD + i], lam)
-        nup[i] = (-lam * zpd[i] - kbdp * zp[i] + r[L.QR_A0 + i]) - b * zp[i] - cp[_L2P + i] * z2p[i]
-        nup[i] -= _kappa2(fs_funnel, kt, ap, cp[_KPD + i], lam, kbdp, beta) * z2p[i]
-    rho_form = int(cp[_RHOF])
-    nn = np.sqrt(nup[0] ** 2 + nup[1] ** 2 + nup[2] ** 2)
-    rho_p = 0.0
-    if cp[_ROB] != 0.0:
-        rho_p = rho_p_bound(rho_form, cp[_EP], mbar, g, cp[_DPB], nn)
-        # adaptive laws: ρ_p = ρ_printed + K̂_p · (1, ‖ν̄_p‖, ‖ṗ‖²)
-        v2 = y[_V] ** 2 + y[_V + 1] ** 2 + y[_V + 2] ** 2
-        rho_p += _adapted_rho(mem, cp, 0.0, z2p, nn, v2, dt_a)
-        _track_range(mem, cp, 0.0, first, rho_p)
-    per_axis = cp[_SATF] == 1.0
-    s = rho_p * _sat_scale(z2p[0], z2p[1], z2p[2], cp[_EPSP])
-    # (a loop rather than three unrolled lines: Numba's compile time grows with the number of
-    # operations written out, and each element is the same expression)
-    f = carray(stack_f64(3), (3,))
-    for i in range(3):
-        si = rho_p * _axis_scale(z2p[i], cp[_EPSP]) if per_axis else s
-        v = nup[i] - si * z2p[i]
-        if i == 2:
-            v += g
-        f[i] = mbar * v
-    desired_attitude(f[0], f[1], f[2], r[L.QR_YAW], Rd)
-    u[0] = f[0] * R[0, 2] + f[1] * R[1, 2] + f[2] * R[2, 2]
-
-    # ---- desired attitude rates: command filter on (φ_d, θ_d), analytic yaw ------------
-    eul_d = carray(stack_f64(3), (3,))
-    rot_to_euler(Rd, eul_d)
-    qd_dot = carray(stack_f64(3), (3,))
-    qd_ddot = carray(stack_f64(3), (3,))
-    wf, zf = cp[_FW], cp[_FZ]
-    if mem[_M_INIT] == 0.0:  # start at rest on the first command
-        mem[_M_INIT] = 1.0
-        mem[_M_F], mem[_M_F + 1] = eul_d[0], 0.0
-        mem[_M_F + 2], mem[_M_F + 3] = eul_d[1], 0.0
-        mem[_M_U], mem[_M_U + 1] = eul_d[0], eul_d[1]
-        mem[_M_T] = t
-    dt = t - mem[_M_T]
-    mem[_M_T] = t
-    if dt > 0.0:  # advance over the last interval, driven by the input held since then (ZOH)
-        _advance_filter(mem, wf, zf, dt)
-    for j in range(2):
-        x1, x2 = mem[_M_F + 2 * j], mem[_M_F + 2 * j + 1]
-        mem[_M_U + j] = eul_d[j]  # held until the next step
-        qd_dot[j] = x2
-        qd_ddot[j] = wf * wf * (eul_d[j] - x1) - 2.0 * zf * wf * x2
-    qd_dot[2] = r[L.QR_YAW_RATE]
-    qd_ddot[2] = r[L.QR_YAW_ACC]
-    consistent = cp[_INNER] == 1.0
-    _filtered_desired(consistent, mem, r[L.QR_YAW], eul_d, Rd)
-
-    # ---- inner loop --------------------------------------------------------------------
-    zq = carray(stack_f64(3), (3,))
-    c_err = cp[_HALF]
-    attitude_error_scaled(Rd, R, c_err, zq)
-    Wd = carray(stack_f64(9), (3, 3))
-    euler_rate_matrix(eul_d[0], eul_d[1], Wd)
-    # ω_d = W(q_d) q̇_d in the desired frame (once, not once per axis); e_Ω = ω − RᵀR_d ω_d
-    wd0 = Wd[0, 0] * qd_dot[0] + Wd[0, 1] * qd_dot[1] + Wd[0, 2] * qd_dot[2]
-    wd1 = Wd[1, 0] * qd_dot[0] + Wd[1, 1] * qd_dot[1] + Wd[1, 2] * qd_dot[2]
-    wd2 = Wd[2, 0] * qd_dot[0] + Wd[2, 1] * qd_dot[1] + Wd[2, 2] * qd_dot[2]
-    e_om = carray(stack_f64(3), (3,))
-    for a in range(3):
-        s_a = 0.0
-        for k in range(3):
-            s_a += R[k, a] * (Rd[k, 0] * wd0 + Rd[k, 1] * wd1 + Rd[k, 2] * wd2)
-        e_om[a] = w[a] - s_a
-    zq_dot = carray(stack_f64(3), (3,))
-    attitude_error_rate_scaled(Rd, R, e_om, c_err, zq_dot)
-    z2q = carray(stack_f64(3), (3,))
-    nuq = carray(stack_f64(3), (3,))
-    for i in range(3):
-        lam = cp[_L1Q + i] + kbq
-        z2q[i] = _inner_z2(consistent, zq[i], zq_dot[i], lam, qdot[i], qd_dot[i])
-        kt = cp[_KQ + i] * sgq
-        b = barrier_gain(mode, zq[i], z2q[i], kt, cp[_KQD + i], lam)
-        nuq[i] = (-lam * zq_dot[i] - kbdq * zq[i] + qd_ddot[i]) - b * zq[i] - cp[_L2Q + i] * z2q[i]
-        nuq[i] -= _kappa2(fs_funnel, kt, aq, cp[_KQD + i], lam, kbdq, beta) * z2q[i]
-    J = carray(stack_f64(9), (3, 3))
-    C = carray(stack_f64(9), (3, 3))
-    sf, cf = np.sin(eul[0]), np.cos(eul[0])  # once for the model and rho_q's factors
-    st, ct = np.sin(eul[1]), np.cos(eul[1])
-    attitude_el_model_sc(sf, cf, st, ct, qdot, cp[_JBAR:_JBAR + 3], J, C)
-    rho_q = 0.0
-    if cp[_ROB] != 0.0:
-        nq = np.sqrt(nuq[0] ** 2 + nuq[1] ** 2 + nuq[2] ** 2)
-        fac = carray(stack_f64(2), (2,))
-        fac[:] = 0.0
-        if rho_form == RHO_THESIS:
-            rho_q_factors_weighted(cp[_EQ], cp[_DI:_DI + 3], J, sf, cf, st, ct, qdot, fac)
-        qn = np.sqrt(qdot[0] ** 2 + qdot[1] ** 2 + qdot[2] ** 2)
-        rho_q = rho_q_bound(rho_form, cp[_EQ], cp[_DQB], nq, qn, fac[0], fac[1])
-        # adaptive laws: ρ_q = ρ_printed + K̂_q · (1, ‖ν̄_q‖, ‖q̇‖²)
-        rho_q += _adapted_rho(mem, cp, 1.0, z2q, nq, qn * qn, dt_a)
-        _track_range(mem, cp, 1.0, first, rho_q)
-    s = rho_q * _sat_scale(z2q[0], z2q[1], z2q[2], cp[_EPSQ])
-    nu = carray(stack_f64(3), (3,))
-    for i in range(3):
-        si = rho_q * _axis_scale(z2q[i], cp[_EPSQ]) if per_axis else s
-        nu[i] = nuq[i] - si * z2q[i]
-    tq = carray(stack_f64(3), (3,))
-    for a in range(3):
-        tq[a] = (J[a, 0] * nu[0] + J[a, 1] * nu[1] + J[a, 2] * nu[2]
-                 + C[a, 0] * qdot[0] + C[a, 1] * qdot[1] + C[a, 2] * qdot[2])
-    # τ_body = W⁻ᵀ τ_q
-    W = carray(stack_f64(9), (3, 3))
-    Winv = carray(stack_f64(9), (3, 3))
-    euler_rate_matrix(eul[0], eul[1], W)
-    inv3(W, Winv)
-    for a in range(3):
-        u[L.QU_M0 + a] = Winv[0, a] * tq[0] + Winv[1, a] * tq[1] + Winv[2, a] * tq[2]
-    for i in range(3):
-        e[_E_P + i] = zp[i]
-        e[_E_Q + i] = zq[i]
-    if e.shape[0] >= _NE_FULL:  # the full-state law's barriered auxiliary errors z_2p, z_2q
-        for i in range(3):
-            e[_E_Z2P + i] = z2p[i]
-            e[_E_Z2Q + i] = z2q[i]
+def static_robust_step(t, y, r, cp, mem, u, e):
+    """:func:`robust_step` for a law with fixed bounds and a fixed switching gain (no funnel,
+    no adaptation: ``cp``'s ``funnel`` and ``adapt`` flags 0, else ``ValueError``), the same
+    numbers, in a smaller compile: what the static laws fly (:attr:`_RobustLaw.step_fn`)."""
+    if cp.shape[0] < _NP or mem.shape[0] < _NMEM:
+        raise ValueError("static_robust_step: cp or mem is shorter than ROBUST_PARAMS.n or "
+                         "ROBUST_MEMORY.n (blfquad.controllers.robust)")
+    if cp[_FUN] != 0.0 or cp[_ADAPT] != 0.0:
+        raise ValueError("static_robust_step: cp has the funnel or adapt flag set; "
+                         "robust_step flies those laws (blfquad.controllers.robust)")
+    _static_body(t, borrowed(y), borrowed(r), borrowed(cp), borrowed(mem), borrowed(u),
+                 borrowed(e))
 
 
 #: The error bounds' names before 0.2.0 (the thesis's symbols), kept only to say what they became.
@@ -974,6 +1024,9 @@ STEP_HELPERS = (
     (rho_q_factors_weighted, (_TF, _TV, _TM, _TF, _TF, _TF, _TF, _TV, _TV)),
     (rho_q_bound, (_TI, _TF, _TF, _TF, _TF, _TF, _TF)),
 )
+#: Those :func:`static_robust_step` calls (not the funnel's and the adaptive gain's).
+STATIC_STEP_HELPERS = tuple(h for h in STEP_HELPERS
+                            if h[0] not in (schedule_eval, _adapted_rho, _track_range))
 
 
 class _RobustLaw(Controller):
@@ -988,6 +1041,7 @@ class _RobustLaw(Controller):
 
     def __init__(self, gains: RobustGains | None = None, **overrides):
         super().__init__()
+        self.step_helpers = STATIC_STEP_HELPERS if self.static else STEP_HELPERS
         base = gains if gains is not None else RobustGains()
         unknown = set(overrides) - set(RobustGains.field_names())
         if unknown:
@@ -1021,11 +1075,16 @@ class _RobustLaw(Controller):
     def nominal_model(self) -> dict:
         return nominal_values(self.gains.mass, self.gains.inertia)
 
-    step_helpers = STEP_HELPERS
+    @property
+    def static(self) -> bool:
+        """Fixed bounds and a fixed switching gain (no funnel, no adaptation): the law flies
+        :func:`static_robust_step`, the same numbers as :func:`robust_step` in a smaller
+        compile."""
+        return not self.adaptive and not self.time_varying_bounds
 
     @property
     def step_fn(self):
-        return robust_step
+        return static_robust_step if self.static else robust_step
 
     @property
     def attitude_error_form(self) -> str:

@@ -2,8 +2,8 @@
 
 The robust laws of :mod:`blfquad.controllers.robust` demand unbounded thrust as a position error
 nears its bound; the rotors clip the demand and the law, unaware, keeps asking.  These variants
-wrap the same compiled :func:`~blfquad.controllers.robust.robust_step` (nothing of it is
-re-implemented) with an **auxiliary system driven by the saturation excess**, in the manner of
+wrap the same compiled law (:func:`~blfquad.controllers.robust.static_robust_step`: nothing of
+it is re-implemented) with an **auxiliary system driven by the saturation excess**, in the manner of
 Chen, Ge & Ren (2011), "Robust attitude control of helicopters with actuator dynamics using neural
 networks", and of the command-filtered BLF designs that followed (an auxiliary state ``χ`` fed by
 ``Δu = sat(u) − u`` that modifies the error the law sees):
@@ -66,7 +66,7 @@ from ..models.rotors import allocate_attitude_priority, pack_allocation
 from ..rotations import quat_to_rot
 from ..sim.scratch import stack_f64
 from .base import MissionLike
-from .robust import FullStateBLFController, RobustGains, RSBController, robust_step
+from .robust import FullStateBLFController, RobustGains, RSBController, static_robust_step
 
 #: the auxiliary block, appended after the robust law's own parameters; its offset is cp[-1]
 AW_PARAMS = L.Layout("saturation.params", "auxiliary block of aw_robust_step (after the law's)", [
@@ -240,7 +240,7 @@ def aw_robust_step(t, y, r, cp, mem, u, e):
             continue                          # held at the clamp: no outward rate
         rm[L.QR_V0 + i] += d1
         rm[L.QR_A0 + i] += -c * d1 + d2             # χ̈1
-    robust_step(t, y, rm, cp, mem[:nr], u, e)
+    static_robust_step(t, y, rm, cp, mem[:nr], u, e)  # the anti-windup laws are static
     outside = False
     # the barriers' domain: z̃ = z_p − χ1, then (rsb-aw) the law's own z_q
     for i in range(min(e.shape[0], int(cp[off + _A_NGUARD]))):
