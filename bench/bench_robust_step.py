@@ -3,8 +3,9 @@
 Times, in one process, compiled loops that call on the same ``M`` inputs (hover states with
 random tilts, rates and position errors, a circle reference, ``t`` advancing 1 ms per call):
 
-* ``robust_step`` (the RSB with a 10 % uncertainty, thesis ρ form: every term runs) and
-  ``geometric_step`` (the reference cost),
+* ``robust_step`` (the RSB with a 10 % uncertainty, thesis ρ form: every term runs; the
+  RSB flies it as ``static_robust_step``, the same law compiled without the funnel and adaptive
+  blocks, and the full compile is timed beside it) and ``geometric_step`` (the reference cost),
 * each helper ``robust_step`` calls, alone, on the inputs it sees there (rotation and Euler
   angles, the ρ_q factors and their eigen-solves, the command-filter transition, the attitude
   error and its rate, ``W`` and its inverse, the desired attitude, the attitude model),
@@ -286,9 +287,13 @@ def main() -> None:
             unit_coriolis_sc(*sc, QD[k], a, Cs[k, a])
     u, e = np.zeros(L.QU_N), np.zeros(L.QE_N)
 
+    step = law.step_fn  # what the RSB flies: static_robust_step (no funnel, no adaptation)
+
     def rsb():
-        mem = law.initial_memory()
-        return loop_step(robust_step, n, t, Y, Rf, cp, mem, u, e)
+        return loop_step(step, n, t, Y, Rf, cp, law.initial_memory(), u, e)
+
+    def full():
+        return loop_step(robust_step, n, t, Y, Rf, cp, law.initial_memory(), u, e)
 
     def geometric():
         return loop_step(geometric_step, n, t, Y, Rf, gcp, np.zeros(1), u, e)
@@ -300,16 +305,17 @@ def main() -> None:
                             **{"E_p": 0.1, "E_q": 0.1, **over}).params()
 
         def run():
-            return loop_step(robust_step, n, t, Y, Rf, acp, law.initial_memory(), u, e)
+            return loop_step(step, n, t, Y, Rf, acp, law.initial_memory(), u, e)
         return run
 
     def nominal():
         ncp = cp.copy()
         ncp[rb._ROB] = 0.0
-        return loop_step(robust_step, n, t, Y, Rf, ncp, law.initial_memory(), u, e)
+        return loop_step(step, n, t, Y, Rf, ncp, law.initial_memory(), u, e)
 
     variants = {
         "robust_step (RSB)": rsb,
+        "  robust_step, full compile": full,
         "geometric_step": geometric,
         "robust_step, E_q = 0 (no ΔC norms)": ablated(E_q=0.0),
         "robust_step, lumped ρ (no ρ_q factors)": ablated(rho_form="lumped"),
