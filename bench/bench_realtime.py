@@ -92,10 +92,16 @@ def _fresh_process(cache_dir: str, law: str = "geometric", script: str = FLIGHT,
     return float(lines[-1])
 
 
+#: issue #29's "now" column: Numba's floor, and the min cold / warm start of each law (s)
+ISSUE_FLOOR_S = 0.69
+ISSUE_STARTS = {"geometric": (7.44, 0.89), "rsb": (13.28, 0.89)}
+
+
 def start_times() -> None:
     """Cold and warm first flights of both laws, with and without the engine compiled in a
     second process, and Numba's own floor."""
     print("\nfirst 60 s flight in a fresh process (from the first import, wall time):")
+    seen = {}
     for law in ("geometric", "rsb"):
         with tempfile.TemporaryDirectory() as cache:
             cold = _fresh_process(cache, law)
@@ -108,6 +114,7 @@ def start_times() -> None:
               f"{os.getloadavg()[0]:.1f}; target <= 5 s; {serial:.2f} s with the "
               f"engine compiled in this process, BLFQUAD_BACKGROUND=0); "
               f"warm cache {warm:.2f} s (target <= 0.8 s)")
+        seen[law] = (cold, warm)
         # no two-core run is shorter than its two processes' CPU time shared evenly
         floor = sum(cpu) / 2
         verdict = ("above the 5 s target: the compiles forbid it on two cores, they must shrink"
@@ -118,6 +125,16 @@ def start_times() -> None:
         _fresh_process(cache, script=FLOOR)
         floor = min(_fresh_process(cache, script=FLOOR) for _ in range(3))
     print(f"  Numba's floor: import Numba, load one cached function and call it: {floor:.2f} s")
+    # The machine's own speed moves these seconds (Numba's floor was 0.36 s on a quiet day and
+    # 0.65 s on a slow one, every start time about as much); in units of this run's floor they
+    # compare across days, and with the issue's own figures, taken where the floor was 0.69 s.
+    print(f"  in units of this run's Numba floor (the issue's were taken at a floor of "
+          f"{ISSUE_FLOOR_S} s, its targets 5 s and 0.8 s being {5.0 / ISSUE_FLOOR_S:.1f} and "
+          f"{0.8 / ISSUE_FLOOR_S:.2f} floors there):")
+    for law, (cold, warm) in seen.items():
+        print(f"  {law:9s}: empty cache {cold / floor:.1f}, warm {warm / floor:.2f} "
+              f"(issue: {ISSUE_STARTS[law][0] / ISSUE_FLOOR_S:.1f}, "
+              f"{ISSUE_STARTS[law][1] / ISSUE_FLOOR_S:.2f})")
 
 
 def main(steps_only: bool = False) -> None:

@@ -7,22 +7,30 @@ import sys
 
 import pytest
 
-from blfquad.background import idle_core
 from blfquad.sim import engine as E
 
 FLIGHT = """
+import sys
 import numpy as np
 from blfquad.sim import engine as E
+if len(sys.argv) > 2:  # the second process whatever the load (its test is the flight's bits)
+    E.idle_core = lambda: True
 from blfquad.models.quadrotor import QuadrotorPlant
-from blfquad.controllers.geometric import GeometricController
+from blfquad.controllers.registry import QUADROTOR_CONTROLLERS
 from blfquad.references.quadrotor import HoverReference
 from blfquad.sim.simulate import RunSpec, prepare, _fly, _finish
+children = []  # the child, as compile_in_background left it (prepare may have waited for it)
+begin = E.compile_in_background
+def watch(*args, **kwargs):
+    begin(*args, **kwargs)
+    children.append(E._BACKGROUND)
+E.compile_in_background = watch
 plant = QuadrotorPlant("pelican")
 ref = HoverReference((0.0, 0.0, 1.0))
-kw = dict(plant=plant, controller=GeometricController(), reference=ref,
+kw = dict(plant=plant, controller=QUADROTOR_CONTROLLERS[sys.argv[1]](), reference=ref,
           x0=plant.hover_state(np.array([0.1, 0.0, 1.0])), duration=0.5)
 run = prepare(RunSpec(**kw))
-child = E._BACKGROUND
+child = children[0] if children else None
 print("started" if child is not None else "not started")
 (n,) = _fly([run], 1)
 print("child exit", None if child is None else child.returncode)
@@ -31,9 +39,9 @@ print(type(child).__name__)
 """
 
 
-def _fly_fresh(cache_dir, **env) -> list[str]:
+def _fly_fresh(cache_dir, law="geometric", *flags, **env) -> list[str]:
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir), **env)
-    out = subprocess.run([sys.executable, "-c", FLIGHT], env=env, check=True,
+    out = subprocess.run([sys.executable, "-c", FLIGHT, law, *flags], env=env, check=True,
                          capture_output=True, text=True)
     return out.stdout.split("\n")
 
@@ -54,16 +62,14 @@ def test_a_failed_child_leaves_the_compile_here(monkeypatch):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not idle_core(), reason="no idle core: no compile runs beside another")
-def test_an_empty_cache_compiles_the_engine_in_a_child_with_the_same_flight(tmp_path):
+@pytest.mark.parametrize("law", ["geometric", "rsb"])  # rsb: its step helpers are shared too
+def test_an_empty_cache_compiles_the_engine_in_a_child_with_the_same_flight(tmp_path, law):
     """Fresh cache: the child compiles the engine (exit 0) and the flight is the one flown with
     the compile in this process (``BLFQUAD_BACKGROUND=0``), to the bit."""
-    background = _fly_fresh(tmp_path / "a")
-    alone = _fly_fresh(tmp_path / "b", BLFQUAD_BACKGROUND="0")
-    assert alone[0] == "not started"
+    background = _fly_fresh(tmp_path / "a", law, "two processes")
+    alone = _fly_fresh(tmp_path / "b", law, BLFQUAD_BACKGROUND="0")
+    assert (background[0], alone[0]) == ("started", "not started")
     assert background[2] == alone[2]
-    if background[0] != "started":  # the machine's load rose meanwhile
-        pytest.skip("no core was idle when the flight started")
     assert background[1] == "child exit 0"
     assert background[3] == "_Forked"  # one thread here: the child is a fork of this process
 

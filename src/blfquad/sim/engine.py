@@ -813,14 +813,18 @@ def _compile_claimed(claims: str, names: list[str]) -> None:
             pass
 
 
+def _claimed_done(names: list[str]) -> bool:
+    """Whether the child has compiled each of ``names`` (its ``done`` mark) or has ended."""
+    if _CLAIMS is None or _BACKGROUND is None or _BACKGROUND.poll() is not None:
+        return True
+    return all(os.path.exists(os.path.join(_CLAIMS, n, "done")) for n in names)
+
+
 def _await_claimed(names: list[str], timeout: float = 600.0) -> None:
     """Wait until the child has compiled each of ``names`` (its ``done`` mark), or has ended."""
     deadline = time.monotonic() + timeout
-    while names and _CLAIMS is not None and _BACKGROUND is not None \
-            and _BACKGROUND.poll() is None and time.monotonic() < deadline:
-        names = [n for n in names if not os.path.exists(os.path.join(_CLAIMS, n, "done"))]
-        if names:
-            time.sleep(0.01)
+    while not _claimed_done(names) and time.monotonic() < deadline:
+        time.sleep(0.01)
 
 
 def compile_in_background(batch: bool = False, roles=(), helpers=()) -> None:
@@ -948,8 +952,9 @@ def compile_roles(own, shared, helpers=()) -> None:
 
     ``own`` (the law's step: the slowest, and never left to the child) compiles here first,
     after the law's ``helpers`` from the start of their list up to the first the child (which
-    starts from their end) has taken, and once the child has compiled those; then ``shared``
-    in its order (largest first), each one the child has not claimed yet, while the child
+    starts from their end) has taken, and once the child has compiled those (until then this
+    process takes shared roles rather than wait idle); then ``shared`` in its order (largest
+    first), each one the child has not claimed yet, while the child
     works through the same list after the engine; if the child took some, this waits for it
     and then loads them from the cache.  Without a child, nothing is shared and the helpers
     compile inside the step: all as before.
@@ -963,26 +968,43 @@ def compile_roles(own, shared, helpers=()) -> None:
     helpers : sequence of (function, argument types)
         As given to :func:`compile_in_background`.
     """
-    if _BACKGROUND is not None:
-        named = [(fn, args, name) for fn, args in helpers
-                 if (name := _helper_name(fn, args)) is not None]
-        for i, (fn, args, name) in enumerate(named):
-            if not _claim(name):  # the child has this one and all after it
-                _await_claimed([h[2] for h in named[i:]])
-                break
-            fn.compile(args)
+    if _BACKGROUND is None:
+        for fn, role in own:
+            ensure_role(fn, role)
+        return
+    mine: set = set()  # shared roles this process has claimed and compiled
+
+    def take_shared() -> bool:
+        """Compile the next shared role nobody has claimed; False when none is left."""
+        for fn, role in shared:
+            name = _role_name(fn, role)
+            if name is not None and name not in mine and _claim(name):
+                mine.add(name)
+                ensure_role(fn, role)
+                return True
+        return False
+
+    named = [(fn, args, name) for fn, args in helpers
+             if (name := _helper_name(fn, args)) is not None]
+    for i, (fn, args, name) in enumerate(named):
+        if not _claim(name):  # the child has this one and all after it: until it has compiled
+            # them, take shared roles here rather than wait idle, then wait for the rest
+            theirs = [h[2] for h in named[i:]]
+            while not _claimed_done(theirs) and take_shared():
+                pass
+            _await_claimed(theirs)
+            break
+        fn.compile(args)
     for fn, role in own:
         ensure_role(fn, role)
-    if _BACKGROUND is None:
-        return
-    theirs = False
+    theirs_any = False
     for fn, role in shared:
         name = _role_name(fn, role)
-        if name is None or _claim(name):
+        if name is None or (name not in mine and _claim(name)):
             ensure_role(fn, role)
-        else:
-            theirs = True
-    if theirs:
+        elif name not in mine:
+            theirs_any = True
+    if theirs_any:
         _await_background()
 
 
