@@ -15,6 +15,10 @@ import numpy as np
 from blfquad.sim import engine as E
 if len(sys.argv) > 2:  # the second process whatever the load (its test is the flight's bits)
     E.idle_core = lambda: True
+if sys.argv[2:] == ["spawn"]:  # another thread runs: the child is a fresh interpreter
+    import threading
+    release = threading.Event()
+    threading.Thread(target=release.wait, daemon=True).start()
 from blfquad.models.quadrotor import QuadrotorPlant
 from blfquad.controllers.registry import QUADROTOR_CONTROLLERS
 from blfquad.references.quadrotor import HoverReference
@@ -62,16 +66,19 @@ def test_a_failed_child_leaves_the_compile_here(monkeypatch):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("law", ["geometric", "rsb"])  # rsb: its step helpers are shared too
-def test_an_empty_cache_compiles_the_engine_in_a_child_with_the_same_flight(tmp_path, law):
+@pytest.mark.parametrize("law, child", [("geometric", "fork"), ("rsb", "fork"),
+                                        ("geometric", "spawn")])  # rsb: its helpers shared too
+def test_an_empty_cache_compiles_the_engine_in_a_child_with_the_same_flight(tmp_path, law,
+                                                                              child):
     """Fresh cache: the child compiles the engine (exit 0) and the flight is the one flown with
-    the compile in this process (``BLFQUAD_BACKGROUND=0``), to the bit."""
-    background = _fly_fresh(tmp_path / "a", law, "two processes")
+    the compile in this process (``BLFQUAD_BACKGROUND=0``), to the bit; the child is a fork of
+    the flight's process, or a fresh interpreter when another thread runs there."""
+    background = _fly_fresh(tmp_path / "a", law, child)
     alone = _fly_fresh(tmp_path / "b", law, BLFQUAD_BACKGROUND="0")
     assert (background[0], alone[0]) == ("started", "not started")
     assert background[2] == alone[2]
     assert background[1] == "child exit 0"
-    assert background[3] == "_Forked"  # one thread here: the child is a fork of this process
+    assert background[3] == {"fork": "_Forked", "spawn": "Popen"}[child]
 
 
 def test_no_fork_while_another_thread_runs():

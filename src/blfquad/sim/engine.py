@@ -72,6 +72,7 @@ import itertools
 import multiprocessing
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -745,11 +746,7 @@ _CLAIMS: str | None = None  # the folder where the two processes claim the share
 _LOADED = False  # compiled_loop() has run in this process
 _BACKGROUND_SCRIPT = ("import sys\n"
                       "from blfquad.sim import engine as E\n"
-                      "cut = sys.argv.index('--')\n"
-                      "E._compile_claimed(sys.argv[1], sys.argv[2:cut])\n"
-                      "E.compiled_loop()\n"
-                      "if {batch}: E.compiled_batch()\n"
-                      "E._compile_claimed(sys.argv[1], sys.argv[cut + 1:])\n")
+                      "E._child_work(sys.argv[1:], {batch})\n")
 #: argument types of a law's step helpers (Controller.step_helpers) by letter, to hand them to
 #: the child by name
 _ARG_CODES = {"V": _V, "M": _M, "f": _F, "i": _I, "b": types.boolean}
@@ -910,7 +907,7 @@ class _Forked:
 
     def kill(self) -> None:
         if self.returncode is None:
-            os.kill(self.pid, 9)
+            os.kill(self.pid, signal.SIGKILL)
 
 
 def _fork_child(args: list[str], batch: bool) -> _Forked | None:
@@ -930,20 +927,26 @@ def _fork_child(args: list[str], batch: bool) -> _Forked | None:
     if pid:
         return _Forked(pid)
     code = 1
-    try:  # the child: as _BACKGROUND_SCRIPT, then leave without this process's exit handlers
+    try:  # the child: its work, then leave without this process's exit handlers
         null = os.open(os.devnull, os.O_RDWR)
         for fd in (0, 1, 2):
             os.dup2(null, fd)
         os.environ[ENV] = "0"
-        cut = args.index("--")
-        _compile_claimed(args[0], args[1:cut])
-        compiled_loop()
-        if batch:
-            compiled_batch()
-        _compile_claimed(args[0], args[cut + 1:])
+        _child_work(args, batch)
         code = 0
     finally:
         os._exit(code)
+
+
+def _child_work(args: list[str], batch: bool) -> None:
+    """The second process's work: ``args`` = claims folder, the law's helpers (from the end
+    of their list), ``--``, the shared roles; the helpers, the engine, then the roles."""
+    cut = args.index("--")
+    _compile_claimed(args[0], args[1:cut])
+    compiled_loop()
+    if batch:
+        compiled_batch()
+    _compile_claimed(args[0], args[cut + 1:])
 
 
 def compile_roles(own, shared, helpers=()) -> None:
