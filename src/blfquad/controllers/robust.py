@@ -561,8 +561,8 @@ def _robust_body_of(static: bool):  # noqa: C901 - the body's branches (below)
     constant, so Numba prunes the branches it decides before typing: a first flight of a static
     law neither types nor compiles the blocks' helpers (issue #29, cold start)."""
 
-    # one compiled function on purpose: split into calls it compiles slower and runs slower
-    # (docs/compile_time.md, "What did not pay")
+    # one compiled function on purpose: split into three it compiled no faster, inlining more
+    # helpers made it far slower to compile (docs/compile_time.md, "What did not pay")
     @njit(cache=True)
     def body(t, y, r, cp, mem, u, e):  # noqa: C901
         mode = int(cp[_MODE])
