@@ -741,7 +741,7 @@ def compiled_loop():
 
 
 # --- the first flight of an installation: the engine compiles beside the run's roles -------
-_BACKGROUND: subprocess.Popen | None = None
+_BACKGROUND: subprocess.Popen | _Forked | None = None
 _CLAIMS: str | None = None  # the folder where the two processes claim the shared roles
 _LOADED = False  # compiled_loop() has run in this process
 _BACKGROUND_SCRIPT = ("import sys\n"
