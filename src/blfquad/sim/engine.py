@@ -911,14 +911,15 @@ class _Forked:
 
 
 def _fork_child(args: list[str], batch: bool) -> _Forked | None:
-    """The engine's compile in a fork of this process, or None where forking is not safe (no
-    ``os.fork``, or other threads running: a lock one of them holds would stay locked in the
-    child) and the caller starts a fresh interpreter instead.
+    """The engine's compile in a fork of this process, or None where forking is not safe (not
+    Linux: macOS's system libraries are not fork-safe, which is why Python spawns there; or
+    other threads running: a lock one of them holds would stay locked in the child) and the
+    caller starts a fresh interpreter instead.
 
     A fork starts with this process's imports and Numba's initialised compiler (0.7 s of CPU a
     fresh interpreter spends first, issue #29); this process initialises Numba before forking,
     which its own first compile would do anyway."""
-    if not hasattr(os, "fork") or threading.active_count() > 1:
+    if not sys.platform.startswith("linux") or threading.active_count() > 1:
         return None
     njit(lambda: 0).compile(())  # Numba's one-off initialisation, shared with the child
     sys.stdout.flush()
