@@ -932,6 +932,9 @@ def _fork_child(args: list[str], batch: bool) -> _Forked | None:
         null = os.open(os.devnull, os.O_RDWR)
         for fd in (0, 1, 2):
             os.dup2(null, fd)
+        # none of this process's other files, pipes or sockets stays open in the child (as
+        # subprocess's close_fds): a campaign worker, say, still sees its parent's pipe close
+        os.closerange(3, os.sysconf("SC_OPEN_MAX"))
         os.environ[ENV] = "0"
         _child_work(args, batch)
         code = 0
