@@ -18,6 +18,7 @@ from blfquad.controllers.robust import (
     rho_q_factors_sc,
     rho_q_factors_weighted,
     robust_step,
+    static_robust_step,
 )
 from blfquad.sim.scratch import borrowed
 
@@ -102,10 +103,11 @@ def test_a_short_memory_or_parameter_vector_is_refused():
     y = np.zeros(L.QX_N)
     y[L.QX_Q0] = 1.0
     r, u, e = np.zeros(L.QR_N), np.zeros(L.QU_N), np.zeros(L.QE_N)
-    with pytest.raises(ValueError, match="shorter"):
-        robust_step(0.0, y, r, cp, np.zeros(ROBUST_MEMORY.n - 5), u, e)
-    with pytest.raises(ValueError, match="shorter"):
-        robust_step(0.0, y, r, cp[:ROBUST_PARAMS.n - 3], np.zeros(ROBUST_MEMORY.n), u, e)
+    for step in (robust_step, static_robust_step):  # the full compile and the static laws'
+        with pytest.raises(ValueError, match="shorter"):
+            step(0.0, y, r, cp, np.zeros(ROBUST_MEMORY.n - 5), u, e)
+        with pytest.raises(ValueError, match="shorter"):
+            step(0.0, y, r, cp[:ROBUST_PARAMS.n - 3], np.zeros(ROBUST_MEMORY.n), u, e)
 
 
 @njit

@@ -745,6 +745,15 @@ _robust_body = _robust_body_of(False)
 _static_body = _robust_body_of(True)
 
 
+@njit(cache=True, inline="always")
+def _refuse_short(cp, mem):
+    """``ValueError`` for a ``cp`` or ``mem`` shorter than the step reads and writes (compiled
+    code does not check its indices, and a short memory would be written past its end)."""
+    if cp.shape[0] < _NP or mem.shape[0] < _NMEM:
+        raise ValueError("robust_step, static_robust_step: cp or mem is shorter than "
+                         "ROBUST_PARAMS.n or ROBUST_MEMORY.n (blfquad.controllers.robust)")
+
+
 @njit(cache=True)
 def robust_step(t, y, r, cp, mem, u, e):
     """RSB / SMC / full-state BLF step (engine controller signature; see module docstring).
@@ -752,9 +761,7 @@ def robust_step(t, y, r, cp, mem, u, e):
     ``cp`` must hold at least ``ROBUST_PARAMS.n`` and ``mem`` ``ROBUST_MEMORY.n`` numbers
     (``ValueError`` otherwise: compiled code does not check its indices, and a short memory
     would be written past its end)."""
-    if cp.shape[0] < _NP or mem.shape[0] < _NMEM:
-        raise ValueError("robust_step: cp or mem is shorter than ROBUST_PARAMS.n or "
-                         "ROBUST_MEMORY.n (blfquad.controllers.robust)")
+    _refuse_short(cp, mem)
     # the body takes its arrays borrowed: no atomic reference counts in it (sim.scratch.borrowed)
     _robust_body(t, borrowed(y), borrowed(r), borrowed(cp), borrowed(mem), borrowed(u),
                  borrowed(e))
@@ -765,9 +772,7 @@ def static_robust_step(t, y, r, cp, mem, u, e):
     """:func:`robust_step` for a law with fixed bounds and a fixed switching gain (no funnel,
     no adaptation: ``cp``'s ``funnel`` and ``adapt`` flags 0, else ``ValueError``), the same
     numbers, in a smaller compile: what the static laws fly (:attr:`_RobustLaw.step_fn`)."""
-    if cp.shape[0] < _NP or mem.shape[0] < _NMEM:
-        raise ValueError("static_robust_step: cp or mem is shorter than ROBUST_PARAMS.n or "
-                         "ROBUST_MEMORY.n (blfquad.controllers.robust)")
+    _refuse_short(cp, mem)
     if cp[_FUN] != 0.0 or cp[_ADAPT] != 0.0:
         raise ValueError("static_robust_step: cp has the funnel or adapt flag set; "
                          "robust_step flies those laws (blfquad.controllers.robust)")
