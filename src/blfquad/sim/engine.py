@@ -865,16 +865,22 @@ def compile_in_background(batch: bool = False, roles=(), helpers=()) -> None:
     # is started and the engine compiles here as before)
     if is_cached(njit(cache=True, nogil=True)(run_batch if batch else run_loop)) is not False:
         return
-    package_root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    path = os.pathsep.join([package_root] + [p for p in os.environ.get("PYTHONPATH", "").split(
-        os.pathsep) if p])
-    env = dict(os.environ, BLFQUAD_BACKGROUND="0", PYTHONPATH=path)
     names = [n for n in (_role_name(fn, role) for fn, role in roles) if n is not None]
     first = [n for n in (_helper_name(fn, args) for fn, args in helpers) if n is not None]
     _CLAIMS = tempfile.mkdtemp(prefix="blfquad-claims-")
     atexit.register(shutil.rmtree, _CLAIMS, True)  # also when no flight waits for the child
     args = [_CLAIMS, *first[::-1], "--", *names]
-    _BACKGROUND = _fork_child(args, batch) or subprocess.Popen(
+    _BACKGROUND = _fork_child(args, batch) or _spawn_child(args, batch)
+
+
+def _spawn_child(args: list[str], batch: bool) -> subprocess.Popen:
+    """The engine's compile in a fresh interpreter that imports this package (where
+    :func:`_fork_child` does not fork)."""
+    package_root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    path = os.pathsep.join([package_root] + [p for p in os.environ.get("PYTHONPATH", "").split(
+        os.pathsep) if p])
+    env = dict(os.environ, BLFQUAD_BACKGROUND="0", PYTHONPATH=path)
+    return subprocess.Popen(
         [sys.executable, "-c", _BACKGROUND_SCRIPT.format(batch=batch), *args], env=env,
         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
@@ -1004,10 +1010,12 @@ def compile_roles(own, shared, helpers=()) -> None:
         fn.compile(args)
     for fn, role in own:
         ensure_role(fn, role)
+    while take_shared():
+        pass
     theirs_any = False
     for fn, role in shared:
         name = _role_name(fn, role)
-        if name is None or (name not in mine and _claim(name)):
+        if name is None:  # not one another process can import: compiled here
             ensure_role(fn, role)
         elif name not in mine:
             theirs_any = True
