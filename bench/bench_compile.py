@@ -57,14 +57,20 @@ def _compiled_tree(law: str) -> list:
     return seen
 
 
-def own_compile_seconds(dispatcher, reps: int) -> float:
-    """Best CPU time (s) of compiling a fresh copy of ``dispatcher`` for all its signatures."""
+def fresh_copy(dispatcher):
+    """An uncompiled, uncached dispatcher of ``dispatcher``'s function with its options (its
+    callees stay the compiled ones)."""
     opts = dict(dispatcher.targetoptions)
     opts.pop("cache", None)
     opts.pop("nopython", None)
+    return njit(**opts)(dispatcher.py_func)
+
+
+def own_compile_seconds(dispatcher, reps: int) -> float:
+    """Best CPU time (s) of compiling a fresh copy of ``dispatcher`` for all its signatures."""
     best = float("inf")
     for _ in range(reps):
-        copy = njit(**opts)(dispatcher.py_func)
+        copy = fresh_copy(dispatcher)
         t0 = time.process_time()
         for sig in dispatcher.signatures:
             copy.compile(sig)

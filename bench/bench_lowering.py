@@ -14,13 +14,18 @@ from __future__ import annotations
 
 import argparse
 import collections
+import os
+import sys
 import time
 
-from numba import njit, types
+from numba import types
 from numba.core import ir, lowering
 
 import blfquad.controllers.robust as R
 from blfquad.sim.engine import CTRL_SIG
+
+sys.path.insert(0, os.path.dirname(__file__))
+from bench_compile import fresh_copy  # noqa: E402
 
 
 def _kind(lower, inst) -> str:
@@ -59,10 +64,7 @@ def main(argv=None) -> None:
             seconds[k] += time.perf_counter() - t0
             count[k] += 1
 
-    opts = dict(R._static_body.targetoptions)
-    opts.pop("cache", None)
-    opts.pop("nopython", None)
-    copy = njit(**opts)(R._static_body.py_func)
+    copy = fresh_copy(R._static_body)
     lowering.Lower.lower_inst = timed
     try:
         t0 = time.process_time()
