@@ -228,11 +228,14 @@ def engine_per_step(engine, flyer, setups, controller: str) -> float:
     return clock.per_step
 
 
-def worker_import_floor(src: Path, n: int = 3) -> float:
+def worker_import_floor(src: Path, workers: int, n: int = 3) -> float:
     """Wall time (s, best of ``n``) of a fresh interpreter importing what a campaign worker
-    imports before its first flight (``campaigns.flight.Flyer``): the least time before any
-    worker can fly, whatever the command does."""
-    env = dict(os.environ, PYTHONPATH=str(src))
+    imports before its first flight (``campaigns.flight.Flyer``), in the environment a worker
+    of ``workers`` gets (its BLAS pools sized, ``background.child_environment``): the least
+    time before any worker can fly, whatever the command does."""
+    from blfquad.background import child_environment
+
+    env = dict(child_environment(workers), PYTHONPATH=str(src))
     best = float("inf")
     for _ in range(n):
         t = time.perf_counter()
@@ -313,7 +316,7 @@ def command_section(args, engine, flyer, setups) -> None:
             why += (f"; the flying itself reaches only {steady / ideal * 100:.0f} % (its own "
                     f"start-up: workers' missions, warm-up, cache; the per-flight work outside "
                     f"the engine; the cores' time other jobs took)")
-        floor = worker_import_floor(ours)
+        floor = worker_import_floor(ours, args.workers)
         why += (f"; a worker cannot fly before it has imported what flying needs (NumPy, Numba, "
                 f"SciPy, the package: {floor:.2f} s in a fresh interpreter here, best of 3), "
                 + ("so on this machine no command flying this few steps can reach 50 %"

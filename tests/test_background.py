@@ -67,3 +67,54 @@ def test_beside_gives_the_call_its_own_error_and_survives_a_dead_process(monkeyp
         # the second process dies: the call is made here, and so is every later one
         assert beside.submit(_dies_in_a_child, 21)() == 42
         assert beside.submit(_where, 2)() == (4, os.getpid())
+
+
+# --- the BLAS thread pools of our child processes -------------------------------------------
+def _blas_env():
+    """The BLAS sizes this process was started with, and its thread count after importing
+    numpy (numpy's OpenBLAS starts its pool at import)."""
+    import numpy  # noqa: F401
+
+    tasks = len(os.listdir("/proc/self/task")) if os.path.isdir("/proc/self/task") else None
+    return {k: os.environ.get(k) for k in B.BLAS_THREADS}, tasks
+
+
+def test_a_child_gets_cores_over_processes_blas_threads_unless_the_user_sized_them(monkeypatch):
+    monkeypatch.setattr(B, "cores", lambda: 8)
+    assert B.child_environment(2, {}) == dict.fromkeys(B.BLAS_THREADS, "4")
+    assert B.child_environment(16, {}) == dict.fromkeys(B.BLAS_THREADS, "1")  # at least one
+    mine = B.child_environment(2, {"OPENBLAS_NUM_THREADS": "3", "PATH": "/bin"})
+    assert mine == {"OPENBLAS_NUM_THREADS": "3", "MKL_NUM_THREADS": "4", "PATH": "/bin"}
+
+
+def test_children_environment_leaves_this_process_as_it_was(monkeypatch):
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    monkeypatch.setenv("MKL_NUM_THREADS", "5")
+    with B.children_environment(B.cores()):
+        assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
+        assert os.environ["MKL_NUM_THREADS"] == "5"  # the user's own size is kept
+    assert "OPENBLAS_NUM_THREADS" not in os.environ and os.environ["MKL_NUM_THREADS"] == "5"
+
+
+def test_the_second_process_starts_with_one_blas_thread_on_two_cores(monkeypatch):
+    for k in B.BLAS_THREADS:
+        monkeypatch.delenv(k, raising=False)
+    monkeypatch.setattr(B, "idle_core", lambda: True)
+    with B.Beside() as beside:
+        env, tasks = beside.submit(_blas_env)()
+    assert env == dict.fromkeys(B.BLAS_THREADS, str(max(1, B.cores() // 2)))
+    assert all(k not in os.environ for k in B.BLAS_THREADS)
+    if tasks is not None and B.cores() == 2:  # numpy's pool started no thread beside the main
+        assert tasks == 1
+
+
+def test_the_engines_spawned_compile_gets_the_child_environment(monkeypatch):
+    from blfquad.sim import engine
+
+    seen = {}
+    monkeypatch.setattr(engine.subprocess, "Popen", lambda *a, **kw: seen.update(kw["env"]))
+    for k in B.BLAS_THREADS:
+        monkeypatch.delenv(k, raising=False)
+    engine._spawn_child(["claims", "--"], False)
+    assert seen["BLFQUAD_BACKGROUND"] == "0"
+    assert all(seen[k] == str(max(1, B.cores() // 2)) for k in B.BLAS_THREADS)

@@ -12,7 +12,9 @@ matplotlib's warm-up and copies the memory pages it touches.
 
 from __future__ import annotations
 
+import contextlib
 import os
+from collections.abc import Iterator, Mapping
 
 
 def cores() -> int:
@@ -21,6 +23,43 @@ def cores() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not on Linux
         return os.cpu_count() or 1
+
+
+#: The variables that size a process's BLAS thread pools (numpy's and scipy's OpenBLAS, each
+#: with its own pool; MKL where numpy is built on it).  An OpenBLAS pool's threads spin for a
+#: while when it starts, before they sleep: a fresh interpreter importing what a campaign worker
+#: imports spent 0.83 s of CPU with the default pools against 0.60 s with one thread each, here
+#: (numpy's pool starts at its import, scipy's when Numba imports ``scipy.linalg``).
+BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def child_environment(processes: int, env: Mapping[str, str] | None = None) -> dict[str, str]:
+    """``env`` (default this process's environment) for a child process that shares the cores
+    with ``processes - 1`` others: its BLAS pools sized ``cores() // processes`` threads (at
+    least 1; the rule of joblib's workers), where ``env`` does not size them itself.
+
+    Our child processes (campaign workers, the engine's compile, :class:`Beside`) fly and
+    compile; none multiplies matrices large enough for BLAS threads, which would only compete
+    with their siblings for the cores."""
+    out = dict(os.environ if env is None else env)
+    n = str(max(1, cores() // max(1, processes)))
+    for name in BLAS_THREADS:
+        out.setdefault(name, n)
+    return out
+
+
+@contextlib.contextmanager
+def children_environment(processes: int) -> Iterator[None]:
+    """While starting child processes that copy this process's environment (``multiprocessing``'s
+    ``spawn``), the variables :func:`child_environment` adds; removed again after, so this
+    process's own environment is as it was (its BLAS pools were sized when it started)."""
+    added = {k: v for k, v in child_environment(processes).items() if k not in os.environ}
+    os.environ.update(added)
+    try:
+        yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
 
 
 #: Set to ``0`` in the environment, nothing runs beside the main process (no engine compiled in
@@ -79,7 +118,8 @@ class Beside:
         future = None
         if self._pool is not None:
             try:
-                future = self._pool.submit(fn, *args, **kwargs)
+                with children_environment(2):  # the pool starts its process at a submit
+                    future = self._pool.submit(fn, *args, **kwargs)
             except RuntimeError:  # a broken or shut-down pool: compute it here
                 future = None
 

@@ -58,6 +58,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from ..atomic import atomic_write, make_folder
+from ..background import children_environment
 from ..config import ConfigError
 from .spec import Campaign
 
@@ -538,14 +539,17 @@ class _Workers:
         self.workers[:] = [w for w in self.workers if w.alive and w.process.is_alive()]
         return list(self.workers)
 
-    def start(self) -> _Worker:
+    def start(self, workers: int) -> _Worker:
+        """Start one worker, of ``workers`` sharing the cores (its BLAS pools are sized for
+        that: :func:`~blfquad.background.child_environment`)."""
         parent, child = self.ctx.Pipe(duplex=True)
         # type: ignore: typeshed's BaseContext (what get_context(str) returns) declares
         # no Process; every concrete context has one
         p = self.ctx.Process(  # type: ignore[attr-defined]
             target=_worker_main, args=(child, os.getpid()), daemon=True,
             name="blfquad-campaign-worker")
-        with _sigint_ignored():  # the worker is born ignoring Ctrl-C (the parent handles it)
+        # the worker is born ignoring Ctrl-C (the parent handles it), with its environment
+        with _sigint_ignored(), children_environment(workers):
             p.start()
         child.close()
         w = _Worker(p, parent)
@@ -555,7 +559,7 @@ class _Workers:
     def fill(self, n: int) -> None:
         """Start workers until ``n`` are running."""
         for _ in range(n - len(self.live())):
-            self.start()
+            self.start(n)
 
     @staticmethod
     def stop(w: _Worker) -> None:
@@ -750,7 +754,7 @@ class _Run:
         self.executor.worker_pids += [_pid(w) for w in self.workers]
 
     def start(self) -> None:
-        w = self.pool.start()
+        w = self.pool.start(self.executor.workers)
         self.executor.worker_pids.append(_pid(w))
         self.workers.append(w)
 

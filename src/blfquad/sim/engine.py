@@ -87,7 +87,7 @@ from numba.core.types import FunctionType
 from numba.core.typing.typeof import typeof_impl
 
 from .._cache import is_cached
-from ..background import ENV, idle_core
+from ..background import ENV, child_environment, idle_core
 from .engage import ENGAGE_CAPTURE, ENGAGE_FLY, ENGAGE_JUDGE, ENGAGE_WORK_N
 from .scratch import borrowed
 
@@ -879,7 +879,7 @@ def _spawn_child(args: list[str], batch: bool) -> subprocess.Popen:
     package_root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     path = os.pathsep.join([package_root] + [p for p in os.environ.get("PYTHONPATH", "").split(
         os.pathsep) if p])
-    env = dict(os.environ, BLFQUAD_BACKGROUND="0", PYTHONPATH=path)
+    env = dict(child_environment(2), BLFQUAD_BACKGROUND="0", PYTHONPATH=path)
     return subprocess.Popen(
         [sys.executable, "-c", _BACKGROUND_SCRIPT.format(batch=batch), *args], env=env,
         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
