@@ -1,6 +1,6 @@
 """Where Numba's lowering of the robust step's body goes, by kind of IR instruction (issue #29).
 
-Compiles a fresh copy of the static robust body (``controllers.robust._static_body``, what the
+Compiles a fresh copy of the static robust body (``controllers.robust.static_robust_body``, what the
 static laws fly) with its helpers already compiled, timing every ``Lower.lower_inst`` call and
 grouping them by kind: binary operations, 1-D and 2-D array reads and writes, calls, and the
 rest.  Prints, largest first, the seconds, the count and the mean per instruction, and what the
@@ -64,7 +64,7 @@ def main(argv=None) -> None:
             seconds[k] += time.perf_counter() - t0
             count[k] += 1
 
-    copy = fresh_copy(R._static_body)
+    copy = fresh_copy(R.static_robust_body)
     lowering.Lower.lower_inst = timed
     try:
         t0 = time.process_time()

@@ -4,8 +4,12 @@ Times, in one process, compiled loops that call on the same ``M`` inputs (hover 
 random tilts, rates and position errors, a circle reference, ``t`` advancing 1 ms per call):
 
 * ``robust_step`` (the RSB with a 10 % uncertainty, thesis ρ form: every term runs; the
-  RSB flies it as ``static_robust_step``, the same law compiled without the funnel and adaptive
-  blocks, and the full compile is timed beside it) and ``geometric_step`` (the reference cost),
+  RSB flies it as ``static_robust_body``, the same law compiled without the funnel and adaptive
+  blocks and without the checks of its wrapper ``static_robust_step``; the full compile and the
+  wrapper are timed beside it), each called as the engine calls a role (on borrowed arrays,
+  ``sim.scratch.borrowed``), and ``geometric_step`` (the reference of the ratios) called as the
+  issue timed it, on reference-counted arrays (as flown, on borrowed arrays, it is timed too:
+  about 37 % of that here),
 * each helper ``robust_step`` calls, alone, on the inputs it sees there (rotation and Euler
   angles, the ρ_q factors and their eigen-solves, the command-filter transition, the attitude
   error and its rate, ``W`` and its inverse, the desired attitude, the attitude model),
@@ -45,7 +49,7 @@ from blfquad.controllers.attitude import (
     euler_rates,
     inv3,
     matrix_norm2,
-    sym3_eig_min,
+    sym3_eig_bound,
     unit_coriolis_sc,
 )
 from blfquad.controllers.geometric import GeometricController, geometric_step
@@ -53,7 +57,7 @@ from blfquad.controllers.robust import RSBController, command_filter_transition,
 from blfquad.models.quadrotor import QuadrotorPlant
 from blfquad.references.quadrotor import CircleReference
 from blfquad.rotations import quat_to_rot, rot_to_euler
-from blfquad.sim.scratch import stack_f64
+from blfquad.sim.scratch import borrowed, stack_f64
 
 M = 1000  # distinct inputs, cycled
 
@@ -79,6 +83,22 @@ def inputs(seed: int = 29):
 
 @njit
 def loop_step(fn, n, t, Y, Rf, cp, mem, u, e):
+    """``fn`` called ``n`` times as the engine calls a role: on borrowed arrays."""
+    acc = 0.0
+    m = t.shape[0]
+    for i in range(n):
+        k = i % m
+        y, r = Y[k], Rf[k]
+        fn(t[k] + (i // m) * m * 1e-3, borrowed(y), borrowed(r), borrowed(cp), borrowed(mem),
+           borrowed(u), borrowed(e))
+        acc += u[0] + u[1]
+    return acc
+
+
+@njit
+def loop_step_counted(fn, n, t, Y, Rf, cp, mem, u, e):
+    """:func:`loop_step` on arrays Numba reference-counts, as the issue timed the steps (its
+    ``geometric_step`` figure, the reference of the ratios here; in flight the engine borrows)."""
     acc = 0.0
     m = t.shape[0]
     for i in range(n):
@@ -141,7 +161,7 @@ def loop_rho_q(n, E, QD, Js, inertia, E_q):
 def loop_eig_min(n, Js):
     acc = 0.0
     for i in range(n):
-        acc += sym3_eig_min(Js[i % Js.shape[0]])
+        acc += sym3_eig_bound(Js[i % Js.shape[0]], 0.0)
     return acc
 
 
@@ -187,7 +207,7 @@ def loop_eig_solves(n, Js, Cs):
     acc = 0.0
     for i in range(n):
         k = i % Js.shape[0]
-        acc += sym3_eig_min(Js[k])
+        acc += sym3_eig_bound(Js[k], 0.0)
         for a in range(3):
             acc += matrix_norm2(Cs[k, a])
     return acc
@@ -287,7 +307,7 @@ def main() -> None:
             unit_coriolis_sc(*sc, QD[k], a, Cs[k, a])
     u, e = np.zeros(L.QU_N), np.zeros(L.QE_N)
 
-    step = law.step_fn  # what the RSB flies: static_robust_step (no funnel, no adaptation)
+    step = law.step_fn  # what the RSB flies: static_robust_body (no funnel, no adaptation)
 
     def rsb():
         return loop_step(step, n, t, Y, Rf, cp, law.initial_memory(), u, e)
@@ -295,7 +315,13 @@ def main() -> None:
     def full():
         return loop_step(robust_step, n, t, Y, Rf, cp, law.initial_memory(), u, e)
 
+    def wrapper():
+        return loop_step(rb.static_robust_step, n, t, Y, Rf, cp, law.initial_memory(), u, e)
+
     def geometric():
+        return loop_step_counted(geometric_step, n, t, Y, Rf, gcp, np.zeros(1), u, e)
+
+    def geometric_flown():
         return loop_step(geometric_step, n, t, Y, Rf, gcp, np.zeros(1), u, e)
 
     def ablated(**over):
@@ -316,7 +342,9 @@ def main() -> None:
     variants = {
         "robust_step (RSB)": rsb,
         "  robust_step, full compile": full,
+        "  static_robust_step (its checks)": wrapper,
         "geometric_step": geometric,
+        "  geometric_step, as flown (borrowed)": geometric_flown,
         "robust_step, E_q = 0 (no ΔC norms)": ablated(E_q=0.0),
         "robust_step, lumped ρ (no ρ_q factors)": ablated(rho_form="lumped"),
         "robust_step, no Δν (nominal BLF)": nominal,
@@ -324,7 +352,7 @@ def main() -> None:
         "euler_rates": lambda: loop_euler_rates(n, E, Y),
         "attitude_el_model_sc (J, C)": lambda: loop_model(n, E, QD, inertia),
         "rho_q_factors_sc": lambda: loop_rho_q(n, E, QD, Js, inertia, E_q),
-        "  sym3_eig_min(J)": lambda: loop_eig_min(n, Js),
+        "  sym3_eig_bound(J, 0.0) (λ_min)": lambda: loop_eig_min(n, Js),
         "  3 x unit_coriolis + matrix_norm2": lambda: loop_unit_coriolis_norms(n, E, QD),
         "  3 x unit_coriolis": lambda: loop_unit_coriolis(n, E, QD),
         "  3 x matrix_norm2 (of C_k)": lambda: loop_norm2(n, Cs.reshape(-1, 3, 3)),

@@ -366,7 +366,7 @@ for fn, args in R.STEP_HELPERS:
 @pytest.mark.parametrize("step", ["full", "static"])
 def test_the_step_helpers_are_listed_with_the_types_the_step_calls_them_with(tmp_path, step):
     """``STEP_HELPERS`` (what a first flight compiles in two processes before the step) names
-    each helper with the exact types ``_robust_body`` calls it with: compiled first for those
+    each helper with the exact types ``robust_body`` calls it with: compiled first for those
     types, none of them gets another specialisation when the step compiles.  The static step
     compiles exactly ``STATIC_STEP_HELPERS`` of them: not the funnel's and the adaptive gain's
     (pruned before typing)."""
@@ -387,15 +387,17 @@ STATIC_LAWS = ("rsb", "smc", "fsblf", "blf-nominal", "fsblf-nominal")
 
 @pytest.mark.parametrize("name", STATIC_LAWS)
 def test_the_static_step_is_the_full_step_to_the_bit(name, rng):
-    """A static law (no funnel, no adaptation) flies ``static_robust_step``: on random
-    measurements and references, with the memory carried over 30 steps, its commands, errors
-    and memory are ``robust_step``'s bit for bit (the pruned blocks' "off" values are written
-    in, the same operations)."""
+    """A static law (no funnel, no adaptation) flies ``static_robust_body`` (the body of
+    ``static_robust_step``): on random measurements and references, with the memory carried
+    over 30 steps, its commands, errors and memory are ``robust_step``'s bit for bit (the
+    pruned blocks' "off" values are written in, the same operations), and so are the static
+    wrapper's."""
     from blfquad.controllers.registry import QUADROTOR_CONTROLLERS
     law = QUADROTOR_CONTROLLERS[name](E_p=0.2, E_q=0.2)
-    assert law.static and law.step_fn is robust_module.static_robust_step
+    assert law.static and law.step_fn is robust_module.static_robust_body
     cp = law.params()
-    mems = [law.initial_memory(), law.initial_memory()]
+    steps = (robust_module.robust_step, robust_module.static_robust_step, law.step_fn)
+    mems = [law.initial_memory() for _ in steps]
     ref = CircleReference(center=(0, 0, 1.0), radius=0.5, angular_rate=0.8)
     for k in range(30):
         t = 0.01 * k
@@ -407,18 +409,19 @@ def test_the_static_step_is_the_full_step_to_the_bit(name, rng):
         y[L.QX_Q0:L.QX_Q0 + 4] = q / np.linalg.norm(q)
         y[L.QX_W0:L.QX_W0 + 3] = rng.normal(0.0, 0.3, 3)
         out = []
-        for fn, mem in zip((robust_module.robust_step, robust_module.static_robust_step), mems):
+        for fn, mem in zip(steps, mems):
             u, e = np.zeros(law.n_command), np.zeros(law.n_error)
             fn(t, y, r, cp, mem, u, e)
             out.append(np.r_[u, e, mem])
-        assert np.array_equal(out[0], out[1], equal_nan=True) and np.isfinite(out[0]).all()
+        assert np.isfinite(out[0]).all()
+        assert all(np.array_equal(out[0], o, equal_nan=True) for o in out[1:])
 
 
 @pytest.mark.parametrize("name", ["rsb-adaptive", "rsb-funnel", "fsblf-adaptive"])
 def test_the_funnel_and_adaptive_laws_fly_the_full_step_and_the_static_one_refuses_them(name):
     from blfquad.controllers.registry import QUADROTOR_CONTROLLERS
     law = QUADROTOR_CONTROLLERS[name]()
-    assert not law.static and law.step_fn is robust_module.robust_step
+    assert not law.static and law.step_fn is robust_module.robust_body
     assert law.step_helpers == robust_module.STEP_HELPERS
     u, e = np.zeros(law.n_command), np.zeros(law.n_error)
     y = np.zeros(L.QX_N)

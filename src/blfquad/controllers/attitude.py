@@ -130,9 +130,9 @@ def inv3(A, out):
 
 @njit(cache=True, inline="always")
 def _sym3_eig(A, want):
-    """:func:`sym3_eig_extremes`'s arithmetic; ``want`` (a constant) 0: only λ_min, 1: only
-    λ_max, 2: both (the other is returned as 0; each is the same number as when both are
-    computed, one cosine fewer)."""
+    """:func:`sym3_eig_extremes`'s arithmetic; ``want`` 0: only λ_min, 1: only λ_max, 2: both
+    (the other is returned as 0; each is the same number as when both are computed, one cosine
+    fewer)."""
     sc = 0.0  # scale by the largest entry, so tiny or huge matrices neither under- nor overflow
     for a in range(3):
         for b in range(3):
@@ -183,13 +183,23 @@ def sym3_eig_max(A):
 
 
 @njit(cache=True)
+def sym3_eig_bound(A, which):
+    """λ_min (``which = 0.0``) or λ_max (``1.0``) of :func:`sym3_eig_extremes` alone, the same
+    number as :func:`sym3_eig_min` / :func:`sym3_eig_max`, in one compile that serves both (the
+    robust step takes one of each): ``which`` is a float, which Numba does not compile once per
+    value as it does an integer constant."""
+    lo, hi = _sym3_eig(A, which)
+    return lo if which == 0.0 else hi
+
+
+@njit(cache=True)
 def matrix_norm2(M):
     """Spectral norm ``‖M‖₂ = √λ_max(MᵀM)`` of a 3 x 3 matrix."""
     G = carray(stack_f64(9), (3, 3))
     for a in range(3):
         for b in range(3):
             G[a, b] = M[0, a] * M[0, b] + M[1, a] * M[1, b] + M[2, a] * M[2, b]
-    return np.sqrt(max(sym3_eig_max(G), 0.0))
+    return np.sqrt(max(sym3_eig_bound(G, 1.0), 0.0))
 
 
 @njit(cache=True)

@@ -138,7 +138,7 @@ from .attitude import (
     euler_rates,
     inv3,
     matrix_norm2,
-    sym3_eig_min,
+    sym3_eig_bound,
     unit_coriolis_sc,
 )
 from .base import Controller, MissionLike, nominal_values, three_numbers
@@ -398,7 +398,7 @@ def delta_inertia(E_q, inertia, out):
 @njit(cache=True)
 def rho_q_factors_weighted(E_q, dI, Jbar_q, sf, cf, st, ct, qdot, out):
     """:func:`rho_q_factors_sc` with the weights ``dI`` of :func:`delta_inertia` given."""
-    out[0] = (1.0 + E_q) / sym3_eig_min(Jbar_q)
+    out[0] = (1.0 + E_q) / sym3_eig_bound(Jbar_q, 0.0)
     dC = 0.0
     if E_q > 0.0:
         Ck = carray(stack_f64(9), (3, 3))
@@ -741,8 +741,10 @@ def _robust_body_of(static: bool):  # noqa: C901 - the body's branches (below)
     return body
 
 
-_robust_body = _robust_body_of(False)
-_static_body = _robust_body_of(True)
+#: :func:`robust_step`'s arithmetic without its checks (the funnel and adaptive laws fly it);
+#: ``static_robust_body`` the same without the funnel and adaptive blocks (the static laws')
+robust_body = _robust_body_of(False)
+static_robust_body = _robust_body_of(True)
 
 
 @njit(cache=True, inline="always")
@@ -763,21 +765,21 @@ def robust_step(t, y, r, cp, mem, u, e):
     would be written past its end)."""
     _refuse_short(cp, mem)
     # the body takes its arrays borrowed: no atomic reference counts in it (sim.scratch.borrowed)
-    _robust_body(t, borrowed(y), borrowed(r), borrowed(cp), borrowed(mem), borrowed(u),
-                 borrowed(e))
+    robust_body(t, borrowed(y), borrowed(r), borrowed(cp), borrowed(mem), borrowed(u),
+                borrowed(e))
 
 
 @njit(cache=True)
 def static_robust_step(t, y, r, cp, mem, u, e):
     """:func:`robust_step` for a law with fixed bounds and a fixed switching gain (no funnel,
     no adaptation: ``cp``'s ``funnel`` and ``adapt`` flags 0, else ``ValueError``), the same
-    numbers, in a smaller compile: what the static laws fly (:attr:`_RobustLaw.step_fn`)."""
+    numbers, in a smaller compile (:data:`static_robust_body`, what the static laws fly)."""
     _refuse_short(cp, mem)
     if cp[_FUN] != 0.0 or cp[_ADAPT] != 0.0:
         raise ValueError("static_robust_step: cp has the funnel or adapt flag set; "
                          "robust_step flies those laws (blfquad.controllers.robust)")
-    _static_body(t, borrowed(y), borrowed(r), borrowed(cp), borrowed(mem), borrowed(u),
-                 borrowed(e))
+    static_robust_body(t, borrowed(y), borrowed(r), borrowed(cp), borrowed(mem), borrowed(u),
+                       borrowed(e))
 
 
 #: The error bounds' names before 0.2.0 (the thesis's symbols), kept only to say what they became.
@@ -1007,13 +1009,15 @@ class RobustGains:
             cp[_FBETA] = self.funnel_beta
             cp[_FSCHP:_FSCHP + SCHEDULE_SIZE] = (position_schedule or ConstantSchedule()).pack()
             cp[_FSCHQ:_FSCHQ + SCHEDULE_SIZE] = (attitude_schedule or ConstantSchedule()).pack()
-        delta_inertia(cp[_EQ], cp[_JBAR:_JBAR + 3], cp[_DI:_DI + 3])  # derived, per flight
+        # derived, per flight: the same function's Python body (the same IEEE operations, so
+        # the same numbers), which spares a first flight its compile on the critical path
+        delta_inertia.py_func(cp[_EQ], cp[_JBAR:_JBAR + 3], cp[_DI:_DI + 3])
         return cp
 
 
 _TV, _TM = types.float64[::1], types.float64[:, ::1]  # argument types of the helpers
 _TF, _TI, _TB = types.float64, types.int64, types.boolean
-#: The helpers :func:`_robust_body` calls, in the order it first calls them, with the types it
+#: The helpers :func:`robust_body` calls, in the order it first calls them, with the types it
 #: calls them with (``Controller.step_helpers``): about half of the step's first compile, which
 #: a first flight shares between two processes (``tests/test_robust.py`` checks the types).
 STEP_HELPERS = (
@@ -1083,13 +1087,20 @@ class _RobustLaw(Controller):
     @property
     def static(self) -> bool:
         """Fixed bounds and a fixed switching gain (no funnel, no adaptation): the law flies
-        :func:`static_robust_step`, the same numbers as :func:`robust_step` in a smaller
+        :data:`static_robust_body`, the same numbers as :data:`robust_body` in a smaller
         compile."""
         return not self.adaptive and not self.time_varying_bounds
 
     @property
     def step_fn(self):
-        return static_robust_step if self.static else robust_step
+        """The body itself (:data:`static_robust_body` or :data:`robust_body`, by
+        :attr:`static`), without the wrapper :func:`static_robust_step` / :func:`robust_step`
+        puts around it for direct callers: every caller of ``step_fn`` passes this law's own
+        :meth:`params` and :meth:`initial_memory`, which the wrapper's checks are for, and the
+        engine hands its roles borrowed arrays already (the wrapper's other job).  A first
+        flight is spared the wrapper's compile, which links and optimises the body's code once
+        more (issue #29)."""
+        return static_robust_body if self.static else robust_body
 
     @property
     def attitude_error_form(self) -> str:
