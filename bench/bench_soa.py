@@ -17,7 +17,7 @@ rounds, ratios to the reference in the same process):
    at what width, and why it refused the others), the packed zmm / ymm / xmm against scalar
    floating-point instructions in its assembly (static counts: LLVM keeps a scalar copy of each
    vectorised loop), and the largest difference of its final states from the reference's;
-2. blfquad's own plant (``models.quadrotor._quadrotor_deriv_body``: the same Python function
+2. blfquad's own plant (``models.quadrotor.quadrotor_deriv_body``: the same Python function
    compiled inline into the loop over a block's vehicles, on strided views of the block; no
    equation copied) under the same RK4, against ``plant_seconds_per_step``'s code, and the
    experiment that isolates what stops the vectoriser (the body with its turbulence-table lookup
@@ -64,7 +64,7 @@ from bare_loop import (  # noqa: E402
 )
 
 from blfquad.models import quadrotor  # noqa: E402
-from blfquad.models.quadrotor import QuadrotorPlant, _quadrotor_deriv_body  # noqa: E402
+from blfquad.models.quadrotor import QuadrotorPlant, quadrotor_deriv_body  # noqa: E402
 from blfquad.sim import engine  # noqa: E402
 from blfquad.sim.scratch import borrowed  # noqa: E402
 
@@ -161,7 +161,7 @@ def _no_turbulence(t, pp):
 
 
 def _plant_block_deriv(nb, opts, stub_turbulence=False, view="lane"):
-    """blfquad's own derivative over one block: ``_quadrotor_deriv_body`` itself (the same
+    """blfquad's own derivative over one block: ``quadrotor_deriv_body`` itself (the same
     Python function, compiled inline here) called per vehicle on the block's strided views
     (stride ``nb``, a constant), so no equation is copied.
 
@@ -171,7 +171,7 @@ def _plant_block_deriv(nb, opts, stub_turbulence=False, view="lane"):
     turbulence table), wrong on a turbulent one: not a plant.  ``view`` is how each vehicle's
     view is made: ``"lane"`` (:func:`_lane`), or for :func:`view_experiment` ``"slice"``
     (``x[b::nb]``) and ``"borrowed slice"`` (``borrowed(x)[b::nb]``)."""
-    fn = _quadrotor_deriv_body.py_func
+    fn = quadrotor_deriv_body.py_func
     if stub_turbulence:
         fn = FunctionType(fn.__code__, dict(vars(quadrotor), turbulence_at=_no_turbulence),
                           "body_without_turbulence")
@@ -306,12 +306,12 @@ def _aos_plant(X, w, pp, n, dt):
 
 def _aos_plant_numpy():
     """``_plant_rk4``'s code with every function on its path (``rk4_step``, ``quadrotor_deriv``,
-    ``_quadrotor_deriv_body``) recompiled with ``error_model="numpy"`` and nothing else
+    ``quadrotor_deriv_body``) recompiled with ``error_model="numpy"`` and nothing else
     changed (the modules' globals swapped: no copy)."""
     opts = dict(error_model="numpy")
-    body = njit(**opts)(_quadrotor_deriv_body.py_func)
+    body = njit(**opts)(quadrotor_deriv_body.py_func)
     deriv = njit(**opts)(FunctionType(quadrotor.quadrotor_deriv.py_func.__code__,
-                                      dict(vars(quadrotor), _quadrotor_deriv_body=body), "qd"))
+                                      dict(vars(quadrotor), quadrotor_deriv_body=body), "qd"))
     rk4 = njit(**opts)(engine.rk4_step.py_func)
     loop = njit(**opts)(FunctionType(_plant_rk4.py_func.__code__,
                                      dict(vars(bare_loop), rk4_step=rk4, quadrotor_deriv=deriv),
@@ -544,7 +544,7 @@ def main() -> None:
                         fn=_aos_plant_numpy())]
         entries += [soa_entry(mk, False, nb, False, "numpy") for nb in (1, 16, 64)]
         entries += [soa_entry(mk, False, nb, False, "numpy", stub=True) for nb in (1, 16, 64)]
-        r2 = measure("2. blfquad's Pelican plant (models.quadrotor._quadrotor_deriv_body "
+        r2 = measure("2. blfquad's Pelican plant (models.quadrotor.quadrotor_deriv_body "
                      "inlined per vehicle on strided views of the block: no equation copied)",
                      entries, X0, w, pp, args)
         plant = dict(aos=r2[0]["min"])

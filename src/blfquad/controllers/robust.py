@@ -563,7 +563,6 @@ def _robust_body_of(static: bool):  # noqa: C901 - the body's branches (below)
 
     # one compiled function on purpose: split into three it compiled no faster, inlining more
     # helpers made it far slower to compile (docs/compile_time.md, "What did not pay")
-    @njit(cache=True)
     def body(t, y, r, cp, mem, u, e):  # noqa: C901
         mode = int(cp[_MODE])
         R = carray(stack_f64(9), (3, 3))
@@ -738,7 +737,9 @@ def _robust_body_of(static: bool):  # noqa: C901 - the body's branches (below)
                 e[_E_Z2P + i] = z2p[i]
                 e[_E_Z2Q + i] = z2q[i]
 
-    return body
+    # named as the module names it (what the progress lines and the compile profile show)
+    body.__name__ = body.__qualname__ = "static_robust_body" if static else "robust_body"
+    return njit(cache=True)(body)
 
 
 #: :func:`robust_step`'s arithmetic without its checks (the funnel and adaptive laws fly it);

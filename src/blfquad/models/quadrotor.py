@@ -486,12 +486,13 @@ _P, _V, _Q, _W, _RO = L.QX_P0, L.QX_V0, L.QX_Q0, L.QX_W0, L.QX_ROTOR0
 @njit(cache=True)
 def quadrotor_deriv(t, x, w_cmd, pp, out):
     """State derivative of the quadrotor (engine ``deriv`` signature; docs in module header)."""
-    _quadrotor_deriv_body(t, borrowed(x), borrowed(w_cmd), borrowed(pp), borrowed(out))
+    quadrotor_deriv_body(t, borrowed(x), borrowed(w_cmd), borrowed(pp), borrowed(out))
 
 
 @njit(cache=True)
-def _quadrotor_deriv_body(t, x, w_cmd, pp, out):
-    """:func:`quadrotor_deriv` on arrays that are not reference-counted (``sim.scratch``)."""
+def quadrotor_deriv_body(t, x, w_cmd, pp, out):
+    """:func:`quadrotor_deriv`'s arithmetic: the plant's engine role ``deriv``, called on
+    borrowed arrays (``sim.scratch``); :func:`quadrotor_deriv` hands it a caller's own."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_to_rot_scalars(x[_Q], x[_Q + 1], x[_Q + 2],
                                                                       x[_Q + 3])
     wx, wy, wz = x[_W], x[_W + 1], x[_W + 2]
@@ -681,7 +682,10 @@ class QuadrotorPlant(Plant):
 
     @property
     def deriv(self):
-        return quadrotor_deriv
+        """:func:`quadrotor_deriv_body`: the engine hands its roles borrowed arrays already, so
+        the role is the body without :func:`quadrotor_deriv`'s wrapper (whose compile links and
+        optimises the body's code once more, issue #29)."""
+        return quadrotor_deriv_body
 
     @property
     def post_step(self):
