@@ -426,6 +426,6 @@ def test_the_funnel_and_adaptive_laws_fly_the_full_step_and_the_static_one_refus
     u, e = np.zeros(law.n_command), np.zeros(law.n_error)
     y = np.zeros(L.QX_N)
     y[L.QX_Q0] = 1.0
-    with pytest.raises(ValueError, match="funnel or adapt flag"):
-        robust_module.static_robust_step(0.0, y, np.zeros(L.QR_N), law.params(),
-                                         law.initial_memory(), u, e)
+    for static_step in (robust_module.static_robust_step, robust_module.static_robust_body):
+        with pytest.raises(ValueError, match="funnel or adapt flag"):
+            static_step(0.0, y, np.zeros(L.QR_N), law.params(), law.initial_memory(), u, e)

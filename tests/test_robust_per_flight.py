@@ -17,7 +17,9 @@ from blfquad.controllers.robust import (
     command_filter_transition,
     rho_q_factors_sc,
     rho_q_factors_weighted,
+    robust_body,
     robust_step,
+    static_robust_body,
     static_robust_step,
 )
 from blfquad.sim.scratch import borrowed
@@ -98,12 +100,12 @@ def test_the_derived_weights_are_the_ones_rho_q_factors_computes(rng):
 
 def test_a_short_memory_or_parameter_vector_is_refused():
     """Compiled code does not check its indices: a memory from before the records grew would
-    be written past its end, so the step refuses it."""
+    be written past its end, so the step refuses it, and so do the bodies the laws fly."""
     cp = RSBController().params()
     y = np.zeros(L.QX_N)
     y[L.QX_Q0] = 1.0
     r, u, e = np.zeros(L.QR_N), np.zeros(L.QU_N), np.zeros(L.QE_N)
-    for step in (robust_step, static_robust_step):  # the full compile and the static laws'
+    for step in (robust_step, static_robust_step, robust_body, static_robust_body):
         with pytest.raises(ValueError, match="shorter"):
             step(0.0, y, r, cp, np.zeros(ROBUST_MEMORY.n - 5), u, e)
         with pytest.raises(ValueError, match="shorter"):

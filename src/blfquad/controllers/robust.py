@@ -553,6 +553,15 @@ def _advance_filter(mem, wf, zf, dt):
         mem[_M_F + 2 * j + 1] = p10 * e1 + p11 * x2
 
 
+@njit(cache=True, inline="always")
+def _refuse_short(cp, mem):
+    """``ValueError`` for a ``cp`` or ``mem`` shorter than the step reads and writes (compiled
+    code does not check its indices, and a short memory would be written past its end)."""
+    if cp.shape[0] < _NP or mem.shape[0] < _NMEM:
+        raise ValueError("robust_step (and its bodies): cp or mem is shorter than "
+                         "ROBUST_PARAMS.n or ROBUST_MEMORY.n (blfquad.controllers.robust)")
+
+
 def _robust_body_of(static: bool):  # noqa: C901 - the body's branches (below)
     """:func:`robust_step`'s arithmetic, on arrays that are not reference-counted, compiled
     with the funnel and adaptive blocks (``static = False``) or without them (``True``: the
@@ -564,6 +573,11 @@ def _robust_body_of(static: bool):  # noqa: C901 - the body's branches (below)
     # one compiled function on purpose: split into three it compiled no faster, inlining more
     # helpers made it far slower to compile (docs/compile_time.md, "What did not pay")
     def body(t, y, r, cp, mem, u, e):  # noqa: C901
+        _refuse_short(cp, mem)
+        if static and (cp[_FUN] != 0.0 or cp[_ADAPT] != 0.0):
+            raise ValueError("static_robust_step (static_robust_body): cp has the funnel or "
+                             "adapt flag set; robust_step flies those laws "
+                             "(blfquad.controllers.robust)")
         mode = int(cp[_MODE])
         R = carray(stack_f64(9), (3, 3))
         Rd = carray(stack_f64(9), (3, 3))
@@ -742,19 +756,10 @@ def _robust_body_of(static: bool):  # noqa: C901 - the body's branches (below)
     return njit(cache=True)(body)
 
 
-#: :func:`robust_step`'s arithmetic without its checks (the funnel and adaptive laws fly it);
-#: ``static_robust_body`` the same without the funnel and adaptive blocks (the static laws')
+#: :func:`robust_step` on the arrays it is given as they are (the funnel and adaptive laws fly
+#: it; the engine hands them borrowed); ``static_robust_body`` :func:`static_robust_step`'s
 robust_body = _robust_body_of(False)
 static_robust_body = _robust_body_of(True)
-
-
-@njit(cache=True, inline="always")
-def _refuse_short(cp, mem):
-    """``ValueError`` for a ``cp`` or ``mem`` shorter than the step reads and writes (compiled
-    code does not check its indices, and a short memory would be written past its end)."""
-    if cp.shape[0] < _NP or mem.shape[0] < _NMEM:
-        raise ValueError("robust_step, static_robust_step: cp or mem is shorter than "
-                         "ROBUST_PARAMS.n or ROBUST_MEMORY.n (blfquad.controllers.robust)")
 
 
 @njit(cache=True)
@@ -764,7 +769,6 @@ def robust_step(t, y, r, cp, mem, u, e):
     ``cp`` must hold at least ``ROBUST_PARAMS.n`` and ``mem`` ``ROBUST_MEMORY.n`` numbers
     (``ValueError`` otherwise: compiled code does not check its indices, and a short memory
     would be written past its end)."""
-    _refuse_short(cp, mem)
     # the body takes its arrays borrowed: no atomic reference counts in it (sim.scratch.borrowed)
     robust_body(t, borrowed(y), borrowed(r), borrowed(cp), borrowed(mem), borrowed(u),
                 borrowed(e))
@@ -775,10 +779,6 @@ def static_robust_step(t, y, r, cp, mem, u, e):
     """:func:`robust_step` for a law with fixed bounds and a fixed switching gain (no funnel,
     no adaptation: ``cp``'s ``funnel`` and ``adapt`` flags 0, else ``ValueError``), the same
     numbers, in a smaller compile (:data:`static_robust_body`, what the static laws fly)."""
-    _refuse_short(cp, mem)
-    if cp[_FUN] != 0.0 or cp[_ADAPT] != 0.0:
-        raise ValueError("static_robust_step: cp has the funnel or adapt flag set; "
-                         "robust_step flies those laws (blfquad.controllers.robust)")
     static_robust_body(t, borrowed(y), borrowed(r), borrowed(cp), borrowed(mem), borrowed(u),
                        borrowed(e))
 
@@ -1095,12 +1095,10 @@ class _RobustLaw(Controller):
     @property
     def step_fn(self):
         """The body itself (:data:`static_robust_body` or :data:`robust_body`, by
-        :attr:`static`), without the wrapper :func:`static_robust_step` / :func:`robust_step`
-        puts around it for direct callers: every caller of ``step_fn`` passes this law's own
-        :meth:`params` and :meth:`initial_memory`, which the wrapper's checks are for, and the
-        engine hands its roles borrowed arrays already (the wrapper's other job).  A first
-        flight is spared the wrapper's compile, which links and optimises the body's code once
-        more (issue #29)."""
+        :attr:`static`; it checks ``cp`` and ``mem`` as :func:`robust_step` does), without the
+        wrapper that hands a direct caller's arrays to it borrowed: the engine hands its roles
+        borrowed arrays already, and a first flight is spared the wrapper's compile, which links
+        and optimises the body's code once more (issue #29)."""
         return static_robust_body if self.static else robust_body
 
     @property
