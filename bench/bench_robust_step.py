@@ -5,9 +5,10 @@ random tilts, rates and position errors, a circle reference, ``t`` advancing 1 m
 
 * ``robust_step`` (the RSB with a 10 % uncertainty, thesis ρ form: every term runs; the
   RSB flies it as ``static_robust_body``, the same law compiled without the funnel and adaptive
-  blocks and without the checks of its wrapper ``static_robust_step``; the full compile and the
-  wrapper are timed beside it), each called as the engine calls a role (on borrowed arrays,
-  ``sim.scratch.borrowed``), and ``geometric_step`` (the reference of the ratios) called as the
+  blocks; the full compile and ``static_robust_step``, the wrapper that hands a direct caller's
+  arrays to it borrowed, are timed beside it), each called as the engine calls a role (on
+  borrowed arrays, ``sim.scratch.borrowed``), and ``geometric_step`` (the reference of the
+  ratios) called as the
   issue timed it, on reference-counted arrays (as flown, on borrowed arrays, it is timed too:
   about 37 % of that here),
 * each helper ``robust_step`` calls, alone, on the inputs it sees there (rotation and Euler
@@ -342,7 +343,7 @@ def main() -> None:
     variants = {
         "robust_step (RSB)": rsb,
         "  robust_step, full compile": full,
-        "  static_robust_step (its checks)": wrapper,
+        "  static_robust_step (its wrapper)": wrapper,
         "geometric_step": geometric,
         "  geometric_step, as flown (borrowed)": geometric_flown,
         "robust_step, E_q = 0 (no ΔC norms)": ablated(E_q=0.0),
