@@ -8,9 +8,8 @@ random tilts, rates and position errors, a circle reference, ``t`` advancing 1 m
   blocks; the full compile and ``static_robust_step``, the wrapper that hands a direct caller's
   arrays to it borrowed, are timed beside it), each called as the engine calls a role (on
   borrowed arrays, ``sim.scratch.borrowed``), and ``geometric_step`` (the reference of the
-  ratios) called as the
-  issue timed it, on reference-counted arrays (as flown, on borrowed arrays, it is timed too:
-  about 37 % of that here),
+  ratios) called as the issue timed it, on reference-counted arrays (as flown, on borrowed
+  arrays, it is timed too: about 37 % of that here),
 * each helper ``robust_step`` calls, alone, on the inputs it sees there (rotation and Euler
   angles, the ρ_q factors and their eigen-solves, the command-filter transition, the attitude
   error and its rate, ``W`` and its inverse, the desired attitude, the attitude model),
