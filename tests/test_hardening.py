@@ -342,6 +342,36 @@ def test_ctrl_c_anywhere_in_main_is_exit_130_one_line(capsys, monkeypatch):
     assert code == 130 and len(err.strip().splitlines()) == 1, err
 
 
+def test_ctrl_c_that_a_library_wraps_in_its_own_error_is_still_exit_130(capsys, monkeypatch):
+    """A library that catches the KeyboardInterrupt and raises an error of its own (pydantic
+    building a schema while the command imports: a SchemaError) still ends the command as an
+    interrupt; the same error without a Ctrl-C is not swallowed."""
+    import os
+    import signal
+
+    from blfquad import cli
+
+    def wrapped():
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(10**6):  # the handler runs between two of these bytecodes
+                pass
+        except KeyboardInterrupt as e:
+            raise RuntimeError("SchemaError: ... KeyboardInterrupt") from e
+
+    monkeypatch.setattr(cli, "build_parser", wrapped)
+    code, err = _cli(capsys, "list")
+    assert code == 130 and err.strip().splitlines() == ["interrupted (Ctrl-C)"], err
+
+    def fails():
+        raise RuntimeError("a real error")
+
+    monkeypatch.setattr(cli, "build_parser", fails)
+    with pytest.raises(RuntimeError, match="a real error"):
+        cli.main(["list"])
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back
+
+
 def test_ctrl_c_while_writing_the_summary_is_exit_130(capsys, monkeypatch, finished, tmp_path):
     from blfquad.campaigns import summary
 

@@ -569,14 +569,37 @@ def main(argv: Sequence[str] | None = None) -> int:
     import signal
 
     _one_blas_thread()
+    # Ctrl-C raises KeyboardInterrupt as Python's own handler does, and is remembered: a library
+    # that turns it into an error of its own (pydantic building a schema while the command
+    # imports wraps it in a SchemaError) still ends the command as an interrupt
+    hits: list[int] = []
+
+    def on_sigint(signum, frame):
+        hits.append(signum)
+        raise KeyboardInterrupt
+
+    ours = _in_main_thread() and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    if ours:
+        signal.signal(signal.SIGINT, on_sigint)
     try:
         code = _main(argv)
+    except Exception:
+        if not hits:
+            raise
+        code = _interrupted()
     except KeyboardInterrupt:
-        code = EXIT_INTERRUPTED
-        print("interrupted (Ctrl-C)", file=sys.stderr)
+        code = _interrupted()
+    finally:
+        if ours:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
     if argv is None and _in_main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     return code
+
+
+def _interrupted() -> int:
+    print("interrupted (Ctrl-C)", file=sys.stderr)
+    return EXIT_INTERRUPTED
 
 
 def _one_blas_thread() -> None:
