@@ -1,7 +1,7 @@
 """Robust position + attitude co-design for quadrotors: RSB (BLF, thesis ch. 3) and its SMC twin.
 
-One law, :func:`robust_step`, implements the thesis's controller (compiled a second time
-without the funnel and adaptive blocks as :func:`static_robust_step`, what the static laws
+One law, :func:`robust_step`, implements the thesis's controller (its body compiled a second
+time without the funnel and adaptive blocks, :data:`static_robust_body`, what the static laws
 fly); the sliding-mode baseline is the same law without the barrier term, so the comparison
 isolates exactly what the barrier adds (the thesis compares them "for parity" with the same
 sliding surfaces), and the nominal laws (:class:`BLFNominalController`,
@@ -1034,7 +1034,7 @@ STEP_HELPERS = (
     (rho_q_factors_weighted, (_TF, _TV, _TM, _TF, _TF, _TF, _TF, _TV, _TV)),
     (rho_q_bound, (_TI, _TF, _TF, _TF, _TF, _TF, _TF)),
 )
-#: Those :func:`static_robust_step` calls (not the funnel's and the adaptive gain's).
+#: Those :data:`static_robust_body` calls (not the funnel's and the adaptive gain's).
 STATIC_STEP_HELPERS = tuple(h for h in STEP_HELPERS
                             if h[0] not in (schedule_eval, _adapted_rho, _track_range))
 
