@@ -118,3 +118,84 @@ def test_the_engines_spawned_compile_gets_the_child_environment(monkeypatch):
     engine._spawn_child(["claims", "--"], False)
     assert seen["BLFQUAD_BACKGROUND"] == "0"
     assert all(seen[k] == str(max(1, B.cores() // 2)) for k in B.BLAS_THREADS)
+
+
+def _blas_threads() -> list[int]:
+    from threadpoolctl import threadpool_info
+
+    return [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
+
+
+@pytest.fixture
+def two_blas_threads():
+    """Every BLAS pool of this process at two threads for the test (whatever this machine's
+    default), so a pool at one thread is told apart from one left alone."""
+    import scipy.linalg  # noqa: F401 - scipy's own pool, loaded before the sizes are taken
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=2, user_api="blas"):
+        before = _blas_threads()
+        if not before or min(before) < 2:
+            pytest.skip(f"no BLAS pool here that can be sized to two threads ({before})")
+        yield before
+
+
+def test_one_blas_thread_sizes_every_pool_one_and_the_last_block_restores_them(two_blas_threads):
+    with B.one_blas_thread():
+        assert set(_blas_threads()) == {1}
+        with B.one_blas_thread():
+            assert set(_blas_threads()) == {1}
+        assert set(_blas_threads()) == {1}  # the inner block's end leaves the outer's limit
+    assert _blas_threads() == two_blas_threads
+
+    @B.one_blas_thread()
+    def solve():
+        return _blas_threads()
+
+    assert set(solve()) == {1}
+    assert _blas_threads() == two_blas_threads
+    with pytest.raises(ZeroDivisionError), B.one_blas_thread():
+        1 / 0
+    assert _blas_threads() == two_blas_threads
+
+
+def test_one_blas_thread_blocks_in_two_threads_share_the_limit(two_blas_threads):
+    import threading
+
+    inside, leave, seen = threading.Event(), threading.Event(), []
+
+    def other():
+        with B.one_blas_thread():
+            inside.set()
+            leave.wait(10)
+            seen.append(_blas_threads())
+
+    t = threading.Thread(target=other)
+    t.start()
+    inside.wait(10)
+    with B.one_blas_thread():  # opened and closed while the other thread's block is open
+        pass
+    leave.set()
+    t.join(10)
+    assert seen and set(seen[0]) == {1}
+    assert _blas_threads() == two_blas_threads
+
+
+def test_the_design_rule_runs_with_one_blas_thread(two_blas_threads, monkeypatch):
+    from blfquad.controllers import design as D
+    from blfquad.controllers.robust import RobustGains
+
+    seen, outside = [], []
+
+    def expm(M):  # the sizes at the first call; every call inside a block
+        if not seen:
+            seen.append(_blas_threads())
+        if B._BLAS_SCOPES[0] == 0:
+            outside.append(M)
+        return real(M)
+
+    real = D.expm
+    monkeypatch.setattr(D, "expm", expm)
+    D.design("pelican", [1.3], 1.345, (0.02, 0.02, 0.04), 500, base_gains=RobustGains())
+    assert seen and set(seen[0]) == {1} and not outside
+    assert _blas_threads() == two_blas_threads

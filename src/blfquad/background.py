@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import threading
 from collections.abc import Iterator, Mapping
 
 
@@ -60,6 +61,40 @@ def children_environment(processes: int) -> Iterator[None]:
     finally:
         for k in added:
             os.environ.pop(k, None)
+
+
+_BLAS_LOCK = threading.Lock()
+_BLAS_SCOPES: list = [0, None]  # open one_blas_thread blocks, and the first one's limiter
+
+
+@contextlib.contextmanager
+def one_blas_thread() -> Iterator[None]:
+    """While the block runs, every BLAS library of this process (numpy's and scipy's OpenBLAS
+    each have their own pool) uses one thread; the sizes they had are restored when the last open
+    block ends (nested blocks, and blocks open in other threads, share the first one's limit:
+    the sizes are the process's).  Also a decorator: ``@one_blas_thread()``.
+
+    For our small linear algebra, the design rule's 4×4 to 6×6 matrix exponentials, solves and
+    eigenvalues (:mod:`blfquad.controllers.design`): there a pool's second thread only spins
+    beside the first.  Designing the pipe mission from Python (``bench/bench_design_blas.py``,
+    this 2-core machine) took twice the CPU with the default pools (1.59 against 0.80 s), and
+    with the other core busy twice as long (1.73 against 0.83 s).  The command line sizes its
+    own process's pools before numpy loads (``cli._one_blas_thread``); this is for the Python
+    API, whose caller owns the environment."""
+    from threadpoolctl import threadpool_limits
+
+    with _BLAS_LOCK:
+        if _BLAS_SCOPES[0] == 0:
+            _BLAS_SCOPES[1] = threadpool_limits(limits=1, user_api="blas")
+        _BLAS_SCOPES[0] += 1
+    try:
+        yield
+    finally:
+        with _BLAS_LOCK:
+            _BLAS_SCOPES[0] -= 1
+            if _BLAS_SCOPES[0] == 0:
+                _BLAS_SCOPES[1].restore_original_limits()
+                _BLAS_SCOPES[1] = None
 
 
 #: Set to ``0`` in the environment, nothing runs beside the main process (no engine compiled in

@@ -74,6 +74,7 @@ from scipy.linalg import expm
 from scipy.optimize import brentq
 
 from .._cache import is_cached
+from ..background import one_blas_thread
 from ..models.quadrotor import GRAVITY, QuadrotorConfig, load_vehicle
 from .robust import (
     MODE_FULL_STATE,
@@ -606,6 +607,7 @@ class Boundary:
     note: str = ""
 
 
+@one_blas_thread()
 def loop_gain_boundary(vehicle, gains: RobustGains, mode, mass: float, control_rate: int,
                        sensor_rate: int | None = None, latency: float = 0.0,
                        motor_scale: float = 1.0, inertia=None, robust: bool = True,
@@ -657,6 +659,7 @@ def loop_gain_boundary(vehicle, gains: RobustGains, mode, mass: float, control_r
                     worst_axis(unstable))
 
 
+@one_blas_thread()
 def gain_margin(vehicle, gains: RobustGains, mode, mass: float, control_rate: int,
                 sensor_rate: int | None = None, latency: float = 0.0, motor_scale: float = 1.0,
                 axis: str = "pitch", inertia=None, robust: bool = True, kmax: float = 100.0,
@@ -787,6 +790,7 @@ class BandwidthDesign:
     lambda2_z: float | None = None
 
 
+@one_blas_thread()
 def bandwidth_gains(vehicle, gains: RobustGains, mode, masses, control_rate: int,
                     sensor_rate: int | None = None, latency: float = 0.0,
                     margin: float = DEFAULT_MARGIN, motor_scale: float = 1.0, inertias=None,
@@ -965,6 +969,7 @@ def _inner_step(g: RobustGains, inner_gm, margin: float, robust: bool, notes: li
     return g, scaled_out
 
 
+@one_blas_thread()  # small matrices: a second BLAS thread only spins
 def design(vehicle, masses, nominal_mass: float, nominal_inertia, control_rate: int,
            sensor_rate: int | None = None, latency: float = 0.0,
            base_gains: RobustGains | None = None, mode="rsb", margin: float = DEFAULT_MARGIN,
@@ -1270,6 +1275,7 @@ class NoiseResponse:
     rate: np.ndarray
 
 
+@one_blas_thread()
 def noise_response(model: LoopModel, control_rate: int,
                    noise: OnboardNoise | StateNoise) -> NoiseResponse:
     """Covariance of the barriered errors of ``model`` (its ``E`` rows, as the law computes them
@@ -1939,6 +1945,7 @@ def z_candidates(gains: RobustGains) -> tuple[np.ndarray, np.ndarray]:
     return a.ravel(), b.ravel()
 
 
+@one_blas_thread()
 def design_payload_z(vehicle, gains: RobustGains, mode, transitions, control_rate: int,
                      sensor_rate: int | None = None, latency: float = 0.0,
                      margin: float = DEFAULT_MARGIN, margin_z: float = DEFAULT_Z_MARGIN,

@@ -20,6 +20,7 @@ import numpy as np
 # the loop model's verdict lives in analysis (the pre-flight check uses it); re-exported here
 from ..analysis.loop import MODE_NAMES, mission_fast, mission_payload_transitions, mission_timing
 from ..atomic import atomic_write_text
+from ..background import one_blas_thread
 from ..controllers import registry
 from ..controllers.design import DEFAULT_MARGIN, DesignResult, design
 from ..controllers.robust import RobustLaw
@@ -327,6 +328,7 @@ def noise_rows(mission, gains, mode: str, masses, duration: float | None = None)
     return rows
 
 
+@one_blas_thread()  # one scope for the design and the noise rows
 def design_mission(mission, controllers=None, margin: float = DEFAULT_MARGIN,
                    motor_scale: float = 1.0, payload_scale=None, com_offset=None,
                    wind_speed: float | None = None,
