@@ -154,8 +154,8 @@ def test_one_blas_thread_sizes_every_pool_one_and_the_last_block_restores_them(t
 
     assert set(solve()) == {1}
     assert _blas_threads() == two_blas_threads
-    with pytest.raises(ZeroDivisionError), B.one_blas_thread():
-        1 / 0
+    with pytest.raises(ArithmeticError), B.one_blas_thread():  # an error leaves the block
+        raise ArithmeticError
     assert _blas_threads() == two_blas_threads
 
 
@@ -190,7 +190,7 @@ def test_the_design_rule_runs_with_one_blas_thread(two_blas_threads, monkeypatch
     def expm(M):  # the sizes at the first call; every call inside a block
         if not seen:
             seen.append(_blas_threads())
-        if B._BLAS_SCOPES[0] == 0:
+        if B._BLAS["open"] == 0:
             outside.append(M)
         return real(M)
 

@@ -64,7 +64,9 @@ def children_environment(processes: int) -> Iterator[None]:
 
 
 _BLAS_LOCK = threading.Lock()
-_BLAS_SCOPES: list = [0, None]  # open one_blas_thread blocks, and the first one's limiter
+#: the open one_blas_thread blocks, the first one's limiter, and threadpoolctl's view of this
+#: process's BLAS libraries (a scan of the loaded libraries, 5 ms: taken once, at the first block)
+_BLAS: dict = {"open": 0, "limiter": None, "controller": None}
 
 
 @contextlib.contextmanager
@@ -72,7 +74,9 @@ def one_blas_thread() -> Iterator[None]:
     """While the block runs, every BLAS library of this process (numpy's and scipy's OpenBLAS
     each have their own pool) uses one thread; the sizes they had are restored when the last open
     block ends (nested blocks, and blocks open in other threads, share the first one's limit:
-    the sizes are the process's).  Also a decorator: ``@one_blas_thread()``.
+    the sizes are the process's).  Also a decorator: ``@one_blas_thread()``.  The libraries are
+    those loaded when the first block of the process opened (the design rule's module loads
+    scipy's).
 
     For our small linear algebra, the design rule's 4×4 to 6×6 matrix exponentials, solves and
     eigenvalues (:mod:`blfquad.controllers.design`): there a pool's second thread only spins
@@ -81,20 +85,22 @@ def one_blas_thread() -> Iterator[None]:
     with the other core busy twice as long (1.73 against 0.83 s).  The command line sizes its
     own process's pools before numpy loads (``cli._one_blas_thread``); this is for the Python
     API, whose caller owns the environment."""
-    from threadpoolctl import threadpool_limits
-
     with _BLAS_LOCK:
-        if _BLAS_SCOPES[0] == 0:
-            _BLAS_SCOPES[1] = threadpool_limits(limits=1, user_api="blas")
-        _BLAS_SCOPES[0] += 1
+        if _BLAS["open"] == 0:
+            if _BLAS["controller"] is None:
+                from threadpoolctl import ThreadpoolController
+
+                _BLAS["controller"] = ThreadpoolController()
+            _BLAS["limiter"] = _BLAS["controller"].limit(limits=1, user_api="blas")
+        _BLAS["open"] += 1
     try:
         yield
     finally:
         with _BLAS_LOCK:
-            _BLAS_SCOPES[0] -= 1
-            if _BLAS_SCOPES[0] == 0:
-                _BLAS_SCOPES[1].restore_original_limits()
-                _BLAS_SCOPES[1] = None
+            _BLAS["open"] -= 1
+            if _BLAS["open"] == 0:
+                _BLAS["limiter"].restore_original_limits()
+                _BLAS["limiter"] = None
 
 
 #: Set to ``0`` in the environment, nothing runs beside the main process (no engine compiled in
