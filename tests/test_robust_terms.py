@@ -14,8 +14,6 @@ from blfquad.controllers.attitude import (
     matrix_norm2,
     sym3_eig_bound,
     sym3_eig_extremes,
-    sym3_eig_max,
-    sym3_eig_min,
 )
 from blfquad.controllers.robust import (
     BLFNominalController,
@@ -145,12 +143,12 @@ def test_closed_form_symmetric_eigenvalues_and_spectral_norm(rng):
 
 def test_one_compile_of_either_eigen_extreme_gives_the_same_numbers(rng):
     """``sym3_eig_bound`` (what the robust step calls, one compile for λ_min and λ_max) is
-    ``sym3_eig_min`` / ``sym3_eig_max`` to the bit, on random, diagonal and zero matrices."""
+    ``sym3_eig_extremes``'s λ_min / λ_max to the bit, on random, diagonal and zero matrices."""
     mats = [A + A.T for A in rng.normal(size=(200, 3, 3))]
     mats += [np.diag(rng.uniform(0.01, 0.05, 3)), np.zeros((3, 3)), np.diag([0.02, 0.02, 0.04])]
     for S in mats:
-        assert sym3_eig_bound(S, 0.0) == sym3_eig_min(S) == sym3_eig_extremes(S)[0]
-        assert sym3_eig_bound(S, 1.0) == sym3_eig_max(S) == sym3_eig_extremes(S)[1]
+        assert sym3_eig_bound(S, 0.0) == sym3_eig_extremes(S)[0]
+        assert sym3_eig_bound(S, 1.0) == sym3_eig_extremes(S)[1]
 
 
 def test_rho_form_is_validated_and_packed():

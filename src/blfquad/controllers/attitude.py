@@ -171,23 +171,11 @@ def sym3_eig_extremes(A):
 
 
 @njit(cache=True)
-def sym3_eig_min(A):
-    """λ_min of :func:`sym3_eig_extremes` alone."""
-    return _sym3_eig(A, 0)[0]
-
-
-@njit(cache=True)
-def sym3_eig_max(A):
-    """λ_max of :func:`sym3_eig_extremes` alone."""
-    return _sym3_eig(A, 1)[1]
-
-
-@njit(cache=True)
 def sym3_eig_bound(A, which):
     """λ_min (``which = 0.0``) or λ_max (``1.0``) of :func:`sym3_eig_extremes` alone, the same
-    number as :func:`sym3_eig_min` / :func:`sym3_eig_max`, in one compile that serves both (the
-    robust step takes one of each): ``which`` is a float, which Numba does not compile once per
-    value as it does an integer constant."""
+    number, one cosine fewer, in one compile that serves both (the robust step takes one of
+    each): ``which`` is a float, which Numba does not compile once per value as it does an
+    integer constant."""
     lo, hi = _sym3_eig(A, which)
     return lo if which == 0.0 else hi
 

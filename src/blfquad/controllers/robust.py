@@ -757,7 +757,8 @@ def _robust_body_of(static: bool):  # noqa: C901 - the body's branches (below)
 
 
 #: :func:`robust_step` on the arrays it is given as they are (the funnel and adaptive laws fly
-#: it; the engine hands them borrowed); ``static_robust_body`` :func:`static_robust_step`'s
+#: it; the engine hands them borrowed); ``static_robust_body`` is :func:`static_robust_step`'s,
+#: which the static laws fly
 robust_body = _robust_body_of(False)
 static_robust_body = _robust_body_of(True)
 
