@@ -4,7 +4,10 @@ Prints, from one run of this script (process CPU time and wall time; 2 cores sha
 
 * vehicle-steps per second (1 kHz RK4 physics) of B Pelicans under the geometric controller
   at 100 Hz control (crazyflow's set-up) and at 1 kHz, recording at 100 Hz, through
-  ``simulate_batch`` (one call of the compiled batch kernel, ``prange`` over vehicles);
+  ``simulate_batch``: its default, one call of the block kernel (``run_blocks``: the plant
+  integrated across structure-of-arrays blocks of vehicles, ``prange`` over blocks), and with
+  ``blocks=False`` the batch kernel that flies one vehicle at a time (``run_batch``); the two
+  kernels' recordings are checked equal bit for bit;
 * the same runs flown one engine call each on a thread pool (the path before the kernel);
 * the ratio to the bare reference RK4 loop (``bare_loop.py``) times the cores: the machine's
   limit for this plant; and the cost of blfquad's own plant under the engine's RK4 with nothing
@@ -35,6 +38,8 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
 from bare_loop import bare_seconds_per_step, plant_seconds_per_step  # noqa: E402
+
+from blfquad.layout import SOA_BLOCK  # noqa: E402
 
 
 def _runs(n: int, duration: float, control_rate: int | None):
@@ -85,18 +90,29 @@ def main() -> None:
     print(f"blfquad's Pelican plant under the engine's RK4 alone (direct calls, nothing else): "
           f"{plant_step * 1e6:.3f} us/step = {plant_step / bare:.2f}x the bare loop -> at most "
           f"{1 / plant_step:.3g} vehicle-steps per CPU-second for any flight of this plant")
-    simulate_batch(_runs(2, 0.01, 100))  # load the kernels from the cache
+    for blocks in (True, False):  # load the kernels from the cache
+        simulate_batch(_runs(2, 0.01, 100), blocks=blocks)
     ours: dict[str, float] = {}
+    aos: dict[str, float] = {}
     for control in (100, None):
         runs = _runs(B, D, control)
-        res, cpu, wall = _timed(lambda runs=runs: simulate_batch(runs))
-        if control == 100:  # crazyflow's set-up
-            ours = dict(wall=steps / wall, cpu=steps / cpu)
-        assert all(o.ok for o in res.outcomes), res.outcomes[0]
         print(f"\nB = {B}, {D:g} s, 1 kHz physics, control {control or 1000} Hz, record 100 Hz")
-        print(f"  batch kernel (simulate_batch): {steps / wall:.3g} vehicle-steps/s wall, "
-              f"{steps / cpu:.3g} per CPU-second ({wall:.2f} s wall, {cpu:.2f} s CPU; "
-              f"{steps / wall / limit:.0%} of the limit)")
+        first = None
+        for blocks, label in ((None, f"structure-of-arrays blocks of {SOA_BLOCK} "
+                                      f"(simulate_batch's default, run_blocks)"),
+                              (False, "one vehicle at a time (blocks=False, run_batch)")):
+            res, cpu, wall = _timed(lambda runs=runs, b=blocks: simulate_batch(runs, blocks=b))
+            assert all(o.ok for o in res.outcomes), res.outcomes[0]
+            if first is None:
+                first = res
+            else:  # the two kernels' recordings, bit for bit
+                assert np.array_equal(first.x, res.x) and np.array_equal(first.u, res.u)
+            if control == 100:  # crazyflow's set-up
+                (ours if blocks is None else aos).update(wall=steps / wall, cpu=steps / cpu)
+            print(f"  {label}: {steps / wall:.3g} vehicle-steps/s wall, {steps / cpu:.3g} per "
+                  f"CPU-second ({wall:.2f} s wall, {cpu:.2f} s CPU; {steps / wall / limit:.0%} "
+                  f"of the limit)")
+        print("  the two kernels' recorded states and commands: bit-identical")
         preps = [prepare(RunSpec(**kw)) for kw in runs]
         _, cpu1, wall1 = _timed(lambda preps=preps: _fly(preps, None))
         print(f"  one engine call per run, thread pool (engine only, no set-up): "
@@ -125,9 +141,9 @@ def main() -> None:
               f"(compile excluded: {cf['compile']:.1f} s)")
         print(f"  blfquad / crazyflow, same B, physics and control rates: "
               f"{ours['wall'] / cf['wall']:.2f}x wall, "
-              f"{ours['cpu'] / cf['cpu']:.2f}x per CPU-second "
-              f"(target >= 5x per CPU-second; the plant's RK4 alone would be "
-              f"{1 / plant_step / cf['cpu']:.2f}x)")
+              f"{ours['cpu'] / cf['cpu']:.2f}x per CPU-second (target >= 5x per CPU-second); "
+              f"one vehicle at a time {aos['cpu'] / cf['cpu']:.2f}x per CPU-second, and its "
+              f"plant's RK4 alone would be {1 / plant_step / cf['cpu']:.2f}x")
     if importlib.util.find_spec("rotorpy") is None or importlib.util.find_spec("torch") is None:
         print("\nRotorPy's batched simulator needs rotorpy and torch: comparison skipped.  "
               "To compare: bench/bench_rotorpy_batch.py says how to make a peer environment")

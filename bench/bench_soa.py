@@ -27,7 +27,8 @@ rounds, ratios to the reference in the same process):
    its per-CPU-second figure moves with the load) if it is importable, and the verdict on the
    >= 5x target with its reason.
 
-No production SoA kernel is built; about 5 minutes, most of it compiling part 2's kernels.
+This is the experiment that led to the production block kernel (``sim.engine.run_blocks``,
+``bench_batch.py`` times it); about 5 minutes, most of it compiling part 2's kernels.
 
 Usage: ``python bench/bench_soa.py [--vehicles 1000] [--steps 1000] [--repeats 5]
 [--duration 10] [--no-batch] [--no-crazyflow]``; crazyflow is timed only in an interpreter that
@@ -50,9 +51,7 @@ os.environ.setdefault("SCIPY_ARRAY_API", "1")
 
 import llvmlite.binding as llvm  # noqa: E402
 import numpy as np  # noqa: E402
-from numba import njit, types  # noqa: E402
-from numba.core import cgutils  # noqa: E402
-from numba.extending import intrinsic  # noqa: E402
+from numba import njit  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
 import bare_loop  # noqa: E402
@@ -66,7 +65,7 @@ from bare_loop import (  # noqa: E402
 from blfquad.models import quadrotor  # noqa: E402
 from blfquad.models.quadrotor import QuadrotorPlant, quadrotor_deriv_body  # noqa: E402
 from blfquad.sim import engine  # noqa: E402
-from blfquad.sim.scratch import borrowed  # noqa: E402
+from blfquad.sim.scratch import borrowed, lane  # noqa: E402
 
 NX = 17  # the bare plant's and blfquad's quadrotor state (layout.QX_N)
 DT = 1e-3
@@ -122,38 +121,6 @@ def _bare_block_deriv(nb, opts):
     return deriv
 
 
-@intrinsic
-def _lane(typingctx, a, b, nb, n):
-    """Vehicle ``b`` of a flat SoA block ``a`` (component ``i`` at ``i * nb + b``): the
-    ``n``-float strided view ``a[b::nb]`` without an owner (``sim.scratch.borrowed``'s rule: it
-    must not outlive the call) and without the slice's bounds arithmetic.
-
-    Why: with ``a[b::nb]`` LLVM refuses the loop over the vehicles even with the turbulence
-    lookup stubbed, "call instruction cannot be vectorized" (Numba's reference counts of each
-    view, ``NRT_incref``/``NRT_decref``), and with ``borrowed(a)[b::nb]`` still, without a
-    reason; with this view the same loop vectorises (:func:`view_experiment` prints it)."""
-    if not (isinstance(a, types.Array) and a.ndim == 1):
-        return None
-    view = types.Array(a.dtype, 1, "A")
-
-    def codegen(context, builder, sig, args):
-        src = context.make_array(sig.args[0])(context, builder, value=args[0])
-        out = context.make_array(view)(context, builder)
-        _, lane, step, rows = args
-        itemsize = context.get_constant(types.intp, context.get_abi_sizeof(
-            context.get_data_type(a.dtype)))
-        out.data = builder.gep(src.data, [lane])
-        out.shape = cgutils.pack_array(builder, [rows])
-        out.strides = cgutils.pack_array(builder, [builder.mul(step, itemsize)])
-        out.nitems = rows
-        out.itemsize = itemsize
-        out.meminfo = cgutils.get_null_value(out.meminfo.type)
-        out.parent = cgutils.get_null_value(out.parent.type)
-        return out._getvalue()
-
-    return view(a, types.intp, types.intp, types.intp), codegen
-
-
 @njit(inline="always")
 def _no_turbulence(t, pp):
     """Stand-in for ``models.turbulence.turbulence_at`` in the isolating experiment only."""
@@ -169,7 +136,7 @@ def _plant_block_deriv(nb, opts, stub_turbulence=False, view="lane"):
     (``turbulence_at``, behind ``if pp[QP_TURB_START] != 0``) replaced by zeros: the experiment
     that isolates what stops the vectoriser.  Bit-identical on these flights (they have no
     turbulence table), wrong on a turbulent one: not a plant.  ``view`` is how each vehicle's
-    view is made: ``"lane"`` (:func:`_lane`), or for :func:`view_experiment` ``"slice"``
+    view is made: ``"lane"`` (``sim.scratch.lane``), or for :func:`view_experiment` ``"slice"``
     (``x[b::nb]``) and ``"borrowed slice"`` (``borrowed(x)[b::nb]``)."""
     fn = quadrotor_deriv_body.py_func
     if stub_turbulence:
@@ -182,7 +149,7 @@ def _plant_block_deriv(nb, opts, stub_turbulence=False, view="lane"):
         def deriv(t, x, w, p, out):
             pb = borrowed(p)
             for b in range(nb):
-                body(t, _lane(x, b, nb, NX), _lane(w, b, nb, 4), pb, _lane(out, b, nb, NX))
+                body(t, lane(x, b, nb, NX), lane(w, b, nb, 4), pb, lane(out, b, nb, NX))
     elif view == "slice":
         @njit(inline="always", **opts)
         def deriv(t, x, w, p, out):

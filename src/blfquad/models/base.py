@@ -46,6 +46,19 @@ class Plant(ABC):
     def post_step(self):
         """Compiled projection applied after each step, ``post_step(x, pp)``."""
 
+    @property
+    def block_deriv(self):
+        """:attr:`deriv` over a structure-of-arrays block of ``layout.SOA_BLOCK`` vehicles, bit
+        for bit (``deriv``'s signature on flat blocks: component ``i`` of vehicle ``b`` at
+        ``i * SOA_BLOCK + b``); the batch kernel ``sim.engine.run_blocks`` integrates with it.
+        None (the default): the plant's batches fly one vehicle at a time."""
+        return None
+
+    @property
+    def block_post_step(self):
+        """:attr:`post_step` over a block, as :attr:`block_deriv` (None when that is None)."""
+        return None
+
     @abstractmethod
     def pack(self, config: Any) -> np.ndarray:
         """Parameter vector, shape (P,), of a configuration of this plant."""

@@ -44,14 +44,14 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from numba import njit
+from numba import carray, njit
 from pydantic import Field, field_validator, model_validator
 
 from .. import layout as L
 from ..config import ConfigError, StrictModel, load_toml
 from ..constants import GRAVITY
 from ..rotations import quat_to_rot_scalars
-from ..sim.scratch import borrowed
+from ..sim.scratch import borrowed, lane, stack_f64
 from .base import Plant
 from .rotors import ALLOCATIONS
 from .turbulence import turbulence_at
@@ -493,6 +493,30 @@ def quadrotor_deriv(t, x, w_cmd, pp, out):
 def quadrotor_deriv_body(t, x, w_cmd, pp, out):
     """:func:`quadrotor_deriv`'s arithmetic: the plant's engine role ``deriv``, called on
     borrowed arrays (``sim.scratch``); :func:`quadrotor_deriv` hands it a caller's own."""
+    wnx, wny, wnz = quadrotor_wind(t, pp)
+    quadrotor_deriv_in_wind(x, w_cmd, pp, out, wnx, wny, wnz)
+
+
+@njit(cache=True, inline="always")
+def quadrotor_wind(t, pp):
+    """The wind at ``t`` (s), world frame m/s: the mean wind plus the turbulence table's value
+    at ``t`` when the parameter vector carries one (models.turbulence)."""
+    wnx = pp[L.QP_WIND0]
+    wny = pp[L.QP_WIND0 + 1]
+    wnz = pp[L.QP_WIND0 + 2]
+    if pp[L.QP_TURB_START] != 0.0:
+        tbx, tby, tbz = turbulence_at(t, pp)
+        wnx += tbx
+        wny += tby
+        wnz += tbz
+    return wnx, wny, wnz
+
+
+@njit(cache=True, inline="always")
+def quadrotor_deriv_in_wind(x, w_cmd, pp, out, wnx, wny, wnz):
+    """The state derivative in the wind ``(wnx, wny, wnz)`` (world frame, m/s): everything of
+    :func:`quadrotor_deriv_body` but the wind's lookup, apart so that a loop over a block's
+    lanes (:func:`quadrotor_block_deriv`) has no table index that depends on ``t``."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_to_rot_scalars(x[_Q], x[_Q + 1], x[_Q + 2],
                                                                       x[_Q + 3])
     wx, wy, wz = x[_W], x[_W + 1], x[_W + 2]
@@ -502,16 +526,7 @@ def quadrotor_deriv_body(t, x, w_cmd, pp, out):
     km = pp[L.QP_KM]
     cd = pp[L.QP_ROTOR_DRAG]
     cr = pp[L.QP_ROLL_MOMENT]
-    # airspeed of O in body axes; the wind is the mean wind plus the turbulence table's value
-    # at t when the parameter vector carries one (models.turbulence)
-    wnx = pp[L.QP_WIND0]
-    wny = pp[L.QP_WIND0 + 1]
-    wnz = pp[L.QP_WIND0 + 2]
-    if pp[L.QP_TURB_START] != 0.0:
-        tbx, tby, tbz = turbulence_at(t, pp)
-        wnx += tbx
-        wny += tby
-        wnz += tbz
+    # airspeed of O in body axes
     ax = x[_V] - wnx
     ay = x[_V + 1] - wny
     az = x[_V + 2] - wnz
@@ -636,7 +651,7 @@ def quadrotor_deriv_body(t, x, w_cmd, pp, out):
     out[_W + 2] = dwz
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def quadrotor_post_step(x, pp):
     """Renormalise the quaternion and keep it in the ``w >= 0`` hemisphere."""
     n = np.sqrt(x[_Q] * x[_Q] + x[_Q + 1] * x[_Q + 1] + x[_Q + 2] * x[_Q + 2]
@@ -644,6 +659,49 @@ def quadrotor_post_step(x, pp):
     s = 1.0 / n if x[_Q] >= 0.0 else -1.0 / n
     for i in range(_Q, _Q + 4):
         x[i] *= s
+
+
+# --- the same over a structure-of-arrays block (sim.blocks) ----------------------------------
+_NB = L.SOA_BLOCK
+_WIND_N = 3 * L.SOA_BLOCK
+
+
+# error_model="numpy": Python's model tests every division for a zero divisor, and those early
+# exits stop LLVM's vectoriser ("early exit loop"); the divisors (mass, time constants, the
+# quaternion's norm) are nonzero in a valid plant, where the two models' results are the same.
+@njit(cache=True, error_model="numpy")
+def quadrotor_block_deriv(t, x, w_cmd, pp, out):
+    """:func:`quadrotor_deriv_body` for every lane of a block (``layout.SOA_BLOCK`` lanes:
+    ``x``, ``out`` (17 nb,), ``w_cmd`` (4 nb,), ``pp`` (P nb,)), bit for bit: the same
+    equations, compiled over lanes.  The winds come first: the mean winds, and only in a block
+    where a lane carries a turbulence table :func:`quadrotor_wind` lane by lane (its table
+    index depends on ``t``, which stops LLVM's vectoriser: docs/batch.md); the loop over lanes
+    then runs eight lanes per AVX-512 instruction."""
+    nb = _NB
+    npp = pp.shape[0] // nb
+    wind = carray(stack_f64(_WIND_N), (3, nb))
+    turbulent = 0.0
+    for b in range(nb):
+        wind[0, b] = pp[L.QP_WIND0 * nb + b]
+        wind[1, b] = pp[(L.QP_WIND0 + 1) * nb + b]
+        wind[2, b] = pp[(L.QP_WIND0 + 2) * nb + b]
+        turbulent += abs(pp[L.QP_TURB_START * nb + b])
+    if turbulent != 0.0:
+        for b in range(nb):
+            wind[0, b], wind[1, b], wind[2, b] = quadrotor_wind(t, lane(pp, b, nb, npp))
+    for b in range(nb):
+        quadrotor_deriv_in_wind(lane(x, b, nb, L.QX_N), lane(w_cmd, b, nb, 4),
+                                lane(pp, b, nb, npp), lane(out, b, nb, L.QX_N), wind[0, b],
+                                wind[1, b], wind[2, b])
+
+
+@njit(cache=True, error_model="numpy")
+def quadrotor_block_post_step(x, pp):
+    """:func:`quadrotor_post_step` for every lane of a block (as :func:`quadrotor_block_deriv`)."""
+    nb = _NB
+    npp = pp.shape[0] // nb
+    for b in range(nb):
+        quadrotor_post_step(lane(x, b, nb, L.QX_N), lane(pp, b, nb, npp))
 
 
 class QuadrotorPlant(Plant):
@@ -690,6 +748,14 @@ class QuadrotorPlant(Plant):
     @property
     def post_step(self):
         return quadrotor_post_step
+
+    @property
+    def block_deriv(self):
+        return quadrotor_block_deriv
+
+    @property
+    def block_post_step(self):
+        return quadrotor_block_post_step
 
     def pack(self, config: QuadrotorConfig) -> np.ndarray:
         return pack_quadrotor(config)

@@ -88,6 +88,7 @@ from numba.core.typing.typeof import typeof_impl
 
 from .._cache import is_cached
 from ..background import ENV, child_environment, idle_core
+from ..layout import SOA_BLOCK
 from .engage import ENGAGE_CAPTURE, ENGAGE_FLY, ENGAGE_JUDGE, ENGAGE_WORK_N
 from .scratch import borrowed
 
@@ -744,6 +745,7 @@ def compiled_loop():
 _BACKGROUND: subprocess.Popen | _Forked | None = None
 _CLAIMS: str | None = None  # the folder where the two processes claim the shared roles
 _LOADED = False  # compiled_loop() has run in this process
+_FOUND_CACHED: set[bool] = set()  # compile_in_background's `batch` values found in the cache
 _BACKGROUND_SCRIPT = ("import sys\n"
                       "from blfquad.sim import engine as E\n"
                       "E._child_work(sys.argv[1:], {batch})\n")
@@ -858,12 +860,15 @@ def compile_in_background(batch: bool = False, roles=(), helpers=()) -> None:
         The law's step helpers (:attr:`~blfquad.controllers.base.Controller.step_helpers`).
     """
     global _BACKGROUND, _CLAIMS
-    if (_BACKGROUND is not None or _LOADED
+    if (_BACKGROUND is not None or _LOADED or batch in _FOUND_CACHED
             or multiprocessing.parent_process() is not None or not idle_core()):
         return
     # the index file Numba writes beside the compiled engine (if that cannot be told, nothing
-    # is started and the engine compiles here as before)
+    # is started and the engine compiles here as before); once found, not looked for again
+    # (the look costs 0.5 ms, and a batch's runs each pass here: 37 ns of a 1000-run batch's
+    # vehicle-step before)
     if is_cached(njit(cache=True, nogil=True)(run_batch if batch else run_loop)) is not False:
+        _FOUND_CACHED.add(batch)
         return
     names = [n for n in (_role_name(fn, role) for fn, role in roles) if n is not None]
     first = [n for n in (_helper_name(fn, args) for fn, args in helpers) if n is not None]
@@ -1084,6 +1089,230 @@ def compiled_batch():
     global _LOOP
     _LOOP = compiled_loop()
     return njit(RUN_BATCH_SIG, cache=True, nogil=True, parallel=True)(run_batch)
+
+
+# --- the block kernel: the same runs, their plant integrated across a block of vehicles ------
+BlockRoles = _record(
+    "BlockRoles", "The plant's roles over a structure-of-arrays block of ``layout.SOA_BLOCK`` "
+    "vehicles (``Plant.block_deriv``, ``Plant.block_post_step``): the signatures of ``deriv`` "
+    "and ``post_step`` on flat blocks, component ``i`` of vehicle ``b`` at ``i * SOA_BLOCK + b``.",
+    deriv=(FunctionType(DERIV_SIG), "state derivative of every vehicle of a block"),
+    post_step=(FunctionType(POST_STEP_SIG), "projection after each step, every vehicle"),
+)
+#: The compiled signature of :func:`run_blocks`: :data:`RUN_BATCH_SIG` and the block roles.
+RUN_BLOCKS_SIG = types.void(*RUN_BATCH_SIG.args, BlockRoles.numba_type)
+NB = SOA_BLOCK
+
+
+def run_blocks(timing, plant, sensor, control, world, out, written, roles):
+    """:func:`run_batch`'s runs with their plant integrated ``layout.SOA_BLOCK`` vehicles at a
+    time: ``prange`` over blocks, each :func:`fly_block`.  Bit-identical to :func:`run_batch`
+    (``tests/test_blocks.py``); only for runs without events (no step is split)."""
+    for c in prange((written.shape[0] + NB - 1) // NB):
+        fly_block(c * NB, timing, plant, sensor, control, world, out, written, roles)
+
+
+@njit(cache=True)
+def fly_block(first, timing, plant, sensor, control, world, out, written,  # noqa: C901
+              roles):  # run_loop's step lane by lane, its helpers in its order
+    """Fly runs ``first`` to ``first + SOA_BLOCK - 1`` (those that exist) in lockstep.
+
+    The plant's state and parameters are one structure-of-arrays block (component ``i`` of
+    lane ``b`` at ``i * NB + b``) that ``block_deriv`` / ``block_post`` integrate for every lane
+    at once, through :func:`rk4_step` as :func:`run_loop`'s.  Everything else is
+    :func:`run_loop`'s, lane by lane, on a contiguous copy of each lane's state, with the
+    same helpers in the same order: a lane that ends keeps being integrated (its results are no
+    longer read).  Lanes past the batch's last run copy its start and are never read.
+    """
+    nb = NB
+    t0, dt, n_steps = timing.t0, timing.dt, timing.n_steps
+    ctrl_every, sens_every, rec_every = timing.ctrl_every, timing.sens_every, timing.rec_every
+    nx, npp, nin = plant.x0.shape[1], plant.params.shape[1], plant.n_input
+    actuate, sense, ref_fn, ctrl_step = plant.actuate, sensor.sense, control.ref, control.step
+    noise_ends_run, stop_on_violation = sensor.noise_ends_run, control.stop_on_violation
+    engage_step, world_fn, stop_on_collision = control.engage_step, world.check, \
+        world.stop_on_collision
+    block_deriv, block_post = roles.deriv, roles.post_step
+    engaged = control.engage.shape[1] > 0
+    n_tab = control.lower_steps.shape[1]
+    # the batch's arrays, read once (run_loop's reason); a row of a borrowed array is a view
+    # without an owner, so indexing it per lane costs no reference count.  The lanes' own
+    # arrays (xs, ys, ...) are borrowed where they are used, never into a variable of their
+    # own: Numba frees an array after its variable's last use, and a view kept beyond it
+    # would outlive its memory (sim.scratch's rule)
+    x0s, pps, aps = borrowed(plant.x0), borrowed(plant.params), borrowed(plant.actuator_params)
+    sps, noises = borrowed(sensor.params), borrowed(sensor.noise)
+    rps, cps, mems = borrowed(control.ref_params), borrowed(control.params), \
+        borrowed(control.memory)
+    los, his = borrowed(control.lower), borrowed(control.upper)
+    lo_tabs, hi_tabs, eps = borrowed(control.lower_steps), borrowed(control.upper_steps), \
+        borrowed(control.engage)
+    wps, lims, lmax = borrowed(world.params), borrowed(world.limit_slices), \
+        borrowed(world.limit_max)
+    T_recs, X_recs, R_recs, U_recs, E_recs = borrowed(out.t), borrowed(out.x), \
+        borrowed(out.r), borrowed(out.u), borrowed(out.e)
+    viols, peaks, sats = borrowed(out.viol_steps), borrowed(out.peak_ratio), borrowed(out.sat)
+    clears, infos = borrowed(out.clearance), borrowed(out.info)
+    x_ends, x_contacts = borrowed(out.x_end), borrowed(out.x_contact)
+    lanes = min(nb, written.shape[0] - first)
+    nr = out.r.shape[2]
+    nr_rec = nr if out.r.shape[1] > 0 else 0
+    ne, nu, n_noise = control.n_error, control.n_command, sensor.noise.shape[1]
+    # per lane: run_loop's locals, one row each
+    xs = np.empty((nb, nx))
+    ys = np.zeros((nb, sensor.ny))
+    rs = np.zeros((nb, nr))
+    us = np.zeros((nb, nu))
+    es = np.zeros((nb, ne))
+    u_ins = np.zeros((nb, nin))
+    r_flys = np.zeros((nb, nr))
+    works = np.zeros((nb, ENGAGE_WORK_N))
+    lo_l = np.empty((nb, ne))
+    hi_l = np.empty((nb, ne))
+    lmax2 = np.empty((nb, lmax.shape[1]))
+    rec = np.zeros(nb, np.int64)
+    alive = np.zeros(nb, np.bool_)
+    finite = np.zeros(nb)
+    zero_noise = np.zeros(sensor.noise.shape[2])
+    X = np.empty(nx * nb)
+    P = np.empty(npp * nb)
+    U = np.zeros(nin * nb)
+    k1, k2, k3, k4, xt = (np.empty(nx * nb), np.empty(nx * nb), np.empty(nx * nb),
+                          np.empty(nx * nb), np.empty(nx * nb))
+    for b in range(nb):
+        i = first + min(b, lanes - 1)
+        alive[b] = b < lanes
+        for j in range(nx):
+            X[j * nb + b] = x0s[i, j]
+            xs[b, j] = x0s[i, j]
+        for j in range(npp):
+            P[j * nb + b] = pps[i, j]
+        for j in range(ne):
+            lo_l[b, j] = los[i, j]
+            hi_l[b, j] = his[i, j]
+        for j in range(lmax.shape[1]):
+            lmax2[b, j] = lmax[i, j] * lmax[i, j]
+        if b < lanes:
+            _start_info(infos[i], n_steps)
+    n_ctrl = 0
+    n_sense = 0
+    to_sense = to_ctrl = to_rec = 0
+    n_alive = lanes
+    for k in range(n_steps + 1):
+        t = t0 + k * dt
+        for b in range(lanes):
+            if alive[b]:
+                i = first + b
+                x = borrowed(xs)[b]
+                code = world_fn(t, x, wps[i], clears[i])
+                over = _envelope_row(x, lims[i], lmax2[b])
+                if (code != WORLD_FREE or over >= 0) and _ends_at_contact(
+                        k, x, code, over, clears[i], infos[i], x_contacts[i], stop_on_collision):
+                    alive[b] = _lane_ends(x, x_ends[i], rec[b], written, i)
+                    n_alive -= 1
+        if to_sense == 0:
+            to_sense = sens_every
+            for b in range(lanes):
+                if alive[b]:
+                    i = first + b
+                    x, y = borrowed(xs)[b], borrowed(ys)[b]
+                    if n_sense < n_noise:
+                        sense(t, x, sps[i], noises[i, n_sense], y)
+                    elif noise_ends_run:
+                        infos[i, INFO_STATUS] = NOISE_EXHAUSTED
+                        infos[i, INFO_STEP] = k
+                        alive[b] = _lane_ends(x, x_ends[i], rec[b], written, i)
+                        n_alive -= 1
+                    else:
+                        sense(t, x, sps[i], borrowed(zero_noise), y)
+            n_sense += 1
+        to_sense -= 1
+        if to_ctrl == 0:
+            to_ctrl = ctrl_every
+            for b in range(lanes):
+                if not alive[b]:
+                    continue
+                i = first + b
+                y, r, u, e = borrowed(ys)[b], borrowed(rs)[b], borrowed(us)[b], borrowed(es)[b]
+                lo, hi, r_fly, work = borrowed(lo_l)[b], borrowed(hi_l)[b], \
+                    borrowed(r_flys)[b], borrowed(works)[b]
+                ref_fn(t, rps[i], r)
+                if engaged:
+                    engage_step(ENGAGE_CAPTURE if n_ctrl == 0 else ENGAGE_FLY, t, y, r, eps[i],
+                                work, r_fly, e, lo, hi)
+                    ctrl_step(t, y, r_fly, cps[i], mems[i], u, e)
+                else:
+                    ctrl_step(t, y, r, cps[i], mems[i], u, e)
+                if n_tab > 0:
+                    _funnel_bounds(n_ctrl, lo_tabs[i], hi_tabs[i], lo, hi)
+                own = engage_step(ENGAGE_JUDGE, t, y, r, eps[i], work, r_fly, e, lo,
+                                  hi) if engaged else -1
+                violated = _judge_errors(e, lo, hi, own, peaks[i], viols[i])
+                ends = violated >= 0 and _book_violation(k, violated, e, infos[i], E_recs[i],
+                                                         stop_on_violation)
+                if not ends and not _all_finite(u):
+                    infos[i, INFO_STATUS] = COMMAND_NOT_FINITE
+                    infos[i, INFO_STEP] = k
+                    ends = True
+                if ends:
+                    alive[b] = _lane_ends(borrowed(xs)[b], x_ends[i], rec[b], written, i)
+                    n_alive -= 1
+                    continue
+                actuate(u, aps[i], borrowed(u_ins)[b], sats[i])
+                for j in range(nin):
+                    U[j * nb + b] = u_ins[b, j]
+            n_ctrl += 1
+        to_ctrl -= 1
+        if to_rec == 0:
+            to_rec = rec_every
+            for b in range(lanes):
+                if alive[b]:
+                    i = first + b
+                    _record_row(rec[b], t, xs[b], rs[b], us[b], es[b], T_recs[i], X_recs[i],
+                                R_recs[i], U_recs[i], E_recs[i], nr_rec)
+                    rec[b] += 1
+        to_rec -= 1
+        if k == n_steps or n_alive == 0:
+            break
+        t_end = t0 + (k + 1) * dt  # run_loop's step: from t to t_end, h = t_end - t
+        rk4_step(block_deriv, t, t_end - t, borrowed(X), borrowed(U), borrowed(P), borrowed(k1),
+                 borrowed(k2), borrowed(k3), borrowed(k4), borrowed(xt))
+        block_post(borrowed(X), borrowed(P))
+        # _all_finite's sum of x * 0 (0 for a finite state, else NaN), lane by lane: one
+        # accumulator per lane, a loop LLVM vectorises, where each lane's own sum is a chain
+        for b in range(nb):
+            finite[b] = 0.0
+        for j in range(nx):
+            for b in range(nb):
+                finite[b] += X[j * nb + b] * 0.0
+        for b in range(lanes):
+            if alive[b]:
+                for j in range(nx):
+                    xs[b, j] = X[j * nb + b]
+                if finite[b] != 0.0:
+                    i = first + b
+                    infos[i, INFO_STATUS] = DIVERGED
+                    infos[i, INFO_STEP] = k + 1
+                    alive[b] = _lane_ends(xs[b], x_ends[i], rec[b], written, i)
+                    n_alive -= 1
+    for b in range(lanes):
+        if alive[b]:
+            _lane_ends(xs[b], x_ends[first + b], rec[b], written, first + b)
+
+
+@njit(cache=True, inline="always")
+def _lane_ends(x, x_end, rec, written, i):
+    """Run ``i``'s end: its last state and its rows written, as :func:`run_loop` returns them;
+    False (the lane is no longer alive)."""
+    _copy_into(x_end, x)
+    written[i] = rec
+    return False
+
+
+@functools.cache
+def compiled_blocks():
+    """The compiled :func:`run_blocks` (parallel, cached on disk like the engine)."""
+    return njit(RUN_BLOCKS_SIG, cache=True, nogil=True, parallel=True)(run_blocks)
 
 
 _ROLE_CHECKED: set = set()  # (function, role) pairs already compiled for their role

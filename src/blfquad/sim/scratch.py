@@ -1,4 +1,5 @@
-"""Scratch arrays on the stack for compiled code: no heap allocation in the hot loop.
+"""Scratch arrays on the stack, and views without owners, for compiled code: no heap
+allocation or reference count in the hot loop.
 
 ``carray(stack_f64(9), (3, 3))`` inside an ``njit`` function is a (3, 3) float64 array whose
 storage is reserved in that function's own stack frame (one ``alloca`` in its entry block, per
@@ -79,3 +80,43 @@ else:
             return out._getvalue()
 
         return a(a), codegen
+
+
+if TYPE_CHECKING:
+
+    def lane(a: Any, b: int, nb: int, n: int) -> Any:
+        """Lane ``b`` of a structure-of-arrays block ``a`` as an ``n``-float strided view."""
+
+else:
+
+    @intrinsic
+    def lane(typingctx, a, b, nb, n):
+        """Lane ``b`` of a flat structure-of-arrays block ``a`` (component ``i`` of lane ``b``
+        at ``i * nb + b``): the ``n``-float strided view ``a[b::nb]`` without an owner
+        (:func:`borrowed`'s rule: it must not outlive the call) and without the slice's bounds
+        arithmetic.
+
+        Why not ``a[b::nb]``: LLVM does not vectorise a loop over lanes that makes slices, for
+        Numba's reference count of each view ("call instruction cannot be vectorized"), nor
+        ``borrowed(a)[b::nb]`` (``bench/bench_soa.py`` prints its remarks); this view it does.
+        """
+        if not (isinstance(a, types.Array) and a.ndim == 1):
+            return None
+        view = types.Array(a.dtype, 1, "A")
+
+        def codegen(context, builder, sig, args):
+            src = context.make_array(sig.args[0])(context, builder, value=args[0])
+            out = context.make_array(view)(context, builder)
+            _, at, step, rows = args
+            itemsize = context.get_constant(types.intp, context.get_abi_sizeof(
+                context.get_data_type(a.dtype)))
+            out.data = builder.gep(src.data, [at])
+            out.shape = cgutils.pack_array(builder, [rows])
+            out.strides = cgutils.pack_array(builder, [builder.mul(step, itemsize)])
+            out.nitems = rows
+            out.itemsize = itemsize
+            out.meminfo = cgutils.get_null_value(out.meminfo.type)
+            out.parent = cgutils.get_null_value(out.parent.type)
+            return out._getvalue()
+
+        return view(a, types.intp, types.intp, types.intp), codegen

@@ -1076,32 +1076,77 @@ def _stack_for_kernel(runs: list[Run]) -> tuple[tuple, list[Run]] | None:
     return (first[0], *out), mine
 
 
-def _fly_kernel(runs: list[Run], workers: int | None) -> tuple[list[Run], list[int]] | None:
-    """Fly the runs in one call of the parallel batch kernel: the runs as flown (reading the
-    stacked arrays) and the rows each wrote; None if they cannot share it."""
+def _fly_kernel(runs: list[Run], workers: int | None,
+                blocks: bool | None = None) -> tuple[list[Run], list[int]] | None:
+    """Fly the runs in one call of a parallel batch kernel (:func:`_block_roles` says which):
+    the runs as flown (reading the stacked arrays) and the rows each wrote; None if they cannot
+    share one."""
     stacked = _stack_for_kernel(runs)
     if stacked is None:
+        if blocks:
+            raise ValueError("blocks=True: these runs cannot share one batch kernel (their "
+                             "functions, scalars or array shapes differ)")
         return None
     args, flown = stacked
+    roles = _block_roles(runs, blocks)
     import numba
 
     written = np.zeros(len(runs), np.int64)
     with _KERNEL_LOCK, _watched(flown):  # one batch kernel at a time: it uses every core, and
-        _run_kernel(numba, args, written, workers)  # Numba's workqueue allows no concurrent one
+        # Numba's workqueue allows no concurrent one
+        _run_kernel(numba, args, written, workers, roles)
     return flown, written.tolist()
 
 
 _KERNEL_LOCK = threading.Lock()
 
 
-def _run_kernel(numba, args, written, workers) -> None:
+def _block_roles(runs: list[Run], blocks: bool | None) -> tuple | None:
+    """The plant's block roles when the runs fly as structure-of-arrays blocks
+    (:func:`~blfquad.sim.engine.run_blocks`), None when one vehicle at a time
+    (:func:`~blfquad.sim.engine.run_batch`; the results are the same bit for bit).
+
+    ``blocks`` None: blocks when the runs can (a plant with block roles, no events: the block
+    kernel splits no step) and fill at least one block (``layout.SOA_BLOCK`` runs: a smaller
+    batch would mostly fly padding); True: blocks whenever they can, else a ValueError; False:
+    never."""
+    if blocks is False:
+        return None
+    plant = runs[0].spec.plant
+    why = ("its plant has no block roles (Plant.block_deriv)" if plant.block_deriv is None
+           else "a run has events (the block kernel splits no step)"
+           if any(r.plant.event_times.shape[0] for r in runs) else None)
+    if why is not None:
+        if blocks:
+            raise ValueError(f"blocks=True: these runs cannot fly as blocks: {why}")
+        return None
+    if blocks is None and len(runs) < L.SOA_BLOCK:
+        return None
+    return E.BlockRoles(deriv=E.role_address(plant.block_deriv, "deriv"),
+                        post_step=E.role_address(plant.block_post_step, "post_step"))
+
+
+def _run_kernel(numba, args, written, workers, block_roles=None) -> None:
     before = numba.get_num_threads()
     most = int(getattr(numba.config, "NUMBA_NUM_THREADS"))  # noqa: B009 (set at run time)
     numba.set_num_threads(max(1, min(workers or most, most)))
     try:
-        E.compiled_batch()(*args, written)
+        if block_roles is None:
+            E.compiled_batch()(*args, written)
+        else:
+            E.compiled_blocks()(*args, written, block_roles)
     finally:
         numba.set_num_threads(before)
+
+
+def _kernel_takes(runs: list[Run], blocks: bool | None) -> bool:
+    """Whether the runs go to a batch kernel: more than one (or ``blocks=True``), and no
+    Python-level controller (:func:`_any_python`; ``blocks=True`` with one is a ValueError)."""
+    if _any_python(runs):
+        if blocks:
+            raise ValueError("blocks=True: a Python-level controller cannot fly in a block")
+        return False
+    return len(runs) > 1 or bool(blocks)
 
 
 def _any_python(runs: list[Run]) -> bool:
@@ -1110,11 +1155,12 @@ def _any_python(runs: list[Run]) -> bool:
     return any(r.python_step is not None for r in runs)
 
 
-def _fly_all(runs: list[Run], workers: int | None) -> tuple[list[Run], list[int]]:
+def _fly_all(runs: list[Run], workers: int | None,
+             blocks: bool | None = None) -> tuple[list[Run], list[int]]:
     """Runs of one set-up (same functions, scalars and shapes) in one call of the parallel
     batch kernel, others one engine call each on a thread pool; then the runs that outlived
     the first part of their noise again.  Returns the runs as flown and the rows each wrote."""
-    flown = _fly_kernel(runs, workers) if len(runs) > 1 and not _any_python(runs) else None
+    flown = _fly_kernel(runs, workers, blocks) if _kernel_takes(runs, blocks) else None
     if flown is not None:
         runs, written = flown
     else:
@@ -1124,7 +1170,7 @@ def _fly_all(runs: list[Run], workers: int | None) -> tuple[list[Run], list[int]
 
 
 def simulate_many(runs: Sequence[RunSpec | Mapping[str, Any]], *,
-                  workers: int | None = None) -> list[SimResult]:
+                  workers: int | None = None, blocks: bool | None = None) -> list[SimResult]:
     """Fly many runs through the same compiled engine on several threads.
 
     Parameters
@@ -1135,30 +1181,37 @@ def simulate_many(runs: Sequence[RunSpec | Mapping[str, Any]], *,
         in anything, including their controllers' error layouts.
     workers : int, optional
         Threads (the engine releases the GIL); default: the machine's cores.
+    blocks : bool, optional
+        Whether runs of one set-up integrate their plant as structure-of-arrays blocks of
+        ``layout.SOA_BLOCK`` vehicles (:func:`~blfquad.sim.engine.run_blocks`: SIMD across
+        vehicles; the results are the same bit for bit).  Default: when they can (a plant with
+        block roles, no events) and fill a block; True: whenever they can, else a ValueError
+        that says why not; False: one vehicle at a time.
 
     Returns
     -------
     list of SimResult
         In the order of ``runs``; identical to running each through :func:`simulate`.  Runs of
-        one set-up fly in one call of the batch kernel (:func:`~blfquad.sim.engine.run_batch`,
-        ``prange`` over runs); their recordings are views of one stacked array per field.
+        one set-up fly in one call of a batch kernel (:func:`~blfquad.sim.engine.run_batch`,
+        ``prange`` over runs, or ``run_blocks``, over blocks); their recordings are views of one
+        stacked array per field.
     """
     specs = [RunSpec.of(r) for r in runs]
     if specs:
         _, shared, helpers = _role_functions(specs[0])
         E.compile_in_background(batch=len(specs) > 1, roles=shared, helpers=helpers)
-    flown, written = _fly_all(_prepare_all(specs), workers)
+    flown, written = _fly_all(_prepare_all(specs), workers, blocks)
     return [_finish(r, n) for r, n in zip(flown, written)]
 
 
 def simulate_batch(runs: Sequence[RunSpec | Mapping[str, Any]], *,
-                   workers: int | None = None) -> BatchResult:
+                   workers: int | None = None, blocks: bool | None = None) -> BatchResult:
     """Fly many runs of the same set-up (same array layouts) and stack them.
 
-    Like :func:`simulate_many` (``runs`` as there), but returns a :class:`BatchResult` with
-    arrays shaped ``(B, N, ...)`` (even for B = 1).  The recording is stored once: the engine
-    writes into the batch's arrays and each run's :class:`SimResult` (``BatchResult.runs``)
-    holds views of its rows; rows after a run's end are NaN.
+    Like :func:`simulate_many` (``runs``, ``workers`` and ``blocks`` as there), but returns a
+    :class:`BatchResult` with arrays shaped ``(B, N, ...)`` (even for B = 1).  The recording is
+    stored once: the engine writes into the batch's arrays and each run's :class:`SimResult`
+    (``BatchResult.runs``) holds views of its rows; rows after a run's end are NaN.
     """
     specs = [RunSpec.of(r) for r in runs]
     if not specs:
@@ -1168,11 +1221,13 @@ def simulate_batch(runs: Sequence[RunSpec | Mapping[str, Any]], *,
     prepared = _prepare_all(specs)
     shapes = {tuple(getattr(r.buffers, k).shape for k in _REC_FIELDS) for r in prepared}
     if len(shapes) > 1:  # runs of different lengths or layouts: fly them apart and pad (copies)
+        if blocks:
+            raise ValueError("blocks=True: these runs cannot fly as blocks: their lengths or "
+                             "layouts differ")
         written = _fly(prepared, workers)
         _fly_rest(prepared, written, workers)
         return BatchResult.stack([_finish(r, n) for r, n in zip(prepared, written)])
-    flown = (_fly_kernel(prepared, workers) if len(prepared) > 1 and not _any_python(prepared)
-             else None)
+    flown = _fly_kernel(prepared, workers, blocks) if _kernel_takes(prepared, blocks) else None
     if flown is not None:
         prepared, written = flown
     else:  # one engine call per run, writing into stacked arrays

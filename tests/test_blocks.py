@@ -1,0 +1,171 @@
+"""The block kernel (engine.run_blocks: the plant integrated across structure-of-arrays blocks of
+vehicles) flies every run bit for bit as the one-vehicle kernel (run_batch) and simulate() do."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_array_equal
+
+from blfquad import layout as L
+from blfquad.controllers.geometric import GeometricController
+from blfquad.controllers.robust import RSBController, RSBFunnelController
+from blfquad.models import quadrotor as Q
+from blfquad.models.quadrotor import Payload, QuadrotorPlant
+from blfquad.models.turbulence import Dryden, append_turbulence, turbulence_rng
+from blfquad.references.quadrotor import CircleReference
+from blfquad.references.schedules import ExponentialSchedule
+from blfquad.scenarios.world import Box, Ground, World
+from blfquad.sensors.state import QuadrotorSensor
+from blfquad.sim import engine as E
+from blfquad.sim.engage import Engage
+from blfquad.sim.result import OutcomeKind
+from blfquad.sim.simulate import Event, simulate, simulate_batch
+
+NB = L.SOA_BLOCK
+REF = CircleReference(center=(0, 0, 1.5), radius=1.0, angular_rate=0.6)
+
+
+def _soa(rows: np.ndarray) -> np.ndarray:
+    """(NB, m) rows -> one flat block, component i of lane b at i * NB + b."""
+    return np.ascontiguousarray(rows.T).ravel()
+
+
+def _plants(pelican, rng, n):
+    """n Pelicans that differ: payload mass and offset, mean wind, a weak and a stuck rotor."""
+    out = []
+    for i in range(n):
+        cfg = pelican.config.with_payload(Payload(rng.uniform(0.0, 0.3),
+                                                  com=tuple(rng.uniform(-0.03, 0.03, 3)),
+                                                  name="box"))
+        cfg = cfg.with_wind(tuple(rng.uniform(-3, 3, 3)))
+        if i % 5 == 1:
+            cfg = cfg.with_rotor_efficiency(i % 4, 0.8)
+        if i % 11 == 3:
+            cfg = cfg.with_rotor_stuck(i % 4, 300.0)
+        out.append(QuadrotorPlant(cfg))
+    return out
+
+
+def _assert_same(runs, **batch_kw):
+    """Fly ``runs`` as blocks, one vehicle at a time and one by one; all three bit-identical."""
+    blocks = simulate_batch(runs, blocks=True, **batch_kw)
+    one_at_a_time = simulate_batch(runs, blocks=False, **batch_kw)
+    for field in ("x", "u", "e", "time_outside", "peak_ratio"):
+        assert_array_equal(getattr(blocks, field), getattr(one_at_a_time, field))
+    assert blocks.outcomes == one_at_a_time.outcomes
+    for b in (0, len(runs) - 1):  # one run from each end (the last one in a padded block)
+        one = simulate(**runs[b])
+        res = blocks.runs[b]
+        for field in ("t", "x", "r", "u", "e", "time_outside", "peak_ratio"):
+            assert_array_equal(getattr(res, field), getattr(one, field))
+        assert res.outcome == one.outcome and res.saturation == one.saturation
+        assert res.clearance == one.clearance
+    return blocks
+
+
+def test_the_block_derivative_is_the_plants_lane_by_lane(pelican, rng):
+    """quadrotor_block_deriv and quadrotor_block_post_step against the scalar body, to the bit,
+    on a block of differing vehicles in random states, some with a turbulence table."""
+    plants = _plants(pelican, rng, NB)
+    X = np.stack([p.hover_state(rng.uniform(-1, 1, 3)) for p in plants])
+    X += rng.normal(0.0, 0.2, X.shape)
+    W = rng.uniform(200.0, 800.0, (NB, 4))
+    for turbulent in (False, True):
+        P = np.stack([p.params() for p in plants])
+        if turbulent:  # a table on every other lane (the others' start index 0: none)
+            d = Dryden.of_intensity("moderate", altitude=2.0, airspeed=3.0)
+            P = np.stack([append_turbulence(P[b], d.table(turbulence_rng(b), 2.0), d.rate,
+                                            0.0) for b in range(NB)])
+            P[1::2, L.QP_TURB_START] = 0.0
+        ref = np.empty_like(X)
+        for b in range(NB):
+            Q.quadrotor_deriv(0.37, X[b].copy(), W[b].copy(), P[b].copy(), ref[b])
+        out = np.empty(X.size)
+        Q.quadrotor_block_deriv(0.37, _soa(X), _soa(W), _soa(P), out)
+        assert_array_equal(out.reshape(-1, NB).T, ref)
+        if turbulent:  # the tables were used: the turbulent lanes differ from their mean wind
+            calm = P.copy()
+            calm[:, L.QP_TURB_START] = 0.0
+            still = np.empty(X.size)
+            Q.quadrotor_block_deriv(0.37, _soa(X), _soa(W), _soa(calm), still)
+            moved = (still.reshape(-1, NB).T != ref).any(axis=1)
+            assert moved[0::2].all() and not moved[1::2].any()
+    xs = _soa(X)
+    Q.quadrotor_block_post_step(xs, _soa(P))
+    for b in range(NB):
+        Q.quadrotor_post_step(X[b], P[b])
+    assert_array_equal(xs.reshape(-1, NB).T, X)
+
+
+@pytest.mark.parametrize("law", ["geometric", "rsb"])
+def test_blocks_fly_each_run_as_the_one_vehicle_kernel_does(pelican, rng, law):
+    """Two blocks (the second padded: 37 runs), every way a run ends: contacts, crashes (the
+    ground, the envelope), bounds violated (and an infeasible start), noise, stuck rotors."""
+    # a crate on every fourth run's circle (the others fly a wider one)
+    world = World((Ground(), Box("crate", (0.75, 0.66, 1.5), (0.1, 0.1, 0.1))))
+    runs = []
+    for i, plant in enumerate(_plants(pelican, rng, NB + 5)):
+        ref = CircleReference(center=(0, 0, 1.5), radius=1.0 if i % 4 == 0 else 1.6,
+                              angular_rate=0.6)
+        r0 = ref.evaluate(0.0)
+        x0 = plant.hover_state(r0[:3] + rng.uniform(-0.05, 0.05, 3))
+        x0[3:6] = r0[3:6]
+        cfg = plant.config
+        wide = 1.0 if i % 7 else 0.06  # every 7th run's position bound is too tight
+        if i == 9:
+            x0[2] += 1.2  # starts outside its bounds
+        ctrl = (GeometricController(nominal=cfg) if law == "geometric" else
+                RSBController(mass=cfg.total_mass(), inertia=cfg.inertia, E_p=0.1, E_q=0.1,
+                              position_bound=(wide,) * 3))
+        runs.append(dict(plant=plant, controller=ctrl, reference=ref, x0=x0, duration=2.0,
+                         control_rate=250, record_rate=50,
+                         sensor=QuadrotorSensor(std_position=0.002 * (1 + i % 3),
+                                                std_rate=0.005 * (1 + i % 3)),
+                         bounds=(np.r_[np.full(3, -wide), np.full(3, -0.5)],
+                                 np.r_[np.full(3, wide), np.full(3, 0.5)]),
+                         world=world, limits=dict(speed=3.0 if i % 6 else 0.9),
+                         seed=int(rng.integers(1 << 31))))
+    res = _assert_same(runs)
+    kinds = {o.kind for o in res.outcomes}
+    assert {OutcomeKind.COMPLETED, OutcomeKind.INFEASIBLE_START, OutcomeKind.COLLIDED,
+            OutcomeKind.CRASHED} <= kinds, kinds
+    # and bounds left mid-flight (the headline may be a contact)
+    assert any(o.kind is not OutcomeKind.INFEASIBLE_START and r.time_outside.any()
+               for o, r in zip(res.outcomes, res.runs))
+
+
+def test_blocks_keep_turbulence_engage_and_funnel_bounds(pelican, rng):
+    """Runs with turbulence tables, an engage blend and funnel bounds (time-varying tables)."""
+    d = Dryden.of_intensity("light", altitude=2.0, airspeed=2.0)
+    runs = []
+    for plant in _plants(pelican, rng, NB + 1):
+        plant = QuadrotorPlant(plant.config, turbulence=d)
+        x0 = plant.hover_state(REF.evaluate(0.0)[:3] + rng.uniform(-0.2, 0.2, 3))
+        cfg = plant.config
+        ctrl = RSBFunnelController(mass=cfg.total_mass(), inertia=cfg.inertia,
+                                   position_schedule=ExponentialSchedule(3.0, 1.0))
+        runs.append(dict(plant=plant, controller=ctrl, reference=REF, x0=x0, duration=1.5,
+                         control_rate=250, record_rate=50, engage=Engage(1.0),
+                         seed=int(rng.integers(1 << 31))))
+    _assert_same(runs)
+
+
+def test_the_default_takes_blocks_when_a_batch_fills_one(pelican, rng, monkeypatch):
+    """simulate_batch's default: blocks for a batch of at least SOA_BLOCK runs of a plant with
+    block roles and no events; one vehicle at a time otherwise; blocks=True says why not."""
+    used = []
+    blocks, batch = E.compiled_blocks(), E.compiled_batch()
+    monkeypatch.setattr(E, "compiled_blocks", lambda: used.append("blocks") or blocks)
+    monkeypatch.setattr(E, "compiled_batch", lambda: used.append("batch") or batch)
+    x0 = pelican.hover_state(REF.evaluate(0.0)[:3])
+    one = dict(plant=pelican, controller=GeometricController(), reference=REF, x0=x0,
+               duration=0.05)
+    simulate_batch([one] * NB)
+    simulate_batch([one] * (NB - 1))
+    drop = dict(one, events=[Event(0.02, lambda c: c, "nothing", kind="custom")])
+    simulate_batch([drop] * NB)
+    assert used == ["blocks", "batch", "batch"]
+    with pytest.raises(ValueError, match="blocks=True.*events"):
+        simulate_batch([drop] * 2, blocks=True)
+    simulate_batch([one] * 2, blocks=True)  # a small batch when asked: one padded block
+    assert used[-1] == "blocks"
