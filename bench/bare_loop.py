@@ -14,7 +14,13 @@ import time
 import numpy as np
 from numba import njit
 
-from blfquad.models.quadrotor import QuadrotorPlant, quadrotor_deriv
+from blfquad.layout import SOA_BLOCK
+from blfquad.models.quadrotor import (
+    QuadrotorPlant,
+    quadrotor_block_deriv,
+    quadrotor_block_post_step,
+    quadrotor_deriv,
+)
 from blfquad.sim.engine import rk4_step
 
 
@@ -115,3 +121,26 @@ def _plant_rk4(x, w, pp, n, dt):
     for k in range(n):
         rk4_step(quadrotor_deriv, k * dt, dt, x, w, pp, k1, k2, k3, k4, xt)
     return x[2]
+
+
+@njit(cache=True)
+def _block_plant_rk4(x, w, pp, n, dt):
+    nx = x.shape[0]
+    k1, k2, k3, k4, xt = np.empty(nx), np.empty(nx), np.empty(nx), np.empty(nx), np.empty(nx)
+    for k in range(n):
+        rk4_step(quadrotor_block_deriv, k * dt, dt, x, w, pp, k1, k2, k3, k4, xt)
+        quadrotor_block_post_step(x, pp)
+    return x[2]
+
+
+def block_plant_seconds_per_step(n_steps: int = 2000) -> float:
+    """CPU seconds per vehicle-step (best of 5) of the same plant as :func:`plant_seconds_per_step`
+    integrated as one structure-of-arrays block of ``layout.SOA_BLOCK`` vehicles, as the block
+    kernel integrates it (``quadrotor_block_deriv`` and ``quadrotor_block_post_step``): the floor
+    of a block flight of this plant."""
+    plant = QuadrotorPlant("pelican")
+    x0 = plant.hover_state(np.array([0.0, 0.0, 1.0]))
+    lanes = lambda v: np.repeat(v, SOA_BLOCK)  # noqa: E731 - every lane the same vehicle
+    x, w, pp = lanes(x0), lanes(x0[13:17]), lanes(plant.params())
+    return cpu_best(lambda: _block_plant_rk4(x.copy(), w, pp, n_steps, 1e-3)) / (
+        n_steps * SOA_BLOCK)

@@ -2,16 +2,18 @@
 
 Prints, from one run of this script (process CPU time and wall time; 2 cores shared here):
 
-* vehicle-steps per second (1 kHz RK4 physics) of B Pelicans under the geometric controller
+* vehicle-steps per second (1 kHz RK4 physics; the least CPU time of ``--repeats`` interleaved
+  rounds) of B Pelicans under the geometric controller
   at 100 Hz control (crazyflow's set-up) and at 1 kHz, recording at 100 Hz, through
   ``simulate_batch``: its default, one call of the block kernel (``run_blocks``: the plant
   integrated across structure-of-arrays blocks of vehicles, ``prange`` over blocks), and with
   ``blocks=False`` the batch kernel that flies one vehicle at a time (``run_batch``); the two
   kernels' recordings are checked equal bit for bit;
 * the same runs flown one engine call each on a thread pool (the path before the kernel);
-* the ratio to the bare reference RK4 loop (``bare_loop.py``) times the cores: the machine's
-  limit for this plant; and the cost of blfquad's own plant under the engine's RK4 with nothing
-  else (``plant_seconds_per_step``): the ceiling of any flight of it;
+* the ratio to the bare reference RK4 loop (``bare_loop.py``, one vehicle at a time) times the
+  cores; the cost of blfquad's own plant under the engine's RK4 with nothing else, one vehicle
+  at a time (``plant_seconds_per_step``: the ceiling of any flight of it in ``run_batch``) and
+  as one block (``block_plant_seconds_per_step``: the ceiling of a block flight);
 * memory held per flight-second at the default recording, and the peak resident memory of a
   1000 x 60 s batch flown at ``simulate``'s defaults (1 kHz physics and control, 100 Hz
   recording) in a fresh process (``--no-memory`` skips it: about 40 s on 2 cores);
@@ -19,7 +21,8 @@ Prints, from one run of this script (process CPU time and wall time; 2 cores sha
   it is importable; otherwise how to install it, and the comparison is skipped (RotorPy's
   batched simulator: ``bench_rotorpy.py``).
 
-Usage: ``python bench/bench_batch.py [--vehicles 1000] [--duration 10]``
+Usage: ``python bench/bench_batch.py [--vehicles 1000] [--duration 10] [--repeats 3]
+[--no-memory]``
 """
 
 from __future__ import annotations
@@ -37,7 +40,11 @@ os.environ.setdefault("SCIPY_ARRAY_API", "1")
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
-from bare_loop import bare_seconds_per_step, plant_seconds_per_step  # noqa: E402
+from bare_loop import (  # noqa: E402
+    bare_seconds_per_step,
+    block_plant_seconds_per_step,
+    plant_seconds_per_step,
+)
 
 from blfquad.layout import SOA_BLOCK  # noqa: E402
 
@@ -71,6 +78,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vehicles", type=int, default=1000)
     ap.add_argument("--duration", type=float, default=10.0, help="s per flight")
+    ap.add_argument("--repeats", type=int, default=3, help="rounds of each kernel")
     ap.add_argument("--no-memory", action="store_true",
                     help="skip the 1000 x 60 s peak-memory run")
     ap.add_argument("--memory-child", action="store_true", help=argparse.SUPPRESS)
@@ -84,33 +92,51 @@ def main() -> None:
     steps = B * int(round(D * 1000))
     bare = bare_seconds_per_step()
     limit = cores / bare
-    print(f"bare reference RK4 loop: {bare * 1e6:.3f} us/step -> machine limit on {cores} cores "
-          f"~ {limit:.3g} vehicle-steps/s")
+    print(f"bare reference RK4 loop: {bare * 1e6:.3f} us/step -> on {cores} cores "
+          f"~ {limit:.3g} vehicle-steps/s (the 'limit' below: one vehicle at a time)")
     plant_step = plant_seconds_per_step()
     print(f"blfquad's Pelican plant under the engine's RK4 alone (direct calls, nothing else): "
           f"{plant_step * 1e6:.3f} us/step = {plant_step / bare:.2f}x the bare loop -> at most "
-          f"{1 / plant_step:.3g} vehicle-steps per CPU-second for any flight of this plant")
+          f"{1 / plant_step:.3g} vehicle-steps per CPU-second for any flight of this plant "
+          f"one vehicle at a time")
+    block_step = block_plant_seconds_per_step()
+    print(f"the same plant as structure-of-arrays blocks of {SOA_BLOCK} (the block kernel's "
+          f"integration alone): {block_step * 1e9:.1f} ns per vehicle-step = "
+          f"{plant_step / block_step:.2f}x cheaper -> at most {1 / block_step:.3g} per CPU-second "
+          f"for a block flight")
     for blocks in (True, False):  # load the kernels from the cache
         simulate_batch(_runs(2, 0.01, 100), blocks=blocks)
     ours: dict[str, float] = {}
     aos: dict[str, float] = {}
+    kernels = ((None, f"structure-of-arrays blocks of {SOA_BLOCK} (simulate_batch's default, "
+                      f"run_blocks)"),
+               (False, "one vehicle at a time (blocks=False, run_batch)"))
     for control in (100, None):
         runs = _runs(B, D, control)
-        print(f"\nB = {B}, {D:g} s, 1 kHz physics, control {control or 1000} Hz, record 100 Hz")
+        print(f"\nB = {B}, {D:g} s, 1 kHz physics, control {control or 1000} Hz, record 100 Hz; "
+              f"{args.repeats} rounds, the kernels interleaved (the first batch of a process "
+              f"also pays the system's first touch of its recording)")
+        times: dict = {b: [] for b, _ in kernels}
         first = None
-        for blocks, label in ((None, f"structure-of-arrays blocks of {SOA_BLOCK} "
-                                      f"(simulate_batch's default, run_blocks)"),
-                              (False, "one vehicle at a time (blocks=False, run_batch)")):
-            res, cpu, wall = _timed(lambda runs=runs, b=blocks: simulate_batch(runs, blocks=b))
-            assert all(o.ok for o in res.outcomes), res.outcomes[0]
-            if first is None:
-                first = res
-            else:  # the two kernels' recordings, bit for bit
-                assert np.array_equal(first.x, res.x) and np.array_equal(first.u, res.u)
+        for _ in range(args.repeats):
+            for blocks, _label in kernels:
+                res, cpu, wall = _timed(lambda runs=runs, b=blocks: simulate_batch(runs,
+                                                                                 blocks=b))
+                assert all(o.ok for o in res.outcomes), res.outcomes[0]
+                if first is None:
+                    first = res
+                else:  # the two kernels' recordings, bit for bit
+                    assert np.array_equal(first.x, res.x) and np.array_equal(first.u, res.u)
+                times[blocks].append((cpu, wall))
+                del res
+        for blocks, label in kernels:
+            cpu, wall = min(times[blocks])
+            worst = max(c for c, _ in times[blocks])
             if control == 100:  # crazyflow's set-up
                 (ours if blocks is None else aos).update(wall=steps / wall, cpu=steps / cpu)
             print(f"  {label}: {steps / wall:.3g} vehicle-steps/s wall, {steps / cpu:.3g} per "
-                  f"CPU-second ({wall:.2f} s wall, {cpu:.2f} s CPU; {steps / wall / limit:.0%} "
+                  f"CPU-second ({wall:.2f} s wall, {cpu:.2f} s CPU, the least of the rounds; "
+                  f"{steps / worst:.3g} per CPU-second in the dearest; {steps / wall / limit:.0%} "
                   f"of the limit)")
         print("  the two kernels' recorded states and commands: bit-identical")
         preps = [prepare(RunSpec(**kw)) for kw in runs]
@@ -118,10 +144,10 @@ def main() -> None:
         print(f"  one engine call per run, thread pool (engine only, no set-up): "
               f"{steps / wall1:.3g} vehicle-steps/s wall, {steps / cpu1:.3g} per CPU-second")
         # the reference is not held: each run evaluates it on demand (``SimResult.r``)
-        held = sum(a.nbytes for a in (res.t, res.x, res.u, res.e))
+        held = sum(a.nbytes for a in (first.t, first.x, first.u, first.e))
         print(f"  recording held once: {held / (B * D) / 1e3:.2f} kB per flight-second -> "
               f"1000 x 60 s: {held / (B * D) * 60e3 / 1e9:.2f} GB")
-        del res
+        del first
     if not args.no_memory:
         out = subprocess.run([sys.executable, __file__, "--memory-child"], check=True,
                              capture_output=True, text=True).stdout.split()
@@ -134,16 +160,17 @@ def main() -> None:
               "environment if you like): pip install crazyflow==0.4.0  "
               "(JAX; learnsyslab/crazyflow)")
     else:
-        cf = _crazyflow(B, D)
+        cf = _crazyflow(B, D, args.repeats)
         print(f"\ncrazyflow {cf['version']} (JAX, CPU), B = {B}, {D:g} s, first-principles "
               f"dynamics, RK4 at 1 kHz, state control at 100 Hz:")
         print(f"  {cf['wall']:.3g} drone-steps/s wall, {cf['cpu']:.3g} per CPU-second "
-              f"(compile excluded: {cf['compile']:.1f} s)")
+              f"(the least of {args.repeats} rounds; compile excluded: {cf['compile']:.1f} s)")
         print(f"  blfquad / crazyflow, same B, physics and control rates: "
               f"{ours['wall'] / cf['wall']:.2f}x wall, "
               f"{ours['cpu'] / cf['cpu']:.2f}x per CPU-second (target >= 5x per CPU-second); "
               f"one vehicle at a time {aos['cpu'] / cf['cpu']:.2f}x per CPU-second, and its "
-              f"plant's RK4 alone would be {1 / plant_step / cf['cpu']:.2f}x")
+              f"plant's RK4 alone would be {1 / plant_step / cf['cpu']:.2f}x; a block flight's "
+              f"integration alone {1 / block_step / cf['cpu']:.2f}x")
     if importlib.util.find_spec("rotorpy") is None or importlib.util.find_spec("torch") is None:
         print("\nRotorPy's batched simulator needs rotorpy and torch: comparison skipped.  "
               "To compare: bench/bench_rotorpy_batch.py says how to make a peer environment")
@@ -173,10 +200,11 @@ def _memory_child() -> None:
     print(base, peak, wall)
 
 
-def _crazyflow(B: int, D: float) -> dict:
+def _crazyflow(B: int, D: float, repeats: int) -> dict:
     """Drone-steps per second of crazyflow's batched simulator at our batch's set-up: ``B``
     worlds of one drone, first-principles dynamics, RK4 at 1 kHz, its state controller at
-    100 Hz commanded to hover (its cost does not depend on the set-point), ``D`` s."""
+    100 Hz commanded to hover (its cost does not depend on the set-point), ``D`` s; the least
+    CPU time of ``repeats`` rounds."""
     from importlib.metadata import version
 
     from crazyflow import Control, Sim
@@ -198,8 +226,11 @@ def _crazyflow(B: int, D: float) -> dict:
         np.asarray(sim.data.states.pos)  # wait for JAX's asynchronous dispatch
 
     _, _, compile_s = _timed(lambda: fly(2))
-    sim.reset()
-    _, cpu, wall = _timed(lambda: fly(n_ctrl))
+    rounds = []
+    for _ in range(repeats):  # the least of the rounds, as ours
+        sim.reset()
+        rounds.append(_timed(lambda: fly(n_ctrl))[1:])
+    cpu, wall = min(rounds)
     steps = B * n_ctrl * 10
     return dict(version=version("crazyflow"), wall=steps / wall, cpu=steps / cpu,
                 compile=compile_s)

@@ -90,7 +90,7 @@ def test_no_fork_while_another_thread_runs():
     other = threading.Thread(target=release.wait)
     other.start()
     try:
-        assert E._fork_child(["claims", "--"], batch=False) is None
+        assert E._fork_child(["claims", "--"], "loop") is None
     finally:
         release.set()
         other.join()

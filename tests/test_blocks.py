@@ -169,3 +169,26 @@ def test_the_default_takes_blocks_when_a_batch_fills_one(pelican, rng, monkeypat
         simulate_batch([drop] * 2, blocks=True)
     simulate_batch([one] * 2, blocks=True)  # a small batch when asked: one padded block
     assert used[-1] == "blocks"
+
+
+def test_a_first_batch_of_blocks_compiles_the_block_kernel_beside_it(pelican, monkeypatch):
+    """simulate_batch tells the background compile that the batch will fly as blocks (its
+    child then compiles fly_block, not the engines it will not use)."""
+    told = []
+    # (each run's prepare() calls it too, without ``blocks``: a single run's engine)
+    monkeypatch.setattr(E, "compile_in_background",
+                        lambda **kw: "blocks" in kw and told.append(kw["blocks"]))
+    x0 = pelican.hover_state(REF.evaluate(0.0)[:3])
+    one = dict(plant=pelican, controller=GeometricController(), reference=REF, x0=x0,
+               duration=0.02)
+    simulate_batch([one] * NB)
+    simulate_batch([one] * 3)
+    simulate_batch([one] * NB, blocks=False)
+    assert told[0] is True and told[1:] == [False, False]
+    done = []
+    for name in ("compiled_blocks", "compiled_loop", "compiled_batch"):
+        monkeypatch.setattr(E, name, lambda name=name: done.append(name))
+    monkeypatch.setattr(E, "_compile_claimed", lambda claims, names: None)
+    for kernel in ("blocks", "batch", "loop"):
+        E._child_work(["claims", "--"], kernel)
+    assert done == ["compiled_blocks", "compiled_loop", "compiled_batch", "compiled_loop"]

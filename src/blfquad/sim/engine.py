@@ -79,6 +79,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -745,10 +746,10 @@ def compiled_loop():
 _BACKGROUND: subprocess.Popen | _Forked | None = None
 _CLAIMS: str | None = None  # the folder where the two processes claim the shared roles
 _LOADED = False  # compiled_loop() has run in this process
-_FOUND_CACHED: set[bool] = set()  # compile_in_background's `batch` values found in the cache
+_FOUND_CACHED: set[str] = set()  # compile_in_background's kernels found in the cache
 _BACKGROUND_SCRIPT = ("import sys\n"
                       "from blfquad.sim import engine as E\n"
-                      "E._child_work(sys.argv[1:], {batch})\n")
+                      "E._child_work(sys.argv[1:], {kernel!r})\n")
 #: argument types of a law's step helpers (Controller.step_helpers) by letter, to hand them to
 #: the child by name
 _ARG_CODES = {"V": _V, "M": _M, "f": _F, "i": _I, "b": types.boolean}
@@ -826,7 +827,7 @@ def _await_claimed(names: list[str], timeout: float = 600.0) -> None:
         time.sleep(0.01)
 
 
-def compile_in_background(batch: bool = False, roles=(), helpers=()) -> None:
+def compile_in_background(batch: bool = False, roles=(), helpers=(), blocks: bool = False) -> None:
     """If the engine is not in Numba's cache yet, compile it in a second process.
 
     The first flight of a fresh installation compiles the engine (about 3 s here, 6 s more with
@@ -853,6 +854,10 @@ def compile_in_background(batch: bool = False, roles=(), helpers=()) -> None:
     ----------
     batch : bool
         Also compile the parallel batch kernel (:func:`compiled_batch`).
+    blocks : bool
+        Compile the block kernel (:func:`compiled_blocks`) instead of the engine: a batch
+        that will fly as blocks (:func:`run_blocks`) needs :func:`run_loop` only for runs that
+        outlive the first part of their noise.
     roles : sequence of (function, role)
         The run's role functions the child may compile (the plant's, the sensor's, ...):
         those of the law are best left out, this process compiles them first.
@@ -860,25 +865,27 @@ def compile_in_background(batch: bool = False, roles=(), helpers=()) -> None:
         The law's step helpers (:attr:`~blfquad.controllers.base.Controller.step_helpers`).
     """
     global _BACKGROUND, _CLAIMS
-    if (_BACKGROUND is not None or _LOADED or batch in _FOUND_CACHED
+    kernel = "blocks" if blocks else "batch" if batch else "loop"
+    if (_BACKGROUND is not None or (_LOADED and not blocks) or kernel in _FOUND_CACHED
             or multiprocessing.parent_process() is not None or not idle_core()):
         return
     # the index file Numba writes beside the compiled engine (if that cannot be told, nothing
     # is started and the engine compiles here as before); once found, not looked for again
     # (the look costs 0.5 ms, and a batch's runs each pass here: 37 ns of a 1000-run batch's
     # vehicle-step before)
-    if is_cached(njit(cache=True, nogil=True)(run_batch if batch else run_loop)) is not False:
-        _FOUND_CACHED.add(batch)
+    probe = fly_block if blocks else njit(cache=True, nogil=True)(run_batch if batch else run_loop)
+    if is_cached(probe) is not False:
+        _FOUND_CACHED.add(kernel)
         return
     names = [n for n in (_role_name(fn, role) for fn, role in roles) if n is not None]
     first = [n for n in (_helper_name(fn, args) for fn, args in helpers) if n is not None]
     _CLAIMS = tempfile.mkdtemp(prefix="blfquad-claims-")
     atexit.register(shutil.rmtree, _CLAIMS, True)  # also when no flight waits for the child
     args = [_CLAIMS, *first[::-1], "--", *names]
-    _BACKGROUND = _fork_child(args, batch) or _spawn_child(args, batch)
+    _BACKGROUND = _fork_child(args, kernel) or _spawn_child(args, kernel)
 
 
-def _spawn_child(args: list[str], batch: bool) -> subprocess.Popen:
+def _spawn_child(args: list[str], kernel: str) -> subprocess.Popen:
     """The engine's compile in a fresh interpreter that imports this package (where
     :func:`_fork_child` does not fork)."""
     package_root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -886,7 +893,7 @@ def _spawn_child(args: list[str], batch: bool) -> subprocess.Popen:
         os.pathsep) if p])
     env = dict(child_environment(2), BLFQUAD_BACKGROUND="0", PYTHONPATH=path)
     return subprocess.Popen(
-        [sys.executable, "-c", _BACKGROUND_SCRIPT.format(batch=batch), *args], env=env,
+        [sys.executable, "-c", _BACKGROUND_SCRIPT.format(kernel=kernel), *args], env=env,
         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
@@ -921,7 +928,7 @@ class _Forked:
             os.kill(self.pid, signal.SIGKILL)
 
 
-def _fork_child(args: list[str], batch: bool) -> _Forked | None:
+def _fork_child(args: list[str], kernel: str) -> _Forked | None:
     """The engine's compile in a fork of this process, or None where forking is not safe (not
     Linux: macOS's system libraries are not fork-safe, which is why Python spawns there; or
     other threads running: a lock one of them holds would stay locked in the child) and the
@@ -947,20 +954,24 @@ def _fork_child(args: list[str], batch: bool) -> _Forked | None:
         # subprocess's close_fds): a campaign worker, say, still sees its parent's pipe close
         os.closerange(3, os.sysconf("SC_OPEN_MAX"))
         os.environ[ENV] = "0"
-        _child_work(args, batch)
+        _child_work(args, kernel)
         code = 0
     finally:
         os._exit(code)
 
 
-def _child_work(args: list[str], batch: bool) -> None:
+def _child_work(args: list[str], kernel: str) -> None:
     """The second process's work: ``args`` = claims folder, the law's helpers (from the end
-    of their list), ``--``, the shared roles; the helpers, the engine, then the roles."""
+    of their list), ``--``, the shared roles; the helpers, the engine (``kernel``: ``"loop"``,
+    ``"batch"`` or ``"blocks"``, :func:`compile_in_background`), then the roles."""
     cut = args.index("--")
     _compile_claimed(args[0], args[1:cut])
-    compiled_loop()
-    if batch:
-        compiled_batch()
+    if kernel == "blocks":  # run_loop compiles where it is needed (a run's noise run out)
+        compiled_blocks()
+    else:
+        compiled_loop()
+        if kernel == "batch":
+            compiled_batch()
     _compile_claimed(args[0], args[cut + 1:])
 
 
@@ -1099,20 +1110,35 @@ BlockRoles = _record(
     deriv=(FunctionType(DERIV_SIG), "state derivative of every vehicle of a block"),
     post_step=(FunctionType(POST_STEP_SIG), "projection after each step, every vehicle"),
 )
-#: The compiled signature of :func:`run_blocks`: :data:`RUN_BATCH_SIG` and the block roles.
-RUN_BLOCKS_SIG = types.void(*RUN_BATCH_SIG.args, BlockRoles.numba_type)
+#: The compiled signature of :func:`fly_block`: the block's first run, then
+#: :data:`RUN_BATCH_SIG`'s arguments and the block roles.
+FLY_BLOCK_SIG = types.void(_I, *RUN_BATCH_SIG.args, BlockRoles.numba_type)
 NB = SOA_BLOCK
 
 
-def run_blocks(timing, plant, sensor, control, world, out, written, roles):
-    """:func:`run_batch`'s runs with their plant integrated ``layout.SOA_BLOCK`` vehicles at a
-    time: ``prange`` over blocks, each :func:`fly_block`.  Bit-identical to :func:`run_batch`
-    (``tests/test_blocks.py``); only for runs without events (no step is split)."""
-    for c in prange((written.shape[0] + NB - 1) // NB):
-        fly_block(c * NB, timing, plant, sensor, control, world, out, written, roles)
+def run_blocks(records: tuple, written: np.ndarray, roles, workers: int | None = None) -> None:
+    """:func:`run_batch`'s runs (``records``: its six stacked records, in its order; ``roles`` a
+    :class:`BlockRoles`) with their plant integrated ``layout.SOA_BLOCK`` vehicles at a time,
+    each block one call of :func:`fly_block` (compiled, GIL released) on ``workers`` threads
+    (default: the cores).
+    Bit-identical to :func:`run_batch` (``tests/test_blocks.py``); only for runs without events
+    (no step is split).
+
+    A thread pool rather than ``prange``: Numba's parallel wrapper of one call per block cost
+    5.8 s of compile on a first batch (``fly_block`` itself 4.7 s), and a block's flight is
+    milliseconds long, so a call from Python per block costs nothing measurable."""
+    fly = compiled_blocks()
+    starts = range(0, written.shape[0], NB)
+    threads = max(1, min(workers or os.cpu_count() or 1, len(starts)))
+    if threads == 1:
+        for first in starts:
+            fly(first, *records, written, roles)
+        return
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        list(pool.map(lambda first: fly(first, *records, written, roles), starts))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def fly_block(first, timing, plant, sensor, control, world, out, written,  # noqa: C901
               roles):  # run_loop's step lane by lane, its helpers in its order
     """Fly runs ``first`` to ``first + SOA_BLOCK - 1`` (those that exist) in lockstep.
@@ -1311,8 +1337,11 @@ def _lane_ends(x, x_end, rec, written, i):
 
 @functools.cache
 def compiled_blocks():
-    """The compiled :func:`run_blocks` (parallel, cached on disk like the engine)."""
-    return njit(RUN_BLOCKS_SIG, cache=True, nogil=True, parallel=True)(run_blocks)
+    """The compiled :func:`fly_block` (cached on disk like the engine; when
+    :func:`compile_in_background` started a compile of it, loaded once that has finished)."""
+    _await_background()
+    fly_block.compile(FLY_BLOCK_SIG.args)
+    return fly_block
 
 
 _ROLE_CHECKED: set = set()  # (function, role) pairs already compiled for their role

@@ -1126,6 +1126,15 @@ def _block_roles(runs: list[Run], blocks: bool | None) -> tuple | None:
                         post_step=E.role_address(plant.block_post_step, "post_step"))
 
 
+def _may_fly_blocks(specs: Sequence[RunSpec], blocks: bool | None) -> bool:
+    """Whether :func:`_block_roles` will likely choose blocks for these runs (told before they
+    are prepared, so that a first batch compiles the block kernel in the background)."""
+    return (blocks is not False and specs[0].plant.block_deriv is not None
+            and (bool(blocks) or len(specs) >= L.SOA_BLOCK)
+            and not any(s.events for s in specs)
+            and not callable(getattr(specs[0].controller, "python_session", None)))
+
+
 def _run_kernel(numba, args, written, workers, block_roles=None) -> None:
     before = numba.get_num_threads()
     most = int(getattr(numba.config, "NUMBA_NUM_THREADS"))  # noqa: B009 (set at run time)
@@ -1134,7 +1143,7 @@ def _run_kernel(numba, args, written, workers, block_roles=None) -> None:
         if block_roles is None:
             E.compiled_batch()(*args, written)
         else:
-            E.compiled_blocks()(*args, written, block_roles)
+            E.run_blocks(args, written, block_roles, workers)
     finally:
         numba.set_num_threads(before)
 
@@ -1199,7 +1208,8 @@ def simulate_many(runs: Sequence[RunSpec | Mapping[str, Any]], *,
     specs = [RunSpec.of(r) for r in runs]
     if specs:
         _, shared, helpers = _role_functions(specs[0])
-        E.compile_in_background(batch=len(specs) > 1, roles=shared, helpers=helpers)
+        E.compile_in_background(batch=len(specs) > 1, roles=shared, helpers=helpers,
+                                blocks=_may_fly_blocks(specs, blocks))
     flown, written = _fly_all(_prepare_all(specs), workers, blocks)
     return [_finish(r, n) for r, n in zip(flown, written)]
 
@@ -1217,7 +1227,8 @@ def simulate_batch(runs: Sequence[RunSpec | Mapping[str, Any]], *,
     if not specs:
         raise ValueError("a batch needs at least one run")
     _, shared, helpers = _role_functions(specs[0])
-    E.compile_in_background(batch=len(specs) > 1, roles=shared, helpers=helpers)
+    E.compile_in_background(batch=len(specs) > 1, roles=shared, helpers=helpers,
+                            blocks=_may_fly_blocks(specs, blocks))
     prepared = _prepare_all(specs)
     shapes = {tuple(getattr(r.buffers, k).shape for k in _REC_FIELDS) for r in prepared}
     if len(shapes) > 1:  # runs of different lengths or layouts: fly them apart and pad (copies)
