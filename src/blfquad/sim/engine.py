@@ -1120,9 +1120,8 @@ def run_blocks(records: tuple, written: np.ndarray, roles, workers: int | None =
     """:func:`run_batch`'s runs (``records``: its six stacked records, in its order; ``roles`` a
     :class:`BlockRoles`) with their plant integrated ``layout.SOA_BLOCK`` vehicles at a time,
     each block one call of :func:`fly_block` (compiled, GIL released) on ``workers`` threads
-    (default: the cores).
-    Bit-identical to :func:`run_batch` (``tests/test_blocks.py``); only for runs without events
-    (no step is split).
+    (default: the cores).  Bit-identical to :func:`run_batch` (``tests/test_blocks.py``); only
+    for runs without events (no step is split).
 
     A thread pool rather than ``prange``: Numba's parallel wrapper of one call per block cost
     5.8 s of compile on a first batch (``fly_block`` itself 4.7 s), and a block's flight is

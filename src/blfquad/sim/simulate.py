@@ -1101,37 +1101,44 @@ def _fly_kernel(runs: list[Run], workers: int | None,
 _KERNEL_LOCK = threading.Lock()
 
 
-def _block_roles(runs: list[Run], blocks: bool | None) -> tuple | None:
-    """The plant's block roles when the runs fly as structure-of-arrays blocks
-    (:func:`~blfquad.sim.engine.run_blocks`), None when one vehicle at a time
-    (:func:`~blfquad.sim.engine.run_batch`; the results are the same bit for bit).
+def _why_not_blocks(plant, n_runs: int, events: bool, blocks: bool | None) -> str | None:
+    """Why runs of ``plant`` do not fly as structure-of-arrays blocks
+    (:func:`~blfquad.sim.engine.run_blocks`), None when they do.
 
     ``blocks`` None: blocks when the runs can (a plant with block roles, no events: the block
     kernel splits no step) and fill at least one block (``layout.SOA_BLOCK`` runs: a smaller
-    batch would mostly fly padding); True: blocks whenever they can, else a ValueError; False:
-    never."""
+    batch would mostly fly padding); True: whenever they can; False: never."""
     if blocks is False:
-        return None
+        return "blocks=False"
+    if plant.block_deriv is None:
+        return "its plant has no block roles (Plant.block_deriv)"
+    if events:
+        return "a run has events (the block kernel splits no step)"
+    if blocks is None and n_runs < L.SOA_BLOCK:
+        return f"fewer than {L.SOA_BLOCK} runs"
+    return None
+
+
+def _block_roles(runs: list[Run], blocks: bool | None) -> tuple | None:
+    """The plant's block roles when the runs fly as blocks (:func:`_why_not_blocks`), None
+    when one vehicle at a time (:func:`~blfquad.sim.engine.run_batch`; the results are the
+    same bit for bit); ``blocks=True`` for runs that cannot: a ValueError that says why."""
     plant = runs[0].spec.plant
-    why = ("its plant has no block roles (Plant.block_deriv)" if plant.block_deriv is None
-           else "a run has events (the block kernel splits no step)"
-           if any(r.plant.event_times.shape[0] for r in runs) else None)
+    why = _why_not_blocks(plant, len(runs), any(r.plant.event_times.shape[0] for r in runs),
+                          blocks)
     if why is not None:
         if blocks:
             raise ValueError(f"blocks=True: these runs cannot fly as blocks: {why}")
-        return None
-    if blocks is None and len(runs) < L.SOA_BLOCK:
         return None
     return E.BlockRoles(deriv=E.role_address(plant.block_deriv, "deriv"),
                         post_step=E.role_address(plant.block_post_step, "post_step"))
 
 
 def _may_fly_blocks(specs: Sequence[RunSpec], blocks: bool | None) -> bool:
-    """Whether :func:`_block_roles` will likely choose blocks for these runs (told before they
-    are prepared, so that a first batch compiles the block kernel in the background)."""
-    return (blocks is not False and specs[0].plant.block_deriv is not None
-            and (bool(blocks) or len(specs) >= L.SOA_BLOCK)
-            and not any(s.events for s in specs)
+    """Whether :func:`_block_roles` will choose blocks for these runs, told before they are
+    prepared (so that a first batch compiles the block kernel in the background)."""
+    return (_why_not_blocks(specs[0].plant, len(specs), any(s.events for s in specs),
+                            blocks) is None
             and not callable(getattr(specs[0].controller, "python_session", None)))
 
 
