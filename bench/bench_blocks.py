@@ -49,6 +49,8 @@ def _plant_parts() -> None:
     nb, nx = L.SOA_BLOCK, L.QX_N
     assert WIND_N == 3 * nb
     opts = dict(error_model="numpy")
+    # inlined, as quadrotor_block_deriv has it (the scalar role calls it compiled on its own)
+    in_wind = njit(inline="always")(Q.quadrotor_deriv_in_wind.py_func)
 
     @njit(**opts)
     def per_lane_wind(t, x, w_cmd, pp, out):
@@ -57,16 +59,15 @@ def _plant_parts() -> None:
         for b in range(nb):
             wind[0, b], wind[1, b], wind[2, b] = Q.quadrotor_wind(t, lane(pp, b, nb, npp))
         for b in range(nb):
-            Q.quadrotor_deriv_in_wind(lane(x, b, nb, nx), lane(w_cmd, b, nb, 4),
-                                      lane(pp, b, nb, npp), lane(out, b, nb, nx), wind[0, b],
-                                      wind[1, b], wind[2, b])
+            in_wind(lane(x, b, nb, nx), lane(w_cmd, b, nb, 4), lane(pp, b, nb, npp),
+                    lane(out, b, nb, nx), wind[0, b], wind[1, b], wind[2, b])
 
     @njit(**opts)
     def no_wind(t, x, w_cmd, pp, out):
         npp = pp.shape[0] // nb
         for b in range(nb):
-            Q.quadrotor_deriv_in_wind(lane(x, b, nb, nx), lane(w_cmd, b, nb, 4),
-                                      lane(pp, b, nb, npp), lane(out, b, nb, nx), 0.0, 0.0, 0.0)
+            in_wind(lane(x, b, nb, nx), lane(w_cmd, b, nb, 4), lane(pp, b, nb, npp),
+                    lane(out, b, nb, nx), 0.0, 0.0, 0.0)
 
     def make(deriv):
         @njit

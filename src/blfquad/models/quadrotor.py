@@ -512,7 +512,7 @@ def quadrotor_wind(t, pp):
     return wnx, wny, wnz
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def quadrotor_deriv_in_wind(x, w_cmd, pp, out, wnx, wny, wnz):
     """The state derivative in the wind ``(wnx, wny, wnz)`` (world frame, m/s): everything of
     :func:`quadrotor_deriv_body` but the wind's lookup, apart so that a loop over a block's
@@ -662,6 +662,11 @@ def quadrotor_post_step(x, pp):
 
 
 # --- the same over a structure-of-arrays block (sim.blocks) ----------------------------------
+# quadrotor_deriv_in_wind's own code, inlined: the loop over lanes vectorises only with the body
+# inside it.  The scalar role calls the function compiled on its own instead (inlined there,
+# its 200 lines cost the role's first compile 0.2 s more: 1.24-1.30 against 1.02-1.16 s; the
+# call costs the plant's step nothing measurable, bench/bare_loop.py)
+_in_wind_inline = njit(inline="always")(quadrotor_deriv_in_wind.py_func)
 _NB = L.SOA_BLOCK
 _WIND_N = 3 * L.SOA_BLOCK
 
@@ -690,7 +695,7 @@ def quadrotor_block_deriv(t, x, w_cmd, pp, out):
         for b in range(nb):
             wind[0, b], wind[1, b], wind[2, b] = quadrotor_wind(t, lane(pp, b, nb, npp))
     for b in range(nb):
-        quadrotor_deriv_in_wind(lane(x, b, nb, L.QX_N), lane(w_cmd, b, nb, 4),
+        _in_wind_inline(lane(x, b, nb, L.QX_N), lane(w_cmd, b, nb, 4),
                                 lane(pp, b, nb, npp), lane(out, b, nb, L.QX_N), wind[0, b],
                                 wind[1, b], wind[2, b])
 
