@@ -343,9 +343,10 @@ QX_N = QUAD_STATE.n
 QX_P0, QX_Q0 = QUAD_STATE.offsets("pos", "quat")
 QX_V0, QX_W0, QX_ROTOR0 = QUAD_STATE.offsets("vel", "omega", "rotor")
 
-#: Lanes of a structure-of-arrays block (``sim.blocks``): component ``i`` of lane ``b`` of a
-#: block's flat array at ``i * SOA_BLOCK + b``.  32 doubles a row: four AVX-512 vectors, and a
-#: quadrotor block's RK4 working set (about 46 kB) fits a 48 kB level-1 cache (docs/batch.md).
+#: Lanes of a structure-of-arrays block (``sim.engine.run_blocks``): component ``i`` of lane
+#: ``b`` of a block's flat array at ``i * SOA_BLOCK + b``.  32 doubles a row: four AVX-512
+#: vectors, and a quadrotor block's RK4 working set (about 46 kB) fits a 48 kB level-1 cache
+#: (docs/batch.md).
 SOA_BLOCK = 32
 
 # --- quadrotor with a cable-suspended payload (models.slung) ------------------------------

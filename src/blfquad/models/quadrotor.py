@@ -661,7 +661,7 @@ def quadrotor_post_step(x, pp):
         x[i] *= s
 
 
-# --- the same over a structure-of-arrays block (sim.blocks) ----------------------------------
+# --- the same over a structure-of-arrays block (sim.engine.run_blocks) ------------------------
 # quadrotor_deriv_in_wind's own code, inlined: the loop over lanes vectorises only with the body
 # inside it.  The scalar role calls the function compiled on its own instead (inlined there,
 # its 200 lines cost the role's first compile 0.2 s more: 1.24-1.30 against 1.02-1.16 s; the
@@ -695,9 +695,8 @@ def quadrotor_block_deriv(t, x, w_cmd, pp, out):
         for b in range(nb):
             wind[0, b], wind[1, b], wind[2, b] = quadrotor_wind(t, lane(pp, b, nb, npp))
     for b in range(nb):
-        _in_wind_inline(lane(x, b, nb, L.QX_N), lane(w_cmd, b, nb, 4),
-                                lane(pp, b, nb, npp), lane(out, b, nb, L.QX_N), wind[0, b],
-                                wind[1, b], wind[2, b])
+        _in_wind_inline(lane(x, b, nb, L.QX_N), lane(w_cmd, b, nb, 4), lane(pp, b, nb, npp),
+                        lane(out, b, nb, L.QX_N), wind[0, b], wind[1, b], wind[2, b])
 
 
 @njit(cache=True, error_model="numpy")

@@ -1143,14 +1143,14 @@ def _may_fly_blocks(specs: Sequence[RunSpec], blocks: bool | None) -> bool:
 
 
 def _run_kernel(numba, args, written, workers, block_roles=None) -> None:
+    if block_roles is not None:  # its own thread pool: Numba's threads are not used
+        E.run_blocks(args, written, block_roles, workers)
+        return
     before = numba.get_num_threads()
     most = int(getattr(numba.config, "NUMBA_NUM_THREADS"))  # noqa: B009 (set at run time)
     numba.set_num_threads(max(1, min(workers or most, most)))
     try:
-        if block_roles is None:
-            E.compiled_batch()(*args, written)
-        else:
-            E.run_blocks(args, written, block_roles, workers)
+        E.compiled_batch()(*args, written)
     finally:
         numba.set_num_threads(before)
 
