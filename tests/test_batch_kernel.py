@@ -42,7 +42,9 @@ def test_the_kernel_flies_each_run_as_simulate_does(pelican, rng, monkeypatch, l
     monkeypatch.setattr(E, "compiled_batch", lambda: calls.append(1) or kernel)
     batch = simulate_batch(runs, workers=2)
     many = simulate_many(runs, workers=2)
-    assert len(calls) == 2  # both went through the kernel, not the thread pool
+    # both went through the kernel, not the thread pool, and so did the flights again with
+    # the whole noise (each run outlives its first part)
+    assert len(calls) == 4
     for b, kw in enumerate(runs):
         one = simulate(**kw)
         for res in (batch.runs[b], many[b]):

@@ -19,7 +19,7 @@ from blfquad.sensors.state import QuadrotorSensor
 from blfquad.sim import engine as E
 from blfquad.sim.engage import Engage
 from blfquad.sim.result import OutcomeKind
-from blfquad.sim.simulate import Event, simulate, simulate_batch
+from blfquad.sim.simulate import BLOCK_MIN_RUNS, Event, simulate, simulate_batch
 
 NB = L.SOA_BLOCK
 REF = CircleReference(center=(0, 0, 1.5), radius=1.0, angular_rate=0.6)
@@ -150,9 +150,43 @@ def test_blocks_keep_turbulence_engage_and_funnel_bounds(pelican, rng):
     _assert_same(runs)
 
 
-def test_the_default_takes_blocks_when_a_batch_fills_one(pelican, rng, monkeypatch):
-    """simulate_batch's default: blocks for a batch of at least SOA_BLOCK runs of a plant with
-    block roles and no events; one vehicle at a time otherwise; blocks=True says why not."""
+def test_blocks_split_each_lanes_steps_at_its_own_events(pelican, rng):
+    """Payloads picked up and dropped, a gust and a rotor fault at times of each run's own: on
+    the grid and between its points, at the start, two in one step, in a step where other
+    lanes have none, and after a lane has ended."""
+    box = Payload(0.25, com=(0.01, -0.02, -0.03), name="box")
+    dt = 1e-3
+    runs = []
+    r0 = REF.evaluate(0.0)
+    for i, plant in enumerate(_plants(pelican, rng, NB + 3)):
+        x0 = plant.hover_state(r0[:3] + rng.uniform(-0.05, 0.05, 3))
+        x0[3:6] = r0[3:6]
+        pick = [0.0, 0.2, 0.2 + dt / 3][i % 3] + (i // 3) * 7 * dt  # start, grid, mid-step
+        drop = pick + [0.3, dt / 4, 0.31 + dt / 2][i % 3]  # later, the same step, mid-step
+        events = [Event(pick, lambda c: c.with_payload(box), "pick", kind="pick",
+                        payload="box"),
+                  Event(drop, lambda c: c.without_payload("box"), "drop", kind="drop",
+                        payload="box"),
+                  Event(0.5 + 0.01 * i + (dt / 2 if i % 2 else 0.0),
+                        lambda c: c.with_wind((2.0, -1.0, 0.0)), "gust", kind="gust"),
+                  Event(0.6 + 0.013 * i, lambda c, k=i % 4: c.with_rotor_efficiency(k, 0.7),
+                        "weak rotor", kind="fault")]
+        ctrl = RSBController(mass=pelican.config.total_mass(), inertia=pelican.config.inertia,
+                             E_p=0.2, E_q=0.2, position_bound=(1.0 if i % 9 else 0.02,) * 3)
+        runs.append(dict(plant=plant, controller=ctrl, reference=REF, x0=x0, duration=1.0,
+                         control_rate=250, record_rate=50, events=events,
+                         seed=int(rng.integers(1 << 31))))
+    res = _assert_same(runs)
+    kinds = [o.kind for o in res.outcomes]  # and a lane ends before its events (tight bounds)
+    assert kinds.count(OutcomeKind.COMPLETED) > NB // 2 and len(set(kinds)) > 1, kinds
+    for b in (0, 1, 2, len(runs) - 1):  # the states kept at the events (run 0's: at the start)
+        assert_array_equal(res.runs[b].event_states, simulate(**runs[b]).event_states)
+
+
+def test_the_default_takes_blocks_from_block_min_runs(pelican, rng, monkeypatch):
+    """simulate_batch's default: blocks for a batch of at least BLOCK_MIN_RUNS runs of a plant
+    with block roles; one vehicle at a time otherwise (on one worker: no batch kernel, run by
+    run); blocks=True says why not."""
     used = []
     blocks, batch = E.compiled_blocks(), E.compiled_batch()
     monkeypatch.setattr(E, "compiled_blocks", lambda: used.append("blocks") or blocks)
@@ -160,15 +194,31 @@ def test_the_default_takes_blocks_when_a_batch_fills_one(pelican, rng, monkeypat
     x0 = pelican.hover_state(REF.evaluate(0.0)[:3])
     one = dict(plant=pelican, controller=GeometricController(), reference=REF, x0=x0,
                duration=0.05)
-    simulate_batch([one] * NB)
-    simulate_batch([one] * (NB - 1))
+    loop = E.compiled_loop()
+    monkeypatch.setattr(E, "compiled_loop", lambda: used.append("loop") or loop)
+    few = BLOCK_MIN_RUNS
+    simulate_batch([one] * few)
+    simulate_batch([one] * (few - 1))
     drop = dict(one, events=[Event(0.02, lambda c: c, "nothing", kind="custom")])
-    simulate_batch([drop] * NB)
-    assert used == ["blocks", "batch", "batch"]
-    with pytest.raises(ValueError, match="blocks=True.*events"):
-        simulate_batch([drop] * 2, blocks=True)
+    simulate_batch([drop] * few)
+    simulate_batch([one] * few, blocks=False)
+    assert used == ["blocks", "batch", "blocks", "batch"]
+    used.clear()
+    simulate_batch([one] * few, workers=1)
+    simulate_batch([one] * (few - 1), workers=1)
+    assert used == ["blocks", "loop"]
+    with pytest.raises(ValueError, match="blocks=True.*no block roles"):
+        simulate_batch([dict(one, plant=_no_block_roles(pelican))] * 2, blocks=True)
     simulate_batch([one] * 2, blocks=True)  # a small batch when asked: one padded block
     assert used[-1] == "blocks"
+
+
+class _NoBlockRoles(QuadrotorPlant):
+    block_deriv = None  # as a plant that declares none
+
+
+def _no_block_roles(pelican):
+    return _NoBlockRoles(pelican.config)
 
 
 def test_a_first_batch_of_blocks_compiles_the_block_kernel_beside_it(pelican, monkeypatch):

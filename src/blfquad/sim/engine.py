@@ -330,6 +330,32 @@ def rk4_step(deriv, t, h, x, u_in, pp, k1, k2, k3, k4, xt):
         x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
+@njit(inline="always")  # not cached: it takes function arguments (as rk4_step)
+def split_step(deriv, post_step, t, t_end, x, u_in, pp, k1, k2, k3, k4, xt, event_times,
+               event_params, event_states, next_event):
+    """Integrate ``x`` from ``t`` to ``t_end`` (s) and project it, splitting the step at each
+    event time inside it: there the state is projected and kept in ``event_states`` and the
+    event's row of ``event_params`` replaces ``pp``, so the event takes effect at its instant.
+    Returns the index of the first event still to come."""
+    n_events = event_times.shape[0]
+    tc = t
+    while True:  # one call site of the inlined RK4 step (each copy costs compile time)
+        at_event = next_event < n_events and event_times[next_event] <= t_end
+        ts = event_times[next_event] if at_event else t_end
+        if ts > tc:
+            rk4_step(deriv, tc, ts - tc, x, u_in, pp, k1, k2, k3, k4, xt)
+            tc = ts
+            if at_event:
+                post_step(x, pp)
+        if not at_event:
+            break
+        _copy_into(event_states[next_event], x)
+        _copy_into(pp, event_params[next_event])
+        next_event += 1
+    post_step(x, pp)
+    return next_event
+
+
 @njit(cache=True, inline="always")
 def _start_info(info, n_steps):
     """``info`` of a run that has not ended yet (it completes at ``n_steps``)."""
@@ -516,7 +542,6 @@ def run_loop(timing, plant, sensor, control, world, out):
     u = np.zeros(nu)
     e = np.zeros(ne)
     u_in = np.zeros(plant.n_input)
-    n_events = event_times.shape[0]
     next_event = _apply_due_events(t0, event_times, event_params, pp)
 
     _start_info(info, n_steps)
@@ -584,26 +609,10 @@ def run_loop(timing, plant, sensor, control, world, out):
         to_rec -= 1
         if k == n_steps:
             break
-        # Integrate from t to t + dt, splitting at event times inside the step.
-        # (written out here: through an inline helper taking deriv and post_step, the step
-        # cost about 6 % more)
-        t_end = t0 + (k + 1) * dt
-        tc = t
-        while True:  # one call site of the inlined RK4 step (each copy costs compile time)
-            at_event = next_event < n_events and event_times[next_event] <= t_end
-            ts = event_times[next_event] if at_event else t_end
-            if ts > tc:
-                rk4_step(deriv, tc, ts - tc, borrowed(x), borrowed(u_in), borrowed(pp),
-                         borrowed(k1), borrowed(k2), borrowed(k3), borrowed(k4), borrowed(xt))
-                tc = ts
-                if at_event:
-                    post_step(borrowed(x), borrowed(pp))
-            if not at_event:
-                break
-            _copy_into(event_states[next_event], x)
-            _copy_into(pp, event_params[next_event])
-            next_event += 1
-        post_step(borrowed(x), borrowed(pp))
+        next_event = split_step(deriv, post_step, t, t0 + (k + 1) * dt, borrowed(x),
+                                borrowed(u_in), borrowed(pp), borrowed(k1), borrowed(k2),
+                                borrowed(k3), borrowed(k4), borrowed(xt), event_times,
+                                event_params, event_states, next_event)
         if not _all_finite(x):
             info[INFO_STATUS] = DIVERGED
             info[INFO_STEP] = k + 1
@@ -1120,8 +1129,8 @@ def run_blocks(records: tuple, written: np.ndarray, roles, workers: int | None =
     """:func:`run_batch`'s runs (``records``: its six stacked records, in its order; ``roles`` a
     :class:`BlockRoles`) with their plant integrated ``layout.SOA_BLOCK`` vehicles at a time,
     each block one call of :func:`fly_block` (compiled, GIL released) on ``workers`` threads
-    (default: the cores).  Bit-identical to :func:`run_batch` (``tests/test_blocks.py``); only
-    for runs without events (no step is split).
+    (default: the cores).  Bit-identical to :func:`run_batch` (``tests/test_blocks.py``),
+    events included.
 
     A thread pool rather than ``prange``: Numba's parallel wrapper of one call per block cost
     5.8 s of compile on a first batch (``fly_block`` itself 4.7 s), and a block's flight is
@@ -1147,7 +1156,10 @@ def fly_block(first, timing, plant, sensor, control, world, out, written,  # noq
     at once, through :func:`rk4_step` as :func:`run_loop`'s.  Everything else is
     :func:`run_loop`'s, lane by lane, on a contiguous copy of each lane's state, with the
     same helpers in the same order: a lane that ends keeps being integrated (its results are no
-    longer read).  Lanes past the batch's last run copy its start and are never read.
+    longer read).  Lanes past the batch's last run copy its start and are never read.  A step
+    that holds a lane's event is flown for that lane again, from its state before the step, by
+    :func:`split_step` with the plant's own roles, as :func:`run_loop` flies it; events are
+    rare (a payload picked up or dropped), so the other steps stay whole blocks.
     """
     nb = NB
     t0, dt, n_steps = timing.t0, timing.dt, timing.n_steps
@@ -1158,6 +1170,7 @@ def fly_block(first, timing, plant, sensor, control, world, out, written,  # noq
     engage_step, world_fn, stop_on_collision = control.engage_step, world.check, \
         world.stop_on_collision
     block_deriv, block_post = roles.deriv, roles.post_step
+    deriv, post_step = plant.deriv, plant.post_step
     engaged = control.engage.shape[1] > 0
     n_tab = control.lower_steps.shape[1]
     # the batch's arrays, read once (run_loop's reason); a row of a borrowed array is a view
@@ -1179,6 +1192,9 @@ def fly_block(first, timing, plant, sensor, control, world, out, written,  # noq
     viols, peaks, sats = borrowed(out.viol_steps), borrowed(out.peak_ratio), borrowed(out.sat)
     clears, infos = borrowed(out.clearance), borrowed(out.info)
     x_ends, x_contacts = borrowed(out.x_end), borrowed(out.x_contact)
+    ev_ts, ev_ps, ev_xs = borrowed(plant.event_times), borrowed(plant.event_params), \
+        borrowed(out.event_states)
+    n_events = ev_ts.shape[1]
     lanes = min(nb, written.shape[0] - first)
     nr = out.r.shape[2]
     nr_rec = nr if out.r.shape[1] > 0 else 0
@@ -1199,6 +1215,10 @@ def fly_block(first, timing, plant, sensor, control, world, out, written,  # noq
     alive = np.zeros(nb, np.bool_)
     finite = np.zeros(nb)
     zero_noise = np.zeros(sensor.noise.shape[2])
+    pls = np.empty((nb, npp))  # each lane's parameters, as its events leave them
+    next_ev = np.zeros(nb, np.int64)
+    x_k1, x_k2, x_k3, x_k4, x_t = (np.empty(nx), np.empty(nx), np.empty(nx), np.empty(nx),
+                                   np.empty(nx))
     X = np.empty(nx * nb)
     P = np.empty(npp * nb)
     U = np.zeros(nin * nb)
@@ -1211,7 +1231,10 @@ def fly_block(first, timing, plant, sensor, control, world, out, written,  # noq
             X[j * nb + b] = x0s[i, j]
             xs[b, j] = x0s[i, j]
         for j in range(npp):
-            P[j * nb + b] = pps[i, j]
+            pls[b, j] = pps[i, j]
+        next_ev[b] = _apply_due_events(t0, ev_ts[i], ev_ps[i], borrowed(pls)[b])
+        for j in range(npp):
+            P[j * nb + b] = pls[b, j]
         for j in range(ne):
             lo_l[b, j] = los[i, j]
             hi_l[b, j] = his[i, j]
@@ -1219,6 +1242,9 @@ def fly_block(first, timing, plant, sensor, control, world, out, written,  # noq
             lmax2[b, j] = lmax[i, j] * lmax[i, j]
         if b < lanes:
             _start_info(infos[i], n_steps)
+            for j in range(next_ev[b]):
+                _copy_into(ev_xs[i, j], borrowed(xs)[b])
+    t_event = _next_event_time(ev_ts, next_ev, first, lanes, alive)
     n_ctrl = 0
     n_sense = 0
     to_sense = to_ctrl = to_rec = 0
@@ -1303,6 +1329,19 @@ def fly_block(first, timing, plant, sensor, control, world, out, written,  # noq
         rk4_step(block_deriv, t, t_end - t, borrowed(X), borrowed(U), borrowed(P), borrowed(k1),
                  borrowed(k2), borrowed(k3), borrowed(k4), borrowed(xt))
         block_post(borrowed(X), borrowed(P))
+        if t_event <= t_end:  # a lane's event in this step: that lane's step again, split
+            for b in range(lanes):
+                i = first + b
+                if alive[b] and next_ev[b] < n_events and ev_ts[i, next_ev[b]] <= t_end:
+                    next_ev[b] = split_step(
+                        deriv, post_step, t, t_end, borrowed(xs)[b], borrowed(u_ins)[b],
+                        borrowed(pls)[b], borrowed(x_k1), borrowed(x_k2), borrowed(x_k3),
+                        borrowed(x_k4), borrowed(x_t), ev_ts[i], ev_ps[i], ev_xs[i], next_ev[b])
+                    for j in range(nx):
+                        X[j * nb + b] = xs[b, j]
+                    for j in range(npp):
+                        P[j * nb + b] = pls[b, j]
+            t_event = _next_event_time(ev_ts, next_ev, first, lanes, alive)
         # _all_finite's sum of x * 0 (0 for a finite state, else NaN), lane by lane: one
         # accumulator per lane, a loop LLVM vectorises, where each lane's own sum is a chain
         for b in range(nb):
@@ -1323,6 +1362,16 @@ def fly_block(first, timing, plant, sensor, control, world, out, written,  # noq
     for b in range(lanes):
         if alive[b]:
             _lane_ends(xs[b], x_ends[first + b], rec[b], written, first + b)
+
+
+@njit(cache=True, inline="always")
+def _next_event_time(event_times, next_ev, first, lanes, alive):
+    """The earliest event still to come of a block's live lanes (s; inf when none)."""
+    t = np.inf
+    for b in range(lanes):
+        if alive[b] and next_ev[b] < event_times.shape[1]:
+            t = min(t, event_times[first + b, next_ev[b]])
+    return t
 
 
 @njit(cache=True, inline="always")

@@ -918,19 +918,40 @@ def _prepare_all(specs: Sequence[RunSpec]) -> list[Run]:
     return [prepare(s, first_noise=FIRST_NOISE_SAMPLES) for s in specs]
 
 
-def _fly_rest(runs: list[Run], written: list[int], workers: int | None) -> None:
+#: Runs flown again through one batch-kernel call at most (:func:`_fly_rest`): the call
+#: records them anew before they are copied into their rows, so this bounds that extra memory.
+REST_GROUP = 8 * L.SOA_BLOCK
+
+
+def _fly_rest(runs: list[Run], written: list[int], workers: int | None,
+              blocks: bool | None = False) -> None:
     """Fly again, with their whole noise and into the same recording rows, the runs that
     outlived the first part of it (``NOISE_EXHAUSTED``): ``runs`` and ``written`` are
-    updated in place.  The same noise as one draw, hence the same runs as :func:`simulate`."""
+    updated in place.  The same noise as one draw, hence the same runs as :func:`simulate`.
+
+    ``blocks`` as :func:`simulate_many`'s: the runs flown again go to a batch kernel by its
+    rule (:func:`_kernel_takes`; they are some of runs that flew in one with it), at most
+    :data:`REST_GROUP` to a call; else one engine call each."""
     again = [i for i, r in enumerate(runs) if r.buffers.info[E.INFO_STATUS] == E.NOISE_EXHAUSTED]
-    if not again:
-        return
     for i in again:
         bufs = runs[i].buffers
         runs[i] = prepare(runs[i].spec, rec_rows={k: getattr(bufs, k) for k in _REC_FIELDS},
                           noise=_full_noise(runs[i]), plant_params=runs[i].plant.params)
-    for i, n in zip(again, _fly([runs[i] for i in again], workers)):
-        written[i] = n
+    for g in range(0, len(again), REST_GROUP):
+        idx = again[g:g + REST_GROUP]
+        group = [runs[i] for i in idx]
+        flown = _fly_kernel(group, workers, blocks) if _kernel_takes(group, blocks, workers) \
+            else None
+        if flown is None:
+            for i, n in zip(idx, _fly(group, workers)):
+                written[i] = n
+            continue
+        for i, run, n in zip(idx, *flown):  # the kernel recorded into its own stack: copy
+            rows = {k: getattr(runs[i].buffers, k) for k in _REC_FIELDS}
+            for k, a in rows.items():
+                a[...] = getattr(run.buffers, k)
+            runs[i] = replace(run, buffers=run.buffers._replace(**rows))
+            written[i] = n
 
 
 def _fly(runs: list[Run], workers: int | None) -> list[int]:
@@ -1101,21 +1122,25 @@ def _fly_kernel(runs: list[Run], workers: int | None,
 _KERNEL_LOCK = threading.Lock()
 
 
-def _why_not_blocks(plant, n_runs: int, events: bool, blocks: bool | None) -> str | None:
+#: The fewest runs the default flies as a block (of ``layout.SOA_BLOCK`` lanes, the rest
+#: padding): pipe-campaign runs (RSB, events, mocap noise; ``bench/bench_campaign.py
+#: --chunks``) flew 0.83x as fast as one by one in a block of 4 runs, 1.09x of 8, 1.2-1.5x
+#: from 12 on.
+BLOCK_MIN_RUNS = 8
+
+
+def _why_not_blocks(plant, n_runs: int, blocks: bool | None) -> str | None:
     """Why runs of ``plant`` do not fly as structure-of-arrays blocks
     (:func:`~blfquad.sim.engine.run_blocks`), None when they do.
 
-    ``blocks`` None: blocks when the runs can (a plant with block roles, no events: the block
-    kernel splits no step) and fill at least one block (``layout.SOA_BLOCK`` runs: a smaller
-    batch would mostly fly padding); True: whenever they can; False: never."""
+    ``blocks`` None: blocks when the runs can (a plant with block roles) and are at least
+    :data:`BLOCK_MIN_RUNS` (fewer fly mostly padding); True: whenever they can; False: never."""
     if blocks is False:
         return "blocks=False"
     if plant.block_deriv is None:
         return "its plant has no block roles (Plant.block_deriv)"
-    if events:
-        return "a run has events (the block kernel splits no step)"
-    if blocks is None and n_runs < L.SOA_BLOCK:
-        return f"fewer than {L.SOA_BLOCK} runs"
+    if blocks is None and n_runs < BLOCK_MIN_RUNS:
+        return f"fewer than {BLOCK_MIN_RUNS} runs"
     return None
 
 
@@ -1124,8 +1149,7 @@ def _block_roles(runs: list[Run], blocks: bool | None) -> tuple | None:
     when one vehicle at a time (:func:`~blfquad.sim.engine.run_batch`; the results are the
     same bit for bit); ``blocks=True`` for runs that cannot: a ValueError that says why."""
     plant = runs[0].spec.plant
-    why = _why_not_blocks(plant, len(runs), any(r.plant.event_times.shape[0] for r in runs),
-                          blocks)
+    why = _why_not_blocks(plant, len(runs), blocks)
     if why is not None:
         if blocks:
             raise ValueError(f"blocks=True: these runs cannot fly as blocks: {why}")
@@ -1137,9 +1161,14 @@ def _block_roles(runs: list[Run], blocks: bool | None) -> tuple | None:
 def _may_fly_blocks(specs: Sequence[RunSpec], blocks: bool | None) -> bool:
     """Whether :func:`_block_roles` will choose blocks for these runs, told before they are
     prepared (so that a first batch compiles the block kernel in the background)."""
-    return (_why_not_blocks(specs[0].plant, len(specs), any(s.events for s in specs),
-                            blocks) is None
+    return (_why_not_blocks(specs[0].plant, len(specs), blocks) is None
             and not callable(getattr(specs[0].controller, "python_session", None)))
+
+
+def flies_blocks(run: RunSpec | Mapping[str, Any]) -> bool:
+    """Whether runs of ``run``'s set-up can fly as structure-of-arrays blocks (``blocks=True``
+    of :func:`simulate_many`; the default takes them from :data:`BLOCK_MIN_RUNS` runs)."""
+    return _may_fly_blocks([RunSpec.of(run)], True)
 
 
 def _run_kernel(numba, args, written, workers, block_roles=None) -> None:
@@ -1155,12 +1184,16 @@ def _run_kernel(numba, args, written, workers, block_roles=None) -> None:
         numba.set_num_threads(before)
 
 
-def _kernel_takes(runs: list[Run], blocks: bool | None) -> bool:
-    """Whether the runs go to a batch kernel: more than one (or ``blocks=True``), and no
-    Python-level controller (:func:`_any_python`; ``blocks=True`` with one is a ValueError)."""
+def _kernel_takes(runs: list[Run], blocks: bool | None, workers: int | None) -> bool:
+    """Whether the runs go to a batch kernel: more than one (or ``blocks=True``), no
+    Python-level controller (:func:`_any_python`; ``blocks=True`` with one is a ValueError),
+    and, on one worker, only as blocks (the one-vehicle kernel on one thread is
+    :func:`~blfquad.sim.engine.run_loop` run by run, and a first batch would compile it)."""
     if _any_python(runs):
         if blocks:
             raise ValueError("blocks=True: a Python-level controller cannot fly in a block")
+        return False
+    if workers == 1 and _why_not_blocks(runs[0].spec.plant, len(runs), blocks) is not None:
         return False
     return len(runs) > 1 or bool(blocks)
 
@@ -1176,12 +1209,13 @@ def _fly_all(runs: list[Run], workers: int | None,
     """Runs of one set-up (same functions, scalars and shapes) in one call of the parallel
     batch kernel, others one engine call each on a thread pool; then the runs that outlived
     the first part of their noise again.  Returns the runs as flown and the rows each wrote."""
-    flown = _fly_kernel(runs, workers, blocks) if _kernel_takes(runs, blocks) else None
+    flown = _fly_kernel(runs, workers, blocks) if _kernel_takes(runs, blocks, workers) \
+        else None
     if flown is not None:
         runs, written = flown
     else:
         written = _fly(runs, workers)
-    _fly_rest(runs, written, workers)
+    _fly_rest(runs, written, workers, blocks)
     return runs, written
 
 
@@ -1201,8 +1235,8 @@ def simulate_many(runs: Sequence[RunSpec | Mapping[str, Any]], *,
         Whether runs of one set-up integrate their plant as structure-of-arrays blocks of
         ``layout.SOA_BLOCK`` vehicles (:func:`~blfquad.sim.engine.run_blocks`: SIMD across
         vehicles; the results are the same bit for bit).  Default: when they can (a plant with
-        block roles, no events) and fill a block; True: whenever they can, else a ValueError
-        that says why not; False: one vehicle at a time.
+        block roles) and are at least :data:`BLOCK_MIN_RUNS`; True: whenever they can, else a
+        ValueError that says why not; False: one vehicle at a time.
 
     Returns
     -------
@@ -1215,8 +1249,8 @@ def simulate_many(runs: Sequence[RunSpec | Mapping[str, Any]], *,
     specs = [RunSpec.of(r) for r in runs]
     if specs:
         _, shared, helpers = _role_functions(specs[0])
-        E.compile_in_background(batch=len(specs) > 1, roles=shared, helpers=helpers,
-                                blocks=_may_fly_blocks(specs, blocks))
+        E.compile_in_background(batch=len(specs) > 1 and workers != 1, roles=shared,
+                                helpers=helpers, blocks=_may_fly_blocks(specs, blocks))
     flown, written = _fly_all(_prepare_all(specs), workers, blocks)
     return [_finish(r, n) for r, n in zip(flown, written)]
 
@@ -1234,7 +1268,7 @@ def simulate_batch(runs: Sequence[RunSpec | Mapping[str, Any]], *,
     if not specs:
         raise ValueError("a batch needs at least one run")
     _, shared, helpers = _role_functions(specs[0])
-    E.compile_in_background(batch=len(specs) > 1, roles=shared, helpers=helpers,
+    E.compile_in_background(batch=len(specs) > 1 and workers != 1, roles=shared, helpers=helpers,
                             blocks=_may_fly_blocks(specs, blocks))
     prepared = _prepare_all(specs)
     shapes = {tuple(getattr(r.buffers, k).shape for k in _REC_FIELDS) for r in prepared}
@@ -1243,9 +1277,10 @@ def simulate_batch(runs: Sequence[RunSpec | Mapping[str, Any]], *,
             raise ValueError("blocks=True: these runs cannot fly as blocks: their lengths or "
                              "layouts differ")
         written = _fly(prepared, workers)
-        _fly_rest(prepared, written, workers)
+        _fly_rest(prepared, written, workers, blocks)
         return BatchResult.stack([_finish(r, n) for r, n in zip(prepared, written)])
-    flown = _fly_kernel(prepared, workers, blocks) if _kernel_takes(prepared, blocks) else None
+    flown = (_fly_kernel(prepared, workers, blocks) if _kernel_takes(prepared, blocks, workers)
+             else None)
     if flown is not None:
         prepared, written = flown
     else:  # one engine call per run, writing into stacked arrays
@@ -1256,7 +1291,7 @@ def simulate_batch(runs: Sequence[RunSpec | Mapping[str, Any]], *,
         prepared = [replace(r, buffers=r.buffers._replace(**{k: a[i] for k, a in big.items()}))
                     for i, r in enumerate(prepared)]
         written = _fly(prepared, workers)
-    _fly_rest(prepared, written, workers)
+    _fly_rest(prepared, written, workers, blocks)
     # every run's recording is now a view of one (B, N, ...) array per field
     stacked = {k: getattr(prepared[0].buffers, k).base for k in _REC_FIELDS if k != "r"}
     results = []
