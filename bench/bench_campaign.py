@@ -42,6 +42,7 @@ outcomes and peak ratios).  Usage::
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 import resource
@@ -345,6 +346,8 @@ def main() -> None:
                     help="campaigns one after another in one process (0: none)")
     ap.add_argument("--command-only", action="store_true",
                     help="only the whole command against the engine's rate")
+    ap.add_argument("--chunks", action="store_true",
+                    help="only a worker's chunk flown together (blocks) against run by run")
     args = ap.parse_args()
     args.duration = args.duration or None
 
@@ -370,6 +373,9 @@ def main() -> None:
           f"{len(campaign.spec.vary)} varied parameters; {executor.description} on "
           f"{os.cpu_count()} cores (load average before: {os.getloadavg()[0]:.2f})")
     flyer = Flyer(campaign)
+    if args.chunks:
+        chunk_section(args, flyer)
+        return
     setups = [flyer.setup(run_seed(campaign.spec.seed, i)) for i in range(args.runs)]
     command_section(args, engine, flyer, setups)
     if args.command_only:
@@ -458,6 +464,50 @@ def main() -> None:
               f"{naive * args.runs / report.wall_s:.2f}x faster than that")
     print("\nfor scale (figure quoted in the campaign issue): RotorPy's batched torch simulator "
           "reaches about 43,000 drone-steps/s on this machine")
+
+
+def chunk_section(args, flyer, sizes=(4, 8, 12, 16, 25, 32), rounds: int = 3) -> None:
+    """A worker's chunk (``Flyer.fly_chunk``: set-up, flights, rows) with its runs flown
+    together, against the same runs flown one by one (``Flyer.fly``), by chunk size, and the
+    chunk forced into a block whatever its size (the default's ``BLOCK_MIN_RUNS`` tested):
+    process CPU time, the least of ``rounds`` interleaved rounds; the rows must be equal."""
+    import pyarrow as pa
+
+    from blfquad.sim import simulate
+
+    def alone(runs):
+        return pa.Table.from_pylist([flyer.fly(r, flyer.campaign.seed_of(r), args.controller)[0]
+                                     for r in runs], schema=flyer.schema)
+
+    def together(runs):
+        return flyer.fly_chunk(args.controller, runs)
+
+    def as_block(runs):
+        least, simulate.BLOCK_MIN_RUNS = simulate.BLOCK_MIN_RUNS, 1
+        try:
+            return flyer.fly_chunk(args.controller, runs)
+        finally:
+            simulate.BLOCK_MIN_RUNS = least
+
+    print(f"\na worker's chunk, CPU ms per run (least of {rounds} interleaved rounds; the "
+          f"default flies blocks from {simulate.BLOCK_MIN_RUNS} runs; the default chunk is 25):")
+    together(list(range(max(sizes))))  # the block kernel loaded (warm_up flew one block)
+    for n in sizes:
+        runs = list(range(n))
+        best = {alone: math.inf, together: math.inf, as_block: math.inf}
+        for _ in range(rounds):
+            tables = []
+            for fly in best:
+                c0 = time.process_time()
+                tables.append(fly(runs).to_pandas())
+                best[fly] = min(best[fly], time.process_time() - c0)
+            # (DataFrame.equals: NaN where NaN, the floats to the bit)
+            assert all(t.equals(tables[0]) for t in tables), f"{n} runs: the rows differ"
+        steps = tables[0]["physics_steps"].sum() / n
+        ms = {f: best[f] / n * 1e3 for f in best}
+        print(f"  {n:3d} runs ({steps / 1000:.1f} k steps each): one by one {ms[alone]:6.2f}, "
+              f"together (the default) {ms[together]:6.2f} = {ms[alone] / ms[together]:.2f}x, "
+              f"as a block {ms[as_block]:6.2f} = {ms[alone] / ms[as_block]:.2f}x")
 
 
 if __name__ == "__main__":

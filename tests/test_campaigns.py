@@ -269,6 +269,52 @@ def test_identical_seeds_give_bit_identical_rows_and_each_run_replays_alone(camp
         "input.wind.speed")[0]
 
 
+def test_a_chunk_flies_as_blocks_and_each_row_is_the_run_flown_alone(campaign_file,
+                                                                     monkeypatch):
+    """A chunk's runs (events: the payload's drop and a gust; mocap noise) fly together in the
+    block kernel, and every row is the row of that run flown alone, bit for bit."""
+    from blfquad.sim import engine as E
+    from blfquad.sim.simulate import BLOCK_MIN_RUNS
+
+    used = []
+    blocks = E.compiled_blocks()
+    monkeypatch.setattr(E, "compiled_blocks", lambda: used.append(1) or blocks)
+    c = load_campaign(campaign_file)
+    f = Flyer(c)
+    runs = list(range(BLOCK_MIN_RUNS + 1))
+    chunk = f.fly_chunk("rsb", runs)
+    assert used  # the block kernel flew them
+    alone = pa.Table.from_pylist([f.fly(r, c.seed_of(r), "rsb")[0] for r in runs],
+                                 schema=f.schema)
+    assert_tables_identical(chunk, alone)
+
+
+def test_a_chunk_whose_joint_call_raises_flies_each_run_alone(campaign_file, monkeypatch):
+    """An error raised in the chunk's one call (by any run) costs no other run its row: each
+    run flies alone, and only a failing one gets an error row."""
+    import blfquad.campaigns.flight as F
+
+    f = Flyer(load_campaign(campaign_file))
+    runs = [0, 1, 2]
+    expected = f.fly_chunk("geometric", runs)
+    many = F.simulate_many
+
+    def fails_together(specs, **kw):
+        if len(specs) > 1:
+            raise ValueError("one run's set-up is wrong")
+        if specs[0].seed == f.campaign.seed_of(1):
+            raise ValueError("run 1 cannot fly")
+        return many(specs, **kw)
+
+    monkeypatch.setattr(F, "simulate_many", fails_together)
+    t = f.fly_chunk("geometric", runs)
+    outcomes = t.column("outcome").to_pylist()
+    assert outcomes[1] == "error" and "error" not in outcomes[::2]
+    assert "run 1 cannot fly" in t.column("message")[1].as_py()
+    for i in (0, 2):
+        assert_tables_identical(t.slice(i, 1), expected.slice(i, 1))
+
+
 def test_a_parameter_keeps_its_values_when_other_parameters_are_added(campaign_file):
     c1 = load_campaign(campaign_file)
     c2 = load_campaign(campaign_file, vary={"start.dy": {"dist": "uniform", "low": -0.1,

@@ -30,7 +30,7 @@ import dataclasses
 import json
 import math
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -43,7 +43,7 @@ from ..config import loads_toml, merge
 from ..controllers.base import step_times_us
 from ..models.quadrotor import Payload
 from ..sim.result import ERROR_OUTCOME, OutcomeKind, SimResult
-from ..sim.simulate import simulate
+from ..sim.simulate import RunSpec, simulate_many
 from ..studies import build_controller, measure_flight
 from ..studies.flights import mission_kwargs
 from ..studies.missions import derive_mission
@@ -264,17 +264,36 @@ class Flyer:
             The table row and the result.  A set-up or measuring error (a bug, not a flight
             outcome) gives a row with outcome ``"error"`` and the message, and no result.
         """
+        row, flight = self._set_up(run, seed, controller, record_rate)
+        return (row, None) if flight is None else self._flown(row, flight)
+
+    def _set_up(self, run: int, seed: int, controller: str, record_rate: int | None = None):
+        """The run's row so far and ``(setup, controller, RunSpec)``; on an error the error
+        row and None."""
         row = {"run": int(run), "controller": controller, "seed": int(seed)}
         try:
             setup = self.setup(seed, record_rate, run=run)
             ctrl, kwargs = self.build(controller, setup)
-            res = simulate(controller=ctrl, **kwargs)
-            row.update(self._measure(setup, controller, ctrl, res))
-            return row, res
+            return row, (setup, ctrl, RunSpec.of(dict(kwargs, controller=ctrl)))
         except Exception as err:  # recorded, never lost: the summary counts and names them
-            tb = traceback.format_exception_only(type(err), err)[-1].strip()
-            row.update(self._error_row(tb))
-            return row, None
+            return self._failed(row, err), None
+
+    def _flown(self, row: dict, flight: tuple, res: SimResult | None = None):
+        """``row`` completed with the measures of ``flight``'s result ``res`` (None: flown
+        here); an error while flying or measuring gives the error row."""
+        setup, ctrl, spec = flight
+        try:
+            if res is None:
+                (res,) = simulate_many([spec], workers=1)  # as simulate() flies it
+            row.update(self._measure(setup, row["controller"], ctrl, res))
+            return row, res
+        except Exception as err:
+            return self._failed(row, err), None
+
+    def _failed(self, row: dict, err: Exception) -> dict:
+        tb = traceback.format_exception_only(type(err), err)[-1].strip()
+        row.update(self._error_row(tb))
+        return row
 
     def _inputs(self, values: dict, payloads: Sequence[Payload], mean) -> dict:
         out = {f"input.{name}": float(values[name]) for name in self.campaign.inputs}
@@ -356,10 +375,23 @@ class Flyer:
 
     def fly_chunk(self, controller: str, runs: Sequence[int],
                   tick: Callable[[], None] | None = None) -> pa.Table:
-        """Fly ``runs`` (run indices) with ``controller``; one row each, as an Arrow table."""
+        """Fly ``runs`` (run indices) with ``controller``; one row each, as an Arrow table.
+
+        The runs fly together, one batch-kernel call where they can
+        (:func:`~blfquad.sim.simulate_many` on one thread: structure-of-arrays blocks), with
+        the rows :meth:`fly` gives each one alone, bit for bit; if that call raises, each run
+        is flown alone, so that only a failing run's row says so."""
+        set_up = [self._set_up(r, self.campaign.seed_of(r), controller) for r in runs]
+        specs = [f[2] for _, f in set_up if f is not None]
+        together: Iterator[SimResult | None]
+        try:
+            together = iter(simulate_many(specs, workers=1))
+        except Exception:  # (a set-up error raised in the call: each run alone, below)
+            together = iter([None] * len(specs))
         rows = []
-        for r in runs:
-            row, _ = self.fly(r, self.campaign.seed_of(r), controller)
+        for row, flight in set_up:
+            if flight is not None:
+                row, _ = self._flown(row, flight, next(together))
             rows.append(row)
             if tick is not None:
                 tick()

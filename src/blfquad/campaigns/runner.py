@@ -461,18 +461,23 @@ def _worker_main(conn: Connection, parent_pid: int | None) -> None:
 def warm_up(campaign: Campaign) -> None:
     """Compile (or load from Numba's cache) everything the campaign's flights run.
 
-    Flies run 0 of every controller for two physics steps in this process.  Workers sent the
-    campaign afterwards find every function in the on-disk cache; without this, workers flying
-    together on a cold cache compile the same functions at once and can corrupt the cache index.
+    Flies run 0 of every controller for two physics steps in this process, alone and, where
+    it can, as a block (a chunk's runs fly together: :meth:`~.flight.Flyer.fly_chunk`).
+    Workers sent the campaign afterwards find every function in the on-disk cache; without
+    this, workers flying together on a cold cache compile the same functions at once and can
+    corrupt the cache index.
     """
-    from ..sim.simulate import simulate
+    from ..sim.simulate import RunSpec, flies_blocks, simulate_many
     from .flight import Flyer
 
     flyer = Flyer(campaign)
     setup = flyer.setup(campaign.seed_of(0), run=0)
     for name in campaign.spec.controllers:
         ctrl, kw = flyer.build(name, setup)
-        simulate(controller=ctrl, **dict(kw, duration=2.0 / flyer.physics_rate))
+        spec = RunSpec.of(dict(kw, controller=ctrl, duration=2.0 / flyer.physics_rate))
+        simulate_many([spec], workers=1)
+        if flies_blocks(spec):
+            simulate_many([spec], workers=1, blocks=True)
 
 
 def balance_tasks(tasks: Sequence[Task], workers: int, per_worker: int = 4) -> list[Task]:
