@@ -458,25 +458,26 @@ def _worker_main(conn: Connection, parent_pid: int | None) -> None:
             conn.send(("error", task_id, traceback.format_exc()))
 
 
-def warm_up(campaign: Campaign) -> None:
+def warm_up(campaign: Campaign, tasks: Sequence[Task] = ()) -> None:
     """Compile (or load from Numba's cache) everything the campaign's flights run.
 
-    Flies run 0 of every controller for two physics steps in this process, alone and, where
-    it can, as a block (a chunk's runs fly together: :meth:`~.flight.Flyer.fly_chunk`).
-    Workers sent the campaign afterwards find every function in the on-disk cache; without
-    this, workers flying together on a cold cache compile the same functions at once and can
-    corrupt the cache index.
+    Flies run 0 of every controller for two physics steps in this process, alone and, if one
+    of ``tasks`` will fly as a block (:meth:`~.flight.Flyer.fly_chunk` flies a chunk's runs
+    together: from ``BLOCK_MIN_RUNS``), as a block too.  Workers sent the campaign afterwards
+    find every function in the on-disk cache; without this, workers flying together on a cold
+    cache compile the same functions at once and can corrupt the cache index.
     """
-    from ..sim.simulate import RunSpec, flies_blocks, simulate_many
+    from ..sim.simulate import BLOCK_MIN_RUNS, RunSpec, flies_blocks, simulate_many
     from .flight import Flyer
 
+    blocks = any(len(t) >= BLOCK_MIN_RUNS for t in tasks)
     flyer = Flyer(campaign)
     setup = flyer.setup(campaign.seed_of(0), run=0)
     for name in campaign.spec.controllers:
         ctrl, kw = flyer.build(name, setup)
         spec = RunSpec.of(dict(kw, controller=ctrl, duration=2.0 / flyer.physics_rate))
         simulate_many([spec], workers=1)
-        if flies_blocks(spec):
+        if blocks and flies_blocks(spec):
             simulate_many([spec], workers=1, blocks=True)
 
 
@@ -706,7 +707,7 @@ class LocalExecutor:
             try:
                 run.enlist()  # before the warm-up: the workers' imports overlap it
                 if self.warm_up:
-                    warm_up(campaign)
+                    warm_up(campaign, tasks)
                 yield from run.fly()
             finally:
                 run.release()

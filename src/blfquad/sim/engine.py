@@ -356,6 +356,11 @@ def split_step(deriv, post_step, t, t_end, x, u_in, pp, k1, k2, k3, k4, xt, even
     return next_event
 
 
+#: :func:`split_step` compiled on its own, for :func:`fly_block`'s rare split steps (one call
+#: per event): inlined there too, it cost fly_block's first compile 1.6-2.5 s more
+split_step_call = njit(cache=True)(split_step.py_func)
+
+
 @njit(cache=True, inline="always")
 def _start_info(info, n_steps):
     """``info`` of a run that has not ended yet (it completes at ``n_steps``)."""
@@ -1333,7 +1338,7 @@ def fly_block(first, timing, plant, sensor, control, world, out, written,  # noq
             for b in range(lanes):
                 i = first + b
                 if alive[b] and next_ev[b] < n_events and ev_ts[i, next_ev[b]] <= t_end:
-                    next_ev[b] = split_step(
+                    next_ev[b] = split_step_call(
                         deriv, post_step, t, t_end, borrowed(xs)[b], borrowed(u_ins)[b],
                         borrowed(pls)[b], borrowed(x_k1), borrowed(x_k2), borrowed(x_k3),
                         borrowed(x_k4), borrowed(x_t), ev_ts[i], ev_ps[i], ev_xs[i], next_ev[b])
