@@ -30,13 +30,17 @@ Prints, for the packaged ``pipe`` campaign (1 kHz physics, 500 Hz control, every
   time (no world check, a perfect sensor, control at 250 Hz, the geometric controller), beside
   the plant's RK4 alone and the most two cores can fly at the mission's cost;
 * for scale, the naive loop that rebuilds the mission (``load_scenario``) for every run, timed on
-  a few runs.
+  a few runs;
+* with ``--chunks`` (only this): a worker's chunk (``Flyer.fly_chunk``: its runs set up, flown
+  together in one ``simulate_many`` call on one thread, and measured) against the same runs
+  flown one by one (``Flyer.fly``), and the chunk forced into a structure-of-arrays block
+  whatever its size, by chunk size (4 to 32 runs), rows checked equal.
 
 The rows of the campaign and of the one-by-one flights are checked to be the same runs (equal
 outcomes and peak ratios).  Usage::
 
     python bench/bench_campaign.py [--runs 40] [--duration 20] [--controller rsb] [--workers 2]
-        [--repeats 3] [--compare-with /path/to/other/src] [--command-only]
+        [--repeats 3] [--compare-with /path/to/other/src] [--command-only] [--chunks]
 """
 
 from __future__ import annotations
