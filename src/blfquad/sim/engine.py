@@ -356,8 +356,9 @@ def split_step(deriv, post_step, t, t_end, x, u_in, pp, k1, k2, k3, k4, xt, even
     return next_event
 
 
-#: :func:`split_step` compiled on its own, for :func:`fly_block`'s rare split steps (one call
-#: per event): inlined there too, it cost fly_block's first compile 1.6-2.5 s more
+#: :func:`split_step` compiled on its own (0.55 s), for :func:`fly_block`'s rare split steps
+#: (one call per event): inlined there, it grew fly_block's compile by 1.6-2.5 s, against
+#: 1.0-1.5 s this way (noisy: docs/compile_time.md)
 split_step_call = njit(cache=True)(split_step.py_func)
 
 

@@ -924,7 +924,7 @@ REST_GROUP = 8 * L.SOA_BLOCK
 
 
 def _fly_rest(runs: list[Run], written: list[int], workers: int | None,
-              blocks: bool | None = False) -> None:
+              blocks: bool | None) -> None:
     """Fly again, with their whole noise and into the same recording rows, the runs that
     outlived the first part of it (``NOISE_EXHAUSTED``): ``runs`` and ``written`` are
     updated in place.  The same noise as one draw, hence the same runs as :func:`simulate`.
