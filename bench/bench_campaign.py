@@ -8,8 +8,8 @@ Prints, for the packaged ``pipe`` campaign (1 kHz physics, 500 Hz control, every
   flying, summary and figures, exit), ``--repeats`` times: its physics steps per wall second
   against W × the engine's own single-process per-step rate (the engine's CPU time per physics
   step in the same flights, measured in this process before and after the commands: the
-  smaller), the share
-  of its wall time spent before the first flight ended ("start-up") and before the flying began
+  smaller), the share of its wall time spent before the first flight ended ("start-up"; a
+  chunk's runs fly together, so with its first chunk) and before the flying began
   ("planning": imports and the design), the same ratio for its flying alone, and the CPU time
   it used (on a loaded machine it gets less than its cores' worth of wall time); with
   ``--compare-with SRC`` the same command with another checkout's ``src`` (e.g. the main

@@ -930,7 +930,8 @@ class CampaignReport:
     wall_s : float
         Wall time of the flying, s.
     first_s : float
-        Wall time until the first flight was done, s (worker start-up, mission building).
+        Wall time until the first flight was done, s (worker start-up, mission building; a
+        chunk's runs fly together, so its first flight is done with the chunk's last).
     retries, failures : list of str
         Tasks retried after a worker died / given up, with their runs and why.
     interrupted : bool
