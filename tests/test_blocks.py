@@ -207,8 +207,10 @@ def test_the_default_takes_blocks_from_block_min_runs(pelican, rng, monkeypatch)
     simulate_batch([one] * few, workers=1)
     simulate_batch([one] * (few - 1), workers=1)
     assert used == ["blocks", "loop"]
-    with pytest.raises(ValueError, match="blocks=True.*no block roles"):
-        simulate_batch([dict(one, plant=_no_block_roles(pelican))] * 2, blocks=True)
+    for workers in (None, 1):
+        with pytest.raises(ValueError, match="blocks=True.*no block roles"):
+            simulate_batch([dict(one, plant=_no_block_roles(pelican))] * 2, blocks=True,
+                           workers=workers)
     simulate_batch([one] * 2, blocks=True)  # a small batch when asked: one padded block
     assert used[-1] == "blocks"
 

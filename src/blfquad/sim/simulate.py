@@ -1193,7 +1193,8 @@ def _kernel_takes(runs: list[Run], blocks: bool | None, workers: int | None) -> 
         if blocks:
             raise ValueError("blocks=True: a Python-level controller cannot fly in a block")
         return False
-    if workers == 1 and _why_not_blocks(runs[0].spec.plant, len(runs), blocks) is not None:
+    if (workers == 1 and not blocks
+            and _why_not_blocks(runs[0].spec.plant, len(runs), blocks) is not None):
         return False
     return len(runs) > 1 or bool(blocks)
 
