@@ -930,7 +930,7 @@ def _fly_rest(runs: list[Run], written: list[int], workers: int | None,
     updated in place.  The same noise as one draw, hence the same runs as :func:`simulate`.
 
     ``blocks`` as :func:`simulate_many`'s: the runs flown again go to a batch kernel by its
-    rule (:func:`_kernel_takes`; they are some of runs that flew in one with it), at most
+    rule (:func:`_kernel_takes`; they are some of the runs that flew in one), at most
     :data:`REST_GROUP` to a call; else one engine call each."""
     again = [i for i, r in enumerate(runs) if r.buffers.info[E.INFO_STATUS] == E.NOISE_EXHAUSTED]
     for i in again:
@@ -1125,7 +1125,7 @@ _KERNEL_LOCK = threading.Lock()
 #: The fewest runs the default flies as a block (of ``layout.SOA_BLOCK`` lanes, the rest
 #: padding): pipe-campaign runs (RSB, events, mocap noise; ``bench/bench_campaign.py
 #: --chunks``) flew 0.83x as fast as one by one in a block of 4 runs, 1.09x of 8, 1.2-1.5x
-#: from 12 on.
+#: from 12 on.  A speed setting read off those timings; it changes no result (bit-identical).
 BLOCK_MIN_RUNS = 8
 
 
