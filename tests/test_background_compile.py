@@ -175,3 +175,71 @@ def test_is_cached_tells_a_cached_function_from_an_uncompiled_or_stale_one(tmp_p
     src.write_text(body.format(2.0))
     mod = importlib.reload(mod)
     assert is_cached(mod.f) is False
+
+
+def _thresholds_seen_while_compiling(fn) -> list[tuple[int, ...]]:
+    """The collector's thresholds when each compile of ``fn``'s call tree starts."""
+    import gc
+
+    from numba.core import event
+
+    seen = []
+
+    class Watch(event.Listener):  # registered after blfquad's: it sees what that one set
+        def on_start(self, ev):
+            seen.append(gc.get_threshold())
+
+        def on_end(self, ev):
+            pass
+
+    watch = Watch()
+    event.register("numba:compile", watch)
+    try:
+        fn()
+    finally:
+        event.unregister("numba:compile", watch)
+    return seen
+
+
+def test_the_collector_is_lighter_while_numba_compiles_and_as_it_was_after():
+    import gc
+
+    from numba import njit
+
+    from blfquad import _cache
+
+    @njit
+    def inner(x):
+        return x * 2.0
+
+    @njit
+    def outer(x):  # compiles inner inside its own compile: the listener nests
+        return inner(x) + 1.0
+
+    before = gc.get_threshold()
+    assert before[0] < _cache.COMPILE_GC_YOUNG  # Python's default (700), as the test runs
+    seen = _thresholds_seen_while_compiling(lambda: outer(1.0))
+    assert len(seen) == 2 and all(s == (_cache.COMPILE_GC_YOUNG, *before[1:]) for s in seen)
+    assert gc.get_threshold() == before
+
+
+def test_the_collectors_setting_is_left_alone_when_off_or_asked():
+    import gc
+
+    from numba import njit
+
+    from blfquad import _cache
+
+    before = gc.get_threshold()
+    try:
+        gc.set_threshold(0)  # automatic collection turned off by the user: it stays off
+        assert _thresholds_seen_while_compiling(lambda: njit(lambda x: x - 1.0)(1.0)) \
+            == [(0, *before[1:])]
+        gc.set_threshold(*before)
+        _cache.lighten_gc_while_compiling(None)  # Python's own, as the bench compares
+        assert _thresholds_seen_while_compiling(lambda: njit(lambda x: x - 2.0)(1.0)) \
+            == [before]
+    finally:
+        gc.set_threshold(*before)
+        _cache.lighten_gc_while_compiling()
+    assert gc.get_threshold() == before

@@ -54,6 +54,10 @@ from dataclasses import dataclass
 
 from numba import njit
 
+from ._cache import lighten_gc_while_compiling
+
+lighten_gc_while_compiling()  # before anything compiles: every compiled module imports this one
+
 #: every declared layout by its key (``Layout.key``), in declaration order
 LAYOUTS: dict[str, Layout] = {}
 
