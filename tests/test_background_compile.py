@@ -205,6 +205,7 @@ def test_the_collector_is_lighter_while_numba_compiles_and_as_it_was_after():
     import gc
 
     from numba import njit
+    from numba.core.errors import TypingError
 
     from blfquad import _cache
 
@@ -220,6 +221,14 @@ def test_the_collector_is_lighter_while_numba_compiles_and_as_it_was_after():
     assert before[0] < _cache.COMPILE_GC_YOUNG  # Python's default (700), as the test runs
     seen = _thresholds_seen_while_compiling(lambda: outer(1.0))
     assert len(seen) == 2 and all(s == (_cache.COMPILE_GC_YOUNG, *before[1:]) for s in seen)
+    assert gc.get_threshold() == before
+
+    @njit
+    def refused(x):
+        return x + "a"
+
+    with pytest.raises(TypingError):  # a compile that fails puts Python's threshold back too
+        _thresholds_seen_while_compiling(lambda: refused(1.0))
     assert gc.get_threshold() == before
 
 
