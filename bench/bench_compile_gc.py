@@ -2,12 +2,13 @@
 
 Each round runs two fresh processes with an empty Numba cache, one after the other, in turn
 (``BLFQUAD_BACKGROUND=0``: everything compiles in the measured process): one with blfquad's
-young-generation threshold while Numba compiles (``blfquad._cache.COMPILE_GC_YOUNG``), one with
-Python's own (``lighten_gc_while_compiling(None)``).  Each compiles the RSB's step, the
-quadrotor's derivative and the engine's ``run_loop`` (what a cold RSB flight compiles, but the
-small roles) and prints its CPU time, the collector's time and collections by generation
-(``gc.callbacks``) and its peak memory.  The bench prints both ways' least and median and their
-ratio, from this one run.
+young-generation threshold while Numba holds its compiler lock
+(``blfquad._cache.COMPILE_GC_YOUNG``), one with Python's own
+(``lighten_gc_while_compiling(None)``).  Each compiles the RSB's step, the quadrotor's
+derivative and the engine's ``run_loop`` (what a cold RSB flight compiles, but the small roles)
+and prints its CPU time, the collector's time and collections by generation (``gc.callbacks``)
+and its peak memory.  The bench prints both ways' least and median and their ratio, from this
+one run.
 
 Usage: ``python bench/bench_compile_gc.py [--rounds N]`` (default 3)
 """

@@ -252,3 +252,35 @@ def test_the_collectors_setting_is_left_alone_when_off_or_asked():
         gc.set_threshold(*before)
         _cache.lighten_gc_while_compiling()
     assert gc.get_threshold() == before
+
+
+def test_the_collector_is_lighter_while_numba_holds_its_lock_across_threads():
+    """Cache loads hold Numba's compiler lock too.  Holds nest; a thread that holds it sees the
+    raised threshold, and Python's is back once the last holder (here one that waited for the
+    lock while this thread held it) lets go."""
+    import gc
+    import threading
+    import time
+
+    from numba.core.compiler_lock import global_compiler_lock
+
+    from blfquad._cache import COMPILE_GC_YOUNG
+
+    before = gc.get_threshold()
+    seen = []
+
+    def other():
+        with global_compiler_lock:
+            seen.append(gc.get_threshold()[0])
+
+    with global_compiler_lock:
+        assert gc.get_threshold()[0] == COMPILE_GC_YOUNG
+        with global_compiler_lock:  # re-entrant
+            pass
+        assert gc.get_threshold()[0] == COMPILE_GC_YOUNG
+        waiter = threading.Thread(target=other)
+        waiter.start()
+        time.sleep(0.05)  # the other thread is now waiting for the lock
+    waiter.join()
+    assert seen == [COMPILE_GC_YOUNG]
+    assert gc.get_threshold() == before

@@ -1,7 +1,7 @@
 """Where Numba keeps blfquad's compiled code: beside the sources when they are writable (the
 default), else in a user cache folder, so a read-only installation still imports and caches;
 dropping that code when the packed layouts it froze in have changed; and Python's garbage
-collector while Numba compiles (:func:`lighten_gc_while_compiling`).
+collector while Numba compiles or loads compiled code (:func:`lighten_gc_while_compiling`).
 
 Runs before any compiled module is imported (Numba reads ``NUMBA_CACHE_DIR`` when it loads).
 """
@@ -11,6 +11,7 @@ from __future__ import annotations
 import gc
 import hashlib
 import os
+import threading
 import warnings
 from pathlib import Path
 
@@ -106,13 +107,13 @@ def is_cached(dispatcher) -> bool | None:
         return None
 
 
-#: Python's young-generation threshold while Numba compiles (Python's default is 700).  A cold
-#: compile keeps some 270,000 new objects alive (IR, types, overloads), so at the default the
-#: collector keeps making full collections, each a walk over the whole heap: 11 of them, 1.38 s
-#: of the 9.5 s of CPU a cold RSB flight's step, plant and engine compile in; at this value one
-#: (0.04 s), the compile 1.18x faster, its peak memory 292 against 268 MB
-#: (``python bench/bench_compile_gc.py``).  A speed setting, read off timings: it changes no
-#: compiled code.
+#: Python's young-generation threshold while Numba holds its compiler lock (Python's default
+#: is 700).  A cold compile keeps some 270,000 new objects alive (IR, types, overloads), so at
+#: the default the collector keeps making full collections, each a walk over the whole heap:
+#: 11 of them, 1.4-1.9 s of the 9.5-12.5 s of CPU a cold RSB flight's step, plant and engine
+#: compile in; at this value none, the compile 1.17-1.20x faster, its peak memory 291 against
+#: 268 MB (``python bench/bench_compile_gc.py``); a warm start makes one full collection fewer.
+#: A speed setting, read off timings: it changes no compiled code.
 COMPILE_GC_YOUNG = 20_000
 
 
@@ -120,38 +121,43 @@ _LISTENER: list = []  # the registered listener, if any
 
 
 def lighten_gc_while_compiling(young: int | None = COMPILE_GC_YOUNG) -> None:
-    """While Numba compiles, let Python's collector see the young generation every ``young``
-    allocations instead of every 700 (:data:`COMPILE_GC_YOUNG`); ``None`` leaves the collector
-    as Python set it.  Called when :mod:`blfquad.layout` is imported (every compiled module of
-    blfquad imports it first), so it imports Numba only then; calling it again replaces the
-    value."""
+    """While Numba holds its compiler lock (it compiles, or loads compiled code from its cache),
+    let Python's collector see the young generation every ``young`` allocations instead of
+    every 700 (:data:`COMPILE_GC_YOUNG`); ``None`` leaves the collector as Python set it.
+    Called when :mod:`blfquad.layout` is imported (every compiled module of blfquad imports it
+    first), so it imports Numba only then; calling it again replaces the value."""
     from numba.core import event
 
     while _LISTENER:
-        event.unregister("numba:compile", _LISTENER.pop())
+        event.unregister("numba:compiler_lock", _LISTENER.pop())
     if young is None:
         return
     threshold = young
 
     class GCWhileCompiling(event.Listener):
-        """The young threshold raised from the outermost compile's start to its end, the one
-        set before restored after (compiles nest, under Numba's compiler lock)."""
+        """The young threshold raised from the outermost hold of Numba's compiler lock to its
+        release, the one set before restored after.  The lock is re-entrant and its event
+        starts before a thread waits for it, so holds nest and overlap across threads: a
+        count of them, under a lock of its own, says when the last one ends."""
 
         def __init__(self):
             self.depth = 0
             self.saved: tuple[int, ...] = ()
+            self.guard = threading.Lock()
 
         def on_start(self, ev) -> None:
-            if self.depth == 0:
-                self.saved = gc.get_threshold()
-                if 0 < self.saved[0] < threshold:  # 0: automatic collection is off; leave it
-                    gc.set_threshold(threshold, *self.saved[1:])
-            self.depth += 1
+            with self.guard:
+                if self.depth == 0:
+                    self.saved = gc.get_threshold()
+                    if 0 < self.saved[0] < threshold:  # 0: automatic collection is off
+                        gc.set_threshold(threshold, *self.saved[1:])
+                self.depth += 1
 
         def on_end(self, ev) -> None:
-            self.depth -= 1
-            if self.depth == 0:
-                gc.set_threshold(*self.saved)
+            with self.guard:
+                self.depth -= 1
+                if self.depth == 0:
+                    gc.set_threshold(*self.saved)
 
     _LISTENER.append(GCWhileCompiling())
-    event.register("numba:compile", _LISTENER[0])
+    event.register("numba:compiler_lock", _LISTENER[0])
