@@ -185,7 +185,7 @@ def _thresholds_seen_while_compiling(fn) -> list[tuple[int, ...]]:
 
     seen = []
 
-    class Watch(event.Listener):  # registered after blfquad's: it sees what that one set
+    class Watch(event.Listener):  # the compile event comes inside the lock blfquad listens to
         def on_start(self, ev):
             seen.append(gc.get_threshold())
 
@@ -214,7 +214,7 @@ def test_the_collector_is_lighter_while_numba_compiles_and_as_it_was_after():
         return x * 2.0
 
     @njit
-    def outer(x):  # compiles inner inside its own compile: the listener nests
+    def outer(x):  # compiles inner inside its own compile (and lock hold): they nest
         return inner(x) + 1.0
 
     before = gc.get_threshold()
