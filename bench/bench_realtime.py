@@ -9,7 +9,8 @@ Prints, from one run of this script:
   60 s flight), with the engine compiled in a second process (the default: it also takes on
   the roles and the law's helpers the first has not started, ``engine.compile_roles``) and
   without, and its floor on two cores: the CPU time of both processes of that run shared
-  evenly (no run on two cores is shorter),
+  evenly (no run on two cores is shorter), and the same with this process's time before the
+  second one starts taken alone (it cannot be shared),
 * the warm start (a fresh process reusing that cache, best of 3) and, for scale, Numba's own
   floor (import Numba, load one cached function, call it),
 * the real-time factor after warm-up, i.e. simulated seconds per CPU second, with the
@@ -44,10 +45,12 @@ from blfquad.references.quadrotor import CircleReference
 from blfquad.sim.simulate import simulate
 from blfquad.sim import engine
 started = []  # whether the engine's compile went to a second process (only if a core is idle)
+forked = []  # wall and CPU seconds of this process when it did (nothing before can be shared)
 begin = engine.compile_in_background
 def watch(*args, **kwargs):
     begin(*args, **kwargs)
     started.append(engine._BACKGROUND is not None)
+    forked.append((time.perf_counter() - t0, time.process_time()))
 engine.compile_in_background = watch
 plant = QuadrotorPlant("pelican")
 cfg = plant.config
@@ -61,7 +64,7 @@ assert res.outcome.ok, res.outcome
 print("two processes" if any(started) else "one process (no idle core)")
 import resource  # CPU seconds of this process and of the child it waited for
 kids = resource.getrusage(resource.RUSAGE_CHILDREN)
-print(time.process_time(), kids.ru_utime + kids.ru_stime)
+print(time.process_time(), kids.ru_utime + kids.ru_stime, *(forked[0] if forked else (0.0, 0.0)))
 print(time.perf_counter() - t0)
 """
 
@@ -115,12 +118,17 @@ def start_times() -> None:
               f"engine compiled in this process, BLFQUAD_BACKGROUND=0); "
               f"warm cache {warm:.2f} s (target <= 0.8 s)")
         seen[law] = (cold, warm)
-        # no two-core run is shorter than its two processes' CPU time shared evenly
-        floor = sum(cpu) / 2
+        # no two-core run is shorter than its two processes' CPU time shared evenly; nor than
+        # this process's time before the second one starts plus the rest shared evenly
+        floor = (cpu[0] + cpu[1]) / 2
+        at_fork, cpu_at_fork = cpu[2], cpu[3]
+        after = at_fork + (cpu[0] - cpu_at_fork + cpu[1]) / 2
         verdict = ("above the 5 s target: the compiles forbid it on two cores, they must shrink"
                    if floor > 5.0 else "below the 5 s target")
         print(f"  {'':9s}  floor on two cores: the empty-cache run's CPU (this process "
-              f"{cpu[0]:.2f} s + the second {cpu[1]:.2f} s) / 2 = {floor:.2f} s, {verdict}")
+              f"{cpu[0]:.2f} s + the second {cpu[1]:.2f} s) / 2 = {floor:.2f} s, {verdict}; "
+              f"counting this process's first {at_fork:.2f} s alone (before the second "
+              f"process starts, {cpu_at_fork:.2f} s of CPU): {after:.2f} s")
     with tempfile.TemporaryDirectory() as cache:
         _fresh_process(cache, script=FLOOR)
         floor = min(_fresh_process(cache, script=FLOOR) for _ in range(3))

@@ -51,7 +51,7 @@ def main(argv=None) -> None:
                         sec = B._fresh_process(cache, law, FORCED if mode == "two" else B.FLIGHT,
                                                **env)
                     # CPU seconds of the flight's process and of the second one (if it ran)
-                    cpu = sum(float(v) for v in B._fresh_process.lines[-2].split())
+                    cpu = sum(float(v) for v in B._fresh_process.lines[-2].split()[:2])
                     res.setdefault((law, mode, tree), []).append((sec, load, cpu))
                     print(f"{i} {law:9s} {mode:7s} {tree}: {sec:.2f} s, CPU {cpu:.2f} s "
                           f"({B._fresh_process.said}, load {load:.2f})", flush=True)
