@@ -940,8 +940,7 @@ def _fly_rest(runs: list[Run], written: list[int], workers: int | None,
     for g in range(0, len(again), REST_GROUP):
         idx = again[g:g + REST_GROUP]
         group = [runs[i] for i in idx]
-        flown = _fly_kernel(group, workers, blocks) if _kernel_takes(group, blocks, workers) \
-            else None
+        flown = _fly_kernel(group, workers, blocks)
         if flown is None:
             for i, n in zip(idx, _fly(group, workers)):
                 written[i] = n
@@ -1100,8 +1099,10 @@ def _stack_for_kernel(runs: list[Run]) -> tuple[tuple, list[Run]] | None:
 def _fly_kernel(runs: list[Run], workers: int | None,
                 blocks: bool | None = None) -> tuple[list[Run], list[int]] | None:
     """Fly the runs in one call of a parallel batch kernel (:func:`_block_roles` says which):
-    the runs as flown (reading the stacked arrays) and the rows each wrote; None if they cannot
-    share one."""
+    the runs as flown (reading the stacked arrays) and the rows each wrote; None if the
+    kernel does not take them (:func:`_kernel_takes`) or they cannot share one."""
+    if not _kernel_takes(runs, blocks, workers):
+        return None
     stacked = _stack_for_kernel(runs)
     if stacked is None:
         if blocks:
@@ -1210,8 +1211,7 @@ def _fly_all(runs: list[Run], workers: int | None,
     """Runs of one set-up (same functions, scalars and shapes) in one call of the parallel
     batch kernel, others one engine call each on a thread pool; then the runs that outlived
     the first part of their noise again.  Returns the runs as flown and the rows each wrote."""
-    flown = _fly_kernel(runs, workers, blocks) if _kernel_takes(runs, blocks, workers) \
-        else None
+    flown = _fly_kernel(runs, workers, blocks)
     if flown is not None:
         runs, written = flown
     else:
@@ -1280,8 +1280,7 @@ def simulate_batch(runs: Sequence[RunSpec | Mapping[str, Any]], *,
         written = _fly(prepared, workers)
         _fly_rest(prepared, written, workers, blocks)
         return BatchResult.stack([_finish(r, n) for r, n in zip(prepared, written)])
-    flown = (_fly_kernel(prepared, workers, blocks) if _kernel_takes(prepared, blocks, workers)
-             else None)
+    flown = _fly_kernel(prepared, workers, blocks)
     if flown is not None:
         prepared, written = flown
     else:  # one engine call per run, writing into stacked arrays
