@@ -118,6 +118,9 @@ def start_times() -> None:
               f"engine compiled in this process, BLFQUAD_BACKGROUND=0); "
               f"warm cache {warm:.2f} s (target <= 0.8 s)")
         seen[law] = (cold, warm)
+        if cpu[1] == 0.0:  # no idle core: one process, whose CPU no run of it beats
+            print(f"  {'':9s}  floor in one process: the empty-cache run's CPU {cpu[0]:.2f} s")
+            continue
         # no two-core run is shorter than its two processes' CPU time shared evenly; nor than
         # this process's time before the second one starts plus the rest shared evenly
         floor = (cpu[0] + cpu[1]) / 2
