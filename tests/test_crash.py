@@ -130,6 +130,31 @@ def test_a_vehicle_spun_up_beyond_the_rate_limit_crashes(pelican):
     assert np.all(np.linalg.norm(res.x[:, L.QX_OMEGA], axis=1) <= Limits().body_rate)
 
 
+def test_the_envelope_ends_a_flight_that_touches_the_world_as_one_that_does_not(pelican):
+    # the spin above inside a ground that does not end flights: the world reports a contact at
+    # every step, so the engine books the envelope's crash through the world's contact hook
+    # (sim.engine.book_contact) instead of on its own; both must end the run alike
+    spin = Event(0.0, lambda c: c.with_external(torque=(0.0, 0.0, 0.2)), "spin", kind="push")
+    alone = _fall(pelican, 100.0, 5.0, events=[spin])
+    touching = _fall(pelican, 100.0, 5.0, events=[spin],
+                     world=World((Ground(200.0, ends_flight=False),)))
+    assert touching.outcome.kind is OutcomeKind.CRASHED
+    assert touching.outcome.cause == alone.outcome.cause == "body rate"
+    assert touching.outcome.time == alone.outcome.time
+    assert touching.clearance["ground"] < 0.0
+    np.testing.assert_array_equal(touching.x, alone.x)
+
+
+def test_only_a_run_without_a_world_skips_the_contact_booking():
+    # no_world never reports anything, so its runs may pass the hook that books nothing (and
+    # a first flight does not compile the booking); every other world gets the booking
+    from blfquad.sim import engine as E
+
+    assert E.contact_hook(E.no_world) is E.no_contact
+    assert E.contact_hook(World((Ground(),)).fn) is E.book_contact
+    assert E.WorldArgs._field_defaults["contact"] is E.book_contact
+
+
 def test_the_speed_limit_has_a_default_and_can_be_changed(pelican):
     g = pelican.config.gravity
     res = _fall(pelican, 0.0, 6.0)  # no world: nothing to hit, falls until too fast

@@ -40,6 +40,12 @@ Role signatures (all write into preallocated ``out`` arrays, return nothing):
     run with an engage: it is a hook rather than code inside the loop so that the loop's first
     compile does not compile the blend (about 1 s of the engine's 4 s; a run with an engage
     compiles it on its own, once).
+``contact(k, x, code, over, clearance, info, x_contact, stop_on_collision) -> bool``
+    the booking of a world check's code other than ``WORLD_FREE`` at physics step ``k`` (the
+    envelope row ``over`` exceeded too, -1: none) into ``info``; True when the run ends there
+    (:func:`book_contact`, the only one).  A hook for the same reason: a run without a world
+    (:func:`no_world` never reports anything) passes :func:`no_contact`, never called, and the
+    loop's first compile does not compile the booking (0.3-0.4 s of its 2.8-3 s).
 
 The engine takes six records (:data:`RECORDS`: :class:`Timing`, :class:`PlantArgs`,
 :class:`SensorArgs`, :class:`ControlArgs`, :class:`WorldArgs`, :class:`Buffers`), namedtuples whose
@@ -107,9 +113,12 @@ ACTUATE_SIG = types.void(_V, _V, _V, _V)  # (u, ap, u_in, sat)
 WORLD_SIG = types.int64(_F, _V, _V, _V)  # (t, x, wp, clearance) -> WORLD_* flags
 # (phase, t, y, r, ep, work, r_fly, e, lo, hi) -> int: the engage blend (sim.engage.engage_step)
 ENGAGE_SIG = types.int64(_I, _F, _V, _V, _V, _V, _V, _V, _V, _V)
+# (k, x, code, over, clearance, info, x_contact, stop_on_collision) -> the run ends here: the
+# booking of a world check's code (book_contact)
+CONTACT_SIG = types.boolean(_I, _V, _I, _I, _V, types.int64[::1], _V, types.boolean)
 ROLE_SIGNATURES = dict(deriv=DERIV_SIG, post_step=POST_STEP_SIG, sense=SENSE_SIG, ref=REF_SIG,
                                        ctrl=CTRL_SIG, actuate=ACTUATE_SIG, world=WORLD_SIG,
-                       engage=ENGAGE_SIG)
+                       engage=ENGAGE_SIG, contact=CONTACT_SIG)
 
 # Status codes; the Python side turns them into an :class:`~blfquad.sim.result.Outcome`.
 COMPLETED = 0
@@ -199,6 +208,30 @@ def _record(name: str, doc: str, **fields):
 
 
 @njit(cache=True)
+def no_world(t, x, wp, clearance):
+    """The empty world: nothing to hit."""
+    return WORLD_FREE
+
+
+@njit(cache=True)
+def no_contact(k, x, code, over, clearance, info, x_contact, stop_on_collision):
+    """The contact hook of a run without a world (never called: :func:`no_world` reports
+    nothing to book)."""
+    return False
+
+
+@njit(cache=True)
+def book_contact(k, x, code, over, clearance, info, x_contact, stop_on_collision):
+    """The contact hook of a run with a world: :func:`_ends_at_contact`."""
+    return _ends_at_contact(k, x, code, over, clearance, info, x_contact, stop_on_collision)
+
+
+def contact_hook(world_fn):
+    """The contact hook of a run whose world check is ``world_fn``."""
+    return no_contact if world_fn is no_world else book_contact
+
+
+@njit(cache=True)
 def no_engage(phase, t, y, r, ep, work, r_fly, e, lo, hi):
     """The engage hook of a run without an engage (never called: the engine calls the hook
     only when ``ControlArgs.engage`` is not empty)."""
@@ -267,6 +300,9 @@ WorldArgs = _record(
                                             "the plant models no contact forces)")),
     limit_slices=(_IM, "envelope rows (start, stop) into the state, (K, 2)"),
     limit_max=(_V, "largest norm of x[start:stop] of each row, (K,) (inf: unchecked)"),
+    contact=(FunctionType(CONTACT_SIG), "the booking of what ``check`` reports (role "
+             "``contact``): :func:`book_contact` (the default); :func:`no_contact` where "
+             "``check`` is :func:`no_world` (:func:`contact_hook`)", book_contact),
 )
 Buffers = _record(
     "Buffers", "Preallocated outputs (recording rows: N = n_steps // rec_every + 1).",
@@ -305,10 +341,6 @@ def _copy_into(dst, src):
         dst[i] = src[i]
 
 
-@njit(cache=True)
-def no_world(t, x, wp, clearance):
-    """The empty world: nothing to hit."""
-    return WORLD_FREE
 
 
 @njit(inline="always")  # not cached: it takes a function argument (see the module docstring);
@@ -524,7 +556,7 @@ def run_loop(timing, plant, sensor, control, world, out):
     eng_work = np.zeros(ENGAGE_WORK_N)  # the hook's offsets and scratch
     r_fly = np.zeros(out.r.shape[1])  # the reference the controller flies when engaged
     world_fn, wp, stop_on_collision = world.check, world.params, world.stop_on_collision
-    lim_slices, lim_max = world.limit_slices, world.limit_max
+    lim_slices, lim_max, contact = world.limit_slices, world.limit_max, world.contact
     T_rec, X_rec, R_rec, U_rec, E_rec = out.t, out.x, out.r, out.u, out.e
     viol_steps, peak_ratio, sat = out.viol_steps, out.peak_ratio, out.sat
     clearance, event_states, info = out.clearance, out.event_states, out.info
@@ -564,8 +596,12 @@ def run_loop(timing, plant, sensor, control, world, out):
         # contact is booked, a crash ends the run before step k is recorded.
         code = world_fn(t, borrowed(x), borrowed(wp), borrowed(clearance))
         over = _envelope_row(x, lim_slices, lim_max2)
-        if (code != WORLD_FREE or over >= 0) and _ends_at_contact(
-                k, x, code, over, clearance, info, x_contact, stop_on_collision):
+        if code != WORLD_FREE:
+            if contact(k, borrowed(x), code, over, borrowed(clearance), borrowed(info),
+                       borrowed(x_contact), stop_on_collision):
+                break
+        elif over >= 0:  # the envelope alone: _book's crash, without the world's part
+            _crash_at(k, CRASH_LIMIT, over, info)
             break
         if to_sense == 0:
             to_sense = sens_every
@@ -666,11 +702,17 @@ def _book(k, x, code, over, clearance, info, x_contact):
         index = over
     if cause == CRASH_NONE:
         return True
+    _crash_at(k, cause, index, info)
+    return False
+
+
+@njit(cache=True, inline="always")
+def _crash_at(k, cause, index, info):
+    """Book a crash at step ``k`` (``CRASH_*`` cause, obstacle or envelope row ``index``)."""
     info[INFO_STATUS] = CRASHED
     info[INFO_STEP] = k
     info[INFO_CRASH_CAUSE] = cause
     info[INFO_CRASH_INDEX] = index
-    return False
 
 
 # --- the Python-level controller hook -------------------------------------------------------
@@ -1102,7 +1144,7 @@ def run_batch(timing, plant, sensor, control, world, out, written):
                                 control.lower_steps[b], control.upper_steps[b],
                                 control.engage[b], control.engage_step)
         world_b = WorldArgs(world.check, world.params[b], world.stop_on_collision,
-                            world.limit_slices[b], world.limit_max[b])
+                            world.limit_slices[b], world.limit_max[b], world.contact)
         out_b = Buffers(out.t[b], out.x[b], out.r[b], out.u[b], out.e[b], out.viol_steps[b],
                         out.peak_ratio[b], out.sat[b], out.clearance[b], out.event_states[b],
                         out.x_end[b], out.x_contact[b], out.info[b])

@@ -590,7 +590,8 @@ def prepare(spec: RunSpec, *, rec_rows: Mapping[str, np.ndarray] | None = None,
         world=E.WorldArgs(check=E.role_address(world_fn, "world"), params=f64(wp),
                           stop_on_collision=bool(spec.stop_on_collision),
                           limit_slices=limit_slices,
-                          limit_max=f64([m for _, _, m in limit_rows])),
+                          limit_max=f64([m for _, _, m in limit_rows]),
+                          contact=E.role_address(E.contact_hook(world_fn), "contact")),
         buffers=bufs,
         bounds_fn=bounds_fn,
         events=tuple(EventRecord(ev.time, ev.label, ev.kind, ev.payload) for ev in events),
@@ -894,21 +895,23 @@ def _full_noise(run: Run) -> np.ndarray:
 
 def _role_functions(spec: RunSpec) -> tuple[list, list, tuple]:
     """The compiled functions a run of ``spec`` passes to the engine, as ``(function, role)``:
-    the law's step (``own``), and the rest (``shared``: the plant's, actuator's, sensor's,
-    reference's, world's and the engage hook), which a first flight may leave to the engine's
-    compile in a second process (:func:`~blfquad.sim.engine.compile_roles`); and the law's
-    ``step_helpers``."""
+    the law's step (``own``), and the rest (``shared``: the world's and its contact hook, the
+    engage hook, the plant's, actuator's, sensor's and reference's), which a first flight may
+    leave to the engine's compile in a second process
+    (:func:`~blfquad.sim.engine.compile_roles`); and the law's ``step_helpers``."""
     controller = spec.controller
     ctrl_fn = (E.python_ctrl_step if callable(getattr(controller, "python_session", None))
                else controller.step_fn)
     plant = spec.plant
-    # the largest compiles first (each process takes the next one free): the engage blend
+    world_fn = E.no_world if spec.world is None else spec.world.fn
+    # the largest compiles first (each process takes the next one free): a world's check and
+    # its contact hook (about 3 s and 0.4 s; the empty world's, a few ms), the engage blend
     # (about 1.2 s, or the empty hook) and the plant's derivative (about 0.9 s) lead
-    shared = [(engage_step if spec.engage is not None else E.no_engage, "engage"),
+    shared = [(world_fn, "world"), (E.contact_hook(world_fn), "contact"),
+              (engage_step if spec.engage is not None else E.no_engage, "engage"),
               (plant.deriv, "deriv"), (spec.flown_actuator.fn, "actuate"),
               (spec.flown_sensor.fn, "sense"), (plant.post_step, "post_step"),
-              (spec.reference.fn, "ref"),
-              (E.no_world if spec.world is None else spec.world.fn, "world")]
+              (spec.reference.fn, "ref")]
     return [(ctrl_fn, "ctrl")], shared, tuple(getattr(controller, "step_helpers", ()))
 
 
