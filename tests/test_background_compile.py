@@ -157,6 +157,149 @@ def test_the_child_compiles_the_roles_the_parent_has_not_claimed(tmp_path):
     assert (claims / theirs).is_dir()
 
 
+def test_a_helpers_name_carries_its_argument_types_tuples_of_floats_included():
+    from numba import types
+
+    from blfquad.scenarios.world import CHECK_HELPERS
+
+    for fn, args in CHECK_HELPERS:
+        name = E._helper_name(fn, args)
+        codes = name.split(":")[3].split(",")
+        assert tuple(E._arg_type(c) for c in codes) == tuple(args), name
+    assert E._arg_code(types.UniTuple(types.float64, 14)) == "T14"
+    assert E._arg_code(types.UniTuple(types.int64, 3)) is None  # not one the child can name
+    assert E._helper_name(CHECK_HELPERS[0][0], (types.unicode_type,)) is None
+
+
+def _queued(claims, *lines, close=True):
+    (claims / E._QUEUE).write_text("".join(lines))
+    if close:
+        (claims / E._CLOSED).touch()
+
+
+def test_the_child_compiles_what_is_queued_after_it_started_until_the_queue_closes(
+        tmp_path, monkeypatch):
+    """A child started before the run was known (a mission's check) takes the run's names from
+    the claims folder's queue: whole lines only (a line still being written is not read), and
+    not those the parent claimed; it leaves once the parent has closed the queue."""
+    monkeypatch.setattr(E, "_CLAIMS", None)  # the child's claims folder, set by the call below
+    E.no_world.compile(E.WORLD_SIG.args)
+    from blfquad.models.quadrotor import quadrotor_post_step
+
+    quadrotor_post_step.compile(E.POST_STEP_SIG.args)
+    mine = "blfquad.sim.engine:no_world:world"
+    theirs = "blfquad.models.quadrotor:quadrotor_post_step:post_step"
+    (tmp_path / mine).mkdir()  # the parent's claim
+    _queued(tmp_path, mine + "\n", theirs + "\n", "blfquad.sim.engine:no_cont")
+    E._follow_queue(str(tmp_path))
+    assert (tmp_path / theirs / "done").exists()
+    assert not (tmp_path / mine / "done").exists()
+    assert not any(p.name.startswith("blfquad.sim.engine:no_cont") for p in tmp_path.iterdir())
+
+
+def test_a_run_queued_for_a_running_child_lists_its_helpers_kernel_and_roles(tmp_path,
+                                                                            monkeypatch):
+    """The order of a child started with the run: the helpers from the end of their list, the
+    kernel (``batch`` or ``blocks``; the engine any child compiles first), then the roles; the
+    child compiles a kernel line as a kernel, unclaimed."""
+    from blfquad.scenarios.world import CHECK_HELPERS
+
+    monkeypatch.setattr(E, "_CLAIMS", str(tmp_path))
+    E._queue_names([(E.no_world, "world")], CHECK_HELPERS[:2], "batch")
+    lines = (tmp_path / E._QUEUE).read_text().split("\n")[:-1]
+    assert lines == [E._helper_name(*CHECK_HELPERS[1]), E._helper_name(*CHECK_HELPERS[0]),
+                     "kernel:batch", "blfquad.sim.engine:no_world:world"]
+    E._queue_names([], (), "loop")  # nothing to hand over
+    assert (tmp_path / E._QUEUE).read_text().count("\n") == 4
+    kernels = []
+    monkeypatch.setattr(E, "_compile_kernel", kernels.append)
+    monkeypatch.setattr(E, "_compile_claimed", lambda claims, names: None)
+    (tmp_path / E._CLOSED).touch()
+    E._follow_queue(str(tmp_path))
+    assert kernels == ["batch"]
+
+
+def test_a_helper_compiled_here_before_is_not_waited_for(tmp_path, monkeypatch):
+    """A second call with a child still running (a second mission's check, a second run of
+    the law) finds the helper claimed by this process earlier, which leaves no "done" mark:
+    compiled here, it is not waited for (the wait lasted until the child left)."""
+    from blfquad.controllers.robust import STEP_HELPERS
+
+    class Running:
+        def poll(self):
+            return None
+
+    helpers = [h for h in STEP_HELPERS if h[0].__name__ == "rho_p_bound"]
+    fn, args = helpers[0]
+    fn.compile(args)
+    (tmp_path / E._helper_name(fn, args)).mkdir()  # this process's claim, from before
+    monkeypatch.setattr(E, "_BACKGROUND", Running())
+    monkeypatch.setattr(E, "_CLAIMS", str(tmp_path))
+    waited = []
+    monkeypatch.setattr(E, "_await_claimed", lambda names, timeout=600.0: waited.append(names))
+    E.compile_roles([], [], helpers)
+    assert waited == []
+
+
+def test_a_child_whose_queue_stays_open_leaves_after_the_idle_time(tmp_path, monkeypatch):
+    monkeypatch.setattr(E, "QUEUE_IDLE_S", 0.05)
+    monkeypatch.setattr(E, "_CLAIMS", None)
+    _queued(tmp_path, close=False)
+    E._follow_queue(str(tmp_path))  # returns: nothing queued for QUEUE_IDLE_S
+    E._follow_queue(str(tmp_path / "gone"))  # the parent removed the folder: returns at once
+
+
+def test_the_parent_closes_the_queue_before_it_waits_for_the_child(tmp_path, monkeypatch):
+    seen = []
+
+    class Child:
+        def wait(self, timeout=None):
+            seen.append((tmp_path / E._CLOSED).exists())  # else the child would idle on
+            return 0
+
+    monkeypatch.setattr(E, "_BACKGROUND", Child())
+    monkeypatch.setattr(E, "_CLAIMS", str(tmp_path))
+    E._await_background()
+    assert seen == [True] and E._BACKGROUND is None and E._CLAIMS is None
+    assert not tmp_path.exists()  # and removes the claims once the child is done
+
+
+MISSION_CHECK = """
+import sys
+from blfquad.sim import engine as E
+if sys.argv[1] == "two":
+    E.idle_core = lambda: True
+from blfquad.studies import load_mission
+from blfquad.studies.flights import build_controllers, flight_kwargs
+from blfquad.sim.simulate import simulate
+mission = load_mission("pipe", {"duration": 0.5})
+child = E._BACKGROUND
+print("started at the check" if child is not None else "not started")
+mission = load_mission("pipe", {"duration": 0.5})  # checked again, as the CLI does
+res = simulate(**flight_kwargs(mission, build_controllers(mission, ["rsb"])["rsb"]))
+print("child exit", None if child is None else child.returncode, E._BACKGROUND)
+print(res.x.tobytes().hex()[:4000], res.x[-1].tolist(), res.outcome.message)
+"""
+
+
+@pytest.mark.slow
+def test_a_first_mission_check_compiles_the_engine_beside_it_and_flies_the_same(tmp_path):
+    """Fresh cache: a mission's check before flight starts the engine's compile in a second
+    process (the check's helpers shared), which then takes the first flight's roles from its
+    queue; the flight is the one compiled in one process to the bit."""
+    outs = []
+    for mode, extra in (("two", {}), ("one", {"BLFQUAD_BACKGROUND": "0"})):
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / mode), **extra)
+        outs.append(subprocess.run([sys.executable, "-c", MISSION_CHECK, mode], env=env,
+                                   check=True, capture_output=True, text=True).stdout.split("\n"))
+    two, one = outs
+    assert (two[0], one[0]) == ("started at the check", "not started")
+    assert two[1] == "child exit 0 None"
+    assert two[2] == one[2]
+    names = {p.name for p in (tmp_path / "two").rglob("*.nbi")}
+    assert any("run_loop" in n for n in names) and any("world_clearance" in n for n in names)
+
+
 def test_is_cached_tells_a_cached_function_from_an_uncompiled_or_stale_one(tmp_path, monkeypatch):
     import importlib
     import time

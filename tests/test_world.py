@@ -391,3 +391,33 @@ def test_a_runs_clearance_record_matches_the_check_on_its_states(pelican):
         # (< 1.5e-5 m for this ring, see _ring_refinement_bound); <= fresh minimum plus the
         # documented record tolerance
         assert lo - 5e-5 <= rec <= lo + RECORD_RTOL * abs(lo) + 1e-9, name
+
+
+CHECK_HELPERS_TYPES = """
+from blfquad.scenarios import world as W
+from blfquad.sim.engine import ensure_role
+for fn, args in W.CHECK_HELPERS:
+    fn.compile(args)
+ensure_role(W.world_clearance, "world")
+for fn, args in W.CHECK_HELPERS:
+    print(fn.__name__, len(fn.signatures), list(fn.signatures[0]) == list(args))
+"""
+
+
+@pytest.mark.slow
+def test_the_check_helpers_are_listed_with_the_types_the_check_calls_them_with(tmp_path):
+    """``CHECK_HELPERS`` (what a first mission check shares with the engine's second process)
+    names each helper with the exact types ``world_clearance`` calls it with: compiled first for
+    those types, none gets another specialisation when the check compiles."""
+    import os
+    import subprocess
+    import sys
+
+    from blfquad.scenarios.world import CHECK_HELPERS
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), BLFQUAD_BACKGROUND="0")
+    out = subprocess.run([sys.executable, "-c", CHECK_HELPERS_TYPES], env=env, check=True,
+                         capture_output=True, text=True).stdout.split()
+    rows = [out[i:i + 3] for i in range(0, len(out), 3)]
+    assert [r[0] for r in rows] == [fn.__name__ for fn, _ in CHECK_HELPERS]
+    assert all(r[1:] == ["1", "True"] for r in rows), rows

@@ -102,10 +102,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 from .. import layout as L
 from ..rotations import quat_to_rot_scalars
+from ..sim import engine as E
 from ..sim.engine import WORLD_CONTACT, WORLD_CRASH, WORLD_CRASH_SHIFT, WORLD_FREE, WORLD_OUTSIDE
 
 # ---------------------------------------------------------------------------------------------
@@ -892,6 +893,21 @@ def world_clearance(t, x, wp, clearance):
     return code
 
 
+_HF, _HI = types.float64, types.int64  # the helpers' argument types
+_HFEAT = (types.float64[::1], _HI, _HF, _HF, types.UniTuple(_HF, 14), _HF)
+#: The helpers :func:`world_clearance` calls (three quarters of its first compile, 3.3 s here),
+#: with the types it calls them with: on a first run the engine's second process compiles them
+#: from the end of this list while this one does from its start, before the check itself
+#: (:meth:`World.compile_check`; ``tests/test_world.py`` checks the types).
+CHECK_HELPERS = (
+    (_rim_points, (_HI, types.UniTuple(_HF, 9), _HF, _HF, _HF, types.UniTuple(_HF, 3),
+                   *(_HF,) * 9, _HI, _HF)),
+    (_segment_feature, _HFEAT),
+    (_refine_circle, (_HF, _HF, _HF, _HF, types.UniTuple(_HF, 11), types.UniTuple(_HF, 14))),
+    (_circle_feature, _HFEAT),
+)
+
+
 # ---------------------------------------------------------------------------------------------
 # the world
 # ---------------------------------------------------------------------------------------------
@@ -952,6 +968,17 @@ class World:
     def fn(self):
         """The compiled check (engine ``world_fn`` signature)."""
         return world_clearance
+
+    @staticmethod
+    def compile_check() -> None:
+        """Compile the check (:attr:`fn`) now, before its first use.  On a fresh installation
+        with a core idle this starts the engine's compile in a second process
+        (:func:`~blfquad.sim.engine.compile_in_background`), which first shares the check's
+        helpers (:data:`CHECK_HELPERS`) and later the first flight's roles: a mission's checks
+        before flight (:meth:`blfquad.scenarios.mission.WaypointMission.check`) come before its
+        first flight, so the engine compiles beside them.  Otherwise the check compiles here."""
+        E.compile_in_background(helpers=CHECK_HELPERS)
+        E.compile_roles([(world_clearance, "world")], (), CHECK_HELPERS)
 
     def obstacle_names(self) -> list[str]:
         """Names in clearance-slot order."""

@@ -808,8 +808,29 @@ _BACKGROUND_SCRIPT = ("import sys\n"
                       "from blfquad.sim import engine as E\n"
                       "E._child_work(sys.argv[1:], {kernel!r})\n")
 #: argument types of a law's step helpers (Controller.step_helpers) by letter, to hand them to
-#: the child by name
+#: the child by name (``T<n>``: a tuple of n floats)
 _ARG_CODES = {"V": _V, "M": _M, "f": _F, "i": _I, "b": types.boolean}
+#: the claims folder's queue of names this process hands a running child after it started
+#: (:func:`compile_in_background`), and the mark that no more will come (:func:`_await_background`)
+_QUEUE, _CLOSED = "queue", "closed"
+_KERNEL = "kernel:"  # a queued line that names a kernel (_compile_kernel), not a role
+#: seconds a child waits for more names before it leaves (this process is gone or never flew)
+QUEUE_IDLE_S = 60.0
+
+
+def _arg_code(t) -> str | None:
+    """The token of argument type ``t`` in a helper's name (:data:`_ARG_CODES`), or None."""
+    for code, known in _ARG_CODES.items():
+        if t == known:
+            return code
+    if isinstance(t, types.UniTuple) and t.dtype == _F:
+        return f"T{t.count}"
+    return None
+
+
+def _arg_type(code: str):
+    """The argument type of token ``code`` (:func:`_arg_code`)."""
+    return types.UniTuple(_F, int(code[1:])) if code[0] == "T" else _ARG_CODES[code]
 
 
 def _role_name(fn, role: str) -> str | None:
@@ -830,10 +851,10 @@ def _helper_name(fn, args) -> str | None:
     """``module:qualname:helper:codes`` of a step helper compiled for argument types ``args``
     (:data:`_ARG_CODES`), None when it cannot be handed to the child (as :func:`_role_name`)."""
     base = _role_name(fn, "helper")
-    letters = {t: c for c, t in _ARG_CODES.items()}
-    if base is None or any(a not in letters for a in args):
+    codes = [_arg_code(a) for a in args]
+    if base is None or None in codes:
         return None
-    return base + ":" + "".join(letters[a] for a in args)
+    return base + ":" + ",".join(codes)  # type: ignore[arg-type]
 
 
 def _claim(name: str) -> bool:
@@ -863,7 +884,7 @@ def _compile_claimed(claims: str, names: list[str]) -> None:
             continue
         fn = getattr(importlib.import_module(mod), qual)
         if role == "helper":
-            fn.compile(tuple(_ARG_CODES[c] for c in codes[0]))
+            fn.compile(tuple(_arg_type(c) for c in codes[0].split(",")))
         else:
             ensure_role(fn, role)
         with open(os.path.join(claims, name, "done"), "w"):  # the parent may wait for it
@@ -895,8 +916,11 @@ def compile_in_background(batch: bool = False, roles=(), helpers=(), blocks: boo
     the engine is then loaded from the cache (:func:`compiled_loop` waits for the child).  It
     does nothing when the engine is cached, when no core is idle or the environment sets
     ``BLFQUAD_BACKGROUND=0`` (:func:`~blfquad.background.idle_core`), in a worker process (a
-    campaign's workers would each start one) or when a compile was already started.  If the
-    child fails, the engine compiles here as before.
+    campaign's workers would each start one) or when a compile was already started; a child
+    still running (one started before the run was known, by a mission's check:
+    :meth:`~blfquad.scenarios.world.World.compile_check`) is handed the run's ``helpers``,
+    kernel and ``roles`` instead (:func:`_follow_queue`).  If the child fails, the engine
+    compiles here as before.
 
     After the engine the child also compiles those of ``roles`` that this process has not
     started yet (:func:`compile_roles`: both walk the list in its order, largest first, each
@@ -923,6 +947,9 @@ def compile_in_background(batch: bool = False, roles=(), helpers=(), blocks: boo
     """
     global _BACKGROUND, _CLAIMS
     kernel = "blocks" if blocks else "batch" if batch else "loop"
+    if _BACKGROUND is not None and _CLAIMS is not None and _BACKGROUND.poll() is None:
+        _queue_names(roles, helpers, kernel)  # a child started earlier: it takes them next
+        return
     if (_BACKGROUND is not None or (_LOADED and not blocks) or kernel in _FOUND_CACHED
             or multiprocessing.parent_process() is not None or not idle_core()):
         return
@@ -934,12 +961,33 @@ def compile_in_background(batch: bool = False, roles=(), helpers=(), blocks: boo
     if is_cached(probe) is not False:
         _FOUND_CACHED.add(kernel)
         return
-    names = [n for n in (_role_name(fn, role) for fn, role in roles) if n is not None]
-    first = [n for n in (_helper_name(fn, args) for fn, args in helpers) if n is not None]
     _CLAIMS = tempfile.mkdtemp(prefix="blfquad-claims-")
     atexit.register(shutil.rmtree, _CLAIMS, True)  # also when no flight waits for the child
-    args = [_CLAIMS, *first[::-1], "--", *names]
+    first, names = _shared_names(roles, helpers)
+    args = [_CLAIMS, *first, "--", *names]
     _BACKGROUND = _fork_child(args, kernel) or _spawn_child(args, kernel)
+
+
+def _shared_names(roles, helpers) -> tuple[list[str], list[str]]:
+    """The names the child takes: the helpers from the end of their list, then the roles."""
+    names = [n for n in (_role_name(fn, role) for fn, role in roles) if n is not None]
+    first = [n for n in (_helper_name(fn, args) for fn, args in helpers) if n is not None]
+    return first[::-1], names
+
+
+def _queue_names(roles, helpers, kernel: str = "loop") -> None:
+    """Hand the running child ``helpers``, then ``kernel`` (as :func:`compile_in_background`
+    takes it: ``"loop"``, the engine, which any child compiles first, or ``"batch"`` or
+    ``"blocks"``), then ``roles`` (:func:`_follow_queue`)."""
+    first, names = _shared_names(roles, helpers)
+    lines = [*first, *([_KERNEL + kernel] if kernel != "loop" else []), *names]
+    if not lines or _CLAIMS is None:
+        return
+    try:  # one append of a few hundred bytes: the child reads whole lines only
+        with open(os.path.join(_CLAIMS, _QUEUE), "a") as f:
+            f.write("".join(n + "\n" for n in lines))
+    except OSError:  # the folder is gone: this process compiles them (compile_roles)
+        pass
 
 
 def _spawn_child(args: list[str], kernel: str) -> subprocess.Popen:
@@ -1023,13 +1071,47 @@ def _child_work(args: list[str], kernel: str) -> None:
     ``"batch"`` or ``"blocks"``, :func:`compile_in_background`), then the roles."""
     cut = args.index("--")
     _compile_claimed(args[0], args[1:cut])
+    _compile_kernel(kernel)
+    _compile_claimed(args[0], args[cut + 1:])
+    _follow_queue(args[0])
+
+
+def _compile_kernel(kernel: str) -> None:
+    """The child's compile of ``kernel`` (:func:`compile_in_background`) into the cache."""
     if kernel == "blocks":  # run_loop compiles where it is needed (a run's noise run out)
         compiled_blocks()
     else:
         compiled_loop()
         if kernel == "batch":
             compiled_batch()
-    _compile_claimed(args[0], args[cut + 1:])
+
+
+def _follow_queue(claims: str) -> None:
+    """The child's last part: compile the names the parent queues after the start (a run's
+    roles and helpers, when the child was started before the run was known: a mission's world
+    check, :meth:`blfquad.scenarios.world.World.compile_check`), in their order, until the parent
+    closes the queue, is gone, or has queued nothing for :data:`QUEUE_IDLE_S`."""
+    parent, done, idle_since = os.getppid(), 0, time.monotonic()
+    queue = os.path.join(claims, _QUEUE)
+    while True:
+        closed = os.path.exists(os.path.join(claims, _CLOSED))  # before the read: none missed
+        try:
+            with open(queue) as f:
+                names = f.read().split("\n")[:-1]  # whole lines only
+        except FileNotFoundError:
+            names = []
+        if len(names) > done:
+            for name in names[done:]:
+                if name.startswith(_KERNEL):
+                    _compile_kernel(name[len(_KERNEL):])
+                else:
+                    _compile_claimed(claims, [name])
+            done, idle_since = len(names), time.monotonic()
+        elif (closed or not os.path.isdir(claims) or os.getppid() != parent
+              or time.monotonic() - idle_since > QUEUE_IDLE_S):
+            return
+        else:
+            time.sleep(0.005)
 
 
 def compile_roles(own, shared, helpers=()) -> None:
@@ -1070,8 +1152,10 @@ def compile_roles(own, shared, helpers=()) -> None:
                 return True
         return False
 
+    # not those compiled here already (by an earlier call: this process's claims leave no
+    # "done" mark to wait for)
     named = [(fn, args, name) for fn, args in helpers
-             if (name := _helper_name(fn, args)) is not None]
+             if (name := _helper_name(fn, args)) is not None and tuple(args) not in fn.overloads]
     for i, (fn, args, name) in enumerate(named):
         if not _claim(name):  # the child has this one and all after it: until it has compiled
             # them, take shared roles here rather than wait idle, then wait for the rest
@@ -1102,6 +1186,9 @@ def _await_background() -> None:
     claims, _CLAIMS = _CLAIMS, None
     if child is None:
         return
+    if claims is not None and os.path.isdir(claims):
+        with open(os.path.join(claims, _CLOSED), "w"):
+            pass
     try:
         child.wait(timeout=600)
     except subprocess.TimeoutExpired:  # pragma: no cover - a hung compiler: compile here
