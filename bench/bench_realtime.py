@@ -52,15 +52,21 @@ def watch(*args, **kwargs):
     started.append(engine._BACKGROUND is not None)
     forked.append((time.perf_counter() - t0, time.process_time()))
 engine.compile_in_background = watch
-plant = QuadrotorPlant("pelican")
-cfg = plant.config
-ref = CircleReference(center=(0, 0, 1.5), radius=1.0, angular_rate=0.6)
-r0 = ref.evaluate(0.0)
-x0 = plant.hover_state(r0[:3]); x0[3:6] = r0[3:6]
-law = (GeometricController() if sys.argv[1] == "geometric" else
-       RSBController(mass=cfg.total_mass(), inertia=cfg.inertia, E_p=0.1, E_q=0.1))
-res = simulate(plant, law, ref, x0, 60.0)
-assert res.outcome.ok, res.outcome
+if sys.argv[1] == "pipe":  # the pipe mission (its checks before flight, then the rsb's flight)
+    from blfquad.studies import load_mission
+    from blfquad.studies.flights import build_controllers, flight_kwargs
+    mission = load_mission("pipe")  # the printed gains: the flight may end at a bound
+    res = simulate(**flight_kwargs(mission, build_controllers(mission, ["rsb"])["rsb"]))
+else:
+    plant = QuadrotorPlant("pelican")
+    cfg = plant.config
+    ref = CircleReference(center=(0, 0, 1.5), radius=1.0, angular_rate=0.6)
+    r0 = ref.evaluate(0.0)
+    x0 = plant.hover_state(r0[:3]); x0[3:6] = r0[3:6]
+    law = (GeometricController() if sys.argv[1] == "geometric" else
+           RSBController(mass=cfg.total_mass(), inertia=cfg.inertia, E_p=0.1, E_q=0.1))
+    res = simulate(plant, law, ref, x0, 60.0)
+    assert res.outcome.ok, res.outcome
 print("two processes" if any(started) else "one process (no idle core)")
 import resource  # CPU seconds of this process and of the child it waited for
 kids = resource.getrusage(resource.RUSAGE_CHILDREN)

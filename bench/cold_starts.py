@@ -9,7 +9,7 @@ user gets it).  Prints every run with its CPU time (both processes) and the 1-mi
 then min / median per law, mode, tree.
 
 Usage: ``python bench/cold_starts.py --trees OLD/src NEW/src [--repeats 4] [--modes two one]
-[--laws geometric rsb]``
+[--laws geometric rsb pipe]`` (``pipe``: the pipe mission loaded and checked, then its rsb flight)
 """
 
 from __future__ import annotations
@@ -36,7 +36,10 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=4)
     ap.add_argument("--modes", nargs="+", default=["two", "one"],
                     choices=["two", "one", "default"])
-    ap.add_argument("--laws", nargs="+", default=["geometric", "rsb"])
+    ap.add_argument("--laws", nargs="+", default=["geometric", "rsb"],
+                    choices=["geometric", "rsb", "pipe"],
+                    help="the 60 s circle with each law, or 'pipe': the pipe mission's checks "
+                         "before flight and its rsb flight")
     args = ap.parse_args(argv)
     res: dict = {}
     for i in range(args.repeats):

@@ -145,3 +145,15 @@ def test_the_flight_line_in_a_log_is_plain_and_silent_for_short_flights():
     assert out.getvalue().splitlines() == [
         "flying: 5.0 of 20.0 s simulated (25%), about 3 s left",
         "flying: 10.0 of 20.0 s simulated (50%), about 2 s left"]
+
+
+def test_the_first_run_is_told_from_numbas_own_cache_folder(tmp_path, monkeypatch):
+    """With NUMBA_CACHE_DIR set Numba writes there alone, so an engine compiled beside the
+    source (by runs without it) does not make a first run with it look warm."""
+    from blfquad.thesis.cli import compiled_cache_present
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    assert not compiled_cache_present()
+    (tmp_path / "sim").mkdir()
+    (tmp_path / "sim" / "engine.run_loop-519.py311.nbi").touch()
+    assert compiled_cache_present()

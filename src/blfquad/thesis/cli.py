@@ -171,10 +171,9 @@ def compiled_cache_present() -> bool:
 
     from ..sim import engine
 
-    folders = [Path(engine.__file__).parent / "__pycache__"]
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        folders.append(Path(os.environ["NUMBA_CACHE_DIR"]))
-    return any(any(f.rglob("engine.run_loop-*.nbi")) for f in folders if f.is_dir())
+    # Numba writes into NUMBA_CACHE_DIR alone when it is set, else beside the source
+    folder = Path(os.environ.get("NUMBA_CACHE_DIR") or Path(engine.__file__).parent / "__pycache__")
+    return folder.is_dir() and any(folder.rglob("engine.run_loop-*.nbi"))
 
 
 def study_kinds(studies) -> list[str]:
