@@ -341,8 +341,6 @@ def _copy_into(dst, src):
         dst[i] = src[i]
 
 
-
-
 @njit(inline="always")  # not cached: it takes a function argument (see the module docstring);
 # run_loop's cache holds its compiled copy, inlined (no call with seven arrays per physics step)
 def rk4_step(deriv, t, h, x, u_in, pp, k1, k2, k3, k4, xt):
