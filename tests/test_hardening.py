@@ -342,7 +342,19 @@ def test_ctrl_c_anywhere_in_main_is_exit_130_one_line(capsys, monkeypatch):
     assert code == 130 and len(err.strip().splitlines()) == 1, err
 
 
-def test_ctrl_c_that_a_library_wraps_in_its_own_error_is_still_exit_130(capsys, monkeypatch):
+@pytest.fixture
+def terminal_sigint():
+    """SIGINT handled by Python's own handler, as in a terminal (a background job's shell
+    starts the tests ignoring it), for one test."""
+    import signal
+
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
+def test_ctrl_c_that_a_library_wraps_in_its_own_error_is_still_exit_130(capsys, monkeypatch,
+                                                                       terminal_sigint):
     """A library that catches the KeyboardInterrupt and raises an error of its own (pydantic
     building a schema while the command imports: a SchemaError) still ends the command as an
     interrupt; the same error without a Ctrl-C is not swallowed."""
@@ -487,7 +499,10 @@ def test_ctrl_c_while_the_command_imports_its_modules_is_exit_130_one_line(tmp_p
     import time
 
     out = str(tmp_path / "out")
-    code = ("import sys, blfquad; assert 'numba' not in sys.modules; "
+    # Ctrl-C as a terminal delivers it, also when these tests run as a background job (whose
+    # shell starts them ignoring SIGINT, which Python and the command then leave ignored)
+    code = ("import signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+            "import sys, blfquad; assert 'numba' not in sys.modules; "
             f"from blfquad.cli import main; sys.exit(main(['run', 'pipe', '--out', {out!r}]))")
     proc = subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True)
     time.sleep(0.4)  # inside main: importing, compiling or flying, wherever it lands
