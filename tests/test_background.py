@@ -115,7 +115,7 @@ def test_the_engines_spawned_compile_gets_the_child_environment(monkeypatch):
     monkeypatch.setattr(engine.subprocess, "Popen", lambda *a, **kw: seen.update(kw["env"]))
     for k in B.BLAS_THREADS:
         monkeypatch.delenv(k, raising=False)
-    engine._spawn_child(["claims", "--"], "loop")
+    engine._spawn_child("claims")
     assert seen["BLFQUAD_BACKGROUND"] == "0"
     assert all(seen[k] == str(max(1, B.cores() // 2)) for k in B.BLAS_THREADS)
 

@@ -90,7 +90,7 @@ def test_no_fork_while_another_thread_runs():
     other = threading.Thread(target=release.wait)
     other.start()
     try:
-        assert E._fork_child(["claims", "--"], "loop") is None
+        assert E._fork_child("claims") is None
     finally:
         release.set()
         other.join()
@@ -197,26 +197,25 @@ def test_the_child_compiles_what_is_queued_after_it_started_until_the_queue_clos
     assert not any(p.name.startswith("blfquad.sim.engine:no_cont") for p in tmp_path.iterdir())
 
 
-def test_a_run_queued_for_a_running_child_lists_its_helpers_kernel_and_roles(tmp_path,
-                                                                            monkeypatch):
-    """The order of a child started with the run: the helpers from the end of their list, the
-    kernel (``batch`` or ``blocks``; the engine any child compiles first), then the roles; the
-    child compiles a kernel line as a kernel, unclaimed."""
+def test_a_run_queued_for_the_child_lists_its_helpers_kernel_and_roles(tmp_path, monkeypatch):
+    """The order of a run handed to the child (at its start, or later to one started before the
+    run was known): the helpers from the end of their list, the kernel, then the roles; the
+    child compiles a kernel line as a kernel, unclaimed, in the queue's order."""
     from blfquad.scenarios.world import CHECK_HELPERS
 
     monkeypatch.setattr(E, "_CLAIMS", str(tmp_path))
-    E._queue_names([(E.no_world, "world")], CHECK_HELPERS[:2], "batch")
+    E._queue([(E.no_world, "world")], CHECK_HELPERS[:2], "batch")
     lines = (tmp_path / E._QUEUE).read_text().split("\n")[:-1]
     assert lines == [E._helper_name(*CHECK_HELPERS[1]), E._helper_name(*CHECK_HELPERS[0]),
                      "kernel:batch", "blfquad.sim.engine:no_world:world"]
-    E._queue_names([], (), "loop")  # nothing to hand over
-    assert (tmp_path / E._QUEUE).read_text().count("\n") == 4
+    E._queue([], (), "loop")  # a later run with nothing to share: its kernel only
+    assert (tmp_path / E._QUEUE).read_text().split("\n")[4:] == ["kernel:loop", ""]
     kernels = []
     monkeypatch.setattr(E, "_compile_kernel", kernels.append)
     monkeypatch.setattr(E, "_compile_claimed", lambda claims, names: None)
     (tmp_path / E._CLOSED).touch()
     E._follow_queue(str(tmp_path))
-    assert kernels == ["batch"]
+    assert kernels == ["batch", "loop"]
 
 
 def test_a_helper_compiled_here_before_is_not_waited_for(tmp_path, monkeypatch):

@@ -240,7 +240,6 @@ def test_a_first_batch_of_blocks_compiles_the_block_kernel_beside_it(pelican, mo
     done = []
     for name in ("compiled_blocks", "compiled_loop", "compiled_batch"):
         monkeypatch.setattr(E, name, lambda name=name: done.append(name))
-    monkeypatch.setattr(E, "_compile_claimed", lambda claims, names: None)
     for kernel in ("blocks", "batch", "loop"):
-        E._child_work(["claims", "--"], kernel)
+        E._compile_kernel(kernel)
     assert done == ["compiled_blocks", "compiled_loop", "compiled_batch", "compiled_loop"]

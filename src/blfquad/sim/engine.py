@@ -804,11 +804,11 @@ _LOADED = False  # compiled_loop() has run in this process
 _FOUND_CACHED: set[str] = set()  # compile_in_background's kernels found in the cache
 _BACKGROUND_SCRIPT = ("import sys\n"
                       "from blfquad.sim import engine as E\n"
-                      "E._child_work(sys.argv[1:], {kernel!r})\n")
+                      "E._follow_queue(sys.argv[1])\n")
 #: argument types of a law's step helpers (Controller.step_helpers) by letter, to hand them to
 #: the child by name (``T<n>``: a tuple of n floats)
 _ARG_CODES = {"V": _V, "M": _M, "f": _F, "i": _I, "b": types.boolean}
-#: the claims folder's queue of names this process hands a running child after it started
+#: the claims folder's queue of the names this process hands the child, at its start and after
 #: (:func:`compile_in_background`), and the mark that no more will come (:func:`_await_background`)
 _QUEUE, _CLOSED = "queue", "closed"
 _KERNEL = "kernel:"  # a queued line that names a kernel (_compile_kernel), not a role
@@ -946,7 +946,7 @@ def compile_in_background(batch: bool = False, roles=(), helpers=(), blocks: boo
     global _BACKGROUND, _CLAIMS
     kernel = "blocks" if blocks else "batch" if batch else "loop"
     if _BACKGROUND is not None and _CLAIMS is not None and _BACKGROUND.poll() is None:
-        _queue_names(roles, helpers, kernel)  # a child started earlier: it takes them next
+        _queue(roles, helpers, kernel)  # a child started earlier: it takes them next
         return
     if (_BACKGROUND is not None or (_LOADED and not blocks) or kernel in _FOUND_CACHED
             or multiprocessing.parent_process() is not None or not idle_core()):
@@ -961,34 +961,26 @@ def compile_in_background(batch: bool = False, roles=(), helpers=(), blocks: boo
         return
     _CLAIMS = tempfile.mkdtemp(prefix="blfquad-claims-")
     atexit.register(shutil.rmtree, _CLAIMS, True)  # also when no flight waits for the child
-    first, names = _shared_names(roles, helpers)
-    args = [_CLAIMS, *first, "--", *names]
-    _BACKGROUND = _fork_child(args, kernel) or _spawn_child(args, kernel)
+    _queue(roles, helpers, kernel)
+    _BACKGROUND = _fork_child(_CLAIMS) or _spawn_child(_CLAIMS)
 
 
-def _shared_names(roles, helpers) -> tuple[list[str], list[str]]:
-    """The names the child takes: the helpers from the end of their list, then the roles."""
+def _queue(roles, helpers, kernel: str) -> None:
+    """Hand the child (:func:`_follow_queue`) ``helpers`` from the end of their list (this
+    process takes them from the start), then ``kernel`` (as :func:`compile_in_background` takes
+    it; one compiled already is not compiled again), then ``roles``."""
     names = [n for n in (_role_name(fn, role) for fn, role in roles) if n is not None]
     first = [n for n in (_helper_name(fn, args) for fn, args in helpers) if n is not None]
-    return first[::-1], names
-
-
-def _queue_names(roles, helpers, kernel: str = "loop") -> None:
-    """Hand the running child ``helpers``, then ``kernel`` (as :func:`compile_in_background`
-    takes it: ``"loop"``, the engine, which any child compiles first, or ``"batch"`` or
-    ``"blocks"``), then ``roles`` (:func:`_follow_queue`)."""
-    first, names = _shared_names(roles, helpers)
-    lines = [*first, *([_KERNEL + kernel] if kernel != "loop" else []), *names]
-    if not lines or _CLAIMS is None:
+    if _CLAIMS is None:
         return
     try:  # one append of a few hundred bytes: the child reads whole lines only
         with open(os.path.join(_CLAIMS, _QUEUE), "a") as f:
-            f.write("".join(n + "\n" for n in lines))
+            f.write("".join(n + "\n" for n in [*first[::-1], _KERNEL + kernel, *names]))
     except OSError:  # the folder is gone: this process compiles them (compile_roles)
         pass
 
 
-def _spawn_child(args: list[str], kernel: str) -> subprocess.Popen:
+def _spawn_child(claims: str) -> subprocess.Popen:
     """The engine's compile in a fresh interpreter that imports this package (where
     :func:`_fork_child` does not fork)."""
     package_root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -996,7 +988,7 @@ def _spawn_child(args: list[str], kernel: str) -> subprocess.Popen:
         os.pathsep) if p])
     env = dict(child_environment(2), BLFQUAD_BACKGROUND="0", PYTHONPATH=path)
     return subprocess.Popen(
-        [sys.executable, "-c", _BACKGROUND_SCRIPT.format(kernel=kernel), *args], env=env,
+        [sys.executable, "-c", _BACKGROUND_SCRIPT, claims], env=env,
         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
@@ -1031,7 +1023,7 @@ class _Forked:
             os.kill(self.pid, signal.SIGKILL)
 
 
-def _fork_child(args: list[str], kernel: str) -> _Forked | None:
+def _fork_child(claims: str) -> _Forked | None:
     """The engine's compile in a fork of this process, or None where forking is not safe (not
     Linux: macOS's system libraries are not fork-safe, which is why Python spawns there; or
     other threads running: a lock one of them holds would stay locked in the child) and the
@@ -1057,21 +1049,10 @@ def _fork_child(args: list[str], kernel: str) -> _Forked | None:
         # subprocess's close_fds): a campaign worker, say, still sees its parent's pipe close
         os.closerange(3, os.sysconf("SC_OPEN_MAX"))
         os.environ[ENV] = "0"
-        _child_work(args, kernel)
+        _follow_queue(claims)
         code = 0
     finally:
         os._exit(code)
-
-
-def _child_work(args: list[str], kernel: str) -> None:
-    """The second process's work: ``args`` = claims folder, the law's helpers (from the end
-    of their list), ``--``, the shared roles; the helpers, the engine (``kernel``: ``"loop"``,
-    ``"batch"`` or ``"blocks"``, :func:`compile_in_background`), then the roles."""
-    cut = args.index("--")
-    _compile_claimed(args[0], args[1:cut])
-    _compile_kernel(kernel)
-    _compile_claimed(args[0], args[cut + 1:])
-    _follow_queue(args[0])
 
 
 def _compile_kernel(kernel: str) -> None:
@@ -1085,10 +1066,11 @@ def _compile_kernel(kernel: str) -> None:
 
 
 def _follow_queue(claims: str) -> None:
-    """The child's last part: compile the names the parent queues after the start (a run's
-    roles and helpers, when the child was started before the run was known: a mission's world
-    check, :meth:`blfquad.scenarios.world.World.compile_check`), in their order, until the parent
-    closes the queue, is gone, or has queued nothing for :data:`QUEUE_IDLE_S`."""
+    """The second process's work: compile the names the parent queues (:func:`_queue`: the
+    first run's at the start; a later run's when the child was started before it was known, by
+    a mission's world check, :meth:`blfquad.scenarios.world.World.compile_check`), in their
+    order, until the parent closes the queue, is gone, or has queued nothing for
+    :data:`QUEUE_IDLE_S`."""
     parent, done, idle_since = os.getppid(), 0, time.monotonic()
     queue = os.path.join(claims, _QUEUE)
     while True:
