@@ -104,6 +104,9 @@ _V = types.float64[::1]
 _M = types.float64[:, ::1]
 _F = types.float64
 _I = types.int64
+_B = types.boolean
+_IV = types.int64[::1]
+_IM = types.int64[:, ::1]
 DERIV_SIG = types.void(_F, _V, _V, _V, _V)  # (t, x, u_in, pp, out)
 POST_STEP_SIG = types.void(_V, _V)  # (x, pp)
 SENSE_SIG = types.void(_F, _V, _V, _V, _V)  # (t, x, sp, noise_row, y)
@@ -115,7 +118,7 @@ WORLD_SIG = types.int64(_F, _V, _V, _V)  # (t, x, wp, clearance) -> WORLD_* flag
 ENGAGE_SIG = types.int64(_I, _F, _V, _V, _V, _V, _V, _V, _V, _V)
 # (k, x, code, over, clearance, info, x_contact, stop_on_collision) -> the run ends here: the
 # booking of a world check's code (book_contact)
-CONTACT_SIG = types.boolean(_I, _V, _I, _I, _V, types.int64[::1], _V, types.boolean)
+CONTACT_SIG = _B(_I, _V, _I, _I, _V, _IV, _V, _B)
 ROLE_SIGNATURES = dict(deriv=DERIV_SIG, post_step=POST_STEP_SIG, sense=SENSE_SIG, ref=REF_SIG,
                                        ctrl=CTRL_SIG, actuate=ACTUATE_SIG, world=WORLD_SIG,
                        engage=ENGAGE_SIG, contact=CONTACT_SIG)
@@ -162,9 +165,6 @@ INFO_N = 8
 # Each record is a namedtuple whose fields, Numba types and meanings are listed once below; the
 # compiled signature (RUN_LOOP_SIG) and the typing of the values the Python side packs (by
 # keyword, so a missing or unknown field raises) both derive from these tables.
-_B = types.boolean
-_IV = types.int64[::1]
-_IM = types.int64[:, ::1]
 
 
 def _record(name: str, doc: str, **fields):
@@ -807,7 +807,7 @@ _BACKGROUND_SCRIPT = ("import sys\n"
                       "E._follow_queue(sys.argv[1])\n")
 #: argument types of a law's step helpers (Controller.step_helpers) by letter, to hand them to
 #: the child by name (``T<n>``: a tuple of n floats)
-_ARG_CODES = {"V": _V, "M": _M, "f": _F, "i": _I, "b": types.boolean}
+_ARG_CODES = {"V": _V, "M": _M, "f": _F, "i": _I, "b": _B}
 #: the claims folder's queue of the names this process hands the child, at its start and after
 #: (:func:`compile_in_background`), and the mark that no more will come (:func:`_await_background`)
 _QUEUE, _CLOSED = "queue", "closed"
