@@ -48,8 +48,7 @@ from blfquad.controllers.attitude import (
     euler_rate_matrix,
     euler_rates,
     inv3,
-    matrix_norm2,
-    sym3_eig_bound,
+    sym3_eig_bounds,
     unit_coriolis_sc,
 )
 from blfquad.controllers.geometric import GeometricController, geometric_step
@@ -158,27 +157,6 @@ def loop_rho_q(n, E, QD, Js, inertia, E_q):
 
 
 @njit
-def loop_eig_min(n, Js):
-    acc = 0.0
-    for i in range(n):
-        acc += sym3_eig_bound(Js[i % Js.shape[0]], 0.0)
-    return acc
-
-
-@njit
-def loop_unit_coriolis_norms(n, E, QD):
-    C = carray(stack_f64(9), (3, 3))
-    acc = 0.0
-    for i in range(n):
-        k = i % E.shape[0]
-        sf, cf, st, ct = np.sin(E[k, 0]), np.cos(E[k, 0]), np.sin(E[k, 1]), np.cos(E[k, 1])
-        for a in range(3):
-            unit_coriolis_sc(sf, cf, st, ct, QD[k], a, C)
-            acc += matrix_norm2(C)
-    return acc
-
-
-@njit
 def loop_unit_coriolis(n, E, QD):
     C = carray(stack_f64(9), (3, 3))
     acc = 0.0
@@ -192,24 +170,28 @@ def loop_unit_coriolis(n, E, QD):
 
 
 @njit
-def loop_norm2(n, Ms):
+def loop_eig_solves(n, Ms, which, m):
+    """Eigen-solves of ρ_q's factors on the step's own matrices (``Ms[k]`` (4, 3, 3): ``J̄(q)``
+    and the three ``C_kᵀC_k``; ``which`` λ_min for the first, λ_max for the others): ``m = 4``
+    staged in one call, as the step does them, or ``m = 1``, the first alone."""
+    ev = carray(stack_f64(4), (4,))
     acc = 0.0
     for i in range(n):
-        for a in range(3):
-            acc += matrix_norm2(Ms[(i + a) % Ms.shape[0]])
+        sym3_eig_bounds(Ms[i % Ms.shape[0]], which, m, ev)
+        acc += ev[0] + ev[m - 1]
     return acc
 
 
 @njit
-def loop_eig_solves(n, Js, Cs):
-    """The four symmetric eigen-solves of ρ_q's factors on the step's own matrices:
-    ``λ_min(J̄(q))`` and ``‖C_k(q, q̇)‖₂ = √λ_max(C_kᵀC_k)``, k = 0..2."""
+def loop_eig_one_by_one(n, Ms1, which):
+    """The same four solves one after another, each alone (``Ms1[k, a]`` (1, 3, 3)): the same
+    numbers, the step's way before the solves were staged."""
+    ev = carray(stack_f64(1), (1,))
     acc = 0.0
     for i in range(n):
-        k = i % Js.shape[0]
-        acc += sym3_eig_bound(Js[k], 0.0)
-        for a in range(3):
-            acc += matrix_norm2(Cs[k, a])
+        for a in range(4):
+            sym3_eig_bounds(Ms1[i % Ms1.shape[0], a], which[a:], 1, ev)
+            acc += ev[0]
     return acc
 
 
@@ -305,6 +287,11 @@ def main() -> None:
         sc = np.sin(E[k, 0]), np.cos(E[k, 0]), np.sin(E[k, 1]), np.cos(E[k, 1])
         for a in range(3):
             unit_coriolis_sc(*sc, QD[k], a, Cs[k, a])
+    Ms = np.zeros((M, 4, 3, 3))  # what the step hands sym3_eig_bounds: J̄ and the C_kᵀC_k
+    Ms[:, 0] = Js
+    Ms[:, 1:] = np.einsum("kaij,kaib->kajb", Cs, Cs)
+    which = np.array([0.0, 1.0, 1.0, 1.0])
+    Ms1 = Ms.reshape(M, 4, 1, 3, 3).copy()
     u, e = np.zeros(L.QU_N), np.zeros(L.QE_N)
 
     step = law.step_fn  # what the RSB flies: static_robust_body (no funnel, no adaptation)
@@ -352,11 +339,10 @@ def main() -> None:
         "euler_rates": lambda: loop_euler_rates(n, E, Y),
         "attitude_el_model_sc (J, C)": lambda: loop_model(n, E, QD, inertia),
         "rho_q_factors_sc": lambda: loop_rho_q(n, E, QD, Js, inertia, E_q),
-        "  sym3_eig_bound(J, 0.0) (λ_min)": lambda: loop_eig_min(n, Js),
-        "  3 x unit_coriolis + matrix_norm2": lambda: loop_unit_coriolis_norms(n, E, QD),
+        "  λ_min(J̄) alone": lambda: loop_eig_solves(n, Ms, which, 1),
         "  3 x unit_coriolis": lambda: loop_unit_coriolis(n, E, QD),
-        "  3 x matrix_norm2 (of C_k)": lambda: loop_norm2(n, Cs.reshape(-1, 3, 3)),
-        "  the 4 eigen-solves (λ_min J, 3 norms)": lambda: loop_eig_solves(n, Js, Cs),
+        "  the 4 eigen-solves (λ_min J, 3 norms)": lambda: loop_eig_solves(n, Ms, which, 4),
+        "    the same, one by one": lambda: loop_eig_one_by_one(n, Ms1, which),
         "command_filter_transition": lambda: loop_filter(n, float(cp[rb._FW]),
                                                          float(cp[rb._FZ]), 1e-3),
         "attitude_error(_rate)_scaled": lambda: loop_att_err(n, RDs, Rs, EOM, 0.5),
@@ -402,7 +388,8 @@ def floor(times: dict[str, list[float]], gmin: float) -> None:
               f"ρ_q factors) {lumped:.0f} ns; the thesis form's ρ_q factors add "
               f"{rsb - lumped:.0f} ns, of which their four symmetric 3x3 eigen-solves "
               f"(λ_min(J̄(q)) and ‖C_k(q, q̇)‖₂, k = 0..2: functions of the state, not constant "
-              f"per flight; each an arccos and a cos) are {eig:.0f} ns alone.  A step that keeps "
+              f"per flight; each an arccos and a cos; staged so their chains overlap) are "
+              f"{eig:.0f} ns alone.  A step that keeps "
               f"the law's numbers bit for bit costs at least nominal + those = "
               f"{nominal + eig:.0f} ns ({(nominal + eig) / gmin:.2f}x), "
               f"{'above' if nominal + eig > target else 'below'} the target.")

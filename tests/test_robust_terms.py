@@ -11,9 +11,7 @@ from blfquad import layout as L
 from blfquad.controllers.attitude import (
     attitude_el_model,
     euler_rate_matrix,
-    matrix_norm2,
-    sym3_eig_bound,
-    sym3_eig_extremes,
+    sym3_eig_bounds,
 )
 from blfquad.controllers.robust import (
     BLFNominalController,
@@ -130,25 +128,41 @@ def test_assumption_2_bounds_each_principal_inertia_ratio():
     assert np.linalg.norm(M, 2) >= np.max(np.abs(Ib / inertia - 1)) - 1e-12
 
 
+def _eig(S, which):
+    """λ_min (``which`` 0.0) or λ_max (1.0) of one symmetric 3 x 3 ``S``, solved alone."""
+    out = np.empty(1)
+    sym3_eig_bounds(np.ascontiguousarray(S)[None], np.array([which]), 1, out)
+    return out[0]
+
+
 def test_closed_form_symmetric_eigenvalues_and_spectral_norm(rng):
     for _ in range(500):
         A = rng.normal(size=(3, 3))
         S = A + A.T
         ev = np.linalg.eigvalsh(S)
-        assert_allclose(sym3_eig_extremes(S), (ev[0], ev[-1]), atol=1e-12 * np.abs(ev).max())
-        assert matrix_norm2(A) == pytest.approx(np.linalg.norm(A, 2), rel=1e-10)
+        assert_allclose((_eig(S, 0.0), _eig(S, 1.0)), (ev[0], ev[-1]),
+                        atol=1e-12 * np.abs(ev).max())
+        # ‖A‖₂ = √λ_max(AᵀA), as the robust step takes ‖C_k‖₂
+        assert np.sqrt(_eig(A.T @ A, 1.0)) == pytest.approx(np.linalg.norm(A, 2), rel=1e-10)
     D = np.diag([0.02, 0.02, 0.04])
-    assert_allclose(sym3_eig_extremes(D), (0.02, 0.04), rtol=1e-15)
+    assert_allclose((_eig(D, 0.0), _eig(D, 1.0)), (0.02, 0.04), rtol=1e-15)
+    assert _eig(np.zeros((3, 3)), 0.0) == _eig(np.zeros((3, 3)), 1.0) == 0.0
 
 
-def test_one_compile_of_either_eigen_extreme_gives_the_same_numbers(rng):
-    """``sym3_eig_bound`` (what the robust step calls, one compile for λ_min and λ_max) is
-    ``sym3_eig_extremes``'s λ_min / λ_max to the bit, on random, diagonal and zero matrices."""
-    mats = [A + A.T for A in rng.normal(size=(200, 3, 3))]
-    mats += [np.diag(rng.uniform(0.01, 0.05, 3)), np.zeros((3, 3)), np.diag([0.02, 0.02, 0.04])]
-    for S in mats:
-        assert sym3_eig_bound(S, 0.0) == sym3_eig_extremes(S)[0]
-        assert sym3_eig_bound(S, 1.0) == sym3_eig_extremes(S)[1]
+def test_staged_eigen_solves_are_the_one_by_one_numbers(rng):
+    """``sym3_eig_bounds`` stages up to four solves together (the robust step's four); each
+    number is the one its matrix gives solved alone, to the bit, for counts below, at and above
+    the chunk of four, with zero and diagonal matrices (the solves that end early) among the
+    others, and the entries past ``n`` are left alone."""
+    mats = np.array([A + A.T for A in rng.normal(size=(9, 3, 3))])
+    mats[2] = 0.0
+    mats[5] = np.diag([0.02, 0.02, 0.04])
+    which = rng.integers(0, 2, 9).astype(float)
+    for n in range(1, 10):
+        out = np.full(9, -7.0)
+        sym3_eig_bounds(mats, which, n, out)
+        assert [out[k] for k in range(n)] == [_eig(mats[k], which[k]) for k in range(n)]
+        assert np.all(out[n:] == -7.0)
 
 
 def test_rho_form_is_validated_and_packed():

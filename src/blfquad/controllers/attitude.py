@@ -128,66 +128,69 @@ def inv3(A, out):
             out[j, i] = (A[i1, j1] * A[i2, j2] - A[i1, j2] * A[i2, j1]) * d
 
 
-@njit(cache=True, inline="always")
-def _sym3_eig(A, want):
-    """:func:`sym3_eig_extremes`'s arithmetic; ``want`` 0: only λ_min, 1: only λ_max, 2: both
-    (the other is returned as 0; each is the same number as when both are computed, one cosine
-    fewer)."""
-    sc = 0.0  # scale by the largest entry, so tiny or huge matrices neither under- nor overflow
-    for a in range(3):
-        for b in range(3):
-            sc = max(sc, abs(A[a, b]))
-    if sc == 0.0:
-        return 0.0, 0.0
-    a00, a11, a22 = A[0, 0] / sc, A[1, 1] / sc, A[2, 2] / sc
-    a01, a02, a12 = A[0, 1] / sc, A[0, 2] / sc, A[1, 2] / sc
-    p1 = a01 * a01 + a02 * a02 + a12 * a12
-    if p1 <= 1e-30:
-        lo = min(a00, min(a11, a22))
-        hi = max(a00, max(a11, a22))
-        return lo * sc, hi * sc
-    q = (a00 + a11 + a22) / 3.0
-    b00, b11, b22 = a00 - q, a11 - q, a22 - q
-    p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1) / 6.0)
-    # r = det((A − qI)/p) / 2
-    det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02)
-           + a02 * (a01 * a12 - b11 * a02))
-    r = det / (2.0 * p * p * p)
-    r = min(1.0, max(-1.0, r))
-    ang = np.arccos(r) / 3.0
-    hi = (q + 2.0 * p * np.cos(ang)) * sc if want != 0 else 0.0
-    lo = (q + 2.0 * p * np.cos(ang + 2.0 * np.pi / 3.0)) * sc if want != 1 else 0.0
-    return lo, hi
+_EIG_CHUNK = 4  # solves staged together by sym3_eig_bounds (the robust step has four)
 
 
 @njit(cache=True)
-def sym3_eig_extremes(A):
-    """Smallest and largest eigenvalue of a symmetric 3 x 3 matrix ``A`` (closed form).
+def sym3_eig_bounds(A, which, n, out):
+    """Smallest or largest eigenvalue of each of ``n`` symmetric 3 x 3 matrices (closed form).
 
     Trigonometric solution of the characteristic cubic (Smith 1961), so the hot loop needs no
-    LAPACK.  Returns ``(λ_min, λ_max)``.
+    LAPACK: ``A/sc`` (``sc`` its largest entry, so tiny or huge matrices neither under- nor
+    overflow) has the eigenvalues ``q + 2p cos(θ + 2πj/3)``, ``cos 3θ = r = det((A/sc −
+    qI)/p)/2``.  The solves are done stage by stage, up to four at a time (every cubic, then
+    every ``arccos``, then every root): one solve is a chain of dependent divisions, a square
+    root, an ``arccos`` and a ``cos``, and staged, the chains of several overlap in the
+    processor (the robust step's four, λ_min of ``J̄(q)`` and the three ``‖C_k‖₂``, cost about
+    a third less than one after another; ``bench/bench_robust_step.py``).  Each number is the
+    one a solve alone gives.
+
+    Parameters
+    ----------
+    A : ndarray, shape (m, 3, 3), m ≥ n
+        Symmetric matrices.
+    which : ndarray, shape (m,)
+        0.0 for λ_min, 1.0 for λ_max, per matrix.
+    n : int
+        How many to solve.
+    out : ndarray, shape (m,)
+        Out: the eigenvalues (``out[n:]`` untouched).
     """
-    return _sym3_eig(A, 2)
-
-
-@njit(cache=True)
-def sym3_eig_bound(A, which):
-    """λ_min (``which = 0.0``) or λ_max (``1.0``) of :func:`sym3_eig_extremes` alone, the same
-    number, one cosine fewer, in one compile that serves both (the robust step takes one of
-    each): ``which`` is a float, which Numba does not compile once per value as it does an
-    integer constant."""
-    lo, hi = _sym3_eig(A, which)
-    return lo if which == 0.0 else hi
-
-
-@njit(cache=True)
-def matrix_norm2(M):
-    """Spectral norm ``‖M‖₂ = √λ_max(MᵀM)`` of a 3 x 3 matrix."""
-    G = carray(stack_f64(9), (3, 3))
-    for a in range(3):
-        for b in range(3):
-            G[a, b] = M[0, a] * M[0, b] + M[1, a] * M[1, b] + M[2, a] * M[2, b]
-    return np.sqrt(max(sym3_eig_bound(G, 1.0), 0.0))
+    S = carray(stack_f64(16), (_EIG_CHUNK, 4))  # per solve: sc, q, p, r (then arccos(r)/3)
+    for k0 in range(0, n, _EIG_CHUNK):
+        m = min(_EIG_CHUNK, n - k0)
+        for j in range(m):
+            i = k0 + j
+            sc = 0.0
+            for a in range(3):
+                for b in range(3):
+                    sc = max(sc, abs(A[i, a, b]))
+            S[j, 0] = sc  # 0: solved here (a zero or diagonal matrix)
+            if sc == 0.0:
+                out[k0 + j] = 0.0
+                continue
+            a00, a11, a22 = A[i, 0, 0] / sc, A[i, 1, 1] / sc, A[i, 2, 2] / sc
+            a01, a02, a12 = A[i, 0, 1] / sc, A[i, 0, 2] / sc, A[i, 1, 2] / sc
+            p1 = a01 * a01 + a02 * a02 + a12 * a12
+            if p1 <= 1e-30:
+                out[k0 + j] = (min(a00, min(a11, a22)) if which[k0 + j] == 0.0
+                               else max(a00, max(a11, a22))) * sc
+                S[j, 0] = 0.0
+                continue
+            q = (a00 + a11 + a22) / 3.0
+            b00, b11, b22 = a00 - q, a11 - q, a22 - q
+            p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1) / 6.0)
+            det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02)
+                   + a02 * (a01 * a12 - b11 * a02))
+            r = det / (2.0 * p * p * p)
+            S[j, 1], S[j, 2], S[j, 3] = q, p, min(1.0, max(-1.0, r))
+        for j in range(m):
+            if S[j, 0] != 0.0:
+                S[j, 3] = np.arccos(S[j, 3]) / 3.0
+        for j in range(m):
+            if S[j, 0] != 0.0:
+                ang = S[j, 3] if which[k0 + j] != 0.0 else S[j, 3] + 2.0 * np.pi / 3.0
+                out[k0 + j] = (S[j, 1] + 2.0 * S[j, 2] * np.cos(ang)) * S[j, 0]
 
 
 @njit(cache=True)

@@ -137,8 +137,7 @@ from .attitude import (
     euler_rate_matrix,
     euler_rates,
     inv3,
-    matrix_norm2,
-    sym3_eig_bound,
+    sym3_eig_bounds,
     unit_coriolis_sc,
 )
 from .base import Controller, MissionLike, nominal_values, three_numbers
@@ -398,13 +397,31 @@ def delta_inertia(E_q, inertia, out):
 @njit(cache=True)
 def rho_q_factors_weighted(E_q, dI, Jbar_q, sf, cf, st, ct, qdot, out):
     """:func:`rho_q_factors_sc` with the weights ``dI`` of :func:`delta_inertia` given."""
-    out[0] = (1.0 + E_q) / sym3_eig_bound(Jbar_q, 0.0)
-    dC = 0.0
+    # λ_min(J̄(q)) and λ_max(C_kᵀC_k), k = 0..2, solved together (sym3_eig_bounds: the same
+    # numbers as one sym3_eig_bound and three matrix_norm2, their chains overlapped)
+    M = carray(stack_f64(36), (4, 3, 3))
+    which = carray(stack_f64(4), (4,))
+    ev = carray(stack_f64(4), (4,))
+    for a in range(3):
+        for b in range(3):
+            M[0, a, b] = Jbar_q[a, b]
+    which[0] = 0.0
+    n = 1
     if E_q > 0.0:
         Ck = carray(stack_f64(9), (3, 3))
         for k in range(3):
             unit_coriolis_sc(sf, cf, st, ct, qdot, k, Ck)  # the model with inertia e_k
-            dC += dI[k] * matrix_norm2(Ck)
+            for a in range(3):  # C_kᵀC_k
+                for b in range(3):
+                    M[k + 1, a, b] = (Ck[0, a] * Ck[0, b] + Ck[1, a] * Ck[1, b]
+                                      + Ck[2, a] * Ck[2, b])
+            which[k + 1] = 1.0
+        n = 4
+    sym3_eig_bounds(M, which, n, ev)
+    out[0] = (1.0 + E_q) / ev[0]
+    dC = 0.0
+    for k in range(n - 1):
+        dC += dI[k] * np.sqrt(max(ev[k + 1], 0.0))  # ‖C_k‖₂ (matrix_norm2)
     out[1] = dC
 
 
