@@ -90,14 +90,35 @@ def cpu_best(fn, n: int = 5) -> float:
     return best
 
 
-def bare_seconds_per_step(n_steps: int = 20000) -> float:
-    """CPU seconds per step of the bare loop (best of 5)."""
+def cpu_rounds(fns: dict, rounds: int = 7) -> dict:
+    """Process CPU seconds of each of ``fns``'s calls, ``rounds`` times, after one warm-up call
+    each: every round calls each in turn, so a drift in the machine's speed (it moves by up to
+    1.8 times within a day here) changes one round's numbers alike, and their per-round ratios
+    less than ratios of bests taken minutes apart.  Returns ``{name: [s per round]}``."""
+    for fn in fns.values():
+        fn()
+    out: dict = {name: [] for name in fns}
+    for _ in range(rounds):
+        for name, fn in fns.items():
+            t = time.process_time()
+            fn()
+            out[name].append(time.process_time() - t)
+    return out
+
+
+def bare_run(n_steps: int = 20000):
+    """One call of the bare loop's ``n_steps`` from a hover-like state, as a function."""
     x0 = np.zeros(18)
     x0[2], x0[6] = 1.0, 1.0
     x0[13:17] = 540.0
     w = x0[13:17].copy()
     p = np.r_[8.5e-6, 1.0, np.full(15, 0.01)]
-    return cpu_best(lambda: bare_rk4(x0.copy(), w, p, n_steps, 1e-3)) / n_steps
+    return lambda: bare_rk4(x0.copy(), w, p, n_steps, 1e-3)
+
+
+def bare_seconds_per_step(n_steps: int = 20000) -> float:
+    """CPU seconds per step of the bare loop (best of 5)."""
+    return cpu_best(bare_run(n_steps)) / n_steps
 
 
 def plant_seconds_per_step(n_steps: int = 20000) -> float:

@@ -17,8 +17,9 @@ Prints, from one run of this script:
   controller at 1 kHz and at 100 Hz, recording at every step (``"full"``) and at 100 Hz,
 * a batch of runs (the parallel batch kernel) against the same runs one by one.
 
-All timings are process CPU time (best of several), so other jobs on the machine change them
-less than wall time; the ratios are what to compare between machines.
+All timings are process CPU time (best of several; the per-step costs in rounds that call the
+bare loop and each flight in turn, with the ratio taken within each round), so other jobs on the
+machine change them less than wall time; the ratios are what to compare between machines.
 
 Usage: ``python bench/bench_realtime.py`` (``--starts``: only the cold and warm starts;
 ``--steps``: only the per-step costs, the first block)
@@ -33,7 +34,7 @@ import tempfile
 import time
 
 sys.path.insert(0, os.path.dirname(__file__))
-from bare_loop import bare_seconds_per_step, cpu_best  # noqa: E402
+from bare_loop import bare_run, cpu_best, cpu_rounds  # noqa: E402
 
 FLIGHT = """
 import sys, time, numpy as np
@@ -177,15 +178,22 @@ def main(steps_only: bool = False) -> None:
                 rsb=RSBController(mass=cfg.total_mass(), inertia=cfg.inertia, E_p=0.1, E_q=0.1))
     for law in laws.values():
         assert simulate(plant, law, ref, x0, duration).outcome.ok
-    bare = bare_seconds_per_step()
+    rounds = 7
+    times = cpu_rounds({"bare": bare_run(n), **{
+        name: (lambda law=law: simulate(plant, law, ref, x0, duration))
+        for name, law in laws.items()}}, rounds)
+    bare = min(times["bare"]) / n
     print("per physics step, simulate() defaults (1 kHz physics and control, 100 Hz recording), "
-          f"{duration:g} s circle, CPU time, best of 5:")
-    print(f"  bare reference RK4 loop (bench/bare_loop.py): {bare * 1e6:.3f} us")
+          f"{duration:g} s circle, CPU time, {rounds} rounds each calling the bare loop and "
+          f"each flight in turn (load {os.getloadavg()[0]:.1f}):")
+    print(f"  bare reference RK4 loop (bench/bare_loop.py): {bare * 1e6:.3f} us (least)")
     targets = dict(geometric=3.0, rsb=5.0)
-    for name, law in laws.items():
-        step = cpu_best(lambda law=law: simulate(plant, law, ref, x0, duration)) / n
-        print(f"  {name:9s}: {step * 1e6:.3f} us = {step / bare:.2f}x the bare loop "
-              f"(target <= {targets[name]:g}x), {1 / (step * 1000):.0f}x real time")
+    for name in laws:
+        step = min(times[name]) / n
+        ratios = sorted(t / b for t, b in zip(times[name], times["bare"]))
+        print(f"  {name:9s}: {step * 1e6:.3f} us, {ratios[0]:.2f}x / {ratios[rounds // 2]:.2f}x "
+              f"the bare loop of its round (least / median; target <= {targets[name]:g}x), "
+              f"{1 / (step * 1000):.0f}x real time")
     if steps_only:
         return
 
