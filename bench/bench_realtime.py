@@ -57,7 +57,8 @@ if sys.argv[1] == "pipe":  # the pipe mission (its checks before flight, then th
     from blfquad.studies import load_mission
     from blfquad.studies.flights import build_controllers, flight_kwargs
     mission = load_mission("pipe")  # the printed gains: the flight may end at a bound
-    res = simulate(**flight_kwargs(mission, build_controllers(mission, ["rsb"])["rsb"]))
+    kw = flight_kwargs(mission, build_controllers(mission, ["rsb"])["rsb"])
+    fly = lambda: simulate(**kw)
 else:
     plant = QuadrotorPlant("pelican")
     cfg = plant.config
@@ -66,13 +67,19 @@ else:
     x0 = plant.hover_state(r0[:3]); x0[3:6] = r0[3:6]
     law = (GeometricController() if sys.argv[1] == "geometric" else
            RSBController(mass=cfg.total_mass(), inertia=cfg.inertia, E_p=0.1, E_q=0.1))
-    res = simulate(plant, law, ref, x0, 60.0)
-    assert res.outcome.ok, res.outcome
-print("two processes" if any(started) else "one process (no idle core)")
+    fly = lambda: simulate(plant, law, ref, x0, 60.0)
+res = fly()
+total = time.perf_counter() - t0
+assert sys.argv[1] == "pipe" or res.outcome.ok, res.outcome
 import resource  # CPU seconds of this process and of the child it waited for
 kids = resource.getrusage(resource.RUSAGE_CHILDREN)
-print(time.process_time(), kids.ru_utime + kids.ru_stime, *(forked[0] if forked else (0.0, 0.0)))
-print(time.perf_counter() - t0)
+cpu = (time.process_time(), kids.ru_utime + kids.ru_stime, *(forked[0] if forked else (0.0, 0.0)))
+t1 = time.perf_counter()
+fly()  # the same flight again: what it costs without the start
+print(time.perf_counter() - t1)
+print("two processes" if any(started) else "one process (no idle core)")
+print(*cpu)
+print(total)
 """
 
 # the floor of any Numba program: import Numba, load one cached function and call it
@@ -97,7 +104,7 @@ def _fresh_process(cache_dir: str, law: str = "geometric", script: str = FLIGHT,
         out = subprocess.run([sys.executable, path, law], env=env, check=True,
                              capture_output=True, text=True)
     lines = out.stdout.strip().splitlines()
-    _fresh_process.lines = lines  # type: ignore[attr-defined]  # FLIGHT's: how, CPU, time
+    _fresh_process.lines = lines  # type: ignore[attr-defined]  # FLIGHT's: own flight, how, CPU, time
     _fresh_process.said = lines[-3] if len(lines) > 2 else ""  # type: ignore[attr-defined]
     return float(lines[-1])
 
@@ -118,13 +125,14 @@ def start_times() -> None:
             how = _fresh_process.said  # type: ignore[attr-defined]
             cpu = [float(v) for v in _fresh_process.lines[-2].split()]  # type: ignore[attr-defined]
             warm = min(_fresh_process(cache, law) for _ in range(3))
+            own = float(_fresh_process.lines[-4])  # type: ignore[attr-defined]
         with tempfile.TemporaryDirectory() as cache:
             serial = _fresh_process(cache, law, BLFQUAD_BACKGROUND="0")
         print(f"  {law:9s}: empty cache {cold:.2f} s ({how}, load "
               f"{os.getloadavg()[0]:.1f}; target <= 5 s; {serial:.2f} s with the "
               f"engine compiled in this process, BLFQUAD_BACKGROUND=0); "
               f"warm cache {warm:.2f} s (target <= 0.8 s)")
-        seen[law] = (cold, warm)
+        seen[law] = (cold, warm, own)
         if cpu[1] == 0.0:  # no idle core: one process, whose CPU no run of it beats
             print(f"  {'':9s}  floor in one process: the empty-cache run's CPU {cpu[0]:.2f} s")
             continue
@@ -149,10 +157,17 @@ def start_times() -> None:
     print(f"  in units of this run's Numba floor (the issue's were taken at a floor of "
           f"{ISSUE_FLOOR_S} s, its targets 5 s and 0.8 s being {5.0 / ISSUE_FLOOR_S:.1f} and "
           f"{0.8 / ISSUE_FLOOR_S:.2f} floors there):")
-    for law, (cold, warm) in seen.items():
+    for law, (cold, warm, _) in seen.items():
         print(f"  {law:9s}: empty cache {cold / floor:.1f}, warm {warm / floor:.2f} "
               f"(issue: {ISSUE_STARTS[law][0] / ISSUE_FLOOR_S:.1f}, "
               f"{ISSUE_STARTS[law][1] / ISSUE_FLOOR_S:.2f})")
+    # a warm start is at least Numba's floor and the flight itself; the rest is ours (blfquad's
+    # and pydantic's imports, the set-up, loading the flight's compiled functions)
+    for law, (_, warm, own) in seen.items():
+        print(f"  {law:9s}: warm floor: Numba's floor + the 60 s flight itself (flown again in "
+              f"that process: {own:.3f} s) = {floor + own:.2f} s; the rest of the warm start "
+              f"{warm - floor - own:.2f} s (the target leaves {0.8 - floor - own:.2f} s for it "
+              f"at this floor)")
 
 
 def main(steps_only: bool = False) -> None:
