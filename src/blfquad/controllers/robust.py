@@ -397,8 +397,8 @@ def delta_inertia(E_q, inertia, out):
 @njit(cache=True)
 def rho_q_factors_weighted(E_q, dI, Jbar_q, sf, cf, st, ct, qdot, out):
     """:func:`rho_q_factors_sc` with the weights ``dI`` of :func:`delta_inertia` given."""
-    # λ_min(J̄(q)) and λ_max(C_kᵀC_k), k = 0..2, solved together (sym3_eig_bounds: the same
-    # numbers as one sym3_eig_bound and three matrix_norm2, their chains overlapped)
+    # λ_min(J̄(q)) and λ_max(C_kᵀC_k), k = 0..2, solved together (sym3_eig_bounds: the numbers
+    # of four solves one after another, their dependency chains overlapped)
     M = carray(stack_f64(36), (4, 3, 3))
     which = carray(stack_f64(4), (4,))
     ev = carray(stack_f64(4), (4,))
@@ -421,7 +421,7 @@ def rho_q_factors_weighted(E_q, dI, Jbar_q, sf, cf, st, ct, qdot, out):
     out[0] = (1.0 + E_q) / ev[0]
     dC = 0.0
     for k in range(n - 1):
-        dC += dI[k] * np.sqrt(max(ev[k + 1], 0.0))  # ‖C_k‖₂ (matrix_norm2)
+        dC += dI[k] * np.sqrt(max(ev[k + 1], 0.0))  # ‖C_k‖₂ = √λ_max(C_kᵀC_k)
     out[1] = dC
 
 
