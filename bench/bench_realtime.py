@@ -93,10 +93,22 @@ print(time.perf_counter() - t0)
 """
 
 
+#: Set in this machine's environment: Python then writes no bytecode cache, and until the
+#: package's ``__pycache__`` holds its bytecode every start compiles its modules from source
+#: (0.1 s here; site-packages keep the bytecode pip wrote when it installed them).  A user's
+#: second run has that cache, so the warm starts are run without the variable (the first writes
+#: the bytecode if it is missing; once written, Python reads it with or without the variable).
+NO_BYTECODE = "PYTHONDONTWRITEBYTECODE"
+
+
 def _fresh_process(cache_dir: str, law: str = "geometric", script: str = FLIGHT,
-                   **env) -> float:
-    """Seconds from the first import to the end of the first flight, in a new interpreter."""
+                   bytecode: bool = False, **env) -> float:
+    """Seconds from the first import to the end of the first flight, in a new interpreter
+    (``bytecode``: Python writes its bytecode cache even where the environment says not to,
+    :data:`NO_BYTECODE`)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, **env)
+    if bytecode:
+        env.pop(NO_BYTECODE, None)
     with tempfile.TemporaryDirectory() as here:  # FLOOR's cached lambda lives beside it
         path = os.path.join(here, "first_flight.py")
         with open(path, "w") as f:
@@ -116,41 +128,48 @@ ISSUE_STARTS = {"geometric": (7.44, 0.89), "rsb": (13.28, 0.89)}
 
 def start_times() -> None:
     """Cold and warm first flights of both laws, with and without the engine compiled in a
-    second process, and Numba's own floor."""
+    second process, and Numba's own floor (its runs interleaved with the warm ones, whose
+    seconds it is compared with)."""
     print("\nfirst 60 s flight in a fresh process (from the first import, wall time):")
     seen = {}
-    for law in ("geometric", "rsb"):
-        with tempfile.TemporaryDirectory() as cache:
-            cold = _fresh_process(cache, law)
-            how = _fresh_process.said  # type: ignore[attr-defined]
-            cpu = [float(v) for v in _fresh_process.lines[-2].split()]  # type: ignore[attr-defined]
-            warm = min(_fresh_process(cache, law) for _ in range(3))
-            own = float(_fresh_process.lines[-4])  # type: ignore[attr-defined]
-        with tempfile.TemporaryDirectory() as cache:
-            serial = _fresh_process(cache, law, BLFQUAD_BACKGROUND="0")
-        print(f"  {law:9s}: empty cache {cold:.2f} s ({how}, load "
-              f"{os.getloadavg()[0]:.1f}; target <= 5 s; {serial:.2f} s with the "
-              f"engine compiled in this process, BLFQUAD_BACKGROUND=0); "
-              f"warm cache {warm:.2f} s (target <= 0.8 s)")
-        seen[law] = (cold, warm, own)
-        if cpu[1] == 0.0:  # no idle core: one process, whose CPU no run of it beats
-            print(f"  {'':9s}  floor in one process: the empty-cache run's CPU {cpu[0]:.2f} s")
-            continue
-        # no two-core run is shorter than its two processes' CPU time shared evenly; nor than
-        # this process's time before the second one starts plus the rest shared evenly
-        floor = (cpu[0] + cpu[1]) / 2
-        at_fork, cpu_at_fork = cpu[2], cpu[3]
-        after = at_fork + (cpu[0] - cpu_at_fork + cpu[1]) / 2
-        verdict = ("above the 5 s target: the compiles forbid it on two cores, they must shrink"
-                   if floor > 5.0 else "below the 5 s target")
-        print(f"  {'':9s}  floor on two cores: the empty-cache run's CPU (this process "
-              f"{cpu[0]:.2f} s + the second {cpu[1]:.2f} s) / 2 = {floor:.2f} s, {verdict}; "
-              f"counting this process's first {at_fork:.2f} s alone (before the second "
-              f"process starts, {cpu_at_fork:.2f} s of CPU): {after:.2f} s")
-    with tempfile.TemporaryDirectory() as cache:
-        _fresh_process(cache, script=FLOOR)
-        floor = min(_fresh_process(cache, script=FLOOR) for _ in range(3))
-    print(f"  Numba's floor: import Numba, load one cached function and call it: {floor:.2f} s")
+    floors: list[float] = []
+    with tempfile.TemporaryDirectory() as floor_cache:
+        _fresh_process(floor_cache, script=FLOOR)  # writes its cached function
+        for law in ("geometric", "rsb"):
+            with tempfile.TemporaryDirectory() as cache:
+                cold = _fresh_process(cache, law)
+                how = _fresh_process.said  # type: ignore[attr-defined]
+                cpu = [float(v) for v in _fresh_process.lines[-2].split()]  # type: ignore[attr-defined]
+                warm, own = [], []
+                for _ in range(3):
+                    floors.append(_fresh_process(floor_cache, script=FLOOR))
+                    warm.append(_fresh_process(cache, law, bytecode=True))
+                    own.append(float(_fresh_process.lines[-4]))  # type: ignore[attr-defined]
+            with tempfile.TemporaryDirectory() as cache:
+                serial = _fresh_process(cache, law, BLFQUAD_BACKGROUND="0")
+            print(f"  {law:9s}: empty cache {cold:.2f} s ({how}, load "
+                  f"{os.getloadavg()[0]:.1f}; target <= 5 s; {serial:.2f} s with the "
+                  f"engine compiled in this process, BLFQUAD_BACKGROUND=0); "
+                  f"warm cache {min(warm):.2f} s (target <= 0.8 s)")
+            seen[law] = (cold, min(warm), min(own))
+            if cpu[1] == 0.0:  # no idle core: one process, whose CPU no run of it beats
+                print(f"  {'':9s}  floor in one process: the empty-cache run's CPU "
+                      f"{cpu[0]:.2f} s")
+                continue
+            # no two-core run is shorter than its two processes' CPU time shared evenly; nor
+            # than this process's time before the second one starts plus the rest shared evenly
+            floor = (cpu[0] + cpu[1]) / 2
+            at_fork, cpu_at_fork = cpu[2], cpu[3]
+            after = at_fork + (cpu[0] - cpu_at_fork + cpu[1]) / 2
+            verdict = ("above the 5 s target: the compiles forbid it on two cores, they must "
+                       "shrink" if floor > 5.0 else "below the 5 s target")
+            print(f"  {'':9s}  floor on two cores: the empty-cache run's CPU (this process "
+                  f"{cpu[0]:.2f} s + the second {cpu[1]:.2f} s) / 2 = {floor:.2f} s, {verdict}; "
+                  f"counting this process's first {at_fork:.2f} s alone (before the second "
+                  f"process starts, {cpu_at_fork:.2f} s of CPU): {after:.2f} s")
+    floor = min(floors)
+    print(f"  Numba's floor: import Numba, load one cached function and call it: {floor:.2f} s "
+          f"(least of {len(floors)}, run in turn with the warm starts)")
     # The machine's own speed moves these seconds (Numba's floor was 0.36 s on a quiet day and
     # 0.65 s on a slow one, every start time about as much); in units of this run's floor they
     # compare across days, and with the issue's own figures, taken where the floor was 0.69 s.
@@ -165,9 +184,10 @@ def start_times() -> None:
     # and pydantic's imports, the set-up, loading the flight's compiled functions)
     for law, (_, warm, own) in seen.items():
         print(f"  {law:9s}: warm floor: Numba's floor + the 60 s flight itself (flown again in "
-              f"that process: {own:.3f} s) = {floor + own:.2f} s; the rest of the warm start "
-              f"{warm - floor - own:.2f} s (the target leaves {0.8 - floor - own:.2f} s for it "
-              f"at this floor)")
+              f"that process, least {own:.3f} s) = {floor + own:.2f} s; the rest of the warm "
+              f"start {warm - floor - own:.2f} s (the target leaves {0.8 - floor - own:.2f} s "
+              f"for it at this floor; each figure is a least of three, so the rest is only "
+              f"known to a few hundredths)")
 
 
 def main(steps_only: bool = False) -> None:
