@@ -165,16 +165,16 @@ def sym3_eig_bounds(A, which, n, out):
             for a in range(3):
                 for b in range(3):
                     sc = max(sc, abs(A[i, a, b]))
-            S[j, 0] = sc  # 0: solved here (a zero or diagonal matrix)
+            S[j, 0] = sc  # set to 0 where the solve ends here (a zero or diagonal matrix)
             if sc == 0.0:
-                out[k0 + j] = 0.0
+                out[i] = 0.0
                 continue
             a00, a11, a22 = A[i, 0, 0] / sc, A[i, 1, 1] / sc, A[i, 2, 2] / sc
             a01, a02, a12 = A[i, 0, 1] / sc, A[i, 0, 2] / sc, A[i, 1, 2] / sc
             p1 = a01 * a01 + a02 * a02 + a12 * a12
             if p1 <= 1e-30:
-                out[k0 + j] = (min(a00, min(a11, a22)) if which[k0 + j] == 0.0
-                               else max(a00, max(a11, a22))) * sc
+                out[i] = (min(a00, min(a11, a22)) if which[i] == 0.0
+                          else max(a00, max(a11, a22))) * sc
                 S[j, 0] = 0.0
                 continue
             q = (a00 + a11 + a22) / 3.0
