@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import time
 
 import pytest
 
@@ -50,6 +51,21 @@ def test_beside_computes_in_a_second_process_what_a_call_here_gives(monkeypatch)
         (a, pid_a), (b, pid_b) = got[0](), got[1]()
     assert (a, b) == (9, 16)
     assert pid_a == pid_b != os.getpid()  # one second process for both
+
+
+def _sleeps(s):
+    time.sleep(s)
+    return s
+
+
+def test_beside_is_idle_when_every_call_it_took_has_finished(monkeypatch):
+    monkeypatch.setattr(B, "idle_core", lambda: True)
+    with B.Beside() as beside:
+        assert beside.active and beside.idle()
+        done = beside.submit(_sleeps, 0.5)
+        assert not beside.idle()  # the call runs (or the process still starts)
+        assert done() == 0.5 and beside.idle()
+    assert not B.Beside(enabled=False).idle()  # no second process: never idle there
 
 
 def test_beside_without_an_idle_core_or_disabled_calls_here(monkeypatch):

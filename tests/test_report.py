@@ -125,19 +125,32 @@ def test_controllers_select_what_runs(tmp_path):
 
 
 
-def test_designed_readings_computed_beside_are_the_ones_computed_here(tmp_path, monkeypatch):
+def test_designed_readings_and_figures_made_beside_are_the_ones_made_here(tmp_path, monkeypatch):
+    """With a second process, the designed reading is computed there and (once it is idle) the
+    mission's figures are drawn there: the same changes, tables, figures (to the byte) and list
+    of files, in the same order, as when everything is done in this process."""
     from blfquad import background
+    from blfquad.studies import outputs
+
+    def not_here(*args):
+        raise AssertionError("the figures were drawn in this process")
 
     monkeypatch.setattr(background, "idle_core", lambda: True)
     got = {}
     for beside in (True, False):
         out = tmp_path / str(beside)
-        rep = reproduce(only=["ring"], out=out, controllers=["rsb"], durations={"ring": 1.0},
-                        progress=False, html=False, reading_keys=["designed"],
-                        design_beside=beside)
-        got[beside] = ([s.changes for s in rep.studies],
-                       (out / "ring" / "designed" / "errors.csv").read_bytes())
-    assert got[True] == got[False] and got[True][0][0]  # the same, and changes were designed
+        with monkeypatch.context() as m:
+            if beside:  # the second process imports its own, unpatched
+                m.setattr(outputs, "write_mission_figures", not_here)
+            rep = reproduce(only=["ring"], out=out, controllers=["rsb"],
+                            durations={"ring": 1.0}, progress=False, html=False,
+                            reading_keys=["designed"], design_beside=beside)
+        (study,) = rep.studies
+        files = [p.relative_to(out) for p in study.files]
+        got[beside] = (study.changes, files, [c for c, _ in study.figures],
+                       {str(f): (out / f).read_bytes() for f in files})
+    assert got[True][2] and any(str(f).endswith(".png") for f in got[True][1])
+    assert got[True] == got[False] and got[True][0]  # the same, and changes were designed
 
 
 # --- the page ----------------------------------------------------------------------------------

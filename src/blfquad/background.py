@@ -1,13 +1,15 @@
 """Work beside the main process on an idle core: the cores this process may use, whether one is
 idle, and :class:`Beside`, pure calls computed in a second process (the engine's first compile,
-:func:`blfquad.sim.engine.compile_in_background`; the designed readings of ``blfquad
-reproduce``, :func:`blfquad.thesis.reproduce.reproduce`).
+:func:`blfquad.sim.engine.compile_in_background`; the designed readings and missions' figures
+of ``blfquad reproduce``, :func:`blfquad.thesis.reproduce.reproduce`).
 
 Drawing a mission's figures in forked children while the next mission flies was measured and
 left out: ``blfquad reproduce`` took 14.0-14.7 s with it against 12.9 s without, the main
 process waiting 7.6 s of it for a free child.  A child drew the ring's figures in 1.37 s (1.15 s
 after the parent had drawn once) against 0.97 s in a parent that had: each child redoes
-matplotlib's warm-up and copies the memory pages it touches.
+matplotlib's warm-up and copies the memory pages it touches.  What is kept: the one
+:class:`Beside` process, once :meth:`Beside.idle`, draws a mission's figures while the main
+process flies the next (``reproduce`` 14.1-15.5 s against 16.2-18.9 s, four interleaved pairs).
 """
 
 from __future__ import annotations
@@ -144,6 +146,7 @@ class Beside:
         import multiprocessing
 
         self._pool = None
+        self._futures: list = []
         # not from a worker process: its own workers would compete with its parent's
         if enabled and multiprocessing.parent_process() is None and idle_core():
             from concurrent.futures import ProcessPoolExecutor
@@ -153,6 +156,16 @@ class Beside:
             except (OSError, ImportError, NotImplementedError):  # no process support here
                 self._pool = None
 
+    @property
+    def active(self) -> bool:
+        """Whether calls go to the second process (else each is made here when asked for)."""
+        return self._pool is not None
+
+    def idle(self) -> bool:
+        """Whether the second process runs and has finished every call submitted to it: a call
+        submitted now starts at once there, not behind others."""
+        return self._pool is not None and all(f.done() for f in self._futures)
+
     def submit(self, fn, *args, **kwargs):
         """Start ``fn(*args, **kwargs)`` beside this process; returns a function of no arguments
         that gives its result (or raises its error)."""
@@ -161,6 +174,7 @@ class Beside:
             try:
                 with children_environment(2):  # the pool starts its process at a submit
                     future = self._pool.submit(fn, *args, **kwargs)
+                self._futures.append(future)
             except RuntimeError:  # a broken or shut-down pool: compute it here
                 future = None
 

@@ -232,7 +232,14 @@ def fly_mission(mission, controllers: Sequence[str] | None = None,
     """
     built = build_controllers(mission, controllers)
     runs = [flight_kwargs(mission, c) for c in built.values()]
+    return mission_report(mission, built, simulate_many(runs, workers=workers))
+
+
+def mission_report(mission, built: Mapping[str, Controller],
+                   results: Sequence[SimResult]) -> MissionReport:
+    """The report of ``mission``'s flights: ``results[i]`` flown by the ``i``-th controller of
+    ``built`` (:func:`build_controllers`), each measured (:func:`measure_flight`)."""
     flights = [measure_flight(mission, name, ctrl, res) for (name, ctrl), res in
-               zip(built.items(), simulate_many(runs, workers=workers))]
+               zip(built.items(), results)]
     return MissionReport(mission, flights, thesis_table(mission.thesis_key),
                          thesis_proposed=mission.proposed)

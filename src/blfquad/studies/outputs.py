@@ -51,6 +51,13 @@ class StudyFiles:
     figures: list[tuple[str, Path]] = field(default_factory=list)
     files: list[Path] = field(default_factory=list)
 
+    def add_figures(self, paths: list[Path], at: int | None = None) -> None:
+        """Record a mission's figures written at ``paths``, captioned by their names, in
+        :attr:`files` at index ``at`` (default: the end)."""
+        self.figures += [(FIGURE_CAPTIONS.get(p.name, p.stem), p) for p in paths]
+        at = len(self.files) if at is None else at
+        self.files[at:at] = paths
+
 
 FIGURE_CAPTIONS = {
     "path3d.png": "paths with the obstacles (x: where each payload landed)",
@@ -80,10 +87,24 @@ def write_mission_outputs(report, out: Path, figures: bool = True) -> StudyFiles
     done.tables = tables
     done.files.append(write_json(out / "report.json", report.as_dict()))
     if figures:
-        paths = write_mission_figures(report, out)
-        done.figures = [(FIGURE_CAPTIONS.get(p.name, p.stem), p) for p in paths]
-        done.files += paths
+        done.add_figures(write_mission_figures(report, out))
     return done
+
+
+def draw_mission_figures(name: str, overrides: dict, controllers: list[str],
+                         results: list, out: Path) -> list[Path]:
+    """:func:`~blfquad.analysis.mission_plots.write_mission_figures` of the flights ``results``
+    (one :class:`~blfquad.sim.result.SimResult` per name of ``controllers``) of the mission
+    ``load_mission(name, overrides)``, its report built again here: a call for a second process
+    (:class:`~blfquad.background.Beside`), whose arguments pickle (a mission's payload events
+    hold closures, which do not).  Writes the figures (atomically) and returns their paths."""
+    from .controllers import build_controllers
+    from .flights import mission_report
+    from .missions import load_mission
+
+    mission = load_mission(name, overrides)
+    report = mission_report(mission, build_controllers(mission, controllers), results)
+    return write_mission_figures(report, out)
 
 
 def summary_rows(report) -> list[dict]:

@@ -134,8 +134,9 @@ def run_reproduce(args) -> int:
 
         from ..controllers.design import kernel_cached
 
-        # the designs beside the studies only once the design's kernel is cached: on a first run
-        # both processes would compile (and write to Numba's cache) the same functions at once
+        # the designs (and the missions' figures) beside the studies only once the design's
+        # kernel is cached: on a first run both processes would compile (and write to Numba's
+        # cache) the same functions at once
         beside = kernel_cached()
         if not args.no_progress:
             warm_up(only, ctrls, file=sys.stderr)

@@ -138,9 +138,14 @@ def _manip_assumptions(study, run) -> list[str]:
 
 # --- chapters 3 and 4 ------------------------------------------------------------------------
 def _run_mission(name: str, get_reading: Callable[[], Any], controllers, folder: Path,
-                 prog: _Progress) -> StudyOutput:
+                 prog: _Progress, beside: Beside, pending: list) -> StudyOutput:
+    """Fly one mission in one reading and write its outputs.  Where ``beside``'s second process
+    is idle, the figures are drawn there while this one goes on (about half of a warm
+    reproduce's time is matplotlib's), else here; ``pending`` then gets the call that waits for
+    them and records them in the study's output."""
     from ..report.html import mission_scene
     from ..studies import fly_mission, load_mission, write_mission_outputs
+    from ..studies.outputs import draw_mission_figures
 
     reading = get_reading()
     mission = load_mission(name, reading.overrides)
@@ -157,8 +162,20 @@ def _run_mission(name: str, get_reading: Callable[[], Any], controllers, folder:
                         outcome_time_s=f.result.outcome.time, message=f.result.outcome.message,
                         flown_s=f.flown_s, horizon_s=f.horizon_s, ended=f.ended,
                         max_ratio=f.max_ratio, nominal=f.nominal) for f in report.flights]
-    files = write_mission_outputs(report, folder)
+    there = beside.idle()
+    files = write_mission_outputs(report, folder, figures=not there)
     out.tables, out.figures, out.files = files.tables, files.figures, files.files
+    if there:
+        drawn = beside.submit(draw_mission_figures, name, reading.overrides, names,
+                              [f.result for f in report.flights], folder)
+
+        at = len(files.files)  # where they stand when drawn here (before the claims' files)
+
+        def record() -> None:
+            files.add_figures(drawn(), at)
+            out.figures, out.files = files.figures, files.files
+
+        pending.append(record)
     prog.step()
     prog.doing(f"{name}: claims")
     out.claims = mission_claims(report)
@@ -356,7 +373,9 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
         turbulence (:mod:`blfquad.thesis.world`) into ``out/world``.
     design_beside : bool
         Compute the designed readings in a second process while the studies fly, where a core
-        is idle (:class:`~blfquad.background.Beside`; the results are the same).  The process is
+        is idle (:class:`~blfquad.background.Beside`), and, once it is idle, draw there the
+        figures of the mission just flown while this process flies the next (the results are
+        the same, to the byte).  The process is
         started with ``spawn``: a script that passes True needs the ``if __name__ ==
         "__main__":`` guard.  ``blfquad reproduce`` passes True once the design's compiled
         kernel is in Numba's cache (on a first run both processes would compile it at once).
@@ -400,6 +419,7 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
     users = {n: merge(overrides or {}, {} if d is None else {"duration": float(d)})
              for n, d in durs.items() if not n.startswith("manipulator")}
     beside = Beside(enabled=design_beside)
+    pending: list[Callable[[], None]] = []
     try:
         # the designed readings (the design rule: SciPy and the loop models, about a third of a
         # warm reproduce) are computed beside the studies, on an idle core, as they fly
@@ -415,7 +435,8 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
             else:
                 runs = [partial(_run_mission, name,
                                 ahead.get((name, k), partial(reading, name, k, users[name])),
-                                controllers, out / name / k, prog) for k in keys]
+                                controllers, out / name / k, prog, beside, pending)
+                        for k in keys]
             for run in runs:
                 t0 = time.perf_counter()
                 s = run()
@@ -424,6 +445,8 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
                 studies.append(s)
                 if on_study is not None:
                     on_study(s)
+        for record in pending:  # the missions' figures drawn beside
+            record()
         rep = Reproduction(out, studies, quick, design_rule=DESIGN_RULE)
         rep.front = front_lines(rep)
         if map:
