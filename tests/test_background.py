@@ -61,7 +61,7 @@ def _sleeps(s):
 def test_beside_is_idle_when_every_call_it_took_has_finished(monkeypatch):
     monkeypatch.setattr(B, "idle_core", lambda: True)
     with B.Beside() as beside:
-        assert beside.active and beside.idle()
+        assert beside.active and not beside.idle()  # its process starts with the first call
         done = beside.submit(_sleeps, 0.5)
         assert not beside.idle()  # the call runs (or the process still starts)
         assert done() == 0.5 and beside.idle()

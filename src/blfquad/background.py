@@ -163,8 +163,10 @@ class Beside:
 
     def idle(self) -> bool:
         """Whether the second process runs and has finished every call submitted to it: a call
-        submitted now starts at once there, not behind others."""
-        return self._pool is not None and all(f.done() for f in self._futures)
+        submitted now starts at once there, not behind others.  False before the first call,
+        which starts the process (a fresh interpreter's imports, seconds before it computes)."""
+        return (self._pool is not None and bool(self._futures)
+                and all(f.done() for f in self._futures))
 
     def submit(self, fn, *args, **kwargs):
         """Start ``fn(*args, **kwargs)`` beside this process; returns a function of no arguments
