@@ -98,6 +98,12 @@ def _root_of(path: Path) -> Path | None:
     return None
 
 
+def results_root(path: str | Path) -> Path | None:
+    """The results folder (:func:`results_folder`) that holds ``path`` here, None outside them:
+    for work handed to another process, which re-enters it."""
+    return _root_of(_absolute(path))
+
+
 def _check_writable(folder: Path, what: str) -> None:
     """:class:`TargetError` unless a file can be made in ``folder`` (tried: ``os.access`` is
     no guide for root or on a read-only filesystem); the probe is removed at once."""

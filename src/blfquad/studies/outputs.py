@@ -92,19 +92,22 @@ def write_mission_outputs(report, out: Path, figures: bool = True) -> StudyFiles
 
 
 def draw_mission_figures(name: str, overrides: dict, controllers: list[str],
-                         results: list, out: Path) -> list[Path]:
+                         results: list, out: Path, root: Path | None = None) -> list[Path]:
     """:func:`~blfquad.analysis.mission_plots.write_mission_figures` of the flights ``results``
     (one :class:`~blfquad.sim.result.SimResult` per name of ``controllers``) of the mission
     ``load_mission(name, overrides)``, its report built again here: a call for a second process
     (:class:`~blfquad.background.Beside`), whose arguments pickle (a mission's payload events
-    hold closures, which do not).  Writes the figures (atomically) and returns their paths."""
+    hold closures, which do not).  Writes the figures (atomically, inside the results folder
+    ``root`` when given, :func:`~blfquad.atomic.results_folder`) and returns their paths."""
+    from ..atomic import results_folder
     from .controllers import build_controllers
     from .flights import mission_report
     from .missions import load_mission
 
     mission = load_mission(name, overrides)
     report = mission_report(mission, build_controllers(mission, controllers), results)
-    return write_mission_figures(report, out)
+    with results_folder(root):
+        return write_mission_figures(report, out)
 
 
 def summary_rows(report) -> list[dict]:

@@ -143,6 +143,7 @@ def _run_mission(name: str, get_reading: Callable[[], Any], controllers, folder:
     is idle, the figures are drawn there while this one goes on (about half of a warm
     reproduce's time is matplotlib's), else here; ``pending`` then gets the call that waits for
     them and records them in the study's output."""
+    from ..atomic import results_root
     from ..report.html import mission_scene
     from ..studies import fly_mission, load_mission, write_mission_outputs
     from ..studies.outputs import draw_mission_figures
@@ -167,15 +168,9 @@ def _run_mission(name: str, get_reading: Callable[[], Any], controllers, folder:
     out.tables, out.figures, out.files = files.tables, files.figures, files.files
     if there:
         drawn = beside.submit(draw_mission_figures, name, reading.overrides, names,
-                              [f.result for f in report.flights], folder)
-
+                              [f.result for f in report.flights], folder, results_root(folder))
         at = len(files.files)  # where they stand when drawn here (before the claims' files)
-
-        def record() -> None:
-            files.add_figures(drawn(), at)
-            out.figures, out.files = files.figures, files.files
-
-        pending.append(record)
+        pending.append(lambda: files.add_figures(drawn(), at))  # out's lists are files'
     prog.step()
     prog.doing(f"{name}: claims")
     out.claims = mission_claims(report)
@@ -375,10 +370,10 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
         Compute the designed readings in a second process while the studies fly, where a core
         is idle (:class:`~blfquad.background.Beside`), and, once it is idle, draw there the
         figures of the mission just flown while this process flies the next (the results are
-        the same, to the byte).  The process is
-        started with ``spawn``: a script that passes True needs the ``if __name__ ==
-        "__main__":`` guard.  ``blfquad reproduce`` passes True once the design's compiled
-        kernel is in Numba's cache (on a first run both processes would compile it at once).
+        the same, to the byte).  The process is started with ``spawn``: a script that passes
+        True needs the ``if __name__ == "__main__":`` guard.  ``blfquad reproduce`` passes
+        True once the design's compiled kernel is in Numba's cache (on a first run both
+        processes would compile it at once).
 
     Returns
     -------
