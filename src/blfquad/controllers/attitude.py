@@ -156,7 +156,8 @@ def sym3_eig_bounds(A, which, n, out):
     out : ndarray, shape (m,)
         Out: the eigenvalues (``out[n:]`` untouched).
     """
-    S = carray(stack_f64(16), (_EIG_CHUNK, 4))  # per solve: sc, q, p, r (then arccos(r)/3)
+    # per solve: sc, q, p, r (then arccos(r)/3); 16 = _EIG_CHUNK x 4, a literal for stack_f64
+    S = carray(stack_f64(16), (_EIG_CHUNK, 4))
     for k0 in range(0, n, _EIG_CHUNK):
         m = min(_EIG_CHUNK, n - k0)
         for j in range(m):

@@ -969,10 +969,10 @@ def _queue(roles, helpers, kernel: str) -> None:
     """Hand the child (:func:`_follow_queue`) ``helpers`` from the end of their list (this
     process takes them from the start), then ``kernel`` (as :func:`compile_in_background` takes
     it; one compiled already is not compiled again), then ``roles``."""
-    names = [n for n in (_role_name(fn, role) for fn, role in roles) if n is not None]
-    first = [n for n in (_helper_name(fn, args) for fn, args in helpers) if n is not None]
     if _CLAIMS is None:
         return
+    names = [n for n in (_role_name(fn, role) for fn, role in roles) if n is not None]
+    first = [n for n in (_helper_name(fn, args) for fn, args in helpers) if n is not None]
     try:  # one append of a few hundred bytes: the child reads whole lines only
         with open(os.path.join(_CLAIMS, _QUEUE), "a") as f:
             f.write("".join(n + "\n" for n in [*first[::-1], _KERNEL + kernel, *names]))
