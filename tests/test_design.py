@@ -163,6 +163,31 @@ def test_motor_pair_first_harmonic_is_the_mean_time_constant():
             assert abs(H - model) < abs(H - other)
 
 
+def test_the_kept_discretisations_and_hover_roots_are_the_ones_computed_afresh():
+    """``zoh`` and the hover root are kept per argument set (a design asks for the same few
+    thousands of times): what is kept is what a fresh computation gives, to the bit, and a
+    kept matrix cannot be changed by a caller."""
+    from scipy.linalg import expm
+
+    model = D.loop_model(VEH, _gains(), "rsb", M_TRUE, "x")
+    Ad, Bd = D.zoh(model.A, model.B, 1.0 / 500)
+    n = model.A.shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n:] = model.A, model.B
+    E = expm(M * (1.0 / 500))
+    np.testing.assert_array_equal(Ad, E[:n, :n])
+    np.testing.assert_array_equal(Bd, E[:n, n:])
+    assert D.zoh(model.A, model.B, 1.0 / 500)[0] is Ad  # kept
+    assert not np.array_equal(D.zoh(model.A, model.B, 1.0 / 250)[0], Ad)
+    with pytest.raises(ValueError, match="read-only"):
+        Ad[0, 0] = 0.0
+    g = _gains(lambda2_p=(6.0, 6.0, 9.0))
+    kept = D.hover_point(g, "rsb", 1.3 * g.mass)
+    D._hover_z.cache_clear()
+    assert D.hover_point(g, "rsb", 1.3 * g.mass) == kept
+    assert D.hover_point(replace(g, lambda2_p=(6.0, 6.0, 12.0)), "rsb", 1.3 * g.mass).z != kept.z
+
+
 def test_discrete_loop_equals_hand_derived_yaw_case():
     """Yaw, sensor at the control rate, no latency: Φ = [[A_d + B_d K, 0], ...] by hand,
     with A_d, B_d the exact ZOH of the third-order yaw plant."""

@@ -118,6 +118,24 @@ def test_a_bound_vector_is_one_number_or_three(value):
     np.testing.assert_array_equal(three_numbers(0.3, "k"), [0.3] * 3)  # one number: every axis
 
 
+@pytest.mark.parametrize("value", [(0.1, 0.2, 0.3), (0.0, 1.0, 2.0), (np.float64(0.5), 1.0, 2.0)])
+def test_a_records_own_three_floats_pass_as_any_three_numbers_do(value):
+    """The tuple of 3 floats a gain record holds takes a shorter path; the same numbers as
+    through the general one, and the same refusals."""
+    zero_ok = 0.0 in value
+    got = three_numbers(value, "k", zero_ok=zero_ok)
+    assert got.dtype == float and got.shape == (3,)
+    np.testing.assert_array_equal(got, three_numbers(list(value), "k", zero_ok=zero_ok))
+    if zero_ok:
+        with pytest.raises(ValueError, match="k must be 3 numbers > 0"):
+            three_numbers(value, "k")
+    for bad in ((0.1, -0.2, 0.3), (0.1, float("nan"), 0.3), (0.1, float("inf"), 0.3)):
+        with pytest.raises(ValueError, match=r"k must be 3 numbers >= 0, got \(0.1"):
+            three_numbers(bad, "k", zero_ok=True)
+    with pytest.raises(TypeError, match="k must be a number or 3 numbers"):
+        three_numbers((0.1, True, "0.3"), "k")
+
+
 @pytest.mark.parametrize("config", [5, None, 1.5, object(), ["pelican"]])
 def test_the_plant_names_a_wrong_config(config):
     with pytest.raises(TypeError, match="config"):

@@ -22,6 +22,7 @@ at all.
 
 from __future__ import annotations
 
+import math
 import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
@@ -44,6 +45,12 @@ def three_numbers(value, name: str, zero_ok: bool = False) -> np.ndarray:
     naming ``name`` and the value otherwise (a sequence of 1 or 2 numbers is not broadcast: it
     is refused, as a mission file's 3-vectors are; ``TypeError`` for a string, a boolean, a
     complex or an object)."""
+    if (type(value) is tuple and len(value) == 3
+            and all(isinstance(v, float) and math.isfinite(v) and (v > 0 or zero_ok and v >= 0)
+                    for v in value)):
+        # a record's own 3 floats again (``dataclasses.replace`` re-checks every field: a
+        # design builds thousands of gain records)
+        return np.array(value, float)
     try:
         raw = np.asarray(value)
     except (TypeError, ValueError):

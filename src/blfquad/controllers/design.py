@@ -63,6 +63,7 @@ control (MIL-F-9490D asks 6 dB and 45° for every loop), chosen before any fligh
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass, field, replace
@@ -237,10 +238,14 @@ def hover_point(gains: RobustGains, mode, mass: float, robust: bool = True) -> H
                       kappa_q=float(rho_q / gains.eps_q))
 
 
+@functools.lru_cache(maxsize=8192)
 def _hover_z(gains: RobustGains, mode: int, mass: float, robust: bool, lam: float,
              l2: float) -> float:
     """The height error (m) of :func:`hover_point` with ``Λ1p,z = lam``, ``Λ2p,z = l2``
-    (``ValueError`` as there): the root of ``ν_z(z, 0) = g (m/m̄ − 1)`` inside the bound."""
+    (``ValueError`` as there): the root of ``ν_z(z, 0) = g (m/m̄ − 1)`` inside the bound.
+
+    Kept for each argument set (the gains are a frozen record): a design asks 12914 times for
+    4700 distinct roots in the three missions' designed readings."""
     need = GRAVITY * (mass / gains.mass - 1.0)  # ν_z at the hover point
     k = gains.position_bound[2]
     span = k * (1.0 - 1e-9) if mode != MODE_SMC else 1e3
@@ -446,12 +451,23 @@ def loop_model(vehicle, gains: RobustGains, mode, mass: float, axis: str = "x",
 # sampled closed loop
 # --------------------------------------------------------------------------------------------
 def zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretisation over ``h`` s: ``(e^{Ah}, ∫_0^h e^{As} ds B)``."""
-    n, m = B.shape
+    """Exact zero-order-hold discretisation over ``h`` s: ``(e^{Ah}, ∫_0^h e^{As} ds B)``
+    (read-only arrays)."""
+    A, B = np.asarray(A, float), np.asarray(B, float)
+    return _zoh(A.tobytes(), B.tobytes(), B.shape[0], B.shape[1], float(h))
+
+
+@functools.lru_cache(maxsize=256)
+def _zoh(a: bytes, b: bytes, n: int, m: int, h: float) -> tuple[np.ndarray, np.ndarray]:
+    # a design searches gains on a few plants: 9244 calls on 31 (A, B, h) for the three
+    # missions' designed readings, each an expm
     M = np.zeros((n + m, n + m))
-    M[:n, :n], M[:n, n:] = A, B
+    M[:n, :n] = np.frombuffer(a).reshape(n, n)
+    M[:n, n:] = np.frombuffer(b).reshape(n, m)
     E = expm(M * h)
-    return E[:n, :n], E[:n, n:]
+    Ad, Bd = E[:n, :n].copy(), E[:n, n:].copy()
+    Ad.flags.writeable = Bd.flags.writeable = False
+    return Ad, Bd
 
 
 def _latency_samples(latency: float, fs: int) -> int:
