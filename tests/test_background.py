@@ -197,6 +197,31 @@ def test_one_blas_thread_blocks_in_two_threads_share_the_limit(two_blas_threads)
     assert _blas_threads() == two_blas_threads
 
 
+def test_a_block_closed_last_in_another_thread_restores_the_pools(two_blas_threads):
+    """Opened first here, closed last in another thread: the pools are the process's, so the
+    sizes come back (threadpoolctl >= 3.8 ignores sizings from a thread that does not control
+    OpenBLAS unless the block takes that control)."""
+    import threading
+
+    inside, leave = threading.Event(), threading.Event()
+
+    def other():
+        with B.one_blas_thread():
+            inside.set()
+            leave.wait(10)
+
+    block = B.one_blas_thread()
+    block.__enter__()
+    t = threading.Thread(target=other)
+    t.start()
+    inside.wait(10)
+    block.__exit__(None, None, None)  # the other thread's block is still open
+    assert set(_blas_threads()) == {1}
+    leave.set()
+    t.join(10)
+    assert _blas_threads() == two_blas_threads
+
+
 def test_the_design_rule_runs_with_one_blas_thread(two_blas_threads, monkeypatch):
     from blfquad.controllers import design as D
     from blfquad.controllers.robust import RobustGains

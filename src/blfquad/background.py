@@ -93,7 +93,8 @@ def one_blas_thread() -> Iterator[None]:
                 from threadpoolctl import ThreadpoolController
 
                 _BLAS["controller"] = ThreadpoolController()
-            _BLAS["limiter"] = _BLAS["controller"].limit(limits=1, user_api="blas")
+            _BLAS["limiter"] = _for_the_process(
+                lambda: _BLAS["controller"].limit(limits=1, user_api="blas"))
         _BLAS["open"] += 1
     try:
         yield
@@ -101,8 +102,27 @@ def one_blas_thread() -> Iterator[None]:
         with _BLAS_LOCK:
             _BLAS["open"] -= 1
             if _BLAS["open"] == 0:
-                _BLAS["limiter"].restore_original_limits()
+                _for_the_process(_BLAS["limiter"].restore_original_limits)
                 _BLAS["limiter"] = None
+
+
+def _for_the_process(act):
+    """``act()``, a sizing of the BLAS pools, from whichever thread calls it.  A pthreads
+    OpenBLAS has one pool for the process; since threadpoolctl 3.8 only the first thread to
+    size it may (others are silently ignored), so a block opened in one thread and closed last
+    in another left the pools at one thread for good.  Our blocks size the process's pools:
+    they take that control for the call and leave it held by none."""
+    try:
+        from threadpoolctl import OpenBLASController
+
+        release = OpenBLASController.clear_controlling_thread
+    except (ImportError, AttributeError):  # threadpoolctl < 3.8: any thread sizes the pools
+        return act()
+    release(force=True)
+    try:
+        return act()
+    finally:
+        release(force=True)
 
 
 #: Set to ``0`` in the environment, nothing runs beside the main process (no engine compiled in
