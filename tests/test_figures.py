@@ -78,3 +78,21 @@ def test_delivered_thrust_is_the_rotors_thrust_after_a_fault():
     x[:, L.QX_ROTOR] = 0.0  # stopped rotors deliver nothing, whatever a law commands
     assert np.all(delivered_thrust(SimpleNamespace(vehicle=cfg, events=[]),
                                    SimpleNamespace(t=t, x=x)) == 0.0)
+
+
+def test_a_saved_figure_has_the_pixels_of_matplotlibs_own_png(tmp_path):
+    """``save_figure`` encodes at a faster zlib level (PNG_COMPRESS_LEVEL); PNG is lossless, so
+    the decoded pixels are those of ``Figure.savefig``'s default, and the file is a PNG."""
+    from PIL import Image
+
+    from blfquad.analysis.plots import save_figure
+
+    rng = np.random.default_rng(7)
+    e = np.cumsum(rng.normal(size=(400, 3)), axis=0) * 1e-3
+    fig = plot_errors([("a", _run(e, 0.05))], unit="m")
+    ours = save_figure(fig, tmp_path / "ours.png", dpi=80)
+    fig.savefig(tmp_path / "default.png", dpi=80, format="png")
+    assert ours.read_bytes() != (tmp_path / "default.png").read_bytes()  # encoded otherwise
+    with Image.open(ours) as a, Image.open(tmp_path / "default.png") as b:
+        assert a.format == "PNG" and a.size == b.size
+        assert np.array_equal(np.asarray(a), np.asarray(b))

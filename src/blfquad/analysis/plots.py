@@ -104,9 +104,17 @@ def stacked_axes(n: int, panel_height: float, width: float = 8.0, top_extra: flo
     return fig, fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
 
 
+#: zlib's level for our PNG files (Pillow's default is 6).  The same pixels either way; the 33
+#: figures of a ``blfquad reproduce`` encoded in 1.31-1.39 s of CPU at 3 against 2.03-2.56 s at
+#: 6 (an eighth of a one-process reproduce), into 7.3 MB instead of 6.8 MB (1 was no faster).
+PNG_COMPRESS_LEVEL = 3
+
+
 def save_figure(fig: Figure, path: str | Path, dpi: int = 150, **savefig) -> Path:
     """Write ``fig`` as a PNG file at ``path`` atomically (a reader never finds half a figure,
-    an interrupted run leaves the previous one); ``savefig``: more of matplotlib's options."""
+    an interrupted run leaves the previous one); ``savefig``: more of matplotlib's options
+    (``pil_kwargs`` default: zlib level :data:`PNG_COMPRESS_LEVEL`)."""
+    savefig.setdefault("pil_kwargs", {"compress_level": PNG_COMPRESS_LEVEL})
     return atomic_write(Path(path), lambda tmp: fig.savefig(tmp, dpi=dpi, format="png",
                                                              **savefig))
 
