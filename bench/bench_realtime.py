@@ -109,12 +109,15 @@ def _fresh_process(cache_dir: str, law: str = "geometric", script: str = FLIGHT,
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, **env)
     if bytecode:
         env.pop(NO_BYTECODE, None)
-    with tempfile.TemporaryDirectory() as here:  # FLOOR's cached lambda lives beside it
-        path = os.path.join(here, "first_flight.py")
-        with open(path, "w") as f:
-            f.write(script)
-        out = subprocess.run([sys.executable, path, law], env=env, check=True,
-                             capture_output=True, text=True)
+    # The script is kept at one path per cache: Numba finds a cached function by its source
+    # file's path, and FLOOR's lambda lives in the script (in a new folder each time, it was
+    # compiled afresh on every run instead of loaded).
+    path = os.path.join(cache_dir, "scripts", "first_flight.py")
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, "w") as f:
+        f.write(script)
+    out = subprocess.run([sys.executable, path, law], env=env, check=True,
+                         capture_output=True, text=True)
     lines = out.stdout.strip().splitlines()
     _fresh_process.lines = lines  # type: ignore[attr-defined]  # FLIGHT's: own flight, how, CPU, time
     _fresh_process.said = lines[-3] if len(lines) > 2 else ""  # type: ignore[attr-defined]
