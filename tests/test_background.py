@@ -44,13 +44,37 @@ def _fails(x):
     raise ValueError(f"bad x {x!r}")
 
 
+def _until_idle(beside, timeout=60.0):
+    """Wait (without asking for a result, which would take a queued call back) until the
+    second process has run every call."""
+    end = time.monotonic() + timeout
+    while not beside.idle() and time.monotonic() < end:
+        time.sleep(0.02)
+    assert beside.idle()
+
+
 def test_beside_computes_in_a_second_process_what_a_call_here_gives(monkeypatch):
     monkeypatch.setattr(B, "idle_core", lambda: True)
     with B.Beside() as beside:
         got = [beside.submit(_where, x) for x in (3, 4)]
+        _until_idle(beside)
         (a, pid_a), (b, pid_b) = got[0](), got[1]()
     assert (a, b) == (9, 16)
-    assert pid_a == pid_b != os.getpid()  # one second process for both
+    assert pid_a == pid_b != os.getpid()  # one second process for both, in turn
+
+
+def test_a_call_the_second_process_has_not_begun_is_made_here_when_asked_for(monkeypatch):
+    """The second process takes one call at a time: while it runs the first (or still starts),
+    the second call waits in this process's queue, and asking for it takes it back."""
+    monkeypatch.setattr(B, "idle_core", lambda: True)
+    with B.Beside() as beside:
+        first = beside.submit(_sleeps, 0.5)
+        second, third = beside.submit(_where, 6), beside.submit(_where, 7)
+        assert second() == (36, os.getpid())  # taken back: never waited for there
+        assert first() == 0.5  # the running call is waited for
+        _until_idle(beside)  # the third was sent once the first finished
+        value, pid = third()
+    assert value == 49 and pid != os.getpid()
 
 
 def _sleeps(s):

@@ -126,9 +126,10 @@ def test_controllers_select_what_runs(tmp_path):
 
 
 def test_designed_readings_and_figures_made_beside_are_the_ones_made_here(tmp_path, monkeypatch):
-    """With a second process, the designed reading is computed there and (once it is idle) the
-    mission's figures are drawn there: the same changes, tables, figures (to the byte) and list
-    of files, in the same order, as when everything is done in this process."""
+    """With a second process, the designed reading is computed there and the mission's figures
+    (queued behind it, begun there long before they are asked for) are drawn there: the same
+    changes, tables, figures (to the byte) and list of files, in the same order, as when
+    everything is done in this process."""
     from blfquad import background
     from blfquad.studies import outputs
 

@@ -8,8 +8,13 @@ left out: ``blfquad reproduce`` took 14.0-14.7 s with it against 12.9 s without,
 process waiting 7.6 s of it for a free child.  A child drew the ring's figures in 1.37 s (1.15 s
 after the parent had drawn once) against 0.97 s in a parent that had: each child redoes
 matplotlib's warm-up and copies the memory pages it touches.  What is kept: the one
-:class:`Beside` process, once :meth:`Beside.idle`, draws a mission's figures while the main
-process flies the next (``reproduce`` 14.1-15.5 s against 16.2-18.9 s, four interleaved pairs).
+:class:`Beside` process draws a mission's figures while the main process flies the next
+(``reproduce`` 14.1-15.5 s against 16.2-18.9 s, four interleaved pairs, when it took them only
+once idle).  Since, it takes its calls from a queue, one at a time, and the main process makes
+those it has not begun when it needs them (the designed readings, then the figures from the last
+back): the main process no longer draws a mission's figures because the second process was busy
+when they were ready.  Ten interleaved pairs: 10.01-14.21 s (median 10.75 s) against
+10.20-15.32 s (median 11.09 s), 0.47 s less on average, within this machine's noise.
 """
 
 from __future__ import annotations
@@ -148,13 +153,15 @@ def idle_core() -> bool:
 class Beside:
     """Calls computed in one second process while this one goes on, where a core is idle.
 
-    :meth:`submit` returns a function that gives the call's result: the second process's when
-    it ran there, else the call made here when the result is asked for (as without this class).
-    The calls must be pure (their result depends on their arguments only) and their arguments
-    and results picklable; the second process is started with ``spawn`` (a fresh interpreter:
-    nothing of this process's threads or compiled state is copied).  A second process that
-    dies or cannot start leaves the call to this process.  Use it as a context manager: leaving
-    it drops what was not asked for.
+    :meth:`submit` queues a call and returns a function that gives its result.  The second
+    process takes the queued calls one at a time, in the order they were submitted; a call it
+    has not taken when its result is asked for is taken back and made here, so this process never
+    waits for a call that has not started (it waits only for the one running there).  The calls
+    must be pure (their result depends on their arguments only) and their arguments and results
+    picklable; the second process is started with ``spawn`` (a fresh interpreter: nothing of this
+    process's threads or compiled state is copied).  A second process that dies or cannot start
+    leaves the call to this process.  Use it as a context manager: leaving it drops what was not
+    asked for.
 
     Parameters
     ----------
@@ -166,7 +173,10 @@ class Beside:
         import multiprocessing
 
         self._pool = None
-        self._futures: list = []
+        self._lock = threading.RLock()  # the pool's thread sends the next call (_send)
+        self._queue: list[_Call] = []  # submitted, not yet sent
+        self._running: _Call | None = None  # sent, not yet finished
+        self._started = False
         # not from a worker process: its own workers would compete with its parent's
         if enabled and multiprocessing.parent_process() is None and idle_core():
             from concurrent.futures import ProcessPoolExecutor
@@ -181,45 +191,91 @@ class Beside:
         """Whether calls go to the second process (else each is made here when asked for)."""
         return self._pool is not None
 
+    @property
+    def started(self) -> bool:
+        """Whether the second process has been given a call (it starts, or runs)."""
+        return self._pool is not None and self._started
+
     def idle(self) -> bool:
-        """Whether the second process runs and has finished every call submitted to it: a call
-        submitted now starts at once there, not behind others.  False before the first call,
-        which starts the process (a fresh interpreter's imports, seconds before it computes)."""
-        return (self._pool is not None and bool(self._futures)
-                and all(f.done() for f in self._futures))
+        """Whether the second process runs and has finished every call submitted to it (and
+        not taken back): a call submitted now starts at once there.  False before the first
+        call, which starts the process (a fresh interpreter's imports, seconds before it
+        computes)."""
+        with self._lock:
+            return self.started and self._running is None and not self._queue
 
     def submit(self, fn, *args, **kwargs):
-        """Start ``fn(*args, **kwargs)`` beside this process; returns a function of no arguments
-        that gives its result (or raises its error)."""
-        future = None
+        """Queue ``fn(*args, **kwargs)`` for the second process; returns a function of no
+        arguments that gives its result (or raises its error), made here if the second process
+        has not taken the call by then."""
+        call = _Call(fn, args, kwargs)
         if self._pool is not None:
-            try:
-                with children_environment(2):  # the pool starts its process at a submit
-                    future = self._pool.submit(fn, *args, **kwargs)
-                self._futures.append(future)
-            except RuntimeError:  # a broken or shut-down pool: compute it here
-                future = None
+            with self._lock:
+                self._queue.append(call)
+                self._send()
+        return call.result_from(self)
 
-        def result():
-            from concurrent.futures.process import BrokenProcessPool
+    def _send(self) -> None:
+        """Send the next queued call if none runs there (under the lock; again from the pool's
+        thread when a call finishes)."""
+        if self._running is not None or not self._queue or self._pool is None:
+            return
+        call = self._queue.pop(0)
+        try:
+            with children_environment(2) if not self._started else contextlib.nullcontext():
+                call.future = self._pool.submit(call.fn, *call.args, **call.kwargs)
+        except RuntimeError:  # a broken or shut-down pool: each call is made here
+            self._queue.clear()
+            return
+        self._started = True
+        self._running = call
+        call.future.add_done_callback(self._finished)
 
-            if future is not None:
-                try:
-                    return future.result()
-                except BrokenProcessPool:  # the second process died: compute it here
-                    pass
-            return fn(*args, **kwargs)
+    def _finished(self, _future) -> None:
+        with self._lock:
+            self._running = None
+            self._send()
 
-        return result
+    def _take_back(self, call: _Call) -> bool:
+        """Whether ``call`` was still queued here (it is then removed: made by the caller)."""
+        with self._lock:
+            if call in self._queue:
+                self._queue.remove(call)
+                return True
+            return False
 
     def close(self) -> None:
         """Stop the second process; calls not yet asked for are dropped."""
-        if self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            self._pool = None
+        with self._lock:
+            self._queue.clear()
+            pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
 
     def __enter__(self) -> Beside:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class _Call:
+    """One call submitted to :class:`Beside`: its function and arguments, and the future of
+    the second process once sent there."""
+
+    def __init__(self, fn, args, kwargs) -> None:
+        self.fn, self.args, self.kwargs = fn, args, kwargs
+        self.future = None
+
+    def result_from(self, beside: Beside):
+        def result():
+            from concurrent.futures.process import BrokenProcessPool
+
+            if not beside._take_back(self) and self.future is not None:
+                try:
+                    return self.future.result()
+                except BrokenProcessPool:  # the second process died: compute it here
+                    pass
+            return self.fn(*self.args, **self.kwargs)
+
+        return result

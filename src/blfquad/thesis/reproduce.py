@@ -140,9 +140,10 @@ def _manip_assumptions(study, run) -> list[str]:
 def _run_mission(name: str, get_reading: Callable[[], Any], controllers, folder: Path,
                  prog: _Progress, beside: Beside, pending: list) -> StudyOutput:
     """Fly one mission in one reading and write its outputs.  Where ``beside``'s second process
-    is idle, the figures are drawn there while this one goes on (about half of a warm
-    reproduce's time is matplotlib's), else here; ``pending`` then gets the call that waits for
-    them and records them in the study's output."""
+    has started (for the designed readings), the figures are queued there while this one goes
+    on (about a third of a warm reproduce's CPU is matplotlib's), else drawn here; ``pending``
+    then gets the call that records them in the study's output (drawing them here if that
+    process has not begun them)."""
     from ..atomic import results_root
     from ..report.html import mission_scene
     from ..studies import fly_mission, load_mission, write_mission_outputs
@@ -163,7 +164,7 @@ def _run_mission(name: str, get_reading: Callable[[], Any], controllers, folder:
                         outcome_time_s=f.result.outcome.time, message=f.result.outcome.message,
                         flown_s=f.flown_s, horizon_s=f.horizon_s, ended=f.ended,
                         max_ratio=f.max_ratio, nominal=f.nominal) for f in report.flights]
-    there = beside.idle()
+    there = beside.started
     files = write_mission_outputs(report, folder, figures=not there)
     out.tables, out.figures, out.files = files.tables, files.figures, files.files
     if there:
@@ -368,12 +369,12 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
         turbulence (:mod:`blfquad.thesis.world`) into ``out/world``.
     design_beside : bool
         Compute the designed readings in a second process while the studies fly, where a core
-        is idle (:class:`~blfquad.background.Beside`), and, once it is idle, draw there the
-        figures of the mission just flown while this process flies the next (the results are
-        the same, to the byte).  The process is started with ``spawn``: a script that passes
-        True needs the ``if __name__ == "__main__":`` guard.  ``blfquad reproduce`` passes
-        True once the design's compiled kernel is in Numba's cache (on a first run both
-        processes would compile it at once).
+        is idle (:class:`~blfquad.background.Beside`), and queue there the figures of each
+        mission flown while this process flies the next; at the end this process draws those
+        that process has not begun (the results are the same, to the byte).  The process is
+        started with ``spawn``: a script that passes True needs the ``if __name__ ==
+        "__main__":`` guard.  ``blfquad reproduce`` passes True once the design's compiled
+        kernel is in Numba's cache (on a first run both processes would compile it at once).
 
     Returns
     -------
@@ -440,7 +441,9 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
                 studies.append(s)
                 if on_study is not None:
                     on_study(s)
-        for record in pending:  # the missions' figures drawn beside
+        # the missions' figures: the second process draws them in order, this one takes the
+        # ones it has not begun from the last back
+        for record in reversed(pending):
             record()
         rep = Reproduction(out, studies, quick, design_rule=DESIGN_RULE)
         rep.front = front_lines(rep)
