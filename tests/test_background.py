@@ -109,6 +109,29 @@ def test_beside_gives_the_call_its_own_error_and_survives_a_dead_process(monkeyp
         assert beside.submit(_where, 2)() == (4, os.getpid())
 
 
+def test_reproduce_starts_its_second_process_before_its_imports_only_where_it_may_design(
+        monkeypatch):
+    """``cli.early_beside``: for ``blfquad reproduce`` with the design's kernel indexed in
+    Numba's cache and a core idle, a second process already importing (its first call); none
+    for another command, ``--help``, the thesis reading alone, or an empty cache."""
+    from blfquad import _cache, cli
+
+    monkeypatch.setattr(B, "idle_core", lambda: True)
+    monkeypatch.setattr(_cache, "index_present", lambda py, fn: True)
+    for argv in (["run", "pipe"], ["reproduce", "--help"], ["reproduce", "--reading", "thesis"],
+                 ["reproduce", "--reading=thesis"]):
+        assert cli.early_beside(argv) is None, argv
+    beside = cli.early_beside(["reproduce", "--reading", "designed", "--out", "x"])
+    try:
+        assert beside is not None and beside.started
+        _until_idle(beside)  # the imports were its call
+        assert beside.submit(_where, 3)()[1] != os.getpid()
+    finally:
+        beside.close()
+    monkeypatch.setattr(_cache, "index_present", lambda py, fn: False)  # a first run
+    assert cli.early_beside(["reproduce"]) is None
+
+
 # --- the BLAS thread pools of our child processes -------------------------------------------
 def _blas_env():
     """The BLAS sizes this process was started with, and its thread count after importing

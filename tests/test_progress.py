@@ -150,10 +150,14 @@ def test_the_flight_line_in_a_log_is_plain_and_silent_for_short_flights():
 def test_the_first_run_is_told_from_numbas_own_cache_folder(tmp_path, monkeypatch):
     """With NUMBA_CACHE_DIR set Numba writes there alone, so an engine compiled beside the
     source (by runs without it) does not make a first run with it look warm."""
+    from blfquad._cache import PACKAGE, cache_subpath
     from blfquad.thesis.cli import compiled_cache_present
 
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     assert not compiled_cache_present()
-    (tmp_path / "sim").mkdir()
-    (tmp_path / "sim" / "engine.run_loop-519.py311.nbi").touch()
+    folder = tmp_path / cache_subpath(PACKAGE / "sim" / "engine.py")  # where Numba puts it
+    folder.mkdir()
+    (folder / "engine.other-519.py311.nbi").touch()  # another function's index
+    assert not compiled_cache_present()
+    (folder / "engine.run_loop-519.py311.nbi").touch()
     assert compiled_cache_present()

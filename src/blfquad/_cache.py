@@ -96,6 +96,16 @@ def drop_stale(package: Path = PACKAGE) -> int:
         return 0
 
 
+def index_present(py_file: str | Path, function: str) -> bool:
+    """Whether Numba's cache holds an index of the compiled ``function`` (its qualified name)
+    of the source ``py_file``: a look at the files, importing neither Numba nor the source
+    (:func:`is_cached` also checks the index against the source as it now is)."""
+    py = Path(py_file)
+    cache_dir = os.environ.get("NUMBA_CACHE_DIR")
+    folder = Path(cache_dir) / cache_subpath(py) if cache_dir else py.parent / "__pycache__"
+    return any(folder.glob(f"{py.stem}.{function}-*.nbi"))
+
+
 def is_cached(dispatcher) -> bool | None:
     """Whether Numba's on-disk cache holds compiled code of ``dispatcher`` (an
     ``njit(cache=True)`` function) for its source as it now is (an index left by an older

@@ -150,6 +150,15 @@ def idle_core() -> bool:
     return n >= 2 and load < n - 0.5
 
 
+def import_modules(*names: str) -> None:
+    """Import the modules ``names``: a call for a second process that starts while this one
+    imports the same (:class:`Beside`), so that its first real call does not wait for them."""
+    import importlib
+
+    for name in names:
+        importlib.import_module(name)
+
+
 class Beside:
     """Calls computed in one second process while this one goes on, where a core is idle.
 

@@ -626,12 +626,46 @@ def _in_main_thread() -> bool:
     return threading.current_thread() is threading.main_thread()
 
 
+def early_beside(argv: Sequence[str]):
+    """For ``blfquad reproduce``: its second process (:class:`~blfquad.background.Beside`),
+    started before this process imports the laws, SciPy and matplotlib (about 1.7 s here), so
+    that it imports them meanwhile on the idle core; its first calls are the designed readings.
+
+    None for another command, ``--help``, ``--reading thesis`` (nothing to design), no idle
+    core, or where the design's compiled kernel has no index in Numba's cache (a first run:
+    both processes would compile it; ``run_reproduce`` checks the index against the source once
+    imported and stops the process if it is stale)."""
+    from ._cache import PACKAGE, index_present
+
+    words = set(argv)
+    if (argv[:1] != ["reproduce"] or words & {"-h", "--help", "--reading=thesis"}
+            or any(a == "--reading" and b == "thesis" for a, b in zip(argv, argv[1:]))
+            or not index_present(PACKAGE / "controllers" / "design.py", "_payload_kernel")):
+        return None
+    from .background import Beside, import_modules
+
+    beside = Beside()
+    if not beside.active:
+        return None
+    beside.submit(import_modules, "blfquad.studies.readings", "blfquad.studies.outputs")
+    return beside
+
+
 def _main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    beside = early_beside(argv)  # before the imports: its process imports them meanwhile
+    try:
+        return _command(argv, beside)
+    finally:
+        if beside is not None:
+            beside.close()
+
+
+def _command(argv: list[str], beside) -> int:
     from .adapters.crazyflie_firmware import register_if_configured
 
     register_if_configured()  # cf-pid, ... with a firmware tree (docs/crazyflie.md)
     parser = build_parser()
-    argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = parser.parse_args(argv)
     except BadInput as err:
@@ -650,6 +684,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
             print(line)
         return EXIT_OK
     if getattr(args, "func", None) is not None:  # sweep, replay, reproduce
+        args.beside = beside
         return args.func(args)
     if args.study.endswith(".toml"):
         study = Study("a scenario file", _run_mission, default_duration=None)

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -136,8 +135,10 @@ def run_reproduce(args) -> int:
 
         # the designs (and the missions' figures) beside the studies only once the design's
         # kernel is cached: on a first run both processes would compile (and write to Numba's
-        # cache) the same functions at once
-        beside = kernel_cached()
+        # cache) the same functions at once; in the process the command started before its
+        # imports where there is one (cli.early_beside)
+        early = getattr(args, "beside", None)
+        beside = (early or True) if kernel_cached() else False
         if not args.no_progress:
             warm_up(only, ctrls, file=sys.stderr)
         with results_folder(args.out):  # nothing under it is written through a link
@@ -168,13 +169,9 @@ def _colour(stream) -> bool:
 
 def compiled_cache_present() -> bool:
     """Whether Numba's on-disk cache already holds the compiled closed loop."""
-    import os
+    from .._cache import PACKAGE, index_present
 
-    from ..sim import engine
-
-    # Numba writes into NUMBA_CACHE_DIR alone when it is set, else beside the source
-    folder = Path(os.environ.get("NUMBA_CACHE_DIR") or Path(engine.__file__).parent / "__pycache__")
-    return folder.is_dir() and any(folder.rglob("engine.run_loop-*.nbi"))
+    return index_present(PACKAGE / "sim" / "engine.py", "run_loop")
 
 
 def study_kinds(studies) -> list[str]:

@@ -311,7 +311,7 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
               baselines_spec: Any = None, future_work: bool = False,
               reading_keys: Sequence[str] | None = None,
               crazyflie: bool = False, world: bool = False,
-              design_beside: bool = False) -> Reproduction:
+              design_beside: bool | Beside = False) -> Reproduction:
     """Run the thesis's studies and write the results folder and ``report.html``.
 
     Parameters
@@ -367,14 +367,16 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
     world : bool
         Also fly every waypoint-mission controller on the slung-payload campaign in Dryden
         turbulence (:mod:`blfquad.thesis.world`) into ``out/world``.
-    design_beside : bool
+    design_beside : bool or Beside
         Compute the designed readings in a second process while the studies fly, where a core
         is idle (:class:`~blfquad.background.Beside`), and queue there the figures of each
         mission flown while this process flies the next; at the end this process draws those
         that process has not begun (the results are the same, to the byte).  The process is
         started with ``spawn``: a script that passes True needs the ``if __name__ ==
         "__main__":`` guard.  ``blfquad reproduce`` passes True once the design's compiled
-        kernel is in Numba's cache (on a first run both processes would compile it at once).
+        kernel is in Numba's cache (on a first run both processes would compile it at once),
+        as a :class:`~blfquad.background.Beside` it started before its own imports (its
+        process imports meanwhile); it is closed when this returns.
 
     Returns
     -------
@@ -414,7 +416,8 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
     durs = {n: (durations or {}).get(n, QUICK_DURATIONS[n] if quick else None) for n in names}
     users = {n: merge(overrides or {}, {} if d is None else {"duration": float(d)})
              for n, d in durs.items() if not n.startswith("manipulator")}
-    beside = Beside(enabled=design_beside)
+    beside = (design_beside if isinstance(design_beside, Beside)
+              else Beside(enabled=design_beside))
     pending: list[Callable[[], None]] = []
     try:
         # the designed readings (the design rule: SciPy and the loop models, about a third of a
