@@ -23,6 +23,10 @@ import contextlib
 import os
 import threading
 from collections.abc import Iterator, Mapping
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from concurrent.futures import Future
 
 
 def cores() -> int:
@@ -232,13 +236,14 @@ class Beside:
         call = self._queue.pop(0)
         try:
             with children_environment(2) if not self._started else contextlib.nullcontext():
-                call.future = self._pool.submit(call.fn, *call.args, **call.kwargs)
+                future = self._pool.submit(call.fn, *call.args, **call.kwargs)
         except RuntimeError:  # a broken or shut-down pool: each call is made here
             self._queue.clear()
             return
+        call.future = future
         self._started = True
         self._running = call
-        call.future.add_done_callback(self._finished)
+        future.add_done_callback(self._finished)
 
     def _finished(self, _future) -> None:
         with self._lock:
@@ -274,7 +279,7 @@ class _Call:
 
     def __init__(self, fn, args, kwargs) -> None:
         self.fn, self.args, self.kwargs = fn, args, kwargs
-        self.future = None
+        self.future: Future | None = None
 
     def result_from(self, beside: Beside):
         def result():
