@@ -373,10 +373,10 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
         mission flown while this process flies the next; at the end this process draws those
         that process has not begun (the results are the same, to the byte).  The process is
         started with ``spawn``: a script that passes True needs the ``if __name__ ==
-        "__main__":`` guard.  ``blfquad reproduce`` passes True once the design's compiled
-        kernel is in Numba's cache (on a first run both processes would compile it at once),
-        as a :class:`~blfquad.background.Beside` it started before its own imports (its
-        process imports meanwhile); it is closed when this returns.
+        "__main__":`` guard.  A :class:`~blfquad.background.Beside` given is used (and
+        closed when this returns): ``blfquad reproduce`` passes the one it started before its
+        own imports (``cli.early_beside``), only once the design's compiled kernel is in
+        Numba's cache (on a first run both processes would compile it at once).
 
     Returns
     -------
