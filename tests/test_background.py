@@ -132,6 +132,25 @@ def test_reproduce_starts_its_second_process_before_its_imports_only_where_it_ma
     assert cli.early_beside(["reproduce"]) is None
 
 
+def _sigint_disposition():
+    import signal
+
+    return signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+
+
+def test_the_second_process_leaves_ctrl_c_to_this_one(monkeypatch):
+    """Born ignoring SIGINT (a Ctrl-C reaches the whole process group: the second process had
+    printed its own KeyboardInterrupt traceback under the command's one line); this process's
+    own handler is as it was."""
+    import signal
+
+    monkeypatch.setattr(B, "idle_core", lambda: True)
+    before = signal.getsignal(signal.SIGINT)
+    with B.Beside() as beside:
+        assert beside.submit(_sigint_disposition)() is True
+    assert signal.getsignal(signal.SIGINT) is before and not _sigint_disposition()
+
+
 # --- the BLAS thread pools of our child processes -------------------------------------------
 def _blas_env():
     """The BLAS sizes this process was started with, and its thread count after importing

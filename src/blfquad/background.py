@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import threading
 from collections.abc import Iterator, Mapping
 from typing import TYPE_CHECKING
@@ -72,6 +73,22 @@ def children_environment(processes: int) -> Iterator[None]:
     finally:
         for k in added:
             os.environ.pop(k, None)
+
+
+@contextlib.contextmanager
+def sigint_ignored() -> Iterator[None]:
+    """Ignore SIGINT while starting child processes, so that they ignore it from birth (a
+    spawned Python keeps an ignored SIGINT ignored): Ctrl-C is this process's to handle, and a
+    child that got it too printed its own ``KeyboardInterrupt`` traceback.  Only in the main
+    thread, where signal handlers are set; elsewhere a no-op."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 _BLAS_LOCK = threading.Lock()
@@ -235,7 +252,10 @@ class Beside:
             return
         call = self._queue.pop(0)
         try:
-            with children_environment(2) if not self._started else contextlib.nullcontext():
+            with contextlib.ExitStack() as starting:
+                if not self._started:  # the pool starts its process at the first submit
+                    starting.enter_context(sigint_ignored())
+                    starting.enter_context(children_environment(2))
                 future = self._pool.submit(call.fn, *call.args, **call.kwargs)
         except RuntimeError:  # a broken or shut-down pool: each call is made here
             self._queue.clear()

@@ -32,7 +32,6 @@ A Python exception inside one run is not a worker death: it becomes that run's r
 from __future__ import annotations
 
 import atexit
-import contextlib
 import errno
 import fcntl
 import hashlib
@@ -58,7 +57,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from ..atomic import atomic_write, make_folder
-from ..background import children_environment
+from ..background import children_environment, sigint_ignored
 from ..config import ConfigError
 from .spec import Campaign
 
@@ -500,19 +499,6 @@ def balance_tasks(tasks: Sequence[Task], workers: int, per_worker: int = 4) -> l
     return out
 
 
-@contextlib.contextmanager
-def _sigint_ignored():
-    """Ignore SIGINT while starting a worker, so that it inherits the disposition from birth."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, old)
-
-
 @dataclass
 class _Worker:
     process: BaseProcess
@@ -555,7 +541,7 @@ class _Workers:
             target=_worker_main, args=(child, os.getpid()), daemon=True,
             name="blfquad-campaign-worker")
         # the worker is born ignoring Ctrl-C (the parent handles it), with its environment
-        with _sigint_ignored(), children_environment(workers):
+        with sigint_ignored(), children_environment(workers):
             p.start()
         child.close()
         w = _Worker(p, parent)
