@@ -188,6 +188,24 @@ def test_the_kept_discretisations_and_hover_roots_are_the_ones_computed_afresh()
     assert D.hover_point(replace(g, lambda2_p=(6.0, 6.0, 12.0)), "rsb", 1.3 * g.mass).z != kept.z
 
 
+def test_a_kept_loop_radius_is_the_one_computed_afresh():
+    """``loop_radius`` keeps ρ(Φ)^(1/n) per loop and timing: the kept value is the direct one,
+    to the bit, and a loop that differs in its gain or its latency is computed afresh."""
+    model = D.loop_model(VEH, _gains(), "rsb", M_TRUE, "x", control_rate=500)
+
+    def direct(m, latency=0.0):
+        Phi, n = D.sampled_loop(m, 500, 250, latency)
+        return float(np.max(np.abs(np.linalg.eigvals(Phi)))) ** (1.0 / n)
+
+    D._RADII.clear()
+    assert D.loop_radius(model, 500, 250) == direct(model)
+    assert D.loop_radius(model, 500, 250) == direct(model) and len(D._RADII) == 1  # kept
+    louder = replace(model, K=model.K * 1.5)
+    assert D.loop_radius(louder, 500, 250) == direct(louder) != direct(model)
+    assert D.loop_radius(model, 500, 250, 0.004) == direct(model, 0.004) != direct(model)
+    assert len(D._RADII) == 3
+
+
 def test_discrete_loop_equals_hand_derived_yaw_case():
     """Yaw, sensor at the control rate, no latency: Φ = [[A_d + B_d K, 0], ...] by hand,
     with A_d, B_d the exact ZOH of the third-order yaw plant."""

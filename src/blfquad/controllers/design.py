@@ -558,6 +558,29 @@ def sampled_loop(model: LoopModel, control_rate: int, sensor_rate: int | None = 
     return Phi, hyper // ce
 
 
+def loop_radius(model: LoopModel, control_rate: int, sensor_rate: int | None = None,
+                latency: float = 0.0) -> float:
+    """Spectral radius per control period of :func:`sampled_loop` (``ρ(Φ)^(1/n)``,
+    dimensionless; < 1 stable).  Kept per loop (its matrices and the timing): a design's
+    searches meet the same loop again (9192 evaluations on 4987 loops for the three missions'
+    designed readings; a yaw loop does not depend on ``ε_p``, for one)."""
+    key = (model.A.shape, model.C.shape, model.F.shape, tuple(model.fast),
+           *(np.ascontiguousarray(M, float).tobytes()
+             for M in (model.A, model.B, model.C, model.K, model.F)),
+           control_rate, sensor_rate, float(latency))
+    r = _RADII.get(key)
+    if r is None:
+        Phi, n = sampled_loop(model, control_rate, sensor_rate, latency)
+        r = float(np.max(np.abs(np.linalg.eigvals(Phi)))) ** (1.0 / n)
+        if len(_RADII) >= 8192:  # a few MB at most
+            _RADII.clear()
+        _RADII[key] = r
+    return r
+
+
+_RADII: dict = {}
+
+
 def closed_loop(vehicle, gains: RobustGains, mode, mass: float, control_rate: int,
                 sensor_rate: int | None = None, latency: float = 0.0, motor_scale: float = 1.0,
                 axis: str = "x", inertia=None, robust: bool = True,
@@ -583,8 +606,7 @@ def spectral_radius(vehicle, gains: RobustGains, mode, mass: float, control_rate
     for axis in axes:
         model = loop_model(vehicle, gains, mode, mass, axis, control_rate, motor_scale, inertia,
                            robust, fast)
-        Phi, n = sampled_loop(model, control_rate, sensor_rate, latency)
-        worst = max(worst, float(np.max(np.abs(np.linalg.eigvals(Phi)))) ** (1.0 / n))
+        worst = max(worst, loop_radius(model, control_rate, sensor_rate, latency))
     return worst
 
 
@@ -687,9 +709,7 @@ def gain_margin(vehicle, gains: RobustGains, mode, mass: float, control_rate: in
                        fast)
 
     def radius(k):
-        m = replace(model, K=model.K * k)
-        Phi, n = sampled_loop(m, control_rate, sensor_rate, latency)
-        return float(np.max(np.abs(np.linalg.eigvals(Phi)))) ** (1.0 / n)
+        return loop_radius(replace(model, K=model.K * k), control_rate, sensor_rate, latency)
 
     if radius(1.0) >= 1.0:
         return 0.0
@@ -851,9 +871,8 @@ def bandwidth_gains(vehicle, gains: RobustGains, mode, masses, control_rate: int
                 model = loop_model(v, gg, mode_i, m, axis, control_rate, motor_scale, inertia,
                                    robust, fast)
                 for k in factors:
-                    Phi, n = sampled_loop(replace(model, K=model.K * k), control_rate,
-                                          sensor_rate, latency)
-                    r = float(np.max(np.abs(np.linalg.eigvals(Phi)))) ** (1.0 / n)
+                    r = loop_radius(replace(model, K=model.K * k), control_rate, sensor_rate,
+                                    latency)
                     if r > out[0]:
                         out = (r, axis, m, k)
         return out
