@@ -10,7 +10,7 @@ after the parent had drawn once) against 0.97 s in a parent that had: each child
 matplotlib's warm-up and copies the memory pages it touches.  What is kept: the one
 :class:`Beside` process draws a mission's figures while the main process flies the next
 (``reproduce`` 14.1-15.5 s against 16.2-18.9 s, four interleaved pairs, when it took them only
-once idle).  Since, it takes its calls from a queue, one at a time, and the main process makes
+once idle).  Since then it takes its calls from a queue, one at a time, and the main process makes
 those it has not begun when it needs them (the designed readings, then the figures from the last
 back): the main process no longer draws a mission's figures because the second process was busy
 when they were ready.  Ten interleaved pairs: 10.01-14.21 s (median 10.75 s) against
