@@ -151,6 +151,49 @@ def test_the_second_process_leaves_ctrl_c_to_this_one(monkeypatch):
     assert signal.getsignal(signal.SIGINT) is before and not _sigint_disposition()
 
 
+def _children(beside) -> list:
+    return list(beside._pool._processes.values())
+
+
+def _exit_code(process, timeout=30.0):
+    """The process's exit code once it has ended (the pool's own thread may reap it)."""
+    end = time.monotonic() + timeout
+    while process.exitcode is None and time.monotonic() < end:
+        time.sleep(0.05)
+    return process.exitcode
+
+
+def test_closing_ends_an_idle_second_process_at_once_and_lets_a_running_call_finish(
+        monkeypatch):
+    """An idle second process is ended when closed (its own exit kept the command's 0.65 s
+    longer); one with a call running is left to finish it (it may be writing a file)."""
+    monkeypatch.setattr(B, "idle_core", lambda: True)
+    beside = B.Beside()
+    assert beside.submit(_where, 2)()[0] == 4
+    (process,) = _children(beside)
+    beside.close()
+    assert _exit_code(process) == -15  # SIGTERM, not a normal exit
+    beside = B.Beside()
+    beside.submit(_sleeps, 1.0)
+    (process,) = _children(beside)
+    beside.close()
+    assert process.is_alive()  # starting or sleeping: not ended
+    assert _exit_code(process) == 0
+
+
+def test_the_command_freezes_its_heap_before_python_exits():
+    """As the command, ``main`` freezes the collector's objects at its end: Python's last
+    collections at exit then skip them (0.7-0.9 s after a reproduce)."""
+    import subprocess
+    import sys
+
+    code = ("import gc, sys; from blfquad import cli; sys.argv = ['blfquad', 'list']; "
+            "c = cli.main(); print(c, gc.get_freeze_count() > 0)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out[-2:] == ["0", "True"]
+
+
 # --- the BLAS thread pools of our child processes -------------------------------------------
 def _blas_env():
     """The BLAS sizes this process was started with, and its thread count after importing

@@ -279,12 +279,20 @@ class Beside:
             return False
 
     def close(self) -> None:
-        """Stop the second process; calls not yet asked for are dropped."""
+        """Stop the second process; calls not yet asked for are dropped.  An idle process is
+        ended at once (a running call is left to finish: it may be writing a file): its own
+        exit, its last collections over its heap, kept this one's exit 0.65 s longer."""
         with self._lock:
             self._queue.clear()
             pool, self._pool = self._pool, None
-        if pool is not None:
-            pool.shutdown(wait=False, cancel_futures=True)
+            idle = self._running is None
+        if pool is None:
+            return
+        # no public way to end them before Python 3.14's terminate_workers; shutdown drops these
+        processes = list((getattr(pool, "_processes", None) or {}).values()) if idle else []
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.terminate()
 
     def __enter__(self) -> Beside:
         return self

@@ -12,6 +12,7 @@ written paths) and register it in :data:`STUDIES` with a one-line description.
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -594,6 +595,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(signal.SIGINT, signal.default_int_handler)
     if argv is None and _in_main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        # the process ends now: Python's last collections at exit would walk the whole heap
+        # (the compiled laws, a reproduce's figures) for 0.7-0.9 s; the command's files are
+        # written and closed, and what holds a resource is released by reference counts
+        gc.freeze()
     return code
 
 
