@@ -2,7 +2,8 @@
 10 s target of issue #29, the CPU of both its processes, and the floor that CPU sets on this
 machine's cores.
 
-Prints, from one run of this script (after one ``reproduce`` that fills the caches):
+Prints, from one run of this script (after one ``reproduce`` that fills the caches: Numba's,
+the bytecode and the kept designs, the last in a folder of its own):
 
 * ``--runs`` warm runs of the command as a user runs it (where a core is idle, a second
   process, started before the command's imports, computes the designed readings and then draws
@@ -12,6 +13,9 @@ Prints, from one run of this script (after one ``reproduce`` that fills the cach
 * the same command in one process (``BLFQUAD_BACKGROUND=0``), as many runs, interleaved with
   those: its CPU is the work itself, and what the two-process runs use beyond it is what the
   second process costs (its own imports and warm-ups, and two busy cores slowing each other);
+* the same command as run with no kept results (``BLFQUAD_RESULT_CACHE=0``: the three
+  missions' designs computed again, as a warm run did before designs were kept, and as a run
+  whose mission, overrides or code changed does), as many runs, interleaved with those;
 * the floor: no two-process run is shorter than its CPU shared evenly over the cores it may
   use, nor a one-process run shorter than its CPU; the verdict against 10 s;
 * where the one-process CPU goes: matplotlib's ``Figure.savefig`` (drawing and encoding every
@@ -65,11 +69,12 @@ if __name__ == "__main__":
 """
 
 
-def _command(out: str, one_process: bool = False,
-             script: str | None = None) -> tuple[float, float, str]:
+def _command(out: str, one_process: bool = False, script: str | None = None,
+             kept: str = "0") -> tuple[float, float, str]:
     """Wall and CPU seconds (this child and every process it waited for) of one
-    ``blfquad reproduce --out out``, and its standard output."""
-    env = dict(os.environ)
+    ``blfquad reproduce --out out`` keeping results in ``kept`` (``"0"``: none), and its
+    standard output."""
+    env = dict(os.environ, BLFQUAD_RESULT_CACHE=kept)
     if one_process:
         env["BLFQUAD_BACKGROUND"] = "0"
     argv = ([sys.executable, "-m", "blfquad", "reproduce", "--out", out, "--no-progress"]
@@ -97,17 +102,19 @@ def main(n_runs: int = 3) -> None:
         out = os.path.join(tmp, "reproduce")
         floor_cache = os.path.join(tmp, "floor")
         _fresh_process(floor_cache, script=FLOOR)  # writes its cached function
-        first = _command(out)  # fills the Numba and bytecode caches if they are empty
-        two, one, floors, loads = [], [], [], []
+        kept = os.path.join(tmp, "kept")
+        first = _command(out, kept=kept)  # fills the caches that are empty
+        two, one, afresh, floors, loads = [], [], [], [], []
         for _ in range(n_runs):
             floors.append(_fresh_process(floor_cache, script=FLOOR))
             loads.append(os.getloadavg()[0])
-            two.append(_command(out)[:2])
-            one.append(_command(out, one_process=True)[:2])
+            two.append(_command(out, kept=kept)[:2])
+            one.append(_command(out, one_process=True, kept=kept)[:2])
+            afresh.append(_command(out)[:2])
         script = os.path.join(tmp, "savefig.py")
         with open(script, "w") as f:
             f.write(SAVEFIG)
-        wall_s, cpu_s, said = _command(out, one_process=True, script=script)
+        wall_s, cpu_s, said = _command(out, one_process=True, script=script, kept=kept)
         in_savefig = float(said.strip().splitlines()[-1])
 
     floor = min(floors)
@@ -115,6 +122,7 @@ def main(n_runs: int = 3) -> None:
           f"the first run, filling the caches: {first[0]:.2f} s")
     print(_line("as run (a second process beside)", two))
     print(_line("in one process (BLFQUAD_BACKGROUND=0)", one))
+    print(_line("as run, the designs computed (BLFQUAD_RESULT_CACHE=0)", afresh))
     work = statistics.median(c for _, c in one)
     both = statistics.median(c for _, c in two)
     print(f"  the second process costs {both - work:.2f} s of CPU beyond the one-process work "

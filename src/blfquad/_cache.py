@@ -1,19 +1,27 @@
 """Where Numba keeps blfquad's compiled code: beside the sources when they are writable (the
 default), else in a user cache folder, so a read-only installation still imports and caches;
-dropping that code when the packed layouts it froze in have changed; and Python's garbage
-collector while Numba compiles or loads compiled code (:func:`lighten_gc_while_compiling`).
+dropping that code when the packed layouts it froze in have changed; Python's garbage
+collector while Numba compiles or loads compiled code (:func:`lighten_gc_while_compiling`); and
+results worth keeping across runs, such as a mission's design (:func:`kept`).
 
 Runs before any compiled module is imported (Numba reads ``NUMBA_CACHE_DIR`` when it loads).
 """
 
 from __future__ import annotations
 
+import contextvars
+import functools
 import gc
 import hashlib
+import json
 import os
+import pickle
+import sys
 import threading
 import warnings
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, TypeVar
 
 PACKAGE = Path(__file__).parent
 
@@ -171,3 +179,126 @@ def lighten_gc_while_compiling(young: int | None = COMPILE_GC_YOUNG) -> None:
 
     _LISTENER.append(GCWhileCompiling())
     event.register("numba:compiler_lock", _LISTENER[0])
+
+
+# --- results kept across runs -----------------------------------------------------------------
+T = TypeVar("T")
+
+#: the libraries whose versions stamp a kept result (the numbers come from them too)
+STAMPED_LIBRARIES = ("numpy", "scipy", "numba", "llvmlite")
+#: kept results of one kind beyond this many: the oldest are removed
+KEPT_PER_KIND = 256
+#: the files read while a kept result is computed (None: nothing is computing one)
+_READ: contextvars.ContextVar[set[str] | None] = contextvars.ContextVar("blfquad_read",
+                                                                       default=None)
+
+
+def results_cache_dir() -> Path | None:
+    """Where :func:`kept` keeps results: ``$BLFQUAD_RESULT_CACHE`` if set (``0``: keep none,
+    compute every time), else ``$XDG_CACHE_HOME/blfquad/results`` (default
+    ``~/.cache/blfquad/results``)."""
+    chosen = os.environ.get("BLFQUAD_RESULT_CACHE")
+    if chosen is not None:
+        return None if chosen.strip() in ("", "0") else Path(chosen)
+    return user_cache_dir().parent / "results"
+
+
+@functools.lru_cache(maxsize=1)
+def code_stamp(package: Path = PACKAGE) -> str:
+    """SHA-256 of blfquad's own sources and packaged data (every ``.py``, ``.toml`` and
+    ``.json`` file of the package, by path and content), Python's version and the versions of
+    :data:`STAMPED_LIBRARIES`: any edit, ``git pull`` or upgrade gives another stamp."""
+    from importlib import import_module
+
+    h = hashlib.sha256(sys.version.encode())
+    for name in STAMPED_LIBRARIES:
+        h.update(f"{name} {getattr(import_module(name), '__version__', '?')}".encode())
+    files = [p for p in package.rglob("*") if p.suffix in (".py", ".toml", ".json")
+             and "__pycache__" not in p.parts and p.is_file()]
+    for p in sorted(files):
+        h.update(str(p.relative_to(package)).encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def note_read(path: str | Path) -> None:
+    """Say that a user's file was read (``config.read_text`` does, for every configuration
+    file): a result :func:`kept` while it computes depends on that file's content."""
+    files = _READ.get()
+    if files is not None:
+        files.add(os.path.abspath(path))
+
+
+def _digest(path: str) -> str | None:
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def _plain(value: Any) -> Any:
+    """``value`` for the key's JSON: paths as text, NumPy values as numbers and lists."""
+    if isinstance(value, Path):
+        return str(value)
+    if hasattr(value, "tolist") and hasattr(value, "dtype"):  # a NumPy array or scalar
+        return value.tolist()
+    raise TypeError(f"{type(value).__name__} is not a key of a kept result")
+
+
+def kept(kind: str, inputs: Any, compute: Callable[[], T]) -> T:
+    """``compute()``, or the result a previous run kept for the same ``kind``, ``inputs``,
+    code and files.
+
+    A result is kept (pickled, written atomically) under :func:`results_cache_dir` by the
+    SHA-256 of ``kind``, ``inputs`` (JSON: dicts, lists, numbers, text, paths, NumPy values)
+    and :func:`code_stamp`, with the content of every file ``compute`` read
+    (:func:`note_read`); it is used again only while each of those files is unchanged.  A
+    ``compute`` that raises keeps nothing; an unreadable or stale entry, an unwritable folder,
+    inputs that are not JSON are computed as if nothing were kept.  ``compute`` must be a
+    function of its inputs, the code and the files it reads alone.
+    """
+    folder = results_cache_dir()
+    try:
+        text = json.dumps([kind, code_stamp(), inputs], sort_keys=True, default=_plain)
+    except (TypeError, ValueError):
+        folder = None
+    if folder is None:
+        return compute()
+    path = folder / kind / f"{hashlib.sha256(text.encode()).hexdigest()}.pickle"
+    outer = _READ.get()
+    try:
+        with open(path, "rb") as fh:
+            entry = pickle.load(fh)
+        if all(_digest(f) == d for f, d in entry["files"].items()):
+            if outer is not None:
+                outer.update(entry["files"])
+            return entry["value"]
+    except Exception:  # noqa: BLE001 - absent, half-written by another version, unpicklable
+        pass
+    token = _READ.set(set())
+    try:
+        value = compute()
+        files = _READ.get() or set()
+    finally:
+        _READ.reset(token)
+    if outer is not None:
+        outer.update(files)
+    _keep(path, {"files": {f: _digest(f) for f in sorted(files)}, "value": value})
+    return value
+
+
+def _keep(path: Path, entry: dict) -> None:
+    """Write ``entry`` at ``path`` atomically and drop the oldest beyond :data:`KEPT_PER_KIND`;
+    a folder that cannot be written keeps nothing."""
+    from .atomic import atomic_write
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            pickle.dump(entry, fh, protocol=pickle.HIGHEST_PROTOCOL)
+
+    try:
+        atomic_write(path, write)
+        others = sorted(path.parent.glob("*.pickle"), key=lambda p: p.stat().st_mtime_ns)
+        for old in others[:-KEPT_PER_KIND]:
+            old.unlink(missing_ok=True)
+    except Exception:  # noqa: BLE001 - keeping is only for speed; the result is returned
+        pass

@@ -19,6 +19,8 @@ from typing import Any, TypeVar
 
 from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
 
+from ._cache import note_read
+
 M = TypeVar("M", bound=BaseModel)
 
 
@@ -250,6 +252,7 @@ def read_text(path: str | Path, what: str = "file") -> str:
         data = path.read_bytes()
     except OSError as err:
         raise ConfigError(f"{path}: cannot read the {what}: {err.strerror or err}") from None
+    note_read(path)  # a result kept while this file is read depends on it
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as err:

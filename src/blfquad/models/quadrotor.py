@@ -48,6 +48,7 @@ from numba import carray, njit
 from pydantic import Field, field_validator, model_validator
 
 from .. import layout as L
+from .._cache import note_read
 from ..config import ConfigError, StrictModel, load_toml
 from ..constants import GRAVITY
 from ..rotations import quat_to_rot_scalars
@@ -382,6 +383,7 @@ def load_vehicle(name_or_path: str | Path = "pelican") -> QuadrotorConfig:
     except OSError:
         key = None  # load_toml reports the missing file
     if key is not None and key in _VEHICLE_CACHE:
+        note_read(path)  # read before, in this process: a result kept now depends on it too
         return _VEHICLE_CACHE[key]
     cfg = _read_vehicle(path)
     if key is not None:

@@ -21,13 +21,16 @@ the disturbances or the vehicle.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._cache import kept
 from ..config import merge
 from ..controllers import registry
 from ..controllers.robust import RobustLaw
+from ..scenarios.mission import scenario_path
 from .controllers import build_controller
 from .design import MissionDesign, design_mission, mission_disturbance
 from .missions import load_mission
@@ -124,8 +127,17 @@ def designed(name_or_path, user: dict | None = None, controllers=None,
         ``com_offset``, ``wind_speed``); default the mission's own payloads and winds.
     """
     user = user or {}
+    source = str(scenario_path(name_or_path))
+    # the working folder too: the files a mission names are found from it
+    inputs = dict(mission=os.path.abspath(source), folder=os.getcwd(), user=user, expect=expect,
+                  controllers=None if controllers is None else list(controllers))
+    # the design takes seconds and depends on nothing else: kept across runs (_cache.kept)
+    return kept("designs", inputs, lambda: _designed(source, user, controllers, expect))
+
+
+def _designed(source: str, user: dict, controllers, expect: dict | None) -> Reading:
     forms = _forms()
-    mission = load_mission(name_or_path, merge(forms, user))
+    mission = load_mission(source, merge(forms, user))
     d = design_mission(mission, controllers,
                        disturbance=mission_disturbance(mission, **(expect or {})))
     # the forms touch only the attitude error, which the design does not set: this mission's
