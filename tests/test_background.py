@@ -92,6 +92,17 @@ def test_beside_is_idle_when_every_call_it_took_has_finished(monkeypatch):
     assert not B.Beside(enabled=False).idle()  # no second process: never idle there
 
 
+def test_a_call_is_done_once_the_second_process_has_finished_it(monkeypatch):
+    monkeypatch.setattr(B, "idle_core", lambda: True)
+    with B.Beside() as beside:
+        running, queued = beside.submit(_sleeps, 0.5), beside.submit(_where, 3)
+        assert not running.done() and not queued.done()
+        _until_idle(beside)
+        assert running.done() and queued.done()
+        assert queued()[1] != os.getpid()  # done there: asking took nothing back
+    assert not B.Beside(enabled=False).submit(_where, 2).done()  # made here when asked for
+
+
 def test_beside_without_an_idle_core_or_disabled_calls_here(monkeypatch):
     monkeypatch.setattr(B, "idle_core", lambda: False)
     assert B.Beside().submit(_where, 5)() == (25, os.getpid())

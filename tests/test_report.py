@@ -154,6 +154,44 @@ def test_designed_readings_and_figures_made_beside_are_the_ones_made_here(tmp_pa
     assert got[True] == got[False] and got[True][0]  # the same, and changes were designed
 
 
+def test_chapter2_studies_made_beside_are_the_ones_made_here(tmp_path, monkeypatch):
+    """With a second process, chapter 2's studies are flown and drawn there while this one
+    flies the missions, and are recorded first all the same: the same outputs, files (to the
+    byte) and order as when everything is done in this process."""
+    import importlib
+
+    from blfquad import background
+
+    R = importlib.import_module("blfquad.thesis.reproduce")  # the package exports its function
+
+    def not_here(*args):
+        raise AssertionError("the manipulator study was flown in this process")
+
+    monkeypatch.setattr(background, "idle_core", lambda: True)
+    got = {}
+    for there in (True, False):
+        out = tmp_path / str(there)
+        beside = background.Beside(enabled=there)
+        if there:  # started and idle: the study is sent at once, never taken back
+            beside.submit(background.import_modules, "blfquad.thesis.reproduce")()
+        seen: list[str] = []
+        with monkeypatch.context() as m:
+            if there:  # the second process imports its own, unpatched
+                m.setattr(R, "_run_manipulator", not_here)
+            rep = reproduce(only=["manipulator-sym", "ring"], out=out, controllers=["rsb"],
+                            durations={"manipulator-sym": 1.0, "ring": 1.0}, progress=False,
+                            html=False, reading_keys=["thesis"], design_beside=beside,
+                            on_study=lambda st: seen.append(st.name))
+        assert seen == [st.name for st in rep.studies] == ["manipulator-sym", "ring"]
+        manip = rep.studies[0]
+        files = [p.relative_to(out) for p in manip.files]
+        got[there] = (files, manip.figures and [c for c, _ in manip.figures], manip.outcomes,
+                      [v.as_dict() for v in manip.claims],
+                      {str(f): (out / f).read_bytes() for f in files})
+    assert any(str(f).endswith(".png") for f in got[True][0])
+    assert got[True] == got[False]
+
+
 # --- the page ----------------------------------------------------------------------------------
 class _Page(HTMLParser):
     """Collects external references and the report's table cells."""

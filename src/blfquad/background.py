@@ -237,7 +237,8 @@ class Beside:
     def submit(self, fn, *args, **kwargs):
         """Queue ``fn(*args, **kwargs)`` for the second process; returns a function of no
         arguments that gives its result (or raises its error), made here if the second process
-        has not taken the call by then."""
+        has not taken the call by then; its ``done()`` says whether the second process has
+        finished it."""
         call = _Call(fn, args, kwargs)
         if self._pool is not None:
             with self._lock:
@@ -320,4 +321,9 @@ class _Call:
                     pass
             return self.fn(*self.args, **self.kwargs)
 
+        def done() -> bool:
+            """Whether the second process has finished the call (asking does not wait)."""
+            return self.future is not None and self.future.done()
+
+        result.done = done  # type: ignore[attr-defined]
         return result

@@ -31,6 +31,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
+from ..atomic import results_root
 from ..background import Beside
 from ..report.content import Reproduction, StudyOutput
 from ..report.terminal import front_lines
@@ -120,6 +121,20 @@ def _run_manipulator(name: str, duration: float, folder: Path, prog: _Progress) 
     return out
 
 
+def manipulator_beside(name: str, duration: float, folder: Path,
+                       root: Path | None = None) -> StudyOutput:
+    """:func:`_run_manipulator` as a call for the second process (:class:`~.background.Beside`):
+    no progress bar, the files written inside the results folder ``root`` when given, the
+    study's own time in its ``elapsed``."""
+    from ..atomic import results_folder
+
+    t0 = time.perf_counter()
+    with results_folder(root):
+        out = _run_manipulator(name, duration, folder, _Progress(0, False))
+    out.elapsed = time.perf_counter() - t0
+    return out
+
+
 def _manip_assumptions(study, run) -> list[str]:
     """The feasibility condition of the BLF theorem (chapter 2) in plain words."""
     import numpy as np
@@ -190,6 +205,56 @@ def _run_mission(name: str, get_reading: Callable[[], Any], controllers, folder:
     out.reason = _reason(mission, report)
     prog.step()
     return out
+
+
+def _fly_studies(names, keys, users, durs, controllers, out: Path, prog: _Progress,
+                 beside: Beside, pending: list, record: Callable[[StudyOutput], None]) -> None:
+    """Fly and write each study of ``names`` in turn, ``record`` each output in that order.
+
+    Beside them, on an idle core (``beside``): chapter 2's studies (flown and drawn there while
+    this process flies the missions), then the designed readings (the design rule: SciPy and
+    the loop models), each made here instead if not begun there when it is needed."""
+    from ..studies.manipulator import HORIZON
+    from ..studies.readings import reading
+
+    manip = {n: HORIZON if durs[n] is None else durs[n] for n in names
+             if n.startswith("manipulator")}
+    there = {n: beside.submit(manipulator_beside, n, d, out / n, results_root(out / n))
+             for n, d in manip.items()} if beside.active else {}
+    ahead = {(n, k): beside.submit(reading, n, k, u) for n, u in users.items()
+             for k in keys if k != "thesis"}
+    # the outputs in the order of names, each recorded once it and those before it are there:
+    # this process flies on while the second one finishes the ones it took
+    order: list[tuple[str, Any]] = []  # (name, output or the call made there)
+
+    def record_ready(wait: bool) -> None:
+        while order and (wait or isinstance(order[0][1], StudyOutput) or order[0][1].done()):
+            name, made = order.pop(0)
+            if isinstance(made, StudyOutput):
+                record(made)
+                continue
+            record(made())
+            for _ in range(_STEPS[name]):
+                prog.step()
+
+    for name in names:
+        if name in there:
+            order.append((name, there[name]))
+            continue
+        if name in manip:
+            runs = [partial(_run_manipulator, name, manip[name], out / name, prog)]
+        else:
+            runs = [partial(_run_mission, name,
+                            ahead.get((name, k), partial(reading, name, k, users[name])),
+                            controllers, out / name / k, prog, beside, pending)
+                    for k in keys]
+        for run in runs:
+            t0 = time.perf_counter()
+            s = run()
+            s.elapsed = time.perf_counter() - t0
+            order.append((name, s))
+            record_ready(wait=False)
+    record_ready(wait=True)
 
 
 def _reason(mission, report) -> str:
@@ -368,10 +433,11 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
         Also fly every waypoint-mission controller on the slung-payload campaign in Dryden
         turbulence (:mod:`blfquad.thesis.world`) into ``out/world``.
     design_beside : bool or Beside
-        Compute the designed readings in a second process while the studies fly, where a core
-        is idle (:class:`~blfquad.background.Beside`), and queue there the figures of each
-        mission flown while this process flies the next; at the end this process draws those
-        that process has not begun (the results are the same, to the byte).  The process is
+        Fly chapter 2's studies and compute the designed readings in a second process while
+        the missions fly, where a core is idle (:class:`~blfquad.background.Beside`), and queue
+        there the figures of each mission flown while this process flies the next; at the end
+        this process draws those that process has not begun, as it makes any call not begun
+        there when it needs it (the results are the same, to the byte).  The process is
         started with ``spawn``: a script that passes True needs the ``if __name__ ==
         "__main__":`` guard.  A :class:`~blfquad.background.Beside` given is used (and
         closed when this returns): ``blfquad reproduce`` passes the one it started before its
@@ -400,7 +466,7 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
         raise ValueError(f"--out {out} exists and is not a folder")
     t_start = time.perf_counter()
     from ..config import merge
-    from ..studies.readings import DESIGN_RULE, READINGS, reading
+    from ..studies.readings import DESIGN_RULE, READINGS
 
     keys = list(READINGS if reading_keys is None else reading_keys)
     for k in keys:
@@ -412,42 +478,25 @@ def reproduce(only: Sequence[str] | None = None, out: str | Path = "results/repr
                      + int(baselines) + int(future_work) + int(crazyflie) + int(world),
                      progress)
     studies: list[StudyOutput] = []
-    runs: list[Callable[[], StudyOutput]]
     durs = {n: (durations or {}).get(n, QUICK_DURATIONS[n] if quick else None) for n in names}
     users = {n: merge(overrides or {}, {} if d is None else {"duration": float(d)})
              for n, d in durs.items() if not n.startswith("manipulator")}
     beside = (design_beside if isinstance(design_beside, Beside)
               else Beside(enabled=design_beside))
     pending: list[Callable[[], None]] = []
-    try:
-        # the designed readings (the design rule: SciPy and the loop models, about a third of a
-        # warm reproduce) are computed beside the studies, on an idle core, as they fly
-        ahead = {(n, k): beside.submit(reading, n, k, u) for n, u in users.items()
-                 for k in keys if k != "thesis"}
-        for name in names:
-            dur = durs[name]
-            if name.startswith("manipulator"):
-                from ..studies.manipulator import HORIZON
 
-                runs = [partial(_run_manipulator, name, HORIZON if dur is None else dur,
-                                out / name, prog)]
-            else:
-                runs = [partial(_run_mission, name,
-                                ahead.get((name, k), partial(reading, name, k, users[name])),
-                                controllers, out / name / k, prog, beside, pending)
-                        for k in keys]
-            for run in runs:
-                t0 = time.perf_counter()
-                s = run()
-                _write_claims(s)
-                s.elapsed = time.perf_counter() - t0
-                studies.append(s)
-                if on_study is not None:
-                    on_study(s)
+    def record(s: StudyOutput) -> None:
+        _write_claims(s)
+        studies.append(s)
+        if on_study is not None:
+            on_study(s)
+
+    try:
+        _fly_studies(names, keys, users, durs, controllers, out, prog, beside, pending, record)
         # the missions' figures: the second process draws them in order, this one takes the
         # ones it has not begun from the last back
-        for record in reversed(pending):
-            record()
+        for draw in reversed(pending):
+            draw()
         rep = Reproduction(out, studies, quick, design_rule=DESIGN_RULE)
         rep.front = front_lines(rep)
         if map:
