@@ -593,3 +593,25 @@ def test_a_varied_run_flies_exactly_its_values_as_mission_overrides(campaign_fil
         row, res = f.fly(1, seed, flight.controller)
         assert np.array_equal(res.x, flight.result.x) and np.array_equal(res.e, flight.result.e)
         assert row["outcome"] == flight.result.outcome.kind.value
+
+
+def test_the_peak_ratio_figure_labels_two_decades_in_every_panel():
+    """Each panel spans at least 0.1 to 1 (a narrow spread of ratios otherwise got one decade
+    and matplotlib's crowded minor labels), the bound at 1 drawn, the minor ticks unlabelled."""
+    import pyarrow as pa
+
+    from blfquad.campaigns.summary import AXES, plot_peak_ratios
+
+    ratios = {"max_peak_ratio": [0.3, 0.45, 0.6], **{f"peak_ratio.{a}": [0.3, 0.4, 0.5]
+                                                     for a in AXES}}
+    fig = plot_peak_ratios(pa.table({"controller": ["rsb"] * 3, **ratios}))
+    fig.canvas.draw()
+    shown = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(shown) == 1 + len(AXES)
+    for ax in shown:
+        lo, hi = ax.get_xlim()
+        assert lo <= 0.1 and hi >= 1.0
+        assert not any(t.get_text() for t in ax.get_xminorticklabels())
+        labelled = [t for t in ax.get_xmajorticklabels() if t.get_text()
+                    and lo <= t.get_position()[0] <= hi]
+        assert len(labelled) >= 2

@@ -265,9 +265,16 @@ def plot_peak_ratios(table: pa.Table, controllers=None) -> Figure:
     A ratio of 1 (dotted line) is the bound; the x axis is logarithmic because diverging flights
     reach ratios of thousands.
     """
+    from matplotlib.ticker import LogLocator, NullFormatter
+
     ctrl = _col(table, "controller").astype(str)
     names = list(controllers or dict.fromkeys(ctrl.tolist()))
-    fig = new_figure(10.0, 5.6)
+    # margins fixed in inches: the constrained layout measured every label at each save, half
+    # of the figure's drawing time
+    width, height = 10.0, 5.6
+    fig = new_figure(width, height, layout=None)
+    fig.subplots_adjust(left=0.75 / width, right=1 - 0.15 / width, bottom=0.7 / height,
+                        top=1 - 0.35 / height, wspace=0.3, hspace=0.35)
     axes = fig.subplots(2, 4, squeeze=False).ravel()
     panels = [("max_peak_ratio", "largest of the six")] + [(f"peak_ratio.{a}", a) for a in AXES]
     for ax, (colname, title) in zip(axes, panels):
@@ -281,6 +288,11 @@ def plot_peak_ratios(table: pa.Table, controllers=None) -> Figure:
                         linestyle=ls, label=name, linewidth=1.4)
         ax.axvline(1.0, color="black", linestyle=(0, (2, 2)), linewidth=1.0)
         ax.set_xscale("log")
+        # at least 0.1 to 1, so that two decades are labelled (no crowded minor labels), and
+        # unlabelled minor ticks at 2 and 5 of each decade
+        ax.set_xlim(left=min(ax.get_xlim()[0], 0.1))
+        ax.xaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
+        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_title(title, fontsize="medium")
         ax.set_ylim(0, 1.02)
         ax.grid(True, linewidth=0.4, alpha=0.5)
