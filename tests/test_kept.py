@@ -66,6 +66,20 @@ def test_a_changed_file_read_while_computing_computes_again(keep, tmp_path):
         _cache.kept("k", {}, compute)
 
 
+def test_a_file_changed_while_computing_is_kept_as_it_was_read(keep, tmp_path):
+    """The entry holds the digest of what the computation read, not of the file at the end."""
+    f = tmp_path / "m.toml"
+    f.write_text("mass = 1.0\n")
+
+    def compute():
+        mass = read_toml(f)["mass"]
+        f.write_text("mass = 2.0\n")  # edited while the computation goes on
+        return mass
+
+    assert _cache.kept("k", {}, compute) == 1.0
+    assert _cache.kept("k", {}, lambda: read_toml(f)["mass"]) == 2.0
+
+
 def test_a_nested_result_passes_its_files_to_the_one_around_it(keep, tmp_path):
     f = tmp_path / "m.toml"
     f.write_text("mass = 1.0\n")

@@ -188,9 +188,10 @@ T = TypeVar("T")
 STAMPED_LIBRARIES = ("numpy", "scipy", "numba", "llvmlite")
 #: kept results of one kind beyond this many: the oldest are removed
 KEPT_PER_KIND = 256
-#: the files read while a kept result is computed (None: nothing is computing one)
-_READ: contextvars.ContextVar[set[str] | None] = contextvars.ContextVar("blfquad_read",
-                                                                       default=None)
+#: the files read while a kept result is computed, with the SHA-256 of what was read (None:
+#: nothing is computing one)
+_READ: contextvars.ContextVar[dict[str, str | None] | None] = contextvars.ContextVar(
+    "blfquad_read", default=None)
 
 
 def results_cache_dir() -> Path | None:
@@ -220,15 +221,17 @@ def code_stamp(package: Path = PACKAGE) -> str:
     return h.hexdigest()
 
 
-def note_read(path: str | Path) -> None:
-    """Say that a user's file was read (``config.read_text`` does, for every configuration
-    file): a result :func:`kept` while it computes depends on that file's content."""
+def note_read(path: str | Path, data: bytes | None = None) -> None:
+    """Say that a user's file was read, its content ``data`` (default: as it is now;
+    ``config.read_text`` gives it for every configuration file): a result :func:`kept` while
+    it computes depends on that content."""
     files = _READ.get()
     if files is not None:
-        files.add(os.path.abspath(path))
+        files[os.path.abspath(path)] = (_digest(path) if data is None
+                                        else hashlib.sha256(data).hexdigest())
 
 
-def _digest(path: str) -> str | None:
+def _digest(path: str | Path) -> str | None:
     try:
         return hashlib.sha256(Path(path).read_bytes()).hexdigest()
     except OSError:
@@ -257,11 +260,11 @@ def kept(kind: str, inputs: Any, compute: Callable[[], T]) -> T:
     function of its inputs, the code and the files it reads alone.
     """
     folder = results_cache_dir()
+    if folder is None:
+        return compute()
     try:
         text = json.dumps([kind, code_stamp(), inputs], sort_keys=True, default=_plain)
     except (TypeError, ValueError):
-        folder = None
-    if folder is None:
         return compute()
     path = folder / kind / f"{hashlib.sha256(text.encode()).hexdigest()}.pickle"
     outer = _READ.get()
@@ -274,15 +277,15 @@ def kept(kind: str, inputs: Any, compute: Callable[[], T]) -> T:
             return entry["value"]
     except Exception:  # noqa: BLE001 - absent, half-written by another version, unpicklable
         pass
-    token = _READ.set(set())
+    files: dict[str, str | None] = {}
+    token = _READ.set(files)
     try:
         value = compute()
-        files = _READ.get() or set()
     finally:
         _READ.reset(token)
     if outer is not None:
         outer.update(files)
-    _keep(path, {"files": {f: _digest(f) for f in sorted(files)}, "value": value})
+    _keep(path, {"files": dict(sorted(files.items())), "value": value})
     return value
 
 

@@ -252,7 +252,7 @@ def read_text(path: str | Path, what: str = "file") -> str:
         data = path.read_bytes()
     except OSError as err:
         raise ConfigError(f"{path}: cannot read the {what}: {err.strerror or err}") from None
-    note_read(path)  # a result kept while this file is read depends on it
+    note_read(path, data)  # a result kept while this file is read depends on it
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as err:
