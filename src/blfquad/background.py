@@ -187,7 +187,8 @@ class Beside:
     process takes the queued calls one at a time, in the order they were submitted; a call it
     has not taken when its result is asked for is taken back and made here, so this process never
     waits for a call that has not started (it waits only for the one running there).  The calls
-    must be pure (their result depends on their arguments only) and their arguments and results
+    must be pure (their result depends on their arguments only; the files they write, such as
+    a study's figures, are their own, written atomically) and their arguments and results
     picklable; the second process is started with ``spawn`` (a fresh interpreter: nothing of this
     process's threads or compiled state is copied).  A second process that dies or cannot start
     leaves the call to this process.  Use it as a context manager: leaving it drops what was not
