@@ -114,6 +114,11 @@ def designed(name_or_path, user: dict | None = None, controllers=None,
     """The designed reading of mission ``name_or_path`` (module docstring): designed for the
     mission as the user set it, the user's own values merged over the design's.
 
+    The design takes about a second per mission and depends only on these arguments, the
+    working folder, blfquad's code and the files it reads: it is kept across runs and read back
+    while all of them are the same (:func:`blfquad._cache.kept`; ``BLFQUAD_RESULT_CACHE=0``
+    computes it every time).
+
     Parameters
     ----------
     name_or_path : str or Path
@@ -131,7 +136,6 @@ def designed(name_or_path, user: dict | None = None, controllers=None,
     # the working folder too: the files a mission names are found from it
     inputs = dict(mission=os.path.abspath(source), folder=os.getcwd(), user=user, expect=expect,
                   controllers=None if controllers is None else list(controllers))
-    # the design takes seconds and depends on nothing else: kept across runs (_cache.kept)
     return kept("designs", inputs, lambda: _designed(source, user, controllers, expect))
 
 
