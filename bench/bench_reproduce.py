@@ -136,10 +136,15 @@ def main(n_runs: int = 3) -> None:
     print(f"  of one more one-process run's {cpu_s:.2f} s of CPU ({wall_s:.2f} s wall), "
           f"Figure.savefig (drawing and encoding every PNG) took {in_savefig:.2f} s "
           f"({in_savefig / cpu_s:.0%})")
+    least = min(w for w, _ in two)
     print(f"  Numba's floor: {floor:.2f} s (least of {len(floors)}; the issue's "
           f"{ISSUE_S[0]} / {ISSUE_S[1]} s were taken at {ISSUE_FLOOR_S} s); in floors: as run "
-          f"{min(w for w, _ in two) / floor:.1f}, the issue {ISSUE_S[0] / ISSUE_FLOOR_S:.1f}, "
+          f"{least / floor:.1f}, the issue {ISSUE_S[0] / ISSUE_FLOOR_S:.1f}, "
           f"the target {TARGET_S / ISSUE_FLOOR_S:.1f}")
+    met = [what for what, ok in (("in seconds", least <= TARGET_S),
+                                 ("in floors", least / floor <= TARGET_S / ISSUE_FLOOR_S)) if ok]
+    print(f"  target (<= {TARGET_S:g} s as run, least of {len(two)}): "
+          + (f"met {' and '.join(met)}" if met else "NOT met, in seconds or in floors"))
 
 
 if __name__ == "__main__":
