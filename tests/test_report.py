@@ -125,6 +125,12 @@ def test_controllers_select_what_runs(tmp_path):
 
 
 
+def _written(study, out):
+    """A study's files (relative to ``out``), its figures' captions and every file's bytes."""
+    files = [p.relative_to(out) for p in study.files]
+    return files, [c for c, _ in study.figures], {str(f): (out / f).read_bytes() for f in files}
+
+
 def test_designed_readings_and_figures_made_beside_are_the_ones_made_here(tmp_path, monkeypatch):
     """With a second process, the designed reading is computed there and the mission's figures
     (queued behind it, begun there long before they are asked for) are drawn there: the same
@@ -147,9 +153,7 @@ def test_designed_readings_and_figures_made_beside_are_the_ones_made_here(tmp_pa
                             durations={"ring": 1.0}, progress=False, html=False,
                             reading_keys=["designed"], design_beside=beside)
         (study,) = rep.studies
-        files = [p.relative_to(out) for p in study.files]
-        got[beside] = (study.changes, files, [c for c, _ in study.figures],
-                       {str(f): (out / f).read_bytes() for f in files})
+        got[beside] = (study.changes, *_written(study, out))
     assert got[True][2] and any(str(f).endswith(".png") for f in got[True][1])
     assert got[True] == got[False] and got[True][0]  # the same, and changes were designed
 
@@ -184,10 +188,7 @@ def test_chapter2_studies_made_beside_are_the_ones_made_here(tmp_path, monkeypat
                             on_study=lambda st: seen.append(st.name))
         assert seen == [st.name for st in rep.studies] == ["manipulator-sym", "ring"]
         manip = rep.studies[0]
-        files = [p.relative_to(out) for p in manip.files]
-        got[there] = (files, manip.figures and [c for c, _ in manip.figures], manip.outcomes,
-                      [v.as_dict() for v in manip.claims],
-                      {str(f): (out / f).read_bytes() for f in files})
+        got[there] = (*_written(manip, out), manip.outcomes, [v.as_dict() for v in manip.claims])
     assert any(str(f).endswith(".png") for f in got[True][0])
     assert got[True] == got[False]
 
