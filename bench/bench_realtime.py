@@ -71,6 +71,7 @@ else:
 res = fly()
 total = time.perf_counter() - t0
 assert sys.argv[1] == "pipe" or res.outcome.ok, res.outcome
+engine.finish_background()  # the second process stays for more work: let it leave, and count it
 import resource  # CPU seconds of this process and of the child it waited for
 kids = resource.getrusage(resource.RUSAGE_CHILDREN)
 cpu = (time.process_time(), kids.ru_utime + kids.ru_stime, *(forked[0] if forked else (0.0, 0.0)))

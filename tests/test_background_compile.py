@@ -37,6 +37,7 @@ run = prepare(RunSpec(**kw))
 child = children[0] if children else None
 print("started" if child is not None else "not started")
 (n,) = _fly([run], 1)
+E.finish_background()  # it stays for more work until told there is none (or idle)
 print("child exit", None if child is None else child.returncode)
 print(_finish(run, n).x[-1, 2])
 print(type(child).__name__)
@@ -50,15 +51,19 @@ def _fly_fresh(cache_dir, law="geometric", *flags, **env) -> list[str]:
     return out.stdout.split("\n")
 
 
-def test_a_cached_engine_starts_no_child():
+def test_a_cached_engine_starts_no_child(monkeypatch):
+    monkeypatch.setattr(E, "_BACKGROUND", None)  # (one an earlier test started stays for work)
+    monkeypatch.setattr(E, "_CLAIMS", None)
     E.compiled_loop()  # cached in this process
     E.compile_in_background()
     assert E._BACKGROUND is None
 
 
-def test_a_failed_child_leaves_the_compile_here(monkeypatch):
+def test_a_failed_child_leaves_the_compile_here(monkeypatch, tmp_path):
     failed = subprocess.Popen([sys.executable, "-c", "raise SystemExit(3)"])
     monkeypatch.setattr(E, "_BACKGROUND", failed)
+    monkeypatch.setattr(E, "_CLAIMS", str(tmp_path))
+    monkeypatch.setattr(E, "_KERNELS_QUEUED", {"loop"})  # handed the engine, it leaves no mark
     E.compiled_loop.cache_clear()
     loop = E.compiled_loop()  # waits for the child, then compiles or loads here
     assert failed.returncode == 3 and E._BACKGROUND is None
@@ -199,23 +204,34 @@ def test_the_child_compiles_what_is_queued_after_it_started_until_the_queue_clos
 
 def test_a_run_queued_for_the_child_lists_its_helpers_kernel_and_roles(tmp_path, monkeypatch):
     """The order of a run handed to the child (at its start, or later to one started before the
-    run was known): the helpers from the end of their list, the kernel, then the roles; the
-    child compiles a kernel line as a kernel, unclaimed, in the queue's order."""
-    from blfquad.scenarios.world import CHECK_HELPERS
+    run was known): the helpers from the end of their list, the kernel, then the roles, none
+    compiled here already, and a kernel only once (the batch kernel's child compiles the
+    engine too); the child compiles a kernel line as a kernel, unclaimed, in the queue's
+    order."""
+    from blfquad.controllers.robust import STEP_HELPERS
 
     monkeypatch.setattr(E, "_CLAIMS", str(tmp_path))
-    E._queue([(E.no_world, "world")], CHECK_HELPERS[:2], "batch")
+    monkeypatch.setattr(E, "_KERNELS_QUEUED", set())
+    monkeypatch.setattr(E, "_ROLE_CHECKED", set())  # no role compiled here yet
+    (here,) = [h for h in STEP_HELPERS if h[0].__name__ == "rho_p_bound"]
+    (other,) = [h for h in STEP_HELPERS if h[0].__name__ == "rho_q_bound"]
+    here[0].compile(here[1])  # compiled here: not the child's
+    E._queue([(E.no_world, "world")], [other, here], "batch")
     lines = (tmp_path / E._QUEUE).read_text().split("\n")[:-1]
-    assert lines == [E._helper_name(*CHECK_HELPERS[1]), E._helper_name(*CHECK_HELPERS[0]),
-                     "kernel:batch", "blfquad.sim.engine:no_world:world"]
-    E._queue([], (), "loop")  # a later run with nothing to share: its kernel only
-    assert (tmp_path / E._QUEUE).read_text().split("\n")[4:] == ["kernel:loop", ""]
+    theirs = [] if tuple(other[1]) in other[0].overloads else [E._helper_name(*other)]
+    assert lines == [*theirs, "kernel:batch", "blfquad.sim.engine:no_world:world"]
+    E._queue([], (), "loop")  # handed with the batch kernel already: nothing
+    E._queue([(E.no_world, "world")], [here], "blocks")  # a later run: its new kernel only
+    E._ROLE_CHECKED.add((E.no_world, "world"))
+    E._queue([(E.no_world, "world")], [here], None)  # compiled here since: nothing
+    assert (tmp_path / E._QUEUE).read_text().split("\n")[len(lines):] == [
+        "kernel:blocks", "blfquad.sim.engine:no_world:world", ""]
     kernels = []
     monkeypatch.setattr(E, "_compile_kernel", kernels.append)
     monkeypatch.setattr(E, "_compile_claimed", lambda claims, names: None)
     (tmp_path / E._CLOSED).touch()
     E._follow_queue(str(tmp_path))
-    assert kernels == ["batch", "loop"]
+    assert kernels == ["batch", "blocks"]
 
 
 def test_a_helper_compiled_here_before_is_not_waited_for(tmp_path, monkeypatch):
@@ -276,6 +292,7 @@ child = E._BACKGROUND
 print("started at the check" if child is not None else "not started")
 mission = load_mission("pipe", {"duration": 0.5})  # checked again, as the CLI does
 res = simulate(**flight_kwargs(mission, build_controllers(mission, ["rsb"])["rsb"]))
+E.finish_background()
 print("child exit", None if child is None else child.returncode, E._BACKGROUND)
 print(res.x.tobytes().hex()[:4000], res.x[-1].tolist(), res.outcome.message)
 """
@@ -426,3 +443,55 @@ def test_the_collector_is_lighter_while_numba_holds_its_lock_across_threads():
     waiter.join()
     assert seen == [COMPILE_GC_YOUNG]
     assert gc.get_threshold() == before
+
+
+AHEAD = """
+import hashlib, os, sys
+import numpy as np
+from blfquad.sim import engine as E
+if sys.argv[1] == "two":
+    E.idle_core = lambda: True
+from blfquad.controllers.registry import QUADROTOR_CONTROLLERS
+from blfquad.models.quadrotor import QuadrotorPlant
+from blfquad.references.quadrotor import HoverReference
+from blfquad.sim.simulate import compile_ahead, simulate
+plant = QuadrotorPlant("pelican")
+def run(law):
+    return dict(plant=plant, controller=QUADROTOR_CONTROLLERS[law](),
+                reference=HoverReference((0.0, 0.0, 1.0)),
+                x0=plant.hover_state(np.array([0.1, 0.0, 1.0])), duration=0.3)
+compile_ahead([run("rsb")])
+claims = E._CLAIMS
+print("ahead", E._BACKGROUND is not None)
+geo, rsb = simulate(**run("geometric")), simulate(**run("rsb"))
+mark = os.path.join(str(claims), "blfquad.controllers.robust:static_robust_body:ctrl", "done")
+print("step compiled there", os.path.exists(mark))
+E.finish_background()
+started = []
+begin = E.compile_in_background
+def watch(*args, **kwargs):
+    begin(*args, **kwargs)
+    started.append(E._BACKGROUND is not None)
+E.compile_in_background = watch
+adaptive = simulate(**run("rsb-adaptive"))  # the engine is loaded: a child for its new helpers
+E.finish_background()
+print("later law", started[:1])
+print([hashlib.sha256(r.x.tobytes() + r.u.tobytes()).hexdigest() for r in (geo, rsb, adaptive)])
+"""
+
+
+@pytest.mark.slow
+def test_runs_handed_ahead_and_a_later_laws_helpers_compile_beside_and_fly_the_same(tmp_path):
+    """Fresh cache: a run handed ahead (``compile_ahead``) has its law's step compiled by the
+    second process while this one flies another law, and a later law whose helpers are not
+    compiled gets a second process for them although the engine is loaded; every flight is
+    the one compiled in one process, to the bit."""
+    outs = []
+    for mode, extra in (("two", {}), ("one", {"BLFQUAD_BACKGROUND": "0"})):
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / mode), **extra)
+        outs.append(subprocess.run([sys.executable, "-c", AHEAD, mode], env=env, check=True,
+                                   capture_output=True, text=True).stdout.split("\n"))
+    two, one = outs
+    assert two[:3] == ["ahead True", "step compiled there True", "later law [True]"]
+    assert one[:3] == ["ahead False", "step compiled there False", "later law [False]"]
+    assert two[3] == one[3]

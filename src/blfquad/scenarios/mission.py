@@ -961,7 +961,9 @@ class WaypointMission(MissionData):
         ``clearance`` is false: a mission sharing a checked one's reference and world,
         :meth:`share_parts`) the reference's clearance (the controllers' gains are checked where
         they are built, :func:`blfquad.studies.build_controllers`)."""
-        self.world.compile_check()  # first, so that a first run compiles the engine beside it
+        # first, so that a first run compiles the engine beside it (and the reference, which
+        # the check below evaluates, in either process)
+        self.world.compile_check(shared=[(self.reference.fn, "ref")])
         r0 = self.reference.evaluate(0.0)
         e0 = np.asarray(self.spec.start.position) - r0[L.QR_POS]
         k = np.asarray(self.spec.bounds.position)

@@ -970,15 +970,24 @@ class World:
         return world_clearance
 
     @staticmethod
-    def compile_check() -> None:
+    def compile_check(shared=()) -> None:
         """Compile the check (:attr:`fn`) now, before its first use.  On a fresh installation
         with a core idle this starts the engine's compile in a second process
-        (:func:`~blfquad.sim.engine.compile_in_background`), which first shares the check's
-        helpers (:data:`CHECK_HELPERS`) and later the first flight's roles: a mission's checks
-        before flight (:meth:`blfquad.scenarios.mission.WaypointMission.check`) come before its
-        first flight, so the engine compiles beside them.  Otherwise the check compiles here."""
-        E.compile_in_background(helpers=CHECK_HELPERS)
-        E.compile_roles([(world_clearance, "world")], (), CHECK_HELPERS)
+        (:func:`~blfquad.sim.engine.compile_in_background`; where the engine is compiled, one
+        for the check's parts alone), which first shares the check's helpers
+        (:data:`CHECK_HELPERS`) and ``shared``, and later the first flight's roles: a mission's
+        checks before flight (:meth:`blfquad.scenarios.mission.WaypointMission.check`) come
+        before its first flight, so the engine compiles beside them.  Otherwise the check
+        compiles here.
+
+        Parameters
+        ----------
+        shared : sequence of (function, role)
+            Other roles the caller is about to use (the mission's reference), compiled in
+            either process (:func:`~blfquad.sim.engine.compile_roles`).
+        """
+        E.compile_in_background(roles=shared, helpers=CHECK_HELPERS)
+        E.compile_roles([(world_clearance, "world")], shared, CHECK_HELPERS)
 
     def obstacle_names(self) -> list[str]:
         """Names in clearance-slot order."""

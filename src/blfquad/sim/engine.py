@@ -792,7 +792,7 @@ def compiled_loop():
     """The compiled :func:`run_loop` (compiled on first use, then loaded from Numba's cache;
     when :func:`compile_in_background` started a compile, loaded once it has finished)."""
     global _LOADED
-    _await_background()
+    _await_kernel("loop")
     _LOADED = True
     return njit(RUN_LOOP_SIG, cache=True, nogil=True)(run_loop)
 
@@ -812,6 +812,8 @@ _ARG_CODES = {"V": _V, "M": _M, "f": _F, "i": _I, "b": _B}
 #: (:func:`compile_in_background`), and the mark that no more will come (:func:`_await_background`)
 _QUEUE, _CLOSED = "queue", "closed"
 _KERNEL = "kernel:"  # a queued line that names a kernel (_compile_kernel), not a role
+_KERNEL_MARK = "kernel-"  # the claims folder's entry of a kernel the child has compiled
+_KERNELS_QUEUED: set[str] = set()  # the kernels this process has handed the child
 #: seconds a child waits for more names before it leaves (this process is gone or never flew)
 QUEUE_IDLE_S = 60.0
 
@@ -855,6 +857,9 @@ def _helper_name(fn, args) -> str | None:
     return base + ":" + ",".join(codes)  # type: ignore[arg-type]
 
 
+_MINE: set[str] = set()  # the names this process has claimed in the claims folder _CLAIMS
+
+
 def _claim(name: str) -> bool:
     """Claim the compile of ``name`` (:func:`_role_name`) for this process: True once, in
     whichever of the two processes asks first (``mkdir`` is atomic)."""
@@ -866,6 +871,7 @@ def _claim(name: str) -> bool:
         return False
     except OSError:  # the folder is gone: nothing is shared any more
         return True
+    _MINE.add(name)
     return True
 
 
@@ -885,8 +891,7 @@ def _compile_claimed(claims: str, names: list[str]) -> None:
             fn.compile(tuple(_arg_type(c) for c in codes[0].split(",")))
         else:
             ensure_role(fn, role)
-        with open(os.path.join(claims, name, "done"), "w"):  # the parent may wait for it
-            pass
+        _mark_done(name)  # the parent may wait for it
 
 
 def _claimed_done(names: list[str]) -> bool:
@@ -904,21 +909,25 @@ def _await_claimed(names: list[str], timeout: float = 600.0) -> None:
 
 
 def compile_in_background(batch: bool = False, roles=(), helpers=(), blocks: bool = False) -> None:
-    """If the engine is not in Numba's cache yet, compile it in a second process.
+    """If the engine or some of a run's roles are not in Numba's cache yet, compile them in a
+    second process.
 
     The first flight of a fresh installation compiles the engine (about 3 s here, 6 s more with
     the batch kernel) and then the plant's, sensor's and controller's functions, one after the
     other in one process.  Called before a run's roles are compiled, this starts a child
     process (a fork of this one when no other thread runs, :func:`_fork_child`, else a fresh
     interpreter) that compiles the engine into the cache while this process compiles the roles;
-    the engine is then loaded from the cache (:func:`compiled_loop` waits for the child).  It
-    does nothing when the engine is cached, when no core is idle or the environment sets
-    ``BLFQUAD_BACKGROUND=0`` (:func:`~blfquad.background.idle_core`), in a worker process (a
-    campaign's workers would each start one) or when a compile was already started; a child
-    still running (one started before the run was known, by a mission's check:
+    the engine is then loaded from the cache (:func:`compiled_loop` waits for the child).  When
+    the engine is compiled or cached already but some of ``roles`` or ``helpers`` are not (a
+    later law, mission or study of a first run), the child compiles only those, with this
+    process.  It does nothing when all of that is compiled or cached, when no core is idle or
+    the environment sets ``BLFQUAD_BACKGROUND=0`` (:func:`~blfquad.background.idle_core`), or
+    in a worker process (a campaign's workers would each start one); a child still running
+    (one started for an earlier run, or before the run was known, by a mission's check:
     :meth:`~blfquad.scenarios.world.World.compile_check`) is handed the run's ``helpers``,
-    kernel and ``roles`` instead (:func:`_follow_queue`).  If the child fails, the engine
-    compiles here as before.
+    kernel and ``roles`` instead (:func:`_follow_queue`), and a call that hands it work ahead
+    of the run that needs it lets it compile that while this process goes on.  If the child
+    fails, the engine compiles here as before.
 
     After the engine the child also compiles those of ``roles`` that this process has not
     started yet (:func:`compile_roles`: both walk the list in its order, largest first, each
@@ -945,37 +954,91 @@ def compile_in_background(batch: bool = False, roles=(), helpers=(), blocks: boo
     """
     global _BACKGROUND, _CLAIMS
     kernel = "blocks" if blocks else "batch" if batch else "loop"
-    if _BACKGROUND is not None and _CLAIMS is not None and _BACKGROUND.poll() is None:
-        _queue(roles, helpers, kernel)  # a child started earlier: it takes them next
+    if _BACKGROUND is not None:
+        if _CLAIMS is not None and _BACKGROUND.poll() is None:
+            _queue(roles, helpers, None if _kernel_ready(kernel) else kernel)  # it takes them next
+            return
+        _await_background()  # it has left (its queue idle): a new one may start below
+    if multiprocessing.parent_process() is not None:
         return
-    if (_BACKGROUND is not None or (_LOADED and not blocks) or kernel in _FOUND_CACHED
-            or multiprocessing.parent_process() is not None or not idle_core()):
-        return
-    # the index file Numba writes beside the compiled engine (if that cannot be told, nothing
-    # is started and the engine compiles here as before); once found, not looked for again
-    # (the look costs 0.5 ms, and a batch's runs each pass here: 37 ns of a 1000-run batch's
-    # vehicle-step before)
-    probe = fly_block if blocks else njit(cache=True, nogil=True)(run_batch if batch else run_loop)
-    if is_cached(probe) is not False:
-        _FOUND_CACHED.add(kernel)
+    ready = _kernel_ready(kernel)
+    if (ready and not _uncached(roles, helpers)) or not idle_core():
         return
     _CLAIMS = tempfile.mkdtemp(prefix="blfquad-claims-")
     atexit.register(shutil.rmtree, _CLAIMS, True)  # also when no flight waits for the child
-    _queue(roles, helpers, kernel)
+    _queue(roles, helpers, None if ready else kernel)
     _BACKGROUND = _fork_child(_CLAIMS) or _spawn_child(_CLAIMS)
 
 
-def _queue(roles, helpers, kernel: str) -> None:
+def _kernel_ready(kernel: str) -> bool:
+    """Whether ``kernel`` (:func:`compile_in_background`) needs no compile in the child: loaded
+    here already, or in Numba's cache (or that cannot be told: it compiles where it is used)."""
+    if (_LOADED and kernel != "blocks") or kernel in _FOUND_CACHED:
+        return True
+    # the index file Numba writes beside the compiled kernel; once found, not looked for again
+    # (the look costs 0.5 ms, and a batch's runs each pass here: 37 ns of a 1000-run batch's
+    # vehicle-step before)
+    probe = fly_block if kernel == "blocks" else njit(cache=True, nogil=True)(
+        run_batch if kernel == "batch" else run_loop)
+    if is_cached(probe) is False:
+        return False
+    _FOUND_CACHED.add(kernel)
+    return True
+
+
+_ON_DISK: set = set()  # role and helper functions found in Numba's cache by _uncached
+
+
+def _uncached(roles, helpers) -> bool:
+    """Whether one of a run's ``roles`` or its law's ``helpers`` that the child could compile
+    (:func:`_role_name`) is neither compiled in this process nor in Numba's cache: a run whose
+    kernel is ready (a later law, mission or study of the first run of an installation) then
+    still gains a second process for those."""
+    for fn, role in roles:
+        if (not _checked(fn, role) and _role_name(fn, role) is not None and fn not in _ON_DISK
+                and not _on_disk(fn)):
+            return True
+    for fn, args in helpers:
+        if (tuple(args) not in fn.overloads and fn not in _ON_DISK
+                and _helper_name(fn, args) is not None and not _on_disk(fn)):
+            return True
+    return False
+
+
+def _checked(fn, role: str) -> bool:
+    """Whether ``fn`` is compiled for ``role`` in this process already (:func:`ensure_role`)."""
+    try:
+        return (fn, role) in _ROLE_CHECKED
+    except TypeError:  # unhashable: checked every time
+        return False
+
+
+def _on_disk(fn) -> bool:
+    """Whether Numba's cache holds ``fn`` (remembered once found)."""
+    if is_cached(fn) is False:
+        return False
+    _ON_DISK.add(fn)
+    return True
+
+
+def _queue(roles, helpers, kernel: str | None) -> None:
     """Hand the child (:func:`_follow_queue`) ``helpers`` from the end of their list (this
     process takes them from the start), then ``kernel`` (as :func:`compile_in_background` takes
-    it; one compiled already is not compiled again), then ``roles``."""
+    it; None: none to compile), then ``roles`` (not those compiled here already)."""
     if _CLAIMS is None:
         return
-    names = [n for n in (_role_name(fn, role) for fn, role in roles) if n is not None]
-    first = [n for n in (_helper_name(fn, args) for fn, args in helpers) if n is not None]
+    names = [n for n in (_role_name(fn, role) for fn, role in roles if not _checked(fn, role))
+             if n is not None]
+    first = [n for n in (_helper_name(fn, args) for fn, args in helpers
+                         if tuple(args) not in fn.overloads) if n is not None]
+    kernels = [] if kernel is None or kernel in _KERNELS_QUEUED else [_KERNEL + kernel]
+    if not (names or first or kernels):
+        return
+    if kernels:
+        _KERNELS_QUEUED.update({kernel, "loop"} if kernel == "batch" else {kernel})
     try:  # one append of a few hundred bytes: the child reads whole lines only
         with open(os.path.join(_CLAIMS, _QUEUE), "a") as f:
-            f.write("".join(n + "\n" for n in [*first[::-1], _KERNEL + kernel, *names]))
+            f.write("".join(n + "\n" for n in [*first[::-1], *kernels, *names]))
     except OSError:  # the folder is gone: this process compiles them (compile_roles)
         pass
 
@@ -1056,13 +1119,33 @@ def _fork_child(claims: str) -> _Forked | None:
 
 
 def _compile_kernel(kernel: str) -> None:
-    """The child's compile of ``kernel`` (:func:`compile_in_background`) into the cache."""
+    """The child's compile of ``kernel`` (:func:`compile_in_background`) into the cache, each
+    compiled kernel marked done for the parent (:func:`_await_kernel`)."""
     if kernel == "blocks":  # run_loop compiles where it is needed (a run's noise run out)
         compiled_blocks()
     else:
         compiled_loop()
+        _mark_done(_KERNEL_MARK + "loop")
         if kernel == "batch":
             compiled_batch()
+    _mark_done(_KERNEL_MARK + kernel)
+
+
+def _mark_done(name: str) -> None:
+    """(in the child) Mark ``name`` compiled, for the parent's :func:`_await_claimed`."""
+    if _CLAIMS is not None:
+        os.makedirs(os.path.join(_CLAIMS, name), exist_ok=True)
+        with open(os.path.join(_CLAIMS, name, "done"), "w"):
+            pass
+
+
+def _await_kernel(kernel: str) -> None:
+    """Wait until the child has compiled ``kernel`` into the cache, if it was handed it (or
+    until it has left)."""
+    if kernel in _KERNELS_QUEUED:
+        _await_claimed([_KERNEL_MARK + kernel])
+        if _BACKGROUND is not None and _BACKGROUND.poll() is not None:
+            _await_background()  # it has left (or failed: the kernel then compiles here)
 
 
 def _follow_queue(claims: str) -> None:
@@ -1071,6 +1154,10 @@ def _follow_queue(claims: str) -> None:
     a mission's world check, :meth:`blfquad.scenarios.world.World.compile_check`), in their
     order, until the parent closes the queue, is gone, or has queued nothing for
     :data:`QUEUE_IDLE_S`."""
+    global _CLAIMS
+    _CLAIMS = claims  # where the done marks go (a fresh interpreter has none yet)
+    _MINE.clear()
+    _KERNELS_QUEUED.clear()
     parent, done, idle_since = os.getppid(), 0, time.monotonic()
     queue = os.path.join(claims, _QUEUE)
     while True:
@@ -1101,11 +1188,12 @@ def compile_roles(own, shared, helpers=()) -> None:
     ``own`` (the law's step: the slowest, and never left to the child) compiles here first,
     after the law's ``helpers`` from the start of their list up to the first the child (which
     starts from their end) has taken, and once the child has compiled those (until then this
-    process takes shared roles rather than wait idle); then ``shared`` in its order (largest
-    first), each one the child has not claimed yet, while the child
-    works through the same list after the engine; if the child took some, this waits for it
-    and then loads them from the cache.  Without a child, nothing is shared and the helpers
-    compile inside the step: all as before.
+    process takes the smallest shared roles rather than wait idle); then ``shared`` in its
+    order (largest first), each one the child has not claimed yet, while the child works
+    through the same list after the engine; if the child took some, this waits until it has
+    compiled those (it stays for what is queued next) and then loads them from the cache.
+    Roles compiled here by an earlier run are neither shared nor waited for.  Without a child,
+    nothing is shared and the helpers compile inside the step: all as before.
 
     Parameters
     ----------
@@ -1120,14 +1208,15 @@ def compile_roles(own, shared, helpers=()) -> None:
         for fn, role in own:
             ensure_role(fn, role)
         return
-    mine: set = set()  # shared roles this process has claimed and compiled
+    # those compiled here already (by an earlier run) are neither shared nor waited for
+    shared = [(fn, role) for fn, role in shared if not _checked(fn, role)]
 
-    def take_shared() -> bool:
-        """Compile the next shared role nobody has claimed; False when none is left."""
-        for fn, role in shared:
+    def take_shared(smallest: bool = False) -> bool:
+        """Compile the next shared role nobody has claimed (from the end of the list, the
+        smallest, while waiting for the child); False when none is left."""
+        for fn, role in (shared[::-1] if smallest else shared):
             name = _role_name(fn, role)
-            if name is not None and name not in mine and _claim(name):
-                mine.add(name)
+            if name is not None and name not in _MINE and _claim(name):
                 ensure_role(fn, role)
                 return True
         return False
@@ -1140,30 +1229,70 @@ def compile_roles(own, shared, helpers=()) -> None:
         if not _claim(name):  # the child has this one and all after it: until it has compiled
             # them, take shared roles here rather than wait idle, then wait for the rest
             theirs = [h[2] for h in named[i:]]
-            while not _claimed_done(theirs) and take_shared():
+            while not _claimed_done(theirs) and take_shared(smallest=True):
                 pass
             _await_claimed(theirs)
             break
         fn.compile(args)
     for fn, role in own:
+        name = _role_name(fn, role)
+        if not (name is None or _checked(fn, role) or name in _MINE or _claim(name)):
+            # the child took it (handed ahead of this run): small roles here meanwhile
+            while not _claimed_done([name]) and take_shared(smallest=True):
+                pass
+            _await_claimed([name])
         ensure_role(fn, role)
     while take_shared():
         pass
-    theirs_any = False
+    theirs = []
     for fn, role in shared:
         name = _role_name(fn, role)
         if name is None:  # not one another process can import: compiled here
             ensure_role(fn, role)
-        elif name not in mine:
-            theirs_any = True
-    if theirs_any:
-        _await_background()
+        elif name not in _MINE:
+            theirs.append(name)
+    if theirs:  # the child's (compiled, or it has left); it then stays for what comes next
+        _await_claimed(theirs)
+
+
+def compiled_beside() -> tuple[set[str], bool]:
+    """What the second process has compiled so far for this one, as the functions' names
+    (``module.qualname`` without ``blfquad.``: a role's or helper's function, a kernel's
+    ``run_loop``, ``run_batch`` or ``fly_block``), and whether it is running: for a first
+    run's progress lines (:class:`blfquad.progress.CompileWatch`)."""
+    child, claims = _BACKGROUND, _CLAIMS
+    if child is None or claims is None:
+        return set(), False
+    kernels = {"loop": "run_loop", "batch": "run_batch", "blocks": "fly_block"}
+    names = set()
+    try:
+        entries = os.listdir(claims)
+    except OSError:
+        entries = []
+    for entry in entries:
+        if not os.path.exists(os.path.join(claims, entry, "done")):
+            continue
+        if entry.startswith(_KERNEL_MARK):
+            names.add("sim.engine." + kernels.get(entry[len(_KERNEL_MARK):], "run_loop"))
+        else:
+            mod, qual = entry.split(":")[:2]
+            names.add(f"{mod}.{qual}".removeprefix("blfquad."))
+    return names, child.poll() is None
+
+
+def finish_background() -> None:
+    """Close the second process's queue (:func:`compile_in_background`) and wait until it has
+    compiled what it took: a caller that hands it nothing more (the end of a warm-up) lets it
+    leave now rather than after :data:`QUEUE_IDLE_S`."""
+    _await_background()
 
 
 def _await_background() -> None:
     global _BACKGROUND, _CLAIMS
     child, _BACKGROUND = _BACKGROUND, None
     claims, _CLAIMS = _CLAIMS, None
+    _MINE.clear()
+    _KERNELS_QUEUED.clear()
     if child is None:
         return
     if claims is not None and os.path.isdir(claims):
@@ -1223,6 +1352,7 @@ def compiled_batch():
     """The compiled :func:`run_batch` (parallel, cached on disk like the engine)."""
     global _LOOP
     _LOOP = compiled_loop()
+    _await_kernel("batch")
     return njit(RUN_BATCH_SIG, cache=True, nogil=True, parallel=True)(run_batch)
 
 
@@ -1502,7 +1632,7 @@ def _lane_ends(x, x_end, rec, written, i):
 def compiled_blocks():
     """The compiled :func:`fly_block` (cached on disk like the engine; when
     :func:`compile_in_background` started a compile of it, loaded once that has finished)."""
-    _await_background()
+    _await_kernel("blocks")
     fly_block.compile(FLY_BLOCK_SIG.args)
     return fly_block
 

@@ -915,6 +915,19 @@ def _role_functions(spec: RunSpec) -> tuple[list, list, tuple]:
     return [(ctrl_fn, "ctrl")], shared, tuple(getattr(controller, "step_helpers", ()))
 
 
+def compile_ahead(runs: Sequence[RunSpec | Mapping[str, Any]]) -> None:
+    """Hand the compiled functions ``runs`` will fly (each law's step and helpers, every other
+    role) to the engine's second process now, so that on a first run of an installation it
+    compiles them while this process goes on with other work (a warm-up's other flights and
+    reports); their runs later load what it has compiled, or wait for what it is compiling,
+    and compile the rest themselves (:func:`~blfquad.sim.engine.compile_roles`).  Nothing
+    happens when they are all compiled or cached, or no core is idle
+    (:func:`~blfquad.sim.engine.compile_in_background`); the flights are the same either way."""
+    for run in runs:
+        own, shared, helpers = _role_functions(RunSpec.of(run))
+        E.compile_in_background(roles=[*own, *shared], helpers=helpers)
+
+
 def _prepare_all(specs: Sequence[RunSpec]) -> list[Run]:
     """:func:`prepare` of each run with its noise's first part only (as :func:`simulate`
     draws it); :func:`_fly_rest` flies again those that outlive it."""
