@@ -100,6 +100,21 @@ def test_the_watch_names_each_compile_and_counts_its_callees():
     assert text.startswith(f"compiling 1/2: {name}, about ")
 
 
+def test_compiles_made_in_the_second_process_count_as_done_and_share_the_time_left():
+    """A first run's second process compiles part of the plan (``beside``, as
+    :func:`blfquad.sim.engine.compiled_beside` reports it): those count as done, and the time
+    left is shared by the two processes until the second has run and left."""
+    plan = [("a", 2.0), ("b", 4.0), ("c", 1.0)]
+    assert estimate_left(plan, [], factor=1.0, elsewhere={"b"}) == pytest.approx(3.0)
+    states = iter([({"b"}, True), (set(), False)])  # running, then gone
+    out = io.StringIO()
+    w = CompileWatch(plan, factor=1.0, file=out, beside=lambda: next(states), share=2)
+    w._show("a")  # "b" done there: 2nd of 3, (2 + 1) s shared by two
+    w._show("c")  # gone: "b" still done, "a" still to do here, (2 + 1) s alone
+    assert out.getvalue().split("\n")[:2] == ["compiling 2/3: a, about 2 s left",
+                                                "compiling 2/3: c, about 3 s left"]
+
+
 @pytest.fixture(scope="module")
 def circle_runs():
     from blfquad.controllers.geometric import GeometricController

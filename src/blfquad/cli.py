@@ -130,7 +130,9 @@ def _flight_progress(name: str, controllers):
     than a few seconds, the simulated time flown (:mod:`blfquad.progress`)."""
     import contextlib
 
+    from .background import idle_core
     from .progress import CompileWatch, FlightLine, load_profile, machine_factor, planned
+    from .sim.engine import compiled_beside
     from .sim.simulate import watch_flights
     from .thesis.cli import compiled_cache_present
 
@@ -140,7 +142,8 @@ def _flight_progress(name: str, controllers):
         kind = {"pipe": "waypoints", "ring": "waypoints", "tray": "tray"}.get(name)
         plan = planned(profile, [kind]) if kind and controllers is None else []
         print("compiling (first run only) ...", file=sys.stderr, flush=True)
-        stack.enter_context(CompileWatch(plan, machine_factor(profile), file=sys.stderr))
+        stack.enter_context(CompileWatch(plan, machine_factor(profile), file=sys.stderr,
+                                         beside=compiled_beside, share=2 if idle_core() else 1))
     stack.enter_context(watch_flights(FlightLine(sys.stderr), every=1.0))
     return stack
 

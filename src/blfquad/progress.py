@@ -180,13 +180,14 @@ PRIOR_S = 30.0
 
 
 def estimate_left(plan: list[tuple[str, float]], done: list[Compiled], factor: float,
-                  prior: float = PRIOR_S) -> float:
-    """Seconds left: the profile time of the planned compiles not yet done, times a scale
-    between ``factor`` (:func:`machine_factor`) and the ratio of the time the done ones took
-    here to their profile time, ``(here + factor * prior) / (profile + prior)``."""
+                  prior: float = PRIOR_S, elsewhere=()) -> float:
+    """Seconds left: the profile time of the planned compiles not yet done (here, or in the
+    second process: the names ``elsewhere``), times a scale between ``factor``
+    (:func:`machine_factor`) and the ratio of the time the done ones took here to their profile
+    time, ``(here + factor * prior) / (profile + prior)``."""
     ref = dict(plan)
     top = [c for c in done if c.depth == 0]
-    names = {c.name for c in top}
+    names = {c.name for c in top} | set(elsewhere)
     done_ref = sum(ref.get(c.name, 0.0) for c in top)
     done_here = sum(c.seconds for c in top if c.name in ref)
     scale = ((done_here + factor * prior) / (done_ref + prior) if done_ref + prior > 0
@@ -249,12 +250,23 @@ class CompileWatch:
     file : text stream or None
         Where to write the progress (None: record only).  On a terminal one line is rewritten
         in place; otherwise one plain line per compile (no ``\\r`` in logs).
+    beside : callable, optional
+        ``beside() -> (names, running)``: the functions a second process has compiled so far
+        and whether it still runs (:func:`blfquad.sim.engine.compiled_beside`); they count as
+        done.
+    share : int
+        Processes expected to share the compiles (2 where a core is idle for the second
+        one): the time left is divided by it until the second process has run and left.
     """
 
-    def __init__(self, plan=(), factor: float = 1.0, file=None):
+    def __init__(self, plan=(), factor: float = 1.0, file=None, beside=None, share: int = 1):
         self.plan = list(plan)
         self.factor = factor
         self.file = file
+        self.beside = beside
+        self.share = max(1, int(share))
+        self.elsewhere: set[str] = set()  # compiled by the second process
+        self._ran = False  # the second process has been seen running
         self.done: list[Compiled] = []
         self._stack: list[tuple[str, float]] = []
         self._tty = is_terminal(file)
@@ -307,10 +319,20 @@ class CompileWatch:
     def _show(self, name: str) -> None:
         if self.file is None:
             return
-        n = len(self.top) + 1
-        count = f"{n}/{len(self.plan)}" if self.plan and n <= len(self.plan) else f"{n}"
-        left = (f", about {_duration(estimate_left(self.plan, self.done, self.factor))} left"
-                if self.plan else "")
+        running = False
+        if self.beside is not None:
+            names, running = self.beside()
+            self.elsewhere |= names
+            self._ran |= running
+        done = {c.name for c in self.top} | self.elsewhere
+        if self.plan:  # the planned ones done (a helper compiled apart is not one of them)
+            n = min(len(done & {name for name, _ in self.plan}) + 1, len(self.plan))
+            count = f"{n}/{len(self.plan)}"
+            secs = estimate_left(self.plan, self.done, self.factor, elsewhere=self.elsewhere)
+            secs /= self.share if running or not self._ran else 1
+            left = f", about {_duration(secs)} left"
+        else:
+            count, left = f"{len(done) + 1}", ""
         status(f"compiling {count}: {name}{left}", self.file, self._tty)
 
     def table(self) -> list[tuple[str, float, int]]:

@@ -2071,6 +2071,17 @@ def design_payload_z(vehicle, gains: RobustGains, mode, transitions, control_rat
                    note)
 
 
+def compile_kernels() -> None:
+    """Compile (or load from Numba's cache) what a design runs compiled: the payload-step
+    kernel of :func:`payload_responses` and the z law's terms it calls from Python, by one
+    short payload step of the default gains on the Pelican, typed as a design calls them.  A
+    first run's warm-up calls it (:func:`blfquad.thesis.cli.warm_up`), so that the second
+    process that designs afterwards (:class:`~blfquad.background.Beside`) finds them cached
+    (:func:`kernel_cached`) instead of compiling them beside this one."""
+    payload_responses("pelican", RobustGains(), "rsb", PayloadTransition("pick", 1.0, 1.2), 500,
+                      duration=0.01)
+
+
 def kernel_cached() -> bool:
     """Whether the design's compiled payload-step kernel (:func:`payload_responses`) is in
     Numba's on-disk cache, as this source compiles it (a design then compiles nothing)."""

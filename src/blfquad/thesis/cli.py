@@ -133,14 +133,14 @@ def run_reproduce(args) -> int:
 
         from ..controllers.design import kernel_cached
 
+        if not args.no_progress:  # (on a first run it also compiles the design's kernel)
+            warm_up(only, ctrls, file=sys.stderr, design=args.reading != "thesis")
         # the designs (and the missions' figures) beside the studies only once the design's
-        # kernel is cached: on a first run both processes would compile (and write to Numba's
-        # cache) the same functions at once; in the process the command started before its
-        # imports where there is one (cli.early_beside)
+        # kernel is cached: else both processes would compile (and write to Numba's cache)
+        # the same functions at once; in the process the command started before its imports
+        # where there is one (cli.early_beside)
         early = getattr(args, "beside", None)
         beside = (early or True) if kernel_cached() else False
-        if not args.no_progress:
-            warm_up(only, ctrls, file=sys.stderr)
         with results_folder(args.out):  # nothing under it is written through a link
             rep = reproduce(only=only, out=args.out, quick=args.quick, controllers=ctrls,
                             progress=not args.no_progress, overrides=overrides, on_study=show,
@@ -182,17 +182,22 @@ def study_kinds(studies) -> list[str]:
     return [k for k in ("manipulator", "waypoints", "tray") if k in kinds]
 
 
-def warm_up(studies, controllers=None, file=None) -> float:
+def warm_up(studies, controllers=None, file=None, design: bool = False) -> float:
     """Compile (or load from Numba's cache) what ``studies`` fly, by flying each for a few
     steps, so a progress bar does not sit at 0 while Numba compiles.  When nothing is cached
     yet, report each compile on ``file`` with an estimate of the time left
     (:mod:`blfquad.progress`: the profile measured on one machine, scaled to this one
-    and, once compiles have finished, to their measured pace).  Returns the seconds it took."""
+    and, once compiles have finished, to their measured pace).  With ``design`` and a mission
+    among ``studies``, the design's kernel too
+    (:func:`~blfquad.controllers.design.compile_kernels`).  Returns the seconds it took."""
     import contextlib
     import time
 
+    from ..background import idle_core
     from ..progress import CompileWatch, load_profile, machine_factor, planned
-    from ..studies import fly_mission, load_mission
+    from ..sim.engine import compiled_beside, finish_background
+    from ..sim.simulate import compile_ahead
+    from ..studies import build_controllers, flight_kwargs, fly_mission, load_mission
 
     kinds = study_kinds(studies)
     t0 = time.perf_counter()
@@ -202,22 +207,33 @@ def warm_up(studies, controllers=None, file=None) -> float:
         profile = load_profile()
         plan = planned(profile, kinds) if controllers is None else []
         factor = machine_factor(profile)
-        est = factor * sum(s for _, s in plan)
+        share = 2 if idle_core() else 1  # the profile was timed in one process
+        est = factor * sum(s for _, s in plan) / share
         print("compiling (first run only" + (f", about {est:.0f} s on this machine now" if plan
                                               else "") + ") ...", file=file, flush=True)
-        watch = CompileWatch(plan, factor, file=file)
+        watch = CompileWatch(plan, factor, file=file, beside=compiled_beside, share=share)
     with watch as w:
+        missions = [load_mission(name, {"duration": 0.01}) for kind, name in (
+            ("waypoints", "pipe" if "pipe" in studies else "ring"), ("tray", "tray"))
+            if kind in kinds]
+        # on a first run the engine's second process compiles the missions' flights while this
+        # process flies the manipulator and the missions' reports (nothing when all is cached)
+        compile_ahead([flight_kwargs(m, c) for m in missions
+                       for c in build_controllers(m, controllers).values()])
         if "manipulator" in kinds:
             from ..studies.manipulator import symmetric_study
 
             symmetric_study(duration=0.01)
-        for kind, name in (("waypoints", "pipe" if "pipe" in studies else "ring"),
-                           ("tray", "tray")):
-            if kind in kinds:
-                fly_mission(load_mission(name, {"duration": 0.01}), controllers)
+        for mission in missions:
+            fly_mission(mission, controllers)
+        if design and missions:
+            from ..controllers.design import compile_kernels
+
+            compile_kernels()
+    finish_background()  # nothing more for it: it leaves now
     took = time.perf_counter() - t0
     if cold and file is not None:
-        n = len(w.top) if w is not None else 0
+        n = len(w.top) + len(w.elsewhere) if w is not None else 0  # here and beside
         print(f"compiled {n} functions in {took:.0f} s (cached for the next runs)", file=file,
               flush=True)
     return took
