@@ -58,3 +58,28 @@ def test_runs_of_different_set_ups_still_fly_together(pelican, rng):
     runs = _runs(pelican, rng, 4)  # geometric and RSB mixed: different memories and functions
     for res, kw in zip(simulate_many(runs), runs):
         assert_array_equal(res.x, simulate(**kw).x)
+
+
+def test_a_few_runs_fly_on_threads_until_the_kernel_is_compiled_or_cached(pelican, rng,
+                                                                          monkeypatch):
+    """Fewer than KERNEL_MIN_RUNS runs do not compile the parallel kernel (a first run would
+    spend 7 s of CPU on it for three flights): they fly on the thread pool, the same runs bit
+    for bit, and use the kernel once it is compiled or cached; more runs compile it."""
+    from blfquad.sim.simulate import KERNEL_MIN_RUNS
+
+    runs = [kw for i, kw in enumerate(_runs(pelican, rng, 6)) if i % 2 == 0]
+    kernel = E.compiled_batch()
+    calls = []
+    monkeypatch.setattr(E, "compiled_batch", lambda: calls.append(1) or kernel)
+    monkeypatch.setattr(E, "_BATCH_LOADED", False)  # as in a fresh installation's process
+    monkeypatch.setattr(E, "_kernel_on_disk", lambda kernel: False)
+    few = simulate_many(runs, workers=2)
+    assert calls == []
+    for res, kw in zip(few, runs):
+        assert_array_equal(res.x, simulate(**kw).x)
+    simulate_many(runs * 3, workers=2, blocks=False)  # 9 >= KERNEL_MIN_RUNS: compiles it
+    assert len(runs) < KERNEL_MIN_RUNS <= 3 * len(runs) and calls
+    monkeypatch.setattr(E, "_BATCH_LOADED", True)
+    calls.clear()
+    assert_array_equal(simulate_many(runs, workers=2)[1].x, few[1].x)
+    assert calls

@@ -801,6 +801,7 @@ def compiled_loop():
 _BACKGROUND: subprocess.Popen | _Forked | None = None
 _CLAIMS: str | None = None  # the folder where the two processes claim the shared roles
 _LOADED = False  # compiled_loop() has run in this process
+_BATCH_LOADED = False  # and compiled_batch()
 _FOUND_CACHED: set[str] = set()  # compile_in_background's kernels found in the cache
 _BACKGROUND_SCRIPT = ("import sys\n"
                       "from blfquad.sim import engine as E\n"
@@ -971,9 +972,16 @@ def compile_in_background(batch: bool = False, roles=(), helpers=(), blocks: boo
 
 
 def _kernel_ready(kernel: str) -> bool:
-    """Whether ``kernel`` (:func:`compile_in_background`) needs no compile in the child: loaded
-    here already, or in Numba's cache (or that cannot be told: it compiles where it is used)."""
-    if (_LOADED and kernel != "blocks") or kernel in _FOUND_CACHED:
+    """Whether ``kernel`` (:func:`compile_in_background`) needs no compile in the child: the
+    engine loaded here already (a batch kernel then compiles where it is used), or ``kernel``
+    in Numba's cache (or that cannot be told)."""
+    return (_LOADED and kernel != "blocks") or _kernel_on_disk(kernel)
+
+
+def _kernel_on_disk(kernel: str) -> bool:
+    """Whether Numba's cache holds ``kernel`` (``loop``, ``batch``, ``blocks``), or that cannot
+    be told."""
+    if kernel in _FOUND_CACHED:
         return True
     # the index file Numba writes beside the compiled kernel; once found, not looked for again
     # (the look costs 0.5 ms, and a batch's runs each pass here: 37 ns of a 1000-run batch's
@@ -984,6 +992,12 @@ def _kernel_ready(kernel: str) -> bool:
         return False
     _FOUND_CACHED.add(kernel)
     return True
+
+
+def batch_kernel_ready() -> bool:
+    """Whether the parallel batch kernel (:func:`compiled_batch`) is compiled in this process
+    or in Numba's cache: a call then loads it rather than compile it (7 s of CPU here)."""
+    return _BATCH_LOADED or _kernel_on_disk("batch")
 
 
 _ON_DISK: set = set()  # role and helper functions found in Numba's cache by _uncached
@@ -1350,9 +1364,10 @@ def run_batch(timing, plant, sensor, control, world, out, written):
 @functools.cache
 def compiled_batch():
     """The compiled :func:`run_batch` (parallel, cached on disk like the engine)."""
-    global _LOOP
+    global _LOOP, _BATCH_LOADED
     _LOOP = compiled_loop()
     _await_kernel("batch")
+    _BATCH_LOADED = True
     return njit(RUN_BATCH_SIG, cache=True, nogil=True, parallel=True)(run_batch)
 
 

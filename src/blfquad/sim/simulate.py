@@ -1204,8 +1204,10 @@ def _run_kernel(numba, args, written, workers, block_roles=None) -> None:
 def _kernel_takes(runs: list[Run], blocks: bool | None, workers: int | None) -> bool:
     """Whether the runs go to a batch kernel: more than one (or ``blocks=True``), no
     Python-level controller (:func:`_any_python`; ``blocks=True`` with one is a ValueError),
-    and, on one worker, only as blocks (the one-vehicle kernel on one thread is
-    :func:`~blfquad.sim.engine.run_loop` run by run, and a first batch would compile it)."""
+    on one worker only as blocks (the one-vehicle kernel on one thread is
+    :func:`~blfquad.sim.engine.run_loop` run by run, and a first batch would compile it), and
+    fewer than :data:`KERNEL_MIN_RUNS` one vehicle at a time only once that kernel is compiled
+    or cached."""
     if _any_python(runs):
         if blocks:
             raise ValueError("blocks=True: a Python-level controller cannot fly in a block")
@@ -1213,7 +1215,18 @@ def _kernel_takes(runs: list[Run], blocks: bool | None, workers: int | None) -> 
     if (workers == 1 and not blocks
             and _why_not_blocks(runs[0].spec.plant, len(runs), blocks) is not None):
         return False
+    if not blocks and len(runs) < KERNEL_MIN_RUNS and not E.batch_kernel_ready():
+        return False  # a few runs (not blocks): the thread pool, not a compile of the kernel
     return len(runs) > 1 or bool(blocks)
+
+
+#: The fewest runs of one set-up that compile the parallel batch kernel (about 7 s of CPU on a
+#: first run here) when it is neither compiled nor in Numba's cache; fewer fly one engine call
+#: each on the thread pool, the same runs bit for bit.  Warm, the kernel was 2-5 % faster for 2-7
+#: 20 s pipe runs on two workers (medians of 15 calls, 4.7 against 4.9 ms for two, 15.3 against
+#: 16.6 ms for seven; the kernel's spinning threads slow a thread pool that runs right after
+#: them, so the two were timed apart).  A speed setting read off those timings.
+KERNEL_MIN_RUNS = 8
 
 
 def _any_python(runs: list[Run]) -> bool:
@@ -1266,8 +1279,9 @@ def simulate_many(runs: Sequence[RunSpec | Mapping[str, Any]], *,
     specs = [RunSpec.of(r) for r in runs]
     if specs:
         _, shared, helpers = _role_functions(specs[0])
-        E.compile_in_background(batch=len(specs) > 1 and workers != 1, roles=shared,
-                                helpers=helpers, blocks=_may_fly_blocks(specs, blocks))
+        E.compile_in_background(batch=len(specs) >= KERNEL_MIN_RUNS and workers != 1,
+                                roles=shared, helpers=helpers,
+                                blocks=_may_fly_blocks(specs, blocks))
     flown, written = _fly_all(_prepare_all(specs), workers, blocks)
     return [_finish(r, n) for r, n in zip(flown, written)]
 
@@ -1285,8 +1299,8 @@ def simulate_batch(runs: Sequence[RunSpec | Mapping[str, Any]], *,
     if not specs:
         raise ValueError("a batch needs at least one run")
     _, shared, helpers = _role_functions(specs[0])
-    E.compile_in_background(batch=len(specs) > 1 and workers != 1, roles=shared, helpers=helpers,
-                            blocks=_may_fly_blocks(specs, blocks))
+    E.compile_in_background(batch=len(specs) >= KERNEL_MIN_RUNS and workers != 1, roles=shared,
+                            helpers=helpers, blocks=_may_fly_blocks(specs, blocks))
     prepared = _prepare_all(specs)
     shapes = {tuple(getattr(r.buffers, k).shape for k in _REC_FIELDS) for r in prepared}
     if len(shapes) > 1:  # runs of different lengths or layouts: fly them apart and pad (copies)
