@@ -13,8 +13,15 @@ as on a fresh installation.
     the top-level compiles of each study kind's warm-up, each kind in its own cold process, and
     the probe time of this machine: writes ``src/blfquad/compile_profile.json``.
 
-``BLFQUAD_BACKGROUND=0`` is set in every process so that the engine compiles in the measured
-process (with a second process the engine's 3 s are hidden behind the roles' compile).
+``python bench/cold_reproduce.py first [--command C] [--runs N] [--compare-with OTHER/src]``
+    the command ``C`` (``reproduce``, the default, or ``run-pipe``) as a user's first run makes
+    it (its second process allowed, an empty Numba cache and kept-results folder, a fresh
+    process each time): the wall seconds of each run, this tree's and OTHER's interleaved,
+    their least and median and the ratios.
+
+``BLFQUAD_BACKGROUND=0`` is set in every process of ``table`` and ``profile`` so that the engine
+compiles in the measured process (with a second process the engine's 3 s are hidden behind the
+roles' compile).
 """
 
 from __future__ import annotations
@@ -131,18 +138,58 @@ def table(only: str | None, quick: bool) -> None:
             print(f"| `{n}` | {s:.2f} |")
 
 
+COMMANDS = {"reproduce": ["reproduce"], "run-pipe": ["run", "pipe"]}
+
+
+def first(command: str, runs: int, other: str | None) -> None:
+    import statistics
+
+    trees = [str(ROOT / "src")] + ([str(Path(other).resolve())] if other else [])
+    walls: dict[str, list[float]] = {t: [] for t in trees}
+    for _ in range(runs):
+        for tree in trees:
+            with tempfile.TemporaryDirectory() as d:
+                os.mkdir(os.path.join(d, "kept"))
+                env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(d, "numba"),
+                           BLFQUAD_RESULT_CACHE=os.path.join(d, "kept"),
+                           PYTHONPATH=os.pathsep.join([tree] + [
+                               p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep)
+                               if p]))
+                env.pop("BLFQUAD_BACKGROUND", None)
+                load = os.getloadavg()[0]
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "blfquad", *COMMANDS[command], "--out",
+                                os.path.join(d, "out")], env=env, cwd=d, check=True,
+                               capture_output=True)
+                walls[tree].append(time.perf_counter() - t0)
+            print(f"{tree}: {walls[tree][-1]:.1f} s (1-min load at the start {load:.2f})",
+                  flush=True)
+    for tree, w in walls.items():
+        print(f"first `blfquad {' '.join(COMMANDS[command])}` on {tree}: least {min(w):.1f} s, "
+              f"median {statistics.median(w):.1f} s over {len(w)}")
+    if other:
+        mine, theirs = walls[trees[0]], walls[trees[1]]
+        print(f"this tree against the other: {min(theirs) / min(mine):.2f}x (least), "
+              f"{statistics.median(theirs) / statistics.median(mine):.2f}x (median)")
+
+
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == "_kind":
         return _child_kind(sys.argv[2])
     if len(sys.argv) > 1 and sys.argv[1] == "_table":
         return _child_table(sys.argv[2] or None, sys.argv[3] == "1")
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("what", choices=("table", "profile"))
+    ap.add_argument("what", choices=("table", "profile", "first"))
     ap.add_argument("--only", default=None)
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--command", choices=sorted(COMMANDS), default="reproduce")
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--compare-with", default=None, metavar="OTHER/src")
     args = ap.parse_args()
     if args.what == "profile":
         profile()
+    elif args.what == "first":
+        first(args.command, args.runs, args.compare_with)
     else:
         table(args.only, args.quick)
 

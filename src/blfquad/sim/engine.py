@@ -1009,12 +1009,11 @@ def _uncached(roles, helpers) -> bool:
     kernel is ready (a later law, mission or study of the first run of an installation) then
     still gains a second process for those."""
     for fn, role in roles:
-        if (not _checked(fn, role) and _role_name(fn, role) is not None and fn not in _ON_DISK
-                and not _on_disk(fn)):
+        if not _checked(fn, role) and _role_name(fn, role) is not None and not _on_disk(fn):
             return True
     for fn, args in helpers:
-        if (tuple(args) not in fn.overloads and fn not in _ON_DISK
-                and _helper_name(fn, args) is not None and not _on_disk(fn)):
+        if (tuple(args) not in fn.overloads and _helper_name(fn, args) is not None
+                and not _on_disk(fn)):
             return True
     return False
 
@@ -1029,6 +1028,8 @@ def _checked(fn, role: str) -> bool:
 
 def _on_disk(fn) -> bool:
     """Whether Numba's cache holds ``fn`` (remembered once found)."""
+    if fn in _ON_DISK:
+        return True
     if is_cached(fn) is False:
         return False
     _ON_DISK.add(fn)
@@ -1199,7 +1200,8 @@ def compile_roles(own, shared, helpers=()) -> None:
     """Compile a run's role functions before its records are made, sharing the work with the
     child of :func:`compile_in_background` when one runs.
 
-    ``own`` (the law's step: the slowest, and never left to the child) compiles here first,
+    ``own`` (the law's step: the slowest, left to the child only when handed ahead,
+    :func:`~blfquad.sim.simulate.compile_ahead`) compiles here first,
     after the law's ``helpers`` from the start of their list up to the first the child (which
     starts from their end) has taken, and once the child has compiled those (until then this
     process takes the smallest shared roles rather than wait idle); then ``shared`` in its
