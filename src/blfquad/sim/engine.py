@@ -1046,14 +1046,14 @@ def _queue(roles, helpers, kernel: str | None) -> None:
              if n is not None]
     first = [n for n in (_helper_name(fn, args) for fn, args in helpers
                          if tuple(args) not in fn.overloads) if n is not None]
-    kernels = [] if kernel is None or kernel in _KERNELS_QUEUED else [_KERNEL + kernel]
+    kernels = [] if kernel is None or kernel in _KERNELS_QUEUED else [kernel]
     if not (names or first or kernels):
         return
-    if kernels:
-        _KERNELS_QUEUED.update({kernel, "loop"} if kernel == "batch" else {kernel})
+    _KERNELS_QUEUED.update(kernels + ["loop"] * ("batch" in kernels))  # batch: loop first
     try:  # one append of a few hundred bytes: the child reads whole lines only
         with open(os.path.join(_CLAIMS, _QUEUE), "a") as f:
-            f.write("".join(n + "\n" for n in [*first[::-1], *kernels, *names]))
+            f.write("".join(n + "\n" for n in [*first[::-1], *(_KERNEL + k for k in kernels),
+                                                 *names]))
     except OSError:  # the folder is gone: this process compiles them (compile_roles)
         pass
 

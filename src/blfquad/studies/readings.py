@@ -31,8 +31,10 @@ from ..config import merge
 from ..controllers import registry
 from ..controllers.robust import RobustLaw
 from ..scenarios.mission import scenario_path
-from .controllers import build_controller
+from ..sim.simulate import compile_ahead
+from .controllers import build_controller, build_controllers
 from .design import MissionDesign, design_mission, mission_disturbance
+from .flights import flight_kwargs
 from .missions import load_mission
 
 #: the readings by key, in the order they are flown
@@ -142,6 +144,9 @@ def designed(name_or_path, user: dict | None = None, controllers=None,
 def _designed(source: str, user: dict, controllers, expect: dict | None) -> Reading:
     forms = _forms()
     mission = load_mission(source, merge(forms, user))
+    # on a first run the second process compiles what the mission's flights fly (the same
+    # functions in every reading) while this one designs
+    compile_ahead([flight_kwargs(mission, c) for c in build_controllers(mission).values()])
     d = design_mission(mission, controllers,
                        disturbance=mission_disturbance(mission, **(expect or {})))
     # the forms touch only the attitude error, which the design does not set: this mission's
