@@ -1008,12 +1008,14 @@ def _uncached(roles, helpers) -> bool:
     (:func:`_role_name`) is neither compiled in this process nor in Numba's cache: a run whose
     kernel is ready (a later law, mission or study of the first run of an installation) then
     still gains a second process for those."""
+    # the remembered looks first: a warm run passes here at every prepare, and hashing a
+    # helper's argument types for its overloads costs 70 µs a run of the RSB
     for fn, role in roles:
-        if not _checked(fn, role) and _role_name(fn, role) is not None and not _on_disk(fn):
+        if not _checked(fn, role) and not _on_disk(fn) and _role_name(fn, role) is not None:
             return True
     for fn, args in helpers:
-        if (tuple(args) not in fn.overloads and _helper_name(fn, args) is not None
-                and not _on_disk(fn)):
+        if (not _on_disk(fn) and tuple(args) not in fn.overloads
+                and _helper_name(fn, args) is not None):
             return True
     return False
 
@@ -1237,26 +1239,26 @@ def compile_roles(own, shared, helpers=()) -> None:
                 return True
         return False
 
+    def await_theirs(names: list[str]) -> None:
+        """Until the child has compiled ``names``, take the smallest shared roles here rather
+        than wait idle; then wait for the rest."""
+        while not _claimed_done(names) and take_shared(smallest=True):
+            pass
+        _await_claimed(names)
+
     # not those compiled here already (by an earlier call: this process's claims leave no
     # "done" mark to wait for)
     named = [(fn, args, name) for fn, args in helpers
              if (name := _helper_name(fn, args)) is not None and tuple(args) not in fn.overloads]
     for i, (fn, args, name) in enumerate(named):
-        if not _claim(name):  # the child has this one and all after it: until it has compiled
-            # them, take shared roles here rather than wait idle, then wait for the rest
-            theirs = [h[2] for h in named[i:]]
-            while not _claimed_done(theirs) and take_shared(smallest=True):
-                pass
-            _await_claimed(theirs)
+        if not _claim(name):  # the child has this one and all after it
+            await_theirs([h[2] for h in named[i:]])
             break
         fn.compile(args)
     for fn, role in own:
         name = _role_name(fn, role)
         if not (name is None or _checked(fn, role) or name in _MINE or _claim(name)):
-            # the child took it (handed ahead of this run): small roles here meanwhile
-            while not _claimed_done([name]) and take_shared(smallest=True):
-                pass
-            _await_claimed([name])
+            await_theirs([name])  # the child took it (handed ahead of this run)
         ensure_role(fn, role)
     while take_shared():
         pass
@@ -1695,11 +1697,8 @@ def ensure_role(fn, role: str):
 
     A function that passed once is not checked again in this process (``compile`` costs tens of
     microseconds even when the signature is already compiled)."""
-    try:
-        if (fn, role) in _ROLE_CHECKED:
-            return fn
-    except TypeError:  # unhashable: checked below, every time
-        pass
+    if _checked(fn, role):
+        return fn
     sig = ROLE_SIGNATURES[role]
     name = getattr(fn, "__name__", fn)
     try:
