@@ -19,7 +19,7 @@ from blfquad.sensors.state import QuadrotorSensor
 from blfquad.sim import engine as E
 from blfquad.sim.engage import Engage
 from blfquad.sim.result import OutcomeKind
-from blfquad.sim.simulate import BLOCK_MIN_RUNS, Event, simulate, simulate_batch
+from blfquad.sim.simulate import BLOCK_MIN_RUNS, Event, block_min_runs, simulate, simulate_batch
 
 NB = L.SOA_BLOCK
 REF = CircleReference(center=(0, 0, 1.5), radius=1.0, angular_rate=0.6)
@@ -184,28 +184,33 @@ def test_blocks_split_each_lanes_steps_at_its_own_events(pelican, rng):
 
 
 def test_the_default_takes_blocks_from_block_min_runs(pelican, rng, monkeypatch):
-    """simulate_batch's default: blocks for a batch of at least BLOCK_MIN_RUNS runs of a plant
-    with block roles; one vehicle at a time otherwise (on one worker: no batch kernel, run by
-    run); blocks=True says why not."""
+    """simulate_batch's default: blocks for a batch of at least block_min_runs(workers) runs
+    of a plant with block roles (BLOCK_MIN_RUNS on one thread, one whole block per thread on
+    more); one vehicle at a time otherwise (on one worker: no batch kernel, run by run);
+    blocks=True says why not."""
     used = []
     blocks, batch = E.compiled_blocks(), E.compiled_batch()
     monkeypatch.setattr(E, "compiled_blocks", lambda: used.append("blocks") or blocks)
     monkeypatch.setattr(E, "compiled_batch", lambda: used.append("batch") or batch)
     x0 = pelican.hover_state(REF.evaluate(0.0)[:3])
     one = dict(plant=pelican, controller=GeometricController(), reference=REF, x0=x0,
-               duration=0.05)
+               duration=0.01)
     loop = E.compiled_loop()
     monkeypatch.setattr(E, "compiled_loop", lambda: used.append("loop") or loop)
-    few = BLOCK_MIN_RUNS
+    assert block_min_runs(1) == BLOCK_MIN_RUNS
+    assert block_min_runs(2) == 2 * NB and block_min_runs(3) == 3 * NB
+    monkeypatch.setattr("os.cpu_count", lambda: 2)  # the default's threads: the cores
+    assert block_min_runs() == 2 * NB
+    few = 2 * NB
     simulate_batch([one] * few)
     simulate_batch([one] * (few - 1))
-    drop = dict(one, events=[Event(0.02, lambda c: c, "nothing", kind="custom")])
+    drop = dict(one, events=[Event(0.005, lambda c: c, "nothing", kind="custom")])
     simulate_batch([drop] * few)
     simulate_batch([one] * few, blocks=False)
     assert used == ["blocks", "batch", "blocks", "batch"]
     used.clear()
-    simulate_batch([one] * few, workers=1)
-    simulate_batch([one] * (few - 1), workers=1)
+    simulate_batch([one] * BLOCK_MIN_RUNS, workers=1)
+    simulate_batch([one] * (BLOCK_MIN_RUNS - 1), workers=1)
     assert used == ["blocks", "loop"]
     for workers in (None, 1):
         with pytest.raises(ValueError, match="blocks=True.*no block roles"):
@@ -233,10 +238,11 @@ def test_a_first_batch_of_blocks_compiles_the_block_kernel_beside_it(pelican, mo
     x0 = pelican.hover_state(REF.evaluate(0.0)[:3])
     one = dict(plant=pelican, controller=GeometricController(), reference=REF, x0=x0,
                duration=0.02)
-    simulate_batch([one] * NB)
-    simulate_batch([one] * 3)
+    simulate_batch([one] * NB, workers=1)
+    simulate_batch([one] * 3, workers=1)
     simulate_batch([one] * NB, blocks=False)
-    assert told[0] is True and told[1:] == [False, False]
+    simulate_batch([one] * NB, workers=2)  # fewer than one block per thread
+    assert told[0] is True and told[1:] == [False, False, False]
     done = []
     for name in ("compiled_blocks", "compiled_loop", "compiled_batch"):
         monkeypatch.setattr(E, name, lambda name=name: done.append(name))

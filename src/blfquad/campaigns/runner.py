@@ -462,9 +462,10 @@ def warm_up(campaign: Campaign, tasks: Sequence[Task] = ()) -> None:
 
     Flies run 0 of every controller for two physics steps in this process, alone and, if one
     of ``tasks`` will fly as a block (:meth:`~.flight.Flyer.fly_chunk` flies a chunk's runs
-    together: from ``BLOCK_MIN_RUNS``), as a block too.  Workers sent the campaign afterwards
-    find every function in the on-disk cache; without this, workers flying together on a cold
-    cache compile the same functions at once and can corrupt the cache index.
+    together on one thread: from ``BLOCK_MIN_RUNS``), as a block too.  Workers sent the
+    campaign afterwards find every function in the on-disk cache; without this, workers flying
+    together on a cold cache compile the same functions at once and can corrupt the cache
+    index.
     """
     from ..sim.simulate import BLOCK_MIN_RUNS, RunSpec, flies_blocks, simulate_many
     from .flight import Flyer

@@ -1126,7 +1126,7 @@ def _fly_kernel(runs: list[Run], workers: int | None,
                              "functions, scalars or array shapes differ)")
         return None
     args, flown = stacked
-    roles = _block_roles(runs, blocks)
+    roles = _block_roles(runs, blocks, workers)
     import numba
 
     written = np.zeros(len(runs), np.int64)
@@ -1140,33 +1140,51 @@ _KERNEL_LOCK = threading.Lock()
 
 
 #: The fewest runs the default flies as a block (of ``layout.SOA_BLOCK`` lanes, the rest
-#: padding): pipe-campaign runs (RSB, events, mocap noise; ``bench/bench_campaign.py
+#: padding) on one thread: pipe-campaign runs (RSB, events, mocap noise; ``bench/bench_campaign.py
 #: --chunks``) flew 0.83x as fast as one by one in a block of 4 runs, 1.09x of 8, 1.2-1.5x
 #: from 12 on.  A speed setting read off those timings; it changes no result (bit-identical).
+#: On more threads, see :func:`block_min_runs`.
 BLOCK_MIN_RUNS = 8
 
 
-def _why_not_blocks(plant, n_runs: int, blocks: bool | None) -> str | None:
+def block_min_runs(workers: int | None = None) -> int:
+    """The fewest runs the default flies as structure-of-arrays blocks on ``workers`` threads
+    (default: the machine's cores): :data:`BLOCK_MIN_RUNS` on one, one whole block of
+    ``layout.SOA_BLOCK`` lanes per thread on more.
+
+    A block integrates all its lanes whatever its runs, and each block is one thread's work;
+    a full block flies its lanes at most about twice as fast as one vehicle at a time
+    (geometric circle 2.0x, RSB pipe runs 1.3x, two threads, ``docs/batch.md``).  With fewer
+    runs than one block per thread, blocks leave threads idle or fly mostly padding: 8 runs on
+    two threads flew 0.5-0.6x as fast as one vehicle per thread, 32 runs 0.8-1.1x.  A speed
+    setting stated from those two facts (the results are the same bit for bit)."""
+    threads = workers or os.cpu_count() or 1
+    return BLOCK_MIN_RUNS if threads == 1 else max(BLOCK_MIN_RUNS, L.SOA_BLOCK * threads)
+
+
+def _why_not_blocks(plant, n_runs: int, blocks: bool | None,
+                    workers: int | None) -> str | None:
     """Why runs of ``plant`` do not fly as structure-of-arrays blocks
-    (:func:`~blfquad.sim.engine.run_blocks`), None when they do.
+    (:func:`~blfquad.sim.engine.run_blocks`) on ``workers`` threads, None when they do.
 
     ``blocks`` None: blocks when the runs can (a plant with block roles) and are at least
-    :data:`BLOCK_MIN_RUNS` (fewer fly mostly padding); True: whenever they can; False: never."""
+    :func:`block_min_runs`; True: whenever they can; False: never."""
     if blocks is False:
         return "blocks=False"
     if plant.block_deriv is None:
         return "its plant has no block roles (Plant.block_deriv)"
-    if blocks is None and n_runs < BLOCK_MIN_RUNS:
-        return f"fewer than {BLOCK_MIN_RUNS} runs"
+    least = block_min_runs(workers)
+    if blocks is None and n_runs < least:
+        return f"fewer than {least} runs"
     return None
 
 
-def _block_roles(runs: list[Run], blocks: bool | None) -> tuple | None:
+def _block_roles(runs: list[Run], blocks: bool | None, workers: int | None) -> tuple | None:
     """The plant's block roles when the runs fly as blocks (:func:`_why_not_blocks`), None
     when one vehicle at a time (:func:`~blfquad.sim.engine.run_batch`; the results are the
     same bit for bit); ``blocks=True`` for runs that cannot: a ValueError that says why."""
     plant = runs[0].spec.plant
-    why = _why_not_blocks(plant, len(runs), blocks)
+    why = _why_not_blocks(plant, len(runs), blocks, workers)
     if why is not None:
         if blocks:
             raise ValueError(f"blocks=True: these runs cannot fly as blocks: {why}")
@@ -1175,17 +1193,18 @@ def _block_roles(runs: list[Run], blocks: bool | None) -> tuple | None:
                         post_step=E.role_address(plant.block_post_step, "post_step"))
 
 
-def _may_fly_blocks(specs: Sequence[RunSpec], blocks: bool | None) -> bool:
+def _may_fly_blocks(specs: Sequence[RunSpec], blocks: bool | None,
+                    workers: int | None) -> bool:
     """Whether :func:`_block_roles` will choose blocks for these runs, told before they are
     prepared (so that a first batch compiles the block kernel in the background)."""
-    return (_why_not_blocks(specs[0].plant, len(specs), blocks) is None
+    return (_why_not_blocks(specs[0].plant, len(specs), blocks, workers) is None
             and not callable(getattr(specs[0].controller, "python_session", None)))
 
 
 def flies_blocks(run: RunSpec | Mapping[str, Any]) -> bool:
     """Whether runs of ``run``'s set-up can fly as structure-of-arrays blocks (``blocks=True``
-    of :func:`simulate_many`; the default takes them from :data:`BLOCK_MIN_RUNS` runs)."""
-    return _may_fly_blocks([RunSpec.of(run)], True)
+    of :func:`simulate_many`; the default takes them from :func:`block_min_runs` runs)."""
+    return _may_fly_blocks([RunSpec.of(run)], True, None)
 
 
 def _run_kernel(numba, args, written, workers, block_roles=None) -> None:
@@ -1213,7 +1232,7 @@ def _kernel_takes(runs: list[Run], blocks: bool | None, workers: int | None) -> 
             raise ValueError("blocks=True: a Python-level controller cannot fly in a block")
         return False
     if (workers == 1 and not blocks
-            and _why_not_blocks(runs[0].spec.plant, len(runs), blocks) is not None):
+            and _why_not_blocks(runs[0].spec.plant, len(runs), blocks, 1) is not None):
         return False
     if not blocks and len(runs) < KERNEL_MIN_RUNS and not E.batch_kernel_ready():
         return False  # a few runs (not blocks): the thread pool, not a compile of the kernel
@@ -1265,8 +1284,9 @@ def simulate_many(runs: Sequence[RunSpec | Mapping[str, Any]], *,
         Whether runs of one set-up integrate their plant as structure-of-arrays blocks of
         ``layout.SOA_BLOCK`` vehicles (:func:`~blfquad.sim.engine.run_blocks`: SIMD across
         vehicles; the results are the same bit for bit).  Default: when they can (a plant with
-        block roles) and are at least :data:`BLOCK_MIN_RUNS`; True: whenever they can, else a
-        ValueError that says why not; False: one vehicle at a time.
+        block roles) and are at least :func:`block_min_runs` (8 on one thread, 32 per thread on
+        more); True: whenever they can, else a ValueError that says why not; False: one
+        vehicle at a time.
 
     Returns
     -------
@@ -1281,7 +1301,7 @@ def simulate_many(runs: Sequence[RunSpec | Mapping[str, Any]], *,
         _, shared, helpers = _role_functions(specs[0])
         E.compile_in_background(batch=len(specs) >= KERNEL_MIN_RUNS and workers != 1,
                                 roles=shared, helpers=helpers,
-                                blocks=_may_fly_blocks(specs, blocks))
+                                blocks=_may_fly_blocks(specs, blocks, workers))
     flown, written = _fly_all(_prepare_all(specs), workers, blocks)
     return [_finish(r, n) for r, n in zip(flown, written)]
 
@@ -1300,7 +1320,7 @@ def simulate_batch(runs: Sequence[RunSpec | Mapping[str, Any]], *,
         raise ValueError("a batch needs at least one run")
     _, shared, helpers = _role_functions(specs[0])
     E.compile_in_background(batch=len(specs) >= KERNEL_MIN_RUNS and workers != 1, roles=shared,
-                            helpers=helpers, blocks=_may_fly_blocks(specs, blocks))
+                            helpers=helpers, blocks=_may_fly_blocks(specs, blocks, workers))
     prepared = _prepare_all(specs)
     shapes = {tuple(getattr(r.buffers, k).shape for k in _REC_FIELDS) for r in prepared}
     if len(shapes) > 1:  # runs of different lengths or layouts: fly them apart and pad (copies)
