@@ -21,8 +21,12 @@ Prints, from one run of this script (process CPU time and wall time; 2 cores sha
   it is importable; otherwise how to install it, and the comparison is skipped (RotorPy's
   batched simulator: ``bench_rotorpy.py``).
 
+With ``--default-rule`` (only this): small batches on this machine's cores, blocks against one
+vehicle at a time by batch size, wall time, and which the default (``simulate.block_min_runs``)
+takes.
+
 Usage: ``python bench/bench_batch.py [--vehicles 1000] [--duration 10] [--repeats 3]
-[--no-memory]``
+[--no-memory] [--default-rule]``
 """
 
 from __future__ import annotations
@@ -81,10 +85,14 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3, help="rounds of each kernel")
     ap.add_argument("--no-memory", action="store_true",
                     help="skip the 1000 x 60 s peak-memory run")
+    ap.add_argument("--default-rule", action="store_true",
+                    help="only: small batches as blocks and one vehicle at a time, by size")
     ap.add_argument("--memory-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.memory_child:
         return _memory_child()
+    if args.default_rule:
+        return _default_rule(args.duration, max(args.repeats, 7))
     from blfquad.sim.simulate import RunSpec, _fly, prepare, simulate_batch
 
     B, D = args.vehicles, args.duration
@@ -177,6 +185,34 @@ def main() -> None:
     else:
         print("\nrotorpy and torch are installed: bench/bench_rotorpy_batch.py times RotorPy's "
               "batched simulator side by side")
+
+
+def _default_rule(duration: float, rounds: int) -> None:
+    """Batches of 8 to 128 geometric runs through ``simulate_batch`` on the machine's cores as
+    blocks and one vehicle at a time (wall time, medians of ``rounds`` interleaved calls), and
+    the kernel ``simulate.block_min_runs`` chooses for each."""
+    from blfquad.sim.simulate import block_min_runs, simulate_batch
+
+    cores = os.cpu_count() or 1
+    least = block_min_runs()
+    print(f"{duration:g} s geometric runs, control 1 kHz, on {cores} cores: wall ms, medians of "
+          f"{rounds} interleaved calls (load {os.getloadavg()[0]:.1f}); the default flies blocks "
+          f"from {least} runs")
+    for n in (8, 16, 32, 48, 64, 128):
+        runs = _runs(n, duration, None)
+        times: dict[bool, list[float]] = {True: [], False: []}
+        for blocks in times:
+            simulate_batch(runs, blocks=blocks)
+        for _ in range(rounds):
+            for blocks in times:
+                fly = lambda b=blocks, r=runs: simulate_batch(r, blocks=b)  # noqa: E731
+                times[blocks].append(_timed(fly)[2])
+        blk, veh = (float(np.median(times[b])) for b in (True, False))
+        takes = "blocks" if n >= least else "one at a time"
+        right = (n >= least) == (blk < veh)
+        print(f"  {n:4d} runs: blocks {blk * 1e3:7.1f}, one vehicle at a time {veh * 1e3:7.1f} "
+              f"= blocks {veh / blk:.2f}x as fast; the default takes {takes}"
+              f"{'' if right else ' (the slower here)'}")
 
 
 def _memory_child() -> None:
