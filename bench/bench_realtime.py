@@ -165,12 +165,16 @@ def start_times() -> None:
             floor = (cpu[0] + cpu[1]) / 2
             at_fork, cpu_at_fork = cpu[2], cpu[3]
             after = at_fork + (cpu[0] - cpu_at_fork + cpu[1]) / 2
-            verdict = ("above the 5 s target: the compiles forbid it on two cores, they must "
-                       "shrink" if floor > 5.0 else "below the 5 s target")
+            # the verdict on the tighter of the two floors: no schedule beats it
+            verdict = ("above the 5 s target: with these compiles no schedule on two cores "
+                       "meets it, they must shrink" if after > 5.0 else
+                       "below the 5 s target" + ("" if cold <= 5.0 else
+                                                 f"; the run lost {cold - after:.2f} s to its "
+                                                 f"schedule or the machine's other jobs"))
             print(f"  {'':9s}  floor on two cores: the empty-cache run's CPU (this process "
-                  f"{cpu[0]:.2f} s + the second {cpu[1]:.2f} s) / 2 = {floor:.2f} s, {verdict}; "
-                  f"counting this process's first {at_fork:.2f} s alone (before the second "
-                  f"process starts, {cpu_at_fork:.2f} s of CPU): {after:.2f} s")
+                  f"{cpu[0]:.2f} s + the second {cpu[1]:.2f} s) / 2 = {floor:.2f} s; counting "
+                  f"this process's first {at_fork:.2f} s alone (before the second process "
+                  f"starts, {cpu_at_fork:.2f} s of CPU): {after:.2f} s, {verdict}")
     floor = min(floors)
     print(f"  Numba's floor: import Numba, load one cached function and call it: {floor:.2f} s "
           f"(least of {len(floors)}, run in turn with the warm starts)")
