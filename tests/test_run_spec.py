@@ -4,6 +4,7 @@ Run."""
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ import pytest
 from blfquad.controllers.geometric import GeometricController
 from blfquad.references.quadrotor import HoverReference
 from blfquad.sim import engine as E
-from blfquad.sim.simulate import Run, RunSpec, prepare, simulate, simulate_many
+from blfquad.sim.simulate import Run, RunSpec, prepare, simulate, simulate_batch, simulate_many
 
 
 def _spec(pelican, **kw) -> RunSpec:
@@ -72,3 +73,16 @@ def test_a_run_holds_the_engine_records_by_name_and_no_loose_dict(pelican):
     assert run.plant.x0.flags.writeable and run.plant.x0 is not run.spec.x0
     with pytest.raises(dataclasses.FrozenInstanceError):
         run.buffers = None  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("workers", [0, -1, 2.5, True, "2"])
+def test_a_bad_thread_count_is_refused_naming_workers(pelican, workers):
+    """simulate_many and simulate_batch refuse a thread count that is not a whole number >= 1,
+    before flying, in a message that names ``workers`` and the value."""
+    ref = HoverReference((0, 0, 1))
+    one = dict(plant=pelican, controller=GeometricController(), reference=ref,
+               x0=pelican.hover_state((0.05, 0, 1)), duration=0.01)
+    for fly in (simulate_many, simulate_batch):
+        with pytest.raises(ValueError, match=f"workers must be .* got {re.escape(repr(workers))}"):
+            fly([one] * 2, workers=workers)
+    assert len(simulate_many([one] * 2, workers=np.int64(1))) == 2  # NumPy's integers are whole

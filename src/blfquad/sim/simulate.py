@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 import os
 import threading
 import time
@@ -1279,7 +1280,8 @@ def simulate_many(runs: Sequence[RunSpec | Mapping[str, Any]], *,
         ``controller``, ``reference``, ``x0``, ``duration`` and any options).  Runs may differ
         in anything, including their controllers' error layouts.
     workers : int, optional
-        Threads (the engine releases the GIL); default: the machine's cores.
+        Threads (the engine releases the GIL), a whole number >= 1; default: the machine's
+        cores.
     blocks : bool, optional
         Whether runs of one set-up integrate their plant as structure-of-arrays blocks of
         ``layout.SOA_BLOCK`` vehicles (:func:`~blfquad.sim.engine.run_blocks`: SIMD across
@@ -1296,6 +1298,7 @@ def simulate_many(runs: Sequence[RunSpec | Mapping[str, Any]], *,
         ``prange`` over runs, or ``run_blocks``, over blocks); their recordings are views of one
         stacked array per field.
     """
+    _check_workers(workers)
     specs = [RunSpec.of(r) for r in runs]
     if specs:
         _, shared, helpers = _role_functions(specs[0])
@@ -1304,6 +1307,16 @@ def simulate_many(runs: Sequence[RunSpec | Mapping[str, Any]], *,
                                 blocks=_may_fly_blocks(specs, blocks, workers))
     flown, written = _fly_all(_prepare_all(specs), workers, blocks)
     return [_finish(r, n) for r, n in zip(flown, written)]
+
+
+def _check_workers(workers) -> None:
+    """``ValueError`` naming ``workers`` unless it is None or a whole number of threads >= 1
+    (the thread pool would refuse a negative one in its own words, and take 2.5 or 0)."""
+    if workers is None:
+        return
+    if isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or workers < 1:
+        raise ValueError(f"workers must be a whole number of threads >= 1 (or None: the "
+                         f"machine's cores), got {workers!r}")
 
 
 def simulate_batch(runs: Sequence[RunSpec | Mapping[str, Any]], *,
@@ -1315,6 +1328,7 @@ def simulate_batch(runs: Sequence[RunSpec | Mapping[str, Any]], *,
     stored once: the engine writes into the batch's arrays and each run's :class:`SimResult`
     (``BatchResult.runs``) holds views of its rows; rows after a run's end are NaN.
     """
+    _check_workers(workers)
     specs = [RunSpec.of(r) for r in runs]
     if not specs:
         raise ValueError("a batch needs at least one run")
