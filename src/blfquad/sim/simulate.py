@@ -1233,7 +1233,7 @@ def _kernel_takes(runs: list[Run], blocks: bool | None, workers: int | None) -> 
             raise ValueError("blocks=True: a Python-level controller cannot fly in a block")
         return False
     if (workers == 1 and not blocks
-            and _why_not_blocks(runs[0].spec.plant, len(runs), blocks, 1) is not None):
+            and _why_not_blocks(runs[0].spec.plant, len(runs), blocks, workers) is not None):
         return False
     if not blocks and len(runs) < KERNEL_MIN_RUNS and not E.batch_kernel_ready():
         return False  # a few runs (not blocks): the thread pool, not a compile of the kernel
