@@ -83,7 +83,7 @@ def _child_table(only: str | None, quick: bool) -> None:
     import blfquad.studies  # noqa: F401  (the import a first command pays)
     from blfquad.progress import CompileWatch, load_profile, machine_factor, planned
     from blfquad.thesis.cli import study_kinds, warm_up
-    from blfquad.thesis.reproduce import parse_only, reproduce
+    from blfquad.thesis.reproduction import parse_only, reproduce
 
     t_import = time.perf_counter() - t0
     studies = parse_only(only)

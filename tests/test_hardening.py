@@ -334,7 +334,7 @@ def test_write_failure_is_exit_1_one_line_keeping_the_chunks(capsys, monkeypatch
 def test_ctrl_c_anywhere_in_main_is_exit_130_one_line(capsys, monkeypatch):
     from blfquad import cli
 
-    def interrupted():
+    def interrupted(only=None):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(cli, "build_parser", interrupted)
@@ -363,7 +363,7 @@ def test_ctrl_c_that_a_library_wraps_in_its_own_error_is_still_exit_130(capsys, 
 
     from blfquad import cli
 
-    def wrapped():
+    def wrapped(only=None):
         try:
             os.kill(os.getpid(), signal.SIGINT)
             for _ in range(10**6):  # the handler runs between two of these bytecodes
@@ -375,7 +375,7 @@ def test_ctrl_c_that_a_library_wraps_in_its_own_error_is_still_exit_130(capsys, 
     code, err = _cli(capsys, "list")
     assert code == 130 and err.strip().splitlines() == ["interrupted (Ctrl-C)"], err
 
-    def fails():
+    def fails(only=None):
         raise RuntimeError("a real error")
 
     monkeypatch.setattr(cli, "build_parser", fails)

@@ -183,7 +183,7 @@ def test_a_coarse_map_flies_resumes_and_reloads(tmp_path):
 
 @pytest.mark.slow  # seconds each; CI runs it (-m slow)
 def test_reproduce_map_writes_the_table_and_the_figures_into_the_report(tmp_path):
-    from blfquad.thesis.reproduce import reproduce
+    from blfquad.thesis.reproduction import reproduce
 
     spec = G.MapSpec(runs=2, horizon={"pipe": 0.3}, missions=("pipe",), chunk_size=2,
                      levels={"robust.eps_p": (0.1, 1.0), "rates.control": (100.0, 500.0)})

@@ -46,7 +46,7 @@ def test_a_log_gets_plain_lines_a_terminal_gets_tqdm():
 
 def test_reproduce_and_campaign_progress_in_a_log_hold_no_carriage_return(monkeypatch):
     from blfquad.campaigns import runner
-    from blfquad.thesis.reproduce import _Progress
+    from blfquad.thesis.reproduction import _Progress
 
     err = io.StringIO()
     monkeypatch.setattr("sys.stderr", err)

@@ -16,7 +16,7 @@ from browser import needs_chromium, run_chromium, selfcheck
 
 from blfquad.thesis import claims as C
 from blfquad.thesis.cli import add_reproduce, main
-from blfquad.thesis.reproduce import parse_only, reproduce
+from blfquad.thesis.reproduction import parse_only, reproduce
 
 ONLY = "manipulator-sym,pipe"
 
@@ -166,7 +166,7 @@ def test_chapter2_studies_made_beside_are_the_ones_made_here(tmp_path, monkeypat
 
     from blfquad import background
 
-    R = importlib.import_module("blfquad.thesis.reproduce")  # the package exports its function
+    R = importlib.import_module("blfquad.thesis.reproduction")
 
     def not_here(*args):
         raise AssertionError("the manipulator study was flown in this process")
@@ -177,7 +177,7 @@ def test_chapter2_studies_made_beside_are_the_ones_made_here(tmp_path, monkeypat
         out = tmp_path / str(there)
         beside = background.Beside(enabled=there)
         if there:  # started and idle: the study is sent at once, never taken back
-            beside.submit(background.import_modules, "blfquad.thesis.reproduce")()
+            beside.submit(background.import_modules, "blfquad.thesis.reproduction")()
         seen: list[str] = []
         with monkeypatch.context() as m:
             if there:  # the second process imports its own, unpatched

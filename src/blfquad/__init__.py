@@ -39,7 +39,7 @@ _API = {
                     "SimResult"),
     ".sim.simulate": ("Event", "Limits", "simulate", "simulate_batch", "simulate_many"),
     ".report.html": ("build_html", "write_report"),
-    ".thesis.reproduce": ("reproduce",),
+    ".thesis.reproduction": ("reproduce",),
 }
 _WHERE = {name: module for module, names in _API.items() for name in names}
 

@@ -1,7 +1,7 @@
 """Work beside the main process on an idle core: the cores this process may use, whether one is
 idle, and :class:`Beside`, pure calls computed in a second process (the engine's first compile,
 :func:`blfquad.sim.engine.compile_in_background`; the designed readings and missions' figures
-of ``blfquad reproduce``, :func:`blfquad.thesis.reproduce.reproduce`).
+of ``blfquad reproduce``, :func:`blfquad.thesis.reproduction.reproduce`).
 
 Drawing a mission's figures in forked children while the next mission flies was measured and
 left out: ``blfquad reproduce`` took 14.0-14.7 s with it against 12.9 s without, the main

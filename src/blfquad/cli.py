@@ -442,8 +442,13 @@ def _reading_options(p) -> None:
                    "merged over the reading, before --set (repeatable)")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser (``blfquad --help``)."""
+def build_parser(only: str | None = "*") -> argparse.ArgumentParser:
+    """The argument parser (``blfquad --help``).
+
+    ``only``: build the options of that command alone, and of none for None; every command is
+    listed with its one-line help either way.  ``main`` builds only the command it runs, so a
+    command (and ``--help``) imports what its own options name (the controllers, the campaigns,
+    the thesis's studies) and not the others'.  Default every command's."""
     p = _Parser(prog="blfquad", description="Barrier-Lyapunov-function controllers: fly the "
                 "thesis's studies and write tables and figures.",
                 formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -452,11 +457,44 @@ def build_parser() -> argparse.ArgumentParser:
 
     p.add_argument("--version", action="version", version=f"blfquad {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    run = sub.add_parser("run", help="fly a study; print its table; write PNG, CSV and JSON",
-                         description="Fly a study, print its table and write figures (PNG) and "
-                         "tables (CSV, JSON) into --out.\n\nstudies:\n" + "\n".join(
-                             f"  {k:18s} {v.help}" for k, v in STUDIES.items()),
-                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    for name, (help_line, fill) in _commands().items():
+        parser = sub.add_parser(name, help=help_line)
+        if fill is not None and only in ("*", name):
+            fill(parser)
+    return p
+
+
+def _commands() -> dict[str, tuple[str, Callable[[argparse.ArgumentParser], None] | None]]:
+    """Each command: its one-line help and what adds its options (in ``--help``'s order)."""
+    from .campaigns.cli import REPLAY_HELP, SWEEP_HELP, fill_replay, fill_sweep
+    from .thesis.cli import REPRODUCE_HELP, fill_reproduce
+
+    return {
+        "run": ("fly a study; print its table; write PNG, CSV and JSON", _fill_run),
+        "list": ("list the studies", None),
+        "feasibility": ("pre-flight check of a mission against the rotor limits: margins and "
+                        "each bound's feasible fraction (no flight)", _fill_feasibility),
+        "design": ("the designed reading's gains of a mission and their margins, chosen before "
+                   "any flight; --write saves them as overrides", _fill_design),
+        "crazyflie-app": ("write a mission's robust law as a Crazyflie out-of-tree controller "
+                          "app (docs/crazyflie.md)", _fill_crazyflie_app),
+        "sweep": (SWEEP_HELP, fill_sweep),
+        "replay": (REPLAY_HELP, fill_replay),
+        "reproduce": (REPRODUCE_HELP, fill_reproduce),
+    }
+
+
+def _command_word(argv: Sequence[str]) -> str | None:
+    """The command ``argv`` names (its first word that is not an option: ``blfquad``'s own
+    options take no value), None if none or not a command."""
+    word = next((a for a in argv if not a.startswith("-")), None)
+    return word if word in _commands() else None
+
+
+def _fill_run(run: argparse.ArgumentParser) -> None:
+    run.description = ("Fly a study, print its table and write figures (PNG) and tables (CSV, "
+                       "JSON) into --out.\n\nstudies:\n" + "\n".join(
+                           f"  {k:18s} {v.help}" for k, v in STUDIES.items()))
     run.add_argument("study", metavar="STUDY",
                      help="one of: " + ", ".join(sorted(STUDIES)) + ", or a scenario .toml file")
     run.add_argument("--out", default=None,
@@ -480,16 +518,16 @@ def build_parser() -> argparse.ArgumentParser:
                      f"around the reference, obstacles, payload events) as an animation: .gif, "
                      f"or .mp4 with ffmpeg on PATH; at most {MAX_FRAMES} frames at {FPS} per "
                      f"second")
-    sub.add_parser("list", help="list the studies")
-    feas = sub.add_parser("feasibility", help="pre-flight check of a mission against the rotor "
-                          "limits: margins and each bound's feasible fraction (no flight)",
-                          description="Evaluate each controller's law along the mission's "
-                          "reference and at its error bounds, map the demand to rotor speeds and "
-                          "print the margins and the share of each bound usable before the "
-                          "rotors saturate, the start transient under the vehicle's allocation "
-                          "and the loop-gain margin (blfquad.analysis.feasibility says what it "
-                          "covers). With --campaign, each run of a campaign is checked (no "
-                          "flight) and --results compares the flags with its flights.")
+
+
+def _fill_feasibility(feas: argparse.ArgumentParser) -> None:
+    feas.description = ("Evaluate each controller's law along the mission's reference and at its "
+                        "error bounds, map the demand to rotor speeds and print the margins and "
+                        "the share of each bound usable before the rotors saturate, the start "
+                        "transient under the vehicle's allocation and the loop-gain margin "
+                        "(blfquad.analysis.feasibility says what it covers). With --campaign, "
+                        "each run of a campaign is checked (no flight) and --results compares "
+                        "the flags with its flights.")
     feas.add_argument("study", metavar="MISSION", help="pipe, ring, tray or a scenario .toml file "
                       "(with --campaign: a packaged campaign or a campaign .toml)")
     feas.add_argument("--campaign", action="store_true",
@@ -510,14 +548,15 @@ def build_parser() -> argparse.ArgumentParser:
                       help="reference samples per second, Hz (default 2)")
     feas.add_argument("--json", default=None, metavar="PATH", help="also write the reports here")
     feas.set_defaults(func=_run_feasibility)
-    des = sub.add_parser("design", help="the designed reading's gains of a mission and their "
-                         "margins, chosen before any flight; --write saves them as overrides",
-                         description="Choose the robust laws' boundary layers (and the nominal "
-                         "model and attitude error) of a mission from what is known before "
-                         "flying: the vehicle, its mass range over the payload phases, the "
-                         "control and sensor rates, the latency, the bounds and the disturbance "
-                         "bounds, by the discrete-time loop model and the margin of "
-                         "docs/design.md. Nothing is flown.")
+
+
+def _fill_design(des: argparse.ArgumentParser) -> None:
+    des.description = ("Choose the robust laws' boundary layers (and the nominal model and "
+                       "attitude error) of a mission from what is known before flying: the "
+                       "vehicle, its mass range over the payload phases, the control and sensor "
+                       "rates, the latency, the bounds and the disturbance bounds, by the "
+                       "discrete-time loop model and the margin of docs/design.md. Nothing is "
+                       "flown.")
     des.add_argument("study", metavar="MISSION", help="pipe, ring, tray or a scenario .toml file")
     des.add_argument("--controllers", default=None,
                      help="comma-separated controllers to design (default the mission's list)")
@@ -529,14 +568,15 @@ def build_parser() -> argparse.ArgumentParser:
                      help="write the designed values as an overrides file (TOML) that run, "
                      "sweep and reproduce take with --overrides")
     des.set_defaults(func=_run_design)
-    app = sub.add_parser("crazyflie-app", help="write a mission's robust law as a Crazyflie "
-                         "out-of-tree controller app (docs/crazyflie.md)",
-                         description="Write the folder of a Crazyflie firmware out-of-tree "
-                         "controller app flying a mission's robust BLF law in C (float32) with "
-                         "the gains of the reading: copy it into a firmware checkout, build and "
-                         "flash it (its README.md). --check first builds the app against a "
-                         "firmware tree's headers and flies the mission through the app's "
-                         "controllerOutOfTree beside the C law.")
+
+
+def _fill_crazyflie_app(app: argparse.ArgumentParser) -> None:
+    app.description = ("Write the folder of a Crazyflie firmware out-of-tree controller app "
+                       "flying a mission's robust BLF law in C (float32) with the gains of the "
+                       "reading: copy it into a firmware checkout, build and flash it (its "
+                       "README.md). --check first builds the app against a firmware tree's "
+                       "headers and flies the mission through the app's controllerOutOfTree "
+                       "beside the C law.")
     app.add_argument("out", metavar="FOLDER", help="the app folder to write (new or empty, or "
                      "an app written before)")
     app.add_argument("--mission", dest="study", default="crazyflie",
@@ -551,12 +591,6 @@ def build_parser() -> argparse.ArgumentParser:
     app.add_argument("--firmware", default=None, metavar="PATH",
                      help="the firmware tree for --check (default $CRAZYFLIE_FIRMWARE)")
     app.set_defaults(func=_run_crazyflie_app)
-    from .campaigns.cli import add_commands
-    from .thesis.cli import add_reproduce
-
-    add_commands(sub, _Parser)  # sweep, replay
-    add_reproduce(sub, _Parser)  # reproduce
-    return p
 
 
 EXIT_INTERRUPTED = 130
@@ -670,10 +704,12 @@ def _main(argv: Sequence[str] | None = None) -> int:
 
 
 def _command(argv: list[str], beside) -> int:
-    from .adapters.crazyflie_firmware import register_if_configured
+    command = _command_word(argv)
+    if command not in (None, "list"):  # (its module imports every law: not for --help)
+        from .adapters.crazyflie_firmware import register_if_configured
 
-    register_if_configured()  # cf-pid, ... with a firmware tree (docs/crazyflie.md)
-    parser = build_parser()
+        register_if_configured()  # cf-pid, ... with a firmware tree (docs/crazyflie.md)
+    parser = build_parser(command)
     try:
         args = parser.parse_args(argv)
     except BadInput as err:

@@ -379,16 +379,26 @@ def _positive_seconds(text: str) -> float:
     return v
 
 
+#: The commands' one-line help, listed by ``blfquad --help`` without building their options.
+SWEEP_HELP = ("Monte Carlo campaign: rates of bound violations, collisions and missed drops per "
+              "controller")
+REPLAY_HELP = "fly one run of a campaign again (by its seed) and draw it"
+
+
 def add_commands(subparsers, parser_class=argparse.ArgumentParser) -> None:
     """Register ``sweep`` and ``replay`` on ``subparsers`` (each with a ``func`` default)."""
+    raw = argparse.RawDescriptionHelpFormatter  # (the main CLI's parsers wrap it to the width)
+    fill_sweep(subparsers.add_parser("sweep", help=SWEEP_HELP, formatter_class=raw))
+    fill_replay(subparsers.add_parser("replay", help=REPLAY_HELP, formatter_class=raw))
+
+
+def fill_sweep(sw: argparse.ArgumentParser) -> None:
+    """The options of ``sweep`` on its parser ``sw`` (``func=run_sweep``)."""
     from .parameters import parameter_help
     from .spec import packaged_campaigns
 
-    fmt = argparse.RawDescriptionHelpFormatter
-    sw = subparsers.add_parser(
-        "sweep", help="Monte Carlo campaign: rates of bound violations, collisions and missed "
-        "drops per controller", formatter_class=fmt,
-        description="Fly a Monte Carlo campaign: a packaged campaign ("
+    sw.description = (
+        "Fly a Monte Carlo campaign: a packaged campaign ("
         + ", ".join(packaged_campaigns()) + "), a campaign "
         ".toml file, or a scenario to sweep with --vary. Every sampled run is flown by every "
         "controller, on every local core or on a Dask cluster (--scheduler); one Parquet row per "
@@ -396,8 +406,8 @@ def add_commands(subparsers, parser_class=argparse.ArgumentParser) -> None:
         "intervals, the worst cases (with the seed to replay) and figures."
         "\n\nvaried parameters (--vary NAME=DIST, DIST "
         "one of 0.5, uniform:LOW,HIGH, loguniform:LOW,HIGH, normal:MEAN,STD[,LOW,HIGH], "
-        "choice:A,B,...):\n" + parameter_help(),
-        epilog="exit codes: 0 success, 1 failure while running, 2 bad input, 130 interrupted")
+        "choice:A,B,...):\n" + parameter_help())
+    sw.epilog = "exit codes: 0 success, 1 failure while running, 2 bad input, 130 interrupted"
     sw.add_argument("campaign", metavar="CAMPAIGN",
                     help="packaged campaign (e.g. pipe, ring, tray), campaign .toml, or a "
                     "scenario to sweep")
@@ -436,11 +446,11 @@ def add_commands(subparsers, parser_class=argparse.ArgumentParser) -> None:
                     help="write the table and the summary only, no PNG figures")
     sw.set_defaults(func=run_sweep)
 
-    rp = subparsers.add_parser(
-        "replay", help="fly one run of a campaign again (by its seed) and draw it",
-        formatter_class=fmt,
-        description="Fly one run of a campaign again from its seed, print its inputs and "
-        "outcome, check them against the campaign's row and write error figures.")
+
+def fill_replay(rp: argparse.ArgumentParser) -> None:
+    """The options of ``replay`` on its parser ``rp`` (``func=run_replay``)."""
+    rp.description = ("Fly one run of a campaign again from its seed, print its inputs and "
+                      "outcome, check them against the campaign's row and write error figures.")
     rp.add_argument("source", metavar="SOURCE",
                     help="a campaign results folder (preferred), or a campaign name / .toml")
     rp.add_argument("--seed", type=int, help="the run's seed (from the table or the summary)")

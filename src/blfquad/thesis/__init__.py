@@ -2,7 +2,8 @@
 :mod:`blfquad.studies.readings`), its claims and their rules, its maps and chapter studies, flown
 and decided here and handed to :mod:`blfquad.report` to render.
 
-:func:`reproduce` (``blfquad reproduce``) flies the studies and writes the results folder;
+:func:`reproduce` (``blfquad reproduce``; in :mod:`~blfquad.thesis.reproduction`) flies the
+studies and writes the results folder;
 :mod:`~blfquad.thesis.claims` states the thesis's claims with verdicts from a run;
 :mod:`~blfquad.thesis.map_chapter3` and :mod:`~blfquad.thesis.map_chapter4` are the two
 reproducibility maps (campaigns over the generic :mod:`blfquad.campaigns`);
@@ -11,8 +12,25 @@ reproducibility maps (campaigns over the generic :mod:`blfquad.campaigns`);
 This package sits above ``campaigns``, ``studies`` and ``report`` and below ``cli``.
 """
 
-from .claims import manipulator_claims, mission_claims
-from .reproduce import QUICK_DURATIONS, STUDY_ORDER, reproduce
+# Imported on first use (PEP 562), as the top-level package's API: the command line reads
+# ``thesis.cli`` to list ``reproduce`` beside the other commands without importing the studies,
+# the report and SciPy that the reproduction needs.
+_WHERE = {"manipulator_claims": ".claims", "mission_claims": ".claims",
+          "QUICK_DURATIONS": ".reproduction", "STUDY_ORDER": ".reproduction",
+          "reproduce": ".reproduction"}
 
-__all__ = ["QUICK_DURATIONS", "STUDY_ORDER", "manipulator_claims", "mission_claims",
-           "reproduce"]
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(_WHERE[name], __name__), name)
+    globals()[name] = value  # once
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_WHERE))

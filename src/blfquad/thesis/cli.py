@@ -1,6 +1,7 @@
 """``blfquad reproduce``: every study of the thesis, end to end, into one results folder.
 
-Registered on the main parser by :func:`add_reproduce`; ``args.func(args)`` returns the exit code
+Registered on the main parser by :func:`add_reproduce` (or its options by :func:`fill_reproduce`
+on a parser the main CLI made); ``args.func(args)`` returns the exit code
 (0 success, 2 bad input, 1 failure while running).
 """
 
@@ -12,25 +13,35 @@ import sys
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
 
+#: The command's one-line help, listed by ``blfquad --help`` without building its options.
+REPRODUCE_HELP = ("run every study of the thesis; write logs, figures, tables and a "
+                  "self-contained report.html")
+
+
 def add_reproduce(subparsers, parser_class=None) -> argparse.ArgumentParser:
     """Register ``reproduce`` on ``subparsers`` (from ``add_subparsers``); returns its parser.
 
-    The parser sets ``func=run_reproduce`` (``args.func(args) -> exit code``).
+    The parser sets ``func=run_reproduce`` (``args.func(args) -> exit code``).  ``parser_class``
+    is accepted for symmetry with the main CLI; the subparsers action made by
+    ``add_subparsers(parser_class=...)`` already builds parsers of that class.
     """
-    from .reproduce import QUICK_DURATIONS, STUDY_ORDER
+    p = subparsers.add_parser("reproduce", help=REPRODUCE_HELP,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    fill_reproduce(p)
+    return p
 
-    # ``parser_class`` is accepted for symmetry with the main CLI; the subparsers action made
-    # by ``add_subparsers(parser_class=...)`` already builds parsers of that class.
-    p = subparsers.add_parser(
-        "reproduce", help="run every study of the thesis; write logs, figures, tables and a "
-        "self-contained report.html",
-        description="Run the thesis's studies on the embedded defaults (manipulator symmetric and "
+
+def fill_reproduce(p: argparse.ArgumentParser) -> None:
+    """The options of ``reproduce`` on its parser ``p`` (``func=run_reproduce``)."""
+    from .reproduction import QUICK_DURATIONS, STUDY_ORDER
+
+    p.description = (
+        "Run the thesis's studies on the embedded defaults (manipulator symmetric and "
         "asymmetric, pipe, ring, tray; every controller of each study) and write one results "
         "folder: tables (CSV/JSON), figures (PNG), the claims checked on our run and a "
-        "self-contained report.html that opens offline.",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="--quick horizons: " + ", ".join(f"{k} {v:g} s" for k, v in
-                                                 QUICK_DURATIONS.items()))
+        "self-contained report.html that opens offline.")
+    p.epilog = "--quick horizons: " + ", ".join(f"{k} {v:g} s" for k, v in
+                                                QUICK_DURATIONS.items())
     p.add_argument("--only", default=None, metavar="STUDIES",
                    help="comma-separated studies (default all: " + ",".join(STUDY_ORDER) + ")")
     p.add_argument("--out", default="results/reproduce",
@@ -90,7 +101,6 @@ def add_reproduce(subparsers, parser_class=None) -> argparse.ArgumentParser:
                    "local processes")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run_reproduce)
-    return p
 
 
 def run_reproduce(args) -> int:
@@ -98,7 +108,7 @@ def run_reproduce(args) -> int:
     from ..atomic import check_results_folder, results_folder
     from ..config import user_overrides
     from ..report.terminal import study_text, terminal_summary
-    from .reproduce import parse_only, reproduce
+    from .reproduction import parse_only, reproduce
 
     try:
         overrides = user_overrides(args.overrides, args.set)
