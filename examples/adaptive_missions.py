@@ -2,6 +2,7 @@
 
     PYTHONPATH=src python3 examples/adaptive_missions.py --scenario pipe --reading thesis
     PYTHONPATH=src python3 examples/adaptive_missions.py --scenario ring --reading best
+    PYTHONPATH=src python3 examples/adaptive_missions.py --scenario pipe --reading designed
     PYTHONPATH=src python3 examples/adaptive_missions.py --scenario tray --family fsblf
 
 Flies, in one batch through the compiled engine (as ``blfquad run`` does, without figures):
@@ -12,8 +13,12 @@ Flies, in one batch through the compiled engine (as ``blfquad run`` does, withou
 * ``rsb-adaptive, bounds unknown`` — the same with ``E_p = E_q = disturbance_p =
   disturbance_q = 0``: the printed part of ρ is zero and the whole switching gain is adapted.
 
-``--reading thesis`` is the mission as packaged (m̄ = 2 kg, ε_p = 0.1 m/s), ``best`` the
-best-chance reading of :mod:`blfquad.studies.readings`.  Each row: outcome, flown span, the
+``--reading thesis`` is the mission as packaged (m̄ = 2 kg, ε_p = 0.1 m/s), ``designed`` the
+design rule's reading (:func:`blfquad.studies.readings.reading`, docs/design.md), and ``best``
+the former "best chance" configuration that docs/adaptive.md's tables were measured with: the
+Assumption-2 nominal model (:func:`blfquad.studies.design.assumption2_nominal`) and
+ε_p = 0.5 m/s for every robust law, a value read off flights (tuning; the ``future_*``
+campaigns keep it the same way).  Each row: outcome, flown span, the
 largest |e|/k and its axis, the range of ρ_p (m/s²) and ρ_q (rad/s²) flown, the largest K̂_0
 of each loop; ``--set gains.rsb-adaptive.adapt_rate_p=[40,0,0]`` style overrides apply to the
 adaptive rows (both), any other ``--set`` to the mission (every row).  ``--family fsblf`` flies
@@ -28,11 +33,24 @@ import argparse
 import numpy as np
 
 from blfquad.config import merge, parse_assignments
+from blfquad.controllers import registry
+from blfquad.controllers.robust import RobustLaw
 from blfquad.sim.simulate import simulate_many
 from blfquad.studies import build_controller, flight_kwargs, load_mission, measure_flight
-from blfquad.studies.readings import readings
+from blfquad.studies.design import assumption2_nominal
+from blfquad.studies.readings import READINGS, reading
 
 UNKNOWN = dict(E_p=0.0, E_q=0.0, disturbance_p=0.0, disturbance_q=0.0)
+BEST_EPS_P = 0.5  # m/s: the former best-chance reading's boundary layer (read off flights)
+
+
+def best_overrides(scenario: str) -> dict:
+    """The former best-chance configuration of ``scenario`` (module docstring): tuning, kept to
+    reproduce docs/adaptive.md's tables."""
+    mass, inertia = assumption2_nominal(load_mission(scenario))
+    robust = [n for n, c in registry.QUADROTOR_CONTROLLERS.items() if issubclass(c, RobustLaw)]
+    return {"nominal": {"mass": mass, "inertia": list(inertia)},
+            "gains": {n: {"eps_p": BEST_EPS_P} for n in robust}}
 
 
 def cases(family: str, extra: dict) -> list[tuple[str, str, dict]]:
@@ -44,13 +62,12 @@ def cases(family: str, extra: dict) -> list[tuple[str, str, dict]]:
             (f"{ad}, bounds unknown", ad, {**UNKNOWN, **extra})]
 
 
-def table(scenario: str, reading: str, sets: list[str], family: str = "rsb",
+def table(scenario: str, key: str, sets: list[str], family: str = "rsb",
           workers: int = 2) -> list[dict]:
     user = parse_assignments(sets) if sets else {}
     extra = dict(user.get("gains", {}).get(f"{family}-adaptive", {}))
-    base = load_mission(scenario)
-    chosen = {r.key: r for r in readings(base, {})}[reading]
-    mission = load_mission(scenario, merge(chosen.overrides, user))
+    chosen = best_overrides(scenario) if key == "best" else reading(scenario, key).overrides
+    mission = load_mission(scenario, merge(chosen, user))
     built = [(label, name, build_controller(mission, name, merge(
         mission.spec.gains.get(name, {}), ov) if ov else None)) for label, name, ov in
         cases(family, extra)]
@@ -73,7 +90,7 @@ def table(scenario: str, reading: str, sets: list[str], family: str = "rsb",
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="pipe")
-    ap.add_argument("--reading", choices=("thesis", "best"), default="thesis")
+    ap.add_argument("--reading", choices=(*READINGS, "best"), default="thesis")
     ap.add_argument("--family", choices=("rsb", "fsblf"), default="rsb",
                     help="rsb (chapter 3) or fsblf (chapter 4, the tray)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")

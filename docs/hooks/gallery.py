@@ -32,15 +32,15 @@ EXAMPLES = ROOT / "examples"
 EXECUTED = {
     "first_flight.py": ["--duration", "6", "--out", "figures"],
     "gym_blf_vs_random.py": ["--vehicles", "4", "--duration", "2"],
+    "adaptive_missions.py": ["--scenario", "pipe", "--reading", "thesis"],
+    "allocation_start_offsets.py": [],
+    "funnel_demo.py": [],
 }
 #: why the other scripts are not run at build time
 NOT_RUN = {
-    "adaptive_missions.py": "flies whole chapter-3 missions (minutes per reading)",
-    "allocation_start_offsets.py": "nine flights of the pipe's first 2 s; run it yourself",
     "ch3_sensitivity.py": "flies grids of whole missions (tens of minutes)",
     "comparison_rate_probe.py": "about 2 minutes of campaign flights on one core",
     "crazyflie_firmware_step_times.py": "needs the Crazyflie firmware tree (CRAZYFLIE_FIRMWARE)",
-    "funnel_demo.py": "flies the whole pipe mission several times (minutes)",
     "inner_loop_study.py": "flies whole pipe and tray missions (minutes)",
     "rotorpy_fly_blf.py": "needs the rotorpy extra (pip install 'blfquad[rotorpy]')",
     "thrust_limit_feasibility.py": "reads the results of a thrust-limit campaign "

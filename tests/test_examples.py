@@ -1,0 +1,71 @@
+"""The examples run to their end and print what their docstrings and docs say.
+
+An example is the first code a newcomer copies; these run each one that finishes in seconds as
+a user would (a fresh interpreter, its own working folder), on short horizons where it takes
+one. ``adaptive_missions.py`` had gone stale (it called a reading API that no longer exists)
+without any test noticing. The others are long or need what a test machine may lack: why each
+is not run is in ``docs/hooks/gallery.py`` (``NOT_RUN``), whose build runs these too (but the
+RotorPy one). Run them with ``pytest -m slow tests/test_examples.py``.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+pytestmark = pytest.mark.slow  # about 30 s of fresh interpreters: CI's slow run
+
+
+def run_example(name: str, *args: str, cwd: Path) -> str:
+    """Run ``examples/name`` with ``args`` in ``cwd``; its standard output (fails on exit != 0)."""
+    proc = subprocess.run([sys.executable, str(EXAMPLES / name), *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, f"{name} {' '.join(args)}:\n{proc.stderr[-3000:]}"
+    return proc.stdout
+
+
+def test_first_flight_writes_its_figures(tmp_path):
+    out = run_example("first_flight.py", "--duration", "1", "--out", "figs", cwd=tmp_path)
+    assert "rsb" in out and "smc" in out
+    for png in ("position_errors.png", "attitude_errors.png", "path3d.png"):
+        assert (tmp_path / "figs" / png).stat().st_size > 0
+
+
+def test_adaptive_missions_reproduces_the_thesis_rows_of_docs_adaptive(tmp_path):
+    out = run_example("adaptive_missions.py", "--scenario", "pipe", "--reading", "thesis",
+                      cwd=tmp_path)
+    rows = {line.split("|")[1].strip(): line.split("|")[2:5] for line in out.splitlines()
+            if line.startswith("| ") and "---" not in line and "controller" not in line}
+    # docs/adaptive.md, "Measured on the missions", pipe, thesis reading
+    assert [c.strip() for c in rows["rsb"]] == ["bound violated", "0.072 of 64", "1.006 (theta)"]
+    assert rows["blf-nominal (rho = 0)"][0].strip() == "completed"
+    assert len(rows) == 4
+
+
+def test_adaptive_missions_takes_every_reading(tmp_path):
+    for key in ("designed", "best"):
+        out = run_example("adaptive_missions.py", "--scenario", "pipe", "--reading", key,
+                          cwd=tmp_path)
+        assert out.startswith(f"pipe, {key} reading")
+        assert sum(line.startswith("| rsb") for line in out.splitlines()) == 3
+
+
+def test_gym_example_compares_the_law_with_random_actions(tmp_path):
+    out = run_example("gym_blf_vs_random.py", "--vehicles", "2", "--duration", "1", cwd=tmp_path)
+    assert "blf-nominal" in out and "random" in out
+
+
+@pytest.mark.parametrize(("name", "says"), [("funnel_demo.py", "rsb-funnel completed"),
+                                            ("allocation_start_offsets.py", "attitude-priority")])
+def test_example_without_options_runs(tmp_path, name, says):
+    assert says in run_example(name, cwd=tmp_path)
+
+
+def test_rotorpy_example_flies_in_rotorpy(tmp_path):
+    pytest.importorskip("rotorpy")
+    out = run_example("rotorpy_fly_blf.py", "--duration", "1", cwd=tmp_path)
+    assert "RMS position error" in out
