@@ -26,7 +26,7 @@ from scipy.optimize import brentq
 
 from blfquad import RSBController, simulate_many
 from blfquad import layout as L
-from blfquad.controllers.robust import robust_step
+from blfquad.controllers.robust import ROBUST_MEMORY, RobustGains, robust_step
 from blfquad.models.quadrotor import (
     QuadrotorPlant,
     load_vehicle,
@@ -34,20 +34,20 @@ from blfquad.models.quadrotor import (
     quadrotor_post_step,
 )
 from blfquad.models.rotors import allocate, pack_allocation
-from blfquad.scenarios.mission import load_scenario
+from blfquad.studies import build_controller, flight_kwargs, load_mission
 
 AXES = ("x", "y", "z", "phi", "theta", "psi")
+_M_INIT, _M_T, _M_F, _M_U = ROBUST_MEMORY.offsets("init", "t", "filter", "filter_in")
+assert _M_U == _M_F + 4  # the filter's states and inputs are one slice (HoverLoop)
+THESIS = RobustGains.thesis_chapter3()
 
 
 def fly(scenario, cases, workers=2):
     """``cases``: (label, scenario overrides); returns rows (label, outcome, end, max |e|/k)."""
     runs = []
     for _, ov in cases:
-        m = load_scenario(scenario, ov)
-        c = m.controller("rsb")
-        runs.append(dict(plant=m.plant, controller=c, reference=m.reference, x0=m.x0(),
-                         duration=m.spec.duration, events=m.events, world=m.world,
-                         bounds=m.bounds_for(c), sensor=m.sensor(), seed=0, **m.rates()))
+        m = load_mission(scenario, ov)
+        runs.append(flight_kwargs(m, build_controller(m, "rsb")))
     rows = []
     for (label, _), res in zip(cases, simulate_many(runs, workers=workers)):
         pr = np.asarray(res.peak_ratio)
@@ -76,7 +76,7 @@ def table(args):
                  ("E_p = 0.1", R(E_p=0.1)), ("E_p = 0.9", R(E_p=0.9)),
                  ("eps_p = 0.3", R(eps_p=0.3)), ("eps_p = 1.0", R(eps_p=1.0)),
                  ("lambda2_p = 3", R(lambda2_p=[3, 3, 3])),
-                 ("J_bar = true inertia", R(inertia=[0.01, 0.01, 0.02])),
+                 ("J_bar = true inertia", R(inertia=list(load_vehicle("pelican").inertia))),
                  ("J_bar x 2", R(inertia=[0.04, 0.04, 0.08])),
                  ("filter_frequency = 20", R(filter_frequency=20.0)),
                  ("filter_frequency = 100", R(filter_frequency=100.0)),
@@ -127,12 +127,15 @@ class HoverLoop:
                         np.zeros(6)]
 
     def _cmd(self, x, filt=None):
-        mem = np.zeros(8)
+        """The law's command at ``x`` one control period after the filter state ``filt`` (its
+        four states and two held inputs); returns (u, memory after the step)."""
+        mem = np.zeros(ROBUST_MEMORY.n)
         if filt is not None:
-            mem[:2], mem[2:] = (1.0, 1.0 - self.T), filt
+            mem[_M_INIT], mem[_M_T] = 1.0, 1.0 - self.T
+            mem[_M_F:_M_F + 6] = filt  # "filter" (4) then "filter_in" (2), adjacent
         u, e = np.empty(4), np.empty(6)
         robust_step(1.0, np.ascontiguousarray(x[:13]), self.r, self.cp, mem, u, e)
-        return u, mem
+        return u, mem[_M_F:_M_F + 6]
 
     def step(self, X):
         x = X[:17].copy()
@@ -147,7 +150,7 @@ class HoverLoop:
             quadrotor_deriv(0.0, x + self.h * k[2], w, self.pp, k[3])
             x = x + self.h / 6 * (k[0] + 2 * k[1] + 2 * k[2] + k[3])
             quadrotor_post_step(x, self.pp)
-        return np.r_[x, mem[2:]]
+        return np.r_[x, mem]
 
     def oscillatory_mode(self):
         """(growth rate 1/s, frequency Hz) of the least damped mode above 1 Hz."""
@@ -174,13 +177,14 @@ def linear(args):
     print("| gains | tau [ms] | eps_p,crit [m/s] | G_crit [1/s] | mode at eps_p = 0.1 |")
     print("|---|---|---|---|---|")
     variants = [{}, {"attitude_error_half": True}, {"rho_form": "lumped"},
-                {"lambda2_p": (3.0,) * 3}, {"inertia": (0.01, 0.01, 0.02)}]
+                {"lambda2_p": (3.0,) * 3}, {"inertia": tuple(load_vehicle("pelican").inertia)}]
     for extra in variants:
         for tau in (0.001, 0.0125, 0.02, 0.025):
-            # the printed attitude error (no ½) unless the variant says otherwise: the tables of
-            # docs/chapter3_findings.md compare the ½ with it (RobustGains() defaults to the ½)
-            gains = {"attitude_error_half": False, "mass": args.mass, **extra}
-            make = lambda e: HoverLoop(RSBController(eps_p=e, **gains), tau)  # noqa
+            # the printed values (RobustGains.thesis_chapter3: J̄ = diag(0.02, 0.02, 0.04), the
+            # attitude error without ½; RobustGains() are the flying defaults, another J̄ and the
+            # ½), m̄ = --mass, then the variant
+            gains = {"mass": args.mass, **extra}
+            make = lambda e: HoverLoop(RSBController(THESIS, eps_p=e, **gains), tau)  # noqa
             s01, f01 = make(0.1).oscillatory_mode()
             lo, hi = 0.02, 5.0
             while hi / lo > 1.005:  # bisection on the sign of the growth rate

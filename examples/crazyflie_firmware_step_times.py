@@ -5,8 +5,8 @@ on the Crazyflie with the firmware's Lee controller at its 1 kHz main loop, reco
 control step's measurement and reference, and times each firmware controller on that sequence
 with :func:`blfquad.controllers.base.step_times_us` (the adapter's whole step: filling the
 firmware's structs, the firmware's controller, its power distribution, battery compensation and
-cap, the rotor speeds), beside blfquad's compiled geometric law for scale.  Then splits one
-adapter step into its parts.
+cap, the rotor thrusts and the command), beside blfquad's compiled geometric law for scale.
+Then splits one adapter step into its parts.
 
 Usage: ``CRAZYFLIE_FIRMWARE=PATH python examples/crazyflie_firmware_step_times.py``
 (needs ``pip install 'blfquad[crazyflie]'``; the first run builds the bindings, ~30 s).
@@ -57,7 +57,7 @@ def main() -> None:
             t1 = time.perf_counter_ns()
             s.run_controller(k)
             t2 = time.perf_counter_ns()
-            s.rotor_speeds(s.motors())
+            s.rotor_thrusts(s.motors())  # the motor path, as the session's own step
             parts += (t1 - t0, t2 - t1, time.perf_counter_ns() - t2)
         print(f"  cf-{kind:12s}", " / ".join(f"{p:.1f}" for p in parts / len(t) / 1e3))
 
