@@ -69,3 +69,30 @@ def test_rotorpy_example_flies_in_rotorpy(tmp_path):
     pytest.importorskip("rotorpy")
     out = run_example("rotorpy_fly_blf.py", "--duration", "1", cwd=tmp_path)
     assert "RMS position error" in out
+
+
+def test_hover_linearisation_gives_the_critical_gain_of_docs_chapter3_findings(tmp_path):
+    out = run_example("ch3_sensitivity.py", "linear", cwd=tmp_path)
+    rows = [[c.strip() for c in line.split("|")[1:-1]] for line in out.splitlines()]
+    thesis = {r[1]: float(r[3]) for r in rows if r[0] == "thesis values"}
+    # docs/chapter3_findings.md, "Hover linearisation": G_crit (1/s) by motor time constant
+    assert thesis == {"1": 83.7, "12.5": 47.9, "20": 33.4, "25": 26.3}
+
+
+def test_inner_loop_study_flies_both_inner_loops(tmp_path):
+    out = run_example("inner_loop_study.py", "pipe", cwd=tmp_path)
+    assert "| printed | completed" in out and "| consistent | completed" in out
+
+
+def test_comparison_rate_probe_counts_its_runs(tmp_path):
+    out = run_example("comparison_rate_probe.py", "--runs", "2", cwd=tmp_path)
+    assert "completed" in out and "/2" in out
+
+
+def test_crazyflie_example_times_the_firmware_controllers(tmp_path):
+    import os
+
+    if not os.environ.get("CRAZYFLIE_FIRMWARE"):
+        pytest.skip("CRAZYFLIE_FIRMWARE is not set: no firmware tree to build the bindings from")
+    out = run_example("crazyflie_firmware_step_times.py", cwd=tmp_path)
+    assert "cf-lee" in out and "motor path" in out
