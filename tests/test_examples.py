@@ -1,15 +1,16 @@
 """The examples run to their end and print what their docstrings and docs say.
 
-An example is the first code a newcomer copies; these run each one that finishes in seconds as
-a user would (a fresh interpreter, its own working folder), on short horizons where it takes
-one. ``adaptive_missions.py`` had gone stale (it called a reading API that no longer exists)
-without any test noticing. The others are long or need what a test machine may lack: why each
-is not run is in ``docs/hooks/gallery.py`` (``NOT_RUN``), whose build runs these too (but the
-RotorPy one). Run them with ``pytest -m slow tests/test_examples.py``.
+An example is the first code a newcomer copies; these run every one as a user would (a fresh
+interpreter, its own working folder), on short horizons or few runs where it takes them.
+Three had gone stale without any test noticing (``adaptive_missions.py``, ``ch3_sensitivity.py``
+and ``crazyflie_firmware_step_times.py`` called APIs that no longer exist). The documentation's
+gallery runs the quick ones too (``docs/hooks/gallery.py``). Run them with
+``pytest -m slow tests/test_examples.py``.
 """
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -21,8 +22,12 @@ pytestmark = pytest.mark.slow  # about 30 s of fresh interpreters: CI's slow run
 
 
 def run_example(name: str, *args: str, cwd: Path) -> str:
-    """Run ``examples/name`` with ``args`` in ``cwd``; its standard output (fails on exit != 0)."""
-    proc = subprocess.run([sys.executable, str(EXAMPLES / name), *args], cwd=cwd,
+    """Run ``examples/name`` with ``args`` in ``cwd``; its standard output (fails on exit != 0).
+
+    It keeps results as a first run would, in an empty folder of its own (the suite's
+    ``BLFQUAD_RESULT_CACHE=0`` made the rate probe design one mission 30 times: 50 s, not 10)."""
+    env = dict(os.environ, BLFQUAD_RESULT_CACHE=str(cwd / "kept"))
+    proc = subprocess.run([sys.executable, str(EXAMPLES / name), *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, f"{name} {' '.join(args)}:\n{proc.stderr[-3000:]}"
     return proc.stdout
@@ -90,9 +95,17 @@ def test_comparison_rate_probe_counts_its_runs(tmp_path):
 
 
 def test_crazyflie_example_times_the_firmware_controllers(tmp_path):
-    import os
-
     if not os.environ.get("CRAZYFLIE_FIRMWARE"):
         pytest.skip("CRAZYFLIE_FIRMWARE is not set: no firmware tree to build the bindings from")
     out = run_example("crazyflie_firmware_step_times.py", cwd=tmp_path)
     assert "cf-lee" in out and "motor path" in out
+
+
+def test_thrust_limit_example_reads_a_thrust_limit_campaign(tmp_path):
+    sweep = subprocess.run([sys.executable, "-m", "blfquad", "sweep", "thrust_limit", "--runs",
+                            "4", "--duration", "3", "--out", "tl", "--no-progress"], cwd=tmp_path,
+                           env=dict(os.environ, BLFQUAD_RESULT_CACHE=str(tmp_path / "kept")),
+                           capture_output=True, text=True, timeout=600)
+    assert sweep.returncode == 0, sweep.stderr[-3000:]
+    out = run_example("thrust_limit_feasibility.py", "tl", cwd=tmp_path)
+    assert "check feasible" in out and "rsb" in out

@@ -35,13 +35,13 @@ EXECUTED = {
     "adaptive_missions.py": ["--scenario", "pipe", "--reading", "thesis"],
     "allocation_start_offsets.py": [],
     "funnel_demo.py": [],
+    "ch3_sensitivity.py": ["table", "--mass", "1.33"],
+    "inner_loop_study.py": [],
 }
 #: why the other scripts are not run at build time
 NOT_RUN = {
-    "ch3_sensitivity.py": "flies grids of whole missions (tens of minutes)",
     "comparison_rate_probe.py": "about 2 minutes of campaign flights on one core",
     "crazyflie_firmware_step_times.py": "needs the Crazyflie firmware tree (CRAZYFLIE_FIRMWARE)",
-    "inner_loop_study.py": "flies whole pipe and tray missions (minutes)",
     "rotorpy_fly_blf.py": "needs the rotorpy extra (pip install 'blfquad[rotorpy]')",
     "thrust_limit_feasibility.py": "reads the results of a thrust-limit campaign "
                                    "(blfquad sweep thrust_limit)",
