@@ -1,0 +1,79 @@
+"""Every ``blfquad`` command the README and the docs show is one the command line accepts.
+
+The commands are read from fenced code blocks and inline code spans of ``README.md`` and
+``docs/**/*.md`` and parsed by :func:`blfquad.cli.build_parser` (nothing is run), so a renamed
+option or command that a page still shows fails here.  Not checked: a span that only names a
+command or an option in prose (no argument after the command, or ending with an option),
+templates (``MISSION``, ``DIR``, ``...``, ``[...]``, ``<...>``) and Python's ``from blfquad
+import``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+
+from blfquad.cli import BadInput, build_parser
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+_TEMPLATE = re.compile(r"\.\.\.|[\[<]|\b[A-Z][A-Z_]{2,}\b(?!=)")
+
+
+def shown_commands(text: str) -> list[str]:
+    """The ``blfquad ...`` command lines of a Markdown page (module docstring)."""
+    found = []
+    for block in re.findall(r"```[a-z]*\n(.*?)```", text, re.S):
+        for line in block.splitlines():
+            m = re.match(r"(?:.*&&\s*|\s*\$?\s*)(?:[A-Z_]+=\S+ )*(blfquad [^#|;&]*)", line)
+            if m:
+                found.append(m.group(1).strip())
+    for span in re.findall(r"`(blfquad [^`]+)`", text):
+        words = span.split()
+        if len(words) > 2 and not words[-1].startswith("-"):
+            found.append(span.strip())
+    return [c for c in found if not c.startswith("blfquad import") and not _TEMPLATE.search(c)]
+
+
+def _cases():
+    seen: dict[str, str] = {}
+    for page in PAGES:
+        for cmd in shown_commands(page.read_text(encoding="utf-8")):
+            seen.setdefault(cmd, str(page.relative_to(ROOT)))
+    return sorted((page, cmd) for cmd, page in seen.items())
+
+
+CASES = _cases()
+
+
+def test_the_pages_show_commands():
+    # the extraction itself: the README's set-up command (after `&&`) and a sweep are found, a
+    # span naming an option in prose is not
+    commands = {cmd for _, cmd in CASES}
+    assert "blfquad reproduce" in commands
+    assert any(c.startswith("blfquad sweep pipe --runs") for c in commands)
+    assert "blfquad run --set" not in commands
+    assert len(CASES) > 40
+
+
+@pytest.mark.parametrize(("page", "command"), CASES)
+def test_a_shown_command_parses(page, command):
+    err = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            build_parser().parse_args(shlex.split(command)[1:])
+    except SystemExit as stop:
+        assert not stop.code, f"{page}: `{command}`: {err.getvalue().strip()}"
+    except BadInput as bad:
+        pytest.fail(f"{page}: `{command}`: {bad}")
+
+
+def test_a_wrong_option_is_caught():
+    (bad,) = shown_commands("```bash\nblfquad run pipe --no-such-option 3\n```\n")
+    with pytest.raises((SystemExit, BadInput)), contextlib.redirect_stderr(io.StringIO()):
+        build_parser().parse_args(shlex.split(bad)[1:])
