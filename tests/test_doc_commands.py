@@ -1,4 +1,6 @@
-"""Every ``blfquad`` command the README and the docs show is one the command line accepts.
+"""Every ``blfquad`` command the README and the docs show is one the command line accepts, and
+every dotted name they cite (``sim.engine.run_loop``, ``blfquad.studies.readings.reading``)
+exists.
 
 The commands are read from fenced code blocks and inline code spans of ``README.md`` and
 ``docs/**/*.md`` and parsed by :func:`blfquad.cli.build_parser` (nothing is run), so a renamed
@@ -11,6 +13,7 @@ import``.
 from __future__ import annotations
 
 import contextlib
+import importlib
 import io
 import re
 import shlex
@@ -77,3 +80,43 @@ def test_a_wrong_option_is_caught():
     (bad,) = shown_commands("```bash\nblfquad run pipe --no-such-option 3\n```\n")
     with pytest.raises((SystemExit, BadInput)), contextlib.redirect_stderr(io.StringIO()):
         build_parser().parse_args(shlex.split(bad)[1:])
+
+
+_PACKAGES = "|".join(sorted(p.stem if p.is_file() else p.name
+                            for p in (ROOT / "src" / "blfquad").iterdir()
+                            if (p.suffix == ".py" or (p / "__init__.py").exists())
+                            and not p.name.startswith("__")))
+_CITED = re.compile(rf"`((?:blfquad\.)?(?:{_PACKAGES})(?:\.[A-Za-z_]\w*)+)")
+
+
+def _resolves(dotted: str) -> bool:
+    parts = (dotted if dotted.startswith("blfquad.") else "blfquad." + dotted).split(".")
+    for i in range(len(parts), 1, -1):  # the longest importable module, then attributes
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        for name in parts[i:]:
+            if not hasattr(obj, name):
+                return False
+            obj = getattr(obj, name)
+        return True
+    return False
+
+
+CITED = sorted({(m, str(page.relative_to(ROOT))) for page in PAGES
+                for m in _CITED.findall(page.read_text(encoding="utf-8"))
+                if not m.endswith((".py", ".toml", ".json", ".md"))})
+
+
+def test_the_pages_cite_names():
+    assert len(CITED) > 100 and ("sim.engine.run_loop", "docs/compile_time.md") in CITED
+
+
+@pytest.mark.parametrize(("name", "page"), CITED)
+def test_a_cited_name_exists(name, page):
+    assert _resolves(name), f"{page} cites `{name}`, which blfquad does not have"
+
+
+def test_a_gone_name_is_caught():
+    assert not _resolves("studies.readings.best_chance")  # gone since the design rule
