@@ -1,6 +1,7 @@
 """Every ``blfquad`` command the README and the docs show is one the command line accepts, and
 every dotted name they cite (``sim.engine.run_loop``, ``blfquad.studies.readings.reading``)
-exists.
+exists, as does every fully named cross-reference of the package's docstrings
+(``:func:`~blfquad.sim.simulate.simulate_many```).
 
 The commands are read from fenced code blocks and inline code spans of ``README.md`` and
 ``docs/**/*.md`` and parsed by :func:`blfquad.cli.build_parser` (nothing is run), so a renamed
@@ -91,7 +92,7 @@ _CITED = re.compile(rf"`((?:blfquad\.)?(?:{_PACKAGES})(?:\.[A-Za-z_]\w*)+)")
 
 def _resolves(dotted: str) -> bool:
     parts = (dotted if dotted.startswith("blfquad.") else "blfquad." + dotted).split(".")
-    for i in range(len(parts), 1, -1):  # the longest importable module, then attributes
+    for i in range(len(parts), 0, -1):  # the longest importable module, then attributes
         try:
             obj = importlib.import_module(".".join(parts[:i]))
         except ImportError:
@@ -120,3 +121,14 @@ def test_a_cited_name_exists(name, page):
 
 def test_a_gone_name_is_caught():
     assert not _resolves("studies.readings.best_chance")  # gone since the design rule
+
+
+DOCSTRING_REFS = sorted({(m, str(f.relative_to(ROOT)))
+                         for f in (ROOT / "src" / "blfquad").rglob("*.py")
+                         for m in re.findall(r":(?:func|class|data|meth|attr|mod|obj|exc):`~?"
+                                             r"(blfquad\.[\w.]+)`", f.read_text("utf-8"))})
+
+
+@pytest.mark.parametrize(("name", "source"), DOCSTRING_REFS)
+def test_a_docstring_reference_exists(name, source):
+    assert _resolves(name), f"{source} refers to `{name}`, which blfquad does not have"

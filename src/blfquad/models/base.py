@@ -14,7 +14,7 @@ class Plant(ABC):
     A plant supplies two compiled functions with the engine's signatures
     (``deriv(t, x, u_in, pp, out)`` and ``post_step(x, pp)``) and packs its configuration into
     the flat float64 parameter vector those functions read.  The configuration object is
-    immutable; events build modified copies of it (see :class:`blfquad.sim.Event`).
+    immutable; events build modified copies of it (see :class:`blfquad.sim.simulate.Event`).
 
     Attributes
     ----------

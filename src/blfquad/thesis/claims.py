@@ -244,7 +244,7 @@ def _left(run) -> bool:
 
 
 def manipulator_claims(study, gains=None) -> list[Verdict]:
-    """Claims of chapter 2 for a :class:`~blfquad.scenarios.manipulator.StudyResult`.
+    """Claims of chapter 2 for a :class:`~blfquad.studies.manipulator.StudyResult`.
 
     The thesis prints no horizon for these simulations, so the study's own horizon is the one a
     run must cover.
