@@ -4,20 +4,23 @@ An example is the first code a newcomer copies; these run every one as a user wo
 interpreter, its own working folder), on short horizons or few runs where it takes them.
 Three had gone stale without any test noticing (``adaptive_missions.py``, ``ch3_sensitivity.py``
 and ``crazyflie_firmware_step_times.py`` called APIs that no longer exist). The documentation's
-gallery runs the quick ones too (``docs/hooks/gallery.py``). Run them with
-``pytest -m slow tests/test_examples.py``.
+gallery runs the quick ones too (``docs/hooks/gallery.py``). The standalone Python blocks of
+the README and the docs run here as scripts too (``docs/architecture.md``'s lacked its
+``njit`` import). Run them with ``pytest -m slow tests/test_examples.py``.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
 pytestmark = pytest.mark.slow  # about 30 s of fresh interpreters: CI's slow run
 
 
@@ -109,3 +112,24 @@ def test_thrust_limit_example_reads_a_thrust_limit_campaign(tmp_path):
     assert sweep.returncode == 0, sweep.stderr[-3000:]
     out = run_example("thrust_limit_feasibility.py", "tl", cwd=tmp_path)
     assert "check feasible" in out and "rsb" in out
+
+
+#: the pages whose ```python blocks each run alone (docs/controllers.md's build on each other:
+#: tests/test_controller_template.py runs them as one)
+SNIPPET_PAGES = ("README.md", "docs/getting_started.md", "docs/architecture.md", "docs/rotorpy.md")
+SNIPPETS = [(page, i) for page in SNIPPET_PAGES
+            for i, _ in enumerate(re.findall(r"```python\n(.*?)```",
+                                             (ROOT / page).read_text("utf-8"), re.S))]
+
+
+@pytest.mark.parametrize(("page", "index"), SNIPPETS)
+def test_a_python_snippet_of_the_docs_runs(tmp_path, page, index):
+    code = re.findall(r"```python\n(.*?)```", (ROOT / page).read_text("utf-8"), re.S)[index]
+    if "rotorpy" in code:
+        pytest.importorskip("rotorpy")
+    script = tmp_path / "snippet.py"
+    script.write_text(code, encoding="utf-8")
+    proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=600,
+                          env=dict(os.environ, BLFQUAD_RESULT_CACHE=str(tmp_path / "kept")))
+    assert proc.returncode == 0, f"{page}, python block {index + 1}:\n{proc.stderr[-3000:]}"
