@@ -378,9 +378,9 @@ class Flyer:
         """Fly ``runs`` (run indices) with ``controller``; one row each, as an Arrow table.
 
         The runs fly together, one batch-kernel call where they can
-        (:func:`~blfquad.sim.simulate.simulate_many` on one thread: structure-of-arrays blocks), with
-        the rows :meth:`fly` gives each one alone, bit for bit; if that call raises, each run
-        is flown alone, so that only a failing run's row says so."""
+        (:func:`~blfquad.sim.simulate.simulate_many` on one thread: structure-of-arrays
+        blocks), with the rows :meth:`fly` gives each one alone, bit for bit; if that call
+        raises, each run is flown alone, so that only a failing run's row says so."""
         set_up = [self._set_up(r, self.campaign.seed_of(r), controller) for r in runs]
         specs = [f[2] for _, f in set_up if f is not None]
         together: Iterator[SimResult | None]
