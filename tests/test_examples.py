@@ -83,8 +83,11 @@ def test_hover_linearisation_gives_the_critical_gain_of_docs_chapter3_findings(t
     out = run_example("ch3_sensitivity.py", "linear", cwd=tmp_path)
     rows = [[c.strip() for c in line.split("|")[1:-1]] for line in out.splitlines()]
     thesis = {r[1]: float(r[3]) for r in rows if r[0] == "thesis values"}
-    # docs/chapter3_findings.md, "Hover linearisation": G_crit (1/s) by motor time constant
-    assert thesis == {"1": 83.7, "12.5": 47.9, "20": 33.4, "25": 26.3}
+    # docs/chapter3_findings.md, "Hover linearisation": G_crit (1/s) by motor time constant,
+    # to the bisection's 0.5 % step (another processor's eigenvalues may move it by one step)
+    assert thesis.keys() == {"1", "12.5", "20", "25"}
+    assert [thesis[k] for k in ("1", "12.5", "20", "25")] == pytest.approx(
+        [83.7, 47.9, 33.4, 26.3], rel=0.011)
 
 
 def test_inner_loop_study_flies_both_inner_loops(tmp_path):
