@@ -21,7 +21,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
-pytestmark = pytest.mark.slow  # about 30 s of fresh interpreters: CI's slow run
+pytestmark = pytest.mark.slow  # about two minutes of fresh interpreters: CI's slow run
 
 
 def run_example(name: str, *args: str, cwd: Path) -> str:
