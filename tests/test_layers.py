@@ -12,7 +12,7 @@ ROOT = Path(blfquad.__file__).parent
 
 #: Layers, lowest first; a module may import from its own layer or below.
 LAYERS = [
-    {"layout", "constants", "rotations", "config", "atomic", "_cache", "background",
+    {"layout", "constants", "rotations", "config", "atomic", "_cache", "_lazy", "background",
      "progress"},
     {"models", "references", "sensors", "estimation", "sim"},
     {"controllers"},

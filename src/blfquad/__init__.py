@@ -10,6 +10,7 @@ the thesis's reproduction in :mod:`blfquad.thesis` (``reproduce``) and its rende
 """
 
 from ._cache import configure as _configure_cache
+from ._lazy import lazy_exports
 
 _configure_cache()  # before any compiled module: Numba reads its cache folder once
 
@@ -42,20 +43,7 @@ _API = {
     ".thesis.reproduction": ("reproduce",),
 }
 _WHERE = {name: module for module, names in _API.items() for name in names}
-
-
-def __getattr__(name: str):
-    if name not in _WHERE:
-        raise AttributeError(f"module 'blfquad' has no attribute {name!r}")
-    import importlib
-
-    value = getattr(importlib.import_module(_WHERE[name], __name__), name)
-    globals()[name] = value  # once
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_WHERE))
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE)
 
 
 __version__ = "0.2.0"

@@ -12,6 +12,8 @@ reproducibility maps (campaigns over the generic :mod:`blfquad.campaigns`);
 This package sits above ``campaigns``, ``studies`` and ``report`` and below ``cli``.
 """
 
+from .._lazy import lazy_exports
+
 # Imported on first use (PEP 562), as the top-level package's API: the command line reads
 # ``thesis.cli`` to list ``reproduce`` beside the other commands without importing the studies,
 # the report and SciPy that the reproduction needs.
@@ -20,17 +22,4 @@ _WHERE = {"manipulator_claims": ".claims", "mission_claims": ".claims",
           "reproduce": ".reproduction"}
 
 __all__ = sorted(_WHERE)
-
-
-def __getattr__(name: str):
-    if name not in _WHERE:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    import importlib
-
-    value = getattr(importlib.import_module(_WHERE[name], __name__), name)
-    globals()[name] = value  # once
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_WHERE))
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE)
