@@ -1301,12 +1301,19 @@ def simulate_many(runs: Sequence[RunSpec | Mapping[str, Any]], *,
     _check_workers(workers)
     specs = [RunSpec.of(r) for r in runs]
     if specs:
-        _, shared, helpers = _role_functions(specs[0])
-        E.compile_in_background(batch=len(specs) >= KERNEL_MIN_RUNS and workers != 1,
-                                roles=shared, helpers=helpers,
-                                blocks=_may_fly_blocks(specs, blocks, workers))
+        _compile_beside(specs, workers, blocks)
     flown, written = _fly_all(_prepare_all(specs), workers, blocks)
     return [_finish(r, n) for r, n in zip(flown, written)]
+
+
+def _compile_beside(specs: Sequence[RunSpec], workers: int | None,
+                    blocks: bool | None) -> None:
+    """Start compiling in the background what a batch of ``specs`` of one set-up flies (its
+    kernel: the parallel one, blocks or neither, and the first run's roles and helpers), as
+    :func:`~blfquad.sim.engine.compile_in_background` decides."""
+    _, shared, helpers = _role_functions(specs[0])
+    E.compile_in_background(batch=len(specs) >= KERNEL_MIN_RUNS and workers != 1, roles=shared,
+                            helpers=helpers, blocks=_may_fly_blocks(specs, blocks, workers))
 
 
 def _check_workers(workers) -> None:
@@ -1332,9 +1339,7 @@ def simulate_batch(runs: Sequence[RunSpec | Mapping[str, Any]], *,
     specs = [RunSpec.of(r) for r in runs]
     if not specs:
         raise ValueError("a batch needs at least one run")
-    _, shared, helpers = _role_functions(specs[0])
-    E.compile_in_background(batch=len(specs) >= KERNEL_MIN_RUNS and workers != 1, roles=shared,
-                            helpers=helpers, blocks=_may_fly_blocks(specs, blocks, workers))
+    _compile_beside(specs, workers, blocks)
     prepared = _prepare_all(specs)
     shapes = {tuple(getattr(r.buffers, k).shape for k in _REC_FIELDS) for r in prepared}
     if len(shapes) > 1:  # runs of different lengths or layouts: fly them apart and pad (copies)
