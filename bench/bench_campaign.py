@@ -233,19 +233,34 @@ def engine_per_step(engine, flyer, setups, controller: str) -> float:
     return clock.per_step
 
 
-def worker_import_floor(src: Path, workers: int, n: int = 3) -> float:
-    """Wall time (s, best of ``n``) of a fresh interpreter importing what a campaign worker
-    imports before its first flight (``campaigns.flight.Flyer``), in the environment a worker
-    of ``workers`` gets (its BLAS pools sized, ``background.child_environment``): the least
-    time before any worker can fly, whatever the command does."""
-    from blfquad.background import child_environment
+#: ``ready_floor``: a fresh interpreter's least work before the first flight of the command's
+#: campaign can begin, whoever flies it: the imports, loading and designing the mission, and
+#: loading the compiled flight from Numba's cache (``warm_up``: run 0 for two steps, as a block
+#: too where a chunk will fly as one)
+READY = """
+import sys
+from blfquad.campaigns.runner import balance_tasks, plan_tasks, warm_up
+from blfquad.campaigns.spec import load_campaign
+runs, ctrl, workers, duration = int(sys.argv[1]), sys.argv[2], int(sys.argv[3]), sys.argv[4]
+overrides = {} if duration == "None" else {"duration": float(duration)}
+c = load_campaign("pipe", changes={"runs": runs, "controllers": [ctrl]}, overrides=overrides)
+warm_up(c, balance_tasks(plan_tasks(c, set()), workers))
+"""
 
-    env = dict(child_environment(workers), PYTHONPATH=str(src))
+
+def ready_floor(src: Path, args, n: int = 3) -> float:
+    """Wall time (s, best of ``n``) of a fresh interpreter doing :data:`READY` with the
+    command's campaign, its BLAS pools sized as the command sizes them (one thread): the least
+    time before any flight of the command can begin on this machine, whatever starts the
+    workers and whenever (each worker needs the imports and the compiled code too, and a
+    flight needs the design)."""
+    env = dict(os.environ, PYTHONPATH=str(src))
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
     best = float("inf")
     for _ in range(n):
         t = time.perf_counter()
-        subprocess.run([sys.executable, "-c", "from blfquad.campaigns.flight import Flyer"],
-                       env=env, check=True)
+        subprocess.run([sys.executable, "-c", READY, str(args.runs), args.controller,
+                        str(args.workers), str(args.duration)], env=env, check=True)
         best = min(best, time.perf_counter() - t)
     return best
 
@@ -321,11 +336,18 @@ def command_section(args, engine, flyer, setups) -> None:
             why += (f"; the flying itself reaches only {steady / ideal * 100:.0f} % (its own "
                     f"start-up: workers' missions, warm-up, cache; the per-flight work outside "
                     f"the engine; the cores' time other jobs took)")
-        floor = worker_import_floor(ours, args.workers)
-        why += (f"; a worker cannot fly before it has imported what flying needs (NumPy, Numba, "
-                f"SciPy, the package: {floor:.2f} s in a fresh interpreter here, best of 3), "
-                + ("so on this machine no command flying this few steps can reach 50 %"
-                   if floor >= budget else f"{floor / budget * 100:.0f} % of that budget"))
+        floor = ready_floor(ours, args)
+        flying = best["steps"] / ideal  # the flights at 2 x the engine's rate, nothing else
+        why += (f"; no flight can begin before a fresh interpreter has imported what flying "
+                f"needs, loaded and designed the mission and loaded the compiled flight "
+                f"({floor:.2f} s here, best of 3), and the flights take {flying:.2f} s at "
+                f"{args.workers} x the engine's rate: "
+                + (f"{floor + flying:.2f} s, so on this machine no command flying this few "
+                   f"steps can reach 50 % (it can from about "
+                   f"{floor / (best['steps'] / args.runs / ideal):,.0f} such runs, where the "
+                   f"flying takes as long as that start)"
+                   if floor + flying > budget else
+                   f"{(floor + flying) / budget * 100:.0f} % of that budget"))
         share = best["cpu"] / (args.workers * best["wall"])
         if share < 0.9:
             why += (f"; and the command got {share * 100:.0f} % of the {args.workers} cores' "

@@ -13,13 +13,16 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import pytest
 from test_campaigns import assert_tables_identical, write_campaign
 
+from blfquad.background import fork_safe
 from blfquad.campaigns.runner import (
+    LOCK,
     CampaignError,
     InProcessExecutor,
     LocalExecutor,
@@ -28,6 +31,7 @@ from blfquad.campaigns.runner import (
     plan_tasks,
     run_campaign,
     start_workers,
+    stop_workers,
 )
 from blfquad.campaigns.spec import Campaign, load_campaign
 
@@ -91,6 +95,51 @@ def test_warm_workers_fly_every_campaign_of_the_process_and_give_the_same_rows(
     # back to the first campaign: its mission is still built in the workers; same rows
     again = run_campaign(small, tmp_path / "again", executor=LocalExecutor(2), progress=False)
     assert_tables_identical(again.table, in_process[small.spec.seed])
+
+
+def _is_spawned(pid: int) -> bool:
+    """Whether worker ``pid`` is a fresh interpreter (``multiprocessing``'s spawn runs
+    ``spawn_main``); a fork keeps this process's command line."""
+    return b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()
+
+
+def test_no_fork_while_another_thread_runs():
+    release = threading.Event()
+    other = threading.Thread(target=release.wait)
+    other.start()
+    try:
+        assert not fork_safe()  # a lock the thread holds would stay locked in the child
+    finally:
+        release.set()
+        other.join()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc, and fork is Linux's")
+def test_forked_and_spawned_workers_fly_the_same_rows(small, in_process, tmp_path):
+    stop_workers()  # a fresh pool: the default forks its workers after the warm-up if it can
+    forks = fork_safe()  # False once a test here has launched Numba's parallel threads
+    forked = LocalExecutor(2)
+    a = run_campaign(small, tmp_path / "a", executor=forked, progress=False)
+    assert [_is_spawned(pid) for pid in set(forked.worker_pids)] == [not forks] * 2
+    spawned = LocalExecutor(2, start_method="spawn")
+    b = run_campaign(small, tmp_path / "b", executor=spawned, progress=False)
+    assert all(_is_spawned(pid) for pid in set(spawned.worker_pids))
+    assert_tables_identical(a.table, in_process[small.spec.seed])
+    assert_tables_identical(b.table, in_process[small.spec.seed])
+    stop_workers()
+
+
+@pytest.mark.slow
+def test_a_results_folder_is_free_once_its_campaign_ends_while_its_workers_live_on(
+        small, tmp_path):
+    executor = LocalExecutor(1)
+    run_campaign(small, tmp_path / "a", executor=executor, progress=False)
+    assert all(Path(f"/proc/{pid}").exists() for pid in executor.worker_pids)  # warm, kept
+    # another process takes the folder's lock (a fork holds a copy of the descriptor)
+    take = ("import fcntl, os, sys; fd = os.open(sys.argv[1], os.O_RDWR); "
+            "fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)")
+    subprocess.run([sys.executable, "-c", take, str(tmp_path / "a" / LOCK)], check=True)
 
 
 @pytest.mark.slow

@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import sys
 import threading
 from collections.abc import Iterator, Mapping
 from typing import TYPE_CHECKING
@@ -36,6 +37,18 @@ def cores() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not on Linux
         return os.cpu_count() or 1
+
+
+def fork_safe() -> bool:
+    """Whether this process may fork a child that goes on running Python (no ``exec``): on
+    Linux (macOS's system libraries are not fork-safe, which is why Python spawns there), with no
+    other thread running (a lock one of them holds would stay locked in the child) and Numba's
+    parallel threads not launched (they are not in the child, whose first parallel call would
+    wait for them)."""
+    if not sys.platform.startswith("linux") or threading.active_count() > 1:
+        return False
+    parallel = sys.modules.get("numba.np.ufunc.parallel")
+    return parallel is None or not getattr(parallel, "_is_initialized", True)
 
 
 #: The variables that size a process's BLAS thread pools (numpy's and scipy's OpenBLAS, each

@@ -133,6 +133,7 @@ def _campaign_from_args(args):
 def run_sweep(args) -> int:
     """``blfquad sweep``: returns the exit code."""
     from ..atomic import check_results_folder, results_folder
+    from ..background import fork_safe
     from ..config import ConfigError
     from .runner import CampaignError, LocalExecutor, run_campaign, start_workers
 
@@ -142,7 +143,9 @@ def run_sweep(args) -> int:
         if args.retries < 0:
             raise _BadInput(f"--retries must be >= 0, got {args.retries}")
         scheduler = _scheduler(args.scheduler) if args.scheduler is not None else None
-        if not scheduler:  # their imports (~1 s each) overlap loading and designing the mission
+        # where the workers cannot be forks started after the warm-up (with its imports and
+        # compiled code), their imports (1.5 s each) overlap loading and designing the mission
+        if not scheduler and not fork_safe():
             start_workers(args.workers)
         out = _out_folder(args.out)
         campaign = _campaign_from_args(args)

@@ -57,7 +57,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from ..atomic import atomic_write, make_folder
-from ..background import children_environment, sigint_ignored
+from ..background import children_environment, fork_safe, sigint_ignored
 from ..config import ConfigError
 from .spec import Campaign
 
@@ -227,7 +227,10 @@ class ResultStore:
                 os.ftruncate(self._lock_fd, 0)
             except OSError:
                 pass
-            os.close(self._lock_fd)  # releases the flock
+            # unlocked before closed: a worker forked while it was held has a copy of the
+            # descriptor, which would hold the lock for as long as the worker lives
+            fcntl.flock(self._lock_fd, fcntl.LOCK_UN)
+            os.close(self._lock_fd)
             self._lock_fd = None
 
     def open(self, restart: bool = False) -> None:
@@ -405,7 +408,7 @@ def _send_quietly(conn: Connection, msg) -> None:
         pass
 
 
-def _worker_main(conn: Connection, parent_pid: int | None) -> None:
+def _worker_main(conn: Connection, parent_pid: int | None, inherited: tuple = ()) -> None:
     """A local worker: import what flying needs, then serve the parent until told to stop.
 
     From the parent: ``("campaign", key, payload)`` (build that campaign's
@@ -418,6 +421,11 @@ def _worker_main(conn: Connection, parent_pid: int | None) -> None:
     compiled, so they cannot race the parent's :func:`warm_up` on Numba's cache files.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    if inherited:  # a fork's copies of the parent's ends of the workers' pipes: closed, the
+        null = os.open(os.devnull, os.O_RDWR)  # numbers kept (their objects live on here)
+        for fd in inherited:
+            os.dup2(null, fd)
+        os.close(null)
     _watch_parent(parent_pid)
     try:
         from .flight import Flyer  # most of a worker's start: NumPy, Numba, the package
@@ -463,9 +471,9 @@ def warm_up(campaign: Campaign, tasks: Sequence[Task] = ()) -> None:
     Flies run 0 of every controller for two physics steps in this process, alone and, if one
     of ``tasks`` will fly as a block (:meth:`~.flight.Flyer.fly_chunk` flies a chunk's runs
     together on one thread: from ``BLOCK_MIN_RUNS``), as a block too.  Workers sent the
-    campaign afterwards find every function in the on-disk cache; without this, workers flying
-    together on a cold cache compile the same functions at once and can corrupt the cache
-    index.
+    campaign afterwards find every function in the on-disk cache (workers forked afterwards
+    have it loaded); without this, workers flying together on a cold cache compile the same
+    functions at once and can corrupt the cache index.
     """
     from ..sim.simulate import BLOCK_MIN_RUNS, RunSpec, flies_blocks, simulate_many
     from .flight import Flyer
@@ -479,6 +487,9 @@ def warm_up(campaign: Campaign, tasks: Sequence[Task] = ()) -> None:
         simulate_many([spec], workers=1)
         if blocks and flies_blocks(spec):
             simulate_many([spec], workers=1, blocks=True)
+    # pyarrow imports pandas (where installed) at the first table it builds, 0.3 s here: this
+    # process builds one anyway; done here, workers forked after it do not each import it
+    pa.Table.from_pylist([], schema=flyer.schema)
 
 
 def balance_tasks(tasks: Sequence[Task], workers: int, per_worker: int = 4) -> list[Task]:
@@ -520,8 +531,8 @@ class _Workers:
     campaign, :func:`start_workers`), lent to one :meth:`LocalExecutor.execute` at a time and
     stopped at exit (:func:`stop_workers`)."""
 
-    def __init__(self, start_method: str):
-        self.ctx = mp.get_context(start_method)
+    def __init__(self, start_method: str | None):
+        self.start_method = start_method
         self.state = _spawn_state()
         self.workers: list[_Worker] = []
         self.lock = threading.Lock()  # held by the execute call flying on them
@@ -532,14 +543,23 @@ class _Workers:
         self.workers[:] = [w for w in self.workers if w.alive and w.process.is_alive()]
         return list(self.workers)
 
+    def forks(self) -> bool:
+        """Whether the next worker started is a fork of this process (start method None)."""
+        return self.start_method is None and fork_safe()
+
     def start(self, workers: int) -> _Worker:
         """Start one worker, of ``workers`` sharing the cores (its BLAS pools are sized for
         that: :func:`~blfquad.background.child_environment`)."""
-        parent, child = self.ctx.Pipe(duplex=True)
+        forks = self.forks()
+        ctx = mp.get_context("fork" if forks else self.start_method or "spawn")
+        parent, child = ctx.Pipe(duplex=True)
+        # a fork closes its copies of the other workers' pipes, so that a worker still sees
+        # the end of the file when the parent goes
+        others = tuple(w.conn.fileno() for w in self.live()) + (parent.fileno(),) if forks else ()
         # type: ignore: typeshed's BaseContext (what get_context(str) returns) declares
         # no Process; every concrete context has one
-        p = self.ctx.Process(  # type: ignore[attr-defined]
-            target=_worker_main, args=(child, os.getpid()), daemon=True,
+        p = ctx.Process(  # type: ignore[attr-defined]
+            target=_worker_main, args=(child, os.getpid(), others), daemon=True,
             name="blfquad-campaign-worker")
         # the worker is born ignoring Ctrl-C (the parent handles it), with its environment
         with sigint_ignored(), children_environment(workers):
@@ -576,12 +596,12 @@ class _Workers:
         self.workers.clear()
 
 
-_POOLS: dict[str, _Workers] = {}
+_POOLS: dict[str | None, _Workers] = {}
 _POOLS_LOCK = threading.Lock()
 _AT_EXIT: list[bool] = []  # stop_workers registered with atexit
 
 
-def _shared_pool(start_method: str) -> _Workers:
+def _shared_pool(start_method: str | None) -> _Workers:
     """This interpreter's warm workers for ``start_method`` (replaced when the environment,
     the import path or the working folder changed since they were started)."""
     with _POOLS_LOCK:
@@ -600,19 +620,24 @@ def _shared_pool(start_method: str) -> _Workers:
         return pool
 
 
-def start_workers(workers: int | None = None, start_method: str = "spawn") -> None:
+def start_workers(workers: int | None = None, start_method: str | None = None) -> None:
     """Start this interpreter's warm campaign workers now, without waiting for them.
 
     Call it before the work that precedes a campaign (loading and designing the mission,
     compiling), so the workers' imports overlap it: :class:`LocalExecutor` then finds them
     ready.  They stay until the interpreter exits (or :func:`stop_workers`) and fly every later
-    campaign of this process.  Does nothing while a campaign is flying on them.
+    campaign of this process.  Does nothing while a campaign is flying on them.  Where the
+    workers can be forks of this process (``start_method`` None and
+    :func:`~blfquad.background.fork_safe` when the campaign flies), not calling it is faster:
+    :class:`LocalExecutor` then forks them after the campaign's warm-up, with its imports and
+    compiled code (``blfquad sweep``); a process that may have another thread by then
+    (``blfquad reproduce``: the one serving :class:`~blfquad.background.Beside`) calls it.
 
     Parameters
     ----------
     workers : int, optional
         How many; default every core this process may use.
-    start_method : str
+    start_method : str, optional
         As :class:`LocalExecutor`'s.
     """
     pool = _shared_pool(start_method)
@@ -646,10 +671,14 @@ class LocalExecutor:
         Processes; default every core this process may use.
     retries : int
         Extra attempts for a task whose worker died (or whose task raised outside a run).
-    start_method : str
-        ``multiprocessing`` start method; ``"spawn"`` (default) starts clean interpreters,
-        safe with Numba and threads.  Scripts that call :func:`run_campaign` need the usual
-        ``if __name__ == "__main__":`` guard.
+    start_method : str, optional
+        ``multiprocessing`` start method.  Default: a worker is a fork of this process, started
+        after the campaign's warm-up, where that is safe
+        (:func:`~blfquad.background.fork_safe`: Linux, no other thread, Numba's parallel
+        threads not launched), so it starts with the imports and the compiled code; else
+        ``"spawn"``, a clean interpreter that imports what flying needs and loads the compiled
+        code from Numba's cache (1.5 s and more of CPU each, issue #29).  Scripts that call
+        :func:`run_campaign` need the usual ``if __name__ == "__main__":`` guard (spawn).
     warm_up : bool
         Fly every controller for two physics steps in this process first (see
         :func:`warm_up`), so that the workers load the compiled code from Numba's cache
@@ -671,8 +700,8 @@ class LocalExecutor:
     worker, which is what retrying and reporting need.
     """
 
-    def __init__(self, workers: int | None = None, retries: int = 2, start_method: str = "spawn",
-                 warm_up: bool = True):
+    def __init__(self, workers: int | None = None, retries: int = 2,
+                 start_method: str | None = None, warm_up: bool = True):
         self.workers = int(workers or default_workers())
         if self.workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
@@ -692,9 +721,16 @@ class LocalExecutor:
         try:
             run = _Run(self, pool, campaign, tasks)
             try:
-                run.enlist()  # before the warm-up: the workers' imports overlap it
+                forks = pool.forks()
+                if not forks:
+                    run.enlist()  # before the warm-up: the workers' imports overlap it
                 if self.warm_up:
                     warm_up(campaign, tasks)
+                if forks:
+                    from ..sim.engine import finish_background
+
+                    finish_background()  # no compile child for the forks to inherit
+                    run.enlist()
                 yield from run.fly()
             finally:
                 run.release()

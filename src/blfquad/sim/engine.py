@@ -94,7 +94,7 @@ from numba.core.types import FunctionType
 from numba.core.typing.typeof import typeof_impl
 
 from .._cache import is_cached
-from ..background import ENV, child_environment, idle_core
+from ..background import ENV, child_environment, fork_safe, idle_core
 from ..layout import SOA_BLOCK
 from .engage import ENGAGE_CAPTURE, ENGAGE_FLY, ENGAGE_JUDGE, ENGAGE_WORK_N
 from .scratch import borrowed
@@ -1104,15 +1104,13 @@ class _Forked:
 
 
 def _fork_child(claims: str) -> _Forked | None:
-    """The engine's compile in a fork of this process, or None where forking is not safe (not
-    Linux: macOS's system libraries are not fork-safe, which is why Python spawns there; or
-    other threads running: a lock one of them holds would stay locked in the child) and the
-    caller starts a fresh interpreter instead.
+    """The engine's compile in a fork of this process, or None where forking is not safe
+    (:func:`~blfquad.background.fork_safe`) and the caller starts a fresh interpreter instead.
 
     A fork starts with this process's imports and Numba's initialised compiler (0.7 s of CPU a
     fresh interpreter spends first, issue #29); this process initialises Numba before forking,
     which its own first compile would do anyway."""
-    if not sys.platform.startswith("linux") or threading.active_count() > 1:
+    if not fork_safe():
         return None
     njit(lambda: 0).compile(())  # Numba's one-off initialisation, shared with the child
     sys.stdout.flush()
