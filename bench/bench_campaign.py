@@ -245,23 +245,30 @@ runs, ctrl, workers, duration = int(sys.argv[1]), sys.argv[2], int(sys.argv[3]),
 overrides = {} if duration == "None" else {"duration": float(duration)}
 c = load_campaign("pipe", changes={"runs": runs, "controllers": [ctrl]}, overrides=overrides)
 warm_up(c, balance_tasks(plan_tasks(c, set()), workers))
+print("ready", flush=True)
 """
 
 
 def ready_floor(src: Path, args, n: int = 3) -> float:
-    """Wall time (s, best of ``n``) of a fresh interpreter doing :data:`READY` with the
-    command's campaign, its BLAS pools sized as the command sizes them (one thread): the least
-    time before any flight of the command can begin on this machine, whatever starts the
-    workers and whenever (each worker needs the imports and the compiled code too, and a
-    flight needs the design)."""
+    """Wall time (s, best of ``n``) from starting a fresh interpreter to the end of its
+    :data:`READY` with the command's campaign (its exit not counted), its BLAS pools sized as
+    the command sizes them (one thread): the least time before any flight of the command can
+    begin on this machine, whatever starts the workers and whenever (each worker needs the
+    imports and the compiled code too, and a flight needs the design)."""
     env = dict(os.environ, PYTHONPATH=str(src))
     env.setdefault("OPENBLAS_NUM_THREADS", "1")
     best = float("inf")
     for _ in range(n):
         t = time.perf_counter()
-        subprocess.run([sys.executable, "-c", READY, str(args.runs), args.controller,
-                        str(args.workers), str(args.duration)], env=env, check=True)
-        best = min(best, time.perf_counter() - t)
+        proc = subprocess.Popen([sys.executable, "-c", READY, str(args.runs), args.controller,
+                                 str(args.workers), str(args.duration)], env=env,
+                                stdout=subprocess.PIPE, text=True)
+        assert proc.stdout is not None
+        if proc.stdout.readline().strip() == "ready":
+            best = min(best, time.perf_counter() - t)
+        if proc.wait() != 0:
+            raise RuntimeError(f"the ready floor's interpreter failed (exit code "
+                               f"{proc.returncode})")
     return best
 
 
