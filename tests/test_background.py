@@ -355,8 +355,10 @@ def test_the_design_rule_runs_with_one_blas_thread(two_blas_threads, monkeypatch
             outside.append(M)
         return real(M)
 
-    real = D.expm
-    monkeypatch.setattr(D, "expm", expm)
+    import scipy.linalg
+
+    real = scipy.linalg.expm
+    monkeypatch.setattr(scipy.linalg, "expm", expm)  # the design imports it where it calls it
     D.design("pelican", [1.3], 1.345, (0.02, 0.02, 0.04), 500, base_gains=RobustGains())
     assert seen and set(seen[0]) == {1} and not outside
     assert _blas_threads() == two_blas_threads

@@ -71,8 +71,6 @@ from typing import Any
 
 import numpy as np
 from numba import njit
-from scipy.linalg import expm
-from scipy.optimize import brentq
 
 from .._cache import is_cached
 from ..background import one_blas_thread
@@ -254,7 +252,11 @@ def _hover_z(gains: RobustGains, mode: int, mass: float, robust: bool, lam: floa
     if h(lo) * h(hi) > 0:
         raise ValueError(f"no hover point inside the height bound k_p,z = {k:g} m: the law needs "
                          f"ν_z = {need:.3g} m/s² to carry {mass:g} kg with m̄ = {gains.mass:g} kg")
-    return 0.0 if need == 0.0 else float(brentq(h, lo, hi, xtol=1e-14, rtol=1e-14))
+    if need == 0.0:
+        return 0.0
+    from scipy.optimize import brentq
+
+    return float(brentq(h, lo, hi, xtol=1e-14, rtol=1e-14))
 
 
 # --------------------------------------------------------------------------------------------
@@ -461,6 +463,8 @@ def zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]
 def _zoh(a: bytes, b: bytes, n: int, m: int, h: float) -> tuple[np.ndarray, np.ndarray]:
     # a design searches gains on a few plants: 9244 calls on 31 (A, B, h) for the three
     # missions' designed readings, each an expm
+    from scipy.linalg import expm  # here: a mission whose design is kept never needs SciPy's
+
     M = np.zeros((n + m, n + m))
     M[:n, :n] = np.frombuffer(a).reshape(n, n)
     M[:n, n:] = np.frombuffer(b).reshape(n, m)
