@@ -90,8 +90,12 @@ def attitude_error(Rd, R, out):
 @njit(cache=True, inline="always")
 def euler_rate_matrix(phi, theta, W):
     """``W`` (3, 3) with body rates ``ω = W q̇``: [[1,0,−sθ],[0,cφ,sφcθ],[0,−sφ,cφcθ]]."""
-    sf, cf = np.sin(phi), np.cos(phi)
-    st, ct = np.sin(theta), np.cos(theta)
+    euler_rate_matrix_sc(np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta), W)
+
+
+@njit(cache=True, inline="always")
+def euler_rate_matrix_sc(sf, cf, st, ct, W):
+    """:func:`euler_rate_matrix` from ``sin φ, cos φ, sin θ, cos θ``, for a caller that has them."""
     W[0, 0], W[0, 1], W[0, 2] = 1.0, 0.0, -st
     W[1, 0], W[1, 1], W[1, 2] = 0.0, cf, sf * ct
     W[2, 0], W[2, 1], W[2, 2] = 0.0, -sf, cf * ct
@@ -100,8 +104,12 @@ def euler_rate_matrix(phi, theta, W):
 @njit(cache=True, inline="always")
 def euler_rates(phi, theta, w, out):
     """Euler rates ``q̇ = W⁻¹ ω`` (3,) from body rates ``w``, rad/s (singular at θ = ±π/2)."""
-    sf, cf = np.sin(phi), np.cos(phi)
-    tt, ct = np.tan(theta), np.cos(theta)
+    euler_rates_sc(np.sin(phi), np.cos(phi), np.tan(theta), np.cos(theta), w, out)
+
+
+@njit(cache=True, inline="always")
+def euler_rates_sc(sf, cf, tt, ct, w, out):
+    """:func:`euler_rates` from ``sin φ, cos φ, tan θ, cos θ``, for a caller that has them."""
     out[0] = w[0] + sf * tt * w[1] + cf * tt * w[2]
     out[1] = cf * w[1] - sf * w[2]
     out[2] = (sf * w[1] + cf * w[2]) / ct

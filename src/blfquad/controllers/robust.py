@@ -135,7 +135,8 @@ from .attitude import (
     attitude_error_scaled,
     desired_attitude,
     euler_rate_matrix,
-    euler_rates,
+    euler_rate_matrix_sc,
+    euler_rates_sc,
     inv3,
     sym3_eig_bounds,
     unit_coriolis_sc,
@@ -603,7 +604,10 @@ def _robust_body_of(static: bool):  # noqa: C901 - the body's branches (below)
         rot_to_euler(R, eul)
         w = y[L.QX_W0:L.QX_W0 + 3]
         qdot = carray(stack_f64(3), (3,))
-        euler_rates(eul[0], eul[1], w, qdot)
+        # sin and cos of φ, θ once, for the Euler rates, the model, ρ_q's factors and W
+        sf, cf = np.sin(eul[0]), np.cos(eul[0])
+        st, ct = np.sin(eul[1]), np.cos(eul[1])
+        euler_rates_sc(sf, cf, np.tan(eul[1]), ct, w, qdot)
         mbar = cp[_MBAR]
         g = cp[_G]
         # the adaptive switching gain integrates over the control interval just ended (the
@@ -726,8 +730,6 @@ def _robust_body_of(static: bool):  # noqa: C901 - the body's branches (below)
             nuq[i] -= k2 * z2q[i]
         J = carray(stack_f64(9), (3, 3))
         C = carray(stack_f64(9), (3, 3))
-        sf, cf = np.sin(eul[0]), np.cos(eul[0])  # once for the model and rho_q's factors
-        st, ct = np.sin(eul[1]), np.cos(eul[1])
         attitude_el_model_sc(sf, cf, st, ct, qdot, cp[_JBAR:_JBAR + 3], J, C)
         rho_q = 0.0
         if cp[_ROB] != 0.0:
@@ -756,7 +758,7 @@ def _robust_body_of(static: bool):  # noqa: C901 - the body's branches (below)
         # τ_body = W⁻ᵀ τ_q
         W = carray(stack_f64(9), (3, 3))
         Winv = carray(stack_f64(9), (3, 3))
-        euler_rate_matrix(eul[0], eul[1], W)
+        euler_rate_matrix_sc(sf, cf, st, ct, W)
         inv3(W, Winv)
         for a in range(3):
             u[L.QU_M0 + a] = Winv[0, a] * tq[0] + Winv[1, a] * tq[1] + Winv[2, a] * tq[2]
