@@ -131,15 +131,21 @@ def test_forked_and_spawned_workers_fly_the_same_rows(small, in_process, tmp_pat
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc, and fork is Linux's")
 def test_a_results_folder_is_free_once_its_campaign_ends_while_its_workers_live_on(
         small, tmp_path):
-    executor = LocalExecutor(1)
+    # a fork whatever this process's threads (the default would spawn once Numba's parallel
+    # threads run here, and a spawned worker holds no copy of the lock's descriptor)
+    executor = LocalExecutor(1, start_method="fork")
     run_campaign(small, tmp_path / "a", executor=executor, progress=False)
-    assert all(Path(f"/proc/{pid}").exists() for pid in executor.worker_pids)  # warm, kept
+    pids = set(executor.worker_pids)
+    assert pids and all(Path(f"/proc/{pid}").exists() and not _is_spawned(pid)
+                        for pid in pids)  # warm, kept, forks of this process
     # another process takes the folder's lock (a fork holds a copy of the descriptor)
     take = ("import fcntl, os, sys; fd = os.open(sys.argv[1], os.O_RDWR); "
             "fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)")
     subprocess.run([sys.executable, "-c", take, str(tmp_path / "a" / LOCK)], check=True)
+    stop_workers()
 
 
 @pytest.mark.slow
