@@ -232,3 +232,26 @@ def test_c_law_flies_like_the_numba_law(law):
     assert a.t[-1] == b.t[-1] >= 10.0 - 1e-9
     dp = np.max(np.abs(a.x[:, L.QX_POS] - b.x[:, L.QX_POS]))
     assert dp < 1e-5, f"{name}: C and Numba flights differ by {dp:.2e} m in position"
+
+
+@pytest.mark.parametrize("name, reading, law", [("pipe", "designed", RSBController),
+                                                 ("pipe", "thesis", RSBController),
+                                                 ("tray", "designed", FullStateBLFController)])
+def test_c_law_in_double_flies_the_numba_laws_flights_bit_for_bit(name, reading, law,
+                                                                   monkeypatch):
+    """Whole mission flights (the payload's pick-up and release included; the thesis reading
+    leaves a bound at 0.072 s) stepping the double-precision build record every array equal to
+    the compiled law's: what ``docs/compile_time.md`` (eighth part) uses to fly the RSB's first
+    flight without the law's Numba compile and isolate that compile's share of it."""
+    from blfquad.studies import fly_mission
+    from blfquad.studies.readings import load_reading
+
+    mission, _ = load_reading(name, reading, {})
+    a = fly_mission(mission, [law.name]).flights[0].result
+    monkeypatch.setattr(law, "step_fn", property(lambda self: c_law.c_step(double=True)))
+    b = fly_mission(mission, [law.name]).flights[0].result
+    assert a.outcome == b.outcome
+    arrays = {k: v for k, v in vars(a).items() if isinstance(v, np.ndarray)}
+    assert len(arrays) >= 8 and a.t[-1] > 0.05
+    for k, v in arrays.items():
+        assert np.array_equal(v, getattr(b, k), equal_nan=True), k

@@ -187,10 +187,11 @@ def check_params(cp: np.ndarray) -> None:
 
 
 @functools.cache
-def c_step():
+def c_step(double: bool = False):
     """The engine's controller step calling the C law (compiled once per process; not cached
-    on disk, since it holds the library's address)."""
-    fn = host_library().blf_host_step
+    on disk, since it holds the library's address); ``double``: the double-precision test build
+    (:func:`host_library`), which flies the compiled law's flights bit for bit."""
+    fn = host_library(double=double).blf_host_step
 
     @njit
     def step(t, y, r, cp, mem, u, e):
