@@ -22,6 +22,7 @@ nav:
       - Chapter 3 findings: chapter3_findings.md
       - Chapter 4 on a real flight stack: chapter4_findings.md
       - Gaps in the proofs: proofs.md
+      - Speed, pass by pass: speed.md
       - Compile time (cold start): compile_time.md
       - Batches and SIMD across vehicles: batch.md
   - The thesis's future work:
