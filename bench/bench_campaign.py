@@ -14,7 +14,8 @@ Prints, for the packaged ``pipe`` campaign (1 kHz physics, 500 Hz control, every
   it used (on a loaded machine it gets less than its cores' worth of wall time); with
   ``--compare-with SRC`` the same command with another checkout's ``src`` (e.g. the main
   branch), interleaved, so before and after come from one run; when the 50 % target is out of
-  reach it says which fixed cost forbids it and from how many runs it would not;
+  reach it says which fixed cost forbids it and from how many runs it would not, down to Numba's
+  own floor (import Numba, load one cached function, call it) with the flights beside it;
 * ``--series K`` campaigns of the mission one after another in one fresh interpreter (as
   ``blfquad reproduce`` flies its map and comparisons), each one's wall time and first flight,
   for this checkout and ``--compare-with``'s, interleaved;
@@ -272,6 +273,16 @@ def ready_floor(src: Path, args, n: int = 3) -> float:
     return best
 
 
+def numba_floor(n: int = 3) -> float:
+    """``bench_realtime``'s floor of any Numba program (import Numba, load one cached function
+    and call it; s, best of ``n`` after one run that writes the cache)."""
+    from bench_realtime import FLOOR, _fresh_process
+
+    with tempfile.TemporaryDirectory() as cache:
+        _fresh_process(cache, script=FLOOR)
+        return min(_fresh_process(cache, script=FLOOR) for _ in range(n))
+
+
 def command_section(args, engine, flyer, setups) -> None:
     """The whole command against the engine's own rate (see the module docstring)."""
     import blfquad
@@ -355,6 +366,12 @@ def command_section(args, engine, flyer, setups) -> None:
                    f"flying takes as long as that start)"
                    if floor + flying > budget else
                    f"{(floor + flying) / budget * 100:.0f} % of that budget"))
+        numba = numba_floor()
+        why += (f"; Numba's own floor (import Numba, load one cached function and call it) is "
+                f"{numba:.2f} s, and with the flights {numba + flying:.2f} s: "
+                + ("even a command that only imported Numba and flew could not reach 50 % here"
+                   if numba + flying > budget else
+                   f"{(numba + flying) / budget * 100:.0f} % of the budget, the rest is ours"))
         share = best["cpu"] / (args.workers * best["wall"])
         if share < 0.9:
             why += (f"; and the command got {share * 100:.0f} % of the {args.workers} cores' "

@@ -179,8 +179,11 @@ def start_times() -> None:
     print(f"  Numba's floor: import Numba, load one cached function and call it: {floor:.2f} s "
           f"(least of {len(floors)}, run in turn with the warm starts)")
     # The machine's own speed moves these seconds (Numba's floor was 0.36 s on a quiet day and
-    # 0.65 s on a slow one, every start time about as much); in units of this run's floor they
-    # compare across days, and with the issue's own figures, taken where the floor was 0.69 s.
+    # 0.65 s on a slow one), so seconds mislead: a quiet hour's 5.27 s for the RSB's first
+    # flight looked near the 5 s target, while in this run's floors it was 10.5 against the
+    # target's 7.2, and against the issue's own tree flown beside this one 0.56-0.62 against
+    # 0.38 (cold_starts.py --against-issue, whose verdicts these are).  Floors compare roughly
+    # across days, and with the issue's own figures, taken where the floor was 0.69 s.
     print(f"  in units of this run's Numba floor (the issue's were taken at a floor of "
           f"{ISSUE_FLOOR_S} s, its targets 5 s and 0.8 s being {5.0 / ISSUE_FLOOR_S:.1f} and "
           f"{0.8 / ISSUE_FLOOR_S:.2f} floors there):")
@@ -188,6 +191,8 @@ def start_times() -> None:
         print(f"  {law:9s}: empty cache {cold / floor:.1f}, warm {warm / floor:.2f} "
               f"(issue: {ISSUE_STARTS[law][0] / ISSUE_FLOOR_S:.1f}, "
               f"{ISSUE_STARTS[law][1] / ISSUE_FLOOR_S:.2f})")
+    print("  (floors compare only roughly across hours: for verdicts against the issue's own "
+          "tree flown in the same run, python bench/cold_starts.py --against-issue)")
     # a warm start is at least Numba's floor and the flight itself; the rest is ours (blfquad's
     # and pydantic's imports, the set-up, loading the flight's compiled functions)
     for law, (_, warm, own) in seen.items():
