@@ -367,11 +367,13 @@ def command_section(args, engine, flyer, setups) -> None:
                    if floor + flying > budget else
                    f"{(floor + flying) / budget * 100:.0f} % of that budget"))
         numba = numba_floor()
+        # 50 % leaves the command flying's own time (at 2 x the engine's rate) for the rest
+        spare = budget - flying - numba
         why += (f"; Numba's own floor (import Numba, load one cached function and call it) is "
-                f"{numba:.2f} s, and with the flights {numba + flying:.2f} s: "
-                + ("even a command that only imported Numba and flew could not reach 50 % here"
-                   if numba + flying > budget else
-                   f"{(numba + flying) / budget * 100:.0f} % of the budget, the rest is ours"))
+                f"{numba:.2f} s, and with the flights {numba + flying:.2f} s, "
+                f"{(numba + flying) / budget * 100:.0f} % of that 50 % budget: "
+                + ("even a command that only imported Numba and flew could not reach it"
+                   if spare < 0.0 else f"it leaves {spare:.2f} s for everything else"))
         share = best["cpu"] / (args.workers * best["wall"])
         if share < 0.9:
             why += (f"; and the command got {share * 100:.0f} % of the {args.workers} cores' "
