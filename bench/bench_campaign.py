@@ -60,6 +60,7 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(__file__))
 from bare_loop import bare_seconds_per_step, plant_seconds_per_step  # noqa: E402
+from bench_realtime import numba_floor  # noqa: E402
 
 
 class EngineClock:
@@ -271,16 +272,6 @@ def ready_floor(src: Path, args, n: int = 3) -> float:
             raise RuntimeError(f"the ready floor's interpreter failed (exit code "
                                f"{proc.returncode})")
     return best
-
-
-def numba_floor(n: int = 3) -> float:
-    """``bench_realtime``'s floor of any Numba program (import Numba, load one cached function
-    and call it; s, best of ``n`` after one run that writes the cache)."""
-    from bench_realtime import FLOOR, _fresh_process
-
-    with tempfile.TemporaryDirectory() as cache:
-        _fresh_process(cache, script=FLOOR)
-        return min(_fresh_process(cache, script=FLOOR) for _ in range(n))
 
 
 def command_section(args, engine, flyer, setups) -> None:

@@ -125,6 +125,14 @@ def _fresh_process(cache_dir: str, law: str = "geometric", script: str = FLIGHT,
     return float(lines[-1])
 
 
+def numba_floor(n: int = 3) -> float:
+    """:data:`FLOOR`'s seconds in fresh interpreters (best of ``n``, after one run that writes
+    its cached function)."""
+    with tempfile.TemporaryDirectory() as cache:
+        _fresh_process(cache, script=FLOOR)
+        return min(_fresh_process(cache, script=FLOOR) for _ in range(n))
+
+
 #: issue #29's "now" column: Numba's floor, and the min cold / warm start of each law (s)
 ISSUE_FLOOR_S = 0.69
 ISSUE_STARTS = {"geometric": (7.44, 0.89), "rsb": (13.28, 0.89)}

@@ -39,11 +39,19 @@ import tempfile
 sys.path.insert(0, os.path.dirname(__file__))
 import bench_realtime as B  # noqa: E402
 
+#: The checkout this bench is in.
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# the issue #29 tree's engine had no finish_background (it awaited its one compile child this
+# way), so the flight says it in words both trees understand
+_FINISH = "engine.finish_background()"
+_OLD_FINISH = "(getattr(engine, 'finish_background', None) or engine._await_background)()"
+assert _FINISH in B.FLIGHT
+FLIGHT = B.FLIGHT.replace(_FINISH, _OLD_FINISH)
 _HEAD = "import sys, time, numpy as np\nt0 = time.perf_counter()\n"
 # the idle-core test forced on (the engine module's own name for it)
-FORCED = B.FLIGHT.replace(_HEAD, _HEAD + "import blfquad.sim.engine as _E\n"
-                          "_E.idle_core = lambda: True\n")
-assert FORCED != B.FLIGHT
+FORCED = FLIGHT.replace(_HEAD, _HEAD + "import blfquad.sim.engine as _E\n"
+                        "_E.idle_core = lambda: True\n")
+assert FORCED != FLIGHT
 
 # "rsb-c": the RSB controller stepping the law's C port built in double precision (the same
 # numbers to the bit, tests/test_c_law.py) through an uncached Numba shim, so that its first
@@ -56,30 +64,25 @@ _C_STEP = """    if sys.argv[1] == "rsb-c":
                                                        E_p=0.1, E_q=0.1)
         law.step_helpers = ()
 """
-assert _FLY in B.FLIGHT
+assert _FLY in FLIGHT
 
 #: The tree issue #29's "now" column was measured on (the commit before its first change).
 ISSUE_COMMIT = "4f926625eeacc79b0fc4d927ae1ee6637de2bece"
 #: The issue's targets for a first flight with an empty and with a warm cache (s).
 TARGET_S, TARGET_WARM_S = 5.0, 0.8
-# that tree's engine had no finish_background (it awaited its one compile child this way)
-_OLD_FINISH = "(getattr(engine, 'finish_background', None) or engine._await_background)()"
-_FINISH = "engine.finish_background()"
-assert _FINISH in FORCED
 
 
 def issue_tree(into: str) -> str:
     """The ``src`` folder of :data:`ISSUE_COMMIT`, written under ``into`` by ``git archive``
     from the checkout this bench is in (``SystemExit`` with the reason where there is none)."""
-    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     try:
-        tar = subprocess.run(["git", "-C", repo, "archive", ISSUE_COMMIT, "src"], check=True,
+        tar = subprocess.run(["git", "-C", REPO, "archive", ISSUE_COMMIT, "src"], check=True,
                              capture_output=True).stdout
         subprocess.run(["tar", "-x", "-C", into], input=tar, check=True, capture_output=True)
     except (OSError, subprocess.CalledProcessError) as exc:
         err = getattr(exc, "stderr", b"") or b""
         raise SystemExit(f"--against-issue needs the git history with commit {ISSUE_COMMIT[:7]} "
-                         f"in {repo}: {err.decode().strip() or exc}") from None
+                         f"in {REPO}: {err.decode().strip() or exc}") from None
     return os.path.join(into, "src")
 
 
@@ -102,10 +105,9 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     if args.against_issue:
         with tempfile.TemporaryDirectory() as old:
-            here = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                                "src")
             args.issue = issue_tree(old)
-            args.trees, args.modes, args.warm = [args.issue, here], ["two"], True
+            args.trees = [args.issue, os.path.join(REPO, "src")]
+            args.modes, args.warm = ["two"], True
             ratios(args.laws, args.trees, run(args))
         return
     if not args.trees:
@@ -128,8 +130,7 @@ def run(args) -> dict:
                         env["BLFQUAD_BACKGROUND"] = "0"
                     load = os.getloadavg()[0]
                     with tempfile.TemporaryDirectory() as cache:
-                        script = (FORCED if mode == "two" else B.FLIGHT).replace(_FINISH,
-                                                                                 _OLD_FINISH)
+                        script = FORCED if mode == "two" else FLIGHT
                         if law == "rsb-c":
                             env["XDG_CACHE_HOME"] = cache  # the C law built afresh too
                             script = script.replace(_FLY, _C_STEP + _FLY)
@@ -138,8 +139,8 @@ def run(args) -> dict:
                         cpu = sum(float(v) for v in B._fresh_process.lines[-2].split()[:2])
                         said = B._fresh_process.said
                         # warm: the same cache, least of three (the first may write bytecode)
-                        warm = [B._fresh_process(cache, law, B.FLIGHT.replace(_FINISH, _OLD_FINISH),
-                                                 bytecode=True, PYTHONPATH=tree)
+                        warm = [B._fresh_process(cache, law, FLIGHT, bytecode=True,
+                                                 PYTHONPATH=tree)
                                 for _ in range(3 if args.warm and law != "rsb-c" else 0)]
                     res.setdefault((law, mode, tree), []).append((sec, load, cpu))
                     print(f"{i} {law:9s} {mode:7s} {tree}: {sec:.2f} s, CPU {cpu:.2f} s "
